@@ -1,0 +1,56 @@
+"""`safflower` console script: one subcommand per user task.
+
+Each subcommand lives in its own module that defines `add_arguments(parser)` and `run(args) -> int`;
+modules are imported only when their subcommand runs, so `safflower --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "plant": ("safflower_env.plant.cli", "generate one procedural safflower plant, export it and a preview"),
+    "dataset": ("safflower_env.dataset", "render labelled point clouds of generated plants (train/val/test)"),
+    "train": ("perception.train", "train a segmentation network (PointSafNet or a baseline)"),
+    "eval-seg": ("perception.evaluate", "evaluate segmentation weights on a dataset split"),
+    "eval-picking": ("perception.picking_eval", "evaluate picking points on a dataset split"),
+    "demo": ("agents.demo", "headless scripted reach-to-pick demo (video, perception image, summary)"),
+    "train-agent": ("agents.train", "train an SB3 agent on SafflowerPick-v0"),
+    "eval-agent": ("agents.evaluate", "evaluate a trained SB3 agent"),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser; only `command`'s module is imported (all are listed in the help)."""
+    parser = argparse.ArgumentParser(prog="safflower", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if name == command:
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `safflower` console script; returns the process exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command if command in COMMANDS else None)
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 0 if args.command is None else 2
+    try:
+        return int(args._run(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:  # user errors: one clear line, no traceback
+        print(f"safflower {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
