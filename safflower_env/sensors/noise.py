@@ -1,0 +1,288 @@
+"""Stereo depth noise for metric depth images (numpy + scipy, no MuJoCo).
+
+An active-stereo RGB-D camera (D435 class) measures disparity `d = fx * B / Z` between two rectified imagers
+and converts it to depth. Its characteristic errors all follow from that measurement, so the model works in
+the disparity domain and on the geometry of the depth image:
+
+* Sub-pixel disparity noise: Gaussian with `sigma` px in disparity, so the depth RMS error is
+  `Z**2 * sigma / (fx * B)` (grows with the square of distance). Intel quotes ~0.08 px on well-textured
+  targets; plain or thin, specular plant surfaces are 2-4x worse. Default 0.15 px: with the D435 baseline
+  (50 mm) and fx = 450 px that is 1.7 mm RMS at 0.5 m and 6.7 mm at 1 m.
+* Depth quantisation: the D435 reports depth in 1 mm units (`depth_units = 0.001`).
+* Flying pixels: at depth steps larger than ~2 cm the correlation window straddles foreground and background
+  and the camera reports depths in between. Each pixel whose 3x3 neighbourhood spans a larger step is moved
+  to a uniform depth between the neighbourhood's nearest and farthest depth with probability
+  `flying_pixel_prob`.
+* Dropout on thin structures: a structure narrower than ~2 px (a 1 mm floret is about one pixel wide at
+  0.4 m) does not fill the correlation window and is lost (or blobbed); such pixels are detected with a
+  grey-scale closing of the depth image and drop out with probability `thin_dropout_prob`.
+* Dropout at grazing angles: surfaces seen nearly edge-on return too little texture. Normals are estimated
+  from the back-projected depth image; pixels viewed at more than `grazing_angle_rad` from the normal drop out
+  with probability `grazing_dropout_prob`.
+* Stereo occlusion and the left-edge band: depth is in the left imager's frame and a pixel at column `u`
+  appears at column `u - d` in the right imager. Pixels with `u - d < 0` are outside the right image (the
+  invalid band at the left image edge, `fx * B / Z` pixels wide: ~45 px at 0.5 m) and pixels hidden in the
+  right view by a nearer surface (occlusion shadows) have no match: both are invalid.
+* Range: depths outside `[min_range_m, max_range_m]` (D435: ~0.1-0.3 m minimum, ~3 m useful) are invalid.
+
+`apply_depth_noise` takes and returns `(H, W) float32` depth in metres with 0 meaning invalid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Literal
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = ["DepthNoiseConfig", "NoiseName", "apply_depth_noise", "noise_config"]
+
+NoiseName = Literal["off", "realistic"]
+
+
+def _check_range(name: str, value: float, low: float, high: float, *, low_open: bool = False) -> None:
+    ok = (low < value if low_open else low <= value) and value <= high and math.isfinite(value)
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"DepthNoiseConfig.{name} must be in {bracket}{low}, {high}], got {value!r}")
+
+
+def _check_int(name: str, value: int, low: int, high: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(f"DepthNoiseConfig.{name} must be an int in [{low}, {high}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class DepthNoiseConfig:
+    """Parameters of the stereo depth noise model; defaults are a realistic D435-class camera.
+
+    Attributes:
+        baseline_m: stereo baseline B, metres (D435: 0.050; D405: 0.018).
+        disparity_sigma_px: standard deviation of the Gaussian sub-pixel disparity noise, pixels
+            (published 0.08 on good texture; 0.15 default for plant surfaces; 0 disables).
+        quantization_m: depth quantisation step, metres (D435 depth unit 0.001; 0 disables).
+        depth_step_m: neighbouring depth difference that counts as a depth discontinuity, metres (~0.02);
+            used for flying pixels and for detecting thin foreground structures.
+        flying_pixel_prob: probability that a pixel at a depth discontinuity gets an intermediate depth.
+        thin_structure_px: structures narrower than this many pixels count as thin (0 disables).
+        thin_dropout_prob: probability that a thin-structure pixel is invalid.
+        grazing_angle_rad: angle between viewing ray and surface normal above which a pixel is grazing.
+        grazing_dropout_prob: probability that a grazing pixel is invalid (0 disables).
+        stereo_occlusion: mark pixels without a match in the right imager invalid (left-edge band and
+            occlusion shadows, computed from the stereo geometry).
+        edge_band_px: extra fixed invalid band at the left image edge, pixels (0: only the geometric band).
+        min_range_m, max_range_m: valid depth range, metres.
+    """
+
+    baseline_m: float = 0.050
+    disparity_sigma_px: float = 0.15
+    quantization_m: float = 0.001
+    depth_step_m: float = 0.02
+    flying_pixel_prob: float = 0.5
+    thin_structure_px: int = 2
+    thin_dropout_prob: float = 0.6
+    grazing_angle_rad: float = math.radians(78.0)
+    grazing_dropout_prob: float = 0.7
+    stereo_occlusion: bool = True
+    edge_band_px: int = 0
+    min_range_m: float = 0.1
+    max_range_m: float = 3.0
+
+    def __post_init__(self) -> None:
+        _check_range("baseline_m", self.baseline_m, 0.0, 1.0, low_open=True)
+        _check_range("disparity_sigma_px", self.disparity_sigma_px, 0.0, 5.0)
+        _check_range("quantization_m", self.quantization_m, 0.0, 0.1)
+        _check_range("depth_step_m", self.depth_step_m, 0.0, 1.0, low_open=True)
+        for name in ("flying_pixel_prob", "thin_dropout_prob", "grazing_dropout_prob"):
+            _check_range(name, getattr(self, name), 0.0, 1.0)
+        _check_int("thin_structure_px", self.thin_structure_px, 0, 16)
+        _check_range("grazing_angle_rad", self.grazing_angle_rad, 0.0, math.pi / 2)
+        _check_int("edge_band_px", self.edge_band_px, 0, 4096)
+        _check_range("min_range_m", self.min_range_m, 0.0, 100.0)
+        _check_range("max_range_m", self.max_range_m, 0.0, 1000.0, low_open=True)
+        if self.min_range_m >= self.max_range_m:
+            raise ValueError(
+                f"DepthNoiseConfig.min_range_m ({self.min_range_m}) must be below "
+                f"max_range_m ({self.max_range_m})"
+            )
+
+    @classmethod
+    def realistic(cls) -> DepthNoiseConfig:
+        """The default D435-class model (all artefacts on)."""
+        return cls()
+
+    @classmethod
+    def off(cls) -> DepthNoiseConfig:
+        """No artefacts at all: `apply_depth_noise` returns the input depth unchanged (range limits open)."""
+        return cls(
+            disparity_sigma_px=0.0,
+            quantization_m=0.0,
+            flying_pixel_prob=0.0,
+            thin_structure_px=0,
+            thin_dropout_prob=0.0,
+            grazing_dropout_prob=0.0,
+            stereo_occlusion=False,
+            edge_band_px=0,
+            min_range_m=0.0,
+            max_range_m=1000.0,
+        )
+
+    @property
+    def is_off(self) -> bool:
+        """True when the model changes nothing (identity)."""
+        return self == DepthNoiseConfig.off()
+
+    def depth_rms_m(self, depth_m: float | np.ndarray, fx: float) -> float | np.ndarray:
+        """Predicted RMS depth error, metres, of the disparity noise alone: `Z**2 * sigma / (fx * B)`."""
+        return np.asarray(depth_m) ** 2 * self.disparity_sigma_px / (fx * self.baseline_m)
+
+    def to_dict(self) -> dict[str, float | int | bool]:
+        """Plain dict of the fields (for meta.json)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def replace(self, **changes: object) -> DepthNoiseConfig:
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+
+def noise_config(name: str) -> DepthNoiseConfig:
+    """The named noise preset: `"off"` or `"realistic"`; raises ValueError for any other name."""
+    if name == "off":
+        return DepthNoiseConfig.off()
+    if name == "realistic":
+        return DepthNoiseConfig.realistic()
+    raise ValueError(f"unknown depth noise preset {name!r}; valid names: 'off', 'realistic'")
+
+
+def _neighbourhood_min_max(depth: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """3x3 minimum and maximum of the valid depths, (H, W) float32 each (invalid neighbours ignored)."""
+    lo = ndimage.minimum_filter(np.where(valid, depth, np.inf).astype(np.float32), size=3, mode="nearest")
+    hi = ndimage.maximum_filter(np.where(valid, depth, 0.0).astype(np.float32), size=3, mode="nearest")
+    return lo, hi
+
+
+def _thin_mask(depth: np.ndarray, valid: np.ndarray, width_px: int, step_m: float) -> np.ndarray:
+    """Pixels of foreground structures narrower than `width_px`: a grey closing fills them by > step_m."""
+    far = np.float32(1e4)
+    filled = np.where(valid, depth, far).astype(np.float32)
+    closed = ndimage.grey_closing(filled, size=(width_px, width_px), mode="nearest")
+    return valid & (closed - filled > step_m)
+
+
+def _grazing_mask(
+    depth: np.ndarray, valid: np.ndarray, fx: float, fy: float, cx: float, cy: float, angle_rad: float
+) -> np.ndarray:
+    """Pixels whose surface is seen beyond `angle_rad` from its normal, (H, W) bool.
+
+    With `P = z * r`, `r = ((u - cx) / fx, (v - cy) / fy, 1)`, the normal `dP/du x dP/dv` is parallel to
+    `n = (-fx z_u, -fy z_v, fx z_u r_x + fy z_v r_y + z)` and `n . r = z`, so the cosine of the viewing angle
+    is `z / (|n| |r|)`. Central differences need both neighbours valid (silhouettes are left to other terms).
+    """
+    h, w = depth.shape
+    zu = np.zeros((h, w), dtype=np.float32)
+    zv = np.zeros((h, w), dtype=np.float32)
+    ok = np.zeros((h, w), dtype=bool)
+    zu[:, 1:-1] = (depth[:, 2:] - depth[:, :-2]) * np.float32(0.5 * fx)
+    zv[1:-1, :] = (depth[2:, :] - depth[:-2, :]) * np.float32(0.5 * fy)
+    ok[1:-1, 1:-1] = valid[1:-1, 2:] & valid[1:-1, :-2] & valid[2:, 1:-1] & valid[:-2, 1:-1]
+    rx = ((np.arange(w, dtype=np.float32) - np.float32(cx)) / np.float32(fx))[None, :]
+    ry = ((np.arange(h, dtype=np.float32) - np.float32(cy)) / np.float32(fy))[:, None]
+    nz = zu * rx + zv * ry + depth
+    n2 = zu * zu + zv * zv + nz * nz
+    r2 = rx * rx + ry * ry + np.float32(1.0)
+    cos2_limit = np.float32(math.cos(angle_rad) ** 2)
+    # cos^2 < limit  <=>  z^2 < limit * |n|^2 * |r|^2
+    return valid & ok & (depth * depth < cos2_limit * n2 * r2)
+
+
+def _stereo_unmatched(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Left-image pixels with no match in the right image: outside it (left band) or occluded there.
+
+    A left pixel at column u lands at column u - d in the right image; it is hidden there when a pixel to
+    its right (u' > u) lands at or left of it, i.e. `min_{u' > u}(u' - d(u')) <= u - d(u)`.
+    """
+    h, w = disparity.shape
+    u = np.arange(w, dtype=np.float32)[None, :]
+    xr = np.where(valid, u - disparity, np.inf).astype(np.float32)  # right-image column, inf for no surface
+    suffix_min = np.minimum.accumulate(xr[:, ::-1], axis=1)[:, ::-1]
+    right_min = np.full_like(xr, np.inf)
+    right_min[:, :-1] = suffix_min[:, 1:]
+    occluded = right_min <= xr - 0.5  # half a pixel of slack: neighbours on one smooth surface stay visible
+    return valid & ((xr < 0) | occluded)
+
+
+def apply_depth_noise(
+    depth: np.ndarray,
+    fx: float,
+    cfg: DepthNoiseConfig | None = None,
+    rng: np.random.Generator | None = None,
+    *,
+    fy: float | None = None,
+    cx: float | None = None,
+    cy: float | None = None,
+) -> np.ndarray:
+    """Apply the stereo depth noise model to a metric depth image.
+
+    Args:
+        depth: (H, W) depth along the optical axis, metres, 0 (or non-finite) = no measurement.
+        fx: horizontal focal length, pixels.
+        cfg: noise parameters (default: `DepthNoiseConfig.realistic()`).
+        rng: source of all randomness (required unless `cfg` is off; same seed -> identical output).
+        fy, cx, cy: remaining intrinsics, pixels (default fx and the image centre); used for normals only.
+
+    Returns:
+        (H, W) float32 depth in metres, 0 = invalid. The input is not modified.
+    """
+    cfg = DepthNoiseConfig.realistic() if cfg is None else cfg
+    depth = np.asarray(depth)
+    if depth.ndim != 2 or depth.size == 0:
+        raise ValueError(f"depth must be a non-empty (H, W) image, got shape {depth.shape}")
+    if not (math.isfinite(fx) and fx > 0):
+        raise ValueError(f"fx must be a positive focal length in pixels, got {fx!r}")
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    if cfg.is_off:
+        return z
+    if rng is None:
+        raise ValueError("apply_depth_noise needs rng=np.random.Generator for a noise model that is not off")
+    h, w = z.shape
+    fy = fx if fy is None else fy
+    cx = (w - 1) / 2.0 if cx is None else cx
+    cy = (h - 1) / 2.0 if cy is None else cy
+    fb = np.float32(fx * cfg.baseline_m)
+
+    valid = (z >= cfg.min_range_m) & (z <= cfg.max_range_m) & (z > 0)
+    # Masks from the clean geometry.
+    drop = np.zeros((h, w), dtype=bool)
+    if cfg.stereo_occlusion:
+        disparity = np.where(valid, fb / np.where(valid, z, 1.0), 0.0).astype(np.float32)
+        drop |= _stereo_unmatched(disparity, valid)
+    if cfg.edge_band_px > 0:
+        drop[:, : cfg.edge_band_px] = True
+    if cfg.thin_structure_px > 1 and cfg.thin_dropout_prob > 0:
+        thin = _thin_mask(z, valid, cfg.thin_structure_px, cfg.depth_step_m)
+        drop |= thin & (rng.random((h, w), dtype=np.float32) < cfg.thin_dropout_prob)
+    if cfg.grazing_dropout_prob > 0:
+        grazing = _grazing_mask(z, valid, fx, fy, cx, cy, cfg.grazing_angle_rad)
+        drop |= grazing & (rng.random((h, w), dtype=np.float32) < cfg.grazing_dropout_prob)
+    flying = None
+    if cfg.flying_pixel_prob > 0:
+        lo, hi = _neighbourhood_min_max(z, valid)
+        at_step = valid & (hi - lo > cfg.depth_step_m)
+        flying = at_step & (rng.random((h, w), dtype=np.float32) < cfg.flying_pixel_prob)
+
+    out = z.copy()
+    if cfg.disparity_sigma_px > 0:
+        idx = np.flatnonzero(valid)
+        noise = rng.standard_normal(idx.size, dtype=np.float32) * np.float32(cfg.disparity_sigma_px)
+        d = fb / z.reshape(-1)[idx] + noise
+        out.reshape(-1)[idx] = np.where(d > 0, fb / np.maximum(d, np.float32(1e-6)), 0.0)
+    if flying is not None and flying.any():
+        t = rng.random(int(flying.sum()), dtype=np.float32)
+        out[flying] = lo[flying] + t * (hi[flying] - lo[flying])
+    if cfg.quantization_m > 0:
+        out = np.round(out / cfg.quantization_m) * np.float32(cfg.quantization_m)
+    out[drop | ~valid] = 0.0
+    out[(out < cfg.min_range_m) | (out > cfg.max_range_m)] = 0.0
+    return out.astype(np.float32, copy=False)
