@@ -1,0 +1,225 @@
+"""The paper's point-cloud preprocessing (PointSafNet, Agronomy 2025, section 2.2), numpy + Open3D.
+
+Three steps, the same for rendered clouds and for a user's reconstructed cloud
+(`safflower_env.plant.load_cloud(path).points`):
+
+1. Random down-sampling: keep a random `downsample_fraction` of the points, at most `max_points`
+   (the paper subsamples 1-2 million point photogrammetry clouds the same way).
+2. Radius outlier removal (Open3D `remove_radius_outlier`): drop points with fewer than `min_neighbors`
+   other points within `radius_m`. The survivors are the dense cleaned cloud (`kept_index`) that the picking
+   rule works on.
+3. Sampling to the network's `num_points` (1024 in the paper): farthest-point sampling (fpsample) or uniform
+   random sampling. When fewer than `num_points` points survive, all of them are taken once and the rest
+   is drawn uniformly with replacement (so some points repeat).
+
+No MuJoCo import here: perception works without the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal
+
+import numpy as np
+
+__all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask"]
+
+Sampling = Literal["fps", "random"]
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Parameters of the preprocessing; the defaults suit rendered clouds of one plant.
+
+    Attributes:
+        downsample_fraction: fraction of the input kept by random down-sampling, in (0, 1].
+        max_points: cap on the points kept by down-sampling (None: no cap); bounds the outlier filter's cost.
+        radius_m: radius of the outlier filter's neighbourhood, metres (0.01: ~5 px at 1 m for a 640 px
+            D435-class camera: an isolated flying pixel has no neighbours, a 1-px filament keeps some).
+        min_neighbors: minimum number of other points within `radius_m` to keep a point (0 disables the
+            filter).
+        num_points: N, the number of points given to the network.
+        sampling: "fps" (farthest-point sampling, fpsample) or "random".
+    """
+
+    downsample_fraction: float = 1.0
+    max_points: int | None = 60_000
+    radius_m: float = 0.01
+    min_neighbors: int = 4
+    num_points: int = 1024
+    sampling: Sampling = "fps"
+
+    def __post_init__(self) -> None:
+        f = self.downsample_fraction
+        if not (isinstance(f, (int, float)) and math.isfinite(f) and 0.0 < f <= 1.0):
+            raise ValueError(f"PreprocessConfig.downsample_fraction must be in (0, 1], got {f!r}")
+        if self.max_points is not None and not _is_int(self.max_points, 1, 10**9):
+            raise ValueError(
+                f"PreprocessConfig.max_points must be None or an int >= 1, got {self.max_points!r}"
+            )
+        r = self.radius_m
+        if not (isinstance(r, (int, float)) and math.isfinite(r) and 0.0 < r <= 1.0):
+            raise ValueError(f"PreprocessConfig.radius_m must be in (0, 1] metres, got {r!r}")
+        if not _is_int(self.min_neighbors, 0, 10_000):
+            raise ValueError(
+                f"PreprocessConfig.min_neighbors must be an int in [0, 10000], got {self.min_neighbors!r}"
+            )
+        if not _is_int(self.num_points, 1, 10**7):
+            raise ValueError(
+                f"PreprocessConfig.num_points must be an int in [1, 10^7], got {self.num_points!r}"
+            )
+        if self.sampling not in ("fps", "random"):
+            raise ValueError(f"PreprocessConfig.sampling must be 'fps' or 'random', got {self.sampling!r}")
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain dict of the fields (for meta files)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def _is_int(value: object, low: int, high: int) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and low <= value <= high
+
+
+@dataclass(frozen=True)
+class Preprocessed:
+    """Result of `preprocess`.
+
+    Attributes:
+        points: (N, 6) float32 xyz (metres) + rgb (0..1), the network input (not normalised).
+        labels: (N,) int64 labels of those points, or None when no labels were given.
+        index: (N,) int64 row of each output point in the input cloud (may repeat, see `preprocess`).
+        kept_index: (K,) int64 sorted rows of the input that survived down-sampling and outlier removal
+            (the dense cleaned cloud).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray | None
+    index: np.ndarray
+    kept_index: np.ndarray
+
+
+def _validate(points: np.ndarray, labels: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    arr = np.asarray(points)
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise ValueError(
+            f"points must be an (M, 6) array of xyz (metres) + rgb (0..1), got shape {arr.shape}; "
+            "for xyz-only clouds append colours, e.g. np.hstack([xyz, np.full((len(xyz), 3), 0.5)])"
+        )
+    if arr.shape[0] == 0:
+        raise ValueError("points is empty (0 rows): nothing to preprocess; check the crop box or the capture")
+    if not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"points must be numeric, got dtype {arr.dtype}")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise ValueError(
+            f"points has {int(bad.sum())} rows with NaN or inf (first at row {int(np.flatnonzero(bad)[0])}); "
+            "drop them first, e.g. points[np.isfinite(points).all(axis=1)]"
+        )
+    rgb = arr[:, 3:]
+    if rgb.min() < -1e-6 or rgb.max() > 1.0 + 1e-6:
+        raise ValueError(
+            f"points colours must be rgb in 0..1, got range [{rgb.min():g}, {rgb.max():g}]; "
+            "divide 8-bit colours by 255"
+        )
+    if labels is not None:
+        lab = np.asarray(labels)
+        if lab.shape != (arr.shape[0],):
+            raise ValueError(f"labels must have shape ({arr.shape[0]},) to match points, got {lab.shape}")
+        if not np.issubdtype(lab.dtype, np.integer):
+            raise ValueError(f"labels must be integer class ids, got dtype {lab.dtype}")
+        labels = lab.astype(np.int64, copy=False)
+    return arr, labels
+
+
+def radius_outlier_mask(xyz: np.ndarray, radius_m: float, min_neighbors: int) -> np.ndarray:
+    """Open3D radius outlier removal as a mask.
+
+    Args:
+        xyz: (M, 3) point coordinates, metres.
+        radius_m: neighbourhood radius, metres.
+        min_neighbors: minimum number of other points within the radius to keep a point.
+
+    Returns:
+        (M,) bool, True for points that are kept.
+    """
+    import open3d as o3d  # imported lazily: ~0.6 s, only needed here
+
+    mask = np.zeros(len(xyz), dtype=bool)
+    if min_neighbors <= 0:
+        mask[:] = True
+        return mask
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(xyz, dtype=np.float64)))
+    _, kept = cloud.remove_radius_outlier(nb_points=int(min_neighbors), radius=float(radius_m))
+    mask[np.asarray(kept, dtype=np.int64)] = True
+    return mask
+
+
+def _sample(xyz: np.ndarray, n: int, method: Sampling, rng: np.random.Generator) -> np.ndarray:
+    """Indices (n,) int64 into `xyz` (K, 3); all K taken once plus random repeats when K < n."""
+    k = len(xyz)
+    if k < n:
+        extra = rng.integers(0, k, n - k)
+        return rng.permutation(np.concatenate([np.arange(k), extra])).astype(np.int64)
+    if method == "random":
+        return rng.choice(k, size=n, replace=False).astype(np.int64)
+    if n == k:
+        return rng.permutation(k).astype(np.int64)
+    import fpsample
+
+    start = int(rng.integers(0, k))
+    height = 3 if k < 4096 else 5 if k < 65536 else 7  # KD-tree height; fpsample recommends 3 / 5-7 / 9
+    idx = fpsample.bucket_fps_kdline_sampling(
+        np.ascontiguousarray(xyz, dtype=np.float32), n, h=height, start_idx=start
+    )
+    return np.asarray(idx, dtype=np.int64)
+
+
+def preprocess(
+    points: np.ndarray,
+    cfg: PreprocessConfig | None = None,
+    rng: np.random.Generator | None = None,
+    labels: np.ndarray | None = None,
+) -> Preprocessed:
+    """Random down-sample, remove radius outliers, and sample `cfg.num_points` points.
+
+    Args:
+        points: (M, 6) xyz (metres) + rgb (0..1), any float dtype; world or camera frame.
+        cfg: parameters (default `PreprocessConfig()`).
+        rng: source of all randomness (default `np.random.default_rng(0)`, so repeated calls agree).
+        labels: optional (M,) integer labels carried along with the points.
+
+    Returns:
+        `Preprocessed` with (N, 6) float32 points, their labels, their input rows and the cleaned rows.
+
+    Raises:
+        ValueError: for a wrong shape, an empty cloud, non-finite rows, colours outside 0..1, mismatched
+            labels, or when the outlier filter removes every point.
+    """
+    cfg = PreprocessConfig() if cfg is None else cfg
+    rng = np.random.default_rng(0) if rng is None else rng
+    arr, labels = _validate(points, labels)
+    m = arr.shape[0]
+
+    keep = min(m, max(1, math.ceil(m * cfg.downsample_fraction)))
+    if cfg.max_points is not None:
+        keep = min(keep, cfg.max_points)
+    down = np.arange(m, dtype=np.int64) if keep == m else np.sort(rng.choice(m, size=keep, replace=False))
+
+    xyz = arr[down, :3]
+    mask = radius_outlier_mask(xyz, cfg.radius_m, cfg.min_neighbors)
+    kept_index = down[mask]
+    if kept_index.size == 0:
+        raise ValueError(
+            f"radius outlier removal kept none of {down.size} points (radius_m={cfg.radius_m}, "
+            f"min_neighbors={cfg.min_neighbors}); is the cloud in metres? "
+            "raise radius_m or lower min_neighbors"
+        )
+    chosen = _sample(arr[kept_index, :3], cfg.num_points, cfg.sampling, rng)
+    index = kept_index[chosen]
+    return Preprocessed(
+        points=arr[index].astype(np.float32),
+        labels=None if labels is None else labels[index],
+        index=index,
+        kept_index=kept_index,
+    )
