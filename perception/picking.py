@@ -1,0 +1,625 @@
+"""Picking points from a labelled point cloud: the PointSafNet paper's centroid + OBB rule, per flower head.
+
+The paper (PointSafNet, Agronomy 2025, §2.5) computes, for one head, the filament centroid P1 and the
+fruit-ball centroid P2, the unit vector ê = (P1 - P2) / |P1 - P2|, an oriented bounding box (OBB) of the
+fruit-ball points (convex hull, then PCA of the hull vertices, extents along the PCA axes) and the picking
+point Pc = P2 + ½·L_min·ê with L_min the shortest OBB edge.
+
+A plant carries several heads, so the labelled points are first split into heads: filament and fruit-ball
+points are clustered separately (DBSCAN on a scipy k-d tree), every filament cluster is paired with the
+fruit-ball cluster(s) it touches (smallest point-to-point gap at most `PickingConfig.max_pair_gap_m`; a tuft
+touching several balls is split point by point to the nearest ball) and the rule runs per ball.
+
+`variant="corrected"` keeps the clustering and pairing but replaces P2 and ½·L_min by a least-squares
+spheroid fitted to the fruit-ball points with its symmetry axis along ê (iterated), and puts the picking point
+at the top of that spheroid: centre + c·ê. This removes the paper rule's two systematic offsets on
+single-view clouds: the visible-surface centroid lies towards the camera, not at the ball centre, and ½·L_min
+is the half height of the ball only when the ball is wider than tall and the box is not tilted.
+
+Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from safflower_env.labels import FILAMENT, FRUIT_BALL
+
+__all__ = [
+    "OBB",
+    "REASONS",
+    "PickResult",
+    "PickingConfig",
+    "dbscan",
+    "find_picking_points",
+    "fit_spheroid",
+    "oriented_bounding_box",
+    "pick_head",
+]
+
+logger = logging.getLogger(__name__)
+
+Variant = Literal["paper", "corrected"]
+VARIANTS: tuple[str, ...] = ("paper", "corrected")
+
+REASONS: dict[str, str] = {
+    "empty_cloud": "the cloud has no (finite) points",
+    "no_head_points": "no point is labelled filament or fruit ball",
+    "no_filament": "no filament points in the cloud",
+    "no_fruit_ball": "no fruit-ball points in the cloud",
+    "unpaired": "a filament tuft touches no fruit ball, or a fruit ball no tuft",
+    "too_few_points": "fewer filament or fruit-ball points than the configured minimum",
+    "degenerate_obb": "the fruit-ball points are (nearly) coplanar or collinear: the OBB has a zero edge",
+    "degenerate_axis": "filament and fruit-ball centroids coincide: no direction ê",
+}
+"""Every value `PickResult.reason` can take (besides None for a usable point), with its meaning."""
+
+_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PickingConfig:
+    """Configuration of `find_picking_points`.
+
+    Attributes:
+        cluster_eps_m: DBSCAN neighbourhood radius, metres (0.0005..0.1). Widened automatically to
+            `eps_spacing_factor` × the median nearest-neighbour spacing of the organ's points (sparse clouds).
+        eps_spacing_factor: see `cluster_eps_m` (1..20).
+        cluster_min_points: DBSCAN core-point threshold, neighbours within eps including the point (1..1000).
+        max_cluster_points: above this many points of one organ, clustering runs on one representative per
+            voxel of eps/3 (weighted by its point count), to bound time and memory (1000..10_000_000).
+        max_pair_gap_m: a filament cluster pairs with a fruit-ball cluster when their closest points are at
+            most this far apart, metres (0..0.2).
+        min_filament_points: fewest filament points for a usable head (1..100_000).
+        min_fruit_ball_points: fewest fruit-ball points for a usable head (4..100_000).
+        min_obb_extent_m: a fruit-ball OBB with a shorter edge than this is degenerate, metres (0..0.05).
+        variant: "paper" (the published rule, default) or "corrected" (spheroid fit, see module docstring).
+        spheroid_iterations: axis/fit refinements of the corrected variant (1..20).
+        expected_ball_size_m: (min, max) plausible fruit-ball diameter/height, metres, used by the
+            confidence and to reject implausible spheroid fits (0 < min < max <= 0.2).
+    """
+
+    cluster_eps_m: float = 0.006
+    eps_spacing_factor: float = 3.0
+    cluster_min_points: int = 4
+    max_cluster_points: int = 60_000
+    max_pair_gap_m: float = 0.02
+    min_filament_points: int = 20
+    min_fruit_ball_points: int = 20
+    min_obb_extent_m: float = 0.0005
+    variant: Variant = "paper"
+    spheroid_iterations: int = 3
+    expected_ball_size_m: tuple[float, float] = (0.010, 0.045)
+
+    def __post_init__(self) -> None:
+        _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
+        _check_range("eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
+        _check_range("cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
+        _check_range("max_cluster_points", self.max_cluster_points, 1000, 10_000_000, integer=True)
+        _check_range("max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
+        _check_range("min_filament_points", self.min_filament_points, 1, 100_000, integer=True)
+        _check_range("min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True)
+        _check_range("min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
+        _check_range("spheroid_iterations", self.spheroid_iterations, 1, 20, integer=True)
+        if self.variant not in VARIANTS:
+            raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
+        size = self.expected_ball_size_m
+        if (
+            not isinstance(size, tuple)
+            or len(size) != 2
+            or not all(isinstance(s, (int, float)) and np.isfinite(s) for s in size)
+            or not 0.0 < size[0] < size[1] <= 0.2
+        ):
+            raise ValueError(
+                f"PickingConfig.expected_ball_size_m must be a tuple (min, max) with 0 < min < max <= 0.2 m, "
+                f"got {size!r}"
+            )
+
+
+def _check_range(name: str, value: object, lo: float, hi: float, integer: bool = False) -> None:
+    kind = "an integer" if integer else "a number"
+    types = (int, np.integer) if integer else (int, float, np.integer, np.floating)
+    ok_type = isinstance(value, types)
+    if isinstance(value, bool) or not ok_type or not (lo <= value <= hi):  # type: ignore[operator]
+        raise ValueError(f"PickingConfig.{name} must be {kind} in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class OBB:
+    """An oriented bounding box.
+
+    Attributes:
+        center: (3,) float64 metres, the box centre.
+        axes: (3, 3) float64, rows are the unit box axes, longest extent first (PCA major, medium, minor).
+        extents: (3,) float64 metres, full edge lengths along `axes`, descending.
+    """
+
+    center: np.ndarray
+    axes: np.ndarray
+    extents: np.ndarray
+
+    @property
+    def min_edge(self) -> float:
+        """L_min, the shortest edge, metres."""
+        return float(self.extents[-1])
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) float64 corner positions, metres (bit i of the corner index = sign along axis i)."""
+        signs = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=np.float64) * 2.0 - 1.0
+        return self.center + (signs * (0.5 * self.extents)) @ self.axes
+
+
+@dataclass(frozen=True)
+class PickResult:
+    """The picking point of one flower head (or why there is none).
+
+    Attributes:
+        ok: True when `point` is a usable picking point.
+        point: (3,) float64 metres, the picking point (when not ok: the best available guess, e.g. the
+            fruit-ball or filament centroid, never NaN).
+        axis: (3,) float64 unit approach axis ê, from the fruit ball towards the filaments (+z when unknown).
+        obb: the fruit-ball OBB, or None when there are no fruit-ball points.
+        n_filament: filament points assigned to this head.
+        n_fruit_ball: fruit-ball points assigned to this head.
+        confidence: 0..1, from the point counts and the shape sanity of the ball (0 when not ok).
+        reason: None when ok, else a key of `REASONS`.
+        filament_centroid: (3,) float64 metres, P1 (NaN-free; zeros when there are no filament points).
+        fruit_ball_centroid: (3,) float64 metres, P2 (zeros when there are no fruit-ball points).
+        variant: "paper" or "corrected", the rule that produced `point`.
+        ball_center: (3,) float64 metres, the ball centre the point was built from (P2 for the paper rule, the
+            fitted spheroid centre for the corrected one).
+    """
+
+    ok: bool
+    point: np.ndarray
+    axis: np.ndarray
+    obb: OBB | None
+    n_filament: int
+    n_fruit_ball: int
+    confidence: float
+    reason: str | None
+    filament_centroid: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    fruit_ball_centroid: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    variant: str = "paper"
+    ball_center: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Geometry helpers
+
+
+def oriented_bounding_box(points: np.ndarray, center: np.ndarray | None = None) -> OBB:
+    """The paper's OBB: convex hull of `points`, PCA of the hull vertices, extents along the PCA axes.
+
+    Falls back to PCA of all points when the hull cannot be built (fewer than 4 points, coplanar or
+    collinear points); then the box has (near-)zero edges, which the caller treats as degenerate.
+
+    Args:
+        points: (N, 3) float metres, N >= 1, finite.
+        center: (3,) origin of the PCA (the paper takes the point centroid); default the point centroid.
+
+    Returns:
+        The box; `axes` rows sorted by decreasing extent.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        raise ValueError("oriented_bounding_box needs at least one point")
+    origin = pts.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
+    verts = pts
+    if len(pts) >= 4:
+        try:
+            verts = pts[ConvexHull(pts).vertices]
+        except (QhullError, ValueError):
+            verts = pts  # coplanar / collinear: PCA on all points
+    rel = verts - origin
+    if len(verts) >= 2:
+        cov = rel.T @ rel / len(verts)
+        _, vecs = np.linalg.eigh(cov)
+        axes = vecs.T[::-1].copy()  # rows, descending variance
+    else:
+        axes = np.eye(3)
+    proj = rel @ axes.T  # (n, 3)
+    lo, hi = proj.min(axis=0), proj.max(axis=0)
+    extents = hi - lo
+    order = np.argsort(-extents, kind="stable")
+    axes, lo, hi, extents = axes[order], lo[order], hi[order], extents[order]
+    # right-handed frame (sign of an eigenvector is arbitrary)
+    if np.linalg.det(axes) < 0:
+        axes[2] = -axes[2]
+        lo[2], hi[2] = -hi[2], -lo[2]
+    box_center = origin + (0.5 * (lo + hi)) @ axes
+    return OBB(center=box_center, axes=axes, extents=extents)
+
+
+def _frame_from_axis(axis: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose rows are an orthonormal frame with the third row equal to `axis` (unit)."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z])
+
+
+def fit_spheroid(points: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """Least-squares spheroid (ellipsoid of revolution) with its symmetry axis along `axis`.
+
+    Algebraic fit, linear in the unknowns: in a frame with z along the axis,
+    (x² + y²) + B z² + D x + E y + F z + G = 0 with B = a²/c². Works on partial (single-view) coverage.
+
+    Args:
+        points: (N, 3) float metres, N >= 5.
+        axis: (3,) direction of the symmetry axis (normalised here).
+
+    Returns:
+        (centre (3,) metres, a radial semi-axis metres, c axial semi-axis metres), or None when the fit is
+        ill-posed (too few points, not an ellipsoid).
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    axis = np.asarray(axis, dtype=np.float64)
+    norm = np.linalg.norm(axis)
+    if len(pts) < 5 or not np.isfinite(norm) or norm < 1e-12:
+        return None
+    frame = _frame_from_axis(axis / norm)
+    mean = pts.mean(axis=0)
+    q = (pts - mean) @ frame.T
+    scale = float(np.sqrt((q**2).sum(axis=1).mean()))
+    if scale < 1e-9:
+        return None
+    q = q / scale  # conditioning
+    x, y, z = q[:, 0], q[:, 1], q[:, 2]
+    design = np.stack([z * z, x, y, z, np.ones_like(x)], axis=1)
+    rhs = -(x * x + y * y)
+    sol, _, rank, _ = np.linalg.lstsq(design, rhs, rcond=None)
+    if rank < 5:
+        return None
+    b, d, e, f, g = sol
+    if not b > 1e-6:
+        return None
+    x0, y0, z0 = -d / 2.0, -e / 2.0, -f / (2.0 * b)
+    a2 = x0 * x0 + y0 * y0 + b * z0 * z0 - g
+    if not a2 > 0:
+        return None
+    a = float(np.sqrt(a2)) * scale
+    c = float(np.sqrt(a2 / b)) * scale
+    centre = mean + (np.array([x0, y0, z0]) * scale) @ frame
+    if not (np.all(np.isfinite(centre)) and np.isfinite(a) and np.isfinite(c)):
+        return None
+    return centre, a, c
+
+
+def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray | None = None) -> np.ndarray:
+    """DBSCAN clustering on a scipy k-d tree.
+
+    Args:
+        points: (N, 3) float metres.
+        eps: neighbourhood radius, metres.
+        min_points: a point is a core point when the (weighted) count of points within eps, itself
+            included, reaches this.
+        weights: (N,) positive counts per point (for voxel representatives); default all ones.
+
+    Returns:
+        (N,) int64 cluster ids 0..K-1 in order of decreasing size, -1 for noise.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(pts)
+    labels = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    tree = cKDTree(pts)
+    pairs = tree.query_pairs(eps, output_type="ndarray")
+    i, j = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    counts = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
+    core = counts >= min_points
+    both = core[i] & core[j]
+    graph = coo_matrix((np.ones(int(both.sum())), (i[both], j[both])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    labels[core] = comp[core]
+    # border points: non-core points within eps of a core point take that point's cluster
+    for a, b in ((i, j), (j, i)):
+        sel = core[a] & ~core[b] & (labels[b] < 0)
+        labels[b[sel]] = labels[a[sel]]
+    # renumber by decreasing weighted size
+    valid = labels >= 0
+    if not valid.any():
+        return labels
+    uniq, inv = np.unique(labels[valid], return_inverse=True)
+    sizes = np.bincount(inv, weights=w[valid])
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[np.argsort(-sizes, kind="stable")] = np.arange(len(uniq))
+    labels[valid] = rank[inv]
+    return labels
+
+
+def _cluster(points: np.ndarray, cfg: PickingConfig) -> np.ndarray:
+    """DBSCAN with the config's eps (widened on sparse clouds) and voxel thinning for large inputs."""
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    eps = cfg.cluster_eps_m
+    if n >= 2:
+        sample = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+        dist, _ = cKDTree(sample).query(sample, k=2)
+        spacing = float(np.median(dist[:, 1]))
+        eps = max(eps, cfg.eps_spacing_factor * spacing)
+    if n <= cfg.max_cluster_points:
+        return dbscan(points, eps, cfg.cluster_min_points)
+    voxel = eps / 3.0
+    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    _, first, inverse, counts = np.unique(
+        keys, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
+    rep_labels = dbscan(points[first], eps, cfg.cluster_min_points, weights=counts)
+    return rep_labels[inverse.ravel()]
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The rule for one head
+
+
+def _unit(v: np.ndarray) -> np.ndarray | None:
+    n = float(np.linalg.norm(v))
+    if not np.isfinite(n) or n < 1e-9:
+        return None
+    return v / n
+
+
+def _confidence(n_fil: int, n_ball: int, obb: OBB, cfg: PickingConfig, fit_ok: bool) -> float:
+    """0..1: point counts relative to the minima, ball size within the expected range, fit success."""
+    counts = min(1.0, n_fil / (3.0 * cfg.min_filament_points)) * min(
+        1.0, n_ball / (3.0 * cfg.min_fruit_ball_points)
+    )
+    lo, hi = cfg.expected_ball_size_m
+    biggest = float(obb.extents[0])
+    size = (
+        1.0
+        if lo <= biggest <= hi
+        else max(0.0, 1.0 - abs(np.log(max(biggest, 1e-6) / np.clip(biggest, lo, hi))))
+    )
+    flat = float(obb.extents[-1] / max(obb.extents[0], 1e-12))  # a ball seen from one side is ~0.3..1
+    shape = min(1.0, flat / 0.25)
+    conf = (0.5 + 0.5 * counts) * size * (0.5 + 0.5 * shape) * (1.0 if fit_ok else 0.8)
+    return float(np.clip(conf, 0.0, 1.0))
+
+
+def pick_head(filament: np.ndarray, fruit_ball: np.ndarray, cfg: PickingConfig | None = None) -> PickResult:
+    """Apply the picking rule to the points of ONE head.
+
+    Args:
+        filament: (Nf, 3) float metres, the head's filament points (may be empty).
+        fruit_ball: (Nb, 3) float metres, the head's fruit-ball points (may be empty).
+        cfg: configuration; default `PickingConfig()` (the paper's rule).
+
+    Returns:
+        A `PickResult`; never raises on degenerate geometry and never holds NaN.
+    """
+    cfg = PickingConfig() if cfg is None else cfg
+    fil = np.asarray(filament, dtype=np.float64).reshape(-1, 3)
+    ball = np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3)
+    n_f, n_b = len(fil), len(ball)
+    p1 = fil.mean(axis=0) if n_f else np.zeros(3)
+    p2 = ball.mean(axis=0) if n_b else np.zeros(3)
+    obb = oriented_bounding_box(ball, center=p2) if n_b else None
+
+    def fail(reason: str, point: np.ndarray, axis: np.ndarray = _UP) -> PickResult:
+        return PickResult(
+            ok=False,
+            point=np.asarray(point, dtype=np.float64).copy(),
+            axis=np.asarray(axis, dtype=np.float64).copy(),
+            obb=obb,
+            n_filament=n_f,
+            n_fruit_ball=n_b,
+            confidence=0.0,
+            reason=reason,
+            filament_centroid=p1,
+            fruit_ball_centroid=p2,
+            variant=cfg.variant,
+            ball_center=p2,
+        )
+
+    if n_f == 0 and n_b == 0:
+        return fail("no_head_points", np.zeros(3))
+    if n_b == 0:
+        return fail("unpaired", p1)
+    if n_f == 0:
+        return fail("unpaired", p2)
+    if n_f < cfg.min_filament_points or n_b < cfg.min_fruit_ball_points:
+        return fail("too_few_points", p2)
+    e_hat = _unit(p1 - p2)
+    if e_hat is None:
+        return fail("degenerate_axis", p2)
+    assert obb is not None
+    if not obb.min_edge >= cfg.min_obb_extent_m:
+        return fail("degenerate_obb", p2, e_hat)
+
+    fit_ok = True
+    center = p2
+    if cfg.variant == "paper":
+        point = p2 + 0.5 * obb.min_edge * e_hat
+    else:
+        point, center, e_hat, fit_ok = _corrected_point(p1, p2, ball, obb, e_hat, cfg)
+    if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
+        return fail("degenerate_obb", p2)
+    return PickResult(
+        ok=True,
+        point=point,
+        axis=e_hat,
+        obb=obb,
+        n_filament=n_f,
+        n_fruit_ball=n_b,
+        confidence=_confidence(n_f, n_b, obb, cfg, fit_ok),
+        reason=None,
+        filament_centroid=p1,
+        fruit_ball_centroid=p2,
+        variant=cfg.variant,
+        ball_center=center,
+    )
+
+
+def _corrected_point(
+    p1: np.ndarray, p2: np.ndarray, ball: np.ndarray, obb: OBB, e_hat: np.ndarray, cfg: PickingConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Spheroid fit, axis along ê, iterated (ê re-estimated from the fitted centre), else the paper rule."""
+    lo, hi = cfg.expected_ball_size_m
+    axis = e_hat
+    best: tuple[np.ndarray, float, float] | None = None
+    for _ in range(cfg.spheroid_iterations):
+        fit = fit_spheroid(ball, axis)
+        if fit is None:
+            break
+        centre, a, c = fit
+        plausible = 0.5 * lo <= a <= 0.5 * hi and 0.5 * lo <= c <= 0.5 * hi
+        plausible &= float(np.linalg.norm(centre - p2)) <= 0.5 * hi
+        if not plausible:
+            break
+        best = fit
+        new_axis = _unit(p1 - centre)
+        if new_axis is None:
+            break
+        axis = new_axis
+    if best is None:
+        return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, False
+    centre, _, c = best
+    return centre + c * axis, centre, axis, True
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Whole cloud
+
+
+def _validate(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pts = np.asarray(points)
+    lab = np.asarray(labels)
+    if pts.ndim != 2 or pts.shape[1] not in (3, 6):
+        raise ValueError(f"points must have shape (M, 3) or (M, 6) (xyz metres [+ rgb]), got {pts.shape}")
+    if not np.issubdtype(pts.dtype, np.floating) and not np.issubdtype(pts.dtype, np.integer):
+        raise ValueError(f"points must be a float array, got dtype {pts.dtype}")
+    if lab.ndim != 1 or len(lab) != len(pts):
+        raise ValueError(f"labels must have shape ({len(pts)},) to match points, got {lab.shape}")
+    if lab.dtype == np.bool_ or not np.issubdtype(lab.dtype, np.integer):
+        raise ValueError(
+            f"labels must be an integer array of class ids (0 filament, 1 fruit_ball, ...), got {lab.dtype}"
+        )
+    xyz = pts[:, :3].astype(np.float64)
+    finite = np.isfinite(xyz).all(axis=1)
+    if not finite.all():
+        logger.debug("dropping %d non-finite points", int((~finite).sum()))
+    return xyz[finite], lab[finite]
+
+
+def _pair(
+    fil: np.ndarray, fil_lab: np.ndarray, ball: np.ndarray, ball_lab: np.ndarray, gap: float, slack: float
+) -> np.ndarray:
+    """(Nf,) ball-cluster id per filament point (-1: unpaired).
+
+    Each filament cluster goes to the ball with the smallest point-to-point gap (at most `gap`). A cluster
+    that touches several balls about equally closely (gaps within `slack` of the smallest: merged tufts of
+    neighbouring heads) is split point by point to the nearest of those balls. DBSCAN-noise filament points
+    join their nearest ball when within `gap`.
+    """
+    owner = np.full(len(fil), -1, dtype=np.int64)
+    valid_ball = ball_lab >= 0
+    if not valid_ball.any() or len(fil) == 0:
+        return owner
+    ball_ids = ball_lab[valid_ball]
+    ball_pts = ball[valid_ball]
+    dist, idx = cKDTree(ball_pts).query(fil, k=1)
+    nearest = ball_ids[idx]
+    noise = (fil_lab < 0) & (dist <= gap)
+    owner[noise] = nearest[noise]
+    trees: dict[int, cKDTree] = {}
+    for t in np.unique(fil_lab[fil_lab >= 0]):
+        members = np.flatnonzero(fil_lab == t)
+        d_min = float(dist[members].min())
+        if d_min > gap:
+            continue
+        candidates = np.unique(nearest[members][dist[members] <= min(gap, d_min + slack)])
+        if len(candidates) == 1:
+            owner[members] = candidates[0]
+            continue
+        per_ball = []
+        for b in candidates:
+            if b not in trees:
+                trees[int(b)] = cKDTree(ball_pts[ball_ids == b])
+            per_ball.append(trees[int(b)].query(fil[members], k=1)[0])
+        owner[members] = candidates[np.argmin(np.stack(per_ball), axis=0)]
+    return owner
+
+
+def find_picking_points(
+    points: np.ndarray, labels: np.ndarray, cfg: PickingConfig | None = None
+) -> list[PickResult]:
+    """Picking points of every flower head in a labelled cloud.
+
+    Args:
+        points: (M, 3) or (M, 6) float, xyz metres first (world or camera frame: the output is in the same
+            frame); non-finite rows are ignored.
+        labels: (M,) integer class ids (0 filament, 1 fruit_ball, 2 leaf, 3 stem; anything else is ignored).
+        cfg: configuration; default `PickingConfig()` (the paper's rule).
+
+    Returns:
+        One `PickResult` per fruit-ball cluster (its paired filament points, if any) plus one per filament
+        tuft that touches no ball, usable heads first (by decreasing confidence). When the cloud holds no head
+        at all, a single not-ok result whose `reason` says why ("empty_cloud", "no_head_points",
+        "no_filament", "no_fruit_ball", "too_few_points").
+
+    Raises:
+        ValueError: wrong array shapes or dtypes (caller bugs).
+    """
+    cfg = PickingConfig() if cfg is None else cfg
+    if not isinstance(cfg, PickingConfig):
+        raise ValueError(f"cfg must be a PickingConfig or None, got {type(cfg).__name__}")
+    xyz, lab = _validate(points, labels)
+    zero = np.zeros(3)
+
+    def nothing(reason: str, point: np.ndarray = zero, n_f: int = 0, n_b: int = 0) -> list[PickResult]:
+        return [PickResult(False, point.copy(), _UP.copy(), None, n_f, n_b, 0.0, reason, variant=cfg.variant)]
+
+    if len(xyz) == 0:
+        return nothing("empty_cloud")
+    fil = xyz[lab == FILAMENT]
+    ball = xyz[lab == FRUIT_BALL]
+    if len(fil) == 0 and len(ball) == 0:
+        return nothing("no_head_points")
+    if len(fil) == 0 and len(ball) < cfg.min_fruit_ball_points:
+        return nothing("no_filament", ball.mean(axis=0), 0, len(ball))
+    if len(ball) == 0 and len(fil) < cfg.min_filament_points:
+        return nothing("no_fruit_ball", fil.mean(axis=0), len(fil), 0)
+
+    fil_lab = _cluster(fil, cfg)
+    ball_lab = _cluster(ball, cfg)
+    owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
+
+    results: list[PickResult] = []
+    for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):
+        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg)
+        if res.reason == "unpaired" and len(fil) == 0:
+            res = _with_reason(res, "no_filament")
+        results.append(res)
+    orphan = (owner < 0) & (fil_lab >= 0)
+    for t in np.unique(fil_lab[orphan]):
+        tuft = fil[orphan & (fil_lab == t)]
+        if len(tuft) < cfg.min_filament_points:
+            continue  # stray filament-labelled points: not a head
+        res = pick_head(tuft, np.zeros((0, 3)), cfg)
+        results.append(_with_reason(res, "no_fruit_ball" if len(ball) == 0 else "unpaired"))
+    # drop ball clusters far below the minimum that have no tuft (stray mislabelled points)
+    results = [r for r in results if r.ok or r.n_filament > 0 or r.n_fruit_ball >= cfg.min_fruit_ball_points]
+    if not results:
+        return nothing("too_few_points", zero, len(fil), len(ball))
+    results.sort(key=lambda r: (not r.ok, -r.confidence))
+    return results
+
+
+def _with_reason(res: PickResult, reason: str) -> PickResult:
+    from dataclasses import replace
+
+    return replace(res, reason=reason)

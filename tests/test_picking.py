@@ -1,0 +1,376 @@
+"""Tests of perception.picking: the paper's centroid + OBB rule, head separation, degenerate inputs."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from perception.picking import (
+    REASONS,
+    PickingConfig,
+    PickResult,
+    dbscan,
+    find_picking_points,
+    fit_spheroid,
+    oriented_bounding_box,
+    pick_head,
+)
+from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
+
+CORRECTED = PickingConfig(variant="corrected")
+
+
+def ellipsoid_surface(n: int, semi: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray:
+    """(2n, 3) points on an axis-aligned ellipsoid centred at 0, antithetic so the centroid is exactly 0."""
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v = np.vstack([v, -v])
+    return v * np.asarray(semi)
+
+
+def cone_tuft(
+    n: int, base_z: float, length: float, half_angle: float, rng: np.random.Generator
+) -> np.ndarray:
+    """(2n, 3) points filling a cone along +z from (0, 0, base_z), xy-antithetic so its centroid is on z."""
+    t = rng.uniform(0.0, 1.0, n)
+    phi = rng.uniform(0.0, 2 * np.pi, n)
+    r = t * length * np.tan(half_angle)
+    pts = np.stack([r * np.cos(phi), r * np.sin(phi), base_z + t * length], axis=1)
+    mirrored = pts * np.array([-1.0, -1.0, 1.0])
+    return np.vstack([pts, mirrored])
+
+
+def synthetic_head(
+    rng: np.random.Generator,
+    semi: tuple[float, float, float] = (0.0128, 0.0124, 0.0108),
+    rot: Rotation | None = None,
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    n: int = 1500,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Points (N,3), labels (N,), true junction (3,) = centre + c·axis, axis (3,)."""
+    ball = ellipsoid_surface(n, semi, rng)
+    tuft = cone_tuft(n, semi[2], 0.025, np.radians(35), rng)
+    rot = Rotation.identity() if rot is None else rot
+    pts = rot.apply(np.vstack([tuft, ball])) + np.asarray(centre)
+    labels = np.r_[np.full(len(tuft), FILAMENT), np.full(len(ball), FRUIT_BALL)].astype(np.int64)
+    axis = rot.apply([0.0, 0.0, 1.0])
+    return pts, labels, np.asarray(centre) + semi[2] * axis, axis
+
+
+def assert_sane(results: list[PickResult]) -> None:
+    assert isinstance(results, list) and results
+    for r in results:
+        assert np.all(np.isfinite(r.point)) and r.point.shape == (3,)
+        assert np.all(np.isfinite(r.axis)) and abs(np.linalg.norm(r.axis) - 1.0) < 1e-9
+        assert 0.0 <= r.confidence <= 1.0
+        assert (r.reason is None) == r.ok
+        assert r.reason is None or r.reason in REASONS
+        if r.obb is not None:
+            assert np.all(np.isfinite(r.obb.extents)) and np.all(np.isfinite(r.obb.axes))
+
+
+# ---------------------------------------------------------------------------------------- formula
+
+
+def test_formula_closed_form_axis_aligned():
+    """Ball wider than tall: L_min = 2c, so Pc = P2 + c·ê = top of the ball, exactly."""
+    rng = np.random.default_rng(0)
+    pts, labels, truth, axis = synthetic_head(rng)
+    (res,) = find_picking_points(pts, labels)
+    assert res.ok and res.reason is None and res.variant == "paper"
+    np.testing.assert_allclose(res.fruit_ball_centroid, 0.0, atol=1e-12)
+    np.testing.assert_allclose(res.filament_centroid[:2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(res.axis, axis, atol=1e-9)
+    np.testing.assert_allclose(res.obb.extents, [0.0256, 0.0248, 0.0216], atol=3e-4)
+    np.testing.assert_allclose(res.point, truth, atol=3e-4)
+    assert res.n_filament + res.n_fruit_ball == len(pts)
+    assert res.confidence > 0.9
+
+
+def test_formula_closed_form_tilted_and_translated():
+    rng = np.random.default_rng(1)
+    rot = Rotation.from_euler("xyz", [35, -20, 70], degrees=True)
+    pts, labels, truth, axis = synthetic_head(rng, rot=rot, centre=(0.3, -0.2, 0.9))
+    for cfg in (None, CORRECTED):
+        (res,) = find_picking_points(pts, labels, cfg)
+        assert res.ok
+        np.testing.assert_allclose(res.axis, axis, atol=1e-6)
+        np.testing.assert_allclose(res.point, truth, atol=3e-4)
+    # OBB axes are orthonormal and right-handed, the minor axis is the head axis
+    obb = res.obb
+    np.testing.assert_allclose(obb.axes @ obb.axes.T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(obb.axes) > 0
+    assert abs(obb.axes[2] @ axis) > 0.95  # PCA of random hull vertices: within ~15 degrees
+    corners = obb.corners()
+    local = (pts[labels == FRUIT_BALL] - obb.center) @ obb.axes.T
+    assert np.all(np.abs(local) <= 0.5 * obb.extents + 1e-12)  # the box contains every ball point
+    assert corners.shape == (8, 3)
+
+
+def test_taller_than_wide_ball_paper_uses_radius_corrected_uses_height():
+    """c > a: L_min = 2a, so the paper's Pc = centre + a·ê, short of the top by c - a; corrected: the top."""
+    rng = np.random.default_rng(2)
+    semi = (0.0100, 0.0100, 0.0130)
+    pts, labels, truth, axis = synthetic_head(rng, semi=semi)
+    (paper,) = find_picking_points(pts, labels)
+    np.testing.assert_allclose(paper.point, [0.0, 0.0, 0.0100], atol=3e-4)
+    (corr,) = find_picking_points(pts, labels, CORRECTED)
+    np.testing.assert_allclose(corr.point, truth, atol=2e-4)
+
+
+def test_single_view_bias_of_paper_rule_and_its_correction():
+    """Only the half of the ball facing a camera on +x: the paper's centroid moves towards the camera."""
+    rng = np.random.default_rng(3)
+    pts, labels, truth, _ = synthetic_head(rng)
+    keep = (labels == FILAMENT) | (pts[:, 0] > 0)
+    (paper,) = find_picking_points(pts[keep], labels[keep])
+    (corr,) = find_picking_points(pts[keep], labels[keep], CORRECTED)
+    paper_err = np.linalg.norm(paper.point - truth)
+    corr_err = np.linalg.norm(corr.point - truth)
+    assert paper.point[0] > 0.004  # biased towards the camera by about half the radius
+    assert paper_err > 0.004
+    assert corr_err < 3e-4
+    np.testing.assert_allclose(corr.ball_center, 0.0, atol=6e-4)  # the ball is not exactly a spheroid
+
+
+def test_fit_spheroid_recovers_partial_spheroid_and_rejects_bad_input():
+    rng = np.random.default_rng(4)
+    pts = ellipsoid_surface(800, (0.012, 0.012, 0.009), rng)
+    pts = pts[pts[:, 1] > -0.003] + [0.1, 0.2, 0.3]
+    centre, a, c = fit_spheroid(pts, np.array([0.0, 0.0, 2.0]))
+    np.testing.assert_allclose(centre, [0.1, 0.2, 0.3], atol=1e-9)
+    assert abs(a - 0.012) < 1e-9 and abs(c - 0.009) < 1e-9
+    assert fit_spheroid(pts[:4], np.array([0.0, 0.0, 1.0])) is None
+    assert fit_spheroid(pts, np.zeros(3)) is None
+    assert fit_spheroid(np.zeros((50, 3)), np.array([0.0, 0.0, 1.0])) is None
+
+
+def test_obb_of_a_box_and_fallback_on_planar_points():
+    rng = np.random.default_rng(5)
+    grid = np.linspace(-1.0, 1.0, 9)
+    box = np.array(np.meshgrid(grid, grid, grid)).reshape(3, -1).T * [0.03, 0.02, 0.01]  # lattice: exact PCA
+    box = Rotation.from_euler("z", 40, degrees=True).apply(box) + rng.uniform(-1, 1, 3)
+    obb = oriented_bounding_box(box)
+    np.testing.assert_allclose(obb.extents, [0.06, 0.04, 0.02], atol=1e-9)
+    planar = box * [1.0, 1.0, 0.0]  # hull fails: PCA on all points, zero third edge
+    obb = oriented_bounding_box(planar)
+    assert obb.extents[2] == pytest.approx(0.0, abs=1e-12) and np.all(np.isfinite(obb.axes))
+    one = oriented_bounding_box(np.ones((1, 3)))
+    np.testing.assert_allclose(one.extents, 0.0)
+
+
+# ---------------------------------------------------------------------------------------- degenerate
+
+
+def _head_cloud() -> tuple[np.ndarray, np.ndarray]:
+    pts, labels, _, _ = synthetic_head(np.random.default_rng(6), n=200)
+    return pts, labels
+
+
+@pytest.mark.parametrize("variant", ["paper", "corrected"])
+@pytest.mark.parametrize(
+    "case, expected",
+    [
+        ("empty", {"empty_cloud"}),
+        ("only_leaves", {"no_head_points"}),
+        ("one_filament_point", {"too_few_points"}),
+        ("only_fruit_ball", {"no_filament"}),
+        ("only_filament", {"no_fruit_ball"}),
+        ("coplanar_ball", {"degenerate_obb"}),
+        ("collinear_ball", {"degenerate_obb"}),
+        ("identical_ball", {"degenerate_obb", "degenerate_axis"}),
+        ("coincident_centroids", {"degenerate_axis"}),
+        ("few_of_both", {"too_few_points"}),
+        ("nan_only", {"empty_cloud"}),
+    ],
+)
+def test_degenerate_inputs_give_a_reason_not_an_exception(case, expected, variant):
+    rng = np.random.default_rng(7)
+    pts, labels = _head_cloud()
+    ball = pts[labels == FRUIT_BALL]
+    fil = pts[labels == FILAMENT]
+    leaves = rng.uniform(-0.1, 0.1, size=(300, 3))
+    if case == "empty":
+        p, lab = np.zeros((0, 3)), np.zeros(0, np.int64)
+    elif case == "only_leaves":
+        p, lab = leaves, rng.choice([LEAF, STEM], size=300)
+    elif case == "one_filament_point":
+        p, lab = np.vstack([ball, [[0.0, 0.0, 0.012]]]), np.r_[np.full(len(ball), FRUIT_BALL), FILAMENT]
+    elif case == "only_fruit_ball":
+        p, lab = ball, np.full(len(ball), FRUIT_BALL)
+    elif case == "only_filament":
+        p, lab = fil, np.full(len(fil), FILAMENT)
+    elif case in ("coplanar_ball", "collinear_ball", "identical_ball"):
+        flat = ball.copy()
+        flat[:, 2] = 0.0
+        if case == "collinear_ball":
+            flat[:, 1] = 0.0
+        if case == "identical_ball":
+            flat[:] = [0.0, 0.0, 0.0]
+        p, lab = np.vstack([fil, flat]), np.r_[np.full(len(fil), FILAMENT), np.full(len(ball), FRUIT_BALL)]
+    elif case == "coincident_centroids":
+        # a filament ring around the ball's equator: both centroids at the origin
+        phi = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+        ring = np.stack([0.016 * np.cos(phi), 0.016 * np.sin(phi), np.zeros_like(phi)], axis=1)
+        p, lab = np.vstack([ring, ball]), np.r_[np.full(60, FILAMENT), np.full(len(ball), FRUIT_BALL)]
+    elif case == "few_of_both":
+        p, lab = np.vstack([fil[:5], ball[:5]]), np.r_[np.full(5, FILAMENT), np.full(5, FRUIT_BALL)]
+    else:  # nan_only
+        p, lab = np.full((10, 3), np.nan), np.zeros(10, np.int64)
+    res = find_picking_points(p, lab, PickingConfig(variant=variant))
+    assert_sane(res)
+    assert not any(r.ok for r in res)
+    assert {r.reason for r in res} <= expected, [r.reason for r in res]
+
+
+def test_unpaired_tuft_and_ball_are_reported():
+    rng = np.random.default_rng(8)
+    pts, labels, truth, _ = synthetic_head(rng)
+    far_tuft = cone_tuft(100, 0.0, 0.02, 0.5, rng) + [0.3, 0.0, 0.0]
+    lone_ball = ellipsoid_surface(200, (0.012, 0.012, 0.01), rng) + [0.0, 0.3, 0.0]
+    p = np.vstack([pts, far_tuft, lone_ball])
+    lab = np.r_[labels, np.full(len(far_tuft), FILAMENT), np.full(len(lone_ball), FRUIT_BALL)]
+    res = find_picking_points(p, lab)
+    assert_sane(res)
+    assert res[0].ok and np.linalg.norm(res[0].point - truth) < 3e-4
+    assert sorted(r.reason for r in res[1:]) == ["unpaired", "unpaired"]
+
+
+def test_nan_rows_are_ignored_and_rgb_columns_accepted():
+    pts, labels = _head_cloud()
+    (ref,) = find_picking_points(pts, labels)
+    rgb = np.random.default_rng(9).uniform(0, 1, size=(len(pts), 3))
+    p6 = np.hstack([pts, rgb]).astype(np.float32)
+    p6 = np.vstack([p6, np.full((3, 6), np.nan, np.float32)])
+    (res,) = find_picking_points(p6, np.r_[labels, [0, 1, 2]])
+    np.testing.assert_allclose(res.point, ref.point, atol=1e-6)  # float32 round-off only
+
+
+@pytest.mark.parametrize(
+    "points, labels, match",
+    [
+        (np.zeros((5, 4)), np.zeros(5, np.int64), "shape"),
+        (np.zeros(5), np.zeros(5, np.int64), "shape"),
+        (np.zeros((5, 3)), np.zeros(4, np.int64), "labels must have shape"),
+        (np.zeros((5, 3)), np.zeros((5, 1), np.int64), "labels must have shape"),
+        (np.zeros((5, 3)), np.zeros(5, np.float32), "integer"),
+        (np.zeros((5, 3)), np.zeros(5, bool), "integer"),
+        (np.array([["a", "b", "c"]]), np.zeros(1, np.int64), "float"),
+    ],
+)
+def test_caller_bugs_raise_value_error(points, labels, match):
+    with pytest.raises(ValueError, match=match):
+        find_picking_points(points, labels)
+
+
+def test_config_validation_names_the_field():
+    for kwargs, name in [
+        ({"cluster_eps_m": 0.0}, "cluster_eps_m"),
+        ({"cluster_min_points": 0}, "cluster_min_points"),
+        ({"cluster_min_points": 2.5}, "cluster_min_points"),
+        ({"max_pair_gap_m": -1.0}, "max_pair_gap_m"),
+        ({"min_fruit_ball_points": 3}, "min_fruit_ball_points"),
+        ({"variant": "fancy"}, "variant"),
+        ({"expected_ball_size_m": (0.04, 0.01)}, "expected_ball_size_m"),
+        ({"min_filament_points": True}, "min_filament_points"),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            PickingConfig(**kwargs)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PickingConfig().variant = "corrected"  # type: ignore[misc]
+    with pytest.raises(ValueError, match="PickingConfig"):
+        find_picking_points(np.zeros((1, 3)), np.zeros(1, np.int64), cfg={"variant": "paper"})  # type: ignore
+
+
+# ---------------------------------------------------------------------------------------- multi-head
+
+
+def three_heads(rng: np.random.Generator, spacing: float = 0.045):
+    clouds, truths = [], []
+    specs = [
+        ((0.0, 0.0, 0.8), Rotation.identity()),
+        ((spacing, 0.0, 0.78), Rotation.from_euler("y", 30, degrees=True)),
+        ((0.0, spacing, 0.82), Rotation.from_euler("x", -25, degrees=True)),
+    ]
+    for centre, rot in specs:
+        pts, labels, truth, _ = synthetic_head(rng, rot=rot, centre=centre, n=600)
+        clouds.append((pts, labels))
+        truths.append(truth)
+    stem = np.stack([np.zeros(200), np.zeros(200), np.linspace(0.0, 0.75, 200)], axis=1)
+    pts = np.vstack([c[0] for c in clouds] + [stem])
+    labels = np.concatenate([c[1] for c in clouds] + [np.full(200, STEM)])
+    return pts, labels, np.array(truths)
+
+
+@pytest.mark.parametrize("variant", ["paper", "corrected"])
+def test_three_heads_are_separated(variant):
+    rng = np.random.default_rng(10)
+    pts, labels, truths = three_heads(rng)
+    perm = rng.permutation(len(pts))
+    res = find_picking_points(pts[perm], labels[perm], PickingConfig(variant=variant))
+    assert_sane(res)
+    ok = [r for r in res if r.ok]
+    assert len(ok) == 3 == len(res)
+    found = np.array([r.point for r in ok])
+    dist = np.linalg.norm(found[:, None] - truths[None], axis=2)
+    assert np.all(dist.min(axis=0) < 5e-4) and len(set(dist.argmin(axis=1))) == 3
+    assert sum(r.n_filament + r.n_fruit_ball for r in ok) == int(
+        np.isin(labels, [FILAMENT, FRUIT_BALL]).sum()
+    )
+
+
+def test_touching_tufts_are_split_between_their_balls():
+    """Tufts 30 mm apart merge into one filament cluster; each point goes to its nearest ball."""
+    rng = np.random.default_rng(11)
+    a, la, ta, _ = synthetic_head(rng, n=600)
+    b, lb, tb, _ = synthetic_head(rng, centre=(0.032, 0.0, 0.0), n=600)
+    res = find_picking_points(np.vstack([a, b]), np.r_[la, lb])
+    ok = [r for r in res if r.ok]
+    assert len(ok) == 2
+    found = np.array(sorted((r.point for r in ok), key=lambda p: p[0]))
+    # the split cuts the tufts' overlapping florets, which moves P1 (and ê) a little: a few mm at most
+    assert np.linalg.norm(found[0] - ta) < 2e-3 and np.linalg.norm(found[1] - tb) < 2e-3
+
+
+def test_deterministic_and_order_invariant():
+    rng = np.random.default_rng(12)
+    pts, labels, _ = three_heads(rng)
+    r1 = find_picking_points(pts, labels, CORRECTED)
+    r2 = find_picking_points(pts, labels, CORRECTED)
+    assert [r.point.tolist() for r in r1] == [r.point.tolist() for r in r2]
+    perm = rng.permutation(len(pts))
+    r3 = find_picking_points(pts[perm], labels[perm], CORRECTED)
+    key = lambda rs: sorted(tuple(np.round(r.point, 9)) for r in rs)  # noqa: E731
+    assert key(r1) == key(r3)
+
+
+def test_voxel_thinned_clustering_matches_full_clustering():
+    rng = np.random.default_rng(13)
+    pts, labels, truths = three_heads(rng)
+    full = find_picking_points(pts, labels)
+    thin = find_picking_points(pts, labels, PickingConfig(max_cluster_points=1000))
+    assert len([r for r in thin if r.ok]) == 3
+    key = lambda rs: sorted(tuple(np.round(r.point, 9)) for r in rs)  # noqa: E731
+    assert key(full) == key(thin)
+
+
+def test_dbscan_two_blobs_and_noise():
+    rng = np.random.default_rng(14)
+    a = rng.normal(scale=0.002, size=(300, 3))
+    b = rng.normal(scale=0.002, size=(100, 3)) + 0.05
+    noise = np.array([[0.5, 0.5, 0.5], [-0.5, 0.0, 0.0]])
+    lab = dbscan(np.vstack([a, b, noise]), eps=0.003, min_points=4)
+    assert set(lab[:300]) == {0} and set(lab[300:400]) == {1} and list(lab[400:]) == [-1, -1]
+    assert dbscan(np.zeros((0, 3)), 0.01, 3).shape == (0,)
+
+
+def test_pick_head_direct():
+    rng = np.random.default_rng(15)
+    pts, labels, truth, _ = synthetic_head(rng)
+    res = pick_head(pts[labels == FILAMENT], pts[labels == FRUIT_BALL])
+    assert res.ok and np.linalg.norm(res.point - truth) < 3e-4
+    res = pick_head(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert not res.ok and res.reason == "no_head_points" and np.all(np.isfinite(res.point))
