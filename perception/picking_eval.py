@@ -1,0 +1,528 @@
+"""`safflower eval-picking`: offline evaluation of picking points on a labelled dataset split.
+
+For every cloud `DIR/<split>/NNNNN.npz` (keys as in docs/ARCHITECTURE.md "Labelled cloud") the labels come
+either from the file (`--gt-labels`, isolates the geometric rule) or from a segmentation network
+(`--weights W`, end to end), `perception.picking.find_picking_points` gives the predicted points, and they are
+matched to the ground-truth picking points of the cloud.
+
+Definitions (also written into the JSON under "definitions"):
+- visible head: at least `--min-visible-points` (20) filament AND fruit-ball points carry its instance id;
+  ground truth (`n_gt`) = harvestable visible heads; `not_visible` = harvestable heads below that count.
+- matching: per cloud, Hungarian assignment (scipy `linear_sum_assignment`) of the usable predictions to ALL
+  visible heads, harvestable or not, on Euclidean distance; a pair counts only within `--gate-mm` (20 mm).
+- success_rate = harvestable visible heads whose matched prediction lies within `--tolerance-mm` / n_gt;
+  `success_rate_at` the same at 3, 5 and 10 mm. Error statistics are over matched harvestable heads.
+- false_picks: usable predictions matched to no visible head. A prediction on a visible NON-harvestable head
+  (e.g. a decayed one) is not a false pick: the rule has no stage information; such picks are counted in
+  `picks_on_non_harvestable` (a stage classifier would have to reject them).
+- per_stage: the same statistics over the visible heads of each stage, harvestable or not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
+from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
+
+__all__ = [
+    "CloudRecord",
+    "THRESHOLDS_MM",
+    "add_arguments",
+    "evaluate_clouds",
+    "list_split",
+    "match_points",
+    "run",
+    "summarise",
+    "visible_heads",
+]
+
+logger = logging.getLogger(__name__)
+
+THRESHOLDS_MM: tuple[float, ...] = (3.0, 5.0, 10.0)
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+REQUIRED_KEYS: tuple[str, ...] = ("points", "instance", "picking_points", "stages", "harvestable", "head_ids")
+
+LabelFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class CloudRecord:
+    """Evaluation of one cloud.
+
+    Attributes:
+        name: file stem.
+        points: (M, 6) float32 cloud.
+        labels: (M,) int64 labels used for picking.
+        results: every `PickResult` of the cloud.
+        gt_points: (K, 3) float64 true picking points of all heads in the file.
+        gt_axes: (K, 3) float64 true head axes (zeros if the file has none).
+        stages: (K,) int64 stage codes.
+        harvestable: (K,) bool.
+        visible: (K,) bool.
+        match: (K,) int64 index into the usable predictions matched within the gate, -1 if none.
+        error: (K, 3) float64 predicted - true, metres (NaN where unmatched).
+        pred_match: (P,) int64 head row matched to each usable prediction, -1 if none.
+    """
+
+    name: str
+    points: np.ndarray
+    labels: np.ndarray
+    results: list[PickResult]
+    gt_points: np.ndarray
+    gt_axes: np.ndarray
+    stages: np.ndarray
+    harvestable: np.ndarray
+    visible: np.ndarray
+    match: np.ndarray
+    error: np.ndarray
+    pred_match: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def usable(self) -> list[PickResult]:
+        return [r for r in self.results if r.ok]
+
+
+# ---------------------------------------------------------------------------------------------- data
+
+
+def list_split(data: Path | str, split: str) -> list[Path]:
+    """Sorted `.npz` files of `data/split`; FileNotFoundError with a hint when there are none."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    folder = Path(data) / split
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no split folder {folder} (make one with `safflower dataset --out {data}`)")
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise FileNotFoundError(f"no .npz clouds in {folder}")
+    return files
+
+
+def _load(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    missing = [k for k in REQUIRED_KEYS if k not in data]
+    if missing:
+        raise ValueError(f"{path}: missing keys {missing} (a labelled cloud needs {list(REQUIRED_KEYS)})")
+    return data
+
+
+def visible_heads(
+    labels: np.ndarray, instance: np.ndarray, head_ids: np.ndarray, min_points: int = 20
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which heads are visible in a cloud.
+
+    Args:
+        labels: (M,) int class ids (ground truth).
+        instance: (M,) int head instance ids (-1 for none).
+        head_ids: (K,) instance id of each ground-truth head row.
+        min_points: fewest filament and fewest fruit-ball points for a visible head.
+
+    Returns:
+        visible (K,) bool, filament counts (K,) int64, fruit-ball counts (K,) int64.
+    """
+    head_ids = np.asarray(head_ids, dtype=np.int64)
+    inst = np.asarray(instance, dtype=np.int64)
+    lab = np.asarray(labels)
+    n_f = np.zeros(len(head_ids), np.int64)
+    n_b = np.zeros(len(head_ids), np.int64)
+    if len(head_ids):
+        lookup = {int(h): i for i, h in enumerate(head_ids)}
+        for cls, out in ((FILAMENT, n_f), (FRUIT_BALL, n_b)):
+            ids, counts = np.unique(inst[(lab == cls) & (inst >= 0)], return_counts=True)
+            for h, c in zip(ids, counts):
+                if int(h) in lookup:
+                    out[lookup[int(h)]] = c
+    return (n_f >= min_points) & (n_b >= min_points), n_f, n_b
+
+
+def match_points(pred: np.ndarray, gt: np.ndarray, gate_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hungarian matching of predicted to true points on Euclidean distance.
+
+    Args:
+        pred: (P, 3) predicted points, metres.
+        gt: (G, 3) true points, metres.
+        gate_m: pairs farther apart than this are not matched, metres.
+
+    Returns:
+        gt_match (G,) int64 index of the matched prediction or -1, pred_match (P,) int64 index or -1.
+    """
+    pred = np.asarray(pred, dtype=np.float64).reshape(-1, 3)
+    gt = np.asarray(gt, dtype=np.float64).reshape(-1, 3)
+    gt_match = np.full(len(gt), -1, np.int64)
+    pred_match = np.full(len(pred), -1, np.int64)
+    if len(pred) == 0 or len(gt) == 0:
+        return gt_match, pred_match
+    dist = np.linalg.norm(gt[:, None, :] - pred[None, :, :], axis=2)
+    cost = np.minimum(dist, 2.0 * gate_m)  # far pairs cost the same: they never steal a close match
+    rows, cols = linear_sum_assignment(cost)
+    keep = dist[rows, cols] <= gate_m
+    gt_match[rows[keep]] = cols[keep]
+    pred_match[cols[keep]] = rows[keep]
+    return gt_match, pred_match
+
+
+# ---------------------------------------------------------------------------------------------- eval
+
+
+def evaluate_clouds(
+    files: Sequence[Path],
+    cfg: PickingConfig,
+    label_fn: LabelFn | None = None,
+    gate_mm: float = 20.0,
+    min_visible_points: int = 20,
+) -> list[CloudRecord]:
+    """Pick and match every cloud.
+
+    Args:
+        files: dataset `.npz` paths.
+        cfg: picking configuration.
+        label_fn: (M, 6) points -> (M,) labels; None uses the file's ground-truth labels.
+        gate_mm: matching gate, millimetres.
+        min_visible_points: see `visible_heads`.
+
+    Returns:
+        One `CloudRecord` per file, in order.
+    """
+    records = []
+    for path in files:
+        data = _load(path)
+        points = np.asarray(data["points"], dtype=np.float32)
+        if label_fn is None:
+            if "labels" not in data:
+                raise ValueError(f"{path}: no 'labels' array for --gt-labels")
+            labels = np.asarray(data["labels"], dtype=np.int64)
+        else:
+            labels = np.asarray(label_fn(points), dtype=np.int64)
+        gt_labels = np.asarray(data.get("labels", labels), dtype=np.int64)
+        results = find_picking_points(points, labels, cfg)
+        gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
+        k = len(gt)
+        axes = (
+            np.asarray(data["axes"], dtype=np.float64).reshape(-1, 3) if "axes" in data else np.zeros((k, 3))
+        )
+        visible, _, _ = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
+        usable = [r for r in results if r.ok]
+        pred = np.array([r.point for r in usable]).reshape(-1, 3)
+        vis_rows = np.flatnonzero(visible)
+        gm, pm = match_points(pred, gt[vis_rows], gate_mm / 1000.0)
+        match = np.full(k, -1, np.int64)
+        match[vis_rows] = gm
+        pred_match = np.full(len(pm), -1, np.int64)
+        pred_match[pm >= 0] = vis_rows[pm[pm >= 0]]
+        error = np.full((k, 3), np.nan)
+        hit = match >= 0
+        error[hit] = pred[match[hit]] - gt[hit]
+        records.append(
+            CloudRecord(
+                name=path.stem,
+                points=points,
+                labels=labels,
+                results=results,
+                gt_points=gt,
+                gt_axes=axes,
+                stages=np.asarray(data["stages"], dtype=np.int64).reshape(-1),
+                harvestable=np.asarray(data["harvestable"], dtype=bool).reshape(-1),
+                visible=visible,
+                match=match,
+                error=error,
+                pred_match=np.asarray(pred_match, dtype=np.int64),
+            )
+        )
+        logger.debug(
+            "%s: %d heads, %d visible, %d usable picks", path.name, k, int(visible.sum()), len(usable)
+        )
+    return records
+
+
+def _none_if_nan(x: float) -> float | None:
+    return None if not np.isfinite(x) else round(float(x), 4)
+
+
+def _stats(errors: np.ndarray, axes: np.ndarray, n_gt: int, tolerance_mm: float) -> dict:
+    """Statistics of (n_matched, 3) errors in metres for n_gt heads."""
+    err_mm = errors * 1000.0
+    norm = np.linalg.norm(err_mm, axis=1)
+    rate = lambda t: _none_if_nan(float((norm <= t).sum()) / n_gt) if n_gt else None  # noqa: E731
+    out: dict = {
+        "n_gt": int(n_gt),
+        "n_matched": int(len(norm)),
+        "success_rate": rate(tolerance_mm),
+        "success_rate_at": {f"{t:g}mm": rate(t) for t in THRESHOLDS_MM},
+    }
+    if len(norm):
+        along = np.einsum("ij,ij->i", err_mm, axes) if len(axes) else np.zeros(0)
+        radial = np.linalg.norm(err_mm - along[:, None] * axes, axis=1) if len(axes) else np.zeros(0)
+        out |= {
+            "mean_abs_error_mm": {c: _none_if_nan(np.abs(err_mm[:, i]).mean()) for i, c in enumerate("xyz")},
+            "mean_error_mm": {c: _none_if_nan(err_mm[:, i].mean()) for i, c in enumerate("xyz")},
+            "mean_error_norm_mm": _none_if_nan(norm.mean()),
+            "median_error_mm": _none_if_nan(np.median(norm)),
+            "p90_error_mm": _none_if_nan(np.percentile(norm, 90)),
+            "mean_offset_along_axis_mm": _none_if_nan(along.mean()) if len(along) else None,
+            "mean_radial_offset_mm": _none_if_nan(radial.mean()) if len(radial) else None,
+        }
+    else:
+        out |= {
+            "mean_abs_error_mm": {c: None for c in "xyz"},
+            "mean_error_mm": {c: None for c in "xyz"},
+            "mean_error_norm_mm": None,
+            "median_error_mm": None,
+            "p90_error_mm": None,
+            "mean_offset_along_axis_mm": None,
+            "mean_radial_offset_mm": None,
+        }
+    return out
+
+
+def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict:
+    """The JSON summary (keys documented in the module docstring) of evaluated clouds."""
+    if not records:
+        raise ValueError("no clouds to summarise")
+
+    def gather(select: Callable[[CloudRecord], np.ndarray]) -> tuple[np.ndarray, np.ndarray, int]:
+        errs, axes, n = [], [], 0
+        for r in records:
+            rows = select(r)
+            n += int(rows.sum())
+            hit = rows & (r.match >= 0)
+            errs.append(r.error[hit])
+            axes.append(r.gt_axes[hit])
+        return np.concatenate(errs).reshape(-1, 3), np.concatenate(axes).reshape(-1, 3), n
+
+    err, ax, n_gt = gather(lambda r: r.visible & r.harvestable)
+    summary = _stats(err, ax, n_gt, tolerance_mm)
+    n_pred = sum(len(r.usable) for r in records)
+    false_picks = sum(int((r.pred_match < 0).sum()) for r in records)
+    on_non_harvestable = sum(
+        int(((r.pred_match >= 0) & ~r.harvestable[np.maximum(r.pred_match, 0)]).sum())
+        for r in records
+        if len(r.pred_match)
+    )
+    reasons: dict[str, int] = {}
+    for r in records:
+        for res in r.results:
+            if not res.ok:
+                reasons[res.reason] = reasons.get(res.reason, 0) + 1
+    summary |= {
+        "n_clouds": len(records),
+        "n_pred": int(n_pred),
+        "false_picks": int(false_picks),
+        "picks_on_non_harvestable": int(on_non_harvestable),
+        "not_visible": int(sum(int((r.harvestable & ~r.visible).sum()) for r in records)),
+        "n_heads_total": int(sum(len(r.gt_points) for r in records)),
+        "n_harvestable_total": int(sum(int(r.harvestable.sum()) for r in records)),
+        "failed_head_reasons": dict(sorted(reasons.items())),
+    }
+    per_stage = {}
+    for code, stage in enumerate(STAGES):
+        err, ax, n = gather(lambda r, c=code: r.visible & (r.stages == c))
+        st = _stats(err, ax, n, tolerance_mm)
+        st["n_harvestable"] = int(
+            sum(int((r.visible & r.harvestable & (r.stages == code)).sum()) for r in records)
+        )
+        st["not_visible"] = int(sum(int((~r.visible & (r.stages == code)).sum()) for r in records))
+        per_stage[stage] = st
+    summary["per_stage"] = per_stage
+    return summary
+
+
+# ---------------------------------------------------------------------------------------------- output
+
+
+def _save_predictions(folder: Path, records: Sequence[CloudRecord]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for r in records:
+        res = r.results
+        usable_index = np.cumsum([x.ok for x in res]) - 1
+        matched = np.array(
+            [r.pred_match[usable_index[i]] if x.ok else -1 for i, x in enumerate(res)], dtype=np.int64
+        ).reshape(-1)
+        np.savez_compressed(
+            folder / f"{r.name}.npz",
+            labels=r.labels,
+            picking_points=np.array([x.point for x in r.usable]).reshape(-1, 3),
+            axes=np.array([x.axis for x in r.usable]).reshape(-1, 3),
+            confidence=np.array([x.confidence for x in r.usable], dtype=np.float64),
+            all_points=np.array([x.point for x in res]).reshape(-1, 3),
+            all_ok=np.array([x.ok for x in res], dtype=bool),
+            all_reasons=np.array([x.reason or "" for x in res], dtype="<U32"),
+            obb_centers=np.array([x.obb.center if x.obb else np.zeros(3) for x in res]).reshape(-1, 3),
+            obb_axes=np.array([x.obb.axes if x.obb else np.eye(3) for x in res]).reshape(-1, 3, 3),
+            obb_extents=np.array([x.obb.extents if x.obb else np.zeros(3) for x in res]).reshape(-1, 3),
+            matched_head_row=matched,
+        )
+
+
+_CLASS_COLOURS = np.array([[0.95, 0.55, 0.1], [0.25, 0.6, 0.2], [0.1, 0.35, 0.1], [0.55, 0.45, 0.3]])
+_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+
+
+def _draw_png(path: Path, records: Sequence[CloudRecord], n_clouds: int = 3) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    chosen = [r for r in records if (r.visible & r.harvestable).any()][:n_clouds] or list(records[:n_clouds])
+    fig = plt.figure(figsize=(10, 4.6 * len(chosen)))
+    for row, rec in enumerate(chosen):
+        heads = np.flatnonzero(rec.visible & rec.harvestable)
+        focus = rec.gt_points[heads[0]] if len(heads) else rec.points[:, :3].mean(axis=0)
+        for col, zoom in enumerate((False, True)):
+            ax = fig.add_subplot(len(chosen), 2, 2 * row + col + 1, projection="3d")
+            xyz = rec.points[:, :3]
+            lab = rec.labels
+            sel = np.ones(len(xyz), bool)
+            if zoom:
+                sel = np.all(np.abs(xyz - focus) <= 0.04, axis=1)
+            idx = np.flatnonzero(sel & (lab >= 0) & (lab < len(CLASS_NAMES)))
+            idx = idx[:: max(1, len(idx) // 15000)]
+            ax.scatter(
+                *xyz[idx].T, c=_CLASS_COLOURS[lab[idx]], s=0.6 if zoom else 0.2, alpha=0.5, linewidths=0
+            )
+            gt = rec.gt_points[rec.visible]
+            ax.scatter(*gt.T, marker="o", s=40, facecolors="none", edgecolors="blue", linewidths=1.2)
+            for res in rec.results:
+                if res.obb is not None and res.n_fruit_ball:
+                    c = res.obb.corners()
+                    for i, j in _EDGES:
+                        ax.plot(*np.stack([c[i], c[j]]).T, color="grey", lw=0.6)
+                if res.ok:
+                    ax.scatter(*res.point, marker="x", s=40, color="red", linewidths=1.5)
+            if zoom:
+                for k in range(3):
+                    getattr(ax, f"set_{'xyz'[k]}lim")(focus[k] - 0.04, focus[k] + 0.04)
+            else:
+                lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+                mid, half = (lo + hi) / 2, float((hi - lo).max()) / 2
+                for k in range(3):
+                    getattr(ax, f"set_{'xyz'[k]}lim")(mid[k] - half, mid[k] + half)
+            ax.set_title(
+                f"{rec.name}" + (" (zoom on a harvestable head, ±40 mm)" if zoom else ""), fontsize=9
+            )
+            ax.tick_params(labelsize=6)
+    handles = [
+        Line2D([], [], ls="", marker="o", color=_CLASS_COLOURS[i], label=n) for i, n in enumerate(CLASS_NAMES)
+    ]
+    handles += [
+        Line2D([], [], ls="", marker="o", mfc="none", mec="blue", label="true picking point"),
+        Line2D([], [], ls="", marker="x", color="red", label="predicted picking point"),
+        Line2D([], [], color="grey", label="fruit-ball OBB"),
+    ]
+    fig.legend(handles=handles, loc="upper center", ncol=4, fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------- CLI
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower eval-picking`."""
+    parser.add_argument("--data", type=Path, required=True, help="dataset folder (with train/val/test)")
+    parser.add_argument("--split", default="test", choices=SPLITS, help="split to evaluate (default test)")
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--weights", help="segmentation weights for perception.segment.Segmenter (end to end)")
+    src.add_argument("--gt-labels", action="store_true", help="use the files' ground-truth labels")
+    parser.add_argument("--json", type=Path, required=True, help="where to write the JSON summary")
+    parser.add_argument(
+        "--save-predictions", type=Path, metavar="PDIR", help="one .npz of predictions per cloud"
+    )
+    parser.add_argument("--tolerance-mm", type=float, default=5.0, help="success radius, mm (default 5)")
+    parser.add_argument("--gate-mm", type=float, default=20.0, help="matching gate, mm (default 20)")
+    parser.add_argument("--variant", choices=VARIANTS, default="paper", help="picking rule (default paper)")
+    parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
+    parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
+    parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the segmenter's point sampling")
+
+
+def _segmenter_labels(weights: str, rng: np.random.Generator) -> LabelFn:
+    try:
+        from perception.segment import Segmenter  # lazy: torch is heavy
+    except ImportError as exc:
+        raise ValueError(
+            f"--weights needs perception.segment.Segmenter, which cannot be imported ({exc}); "
+            "use --gt-labels to evaluate the picking rule alone"
+        ) from None
+    seg = Segmenter.from_weights(weights)
+    return lambda points: seg.predict(points, rng=rng)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `safflower eval-picking`; prints a short table, writes the JSON (and optional outputs)."""
+    if not args.tolerance_mm > 0:
+        raise ValueError(f"--tolerance-mm must be > 0, got {args.tolerance_mm}")
+    if not args.gate_mm >= args.tolerance_mm:
+        raise ValueError(f"--gate-mm must be >= --tolerance-mm ({args.tolerance_mm}), got {args.gate_mm}")
+    if args.min_visible_points < 1:
+        raise ValueError(f"--min-visible-points must be >= 1, got {args.min_visible_points}")
+    files = list_split(args.data, args.split)
+    if args.max_clouds is not None:
+        if args.max_clouds < 1:
+            raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
+        files = files[: args.max_clouds]
+    label_fn = None if args.gt_labels else _segmenter_labels(args.weights, np.random.default_rng(args.seed))
+    cfg = PickingConfig(variant=args.variant, min_filament_points=20, min_fruit_ball_points=20)
+    records = evaluate_clouds(files, cfg, label_fn, args.gate_mm, args.min_visible_points)
+    summary = summarise(records, args.tolerance_mm)
+    summary = {
+        "data": str(args.data),
+        "split": args.split,
+        "labels": "ground truth" if args.gt_labels else f"segmenter {args.weights}",
+        "variant": args.variant,
+        "tolerance_mm": args.tolerance_mm,
+        "gate_mm": args.gate_mm,
+        "min_visible_points": args.min_visible_points,
+        **summary,
+        "definitions": __doc__.split('Definitions (also written into the JSON under "definitions"):')[
+            1
+        ].strip(),
+    }
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    if args.save_predictions is not None:
+        _save_predictions(args.save_predictions, records)
+    if args.png is not None:
+        _draw_png(args.png, records)
+    _print_table(summary)
+    return 0
+
+
+def _fmt(x: float | None, pct: bool = False) -> str:
+    if x is None:
+        return "-"
+    return f"{100 * x:.1f}%" if pct else f"{x:.2f}"
+
+
+def _print_table(s: dict) -> None:
+    print(
+        f"eval-picking: {s['n_clouds']} clouds ({s['split']}), labels: {s['labels']}, "
+        f"variant {s['variant']}, "
+        f"{s['n_gt']} harvestable visible heads ({s['not_visible']} not visible), {s['n_pred']} picks, "
+        f"{s['false_picks']} false, {s['picks_on_non_harvestable']} on non-harvestable heads"
+    )
+    print(
+        f"{'heads':<14}{'n':>5}{'@3mm':>8}{'@5mm':>8}{'@10mm':>8}{'|x|':>7}{'|y|':>7}{'|z|':>7}{'med':>7}{'p90':>7}"
+    )
+    rows = [("harvestable", s)] + list(s["per_stage"].items())
+    for name, st in rows:
+        at, mae = st["success_rate_at"], st["mean_abs_error_mm"]
+        print(
+            f"{name:<14}{st['n_gt']:>5}{_fmt(at['3mm'], True):>8}{_fmt(at['5mm'], True):>8}"
+            f"{_fmt(at['10mm'], True):>8}{_fmt(mae['x']):>7}{_fmt(mae['y']):>7}{_fmt(mae['z']):>7}"
+            f"{_fmt(st['median_error_mm']):>7}{_fmt(st['p90_error_mm']):>7}"
+        )
