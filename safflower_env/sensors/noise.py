@@ -1,4 +1,4 @@
-"""Stereo depth noise for metric depth images (numpy + scipy, no MuJoCo).
+"""Stereo depth noise for metric depth images (numpy only, no MuJoCo).
 
 An active-stereo RGB-D camera (D435 class) measures disparity `d = fx * B / Z` between two rectified imagers
 and converts it to depth. Its characteristic errors all follow from that measurement, so the model works in
@@ -35,7 +35,6 @@ from dataclasses import dataclass, fields, replace
 from typing import Literal
 
 import numpy as np
-from scipy import ndimage
 
 __all__ = ["DepthNoiseConfig", "NoiseName", "apply_depth_noise", "noise_config"]
 
@@ -156,18 +155,47 @@ def noise_config(name: str) -> DepthNoiseConfig:
     raise ValueError(f"unknown depth noise preset {name!r}; valid names: 'off', 'realistic'")
 
 
+def _filter1d(a: np.ndarray, k: int, axis: int, op: np.ufunc, before: int) -> np.ndarray:
+    """Running `op` (np.minimum / np.maximum) over windows [i - before, i - before + k - 1] along `axis`.
+
+    Edge-padded; numpy slicing is ~5x faster than scipy.ndimage's rank filters on 640x480 float32.
+    """
+    pad = [(0, 0), (0, 0)]
+    pad[axis] = (before, k - 1 - before)
+    p = np.pad(a, pad, mode="edge")
+    n = a.shape[axis]
+
+    def window(j: int) -> np.ndarray:
+        return p[j : j + n] if axis == 0 else p[:, j : j + n]
+
+    out = window(0).copy()
+    for j in range(1, k):
+        op(out, window(j), out=out)
+    return out
+
+
+def _filter2d(a: np.ndarray, k: int, op: np.ufunc, before: int) -> np.ndarray:
+    """Separable k x k running min / max (see `_filter1d`)."""
+    return _filter1d(_filter1d(a, k, 1, op, before), k, 0, op, before)
+
+
 def _neighbourhood_min_max(depth: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """3x3 minimum and maximum of the valid depths, (H, W) float32 each (invalid neighbours ignored)."""
-    lo = ndimage.minimum_filter(np.where(valid, depth, np.inf).astype(np.float32), size=3, mode="nearest")
-    hi = ndimage.maximum_filter(np.where(valid, depth, 0.0).astype(np.float32), size=3, mode="nearest")
+    lo = _filter2d(np.where(valid, depth, np.float32(np.inf)).astype(np.float32), 3, np.minimum, 1)
+    hi = _filter2d(np.where(valid, depth, np.float32(0.0)).astype(np.float32), 3, np.maximum, 1)
     return lo, hi
 
 
 def _thin_mask(depth: np.ndarray, valid: np.ndarray, width_px: int, step_m: float) -> np.ndarray:
-    """Pixels of foreground structures narrower than `width_px`: a grey closing fills them by > step_m."""
-    far = np.float32(1e4)
-    filled = np.where(valid, depth, far).astype(np.float32)
-    closed = ndimage.grey_closing(filled, size=(width_px, width_px), mode="nearest")
+    """Pixels of foreground structures narrower than `width_px`: a grey closing fills them by > step_m.
+
+    The closing (k x k max filter, then the reflected k x k min filter) raises every pixel that no k x k
+    square of nearer-or-equal depth covers, i.e. pixels of structures less than k pixels wide.
+    """
+    k = width_px
+    filled = np.where(valid, depth, np.float32(1e4)).astype(np.float32)
+    dilated = _filter2d(filled, k, np.maximum, 0)
+    closed = _filter2d(dilated, k, np.minimum, k - 1)
     return valid & (closed - filled > step_m)
 
 
@@ -211,6 +239,14 @@ def _stereo_unmatched(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     right_min[:, :-1] = suffix_min[:, 1:]
     occluded = right_min <= xr - 0.5  # half a pixel of slack: neighbours on one smooth surface stay visible
     return valid & ((xr < 0) | occluded)
+
+
+def _bernoulli(mask: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:
+    """Subset of `mask` (H, W) bool keeping each True pixel with probability `prob` (draws only for those)."""
+    out = np.zeros_like(mask)
+    idx = np.flatnonzero(mask)
+    out.reshape(-1)[idx[rng.random(idx.size) < prob]] = True
+    return out
 
 
 def apply_depth_noise(
@@ -262,27 +298,31 @@ def apply_depth_noise(
         drop[:, : cfg.edge_band_px] = True
     if cfg.thin_structure_px > 1 and cfg.thin_dropout_prob > 0:
         thin = _thin_mask(z, valid, cfg.thin_structure_px, cfg.depth_step_m)
-        drop |= thin & (rng.random((h, w), dtype=np.float32) < cfg.thin_dropout_prob)
+        drop |= _bernoulli(thin, cfg.thin_dropout_prob, rng)
     if cfg.grazing_dropout_prob > 0:
         grazing = _grazing_mask(z, valid, fx, fy, cx, cy, cfg.grazing_angle_rad)
-        drop |= grazing & (rng.random((h, w), dtype=np.float32) < cfg.grazing_dropout_prob)
+        drop |= _bernoulli(grazing, cfg.grazing_dropout_prob, rng)
     flying = None
     if cfg.flying_pixel_prob > 0:
         lo, hi = _neighbourhood_min_max(z, valid)
         at_step = valid & (hi - lo > cfg.depth_step_m)
-        flying = at_step & (rng.random((h, w), dtype=np.float32) < cfg.flying_pixel_prob)
+        flying = _bernoulli(at_step, cfg.flying_pixel_prob, rng)
 
-    out = z.copy()
+    safe_z = np.where(valid, z, np.float32(1.0))
     if cfg.disparity_sigma_px > 0:
-        idx = np.flatnonzero(valid)
-        noise = rng.standard_normal(idx.size, dtype=np.float32) * np.float32(cfg.disparity_sigma_px)
-        d = fb / z.reshape(-1)[idx] + noise
-        out.reshape(-1)[idx] = np.where(d > 0, fb / np.maximum(d, np.float32(1e-6)), 0.0)
+        d = fb / safe_z
+        d += rng.standard_normal((h, w), dtype=np.float32) * np.float32(cfg.disparity_sigma_px)
+        positive = d > 0
+        out = fb / np.where(positive, d, np.float32(1.0))
+        valid = valid & positive
+    else:
+        out = safe_z.copy()
     if flying is not None and flying.any():
         t = rng.random(int(flying.sum()), dtype=np.float32)
         out[flying] = lo[flying] + t * (hi[flying] - lo[flying])
     if cfg.quantization_m > 0:
-        out = np.round(out / cfg.quantization_m) * np.float32(cfg.quantization_m)
-    out[drop | ~valid] = 0.0
-    out[(out < cfg.min_range_m) | (out > cfg.max_range_m)] = 0.0
+        q = np.float32(cfg.quantization_m)
+        out = np.round(out / q) * q
+    keep = valid & ~drop & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
+    out *= keep
     return out.astype(np.float32, copy=False)
