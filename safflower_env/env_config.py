@@ -1,0 +1,201 @@
+"""Configuration of `SafflowerPick-v0`: one frozen, validated dataclass behind the env's keyword arguments.
+
+`gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse")` builds an `EnvConfig` from the keyword
+arguments; unknown keys and invalid values raise `ValueError` naming the field and what is allowed.
+This module imports neither gymnasium nor mujoco.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
+TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
+CONTROLS: tuple[str, ...] = ("ee_delta", "joint_delta")
+REWARD_TYPES: tuple[str, ...] = ("dense", "sparse")
+NOISE_MODES: tuple[str, ...] = ("off", "realistic")
+PLANT_PRESET_NAMES: tuple[str, ...] = ("potted", "field")
+SCENE_LAYOUTS: tuple[str, ...] = ("potted", "row")
+RENDER_MODES: tuple[str, ...] = ("rgb_array", "depth_array", "human")
+CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3")
+"""Named sensor-camera rigs: one fixed D435-class camera, or the paper's proposed three-camera rig."""
+MAX_CAMERAS = 3
+
+
+def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name}={value!r} is invalid; valid values: {', '.join(repr(a) for a in allowed)}")
+
+
+def _check_range(
+    name: str, value: Any, lo: float, hi: float, *, integer: bool = False, lo_open: bool = False
+) -> None:
+    kind = "an integer" if integer else "a number"
+    ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
+    if isinstance(value, bool) or not ok_type or (not integer and not math.isfinite(value)):
+        raise ValueError(
+            f"{name}={value!r} is invalid; it must be {kind} in {'(' if lo_open else '['}{lo}, {hi}]"
+        )
+    if (value <= lo if lo_open else value < lo) or value > hi:
+        raise ValueError(
+            f"{name}={value!r} is out of range; valid range: {'(' if lo_open else '['}{lo}, {hi}]"
+        )
+
+
+def _check_bool(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}={value!r} is invalid; valid values: True, False")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`).
+
+    Attributes:
+        obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
+            desired_goal), or "pointcloud" (dict: state vector + a fixed-size `(N, 6)` world-frame cloud).
+        target_source: "perception" (sensor cameras -> depth noise -> preprocessing -> PointSafNet -> picking
+            rule) or "oracle" (ground-truth picking point). None picks "perception" when the shipped weights
+            `assets/weights/pointsafnet.pt` exist, else "oracle" with a warning.
+        control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
+            (one target increment per arm joint).
+        reward_type: "dense" (-distance - contact penalties + success bonus) or "sparse"
+            (-(distance > tolerance)).
+        tolerance: success radius around the target picking point, metres, in (0, 0.1].
+        noise: depth-sensor noise of the sensor cameras, "off" or "realistic" (stereo model).
+        cameras: sensor-camera rig, a preset name ("single", "rig3") or a camera count 1..3.
+        plant: plant generator preset name ("potted", "field") or a `safflower_env.plant.PlantConfig`.
+        scene: scene layout, "potted" (one plant in a pot) or "row" (a field row; neighbours occlude).
+        wind: heads on damped spring joints swayed by a random force (drawn from the env's `np_random`).
+        render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
+        render_width: width of `render()` images, pixels, in [16, 4096].
+        render_height: height of `render()` images, pixels, in [16, 4096].
+        plant_bank_size: number of pre-built scenes (plants generated and compiled once per env instance, on
+            first use); each reset draws one with `np_random`. In [1, 4096].
+        bank_seed: seed of the scene bank (entry i is generated from (bank_seed, i)), >= 0.
+        pointcloud_points: N, points of the observed cloud in "pointcloud" mode, in [16, 65536].
+        pointcloud_every_k: re-render the observed cloud every k control steps ("pointcloud" mode),
+            in [1, 1000].
+        terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the
+            target.
+        control_hz: control rate, Hz, in (0, 1000]; the physics sub-steps per control step follow from the
+            model's timestep unless `frame_skip` is given.
+        frame_skip: physics steps per control step (None: round(1 / (control_hz * timestep))), in [1, 1000].
+        max_ee_step_m: TCP translation of a full-scale `ee_delta` action per step, metres, in (0, 0.05].
+        max_joint_step_rad: joint-target increment of a full-scale `joint_delta` action, radians, in (0, 0.5].
+        init_qpos_noise_rad: half-width of the uniform noise added to the home joint angles at reset, radians,
+            in [0, 0.2].
+        ik_damping: damping lambda of the damped-least-squares IK, in (0, 1].
+        distance_weight: dense reward weight of the TCP-target distance (per metre), in [0, 1000].
+        filament_penalty: dense reward penalty per step with arm-filament contact (flower damage),
+            in [0, 1000].
+        stem_penalty: dense reward penalty per step with arm-stem contact, in [0, 1000].
+        leaf_penalty: dense reward penalty per step with arm-leaf contact, in [0, 1000].
+        success_bonus: dense reward bonus on a step that ends within `tolerance`, in [0, 1000].
+        wind_force_n: standard deviation of the wind force on each head, newtons, in [0, 10].
+        wind_tau_s: correlation time of the wind force (Ornstein-Uhlenbeck), seconds, in (0, 100].
+    """
+
+    obs_mode: str = "state"
+    target_source: str | None = None
+    control: str = "ee_delta"
+    reward_type: str = "dense"
+    tolerance: float = 0.005
+    noise: str = "off"
+    cameras: str | int = "single"
+    plant: Any = "potted"
+    scene: str = "potted"
+    wind: bool = False
+    render_mode: str | None = None
+    render_width: int = 480
+    render_height: int = 480
+    plant_bank_size: int = 8
+    bank_seed: int = 0
+    pointcloud_points: int = 1024
+    pointcloud_every_k: int = 5
+    terminate_on_success: bool = True
+    control_hz: float = 20.0
+    frame_skip: int | None = None
+    max_ee_step_m: float = 0.02
+    max_joint_step_rad: float = 0.1
+    init_qpos_noise_rad: float = 0.01
+    ik_damping: float = 0.05
+    distance_weight: float = 1.0
+    filament_penalty: float = 0.5
+    stem_penalty: float = 0.1
+    leaf_penalty: float = 0.05
+    success_bonus: float = 1.0
+    wind_force_n: float = 0.05
+    wind_tau_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_choice("obs_mode", self.obs_mode, OBS_MODES)
+        if self.target_source is not None:
+            _check_choice("target_source", self.target_source, TARGET_SOURCES)
+        _check_choice("control", self.control, CONTROLS)
+        _check_choice("reward_type", self.reward_type, REWARD_TYPES)
+        _check_range("tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
+        _check_choice("noise", self.noise, NOISE_MODES)
+        if isinstance(self.cameras, str):
+            _check_choice("cameras", self.cameras, CAMERA_PRESETS)
+        elif isinstance(self.cameras, bool) or not isinstance(self.cameras, int):
+            raise ValueError(
+                f"cameras={self.cameras!r} is invalid; give a preset name ({', '.join(CAMERA_PRESETS)}) "
+                f"or a camera count 1..{MAX_CAMERAS}"
+            )
+        else:
+            _check_range("cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
+        if isinstance(self.plant, str):
+            _check_choice("plant", self.plant, PLANT_PRESET_NAMES)
+        elif type(self.plant).__name__ != "PlantConfig":
+            raise ValueError(
+                f"plant={self.plant!r} is invalid; give a preset name ({', '.join(PLANT_PRESET_NAMES)}) "
+                "or a safflower_env.plant.PlantConfig"
+            )
+        _check_choice("scene", self.scene, SCENE_LAYOUTS)
+        _check_bool("wind", self.wind)
+        if self.render_mode is not None:
+            _check_choice("render_mode", self.render_mode, RENDER_MODES)
+        _check_range("render_width", self.render_width, 16, 4096, integer=True)
+        _check_range("render_height", self.render_height, 16, 4096, integer=True)
+        _check_range("plant_bank_size", self.plant_bank_size, 1, 4096, integer=True)
+        _check_range("bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
+        _check_range("pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
+        _check_range("pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
+        _check_bool("terminate_on_success", self.terminate_on_success)
+        _check_range("control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
+        if self.frame_skip is not None:
+            _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)
+        _check_range("max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)
+        _check_range("max_joint_step_rad", self.max_joint_step_rad, 0.0, 0.5, lo_open=True)
+        _check_range("init_qpos_noise_rad", self.init_qpos_noise_rad, 0.0, 0.2)
+        _check_range("ik_damping", self.ik_damping, 0.0, 1.0, lo_open=True)
+        for name in ("distance_weight", "filament_penalty", "stem_penalty", "leaf_penalty", "success_bonus"):
+            _check_range(name, getattr(self, name), 0.0, 1000.0)
+        _check_range("wind_force_n", self.wind_force_n, 0.0, 10.0)
+        _check_range("wind_tau_s", self.wind_tau_s, 0.0, 100.0, lo_open=True)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> EnvConfig:
+        """A config from env keyword arguments; unknown names raise ValueError listing the valid ones."""
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise ValueError(
+                f"unknown SafflowerPick argument(s) {', '.join(unknown)}; valid arguments: {', '.join(valid)}"
+            )
+        return cls(**kwargs)
+
+    def replace(self, **changes: Any) -> EnvConfig:
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def camera_count(self) -> int:
+        """Number of fixed sensor cameras of the rig."""
+        if isinstance(self.cameras, int):
+            return self.cameras
+        return {"single": 1, "rig3": 3}[self.cameras]
