@@ -1,0 +1,582 @@
+"""Compose the MuJoCo harvesting scene with `mujoco.MjSpec`: floor, pot or bed, plants, arm, cameras, lights.
+
+The only code that writes MJCF. World frame: metres, x/y origin at the target plant (plant 0), z = 0 on the
+floor, +z up. The arm stands at `arm_azimuth_rad` (default pi, the -x side) `arm_distance_m` from plant 0,
+its front (the DH chain's -x) facing the plant.
+
+Collision bits: 1 floor/pot/bed, 2 arm, 4 plant colliders. The arm touches everything; plant colliders touch
+only the arm. Plant meshes are visual only (contype = conaffinity = 0).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from safflower_env.assets import arm_xml_path
+from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, NO_INSTANCE
+from safflower_env.plant.types import Plant
+from safflower_env.scene import names
+from safflower_env.sensors.config import CameraConfig, SensorRigConfig
+
+logger = logging.getLogger(__name__)
+
+Layout = Literal["potted", "row"]
+
+# Collision bit masks (see module docstring).
+ENV_BIT = 1
+ARM_BIT = 2
+PLANT_BIT = 4
+
+ARM_HOME_LATERAL_M = 0.1333
+"""At the `home` keyframe the TCP lies d4 = 0.1333 m to the base's -y; the base is shifted to cancel it."""
+
+_GEOM_TYPES = {
+    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+    "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+}
+
+
+def _check(name: str, value: float, low: float, high: float) -> None:
+    if not (math.isfinite(value) and low <= value <= high):
+        raise ValueError(f"SceneConfig.{name} must be in [{low}, {high}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """How to compose a scene.
+
+    Attributes:
+        layout: "potted" (plant 0 in a pot, the paper's setting; other plants beside it are not allowed) or
+            "row" (plants on a bed in rows; plant 0, the target, in the middle of the first row, neighbours
+            occlude it).
+        pot_radius_m: pot radius, metres (0.03-0.5).
+        pot_height_m: pot height, metres (0-0.5); the plant's stem base sits on the pot's top.
+        bed_height_m: raised-bed height for "row", metres (0-0.5).
+        row_spacing_m: distance between rows, metres (0.30-0.40, field practice).
+        in_row_spacing_m: distance between plants in a row, metres (0.10-0.15).
+        row_count: rows of the "row" layout (1-5); rows extend away from the arm.
+        arm_distance_m: horizontal distance from plant 0's stem to the arm base axis, metres (0.3-0.9).
+        arm_azimuth_rad: direction of the arm base seen from plant 0, radians about +z from +x.
+        arm_base_height_m: pedestal height under the arm base, metres (0-1).
+        wind_joints: give every head body two damped spring hinges (x, y) so the env can sway heads.
+        wind_stiffness_nm_per_rad: hinge stiffness, N m/rad (> 0).
+        wind_damping_nms_per_rad: hinge damping, N m s/rad (>= 0).
+        wind_pivot_offset_m: hinge pivot below the fruit-ball bottom along the head axis, metres (0-0.2).
+        head_mass_kg: mass of a head body (fruit ball + florets), kg (0.001-0.2), used with wind joints.
+        timestep_s: physics time step, seconds (0.0005-0.01); 25 steps make one 20 Hz control step.
+        rig: sensor cameras to add to the model (`SensorRigConfig`).
+        render_camera_position, render_camera_target: the human render camera, metres.
+        render_fovy_deg: vertical field of view of the render camera, degrees.
+        shadows: let the sun cast shadows (human render camera only; sensor renders switch them off).
+    """
+
+    layout: Layout = "potted"
+    pot_radius_m: float = 0.11
+    pot_height_m: float = 0.15
+    bed_height_m: float = 0.05
+    row_spacing_m: float = 0.35
+    in_row_spacing_m: float = 0.12
+    row_count: int = 2
+    arm_distance_m: float = 0.55
+    arm_azimuth_rad: float = math.pi
+    arm_base_height_m: float = 0.3
+    wind_joints: bool = False
+    wind_stiffness_nm_per_rad: float = 0.02
+    wind_damping_nms_per_rad: float = 0.0005
+    wind_pivot_offset_m: float = 0.03
+    head_mass_kg: float = 0.01
+    timestep_s: float = 0.002
+    rig: SensorRigConfig = field(default_factory=SensorRigConfig)
+    render_camera_position: tuple[float, float, float] = (1.1, -1.1, 1.1)
+    render_camera_target: tuple[float, float, float] = (-0.15, 0.0, 0.45)
+    render_fovy_deg: float = 45.0
+    shadows: bool = True
+
+    def __post_init__(self) -> None:
+        if self.layout not in ("potted", "row"):
+            raise ValueError(f"SceneConfig.layout must be 'potted' or 'row', got {self.layout!r}")
+        _check("pot_radius_m", self.pot_radius_m, 0.03, 0.5)
+        _check("pot_height_m", self.pot_height_m, 0.0, 0.5)
+        _check("bed_height_m", self.bed_height_m, 0.0, 0.5)
+        _check("row_spacing_m", self.row_spacing_m, 0.30, 0.40)
+        _check("in_row_spacing_m", self.in_row_spacing_m, 0.10, 0.15)
+        if not isinstance(self.row_count, (int, np.integer)) or not 1 <= self.row_count <= 5:
+            raise ValueError(f"SceneConfig.row_count must be an integer in [1, 5], got {self.row_count!r}")
+        _check("arm_distance_m", self.arm_distance_m, 0.3, 0.9)
+        _check("arm_azimuth_rad", self.arm_azimuth_rad, -2 * math.pi, 2 * math.pi)
+        _check("arm_base_height_m", self.arm_base_height_m, 0.0, 1.0)
+        _check("wind_stiffness_nm_per_rad", self.wind_stiffness_nm_per_rad, 1e-6, 100.0)
+        _check("wind_damping_nms_per_rad", self.wind_damping_nms_per_rad, 0.0, 10.0)
+        _check("wind_pivot_offset_m", self.wind_pivot_offset_m, 0.0, 0.2)
+        _check("head_mass_kg", self.head_mass_kg, 0.001, 0.2)
+        _check("timestep_s", self.timestep_s, 0.0005, 0.01)
+        _check("render_fovy_deg", self.render_fovy_deg, 5.0, 150.0)
+        if not isinstance(self.rig, SensorRigConfig):
+            raise ValueError(f"SceneConfig.rig must be a SensorRigConfig, got {type(self.rig).__name__}")
+        # Validates the render camera pose (distinct points, not looking straight down).
+        CameraConfig(position=self.render_camera_position, target=self.render_camera_target)
+
+
+@dataclass
+class Scene:
+    """A compiled harvesting scene.
+
+    Attributes:
+        model, data: the MuJoCo model and its data (reset to the `home` keyframe).
+        config: the `SceneConfig` used.
+        plants: the plants, in plant-index order (plant 0 is the target).
+        plant_positions: (P, 3) float64 world position of each plant frame's origin, metres (no rotation).
+        geom_organ: (ngeom,) int64 organ class of every geom (mesh or collider), -1 for non-plant geoms.
+        geom_head: (ngeom,) int64 head id of every plant geom, -1 for none (stem, leaf, non-plant).
+        geom_plant: (ngeom,) int64 plant index of every plant geom, -1 for non-plant geoms.
+        geom_is_collider: (ngeom,) bool, True for the plant's primitive colliders.
+        head_sites: {(plant, head): site id} of the ground-truth picking points (site z axis = head axis).
+        head_bodies: {(plant, head): body id} of the head bodies.
+        sensor_cameras: names of the sensor cameras, in `config.rig.all_cameras` order.
+        render_camera: name of the human render camera.
+        tcp_site: site id of the cutter's TCP.
+        arm_qpos_adr, arm_dof_adr: (6,) int64 qpos / qvel addresses of the arm joints.
+        arm_actuators: (6,) int64 actuator ids of the arm.
+        home_key: keyframe id of `arm/home`.
+        build_time_s: seconds spent building and compiling.
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    config: SceneConfig
+    plants: list[Plant]
+    plant_positions: np.ndarray
+    geom_organ: np.ndarray
+    geom_head: np.ndarray
+    geom_plant: np.ndarray
+    geom_is_collider: np.ndarray
+    head_sites: dict[tuple[int, int], int]
+    head_bodies: dict[tuple[int, int], int]
+    sensor_cameras: tuple[str, ...]
+    render_camera: str
+    tcp_site: int
+    arm_qpos_adr: np.ndarray
+    arm_dof_adr: np.ndarray
+    arm_actuators: np.ndarray
+    home_key: int
+    build_time_s: float = 0.0
+
+    def id(self, obj: str, name: str) -> int:
+        """Id of the element `name` of type `obj` ("body", "geom", "site", "camera", "joint", "actuator").
+
+        Raises:
+            KeyError: naming the element when it does not exist.
+        """
+        obj_type = getattr(mujoco.mjtObj, f"mjOBJ_{obj.upper()}")
+        i = mujoco.mj_name2id(self.model, obj_type, name)
+        if i < 0:
+            raise KeyError(f"no {obj} named {name!r} in this scene")
+        return int(i)
+
+    def reset(self, data: mujoco.MjData | None = None) -> mujoco.MjData:
+        """Reset `data` (default `self.data`) to the `home` keyframe and run forward kinematics."""
+        data = self.data if data is None else data
+        mujoco.mj_resetDataKeyframe(self.model, data, self.home_key)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+    def tcp_pos(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """(3,) world position of the TCP, metres (from the last kinematics pass)."""
+        data = self.data if data is None else data
+        return data.site_xpos[self.tcp_site].copy()
+
+    def tcp_axis(self, data: mujoco.MjData | None = None) -> np.ndarray:
+        """(3,) world direction of the tool axis (the TCP site's z axis)."""
+        data = self.data if data is None else data
+        return data.site_xmat[self.tcp_site].reshape(3, 3)[:, 2].copy()
+
+    def plant_to_world(self, plant: int = 0) -> np.ndarray:
+        """(4, 4) homogeneous transform from plant `plant`'s frame to the world frame."""
+        t = np.eye(4)
+        t[:3, 3] = self.plant_positions[plant]
+        return t
+
+    def picking_points(
+        self, plant: int = 0, data: mujoco.MjData | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World picking points (K, 3) and axes (K, 3) of plant `plant`'s heads, from the sites (these follow
+        wind motion once the simulation has run)."""
+        data = self.data if data is None else data
+        ids = [self.head_sites[(plant, h.id)] for h in self.plants[plant].heads]
+        if not ids:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        return data.site_xpos[ids].copy(), data.site_xmat[ids].reshape(-1, 3, 3)[:, :, 2].copy()
+
+    def contact_organ(self, geom1: int, geom2: int) -> tuple[int, int, int]:
+        """Classify a contact pair: (organ class, plant, head) of its plant geom, or (-1, -1, -1) if neither
+        geom is part of a plant. Organ names are `safflower_env.labels.CLASS_NAMES`."""
+        for g in (geom1, geom2):
+            if self.geom_organ[g] >= 0:
+                return int(self.geom_organ[g]), int(self.geom_plant[g]), int(self.geom_head[g])
+        return BACKGROUND, -1, NO_INSTANCE
+
+    def arm_contacts(self, data: mujoco.MjData | None = None) -> list[tuple[str, int, int]]:
+        """Active contacts between the arm and plant colliders: a list of (organ name, plant, head)."""
+        data = self.data if data is None else data
+        out = []
+        for c in data.contact[: data.ncon]:
+            organ, plant, head = self.contact_organ(int(c.geom1), int(c.geom2))
+            if organ >= 0:
+                out.append((CLASS_NAMES[organ], plant, head))
+        return out
+
+
+def _quat_z_to(axis: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) rotating +z onto `axis`."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / max(np.linalg.norm(a), 1e-12)
+    c = a[2]
+    if c < -1.0 + 1e-9:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    q = np.array([1.0 + c, -a[1], a[0], 0.0])
+    return q / np.linalg.norm(q)
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+def plant_positions(config: SceneConfig, count: int) -> np.ndarray:
+    """(count, 2) xy positions of the plant frames, metres: plant 0 at the origin, others closest first.
+
+    "row": rows run perpendicular to the arm direction; row 0 holds plant 0 and the next rows lie behind
+    it, away from the arm, `row_spacing_m` apart; plants in a row are `in_row_spacing_m` apart.
+    """
+    if count < 1:
+        raise ValueError("build_scene needs at least one plant")
+    if config.layout == "potted":
+        if count != 1:
+            raise ValueError(f"layout 'potted' holds exactly one plant, got {count}; use layout='row'")
+        return np.zeros((1, 2))
+    per_row = math.ceil(count / config.row_count) + 2
+    cand = []
+    for r in range(config.row_count):
+        for k in range(-per_row, per_row + 1):
+            cand.append((r * config.row_spacing_m, k * config.in_row_spacing_m))
+    cand = np.array(cand)
+    order = np.lexsort((cand[:, 1], np.hypot(cand[:, 0], cand[:, 1])))
+    local = cand[order[:count]]
+    # Local frame: +x away from the arm (the arm is at local -x), +y along the row.
+    away = config.arm_azimuth_rad + math.pi
+    c, s = math.cos(away), math.sin(away)
+    return np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], axis=1)
+
+
+def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -> float:
+    """Floor, lights, pot or bed; returns the height of the plants' stem bases, metres."""
+    wb = spec.worldbody
+    tex = spec.add_texture(
+        name="grid",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.42, 0.36, 0.28],
+        rgb2=[0.38, 0.32, 0.25],
+        width=256,
+        height=256,
+    )
+    mat = spec.add_material(name="ground", texrepeat=[8, 8], texuniform=True, reflectance=0.0)
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    wb.add_geom(
+        name=names.FLOOR_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[3.0, 3.0, 0.05],
+        material="ground",
+        contype=ENV_BIT,
+        conaffinity=ARM_BIT,
+    )
+    # Sun from above-front and a weak fill from the opposite side.
+    sun = wb.add_light(name=names.MAIN_LIGHT, pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0])
+    sun.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    sun.castshadow = config.shadows
+    sun.diffuse = [0.7, 0.7, 0.7]
+    fill = wb.add_light(name=names.FILL_LIGHT, pos=[-1.0, 1.0, 2.0], dir=[0.4, -0.4, -1.0])
+    fill.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+    fill.castshadow = False
+    fill.diffuse = [0.3, 0.3, 0.3]
+    if config.layout == "potted":
+        pot = wb.add_body(name=names.POT_BODY, pos=[xy[0, 0], xy[0, 1], 0.0])
+        h = max(config.pot_height_m, 1e-3)
+        pot.add_geom(
+            name=names.POT_GEOM,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[config.pot_radius_m, h / 2, 0],
+            pos=[0, 0, h / 2],
+            rgba=[0.55, 0.3, 0.18, 1],
+            contype=ENV_BIT,
+            conaffinity=ARM_BIT,
+        )
+        # Soil: a 5 mm dark disc flush with the pot top (visual only).
+        pot.add_geom(
+            name=names.SOIL_GEOM,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[config.pot_radius_m * 0.94, 0.0025, 0],
+            pos=[0, 0, h - 0.002],
+            rgba=[0.22, 0.16, 0.1, 1],
+            contype=0,
+            conaffinity=0,
+            group=2,
+        )
+        return config.pot_height_m
+    lo, hi = xy.min(axis=0) - 0.15, xy.max(axis=0) + 0.15  # 0.15 m bed margin around the outer plants
+    h = max(config.bed_height_m, 1e-3)
+    wb.add_geom(
+        name=names.BED_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, h / 2],
+        pos=[(hi[0] + lo[0]) / 2, (hi[1] + lo[1]) / 2, h / 2],
+        rgba=[0.3, 0.22, 0.14, 1],
+        contype=ENV_BIT,
+        conaffinity=ARM_BIT,
+    )
+    return config.bed_height_m
+
+
+def _add_plant(
+    spec: mujoco.MjSpec, plant: Plant, index: int, pos: np.ndarray, config: SceneConfig, records: list
+) -> None:
+    """Add plant `index` at world `pos`; append (geom name, organ, head, plant, is_collider) to `records`."""
+    body = spec.worldbody.add_body(name=names.plant_body(index), pos=pos.tolist())
+    head_bodies: dict[int, tuple[mujoco.MjsBody, np.ndarray]] = {}
+    for head in plant.heads:
+        axis = np.asarray(head.axis, dtype=np.float64)
+        axis = axis / max(np.linalg.norm(axis), 1e-12)
+        pivot = np.asarray(head.ball_center) - axis * (
+            head.fruit_ball_height_m / 2 + config.wind_pivot_offset_m
+        )
+        hb = body.add_body(name=names.head_body(index, head.id), pos=pivot.tolist())
+        # Explicit inertia: a point-ish mass at the ball centre (2/5 m r^2, r = half the ball diameter).
+        r = head.fruit_ball_diameter_m / 2
+        hb.mass = config.head_mass_kg
+        hb.ipos = (np.asarray(head.ball_center) - pivot).tolist()
+        hb.inertia = [0.4 * config.head_mass_kg * r * r] * 3
+        hb.explicitinertial = True
+        if config.wind_joints:
+            for ax_name, ax in (("x", [1.0, 0.0, 0.0]), ("y", [0.0, 1.0, 0.0])):
+                hb.add_joint(
+                    name=names.head_wind_joint(index, head.id, ax_name),
+                    type=mujoco.mjtJoint.mjJNT_HINGE,
+                    axis=ax,
+                    stiffness=config.wind_stiffness_nm_per_rad,
+                    damping=config.wind_damping_nms_per_rad,
+                    armature=1e-5,  # kg m^2: keeps the 10 g head stable at the 2 ms step
+                    range=[-0.6, 0.6],  # radians of sway
+                )
+        site_pos = np.asarray(head.picking_point, dtype=np.float64) - pivot
+        hb.add_site(
+            name=names.head_site(index, head.id),
+            pos=site_pos.tolist(),
+            quat=_quat_z_to(axis).tolist(),
+            size=[0.003, 0, 0],
+            group=4,
+            rgba=[1, 0, 1, 1],
+        )
+        head_bodies[head.id] = (hb, pivot)
+
+    # One visual mesh geom per (organ, head) group.
+    groups = np.unique(
+        np.stack([plant.face_label.astype(np.int64), plant.face_instance.astype(np.int64)]), axis=1
+    )
+    colors = plant.vertex_colors.astype(np.float64) / 255.0
+    for organ, head in groups.T.tolist():
+        mask = (plant.face_label == organ) & (plant.face_instance == head)
+        faces = plant.faces[mask]
+        used, inverse = np.unique(faces.ravel(), return_inverse=True)
+        verts = plant.vertices[used].astype(np.float64)
+        on_head = head >= 0 and organ in (FILAMENT, FRUIT_BALL) and head in head_bodies
+        parent, origin = head_bodies[head] if on_head else (body, np.zeros(3))
+        mesh = spec.add_mesh(
+            name=names.organ_mesh(index, organ, head),
+            uservert=(verts - origin).astype(np.float32).ravel(),
+            userface=inverse.astype(np.int32),
+        )
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # open surfaces have no volume
+        rgb = colors[used].mean(axis=0)
+        gname = names.organ_geom(index, organ, head)
+        parent.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=mesh.name,
+            contype=0,
+            conaffinity=0,
+            group=2,
+            density=0.0,
+            rgba=[*rgb.tolist(), 1.0],
+        )
+        records.append((gname, organ, head, index, False))
+
+    for ci, col in enumerate(plant.colliders):
+        if col.kind not in _GEOM_TYPES:
+            raise ValueError(
+                f"plant {index} collider {ci}: unknown kind {col.kind!r} (capsule, ellipsoid, sphere)"
+            )
+        on_head = col.head >= 0 and col.organ in (FILAMENT, FRUIT_BALL) and col.head in head_bodies
+        parent, origin = head_bodies[col.head] if on_head else (body, np.zeros(3))
+        gname = names.collider_geom(index, col.organ, ci, col.head if on_head else -1)
+        parent.add_geom(
+            name=gname,
+            type=_GEOM_TYPES[col.kind],
+            pos=(np.asarray(col.pos) - origin).tolist(),
+            quat=np.asarray(col.quat, dtype=np.float64).tolist(),
+            size=np.asarray(col.size, dtype=np.float64).tolist(),
+            contype=PLANT_BIT,
+            conaffinity=ARM_BIT,
+            group=3,
+            density=0.0,
+            condim=3,
+            rgba=[0.2, 0.8, 0.2, 0.4],
+        )
+        records.append((gname, col.organ, col.head, index, True))
+
+
+def _add_camera(parent: mujoco.MjsBody, name: str, cam: CameraConfig) -> None:
+    parent.add_camera(name=name, pos=list(cam.position), quat=cam.quat_mujoco().tolist(), fovy=cam.fovy_deg)
+
+
+def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) -> Scene:
+    """Build and compile a harvesting scene.
+
+    Args:
+        plants: one plant or a list (plant 0 is the target; "potted" takes exactly one).
+        config: scene options (default `SceneConfig()`).
+
+    Returns:
+        The compiled `Scene`, its data reset to the arm's `home` keyframe.
+
+    Raises:
+        ValueError: for an empty plant list, several plants with layout "potted", or malformed plants.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    config = SceneConfig() if config is None else config
+    plant_list = [plants] if isinstance(plants, Plant) else list(plants)
+    xy = plant_positions(config, len(plant_list))
+    for i, p in enumerate(plant_list):
+        if not isinstance(p, Plant):
+            raise ValueError(f"plants[{i}] is a {type(p).__name__}, expected safflower_env.plant.Plant")
+        if len(p.faces) == 0:
+            raise ValueError(f"plants[{i}] has no faces")
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "safflower_pick"
+    spec.option.timestep = config.timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.compiler.degree = False
+    # Depth precision and clipping: near 0.02 m, far 10 m (extent 2 m); offscreen buffer for 1280x960 renders.
+    spec.stat.extent = 2.0
+    spec.stat.center = [0.0, 0.0, 0.5]
+    spec.visual.map.znear = 0.01
+    spec.visual.map.zfar = 5.0
+    cams = config.rig.all_cameras
+    spec.visual.global_.offwidth = max([1280, *(c.width for c in cams)])
+    spec.visual.global_.offheight = max([960, *(c.height for c in cams)])
+    spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+
+    base_z = _add_environment(spec, config, xy)
+    positions = np.column_stack([xy, np.full(len(xy), base_z)])
+    records: list[tuple[str, int, int, int, bool]] = []
+    for i, p in enumerate(plant_list):
+        _add_plant(spec, p, i, positions[i], config, records)
+
+    # Arm on its pedestal, front (the base's -x) facing plant 0.
+    az = config.arm_azimuth_rad
+    base_xy = config.arm_distance_m * np.array([math.cos(az), math.sin(az)])
+    base_y_axis = np.array([-math.sin(az), math.cos(az)])
+    base_xy = base_xy + ARM_HOME_LATERAL_M * base_y_axis
+    mount = spec.worldbody.add_body(
+        name=names.ARM_MOUNT_BODY, pos=[*base_xy.tolist(), 0.0], quat=_yaw_quat(az).tolist()
+    )
+    if config.arm_base_height_m > 0:
+        # Pedestal: a 0.09 m radius column, visual only (the arm cannot reach below its own base).
+        h = config.arm_base_height_m
+        mount.add_geom(
+            name=names.PEDESTAL_GEOM,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[0.09, h / 2, 0],
+            pos=[0, 0, h / 2],
+            rgba=[0.3, 0.3, 0.32, 1],
+            contype=0,
+            conaffinity=0,
+            group=2,
+        )
+    frame = mount.add_frame(pos=[0.0, 0.0, config.arm_base_height_m])
+    arm = mujoco.MjSpec.from_file(str(arm_xml_path()))
+    spec.attach(arm, prefix=names.ARM_PREFIX, frame=frame)
+
+    # Cameras: sensors (fixed, then wrist) and the human render camera.
+    sensor_names = []
+    for i, cam in enumerate(config.rig.cameras):
+        _add_camera(spec.worldbody, names.sensor_camera(i), cam)
+        sensor_names.append(names.sensor_camera(i))
+    if config.rig.wrist_camera is not None:
+        _add_camera(spec.body(names.FLANGE_BODY), names.WRIST_CAMERA, config.rig.wrist_camera)
+        sensor_names.append(names.WRIST_CAMERA)
+    render_cam = CameraConfig(position=config.render_camera_position, target=config.render_camera_target)
+    spec.worldbody.add_camera(
+        name=names.RENDER_CAMERA,
+        pos=list(render_cam.position),
+        quat=render_cam.quat_mujoco().tolist(),
+        fovy=config.render_fovy_deg,
+    )
+
+    model = spec.compile()
+    data = mujoco.MjData(model)
+
+    ngeom = model.ngeom
+    geom_organ = np.full(ngeom, BACKGROUND, dtype=np.int64)
+    geom_head = np.full(ngeom, NO_INSTANCE, dtype=np.int64)
+    geom_plant = np.full(ngeom, -1, dtype=np.int64)
+    geom_is_collider = np.zeros(ngeom, dtype=bool)
+    for gname, organ, head, pi, is_col in records:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, gname)
+        geom_organ[g], geom_head[g], geom_plant[g], geom_is_collider[g] = organ, head, pi, is_col
+    head_sites, head_bodies = {}, {}
+    for pi, p in enumerate(plant_list):
+        for h in p.heads:
+            head_sites[(pi, h.id)] = mujoco.mj_name2id(
+                model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(pi, h.id)
+            )
+            head_bodies[(pi, h.id)] = mujoco.mj_name2id(
+                model, mujoco.mjtObj.mjOBJ_BODY, names.head_body(pi, h.id)
+            )
+    jids = [model.joint(n).id for n in names.ARM_JOINT_NAMES]
+    scene = Scene(
+        model=model,
+        data=data,
+        config=config,
+        plants=plant_list,
+        plant_positions=positions,
+        geom_organ=geom_organ,
+        geom_head=geom_head,
+        geom_plant=geom_plant,
+        geom_is_collider=geom_is_collider,
+        head_sites=head_sites,
+        head_bodies=head_bodies,
+        sensor_cameras=tuple(sensor_names),
+        render_camera=names.RENDER_CAMERA,
+        tcp_site=model.site(names.TCP_SITE).id,
+        arm_qpos_adr=model.jnt_qposadr[jids].astype(np.int64),
+        arm_dof_adr=model.jnt_dofadr[jids].astype(np.int64),
+        arm_actuators=np.array([model.actuator(n).id for n in names.ARM_ACTUATOR_NAMES], dtype=np.int64),
+        home_key=model.key(names.HOME_KEY).id,
+    )
+    scene.reset()
+    scene.build_time_s = time.perf_counter() - t0
+    logger.debug(
+        "built scene: %d plants, %d geoms in %.1f ms", len(plant_list), ngeom, 1e3 * scene.build_time_s
+    )
+    return scene

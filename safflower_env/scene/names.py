@@ -1,0 +1,89 @@
+"""Every MJCF element name used by SafflowerPick scenes, in one place.
+
+`MjSpec.attach` prefixes are flat, so per-plant and per-head names carry their own index:
+`plant0/head3_pick` is the picking-point site of head 3 of plant 0. Arm names are the arm MJCF's names with
+the `arm/` prefix.
+"""
+
+from __future__ import annotations
+
+from safflower_env.labels import CLASS_NAMES
+
+# --- arm (assets/arms/ur5e_cutter/ur5e_cutter.xml, attached with ARM_PREFIX) ---
+ARM_PREFIX = "arm/"
+ARM_JOINTS: tuple[str, ...] = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+"""Unprefixed joint names (the actuators carry the same names)."""
+ARM_JOINT_NAMES: tuple[str, ...] = tuple(ARM_PREFIX + j for j in ARM_JOINTS)
+ARM_ACTUATOR_NAMES: tuple[str, ...] = ARM_JOINT_NAMES
+ARM_BASE_BODY = ARM_PREFIX + "base"
+FLANGE_BODY = ARM_PREFIX + "flange"
+TCP_SITE = ARM_PREFIX + "tcp"
+HOME_KEY = ARM_PREFIX + "home"
+ARM_MOUNT_BODY = "arm_mount"
+PEDESTAL_GEOM = "pedestal"
+WRIST_CAMERA = ARM_PREFIX + "wrist_cam"
+
+# --- environment ---
+FLOOR_GEOM = "floor"
+POT_BODY = "pot"
+POT_GEOM = "pot"
+SOIL_GEOM = "soil"
+BED_GEOM = "bed"
+RENDER_CAMERA = "render_cam"
+"""The human render camera (never a sensor)."""
+SENSOR_CAMERA_PREFIX = "sensor"
+MAIN_LIGHT = "sun"
+FILL_LIGHT = "fill"
+
+
+def sensor_camera(index: int) -> str:
+    """Name of fixed sensor camera `index` (`sensor0`, `sensor1`, ...)."""
+    return f"{SENSOR_CAMERA_PREFIX}{index}"
+
+
+# --- plants ---
+def plant_prefix(plant: int) -> str:
+    """Prefix of every element of plant `plant` (`plant0/`)."""
+    return f"plant{plant}/"
+
+
+def plant_body(plant: int) -> str:
+    """Body of plant `plant`, at the stem base (`plant0`)."""
+    return f"plant{plant}"
+
+
+def head_body(plant: int, head: int) -> str:
+    """Child body carrying head `head`'s geoms and site (`plant0/head3`)."""
+    return f"{plant_prefix(plant)}head{head}"
+
+
+def head_site(plant: int, head: int) -> str:
+    """Ground-truth picking-point site; its z axis is the head axis (`plant0/head3_pick`)."""
+    return f"{plant_prefix(plant)}head{head}_pick"
+
+
+def head_wind_joint(plant: int, head: int, axis: str) -> str:
+    """Damped spring hinge of a head for wind (`plant0/head3_wind_x`, axis "x" or "y")."""
+    return f"{plant_prefix(plant)}head{head}_wind_{axis}"
+
+
+def organ_geom(plant: int, organ: int, head: int = -1) -> str:
+    """Visual mesh geom of one (organ, head) group: `plant0/stem`, `plant0/head3_filament`."""
+    organ_name = CLASS_NAMES[organ]
+    if head < 0:
+        return f"{plant_prefix(plant)}{organ_name}"
+    return f"{plant_prefix(plant)}head{head}_{organ_name}"
+
+
+def organ_mesh(plant: int, organ: int, head: int = -1) -> str:
+    """Mesh asset of one (organ, head) group (the geom name with a `_mesh` suffix)."""
+    return organ_geom(plant, organ, head) + "_mesh"
+
+
+def collider_geom(plant: int, organ: int, index: int, head: int = -1) -> str:
+    """Primitive collider `index` of `Plant.colliders`: `plant0/stem_col7`, `plant0/head3_filament_col12`.
+
+    The organ name is part of the name so that contacts can be told apart by name as well as by
+    `Scene.geom_organ`.
+    """
+    return f"{organ_geom(plant, organ, head)}_col{index}"

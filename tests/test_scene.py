@@ -1,0 +1,261 @@
+"""Tests of the arm MJCF and the scene builder (safflower_env.scene)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from plant_fixtures import make_test_plant
+
+from safflower_env.assets import arm_scene_xml_path, arm_xml_path
+from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.scene import SceneConfig, build_scene, names
+from safflower_env.sensors import SensorRigConfig
+
+DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
+DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
+DH_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
+
+
+def _dh_flange(q: np.ndarray) -> np.ndarray:
+    """(4, 4) flange pose in the base frame from the standard DH product."""
+    t = np.eye(4)
+    for theta, d, a, alpha in zip(q, DH_D, DH_A, DH_ALPHA):
+        ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
+        t = t @ np.array(
+            [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]]
+        )
+    return t
+
+
+def _warnings(data: mujoco.MjData) -> list[int]:
+    return [int(w.number) for w in data.warning]
+
+
+def _translated(plant, offset):
+    """Copy of `plant` moved by `offset` (plant frame), ground truth and colliders included."""
+    off = np.asarray(offset, dtype=np.float64)
+    heads = [
+        dataclasses.replace(h, picking_point=h.picking_point + off, ball_center=h.ball_center + off)
+        for h in plant.heads
+    ]
+    cols = [dataclasses.replace(c, pos=c.pos + off) for c in plant.colliders]
+    return dataclasses.replace(
+        plant, vertices=(plant.vertices + off).astype(np.float32), heads=heads, colliders=cols
+    )
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return make_test_plant()
+
+
+@pytest.fixture(scope="module")
+def scene(plant):
+    return build_scene(plant)
+
+
+def test_assets_locate_and_compile():
+    for path in (arm_xml_path(), arm_scene_xml_path()):
+        model = mujoco.MjModel.from_xml_path(str(path))
+        assert model.nu == 6 and model.nkey == 1
+    with pytest.raises(FileNotFoundError, match="nope.xml"):
+        from safflower_env.assets import asset_path
+
+        asset_path("assets.arms.ur5e_cutter", "nope.xml")
+
+
+def test_arm_kinematics_match_ur5e_dh():
+    model = mujoco.MjModel.from_xml_path(str(arm_xml_path()))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    flange = model.body("flange").id
+    for _ in range(20):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        t = _dh_flange(q)
+        np.testing.assert_allclose(data.xpos[flange], t[:3, 3], atol=1e-6)
+        np.testing.assert_allclose(data.xmat[flange].reshape(3, 3), t[:3, :3], atol=1e-6)
+    # The TCP lies 0.11 m along the tool axis (flange +z).
+    tcp = model.site("tcp").id
+    np.testing.assert_allclose(
+        data.site_xpos[tcp], data.xpos[flange] + 0.11 * data.xmat[flange].reshape(3, 3)[:, 2]
+    )
+
+
+def test_arm_ctrlrange_equals_joint_range_and_classes(scene):
+    m = scene.model
+    for j, a in zip(names.ARM_JOINT_NAMES, names.ARM_ACTUATOR_NAMES):
+        np.testing.assert_allclose(m.actuator(a).ctrlrange, m.joint(j).range)
+    arm_geoms = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(names.ARM_PREFIX)]
+    assert len(arm_geoms) > 10
+    for g in arm_geoms:
+        if m.geom_group[g] == 2:
+            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
+        else:
+            assert m.geom_group[g] == 3 and m.geom_contype[g] == 2 and m.geom_conaffinity[g] == 5
+
+
+def test_home_keyframe_faces_the_plant(scene):
+    tcp = scene.tcp_pos()
+    az = scene.config.arm_azimuth_rad
+    arm_dir = np.array([math.cos(az), math.sin(az)])
+    rel = (tcp - scene.plant_positions[0])[:2]
+    # TCP on the plant's side of the arm, on the line from the plant to the arm, tool axis toward the plant.
+    assert 0.1 < rel @ arm_dir < scene.config.arm_distance_m - 0.2
+    assert abs(rel[0] * arm_dir[1] - rel[1] * arm_dir[0]) < 0.005
+    assert scene.tcp_axis()[:2] @ -arm_dir > 0.99
+    heights = [scene.plant_positions[0, 2] + h.picking_point[2] for h in scene.plants[0].heads]
+    assert min(heights) - 0.15 < tcp[2] < max(heights) + 0.15
+
+
+def test_position_servos_track_at_20hz(scene):
+    m, d = scene.model, scene.data
+    scene.reset()
+    q0 = d.qpos[scene.arm_qpos_adr].copy()
+    d.ctrl[scene.arm_actuators] = q0 + 0.05
+    peak = np.zeros(6)
+    for k in range(100):  # 0.2 s = 4 control steps at 20 Hz
+        mujoco.mj_step(m, d)
+        frac = (d.qpos[scene.arm_qpos_adr] - q0) / 0.05
+        peak = np.maximum(peak, frac)
+        if k == 24:  # one 50 ms control step
+            assert np.all(frac > 0.85), frac
+    assert np.all(np.abs(frac - 1) < 0.02), frac
+    assert np.all(peak < 1.1), peak
+    scene.reset()
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        SceneConfig(),
+        SceneConfig(wind_joints=True),
+        SceneConfig(layout="row", rig=SensorRigConfig.preset("rig3_wrist")),
+    ],
+    ids=["potted", "wind", "row"],
+)
+def test_one_second_of_random_control_has_no_warnings(plant, config):
+    plants = [plant] if config.layout == "potted" else [make_test_plant(i) for i in range(5)]
+    scene = build_scene(plants, config)
+    m, d = scene.model, scene.data
+    rng = np.random.default_rng(1)
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    home = d.ctrl.copy()
+    steps_per_ctrl = 25  # 20 Hz control at the 2 ms time step
+    for _ in range(int(1.0 / (m.opt.timestep * steps_per_ctrl))):
+        # Pseudo-random targets around home (+-0.5 rad) within the ctrl range, held for one control step.
+        d.ctrl[:] = np.clip(home + rng.uniform(-0.5, 0.5, m.nu), lo, hi)
+        mujoco.mj_step(m, d, nstep=steps_per_ctrl)
+    assert _warnings(d) == [0] * len(d.warning)
+    assert np.all(np.isfinite(d.qpos))
+
+
+def test_scene_names_and_lookup_arrays(scene, plant):
+    m = scene.model
+    for name in (names.FLOOR_GEOM, names.POT_GEOM):
+        scene.id("geom", name)
+    for name in (names.TCP_SITE, *(names.head_site(0, h.id) for h in plant.heads)):
+        scene.id("site", name)
+    assert scene.sensor_cameras == ("sensor0",)
+    scene.id("camera", names.RENDER_CAMERA)
+    assert names.RENDER_CAMERA not in scene.sensor_cameras
+    with pytest.raises(KeyError, match="no geom named 'nope'"):
+        scene.id("geom", "nope")
+    # One mesh geom per (organ, head) group, visual only, coloured by the group's mean vertex colour.
+    groups = set(zip(plant.face_label.tolist(), plant.face_instance.tolist()))
+    meshes = np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
+    assert len(meshes) == len(groups)
+    for g in meshes:
+        organ, head = int(scene.geom_organ[g]), int(scene.geom_head[g])
+        assert (organ, head) in groups
+        assert m.geom(g).name == names.organ_geom(0, organ, head)
+        assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
+        mask = (plant.face_label == organ) & (plant.face_instance == head)
+        mean = plant.vertex_colors[np.unique(plant.faces[mask])].mean(axis=0) / 255
+        np.testing.assert_allclose(m.geom_rgba[g, :3], mean, atol=1e-5)
+        if head >= 0:
+            assert m.geom_bodyid[g] == scene.head_bodies[(0, head)]
+    # Colliders: one per Plant.colliders entry, named by organ, colliding with the arm only.
+    cols = np.flatnonzero(scene.geom_is_collider)
+    assert len(cols) == len(plant.colliders)
+    for g in cols:
+        assert CLASS_NAMES[scene.geom_organ[g]] in m.geom(g).name
+        assert m.geom_contype[g] == 4 and m.geom_conaffinity[g] == 2
+    assert np.all(scene.geom_organ[scene.geom_plant < 0] == -1)
+    assert set(scene.geom_organ[cols].tolist()) == {FILAMENT, FRUIT_BALL, LEAF, STEM}
+
+
+def test_picking_sites_match_ground_truth(scene, plant):
+    pts, axes = scene.picking_points(0)
+    for h, p, a in zip(plant.heads, pts, axes):
+        np.testing.assert_allclose(p, scene.plant_positions[0] + h.picking_point, atol=1e-9)
+        np.testing.assert_allclose(a, h.axis, atol=1e-9)
+    t = scene.plant_to_world(0)
+    np.testing.assert_allclose(t[:3, 3], [0.0, 0.0, scene.config.pot_height_m])
+
+
+def test_arm_contact_with_filament_collider_is_classified(plant):
+    probe = build_scene(plant)
+    tcp_plant = probe.tcp_pos() - probe.plant_positions[0]
+    # Move the plant so that head 0's filament collider centre sits on the home TCP.
+    fil = next(c for c in plant.colliders if c.organ == FILAMENT and c.head == 0)
+    scene = build_scene(_translated(plant, tcp_plant - fil.pos))
+    mujoco.mj_forward(scene.model, scene.data)
+    contacts = scene.arm_contacts()
+    assert ("filament", 0, 0) in contacts
+    assert all(organ in CLASS_NAMES for organ, _, _ in contacts)
+    # Plant colliders never touch each other, the pot or the floor.
+    m, d = scene.model, scene.data
+    for c in d.contact[: d.ncon]:
+        bodies = {m.body(m.geom_bodyid[g]).name for g in (c.geom1, c.geom2)}
+        assert any(b.startswith(names.ARM_PREFIX) for b in bodies), bodies
+
+
+def test_wind_joints_spring_back(plant):
+    scene = build_scene(plant, SceneConfig(wind_joints=True))
+    m, d = scene.model, scene.data
+    jid = scene.id("joint", names.head_wind_joint(0, 0, "x"))
+    np.testing.assert_allclose(d.qpos[scene.arm_qpos_adr], m.key_qpos[scene.home_key][scene.arm_qpos_adr])
+    rest, _ = scene.picking_points(0)
+    d.qpos[m.jnt_qposadr[jid]] = 0.3
+    mujoco.mj_forward(m, d)
+    moved, _ = scene.picking_points(0)
+    assert np.linalg.norm(moved[0] - rest[0]) > 0.005
+    mujoco.mj_step(m, d, nstep=1000)  # 2 s: the damped spring settles (gravity sags it slightly)
+    settled, _ = scene.picking_points(0)
+    assert np.linalg.norm(settled[0] - rest[0]) < 0.005
+    assert _warnings(d) == [0] * len(d.warning)
+
+
+def test_row_layout_spacing_and_target_in_middle():
+    plants = [make_test_plant(i) for i in range(7)]
+    config = SceneConfig(layout="row", row_spacing_m=0.35, in_row_spacing_m=0.12, row_count=2)
+    scene = build_scene(plants, config)
+    xy = scene.plant_positions[:, :2]
+    np.testing.assert_allclose(xy[0], 0.0)
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(xy))
+    assert d.min() == pytest.approx(0.12)
+    # Neighbours on both sides of the target in its row; nothing between the target and the arm.
+    arm_dir = np.array([math.cos(config.arm_azimuth_rad), math.sin(config.arm_azimuth_rad)])
+    along_row = xy @ np.array([-arm_dir[1], arm_dir[0]])
+    assert (along_row > 0.05).any() and (along_row < -0.05).any()
+    assert np.all(xy @ arm_dir < 1e-9)
+    scene.id("geom", names.BED_GEOM)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="row_spacing_m"):
+        SceneConfig(row_spacing_m=0.5)
+    with pytest.raises(ValueError, match="layout"):
+        SceneConfig(layout="field")
+    with pytest.raises(ValueError, match="arm_distance_m"):
+        SceneConfig(arm_distance_m=2.0)
+    with pytest.raises(ValueError, match="exactly one plant"):
+        build_scene([make_test_plant(0), make_test_plant(1)])
+    with pytest.raises(ValueError, match="at least one plant"):
+        build_scene([])
