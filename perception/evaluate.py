@@ -1,0 +1,182 @@
+"""``safflower eval-seg``: evaluate segmentation weights on a dataset split.
+
+Each cloud is sampled to N points with a generator seeded by ``(seed, cloud index)`` (deterministic),
+normalised, segmented, and scored on those N points. JSON keys: ``accuracy``, ``iou`` (per class), ``miou``
+(class mean of the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n_clouds``,
+``model``, ``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``seed``, ``confusion``);
+fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in the order given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from perception.data import CloudDataset
+from perception.metrics import confusion_matrix, summarize
+from safflower_env.labels import CLASS_NAMES
+
+log = logging.getLogger(__name__)
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``"auto"`` -> CUDA when available else CPU; otherwise ``torch.device(name)``."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        return torch.device(name)
+    except RuntimeError as exc:
+        raise ValueError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N") from exc
+
+
+@torch.inference_mode()
+def evaluate_model(
+    model: nn.Module,
+    dataset: CloudDataset,
+    device: torch.device | str = "cpu",
+    seed: int = 0,
+    batch_size: int = 8,
+    keep_predictions: bool = False,
+) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Segment every cloud of ``dataset`` (deterministic sampling) and score it.
+
+    Returns:
+        ``(metrics, predictions)``: :func:`perception.metrics.summarize` output plus ``"loss"`` (mean
+        cross-entropy), and, with ``keep_predictions``, one ``(points (N, 6), labels (N,), pred (N,))`` per
+        cloud.
+    """
+    was_training = model.training
+    model.eval()
+    device = torch.device(device)
+    cms, kept, losses = [], [], []
+    for start in range(0, len(dataset), batch_size):
+        xs, ys = zip(
+            *(dataset.eval_sample(i, seed) for i in range(start, min(start + batch_size, len(dataset))))
+        )
+        x = torch.from_numpy(np.stack(xs)).to(device)
+        y = torch.from_numpy(np.stack(ys)).to(device)
+        logits = model(x)
+        losses.append(float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))))
+        pred = logits.argmax(-1).cpu().numpy()
+        for xi, yi, pi in zip(xs, ys, pred):
+            cms.append(confusion_matrix(yi, pi, logits.shape[-1]))
+            if keep_predictions:
+                kept.append((xi, yi, pi))
+    model.train(was_training)
+    metrics = summarize(cms)
+    metrics["loss"] = float(np.mean(losses))
+    return metrics, kept
+
+
+def save_confusion_png(cm: np.ndarray, path: str | Path, title: str = "") -> None:
+    """Row-normalised confusion matrix heat map (rows: true class) with counts."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cm = np.asarray(cm, dtype=np.float64)
+    norm = cm / np.maximum(cm.sum(1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(5, 4.4))
+    ax.imshow(norm, cmap="Blues", vmin=0, vmax=1)
+    for i in range(len(cm)):
+        for j in range(len(cm)):
+            ax.text(j, i, f"{norm[i, j]:.2f}\n{int(cm[i, j])}", ha="center", va="center", fontsize=8,
+                    color="white" if norm[i, j] > 0.5 else "black")  # fmt: skip
+    ax.set_xticks(range(len(cm)), CLASS_NAMES[: len(cm)], rotation=30)
+    ax.set_yticks(range(len(cm)), CLASS_NAMES[: len(cm)])
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def markdown_table(results: list[dict]) -> str:
+    """A table like the paper's Table 3 (percent), plus the per-cloud mIoU and parameter count."""
+    head = ["Model", "Profile", "Accuracy (%)", *(f"IoU {c} (%)" for c in CLASS_NAMES), "mIoU (%)"]
+    head += ["mIoU per cloud (%)", "Params"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        ious = [("-" if r["iou"][c] is None else f"{100 * r['iou'][c]:.2f}") for c in CLASS_NAMES]
+        row = [r["model"], r["profile"], f"{100 * r['accuracy']:.2f}", *ious, f"{100 * r['miou']:.2f}"]
+        row += [f"{100 * r['miou_per_cloud']:.2f}", f"{r['params']:,}"]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``safflower eval-seg``."""
+    parser.add_argument("--weights", nargs="+", required=True, help="checkpoint files (RUN/best.pt) or names")
+    parser.add_argument("--data", required=True, help="dataset folder with train/ val/ test/")
+    parser.add_argument("--split", default="test", help="split to evaluate (default: test)")
+    parser.add_argument("--json", required=True, help="output JSON file")
+    parser.add_argument(
+        "--save-predictions", metavar="PDIR", help="write one .npz per cloud (points, labels, pred)"
+    )
+    parser.add_argument("--markdown", action="store_true", help="print a Table-3-style markdown table")
+    parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: as trained)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the per-cloud point sampling")
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate each ``--weights`` file; write JSON (+ confusion PNGs); print a summary or markdown table."""
+    from perception.models import load_checkpoint
+    from perception.segment import resolve_weights
+
+    device = resolve_device(args.device)
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    results = []
+    for w in args.weights:
+        path = resolve_weights(w)
+        model, meta = load_checkpoint(path, map_location=device)
+        n = args.num_points or int(meta.get("num_points", 1024))
+        dataset = CloudDataset(args.data, args.split, num_points=n)
+        keep = args.save_predictions is not None
+        metrics, preds = evaluate_model(
+            model, dataset, device, args.seed, args.batch_size, keep_predictions=keep
+        )
+        result = {
+            "accuracy": metrics["accuracy"],
+            "iou": metrics["iou"],
+            "miou": metrics["miou"],
+            "miou_per_cloud": metrics["miou_per_cloud"],
+            "n_clouds": metrics["n_clouds"],
+            "model": meta["name"],
+            "profile": meta["profile"],
+            "params": meta["params"],
+            "weights": str(path),
+            "split": args.split,
+            "num_points": n,
+            "seed": args.seed,
+            "confusion": metrics["confusion"],
+        }
+        results.append(result)
+        tag = "" if len(args.weights) == 1 else f"_{meta['name']}_{len(results)}"
+        save_confusion_png(np.array(metrics["confusion"]), out.with_name(f"{out.stem}{tag}_confusion.png"),
+                           title=f"{meta['name']} ({meta['profile']}) on {args.split}")  # fmt: skip
+        if keep:
+            pdir = Path(args.save_predictions) / (meta["name"] if len(args.weights) > 1 else "")
+            pdir.mkdir(parents=True, exist_ok=True)
+            for f, (x, y, p) in zip(dataset.files, preds):
+                np.savez(pdir / f.name, points=x, labels=y, pred=p.astype(np.int64))
+        if not args.markdown:
+            ious = ", ".join(f"{c} {v:.3f}" for c, v in result["iou"].items() if v is not None)
+            print(f"{meta['name']} ({meta['profile']}) {args.split}: n={result['n_clouds']} "
+                  f"acc {result['accuracy']:.4f} mIoU {result['miou']:.4f} "
+                  f"mIoU/cloud {result['miou_per_cloud']:.4f} [{ious}]")  # fmt: skip
+    out.write_text(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+    if args.markdown:
+        print(markdown_table(results))
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,202 @@
+"""Building blocks of the PointNet family and PointSafNet: shared MLP layers, DSC, Star Block, CAA.
+
+Tensors are channels-last. Grouped neighbourhoods are ``(B, S, K, C)`` (S centroids, K neighbours each);
+per-point features are ``(B, S, C)``.
+
+Star Block (StarNet) and Contextual Anchor Attention (PKINet) are image blocks: their 7x7 and strip kernels
+assume neighbouring grid cells are neighbours in space. In a grouped point tensor they are not (the S axis is
+in farthest-point order, the K axis in index order), so a literal port depends on point order. Each block
+therefore has two forms:
+
+- order-safe (default, ``literal=False``): every spatial kernel is replaced by an operator over point
+  neighbourhoods that does not depend on point order: the depthwise kernel becomes a per-channel mix of each
+  point with the mean of its neighbourhood (:class:`NeighbourhoodDepthwise`); CAA's local average pool
+  becomes a mean over each point's k nearest neighbours and its strip convolutions become per-channel weights
+  over the neighbours ranked by distance (:class:`RankedDepthwise`).
+- literal (``literal=True``): the image layers applied to the ``(B, C, K, S)`` / ``(B, C, S, 1)`` tensor as
+  in the original code (kept for comparison; not permutation invariant).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from perception.models.grouping import index_points, knn
+
+
+class BatchNormLast(nn.BatchNorm1d):
+    """BatchNorm over the last (channel) axis of a tensor of any rank."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape
+        return super().forward(x.reshape(-1, shape[-1])).reshape(shape)
+
+
+class LinearBNReLU(nn.Module):
+    """Shared per-point MLP layer (the 1x1 convolution of PointNet): Linear -> BN -> ReLU on the last axis."""
+
+    def __init__(self, in_channels: int, out_channels: int, relu: bool = True) -> None:
+        super().__init__()
+        self.linear = nn.Linear(in_channels, out_channels, bias=False)
+        self.bn = BatchNormLast(out_channels)
+        self.relu = relu
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.bn(self.linear(x))
+        return F.relu(x) if self.relu else x
+
+
+def _to_image(x: torch.Tensor) -> torch.Tensor:
+    """(B, S, K, C) -> (B, C, K, S), the layout the reference PointNet++ code convolves."""
+    return x.permute(0, 3, 2, 1)
+
+
+def _from_image(x: torch.Tensor) -> torch.Tensor:
+    return x.permute(0, 3, 2, 1)
+
+
+class NeighbourhoodDepthwise(nn.Module):
+    """Order-safe depthwise "spatial" kernel: ``y_c = a_c * x_c + b_c * mean_K(x_c) + bias_c``.
+
+    The point analogue of a depthwise k x k convolution: each channel mixes a point with its neighbourhood
+    (the K axis of a grouped tensor), independently of neighbour order. Initialised to identity.
+    """
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.self_weight = nn.Parameter(torch.ones(channels))
+        self.context_weight = nn.Parameter(torch.zeros(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C) -> (B, S, K, C)."""
+        return x * self.self_weight + x.mean(dim=2, keepdim=True) * self.context_weight + self.bias
+
+
+class LiteralDepthwise(nn.Module):
+    """Image-style depthwise k x k convolution over the (K, S) axes of a grouped tensor (order dependent)."""
+
+    def __init__(self, channels: int, kernel_size: int) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(channels, channels, kernel_size, padding=kernel_size // 2, groups=channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C) -> (B, S, K, C)."""
+        return _from_image(self.conv(_to_image(x)))
+
+
+def make_depthwise(channels: int, literal: bool, kernel_size: int) -> nn.Module:
+    """Depthwise spatial operator: :class:`LiteralDepthwise` or :class:`NeighbourhoodDepthwise`."""
+    return LiteralDepthwise(channels, kernel_size) if literal else NeighbourhoodDepthwise(channels)
+
+
+class DepthwiseSeparable(nn.Module):
+    """Depth-wise separable replacement of a shared-MLP layer: depthwise -> pointwise Linear -> BN -> ReLU.
+
+    The order-safe depthwise step mixes each neighbour with its neighbourhood mean (3 parameters per channel);
+    the literal one is a 3x3 depthwise convolution over the grouped tensor. On PointNet++'s 1x1 MLP a DSC
+    layer has slightly *more* parameters than the plain layer it replaces (depthwise weights + the same
+    pointwise matrix).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, literal: bool = False) -> None:
+        super().__init__()
+        self.depthwise = make_depthwise(in_channels, literal, kernel_size=3)
+        self.pointwise = LinearBNReLU(in_channels, out_channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C_in) -> (B, S, K, C_out)."""
+        return self.pointwise(self.depthwise(x))
+
+
+class StarBlock(nn.Module):
+    """StarNet's Star Block on a grouped tensor, residual.
+
+    Order: depthwise + BN -> two parallel Linear expansions to ``expansion * C`` -> star operation
+    ``ReLU6(f1) * f2`` -> Linear back to C + BN -> depthwise -> residual add.
+    """
+
+    def __init__(self, channels: int, expansion: int = 4, literal: bool = False) -> None:
+        super().__init__()
+        if expansion < 1:
+            raise ValueError(f"StarBlock expansion must be >= 1, got {expansion}")
+        self.dw1 = make_depthwise(channels, literal, kernel_size=7)
+        self.bn1 = BatchNormLast(channels)
+        self.expand = nn.Linear(channels, 2 * expansion * channels)
+        self.project = nn.Linear(expansion * channels, channels, bias=False)
+        self.bn2 = BatchNormLast(channels)
+        self.dw2 = make_depthwise(channels, literal, kernel_size=7)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C) -> (B, S, K, C)."""
+        h = self.bn1(self.dw1(x))
+        f1, f2 = self.expand(h).chunk(2, dim=-1)
+        h = self.bn2(self.project(F.relu6(f1) * f2))
+        return x + self.dw2(h)
+
+
+class RankedDepthwise(nn.Module):
+    """Order-safe strip convolution: per-channel weights over a point's ``k`` distance-ranked neighbours.
+
+    ``y[s, c] = sum_j w[c, j] * x[nbr_j(s), c] + bias_c``, with ``nbr_0(s) = s``. Initialised to identity.
+    """
+
+    def __init__(self, channels: int, k: int) -> None:
+        super().__init__()
+        weight = torch.zeros(channels, k)
+        weight[:, 0] = 1.0
+        self.weight = nn.Parameter(weight)
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, C), idx: (B, S, k') distance-sorted neighbour indices (k' <= k) -> (B, S, C)."""
+        k = idx.shape[-1]
+        gathered = index_points(x, idx)  # (B, S, k', C)
+        return torch.einsum("bskc,ck->bsc", gathered, self.weight[:, :k]) + self.bias
+
+
+class ContextualAnchorAttention(nn.Module):
+    """PKINet's Contextual Anchor Attention as a gate on per-point features: ``y = x + x * A``.
+
+    ``A = sigmoid(Linear(strip(strip(Linear(local_mean(x))))))`` with values in (0, 1). Order-safe form: the
+    local average pool is a mean over each point's ``pool_k`` nearest neighbours and each strip convolution a
+    :class:`RankedDepthwise` over ``strip_k`` ranked neighbours. Literal form: 7x7 average pool, 1x11 and 11x1
+    depthwise convolutions over the ``(B, C, S, 1)`` image of the features in sampling order. The 1x1 layers
+    carry no norm or activation, as in PKINet.
+    """
+
+    def __init__(self, channels: int, literal: bool = False, pool_k: int = 8, strip_k: int = 11) -> None:
+        super().__init__()
+        self.literal = literal
+        self.pool_k = pool_k
+        self.strip_k = strip_k
+        self.conv1 = nn.Linear(channels, channels)
+        self.conv2 = nn.Linear(channels, channels)
+        if literal:
+            self.pool = nn.AvgPool2d(7, stride=1, padding=3, count_include_pad=False)
+            self.h_strip = nn.Conv2d(
+                channels, channels, (1, strip_k), padding=(0, strip_k // 2), groups=channels
+            )
+            self.v_strip = nn.Conv2d(
+                channels, channels, (strip_k, 1), padding=(strip_k // 2, 0), groups=channels
+            )
+        else:
+            self.h_strip = RankedDepthwise(channels, strip_k)
+            self.v_strip = RankedDepthwise(channels, strip_k)
+
+    def forward(self, xyz: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """xyz: (B, S, 3) point coordinates, x: (B, S, C) features -> (B, S, C)."""
+        if self.literal:
+            img = x.transpose(1, 2).unsqueeze(-1)  # (B, C, S, 1)
+            h = self.conv1(self.pool(img).squeeze(-1).transpose(1, 2))
+            h = h.transpose(1, 2).unsqueeze(-1)
+            h = self.v_strip(self.h_strip(h)).squeeze(-1).transpose(1, 2)
+        else:
+            _, idx = knn(max(self.pool_k, self.strip_k), xyz)
+            local = index_points(x, idx[..., : self.pool_k]).mean(dim=2)
+            strip_idx = idx[..., : self.strip_k]
+            h = self.v_strip(self.h_strip(self.conv1(local), strip_idx), strip_idx)
+        attention = torch.sigmoid(self.conv2(h))
+        return x + x * attention

@@ -1,0 +1,216 @@
+"""Point grouping for PointNet-family networks: farthest point sampling, ball query, k-NN, 3-NN interpolation.
+
+Every function computes *indices* (no gradient is needed through index selection) and has two backends:
+
+- ``"fast"``: CPU-side libraries (``fpsample`` exact FPS, ``scipy.spatial.cKDTree``) on the tensor's numpy
+  view; used automatically for CPU tensors.
+- ``"torch"``: plain torch (a sequential FPS loop, ``cdist`` + ``topk``); used automatically on GPU, and
+  selectable on CPU for benchmarks with :func:`grouping_backend`.
+
+Both backends select the same sets (up to exact distance ties):
+
+- FPS starts from the point farthest from the cloud's centroid (order independent, so the networks are
+  invariant to permutations of their input points; the reference implementation draws an unseeded random
+  start).
+- Ball query returns the *nearest* ``k`` points within ``radius`` (distance-sorted), padded with the nearest
+  point (the centroid itself). The reference returns the first ``k`` in index order, which depends on point
+  order; both agree exactly whenever the ball holds at most ``k`` points.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from typing import Literal
+
+import fpsample
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+Backend = Literal["auto", "fast", "torch"]
+_BACKENDS = ("auto", "fast", "torch")
+_backend: Backend = "auto"
+
+
+def set_grouping_backend(name: Backend) -> None:
+    """Select the grouping backend: ``"auto"`` (fast on CPU, torch on GPU), ``"fast"`` or ``"torch"``."""
+    global _backend
+    if name not in _BACKENDS:
+        raise ValueError(f"grouping backend must be one of {_BACKENDS}, got {name!r}")
+    _backend = name
+
+
+def get_grouping_backend() -> Backend:
+    """The globally selected grouping backend."""
+    return _backend
+
+
+@contextlib.contextmanager
+def grouping_backend(name: Backend) -> Iterator[None]:
+    """Context manager that selects a grouping backend and restores the previous one on exit."""
+    previous = _backend
+    set_grouping_backend(name)
+    try:
+        yield
+    finally:
+        set_grouping_backend(previous)
+
+
+def _use_fast(t: torch.Tensor) -> bool:
+    if _backend == "auto":
+        return t.device.type == "cpu"
+    if _backend == "fast":
+        return True
+    return False
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().to("cpu", torch.float32).contiguous().numpy()
+
+
+def fps_start_index(xyz: torch.Tensor) -> torch.Tensor:
+    """Index of each cloud's point farthest from its centroid.
+
+    Args:
+        xyz: (B, N, 3) coordinates.
+
+    Returns:
+        (B,) int64 start indices for farthest point sampling (independent of point order up to ties).
+    """
+    centre = xyz.mean(dim=1, keepdim=True)
+    return ((xyz - centre) ** 2).sum(-1).argmax(dim=1)
+
+
+def farthest_point_sample(xyz: torch.Tensor, npoint: int) -> torch.Tensor:
+    """Farthest point sampling.
+
+    Args:
+        xyz: (B, N, 3) coordinates.
+        npoint: number of samples S (clamped to N).
+
+    Returns:
+        (B, S) int64 indices on ``xyz.device``, in sampling order (the first is :func:`fps_start_index`).
+    """
+    b, n, _ = xyz.shape
+    s = min(int(npoint), n)
+    start = fps_start_index(xyz)
+    if _use_fast(xyz):
+        pts = _np(xyz)
+        st = start.cpu().numpy()
+        out = np.empty((b, s), dtype=np.int64)
+        for i in range(b):
+            out[i] = fpsample.fps_sampling(pts[i], s, start_idx=int(st[i])).astype(np.int64)
+        return torch.from_numpy(out).to(xyz.device)
+    return _fps_torch(xyz, s, start)
+
+
+def _fps_torch(xyz: torch.Tensor, s: int, start: torch.Tensor) -> torch.Tensor:
+    b, n, _ = xyz.shape
+    idx = torch.zeros(b, s, dtype=torch.long, device=xyz.device)
+    dist = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype)
+    farthest = start
+    batch = torch.arange(b, device=xyz.device)
+    for i in range(s):
+        idx[:, i] = farthest
+        centroid = xyz[batch, farthest].unsqueeze(1)
+        dist = torch.minimum(dist, ((xyz - centroid) ** 2).sum(-1))
+        farthest = dist.argmax(dim=1)
+    return idx
+
+
+def ball_query(radius: float, k: int, xyz: torch.Tensor, new_xyz: torch.Tensor) -> torch.Tensor:
+    """Nearest ``k`` points within ``radius`` of each query centre, padded with the nearest point.
+
+    Args:
+        radius: ball radius in the (normalised) coordinate units.
+        k: neighbours per centre (clamped to N).
+        xyz: (B, N, 3) points.
+        new_xyz: (B, S, 3) query centres (normally a subset of ``xyz``).
+
+    Returns:
+        (B, S, k) int64 indices into ``xyz``, sorted by distance.
+    """
+    b, n, _ = xyz.shape
+    k = min(int(k), n)
+    if _use_fast(xyz):
+        pts, qs = _np(xyz), _np(new_xyz)
+        out = np.empty((b, qs.shape[1], k), dtype=np.int64)
+        for i in range(b):
+            tree = cKDTree(pts[i])
+            _, idx = tree.query(qs[i], k=k, distance_upper_bound=radius * (1 + 1e-6))
+            idx = np.asarray(idx).reshape(qs.shape[1], k)
+            first = idx[:, :1]
+            first = np.where(first >= n, tree.query(qs[i], k=1)[1][:, None], first)
+            out[i] = np.where(idx >= n, first, idx)
+        return torch.from_numpy(out).to(xyz.device)
+    d = torch.cdist(new_xyz, xyz)
+    vals, idx = d.masked_fill(d > radius * (1 + 1e-6), float("inf")).topk(k, dim=-1, largest=False)
+    first = torch.where(torch.isinf(vals[..., :1]), d.argmin(-1, keepdim=True), idx[..., :1])
+    return torch.where(torch.isinf(vals), first.expand_as(idx), idx)
+
+
+def knn(k: int, xyz: torch.Tensor, new_xyz: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``k`` nearest points of ``xyz`` to each query (the query itself included when it is in ``xyz``).
+
+    Args:
+        k: neighbours per query (clamped to N).
+        xyz: (B, N, 3) points.
+        new_xyz: (B, S, 3) queries; ``None`` queries ``xyz`` itself.
+
+    Returns:
+        ``(dist, idx)``: (B, S, k) Euclidean distances (differentiable w.r.t. the inputs) and int64 indices,
+        sorted by distance.
+    """
+    q = xyz if new_xyz is None else new_xyz
+    b, n, _ = xyz.shape
+    k = min(int(k), n)
+    if _use_fast(xyz):
+        pts, qs = _np(xyz), _np(q)
+        out = np.empty((b, qs.shape[1], k), dtype=np.int64)
+        for i in range(b):
+            _, idx = cKDTree(pts[i]).query(qs[i], k=k)
+            out[i] = np.asarray(idx).reshape(qs.shape[1], k)
+        idx_t = torch.from_numpy(out).to(xyz.device)
+    else:
+        idx_t = torch.cdist(q, xyz).topk(k, dim=-1, largest=False)[1]
+    dist = (index_points(xyz, idx_t) - q.unsqueeze(2)).norm(dim=-1)
+    return dist, idx_t
+
+
+def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Gather rows of ``points`` per batch.
+
+    Args:
+        points: (B, N, C) values.
+        idx: (B, ...) int64 indices into N.
+
+    Returns:
+        (B, ..., C) gathered values.
+    """
+    b = points.shape[0]
+    flat = idx.reshape(b, -1)
+    out = torch.gather(points, 1, flat.unsqueeze(-1).expand(-1, -1, points.shape[-1]))
+    return out.reshape(*idx.shape, points.shape[-1])
+
+
+def three_nn_interpolate(
+    xyz_to: torch.Tensor, xyz_from: torch.Tensor, feats_from: torch.Tensor
+) -> torch.Tensor:
+    """Inverse-distance-weighted interpolation from the 3 nearest known points (PointNet++ FP layers).
+
+    Args:
+        xyz_to: (B, N, 3) points that receive features.
+        xyz_from: (B, S, 3) points that carry features.
+        feats_from: (B, S, C) their features.
+
+    Returns:
+        (B, N, C) interpolated features (copied when S == 1).
+    """
+    s = xyz_from.shape[1]
+    if s == 1:
+        return feats_from.expand(-1, xyz_to.shape[1], -1)
+    dist, idx = knn(3, xyz_from, xyz_to)
+    weight = 1.0 / (dist.detach() + 1e-8)
+    weight = weight / weight.sum(-1, keepdim=True)
+    return (index_points(feats_from, idx) * weight.unsqueeze(-1)).sum(dim=2)

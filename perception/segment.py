@@ -1,0 +1,111 @@
+"""Per-point organ segmentation of a whole cloud with trained weights (the env's and the demo's entry point).
+
+``Segmenter.from_weights("pointsafnet")`` loads the shipped ``assets/weights/pointsafnet.pt``; ``predict``
+samples N points, normalises them (``perception.data.normalize_points``), runs the network and gives every
+one of the M input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+from torch import nn
+
+from perception.data import normalize_points, sample_indices
+from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
+
+
+def shipped_weights_path(name: str) -> Path:
+    """Path of the shipped weights ``assets/weights/<name>.pt`` (it may not exist)."""
+    return Path(str(importlib.resources.files("assets").joinpath("weights", f"{name}.pt")))
+
+
+def resolve_weights(path_or_name: str | Path) -> Path:
+    """A checkpoint path, or a model name (``"pointsafnet"``, ...) meaning its shipped weights.
+
+    Raises:
+        FileNotFoundError: neither an existing file nor a shipped model (the message says how to train one).
+    """
+    p = Path(path_or_name)
+    if p.is_file():
+        return p
+    if str(path_or_name) in MODEL_NAMES:
+        shipped = shipped_weights_path(str(path_or_name))
+        if shipped.is_file():
+            return shipped
+        raise FileNotFoundError(
+            f"shipped weights {shipped} are missing; " + TRAIN_HINT.format(model=path_or_name)
+            + f" and copy RUN/best.pt to {shipped}"
+        )  # fmt: skip
+    raise FileNotFoundError(
+        f"no weights file {p} (and not a model name: {', '.join(MODEL_NAMES)}); "
+        + TRAIN_HINT.format(model="pointsafnet")
+    )
+
+
+class Segmenter:
+    """A trained segmentation network wrapped for whole clouds.
+
+    Args:
+        model: network from ``perception.models.load_checkpoint`` (or ``build_model``).
+        meta: checkpoint metadata (``num_points`` is used when ``num_points`` is None).
+        num_points: points N fed to the network per cloud.
+        device: torch device for inference.
+    """
+
+    def __init__(
+        self,
+        model: nn.Module,
+        meta: dict | None = None,
+        num_points: int | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.meta = dict(meta or {})
+        self.num_points = int(num_points or self.meta.get("num_points", 1024))
+        if self.num_points < 1:
+            raise ValueError(f"num_points must be >= 1, got {self.num_points}")
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+
+    @classmethod
+    def from_weights(
+        cls, path_or_name: str | Path = "pointsafnet", num_points: int | None = None, device: str = "cpu"
+    ) -> Segmenter:
+        """Load a checkpoint file or a shipped model by name (see :func:`resolve_weights`)."""
+        model, meta = load_checkpoint(resolve_weights(path_or_name), map_location=device)
+        return cls(model, meta, num_points=num_points, device=device)
+
+    @property
+    def name(self) -> str:
+        return str(self.meta.get("name", type(self.model).__name__))
+
+    @torch.inference_mode()
+    def predict(self, points: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Label every point of a cloud.
+
+        Args:
+            points: (M, 6) float xyz (metres) + rgb (0..1).
+            rng: generator for the choice of the N network points; None uses a fixed seed (deterministic).
+
+        Returns:
+            (M,) int64 class ids (``safflower_env.labels``).
+        """
+        points = np.asarray(points, dtype=np.float32)
+        if points.ndim != 2 or points.shape[1] != 6 or len(points) == 0:
+            raise ValueError(f"points must be a non-empty (M, 6) xyz+rgb array, got shape {points.shape}")
+        if not np.isfinite(points).all():
+            raise ValueError("points contain NaN or inf; drop invalid depth pixels before segmenting")
+        rng = np.random.default_rng(0) if rng is None else rng
+        idx = sample_indices(len(points), self.num_points, rng)
+        x = torch.from_numpy(normalize_points(points[idx])).unsqueeze(0).to(self.device)
+        pred = self.model(x)[0].argmax(-1).cpu().numpy().astype(np.int64)
+        if len(points) <= self.num_points:  # every point was sampled at least once
+            out = np.empty(len(points), dtype=np.int64)
+            out[idx] = pred
+            return out
+        _, nearest = cKDTree(points[idx, :3]).query(points[:, :3], k=1)
+        return pred[nearest]

@@ -1,0 +1,345 @@
+"""``safflower train``: train a segmentation network on a generated dataset.
+
+Adam + cross-entropy, augmentation (rotation about z, scale, jitter, brightness), N points resampled per
+cloud every epoch, cosine learning-rate decay, checkpoint selection on the *validation* mIoU (never test).
+The run folder gets ``best.pt`` (best val mIoU), ``last.pt`` (with optimiser state, for ``--resume``),
+``metrics.csv`` (one row per epoch), ``curves.png`` (loss and mIoU) and ``run.json`` (settings, wall time,
+best epoch, machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from perception.data import NORM_SCALE_M, AugmentConfig, CloudDataset
+from perception.evaluate import evaluate_model, resolve_device
+from perception.models import MODEL_NAMES, PROFILES, build_model, count_parameters, save_checkpoint
+
+log = logging.getLogger(__name__)
+
+CSV_FIELDS = (
+    "epoch", "lr", "train_loss", "train_accuracy", "val_loss", "val_accuracy", "val_miou",
+    "val_miou_per_cloud", "epoch_s", "elapsed_s",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of one training run.
+
+    Attributes:
+        model: one of ``perception.models.MODEL_NAMES``.
+        data: dataset folder with ``train/`` and ``val/``.
+        out: run folder (created).
+        profile: ``"cpu"`` or ``"paper"`` layer sizes.
+        epochs: passes over the training split, >= 1.
+        batch_size: clouds per step, >= 1.
+        num_points: points sampled per cloud, >= 16.
+        lr: Adam learning rate, > 0 (cosine-decayed to 1% over ``epochs``).
+        weight_decay: Adam weight decay, >= 0.
+        seed: seed of initialisation, sampling and augmentation.
+        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        resume: continue from ``out/last.pt``.
+        max_minutes: stop (after validating) once this wall time is spent; None: no limit.
+        class_weighting: ``"none"`` or ``"inv_sqrt"`` (cross-entropy weights ~ 1/sqrt(class frequency)).
+        threads: torch CPU threads (0: leave torch's default).
+        ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).
+    """
+
+    model: str
+    data: str
+    out: str
+    profile: str = "cpu"
+    epochs: int = 30
+    batch_size: int = 8
+    num_points: int = 1024
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    device: str = "auto"
+    resume: bool = False
+    max_minutes: float | None = None
+    class_weighting: str = "none"
+    threads: int = 0
+    ablation: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.model not in MODEL_NAMES:
+            raise ValueError(f"TrainConfig.model must be one of {MODEL_NAMES}, got {self.model!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"TrainConfig.profile must be one of {PROFILES}, got {self.profile!r}")
+        checks = {
+            "epochs": self.epochs >= 1,
+            "batch_size": self.batch_size >= 1,
+            "num_points": self.num_points >= 16,
+            "lr": self.lr > 0,
+            "weight_decay": self.weight_decay >= 0,
+            "threads": self.threads >= 0,
+            "max_minutes": self.max_minutes is None or self.max_minutes > 0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(
+                f"invalid TrainConfig.{bad[0]}={getattr(self, bad[0])!r} (epochs, batch_size >= 1; "
+                "num_points >= 16; lr, max_minutes > 0; weight_decay, threads >= 0)"
+            )
+        if self.class_weighting not in ("none", "inv_sqrt"):
+            raise ValueError(
+                f"TrainConfig.class_weighting must be 'none' or 'inv_sqrt', got {self.class_weighting!r}"
+            )
+
+
+def _class_weights(dataset: CloudDataset, mode: str) -> torch.Tensor | None:
+    if mode == "none":
+        return None
+    counts = dataset.label_counts().astype(np.float64)
+    freq = counts / max(counts.sum(), 1)
+    w = 1.0 / np.sqrt(np.maximum(freq, 1e-4))
+    return torch.tensor(w / w.mean(), dtype=torch.float32)
+
+
+def _save_curves(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [r["epoch"] for r in rows]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
+    a.plot(ep, [r["train_loss"] for r in rows], label="train")
+    a.plot(ep, [r["val_loss"] for r in rows], label="val")
+    a.set_xlabel("epoch")
+    a.set_ylabel("cross-entropy")
+    a.legend()
+    b.plot(ep, [r["val_miou"] for r in rows], label="val mIoU (split)")
+    b.plot(ep, [r["val_miou_per_cloud"] for r in rows], label="val mIoU (per cloud)")
+    b.set_xlabel("epoch")
+    b.set_ylim(0, 1)
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = None) -> dict:
+    """Train one model; returns the ``run.json`` summary.
+
+    Args:
+        cfg: run settings.
+        progress: optional callback ``(epoch, step, {"loss": ...})`` after every optimiser step (the CLI
+            draws a progress bar with it).
+    """
+    t_start = time.perf_counter()
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    device = resolve_device(cfg.device)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    train_set = CloudDataset(cfg.data, "train", cfg.num_points, augment=AugmentConfig())
+    val_set = CloudDataset(cfg.data, "val", cfg.num_points)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        model = build_model(cfg.model, profile=cfg.profile, **cfg.ablation).to(device)
+        return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
+
+
+def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict:
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs, eta_min=cfg.lr * 0.01)
+    weights = _class_weights(train_set, cfg.class_weighting)
+    loss_fn = nn.CrossEntropyLoss(weight=None if weights is None else weights.to(device))
+    rng = np.random.default_rng(cfg.seed)
+    rows: list[dict] = []
+    start_epoch, best_miou, best_epoch, prior_s = 1, -1.0, 0, 0.0
+    if cfg.resume:
+        last = out / "last.pt"
+        if not last.is_file():
+            raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
+        state = torch.load(last, map_location=device, weights_only=False)
+        if state["name"] != cfg.model or state["profile"] != cfg.profile:
+            raise ValueError(
+                f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
+            )
+        model.load_state_dict(state["state_dict"])
+        ts = state["train_state"]
+        opt.load_state_dict(ts["optimizer"])
+        sched.load_state_dict(ts["scheduler"])
+        rng.bit_generator.state = ts["rng"]
+        torch.set_rng_state(ts["torch_rng"])
+        rows = ts["rows"]
+        start_epoch, best_miou, best_epoch, prior_s = (
+            ts["epoch"] + 1,
+            ts["best_miou"],
+            ts["best_epoch"],
+            ts["wall_s"],
+        )
+    deadline = None if cfg.max_minutes is None else t_start + 60.0 * cfg.max_minutes - prior_s
+    meta_base = {"num_points": cfg.num_points, "norm_scale_m": NORM_SCALE_M, "config": _jsonable(cfg)}
+    stopped_early = False
+    for epoch in range(start_epoch, cfg.epochs + 1):
+        t_ep = time.perf_counter()
+        model.train()
+        losses, correct, seen = [], 0, 0
+        for step, (x, y) in enumerate(train_set.batches(cfg.batch_size, rng), start=1):
+            x, y = x.to(device), y.to(device)
+            if x.shape[0] < 2:  # BatchNorm needs more than one value per channel
+                continue
+            logits = model(x)
+            loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+            correct += int((logits.argmax(-1) == y).sum())
+            seen += y.numel()
+            if progress is not None:
+                progress(epoch, step, {"loss": losses[-1]})
+            if deadline is not None and time.perf_counter() > deadline:
+                stopped_early = True
+                break
+        lr = opt.param_groups[0]["lr"]
+        sched.step()
+        val, _ = evaluate_model(model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size)
+        elapsed = prior_s + time.perf_counter() - t_start
+        row = {
+            "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
+            "train_accuracy": correct / max(seen, 1), "val_loss": val["loss"],
+            "val_accuracy": val["accuracy"],
+            "val_miou": val["miou"], "val_miou_per_cloud": val["miou_per_cloud"],
+            "epoch_s": time.perf_counter() - t_ep, "elapsed_s": elapsed,
+        }  # fmt: skip
+        rows.append(row)
+        log.info("epoch %d: train loss %.4f val mIoU %.4f", epoch, row["train_loss"], row["val_miou"])
+        meta = {
+            **meta_base,
+            "epoch": epoch,
+            "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
+        }
+        if val["miou"] > best_miou:
+            best_miou, best_epoch = val["miou"], epoch
+            save_checkpoint(out / "best.pt", model, meta)
+        train_state = {
+            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
+            "best_epoch": best_epoch, "wall_s": elapsed,
+        }  # fmt: skip
+        save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
+        _write_csv(rows, out / "metrics.csv")
+        _save_curves(rows, out / "curves.png")
+        if stopped_early or (deadline is not None and time.perf_counter() > deadline):
+            stopped_early = True
+            break
+    wall = prior_s + time.perf_counter() - t_start
+    summary = {
+        "model": cfg.model,
+        "profile": cfg.profile,
+        "params": count_parameters(model),
+        "config": _jsonable(cfg),
+        "epochs_run": rows[-1]["epoch"] if rows else 0,
+        "stopped_by_max_minutes": stopped_early,
+        "best_epoch": best_epoch,
+        "best_val_miou": best_miou,
+        "best_val": rows[best_epoch - 1] if best_epoch else None,
+        "wall_time_s": wall,
+        "n_train": len(train_set),
+        "n_val": len(val_set),
+        "device": str(device),
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads(),
+        },  # fmt: skip
+    }
+    (out / "run.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _jsonable(cfg: TrainConfig) -> dict:
+    return json.loads(json.dumps(asdict(cfg), default=str))
+
+
+def _write_csv(rows: list[dict], path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def _layers(text: str) -> list[int]:
+    return [int(t) for t in text.split(",") if t.strip()] if text else []
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``safflower train``."""
+    parser.add_argument("--model", required=True, choices=MODEL_NAMES)
+    parser.add_argument("--data", required=True, help="dataset folder with train/ and val/")
+    parser.add_argument("--out", required=True, help="run folder (best.pt, last.pt, metrics.csv, curves.png)")
+    parser.add_argument("--profile", default="cpu", choices=PROFILES)
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--num-points", type=int, default=1024)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--weight-decay", type=float, default=1e-4)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
+    parser.add_argument("--class-weighting", default="none", choices=("none", "inv_sqrt"))
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
+    parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
+    parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
+    parser.add_argument("--caa-layers", default=None, help="ablation: SA layers with CAA")
+    parser.add_argument("--literal-blocks", action="store_true", help="image-style (order-dependent) blocks")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train with a tqdm progress bar; print the wall time and the best validation mIoU."""
+    from tqdm import tqdm
+
+    ablation: dict = {}
+    for key in ("dsc_layers", "star_layers", "caa_layers"):
+        if getattr(args, key) is not None:
+            ablation[key] = _layers(getattr(args, key))
+    if args.literal_blocks:
+        ablation["literal_blocks"] = True
+    if ablation and args.model == "pointnet":
+        raise ValueError("ablation options apply to the PointNet++ family, not pointnet")
+    cfg = TrainConfig(
+        model=args.model, data=args.data, out=args.out, profile=args.profile, epochs=args.epochs,
+        batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
+        seed=args.seed, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
+        class_weighting=args.class_weighting, threads=args.threads, ablation=ablation,
+    )  # fmt: skip
+    n_train = len(CloudDataset(cfg.data, "train", cfg.num_points))
+    steps = math.ceil(n_train / cfg.batch_size)
+    bar = tqdm(total=cfg.epochs * steps, desc=f"{cfg.model} ({cfg.profile})", unit="step")
+
+    def progress(epoch: int, step: int, info: dict) -> None:
+        bar.n = (epoch - 1) * steps + step
+        bar.set_postfix(epoch=epoch, loss=f"{info['loss']:.3f}", refresh=False)
+        bar.refresh()
+
+    summary = train(cfg, progress)
+    bar.close()
+    minutes = summary["wall_time_s"] / 60
+    print(
+        f"{cfg.model} ({cfg.profile}): {summary['epochs_run']} epochs in {minutes:.1f} min (wall), best val "
+        f"mIoU {summary['best_val_miou']:.4f} at epoch {summary['best_epoch']} -> {Path(cfg.out) / 'best.pt'}"
+    )
+    return 0

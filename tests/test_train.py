@@ -1,0 +1,126 @@
+"""Training, evaluation CLI and Segmenter, end to end on a small synthetic stand-in dataset."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from perception.data import CloudDataset, normalize_points, synthetic_cloud, write_synthetic_dataset
+from perception.models import build_model
+from perception.segment import Segmenter, resolve_weights, shipped_weights_path
+from safflower_env.cli import main
+
+EVAL_KEYS = {"accuracy", "iou", "miou", "miou_per_cloud", "n_clouds", "model", "profile", "params"}
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    return write_synthetic_dataset(tmp_path_factory.mktemp("data"), {"train": 6, "val": 2, "test": 3}, seed=5)
+
+
+def test_tiny_model_loss_falls():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    xs, ys = zip(*(synthetic_cloud(rng, 2000) for _ in range(4)))
+    idx = [rng.choice(2000, 256, replace=False) for _ in xs]
+    x = torch.from_numpy(np.stack([normalize_points(p[i]) for p, i in zip(xs, idx)]))
+    y = torch.from_numpy(np.stack([lab[i] for lab, i in zip(ys, idx)]))
+    model = build_model("pointsafnet")
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(12):
+        loss = torch.nn.functional.cross_entropy(model(x).reshape(-1, 4), y.reshape(-1))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.6 * losses[0]
+
+
+def test_dataset_sampling_is_seeded_and_validated(data_dir, tmp_path):
+    ds = CloudDataset(data_dir, "train", num_points=300)
+    a, la = ds.eval_sample(1, seed=3)
+    b, lb = ds.eval_sample(1, seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (300, 6) and la.dtype == np.int64
+    assert abs(a[:, :3].mean(0)).max() < 1e-5  # centred
+    with pytest.raises(FileNotFoundError, match="safflower dataset"):
+        CloudDataset(tmp_path, "train")
+    (tmp_path / "train").mkdir()
+    np.savez(tmp_path / "train" / "00000.npz", points=np.zeros((5, 3)), labels=np.zeros(5))
+    with pytest.raises(ValueError, match=r"points \(M, 6\)"):
+        CloudDataset(tmp_path, "train").sample(0, np.random.default_rng(0))
+
+
+def test_train_resume_eval_cli(data_dir, tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--model", "pointnet2", "--data", str(data_dir), "--out", str(run),
+            "--num-points", "256", "--batch-size", "3", "--epochs", "2", "--seed", "1"]  # fmt: skip
+    assert main(args) == 0
+    for f in ("best.pt", "last.pt", "metrics.csv", "curves.png", "run.json"):
+        assert (run / f).is_file(), f
+    summary = json.loads((run / "run.json").read_text())
+    assert summary["wall_time_s"] > 0 and summary["epochs_run"] == 2 and 1 <= summary["best_epoch"] <= 2
+    assert main(args[:-4] + ["--epochs", "3", "--seed", "1", "--resume"]) == 0
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+    best = max(float(r["val_miou"]) for r in rows)
+    assert json.loads((run / "run.json").read_text())["best_val_miou"] == pytest.approx(best, abs=1e-5)
+
+    out = tmp_path / "eval.json"
+    eval_args = ["eval-seg", "--weights", str(run / "best.pt"), "--data", str(data_dir), "--json", str(out),
+                 "--save-predictions", str(tmp_path / "pred")]  # fmt: skip
+    assert main(eval_args) == 0
+    res = json.loads(out.read_text())
+    assert EVAL_KEYS <= set(res) and res["n_clouds"] == 3 and res["model"] == "pointnet2"
+    assert set(res["iou"]) == {"filament", "fruit_ball", "leaf", "stem"}
+    assert all(0 <= v <= 1 for v in [res["accuracy"], res["miou"], res["miou_per_cloud"]])
+    assert (tmp_path / "eval_confusion.png").is_file()
+    saved = np.load(tmp_path / "pred" / "00008.npz")
+    assert saved["points"].shape == (256, 6) and saved["pred"].shape == saved["labels"].shape == (256,)
+    assert main(eval_args) == 0
+    assert json.loads(out.read_text()) == res  # deterministic
+
+    capsys.readouterr()
+    two = ["eval-seg", "--weights", str(run / "best.pt"), str(run / "last.pt"), "--data", str(data_dir),
+           "--json", str(tmp_path / "both.json"), "--markdown"]  # fmt: skip
+    assert main(two) == 0
+    table = capsys.readouterr().out
+    assert "| Model |" in table and table.count("| pointnet2 |") == 2
+    assert len(json.loads((tmp_path / "both.json").read_text())) == 2
+
+    seg = Segmenter.from_weights(run / "best.pt")
+    cloud, _ = synthetic_cloud(np.random.default_rng(9), 3000)
+    pred = seg.predict(cloud)
+    assert pred.shape == (3000,) and pred.dtype == np.int64 and pred.min() >= 0 and pred.max() <= 3
+    np.testing.assert_array_equal(pred, seg.predict(cloud))
+    small = seg.predict(cloud[:100])
+    assert small.shape == (100,)
+    with pytest.raises(ValueError, match=r"\(M, 6\)"):
+        seg.predict(cloud[:, :3])
+
+
+def test_train_rejects_bad_settings(data_dir, tmp_path):
+    assert main(["train", "--model", "pointnet", "--data", str(data_dir), "--out", str(tmp_path),
+                 "--epochs", "0"]) == 2  # fmt: skip
+    with pytest.raises(FileNotFoundError, match="safflower train"):
+        resolve_weights(tmp_path / "nope.pt")
+
+
+@pytest.mark.skipif(
+    not shipped_weights_path("pointsafnet").is_file(), reason="shipped weights not trained yet"
+)
+def test_shipped_pointsafnet_weights_reach_miou(tmp_path):
+    """Shipped weights on a small split freshly generated by the project's dataset command (unseen seed)."""
+    pytest.importorskip("safflower_env.dataset")
+    data = tmp_path / "fresh"
+    rc = main(["dataset", "--out", str(data), "--train", "0", "--val", "0", "--test", "6", "--seed", "987654",
+               "--noise", "realistic"])  # fmt: skip
+    assert rc == 0
+    out = tmp_path / "e.json"
+    assert main(["eval-seg", "--weights", "pointsafnet", "--data", str(data), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["miou"] >= 0.80
