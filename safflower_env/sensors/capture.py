@@ -1,0 +1,176 @@
+"""The one sensing path shared by the dataset generator and the env: scene + cameras -> labelled cloud.
+
+`capture_cloud(scene, rig, noise, rng)` renders the rig's sensor cameras (`render_frames`), applies the
+stereo depth noise to each depth image before back-projection, fuses the cameras, crops to a box and keeps
+plant-only points (`frames_to_cloud`). `PlantCapture` wraps one plant's scene, built once, and captures it
+from arbitrary camera poses (the dataset's randomised views) by moving the scene's sensor cameras.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from safflower_env.plant.types import Plant
+from safflower_env.sensors.config import CameraConfig, SensorRigConfig
+from safflower_env.sensors.noise import DepthNoiseConfig
+
+__all__ = ["CapturedCloud", "PlantCapture", "capture_cloud", "plant_crop_box"]
+
+
+@dataclass(frozen=True)
+class CapturedCloud:
+    """A labelled world-frame cloud with the poses of the cameras that saw it.
+
+    Attributes:
+        points: (M, 6) float32 world xyz (metres) + rgb (0..1), plant points only.
+        labels: (M,) int64 organ class (0 filament, 1 fruit_ball, 2 leaf, 3 stem).
+        instance: (M,) int64 head id, -1 for none.
+        camera_index: (M,) int64 index of the camera each point came from.
+        camera_poses: (C, 4, 4) float64 camera-to-world poses (OpenCV: x right, y down, z forward).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    instance: np.ndarray
+    camera_index: np.ndarray
+    camera_poses: np.ndarray
+
+
+def capture_cloud(
+    scene: object,
+    rig: SensorRigConfig | None = None,
+    noise: DepthNoiseConfig | None = None,
+    rng: np.random.Generator | None = None,
+    *,
+    crop_box: tuple[np.ndarray, np.ndarray] | None = None,
+    renderer_cache: object | None = None,
+) -> CapturedCloud:
+    """Render the sensor cameras of `scene` and turn the frames into one labelled plant cloud.
+
+    Args:
+        scene: a `safflower_env.scene.Scene` (its `data` holds the current state).
+        rig: the rig the scene was built with (default `scene.config.rig`).
+        noise: depth noise (None or an "off" config: exact depth).
+        rng: generator for the noise (required when noise is on).
+        crop_box: (lo (3,), hi (3,)) world box, metres, or None for no crop.
+        renderer_cache: a `safflower_env.sensors.RendererCache` to reuse renderers across calls.
+
+    Returns:
+        `CapturedCloud` with plant-only points from all cameras.
+    """
+    from safflower_env.sensors.camera import render_frames
+    from safflower_env.sensors.cloud import frames_to_cloud
+
+    rig = scene.config.rig if rig is None else rig  # type: ignore[attr-defined]
+    frames = render_frames(scene, rig, renderer_cache)
+    use_noise = noise if noise is not None and not noise.is_off else None
+    cloud = frames_to_cloud(frames, crop_box=crop_box, noise=use_noise, rng=rng)
+    return CapturedCloud(
+        points=np.asarray(cloud.points, dtype=np.float32),
+        labels=np.asarray(cloud.labels, dtype=np.int64),
+        instance=np.asarray(cloud.instance, dtype=np.int64),
+        camera_index=np.asarray(cloud.camera_index, dtype=np.int64),
+        camera_poses=np.stack([np.asarray(f.cam_to_world, dtype=np.float64) for f in frames]),
+    )
+
+
+def plant_crop_box(scene: object, plant: int = 0, margin_m: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """World bounding box (lo (3,), hi (3,)) of plant `plant`'s mesh grown by `margin_m` metres."""
+    p = scene.plants[plant]  # type: ignore[attr-defined]
+    offset = np.asarray(scene.plant_positions[plant], dtype=np.float64)  # type: ignore[attr-defined]
+    v = np.asarray(p.vertices, dtype=np.float64)
+    return v.min(axis=0) + offset - margin_m, v.max(axis=0) + offset + margin_m
+
+
+def _opencv_to_mujoco_quat(pose: np.ndarray) -> np.ndarray:
+    """(4,) wxyz quaternion of a MuJoCo camera frame (x right, y up, -z forward) from an OpenCV pose."""
+    r = pose[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, r.reshape(-1))
+    return quat
+
+
+class PlantCapture:
+    """One plant's scene, built once, captured from any camera poses.
+
+    The scene is built with `cameras` fixed sensor cameras of the given resolution; `capture(poses, ...)`
+    moves them (`model.cam_pos` / `cam_quat`), runs the kinematics and calls `capture_cloud`.
+
+    Args:
+        plant: the plant (plant 0 of a "potted" scene).
+        cameras: number of cameras fused per capture.
+        width, height: image size, pixels.
+        hfov_deg: horizontal field of view, degrees (D435-class 87).
+        crop_margin_m: margin of the crop box around the plant's mesh, metres.
+        scene_config: optional `SceneConfig` (its rig is replaced).
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        cameras: int = 1,
+        width: int = 640,
+        height: int = 480,
+        hfov_deg: float = 87.0,
+        crop_margin_m: float = 0.05,
+        scene_config: object | None = None,
+    ) -> None:
+        from dataclasses import replace
+
+        from safflower_env.scene import SceneConfig, build_scene
+        from safflower_env.sensors.camera import RendererCache
+
+        cam = CameraConfig(width=width, height=height, hfov_deg=hfov_deg)
+        self.rig = SensorRigConfig(cameras=tuple(cam for _ in range(cameras)))
+        base = SceneConfig() if scene_config is None else scene_config
+        self.scene = build_scene(plant, replace(base, rig=self.rig))
+        self.cam_ids = [self.scene.id("camera", n) for n in self.scene.sensor_cameras[:cameras]]
+        self.crop_box = plant_crop_box(self.scene, 0, crop_margin_m)
+        self._cache = RendererCache()
+
+    def look_at_target(self) -> np.ndarray:
+        """(3,) world point the dataset's cameras look at: the centre of the plant's bounding box."""
+        lo, hi = self.crop_box
+        return (lo + hi) / 2.0
+
+    def heads_world(self) -> dict[str, np.ndarray]:
+        """Ground truth of plant 0's heads in the world frame (dataset keys)."""
+        heads = self.scene.plants[0].heads
+        offset = np.asarray(self.scene.plant_positions[0], dtype=np.float64)
+        from safflower_env.labels import stage_code
+
+        return {
+            "picking_points": np.array(
+                [np.asarray(h.picking_point) + offset for h in heads], np.float32
+            ).reshape(-1, 3),
+            "axes": np.array([h.axis for h in heads], dtype=np.float32).reshape(-1, 3),
+            "stages": np.array([stage_code(h.stage) for h in heads], dtype=np.int64),
+            "harvestable": np.array([h.harvestable for h in heads], dtype=bool),
+            "head_ids": np.array([h.id for h in heads], dtype=np.int64),
+        }
+
+    def capture(
+        self, poses: np.ndarray, noise: DepthNoiseConfig | None, rng: np.random.Generator | None
+    ) -> CapturedCloud:
+        """Move the cameras to `poses` ((C, 4, 4) camera-to-world, OpenCV) and capture one fused cloud."""
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.shape != (len(self.cam_ids), 4, 4):
+            raise ValueError(f"poses must have shape ({len(self.cam_ids)}, 4, 4), got {poses.shape}")
+        model, data = self.scene.model, self.scene.data
+        for cid, pose in zip(self.cam_ids, poses):
+            model.cam_pos[cid] = pose[:3, 3]
+            model.cam_quat[cid] = _opencv_to_mujoco_quat(pose)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        return capture_cloud(
+            self.scene, self.rig, noise, rng, crop_box=self.crop_box, renderer_cache=self._cache
+        )
+
+    def close(self) -> None:
+        """Free the renderers."""
+        close = getattr(self._cache, "close", None)
+        if callable(close):
+            close()
