@@ -73,8 +73,6 @@ class PickingConfig:
             `eps_spacing_factor` × the median nearest-neighbour spacing of the organ's points (sparse clouds).
         eps_spacing_factor: see `cluster_eps_m` (1..20).
         cluster_min_points: DBSCAN core-point threshold, neighbours within eps including the point (1..1000).
-        max_cluster_points: above this many points of one organ, clustering runs on one representative per
-            voxel of eps/3 (weighted by its point count), to bound time and memory (1000..10_000_000).
         max_pair_gap_m: a filament cluster pairs with a fruit-ball cluster when their closest points are at
             most this far apart, metres (0..0.2).
         min_filament_points: fewest filament points for a usable head (1..100_000).
@@ -89,7 +87,6 @@ class PickingConfig:
     cluster_eps_m: float = 0.006
     eps_spacing_factor: float = 3.0
     cluster_min_points: int = 4
-    max_cluster_points: int = 60_000
     max_pair_gap_m: float = 0.02
     min_filament_points: int = 20
     min_fruit_ball_points: int = 20
@@ -102,7 +99,6 @@ class PickingConfig:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
         _check_range("eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
         _check_range("cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
-        _check_range("max_cluster_points", self.max_cluster_points, 1000, 10_000_000, integer=True)
         _check_range("max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
         _check_range("min_filament_points", self.min_filament_points, 1, 100_000, integer=True)
         _check_range("min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True)
@@ -340,25 +336,29 @@ def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray 
 
 
 def _cluster(points: np.ndarray, cfg: PickingConfig) -> np.ndarray:
-    """DBSCAN with the config's eps (widened on sparse clouds) and voxel thinning for large inputs."""
+    """DBSCAN with the config's eps (widened on sparse clouds), run on voxel centroids of eps/3.
+
+    Voxel thinning bounds the number of neighbour pairs on dense clouds; every voxel centroid carries its
+    point count as DBSCAN weight, and each point takes its voxel's cluster.
+    """
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     eps = cfg.cluster_eps_m
     if n >= 2:
-        sample = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-        dist, _ = cKDTree(sample).query(sample, k=2)
+        probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+        dist, _ = cKDTree(points).query(probe, k=2)
         spacing = float(np.median(dist[:, 1]))
         eps = max(eps, cfg.eps_spacing_factor * spacing)
-    if n <= cfg.max_cluster_points:
-        return dbscan(points, eps, cfg.cluster_min_points)
     voxel = eps / 3.0
     keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    _, first, inverse, counts = np.unique(
-        keys, axis=0, return_index=True, return_inverse=True, return_counts=True
-    )
-    rep_labels = dbscan(points[first], eps, cfg.cluster_min_points, weights=counts)
-    return rep_labels[inverse.ravel()]
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    centroids = np.zeros((len(counts), 3))
+    np.add.at(centroids, inverse, points)
+    centroids /= counts[:, None]
+    rep_labels = dbscan(centroids, eps, cfg.cluster_min_points, weights=counts)
+    return rep_labels[inverse]
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -347,14 +347,19 @@ def test_deterministic_and_order_invariant():
     assert key(r1) == key(r3)
 
 
-def test_voxel_thinned_clustering_matches_full_clustering():
+def test_sparse_clouds_widen_eps():
+    """A 10x sparser sampling (~6 mm spacing) still gives three whole heads, not fragments."""
     rng = np.random.default_rng(13)
     pts, labels, truths = three_heads(rng)
-    full = find_picking_points(pts, labels)
-    thin = find_picking_points(pts, labels, PickingConfig(max_cluster_points=1000))
-    assert len([r for r in thin if r.ok]) == 3
-    key = lambda rs: sorted(tuple(np.round(r.point, 9)) for r in rs)  # noqa: E731
-    assert key(full) == key(thin)
+    keep = np.arange(len(pts)) % 10 == 0
+    res = find_picking_points(
+        pts[keep], labels[keep], PickingConfig(min_filament_points=10, min_fruit_ball_points=10)
+    )
+    ok = [r for r in res if r.ok]
+    assert len(ok) == 3
+    found = np.array([r.point for r in ok])
+    dist = np.linalg.norm(found[:, None] - truths[None], axis=2)
+    assert np.all(dist.min(axis=0) < 3e-3)
 
 
 def test_dbscan_two_blobs_and_noise():
