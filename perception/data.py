@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -144,32 +145,92 @@ def load_labelled_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return points, labels
 
 
+Sampling = Literal["fps", "random"]
+
+
+def network_sample(
+    points: np.ndarray, num_points: int, sampling: Sampling, rng: np.random.Generator
+) -> np.ndarray:
+    """Rows of the N points given to the network, chosen like ``perception.preprocess`` (step 3) does.
+
+    Farthest-point sampling from a random start (``"fps"``, the env's default) or uniform random sampling;
+    with fewer than N points all are taken once plus random repeats. No outlier removal here.
+
+    Args:
+        points: (M, 6) xyz (metres) + rgb.
+        num_points: N.
+        sampling: ``"fps"`` or ``"random"``.
+        rng: source of randomness.
+
+    Returns:
+        (N,) int64 row indices into ``points``.
+    """
+    from perception.preprocess import PreprocessConfig, preprocess
+
+    cfg = PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
+    return preprocess(points, cfg, rng).index
+
+
+def clean_index(points: np.ndarray) -> np.ndarray:
+    """Rows that survive ``perception.preprocess``'s default radius outlier removal (sorted int64)."""
+    from perception.preprocess import PreprocessConfig, preprocess
+
+    cfg = PreprocessConfig(max_points=None, num_points=1)
+    return preprocess(points, cfg, np.random.default_rng(0)).kept_index
+
+
 class CloudDataset:
-    """The ``.npz`` clouds of one split, sampled to ``num_points`` and normalised on access.
+    """The ``.npz`` clouds of one split, cleaned, sampled to ``num_points`` and normalised on access.
+
+    Each cloud first goes through ``perception.preprocess``'s radius outlier removal (computed once per file
+    and cached), then N points are sampled with :func:`network_sample`: the env's perception pipeline.
 
     Args:
         root: dataset folder holding ``train/``, ``val/``, ``test/``.
         split: split name.
         num_points: points N sampled per cloud.
         augment: augmentation for training (None: none).
+        sampling: ``"fps"`` (as ``perception.preprocess`` by default) or ``"random"`` (as the paper).
+        clean: apply the outlier removal first.
     """
 
     def __init__(
-        self, root: str | Path, split: str, num_points: int = 1024, augment: AugmentConfig | None = None
+        self,
+        root: str | Path,
+        split: str,
+        num_points: int = 1024,
+        augment: AugmentConfig | None = None,
+        sampling: Sampling = "fps",
+        clean: bool = True,
     ) -> None:
         if num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {num_points}")
+        if sampling not in ("fps", "random"):
+            raise ValueError(f"sampling must be 'fps' or 'random', got {sampling!r}")
         self.root = Path(root)
         self.split = split
         self.num_points = int(num_points)
         self.augment = augment
+        self.sampling: Sampling = sampling
+        self.clean = clean
         folder = self.root / split
         self.files = sorted(folder.glob("*.npz"))
         if not self.files:
             raise FileNotFoundError(f"no .npz clouds in {folder}; {DATASET_HINT}")
+        self._kept: dict[int, np.ndarray] = {}
 
     def __len__(self) -> int:
         return len(self.files)
+
+    def cloud(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Cloud ``i`` after outlier removal: ``(points (K, 6) float32 metres, labels (K,) int64)``."""
+        points, labels = load_labelled_cloud(self.files[i])
+        if not self.clean:
+            return points, labels
+        if i not in self._kept:
+            self._kept[i] = clean_index(points)
+        kept = self._kept[i]
+        return points[kept], labels[kept]
 
     def sample(self, i: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Cloud ``i`` sampled to N points, normalised (and augmented if configured).
@@ -177,8 +238,8 @@ class CloudDataset:
         Returns:
             ``(points (N, 6) float32, labels (N,) int64)``.
         """
-        points, labels = load_labelled_cloud(self.files[i])
-        idx = sample_indices(len(points), self.num_points, rng)
+        points, labels = self.cloud(i)
+        idx = network_sample(points, self.num_points, self.sampling, rng)
         x = normalize_points(points[idx])
         if self.augment is not None:
             x = augment(x, rng, self.augment)
@@ -186,8 +247,8 @@ class CloudDataset:
 
     def eval_sample(self, i: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Deterministic sample of cloud ``i`` (rng seeded by ``(seed, i)``), never augmented."""
-        points, labels = load_labelled_cloud(self.files[i])
-        idx = sample_indices(len(points), self.num_points, np.random.default_rng([seed, i]))
+        points, labels = self.cloud(i)
+        idx = network_sample(points, self.num_points, self.sampling, np.random.default_rng([seed, i]))
         return normalize_points(points[idx]), labels[idx]
 
     def batches(

@@ -1,10 +1,12 @@
 """``safflower eval-seg``: evaluate segmentation weights on a dataset split.
 
-Each cloud is sampled to N points with a generator seeded by ``(seed, cloud index)`` (deterministic),
-normalised, segmented, and scored on those N points. JSON keys: ``accuracy``, ``iou`` (per class), ``miou``
-(class mean of the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n_clouds``,
-``model``, ``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``seed``, ``confusion``);
-fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in the order given.
+Each cloud is cleaned and sampled to N points like the env's ``perception.preprocess`` (radius outlier
+removal, then FPS or random sampling as in training) with a generator seeded by ``(seed, cloud index)``
+(deterministic), normalised, segmented, and scored on those N points. JSON keys: ``accuracy``, ``iou`` (per
+class), ``miou`` (class mean of the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``,
+``n_clouds``, ``model``, ``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``seed``,
+``confusion``); fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in
+the order given.
 """
 
 from __future__ import annotations
@@ -141,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         path = resolve_weights(w)
         model, meta = load_checkpoint(path, map_location=device)
         n = args.num_points or int(meta.get("num_points", 1024))
-        dataset = CloudDataset(args.data, args.split, num_points=n)
+        dataset = CloudDataset(args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"))
         keep = args.save_predictions is not None
         metrics, preds = evaluate_model(
             model, dataset, device, args.seed, args.batch_size, keep_predictions=keep

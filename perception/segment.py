@@ -1,8 +1,9 @@
 """Per-point organ segmentation of a whole cloud with trained weights (the env's and the demo's entry point).
 
 ``Segmenter.from_weights("pointsafnet")`` loads the shipped ``assets/weights/pointsafnet.pt``; ``predict``
-samples N points, normalises them (``perception.data.normalize_points``), runs the network and gives every
-one of the M input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
+samples N points the way ``perception.preprocess`` does (farthest-point sampling unless the checkpoint says
+otherwise), normalises them (``perception.data.normalize_points``), runs the network and gives each of the M
+input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import torch
 from scipy.spatial import cKDTree
 from torch import nn
 
-from perception.data import normalize_points, sample_indices
+from perception.data import network_sample, normalize_points
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
 
 
@@ -68,6 +69,7 @@ class Segmenter:
         self.num_points = int(num_points or self.meta.get("num_points", 1024))
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
+        self.sampling = str(self.meta.get("sampling", "fps"))
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
 
@@ -100,7 +102,7 @@ class Segmenter:
         if not np.isfinite(points).all():
             raise ValueError("points contain NaN or inf; drop invalid depth pixels before segmenting")
         rng = np.random.default_rng(0) if rng is None else rng
-        idx = sample_indices(len(points), self.num_points, rng)
+        idx = network_sample(points, self.num_points, self.sampling, rng)
         x = torch.from_numpy(normalize_points(points[idx])).unsqueeze(0).to(self.device)
         pred = self.model(x)[0].argmax(-1).cpu().numpy().astype(np.int64)
         if len(points) <= self.num_points:  # every point was sampled at least once

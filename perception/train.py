@@ -55,6 +55,8 @@ class TrainConfig:
         device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
         resume: continue from ``out/last.pt``.
         max_minutes: stop (after validating) once this wall time is spent; None: no limit.
+        sampling: how the N points are drawn: ``"fps"`` (as the env's ``perception.preprocess``) or
+            ``"random"`` (as the paper).
         class_weighting: ``"none"`` or ``"inv_sqrt"`` (cross-entropy weights ~ 1/sqrt(class frequency)).
         threads: torch CPU threads (0: leave torch's default).
         ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).
@@ -73,6 +75,7 @@ class TrainConfig:
     device: str = "auto"
     resume: bool = False
     max_minutes: float | None = None
+    sampling: str = "fps"
     class_weighting: str = "none"
     threads: int = 0
     ablation: dict = field(default_factory=dict)
@@ -97,6 +100,8 @@ class TrainConfig:
                 f"invalid TrainConfig.{bad[0]}={getattr(self, bad[0])!r} (epochs, batch_size >= 1; "
                 "num_points >= 16; lr, max_minutes > 0; weight_decay, threads >= 0)"
             )
+        if self.sampling not in ("fps", "random"):
+            raise ValueError(f"TrainConfig.sampling must be 'fps' or 'random', got {self.sampling!r}")
         if self.class_weighting not in ("none", "inv_sqrt"):
             raise ValueError(
                 f"TrainConfig.class_weighting must be 'none' or 'inv_sqrt', got {self.class_weighting!r}"
@@ -149,8 +154,10 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
     device = resolve_device(cfg.device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    train_set = CloudDataset(cfg.data, "train", cfg.num_points, augment=AugmentConfig())
-    val_set = CloudDataset(cfg.data, "val", cfg.num_points)
+    train_set = CloudDataset(
+        cfg.data, "train", cfg.num_points, augment=AugmentConfig(), sampling=cfg.sampling
+    )
+    val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         model = build_model(cfg.model, profile=cfg.profile, **cfg.ablation).to(device)
@@ -188,7 +195,12 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             ts["wall_s"],
         )
     deadline = None if cfg.max_minutes is None else t_start + 60.0 * cfg.max_minutes - prior_s
-    meta_base = {"num_points": cfg.num_points, "norm_scale_m": NORM_SCALE_M, "config": _jsonable(cfg)}
+    meta_base = {
+        "num_points": cfg.num_points,
+        "sampling": cfg.sampling,
+        "norm_scale_m": NORM_SCALE_M,
+        "config": _jsonable(cfg),
+    }
     stopped_early = False
     for epoch in range(start_epoch, cfg.epochs + 1):
         t_ep = time.perf_counter()
@@ -300,6 +312,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
+    parser.add_argument("--sampling", default="fps", choices=("fps", "random"), help="N-point sampling")
     parser.add_argument("--class-weighting", default="none", choices=("none", "inv_sqrt"))
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
     parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
@@ -324,7 +337,7 @@ def run(args: argparse.Namespace) -> int:
         model=args.model, data=args.data, out=args.out, profile=args.profile, epochs=args.epochs,
         batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
         seed=args.seed, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
-        class_weighting=args.class_weighting, threads=args.threads, ablation=ablation,
+        sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads, ablation=ablation,
     )  # fmt: skip
     n_train = len(CloudDataset(cfg.data, "train", cfg.num_points))
     steps = math.ceil(n_train / cfg.batch_size)
