@@ -1,0 +1,54 @@
+"""`safflower plant`: generate one procedural safflower plant, export its files and a preview picture."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from safflower_env.labels import STAGES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the `safflower plant` options to `parser`."""
+    parser.add_argument(
+        "--seed", type=int, default=0, help="generator seed (non-negative integer; default 0)"
+    )
+    parser.add_argument(
+        "--stage", choices=STAGES, default=None, help="give every head this stage (default: mixed)"
+    )
+    parser.add_argument(
+        "--preset", choices=("potted", "field"), default="potted", help="plant preset (default potted)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
+    parser.add_argument("--points", type=int, default=20000, help="points in the labelled surface sample")
+    parser.add_argument("--no-preview", action="store_true", help="skip preview.png")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate, export and preview one plant; prints what it wrote. Returns the exit status."""
+    from safflower_env.plant.config import PRESETS
+    from safflower_env.plant.generator import generate_plant
+    from safflower_env.plant.io import export_plant
+
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.points < 1:
+        raise ValueError(f"--points must be at least 1, got {args.points}")
+    config = PRESETS[args.preset]
+    if args.stage is not None:
+        config = dataclasses.replace(config, stage=args.stage)
+    plant = generate_plant(config, args.seed)
+    written = export_plant(plant, args.out, n_points=args.points)
+    if not args.no_preview:
+        from safflower_env.plant.preview import render_preview
+
+        written["preview"] = render_preview(plant, Path(args.out) / "preview.png")
+    stages = ", ".join(f"{h.id}:{h.stage}" for h in plant.heads)
+    print(
+        f"plant seed {plant.seed} ({args.preset}): height {plant.height_m:.3f} m, {len(plant.heads)} heads "
+        f"[{stages}], {len(plant.faces)} faces, {len(plant.colliders)} colliders"
+    )
+    for kind, path in written.items():
+        print(f"  wrote {kind:13s} {path}")
+    return 0
