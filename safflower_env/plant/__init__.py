@@ -10,6 +10,15 @@ from __future__ import annotations
 
 from safflower_env.plant.config import PRESETS, HeadConfig, LeafConfig, PlantConfig, StageShape
 from safflower_env.plant.generator import generate_plant
+from safflower_env.plant.io import (
+    LoadedCloud,
+    LoadedMesh,
+    export_plant,
+    load_cloud,
+    load_mesh,
+    load_plant,
+    sample_surface,
+)
 from safflower_env.plant.types import PART_CODES, PART_NAMES, Collider, Head, Plant
 
 __all__ = [
@@ -20,8 +29,15 @@ __all__ = [
     "Head",
     "HeadConfig",
     "LeafConfig",
+    "LoadedCloud",
+    "LoadedMesh",
     "Plant",
     "PlantConfig",
     "StageShape",
+    "export_plant",
     "generate_plant",
+    "load_cloud",
+    "load_mesh",
+    "load_plant",
+    "sample_surface",
 ]

@@ -107,7 +107,7 @@ def _bloom() -> StageShape:
 
 def _wilting() -> StageShape:
     return StageShape(
-        (0.8, 1.0), (35 * _DEG, 55 * _DEG), (60 * _DEG, 100 * _DEG), 0.3, (190, 55, 30), (165, 35, 30)
+        (0.8, 1.0), (25 * _DEG, 45 * _DEG), (85 * _DEG, 125 * _DEG), 0.25, (190, 55, 30), (165, 35, 30)
     )
 
 
@@ -212,10 +212,10 @@ class LeafConfig:
         double_sided: add a back face (slightly offset) so the leaf renders from both sides.
     """
 
-    length_m: Range = (0.05, 0.11)
-    width_m: Range = (0.014, 0.03)
+    length_m: Range = (0.05, 0.12)
+    width_m: Range = (0.018, 0.038)
     top_size_fraction: float = 0.45
-    stem_leaves: IntRange = (5, 9)
+    stem_leaves: IntRange = (8, 13)
     branch_leaves: IntRange = (1, 2)
     elevation_rad: Range = (25 * _DEG, 55 * _DEG)
     droop_rad: Range = (30 * _DEG, 80 * _DEG)

@@ -544,11 +544,11 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
             if k == 1:
                 direc = main if order else normalize(main + rng.normal(0, 0.08, 3))
             else:
-                sp = rng.uniform(math.radians(25), math.radians(40))
+                sp = rng.uniform(math.radians(30), math.radians(45))
                 az = az0 + 2 * np.pi * m / k
                 direc = math.cos(sp) * main + math.sin(sp) * (math.cos(az) * e1 + math.sin(az) * e2)
             direc = _clamp_tilt(direc, cfg.max_head_tilt_rad)
-            plen = _u(rng, hc.peduncle_length_m) * (1.3 if k > 1 else 1.0)
+            plen = _u(rng, hc.peduncle_length_m) * (1.6 if k > 1 else 1.0)
             ctrl = tip + tangent * plen * 0.5
             ball_base = ctrl + direc * plen * 0.5
             q = rng.uniform()  # head size quantile: ball height and floret length follow the diameter
