@@ -127,3 +127,33 @@ def test_config_validation() -> None:
         PreprocessConfig(sampling="grid")
     with pytest.raises(ValueError, match="max_points"):
         PreprocessConfig(max_points=0)
+
+
+def test_user_reconstructed_cloud_file(tmp_path) -> None:
+    """A photogrammetry-like cloud (surface sample, jitter, floating outliers) from a paper-style TXT."""
+    from safflower_env.plant import generate_plant
+    from safflower_env.plant.io import load_cloud, sample_surface
+
+    rng = np.random.default_rng(14)
+    plant = generate_plant(None, 0)
+    pts, labels, _ = sample_surface(plant, 60_000, rng)
+    pts[:, :3] += rng.normal(0, 0.001, (len(pts), 3))  # ~1 mm reconstruction error
+    lo, hi = pts[:, :3].min(0), pts[:, :3].max(0)
+    floaters = rng.uniform(lo - 0.1, hi + 0.1, (200, 3))
+    rows = np.vstack(
+        [
+            np.column_stack([pts[:, :3], np.round(pts[:, 3:] * 255), labels]),
+            np.column_stack([floaters, np.full((200, 3), 128.0), np.zeros(200)]),
+        ]
+    )
+    path = tmp_path / "plant.txt"
+    np.savetxt(path, rows, fmt="%.5f %.5f %.5f %d %d %d %d")
+    cloud = load_cloud(path)
+    res = preprocess(
+        cloud.points, PreprocessConfig(downsample_fraction=0.5), np.random.default_rng(15), cloud.labels
+    )
+    floater_rows = np.arange(len(pts), len(pts) + 200)
+    removed = ~np.isin(floater_rows, res.kept_index)
+    # floaters that happen to land inside the canopy may keep neighbours; nearly all others go
+    assert removed.mean() > 0.9
+    assert res.points.shape == (1024, 6) and set(np.unique(res.labels)) == {0, 1, 2, 3}

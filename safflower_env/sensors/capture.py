@@ -8,14 +8,19 @@ from arbitrary camera poses (the dataset's randomised views) by moving the scene
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
-import numpy as np
+from safflower_env._headless import configure_headless_gl
 
-from safflower_env.plant.types import Plant
-from safflower_env.sensors.config import CameraConfig, SensorRigConfig
-from safflower_env.sensors.noise import DepthNoiseConfig
+configure_headless_gl()  # idempotent; also covers imports that bypass safflower_env/__init__.py
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from safflower_env.plant.types import Plant  # noqa: E402
+from safflower_env.sensors.config import CameraConfig, SensorRigConfig  # noqa: E402
+from safflower_env.sensors.noise import DepthNoiseConfig  # noqa: E402
 
 __all__ = ["CapturedCloud", "PlantCapture", "capture_cloud", "plant_crop_box"]
 
@@ -47,6 +52,7 @@ def capture_cloud(
     *,
     crop_box: tuple[np.ndarray, np.ndarray] | None = None,
     renderer_cache: object | None = None,
+    plants: Sequence[int] | None = None,
 ) -> CapturedCloud:
     """Render the sensor cameras of `scene` and turn the frames into one labelled plant cloud.
 
@@ -56,7 +62,8 @@ def capture_cloud(
         noise: depth noise (None or an "off" config: exact depth).
         rng: generator for the noise (required when noise is on).
         crop_box: (lo (3,), hi (3,)) world box, metres, or None for no crop.
-        renderer_cache: a `safflower_env.sensors.RendererCache` to reuse renderers across calls.
+        renderer_cache: a `safflower_env.sensors.camera.RendererCache` to reuse renderers across calls.
+        plants: keep only these plant indices (default all; `[0]` keeps the target plant of a row scene).
 
     Returns:
         `CapturedCloud` with plant-only points from all cameras.
@@ -67,7 +74,7 @@ def capture_cloud(
     rig = scene.config.rig if rig is None else rig  # type: ignore[attr-defined]
     frames = render_frames(scene, rig, renderer_cache)
     use_noise = noise if noise is not None and not noise.is_off else None
-    cloud = frames_to_cloud(frames, crop_box=crop_box, noise=use_noise, rng=rng)
+    cloud = frames_to_cloud(frames, crop_box=crop_box, noise=use_noise, rng=rng, plants=plants)
     return CapturedCloud(
         points=np.asarray(cloud.points, dtype=np.float32),
         labels=np.asarray(cloud.labels, dtype=np.int64),

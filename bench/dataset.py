@@ -1,0 +1,163 @@
+"""Benchmark of the sensing path and the dataset generator; prints one JSON object.
+
+    .venv/bin/python bench/dataset.py                      # 640x480, 1 camera, noise on and off
+    .venv/bin/python bench/dataset.py --png docs/noisy_cloud.png
+
+Figures: render ms per frame (RGB + depth + segmentation of one sensor camera), depth-noise ms per frame,
+labelled clouds per second of the capture alone (scene built; render -> noise -> cloud), and end-to-end
+dataset clouds per second (plant generation + scene build + capture + compressed npz), noise on and off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import safflower_env  # noqa: E402,F401  (headless GL default)
+from safflower_env.dataset import DatasetConfig, generate_dataset, look_at, sample_view_cameras  # noqa: E402
+from safflower_env.labels import CLASS_NAMES, NUM_CLASSES  # noqa: E402
+from safflower_env.plant import PRESETS, generate_plant  # noqa: E402
+from safflower_env.sensors.capture import PlantCapture  # noqa: E402
+from safflower_env.sensors.noise import apply_depth_noise, noise_config  # noqa: E402
+
+ORGAN_COLOURS = {0: "#e8591a", 1: "#7a9a3a", 2: "#2e6b2e", 3: "#8a6a3a"}
+
+
+def _poses(capture: PlantCapture, rng: np.random.Generator, cameras: int) -> np.ndarray:
+    target = capture.look_at_target()
+    pos = sample_view_cameras(rng, target, cameras, (0.5, 1.0), (np.radians(5), np.radians(50)))
+    return np.stack([look_at(p, target) for p in pos])
+
+
+def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
+    from safflower_env.sensors.camera import render_frames
+
+    plant = generate_plant(PRESETS["potted"], 0)
+    capture = PlantCapture(plant, cameras=1, width=width, height=height)
+    rng = np.random.default_rng(0)
+    out: dict[str, float] = {}
+    try:
+        capture.capture(_poses(capture, rng, 1), None, None)  # warm-up (renderer creation)
+        t = time.perf_counter()
+        for _ in range(repeats):
+            frames = render_frames(capture.scene, capture.rig, capture._cache)
+        out["render_ms_per_frame"] = 1000 * (time.perf_counter() - t) / repeats
+        depth, fx = frames[0].depth, float(frames[0].K[0, 0])
+        cfg = noise_config("realistic")
+        t = time.perf_counter()
+        for _ in range(repeats):
+            apply_depth_noise(depth, fx, cfg, rng)
+        out["noise_ms_per_frame"] = 1000 * (time.perf_counter() - t) / repeats
+        for name in ("realistic", "off"):
+            cfg = noise_config(name)
+            t = time.perf_counter()
+            sizes = []
+            for _ in range(repeats):
+                cloud = capture.capture(_poses(capture, rng, 1), cfg, rng)
+                sizes.append(len(cloud.points))
+            key = "on" if name == "realistic" else "off"
+            out[f"capture_clouds_per_s_noise_{key}"] = repeats / (time.perf_counter() - t)
+            out[f"points_per_cloud_noise_{key}"] = float(np.mean(sizes))
+    finally:
+        capture.close()
+    return out
+
+
+def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name in ("realistic", "off"):
+        key = "on" if name == "realistic" else "off"
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = DatasetConfig(plants=plants, seed=1, views=1, noise=name, width=width, height=height)
+            t = time.perf_counter()
+            summary = generate_dataset(tmp, cfg)
+            out[f"dataset_clouds_per_s_noise_{key}"] = plants / (time.perf_counter() - t)
+            paths = [p for v in summary.files.values() for p in v]
+            full = [len(np.unique(np.load(p)["labels"])) == NUM_CLASSES for p in paths]
+            out[f"all_four_classes_fraction_noise_{key}"] = float(np.mean(full))
+    return out
+
+
+def write_png(path: Path, width: int, height: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plant = generate_plant(PRESETS["potted"], 3)
+    capture = PlantCapture(plant, cameras=1, width=width, height=height)
+    try:
+        target = capture.look_at_target()
+        pose = look_at(target + np.array([0.55, -0.35, 0.3]), target)
+        cloud = capture.capture(pose[None], noise_config("realistic"), np.random.default_rng(0))
+    finally:
+        capture.close()
+    p, lab = cloud.points, cloud.labels
+    fig = plt.figure(figsize=(10, 5.2), dpi=110)
+    for k, (title, colours) in enumerate(
+        (("RGB", np.clip(p[:, 3:], 0, 1)), ("organ labels", [ORGAN_COLOURS[int(c)] for c in lab]))
+    ):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=colours, s=0.3, linewidths=0)
+        ax.view_init(elev=15, azim=-35)
+        ax.set_title(f"{title} ({len(p)} points)")
+        ax.set_box_aspect(np.ptp(p[:, :3], axis=0))
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+        ax.tick_params(labelsize=6)
+    handles = [
+        plt.Line2D([], [], ls="", marker="o", color=ORGAN_COLOURS[i], label=n)
+        for i, n in enumerate(CLASS_NAMES)
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.suptitle(
+        "One noisy labelled cloud: potted plant seed 3, one D435-class camera (640x480), realistic noise"
+    )
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--repeats", type=int, default=10, help="captures per measurement")
+    parser.add_argument("--plants", type=int, default=6, help="plants of the end-to-end dataset run")
+    parser.add_argument("--png", type=Path, default=None, help="also write a PNG of one noisy labelled cloud")
+    args = parser.parse_args()
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    result: dict[str, object] = {
+        "width": args.width,
+        "height": args.height,
+        "cameras": 1,
+        "machine": f"{platform.machine()} {os.cpu_count()} cpus",
+        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+    }
+    result.update(bench_capture(args.width, args.height, args.repeats))
+    result.update(bench_dataset(args.plants, args.width, args.height))
+    if args.png is not None:
+        write_png(args.png, args.width, args.height)
+        result["png"] = str(args.png)
+    print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in result.items()}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

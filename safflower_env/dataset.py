@@ -1,0 +1,499 @@
+"""`safflower dataset`: labelled point clouds of procedural plants for segmentation training.
+
+For each plant (its seed derived from the dataset seed, the split and the plant index, so two splits never
+share a plant) the generator builds the MuJoCo scene once, then renders `views` randomised views (camera
+azimuth, elevation and distance 0.5-1.0 m around the plant, `cameras` cameras fused per view), applies the
+stereo depth noise, crops to the plant's box and keeps plant-only points: the same sensing path as the env
+(`safflower_env.sensors.capture.capture_cloud`).
+
+Output (`docs/ARCHITECTURE.md`, "Labelled cloud")::
+
+    DIR/meta.json                  class names, per-class point counts, config, seed, clouds per second
+    DIR/{train,val,test}/NNNNN.npz points (M, 6) float32 world xyz metres + rgb 0..1, labels (M,) int64,
+                                   instance (M,) int64 (head id, -1 = none), picking_points (K, 3)
+                                   float32 world metres, axes (K, 3) float32, stages (K,) int64 codes
+                                   into `safflower_env.labels.STAGES`, harvestable (K,) bool,
+                                   camera_poses (C, 4, 4) float64 camera-to-world (OpenCV),
+                                   head_ids (K,) int64, seed () int64 (the plant's seed)
+    DIR/{split}/NNNNN.txt          with --txt: `x y z r g b label` per line (rgb 0..1), ShapeNet-style
+
+The K heads are all heads of the plant, visible or not (`instance` tells which are seen). With
+`split="all"` the plants are divided 8:1:1 into train/val/test, stratified by their dominant head stage;
+all views of a plant go to the same split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import re
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safflower_env._headless import configure_headless_gl
+from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
+
+configure_headless_gl()  # before anything imports mujoco (idempotent; the CLI may bypass the package init)
+
+__all__ = [
+    "SPLITS",
+    "DatasetConfig",
+    "DatasetSummary",
+    "add_arguments",
+    "assign_splits",
+    "generate_dataset",
+    "plant_seed",
+    "run",
+    "sample_view_cameras",
+]
+
+log = logging.getLogger(__name__)
+
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+SPLIT_CHOICES: tuple[str, ...] = ("all", *SPLITS)
+_SPLIT_SALT = {"train": 1, "val": 2, "test": 3, "all": 4}
+"""Seed salt per requested split: the plants of `--split train` and `--split test` never coincide."""
+NPZ_KEYS: tuple[str, ...] = (
+    "points",
+    "labels",
+    "instance",
+    "picking_points",
+    "axes",
+    "stages",
+    "harvestable",
+    "camera_poses",
+    "head_ids",
+    "seed",
+)
+_FILE_RE = re.compile(r"^\d{5}\.(npz|txt)$")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Everything that defines a dataset (same config -> identical files).
+
+    Attributes:
+        plants: number of plants, >= 1.
+        seed: dataset seed, >= 0.
+        views: views rendered per plant (one cloud each), 1..64.
+        cameras: cameras fused per view, 1..8 (spread evenly in azimuth around the plant, jittered).
+        noise: depth noise preset, "off" or "realistic".
+        split: "all" (8:1:1 train/val/test, stratified by stage mix) or one split that gets every cloud.
+        preset: plant generator preset, "potted" or "field".
+        txt: also write the `x y z r g b label` text export.
+        distance_range_m: camera distance from the look-at point, metres, within [0.15, 3].
+        elevation_range_rad: camera elevation above the horizontal through the look-at point, radians,
+            within [-pi/2, pi/2] (default 5-50 degrees).
+        width, height: sensor image size, pixels (D435-class default 640 x 480).
+        crop_margin_m: margin around the plant's bounding box for the crop box, metres, in [0, 1].
+        split_ratios: train/val/test fractions for split="all" (positive, summing to 1).
+    """
+
+    plants: int = 10
+    seed: int = 0
+    views: int = 1
+    cameras: int = 1
+    noise: str = "realistic"
+    split: str = "all"
+    preset: str = "potted"
+    txt: bool = False
+    distance_range_m: tuple[float, float] = (0.5, 1.0)
+    elevation_range_rad: tuple[float, float] = (math.radians(5.0), math.radians(50.0))
+    width: int = 640
+    height: int = 480
+    crop_margin_m: float = 0.05
+    split_ratios: tuple[float, float, float] = (0.8, 0.1, 0.1)
+
+    def __post_init__(self) -> None:
+        _check_int("plants", self.plants, 1, 10**6)
+        _check_int("seed", self.seed, 0, 2**63 - 1)
+        _check_int("views", self.views, 1, 64)
+        _check_int("cameras", self.cameras, 1, 8)
+        _check_choice("noise", self.noise, ("off", "realistic"))
+        _check_choice("split", self.split, SPLIT_CHOICES)
+        _check_choice("preset", self.preset, ("potted", "field"))
+        if not isinstance(self.txt, bool):
+            raise ValueError(f"DatasetConfig.txt must be True or False, got {self.txt!r}")
+        _check_pair("distance_range_m", self.distance_range_m, 0.15, 3.0)
+        _check_pair("elevation_range_rad", self.elevation_range_rad, -math.pi / 2, math.pi / 2)
+        _check_int("width", self.width, 16, 4096)
+        _check_int("height", self.height, 16, 4096)
+        if not (isinstance(self.crop_margin_m, (int, float)) and 0.0 <= self.crop_margin_m <= 1.0):
+            raise ValueError(
+                f"DatasetConfig.crop_margin_m must be in [0, 1] metres, got {self.crop_margin_m!r}"
+            )
+        r = tuple(self.split_ratios)
+        if len(r) != 3 or any(not isinstance(x, (int, float)) or x <= 0 for x in r) or abs(sum(r) - 1) > 1e-6:
+            raise ValueError(
+                f"DatasetConfig.split_ratios must be 3 positive fractions summing to 1, got {r!r}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of the fields."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def _check_int(name: str, value: object, low: int, high: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise ValueError(f"DatasetConfig.{name} must be an integer in [{low}, {high}], got {value!r}")
+
+
+def _check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"DatasetConfig.{name} must be one of {', '.join(allowed)}; got {value!r}")
+
+
+def _check_pair(name: str, value: object, low: float, high: float) -> None:
+    try:
+        a, b = value  # type: ignore[misc]
+        ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in (a, b)) and low <= a <= b <= high
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"DatasetConfig.{name} must be a (min, max) pair with {low} <= min <= max <= {high}")
+
+
+@dataclass(frozen=True)
+class DatasetSummary:
+    """What `generate_dataset` wrote.
+
+    Attributes:
+        out: the output directory.
+        files: split -> list of written npz paths.
+        class_points: split -> per-class point counts (NUM_CLASSES,).
+        seconds: wall-clock generation time, seconds.
+        clouds_per_second: labelled clouds written per second.
+    """
+
+    out: Path
+    files: dict[str, list[Path]]
+    class_points: dict[str, list[int]]
+    seconds: float
+    clouds_per_second: float
+
+
+def plant_seed(seed: int, split: str, index: int) -> int:
+    """The 63-bit generator seed of plant `index` of a dataset (`seed`, requested `split`)."""
+    state = np.random.SeedSequence([int(seed), _SPLIT_SALT[split], int(index)]).generate_state(1, np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+def _view_rng(seed: int, split: str, index: int) -> np.random.Generator:
+    """Generator for plant `index`'s camera poses and depth noise (independent of its plant seed stream)."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), _SPLIT_SALT[split], int(index), 7]))
+
+
+def dominant_stage(stages: Iterable[str]) -> int:
+    """Stage code that occurs most often among a plant's heads (ties: the earliest stage; -1 if none)."""
+    codes = [stage_code(s) for s in stages]
+    if not codes:
+        return -1
+    return int(np.argmax(np.bincount(codes, minlength=len(STAGES))))
+
+
+def assign_splits(
+    strata: np.ndarray, ratios: tuple[float, float, float], rng: np.random.Generator
+) -> np.ndarray:
+    """Stratified train/val/test assignment.
+
+    Items are shuffled, ordered by stratum, and val/test positions are spread evenly along that order, so
+    every stratum gets its share of each split (up to rounding) and the global counts follow `ratios`
+    (at least one val and one test item once there are 3 or more items).
+
+    Args:
+        strata: (P,) int stratum of each item (e.g. dominant stage code).
+        ratios: train/val/test fractions.
+        rng: shuffles items within strata.
+
+    Returns:
+        (P,) int64 split code per item: 0 train, 1 val, 2 test.
+    """
+    strata = np.asarray(strata)
+    p = len(strata)
+    n_val = int(round(p * ratios[1]))
+    n_test = int(round(p * ratios[2]))
+    if p >= 3:
+        n_val, n_test = max(n_val, 1), max(n_test, 1)
+    n_val, n_test = min(n_val, p), min(n_test, max(p - n_val, 0))
+    order = np.lexsort((rng.permutation(p), strata))  # by stratum, random within a stratum
+    codes_in_order = np.zeros(p, dtype=np.int64)
+    held = n_val + n_test
+    if held:
+        positions = np.floor((np.arange(held) + 0.5) * p / held).astype(np.int64)  # spread along the order
+        kinds = np.ones(held, dtype=np.int64)
+        if n_test:
+            kinds[np.floor((np.arange(n_test) + 0.5) * held / n_test).astype(np.int64)] = 2
+        codes_in_order[positions] = kinds
+    out = np.empty(p, dtype=np.int64)
+    out[order] = codes_in_order
+    return out
+
+
+def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Camera-to-world (4, 4) pose in the OpenCV convention (x right, y down, z forward) looking at target."""
+    z = np.asarray(target, float) - np.asarray(position, float)
+    z /= np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-6:  # looking straight up/down
+        x = np.array([1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, position
+    return pose
+
+
+def sample_view_cameras(
+    rng: np.random.Generator,
+    target: np.ndarray,
+    cameras: int,
+    distance_range_m: tuple[float, float],
+    elevation_range_rad: tuple[float, float],
+    avoid_azimuth_rad: float | None = math.pi,
+    avoid_half_width_rad: float = math.radians(50.0),
+) -> np.ndarray:
+    """Random camera positions for one view, spread evenly in azimuth around the target.
+
+    The azimuths cover the circle except a sector around `avoid_azimuth_rad` (where the arm stands: a camera
+    there would look through the arm), with a random offset and a small jitter.
+
+    Args:
+        rng: source of randomness.
+        target: (3,) world look-at point, metres.
+        cameras: number of cameras.
+        distance_range_m: distance from the target, metres.
+        elevation_range_rad: elevation above the target's horizontal plane, radians.
+        avoid_azimuth_rad: centre of the excluded sector, radians about +z from +x (None: no sector).
+        avoid_half_width_rad: half-width of the excluded sector, radians.
+
+    Returns:
+        (cameras, 3) float64 world positions, metres.
+    """
+    half = 0.0 if avoid_azimuth_rad is None else avoid_half_width_rad
+    start = (0.0 if avoid_azimuth_rad is None else avoid_azimuth_rad) + half
+    arc = 2 * math.pi - 2 * half
+    step = 1.0 / cameras
+    frac = (rng.uniform(0.0, 1.0) + np.arange(cameras) * step) % 1.0
+    if cameras > 1:
+        frac = np.clip(frac + rng.uniform(-0.15, 0.15, cameras) * step, 0.0, 1.0)
+    azimuth = start + frac * arc
+    elevation = rng.uniform(*elevation_range_rad, cameras)
+    distance = rng.uniform(*distance_range_m, cameras)
+    offset = np.column_stack(
+        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+    )
+    return np.asarray(target, float)[None, :] + distance[:, None] * offset
+
+
+def _clear_split_dir(path: Path) -> None:
+    """Remove earlier NNNNN.npz / NNNNN.txt files of a split (nothing else)."""
+    if path.is_dir():
+        for f in path.iterdir():
+            if f.is_file() and _FILE_RE.match(f.name):
+                f.unlink()
+
+
+def _write_txt(path: Path, points: np.ndarray, labels: np.ndarray) -> None:
+    rows = np.column_stack([points.astype(np.float64), labels.astype(np.float64)])
+    np.savetxt(path, rows, fmt=["%.5f", "%.5f", "%.5f", "%.4f", "%.4f", "%.4f", "%d"])
+
+
+def generate_dataset(
+    out: str | Path,
+    config: DatasetConfig | None = None,
+    *,
+    progress: bool | Callable[[Iterable[Any]], Iterable[Any]] = False,
+) -> DatasetSummary:
+    """Generate and write a labelled point-cloud dataset (deterministic for a config).
+
+    Args:
+        out: output directory (created; earlier NNNNN files of the written splits are removed).
+        config: what to generate (default `DatasetConfig()`).
+        progress: True for a tqdm progress bar on stderr, or a wrapper `f(iterable) -> iterable`.
+
+    Returns:
+        `DatasetSummary` of the files written; `out/meta.json` describes them.
+    """
+    from safflower_env.plant import PRESETS, generate_plant
+    from safflower_env.sensors.capture import PlantCapture
+    from safflower_env.sensors.noise import noise_config
+
+    cfg = DatasetConfig() if config is None else config
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    plant_cfg = PRESETS[cfg.preset]
+    noise = noise_config(cfg.noise)
+    seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
+
+    # Split assignment (needs each plant's stage mix: a cheap first pass for split="all").
+    if cfg.split == "all":
+        strata = np.array(
+            [dominant_stage(h.stage for h in generate_plant(plant_cfg, s).heads) for s in seeds]
+        )
+        split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
+        split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
+    else:
+        split_of = [cfg.split] * cfg.plants
+    for name in sorted(set(split_of)):
+        _clear_split_dir(out / name)
+        (out / name).mkdir(parents=True, exist_ok=True)
+
+    files: dict[str, list[Path]] = {name: [] for name in SPLITS}
+    class_points = {name: np.zeros(NUM_CLASSES, dtype=np.int64) for name in SPLITS}
+    plant_seeds: dict[str, list[int]] = {name: [] for name in SPLITS}
+    capture_seconds = 0.0
+    iterator: Iterable[int] = range(cfg.plants)
+    if progress is True:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="plants", unit="plant")
+    elif callable(progress):
+        iterator = progress(iterator)
+
+    for i in iterator:
+        split = split_of[i]
+        plant = generate_plant(plant_cfg, seeds[i])
+        rng = _view_rng(cfg.seed, cfg.split, i)
+        capture = PlantCapture(
+            plant, cameras=cfg.cameras, width=cfg.width, height=cfg.height, crop_margin_m=cfg.crop_margin_m
+        )
+        plant_seeds[split].append(seeds[i])
+        try:
+            heads = capture.heads_world()
+            for _ in range(cfg.views):
+                positions = sample_view_cameras(
+                    rng, capture.look_at_target(), cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad
+                )
+                poses = np.stack([look_at(p, capture.look_at_target()) for p in positions])
+                tc = time.perf_counter()
+                cloud = capture.capture(poses, noise, rng)
+                capture_seconds += time.perf_counter() - tc
+                path = out / split / f"{len(files[split]):05d}.npz"
+                np.savez_compressed(
+                    path,
+                    points=cloud.points.astype(np.float32),
+                    labels=cloud.labels.astype(np.int64),
+                    instance=cloud.instance.astype(np.int64),
+                    camera_poses=cloud.camera_poses.astype(np.float64),
+                    seed=np.int64(seeds[i]),
+                    **heads,
+                )
+                if cfg.txt:
+                    _write_txt(path.with_suffix(".txt"), cloud.points, cloud.labels)
+                files[split].append(path)
+                class_points[split] += np.bincount(cloud.labels, minlength=NUM_CLASSES)[:NUM_CLASSES]
+        finally:
+            capture.close()
+
+    seconds = time.perf_counter() - t0
+    n_clouds = sum(len(v) for v in files.values())
+    summary = DatasetSummary(
+        out=out,
+        files={k: v for k, v in files.items() if v},
+        class_points={k: v.tolist() for k, v in class_points.items() if files[k]},
+        seconds=seconds,
+        clouds_per_second=n_clouds / seconds if seconds > 0 else float("inf"),
+    )
+    _write_meta(out, cfg, noise.to_dict(), summary, plant_seeds, n_clouds / max(capture_seconds, 1e-9))
+    return summary
+
+
+def _write_meta(
+    out: Path,
+    cfg: DatasetConfig,
+    noise: dict[str, Any],
+    summary: DatasetSummary,
+    plant_seeds: dict[str, list[int]],
+    capture_clouds_per_second: float,
+) -> None:
+    """Write (or, for a single split into an existing dataset, update) `out/meta.json`."""
+    meta_path = out / "meta.json"
+    meta: dict[str, Any] = {}
+    if cfg.split != "all" and meta_path.exists():
+        try:
+            meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError:
+            meta = {}
+    splits = meta.get("splits", {}) if isinstance(meta.get("splits"), dict) else {}
+    for name in SPLITS:
+        if name in summary.files:
+            splits[name] = {
+                "clouds": len(summary.files[name]),
+                "files": [p.name for p in summary.files[name]],
+                "class_points": dict(zip(CLASS_NAMES, summary.class_points[name])),
+                "plant_seeds": plant_seeds[name],
+                "config": cfg.to_dict(),
+            }
+        elif cfg.split == "all":
+            splits.pop(name, None)
+    total = np.zeros(NUM_CLASSES, dtype=np.int64)
+    for entry in splits.values():
+        total += np.array([entry["class_points"][c] for c in CLASS_NAMES], dtype=np.int64)
+    meta.update(
+        {
+            "format": "SafflowerPick labelled clouds v1 (docs/ARCHITECTURE.md, 'Labelled cloud')",
+            "class_names": list(CLASS_NAMES),
+            "stages": list(STAGES),
+            "npz_keys": list(NPZ_KEYS),
+            "class_points": dict(zip(CLASS_NAMES, total.tolist())),
+            "seed": cfg.seed,
+            "config": cfg.to_dict(),
+            "noise": noise,
+            "splits": splits,
+            "seconds": round(summary.seconds, 3),
+            "clouds_per_second": round(summary.clouds_per_second, 3),
+            "capture_clouds_per_second": round(capture_clouds_per_second, 3),
+        }
+    )
+    meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower dataset`."""
+    d = DatasetConfig()
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--plants", type=int, default=d.plants, help=f"number of plants (default {d.plants})")
+    parser.add_argument("--seed", type=int, default=d.seed, help="dataset seed (default 0)")
+    parser.add_argument("--views", type=int, default=d.views, help="views (clouds) per plant (default 1)")
+    parser.add_argument("--cameras", type=int, default=d.cameras, help="cameras fused per view (default 1)")
+    parser.add_argument("--noise", choices=("realistic", "off"), default=d.noise, help="depth noise model")
+    parser.add_argument("--split", choices=SPLIT_CHOICES, default=d.split, help="all = 8:1:1 train/val/test")
+    parser.add_argument("--preset", choices=("potted", "field"), default=d.preset, help="plant preset")
+    parser.add_argument("--width", type=int, default=d.width, help="sensor image width, px (default 640)")
+    parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
+    parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `safflower dataset`; prints a one-line summary per split."""
+    cfg = DatasetConfig(
+        plants=args.plants,
+        seed=args.seed,
+        views=args.views,
+        cameras=args.cameras,
+        noise=args.noise,
+        split=args.split,
+        preset=args.preset,
+        txt=args.txt,
+        width=args.width,
+        height=args.height,
+    )
+    summary = generate_dataset(args.out, cfg, progress=not args.no_progress)
+    for split, paths in summary.files.items():
+        counts = ", ".join(f"{c} {n}" for c, n in zip(CLASS_NAMES, summary.class_points[split]))
+        print(f"{split}: {len(paths)} clouds in {args.out / split} (points: {counts})")
+    print(
+        f"{sum(len(v) for v in summary.files.values())} clouds in {summary.seconds:.1f} s "
+        f"({summary.clouds_per_second:.2f} clouds/s); meta: {args.out / 'meta.json'}"
+    )
+    return 0
