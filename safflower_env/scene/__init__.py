@@ -6,7 +6,13 @@ element names in `safflower_env.scene.names`.
 
 from __future__ import annotations
 
-from safflower_env.scene import names
-from safflower_env.scene.builder import Scene, SceneConfig, build_scene, plant_positions
+from safflower_env._headless import configure_headless_gl
+
+# Before mujoco is imported: headless EGL when there is no display (also when this subpackage is imported
+# without safflower_env/__init__.py having run).
+configure_headless_gl()
+
+from safflower_env.scene import names  # noqa: E402
+from safflower_env.scene.builder import Scene, SceneConfig, build_scene, plant_positions  # noqa: E402
 
 __all__ = ["Scene", "SceneConfig", "build_scene", "names", "plant_positions"]

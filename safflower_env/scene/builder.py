@@ -479,6 +479,9 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     spec.stat.center = [0.0, 0.0, 0.5]
     spec.visual.map.znear = 0.01
     spec.visual.map.zfar = 5.0
+    # No multisampling: segmentation ids and depth must not be blended across edges (a depth camera has no
+    # anti-aliasing either), and single-sample rendering is faster.
+    spec.visual.quality.offsamples = 0
     cams = config.rig.all_cameras
     spec.visual.global_.offwidth = max([1280, *(c.width for c in cams)])
     spec.visual.global_.offheight = max([960, *(c.height for c in cams)])

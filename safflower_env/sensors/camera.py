@@ -1,0 +1,221 @@
+"""Render a scene's sensor cameras into labelled RGB-D frames with `mujoco.Renderer` (EGL when headless).
+
+Three passes per camera on one reused renderer: colour (no shadows, reflections or skybox: cheaper and
+closer to a sensor's colour stream), metric depth (MuJoCo's Renderer converts the z-buffer to metres along
+the optical axis) and geom segmentation, mapped to organ class and head instance through
+`Scene.geom_organ` / `Scene.geom_head`. Rendering happens only when `render_frames` is called.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from safflower_env.labels import BACKGROUND, NO_INSTANCE
+from safflower_env.sensors.config import SensorRigConfig
+
+if TYPE_CHECKING:
+    from safflower_env.scene.builder import Scene
+
+logger = logging.getLogger(__name__)
+
+_OBJ_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
+OPENCV_FROM_MUJOCO = np.diag([1.0, -1.0, -1.0])
+"""MuJoCo cameras look along -z with +y up; OpenCV cameras look along +z with +y down."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One rendered RGB-D frame with per-pixel ground truth.
+
+    Attributes:
+        rgb: (H, W, 3) uint8 colour image.
+        depth: (H, W) float32 metric depth along the optical axis, metres; 0 = invalid (outside the camera's
+            [min_range_m, max_range_m] or nothing hit).
+        label: (H, W) int8 organ class per pixel (0 filament, 1 fruit_ball, 2 leaf, 3 stem), -1 background
+            (floor, pot, arm, sky).
+        instance: (H, W) int32 head id per pixel, -1 for none.
+        plant: (H, W) int16 plant index per pixel, -1 for background.
+        K: (3, 3) float64 intrinsics; pixel (u, v) = (column, row) index, pixel centres at integers.
+        cam_to_world: (4, 4) float64 camera-to-world pose, OpenCV convention (x right, y down, z forward).
+        camera: the MuJoCo camera name.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+    instance: np.ndarray
+    plant: np.ndarray
+    K: np.ndarray
+    cam_to_world: np.ndarray
+    camera: str
+
+    @property
+    def fx(self) -> float:
+        """Horizontal focal length, pixels."""
+        return float(self.K[0, 0])
+
+
+class RendererCache:
+    """Keeps one `mujoco.Renderer` per (model, width, height) and reuses it across calls.
+
+    An OpenGL context costs ~0.1-0.3 s to create; rendering with a cached one costs only the passes.
+    Least-recently used renderers beyond `max_size` are closed.
+
+    Args:
+        max_size: most renderers kept alive at once (>= 1).
+    """
+
+    def __init__(self, max_size: int = 8) -> None:
+        if max_size < 1:
+            raise ValueError(f"RendererCache max_size must be >= 1, got {max_size}")
+        self.max_size = max_size
+        self._items: OrderedDict[tuple[int, int, int], tuple[mujoco.MjModel, mujoco.Renderer]] = OrderedDict()
+
+    def get(self, model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+        """The renderer for `model` at `width` x `height` pixels (created on first use)."""
+        key = (id(model), int(width), int(height))
+        item = self._items.get(key)
+        if item is not None and item[0] is model:
+            self._items.move_to_end(key)
+            return item[1]
+        if item is not None:  # a dead model's id was reused
+            item[1].close()
+        try:
+            renderer = mujoco.Renderer(model, height=int(height), width=int(width))
+        except mujoco.FatalError as err:
+            raise RuntimeError(
+                f"could not create an OpenGL context ({err}); on a machine without a display set "
+                "MUJOCO_GL=egl (or osmesa) before mujoco is first imported, e.g. import safflower_env first"
+            ) from err
+        # Sensor passes: no shadows, reflections or skybox.
+        for flag in (
+            mujoco.mjtRndFlag.mjRND_SHADOW,
+            mujoco.mjtRndFlag.mjRND_REFLECTION,
+            mujoco.mjtRndFlag.mjRND_SKYBOX,
+        ):
+            renderer.scene.flags[flag] = False
+        self._items[key] = (model, renderer)
+        while len(self._items) > self.max_size:
+            _, (_, old) = self._items.popitem(last=False)
+            old.close()
+        return renderer
+
+    def close(self) -> None:
+        """Close every renderer (the cache stays usable)."""
+        while self._items:
+            _, (_, r) = self._items.popitem()
+            r.close()
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __enter__(self) -> RendererCache:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _sensor_option() -> mujoco.MjvOption:
+    """Visual groups 0-2 only (no collision geoms, no sites), no decorations."""
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = [1, 1, 1, 0, 0, 0]
+    opt.sitegroup[:] = 0
+    opt.frame = mujoco.mjtFrame.mjFRAME_NONE
+    opt.label = mujoco.mjtLabel.mjLABEL_NONE
+    return opt
+
+
+def camera_intrinsics(model: mujoco.MjModel, camera_id: int, width: int, height: int) -> np.ndarray:
+    """(3, 3) intrinsics of a MuJoCo camera rendered at `width` x `height` (square pixels from `cam_fovy`)."""
+    f = height / 2.0 / math.tan(math.radians(float(model.cam_fovy[camera_id])) / 2.0)
+    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def camera_pose(data: mujoco.MjData, camera_id: int) -> np.ndarray:
+    """(4, 4) camera-to-world pose (OpenCV convention) of a camera from `data` (after kinematics)."""
+    t = np.eye(4)
+    t[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3) @ OPENCV_FROM_MUJOCO
+    t[:3, 3] = data.cam_xpos[camera_id]
+    return t
+
+
+def render_frames(
+    scene: Scene,
+    rig: SensorRigConfig | None = None,
+    renderer_cache: RendererCache | None = None,
+    *,
+    data: mujoco.MjData | None = None,
+) -> list[Frame]:
+    """Render every sensor camera of `scene` into a labelled `Frame`.
+
+    Args:
+        scene: a built scene; its cameras are `scene.sensor_cameras` (fixed ones, then the wrist camera).
+        rig: resolution and depth range per camera, in the scene's camera order (default `scene.config.rig`).
+            Poses and fields of view come from the model (so cameras moved through `model.cam_pos` /
+            `cam_quat` are honoured); K is computed from the model's `cam_fovy`.
+        renderer_cache: renderers to reuse; without one a temporary renderer is created and closed (slow).
+        data: state to render (default `scene.data`); kinematics must be current (after `mj_step` or
+            `mj_forward` / `mj_kinematics` + `mj_camlight`).
+
+    Returns:
+        One `Frame` per camera, in `rig.all_cameras` order.
+
+    Raises:
+        ValueError: if the rig's camera count differs from the scene's sensor cameras.
+    """
+    rig = scene.config.rig if rig is None else rig
+    data = scene.data if data is None else data
+    cams = rig.all_cameras
+    if len(cams) != len(scene.sensor_cameras):
+        raise ValueError(
+            f"rig has {len(cams)} cameras but the scene has {len(scene.sensor_cameras)} sensor cameras "
+            f"{scene.sensor_cameras}; pass the rig the scene was built with"
+        )
+    own_cache = renderer_cache is None
+    cache = RendererCache() if own_cache else renderer_cache
+    model = scene.model
+    organ_lut = np.append(scene.geom_organ, BACKGROUND).astype(np.int8)
+    head_lut = np.append(scene.geom_head, NO_INSTANCE).astype(np.int32)
+    plant_lut = np.append(scene.geom_plant, -1).astype(np.int16)
+    option = _sensor_option()
+    frames = []
+    try:
+        for name, cfg in zip(scene.sensor_cameras, cams):
+            cid = scene.id("camera", name)
+            r = cache.get(model, cfg.width, cfg.height)
+            r.update_scene(data, camera=cid, scene_option=option)
+            rgb = r.render()
+            r.enable_depth_rendering()
+            depth = r.render()
+            r.disable_depth_rendering()
+            r.enable_segmentation_rendering()
+            seg = r.render()
+            r.disable_segmentation_rendering()
+            geom = np.where(seg[..., 1] == _OBJ_GEOM, seg[..., 0], -1)
+            depth = np.where((depth >= cfg.min_range_m) & (depth <= cfg.max_range_m), depth, 0.0).astype(
+                np.float32
+            )
+            frames.append(
+                Frame(
+                    rgb=rgb,
+                    depth=depth,
+                    label=organ_lut[geom],
+                    instance=head_lut[geom],
+                    plant=plant_lut[geom],
+                    K=camera_intrinsics(model, cid, cfg.width, cfg.height),
+                    cam_to_world=camera_pose(data, cid),
+                    camera=name,
+                )
+            )
+    finally:
+        if own_cache:
+            cache.close()
+    return frames

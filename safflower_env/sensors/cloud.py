@@ -1,0 +1,134 @@
+"""Back-project labelled RGB-D frames into one fused, cropped, plant-only world-frame point cloud.
+
+Noise handling (when a depth noise model is given): the model is applied to each frame's full depth image
+BEFORE back-projection, so flying pixels, dropout and disparity noise act on the real depth edges. A pixel
+keeps its rendered labels. Background pixels (floor, pot, arm) are always dropped, even where a flying pixel
+moved them next to the plant; plant pixels are kept with their noisy depth, dropped where the model
+invalidated them. So noisy clouds hold the sensor's depth error on plant pixels, without background outliers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from safflower_env.labels import BACKGROUND
+from safflower_env.sensors.camera import Frame
+
+
+@dataclass(frozen=True)
+class LabelledCloud:
+    """A labelled world-frame point cloud.
+
+    Attributes:
+        points: (M, 6) float32 xyz (world, metres) + rgb (0..1).
+        labels: (M,) int64 organ class (0 filament, 1 fruit_ball, 2 leaf, 3 stem).
+        instance: (M,) int64 head id, -1 for none (stem, leaf).
+        camera_index: (M,) int64 index of the frame each point came from.
+        plant: (M,) int64 plant index (0 = the target plant).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    instance: np.ndarray
+    camera_index: np.ndarray
+    plant: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @property
+    def xyz(self) -> np.ndarray:
+        """(M, 3) float32 world coordinates, metres."""
+        return self.points[:, :3]
+
+
+def backproject(
+    depth: np.ndarray, K: np.ndarray, cam_to_world: np.ndarray, mask: np.ndarray | None = None
+) -> np.ndarray:
+    """World points of the pixels with depth > 0 (and `mask`), in row-major pixel order.
+
+    Args:
+        depth: (H, W) depth along the optical axis, metres, 0 = invalid.
+        K: (3, 3) intrinsics (pixel centres at integer (column, row) indices).
+        cam_to_world: (4, 4) camera-to-world pose, OpenCV convention.
+        mask: optional (H, W) bool selection.
+
+    Returns:
+        (N, 3) float64 world points, metres.
+    """
+    keep = depth > 0 if mask is None else (depth > 0) & mask
+    v, u = np.nonzero(keep)
+    z = depth[v, u].astype(np.float64)
+    x = (u - K[0, 2]) / K[0, 0] * z
+    y = (v - K[1, 2]) / K[1, 1] * z
+    cam = np.stack([x, y, z], axis=1)
+    return cam @ cam_to_world[:3, :3].T + cam_to_world[:3, 3]
+
+
+def _crop_bounds(crop_box: object) -> tuple[np.ndarray, np.ndarray]:
+    box = np.asarray(crop_box, dtype=np.float64)
+    if box.shape != (2, 3):
+        raise ValueError(f"crop_box must be (lo (3,), hi (3,)) in metres, got shape {box.shape}")
+    if np.any(box[0] > box[1]):
+        raise ValueError(f"crop_box lo must be <= hi on every axis, got lo={box[0]}, hi={box[1]}")
+    return box[0], box[1]
+
+
+def frames_to_cloud(
+    frames: Sequence[Frame],
+    crop_box: object | None = None,
+    noise: object | None = None,
+    rng: np.random.Generator | None = None,
+    *,
+    plants: Sequence[int] | None = None,
+) -> LabelledCloud:
+    """Fuse frames into one labelled plant-only cloud.
+
+    Args:
+        frames: rendered frames (`render_frames`).
+        crop_box: optional workspace box (lo (3,), hi (3,)) world metres; points outside are dropped.
+        noise: optional `safflower_env.sensors.noise.DepthNoiseConfig` applied to each depth image before
+            back-projection (see the module docstring for what happens to labels).
+        rng: generator for the noise (required when the noise model is not off).
+        plants: keep only these plant indices (default all plants; `[0]` keeps the target plant).
+
+    Returns:
+        `LabelledCloud` with points from all frames in frame order; background pixels are never included.
+    """
+    if noise is not None:
+        from safflower_env.sensors.noise import apply_depth_noise
+    lo_hi = _crop_bounds(crop_box) if crop_box is not None else None
+    parts: list[tuple[np.ndarray, ...]] = []
+    for ci, f in enumerate(frames):
+        depth = f.depth
+        if noise is not None:
+            depth = apply_depth_noise(
+                depth, f.fx, noise, rng, fy=float(f.K[1, 1]), cx=float(f.K[0, 2]), cy=float(f.K[1, 2])
+            )
+        mask = f.label != BACKGROUND
+        if plants is not None:
+            mask &= np.isin(f.plant, np.asarray(plants))
+        keep = mask & (depth > 0)
+        xyz = backproject(depth, f.K, f.cam_to_world, keep)
+        rgb = f.rgb[keep].astype(np.float32) / 255.0
+        labels = f.label[keep].astype(np.int64)
+        inst = f.instance[keep].astype(np.int64)
+        plant = f.plant[keep].astype(np.int64)
+        if lo_hi is not None:
+            inside = np.all((xyz >= lo_hi[0]) & (xyz <= lo_hi[1]), axis=1)
+            xyz, rgb, labels, inst, plant = (
+                xyz[inside],
+                rgb[inside],
+                labels[inside],
+                inst[inside],
+                plant[inside],
+            )
+        parts.append((xyz, rgb, labels, inst, np.full(len(labels), ci, dtype=np.int64), plant))
+    if not parts:
+        raise ValueError("frames_to_cloud needs at least one frame")
+    xyz, rgb, labels, inst, cam, plant = (np.concatenate(c) for c in zip(*parts))
+    points = np.concatenate([xyz.astype(np.float32), rgb.astype(np.float32)], axis=1)
+    return LabelledCloud(points=points, labels=labels, instance=inst, camera_index=cam, plant=plant)
