@@ -32,7 +32,7 @@ def _reference_ball(x: np.ndarray, q: np.ndarray, r: float, k: int) -> np.ndarra
     return np.where(idx == len(x), first, idx)
 
 
-@pytest.mark.parametrize("backend", ["fast", "torch"])
+@pytest.mark.parametrize("backend", ["fast", "torch", "reference"])
 def test_fps_matches_reference_exactly(backend):
     xyz = _cloud()
     with g.grouping_backend(backend):
@@ -59,9 +59,12 @@ def test_ball_query_fast_equals_torch_and_reference(radius, k):
         fast = g.ball_query(radius, k, xyz, new).numpy()
     with g.grouping_backend("torch"):
         slow = g.ball_query(radius, k, xyz, new).numpy()
+    with g.grouping_backend("reference"):
+        ref_t = g.ball_query(radius, k, xyz, new).numpy()
     for b in range(2):
         x, q = xyz[b].numpy(), new[b].numpy()
         ref = _reference_ball(x, q, radius, k)
+        np.testing.assert_array_equal(ref_t[b], ref)
         d = np.linalg.norm(q[:, None] - x[None], axis=-1)
         n_in = (d <= radius).sum(1)
         for s in range(len(q)):
@@ -80,7 +83,7 @@ def test_ball_query_pads_sparse_neighbourhoods():
     assert idx[0, 0].tolist() == [0, 1, 0, 0]
 
 
-@pytest.mark.parametrize("backend", ["fast", "torch"])
+@pytest.mark.parametrize("backend", ["fast", "torch", "reference"])
 def test_knn_and_interpolation(backend):
     xyz, other = _cloud(seed=1), _cloud(n=50, seed=2)
     with g.grouping_backend(backend):

@@ -154,7 +154,7 @@ class RankedDepthwise(nn.Module):
         """x: (B, S, C), idx: (B, S, k') distance-sorted neighbour indices (k' <= k) -> (B, S, C)."""
         k = idx.shape[-1]
         gathered = index_points(x, idx)  # (B, S, k', C)
-        return torch.einsum("bskc,ck->bsc", gathered, self.weight[:, :k]) + self.bias
+        return (gathered * self.weight[:, :k].t()).sum(dim=2) + self.bias
 
 
 class ContextualAnchorAttention(nn.Module):

@@ -6,6 +6,8 @@ Every function computes *indices* (no gradient is needed through index selection
   view; used automatically for CPU tensors.
 - ``"torch"``: plain torch (a sequential FPS loop, ``cdist`` + ``topk``); used automatically on GPU, and
   selectable on CPU for benchmarks with :func:`grouping_backend`.
+- ``"reference"``: the yanx27 PointNet++ formulation in torch (FPS loop; ball query that sorts all N indices
+  and keeps the first ``k`` inside the radius in index order; k-NN by a full sort), for benchmarks and checks.
 
 Both backends select the same sets (up to exact distance ties):
 
@@ -28,13 +30,13 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-Backend = Literal["auto", "fast", "torch"]
-_BACKENDS = ("auto", "fast", "torch")
+Backend = Literal["auto", "fast", "torch", "reference"]
+_BACKENDS = ("auto", "fast", "torch", "reference")
 _backend: Backend = "auto"
 
 
 def set_grouping_backend(name: Backend) -> None:
-    """Select the grouping backend: ``"auto"`` (fast on CPU, torch on GPU), ``"fast"`` or ``"torch"``."""
+    """Select the grouping backend: "auto" (fast on CPU, torch on GPU), "fast", "torch" or "reference"."""
     global _backend
     if name not in _BACKENDS:
         raise ValueError(f"grouping backend must be one of {_BACKENDS}, got {name!r}")
@@ -144,10 +146,24 @@ def ball_query(radius: float, k: int, xyz: torch.Tensor, new_xyz: torch.Tensor) 
             first = np.where(first >= n, tree.query(qs[i], k=1)[1][:, None], first)
             out[i] = np.where(idx >= n, first, idx)
         return torch.from_numpy(out).to(xyz.device)
+    if _backend == "reference":
+        return _ball_query_reference(radius, k, xyz, new_xyz)
     d = torch.cdist(new_xyz, xyz)
     vals, idx = d.masked_fill(d > radius * (1 + 1e-6), float("inf")).topk(k, dim=-1, largest=False)
     first = torch.where(torch.isinf(vals[..., :1]), d.argmin(-1, keepdim=True), idx[..., :1])
     return torch.where(torch.isinf(vals), first.expand_as(idx), idx)
+
+
+def _ball_query_reference(radius: float, k: int, xyz: torch.Tensor, new_xyz: torch.Tensor) -> torch.Tensor:
+    """yanx27 semantics: the first ``k`` in-ball indices in index order, padded with the first one."""
+    b, n, _ = xyz.shape
+    s = new_xyz.shape[1]
+    d2 = ((new_xyz.unsqueeze(2) - xyz.unsqueeze(1)) ** 2).sum(-1)
+    idx = torch.arange(n, device=xyz.device).view(1, 1, n).repeat(b, s, 1)
+    idx[d2 > radius**2] = n
+    idx = idx.sort(dim=-1)[0][..., :k]
+    first = idx[..., :1].expand_as(idx)
+    return torch.where(idx == n, first, idx)
 
 
 def knn(k: int, xyz: torch.Tensor, new_xyz: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -172,6 +188,8 @@ def knn(k: int, xyz: torch.Tensor, new_xyz: torch.Tensor | None = None) -> tuple
             _, idx = cKDTree(pts[i]).query(qs[i], k=k)
             out[i] = np.asarray(idx).reshape(qs.shape[1], k)
         idx_t = torch.from_numpy(out).to(xyz.device)
+    elif _backend == "reference":
+        idx_t = torch.cdist(q, xyz).sort(dim=-1)[1][..., :k]
     else:
         idx_t = torch.cdist(q, xyz).topk(k, dim=-1, largest=False)[1]
     dist = (index_points(xyz, idx_t) - q.unsqueeze(2)).norm(dim=-1)
@@ -188,10 +206,10 @@ def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     Returns:
         (B, ..., C) gathered values.
     """
-    b = points.shape[0]
-    flat = idx.reshape(b, -1)
-    out = torch.gather(points, 1, flat.unsqueeze(-1).expand(-1, -1, points.shape[-1]))
-    return out.reshape(*idx.shape, points.shape[-1])
+    b, n, c = points.shape
+    offset = torch.arange(b, device=idx.device).view(b, *([1] * (idx.ndim - 1))) * n
+    rows = points.reshape(b * n, c).index_select(0, (idx + offset).reshape(-1))  # faster than gather on CPU
+    return rows.reshape(*idx.shape, c)
 
 
 def three_nn_interpolate(

@@ -113,12 +113,13 @@ class SetAbstraction(nn.Module):
             new_feats = self.scales[0](grouped.unsqueeze(1)).amax(dim=2)
             return xyz.mean(dim=1, keepdim=True), new_feats
         new_xyz = index_points(xyz, farthest_point_sample(xyz, self.spec.npoint))
+        source = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
+        centre = new_xyz.unsqueeze(2)  # (B, S, 1, 3)
         outs = []
         for radius, k, mlp in zip(self.spec.radii, self.spec.nsamples, self.scales):
             idx = ball_query(radius, k, xyz, new_xyz)  # (B, S, K)
-            grouped = index_points(xyz, idx) - new_xyz.unsqueeze(2)
-            if feats is not None:
-                grouped = torch.cat([grouped, index_points(feats, idx)], dim=-1)
+            grouped = index_points(source, idx)  # (B, S, K, 3 + C): xyz relative to the centroid, then feats
+            grouped[..., :3] -= centre
             outs.append(mlp(grouped).amax(dim=2))
         return new_xyz, torch.cat(outs, dim=-1)
 
