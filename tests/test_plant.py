@@ -203,6 +203,39 @@ def test_classes_instances_budgets_and_colliders(potted, field_plants):
     assert np.mean([p.height_m for p in field_plants]) == pytest.approx(0.9, abs=0.15)
 
 
+def test_no_degenerate_faces_and_colliders_cover_organs(potted):
+    for p in potted[:20]:
+        tri = p.vertices[p.faces].astype(np.float64)
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        assert area.min() > 1e-10  # m^2: no zero-area triangles (bad normals in renderers)
+        for h in p.heads:
+            (ball,) = [
+                c for c in p.colliders if c.head == h.id and c.organ == FRUIT_BALL and c.kind == "ellipsoid"
+            ]
+            w, x, y, z = ball.quat
+            rot = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+                ]
+            )
+            assert np.allclose(rot[:, 2], h.axis, atol=1e-9)  # local z = head axis
+            v = p.vertices[np.unique(p.faces[_head_mask(p, h, "involucre")])].astype(np.float64)
+            local = (v - ball.pos) @ rot / ball.size
+            assert np.all(np.sum(local**2, axis=1) <= 1.1)  # the ovoid lies (within 5 %) inside its ellipsoid
+        stem = p.vertices[np.unique(p.faces[p.face_part == PART_CODES["main_stem"]])].astype(np.float64)
+        caps = [c for c in p.colliders if c.kind == "capsule" and c.organ == STEM and c.head == NO_INSTANCE]
+        dist = np.full(len(stem), np.inf)
+        for c in caps:
+            w, x, y, z = c.quat
+            axis = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+            t = np.clip((stem - c.pos) @ axis, -c.size[1], c.size[1])
+            d = np.linalg.norm(stem - (c.pos + np.outer(t, axis)), axis=1) - c.size[0]
+            dist = np.minimum(dist, d)
+        assert dist.max() < 0.004  # every main-stem vertex within 4 mm of a stem capsule
+
+
 def test_stage_order_override_and_colours(potted):
     for p in potted:
         codes = [stage_code(h.stage) for h in p.heads]
@@ -417,6 +450,16 @@ def test_bad_files_raise_clear_errors(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------ CLI
+
+
+def test_cli_dispatcher_and_errors(tmp_path, capsys):
+    from safflower_env.cli import main
+
+    assert main(["plant", "--seed", "2", "--preset", "field", "--out", str(tmp_path), "--no-preview"]) == 0
+    assert "plant.json" in capsys.readouterr().out
+    assert load_plant(tmp_path).config == PRESETS["field"]
+    assert main(["plant", "--seed", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert "seed" in capsys.readouterr().err
 
 
 def test_cli_writes_export_and_preview(tmp_path, capsys):

@@ -220,7 +220,7 @@ def _build_head(
             [np.zeros((nb, 1, 3)), np.cumsum((dirs[:, 1:] + dirs[:, :-1]) / 2 * step, 1)], 1
         )
         centre += (radial * ra[:, None] + _Z * (ua * h)[:, None])[:, None]
-        half_w = (0.2 * blen)[:, None] * np.sin(np.pi * (0.25 + 0.75 * s))[None, :]
+        half_w = (0.2 * blen)[:, None] * np.sin(np.pi * (0.25 + 0.68 * s))[None, :]
         v = np.array([-1.0, 0.0, 1.0])
         grid = centre[:, :, None] + lateral[:, None, None] * (half_w[..., None] * v)[..., None]
         nrm = np.cross(lateral[:, None], dirs)  # (nb, brows, 3), away from the ball
@@ -329,7 +329,7 @@ def _build_leaves(
     cz = np.concatenate([np.zeros((n, 1)), np.cumsum(np.sin(ang) * step, 1)], 1)
     ang_pt = elev[:, None] - droop[:, None] * s[None, :] ** 1.5
     half_w = (width / 2)[:, None] * (0.12 * (1 - s) + 0.88 * np.sin(np.pi * s**0.6) ** 0.8)[None, :]
-    half_w[:, -1] = 0.0
+    half_w[:, -1] = 0.03 * width  # a narrow tip edge, no zero-area triangles
     v = np.linspace(-1.0, 1.0, cols)
     nx, nz = -np.sin(ang_pt), np.cos(ang_pt)  # leaf normal in the (out, z) plane
     lift = fold[:, None, None] * np.abs(v)[None, None, :] * half_w[..., None]
@@ -468,7 +468,7 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
         return (tan + (green - tan) * t) * green_tint
 
     mb.add(sv, sf, STEM, "main_stem", stem_color(sv[:, 2]))
-    idx = np.linspace(0, n_stem - 1, 4).round().astype(int)
+    idx = np.linspace(0, n_stem - 1, 6).round().astype(int)  # 5 capsules follow the bent stem
     for a, b in zip(idx[:-1], idx[1:]):
         colliders.append(_capsule(stem[a], stem[b], float(stem_r[a : b + 1].mean())))
 
