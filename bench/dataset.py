@@ -30,7 +30,7 @@ from safflower_env.plant import PRESETS, generate_plant  # noqa: E402
 from safflower_env.sensors.capture import PlantCapture  # noqa: E402
 from safflower_env.sensors.noise import apply_depth_noise, noise_config  # noqa: E402
 
-ORGAN_COLOURS = {0: "#e8591a", 1: "#7a9a3a", 2: "#2e6b2e", 3: "#8a6a3a"}
+ORGAN_COLOURS = {0: "#e8400c", 1: "#e0b000", 2: "#2f8f2f", 3: "#6a3d9a"}
 
 
 def _poses(capture: PlantCapture, rng: np.random.Generator, cameras: int) -> np.ndarray:
@@ -75,16 +75,16 @@ def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
 
 def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
     out: dict[str, float] = {}
-    for name in ("realistic", "off"):
-        key = "on" if name == "realistic" else "off"
+    for name, views in (("realistic", 1), ("off", 1), ("realistic", 4)):
+        key = f"noise_{'on' if name == 'realistic' else 'off'}_views{views}"
         with tempfile.TemporaryDirectory() as tmp:
-            cfg = DatasetConfig(plants=plants, seed=1, views=1, noise=name, width=width, height=height)
+            cfg = DatasetConfig(plants=plants, seed=1, views=views, noise=name, width=width, height=height)
             t = time.perf_counter()
             summary = generate_dataset(tmp, cfg)
-            out[f"dataset_clouds_per_s_noise_{key}"] = plants / (time.perf_counter() - t)
+            out[f"dataset_clouds_per_s_{key}"] = plants * views / (time.perf_counter() - t)
             paths = [p for v in summary.files.values() for p in v]
             full = [len(np.unique(np.load(p)["labels"])) == NUM_CLASSES for p in paths]
-            out[f"all_four_classes_fraction_noise_{key}"] = float(np.mean(full))
+            out[f"all_four_classes_fraction_{key}"] = float(np.mean(full))
     return out
 
 
@@ -98,17 +98,17 @@ def write_png(path: Path, width: int, height: int) -> None:
     capture = PlantCapture(plant, cameras=1, width=width, height=height)
     try:
         target = capture.look_at_target()
-        pose = look_at(target + np.array([0.55, -0.35, 0.3]), target)
+        pose = look_at(target + np.array([0.42, -0.27, 0.22]), target)
         cloud = capture.capture(pose[None], noise_config("realistic"), np.random.default_rng(0))
     finally:
         capture.close()
     p, lab = cloud.points, cloud.labels
-    fig = plt.figure(figsize=(10, 5.2), dpi=110)
+    fig = plt.figure(figsize=(10, 6.0), dpi=100)
     for k, (title, colours) in enumerate(
         (("RGB", np.clip(p[:, 3:], 0, 1)), ("organ labels", [ORGAN_COLOURS[int(c)] for c in lab]))
     ):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=colours, s=0.3, linewidths=0)
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=colours, s=2.0, linewidths=0)
         ax.view_init(elev=15, azim=-35)
         ax.set_title(f"{title} ({len(p)} points)")
         ax.set_box_aspect(np.ptp(p[:, :3], axis=0))
@@ -120,11 +120,11 @@ def write_png(path: Path, width: int, height: int) -> None:
         plt.Line2D([], [], ls="", marker="o", color=ORGAN_COLOURS[i], label=n)
         for i, n in enumerate(CLASS_NAMES)
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.93), ncol=4, frameon=False)
     fig.suptitle(
-        "One noisy labelled cloud: potted plant seed 3, one D435-class camera (640x480), realistic noise"
+        "Noisy labelled cloud: potted plant seed 3, one D435-class camera (640x480), 0.55 m, realistic noise"
     )
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.02, top=0.86, wspace=0.05)
     fig.savefig(path)
     plt.close(fig)
 

@@ -72,6 +72,8 @@ NPZ_KEYS: tuple[str, ...] = (
     "head_ids",
     "seed",
 )
+_KEEP_PLANTS = 64
+"""Plants of the split pass kept in memory for rendering (~1-2 MB each); later ones are regenerated."""
 _FILE_RE = re.compile(r"^\d{5}\.(npz|txt)$")
 
 
@@ -334,11 +336,16 @@ def generate_dataset(
     noise = noise_config(cfg.noise)
     seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
 
-    # Split assignment (needs each plant's stage mix: a cheap first pass for split="all").
+    # Split assignment (needs each plant's stage mix: a first generation pass for split="all"; the first
+    # _KEEP_PLANTS plants are kept for rendering, the others are regenerated from their seed).
+    first_pass: dict[int, Any] = {}
     if cfg.split == "all":
-        strata = np.array(
-            [dominant_stage(h.stage for h in generate_plant(plant_cfg, s).heads) for s in seeds]
-        )
+        strata = np.empty(cfg.plants, dtype=np.int64)
+        for i, s in enumerate(seeds):
+            plant = generate_plant(plant_cfg, s)
+            strata[i] = dominant_stage(h.stage for h in plant.heads)
+            if i < _KEEP_PLANTS:
+                first_pass[i] = plant
         split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
         split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
     else:
@@ -361,7 +368,7 @@ def generate_dataset(
 
     for i in iterator:
         split = split_of[i]
-        plant = generate_plant(plant_cfg, seeds[i])
+        plant = first_pass.pop(i) if i in first_pass else generate_plant(plant_cfg, seeds[i])
         rng = _view_rng(cfg.seed, cfg.split, i)
         capture = PlantCapture(
             plant, cameras=cfg.cameras, width=cfg.width, height=cfg.height, crop_margin_m=cfg.crop_margin_m
