@@ -393,6 +393,24 @@ def test_load_mesh_formats(tmp_path, potted):
         )
 
 
+def test_sample_plant_asset_matches_generator():
+    """Golden file: the packaged sample plant equals a fresh `generate_plant(potted, 5)` (if stale, regenerate
+    it: `safflower plant --seed 5 --out assets/sample_plants/potted_seed5 --points 2000`)."""
+    from importlib.resources import files
+
+    sample = load_plant(files("assets") / "sample_plants" / "potted_seed5")
+    fresh = generate_plant(PRESETS["potted"], 5)
+    assert sample.seed == 5 and sample.config == PRESETS["potted"]
+    for name in ("faces", "face_label", "face_instance", "face_part"):
+        assert np.array_equal(getattr(sample, name), getattr(fresh, name)), name
+    assert np.allclose(sample.vertices, fresh.vertices, atol=1e-6)
+    assert np.abs(sample.vertex_colors.astype(int) - fresh.vertex_colors).max() <= 1
+    assert [h.stage for h in sample.heads] == [h.stage for h in fresh.heads]
+    assert np.allclose(
+        [h.picking_point for h in sample.heads], [h.picking_point for h in fresh.heads], atol=1e-9
+    )
+
+
 def test_bad_files_raise_clear_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope.ply"):
         load_cloud(tmp_path / "nope.ply")
