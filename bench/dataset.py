@@ -40,17 +40,16 @@ def _poses(capture: PlantCapture, rng: np.random.Generator, cameras: int) -> np.
 
 
 def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
-    from safflower_env.sensors.camera import render_frames
-
     plant = generate_plant(PRESETS["potted"], 0)
     capture = PlantCapture(plant, cameras=1, width=width, height=height)
     rng = np.random.default_rng(0)
     out: dict[str, float] = {}
     try:
         capture.capture(_poses(capture, rng, 1), None, None)  # warm-up (renderer creation)
+        poses = _poses(capture, rng, 1)
         t = time.perf_counter()
         for _ in range(repeats):
-            frames = render_frames(capture.scene, capture.rig, capture._cache)
+            frames = capture.render(poses)
         out["render_ms_per_frame"] = 1000 * (time.perf_counter() - t) / repeats
         depth, fx = frames[0].depth, float(frames[0].K[0, 0])
         cfg = noise_config("realistic")

@@ -121,6 +121,8 @@ def test_small_dataset_files_keys_dtypes(small_dataset: tuple[Path, DatasetConfi
                     assert np.linalg.norm(ball - pp, axis=1).min() < 0.03
         txt = np.loadtxt(f.with_suffix(".txt"))
         assert txt.shape == (m, 7)
+    seeds = [int(np.load(f)["seed"]) for f in files]
+    assert len(set(seeds)) == len(seeds)  # one plant per split here, never shared
     meta = json.loads((out / "meta.json").read_text())
     assert meta["class_names"] == list(CLASS_NAMES)
     assert sum(meta["class_points"].values()) == sum(len(np.load(f)["labels"]) for f in files)
@@ -161,3 +163,31 @@ def test_all_classes_present_default_dataset(tmp_path: Path) -> None:
     paths = [p for v in summary.files.values() for p in v]
     full = [set(np.unique(np.load(p)["labels"])) == set(range(NUM_CLASSES)) for p in paths]
     assert np.mean(full) >= 0.95
+
+
+def test_rendered_depth_error_grows_with_distance_as_modelled() -> None:
+    """Noise on rendered plant depth: RMS error per distance follows Z^2 sigma / (fx B)."""
+    from safflower_env.plant import PRESETS, generate_plant
+    from safflower_env.sensors.capture import PlantCapture
+    from safflower_env.sensors.noise import DepthNoiseConfig, apply_depth_noise
+
+    capture = PlantCapture(generate_plant(PRESETS["potted"], 4), cameras=1)
+    cfg = DepthNoiseConfig.off().replace(disparity_sigma_px=0.15)
+    try:
+        target = capture.look_at_target()
+        rms, predicted = [], []
+        for dist in (0.5, 1.0):
+            pose = look_at(target + dist * np.array([0.8, -0.6, 0.0]), target)
+            frame = capture.render(pose[None])[0]
+            noisy = apply_depth_noise(frame.depth, frame.fx, cfg, np.random.default_rng(0))
+            plant = (frame.label >= 0) & (frame.depth > 0) & (noisy > 0)
+            z = frame.depth[plant].astype(np.float64)
+            assert plant.sum() > 500
+            rms.append(float(np.sqrt(np.mean((noisy[plant] - z) ** 2))))
+            predicted.append(float(np.sqrt(np.mean(cfg.depth_rms_m(z, frame.fx) ** 2))))
+    finally:
+        capture.close()
+    for r, p in zip(rms, predicted):
+        assert r == pytest.approx(p, rel=0.15)
+    assert rms[1] / rms[0] == pytest.approx(predicted[1] / predicted[0], rel=0.2)
+    assert rms[1] > 3 * rms[0]

@@ -159,10 +159,8 @@ class PlantCapture:
             "head_ids": np.array([h.id for h in heads], dtype=np.int64),
         }
 
-    def capture(
-        self, poses: np.ndarray, noise: DepthNoiseConfig | None, rng: np.random.Generator | None
-    ) -> CapturedCloud:
-        """Move the cameras to `poses` ((C, 4, 4) camera-to-world, OpenCV) and capture one fused cloud."""
+    def move_cameras(self, poses: np.ndarray) -> None:
+        """Put the cameras at `poses` ((C, 4, 4) camera-to-world, OpenCV) and update the kinematics."""
         poses = np.asarray(poses, dtype=np.float64)
         if poses.shape != (len(self.cam_ids), 4, 4):
             raise ValueError(f"poses must have shape ({len(self.cam_ids)}, 4, 4), got {poses.shape}")
@@ -172,8 +170,21 @@ class PlantCapture:
             model.cam_quat[cid] = _opencv_to_mujoco_quat(pose)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
+
+    def render(self, poses: np.ndarray) -> list:
+        """Labelled RGB-D frames (`safflower_env.sensors.camera.Frame`) from the cameras at `poses`."""
+        from safflower_env.sensors.camera import render_frames
+
+        self.move_cameras(poses)
+        return render_frames(self.scene, self.rig, self._cache)
+
+    def capture(
+        self, poses: np.ndarray, noise: DepthNoiseConfig | None, rng: np.random.Generator | None
+    ) -> CapturedCloud:
+        """One fused, cropped, plant-only cloud from the cameras at `poses` ((C, 4, 4), OpenCV)."""
+        self.move_cameras(poses)
         return capture_cloud(
-            self.scene, self.rig, noise, rng, crop_box=self.crop_box, renderer_cache=self._cache
+            self.scene, self.rig, noise, rng, crop_box=self.crop_box, renderer_cache=self._cache, plants=[0]
         )
 
     def close(self) -> None:
