@@ -1,0 +1,290 @@
+"""`safflower demo`: the headless scripted reach-to-pick demo.
+
+Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--out` (default `demo_out`):
+
+* `demo.mp4` — the human render camera (`render_cam`) at 320x240, 20 fps, with the target picking point
+  (red ring) and the ground-truth picking point (green cross) projected onto every frame, and a status line;
+* `perception.png` — the first episode's sensed cloud coloured by organ (predicted by PointSafNet when the
+  shipped weights exist, else the ground-truth labels, said in the title), with the picking points and the
+  fruit-ball OBBs of `perception.picking.find_picking_points`, and the true picking points;
+* `summary.json` (or `--json PATH`) — episodes, success_rate, harvest_success_rate, mean_true_error_mm,
+  contacts (filament, stem, leaf per episode), mean_steps, wall_s and the per-episode details.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["add_arguments", "run", "project_points", "draw_markers", "plot_perception"]
+
+ORGAN_COLOURS = np.array([[0.95, 0.55, 0.1], [0.25, 0.55, 0.15], [0.1, 0.35, 0.1], [0.55, 0.45, 0.3]])
+"""Plot colours of filament, fruit_ball, leaf, stem (the `safflower_env.labels` order)."""
+
+
+def project_points(
+    model: Any, data: Any, camera_id: int, points: np.ndarray, width: int, height: int
+) -> np.ndarray:
+    """Pixel coordinates (K, 2) float64 (u right, v down) of world points (K, 3) seen by a MuJoCo camera.
+
+    Points behind the camera get NaN.
+    """
+    pos = np.asarray(data.cam_xpos[camera_id], dtype=np.float64)
+    rot = np.asarray(data.cam_xmat[camera_id], dtype=np.float64).reshape(3, 3)
+    fovy = np.deg2rad(float(model.cam_fovy[camera_id]))
+    f = 0.5 * height / np.tan(0.5 * fovy)
+    pc = (
+        np.asarray(points, dtype=np.float64).reshape(-1, 3) - pos
+    ) @ rot  # camera frame: x right, y up, -z fwd
+    depth = -pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = 0.5 * width + f * pc[:, 0] / depth
+        v = 0.5 * height - f * pc[:, 1] / depth
+    out = np.stack([u, v], axis=1)
+    out[depth <= 1e-6] = np.nan
+    return out
+
+
+def draw_markers(
+    frame: np.ndarray, target_px: np.ndarray | None, true_px: np.ndarray | None, text: str
+) -> np.ndarray:
+    """Frame (H, W, 3) uint8 with a red ring at the target, a green cross at the true point and a caption."""
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(np.ascontiguousarray(frame))
+    draw = ImageDraw.Draw(img)
+    r = max(3, frame.shape[0] // 60)
+    if target_px is not None and np.isfinite(target_px).all():
+        u, v = float(target_px[0]), float(target_px[1])
+        draw.ellipse([u - r - 1, v - r - 1, u + r + 1, v + r + 1], outline=(255, 30, 30), width=2)
+    if true_px is not None and np.isfinite(true_px).all():
+        u, v = float(true_px[0]), float(true_px[1])
+        draw.line([u - r, v, u + r, v], fill=(40, 255, 40), width=1)
+        draw.line([u, v - r, u, v + r], fill=(40, 255, 40), width=1)
+    if text:
+        draw.rectangle([0, 0, frame.shape[1], 12], fill=(0, 0, 0))
+        draw.text((2, 0), text, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
+def _true_point(env: Any, info: dict[str, Any]) -> np.ndarray | None:
+    """Ground-truth picking point of the episode's head, read from its site (for display only)."""
+    import mujoco
+
+    from safflower_env.scene import names
+
+    entry = env.unwrapped.bank_entry(int(info["bank_index"]))
+    sid = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(0, int(info["head"])))
+    return entry.data.site_xpos[sid].copy() if sid >= 0 else None
+
+
+def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.Generator) -> dict[str, Any]:
+    """Render the sensor cloud of the current scene, label it, find picking points and plot them to PNG.
+
+    Returns:
+        A small dict: label source, number of points, picks found (ok), and the true picking points.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from perception.picking import find_picking_points
+    from perception.preprocess import preprocess
+    from safflower_env.env import shipped_weights_path
+    from safflower_env.scene import names
+    from safflower_env.sensors.capture import capture_cloud
+
+    entry = env.unwrapped.bank_entry(int(info["bank_index"]))
+    cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
+    meta: dict[str, Any] = {"points": int(len(cloud.points))}
+    fig = plt.figure(figsize=(6.4, 5.2))
+    ax = fig.add_subplot(projection="3d")
+    if len(cloud.points) == 0:
+        ax.set_title("no plant points in the sensor cloud")
+        meta.update(label_source="none", picks=0)
+    else:
+        pre = preprocess(cloud.points, rng=rng, labels=cloud.labels)
+        pts = np.asarray(pre.points)
+        weights = shipped_weights_path()
+        if os.path.exists(weights):
+            from perception.segment import Segmenter
+
+            labels = Segmenter.from_weights(weights).predict(pts, rng=rng)
+            source = "PointSafNet prediction"
+        else:
+            labels = np.asarray(pre.labels)
+            source = "ground-truth labels (no shipped weights)"
+        picks = find_picking_points(pts[:, :3], labels)
+        ax.scatter(*pts[:, :3].T, c=ORGAN_COLOURS[np.clip(labels, 0, 3)], s=1.0, depthshade=False)
+        edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+        for p in picks:
+            if p.obb is not None:
+                c = p.obb.corners()
+                for i, j in edges:
+                    ax.plot(*np.stack([c[i], c[j]]).T, color="k", lw=0.6)
+            ax.scatter(*np.asarray(p.point)[:, None], color="red" if p.ok else "grey", s=30, marker="*")
+        import mujoco
+
+        true = []
+        for h in entry.heads:
+            sid = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(0, h.id))
+            if sid >= 0:
+                true.append(entry.data.site_xpos[sid].copy())
+        if true:
+            ax.scatter(*np.asarray(true).T, color="lime", s=30, marker="+")
+        ax.set_title(
+            f"sensed cloud ({source}); red *: picking points, black: OBBs, green +: truth", fontsize=7
+        )
+        meta.update(label_source=source, picks=int(sum(p.ok for p in picks)), heads=len(entry.heads))
+        span = np.ptp(pts[:, :3], axis=0).max() / 2
+        mid = pts[:, :3].mean(axis=0)
+        ax.set(xlim=(mid[0] - span, mid[0] + span), ylim=(mid[1] - span, mid[1] + span))
+        ax.set(zlim=(mid[2] - span, mid[2] + span), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return meta
+
+
+# ----------------------------------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower demo`."""
+    parser.add_argument("--episodes", type=int, default=3, help="episodes to run (default 3)")
+    parser.add_argument("--out", default="demo_out", help="output folder (default demo_out)")
+    parser.add_argument(
+        "--target-source",
+        choices=("perception", "oracle"),
+        default=None,
+        help="target picking points (default: perception when the shipped weights exist, else oracle)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="first reset seed (episode i uses seed+i)")
+    parser.add_argument("--json", default=None, help="summary path (default OUT/summary.json)")
+    parser.add_argument("--width", type=int, default=320, help="video width, pixels (default 320)")
+    parser.add_argument("--height", type=int, default=240, help="video height, pixels (default 240)")
+    parser.add_argument("--fps", type=int, default=20, help="video frame rate (default 20)")
+    parser.add_argument("--no-video", action="store_true", help="skip demo.mp4 (faster)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """`safflower demo`: run the scripted picker headless; write the video, perception image and summary."""
+    import gymnasium as gym
+    import imageio.v2 as imageio
+    from tqdm import tqdm
+
+    import safflower_env  # noqa: F401  (registers the env, selects EGL when headless)
+    from agents.evaluate import run_episode, summarize, write_json
+    from agents.scripted import ScriptedPicker
+    from safflower_env.env import shipped_weights_path
+    from safflower_env.scene import names
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if not (16 <= args.width <= 4096 and 16 <= args.height <= 4096):
+        raise ValueError(f"--width/--height must be in [16, 4096], got {args.width}x{args.height}")
+    source = args.target_source
+    if source is None:
+        source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
+        if source == "oracle":
+            print(
+                "note: no shipped PointSafNet weights (assets/weights/pointsafnet.pt): using oracle targets"
+            )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    env = gym.make(
+        "SafflowerPick-v0",
+        target_source=source,
+        render_mode=None if args.no_video else "rgb_array",
+        render_width=args.width,
+        render_height=args.height,
+    )
+    picker = ScriptedPicker.from_env(env)
+    writer = None
+    if not args.no_video:
+        writer = imageio.get_writer(
+            out / "demo.mp4",
+            fps=args.fps,
+            codec="libx264",
+            quality=6,
+            macro_block_size=8,
+            ffmpeg_log_level="error",
+        )
+    rng = np.random.default_rng(args.seed)
+    results = []
+    perception_meta: dict[str, Any] = {}
+    try:
+        for ep in tqdm(range(args.episodes), desc="demo", unit="ep"):
+            state: dict[str, Any] = {"step": 0}
+
+            def on_step(obs: Any, info: dict[str, Any], ep: int = ep, state: dict[str, Any] = state) -> None:
+                if "true" not in state:
+                    state["true"] = _true_point(env, info)
+                    if ep == 0:  # the scene as sensed at reset (arm at home)
+                        perception_meta.update(plot_perception(env, info, out / "perception.png", rng))
+                if writer is None:
+                    return
+                base = env.unwrapped
+                entry = base.bank_entry(int(info["bank_index"]))
+                import mujoco
+
+                cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
+                frame = env.render()
+                target = picker.layout.state(obs)[picker.layout.target]
+                pts = np.stack([target, state["true"] if state["true"] is not None else target])
+                px = (
+                    project_points(entry.model, entry.data, cam, pts, frame.shape[1], frame.shape[0])
+                    if cam >= 0
+                    else None
+                )
+                c = info.get("contacts", {})
+                text = (
+                    f"ep {ep} step {state['step']:3d}  d={1000 * info.get('distance', np.nan):5.1f} mm  "
+                    f"fil {c.get('filament', 0)} stem {c.get('stem', 0)} leaf {c.get('leaf', 0)}"
+                )
+                writer.append_data(
+                    draw_markers(
+                        frame,
+                        px[0] if px is not None else None,
+                        px[1] if px is not None and state["true"] is not None else None,
+                        text,
+                    )
+                )
+                state["step"] += 1
+
+            res = run_episode(env, picker, seed=args.seed + ep, on_step=on_step)
+            results.append(res)
+    finally:
+        if writer is not None:
+            writer.close()
+        env.close()
+    wall = time.perf_counter() - t0
+    full = summarize(results, wall_s=wall)
+    summary = {
+        "episodes": full["episodes"],
+        "target_source": source,
+        "success_rate": full["success_once"],
+        "harvest_success_rate": full["harvest_success"],
+        "mean_true_error_mm": full["mean_true_error_mm"],
+        "contacts": {k: full["contacts"][k] for k in ("filament", "stem", "leaf")},
+        "no_filament_before_neck_rate": full["no_filament_before_neck_rate"],
+        "mean_steps": full["episode_len"],
+        "wall_s": round(wall, 2),
+        "perception_png": perception_meta,
+        "per_episode": full["per_episode"],
+    }
+    json_path = write_json(summary, args.json or out / "summary.json")
+    brief = {
+        k: summary[k] for k in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm")
+    }
+    print(f"demo: {brief}")
+    if writer is not None:
+        print(f"wrote {out / 'demo.mp4'}")
+    print(f"wrote {out / 'perception.png'}")
+    print(f"wrote {json_path}")
+    return 0

@@ -1,0 +1,267 @@
+"""Episode metrics shared by the scripted demo and SB3 evaluation, and the `safflower eval-agent` CLI.
+
+Metrics follow ManiSkill's evaluation conventions: whole episodes on one env, no partial resets, with
+`success_once` (the TCP reached the target at some step), `success_at_end` (it is there at the last step),
+`harvest_success` (at the *cut* step — the first step the target was reached, else the last step — the TCP is
+within the env's tolerance of the ground-truth picking point), the return, the episode length and the number
+of steps with arm–plant contact per organ (`filament`, `stem`, `leaf`, read from `info["contacts"]`).
+`filament_before_neck` flags a filament contact on any step before the cut step: touching the tuft on the way
+in is the damage a picker must avoid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CONTACT_ORGANS",
+    "EpisodeResult",
+    "run_episode",
+    "summarize",
+    "add_arguments",
+    "run",
+]
+
+CONTACT_ORGANS: tuple[str, ...] = ("filament", "stem", "leaf")
+"""Organs whose contacts with the arm the env reports in `info["contacts"]`."""
+
+Policy = Callable[[Any], np.ndarray]
+StepHook = Callable[[Any, dict[str, Any]], None]
+
+
+@dataclass
+class EpisodeResult:
+    """Outcome of one episode.
+
+    Attributes:
+        seed: reset seed.
+        steps: number of env steps taken.
+        ret: undiscounted return.
+        success_once: `info["is_success"]` was true on some step.
+        success_at_end: `info["is_success"]` on the last step.
+        harvest_success: `info["harvest_success"]` at the cut step (first success step, else the last step).
+        true_error_mm: `info["true_distance"]` at the cut step, millimetres (NaN if the env lacks it).
+        perception_error_mm: `info["perception_error"]` at reset, millimetres (NaN if absent).
+        contacts: steps with contact per organ (`CONTACT_ORGANS`).
+        filament_before_neck: a filament contact occurred on a step before the cut step.
+        cut_step: 1-based step index of the first success (None if never reached).
+        terminated: the episode ended by termination (not by the time limit).
+        target_source: `info["target_source"]` at reset ("" if absent).
+    """
+
+    seed: int | None
+    steps: int = 0
+    ret: float = 0.0
+    success_once: bool = False
+    success_at_end: bool = False
+    harvest_success: bool = False
+    true_error_mm: float = math.nan
+    perception_error_mm: float = math.nan
+    contacts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CONTACT_ORGANS, 0))
+    filament_before_neck: bool = False
+    cut_step: int | None = None
+    terminated: bool = False
+    target_source: str = ""
+
+
+def _contact_flags(info: dict[str, Any]) -> dict[str, bool]:
+    raw = info.get("contacts") or {}
+    return {organ: bool(np.any(np.asarray(raw.get(organ, 0)) > 0)) for organ in CONTACT_ORGANS}
+
+
+def _mm(value: Any) -> float:
+    try:
+        return float(value) * 1000.0
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def run_episode(
+    env: Any,
+    policy: Policy,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    on_step: StepHook | None = None,
+    max_steps: int | None = None,
+) -> EpisodeResult:
+    """Run one whole episode of `policy` on a (non-vectorised) Gymnasium env.
+
+    Args:
+        env: a SafflowerPick-v0 env (any wrappers), reporting the info keys of the module docstring.
+        policy: `obs -> action`; if it has a `reset(obs, info)` method, that is called after `env.reset`.
+        seed: reset seed.
+        options: reset options (e.g. `{"head": 0}`).
+        on_step: called as `on_step(obs, info)` after the reset and after every step (frame capture).
+        max_steps: safety cap on steps when the env has no time limit.
+
+    Returns:
+        The episode's `EpisodeResult`.
+    """
+    obs, info = env.reset(seed=seed, options=options)
+    if hasattr(policy, "reset"):
+        policy.reset(obs, info)
+    res = EpisodeResult(seed=seed, target_source=str(info.get("target_source", "")))
+    res.perception_error_mm = _mm(info.get("perception_error", math.nan))
+    if on_step is not None:
+        on_step(obs, info)
+    filament_seen = False
+    last_info = info
+    cap = max_steps if max_steps is not None else 10_000
+    while res.steps < cap:
+        action = policy(obs)
+        obs, reward, terminated, truncated, info = env.step(action)
+        res.steps += 1
+        res.ret += float(reward)
+        flags = _contact_flags(info)
+        for organ, hit in flags.items():
+            res.contacts[organ] += int(hit)
+        success = bool(info.get("is_success", False))
+        if success and res.cut_step is None:
+            res.cut_step = res.steps
+            res.success_once = True
+            res.harvest_success = bool(info.get("harvest_success", False))
+            res.true_error_mm = _mm(info.get("true_distance", math.nan))
+            res.filament_before_neck = filament_seen
+        filament_seen = filament_seen or flags["filament"]
+        last_info = info
+        if on_step is not None:
+            on_step(obs, info)
+        if terminated or truncated:
+            res.terminated = bool(terminated)
+            break
+    res.success_at_end = bool(last_info.get("is_success", False))
+    if res.cut_step is None:
+        res.harvest_success = bool(last_info.get("harvest_success", False))
+        res.true_error_mm = _mm(last_info.get("true_distance", math.nan))
+        res.filament_before_neck = filament_seen
+    return res
+
+
+def _nanmean(values: Iterable[float]) -> float | None:
+    arr = np.asarray(list(values), dtype=float)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else None
+
+
+def summarize(results: list[EpisodeResult], wall_s: float | None = None) -> dict[str, Any]:
+    """Aggregate metrics (JSON-ready) over episodes: rates in 0..1, errors in mm, per-episode lists.
+
+    Raises:
+        ValueError: if `results` is empty.
+    """
+    if not results:
+        raise ValueError("summarize needs at least one episode result")
+    n = len(results)
+    summary: dict[str, Any] = {
+        "episodes": n,
+        "success_once": sum(r.success_once for r in results) / n,
+        "success_at_end": sum(r.success_at_end for r in results) / n,
+        "harvest_success": sum(r.harvest_success for r in results) / n,
+        "return": float(np.mean([r.ret for r in results])),
+        "episode_len": float(np.mean([r.steps for r in results])),
+        "mean_true_error_mm": _nanmean(r.true_error_mm for r in results),
+        "mean_perception_error_mm": _nanmean(r.perception_error_mm for r in results),
+        "contacts": {organ: [r.contacts[organ] for r in results] for organ in CONTACT_ORGANS},
+        "contact_episode_rate": {
+            organ: sum(r.contacts[organ] > 0 for r in results) / n for organ in CONTACT_ORGANS
+        },
+        "no_filament_before_neck_rate": sum(not r.filament_before_neck for r in results) / n,
+        "target_sources": sorted({r.target_source for r in results}),
+        "per_episode": [asdict(r) for r in results],
+    }
+    if wall_s is not None:
+        summary["wall_s"] = float(wall_s)
+    return summary
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_json(data: dict[str, Any], path: str | Path) -> Path:
+    """Write `data` as indented JSON (NaN written as null), creating parent folders; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+
+    path.write_text(json.dumps(clean(data), indent=2, default=_json_default) + "\n")
+    return path
+
+
+# ----------------------------------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower eval-agent`."""
+    parser.add_argument("--model", required=True, help="model .zip, or a run folder from train-agent")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes to run (default 20)")
+    parser.add_argument(
+        "--target-source",
+        choices=("perception", "oracle"),
+        default=None,
+        help="override the run's target source (default: as trained)",
+    )
+    parser.add_argument("--seed", type=int, default=10_000, help="first reset seed (episode i uses seed+i)")
+    parser.add_argument("--json", default=None, help="write the metrics here (default: print only)")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    parser.add_argument(
+        "--env-kwargs", default=None, help="JSON dict of extra env kwargs, e.g. '{\"wind\": true}'"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """`safflower eval-agent`: run a trained model for whole episodes and print/write the metrics."""
+    from tqdm import tqdm
+
+    from agents.train import load_model, make_single_env
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    model, run_config = load_model(args.model)
+    env_kwargs = dict(run_config.get("env_kwargs", {}))
+    if args.env_kwargs:
+        env_kwargs.update(json.loads(args.env_kwargs))
+    if args.target_source is not None:
+        env_kwargs["target_source"] = args.target_source
+    env = make_single_env(env_kwargs)
+
+    def policy(obs: Any) -> np.ndarray:
+        action, _ = model.predict(obs, deterministic=not args.stochastic)
+        return action
+
+    t0 = time.perf_counter()
+    results = []
+    try:
+        for i in tqdm(range(args.episodes), desc="eval-agent", unit="ep"):
+            results.append(run_episode(env, policy, seed=args.seed + i))
+    finally:
+        env.close()
+    summary = summarize(results, wall_s=time.perf_counter() - t0)
+    summary["model"] = str(args.model)
+    summary["env_kwargs"] = env_kwargs
+    brief = {k: summary[k] for k in ("episodes", "success_once", "success_at_end", "harvest_success")}
+    brief.update({k: summary[k] for k in ("return", "episode_len", "contact_episode_rate")})
+    print(json.dumps(brief, indent=2, default=_json_default))
+    if args.json:
+        path = write_json(summary, args.json)
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,267 @@
+"""Scripted reach-to-pick policy for SafflowerPick-v0 (`control="ee_delta"`).
+
+`ScriptedPicker` reads only the observation: the TCP position and orientation, the target picking point and
+the target's approach axis (the head axis, fruit ball -> filaments). It never touches the simulator.
+
+Approach geometry (why from below, in the blade plane):
+    The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, and reach 8 mm
+    above and below the cutting point (`tcp`) and 10 mm beyond it. The filament tuft sits on the neck and
+    opens upwards along the head axis (its collider is an ellipsoid whose lower pole is the neck and whose
+    radius, ~24 mm at bloom, is wider than the jaw). A horizontal approach at neck height therefore drags the
+    upper blade edges through the lower tuft for the last ~3 cm. The picker instead moves *only within the
+    blade plane* (so the thin blades slice edge-on and never sweep broadside through anything) and comes in
+    from *below* the neck plane, at `approach_elevation_rad` above the plane perpendicular to the head axis:
+    the blade edges stay below the tuft until the last few millimetres, the peduncle below the head passes
+    between the blades, and the cutter housing stays 6 cm behind the cutting point on the arm's side.
+    When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
+    blade plane is perpendicular to it and the picker comes in straight along the tool axis.
+
+Phases:
+    1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
+       approach direction described above;
+    2. approach: along `d` to the picking point at `approach_speed`, slowing to land on it;
+    The env ends the episode on success; without termination the picker holds the picking point.
+
+Control is feedback on the measured TCP only (no internal model of the env's command).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ObsLayout", "PickerConfig", "ScriptedPicker", "approach_direction", "quat_to_mat"]
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Index ranges of the SafflowerPick-v0 state vector (see the env's Observation Space table).
+
+    Attributes:
+        n_arm: number of arm joints (6); the state starts with n_arm angles and n_arm velocities.
+    """
+
+    n_arm: int = 6
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_arm, int) or not 1 <= self.n_arm <= 32:
+            raise ValueError(f"ObsLayout.n_arm={self.n_arm!r} is invalid; valid range: [1, 32]")
+
+    @property
+    def tcp(self) -> slice:
+        return slice(2 * self.n_arm, 2 * self.n_arm + 3)
+
+    @property
+    def tcp_quat(self) -> slice:
+        return slice(2 * self.n_arm + 3, 2 * self.n_arm + 7)
+
+    @property
+    def target(self) -> slice:
+        return slice(2 * self.n_arm + 7, 2 * self.n_arm + 10)
+
+    @property
+    def axis(self) -> slice:
+        return slice(2 * self.n_arm + 10, 2 * self.n_arm + 13)
+
+    @property
+    def size(self) -> int:
+        return 2 * self.n_arm + 16
+
+    def state(self, obs: Any) -> np.ndarray:
+        """The flat state vector of a `state`, `goal` (`observation`) or `pointcloud` (`state`) obs."""
+        if isinstance(obs, dict):
+            for key in ("observation", "state"):
+                if key in obs:
+                    obs = obs[key]
+                    break
+            else:
+                raise ValueError(
+                    f"observation dict has no 'observation' or 'state' key (keys: {sorted(obs)})"
+                )
+        state = np.asarray(obs, dtype=np.float64)
+        if state.ndim != 1 or state.shape[0] != self.size:
+            raise ValueError(
+                f"state vector has shape {state.shape}; expected ({self.size},) for {self.n_arm} arm joints"
+            )
+        return state
+
+
+@dataclass(frozen=True)
+class PickerConfig:
+    """Settings of `ScriptedPicker`.
+
+    Attributes:
+        approach_elevation_rad: angle of the final approach above the plane perpendicular to the head axis
+            (coming from below the neck), radians, in [0, 1.4]; 0 = perpendicular at neck height.
+        approach_distance_m: length of the straight final approach (pre-pick point to picking point), metres,
+            in (0, 0.3].
+        max_tilt_rad: largest angle between the approach direction and the tool axis, radians, in [0, 1.4]
+            (the arm cannot come in steeply across its own tool axis).
+        gain: fraction of the measured TCP error commanded per step, in (0, 1].
+        approach_speed: speed of the last `slow_radius_m` of the approach, fraction of a full step, in (0, 1].
+        slow_radius_m: distance to the target below which the approach slows down, metres, in [0, 0.3].
+        waypoint_tol_m: the TCP counts as at the pre-pick point within this distance, metres, in (0, 0.05].
+        max_ee_step_m: the env's TCP translation per full action (`EnvConfig.max_ee_step_m`), metres,
+            in (0, 0.05].
+    """
+
+    approach_elevation_rad: float = 0.6
+    approach_distance_m: float = 0.12
+    max_tilt_rad: float = 1.0
+    gain: float = 0.7
+    approach_speed: float = 0.5
+    slow_radius_m: float = 0.03
+    waypoint_tol_m: float = 0.006
+    max_ee_step_m: float = 0.02
+
+    def __post_init__(self) -> None:
+        ranges = {
+            "approach_elevation_rad": (0.0, 1.4, False),
+            "approach_distance_m": (0.0, 0.3, True),
+            "max_tilt_rad": (0.0, 1.4, False),
+            "gain": (0.0, 1.0, True),
+            "approach_speed": (0.0, 1.0, True),
+            "slow_radius_m": (0.0, 0.3, False),
+            "waypoint_tol_m": (0.0, 0.05, True),
+            "max_ee_step_m": (0.0, 0.05, True),
+        }
+        for name, (lo, hi, lo_open) in ranges.items():
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok or (v <= lo if lo_open else v < lo) or v > hi:
+                bracket = "(" if lo_open else "["
+                raise ValueError(f"PickerConfig.{name}={v!r} is invalid; valid range: {bracket}{lo}, {hi}]")
+
+
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z); columns are the frame's axes in world."""
+    w, x, y, z = np.asarray(quat, dtype=np.float64) / max(float(np.linalg.norm(quat)), 1e-12)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def approach_direction(
+    tool_rot: np.ndarray, head_axis: np.ndarray, elevation_rad: float, max_tilt_rad: float
+) -> np.ndarray:
+    """Unit direction of travel of the final approach, in the tool's y-z (blade) plane.
+
+    Solves `d = cos(t) z_tool + sin(t) y_tool` with `d . axis = sin(elevation)` (coming from below the neck
+    plane), taking the solution with the smallest tilt `|t|` from the tool axis, clamped to `max_tilt_rad`.
+    If no direction reaches the wanted elevation, the one closest to it is used.
+
+    Args:
+        tool_rot: (3, 3) TCP rotation, columns x (blade-closing axis), y, z (tool/approach axis).
+        head_axis: (3,) head axis (fruit ball -> filaments), any length > 0.
+        elevation_rad: wanted angle above the plane perpendicular to the axis, radians.
+        max_tilt_rad: bound on |t|, radians.
+
+    Returns:
+        (3,) float64 unit vector.
+    """
+    y_t, z_t = tool_rot[:, 1], tool_rot[:, 2]
+    a = np.asarray(head_axis, dtype=np.float64)
+    a = a / max(float(np.linalg.norm(a)), 1e-12)
+    ay, az = float(a @ y_t), float(a @ z_t)
+    amp = math.hypot(ay, az)  # d . a = amp * cos(t - phi)
+    want = math.sin(elevation_rad)
+    if amp < 1e-6:
+        t = 0.0
+    else:
+        phi = math.atan2(ay, az)
+        if amp <= want:
+            candidates = [phi]
+        else:
+            delta = math.acos(want / amp)
+            candidates = [phi + delta, phi - delta]
+        wrapped = [math.atan2(math.sin(c), math.cos(c)) for c in candidates]
+        t = min(wrapped, key=abs)
+    t = max(-max_tilt_rad, min(max_tilt_rad, t))
+    d = math.cos(t) * z_t + math.sin(t) * y_t
+    return d / np.linalg.norm(d)
+
+
+class ScriptedPicker:
+    """Pre-pick -> straight approach -> stop at the picking point (see the module docstring).
+
+    Call `reset(obs)` at the start of every episode (`agents.evaluate.run_episode` does), then
+    `action = picker(obs)`.
+
+    Args:
+        config: picker settings.
+        layout: state-vector layout.
+    """
+
+    def __init__(self, config: PickerConfig | None = None, layout: ObsLayout | None = None):
+        self.config = config or PickerConfig()
+        self.layout = layout or ObsLayout()
+        self.phase = "transit"
+        self._direction = np.zeros(3)
+
+    @classmethod
+    def from_env(cls, env: Any, **overrides: Any) -> ScriptedPicker:
+        """A picker matching an env's step size and arm (reads its config, not its state)."""
+        base = env.unwrapped
+        cfg = getattr(base, "config", None)
+        if cfg is not None and getattr(cfg, "control", "ee_delta") != "ee_delta":
+            raise ValueError(f"ScriptedPicker needs control='ee_delta', the env uses {cfg.control!r}")
+        kwargs: dict[str, Any] = {}
+        if cfg is not None and hasattr(cfg, "max_ee_step_m"):
+            kwargs["max_ee_step_m"] = float(cfg.max_ee_step_m)
+        kwargs.update(overrides)
+        return cls(PickerConfig(**kwargs), ObsLayout(int(getattr(base, "n_arm", 6))))
+
+    @property
+    def approach_dir(self) -> np.ndarray:
+        """(3,) unit approach direction of the latest step (zeros before the first call)."""
+        return self._direction.copy()
+
+    def reset(self, obs: Any, info: dict[str, Any] | None = None) -> None:
+        """Start a new episode (call with its first observation)."""
+        self.layout.state(obs)  # validates the layout
+        self.phase = "transit"
+        self._direction = np.zeros(3)
+
+    def plan(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Pre-pick point (3,) and approach direction (3,) for an observation, metres / unit."""
+        state = self.layout.state(obs)
+        rot = quat_to_mat(state[self.layout.tcp_quat])
+        d = approach_direction(
+            rot, state[self.layout.axis], self.config.approach_elevation_rad, self.config.max_tilt_rad
+        )
+        return state[self.layout.target] - self.config.approach_distance_m * d, d
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        """(3,) float32 `ee_delta` action in [-1, 1] for one observation.
+
+        Feedback on the measured TCP: the env integrates actions into its desired TCP position, so commanding
+        `gain` times the remaining error per step is an integral controller that lands without offset.
+        """
+        cfg = self.config
+        state = self.layout.state(obs)
+        tcp, target = state[self.layout.tcp], state[self.layout.target]
+        pre, d = self.plan(state)
+        self._direction = d
+        step = cfg.max_ee_step_m
+        if self.phase == "transit" and np.linalg.norm(pre - tcp) <= cfg.waypoint_tol_m:
+            self.phase = "approach"
+        if self.phase == "transit":
+            move = _limit(cfg.gain * (pre - tcp), step)
+        else:
+            err = target - tcp
+            dist = float(np.linalg.norm(err))
+            speed = step if dist > cfg.slow_radius_m else cfg.approach_speed * step
+            move = _limit(cfg.gain * err, speed)
+        return np.clip(move / step, -1.0, 1.0).astype(np.float32)
+
+
+def _limit(v: np.ndarray, max_norm: float) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v * (max_norm / n) if n > max_norm else v

@@ -1,0 +1,627 @@
+"""SB3 training on SafflowerPick-v0 and the `safflower train-agent` CLI.
+
+Default recipe: SAC with hindsight experience replay (HER, `future` strategy, 4 sampled goals) on
+`obs_mode="goal"` with the sparse reward and oracle targets. PPO and TD3 are available;
+`obs_mode="pointcloud"` uses `agents.extractors.PointCloudExtractor`.
+
+A run folder holds::
+
+    config.json           the TrainConfig and env kwargs (eval-agent rebuilds the env from it)
+    model.zip             the final model            best_model.zip   the best by evaluation success
+    checkpoints/          rl_model_<steps>_steps.zip (+ replay buffer for SAC/TD3), used by --resume
+    logs/part<k>/         SB3 CSV logs (progress.csv; TensorBoard events when tensorboard is installed)
+    monitor/              per-env Monitor CSVs (return, length, is_success per training episode)
+    evaluations.npz       EvalCallback: timesteps, returns, successes
+    learning_curve.png    success rate and return against env steps
+    summary.json          steps, wall time, final evaluation
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import logging
+import re
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ALGOS",
+    "TrainConfig",
+    "train",
+    "load_model",
+    "make_single_env",
+    "plot_learning_curve",
+    "add_arguments",
+    "run",
+]
+
+logger = logging.getLogger(__name__)
+
+ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
+OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
+ENV_ID = "SafflowerPick-v0"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Configuration of one training run.
+
+    Attributes:
+        algo: "sac", "ppo" or "td3".
+        her: use HER (SAC/TD3 on `obs_mode="goal"` only); None picks it for SAC/TD3 with goal observations.
+        steps: total env steps (over all envs).
+        n_envs: parallel envs (SubprocVecEnv when > 1, else DummyVecEnv).
+        seed: seed of the model and of env resets (env k of the vector uses seed + k).
+        obs_mode: env observation mode.
+        target_source: "oracle" or "perception".
+        reward_type: "dense" or "sparse"; None picks sparse with HER, dense otherwise.
+        env_kwargs: extra SafflowerPick-v0 kwargs (JSON-serialisable).
+        eval_freq: env steps between evaluations (0 disables the EvalCallback).
+        eval_episodes: episodes per evaluation.
+        checkpoint_freq: env steps between checkpoints (0 disables them).
+        learning_rate: optimiser step size.
+        gamma: discount factor.
+        batch_size: minibatch size.
+        buffer_size: replay-buffer capacity (SAC/TD3); None = min(steps, 1e6), 2e4 cap for point clouds.
+        learning_starts: env steps of random actions before SAC/TD3 updates.
+        net_arch: hidden widths of the policy and value networks.
+        torch_threads: torch intra-op threads (keep small on shared CPUs).
+    """
+
+    algo: str = "sac"
+    her: bool | None = None
+    steps: int = 20_000
+    n_envs: int = 1
+    seed: int = 0
+    obs_mode: str = "goal"
+    target_source: str = "oracle"
+    reward_type: str | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_freq: int = 2_000
+    eval_episodes: int = 10
+    checkpoint_freq: int = 5_000
+    learning_rate: float = 1e-3
+    gamma: float = 0.95
+    batch_size: int = 256
+    buffer_size: int | None = None
+    learning_starts: int = 1_000
+    net_arch: tuple[int, ...] = (128, 128)
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        def bad(name: str, allowed: str) -> ValueError:
+            return ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is invalid; allowed: {allowed}")
+
+        if self.algo not in ALGOS:
+            raise bad("algo", ", ".join(ALGOS))
+        if self.obs_mode not in OBS_MODES:
+            raise bad("obs_mode", ", ".join(OBS_MODES))
+        if self.target_source not in ("oracle", "perception"):
+            raise bad("target_source", "oracle, perception")
+        if self.reward_type not in (None, "dense", "sparse"):
+            raise bad("reward_type", "dense, sparse (or None for the default)")
+        if self.her and (self.algo == "ppo" or self.obs_mode != "goal"):
+            raise bad("her", "True only with algo sac/td3 and obs_mode='goal'")
+        for name, low in (("steps", 1), ("n_envs", 1), ("eval_episodes", 1), ("batch_size", 1)):
+            if int(getattr(self, name)) < low:
+                raise bad(name, f">= {low}")
+        for name in ("eval_freq", "checkpoint_freq", "learning_starts"):
+            if int(getattr(self, name)) < 0:
+                raise bad(name, ">= 0")
+        if not 0.0 < self.gamma <= 1.0:
+            raise bad("gamma", "0 < gamma <= 1")
+        if not self.learning_rate > 0.0:
+            raise bad("learning_rate", "> 0")
+        if self.buffer_size is not None and self.buffer_size < 1:
+            raise bad("buffer_size", ">= 1 or None")
+        if not self.net_arch or any(int(w) < 1 for w in self.net_arch):
+            raise bad("net_arch", "a non-empty tuple of positive widths")
+        if self.torch_threads < 1:
+            raise bad("torch_threads", ">= 1")
+        for key in ("obs_mode", "target_source", "reward_type"):
+            if key in self.env_kwargs:
+                raise ValueError(f"TrainConfig.env_kwargs must not set {key!r}; use the TrainConfig field")
+
+    @property
+    def use_her(self) -> bool:
+        """Whether HER is used (resolves `her=None`)."""
+        if self.her is None:
+            return self.algo != "ppo" and self.obs_mode == "goal"
+        return bool(self.her)
+
+    @property
+    def resolved_reward_type(self) -> str:
+        """The reward type actually used (resolves `reward_type=None`)."""
+        return self.reward_type or ("sparse" if self.use_her else "dense")
+
+    def full_env_kwargs(self) -> dict[str, Any]:
+        """All SafflowerPick-v0 kwargs of the run."""
+        kw = dict(self.env_kwargs)
+        kw.update(
+            obs_mode=self.obs_mode, target_source=self.target_source, reward_type=self.resolved_reward_type
+        )
+        return kw
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        d["her"] = self.use_her
+        d["reward_type"] = self.resolved_reward_type
+        d["env_kwargs"] = self.full_env_kwargs()
+        return d
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TrainConfig:
+        d = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        env_kwargs = dict(d.get("env_kwargs", {}))
+        for key in ("obs_mode", "target_source", "reward_type"):
+            if key in env_kwargs:
+                d[key] = env_kwargs.pop(key)
+        d["env_kwargs"] = env_kwargs
+        d["net_arch"] = tuple(d.get("net_arch", cls.net_arch))
+        return cls(**d)
+
+
+# ------------------------------------------------------------------------------------------ envs
+def _make_env(**env_kwargs: Any) -> Any:
+    """Env factory run inside SubprocVecEnv workers (imports the package so the id is registered)."""
+    import gymnasium as gym
+
+    import safflower_env  # noqa: F401  (registers SafflowerPick-v0)
+
+    return gym.make(ENV_ID, **env_kwargs)
+
+
+def make_single_env(env_kwargs: dict[str, Any]) -> Any:
+    """One SafflowerPick-v0 env (with its TimeLimit) for evaluation and demos."""
+    return _make_env(**env_kwargs)
+
+
+def _make_vec_env(
+    cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: Path | None, append: bool = False
+) -> Any:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    return make_vec_env(
+        _make_env,
+        n_envs=n_envs,
+        seed=seed,
+        monitor_dir=str(monitor_dir) if monitor_dir is not None else None,
+        env_kwargs=cfg.full_env_kwargs(),
+        vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
+        monitor_kwargs={"info_keywords": ("is_success",), "override_existing": not append},
+    )
+
+
+# ------------------------------------------------------------------------------------------ models
+def _algo_class(name: str) -> Any:
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"sac": SAC, "ppo": PPO, "td3": TD3}[name]
+
+
+def _build_model(cfg: TrainConfig, env: Any, log_dir: Path) -> Any:
+    from gymnasium import spaces
+    from stable_baselines3 import HerReplayBuffer
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from agents.extractors import PointCloudExtractor
+
+    obs_space = env.observation_space
+    policy = "MultiInputPolicy" if isinstance(obs_space, spaces.Dict) else "MlpPolicy"
+    policy_kwargs: dict[str, Any] = {"net_arch": list(cfg.net_arch)}
+    if cfg.obs_mode == "pointcloud":
+        policy = "MultiInputPolicy" if isinstance(obs_space, spaces.Dict) else "MlpPolicy"
+        policy_kwargs.update(features_extractor_class=PointCloudExtractor, features_extractor_kwargs={})
+    common: dict[str, Any] = dict(
+        policy=policy,
+        env=env,
+        learning_rate=cfg.learning_rate,
+        gamma=cfg.gamma,
+        batch_size=cfg.batch_size,
+        seed=cfg.seed,
+        verbose=0,
+        device="cpu",
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=None,
+    )
+    if cfg.algo == "ppo":
+        n_steps = max(64, 1024 // cfg.n_envs)
+        batch = min(cfg.batch_size, n_steps * cfg.n_envs)
+        common["batch_size"] = batch
+        return _algo_class("ppo")(n_steps=n_steps, **common)
+    buffer_size = cfg.buffer_size
+    if buffer_size is None:
+        buffer_size = min(cfg.steps, 20_000 if cfg.obs_mode == "pointcloud" else 1_000_000)
+    off: dict[str, Any] = dict(buffer_size=buffer_size, learning_starts=cfg.learning_starts, tau=0.05)
+    if cfg.use_her:
+        off.update(
+            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs={"n_sampled_goal": 4, "goal_selection_strategy": "future"},
+        )
+    if cfg.algo == "td3":
+        n_act = env.action_space.shape[0]
+        off["action_noise"] = NormalActionNoise(np.zeros(n_act), 0.1 * np.ones(n_act))
+    return _algo_class(cfg.algo)(**off, **common)
+
+
+_CKPT_RE = re.compile(r"rl_model_(\d+)_steps\.zip$")
+
+
+def _latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    found = []
+    for p in (run_dir / "checkpoints").glob("rl_model_*_steps.zip"):
+        m = _CKPT_RE.search(p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps
+
+
+def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
+    """Load a trained model and its run config.
+
+    Args:
+        path: a model `.zip`, or a run folder (its `model.zip`, else `best_model.zip`, else the latest
+            checkpoint).
+        env: optional env to attach (needed to continue training with HER).
+
+    Returns:
+        `(model, config_json)`; `config_json` is `{}` when no `config.json` is found next to the model.
+
+    Raises:
+        FileNotFoundError: if no model is found.
+        ValueError: if the file is not a SAC/PPO/TD3 model.
+    """
+    path = Path(path)
+    if path.is_dir():
+        run_dir = path
+        for name in ("model.zip", "best_model.zip"):
+            if (run_dir / name).is_file():
+                path = run_dir / name
+                break
+        else:
+            latest = _latest_checkpoint(run_dir)
+            if latest is None:
+                raise FileNotFoundError(f"no model.zip, best_model.zip or checkpoint in {run_dir}")
+            path = latest[0]
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    config: dict[str, Any] = {}
+    for cand in (path.parent / "config.json", path.parent.parent / "config.json"):
+        if cand.is_file():
+            config = json.loads(cand.read_text())
+            break
+    names = [config["algo"]] if config.get("algo") in ALGOS else list(ALGOS)
+    errors = []
+    # Without an env, load off-policy models with a 1-slot plain replay buffer: HER needs an env, acting does not.
+    custom = (
+        None
+        if env is not None
+        else {"replay_buffer_class": None, "replay_buffer_kwargs": {}, "buffer_size": 1}
+    )
+    for name in names:
+        try:
+            return _algo_class(name).load(path, env=env, device="cpu", custom_objects=custom), config
+        except Exception as exc:  # noqa: BLE001 - try the next algorithm class
+            errors.append(f"{name}: {exc}")
+    raise ValueError(f"{path} is not a loadable SAC/PPO/TD3 model ({'; '.join(errors)})")
+
+
+# ------------------------------------------------------------------------------------------ curves
+def _read_progress(run_dir: Path) -> Any:
+    import pandas as pd
+
+    frames = []
+    for csv in sorted((run_dir / "logs").glob("part*/progress.csv")):
+        try:
+            frames.append(pd.read_csv(csv))
+        except (pd.errors.EmptyDataError, pd.errors.ParserError):
+            continue
+    if not frames:
+        return None
+    df = pd.concat(frames, ignore_index=True)
+    return df.sort_values("time/total_timesteps") if "time/total_timesteps" in df else df
+
+
+def plot_learning_curve(run_dir: str | Path) -> Path:
+    """Plot success rate and return against env steps (evaluations + training rollouts) to PNG.
+
+    Returns:
+        The path of `run_dir/learning_curve.png`.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(9, 3.4))
+    evals = run_dir / "evaluations.npz"
+    if evals.is_file():
+        data = np.load(evals)
+        t = data["timesteps"]
+        if len(t):
+            res = np.asarray(data["results"], dtype=float)
+            ax_r.plot(t, res.mean(axis=1), "o-", label="eval")
+            ax_r.fill_between(
+                t, res.mean(axis=1) - res.std(axis=1), res.mean(axis=1) + res.std(axis=1), alpha=0.2
+            )
+            if "successes" in data and len(data["successes"]):
+                ax_s.plot(t, np.asarray(data["successes"], dtype=float).mean(axis=1), "o-", label="eval")
+    df = _read_progress(run_dir)
+    if df is not None and "time/total_timesteps" in df:
+        steps = df["time/total_timesteps"]
+        if "rollout/success_rate" in df:
+            ax_s.plot(steps, df["rollout/success_rate"], alpha=0.7, label="train (last 100 ep)")
+        if "rollout/ep_rew_mean" in df:
+            ax_r.plot(steps, df["rollout/ep_rew_mean"], alpha=0.7, label="train (last 100 ep)")
+    ax_s.set(xlabel="env steps", ylabel="success rate", ylim=(-0.05, 1.05), title="success")
+    ax_r.set(xlabel="env steps", ylabel="episode return", title="return")
+    for ax in (ax_s, ax_r):
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = run_dir / "learning_curve.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+# ------------------------------------------------------------------------------------------ training
+def train(
+    cfg: TrainConfig, out_dir: str | Path, resume: bool = False, callbacks: list[Any] | None = None
+) -> dict:
+    """Train (or resume) an agent; writes the run folder described in the module docstring.
+
+    Args:
+        cfg: the run configuration (on resume, must match the run's `config.json` except `steps`,
+            `eval_freq`, `checkpoint_freq` and `torch_threads`).
+        out_dir: run folder.
+        resume: continue from the latest checkpoint in `out_dir/checkpoints` up to `cfg.steps` total steps.
+        callbacks: extra SB3 callbacks (e.g. a progress bar).
+
+    Returns:
+        The run summary (also written to `summary.json`).
+
+    Raises:
+        FileNotFoundError: on resume without a checkpoint.
+        ValueError: on resume with a different configuration.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.logger import configure
+
+    torch.set_num_threads(cfg.torch_threads)
+    run_dir = Path(out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path = run_dir / "config.json"
+    start_steps = 0
+    if resume:
+        if not config_path.is_file():
+            raise FileNotFoundError(f"--resume: no config.json in {run_dir}; train without --resume first")
+        old = TrainConfig.from_json(json.loads(config_path.read_text()))
+        new_json, old_json = cfg.to_json(), old.to_json()
+        free = ("steps", "eval_freq", "checkpoint_freq", "torch_threads")  # may change between parts
+        mismatch = [k for k in new_json if k not in free and old_json.get(k) != new_json[k]]
+        if mismatch:
+            raise ValueError(f"--resume: options differ from the run's config.json: {', '.join(mismatch)}")
+        latest = _latest_checkpoint(run_dir)
+        if latest is None:
+            raise FileNotFoundError(f"--resume: no checkpoint in {run_dir / 'checkpoints'}")
+    config_path.write_text(json.dumps(cfg.to_json(), indent=2) + "\n")
+
+    env = _make_vec_env(cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume)
+    eval_env = _make_vec_env(cfg, 1, cfg.seed + 100_000, None) if cfg.eval_freq else None
+    part = len(list((run_dir / "logs").glob("part*"))) if resume else 0
+    log_formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
+    sb3_logger = configure(str(run_dir / "logs" / f"part{part}"), log_formats)
+    try:
+        if resume:
+            ckpt, start_steps = latest  # type: ignore[misc]
+            model = _algo_class(cfg.algo).load(ckpt, env=env, device="cpu")
+            buf = ckpt.with_name(f"rl_model_replay_buffer_{start_steps}_steps.pkl")
+            if cfg.algo != "ppo" and buf.is_file():
+                model.load_replay_buffer(buf)
+            logger.info("resumed %s at %d steps", ckpt, start_steps)
+        else:
+            model = _build_model(cfg, env, run_dir)
+        model.set_logger(sb3_logger)
+        cbs: list[Any] = list(callbacks or [])
+        if cfg.checkpoint_freq:
+            cbs.append(
+                CheckpointCallback(
+                    save_freq=max(1, cfg.checkpoint_freq // cfg.n_envs),
+                    save_path=str(run_dir / "checkpoints"),
+                    save_replay_buffer=cfg.algo != "ppo",
+                )
+            )
+        eval_cb = None
+        if eval_env is not None:
+            eval_cb = EvalCallback(
+                eval_env,
+                n_eval_episodes=cfg.eval_episodes,
+                eval_freq=max(1, cfg.eval_freq // cfg.n_envs),
+                log_path=str(run_dir),
+                best_model_save_path=str(run_dir),
+                deterministic=True,
+                verbose=0,
+            )
+            _restore_evaluations(eval_cb, run_dir / "evaluations.npz", resume)
+            cbs.append(eval_cb)
+        remaining = max(0, cfg.steps - model.num_timesteps)
+        t0 = time.perf_counter()
+        if remaining:
+            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
+        wall = time.perf_counter() - t0
+        model.save(run_dir / "model.zip")
+        if cfg.checkpoint_freq and cfg.algo != "ppo":
+            # a final checkpoint so that --resume continues from exactly here
+            model.save(run_dir / "checkpoints" / f"rl_model_{model.num_timesteps}_steps.zip")
+            model.save_replay_buffer(
+                run_dir / "checkpoints" / f"rl_model_replay_buffer_{model.num_timesteps}_steps.pkl"
+            )
+        elif cfg.checkpoint_freq:
+            model.save(run_dir / "checkpoints" / f"rl_model_{model.num_timesteps}_steps.zip")
+    finally:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
+    summary = _run_summary(run_dir, cfg, model.num_timesteps, start_steps, wall)
+    plot_learning_curve(run_dir)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _restore_evaluations(eval_cb: Any, path: Path, resume: bool) -> None:
+    """On resume, prepend the earlier evaluations so that evaluations.npz keeps the whole curve."""
+    if not (resume and path.is_file()):
+        return
+    data = np.load(path)
+    eval_cb.evaluations_timesteps = [int(t) for t in data["timesteps"]]
+    eval_cb.evaluations_results = [list(r) for r in data["results"]]
+    eval_cb.evaluations_length = [list(r) for r in data["ep_lengths"]]
+    if "successes" in data:
+        eval_cb.evaluations_successes = [list(r) for r in data["successes"]]
+
+
+def _run_summary(
+    run_dir: Path, cfg: TrainConfig, steps: int, start_steps: int, wall: float
+) -> dict[str, Any]:
+    summary: dict[str, Any] = {
+        "algo": cfg.algo,
+        "her": cfg.use_her,
+        "obs_mode": cfg.obs_mode,
+        "steps": int(steps),
+        "resumed_from": int(start_steps),
+        "wall_s_this_part": round(wall, 2),
+        "steps_per_s_this_part": round((steps - start_steps) / wall, 2) if wall > 0 else None,
+    }
+    prev = run_dir / "summary.json"
+    if start_steps and prev.is_file():
+        summary["wall_s_total"] = round(json.loads(prev.read_text()).get("wall_s_total", 0.0) + wall, 2)
+    else:
+        summary["wall_s_total"] = round(wall, 2)
+    evals = run_dir / "evaluations.npz"
+    if evals.is_file():
+        data = np.load(evals)
+        if len(data["timesteps"]):
+            summary["eval_timesteps"] = [int(t) for t in data["timesteps"]]
+            summary["eval_return"] = [round(float(np.mean(r)), 3) for r in data["results"]]
+            if "successes" in data and len(data["successes"]):
+                rates = [float(np.mean(s)) for s in data["successes"]]
+                summary["eval_success_rate"] = rates
+                summary["final_eval_success_rate"] = rates[-1]
+                first = [int(t) for t, r in zip(data["timesteps"], rates) if r >= 0.9]
+                summary["first_step_eval_success_ge_0.9"] = first[0] if first else None
+    return summary
+
+
+# ------------------------------------------------------------------------------------------ CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower train-agent`."""
+    d = TrainConfig()
+    parser.add_argument("--algo", choices=ALGOS, default=d.algo, help="RL algorithm (default sac)")
+    parser.add_argument(
+        "--her",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="hindsight experience replay (default: on for sac/td3 with --obs-mode goal)",
+    )
+    parser.add_argument("--steps", type=int, default=d.steps, help=f"total env steps (default {d.steps})")
+    parser.add_argument("--n-envs", type=int, default=d.n_envs, help="parallel envs (SubprocVecEnv if > 1)")
+    parser.add_argument("--out", required=True, help="run folder")
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--resume", action="store_true", help="continue from the run's latest checkpoint")
+    parser.add_argument("--obs-mode", choices=OBS_MODES, default=d.obs_mode)
+    parser.add_argument("--target-source", choices=("oracle", "perception"), default=d.target_source)
+    parser.add_argument(
+        "--reward-type",
+        choices=("dense", "sparse"),
+        default=None,
+        help="default: sparse with HER, else dense",
+    )
+    parser.add_argument("--env-kwargs", default=None, help="JSON dict of extra SafflowerPick-v0 kwargs")
+    parser.add_argument("--eval-freq", type=int, default=d.eval_freq, help="env steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    parser.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
+    parser.add_argument("--learning-rate", type=float, default=d.learning_rate)
+    parser.add_argument("--gamma", type=float, default=d.gamma)
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument("--buffer-size", type=int, default=None)
+    parser.add_argument("--learning-starts", type=int, default=d.learning_starts)
+    parser.add_argument(
+        "--net-arch", default=",".join(map(str, d.net_arch)), help="hidden widths, e.g. 128,128"
+    )
+    parser.add_argument("--threads", type=int, default=d.torch_threads, help="torch threads (default 1)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _progress_callback(total: int, start: int) -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class _Tqdm(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, initial=start, desc="train-agent", unit="step", smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            self.bar.update(min(total, self.num_timesteps) - self.bar.n)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.n = min(total, self.num_timesteps)
+            self.bar.close()
+
+    return _Tqdm()
+
+
+def run(args: argparse.Namespace) -> int:
+    """`safflower train-agent`: train, then print where the run folder and curve are."""
+    try:
+        net_arch = tuple(int(w) for w in str(args.net_arch).split(",") if w.strip())
+    except ValueError:
+        raise ValueError(f"--net-arch must be comma-separated integers, got {args.net_arch!r}") from None
+    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+    cfg = TrainConfig(
+        algo=args.algo,
+        her=args.her,
+        steps=args.steps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        obs_mode=args.obs_mode,
+        target_source=args.target_source,
+        reward_type=args.reward_type,
+        env_kwargs=env_kwargs,
+        eval_freq=args.eval_freq,
+        eval_episodes=args.eval_episodes,
+        checkpoint_freq=args.checkpoint_freq,
+        learning_rate=args.learning_rate,
+        gamma=args.gamma,
+        batch_size=args.batch_size,
+        buffer_size=args.buffer_size,
+        learning_starts=args.learning_starts,
+        net_arch=net_arch,
+        torch_threads=args.threads,
+    )
+    start = 0
+    if args.resume:
+        latest = _latest_checkpoint(Path(args.out))
+        start = latest[1] if latest else 0
+    cbs = [] if args.no_progress else [_progress_callback(cfg.steps, start)]
+    summary = train(cfg, args.out, resume=args.resume, callbacks=cbs)
+    print(json.dumps({k: v for k, v in summary.items() if not k.startswith("eval_")}, indent=2))
+    print(f"wrote {Path(args.out) / 'model.zip'} and {Path(args.out) / 'learning_curve.png'}")
+    return 0
