@@ -303,7 +303,7 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
             break
     names = [config["algo"]] if config.get("algo") in ALGOS else list(ALGOS)
     errors = []
-    # Without an env, load off-policy models with a 1-slot plain replay buffer: HER needs an env, acting does not.
+    # Without an env, load off-policy models with a 1-slot plain replay buffer (HER needs an env; acting not).
     custom = (
         None
         if env is not None

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -155,8 +154,8 @@ def test_summarize_rates_and_errors():
 
 # ----------------------------------------------------------------------------------------------- scripted
 @pytest.mark.xfail(
-    reason="env/scene blocker (agents report): the target head's solid fruit-ball and tuft colliders overlap the "
-    "cutter blades at the picking pose, and some chosen heads are only reachable through stems/leaves",
+    reason="env/scene blocker (agents report): the target head's solid fruit-ball and tuft colliders "
+    "overlap the cutter blades at the picking pose; some heads are reachable only through stems/leaves",
     strict=False,
 )
 def test_scripted_picker_succeeds_on_seeded_oracle_episodes():
