@@ -259,3 +259,102 @@ def test_config_validation():
         build_scene([make_test_plant(0), make_test_plant(1)])
     with pytest.raises(ValueError, match="at least one plant"):
         build_scene([])
+
+
+# ------------------------------------------------------------------------------------------ user plants
+
+
+def _write_obj(path, plant, with_instances):
+    """OBJ with one object per run of faces of one (organ, head), in the plant's face order."""
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in plant.vertices]
+    current = None
+    for (a, b, c), label, inst in zip(plant.faces, plant.face_label, plant.face_instance):
+        name = CLASS_NAMES[label] + (f"_{inst}" if with_instances and inst >= 0 else "")
+        if name != current:
+            lines.append(f"o {name}")
+            current = name
+        lines.append(f"f {a + 1} {b + 1} {c + 1}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _assert_same_plant(loaded, plant, atol=1e-5):
+    np.testing.assert_allclose(loaded.vertices, plant.vertices, atol=atol)
+    np.testing.assert_array_equal(loaded.face_label, plant.face_label)
+    assert len(loaded.heads) == len(plant.heads)
+    # Heads are numbered by height; match them by picking point.
+    for h in plant.heads:
+        best = min(loaded.heads, key=lambda g: np.linalg.norm(g.picking_point - h.picking_point))
+        np.testing.assert_allclose(best.picking_point, h.picking_point, atol=1e-3)
+        np.testing.assert_allclose(best.axis, h.axis, atol=0.02)
+        np.testing.assert_allclose(best.ball_center, h.ball_center, atol=1e-3)
+        assert best.fruit_ball_height_m == pytest.approx(h.fruit_ball_height_m, abs=1e-3)
+        same = loaded.face_instance[plant.face_instance == h.id]
+        assert np.all(same == best.id)
+    assert {c.organ for c in loaded.colliders} == {FILAMENT, FRUIT_BALL, LEAF, STEM}
+
+
+def test_plant_from_ply_with_face_or_vertex_labels(tmp_path, plant):
+    import trimesh
+
+    from safflower_env.scene import plant_from_mesh
+
+    mesh = trimesh.Trimesh(plant.vertices, plant.faces, vertex_colors=plant.vertex_colors, process=False)
+    mesh.face_attributes["label"] = plant.face_label.astype(np.uint8)
+    mesh.export(tmp_path / "faces.ply")
+    loaded = plant_from_mesh(tmp_path / "faces.ply")
+    _assert_same_plant(loaded, plant)
+    np.testing.assert_array_equal(loaded.vertex_colors, plant.vertex_colors)
+
+    vmesh = trimesh.Trimesh(plant.vertices, plant.faces, process=False)
+    vlabel = np.zeros(len(plant.vertices), np.uint8)
+    vlabel[plant.faces.ravel()] = np.repeat(plant.face_label, 3)
+    vmesh.vertex_attributes["label"] = vlabel
+    vmesh.export(tmp_path / "vertices.ply")
+    _assert_same_plant(plant_from_mesh(tmp_path / "vertices.ply"), plant)
+
+    trimesh.Trimesh(plant.vertices, plant.faces, process=False).export(tmp_path / "bare.ply")
+    with pytest.raises(ValueError, match="no organ labels"):
+        plant_from_mesh(tmp_path / "bare.ply")
+
+
+def test_plant_from_obj_groups_and_organ_files(tmp_path, plant):
+    import trimesh
+
+    from safflower_env.scene import plant_from_mesh
+
+    _write_obj(tmp_path / "plant.obj", plant, with_instances=True)
+    loaded = plant_from_mesh(tmp_path / "plant.obj")
+    _assert_same_plant(loaded, plant)
+    np.testing.assert_array_equal(loaded.face_instance, plant.face_instance)  # ids given in the group names
+
+    organ_dir = tmp_path / "organs"
+    organ_dir.mkdir()
+    for label, name in enumerate(CLASS_NAMES):
+        v, f = plant.submesh(label)
+        trimesh.Trimesh(v, f, process=False).export(organ_dir / f"{name}.ply")
+    per_organ = plant_from_mesh(organ_dir)
+    assert len(per_organ.heads) == 2
+    assert np.bincount(per_organ.face_label).tolist() == np.bincount(plant.face_label).tolist()
+
+    # Millimetres, y up: the same plant once scaled and rotated back.
+    mm_y_up = plant.vertices[:, [0, 2, 1]] * np.array([1000.0, 1000.0, -1000.0])
+    loaded_mm = plant_from_arrays_helper(mm_y_up, plant)
+    np.testing.assert_allclose(loaded_mm.vertices, plant.vertices, atol=1e-5)
+
+
+def plant_from_arrays_helper(vertices, plant):
+    from safflower_env.scene import plant_from_arrays
+
+    return plant_from_arrays(vertices, plant.faces, plant.face_label, scale=0.001, up_axis="y")
+
+
+def test_user_plant_builds_a_scene(tmp_path, plant):
+    from safflower_env.scene import plant_from_arrays
+
+    user = plant_from_arrays(plant.vertices + np.array([0.3, -0.2, 0.1]), plant.faces, plant.face_label)
+    np.testing.assert_allclose(user.vertices, plant.vertices, atol=1e-6)  # recentred to the stem base
+    scene = build_scene(user)
+    assert len(scene.head_sites) == 2
+    assert np.count_nonzero(scene.geom_is_collider) == len(user.colliders)
+    with pytest.raises(ValueError, match="class ids"):
+        plant_from_arrays(plant.vertices, plant.faces, np.full(len(plant.faces), 7))

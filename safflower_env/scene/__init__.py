@@ -14,5 +14,14 @@ configure_headless_gl()
 
 from safflower_env.scene import names  # noqa: E402
 from safflower_env.scene.builder import Scene, SceneConfig, build_scene, plant_positions  # noqa: E402
+from safflower_env.scene.user_plant import plant_from_arrays, plant_from_mesh  # noqa: E402
 
-__all__ = ["Scene", "SceneConfig", "build_scene", "names", "plant_positions"]
+__all__ = [
+    "Scene",
+    "SceneConfig",
+    "build_scene",
+    "names",
+    "plant_from_arrays",
+    "plant_from_mesh",
+    "plant_positions",
+]
