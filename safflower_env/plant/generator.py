@@ -536,7 +536,7 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
     accepted: list[dict] = []
     for tip, tangent, order, _phi in ends:
         k = 1 if order == 0 else _ui(rng, cfg.heads_per_branch)
-        main = normalize(tangent + _Z * (1.0 if order else 0.3))
+        main = normalize(tangent + _Z * (1.8 if order else 0.3))  # heads turn upward
         e1 = normalize(np.cross(main, [0.0, 0.0, 1.0])) if abs(main[2]) < 0.999 else np.array([1.0, 0.0, 0.0])
         e2 = np.cross(main, e1)
         az0 = rng.uniform(0, 2 * np.pi)
