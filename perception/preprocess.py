@@ -35,18 +35,20 @@ class PreprocessConfig:
     Attributes:
         downsample_fraction: fraction of the input kept by random down-sampling, in (0, 1].
         max_points: cap on the points kept by down-sampling (None: no cap); bounds the outlier filter's cost.
-        radius_m: radius of the outlier filter's neighbourhood, metres (0.01: ~5 px at 1 m for a 640 px
-            D435-class camera: an isolated flying pixel has no neighbours, a 1-px filament keeps some).
+        radius_m: radius of the outlier filter's neighbourhood, metres.
         min_neighbors: minimum number of other points within `radius_m` to keep a point (0 disables the
-            filter).
+            filter). Defaults 0.015 m / 3, measured on single-camera rendered clouds (0.5-1 m, realistic
+            noise): they remove 86 % of the points lying > 1.5 cm off the true surface (flying pixels) and
+            2.8 % of the others (0.3 % without noise); 0.01 m / 4 removes 98 % / 12.5 % (thin stems,
+            already fragmented by stereo dropout, suffer most).
         num_points: N, the number of points given to the network.
         sampling: "fps" (farthest-point sampling, fpsample) or "random".
     """
 
     downsample_fraction: float = 1.0
     max_points: int | None = 60_000
-    radius_m: float = 0.01
-    min_neighbors: int = 4
+    radius_m: float = 0.015
+    min_neighbors: int = 3
     num_points: int = 1024
     sampling: Sampling = "fps"
 
