@@ -227,16 +227,32 @@ def _build_head(
         spine = centre[:, -1] + dirs[:, -1] * hc.bract_spine_m
         tip_l = centre[:, -1] - lateral * 0.0004
         tip_r = centre[:, -1] + lateral * 0.0004
-        bv = np.concatenate([grid.reshape(nb, -1, 3), np.stack([tip_l, tip_r, spine], 1)], 1)
+        # yellow marginal spines: one per side on each inner row, pointing outward and towards the tip
+        rows_m = np.arange(1, brows - 1)
+        marg = [
+            grid[:, rows_m, col]
+            + (sign * lateral[:, None] * 0.8 + dirs[:, rows_m] * 0.5) * hc.bract_spine_m * 0.6
+            for col, sign in ((0, -1.0), (2, 1.0))
+        ]
+        bv = np.concatenate([grid.reshape(nb, -1, 3), np.stack([tip_l, tip_r, spine], 1), *marg], 1)
         nv = bv.shape[1]
-        bn = np.concatenate([np.repeat(nrm, 3, axis=1), np.repeat(nrm[:, -1:], 3, axis=1)], 1)
-        one = np.concatenate([grid_faces(brows, 3), [[brows * 3, brows * 3 + 1, brows * 3 + 2]]])
+        bn = np.concatenate([np.repeat(nrm, 3, axis=1), np.repeat(nrm[:, -1:], 3, axis=1)]
+                            + [nrm[:, rows_m]] * 2, 1)  # fmt: skip
+        m0 = brows * 3 + 3
+        marg_f = [
+            np.stack(
+                [rows_m * 3 + col, (rows_m + 1) * 3 + col, m0 + k * len(rows_m) + np.arange(len(rows_m))], -1
+            )
+            for k, col in enumerate((0, 2))
+        ]
+        one = np.concatenate([grid_faces(brows, 3), [[brows * 3, brows * 3 + 1, brows * 3 + 2]], *marg_f])
         bf = (one[None] + (np.arange(nb) * nv)[:, None, None]).reshape(-1, 3)
         bv, bn = bv.reshape(-1, 3), bn.reshape(-1, 3)
         bv, bf = _double_sided(bv, bf, bn)
         bcol = np.tile(
             np.concatenate(
                 [np.tile([[70.0, 110.0, 40.0]], (brows * 3, 1)), [[150, 150, 60]] * 2, [[205, 190, 90]]]
+                + [[[205, 190, 90]] * (2 * len(rows_m))]
             ),
             (nb, 1),
         )

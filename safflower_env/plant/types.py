@@ -90,7 +90,8 @@ class Plant:
         vertex_colors: (V, 3) uint8 RGB.
         heads: ground truth per head, `heads[i].id == i`.
         colliders: primitive colliders per organ part.
-        config: the generator configuration used (None for loaded plants).
+        config: the generator configuration used (restored by `load_plant` from plant.json; None for a
+            user plant without one).
         face_part: (F,) int8 codes into `PART_NAMES` (finer than `face_label`), or None when unknown.
     """
 
