@@ -8,6 +8,7 @@ the model (plant wind joints) stays at its reference position in the scratch dat
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -121,27 +122,34 @@ class TcpController:
         self._data = mujoco.MjData(model)
         n = len(self.joint_ids)
         self.n = n
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
-        self._jac = np.zeros((6, n))
+        nv = model.nv
+        d = self._data
+        # Fixed-memory views: MuJoCo writes into these buffers in place, so the views stay current.
+        self._jac = np.zeros((6, nv))
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
         self._jjt = np.zeros((6, 6))
+        lam2 = self.config.damping**2
+        w = float(self.config.rotation_weight)
+        # Weighted DLS: J^T (J J^T + lambda^2 W^-2)^-1 e with W = diag(1, 1, 1, w, w, w) equals the DLS of
+        # the row-weighted Jacobian W J on the weighted error W e.
+        self._damp = np.diag([lam2] * 3 + [lam2 / (w * w)] * 3)
         self._y = np.zeros(6)
-        self._dq = np.zeros(n)
+        self._dq = np.zeros(nv)
         self._err = np.zeros(6)
+        self._err_pos, self._err_rot = self._err[:3], self._err[3:]
         self._quat = np.zeros(4)
-        self._qerr = np.zeros(4)
-        self._qconj = np.zeros(4)
         self._vel = np.zeros(3)
-        self._lam2 = self.config.damping**2
-        self._rot_w = float(self.config.rotation_weight)
-        contiguous = bool(np.all(np.diff(self.dadr) == 1)) if n > 1 else True
+        self._xpos = d.site_xpos[sid]
+        self._xmat = d.site_xmat[sid]
+        contiguous = n == 1 or bool(np.all(np.diff(self.dadr) == 1))
         self._dsel: slice | np.ndarray = (
             slice(int(self.dadr[0]), int(self.dadr[0]) + n) if contiguous else self.dadr
         )
-        qcontig = bool(np.all(np.diff(self.qadr) == 1)) if n > 1 else True
+        qcontig = n == 1 or bool(np.all(np.diff(self.qadr) == 1))
         self._qsel: slice | np.ndarray = (
             slice(int(self.qadr[0]), int(self.qadr[0]) + n) if qcontig else self.qadr
         )
+        self._max_step = float(self.config.max_step_rad)
 
     @property
     def num_joints(self) -> int:
@@ -157,66 +165,71 @@ class TcpController:
         d = self._data
         d.qpos[self._qsel] = q
         mujoco.mj_kinematics(self.model, d)
-        return d.site_xpos[self.site_id].copy(), d.site_xmat[self.site_id].reshape(3, 3).copy()
+        return self._xpos.copy(), self._xmat.reshape(3, 3).copy()
 
-    def _fk_jac(self, q: np.ndarray, rot_weight: float) -> None:
-        """Forward kinematics at `q` and the weighted (6, n) site Jacobian (rotation rows * rot_weight)."""
+    def _fk_jac(self, q: np.ndarray) -> None:
+        """Forward kinematics at `q` and the (6, nv) site Jacobian (columns of other joints are zero)."""
         d = self._data
         d.qpos[self._qsel] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         mujoco.mj_jacSite(self.model, d, self._jacp, self._jacr, self.site_id)
-        self._jac[:3] = self._jacp[:, self._dsel]
-        np.multiply(self._jacr[:, self._dsel], rot_weight, out=self._jac[3:])
 
-    def _rot_error(self, target_quat: np.ndarray) -> np.ndarray:
-        """World-frame rotation vector (3,) that takes the current TCP orientation to `target_quat`."""
-        mujoco.mju_mat2Quat(self._quat, self._data.site_xmat[self.site_id])
-        mujoco.mju_negQuat(self._qconj, self._quat)
-        mujoco.mju_mulQuat(self._qerr, target_quat, self._qconj)
-        mujoco.mju_quat2Vel(self._vel, self._qerr, 1.0)
-        return self._vel
+    def _rot_error(self, target_quat: np.ndarray) -> None:
+        """Write into `_err_rot` the world-frame rotation vector from the TCP orientation to `target_quat`."""
+        mujoco.mju_mat2Quat(self._quat, self._xmat)
+        mujoco.mju_subQuat(self._vel, target_quat, self._quat)  # in the TCP frame
+        mujoco.mju_mulMatVec3(self._err_rot, self._xmat, self._vel)
 
-    def _dls(self, err: np.ndarray) -> np.ndarray:
-        """Damped-least-squares step (n,) for the weighted error `err` (6,) (rotation rows pre-weighted)."""
+    def _dls(self) -> np.ndarray:
+        """Damped-least-squares joint step (n,) for the error in `_err` (a view into a buffer)."""
         jjt = self._jjt
         mujoco.mju_mulMatMatT(jjt, self._jac, self._jac)
-        jjt.flat[::7] += self._lam2
+        np.add(jjt, self._damp, out=jjt)
         mujoco.mju_cholFactor(jjt, 0.0)
-        mujoco.mju_cholSolve(self._y, jjt, err)
+        mujoco.mju_cholSolve(self._y, jjt, self._err)
         dq = self._dq
         mujoco.mju_mulMatTVec(dq, self._jac, self._y)
-        m = max(-dq.min(), dq.max())
-        if m > self.config.max_step_rad:
-            dq *= self.config.max_step_rad / m
-        return dq
+        step = dq[self._dsel]
+        m = max(map(abs, step.tolist()))
+        if m > self._max_step:
+            step = step * (self._max_step / m)
+        return step
 
-    def track_step(self, q_cmd: np.ndarray, target_pos: np.ndarray, hold_quat: np.ndarray) -> np.ndarray:
+    def track_step(
+        self, q_cmd: np.ndarray, target_pos: np.ndarray, hold_quat: np.ndarray, max_err_m: float = math.inf
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One DLS update of the commanded joint angles towards a TCP position, orientation held.
 
-        The error is taken at the forward kinematics of `q_cmd` (see `last_tcp_pos`), so a shortfall left by
-        the damping is recovered on the next call when the caller keeps `target_pos`.
+        The error is taken at the forward kinematics of `q_cmd`, so a shortfall left by the damping is
+        recovered on the next call when the caller keeps `target_pos`; `max_err_m` bounds the position error
+        (anti wind-up: the returned target is moved to within `max_err_m` of the commanded TCP).
 
         Args:
             q_cmd: (n,) current joint targets, radians.
             target_pos: (3,) desired TCP position, metres, world frame.
             hold_quat: (4,) TCP orientation to hold (w, x, y, z), world frame.
+            max_err_m: largest position error used, metres.
 
         Returns:
-            (n,) new joint targets, radians, clipped to the joint limits.
+            (n,) new joint targets (radians, within the joint limits) and the (3,) target actually used.
         """
-        w = self._rot_w
-        self._fk_jac(q_cmd, w)
-        err = self._err
-        np.subtract(target_pos, self._data.site_xpos[self.site_id], out=err[:3])
-        err[3:] = self._rot_error(hold_quat)
-        err[3:] *= w
-        return self.clip(q_cmd + self._dls(err))
+        self._fk_jac(q_cmd)
+        ep = self._err_pos
+        np.subtract(target_pos, self._xpos, out=ep)
+        ex, ey, ez = ep.tolist()
+        norm = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if norm > max_err_m:
+            ep *= max_err_m / norm
+            target_pos = self._xpos + ep
+        self._rot_error(hold_quat)
+        q = q_cmd + self._dls()
+        return np.minimum(np.maximum(q, self.lower, out=q), self.upper, out=q), target_pos
 
     @property
     def last_tcp_pos(self) -> np.ndarray:
         """(3,) TCP position, metres, at the joint angles of the last `track_step`/`forward` call (a copy)."""
-        return self._data.site_xpos[self.site_id].copy()
+        return self._xpos.copy()
 
     def solve(
         self,
@@ -240,19 +253,28 @@ class TcpController:
         q = self.clip(np.asarray(q0, dtype=np.float64).copy())
         target_pos = np.asarray(target_pos, dtype=np.float64)
         quat = None if target_quat is None else np.asarray(target_quat, dtype=np.float64)
-        w = 0.0 if quat is None else self._rot_w
         iters = cfg.max_iters if max_iters is None else max_iters
-        err = np.zeros(6)
+        lam2 = cfg.damping**2
         it = 0
         while True:
-            self._fk_jac(q, w)
-            err[:3] = target_pos - self._data.site_xpos[self.site_id]
-            err[3:] = 0.0 if quat is None else self._rot_error(quat)
-            pos_err = float(np.linalg.norm(err[:3]))
-            rot_err = float(np.linalg.norm(err[3:]))
+            self._fk_jac(q)
+            np.subtract(target_pos, self._xpos, out=self._err_pos)
+            if quat is None:
+                self._err_rot[:] = 0.0
+            else:
+                self._rot_error(quat)
+            pos_err = float(np.linalg.norm(self._err_pos))
+            rot_err = float(np.linalg.norm(self._err_rot))
             ok = pos_err <= cfg.pos_tol_m and rot_err <= cfg.rot_tol_rad
             if ok or it >= iters:
                 return IKResult(q, pos_err, rot_err, ok, it)
-            err[3:] *= w
-            q = self.clip(q + self._dls(err))
+            if quat is None:
+                jp = self._jacp[:, self._dsel]
+                step = jp.T @ np.linalg.solve(jp @ jp.T + lam2 * np.eye(3), self._err_pos)
+                m = float(np.max(np.abs(step)))
+                if m > self._max_step:
+                    step *= self._max_step / m
+            else:
+                step = self._dls()
+            q = self.clip(q + step)
             it += 1

@@ -20,8 +20,9 @@ NOISE_MODES: tuple[str, ...] = ("off", "realistic")
 PLANT_PRESET_NAMES: tuple[str, ...] = ("potted", "field")
 SCENE_LAYOUTS: tuple[str, ...] = ("potted", "row")
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "depth_array", "human")
-CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3")
-"""Named sensor-camera rigs: one fixed D435-class camera, or the paper's proposed three-camera rig."""
+CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist")
+"""Named sensor-camera rigs (`safflower_env.sensors.SensorRigConfig.preset`): one fixed D435-class camera, the
+paper's proposed three-camera rig, each optionally with a wrist camera."""
 MAX_CAMERAS = 3
 
 
@@ -66,7 +67,8 @@ class EnvConfig:
             (-(distance > tolerance)).
         tolerance: success radius around the target picking point, metres, in (0, 0.1].
         noise: depth-sensor noise of the sensor cameras, "off" or "realistic" (stereo model).
-        cameras: sensor-camera rig, a preset name ("single", "rig3") or a camera count 1..3.
+        cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist") or a count
+            1..3 of fixed cameras on a ring around the plant.
         plant: plant generator preset name ("potted", "field") or a `safflower_env.plant.PlantConfig`.
         scene: scene layout, "potted" (one plant in a pot) or "row" (a field row; neighbours occlude).
         wind: heads on damped spring joints swayed by a random force (drawn from the env's `np_random`).
@@ -81,9 +83,10 @@ class EnvConfig:
             in [1, 1000].
         terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the
             target.
-        control_hz: control rate, Hz, in (0, 1000]; the physics sub-steps per control step follow from the
-            model's timestep unless `frame_skip` is given.
-        frame_skip: physics steps per control step (None: round(1 / (control_hz * timestep))), in [1, 1000].
+        control_hz: control rate, Hz, in (0, 1000].
+        frame_skip: physics steps per control step, in [1, 1000]; the env sets the scene's physics timestep to
+            1 / (control_hz * frame_skip) (default 5 -> 0.01 s, as Gymnasium's Pusher; the arm's position
+            servos and the implicit-fast integrator are stable there).
         max_ee_step_m: TCP translation of a full-scale `ee_delta` action per step, metres, in (0, 0.05].
         max_joint_step_rad: joint-target increment of a full-scale `joint_delta` action, radians, in (0, 0.5].
         init_qpos_noise_rad: half-width of the uniform noise added to the home joint angles at reset, radians,
@@ -118,7 +121,7 @@ class EnvConfig:
     pointcloud_every_k: int = 5
     terminate_on_success: bool = True
     control_hz: float = 20.0
-    frame_skip: int | None = None
+    frame_skip: int = 5
     max_ee_step_m: float = 0.02
     max_joint_step_rad: float = 0.1
     init_qpos_noise_rad: float = 0.01
@@ -167,8 +170,7 @@ class EnvConfig:
         _check_range("pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
         _check_bool("terminate_on_success", self.terminate_on_success)
         _check_range("control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
-        if self.frame_skip is not None:
-            _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)
+        _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)
         _check_range("max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)
         _check_range("max_joint_step_rad", self.max_joint_step_rad, 0.0, 0.5, lo_open=True)
         _check_range("init_qpos_noise_rad", self.init_qpos_noise_rad, 0.0, 0.2)
@@ -198,4 +200,4 @@ class EnvConfig:
         """Number of fixed sensor cameras of the rig."""
         if isinstance(self.cameras, int):
             return self.cameras
-        return {"single": 1, "rig3": 3}[self.cameras]
+        return 3 if self.cameras.startswith("rig3") else 1

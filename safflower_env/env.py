@@ -1,0 +1,944 @@
+"""`SafflowerPick-v0`: reach a safflower head's picking point with a UR5e-class arm and a cutter.
+
+The only module of SafflowerPick that imports Gymnasium's environment machinery. See `SafflowerPickEnv`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from safflower_env.control import IKConfig, TcpController
+from safflower_env.env_config import EnvConfig
+from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.scene import names
+
+logger = logging.getLogger(__name__)
+
+STATE_DIM_EXTRA = 3 + 4 + 3 + 3 + 3
+"""TCP position, TCP quaternion, target point, target axis, TCP - target."""
+JOINT_BOUND_RAD = 2 * math.pi + 0.5
+"""Observation bound of joint angles, radians (the wrists turn +-2 pi; MuJoCo's soft limits may overshoot)."""
+JOINT_SPEED_BOUND = 30.0
+"""Observation bound (clip) of joint speeds, rad/s (a UR5e moves at most ~3.1 rad/s)."""
+WORKSPACE_BOUND_M = 5.0
+"""Observation bound of world positions, metres (the scene fits in +-2 m)."""
+MATCH_RADIUS_M = 0.03
+"""A perceived picking point counts for a head when it lies within 3 cm of the head's true picking point."""
+_BAD_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+)
+_TERM_ORDER = ("distance", "filament", "stem", "leaf", "success")
+_ORGANS = ("filament", "fruit_ball", "stem", "leaf")
+
+
+def shipped_weights_path() -> str:
+    """Path of the shipped PointSafNet weights `assets/weights/pointsafnet.pt` (it may not exist)."""
+    return str(resources.files("assets") / "weights" / "pointsafnet.pt")
+
+
+def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+    """Euclidean distance over the last axis, metres: (..., 3), (..., 3) -> (...) float64.
+
+    Computed as sqrt((dx*dx + dy*dy) + dz*dz), the operation order of the step loop, so that
+    `compute_reward` reproduces step rewards bit for bit.
+    """
+    diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
+    if diff.shape[-1:] != (3,):
+        raise ValueError(f"goals must have a last axis of size 3 (x, y, z metres); got shape {diff.shape}")
+    dx, dy, dz = diff[..., 0], diff[..., 1], diff[..., 2]
+    return np.sqrt((dx * dx + dy * dy) + dz * dz)
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """A slice for contiguous ascending indices (views instead of copies), else the index array."""
+    idx = np.asarray(idx)
+    if len(idx) and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+@dataclass
+class _Candidate:
+    """A harvestable, IK-reachable head of the target plant."""
+
+    head: int
+    site_id: int
+    body_id: int
+    point: np.ndarray
+    axis: np.ndarray
+    q_reach: np.ndarray
+
+
+@dataclass
+class _Entry:
+    """One pre-built scene of the bank, with everything the step loop needs precomputed."""
+
+    index: int
+    scene: Any
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    ctrl: TcpController
+    qadr: np.ndarray
+    dadr: np.ndarray
+    act: np.ndarray
+    tcp_site: int
+    key_id: int
+    home_q: np.ndarray
+    hold_quat: np.ndarray
+    frame_skip: int
+    arm_geom: np.ndarray
+    geom_organ: np.ndarray
+    heads: list[Any]
+    candidates: list[_Candidate]
+    n_harvestable: int
+    wind_bodies: np.ndarray
+    build_s: dict[str, float] = field(default_factory=dict)
+    renderers: dict[str, Any] = field(default_factory=dict)
+
+
+class SafflowerPickEnv(gym.Env, EzPickle):
+    r"""Reach the picking point of a safflower flower head with a 6-DoF arm and a cutter.
+
+    ## Description
+    A procedural safflower plant (`safflower_env.plant`) stands in a pot (or in a field row) in front of a
+    UR5e-class arm whose tool is a compact opposed-blade cutter (`assets/arms/ur5e_cutter`). At reset one
+    harvestable head that the arm can reach is the target. Its picking point (the centre of the filament /
+    fruit-ball junction, where the paper cuts) comes from the ground truth ("oracle") or from the paper's
+    perception pipeline: sensor cameras -> depth noise -> preprocessing -> PointSafNet segmentation ->
+    centroid + OBB picking rule ("perception"). The agent moves the cutting point (site `arm/tcp`) to the
+    target without damaging the flower (filament contacts) or hitting stems and leaves.
+
+    ## Action Space
+    `control="ee_delta"` (default): `Box(-1, 1, (3,), float32)`, a world-frame TCP translation scaled to at
+    most `max_ee_step_m` (2 cm) per step; the TCP orientation of the home pose is held. Damped-least-squares
+    IK on MuJoCo's site Jacobian (`safflower_env.control.TcpController`), evaluated at the commanded joint
+    targets, turns it into position targets of the arm's servos.
+
+    | Num | Action                   | Min | Max | Unit (scaled)     |
+    |-----|--------------------------|-----|-----|-------------------|
+    | 0   | TCP translation along x  | -1  | 1   | `max_ee_step_m` m |
+    | 1   | TCP translation along y  | -1  | 1   | `max_ee_step_m` m |
+    | 2   | TCP translation along z  | -1  | 1   | `max_ee_step_m` m |
+
+    `control="joint_delta"`: `Box(-1, 1, (6,), float32)`, increments of the joint targets of
+    `arm/shoulder_pan`, `arm/shoulder_lift`, `arm/elbow`, `arm/wrist_1`, `arm/wrist_2`, `arm/wrist_3`,
+    scaled to `max_joint_step_rad` per step.
+
+    Out-of-range actions are clipped to [-1, 1]. An action with NaN or inf entries raises `ValueError` (a
+    policy that outputs NaN is broken; clipping it silently would hide that).
+
+    ## Observation Space
+    `obs_mode="state"` (default): `Box((28,), float64)`; values are clipped to the bounds below.
+
+    | Num   | Observation                                    | Name (MJCF)            | Bound | Unit  |
+    |-------|------------------------------------------------|------------------------|-------|-------|
+    | 0-5   | arm joint angles                               | `arm/shoulder_pan` ... | 6.78  | rad   |
+    | 6-11  | arm joint velocities                           | `arm/shoulder_pan` ... | 30    | rad/s |
+    | 12-14 | TCP position (world)                           | site `arm/tcp`         | 5     | m     |
+    | 15-18 | TCP orientation quaternion (w, x, y, z)        | site `arm/tcp`         | 1     | -     |
+    | 19-21 | target picking point (world)                   | oracle or perception   | 5     | m     |
+    | 22-24 | target approach axis, unit (ball -> filaments) | oracle or perception   | 1     | -     |
+    | 25-27 | TCP position - target picking point            |                        | 10    | m     |
+
+    `obs_mode="goal"`: `Dict(observation=Box(28,), achieved_goal=Box(3,) (TCP), desired_goal=Box(3,)
+    (target))`, the Gymnasium-Robotics goal-env layout (for HER), with a vectorised `compute_reward`.
+    `obs_mode="pointcloud"`: `Dict(state=Box(28,), pointcloud=Box((N, 6), float32))`: the state plus a
+    fixed-size world-frame cloud of the target plant from the sensor cameras (x, y, z metres, r, g, b in
+    0..1), N = `pointcloud_points`, re-rendered every `pointcloud_every_k` steps (drawn with replacement when
+    fewer points are visible, all zeros when none are).
+
+    ## Rewards
+    `reward_type="dense"`: `distance + filament + stem + leaf + success` where `distance =
+    -distance_weight * d` (d = |TCP - target|, metres), `filament = -filament_penalty` on a step that ends
+    with an arm-filament contact (flower damage), likewise `stem` and `leaf`, and `success = success_bonus`
+    on a step that ends with d <= `tolerance`. The terms are in `info["reward_terms"]` and sum exactly to the
+    reward. `reward_type="sparse"`: `-(d > tolerance)`. In `obs_mode="goal"`,
+    `compute_reward(achieved_goal, desired_goal, info)` reproduces the step reward bit for bit from the goals
+    and `info` (vectorised over a batch of goals and an array of infos, as SB3's HER buffer calls it).
+
+    ## Starting State
+    A scene is drawn with `np_random` from a bank of `plant_bank_size` pre-built scenes (plants generated and
+    compiled once per env instance on first use; entry i comes from the seed `(bank_seed, i)`, so the bank
+    does not depend on reset seeds). The arm starts at the `arm/home` keyframe plus uniform joint noise of
+    +-`init_qpos_noise_rad`. The target is one harvestable, reachable head of the target plant (reachable:
+    the IK brings the TCP within 2 mm of its picking point with the held orientation), drawn with
+    `np_random` or chosen with `reset(options={"head": i})` (`options={"bank_index": j}` picks the scene).
+    With `target_source="perception"` the sensor cameras render once and the perceived picking point nearest
+    a reachable head (within 3 cm of its true point, and itself reachable) is the target. When perception
+    finds none, the documented fallback applies: the oracle target, with `info["perception_fallback"] =
+    True` and the reason in `info["perception_reason"]`.
+
+    ## Episode End
+    Terminated on success (d <= `tolerance`) when `terminate_on_success` (default True). Truncated after 100
+    steps (the registration's `max_episode_steps`, 5 s at 20 Hz), or at once when the physics becomes
+    unstable (a MuJoCo bad qpos/qvel/qacc warning): `info["physics_unstable"] = True`, the physics resets to
+    the home pose, never an exception.
+
+    ## Info
+    `is_success`, `distance` (m, TCP to target), `true_distance` (m, TCP to the true picking point),
+    `harvest_success` (true distance <= tolerance), `perception_error` (m, target vs true point; 0 for the
+    oracle), `contacts` (arm contact points per organ at the end of the step: `filament`, `fruit_ball`,
+    `stem`, `leaf`), `target_source` (the source actually used), `perception_fallback`,
+    `perception_reason`, `head`, `bank_index`, `reward_terms`, `physics_unstable`; reset's info adds
+    `reset_time_s` (seconds per stage).
+
+    ## Arguments
+    Every field of `safflower_env.env_config.EnvConfig` is a keyword argument, e.g.
+    `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", target_source="oracle")`; unknown or
+    invalid values raise `ValueError` listing the valid ones. The physics timestep is
+    `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped spring hinges
+    swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
+    `render_mode="human"` is declared only where a display exists.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
+
+    def __init__(
+        self, render_mode: str | None = None, config: EnvConfig | None = None, **kwargs: Any
+    ) -> None:
+        EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
+        if config is not None:
+            if kwargs:
+                raise ValueError("give either config=EnvConfig(...) or keyword arguments, not both")
+            cfg = config.replace(render_mode=render_mode) if render_mode is not None else config
+        else:
+            cfg = EnvConfig.from_kwargs(render_mode=render_mode, **kwargs)
+        if cfg.render_mode == "human" and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        ):
+            raise ValueError(
+                "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY are unset); "
+                "use render_mode='rgb_array' or 'depth_array' on a headless machine"
+            )
+        if cfg.target_source is None:
+            if os.path.exists(shipped_weights_path()):
+                cfg = cfg.replace(target_source="perception")
+            else:
+                warnings.warn(
+                    "SafflowerPick: shipped PointSafNet weights assets/weights/pointsafnet.pt not found; "
+                    "using target_source='oracle' (train them with `safflower train`, or pass "
+                    "target_source='oracle' to silence this warning)",
+                    stacklevel=2,
+                )
+                cfg = cfg.replace(target_source="oracle")
+        self.config = cfg
+        self.render_mode = cfg.render_mode
+        modes = list(type(self).metadata["render_modes"])
+        if not _has_display():
+            modes.remove("human")  # declared only where it can work (env checkers make every declared mode)
+        self.metadata = {"render_modes": modes, "render_fps": int(round(cfg.control_hz))}
+
+        self.frame_skip = cfg.frame_skip
+        self.physics_timestep = 1.0 / (cfg.control_hz * cfg.frame_skip)
+        if not _MIN_TIMESTEP <= self.physics_timestep <= _MAX_TIMESTEP:
+            raise ValueError(
+                f"control_hz={cfg.control_hz} with frame_skip={cfg.frame_skip} gives a physics timestep of "
+                f"{self.physics_timestep:.5f} s; valid: [{_MIN_TIMESTEP}, {_MAX_TIMESTEP}] s "
+                "(change frame_skip so that 1 / (control_hz * frame_skip) lies in that range)"
+            )
+        self._skipped_harvestable = 0
+        self._ee = cfg.control == "ee_delta"
+        self._dense = cfg.reward_type == "dense"
+        self._wind_on = cfg.wind
+        self._pc = cfg.obs_mode == "pointcloud"
+        self.n_arm = len(names.ARM_JOINT_NAMES)
+        state_dim = 2 * self.n_arm + STATE_DIM_EXTRA
+        self.state_dim = state_dim
+        n_act = 3 if cfg.control == "ee_delta" else self.n_arm
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        n = self.n_arm
+        hi = np.concatenate(
+            [
+                np.full(n, JOINT_BOUND_RAD),
+                np.full(n, JOINT_SPEED_BOUND),
+                np.full(3, WORKSPACE_BOUND_M),
+                np.ones(4),
+                np.full(3, WORKSPACE_BOUND_M),
+                np.ones(3),
+                np.full(3, 2 * WORKSPACE_BOUND_M),
+            ]
+        )
+        self._state_hi, self._state_lo = hi, -hi
+        state_space = spaces.Box(-hi, hi, dtype=np.float64)
+        if cfg.obs_mode == "state":
+            self.observation_space = state_space
+        elif cfg.obs_mode == "goal":
+            goal = spaces.Box(-WORKSPACE_BOUND_M, WORKSPACE_BOUND_M, shape=(3,), dtype=np.float64)
+            self.observation_space = spaces.Dict(
+                {"observation": state_space, "achieved_goal": goal, "desired_goal": goal}
+            )
+        else:
+            w = WORKSPACE_BOUND_M
+            lo = np.tile(np.array([-w, -w, -w, 0.0, 0.0, 0.0], dtype=np.float32), (cfg.pointcloud_points, 1))
+            hi = np.tile(np.array([w, w, w, 1.0, 1.0, 1.0], dtype=np.float32), (cfg.pointcloud_points, 1))
+            self.observation_space = spaces.Dict(
+                {"state": state_space, "pointcloud": spaces.Box(lo, hi, dtype=np.float32)}
+            )
+
+        self._bank: dict[int, _Entry] = {}
+        self._entry: _Entry | None = None
+        self._segmenter: Any = None
+        self._sensor_cache: dict[Any, Any] = {}
+        self._viewer: Any = None
+        self._closed = False
+        self._target = np.zeros(3)
+        self._target_offset = np.zeros(3)
+        self._axis = np.array([0.0, 0.0, 1.0])
+        self._true_point = np.zeros(3)
+        self._cand: _Candidate | None = None
+        self._q_cmd = np.zeros(self.n_arm)
+        self._p_des = np.zeros(3)
+        self._quat = np.zeros(4)
+        self._cloud = np.zeros((cfg.pointcloud_points, 6), dtype=np.float32)
+        self._steps = 0
+        self._wind_force = np.zeros((0, 3))
+        self._episode_info: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ bank
+    def _plant_config(self) -> Any:
+        from safflower_env.plant import PRESETS
+
+        plant = self.config.plant
+        return PRESETS[plant] if isinstance(plant, str) else plant
+
+    def _rig(self) -> Any:
+        from safflower_env.sensors import SensorRigConfig, ring_cameras
+
+        cams = self.config.cameras
+        if isinstance(cams, str):
+            return SensorRigConfig.preset(cams)
+        if cams == 1:
+            return SensorRigConfig.preset("single")
+        return SensorRigConfig(cameras=tuple(ring_cameras(cams)))
+
+    def _scene_config(self) -> Any:
+        from safflower_env.scene import SceneConfig
+
+        cfg = self.config
+        return SceneConfig(
+            layout=cfg.scene, wind_joints=cfg.wind, timestep_s=self.physics_timestep, rig=self._rig()
+        )
+
+    def _build_entry(self, index: int) -> _Entry:
+        from safflower_env.plant import generate_plant
+        from safflower_env.scene import build_scene
+
+        cfg = self.config
+        scene_cfg = self._scene_config()
+        timings: dict[str, float] = {"plant": 0.0, "scene": 0.0, "reachability": 0.0}
+        last_reason = ""
+        for attempt in range(_MAX_BUILD_ATTEMPTS):
+            rng = np.random.default_rng([cfg.bank_seed, index, attempt])
+            t0 = time.perf_counter()
+            n_plants = 1 if cfg.scene == "potted" else _ROW_PLANTS
+            plants = [generate_plant(self._plant_config(), rng) for _ in range(n_plants)]
+            t1 = time.perf_counter()
+            scene = build_scene(plants, scene_cfg)
+            t2 = time.perf_counter()
+            entry = self._make_entry(index, scene)
+            t3 = time.perf_counter()
+            timings["plant"] += t1 - t0
+            timings["scene"] += t2 - t1
+            timings["reachability"] += t3 - t2
+            if entry.candidates:
+                entry.build_s = timings
+                if attempt:
+                    logger.info("bank entry %d: used attempt %d (%s)", index, attempt, last_reason)
+                return entry
+            last_reason = f"attempt {attempt}: {entry.n_harvestable} harvestable heads, none reachable"
+            self._skipped_harvestable += entry.n_harvestable
+            self._close_entry(entry)
+        raise RuntimeError(
+            f"SafflowerPick: no plant with a harvestable, reachable head in {_MAX_BUILD_ATTEMPTS} attempts "
+            f"for bank entry {index} ({last_reason}); check the plant ({cfg.plant!r}) and the scene "
+            f"({cfg.scene!r})"
+        )
+
+    def _make_entry(self, index: int, scene: Any) -> _Entry:
+        cfg = self.config
+        model, data = scene.model, scene.data
+        jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.ARM_JOINT_NAMES]
+        qadr = np.asarray(scene.arm_qpos_adr, dtype=np.int64)
+        dadr = np.asarray(scene.arm_dof_adr, dtype=np.int64)
+        key = int(scene.home_key)
+        home_q = model.key_qpos[key][qadr].copy()
+        ctrl = TcpController(model, int(scene.tcp_site), jids, IKConfig(damping=cfg.ik_damping))
+        _, mat = ctrl.forward(home_q)
+        hold_quat = np.zeros(4)
+        mujoco.mju_mat2Quat(hold_quat, mat.ravel())
+
+        # Arm geoms: every geom on a body below the arm base.
+        base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, names.ARM_BASE_BODY)
+        in_arm = np.zeros(model.nbody, dtype=bool)
+        for b in range(model.nbody):
+            p = b
+            while p > 0 and p != base:
+                p = model.body_parentid[p]
+            in_arm[b] = p == base
+        arm_geom = in_arm[model.geom_bodyid]
+        geom_organ = np.asarray(scene.geom_organ, dtype=np.int64).copy()
+        geom_organ[arm_geom] = -1
+
+        heads = list(scene.plants[_TARGET_PLANT].heads)
+        candidates: list[_Candidate] = []
+        n_harv = 0
+        for h in heads:
+            if not h.harvestable:
+                continue
+            n_harv += 1
+            sid = int(scene.head_sites[(_TARGET_PLANT, h.id)])
+            bid = int(scene.head_bodies[(_TARGET_PLANT, h.id)])
+            point = data.site_xpos[sid].copy()
+            axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
+            res = ctrl.solve(point, hold_quat, home_q, max_iters=_REACH_ITERS)
+            if res.success:
+                candidates.append(_Candidate(h.id, sid, bid, point, axis, res.q.copy()))
+        wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
+        return _Entry(
+            index=index,
+            scene=scene,
+            model=model,
+            data=data,
+            ctrl=ctrl,
+            qadr=qadr,
+            dadr=dadr,
+            act=np.asarray(scene.arm_actuators, dtype=np.int64),
+            tcp_site=int(scene.tcp_site),
+            key_id=key,
+            home_q=home_q,
+            hold_quat=hold_quat,
+            frame_skip=self.frame_skip,
+            arm_geom=arm_geom,
+            geom_organ=geom_organ,
+            heads=heads,
+            candidates=candidates,
+            n_harvestable=n_harv,
+            wind_bodies=wind_bodies,
+        )
+
+    def bank_entry(self, index: int) -> _Entry:
+        """The bank entry `index` (built on first use)."""
+        if not 0 <= index < self.config.plant_bank_size:
+            raise ValueError(
+                f"bank index {index} is out of range; valid: 0..{self.config.plant_bank_size - 1}"
+            )
+        entry = self._bank.get(index)
+        if entry is None:
+            entry = self._build_entry(index)
+            self._bank[index] = entry
+        return entry
+
+    def warm_bank(self) -> None:
+        """Build every bank entry now (otherwise each is built on the first reset that draws it)."""
+        for i in range(self.config.plant_bank_size):
+            self.bank_entry(i)
+
+    def reachability(self) -> dict[str, float]:
+        """Harvestable / reachable head counts over the built bank entries (keys harvestable, reachable,
+        fraction, and skipped_harvestable: harvestable heads of plants rejected for having none reachable)."""
+        harv = sum(e.n_harvestable for e in self._bank.values())
+        reach = sum(len(e.candidates) for e in self._bank.values())
+        skipped = self._skipped_harvestable
+        return {
+            "harvestable": harv,
+            "reachable": reach,
+            "fraction": reach / harv if harv else 0.0,
+            "skipped_harvestable": skipped,
+            "fraction_incl_skipped": reach / (harv + skipped) if harv + skipped else 0.0,
+        }
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Start an episode; `options`: `head` (head id of the target plant), `bank_index` (bank scene)."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"head", "bank_index"}
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {sorted(unknown)}; valid options: 'head', 'bank_index'"
+            )
+        t0 = time.perf_counter()
+        if options.get("bank_index") is not None:
+            index = int(options["bank_index"])
+        else:
+            index = int(self.np_random.integers(self.config.plant_bank_size))
+        built = index not in self._bank
+        entry = self.bank_entry(index)
+        self._entry = entry
+        t_bank = time.perf_counter()
+        m, d = entry.model, entry.data
+        if entry.key_id >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, entry.key_id)
+        else:
+            mujoco.mj_resetData(m, d)
+        n = self.config.init_qpos_noise_rad
+        q = entry.ctrl.clip(entry.home_q + self.np_random.uniform(-n, n, size=self.n_arm))
+        d.qpos[entry.qadr] = q
+        d.ctrl[entry.act] = q
+        mujoco.mj_forward(m, d)
+        self._q_cmd = q.copy()
+        self._p_des = d.site_xpos[entry.tcp_site].copy()
+        self._steps = 0
+        self._wind_force = np.zeros((len(entry.wind_bodies), 3))
+
+        head = options.get("head")
+        valid = [c.head for c in entry.candidates]
+        if head is not None and int(head) not in valid:
+            raise ValueError(
+                f"reset option head={head!r} is not a harvestable, reachable head of this scene "
+                f"(bank entry {index}); valid heads: {valid}"
+            )
+        if head is None:
+            cand = entry.candidates[int(self.np_random.integers(len(entry.candidates)))]
+        else:
+            cand = entry.candidates[valid.index(int(head))]
+        timing = {"bank_build" if built else "bank_lookup": t_bank - t0}
+        if built:
+            timing.update({f"bank_{k}": v for k, v in entry.build_s.items()})
+        source, fallback, reason = "oracle", False, None
+        target, axis = cand.point.copy(), cand.axis.copy()
+        if self.config.target_source == "perception":
+            perceived, reason, ptime = self._perceive(entry, cand if head is not None else None)
+            timing.update(ptime)
+            if perceived is not None:
+                cand, target, axis = perceived
+                source = "perception"
+            else:
+                fallback = True
+        self._cand = cand
+        self._set_target(target, axis, cand.point)
+        self._episode_info = {
+            "target_source": source,
+            "perception_fallback": fallback,
+            "perception_reason": reason,
+            "perception_error": float(np.linalg.norm(self._target_offset)),
+            "head": cand.head,
+            "bank_index": index,
+        }
+        if self.config.obs_mode == "pointcloud":
+            t = time.perf_counter()
+            self._cloud = self._observe_cloud(entry)
+            timing["pointcloud"] = time.perf_counter() - t
+        timing["total"] = time.perf_counter() - t0
+        state, dist, true_dist = self._state()
+        info = self._info(dist, true_dist, dict.fromkeys(_TERM_ORDER, 0.0), dict.fromkeys(_ORGANS, 0), False)
+        info["reset_time_s"] = timing
+        if self.render_mode == "human":
+            self.render()
+        return self._wrap_obs(state), info
+
+    def _set_target(self, target: np.ndarray, axis: np.ndarray, true_point: np.ndarray) -> None:
+        """Store the episode's target and the per-episode observation template."""
+        entry = self._entry
+        d = entry.data
+        self._target = np.array(target, dtype=np.float64)
+        self._true_point = np.array(true_point, dtype=np.float64)
+        self._target_offset = self._target - self._true_point
+        self._axis = np.asarray(axis, dtype=np.float64) / max(float(np.linalg.norm(axis)), 1e-12)
+        self._target_l = self._target.tolist()
+        self._true_l = self._true_point.tolist()
+        n = self.n_arm
+        k = 2 * n
+        template = np.zeros(self.state_dim)
+        template[k + 7 : k + 10] = self._target
+        template[k + 10 : k + 13] = self._axis
+        self._template = template
+        qs, ds = _as_slice(entry.qadr), _as_slice(entry.dadr)
+        self._qpos_v = d.qpos[qs]
+        self._qvel_v = d.qvel[ds]
+        self._tcp_v = d.site_xpos[entry.tcp_site]
+        self._tcp_mat_v = d.site_xmat[entry.tcp_site]
+        self._ctrl_v = d.ctrl[_as_slice(entry.act)]
+        self._sl = (slice(0, n), slice(n, k), slice(k, k + 3), slice(k + 3, k + 7), slice(k + 13, k + 16))
+
+    # ------------------------------------------------------------------ perception
+    def _sense(self, entry: _Entry) -> Any:
+        """Render the sensor cameras once and return the labelled plant cloud (`CapturedCloud`)."""
+        from safflower_env.sensors.capture import capture_cloud, plant_crop_box
+        from safflower_env.sensors.noise import noise_config
+
+        if "crop" not in entry.renderers:
+            entry.renderers["crop"] = plant_crop_box(entry.scene, _TARGET_PLANT)
+        cache = entry.renderers.get("sensors")
+        if cache is None:
+            from safflower_env.sensors.camera import RendererCache
+
+            cache = entry.renderers["sensors"] = RendererCache()
+        return capture_cloud(
+            entry.scene,
+            noise=noise_config(self.config.noise),
+            rng=self.np_random,
+            crop_box=entry.renderers["crop"],
+            renderer_cache=cache,
+        )
+
+    def _perceive(
+        self, entry: _Entry, wanted: _Candidate | None
+    ) -> tuple[tuple[_Candidate, np.ndarray, np.ndarray] | None, str | None, dict[str, float]]:
+        """Run sensing -> preprocessing -> segmentation -> picking; match a pick to a reachable head."""
+        from perception.picking import find_picking_points
+        from perception.preprocess import preprocess
+
+        timing: dict[str, float] = {}
+        t = time.perf_counter()
+        cloud = self._sense(entry)
+        timing["render"] = time.perf_counter() - t
+        if len(cloud.points) == 0:
+            return None, "no plant points in the sensor cloud", timing
+        t = time.perf_counter()
+        pre = preprocess(cloud.points, rng=self.np_random)
+        timing["preprocessing"] = time.perf_counter() - t
+        t = time.perf_counter()
+        if self._segmenter is None:
+            from perception.segment import Segmenter
+
+            self._segmenter = Segmenter.from_weights(shipped_weights_path())
+        labels = self._segmenter.predict(pre.points, rng=self.np_random)
+        timing["network"] = time.perf_counter() - t
+        t = time.perf_counter()
+        picks = find_picking_points(pre.points[:, :3], labels)
+        timing["picking"] = time.perf_counter() - t
+        ok = [p for p in picks if p.ok]
+        if not ok:
+            reasons = sorted({str(p.reason) for p in picks}) or ["no head clusters"]
+            return None, "perception found no picking point: " + ", ".join(reasons), timing
+        cands = [c for c in entry.candidates if wanted is None or c.head == wanted.head]
+        matches = []
+        for p in ok:
+            dist = [float(np.linalg.norm(np.asarray(p.point) - c.point)) for c in cands]
+            if dist and min(dist) <= MATCH_RADIUS_M:
+                matches.append((p, cands[int(np.argmin(dist))]))
+        if not matches:
+            return (
+                None,
+                f"no perceived picking point within {MATCH_RADIUS_M * 1000:.0f} mm of a reachable head",
+                timing,
+            )
+        order = self.np_random.permutation(len(matches))
+        for i in order:
+            p, c = matches[int(i)]
+            point = np.asarray(p.point, dtype=np.float64)
+            if entry.ctrl.solve(point, entry.hold_quat, c.q_reach, max_iters=50).success:
+                return (c, point.copy(), np.asarray(p.axis, dtype=np.float64).copy()), None, timing
+        return None, "the perceived picking points are not reachable", timing
+
+    def _observe_cloud(self, entry: _Entry) -> np.ndarray:
+        n = self.config.pointcloud_points
+        cloud = self._sense(entry)
+        pts = np.asarray(cloud.points, dtype=np.float32)
+        if len(pts) == 0:
+            return np.zeros((n, 6), dtype=np.float32)
+        idx = self.np_random.choice(len(pts), size=n, replace=len(pts) < n)
+        out = pts[idx].copy()
+        np.clip(out[:, 3:], 0.0, 1.0, out=out[:, 3:])
+        return out
+
+    # ------------------------------------------------------------------ step
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Apply one control step (`frame_skip` physics steps). NaN/inf actions raise ValueError."""
+        entry = self._entry
+        if entry is None:
+            raise RuntimeError("call reset() before step()")
+        cfg = self.config
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
+        sq = float(a @ a)
+        if not math.isfinite(sq):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}; the policy output is invalid")
+        if sq > 1.0:  # some |a_i| may exceed 1 (sq <= 1 implies all are within [-1, 1])
+            a = np.minimum(np.maximum(a, -1.0), 1.0)
+        if self._ee:
+            step_m = cfg.max_ee_step_m
+            self._q_cmd, self._p_des = entry.ctrl.track_step(
+                self._q_cmd, self._p_des + a * step_m, entry.hold_quat, step_m
+            )
+        else:
+            self._q_cmd = entry.ctrl.clip(self._q_cmd + a * cfg.max_joint_step_rad)
+        self._ctrl_v[:] = self._q_cmd
+        d = entry.data
+        if self._wind_on:
+            self._apply_wind(entry)
+        mujoco.mj_step(entry.model, d, nstep=entry.frame_skip)
+        self._steps += 1
+
+        unstable = False
+        w = d.warning.number.tolist()
+        if w[_BAD_WARNINGS[0]] or w[_BAD_WARNINGS[1]] or w[_BAD_WARNINGS[2]]:
+            unstable = self._recover(entry)
+        if self._wind_on:
+            site = d.site_xpos[self._cand.site_id]
+            self._set_target(site + self._target_offset, d.site_xmat[self._cand.site_id][2::3], site)
+        if self._pc and self._steps % cfg.pointcloud_every_k == 0:
+            self._cloud = self._observe_cloud(entry)
+
+        if d.ncon:
+            contacts = self._contacts(entry)
+            fil, stem, leaf = contacts["filament"], contacts["stem"], contacts["leaf"]
+        else:
+            contacts = {"filament": 0, "fruit_ball": 0, "stem": 0, "leaf": 0}
+            fil = stem = leaf = 0
+        state, dist, true_dist = self._state()
+        tol = cfg.tolerance
+        success = dist <= tol
+        if self._dense:
+            t_dist = -cfg.distance_weight * dist
+            t_fil = -cfg.filament_penalty if fil else 0.0
+            t_stem = -cfg.stem_penalty if stem else 0.0
+            t_leaf = -cfg.leaf_penalty if leaf else 0.0
+            t_succ = cfg.success_bonus if success else 0.0
+            reward = (((t_dist + t_fil) + t_stem) + t_leaf) + t_succ
+        else:
+            reward = t_dist = -1.0 if dist > tol else 0.0
+            t_fil = t_stem = t_leaf = t_succ = 0.0
+        terms = {"distance": t_dist, "filament": t_fil, "stem": t_stem, "leaf": t_leaf, "success": t_succ}
+        info = {
+            **self._episode_info,
+            "is_success": success,
+            "distance": dist,
+            "true_distance": true_dist,
+            "harvest_success": true_dist <= tol,
+            "contacts": contacts,
+            "reward_terms": terms,
+            "physics_unstable": unstable,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return self._wrap_obs(state), reward, success and cfg.terminate_on_success, unstable, info
+
+    def _recover(self, entry: _Entry) -> bool:
+        """After a MuJoCo instability warning: log, reset the physics to the home pose, report True."""
+        logger.warning(
+            "SafflowerPick: MuJoCo became unstable at step %d; truncating the episode", self._steps
+        )
+        m, d = entry.model, entry.data
+        mujoco.mj_resetDataKeyframe(m, d, entry.key_id)
+        mujoco.mj_forward(m, d)
+        self._q_cmd = d.qpos[entry.qadr].copy()
+        self._p_des = d.site_xpos[entry.tcp_site].copy()
+        return True
+
+    def _apply_wind(self, entry: _Entry) -> None:
+        cfg = self.config
+        dt = 1.0 / cfg.control_hz
+        a = math.exp(-dt / cfg.wind_tau_s)
+        noise = self.np_random.standard_normal(self._wind_force.shape)
+        self._wind_force = a * self._wind_force + cfg.wind_force_n * math.sqrt(1.0 - a * a) * noise
+        entry.data.xfrc_applied[entry.wind_bodies, :3] = self._wind_force
+
+    def _contacts(self, entry: _Entry) -> dict[str, int]:
+        """Arm contacts per plant organ at the end of the step (counts of contact points)."""
+        d = entry.data
+        geom = d.contact.geom[: d.ncon]
+        g1, g2 = geom[:, 0], geom[:, 1]
+        arm1, arm2 = entry.arm_geom[g1], entry.arm_geom[g2]
+        organ = np.where(arm1, entry.geom_organ[g2], np.where(arm2, entry.geom_organ[g1], -1))
+        counts = np.bincount(organ[organ >= 0], minlength=4)
+        return {
+            "filament": int(counts[FILAMENT]),
+            "fruit_ball": int(counts[FRUIT_BALL]),
+            "stem": int(counts[STEM]),
+            "leaf": int(counts[LEAF]),
+        }
+
+    def _state(self) -> tuple[np.ndarray, float, float]:
+        """The state vector (a new array), the TCP-target distance and the TCP-true-point distance, metres."""
+        st = self._template.copy()
+        s_q, s_v, s_p, s_quat, s_diff = self._sl
+        st[s_q] = self._qpos_v
+        st[s_v] = self._qvel_v
+        st[s_p] = self._tcp_v
+        mujoco.mju_mat2Quat(st[s_quat], self._tcp_mat_v)
+        diff = st[s_diff]
+        np.subtract(self._tcp_v, self._target, out=diff)
+        dx, dy, dz = diff.tolist()
+        px, py, pz = self._tcp_v.tolist()
+        tx, ty, tz = self._true_l
+        px, py, pz = px - tx, py - ty, pz - tz
+        np.maximum(st, self._state_lo, out=st)
+        np.minimum(st, self._state_hi, out=st)
+        # Same operation order as `goal_distance`, so compute_reward reproduces the step reward exactly.
+        return st, math.sqrt(dx * dx + dy * dy + dz * dz), math.sqrt(px * px + py * py + pz * pz)
+
+    def _wrap_obs(self, state: np.ndarray) -> Any:
+        mode = self.config.obs_mode
+        if mode == "state":
+            return state
+        k = 2 * self.n_arm
+        if mode == "goal":
+            return {
+                "observation": state,
+                "achieved_goal": state[k : k + 3].copy(),
+                "desired_goal": self._target.copy(),
+            }
+        return {"state": state, "pointcloud": self._cloud.copy()}
+
+    def _info(
+        self, dist: float, true_dist: float, terms: dict[str, float], contacts: dict[str, int], unstable: bool
+    ) -> dict[str, Any]:
+        tol = self.config.tolerance
+        return {
+            **self._episode_info,
+            "is_success": dist <= tol,
+            "distance": dist,
+            "true_distance": true_dist,
+            "harvest_success": true_dist <= tol,
+            "contacts": contacts,
+            "reward_terms": terms,
+            "physics_unstable": unstable,
+        }
+
+    # ------------------------------------------------------------------ goal-env API
+    @property
+    def compute_reward(self) -> Any:
+        """The goal-env reward function; defined in `obs_mode="goal"` only.
+
+        Tools detect goal envs by this attribute (SB3's checker and HER), so the other observation modes do
+        not have it: `hasattr(env.unwrapped, "compute_reward")` is False there.
+        """
+        if self.config.obs_mode != "goal":
+            raise AttributeError(
+                f"compute_reward is defined for obs_mode='goal' only (this env has obs_mode="
+                f"{self.config.obs_mode!r})"
+            )
+        return self._compute_reward
+
+    def _compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
+    ) -> np.ndarray | float:
+        """Reward of (batches of) goals; equals the step reward for the step's goals and info (HER).
+
+        Args:
+            achieved_goal: (..., 3) TCP positions, metres.
+            desired_goal: (..., 3) target picking points, metres.
+            info: the step's info dict, or an array/list of them (one per goal), for the contact terms.
+
+        Returns:
+            float64 rewards of shape (...) (a Python float for single goals).
+        """
+        cfg = self.config
+        dist = goal_distance(achieved_goal, desired_goal)
+        if cfg.reward_type == "sparse":
+            reward = -(dist > cfg.tolerance).astype(np.float64)
+        else:
+            fil, stem, leaf = _contact_terms(info, np.shape(dist))
+            success = np.where(dist <= cfg.tolerance, cfg.success_bonus, 0.0)
+            reward = (((-cfg.distance_weight * dist + fil) + stem) + leaf) + success
+        return float(reward) if np.ndim(reward) == 0 else reward
+
+    def compute_terminated(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
+    ) -> np.ndarray | bool:
+        """Whether the goals count as terminal (success with `terminate_on_success`)."""
+        done = goal_distance(achieved_goal, desired_goal) <= self.config.tolerance
+        done = done & self.config.terminate_on_success
+        return bool(done) if np.ndim(done) == 0 else done
+
+    def compute_truncated(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
+    ) -> np.ndarray | bool:
+        """Truncation does not depend on the goals (time limit, physics instability)."""
+        shape = np.shape(goal_distance(achieved_goal, desired_goal))
+        return False if shape == () else np.zeros(shape, dtype=bool)
+
+    # ------------------------------------------------------------------ render / close
+    def render(self) -> np.ndarray | None:
+        """`rgb_array`: (H, W, 3) uint8; `depth_array`: (H, W) float32 metres; `human`: a viewer window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        entry = self._entry or self.bank_entry(0)
+        cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
+        if self.render_mode == "human":
+            if self._viewer is None:
+                from mujoco import viewer as mj_viewer
+
+                self._viewer = mj_viewer.launch_passive(entry.model, entry.data)
+            self._viewer.sync()
+            return None
+        key = self.render_mode
+        renderer = entry.renderers.get(key)
+        if renderer is None:
+            renderer = mujoco.Renderer(entry.model, self.config.render_height, self.config.render_width)
+            if key == "depth_array":
+                renderer.enable_depth_rendering()
+            entry.renderers[key] = renderer
+        renderer.update_scene(entry.data, camera=cam if cam >= 0 else -1)
+        out = renderer.render()
+        return out.astype(np.float32) if key == "depth_array" else out
+
+    def _close_entry(self, entry: _Entry) -> None:
+        for key, r in list(entry.renderers.items()):
+            items = r.values() if isinstance(r, dict) else [r]
+            for rr in items:
+                close = getattr(rr, "close", None)
+                if close is not None:
+                    try:
+                        close()
+                    except Exception:  # noqa: BLE001 - a failed GL teardown must not break close()
+                        logger.debug("renderer %s close failed", key, exc_info=True)
+        entry.renderers.clear()
+
+    def close(self) -> None:
+        """Release renderers and the viewer; safe to call more than once."""
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        for entry in self._bank.values():
+            self._close_entry(entry)
+        self._closed = True
+
+
+_TARGET_PLANT = 0
+_MAX_BUILD_ATTEMPTS = 20
+_REACH_ITERS = 150
+_MIN_TIMESTEP = 0.0005
+_MAX_TIMESTEP = 0.01
+"""Physics timestep bounds of the scene builder, seconds."""
+"""Index of the target plant in a scene (the middle one of a row)."""
+_ROW_PLANTS = 5
+"""Plants in a "row" scene: the target plant and its neighbours."""
+
+
+def _contact_terms(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The filament/stem/leaf reward terms from one info dict or an array of them, shaped like `shape`."""
+    if isinstance(info, dict):
+        t = info["reward_terms"]
+        return (
+            np.full(shape, t["filament"], dtype=np.float64),
+            np.full(shape, t["stem"], dtype=np.float64),
+            np.full(shape, t["leaf"], dtype=np.float64),
+        )
+    flat = np.asarray(info, dtype=object).ravel()
+    arr = np.array(
+        [[i["reward_terms"]["filament"], i["reward_terms"]["stem"], i["reward_terms"]["leaf"]] for i in flat],
+        dtype=np.float64,
+    ).reshape((*shape, 3))
+    return arr[..., 0], arr[..., 1], arr[..., 2]
+
+
+__all__ = ["SafflowerPickEnv", "goal_distance", "shipped_weights_path", "CLASS_NAMES"]

@@ -1,0 +1,387 @@
+"""Tests of SafflowerPick-v0: config validation, IK controller, env API, checkers, determinism, rewards."""
+
+from __future__ import annotations
+
+import safflower_env  # noqa: F401  (first: registers the env and selects headless EGL before mujoco loads)
+
+# isort: split
+import dataclasses
+import os
+import pickle
+import warnings
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+from safflower_env.assets import arm_scene_xml_path
+from safflower_env.control import IKConfig, TcpController
+from safflower_env.env_config import EnvConfig
+
+ARM_JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
+FAST = dict(target_source="oracle", plant_bank_size=2)
+
+
+# ----------------------------------------------------------------------------- config
+def test_config_defaults_are_valid_and_frozen():
+    cfg = EnvConfig()
+    assert cfg.obs_mode == "state" and cfg.control == "ee_delta" and cfg.tolerance == 0.005
+    assert cfg.control_hz == 20.0 and cfg.wind is False
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.obs_mode = "goal"  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"obs_mode": "pixels"}, "'state', 'goal', 'pointcloud'"),
+        ({"target_source": "gt"}, "'perception', 'oracle'"),
+        ({"control": "torque"}, "'ee_delta', 'joint_delta'"),
+        ({"reward_type": "shaped"}, "'dense', 'sparse'"),
+        ({"tolerance": 0.0}, "(0.0, 0.1]"),
+        ({"tolerance": float("nan")}, "tolerance"),
+        ({"noise": "high"}, "'off', 'realistic'"),
+        ({"cameras": 7}, "[1, 3]"),
+        ({"cameras": "ring"}, "'single', 'rig3'"),
+        ({"plant": "tree"}, "'potted', 'field'"),
+        ({"plant": 3}, "PlantConfig"),
+        ({"scene": "greenhouse"}, "'potted', 'row'"),
+        ({"wind": 1}, "True, False"),
+        ({"render_mode": "rgb"}, "'rgb_array', 'depth_array', 'human'"),
+        ({"plant_bank_size": 0}, "plant_bank_size"),
+        ({"pointcloud_points": 8}, "[16, 65536]"),
+        ({"pointcloud_every_k": 0}, "pointcloud_every_k"),
+        ({"frame_skip": 0}, "frame_skip"),
+        ({"control_hz": -1.0}, "control_hz"),
+        ({"max_ee_step_m": 0.5}, "(0.0, 0.05]"),
+        ({"terminate_on_success": "yes"}, "terminate_on_success"),
+    ],
+)
+def test_bad_config_values_raise_value_error_naming_valid_values(kwargs, needle):
+    with pytest.raises(ValueError) as err:
+        EnvConfig.from_kwargs(**kwargs)
+    assert needle in str(err.value)
+    assert next(iter(kwargs)) in str(err.value)
+
+
+def test_unknown_kwarg_lists_valid_arguments():
+    with pytest.raises(
+        ValueError, match="unknown SafflowerPick argument.*obs_modee.*valid arguments: obs_mode"
+    ):
+        EnvConfig.from_kwargs(obs_modee="state")
+
+
+def test_gym_make_rejects_bad_kwargs():
+    with pytest.raises(ValueError, match="obs_mode"):
+        gym.make("SafflowerPick-v0", obs_mode="rgbd", target_source="oracle")
+    with pytest.raises(ValueError, match="unknown SafflowerPick argument"):
+        gym.make("SafflowerPick-v0", bogus=1)
+
+
+# ----------------------------------------------------------------------------- IK controller
+@pytest.fixture(scope="module")
+def arm():
+    model = mujoco.MjModel.from_xml_path(str(arm_scene_xml_path()))
+    ctrl = TcpController(model, "tcp", ARM_JOINTS)
+    q0 = model.key_qpos[0].copy()
+    pos, mat = ctrl.forward(q0)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, mat.ravel())
+    return model, ctrl, q0, pos, mat, quat
+
+
+def test_ik_jacobian_matches_finite_differences(arm):
+    model, ctrl, q0, pos, _, _ = arm
+    ctrl._fk_jac(q0)
+    jac = ctrl._jac[:3, :6].copy()
+    num = np.stack([(ctrl.forward(q0 + 1e-6 * e)[0] - pos) / 1e-6 for e in np.eye(6)], axis=1)
+    np.testing.assert_allclose(jac, num, atol=1e-5)
+
+
+def test_ik_solve_reaches_poses_with_held_orientation(arm):
+    _, ctrl, q0, pos, mat, quat = arm
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        # The home pose is folded (elbow 2.4 rad): targets lie in front of it, away from the base (-x).
+        target = pos + rng.uniform([-0.15, -0.1, -0.1], [-0.02, 0.1, 0.1])
+        res = ctrl.solve(target, quat, q0)
+        assert res.success, res
+        p, m = ctrl.forward(res.q)
+        assert np.linalg.norm(p - target) <= ctrl.config.pos_tol_m
+        assert np.abs(m - mat).max() < 0.05
+        assert np.all(res.q >= ctrl.lower) and np.all(res.q <= ctrl.upper)
+
+
+def test_ik_reports_unreachable_targets(arm):
+    _, ctrl, q0, pos, _, quat = arm
+    res = ctrl.solve(pos + np.array([0.0, 0.0, 3.0]), quat, q0, max_iters=60)
+    assert not res.success and res.pos_error_m > 1.0
+
+
+def test_track_step_moves_tcp_by_the_commanded_delta(arm):
+    _, ctrl, q0, pos, mat, quat = arm
+    q, p_des = q0.copy(), pos.copy()
+    step = np.array([-0.02, 0.01, 0.015])
+    for _ in range(5):
+        p_des = p_des + step
+        q, _ = ctrl.track_step(q, p_des, quat)
+    p, m = ctrl.forward(q)
+    assert np.linalg.norm(p - p_des) < 0.003
+    assert np.abs(m - mat).max() < 0.01
+    q2, _ = ctrl.track_step(q, p, quat)  # zero delta: the arm holds still
+    np.testing.assert_allclose(q2, q, atol=1e-3)
+    # Anti wind-up: a far target is pulled to within max_err_m of the commanded TCP.
+    _, used = ctrl.track_step(q, p + np.array([0.0, 0.0, 0.5]), quat, max_err_m=0.02)
+    np.testing.assert_allclose(np.linalg.norm(used - p), 0.02, rtol=1e-6)
+
+
+def test_ik_config_validation():
+    with pytest.raises(ValueError, match="damping"):
+        IKConfig(damping=0.0)
+    with pytest.raises(ValueError, match="max_iters"):
+        IKConfig(max_iters=0)
+
+
+def test_controller_rejects_unknown_names(arm):
+    model = arm[0]
+    with pytest.raises(ValueError, match="site"):
+        TcpController(model, "nope", ARM_JOINTS)
+    with pytest.raises(ValueError, match="joint 'nope'"):
+        TcpController(model, "tcp", ["nope"])
+
+
+# ----------------------------------------------------------------------------- env
+def make(**kwargs):
+    return gym.make("SafflowerPick-v0", **{**FAST, **kwargs})
+
+
+def _checker_warnings(env) -> list[str]:
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    return [str(w.message) for w in caught]
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "goal"])
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(obs_mode):
+    env = make(obs_mode=obs_mode)
+    assert _checker_warnings(env) == []
+    env.close()
+
+
+def test_spaces_and_observation_layout():
+    env = make()
+    obs, info = env.reset(seed=3)
+    u = env.unwrapped
+    assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
+    assert obs.shape == (28,) and obs.dtype == np.float64 and env.observation_space.contains(obs)
+    entry = u.bank_entry(info["bank_index"])
+    np.testing.assert_allclose(obs[12:15], entry.data.site_xpos[entry.tcp_site])
+    np.testing.assert_allclose(obs[19:22], u._target)
+    np.testing.assert_allclose(obs[25:28], obs[12:15] - obs[19:22])
+    assert abs(np.linalg.norm(obs[15:19]) - 1.0) < 1e-9 and abs(np.linalg.norm(obs[22:25]) - 1.0) < 1e-9
+    assert info["target_source"] == "oracle" and info["perception_error"] == 0.0
+    for key in ("is_success", "distance", "true_distance", "harvest_success", "contacts", "target_source"):
+        assert key in info
+    assert set(info["contacts"]) >= {"filament", "stem", "leaf"}
+    assert u.physics_timestep == pytest.approx(0.01) and u.bank_entry(0).model.opt.timestep == pytest.approx(
+        0.01
+    )
+    env.close()
+
+
+def _rollout(env, seed, steps=25):
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, reward, term, trunc, info = env.step(env.action_space.sample())
+        out.append(np.append(obs, [reward, info["distance"]]))
+        if term or trunc:
+            break
+    return np.concatenate(out)
+
+
+def test_same_seed_same_rollout_different_seed_different():
+    a, b = make(), make()
+    ra, rb = _rollout(a, 11), _rollout(b, 11)
+    np.testing.assert_array_equal(ra, rb)
+    assert not np.array_equal(_rollout(a, 12), ra)
+    a.close()
+    b.close()
+
+
+def test_pickle_round_trip_gives_the_same_episode():
+    env = make(obs_mode="goal", reward_type="sparse")
+    clone = pickle.loads(pickle.dumps(env.unwrapped))
+    assert clone.config == env.unwrapped.config
+    o1, _ = env.reset(seed=5)
+    o2, _ = clone.reset(seed=5)
+    for k in o1:
+        np.testing.assert_array_equal(o1[k], o2[k])
+    env.close()
+    clone.close()
+
+
+def test_ee_delta_moves_the_tcp_towards_the_commanded_direction():
+    env = make()
+    obs, _ = env.reset(seed=0)
+    start = obs[12:15].copy()
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
+    moved = obs[12:15] - start
+    assert 0.07 < moved[2] <= 0.1 + 1e-3  # 5 steps of at most 2 cm
+    assert np.linalg.norm(moved[:2]) < 0.01
+    # orientation held
+    assert abs(abs(float(np.dot(obs[15:19], env.unwrapped._entry.hold_quat))) - 1.0) < 1e-3
+    env.close()
+
+
+def test_straight_line_oracle_controller_succeeds_and_terminates():
+    """A straight line from home to the target is often blocked by other organs' colliders (that is the
+    task); over a few seeds it must succeed at least once, and success must terminate the episode."""
+    env = make()
+    successes = 0
+    for seed in range(8):
+        obs, info = env.reset(seed=seed)
+        for _ in range(100):
+            delta = obs[19:22] - obs[12:15]
+            action = np.clip(delta / env.unwrapped.config.max_ee_step_m, -1, 1).astype(np.float32)
+            obs, reward, term, trunc, info = env.step(action)
+            assert info["is_success"] == (info["distance"] <= 0.005)
+            assert term == info["is_success"]
+            if term or trunc:
+                break
+        if term:
+            successes += 1
+            assert info["harvest_success"] and reward == sum(info["reward_terms"].values())
+            assert info["reward_terms"]["success"] == env.unwrapped.config.success_bonus
+    assert successes >= 1
+    env.close()
+
+
+def test_nan_and_inf_actions_raise_and_out_of_range_actions_are_clipped():
+    env = make()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.array([np.nan, 0, 0], dtype=np.float32))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.array([0, np.inf, 0], dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(6, dtype=np.float32))
+    a, b = make(), make()
+    a.reset(seed=4)
+    b.reset(seed=4)
+    oa, *_ = a.step(np.array([5.0, -7.0, 0.3], dtype=np.float32))
+    ob, *_ = b.step(np.array([1.0, -1.0, 0.3], dtype=np.float32))
+    np.testing.assert_array_equal(oa, ob)
+    for e in (env, a, b):
+        e.close()
+
+
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+def test_reward_equals_sum_of_terms_and_her_invariant(reward_type):
+    env = make(obs_mode="goal", reward_type=reward_type, tolerance=0.05)
+    u = env.unwrapped
+    obs, _ = env.reset(seed=2)
+    goals, infos, rewards = [], [], []
+    for _ in range(60):
+        delta = obs["desired_goal"] - obs["achieved_goal"]
+        action = np.clip(delta / 0.02 + env.np_random.normal(0, 0.3, 3), -1, 1).astype(np.float32)
+        obs, reward, term, trunc, info = env.step(action)
+        assert reward == sum(info["reward_terms"].values())
+        assert reward == u.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        goals.append((obs["achieved_goal"], obs["desired_goal"]))
+        infos.append(info)
+        rewards.append(reward)
+        if term or trunc:
+            break
+    ag = np.array([g[0] for g in goals])
+    dg = np.array([g[1] for g in goals])
+    batch = u.compute_reward(ag, dg, np.array(infos))
+    np.testing.assert_array_equal(batch, np.array(rewards))
+    # Relabelled goals (HER): the achieved goal as the goal gives the success reward.
+    relabel = u.compute_reward(ag, ag, np.array(infos))
+    expected = 0.0 if reward_type == "sparse" else u.config.success_bonus
+    assert np.all(
+        relabel
+        >= expected
+        + np.array([sum(i["reward_terms"][k] for k in ("filament", "stem", "leaf")) for i in infos])
+        - 1e-12
+    )
+    assert info["is_success"] == (info["distance"] <= 0.05)
+    env.close()
+
+
+def test_compute_reward_only_in_goal_mode():
+    assert not hasattr(make().unwrapped, "compute_reward")
+    assert callable(make(obs_mode="goal").unwrapped.compute_reward)
+
+
+def test_reset_options_pick_a_head_and_reject_bad_ones():
+    env = make()
+    env.reset(seed=0, options={"bank_index": 0})
+    valid = [c.head for c in env.unwrapped.bank_entry(0).candidates]
+    _, info = env.reset(seed=0, options={"bank_index": 0, "head": valid[-1]})
+    assert info["head"] == valid[-1]
+    with pytest.raises(ValueError, match="valid heads"):
+        env.reset(options={"bank_index": 0, "head": 999})
+    with pytest.raises(ValueError, match="valid options"):
+        env.reset(options={"target": 1})
+    env.close()
+
+
+def test_render_modes_and_double_close():
+    env = make(render_mode="rgb_array", render_width=64, render_height=48)
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 0
+    env.close()
+    env.close()
+    env = make(render_mode="depth_array", render_width=64, render_height=48)
+    env.reset(seed=0)
+    depth = env.render()
+    assert depth.shape == (48, 64) and depth.dtype == np.float32
+    assert 0.3 < float(np.median(depth)) < 5.0  # metres, not the raw z-buffer in [0, 1]
+    env.close()
+    env.close()
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        assert "human" not in make().unwrapped.metadata["render_modes"]
+        with pytest.raises(ValueError, match="needs a display"):
+            make(render_mode="human")
+
+
+def test_async_vector_env_with_two_envs():
+    envs = gym.vector.AsyncVectorEnv([lambda: make(), lambda: make()])
+    obs, _ = envs.reset(seed=[0, 1])
+    assert obs.shape == (2, 28)
+    obs, rew, term, trunc, info = envs.step(np.zeros((2, 3), dtype=np.float32))
+    assert obs.shape == (2, 28) and rew.shape == (2,)
+    envs.close()
+
+
+def test_joint_delta_control():
+    env = make(control="joint_delta")
+    assert env.action_space.shape == (6,)
+    obs, _ = env.reset(seed=0)
+    q0 = obs[:6].copy()
+    for _ in range(3):
+        obs, *_ = env.step(np.array([1, 0, 0, 0, 0, 0], dtype=np.float32))
+    assert obs[0] - q0[0] > 0.15  # 3 steps of 0.1 rad target increments, servo lag allowed
+    env.close()
+
+
+def test_no_mujoco_warnings_under_random_actions():
+    env = make()
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(100):
+        *_, trunc, info = env.step(env.action_space.sample())
+        assert not info["physics_unstable"]
+    assert all(w.number == 0 for w in env.unwrapped._entry.data.warning)
+    env.close()
