@@ -308,11 +308,74 @@ def _write_txt(path: Path, points: np.ndarray, labels: np.ndarray) -> None:
     np.savetxt(path, rows, fmt=["%.5f", "%.5f", "%.5f", "%.4f", "%.4f", "%.4f", "%d"])
 
 
+@dataclass(frozen=True)
+class _PlantJob:
+    """Everything one plant's captures need (picklable, for worker processes)."""
+
+    cfg: DatasetConfig
+    index: int
+    seed: int
+    split: str
+    first_file: int
+    out: Path
+
+
+def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.ndarray, float]:
+    """Capture and write one plant's views; returns (paths, class point counts, capture seconds)."""
+    from safflower_env.plant import PRESETS, generate_plant
+    from safflower_env.sensors.capture import PlantCapture
+    from safflower_env.sensors.noise import noise_config
+
+    cfg = job.cfg
+    plant = generate_plant(PRESETS[cfg.preset], job.seed) if plant is None else plant
+    noise = noise_config(cfg.noise)
+    rng = _view_rng(cfg.seed, cfg.split, job.index)
+    capture = PlantCapture(
+        plant, cameras=cfg.cameras, width=cfg.width, height=cfg.height, crop_margin_m=cfg.crop_margin_m
+    )
+    paths: list[Path] = []
+    counts = np.zeros(NUM_CLASSES, dtype=np.int64)
+    seconds = 0.0
+    try:
+        heads = capture.heads_world()
+        target = capture.look_at_target()
+        for v in range(cfg.views):
+            positions = sample_view_cameras(
+                rng, target, cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad
+            )
+            poses = np.stack([look_at(p, target) for p in positions])
+            tc = time.perf_counter()
+            cloud = capture.capture(poses, noise, rng)
+            seconds += time.perf_counter() - tc
+            path = job.out / job.split / f"{job.first_file + v:05d}.npz"
+            np.savez_compressed(
+                path,
+                points=cloud.points.astype(np.float32),
+                labels=cloud.labels.astype(np.int64),
+                instance=cloud.instance.astype(np.int64),
+                camera_poses=cloud.camera_poses.astype(np.float64),
+                seed=np.int64(job.seed),
+                **heads,
+            )
+            if cfg.txt:
+                _write_txt(path.with_suffix(".txt"), cloud.points, cloud.labels)
+            paths.append(path)
+            counts += np.bincount(cloud.labels, minlength=NUM_CLASSES)[:NUM_CLASSES]
+    finally:
+        capture.close()
+    return paths, counts, seconds
+
+
+def _render_plant_worker(job: _PlantJob) -> tuple[list[Path], np.ndarray, float]:
+    return _render_plant(job)
+
+
 def generate_dataset(
     out: str | Path,
     config: DatasetConfig | None = None,
     *,
     progress: bool | Callable[[Iterable[Any]], Iterable[Any]] = False,
+    workers: int = 1,
 ) -> DatasetSummary:
     """Generate and write a labelled point-cloud dataset (deterministic for a config).
 
@@ -320,15 +383,18 @@ def generate_dataset(
         out: output directory (created; earlier NNNNN files of the written splits are removed).
         config: what to generate (default `DatasetConfig()`).
         progress: True for a tqdm progress bar on stderr, or a wrapper `f(iterable) -> iterable`.
+        workers: worker processes (1: in this process). Each plant depends only on (config, plant index),
+            so the files are identical for any number of workers.
 
     Returns:
         `DatasetSummary` of the files written; `out/meta.json` describes them.
     """
     from safflower_env.plant import PRESETS, generate_plant
-    from safflower_env.sensors.capture import PlantCapture
     from safflower_env.sensors.noise import noise_config
 
     cfg = DatasetConfig() if config is None else config
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
+        raise ValueError(f"workers must be an integer in [1, 64], got {workers!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -336,15 +402,15 @@ def generate_dataset(
     noise = noise_config(cfg.noise)
     seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
 
-    # Split assignment (needs each plant's stage mix: a first generation pass for split="all"; the first
-    # _KEEP_PLANTS plants are kept for rendering, the others are regenerated from their seed).
+    # Split assignment (needs each plant's stage mix: a first generation pass for split="all"; in-process,
+    # the first _KEEP_PLANTS plants are kept for rendering, the others are regenerated from their seed).
     first_pass: dict[int, Any] = {}
     if cfg.split == "all":
         strata = np.empty(cfg.plants, dtype=np.int64)
         for i, s in enumerate(seeds):
             plant = generate_plant(plant_cfg, s)
             strata[i] = dominant_stage(h.stage for h in plant.heads)
-            if i < _KEEP_PLANTS:
+            if i < _KEEP_PLANTS and workers == 1:
                 first_pass[i] = plant
         split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
         split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
@@ -354,52 +420,44 @@ def generate_dataset(
         _clear_split_dir(out / name)
         (out / name).mkdir(parents=True, exist_ok=True)
 
+    rank = {name: 0 for name in SPLITS}
+    jobs = []
+    for i in range(cfg.plants):
+        jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
+        rank[split_of[i]] += 1
+
+    if workers == 1:
+        results: Iterable[tuple[list[Path], np.ndarray, float]] = (
+            _render_plant(job, first_pass.pop(job.index, None)) for job in jobs
+        )
+        pool = None
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_render_plant_worker, jobs)
+    if progress is True:
+        from tqdm import tqdm
+
+        results = tqdm(results, total=len(jobs), desc="plants", unit="plant")
+    elif callable(progress):
+        results = progress(results)
+
     files: dict[str, list[Path]] = {name: [] for name in SPLITS}
     class_points = {name: np.zeros(NUM_CLASSES, dtype=np.int64) for name in SPLITS}
     plant_seeds: dict[str, list[int]] = {name: [] for name in SPLITS}
     capture_seconds = 0.0
-    iterator: Iterable[int] = range(cfg.plants)
-    if progress is True:
-        from tqdm import tqdm
-
-        iterator = tqdm(iterator, desc="plants", unit="plant")
-    elif callable(progress):
-        iterator = progress(iterator)
-
-    for i in iterator:
-        split = split_of[i]
-        plant = first_pass.pop(i) if i in first_pass else generate_plant(plant_cfg, seeds[i])
-        rng = _view_rng(cfg.seed, cfg.split, i)
-        capture = PlantCapture(
-            plant, cameras=cfg.cameras, width=cfg.width, height=cfg.height, crop_margin_m=cfg.crop_margin_m
-        )
-        plant_seeds[split].append(seeds[i])
-        try:
-            heads = capture.heads_world()
-            for _ in range(cfg.views):
-                positions = sample_view_cameras(
-                    rng, capture.look_at_target(), cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad
-                )
-                poses = np.stack([look_at(p, capture.look_at_target()) for p in positions])
-                tc = time.perf_counter()
-                cloud = capture.capture(poses, noise, rng)
-                capture_seconds += time.perf_counter() - tc
-                path = out / split / f"{len(files[split]):05d}.npz"
-                np.savez_compressed(
-                    path,
-                    points=cloud.points.astype(np.float32),
-                    labels=cloud.labels.astype(np.int64),
-                    instance=cloud.instance.astype(np.int64),
-                    camera_poses=cloud.camera_poses.astype(np.float64),
-                    seed=np.int64(seeds[i]),
-                    **heads,
-                )
-                if cfg.txt:
-                    _write_txt(path.with_suffix(".txt"), cloud.points, cloud.labels)
-                files[split].append(path)
-                class_points[split] += np.bincount(cloud.labels, minlength=NUM_CLASSES)[:NUM_CLASSES]
-        finally:
-            capture.close()
+    try:
+        for job, (paths, counts, seconds) in zip(jobs, results):
+            files[job.split].extend(paths)
+            class_points[job.split] += counts
+            plant_seeds[job.split].append(job.seed)
+            capture_seconds += seconds
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
 
     seconds = time.perf_counter() - t0
     n_clouds = sum(len(v) for v in files.values())
@@ -478,6 +536,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=d.width, help="sensor image width, px (default 640)")
     parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
     parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -495,7 +554,7 @@ def run(args: argparse.Namespace) -> int:
         width=args.width,
         height=args.height,
     )
-    summary = generate_dataset(args.out, cfg, progress=not args.no_progress)
+    summary = generate_dataset(args.out, cfg, progress=not args.no_progress, workers=args.workers)
     for split, paths in summary.files.items():
         counts = ", ".join(f"{c} {n}" for c, n in zip(CLASS_NAMES, summary.class_points[split]))
         print(f"{split}: {len(paths)} clouds in {args.out / split} (points: {counts})")

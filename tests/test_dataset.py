@@ -130,8 +130,9 @@ def test_small_dataset_files_keys_dtypes(small_dataset: tuple[Path, DatasetConfi
 
 
 def test_same_seed_identical_files(small_dataset: tuple[Path, DatasetConfig], tmp_path: Path) -> None:
+    """A second run, in two worker processes, writes byte-identical arrays."""
     out, cfg = small_dataset
-    generate_dataset(tmp_path, cfg)
+    generate_dataset(tmp_path, cfg, workers=2)
     for f in sorted(out.glob("*/*.npz")):
         g = tmp_path / f.parent.name / f.name
         with np.load(f) as a, np.load(g) as b:
