@@ -4,8 +4,10 @@
     .venv/bin/python bench/dataset.py --png docs/noisy_cloud.png
 
 Figures: render ms per frame (RGB + depth + segmentation of one sensor camera), depth-noise ms per frame,
-labelled clouds per second of the capture alone (scene built; render -> noise -> cloud), and end-to-end
-dataset clouds per second (plant generation + scene build + capture + compressed npz), noise on and off.
+labelled clouds per second of the capture alone (scene built; render -> noise -> cloud, as in the env), and
+end-to-end dataset clouds per second (plant generation + scene build + renderer + capture + compressed npz):
+noise on and off, 1 or 4 views per plant, 1 or 2 worker processes. The machine is shared: the load average
+before and after is reported with the figures.
 """
 
 from __future__ import annotations
@@ -74,12 +76,17 @@ def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
 
 def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
     out: dict[str, float] = {}
-    for name, views in (("realistic", 1), ("off", 1), ("realistic", 4)):
-        key = f"noise_{'on' if name == 'realistic' else 'off'}_views{views}"
+    for name, views, workers in (
+        ("realistic", 1, 1),
+        ("off", 1, 1),
+        ("realistic", 4, 1),
+        ("realistic", 1, 2),
+    ):
+        key = f"noise_{'on' if name == 'realistic' else 'off'}_views{views}_workers{workers}"
         with tempfile.TemporaryDirectory() as tmp:
             cfg = DatasetConfig(plants=plants, seed=1, views=views, noise=name, width=width, height=height)
             t = time.perf_counter()
-            summary = generate_dataset(tmp, cfg)
+            summary = generate_dataset(tmp, cfg, workers=workers)
             out[f"dataset_clouds_per_s_{key}"] = plants * views / (time.perf_counter() - t)
             paths = [p for v in summary.files.values() for p in v]
             full = [len(np.unique(np.load(p)["labels"])) == NUM_CLASSES for p in paths]
@@ -133,7 +140,7 @@ def main() -> int:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--repeats", type=int, default=10, help="captures per measurement")
-    parser.add_argument("--plants", type=int, default=6, help="plants of the end-to-end dataset run")
+    parser.add_argument("--plants", type=int, default=12, help="plants of the end-to-end dataset runs")
     parser.add_argument("--png", type=Path, default=None, help="also write a PNG of one noisy labelled cloud")
     args = parser.parse_args()
     try:
@@ -148,9 +155,11 @@ def main() -> int:
         "cameras": 1,
         "machine": f"{platform.machine()} {os.cpu_count()} cpus",
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        "load_average_1min_before": round(os.getloadavg()[0], 2),
     }
     result.update(bench_capture(args.width, args.height, args.repeats))
     result.update(bench_dataset(args.plants, args.width, args.height))
+    result["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     if args.png is not None:
         write_png(args.png, args.width, args.height)
         result["png"] = str(args.png)
