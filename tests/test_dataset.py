@@ -192,3 +192,15 @@ def test_rendered_depth_error_grows_with_distance_as_modelled() -> None:
         assert r == pytest.approx(p, rel=0.15)
     assert rms[1] / rms[0] == pytest.approx(predicted[1] / predicted[0], rel=0.2)
     assert rms[1] > 3 * rms[0]
+
+
+def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from safflower_env.cli import main
+
+    argv = ["dataset", "--out", str(tmp_path), "--plants", "1", "--split", "test", "--noise", "off"]
+    assert main([*argv, "--no-progress", "--txt"]) == 0
+    out = capsys.readouterr().out
+    assert "test: 1 clouds" in out and (tmp_path / "test" / "00000.npz").exists()
+    assert (tmp_path / "test" / "00000.txt").exists() and (tmp_path / "meta.json").exists()
+    assert main(["dataset", "--out", str(tmp_path), "--plants", "0", "--no-progress"]) == 2
+    assert "plants" in capsys.readouterr().err
