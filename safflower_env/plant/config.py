@@ -144,7 +144,7 @@ class HeadConfig:
     fruit_ball_diameter_m: Range = (0.0195, 0.029)
     fruit_ball_height_m: Range = (0.0171, 0.0273)
     neck_diameter_m: Range = (0.0028, 0.0066)
-    floret_count: IntRange = (40, 90)
+    floret_count: IntRange = (45, 100)
     floret_length_m: Range = (0.020, 0.030)
     floret_radius_m: Range = (0.0004, 0.0006)
     floret_sides: int = 3
