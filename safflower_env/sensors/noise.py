@@ -6,8 +6,9 @@ the disparity domain and on the geometry of the depth image:
 
 * Sub-pixel disparity noise: Gaussian with `sigma` px in disparity, so the depth RMS error is
   `Z**2 * sigma / (fx * B)` (grows with the square of distance). Intel quotes ~0.08 px on well-textured
-  targets; plain or thin, specular plant surfaces are 2-4x worse. Default 0.15 px: with the D435 baseline
-  (50 mm) and fx = 450 px that is 1.7 mm RMS at 0.5 m and 6.7 mm at 1 m.
+  targets; real plain surfaces are 3-5x worse. Default 0.15 px (plant organs: some texture, thin parts).
+  With the D435 baseline (50 mm) and the default sensor camera (640 px, 87 deg HFOV: fx = 337 px) that is
+  2.2 mm RMS at 0.5 m and 8.9 mm at 1 m; at 848 px (fx = 447) 1.7 mm and 6.7 mm.
 * Depth quantisation: the D435 reports depth in 1 mm units (`depth_units = 0.001`).
 * Flying pixels: at depth steps larger than ~2 cm the correlation window straddles foreground and background
   and the camera reports depths in between. Each pixel whose 3x3 neighbourhood spans a larger step is moved
@@ -21,8 +22,13 @@ the disparity domain and on the geometry of the depth image:
   with probability `grazing_dropout_prob`.
 * Stereo occlusion and the left-edge band: depth is in the left imager's frame and a pixel at column `u`
   appears at column `u - d` in the right imager. Pixels with `u - d < 0` are outside the right image (the
-  invalid band at the left image edge, `fx * B / Z` pixels wide: ~45 px at 0.5 m) and pixels hidden in the
-  right view by a nearer surface (occlusion shadows) have no match: both are invalid.
+  invalid band at the left image edge, `fx * B / Z` pixels wide: 34 px at 0.5 m for fx = 337) and pixels
+  hidden in the right view by a nearer surface (occlusion shadows, on the left of foreground objects) have
+  no match: both are invalid.
+* No published figures exist for the thin-structure and grazing dropout rates; the defaults (0.6 below 2 px,
+  0.7 beyond 78 deg) are judgement calls that leave fragmented but present stems and florets, as in D435
+  captures of plants. On rendered potted-plant clouds the realistic model keeps ~60 % of the noise-free
+  plant points (`bench/dataset.py`).
 * Range: depths outside `[min_range_m, max_range_m]` (D435: ~0.1-0.3 m minimum, ~3 m useful) are invalid.
 
 `apply_depth_noise` takes and returns `(H, W) float32` depth in metres with 0 meaning invalid.
