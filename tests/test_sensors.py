@@ -7,9 +7,7 @@ import math
 
 import numpy as np
 import pytest
-import trimesh
 from plant_fixtures import make_test_plant
-from scipy.spatial import cKDTree
 
 from safflower_env.labels import BACKGROUND, FILAMENT, FRUIT_BALL, NO_INSTANCE
 from safflower_env.scene import SceneConfig, build_scene, names
@@ -42,11 +40,30 @@ def cache():
     c.close()
 
 
-def _surface_samples(plant, offset, count=300_000, seed=0):
-    """Dense samples of the plant surface in the world frame, with their face's label and instance."""
-    mesh = trimesh.Trimesh(plant.vertices.astype(np.float64) + offset, plant.faces, process=False)
-    pts, face = trimesh.sample.sample_surface(mesh, count, seed=seed)
-    return cKDTree(pts), plant.face_label[face].astype(np.int64), plant.face_instance[face].astype(np.int64)
+class _Surface:
+    """Exact closest points on the plant mesh (world frame) with Open3D's raycasting scene."""
+
+    def __init__(self, plant, offset):
+        import open3d as o3d
+
+        self._o3d = o3d
+        self.plant = plant
+        self.scene = o3d.t.geometry.RaycastingScene()
+        verts = (plant.vertices.astype(np.float64) + offset).astype(np.float32)
+        self.scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(plant.faces.astype(np.uint32)))
+
+    def query(self, xyz):
+        """Distance (N,) to the surface, and the label (N,) and instance (N,) of the nearest face."""
+        ans = self.scene.compute_closest_points(
+            self._o3d.core.Tensor(np.ascontiguousarray(xyz, dtype=np.float32))
+        )
+        face = ans["primitive_ids"].numpy().astype(np.int64)
+        dist = np.linalg.norm(ans["points"].numpy() - xyz, axis=1)
+        return (
+            dist,
+            self.plant.face_label[face].astype(np.int64),
+            self.plant.face_instance[face].astype(np.int64),
+        )
 
 
 PLANTS = {"fixture": make_test_plant, "generated": _generated_plant}
@@ -88,27 +105,26 @@ def test_frames_have_the_documented_types_and_consistent_labels(two_view):
 
 def test_rendered_labels_agree_with_mesh_labels(two_view):
     scene, frames = two_view
-    plant = scene.plants[0]
-    tree, face_label, face_inst = _surface_samples(plant, scene.plant_positions[0])
     cloud = frames_to_cloud(frames)
     assert len(cloud) > 1000
-    _, idx = tree.query(cloud.xyz.astype(np.float64))
-    label_agree = np.mean(face_label[idx] == cloud.labels)
-    inst_agree = np.mean(face_inst[idx] == cloud.instance)
-    assert label_agree >= 0.99, label_agree
-    assert inst_agree >= 0.99, inst_agree
+    _, label, inst = _Surface(scene.plants[0], scene.plant_positions[0]).query(cloud.xyz)
+    label_agree = np.mean(label == cloud.labels)
+    inst_agree = np.mean(inst == cloud.instance)
+    # Acceptance bar 99 %; noise-off rendering is exact, so in practice every pixel agrees.
+    assert label_agree >= 0.995, label_agree
+    assert inst_agree >= 0.995, inst_agree
 
 
 def test_fused_two_camera_cloud_lies_on_the_plant_surface(two_view):
     scene, frames = two_view
-    tree, _, _ = _surface_samples(scene.plants[0], scene.plant_positions[0], count=600_000, seed=1)
     cloud = frames_to_cloud(frames)
     assert set(np.unique(cloud.camera_index).tolist()) == {0, 1}
-    dist, _ = tree.query(cloud.xyz.astype(np.float64))
-    # Distance to the nearest surface sample over-estimates the surface distance by the sample spacing.
-    assert np.median(dist) < 0.002, np.median(dist)
+    dist, _, _ = _Surface(scene.plants[0], scene.plant_positions[0]).query(cloud.xyz)
+    assert np.median(dist) < 0.002, np.median(dist)  # the acceptance bar
     for ci in (0, 1):
-        assert np.median(dist[cloud.camera_index == ci]) < 0.002
+        # Exact depth and intrinsics: far below a pixel's footprint (~2 mm at 0.6 m); half a pixel of
+        # principal-point error would show up as ~1 mm here.
+        assert np.median(dist[cloud.camera_index == ci]) < 1e-4
     assert cloud.points.dtype == np.float32 and cloud.points.shape[1] == 6
     assert cloud.labels.dtype == np.int64 and cloud.instance.dtype == np.int64
     assert np.all((cloud.points[:, 3:] >= 0) & (cloud.points[:, 3:] <= 1))
