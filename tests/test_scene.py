@@ -135,9 +135,10 @@ def test_position_servos_track_at_20hz(scene):
     [
         SceneConfig(),
         SceneConfig(wind_joints=True),
+        SceneConfig(wind_joints=True, timestep_s=0.01),  # the env's default: 20 Hz x frame_skip 5
         SceneConfig(layout="row", rig=SensorRigConfig.preset("rig3_wrist")),
     ],
-    ids=["potted", "wind", "row"],
+    ids=["potted", "wind", "wind_10ms", "row"],
 )
 def test_one_second_of_random_control_has_no_warnings(plant, config):
     plants = [plant] if config.layout == "potted" else [make_test_plant(i) for i in range(5)]
@@ -146,8 +147,8 @@ def test_one_second_of_random_control_has_no_warnings(plant, config):
     rng = np.random.default_rng(1)
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     home = d.ctrl.copy()
-    steps_per_ctrl = 25  # 20 Hz control at the 2 ms time step
-    for _ in range(int(1.0 / (m.opt.timestep * steps_per_ctrl))):
+    steps_per_ctrl = round(0.05 / m.opt.timestep)  # 20 Hz control
+    for _ in range(20):  # 1 s
         # Pseudo-random targets around home (+-0.5 rad) within the ctrl range, held for one control step.
         d.ctrl[:] = np.clip(home + rng.uniform(-0.5, 0.5, m.nu), lo, hi)
         mujoco.mj_step(m, d, nstep=steps_per_ctrl)
@@ -162,6 +163,7 @@ def test_scene_names_and_lookup_arrays(scene, plant):
     for name in (names.TCP_SITE, *(names.head_site(0, h.id) for h in plant.heads)):
         scene.id("site", name)
     assert scene.sensor_cameras == ("sensor0",)
+    assert scene.camera_ids == {n: scene.id("camera", n) for n in ("sensor0", names.RENDER_CAMERA)}
     scene.id("camera", names.RENDER_CAMERA)
     assert names.RENDER_CAMERA not in scene.sensor_cameras
     with pytest.raises(KeyError, match="no geom named 'nope'"):

@@ -168,6 +168,11 @@ class Scene:
     home_key: int
     build_time_s: float = 0.0
 
+    @property
+    def camera_ids(self) -> dict[str, int]:
+        """{name: camera id} of the sensor cameras and the render camera."""
+        return {n: self.id("camera", n) for n in (*self.sensor_cameras, self.render_camera)}
+
     def id(self, obj: str, name: str) -> int:
         """Id of the element `name` of type `obj` ("body", "geom", "site", "camera", "joint", "actuator").
 
