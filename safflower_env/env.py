@@ -113,6 +113,8 @@ class _Entry:
     wind_bodies: np.ndarray
     build_s: dict[str, float] = field(default_factory=dict)
     renderers: dict[str, Any] = field(default_factory=dict)
+    crop: Any = None
+    frames: Any = None
 
 
 class SafflowerPickEnv(gym.Env, EzPickle):
@@ -233,7 +235,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 "use render_mode='rgb_array' or 'depth_array' on a headless machine"
             )
         if cfg.target_source is None:
-            if os.path.exists(shipped_weights_path()):
+            if cfg.weights is not None or os.path.exists(shipped_weights_path()):
                 cfg = cfg.replace(target_source="perception")
             else:
                 warnings.warn(
@@ -300,9 +302,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._bank: dict[int, _Entry] = {}
         self._entry: _Entry | None = None
         self._segmenter: Any = None
-        self._sensor_cache: dict[Any, Any] = {}
+        self._renderers: Any = None
+        self.last_perception: dict[str, Any] | None = None
+        """After a perception reset: the cleaned cloud `points` (M, 6), its `labels` (M,) and the `picks`."""
         self._viewer: Any = None
-        self._closed = False
         self._target = np.zeros(3)
         self._target_offset = np.zeros(3)
         self._axis = np.array([0.0, 0.0, 1.0])
@@ -541,7 +544,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         }
         if self.config.obs_mode == "pointcloud":
             t = time.perf_counter()
-            self._cloud = self._observe_cloud(entry)
+            self._cloud = self._observe_cloud(entry, reuse=True)
             timing["pointcloud"] = time.perf_counter() - t
         timing["total"] = time.perf_counter() - t0
         state, dist, true_dist = self._state()
@@ -576,79 +579,108 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._sl = (slice(0, n), slice(n, k), slice(k, k + 3), slice(k + 3, k + 7), slice(k + 13, k + 16))
 
     # ------------------------------------------------------------------ perception
-    def _sense(self, entry: _Entry) -> Any:
-        """Render the sensor cameras once and return the labelled plant cloud (`CapturedCloud`)."""
-        from safflower_env.sensors.capture import capture_cloud, plant_crop_box
+    def _sense(self, entry: _Entry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
+        """The target plant's labelled cloud (`LabelledCloud`) from the sensor cameras, depth noise applied.
+
+        With `reuse`, the frames rendered at the first reset of this bank entry are reused: at reset the
+        plant is at rest and the arm at home (its pixels are not plant points), so only the depth noise
+        (drawn anew from `np_random`) and the back-projection run.
+        """
+        from safflower_env.sensors import frames_to_cloud, render_frames
+        from safflower_env.sensors.capture import plant_crop_box
         from safflower_env.sensors.noise import noise_config
 
-        if "crop" not in entry.renderers:
-            entry.renderers["crop"] = plant_crop_box(entry.scene, _TARGET_PLANT)
-        cache = entry.renderers.get("sensors")
-        if cache is None:
-            from safflower_env.sensors.camera import RendererCache
+        t = time.perf_counter()
+        if entry.crop is None:
+            entry.crop = plant_crop_box(entry.scene, _TARGET_PLANT)
+        frames = entry.frames if reuse else None
+        if frames is None:
+            if self._renderers is None:
+                from safflower_env.sensors import RendererCache
 
-            cache = entry.renderers["sensors"] = RendererCache()
-        return capture_cloud(
-            entry.scene,
-            noise=noise_config(self.config.noise),
-            rng=self.np_random,
-            crop_box=entry.renderers["crop"],
-            renderer_cache=cache,
+                self._renderers = RendererCache(max_size=_SENSOR_RENDERERS)
+            frames = render_frames(entry.scene, None, self._renderers)
+            if reuse:
+                entry.frames = frames
+        t1 = time.perf_counter()
+        noise = noise_config(self.config.noise)
+        cloud = frames_to_cloud(
+            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=self.np_random
         )
+        if timing is not None:
+            timing["render"] = t1 - t
+            timing["cloud"] = time.perf_counter() - t1
+        return cloud
+
+    def _load_segmenter(self) -> Any:
+        weights = self.config.weights
+        if weights == "ground_truth":
+            return None
+        if self._segmenter is None:
+            from perception.segment import Segmenter
+
+            self._segmenter = Segmenter.from_weights(weights or shipped_weights_path())
+        return self._segmenter
 
     def _perceive(
         self, entry: _Entry, wanted: _Candidate | None
     ) -> tuple[tuple[_Candidate, np.ndarray, np.ndarray] | None, str | None, dict[str, float]]:
-        """Run sensing -> preprocessing -> segmentation -> picking; match a pick to a reachable head."""
-        from perception.picking import find_picking_points
-        from perception.preprocess import preprocess
+        """Sensing -> preprocessing -> segmentation -> picking rule; match a pick to a reachable head.
+
+        Returns:
+            ((head, target point (3,), axis (3,)) or None, the reason when None, seconds per stage).
+        """
+        from perception.picking import PickingConfig, find_picking_points
+        from perception.preprocess import PreprocessConfig, preprocess
 
         timing: dict[str, float] = {}
+        self.last_perception = None
+        cloud = self._sense(entry, timing, reuse=True)
+        if len(cloud.points) < _MIN_CLOUD_POINTS:
+            return None, f"the sensor cloud has only {len(cloud.points)} plant points", timing
         t = time.perf_counter()
-        cloud = self._sense(entry)
-        timing["render"] = time.perf_counter() - t
-        if len(cloud.points) == 0:
-            return None, "no plant points in the sensor cloud", timing
-        t = time.perf_counter()
-        pre = preprocess(cloud.points, rng=self.np_random)
+        try:
+            # Random sampling: only the cleaned dense cloud is used; the network samples its own N points.
+            pre = preprocess(cloud.points, PreprocessConfig(sampling="random"), rng=self.np_random)
+        except ValueError as err:
+            return None, f"preprocessing failed: {err}", timing
+        dense = cloud.points[pre.kept_index]
         timing["preprocessing"] = time.perf_counter() - t
         t = time.perf_counter()
-        if self._segmenter is None:
-            from perception.segment import Segmenter
-
-            self._segmenter = Segmenter.from_weights(shipped_weights_path())
-        labels = self._segmenter.predict(pre.points, rng=self.np_random)
+        segmenter = self._load_segmenter()
+        if segmenter is None:
+            labels = cloud.labels[pre.kept_index]
+        else:
+            labels = segmenter.predict(dense, rng=self.np_random)
         timing["network"] = time.perf_counter() - t
         t = time.perf_counter()
-        picks = find_picking_points(pre.points[:, :3], labels)
+        picks = find_picking_points(dense[:, :3], labels, PickingConfig(variant=self.config.picking_variant))
         timing["picking"] = time.perf_counter() - t
+        self.last_perception = {"points": dense, "labels": labels, "picks": picks}
         ok = [p for p in picks if p.ok]
         if not ok:
-            reasons = sorted({str(p.reason) for p in picks}) or ["no head clusters"]
+            reasons = sorted({str(p.reason) for p in picks}) or ["no head found"]
             return None, "perception found no picking point: " + ", ".join(reasons), timing
         cands = [c for c in entry.candidates if wanted is None or c.head == wanted.head]
         matches = []
         for p in ok:
-            dist = [float(np.linalg.norm(np.asarray(p.point) - c.point)) for c in cands]
-            if dist and min(dist) <= MATCH_RADIUS_M:
-                matches.append((p, cands[int(np.argmin(dist))]))
-        if not matches:
-            return (
-                None,
-                f"no perceived picking point within {MATCH_RADIUS_M * 1000:.0f} mm of a reachable head",
-                timing,
-            )
-        order = self.np_random.permutation(len(matches))
-        for i in order:
-            p, c = matches[int(i)]
             point = np.asarray(p.point, dtype=np.float64)
-            if entry.ctrl.solve(point, entry.hold_quat, c.q_reach, max_iters=50).success:
-                return (c, point.copy(), np.asarray(p.axis, dtype=np.float64).copy()), None, timing
-        return None, "the perceived picking points are not reachable", timing
+            dist = [float(np.linalg.norm(point - c.point)) for c in cands]
+            if dist and min(dist) <= MATCH_RADIUS_M:
+                matches.append((point, np.asarray(p.axis, dtype=np.float64), cands[int(np.argmin(dist))]))
+        if not matches:
+            which = "the requested head" if wanted is not None else "a reachable head"
+            return None, f"no perceived picking point within {MATCH_RADIUS_M * 1e3:.0f} mm of {which}", timing
+        for i in self.np_random.permutation(len(matches)):
+            point, axis, cand = matches[int(i)]
+            if entry.ctrl.solve(point, entry.hold_quat, cand.q_reach, max_iters=50).success:
+                return (cand, point, axis), None, timing
+        return None, "no perceived picking point is reachable", timing
 
-    def _observe_cloud(self, entry: _Entry) -> np.ndarray:
+    def _observe_cloud(self, entry: _Entry, reuse: bool = False) -> np.ndarray:
+        """The fixed-size (N, 6) float32 observed cloud, drawn from the sensed cloud with `np_random`."""
         n = self.config.pointcloud_points
-        cloud = self._sense(entry)
+        cloud = self._sense(entry, reuse=reuse)
         pts = np.asarray(cloud.points, dtype=np.float32)
         if len(pts) == 0:
             return np.zeros((n, 6), dtype=np.float32)
@@ -892,15 +924,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         return out.astype(np.float32) if key == "depth_array" else out
 
     def _close_entry(self, entry: _Entry) -> None:
-        for key, r in list(entry.renderers.items()):
-            items = r.values() if isinstance(r, dict) else [r]
-            for rr in items:
-                close = getattr(rr, "close", None)
-                if close is not None:
-                    try:
-                        close()
-                    except Exception:  # noqa: BLE001 - a failed GL teardown must not break close()
-                        logger.debug("renderer %s close failed", key, exc_info=True)
+        for renderer in entry.renderers.values():
+            renderer.close()
         entry.renderers.clear()
 
     def close(self) -> None:
@@ -910,11 +935,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._viewer = None
         for entry in self._bank.values():
             self._close_entry(entry)
-        self._closed = True
+        if self._renderers is not None:
+            self._renderers.close()
+            self._renderers = None
 
 
 _TARGET_PLANT = 0
 _MAX_BUILD_ATTEMPTS = 20
+_SENSOR_RENDERERS = 4
+"""Sensor renderers (OpenGL contexts) kept alive per env; bank entries beyond it re-create theirs."""
+_MIN_CLOUD_POINTS = 50
 _REACH_ITERS = 150
 _MIN_TIMESTEP = 0.0005
 _MAX_TIMESTEP = 0.01

@@ -14,6 +14,7 @@ from typing import Any
 
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
 TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
+PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
 CONTROLS: tuple[str, ...] = ("ee_delta", "joint_delta")
 REWARD_TYPES: tuple[str, ...] = ("dense", "sparse")
 NOISE_MODES: tuple[str, ...] = ("off", "realistic")
@@ -61,6 +62,12 @@ class EnvConfig:
         target_source: "perception" (sensor cameras -> depth noise -> preprocessing -> PointSafNet -> picking
             rule) or "oracle" (ground-truth picking point). None picks "perception" when the shipped weights
             `assets/weights/pointsafnet.pt` exist, else "oracle" with a warning.
+        weights: segmentation checkpoint for "perception": None (the shipped PointSafNet weights), a model
+            name ("pointsafnet", ...) or a checkpoint path (`safflower train` writes RUN/best.pt), or
+            "ground_truth" (the rendered organ labels instead of a network: isolates the sensing and
+            picking-rule error from the network's).
+        picking_variant: picking rule of "perception", "paper" (the published centroid + OBB rule) or
+            "corrected" (spheroid fit of the fruit ball, `perception.picking`).
         control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
             (one target increment per arm joint).
         reward_type: "dense" (-distance - contact penalties + success bonus) or "sparse"
@@ -104,6 +111,8 @@ class EnvConfig:
 
     obs_mode: str = "state"
     target_source: str | None = None
+    weights: str | None = None
+    picking_variant: str = "paper"
     control: str = "ee_delta"
     reward_type: str = "dense"
     tolerance: float = 0.005
@@ -138,6 +147,12 @@ class EnvConfig:
         _check_choice("obs_mode", self.obs_mode, OBS_MODES)
         if self.target_source is not None:
             _check_choice("target_source", self.target_source, TARGET_SOURCES)
+        if self.weights is not None and (not isinstance(self.weights, str) or not self.weights):
+            raise ValueError(
+                f"weights={self.weights!r} is invalid; give None, a model name, a checkpoint path or "
+                "'ground_truth'"
+            )
+        _check_choice("picking_variant", self.picking_variant, PICKING_VARIANTS)
         _check_choice("control", self.control, CONTROLS)
         _check_choice("reward_type", self.reward_type, REWARD_TYPES)
         _check_range("tolerance", self.tolerance, 0.0, 0.1, lo_open=True)

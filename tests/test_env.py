@@ -385,3 +385,78 @@ def test_no_mujoco_warnings_under_random_actions():
         assert not info["physics_unstable"]
     assert all(w.number == 0 for w in env.unwrapped._entry.data.warning)
     env.close()
+
+
+def test_pointcloud_mode_checkers_only_warn_about_the_cloud_shape():
+    env = make(obs_mode="pointcloud", pointcloud_points=128, pointcloud_every_k=2)
+    caught = _checker_warnings(env)
+    assert all("unconventional shape" in w for w in caught), caught  # the one documented SB3 warning
+    obs, _ = env.reset(seed=0)
+    cloud = obs["pointcloud"]
+    assert cloud.shape == (128, 6) and cloud.dtype == np.float32 and env.observation_space.contains(obs)
+    assert np.ptp(cloud[:, :3], axis=0).max() > 0.1  # a plant, not a point
+    obs2, *_ = env.step(np.zeros(3, dtype=np.float32))
+    obs3, *_ = env.step(np.zeros(3, dtype=np.float32))  # step 2: re-rendered
+    np.testing.assert_array_equal(obs2["pointcloud"], cloud)
+    assert not np.array_equal(obs3["pointcloud"], cloud)
+    env.close()
+
+
+def test_perception_with_ground_truth_labels_targets_a_real_head():
+    env = make(target_source="perception", weights="ground_truth", noise="realistic")
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        assert info["target_source"] == "perception" and not info["perception_fallback"]
+        assert 0.0 < info["perception_error"] < 0.03
+        t = info["reset_time_s"]
+        assert {"render", "cloud", "preprocessing", "network", "picking"} <= set(t)
+        lp = env.unwrapped.last_perception
+        assert lp["points"].shape[1] == 6 and len(lp["labels"]) == len(lp["points"])
+    env.close()
+
+
+def test_perception_failure_falls_back_to_the_oracle(tmp_path):
+    from perception.models import build_model, save_checkpoint
+
+    torch = pytest.importorskip("torch")
+    torch.manual_seed(0)
+    weights = tmp_path / "untrained.pt"
+    save_checkpoint(weights, build_model("pointnet", profile="cpu"), meta={"num_points": 256})
+    env = make(target_source="perception", weights=str(weights))
+    obs, info = env.reset(seed=0)
+    if info["perception_fallback"]:  # an untrained network rarely finds a head
+        assert info["target_source"] == "oracle" and info["perception_reason"]
+        assert info["perception_error"] == 0.0
+        np.testing.assert_allclose(obs[19:22], env.unwrapped._true_point)
+    obs, *_ = env.step(np.zeros(3, dtype=np.float32))
+    assert np.isfinite(obs).all()
+    env.close()
+
+
+def test_missing_weights_give_a_clear_error(tmp_path):
+    env = make(target_source="perception", weights=str(tmp_path / "nope.pt"))
+    with pytest.raises(FileNotFoundError, match="safflower train"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_wind_sways_the_target_head():
+    env = make(wind=True)
+    obs, info = env.reset(seed=0)
+    start = obs[19:22].copy()
+    path = []
+    for _ in range(30):
+        obs, _, _, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+        path.append(obs[19:22].copy())
+        assert not info["physics_unstable"]
+    moved = np.linalg.norm(np.array(path) - start, axis=1)
+    assert 1e-4 < moved.max() < 0.05
+    np.testing.assert_allclose(obs[19:22], env.unwrapped._true_point)  # oracle target follows its head
+    # same seed, same gusts
+    other = make(wind=True)
+    other.reset(seed=0)
+    for _ in range(30):
+        o2, *_ = other.step(np.zeros(3, dtype=np.float32))
+    np.testing.assert_array_equal(o2, obs)
+    env.close()
+    other.close()
