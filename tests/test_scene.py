@@ -360,3 +360,21 @@ def test_user_plant_builds_a_scene(tmp_path, plant):
     assert np.count_nonzero(scene.geom_is_collider) == len(user.colliders)
     with pytest.raises(ValueError, match="class ids"):
         plant_from_arrays(plant.vertices, plant.faces, np.full(len(plant.faces), 7))
+
+
+def test_plant_from_exported_generated_plant(tmp_path):
+    try:
+        from safflower_env.plant import export_plant, generate_plant
+    except ImportError:
+        pytest.skip("safflower_env.plant generator not available yet")
+    from safflower_env.scene import plant_from_mesh
+
+    plant = generate_plant(rng=1)
+    export_plant(plant, tmp_path)  # one PLY per organ (+ plant.json, ignored here)
+    loaded = plant_from_mesh(tmp_path)
+    assert len(loaded.heads) == len(plant.heads)
+    truth = np.array([h.picking_point for h in plant.heads])
+    found = np.array([h.picking_point for h in loaded.heads])
+    err = np.linalg.norm(truth[:, None] - found[None], axis=-1).min(axis=1)
+    assert np.all(err < 0.005), err  # measured from the mesh: top of the ball on the head axis
+    assert len(build_scene(loaded).head_sites) == len(plant.heads)

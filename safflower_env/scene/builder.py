@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -462,8 +463,6 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     Raises:
         ValueError: for an empty plant list, several plants with layout "potted", or malformed plants.
     """
-    import time
-
     t0 = time.perf_counter()
     config = SceneConfig() if config is None else config
     plant_list = [plants] if isinstance(plants, Plant) else list(plants)
