@@ -41,6 +41,14 @@ def _poses(capture: PlantCapture, rng: np.random.Generator, cameras: int) -> np.
     return np.stack([look_at(p, target) for p in pos])
 
 
+def _timed(fn, repeats: int) -> tuple[float, float, object]:
+    """(wall ms, process CPU ms) per call of `fn` over `repeats` calls, and the last result."""
+    t, c = time.perf_counter(), time.process_time()
+    for _ in range(repeats):
+        result = fn()
+    return 1000 * (time.perf_counter() - t) / repeats, 1000 * (time.process_time() - c) / repeats, result
+
+
 def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
     plant = generate_plant(PRESETS["potted"], 0)
     capture = PlantCapture(plant, cameras=1, width=width, height=height)
@@ -49,25 +57,23 @@ def bench_capture(width: int, height: int, repeats: int) -> dict[str, float]:
     try:
         capture.capture(_poses(capture, rng, 1), None, None)  # warm-up (renderer creation)
         poses = _poses(capture, rng, 1)
-        t = time.perf_counter()
-        for _ in range(repeats):
-            frames = capture.render(poses)
-        out["render_ms_per_frame"] = 1000 * (time.perf_counter() - t) / repeats
+        wall, cpu, frames = _timed(lambda: capture.render(poses), repeats)
+        out["render_ms_per_frame"], out["render_cpu_ms_per_frame"] = wall, cpu
         depth, fx = frames[0].depth, float(frames[0].K[0, 0])
         cfg = noise_config("realistic")
-        t = time.perf_counter()
-        for _ in range(repeats):
-            apply_depth_noise(depth, fx, cfg, rng)
-        out["noise_ms_per_frame"] = 1000 * (time.perf_counter() - t) / repeats
+        wall, cpu, _ = _timed(lambda: apply_depth_noise(depth, fx, cfg, rng), repeats)
+        out["noise_ms_per_frame"], out["noise_cpu_ms_per_frame"] = wall, cpu
         for name in ("realistic", "off"):
             cfg = noise_config(name)
-            t = time.perf_counter()
-            sizes = []
-            for _ in range(repeats):
-                cloud = capture.capture(_poses(capture, rng, 1), cfg, rng)
-                sizes.append(len(cloud.points))
             key = "on" if name == "realistic" else "off"
-            out[f"capture_clouds_per_s_noise_{key}"] = repeats / (time.perf_counter() - t)
+            sizes: list[int] = []
+
+            def one() -> None:
+                sizes.append(len(capture.capture(_poses(capture, rng, 1), cfg, rng).points))  # noqa: B023
+
+            wall, cpu, _ = _timed(one, repeats)
+            out[f"capture_clouds_per_s_noise_{key}"] = 1000 / wall
+            out[f"capture_cpu_ms_per_cloud_noise_{key}"] = cpu
             out[f"points_per_cloud_noise_{key}"] = float(np.mean(sizes))
     finally:
         capture.close()
@@ -85,9 +91,11 @@ def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
         key = f"noise_{'on' if name == 'realistic' else 'off'}_views{views}_workers{workers}"
         with tempfile.TemporaryDirectory() as tmp:
             cfg = DatasetConfig(plants=plants, seed=1, views=views, noise=name, width=width, height=height)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             summary = generate_dataset(tmp, cfg, workers=workers)
             out[f"dataset_clouds_per_s_{key}"] = plants * views / (time.perf_counter() - t)
+            if workers == 1:  # process CPU time misses worker processes
+                out[f"dataset_cpu_ms_per_cloud_{key}"] = 1000 * (time.process_time() - c) / (plants * views)
             paths = [p for v in summary.files.values() for p in v]
             full = [len(np.unique(np.load(p)["labels"])) == NUM_CLASSES for p in paths]
             out[f"all_four_classes_fraction_{key}"] = float(np.mean(full))
