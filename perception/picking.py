@@ -10,11 +10,20 @@ points are clustered separately (DBSCAN on a scipy k-d tree), every filament clu
 fruit-ball cluster(s) it touches (smallest point-to-point gap at most `PickingConfig.max_pair_gap_m`; a tuft
 touching several balls is split point by point to the nearest ball) and the rule runs per ball.
 
-`variant="corrected"` keeps the clustering and pairing but replaces P2 and ½·L_min by a least-squares
-spheroid fitted to the fruit-ball points with its symmetry axis along ê (iterated), and puts the picking point
-at the top of that spheroid: centre + c·ê. This removes the paper rule's two systematic offsets on
-single-view clouds: the visible-surface centroid lies towards the camera, not at the ball centre, and ½·L_min
-is the half height of the ball only when the ball is wider than tall and the box is not tilted.
+`variant="corrected"` keeps the clustering and pairing and fixes the paper rule's two systematic offsets on
+our plants (measured in the report of issue 5):
+
+1. ½·L_min along ê is the half height of the ball only when the shortest OBB edge IS the ball height; the
+   reflexed outer bracts (labelled fruit ball) lengthen the box along the axis, and a ball taller than wide
+   makes L_min its diameter. Corrected: the junction height along ê is the midpoint of the top of the ball
+   points (their `top_quantile` projection on ê) and the base of the tuft (the `base_quantile` projection of
+   the filament points within `base_radius_m` of the axis), i.e. where the two organs meet.
+2. A single-view (RGB-D) cloud shows only the camera side of the head, so both centroids lie towards the
+   camera (the visible half of a ball sampled uniformly per pixel has its centroid 2R/3 in front of the
+   centre). Given the camera position (`view_point`), the corrected rule moves P2 back by
+   `view_bias_ball`·R̂ and P1 by `view_bias_tuft`·R̂ along the viewing direction, R̂ = the ball radius
+   estimated from the spread of its points across the viewing direction. Without `view_point` (fused
+   multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -39,7 +48,6 @@ __all__ = [
     "PickingConfig",
     "dbscan",
     "find_picking_points",
-    "fit_spheroid",
     "oriented_bounding_box",
     "pick_head",
 ]
@@ -78,10 +86,20 @@ class PickingConfig:
         min_filament_points: fewest filament points for a usable head (1..100_000).
         min_fruit_ball_points: fewest fruit-ball points for a usable head (4..100_000).
         min_obb_extent_m: a fruit-ball OBB with a shorter edge than this is degenerate, metres (0..0.05).
-        variant: "paper" (the published rule, default) or "corrected" (spheroid fit, see module docstring).
-        spheroid_iterations: axis/fit refinements of the corrected variant (1..20).
+        variant: "paper" (the published rule, default) or "corrected" (see the module docstring).
+        top_quantile: corrected rule: quantile (0.5..1) of the ball points' projections on ê taken as the top
+            of the ball (1 = the highest point; slightly less is robust to depth noise).
+        base_quantile: corrected rule: quantile (0..0.5) of the near-axis filament projections on ê taken as
+            the base of the tuft.
+        base_radius_m: corrected rule: filament points within this distance of the head axis form the tuft
+            base, metres (0.001..0.05).
+        min_base_points: corrected rule: fewest near-axis filament points to use the tuft base; with fewer,
+            the junction is the top of the ball alone (1..10_000).
+        view_bias_ball: corrected rule with a view point: P2 is moved this many estimated ball radii away
+            from the camera (0..2; 2/3 = the visible half of a sphere sampled uniformly per pixel).
+        view_bias_tuft: the same for P1, in ball radii (0..2; 0.44 measured on generated plants).
         expected_ball_size_m: (min, max) plausible fruit-ball diameter/height, metres, used by the
-            confidence and to reject implausible spheroid fits (0 < min < max <= 0.2).
+            confidence (0 < min < max <= 0.2).
     """
 
     cluster_eps_m: float = 0.006
@@ -92,7 +110,12 @@ class PickingConfig:
     min_fruit_ball_points: int = 20
     min_obb_extent_m: float = 0.0005
     variant: Variant = "paper"
-    spheroid_iterations: int = 3
+    top_quantile: float = 0.99
+    base_quantile: float = 0.03
+    base_radius_m: float = 0.006
+    min_base_points: int = 5
+    view_bias_ball: float = 2.0 / 3.0
+    view_bias_tuft: float = 0.44
     expected_ball_size_m: tuple[float, float] = (0.010, 0.045)
 
     def __post_init__(self) -> None:
@@ -103,7 +126,12 @@ class PickingConfig:
         _check_range("min_filament_points", self.min_filament_points, 1, 100_000, integer=True)
         _check_range("min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True)
         _check_range("min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
-        _check_range("spheroid_iterations", self.spheroid_iterations, 1, 20, integer=True)
+        _check_range("top_quantile", self.top_quantile, 0.5, 1.0)
+        _check_range("base_quantile", self.base_quantile, 0.0, 0.5)
+        _check_range("base_radius_m", self.base_radius_m, 0.001, 0.05)
+        _check_range("min_base_points", self.min_base_points, 1, 10_000, integer=True)
+        _check_range("view_bias_ball", self.view_bias_ball, 0.0, 2.0)
+        _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -169,8 +197,8 @@ class PickResult:
         filament_centroid: (3,) float64 metres, P1 (NaN-free; zeros when there are no filament points).
         fruit_ball_centroid: (3,) float64 metres, P2 (zeros when there are no fruit-ball points).
         variant: "paper" or "corrected", the rule that produced `point`.
-        ball_center: (3,) float64 metres, the ball centre the point was built from (P2 for the paper rule, the
-            fitted spheroid centre for the corrected one).
+        ball_center: (3,) float64 metres, the ball centre the point was built from (P2 for the paper rule and
+            for the corrected rule without a view point; P2 moved away from the camera with one).
     """
 
     ok: bool
@@ -242,53 +270,6 @@ def _frame_from_axis(axis: np.ndarray) -> np.ndarray:
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return np.stack([x, y, z])
-
-
-def fit_spheroid(points: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, float, float] | None:
-    """Least-squares spheroid (ellipsoid of revolution) with its symmetry axis along `axis`.
-
-    Algebraic fit, linear in the unknowns: in a frame with z along the axis,
-    (x² + y²) + B z² + D x + E y + F z + G = 0 with B = a²/c². Works on partial (single-view) coverage.
-
-    Args:
-        points: (N, 3) float metres, N >= 5.
-        axis: (3,) direction of the symmetry axis (normalised here).
-
-    Returns:
-        (centre (3,) metres, a radial semi-axis metres, c axial semi-axis metres), or None when the fit is
-        ill-posed (too few points, not an ellipsoid).
-    """
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    axis = np.asarray(axis, dtype=np.float64)
-    norm = np.linalg.norm(axis)
-    if len(pts) < 5 or not np.isfinite(norm) or norm < 1e-12:
-        return None
-    frame = _frame_from_axis(axis / norm)
-    mean = pts.mean(axis=0)
-    q = (pts - mean) @ frame.T
-    scale = float(np.sqrt((q**2).sum(axis=1).mean()))
-    if scale < 1e-9:
-        return None
-    q = q / scale  # conditioning
-    x, y, z = q[:, 0], q[:, 1], q[:, 2]
-    design = np.stack([z * z, x, y, z, np.ones_like(x)], axis=1)
-    rhs = -(x * x + y * y)
-    sol, _, rank, _ = np.linalg.lstsq(design, rhs, rcond=None)
-    if rank < 5:
-        return None
-    b, d, e, f, g = sol
-    if not b > 1e-6:
-        return None
-    x0, y0, z0 = -d / 2.0, -e / 2.0, -f / (2.0 * b)
-    a2 = x0 * x0 + y0 * y0 + b * z0 * z0 - g
-    if not a2 > 0:
-        return None
-    a = float(np.sqrt(a2)) * scale
-    c = float(np.sqrt(a2 / b)) * scale
-    centre = mean + (np.array([x0, y0, z0]) * scale) @ frame
-    if not (np.all(np.isfinite(centre)) and np.isfinite(a) and np.isfinite(c)):
-        return None
-    return centre, a, c
 
 
 def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray | None = None) -> np.ndarray:
@@ -373,7 +354,7 @@ def _unit(v: np.ndarray) -> np.ndarray | None:
 
 
 def _confidence(n_fil: int, n_ball: int, obb: OBB, cfg: PickingConfig, fit_ok: bool) -> float:
-    """0..1: point counts relative to the minima, ball size within the expected range, fit success."""
+    """0..1: point counts relative to the minima, ball size within the expected range, tuft base found."""
     counts = min(1.0, n_fil / (3.0 * cfg.min_filament_points)) * min(
         1.0, n_ball / (3.0 * cfg.min_fruit_ball_points)
     )
@@ -390,13 +371,20 @@ def _confidence(n_fil: int, n_ball: int, obb: OBB, cfg: PickingConfig, fit_ok: b
     return float(np.clip(conf, 0.0, 1.0))
 
 
-def pick_head(filament: np.ndarray, fruit_ball: np.ndarray, cfg: PickingConfig | None = None) -> PickResult:
+def pick_head(
+    filament: np.ndarray,
+    fruit_ball: np.ndarray,
+    cfg: PickingConfig | None = None,
+    view_point: np.ndarray | None = None,
+) -> PickResult:
     """Apply the picking rule to the points of ONE head.
 
     Args:
         filament: (Nf, 3) float metres, the head's filament points (may be empty).
         fruit_ball: (Nb, 3) float metres, the head's fruit-ball points (may be empty).
         cfg: configuration; default `PickingConfig()` (the paper's rule).
+        view_point: (3,) camera centre in the cloud's frame, metres, for a single-view cloud; used by the
+            corrected rule only (see the module docstring).
 
     Returns:
         A `PickResult`; never raises on degenerate geometry and never holds NaN.
@@ -445,7 +433,7 @@ def pick_head(filament: np.ndarray, fruit_ball: np.ndarray, cfg: PickingConfig |
     if cfg.variant == "paper":
         point = p2 + 0.5 * obb.min_edge * e_hat
     else:
-        point, center, e_hat, fit_ok = _corrected_point(p1, p2, ball, obb, e_hat, cfg)
+        point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
     return PickResult(
@@ -465,30 +453,44 @@ def pick_head(filament: np.ndarray, fruit_ball: np.ndarray, cfg: PickingConfig |
 
 
 def _corrected_point(
-    p1: np.ndarray, p2: np.ndarray, ball: np.ndarray, obb: OBB, e_hat: np.ndarray, cfg: PickingConfig
+    p1: np.ndarray,
+    p2: np.ndarray,
+    fil: np.ndarray,
+    ball: np.ndarray,
+    e_hat: np.ndarray,
+    cfg: PickingConfig,
+    view_point: np.ndarray | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Spheroid fit, axis along ê, iterated (ê re-estimated from the fitted centre), else the paper rule."""
-    lo, hi = cfg.expected_ball_size_m
-    axis = e_hat
-    best: tuple[np.ndarray, float, float] | None = None
-    for _ in range(cfg.spheroid_iterations):
-        fit = fit_spheroid(ball, axis)
-        if fit is None:
-            break
-        centre, a, c = fit
-        plausible = 0.5 * lo <= a <= 0.5 * hi and 0.5 * lo <= c <= 0.5 * hi
-        plausible &= float(np.linalg.norm(centre - p2)) <= 0.5 * hi
-        if not plausible:
-            break
-        best = fit
-        new_axis = _unit(p1 - centre)
-        if new_axis is None:
-            break
-        axis = new_axis
-    if best is None:
-        return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, False
-    centre, _, c = best
-    return centre + c * axis, centre, axis, True
+    """Corrected rule: view-debiased centroids, junction between ball top and tuft base along ê.
+
+    Returns:
+        (picking point (3,), ball centre used (3,), axis ê (3,), whether the tuft base was found).
+    """
+    q1, q2, axis = p1, p2, e_hat
+    if view_point is not None:
+        d = _unit(view_point - p2)
+        if d is not None:
+            rel = ball - p2
+            across = rel - np.outer(rel @ d, d)
+            # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+            radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
+            q2 = p2 - cfg.view_bias_ball * radius * d
+            q1 = p1 - cfg.view_bias_tuft * radius * d
+            new_axis = _unit(q1 - q2)
+            if new_axis is None:
+                q1, q2 = p1, p2
+            else:
+                axis = new_axis
+    top = float(np.quantile((ball - q2) @ axis, cfg.top_quantile))
+    rel = fil - q2
+    along = rel @ axis
+    near = np.linalg.norm(rel - np.outer(along, axis), axis=1) <= cfg.base_radius_m
+    found = int(near.sum()) >= cfg.min_base_points
+    height = top
+    if found:
+        base = float(np.quantile(along[near], cfg.base_quantile))
+        height = 0.5 * (top + float(np.clip(base, top - 0.005, top + 0.005)))
+    return q2 + height * axis, q2, axis, found
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -555,7 +557,10 @@ def _pair(
 
 
 def find_picking_points(
-    points: np.ndarray, labels: np.ndarray, cfg: PickingConfig | None = None
+    points: np.ndarray,
+    labels: np.ndarray,
+    cfg: PickingConfig | None = None,
+    view_point: np.ndarray | None = None,
 ) -> list[PickResult]:
     """Picking points of every flower head in a labelled cloud.
 
@@ -564,6 +569,8 @@ def find_picking_points(
             frame); non-finite rows are ignored.
         labels: (M,) integer class ids (0 filament, 1 fruit_ball, 2 leaf, 3 stem; anything else is ignored).
         cfg: configuration; default `PickingConfig()` (the paper's rule).
+        view_point: (3,) camera centre in the cloud's frame, metres, when the cloud is ONE camera's view;
+            the corrected rule then removes the view bias of the centroids (ignored by the paper rule).
 
     Returns:
         One `PickResult` per fruit-ball cluster (its paired filament points, if any) plus one per filament
@@ -578,6 +585,10 @@ def find_picking_points(
     if not isinstance(cfg, PickingConfig):
         raise ValueError(f"cfg must be a PickingConfig or None, got {type(cfg).__name__}")
     xyz, lab = _validate(points, labels)
+    if view_point is not None:
+        view_point = np.asarray(view_point, dtype=np.float64)
+        if view_point.shape != (3,) or not np.all(np.isfinite(view_point)):
+            raise ValueError(f"view_point must be a finite (3,) camera position, got {view_point!r}")
     zero = np.zeros(3)
 
     def nothing(reason: str, point: np.ndarray = zero, n_f: int = 0, n_b: int = 0) -> list[PickResult]:
@@ -600,7 +611,7 @@ def find_picking_points(
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):
-        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg)
+        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point)
         if res.reason == "unpaired" and len(fil) == 0:
             res = _with_reason(res, "no_filament")
         results.append(res)

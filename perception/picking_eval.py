@@ -16,6 +16,8 @@ Definitions (also written into the JSON under "definitions"):
   (e.g. a decayed one) is not a false pick: the rule has no stage information; such picks are counted in
   `picks_on_non_harvestable` (a stage classifier would have to reject them).
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
+- view point: a cloud from one camera (`camera_poses` of shape (1, 4, 4)) passes that camera's centre to the
+  rule (`--no-view-point` turns it off); only the corrected variant uses it.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ class CloudRecord:
         match: (K,) int64 index into the usable predictions matched within the gate, -1 if none.
         error: (K, 3) float64 predicted - true, metres (NaN where unmatched).
         pred_match: (P,) int64 head row matched to each usable prediction, -1 if none.
+        view_point_used: whether the camera centre was passed to the picking rule.
     """
 
     name: str
@@ -85,6 +88,7 @@ class CloudRecord:
     match: np.ndarray
     error: np.ndarray
     pred_match: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    view_point_used: bool = False
 
     @property
     def usable(self) -> list[PickResult]:
@@ -180,6 +184,7 @@ def evaluate_clouds(
     label_fn: LabelFn | None = None,
     gate_mm: float = 20.0,
     min_visible_points: int = 20,
+    use_view_point: bool = True,
 ) -> list[CloudRecord]:
     """Pick and match every cloud.
 
@@ -189,6 +194,8 @@ def evaluate_clouds(
         label_fn: (M, 6) points -> (M,) labels; None uses the file's ground-truth labels.
         gate_mm: matching gate, millimetres.
         min_visible_points: see `visible_heads`.
+        use_view_point: for a cloud from ONE camera (`camera_poses` (1, 4, 4)), pass the camera centre to
+            the picking rule as `view_point` (only the corrected rule uses it).
 
     Returns:
         One `CloudRecord` per file, in order.
@@ -204,7 +211,11 @@ def evaluate_clouds(
         else:
             labels = np.asarray(label_fn(points), dtype=np.int64)
         gt_labels = np.asarray(data.get("labels", labels), dtype=np.int64)
-        results = find_picking_points(points, labels, cfg)
+        view_point = None
+        poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
+        if use_view_point and len(poses) == 1:
+            view_point = poses[0, :3, 3]
+        results = find_picking_points(points, labels, cfg, view_point=view_point)
         gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
         k = len(gt)
         axes = (
@@ -236,6 +247,7 @@ def evaluate_clouds(
                 match=match,
                 error=error,
                 pred_match=np.asarray(pred_match, dtype=np.int64),
+                view_point_used=view_point is not None,
             )
         )
         logger.debug(
@@ -315,6 +327,7 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
                 reasons[res.reason] = reasons.get(res.reason, 0) + 1
     summary |= {
         "n_clouds": len(records),
+        "n_clouds_with_view_point": int(sum(r.view_point_used for r in records)),
         "n_pred": int(n_pred),
         "false_picks": int(false_picks),
         "picks_on_non_harvestable": int(on_non_harvestable),
@@ -448,6 +461,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
     parser.add_argument("--seed", type=int, default=0, help="seed of the segmenter's point sampling")
+    parser.add_argument(
+        "--no-view-point",
+        action="store_true",
+        help="do not pass the camera centre of single-camera clouds to the rule (corrected variant only)",
+    )
 
 
 def _segmenter_labels(weights: str, rng: np.random.Generator) -> LabelFn:
@@ -477,7 +495,9 @@ def run(args: argparse.Namespace) -> int:
         files = files[: args.max_clouds]
     label_fn = None if args.gt_labels else _segmenter_labels(args.weights, np.random.default_rng(args.seed))
     cfg = PickingConfig(variant=args.variant, min_filament_points=20, min_fruit_ball_points=20)
-    records = evaluate_clouds(files, cfg, label_fn, args.gate_mm, args.min_visible_points)
+    records = evaluate_clouds(
+        files, cfg, label_fn, args.gate_mm, args.min_visible_points, use_view_point=not args.no_view_point
+    )
     summary = summarise(records, args.tolerance_mm)
     summary = {
         "data": str(args.data),

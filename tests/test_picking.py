@@ -14,7 +14,6 @@ from perception.picking import (
     PickResult,
     dbscan,
     find_picking_points,
-    fit_spheroid,
     oriented_bounding_box,
     pick_head,
 )
@@ -121,31 +120,36 @@ def test_taller_than_wide_ball_paper_uses_radius_corrected_uses_height():
     np.testing.assert_allclose(corr.point, truth, atol=2e-4)
 
 
+def front_view(
+    points: np.ndarray, labels: np.ndarray, pixel: float = 0.0008
+) -> tuple[np.ndarray, np.ndarray]:
+    """What an orthographic depth camera on +x sees: the nearest point per (y, z) pixel."""
+    cells = np.floor(points[:, 1:] / pixel).astype(np.int64)
+    order = np.lexsort((-points[:, 0], cells[:, 1], cells[:, 0]))
+    c = cells[order]
+    first = np.r_[True, np.any(c[1:] != c[:-1], axis=1)]
+    keep = order[first]
+    return points[keep], labels[keep]
+
+
 def test_single_view_bias_of_paper_rule_and_its_correction():
-    """Only the half of the ball facing a camera on +x: the paper's centroid moves towards the camera."""
+    """One camera on +x: both centroids move towards it; the corrected rule with the view point undoes it."""
     rng = np.random.default_rng(3)
-    pts, labels, truth, _ = synthetic_head(rng)
-    keep = (labels == FILAMENT) | (pts[:, 0] > 0)
-    (paper,) = find_picking_points(pts[keep], labels[keep])
-    (corr,) = find_picking_points(pts[keep], labels[keep], CORRECTED)
-    paper_err = np.linalg.norm(paper.point - truth)
-    corr_err = np.linalg.norm(corr.point - truth)
-    assert paper.point[0] > 0.004  # biased towards the camera by about half the radius
-    assert paper_err > 0.004
-    assert corr_err < 3e-4
-    np.testing.assert_allclose(corr.ball_center, 0.0, atol=6e-4)  # the ball is not exactly a spheroid
-
-
-def test_fit_spheroid_recovers_partial_spheroid_and_rejects_bad_input():
-    rng = np.random.default_rng(4)
-    pts = ellipsoid_surface(800, (0.012, 0.012, 0.009), rng)
-    pts = pts[pts[:, 1] > -0.003] + [0.1, 0.2, 0.3]
-    centre, a, c = fit_spheroid(pts, np.array([0.0, 0.0, 2.0]))
-    np.testing.assert_allclose(centre, [0.1, 0.2, 0.3], atol=1e-9)
-    assert abs(a - 0.012) < 1e-9 and abs(c - 0.009) < 1e-9
-    assert fit_spheroid(pts[:4], np.array([0.0, 0.0, 1.0])) is None
-    assert fit_spheroid(pts, np.zeros(3)) is None
-    assert fit_spheroid(np.zeros((50, 3)), np.array([0.0, 0.0, 1.0])) is None
+    pts, labels, truth, _ = synthetic_head(rng, n=20000)
+    pts, labels = front_view(pts, labels)
+    (paper,) = find_picking_points(pts, labels)
+    (blind,) = find_picking_points(pts, labels, CORRECTED)
+    (corr,) = find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0, 0.0]))
+    err = {
+        k: float(np.linalg.norm(r.point - truth))
+        for k, r in (("paper", paper), ("blind", blind), ("corr", corr))
+    }
+    assert paper.fruit_ball_centroid[0] > 0.006  # about 2R/3 towards the camera
+    assert err["paper"] > 0.005 and err["blind"] > 0.004  # the bias is not a matter of the height rule
+    assert err["corr"] < 0.0025 and err["corr"] < err["paper"] / 3, err  # tuft factor 0.44 is for real tufts
+    assert corr.ball_center[0] < 0.002 and corr.axis[2] > 0.99
+    with pytest.raises(ValueError, match="view_point"):
+        find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
 
 def test_obb_of_a_box_and_fallback_on_planar_points():
@@ -274,6 +278,9 @@ def test_config_validation_names_the_field():
         ({"max_pair_gap_m": -1.0}, "max_pair_gap_m"),
         ({"min_fruit_ball_points": 3}, "min_fruit_ball_points"),
         ({"variant": "fancy"}, "variant"),
+        ({"top_quantile": 0.2}, "top_quantile"),
+        ({"base_radius_m": 0.0}, "base_radius_m"),
+        ({"view_bias_ball": -1.0}, "view_bias_ball"),
         ({"expected_ball_size_m": (0.04, 0.01)}, "expected_ball_size_m"),
         ({"min_filament_points": True}, "min_filament_points"),
     ]:
@@ -379,3 +386,39 @@ def test_pick_head_direct():
     assert res.ok and np.linalg.norm(res.point - truth) < 3e-4
     res = pick_head(np.zeros((0, 3)), np.zeros((0, 3)))
     assert not res.ok and res.reason == "no_head_points" and np.all(np.isfinite(res.point))
+
+
+# ---------------------------------------------------------------------------------------- generated plants
+
+
+def _plant_surface_errors(seeds: range, density_per_m2: float = 1.5e6) -> dict[str, list[float]]:
+    """Picking errors (metres) per harvestable head on surface samples of generated plants, GT labels."""
+    trimesh = pytest.importorskip("trimesh")
+    plant_mod = pytest.importorskip("safflower_env.plant")
+    from scipy.optimize import linear_sum_assignment
+
+    errors: dict[str, list[float]] = {"paper": [], "corrected": []}
+    for seed in seeds:
+        plant = plant_mod.generate_plant(rng=seed)
+        mesh = trimesh.Trimesh(plant.vertices, plant.faces, process=False)
+        pts, face = trimesh.sample.sample_surface(mesh, int(mesh.area * density_per_m2), seed=seed)
+        labels = plant.face_label[face].astype(np.int64)
+        truth = np.array([h.picking_point for h in plant.heads])
+        for variant in errors:
+            res = [r for r in find_picking_points(pts, labels, PickingConfig(variant=variant)) if r.ok]
+            pred = np.array([r.point for r in res]).reshape(-1, 3)
+            dist = np.linalg.norm(truth[:, None] - pred[None], axis=2)
+            rows, cols = linear_sum_assignment(np.minimum(dist, 0.05))
+            matched = dict(zip(rows, dist[rows, cols]))
+            errors[variant] += [matched.get(k, np.inf) for k, h in enumerate(plant.heads) if h.harvestable]
+    return errors
+
+
+def test_rule_on_generated_plants_with_full_coverage():
+    """Surface samples of 12 generated plants (all-round coverage, like photogrammetry), GT labels."""
+    errors = _plant_surface_errors(range(12))
+    paper = np.array(errors["paper"])
+    corrected = np.array(errors["corrected"])
+    assert len(paper) >= 30
+    assert np.mean(corrected <= 0.005) >= 0.99 and np.median(corrected) < 0.0015
+    assert np.mean(paper <= 0.005) >= 0.9 and np.median(paper) < 0.002
