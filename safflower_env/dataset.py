@@ -416,8 +416,9 @@ def generate_dataset(
         split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
     else:
         split_of = [cfg.split] * cfg.plants
-    for name in sorted(set(split_of)):
+    for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
         _clear_split_dir(out / name)
+    for name in sorted(set(split_of)):
         (out / name).mkdir(parents=True, exist_ok=True)
 
     rank = {name: 0 for name in SPLITS}
