@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/scene.py              # generated "potted" plants, 640x480
     .venv/bin/python bench/scene.py --plants 5
+    .venv/bin/python bench/scene.py --plants 1 --repeats 1 --png docs/scene.jpg   # also write a picture
 
 Figures: `build_scene` ms (potted, row of 5, with wind joints), physics ms per 20 Hz control step,
 render ms per camera (RGB, depth, segmentation passes), labelled clouds per second for one camera and for
@@ -48,6 +49,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plants", type=int, default=3, help="generated plants to average over")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats per figure")
+    parser.add_argument("--png", type=Path, default=None, help="write a picture of the scenes (PNG or JPEG)")
     args = parser.parse_args()
 
     import mujoco
@@ -128,8 +130,43 @@ def main() -> int:
             passes["depth"].append(t2 - t1)
             passes["segmentation"].append(t3 - t2)
         out["pass_ms_640x480"] = {k: _ms(v) for k, v in passes.items()}
+    if args.png is not None:
+        _picture(plants, args.png)
+        out["picture"] = str(args.png)
     print(json.dumps(out, indent=2))
     return 0
+
+
+def _picture(plants, path: Path) -> None:
+    """Render camera views of the potted and row scenes and the sensor camera's organ labels, side by side."""
+    import imageio.v3 as iio
+    import mujoco
+
+    palette = np.array([[250, 200, 30], [60, 160, 60], [30, 110, 220], [150, 90, 40], [0, 0, 0]], np.uint8)
+    more = [generate_plant(rng=100 + i) for i in range(4)]
+    potted = build_scene(plants[0])
+    row = build_scene([plants[0], *more], SceneConfig(layout="row"))
+    panels = []
+    r = mujoco.Renderer(potted.model, 360, 480)
+    r.update_scene(potted.data, camera=potted.render_camera)
+    panels.append(r.render())
+    r.close()
+    r = mujoco.Renderer(row.model, 360, 480)
+    r.update_scene(row.data, camera=row.render_camera)
+    panels.append(r.render())
+    r.close()
+    with RendererCache() as cache:
+        (frame,) = render_frames(potted, None, cache)
+    label = palette[frame.label.astype(np.int64)]  # -1 (background) -> black
+    ys, xs = np.nonzero(frame.label >= 0)
+    cy, cx = int(np.median(ys)), int(np.median(xs))
+    y0, x0 = (
+        np.clip(cy - 180, 0, frame.label.shape[0] - 360),
+        np.clip(cx - 240, 0, frame.label.shape[1] - 480),
+    )
+    panels.append(label[y0 : y0 + 360, x0 : x0 + 480])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, np.concatenate(panels, axis=1))
 
 
 if __name__ == "__main__":

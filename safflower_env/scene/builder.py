@@ -283,6 +283,16 @@ def plant_positions(config: SceneConfig, count: int) -> np.ndarray:
 def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -> float:
     """Floor, lights, pot or bed; returns the height of the plants' stem bases, metres."""
     wb = spec.worldbody
+    # Sky for the human render camera (sensor renders switch the skybox off): a small gradient texture.
+    spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.55, 0.7, 0.9],
+        rgb2=[0.15, 0.2, 0.3],
+        width=64,
+        height=384,
+    )
     tex = spec.add_texture(
         name="grid",
         type=mujoco.mjtTexture.mjTEXTURE_2D,
