@@ -43,12 +43,14 @@ from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
 configure_headless_gl()  # before anything imports mujoco (idempotent; the CLI may bypass the package init)
 
 __all__ = [
+    "NPZ_KEYS",
     "SPLITS",
     "DatasetConfig",
     "DatasetSummary",
     "add_arguments",
     "assign_splits",
     "generate_dataset",
+    "look_at",
     "plant_seed",
     "run",
     "sample_view_cameras",
@@ -470,6 +472,9 @@ def generate_dataset(
         clouds_per_second=n_clouds / seconds if seconds > 0 else float("inf"),
     )
     _write_meta(out, cfg, noise.to_dict(), summary, plant_seeds, n_clouds / max(capture_seconds, 1e-9))
+    log.info(
+        "wrote %d clouds to %s in %.1f s (%.2f clouds/s)", n_clouds, out, seconds, summary.clouds_per_second
+    )
     return summary
 
 
