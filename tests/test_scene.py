@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import mujoco
 import numpy as np
 import pytest
 from plant_fixtures import make_test_plant
@@ -14,6 +13,10 @@ from safflower_env.assets import arm_scene_xml_path, arm_xml_path
 from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.scene import SceneConfig, build_scene, names
 from safflower_env.sensors import SensorRigConfig
+
+# Imported after safflower_env: MuJoCo picks its GL backend at import, and safflower_env sets the headless
+# default (MUJOCO_GL=egl) first, so later rendering tests in the same process keep working.
+mujoco = pytest.importorskip("mujoco")
 
 DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
 DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
