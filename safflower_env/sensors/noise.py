@@ -283,9 +283,9 @@ def apply_depth_noise(
         raise ValueError(f"depth must be a non-empty (H, W) image, got shape {depth.shape}")
     if not (math.isfinite(fx) and fx > 0):
         raise ValueError(f"fx must be a positive focal length in pixels, got {fx!r}")
-    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    z = depth.astype(np.float32, copy=False)
     if cfg.is_off:
-        return z
+        return np.where(z > 0, z, np.float32(0.0))  # NaN compares False: non-finite and negative -> 0
     if rng is None:
         raise ValueError("apply_depth_noise needs rng=np.random.Generator for a noise model that is not off")
     h, w = z.shape
@@ -294,11 +294,12 @@ def apply_depth_noise(
     cy = (h - 1) / 2.0 if cy is None else cy
     fb = np.float32(fx * cfg.baseline_m)
 
-    valid = (z >= cfg.min_range_m) & (z <= cfg.max_range_m) & (z > 0)
+    valid = (z >= max(cfg.min_range_m, 1e-9)) & (z <= cfg.max_range_m)  # NaN and 0 are never valid
+    z = np.where(valid, z, np.float32(0.0))
+    disparity = fb / np.where(valid, z, np.float32(1.0))  # pixels; finite everywhere
     # Masks from the clean geometry.
     drop = np.zeros((h, w), dtype=bool)
     if cfg.stereo_occlusion:
-        disparity = np.where(valid, fb / np.where(valid, z, 1.0), 0.0).astype(np.float32)
         drop |= _stereo_unmatched(disparity, valid)
     if cfg.edge_band_px > 0:
         drop[:, : cfg.edge_band_px] = True
@@ -314,21 +315,24 @@ def apply_depth_noise(
         at_step = valid & (hi - lo > cfg.depth_step_m)
         flying = _bernoulli(at_step, cfg.flying_pixel_prob, rng)
 
-    safe_z = np.where(valid, z, np.float32(1.0))
     if cfg.disparity_sigma_px > 0:
-        d = fb / safe_z
-        d += rng.standard_normal((h, w), dtype=np.float32) * np.float32(cfg.disparity_sigma_px)
-        positive = d > 0
-        out = fb / np.where(positive, d, np.float32(1.0))
-        valid = valid & positive
+        d = rng.standard_normal((h, w), dtype=np.float32)
+        d *= np.float32(cfg.disparity_sigma_px)
+        d += disparity
+        valid &= d > 0
+        out = fb / np.where(valid, d, np.float32(1.0))
     else:
-        out = safe_z.copy()
+        out = np.where(valid, z, np.float32(1.0))
     if flying is not None and flying.any():
         t = rng.random(int(flying.sum()), dtype=np.float32)
         out[flying] = lo[flying] + t * (hi[flying] - lo[flying])
     if cfg.quantization_m > 0:
         q = np.float32(cfg.quantization_m)
-        out = np.round(out / q) * q
-    keep = valid & ~drop & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
-    out *= keep
+        out /= q
+        np.round(out, out=out)
+        out *= q
+    valid &= ~drop
+    valid &= out >= cfg.min_range_m
+    valid &= out <= cfg.max_range_m
+    out *= valid
     return out.astype(np.float32, copy=False)
