@@ -161,8 +161,19 @@ def test_one_second_of_random_control_has_no_warnings(plant, config):
 
 def test_scene_names_and_lookup_arrays(scene, plant):
     m = scene.model
-    for name in (names.FLOOR_GEOM, names.POT_GEOM):
+    for name in (
+        names.FLOOR_GEOM,
+        names.POT_GEOM,
+        names.PEDESTAL_GEOM,
+        names.SOIL_GEOM,
+        *names.CUTTER_COLLISION_GEOMS,
+    ):
         scene.id("geom", name)
+    for name in (*names.ARM_BODIES, names.ARM_MOUNT_BODY, names.POT_BODY, names.plant_body(0)):
+        scene.id("body", name)
+    for j in names.ARM_JOINT_NAMES:
+        scene.id("joint", j)
+        scene.id("actuator", j)
     for name in (names.TCP_SITE, *(names.head_site(0, h.id) for h in plant.heads)):
         scene.id("site", name)
     assert scene.sensor_cameras == ("sensor0",)

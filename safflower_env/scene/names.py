@@ -15,9 +15,19 @@ ARM_JOINTS: tuple[str, ...] = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_
 """Unprefixed joint names (the actuators carry the same names)."""
 ARM_JOINT_NAMES: tuple[str, ...] = tuple(ARM_PREFIX + j for j in ARM_JOINTS)
 ARM_ACTUATOR_NAMES: tuple[str, ...] = ARM_JOINT_NAMES
+ARM_BODIES: tuple[str, ...] = tuple(
+    ARM_PREFIX + b
+    for b in ("base", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
+              "wrist_3_link", "flange")
+)  # fmt: skip
+"""Arm bodies from the base to the tool flange."""
 ARM_BASE_BODY = ARM_PREFIX + "base"
 FLANGE_BODY = ARM_PREFIX + "flange"
 TCP_SITE = ARM_PREFIX + "tcp"
+CUTTER_COLLISION_GEOMS: tuple[str, ...] = tuple(
+    ARM_PREFIX + g for g in ("cutter_collision", "blade_left_collision", "blade_right_collision")
+)
+"""Collision geoms of the end effector (housing and the two blades)."""
 HOME_KEY = ARM_PREFIX + "home"
 ARM_MOUNT_BODY = "arm_mount"
 PEDESTAL_GEOM = "pedestal"
