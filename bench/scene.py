@@ -8,7 +8,7 @@ Figures: `build_scene` ms (potted, row of 5, with wind joints), physics ms per 2
 render ms per camera (RGB, depth, segmentation passes), labelled clouds per second for one camera and for
 the three-camera rig (noise off and on), points per cloud, and the label agreement of rendered pixels
 with the plant mesh (fraction of back-projected plant pixels whose nearest surface sample has the same
-organ label).
+organ label, exact closest face) and the median distance of noise-off points to the mesh.
 """
 
 from __future__ import annotations
@@ -34,15 +34,18 @@ def _ms(samples: list[float]) -> float:
     return round(1e3 * float(np.median(samples)), 2)
 
 
-def _label_agreement(scene, cloud) -> float:
-    import trimesh
-    from scipy.spatial import cKDTree
+def _label_agreement(scene, cloud) -> tuple[float, float]:
+    """Fraction of cloud points whose exactly nearest mesh face has their label; median distance (mm)."""
+    import open3d as o3d
 
     p = scene.plants[0]
-    mesh = trimesh.Trimesh(p.vertices.astype(np.float64) + scene.plant_positions[0], p.faces, process=False)
-    pts, face = trimesh.sample.sample_surface(mesh, 300_000, seed=0)
-    _, idx = cKDTree(pts).query(cloud.xyz.astype(np.float64))
-    return float(np.mean(p.face_label[face][idx] == cloud.labels))
+    rc = o3d.t.geometry.RaycastingScene()
+    verts = (p.vertices.astype(np.float64) + scene.plant_positions[0]).astype(np.float32)
+    rc.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(p.faces.astype(np.uint32)))
+    ans = rc.compute_closest_points(o3d.core.Tensor(np.ascontiguousarray(cloud.xyz, dtype=np.float32)))
+    face = ans["primitive_ids"].numpy().astype(np.int64)
+    dist = np.linalg.norm(ans["points"].numpy() - cloud.xyz, axis=1)
+    return float(np.mean(p.face_label[face] == cloud.labels)), float(1e3 * np.median(dist))
 
 
 def main() -> int:
@@ -102,7 +105,9 @@ def main() -> int:
                     on.append(t4 - t2)  # render + noise + back-projection
                     npts.append(len(cloud))
                 if rig_name == "single" and p is plants[0]:
-                    res["label_agreement"] = round(_label_agreement(s, cloud), 4)
+                    agree, dist_mm = _label_agreement(s, cloud)
+                    res["label_agreement"] = round(agree, 5)
+                    res["median_surface_error_mm"] = round(dist_mm, 5)
             res["render_ms_per_camera"] = _ms(render)
             res["clouds_per_s_noise_off"] = round(1.0 / float(np.median(off)), 2)
             res["clouds_per_s_noise_on"] = round(1.0 / float(np.median(on)), 2)
