@@ -2,13 +2,13 @@
 
     .venv/bin/python bench/scene.py              # generated "potted" plants, 640x480
     .venv/bin/python bench/scene.py --plants 5
-    .venv/bin/python bench/scene.py --plants 1 --repeats 1 --png docs/scene.jpg   # also write a picture
+    .venv/bin/python bench/scene.py --plants 1 --repeats 1 --png docs/scene.png   # also write a picture
 
 Figures: `build_scene` ms (potted, row of 5, with wind joints), physics ms per 20 Hz control step,
 render ms per camera (RGB, depth, segmentation passes), labelled clouds per second for one camera and for
-the three-camera rig (noise off and on), points per cloud, and the label agreement of rendered pixels
-with the plant mesh (fraction of back-projected plant pixels whose nearest surface sample has the same
-organ label, exact closest face) and the median distance of noise-off points to the mesh.
+the three-camera rig (noise off and on), points per cloud, the label agreement of rendered pixels with the
+plant mesh (fraction of back-projected plant pixels whose exactly closest mesh face has the same organ label)
+and the median distance of those noise-off points to the mesh.
 """
 
 from __future__ import annotations
