@@ -306,6 +306,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self.last_perception: dict[str, Any] | None = None
         """After a perception reset: the cleaned cloud `points` (M, 6), its `labels` (M,) and the `picks`."""
         self._viewer: Any = None
+        self._viewer_model: Any = None
         self._target = np.zeros(3)
         self._target_offset = np.zeros(3)
         self._axis = np.array([0.0, 0.0, 1.0])
@@ -906,10 +907,14 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         entry = self._entry or self.bank_entry(0)
         cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
         if self.render_mode == "human":
+            if self._viewer is not None and self._viewer_model is not entry.model:
+                self._viewer.close()  # a new bank scene: the viewer shows one model
+                self._viewer = None
             if self._viewer is None:
                 from mujoco import viewer as mj_viewer
 
                 self._viewer = mj_viewer.launch_passive(entry.model, entry.data)
+                self._viewer_model = entry.model
             self._viewer.sync()
             return None
         key = self.render_mode

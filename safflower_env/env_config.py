@@ -73,7 +73,8 @@ class EnvConfig:
         reward_type: "dense" (-distance - contact penalties + success bonus) or "sparse"
             (-(distance > tolerance)).
         tolerance: success radius around the target picking point, metres, in (0, 0.1].
-        noise: depth-sensor noise of the sensor cameras, "off" or "realistic" (stereo model).
+        noise: depth-sensor noise of the sensor cameras, "realistic" (stereo model of
+            `safflower_env.sensors.noise`, default) or "off".
         cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist") or a count
             1..3 of fixed cameras on a ring around the plant.
         plant: plant generator preset name ("potted", "field") or a `safflower_env.plant.PlantConfig`.
@@ -116,7 +117,7 @@ class EnvConfig:
     control: str = "ee_delta"
     reward_type: str = "dense"
     tolerance: float = 0.005
-    noise: str = "off"
+    noise: str = "realistic"
     cameras: str | int = "single"
     plant: Any = "potted"
     scene: str = "potted"

@@ -460,3 +460,16 @@ def test_wind_sways_the_target_head():
     np.testing.assert_array_equal(o2, obs)
     env.close()
     other.close()
+
+
+def test_terminate_on_success_can_be_switched_off():
+    env = make(terminate_on_success=False, tolerance=0.1)
+    obs, _ = env.reset(seed=3)
+    successes = 0
+    for _ in range(40):
+        action = np.clip((obs[19:22] - obs[12:15]) / 0.02, -1, 1).astype(np.float32)
+        obs, reward, term, trunc, info = env.step(action)
+        assert not term
+        successes += info["is_success"]
+    assert successes > 0
+    env.close()

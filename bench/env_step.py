@@ -1,0 +1,243 @@
+"""Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5, the raw physics limit, the
+reset time per stage (oracle and perception), head reachability, and random / straight-line baselines.
+
+    python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20]
+
+Prints one JSON object (and writes it to OUT). Step rates come from Gymnasium's `benchmark_step` (which
+samples actions and resets inside the timed loop) with the env made by `gym.make`, so both envs pay the same
+wrappers; Pusher and SafflowerPick alternate for `--rounds` rounds and the medians are compared. The raw
+physics limit is `mj_step(model, data, nstep=frame_skip)` on the same compiled scene, in control steps per
+second. The perception reset runs with the shipped weights when they exist, else with an untrained PointSafNet
+of the same architecture (timing only; its targets fall back to the oracle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
+
+import safflower_env  # noqa: E402,F401  (registers the env, headless GL before mujoco loads)
+
+# isort: split
+import gymnasium as gym
+import mujoco
+from gymnasium.utils.performance import benchmark_init, benchmark_step
+
+from safflower_env.env import shipped_weights_path
+
+ENV_ID = "SafflowerPick-v0"
+
+
+def _stats(values: list[float], scale: float = 1e3) -> dict[str, float]:
+    """Median / p90 / mean of `values` times `scale` (ms for seconds by default)."""
+    arr = np.asarray(values, dtype=np.float64) * scale
+    return {
+        "median": round(float(np.median(arr)), 3),
+        "p90": round(float(np.percentile(arr, 90)), 3),
+        "mean": round(float(arr.mean()), 3),
+        "n": int(arr.size),
+    }
+
+
+def raw_physics_rate(model: mujoco.MjModel, key: int, frame_skip: int, duration: float) -> float:
+    """Control steps per second of bare `mj_step(nstep=frame_skip)` with the arm holding its home pose."""
+    data = mujoco.MjData(model)
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(model, data, key)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < duration:
+        for _ in range(100):
+            mujoco.mj_step(model, data, nstep=frame_skip)
+        steps += 100
+    return steps / (time.perf_counter() - t0)
+
+
+def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
+    saff = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
+    saff.reset(seed=0)
+    saff.unwrapped.warm_bank()  # steady state: every scene of the bank compiled
+    pusher = gym.make("Pusher-v5")
+    entry = saff.unwrapped.bank_entry(0)
+    s_rates, p_rates, r_rates = [], [], []
+    for r in range(rounds):
+        s_rates.append(benchmark_step(saff, target_duration=duration, seed=r))
+        p_rates.append(benchmark_step(pusher, target_duration=duration, seed=r))
+        r_rates.append(raw_physics_rate(entry.model, entry.key_id, entry.frame_skip, duration))
+    pu = pusher.unwrapped
+    pusher_raw = raw_physics_rate(pu.model, -1, pu.frame_skip, duration) if hasattr(pu, "model") else None
+    saff.close()
+    pusher.close()
+    s, p, raw = statistics.median(s_rates), statistics.median(p_rates), statistics.median(r_rates)
+    return {
+        "safflower_state_oracle_steps_per_s": round(s, 1),
+        "pusher_v5_steps_per_s": round(p, 1),
+        "raw_mj_step_control_steps_per_s": round(raw, 1),
+        "pusher_raw_mj_step_control_steps_per_s": None if pusher_raw is None else round(pusher_raw, 1),
+        "ratio_vs_pusher": round(s / p, 3),
+        "ratio_vs_raw_physics": round(s / raw, 3),
+        "rounds": {
+            "safflower": [round(x, 1) for x in s_rates],
+            "pusher": [round(x, 1) for x in p_rates],
+            "raw": [round(x, 1) for x in r_rates],
+        },  # fmt: skip
+        "frame_skip": entry.frame_skip,
+        "timestep_s": float(entry.model.opt.timestep),
+        "model": {"nq": entry.model.nq, "nv": entry.model.nv, "ngeom": entry.model.ngeom},
+        "acceptance": {"vs_pusher_ge_1.0": s >= p, "vs_raw_ge_0.5": s >= 0.5 * raw},
+    }
+
+
+def init_rate(bank: int, duration: float) -> dict[str, float]:
+    def make() -> gym.Env:
+        return gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
+
+    saff = benchmark_init(make, target_duration=duration, seed=0)
+    pusher = benchmark_init(lambda: gym.make("Pusher-v5"), target_duration=duration, seed=0)
+    return {"safflower_inits_per_s": round(saff, 2), "pusher_v5_inits_per_s": round(pusher, 2)}
+
+
+def reset_times(bank: int, resets: int, **kwargs: object) -> dict[str, object]:
+    """Bank build cost per entry, then steady-state reset wall time and per-stage breakdown (ms)."""
+    env = gym.make(ENV_ID, plant_bank_size=bank, **kwargs)
+    first: dict[str, list[float]] = {}
+    for i in range(bank):  # first reset of every bank entry: plant + scene (+ render)
+        _, info = env.reset(seed=1000 + i, options={"bank_index": i})
+        for k, v in info["reset_time_s"].items():
+            first.setdefault(k, []).append(v)
+    walls, stages = [], {}
+    fallbacks = 0
+    errors = []
+    for i in range(resets):
+        t0 = time.perf_counter()
+        _, info = env.reset(seed=i)
+        walls.append(time.perf_counter() - t0)
+        fallbacks += bool(info["perception_fallback"])
+        if info["target_source"] == "perception":
+            errors.append(info["perception_error"])
+        for k, v in info["reset_time_s"].items():
+            stages.setdefault(k, []).append(v)
+    env.close()
+    return {
+        "reset_wall_ms": _stats(walls),
+        "stages_ms_median": {k: round(float(np.median(v)) * 1e3, 3) for k, v in stages.items()},
+        "first_reset_per_entry_ms_median": {k: round(float(np.median(v)) * 1e3, 3) for k, v in first.items()},
+        "perception_fallbacks": fallbacks,
+        "perception_error_mm": _stats(errors, 1e3) if errors else None,
+    }
+
+
+def reachability(n_plants: int) -> dict[str, object]:
+    env = gym.make(ENV_ID, target_source="oracle", plant_bank_size=n_plants, bank_seed=7)
+    env.unwrapped.warm_bank()
+    out = env.unwrapped.reachability()
+    env.close()
+    return {"plants": n_plants, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}}
+
+
+def baselines(episodes: int, bank: int) -> dict[str, object]:
+    """A uniform random policy and a straight-line controller (full-speed steps towards the target)."""
+    env = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
+    step = env.unwrapped.config.max_ee_step_m
+    out = {}
+    for name in ("random", "straight_line"):
+        env.action_space.seed(0)
+        succ, harvest, fil, ret, final_d, lengths = [], [], [], [], [], []
+        for ep in range(episodes):
+            obs, info = env.reset(seed=10_000 + ep)
+            total, touched = 0.0, False
+            t = 0
+            for t in range(1000):  # noqa: B007  (t is the episode length after the loop)
+                if name == "random":
+                    action = env.action_space.sample()
+                else:
+                    action = np.clip((obs[19:22] - obs[12:15]) / step, -1, 1).astype(np.float32)
+                obs, reward, term, trunc, info = env.step(action)
+                total += reward
+                touched |= info["contacts"]["filament"] > 0
+                if term or trunc:
+                    break
+            succ.append(info["is_success"])
+            harvest.append(info["harvest_success"])
+            fil.append(touched)
+            ret.append(total)
+            final_d.append(info["distance"])
+            lengths.append(t + 1)
+        out[name] = {
+            "episodes": episodes,
+            "success_rate": float(np.mean(succ)),
+            "harvest_success_rate": float(np.mean(harvest)),
+            "filament_contact_episodes": float(np.mean(fil)),
+            "mean_return": round(float(np.mean(ret)), 3),
+            "median_final_distance_mm": round(float(np.median(final_d)) * 1e3, 1),
+            "mean_length": round(float(np.mean(lengths)), 1),
+        }
+    env.close()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--json", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument("--duration", type=float, default=3.0, help="seconds per benchmark_step/init run")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating Pusher/SafflowerPick rounds")
+    parser.add_argument("--bank", type=int, default=4, help="plant_bank_size of the timed envs")
+    parser.add_argument("--resets", type=int, default=30, help="timed resets per target source")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per baseline policy")
+    parser.add_argument("--reach-plants", type=int, default=32, help="plants for the reachability count")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch threads for the network")
+    parser.add_argument("--skip-perception", action="store_true")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
+    t0 = time.perf_counter()
+    result: dict[str, object] = {"env": ENV_ID, "machine_note": "2-core shared CPU; rates vary with load"}
+    result["step"] = step_rates(args.bank, args.duration, args.rounds)
+    result["init"] = init_rate(args.bank, args.duration)
+    result["reset_oracle"] = reset_times(args.bank, args.resets, target_source="oracle")
+    if not args.skip_perception:
+        shipped = Path(shipped_weights_path())
+        with tempfile.TemporaryDirectory() as tmp:
+            if shipped.is_file():
+                weights, note = str(shipped), "shipped weights"
+            else:
+                from perception.models import build_model, save_checkpoint
+
+                torch.manual_seed(0)
+                weights = str(Path(tmp) / "untrained_pointsafnet.pt")
+                save_checkpoint(weights, build_model("pointsafnet", profile="cpu"), meta={"num_points": 1024})
+                note = "untrained PointSafNet (no shipped weights yet): timing only, targets fall back"
+            for noise in ("off", "realistic"):
+                res = reset_times(
+                    args.bank, args.resets, target_source="perception", weights=weights, noise=noise
+                )
+                res["weights"] = note
+                result[f"reset_perception_noise_{noise}"] = res
+            res = reset_times(
+                args.bank, args.resets, target_source="perception", weights="ground_truth", noise="realistic"
+            )
+            res["weights"] = "ground_truth labels (sensing + picking rule error only)"
+            result["reset_perception_gt_labels_noise_realistic"] = res
+    result["reachability"] = reachability(args.reach_plants)
+    result["baselines"] = baselines(args.episodes, args.bank)
+    result["wall_s"] = round(time.perf_counter() - t0, 1)
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
