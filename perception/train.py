@@ -341,12 +341,11 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     n_train = len(CloudDataset(cfg.data, "train", cfg.num_points))
     steps = math.ceil(n_train / cfg.batch_size)
-    bar = tqdm(total=cfg.epochs * steps, desc=f"{cfg.model} ({cfg.profile})", unit="step")
+    bar = tqdm(total=cfg.epochs * steps, desc=f"{cfg.model} ({cfg.profile})", unit="step", mininterval=2.0)
 
     def progress(epoch: int, step: int, info: dict) -> None:
-        bar.n = (epoch - 1) * steps + step
         bar.set_postfix(epoch=epoch, loss=f"{info['loss']:.3f}", refresh=False)
-        bar.refresh()
+        bar.update((epoch - 1) * steps + step - bar.n)
 
     summary = train(cfg, progress)
     bar.close()

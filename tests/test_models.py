@@ -16,6 +16,15 @@ from perception.models import (
 from perception.models.blocks import ContextualAnchorAttention, DepthwiseSeparable, LinearBNReLU, StarBlock
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """The CI machine has 2 shared cores: one torch thread avoids oversubscription."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
 def _x(b=2, n=256, seed=0) -> torch.Tensor:
     rng = np.random.default_rng(seed)
     xyz = rng.normal(0, 0.4, (b, n, 3))
