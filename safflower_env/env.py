@@ -868,7 +868,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         Args:
             achieved_goal: (..., 3) TCP positions, metres.
             desired_goal: (..., 3) target picking points, metres.
-            info: the step's info dict, or an array/list of them (one per goal), for the contact terms.
+            info: the step's info dict, or an array/list of them (one per goal), for the contact terms
+                (infos without `reward_terms`, like SB3 HER's default placeholders, count as no contact;
+                build `HerReplayBuffer` with `copy_info_dict=True` to keep the penalties).
 
         Returns:
             float64 rewards of shape (...) (a Python float for single goals).
@@ -960,20 +962,28 @@ _ROW_PLANTS = 5
 
 
 def _contact_terms(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The filament/stem/leaf reward terms from one info dict or an array of them, shaped like `shape`."""
-    if isinstance(info, dict):
-        t = info["reward_terms"]
+    """The filament/stem/leaf reward terms from one info dict or an array of them, shaped like `shape`.
+
+    Infos without `reward_terms` count as no contact: SB3's `HerReplayBuffer` passes empty dicts unless it is
+    built with `copy_info_dict=True` (pass that to keep the contact penalties in relabelled rewards).
+    """
+    if info is None or isinstance(info, dict):
+        t = (info or {}).get("reward_terms") or _NO_TERMS
         return (
             np.full(shape, t["filament"], dtype=np.float64),
             np.full(shape, t["stem"], dtype=np.float64),
             np.full(shape, t["leaf"], dtype=np.float64),
         )
     flat = np.asarray(info, dtype=object).ravel()
-    arr = np.array(
-        [[i["reward_terms"]["filament"], i["reward_terms"]["stem"], i["reward_terms"]["leaf"]] for i in flat],
-        dtype=np.float64,
-    ).reshape((*shape, 3))
+    rows = []
+    for i in flat:
+        t = (i or {}).get("reward_terms") or _NO_TERMS
+        rows.append((t["filament"], t["stem"], t["leaf"]))
+    arr = np.array(rows, dtype=np.float64).reshape((*shape, 3))
     return arr[..., 0], arr[..., 1], arr[..., 2]
+
+
+_NO_TERMS = {"filament": 0.0, "stem": 0.0, "leaf": 0.0}
 
 
 __all__ = ["SafflowerPickEnv", "goal_distance", "shipped_weights_path", "CLASS_NAMES"]

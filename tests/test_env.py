@@ -318,6 +318,16 @@ def test_reward_equals_sum_of_terms_and_her_invariant(reward_type):
     env.close()
 
 
+def test_compute_reward_accepts_her_placeholder_infos():
+    """SB3's HerReplayBuffer passes empty info dicts unless copy_info_dict=True: no contact terms then."""
+    u = make(obs_mode="goal").unwrapped
+    ag = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    dg = np.zeros((2, 3))
+    r = u.compute_reward(ag, dg, np.array([{}, {}]))
+    np.testing.assert_allclose(r, [u.config.success_bonus, -0.1])
+    u.close()
+
+
 def test_compute_reward_only_in_goal_mode():
     assert not hasattr(make().unwrapped, "compute_reward")
     assert callable(make(obs_mode="goal").unwrapped.compute_reward)
