@@ -483,3 +483,27 @@ def test_terminate_on_success_can_be_switched_off():
         successes += info["is_success"]
     assert successes > 0
     env.close()
+
+
+def test_perception_resets_are_deterministic():
+    a = make(target_source="perception", weights="ground_truth", noise="realistic", plant_bank_size=1)
+    b = make(target_source="perception", weights="ground_truth", noise="realistic", plant_bank_size=1)
+    for seed in (0, 1):
+        oa, ia = a.reset(seed=seed)
+        ob, ib = b.reset(seed=seed)
+        np.testing.assert_array_equal(oa, ob)
+        assert ia["perception_error"] == ib["perception_error"]
+    a.close()
+    b.close()
+
+
+def test_row_scene_and_field_plant_build_and_step():
+    for kwargs in ({"scene": "row"}, {"plant": "field"}):
+        env = make(plant_bank_size=1, **kwargs)
+        obs, info = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(env.action_space.sample())
+        assert np.isfinite(obs).all()
+        r = env.unwrapped.reachability()
+        assert 0 < r["reachable"] <= r["harvestable"]
+        env.close()
