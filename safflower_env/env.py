@@ -22,7 +22,7 @@ from gymnasium.utils import EzPickle
 
 from safflower_env.control import IKConfig, TcpController
 from safflower_env.env_config import EnvConfig
-from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.scene import names
 
 logger = logging.getLogger(__name__)
@@ -77,8 +77,15 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
 
 
 @dataclass
-class _Candidate:
-    """A harvestable, IK-reachable head of the target plant."""
+class ReachableHead:
+    """A harvestable, IK-reachable head of the target plant.
+
+    Attributes:
+        head: head id (`Head.id`) in plant 0.
+        site_id, body_id: MuJoCo ids of its picking-point site and head body.
+        point: (3,) world picking point at rest, metres; axis: (3,) unit head axis.
+        q_reach: (6,) arm joint angles (radians) that put the TCP on the point with the held orientation.
+    """
 
     head: int
     site_id: int
@@ -89,8 +96,19 @@ class _Candidate:
 
 
 @dataclass
-class _Entry:
-    """One pre-built scene of the bank, with everything the step loop needs precomputed."""
+class BankEntry:
+    """One pre-built scene of the bank (`SafflowerPickEnv.bank_entry(i)`), with what the step loop needs.
+
+    Attributes:
+        index: position in the bank; scene: the `safflower_env.scene.Scene`; model, data: its MuJoCo model
+            and the data the env steps; ctrl: the TCP IK controller; qadr, dadr, act: arm qpos / dof /
+            actuator indices; tcp_site, key_id: TCP site and `arm/home` keyframe ids; home_q: (6,) home
+            joint angles; hold_quat: (4,) TCP orientation held by `ee_delta`; frame_skip: physics steps per
+            control step; arm_geom: (ngeom,) bool; geom_organ: (ngeom,) organ class (-1: not a plant, and
+            arm geoms); heads: plant 0's `Head`s; candidates: its `ReachableHead`s; n_harvestable: its
+            harvestable head count; wind_bodies: head body ids swayed by wind; build_s: seconds per build
+            stage.
+    """
 
     index: int
     scene: Any
@@ -108,7 +126,7 @@ class _Entry:
     arm_geom: np.ndarray
     geom_organ: np.ndarray
     heads: list[Any]
-    candidates: list[_Candidate]
+    candidates: list[ReachableHead]
     n_harvestable: int
     wind_bodies: np.ndarray
     build_s: dict[str, float] = field(default_factory=dict)
@@ -299,8 +317,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 {"state": state_space, "pointcloud": spaces.Box(lo, hi, dtype=np.float32)}
             )
 
-        self._bank: dict[int, _Entry] = {}
-        self._entry: _Entry | None = None
+        self._bank: dict[int, BankEntry] = {}
+        self._entry: BankEntry | None = None
         self._segmenter: Any = None
         self._renderers: Any = None
         self.last_perception: dict[str, Any] | None = None
@@ -311,7 +329,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._target_offset = np.zeros(3)
         self._axis = np.array([0.0, 0.0, 1.0])
         self._true_point = np.zeros(3)
-        self._cand: _Candidate | None = None
+        self._cand: ReachableHead | None = None
         self._q_cmd = np.zeros(self.n_arm)
         self._p_des = np.zeros(3)
         self._quat = np.zeros(4)
@@ -345,7 +363,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             layout=cfg.scene, wind_joints=cfg.wind, timestep_s=self.physics_timestep, rig=self._rig()
         )
 
-    def _build_entry(self, index: int) -> _Entry:
+    def _build_entry(self, index: int) -> BankEntry:
         from safflower_env.plant import generate_plant
         from safflower_env.scene import build_scene
 
@@ -380,7 +398,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             f"({cfg.scene!r})"
         )
 
-    def _make_entry(self, index: int, scene: Any) -> _Entry:
+    def _make_entry(self, index: int, scene: Any) -> BankEntry:
         cfg = self.config
         model, data = scene.model, scene.data
         jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names.ARM_JOINT_NAMES]
@@ -406,7 +424,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         geom_organ[arm_geom] = -1
 
         heads = list(scene.plants[_TARGET_PLANT].heads)
-        candidates: list[_Candidate] = []
+        candidates: list[ReachableHead] = []
         n_harv = 0
         for h in heads:
             if not h.harvestable:
@@ -418,9 +436,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
             res = ctrl.solve(point, hold_quat, home_q, max_iters=_REACH_ITERS)
             if res.success:
-                candidates.append(_Candidate(h.id, sid, bid, point, axis, res.q.copy()))
+                candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy()))
         wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
-        return _Entry(
+        return BankEntry(
             index=index,
             scene=scene,
             model=model,
@@ -442,7 +460,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             wind_bodies=wind_bodies,
         )
 
-    def bank_entry(self, index: int) -> _Entry:
+    def bank_entry(self, index: int) -> BankEntry:
         """The bank entry `index` (built on first use)."""
         if not 0 <= index < self.config.plant_bank_size:
             raise ValueError(
@@ -580,7 +598,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._sl = (slice(0, n), slice(n, k), slice(k, k + 3), slice(k + 3, k + 7), slice(k + 13, k + 16))
 
     # ------------------------------------------------------------------ perception
-    def _sense(self, entry: _Entry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
+    def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
         """The target plant's labelled cloud (`LabelledCloud`) from the sensor cameras, depth noise applied.
 
         With `reuse`, the frames rendered at the first reset of this bank entry are reused: at reset the
@@ -624,8 +642,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         return self._segmenter
 
     def _perceive(
-        self, entry: _Entry, wanted: _Candidate | None
-    ) -> tuple[tuple[_Candidate, np.ndarray, np.ndarray] | None, str | None, dict[str, float]]:
+        self, entry: BankEntry, wanted: ReachableHead | None
+    ) -> tuple[tuple[ReachableHead, np.ndarray, np.ndarray] | None, str | None, dict[str, float]]:
         """Sensing -> preprocessing -> segmentation -> picking rule; match a pick to a reachable head.
 
         Returns:
@@ -678,7 +696,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 return (cand, point, axis), None, timing
         return None, "no perceived picking point is reachable", timing
 
-    def _observe_cloud(self, entry: _Entry, reuse: bool = False) -> np.ndarray:
+    def _observe_cloud(self, entry: BankEntry, reuse: bool = False) -> np.ndarray:
         """The fixed-size (N, 6) float32 observed cloud, drawn from the sensed cloud with `np_random`."""
         n = self.config.pointcloud_points
         cloud = self._sense(entry, reuse=reuse)
@@ -763,7 +781,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self.render()
         return self._wrap_obs(state), reward, success and cfg.terminate_on_success, unstable, info
 
-    def _recover(self, entry: _Entry) -> bool:
+    def _recover(self, entry: BankEntry) -> bool:
         """After a MuJoCo instability warning: log, reset the physics to the home pose, report True."""
         logger.warning(
             "SafflowerPick: MuJoCo became unstable at step %d; truncating the episode", self._steps
@@ -775,7 +793,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._p_des = d.site_xpos[entry.tcp_site].copy()
         return True
 
-    def _apply_wind(self, entry: _Entry) -> None:
+    def _apply_wind(self, entry: BankEntry) -> None:
         cfg = self.config
         dt = 1.0 / cfg.control_hz
         a = math.exp(-dt / cfg.wind_tau_s)
@@ -783,7 +801,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._wind_force = a * self._wind_force + cfg.wind_force_n * math.sqrt(1.0 - a * a) * noise
         entry.data.xfrc_applied[entry.wind_bodies, :3] = self._wind_force
 
-    def _contacts(self, entry: _Entry) -> dict[str, int]:
+    def _contacts(self, entry: BankEntry) -> dict[str, int]:
         """Arm contacts per plant organ at the end of the step (counts of contact points)."""
         d = entry.data
         geom = d.contact.geom[: d.ncon]
@@ -930,7 +948,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         out = renderer.render()
         return out.astype(np.float32) if key == "depth_array" else out
 
-    def _close_entry(self, entry: _Entry) -> None:
+    def _close_entry(self, entry: BankEntry) -> None:
         for renderer in entry.renderers.values():
             renderer.close()
         entry.renderers.clear()
@@ -986,4 +1004,4 @@ def _contact_terms(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.nd
 _NO_TERMS = {"filament": 0.0, "stem": 0.0, "leaf": 0.0}
 
 
-__all__ = ["SafflowerPickEnv", "goal_distance", "shipped_weights_path", "CLASS_NAMES"]
+__all__ = ["BankEntry", "ReachableHead", "SafflowerPickEnv", "goal_distance", "shipped_weights_path"]
