@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "project_points", "draw_markers", "plot_perception"]
+__all__ = ["add_arguments", "run", "project_points", "draw_markers", "plot_perception", "sensed_perception"]
 
 ORGAN_COLOURS = np.array([[0.95, 0.55, 0.1], [0.25, 0.55, 0.15], [0.1, 0.35, 0.1], [0.55, 0.45, 0.3]])
 """Plot colours of filament, fruit_ball, leaf, stem (the `safflower_env.labels` order)."""
@@ -83,44 +83,72 @@ def _true_point(env: Any, info: dict[str, Any]) -> np.ndarray | None:
     return entry.data.site_xpos[sid].copy() if sid >= 0 else None
 
 
-def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.Generator) -> dict[str, Any]:
-    """Render the sensor cloud of the current scene, label it, find picking points and plot them to PNG.
+def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
+    """The labelled sensor cloud and picking results of the episode's scene.
+
+    Uses the env's own perception result (`env.unwrapped.last_perception`, set by a perception reset) when
+    there is one; otherwise senses the scene (`capture_cloud`), preprocesses it and labels it with the shipped
+    PointSafNet weights if present, else with the ground-truth labels (said in `source`).
 
     Returns:
-        A small dict: label source, number of points, picks found (ok), and the true picking points.
+        dict with `points` (M, 6), `labels` (M,), `picks` (list of `PickResult`) and `source` (str).
+    """
+    from perception.picking import find_picking_points
+    from perception.preprocess import preprocess
+    from safflower_env.env import shipped_weights_path
+    from safflower_env.sensors.capture import capture_cloud
+
+    last = getattr(env.unwrapped, "last_perception", None)
+    if info.get("target_source") == "perception" and last:
+        return {**last, "source": "the env's perception (PointSafNet prediction)"}
+    entry = env.unwrapped.bank_entry(int(info["bank_index"]))
+    cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
+    if len(cloud.points) < 10:
+        return {"points": np.zeros((0, 6)), "labels": np.zeros(0, np.int64), "picks": [], "source": "none"}
+    pre = preprocess(cloud.points, rng=rng, labels=cloud.labels)
+    pts = np.asarray(pre.points)
+    weights = shipped_weights_path()
+    if os.path.exists(weights):
+        from perception.segment import Segmenter
+
+        labels = Segmenter.from_weights(weights).predict(pts, rng=rng)
+        source = "PointSafNet prediction"
+    else:
+        labels = np.asarray(pre.labels)
+        source = "ground-truth labels (no shipped weights)"
+    return {
+        "points": pts,
+        "labels": labels,
+        "picks": find_picking_points(pts[:, :3], labels),
+        "source": source,
+    }
+
+
+def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.Generator) -> dict[str, Any]:
+    """Plot the sensed cloud coloured by organ, the picking points, OBBs and true points to a PNG.
+
+    Returns:
+        A small dict: label source, number of points, picks found (ok), heads in the plant.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import mujoco
 
-    from perception.picking import find_picking_points
-    from perception.preprocess import preprocess
-    from safflower_env.env import shipped_weights_path
     from safflower_env.scene import names
-    from safflower_env.sensors.capture import capture_cloud
 
+    sensed = sensed_perception(env, info, rng)
+    pts, labels, picks = np.asarray(sensed["points"]), np.asarray(sensed["labels"]), sensed["picks"]
     entry = env.unwrapped.bank_entry(int(info["bank_index"]))
-    cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
-    meta: dict[str, Any] = {"points": int(len(cloud.points))}
-    fig = plt.figure(figsize=(6.4, 5.2))
+    fig = plt.figure(figsize=(6.4, 5.4))
     ax = fig.add_subplot(projection="3d")
-    if len(cloud.points) == 0:
+    ax.computed_zorder = False  # draw in call order: markers on top of the cloud
+    meta: dict[str, Any] = {"points": int(len(pts)), "label_source": sensed["source"]}
+    if len(pts) == 0:
         ax.set_title("no plant points in the sensor cloud")
-        meta.update(label_source="none", picks=0)
+        meta["picks"] = 0
     else:
-        pre = preprocess(cloud.points, rng=rng, labels=cloud.labels)
-        pts = np.asarray(pre.points)
-        weights = shipped_weights_path()
-        if os.path.exists(weights):
-            from perception.segment import Segmenter
-
-            labels = Segmenter.from_weights(weights).predict(pts, rng=rng)
-            source = "PointSafNet prediction"
-        else:
-            labels = np.asarray(pre.labels)
-            source = "ground-truth labels (no shipped weights)"
-        picks = find_picking_points(pts[:, :3], labels)
         ax.scatter(*pts[:, :3].T, c=ORGAN_COLOURS[np.clip(labels, 0, 3)], s=1.0, depthshade=False)
         edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
         for p in picks:
@@ -128,22 +156,25 @@ def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.G
                 c = p.obb.corners()
                 for i, j in edges:
                     ax.plot(*np.stack([c[i], c[j]]).T, color="k", lw=0.6)
-            ax.scatter(*np.asarray(p.point)[:, None], color="red" if p.ok else "grey", s=30, marker="*")
-        import mujoco
-
+            colour = "red" if p.ok else "grey"
+            ax.scatter(*np.asarray(p.point)[:, None], color=colour, s=70, marker="*", edgecolors="k", lw=0.4)
         true = []
         for h in entry.heads:
             sid = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(0, h.id))
             if sid >= 0:
                 true.append(entry.data.site_xpos[sid].copy())
         if true:
-            ax.scatter(*np.asarray(true).T, color="lime", s=30, marker="+")
+            ax.scatter(*np.asarray(true).T, color="blue", s=60, marker="+", lw=1.5)
         ax.set_title(
-            f"sensed cloud ({source}); red *: picking points, black: OBBs, green +: truth", fontsize=7
+            f"sensed cloud coloured by organ: {sensed['source']}\n"
+            "orange filament, light green fruit ball, dark green leaf, brown stem; "
+            "red *: picking points, black: fruit-ball OBBs, blue +: true picking points",
+            fontsize=6.5,
         )
-        meta.update(label_source=source, picks=int(sum(p.ok for p in picks)), heads=len(entry.heads))
-        span = np.ptp(pts[:, :3], axis=0).max() / 2
-        mid = pts[:, :3].mean(axis=0)
+        meta.update(picks=int(sum(p.ok for p in picks)), heads=len(entry.heads))
+        heads = pts[labels <= 1, :3] if np.any(labels <= 1) else pts[:, :3]
+        span = max(float(np.ptp(heads, axis=0).max()) / 2 + 0.03, 0.05)
+        mid = heads.mean(axis=0)
         ax.set(xlim=(mid[0] - span, mid[0] + span), ylim=(mid[1] - span, mid[1] + span))
         ax.set(zlim=(mid[2] - span, mid[2] + span), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     fig.tight_layout()

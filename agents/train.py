@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from safflower_env.registration import MAX_EPISODE_STEPS
+
 __all__ = [
     "ALGOS",
     "TrainConfig",
@@ -68,7 +70,8 @@ class TrainConfig:
         learning_rate: optimiser step size.
         gamma: discount factor.
         batch_size: minibatch size.
-        buffer_size: replay-buffer capacity (SAC/TD3); None = min(steps, 1e6), 2e4 cap for point clouds.
+        buffer_size: replay-buffer capacity (SAC/TD3); None = min(steps, 1e6), capped at 5000 for point clouds
+            (each transition stores two (N, 6) float32 clouds: ~50 kB at N = 1024).
         learning_starts: env steps of random actions before SAC/TD3 updates.
         net_arch: hidden widths of the policy and value networks.
         torch_threads: torch intra-op threads (keep small on shared CPUs).
@@ -124,6 +127,12 @@ class TrainConfig:
             raise bad("net_arch", "a non-empty tuple of positive widths")
         if self.torch_threads < 1:
             raise bad("torch_threads", ">= 1")
+        if self.use_her and self.learning_starts <= MAX_EPISODE_STEPS * self.n_envs:
+            # HER samples goals from finished episodes: every env must have ended one before the first update
+            raise bad(
+                "learning_starts",
+                f"> max_episode_steps * n_envs = {MAX_EPISODE_STEPS * self.n_envs} with HER",
+            )
         for key in ("obs_mode", "target_source", "reward_type"):
             if key in self.env_kwargs:
                 raise ValueError(f"TrainConfig.env_kwargs must not set {key!r}; use the TrainConfig field")
@@ -239,7 +248,7 @@ def _build_model(cfg: TrainConfig, env: Any, log_dir: Path) -> Any:
         return _algo_class("ppo")(n_steps=n_steps, **common)
     buffer_size = cfg.buffer_size
     if buffer_size is None:
-        buffer_size = min(cfg.steps, 20_000 if cfg.obs_mode == "pointcloud" else 1_000_000)
+        buffer_size = min(cfg.steps, 5_000 if cfg.obs_mode == "pointcloud" else 1_000_000)
     off: dict[str, Any] = dict(buffer_size=buffer_size, learning_starts=cfg.learning_starts, tau=0.05)
     if cfg.use_her:
         off.update(

@@ -249,7 +249,7 @@ def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
     from agents import evaluate, train
 
     run_dir = tmp_path / "run"
-    argv = ["--steps", "300", "--out", str(run_dir), "--learning-starts", "100", "--eval-freq", "150"]
+    argv = ["--steps", "300", "--out", str(run_dir), "--learning-starts", "120", "--eval-freq", "150"]
     argv += ["--eval-episodes", "2", "--checkpoint-freq", "150", "--batch-size", "64", "--no-progress"]
     argv += ["--env-kwargs", json.dumps({"plant_bank_size": 2})]
     assert train.run(_parse(train, argv)) == 0
@@ -292,6 +292,8 @@ def test_train_config_validation():
         TrainConfig(algo="ppo", her=True)
     with pytest.raises(ValueError, match="env_kwargs"):
         TrainConfig(env_kwargs={"obs_mode": "state"})
+    with pytest.raises(ValueError, match="learning_starts"):
+        TrainConfig(learning_starts=150, n_envs=2)  # HER needs a finished episode per env first
     assert TrainConfig().use_her and TrainConfig().resolved_reward_type == "sparse"
     assert not TrainConfig(algo="ppo").use_her and TrainConfig(algo="ppo").resolved_reward_type == "dense"
 
