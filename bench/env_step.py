@@ -61,17 +61,39 @@ def raw_physics_rate(model: mujoco.MjModel, key: int, frame_skip: int, duration:
     return steps / (time.perf_counter() - t0)
 
 
+def presampled_rate(env: gym.Env, duration: float, seed: int) -> float:
+    """Like `benchmark_step` but with actions sampled before timing (the env's own cost only)."""
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(256)]
+    env.reset(seed=seed)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < duration:
+        for a in actions:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        steps += len(actions)
+    return steps / (time.perf_counter() - t0)
+
+
 def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     saff = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
     saff.reset(seed=0)
     saff.unwrapped.warm_bank()  # steady state: every scene of the bank compiled
     pusher = gym.make("Pusher-v5")
     entry = saff.unwrapped.bank_entry(0)
-    s_rates, p_rates, r_rates = [], [], []
+    s_rates, p_rates, r_rates, s_pre, p_pre = [], [], [], [], []
     for r in range(rounds):
         s_rates.append(benchmark_step(saff, target_duration=duration, seed=r))
         p_rates.append(benchmark_step(pusher, target_duration=duration, seed=r))
         r_rates.append(raw_physics_rate(entry.model, entry.key_id, entry.frame_skip, duration))
+        s_pre.append(presampled_rate(saff, duration, r))
+        p_pre.append(presampled_rate(pusher, duration, r))
+    joint = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, control="joint_delta")
+    joint.reset(seed=0)
+    joint.unwrapped.warm_bank()
+    j_rates = [benchmark_step(joint, target_duration=duration, seed=r) for r in range(rounds)]
+    joint.close()
     pu = pusher.unwrapped
     pusher_raw = raw_physics_rate(pu.model, -1, pu.frame_skip, duration) if hasattr(pu, "model") else None
     saff.close()
@@ -84,6 +106,13 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         "pusher_raw_mj_step_control_steps_per_s": None if pusher_raw is None else round(pusher_raw, 1),
         "ratio_vs_pusher": round(s / p, 3),
         "ratio_vs_raw_physics": round(s / raw, 3),
+        "joint_delta_steps_per_s": round(statistics.median(j_rates), 1),
+        "presampled_actions": {
+            "safflower_steps_per_s": round(statistics.median(s_pre), 1),
+            "pusher_v5_steps_per_s": round(statistics.median(p_pre), 1),
+            "ratio_vs_pusher": round(statistics.median(s_pre) / statistics.median(p_pre), 3),
+            "ratio_vs_raw_physics": round(statistics.median(s_pre) / raw, 3),
+        },
         "rounds": {
             "safflower": [round(x, 1) for x in s_rates],
             "pusher": [round(x, 1) for x in p_rates],
@@ -223,6 +252,16 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 res["weights"] = note
                 result[f"reset_perception_noise_{noise}"] = res
+            res = reset_times(
+                args.bank,
+                args.resets,
+                target_source="perception",
+                weights=weights,
+                noise="realistic",
+                picking_variant="corrected",
+            )
+            res["weights"] = note + "; picking_variant corrected"
+            result["reset_perception_noise_realistic_corrected"] = res
             res = reset_times(
                 args.bank, args.resets, target_source="perception", weights="ground_truth", noise="realistic"
             )

@@ -617,7 +617,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             if self._renderers is None:
                 from safflower_env.sensors import RendererCache
 
-                self._renderers = RendererCache(max_size=_SENSOR_RENDERERS)
+                self._renderers = RendererCache(max_size=min(self.config.plant_bank_size, _SENSOR_RENDERERS))
             frames = render_frames(entry.scene, None, self._renderers)
             if reuse:
                 entry.frames = frames
@@ -967,8 +967,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
 _TARGET_PLANT = 0
 _MAX_BUILD_ATTEMPTS = 20
-_SENSOR_RENDERERS = 4
-"""Sensor renderers (OpenGL contexts) kept alive per env; bank entries beyond it re-create theirs."""
+_SENSOR_RENDERERS = 8
+"""Sensor renderers (one OpenGL context per bank scene) kept alive per env; older ones are re-created."""
 _MIN_CLOUD_POINTS = 50
 _REACH_ITERS = 150
 _MIN_TIMESTEP = 0.0005
