@@ -83,6 +83,8 @@ class PickingConfig:
         cluster_min_points: DBSCAN core-point threshold, neighbours within eps including the point (1..1000).
         max_pair_gap_m: a filament cluster pairs with a fruit-ball cluster when their closest points are at
             most this far apart, metres (0..0.2).
+        merge_gap_m: fruit-ball fragments (and DBSCAN-noise ball points) paired with no tuft join the nearest
+            ball that has one when at most this far from it, metres (0..0.1; 0 disables).
         min_filament_points: fewest filament points for a usable head (1..100_000).
         min_fruit_ball_points: fewest fruit-ball points for a usable head (4..100_000).
         min_obb_extent_m: a fruit-ball OBB with a shorter edge than this is degenerate, metres (0..0.05).
@@ -97,7 +99,7 @@ class PickingConfig:
             the junction is the top of the ball alone (1..10_000).
         view_bias_ball: corrected rule with a view point: P2 is moved this many estimated ball radii away
             from the camera (0..2; 2/3 = the visible half of a sphere sampled uniformly per pixel).
-        view_bias_tuft: the same for P1, in ball radii (0..2; 0.44 measured on generated plants).
+        view_bias_tuft: the same for P1, in ball radii (0..2; 0.3 fitted on rendered clouds of plants).
         expected_ball_size_m: (min, max) plausible fruit-ball diameter/height, metres, used by the
             confidence (0 < min < max <= 0.2).
     """
@@ -106,8 +108,9 @@ class PickingConfig:
     eps_spacing_factor: float = 3.0
     cluster_min_points: int = 4
     max_pair_gap_m: float = 0.02
-    min_filament_points: int = 20
-    min_fruit_ball_points: int = 20
+    merge_gap_m: float = 0.012
+    min_filament_points: int = 10
+    min_fruit_ball_points: int = 10
     min_obb_extent_m: float = 0.0005
     variant: Variant = "paper"
     top_quantile: float = 0.99
@@ -115,7 +118,7 @@ class PickingConfig:
     base_radius_m: float = 0.006
     min_base_points: int = 5
     view_bias_ball: float = 2.0 / 3.0
-    view_bias_tuft: float = 0.44
+    view_bias_tuft: float = 0.3
     expected_ball_size_m: tuple[float, float] = (0.010, 0.045)
 
     def __post_init__(self) -> None:
@@ -123,6 +126,7 @@ class PickingConfig:
         _check_range("eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
         _check_range("cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
         _check_range("max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
+        _check_range("merge_gap_m", self.merge_gap_m, 0.0, 0.1)
         _check_range("min_filament_points", self.min_filament_points, 1, 100_000, integer=True)
         _check_range("min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True)
         _check_range("min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
@@ -556,6 +560,36 @@ def _pair(
     return owner
 
 
+def _merge_fragments(ball: np.ndarray, ball_lab: np.ndarray, owner: np.ndarray, gap: float) -> np.ndarray:
+    """Fruit-ball clusters and noise points with no tuft join the nearest ball WITH a tuft within `gap`.
+
+    On sparse single-view clouds a ball breaks into pieces (bract tips, parts split by an occluding leaf);
+    only the piece the tuft touches gets paired, the others would shift nothing but be lost.
+    """
+    paired = np.unique(owner[owner >= 0])
+    if len(paired) == 0 or gap <= 0:
+        return ball_lab
+    in_paired = np.isin(ball_lab, paired)
+    loose = ~in_paired
+    if not loose.any():
+        return ball_lab
+    dist, idx = cKDTree(ball[in_paired]).query(ball[loose], k=1)
+    target = ball_lab[in_paired][idx]
+    out = ball_lab.copy()
+    loose_idx = np.flatnonzero(loose)
+    loose_lab = ball_lab[loose]
+    for c in np.unique(loose_lab):
+        members = loose_lab == c
+        if c < 0:  # noise points: one by one
+            ok = members & (dist <= gap)
+            out[loose_idx[ok]] = target[ok]
+            continue
+        best = int(np.argmin(np.where(members, dist, np.inf)))
+        if dist[best] <= gap:
+            out[loose_idx[members]] = target[best]
+    return out
+
+
 def find_picking_points(
     points: np.ndarray,
     labels: np.ndarray,
@@ -608,6 +642,7 @@ def find_picking_points(
     fil_lab = _cluster(fil, cfg)
     ball_lab = _cluster(ball, cfg)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
+    ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):

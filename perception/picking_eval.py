@@ -9,12 +9,14 @@ Definitions (also written into the JSON under "definitions"):
 - visible head: at least `--min-visible-points` (20) filament AND fruit-ball points carry its instance id;
   ground truth (`n_gt`) = harvestable visible heads; `not_visible` = harvestable heads below that count.
 - matching: per cloud, Hungarian assignment (scipy `linear_sum_assignment`) of the usable predictions to ALL
-  visible heads, harvestable or not, on Euclidean distance; a pair counts only within `--gate-mm` (20 mm).
+  heads with any filament or fruit-ball point in the cloud, harvestable or not, visible or not, on Euclidean
+  distance; a pair counts only within `--gate-mm` (20 mm).
 - success_rate = harvestable visible heads whose matched prediction lies within `--tolerance-mm` / n_gt;
   `success_rate_at` the same at 3, 5 and 10 mm. Error statistics are over matched harvestable heads.
-- false_picks: usable predictions matched to no visible head. A prediction on a visible NON-harvestable head
-  (e.g. a decayed one) is not a false pick: the rule has no stage information; such picks are counted in
-  `picks_on_non_harvestable` (a stage classifier would have to reject them).
+- false_picks: usable predictions matched to no head. A prediction on a NON-harvestable head (e.g. a
+  decayed one) is not a false pick: the rule has no stage information; such picks are counted in
+  `picks_on_non_harvestable` (a stage classifier would have to reject them). Picks on heads below the
+  visibility threshold are counted in `picks_on_barely_visible`.
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
 - view point: a cloud from one camera (`camera_poses` of shape (1, 4, 4)) passes that camera's centre to the
   rule (`--no-view-point` turns it off); only the corrected variant uses it.
@@ -74,6 +76,7 @@ class CloudRecord:
         error: (K, 3) float64 predicted - true, metres (NaN where unmatched).
         pred_match: (P,) int64 head row matched to each usable prediction, -1 if none.
         view_point_used: whether the camera centre was passed to the picking rule.
+        present: (K,) bool, the head has at least one filament or fruit-ball point in the cloud.
     """
 
     name: str
@@ -89,6 +92,7 @@ class CloudRecord:
     error: np.ndarray
     pred_match: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     view_point_used: bool = False
+    present: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     @property
     def usable(self) -> list[PickResult]:
@@ -221,13 +225,15 @@ def evaluate_clouds(
         axes = (
             np.asarray(data["axes"], dtype=np.float64).reshape(-1, 3) if "axes" in data else np.zeros((k, 3))
         )
-        visible, _, _ = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
+        visible, n_f, n_b = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
         usable = [r for r in results if r.ok]
         pred = np.array([r.point for r in usable]).reshape(-1, 3)
-        vis_rows = np.flatnonzero(visible)
+        vis_rows = np.flatnonzero(n_f + n_b > 0)  # matched against every head seen at all
         gm, pm = match_points(pred, gt[vis_rows], gate_mm / 1000.0)
         match = np.full(k, -1, np.int64)
         match[vis_rows] = gm
+        present = np.zeros(k, bool)
+        present[vis_rows] = True
         pred_match = np.full(len(pm), -1, np.int64)
         pred_match[pm >= 0] = vis_rows[pm[pm >= 0]]
         error = np.full((k, 3), np.nan)
@@ -248,6 +254,7 @@ def evaluate_clouds(
                 error=error,
                 pred_match=np.asarray(pred_match, dtype=np.int64),
                 view_point_used=view_point is not None,
+                present=present,
             )
         )
         logger.debug(
@@ -320,6 +327,11 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
         for r in records
         if len(r.pred_match)
     )
+    on_barely_visible = sum(
+        int(((r.pred_match >= 0) & ~r.visible[np.maximum(r.pred_match, 0)]).sum())
+        for r in records
+        if len(r.pred_match)
+    )
     reasons: dict[str, int] = {}
     for r in records:
         for res in r.results:
@@ -331,6 +343,7 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
         "n_pred": int(n_pred),
         "false_picks": int(false_picks),
         "picks_on_non_harvestable": int(on_non_harvestable),
+        "picks_on_barely_visible": int(on_barely_visible),
         "not_visible": int(sum(int((r.harvestable & ~r.visible).sum()) for r in records)),
         "n_heads_total": int(sum(len(r.gt_points) for r in records)),
         "n_harvestable_total": int(sum(int(r.harvestable.sum()) for r in records)),
@@ -494,7 +507,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
     label_fn = None if args.gt_labels else _segmenter_labels(args.weights, np.random.default_rng(args.seed))
-    cfg = PickingConfig(variant=args.variant, min_filament_points=20, min_fruit_ball_points=20)
+    cfg = PickingConfig(variant=args.variant)
     records = evaluate_clouds(
         files, cfg, label_fn, args.gate_mm, args.min_visible_points, use_view_point=not args.no_view_point
     )

@@ -146,8 +146,8 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
     }
     assert paper.fruit_ball_centroid[0] > 0.006  # about 2R/3 towards the camera
     assert err["paper"] > 0.005 and err["blind"] > 0.004  # the bias is not a matter of the height rule
-    assert err["corr"] < 0.0025 and err["corr"] < err["paper"] / 3, err  # tuft factor 0.44 is for real tufts
-    assert corr.ball_center[0] < 0.002 and corr.axis[2] > 0.99
+    assert err["corr"] < 0.0035 and err["corr"] < err["paper"] / 3, err  # factor fitted on renders
+    assert abs(corr.ball_center[0]) < 0.002 and corr.axis[2] > 0.98
     with pytest.raises(ValueError, match="view_point"):
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
