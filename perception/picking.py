@@ -107,7 +107,7 @@ class PickingConfig:
     cluster_eps_m: float = 0.006
     eps_spacing_factor: float = 3.0
     cluster_min_points: int = 4
-    max_pair_gap_m: float = 0.02
+    max_pair_gap_m: float = 0.03
     merge_gap_m: float = 0.012
     min_filament_points: int = 10
     min_fruit_ball_points: int = 10
