@@ -245,9 +245,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             cfg = config.replace(render_mode=render_mode) if render_mode is not None else config
         else:
             cfg = EnvConfig.from_kwargs(render_mode=render_mode, **kwargs)
-        if cfg.render_mode == "human" and not (
-            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-        ):
+        if cfg.render_mode == "human" and not _has_display():
             raise ValueError(
                 "render_mode='human' needs a display (DISPLAY/WAYLAND_DISPLAY are unset); "
                 "use render_mode='rgb_array' or 'depth_array' on a headless machine"
