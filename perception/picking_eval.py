@@ -389,7 +389,7 @@ def _save_predictions(folder: Path, records: Sequence[CloudRecord]) -> None:
         )
 
 
-_CLASS_COLOURS = np.array([[0.95, 0.55, 0.1], [0.25, 0.6, 0.2], [0.1, 0.35, 0.1], [0.55, 0.45, 0.3]])
+_CLASS_COLOURS = np.array([[0.95, 0.55, 0.1], [0.1, 0.7, 0.8], [0.1, 0.45, 0.1], [0.55, 0.45, 0.3]])
 _EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
 
 
@@ -415,17 +415,20 @@ def _draw_png(path: Path, records: Sequence[CloudRecord], n_clouds: int = 3) -> 
             idx = np.flatnonzero(sel & (lab >= 0) & (lab < len(CLASS_NAMES)))
             idx = idx[:: max(1, len(idx) // 15000)]
             ax.scatter(
-                *xyz[idx].T, c=_CLASS_COLOURS[lab[idx]], s=0.6 if zoom else 0.2, alpha=0.5, linewidths=0
+                *xyz[idx].T, c=_CLASS_COLOURS[lab[idx]], s=10 if zoom else 1.5, alpha=0.8, linewidths=0
             )
             gt = rec.gt_points[rec.visible]
-            ax.scatter(*gt.T, marker="o", s=40, facecolors="none", edgecolors="blue", linewidths=1.2)
+            near = np.all(np.abs(gt - focus) <= 0.04, axis=1) if zoom else np.ones(len(gt), bool)
+            ax.scatter(*gt[near].T, marker="o", s=60, facecolors="none", edgecolors="blue", linewidths=1.4)
             for res in rec.results:
+                if zoom and not np.all(np.abs(res.point - focus) <= 0.03):
+                    continue
                 if res.obb is not None and res.n_fruit_ball:
                     c = res.obb.corners()
                     for i, j in _EDGES:
                         ax.plot(*np.stack([c[i], c[j]]).T, color="grey", lw=0.6)
                 if res.ok:
-                    ax.scatter(*res.point, marker="x", s=40, color="red", linewidths=1.5)
+                    ax.scatter(*res.point, marker="x", s=60, color="red", linewidths=1.8)
             if zoom:
                 for k in range(3):
                     getattr(ax, f"set_{'xyz'[k]}lim")(focus[k] - 0.04, focus[k] + 0.04)
