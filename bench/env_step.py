@@ -77,51 +77,61 @@ def presampled_rate(env: gym.Env, duration: float, seed: int) -> float:
 
 
 def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
+    """Interleaved short runs (`duration / 4` s each, `rounds` x 4 of them) so that every env sees the same
+    machine load; rates are medians over the runs and ratios medians of the per-run ratios."""
     saff = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
     saff.reset(seed=0)
     saff.unwrapped.warm_bank()  # steady state: every scene of the bank compiled
-    pusher = gym.make("Pusher-v5")
-    entry = saff.unwrapped.bank_entry(0)
-    s_rates, p_rates, r_rates, s_pre, p_pre = [], [], [], [], []
-    for r in range(rounds):
-        s_rates.append(benchmark_step(saff, target_duration=duration, seed=r))
-        p_rates.append(benchmark_step(pusher, target_duration=duration, seed=r))
-        r_rates.append(raw_physics_rate(entry.model, entry.key_id, entry.frame_skip, duration))
-        s_pre.append(presampled_rate(saff, duration, r))
-        p_pre.append(presampled_rate(pusher, duration, r))
     joint = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, control="joint_delta")
     joint.reset(seed=0)
     joint.unwrapped.warm_bank()
-    j_rates = [benchmark_step(joint, target_duration=duration, seed=r) for r in range(rounds)]
-    joint.close()
+    pusher = gym.make("Pusher-v5")
+    pusher.reset(seed=0)
+    entry = saff.unwrapped.bank_entry(0)
     pu = pusher.unwrapped
-    pusher_raw = raw_physics_rate(pu.model, -1, pu.frame_skip, duration) if hasattr(pu, "model") else None
-    saff.close()
-    pusher.close()
-    s, p, raw = statistics.median(s_rates), statistics.median(p_rates), statistics.median(r_rates)
+    runs: dict[str, list[float]] = {
+        k: [] for k in ("saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre")
+    }
+    chunk = duration / 4
+    for r in range(4 * rounds):
+        runs["saff"].append(benchmark_step(saff, target_duration=chunk, seed=r))  # type: ignore[arg-type]
+        runs["pusher"].append(benchmark_step(pusher, target_duration=chunk, seed=r))  # type: ignore[arg-type]
+        runs["raw"].append(raw_physics_rate(entry.model, entry.key_id, entry.frame_skip, chunk))
+        runs["pusher_raw"].append(raw_physics_rate(pu.model, -1, pu.frame_skip, chunk))
+        runs["joint"].append(benchmark_step(joint, target_duration=chunk, seed=r))  # type: ignore[arg-type]
+        runs["saff_pre"].append(presampled_rate(saff, chunk, r))
+        runs["pusher_pre"].append(presampled_rate(pusher, chunk, r))
+    for env in (saff, joint, pusher):
+        env.close()
+    med = {k: statistics.median(v) for k, v in runs.items()}
+
+    def ratio(a: str, b: str) -> float:
+        return round(statistics.median(x / y for x, y in zip(runs[a], runs[b])), 3)
+
     return {
-        "safflower_state_oracle_steps_per_s": round(s, 1),
-        "pusher_v5_steps_per_s": round(p, 1),
-        "raw_mj_step_control_steps_per_s": round(raw, 1),
-        "pusher_raw_mj_step_control_steps_per_s": None if pusher_raw is None else round(pusher_raw, 1),
-        "ratio_vs_pusher": round(s / p, 3),
-        "ratio_vs_raw_physics": round(s / raw, 3),
-        "joint_delta_steps_per_s": round(statistics.median(j_rates), 1),
+        "safflower_state_oracle_steps_per_s": round(med["saff"], 1),
+        "pusher_v5_steps_per_s": round(med["pusher"], 1),
+        "raw_mj_step_control_steps_per_s": round(med["raw"], 1),
+        "pusher_raw_mj_step_control_steps_per_s": round(med["pusher_raw"], 1),
+        "ratio_vs_pusher": ratio("saff", "pusher"),
+        "ratio_vs_raw_physics": ratio("saff", "raw"),
+        "joint_delta_steps_per_s": round(med["joint"], 1),
+        "joint_delta_ratio_vs_pusher": ratio("joint", "pusher"),
         "presampled_actions": {
-            "safflower_steps_per_s": round(statistics.median(s_pre), 1),
-            "pusher_v5_steps_per_s": round(statistics.median(p_pre), 1),
-            "ratio_vs_pusher": round(statistics.median(s_pre) / statistics.median(p_pre), 3),
-            "ratio_vs_raw_physics": round(statistics.median(s_pre) / raw, 3),
+            "safflower_steps_per_s": round(med["saff_pre"], 1),
+            "pusher_v5_steps_per_s": round(med["pusher_pre"], 1),
+            "ratio_vs_pusher": ratio("saff_pre", "pusher_pre"),
+            "ratio_vs_raw_physics": ratio("saff_pre", "raw"),
         },
-        "rounds": {
-            "safflower": [round(x, 1) for x in s_rates],
-            "pusher": [round(x, 1) for x in p_rates],
-            "raw": [round(x, 1) for x in r_rates],
-        },  # fmt: skip
+        "runs": 4 * rounds,
+        "run_s": chunk,
         "frame_skip": entry.frame_skip,
         "timestep_s": float(entry.model.opt.timestep),
         "model": {"nq": entry.model.nq, "nv": entry.model.nv, "ngeom": entry.model.ngeom},
-        "acceptance": {"vs_pusher_ge_1.0": s >= p, "vs_raw_ge_0.5": s >= 0.5 * raw},
+        "acceptance": {
+            "vs_pusher_ge_1.0": ratio("saff", "pusher") >= 1.0,
+            "vs_raw_ge_0.5": ratio("saff", "raw") >= 0.5,
+        },
     }
 
 
