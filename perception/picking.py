@@ -21,8 +21,8 @@ our plants (measured in the report of issue 5):
 2. A single-view (RGB-D) cloud shows only the camera side of the head, so both centroids lie towards the
    camera (the visible half of a ball sampled uniformly per pixel has its centroid 2R/3 in front of the
    centre). Given the camera position (`view_point`), the corrected rule moves P2 back by
-   `view_bias_ball`·R̂ and P1 by `view_bias_tuft`·R̂ along the viewing direction, R̂ = the ball radius
-   estimated from the spread of its points across the viewing direction. Without `view_point` (fused
+   `view_bias_ball`·R̂ and P1 by `view_bias_tuft`·R̂ along the viewing direction, R̂ = a typical ball radius
+   (`view_ball_radius_m`) or one estimated from the spread of the points. Without `view_point` (fused
    multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
@@ -100,6 +100,10 @@ class PickingConfig:
         view_bias_ball: corrected rule with a view point: P2 is moved this many estimated ball radii away
             from the camera (0..2; 2/3 = the visible half of a sphere sampled uniformly per pixel).
         view_bias_tuft: the same for P1, in ball radii (0..2; 0.3 fitted on rendered clouds of plants).
+        view_ball_radius_m: corrected rule with a view point: the ball radius R̂ of the view correction,
+            metres (0.003..0.05), or None to estimate it per head from the spread of the ball points across
+            the viewing direction (less robust: occluded balls look small, bracts make them look big).
+            0.011 fitted on rendered clouds (the involucre is 19.5-29 mm wide).
         expected_ball_size_m: (min, max) plausible fruit-ball diameter/height, metres, used by the
             confidence (0 < min < max <= 0.2).
     """
@@ -119,6 +123,7 @@ class PickingConfig:
     min_base_points: int = 5
     view_bias_ball: float = 2.0 / 3.0
     view_bias_tuft: float = 0.3
+    view_ball_radius_m: float | None = 0.011
     expected_ball_size_m: tuple[float, float] = (0.010, 0.045)
 
     def __post_init__(self) -> None:
@@ -136,6 +141,8 @@ class PickingConfig:
         _check_range("min_base_points", self.min_base_points, 1, 10_000, integer=True)
         _check_range("view_bias_ball", self.view_bias_ball, 0.0, 2.0)
         _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
+        if self.view_ball_radius_m is not None:
+            _check_range("view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -476,8 +483,9 @@ def _corrected_point(
         if d is not None:
             rel = ball - p2
             across = rel - np.outer(rel @ d, d)
-            # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
-            radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
+            radius = cfg.view_ball_radius_m
+            if radius is None:  # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+                radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
             q2 = p2 - cfg.view_bias_ball * radius * d
             q1 = p1 - cfg.view_bias_tuft * radius * d
             new_axis = _unit(q1 - q2)

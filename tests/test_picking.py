@@ -148,6 +148,10 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
     assert err["paper"] > 0.005 and err["blind"] > 0.004  # the bias is not a matter of the height rule
     assert err["corr"] < 0.0035 and err["corr"] < err["paper"] / 3, err  # factor fitted on renders
     assert abs(corr.ball_center[0]) < 0.002 and corr.axis[2] > 0.98
+    # the per-head radius estimate (instead of the fixed typical radius) works as well on a clean ball
+    est_cfg = PickingConfig(variant="corrected", view_ball_radius_m=None)
+    (est,) = find_picking_points(pts, labels, est_cfg, view_point=np.array([0.5, 0.0, 0.0]))
+    assert np.linalg.norm(est.point - truth) < 0.0035
     with pytest.raises(ValueError, match="view_point"):
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
@@ -281,6 +285,7 @@ def test_config_validation_names_the_field():
         ({"top_quantile": 0.2}, "top_quantile"),
         ({"base_radius_m": 0.0}, "base_radius_m"),
         ({"view_bias_ball": -1.0}, "view_bias_ball"),
+        ({"view_ball_radius_m": 0.5}, "view_ball_radius_m"),
         ({"expected_ball_size_m": (0.04, 0.01)}, "expected_ball_size_m"),
         ({"min_filament_points": True}, "min_filament_points"),
     ]:
