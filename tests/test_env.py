@@ -507,3 +507,27 @@ def test_row_scene_and_field_plant_build_and_step():
         r = env.unwrapped.reachability()
         assert 0 < r["reachable"] <= r["harvestable"]
         env.close()
+
+
+def test_physics_instability_truncates_with_a_flag_instead_of_raising():
+    env = make(plant_bank_size=1)
+    env.reset(seed=0)
+    env.unwrapped.bank_entry(0).data.qvel[:] = np.nan
+    obs, reward, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+    assert trunc and info["physics_unstable"] and not term
+    assert np.isfinite(obs).all() and np.isfinite(reward)
+    obs, reward, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+    assert not info["physics_unstable"]  # recovered at the home pose
+    env.close()
+
+
+def test_reset_frames_are_rendered_once_per_bank_scene():
+    env = make(target_source="perception", weights="ground_truth", plant_bank_size=1)
+    env.reset(seed=0)
+    entry = env.unwrapped.bank_entry(0)
+    frames = entry.frames
+    assert frames is not None
+    _, info = env.reset(seed=1)
+    assert entry.frames is frames  # reused; only the depth noise is drawn again
+    assert info["reset_time_s"]["render"] < 0.01
+    env.close()
