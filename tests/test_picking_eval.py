@@ -213,3 +213,21 @@ def test_visible_heads_counts_each_organ():
     vis, n_f, n_b = visible_heads(labels, instance, np.array([3, 7, 9]))
     assert vis.tolist() == [True, False, False]
     assert n_f.tolist() == [25, 5, 0] and n_b.tolist() == [25, 30, 0]
+
+
+def test_eval_on_rendered_single_view_clouds(tmp_path: Path):
+    """End to end on real renders (4 plants, one camera, noise off): the view bias of the paper rule shows."""
+    dataset = pytest.importorskip("safflower_env.dataset")
+    dataset.generate_dataset(
+        tmp_path / "d", dataset.DatasetConfig(plants=4, seed=5, split="test", noise="off")
+    )
+    out = {}
+    for variant in ("paper", "corrected"):
+        path = tmp_path / f"{variant}.json"
+        assert run_cli("--data", tmp_path / "d", "--gt-labels", "--json", path, "--variant", variant) == 0
+        out[variant] = json.loads(path.read_text())
+    paper, corrected = out["paper"], out["corrected"]
+    assert paper["n_gt"] >= 8 and corrected["n_clouds_with_view_point"] == 4
+    assert corrected["success_rate_at"]["5mm"] >= 0.9 and corrected["median_error_mm"] < 2.5
+    assert paper["median_error_mm"] > 3.0 > corrected["median_error_mm"]  # ~5 mm towards the camera
+    assert corrected["false_picks"] == 0
