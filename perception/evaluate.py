@@ -22,6 +22,8 @@ from torch import nn
 
 from perception.data import CloudDataset
 from perception.metrics import confusion_matrix, summarize
+from perception.models import load_checkpoint
+from perception.segment import resolve_weights
 from safflower_env.labels import CLASS_NAMES
 
 log = logging.getLogger(__name__)
@@ -132,9 +134,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate each ``--weights`` file; write JSON (+ confusion PNGs); print a summary or markdown table."""
-    from perception.models import load_checkpoint
-    from perception.segment import resolve_weights
-
     device = resolve_device(args.device)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)

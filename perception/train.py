@@ -27,7 +27,14 @@ from torch import nn
 
 from perception.data import NORM_SCALE_M, AugmentConfig, CloudDataset
 from perception.evaluate import evaluate_model, resolve_device
-from perception.models import MODEL_NAMES, PROFILES, build_model, count_parameters, save_checkpoint
+from perception.models import (
+    MODEL_NAMES,
+    PROFILES,
+    build_model,
+    count_parameters,
+    model_kwargs,
+    save_checkpoint,
+)
 
 log = logging.getLogger(__name__)
 
@@ -106,6 +113,7 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.class_weighting must be 'none' or 'inv_sqrt', got {self.class_weighting!r}"
             )
+        model_kwargs(self.model, profile=self.profile, **self.ablation)  # ValueError on bad ablation keys
 
 
 def _class_weights(dataset: CloudDataset, mode: str) -> torch.Tensor | None:
@@ -176,7 +184,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         last = out / "last.pt"
         if not last.is_file():
             raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
-        state = torch.load(last, map_location=device, weights_only=False)
+        state = torch.load(last, map_location=device, weights_only=True)
         if state["name"] != cfg.model or state["profile"] != cfg.profile:
             raise ValueError(
                 f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"

@@ -178,7 +178,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if not path.is_file():
         raise FileNotFoundError(f"no weights file at {path}; " + TRAIN_HINT.format(model="pointsafnet"))
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=False)
+        payload = torch.load(path, map_location=map_location, weights_only=True)  # tensors + plain data
     except Exception as exc:  # corrupt / not a torch file
         raise ValueError(
             f"{path} is not a readable checkpoint ({exc.__class__.__name__}: {exc}); "
