@@ -34,6 +34,15 @@ ENV_BIT = 1
 ARM_BIT = 2
 PLANT_BIT = 4
 
+# Contact parameters of the plant's primitive colliders (MuJoCo solref = (time constant s, damping ratio),
+# solimp = (d0, dwidth, width m, midpoint, power)). "compliant": impedance 1e-4..1e-3 -> the constraint
+# applies ~0.01-0.1 % of a rigid contact's force, so a cutter can reach a neck that sits between fruit ball
+# and tuft colliders while every touch still appears in `data.contact`. "rigid": MuJoCo's defaults.
+PLANT_CONTACT_MODELS: dict[str, dict[str, list[float]]] = {
+    "compliant": {"solref": [0.02, 1.0], "solimp": [0.0001, 0.001, 0.001, 0.5, 2.0]},
+    "rigid": {},
+}
+
 ARM_HOME_LATERAL_M = 0.1333
 """At the `home` keyframe the TCP lies d4 = 0.1333 m to the base's -y; the base is shifted to cancel it."""
 
@@ -76,6 +85,9 @@ class SceneConfig:
         render_camera_position, render_camera_target: the human render camera, metres.
         render_fovy_deg: vertical field of view of the render camera, degrees.
         shadows: let the sun cast shadows (human render camera only; sensor renders switch them off).
+        plant_contact: "compliant" (default): arm-plant contacts are detected and reported (for rewards and
+            damage counts) but the plant's colliders push back with ~0.1 % of a rigid contact's force, like
+            florets, leaves and thin peduncles that yield to a cutter; "rigid": plant colliders are solid.
     """
 
     layout: Layout = "potted"
@@ -99,8 +111,14 @@ class SceneConfig:
     render_camera_target: tuple[float, float, float] = (-0.15, 0.0, 0.45)
     render_fovy_deg: float = 45.0
     shadows: bool = True
+    plant_contact: str = "compliant"
 
     def __post_init__(self) -> None:
+        if self.plant_contact not in PLANT_CONTACT_MODELS:
+            raise ValueError(
+                f"SceneConfig.plant_contact must be one of {sorted(PLANT_CONTACT_MODELS)}, "
+                f"got {self.plant_contact!r}"
+            )
         if self.layout not in ("potted", "row"):
             raise ValueError(f"SceneConfig.layout must be 'potted' or 'row', got {self.layout!r}")
         _check("pot_radius_m", self.pot_radius_m, 0.03, 0.5)
@@ -452,6 +470,7 @@ def _add_plant(
             density=0.0,
             condim=3,
             rgba=[0.2, 0.8, 0.2, 0.4],
+            **PLANT_CONTACT_MODELS[config.plant_contact],
         )
         records.append((gname, col.organ, col.head, index, True))
 
