@@ -100,7 +100,11 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
 
     last = getattr(env.unwrapped, "last_perception", None)
     if info.get("target_source") == "perception" and last:
-        return {**last, "source": "the env's perception (PointSafNet prediction)"}
+        weights = getattr(getattr(env.unwrapped, "config", None), "weights", None)
+        labels = (
+            "ground-truth labels" if weights == "ground_truth" else f"{weights or 'PointSafNet'} prediction"
+        )
+        return {**last, "source": f"the env's perception path ({labels})"}
     entry = env.unwrapped.bank_entry(int(info["bank_index"]))
     cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
     if len(cloud.points) < 10:
@@ -199,6 +203,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=320, help="video width, pixels (default 320)")
     parser.add_argument("--height", type=int, default=240, help="video height, pixels (default 240)")
     parser.add_argument("--fps", type=int, default=20, help="video frame rate (default 20)")
+    parser.add_argument(
+        "--weights",
+        default=None,
+        help="segmentation weights for perception targets: a checkpoint path, a model name, or "
+        "'ground_truth' (the perception path with true labels); default: the shipped weights",
+    )
     parser.add_argument("--no-video", action="store_true", help="skip demo.mp4 (faster)")
 
 
@@ -219,6 +229,8 @@ def run(args: argparse.Namespace) -> int:
     if not (16 <= args.width <= 4096 and 16 <= args.height <= 4096):
         raise ValueError(f"--width/--height must be in [16, 4096], got {args.width}x{args.height}")
     source = args.target_source
+    if source is None and args.weights is not None:
+        source = "perception"
     if source is None:
         source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
         if source == "oracle":
@@ -228,8 +240,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    extra = {"weights": args.weights} if args.weights is not None and source == "perception" else {}
     env = gym.make(
         "SafflowerPick-v0",
+        **extra,
         target_source=source,
         render_mode=None if args.no_video else "rgb_array",
         render_width=args.width,

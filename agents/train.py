@@ -369,11 +369,10 @@ def plot_learning_curve(run_dir: str | Path) -> Path:
                 ax_s.plot(t, np.asarray(data["successes"], dtype=float).mean(axis=1), "o-", label="eval")
     df = _read_progress(run_dir)
     if df is not None and "time/total_timesteps" in df:
-        steps = df["time/total_timesteps"]
-        if "rollout/success_rate" in df:
-            ax_s.plot(steps, df["rollout/success_rate"], alpha=0.7, label="train (last 100 ep)")
-        if "rollout/ep_rew_mean" in df:
-            ax_r.plot(steps, df["rollout/ep_rew_mean"], alpha=0.7, label="train (last 100 ep)")
+        for ax, col in ((ax_s, "rollout/success_rate"), (ax_r, "rollout/ep_rew_mean")):
+            if col in df:
+                rows = df[["time/total_timesteps", col]].dropna()  # eval rows leave rollout columns empty
+                ax.plot(rows["time/total_timesteps"], rows[col], alpha=0.7, label="train (last 100 ep)")
     ax_s.set(xlabel="env steps", ylabel="success rate", ylim=(-0.05, 1.05), title="success")
     ax_r.set(xlabel="env steps", ylabel="episode return", title="return")
     for ax in (ax_s, ax_r):

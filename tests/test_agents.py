@@ -346,3 +346,17 @@ def test_project_points_matches_the_renderer_camera():
     assert np.isnan(px[3]).all()  # behind the camera
     f = 0.5 * 240 / np.tan(np.deg2rad(30))
     np.testing.assert_allclose(px[1, 0] - 160, f * 0.1)
+
+
+def test_demo_with_perception_targets_uses_the_envs_perception(tmp_path):
+    """`--weights ground_truth` runs the env's perception path (true labels); the PNG shows its cloud."""
+    from agents import demo
+
+    out = tmp_path / "demo"
+    args = _parse(demo, ["--episodes", "1", "--out", str(out), "--weights", "ground_truth", "--no-video"])
+    assert demo.run(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["target_source"] == "perception"
+    assert "perception path" in summary["perception_png"]["label_source"]
+    assert summary["perception_png"]["points"] > 0 and (out / "perception.png").stat().st_size > 0
+    assert not (out / "demo.mp4").exists()
