@@ -128,6 +128,7 @@ class BankEntry:
     heads: list[Any]
     candidates: list[ReachableHead]
     n_harvestable: int
+    n_kinematic: int
     wind_bodies: np.ndarray
     build_s: dict[str, float] = field(default_factory=dict)
     renderers: dict[str, Any] = field(default_factory=dict)
@@ -199,9 +200,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     A scene is drawn with `np_random` from a bank of `plant_bank_size` pre-built scenes (plants generated and
     compiled once per env instance on first use; entry i comes from the seed `(bank_seed, i)`, so the bank
     does not depend on reset seeds). The arm starts at the `arm/home` keyframe plus uniform joint noise of
-    +-`init_qpos_noise_rad`. The target is one harvestable, reachable head of the target plant (reachable:
-    the IK brings the TCP within 2 mm of its picking point with the held orientation), drawn with
+    +-`init_qpos_noise_rad`. The target is one harvestable, reachable head of the target plant, drawn with
     `np_random` or chosen with `reset(options={"head": i})` (`options={"bank_index": j}` picks the scene).
+    Reachable (`reachability="physical"`, default): the IK puts the TCP on the picking point with the held
+    orientation, and the arm held there by its servos for 1 s against the plant colliders stays within
+    `tolerance` (the cutter fits around the head); `reachability="kinematic"`: the IK alone (2 mm).
+    Plants without a reachable head are replaced when the bank is built (`reachability()` counts them).
     With `target_source="perception"` the sensor cameras render once and the perceived picking point nearest
     a reachable head (within 3 cm of its true point, and itself reachable) is the target. When perception
     finds none, the documented fallback applies: the oracle target, with `info["perception_fallback"] =
@@ -277,6 +281,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 "(change frame_skip so that 1 / (control_hz * frame_skip) lies in that range)"
             )
         self._skipped_harvestable = 0
+        self._skipped_kinematic = 0
         self._ee = cfg.control == "ee_delta"
         self._dense = cfg.reward_type == "dense"
         self._wind_on = cfg.wind
@@ -387,8 +392,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 if attempt:
                     logger.info("bank entry %d: used attempt %d (%s)", index, attempt, last_reason)
                 return entry
-            last_reason = f"attempt {attempt}: {entry.n_harvestable} harvestable heads, none reachable"
+            last_reason = (
+                f"attempt {attempt}: {entry.n_harvestable} harvestable heads, {entry.n_kinematic} within IK "
+                f"reach, none {cfg.reachability}ly reachable"
+            )
             self._skipped_harvestable += entry.n_harvestable
+            self._skipped_kinematic += entry.n_kinematic
             self._close_entry(entry)
         raise RuntimeError(
             f"SafflowerPick: no plant with a harvestable, reachable head in {_MAX_BUILD_ATTEMPTS} attempts "
@@ -423,7 +432,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
         heads = list(scene.plants[_TARGET_PLANT].heads)
         candidates: list[ReachableHead] = []
-        n_harv = 0
+        n_harv = n_kin_fail = 0
+        scratch = mujoco.MjData(model) if cfg.reachability == "physical" else None
         for h in heads:
             if not h.harvestable:
                 continue
@@ -433,8 +443,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             point = data.site_xpos[sid].copy()
             axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
             res = ctrl.solve(point, hold_quat, home_q, max_iters=_REACH_ITERS)
-            if res.success:
-                candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy()))
+            if not res.success:
+                n_kin_fail += 1
+                continue
+            if cfg.reachability == "physical" and not self._holds_at(scene, key, qadr, res.q, sid, scratch):
+                continue
+            candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy()))
         wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
         return BankEntry(
             index=index,
@@ -455,8 +469,25 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             heads=heads,
             candidates=candidates,
             n_harvestable=n_harv,
+            n_kinematic=n_harv - n_kin_fail,
             wind_bodies=wind_bodies,
         )
+
+    def _holds_at(
+        self, scene: Any, key: int, qadr: np.ndarray, q: np.ndarray, site: int, data: mujoco.MjData
+    ) -> bool:
+        """Whether the arm, put at joint angles `q` and held there by its servos for `_HOLD_STEPS` control
+        steps, keeps the TCP within `tolerance` of the picking-point site (which follows a compliant head)."""
+        model = scene.model
+        mujoco.mj_resetDataKeyframe(model, data, key)
+        data.qpos[qadr] = q
+        data.ctrl[scene.arm_actuators] = q
+        mujoco.mj_forward(model, data)
+        mujoco.mj_step(model, data, nstep=_HOLD_STEPS * self.frame_skip)
+        if any(data.warning[w].number for w in _BAD_WARNINGS):
+            return False
+        diff = data.site_xpos[scene.tcp_site] - data.site_xpos[site]
+        return float(np.sqrt(diff @ diff)) <= self.config.tolerance
 
     def bank_entry(self, index: int) -> BankEntry:
         """The bank entry `index` (built on first use)."""
@@ -476,17 +507,22 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self.bank_entry(i)
 
     def reachability(self) -> dict[str, float]:
-        """Harvestable / reachable head counts over the built bank entries (keys harvestable, reachable,
-        fraction, and skipped_harvestable: harvestable heads of plants rejected for having none reachable)."""
-        harv = sum(e.n_harvestable for e in self._bank.values())
-        reach = sum(len(e.candidates) for e in self._bank.values())
-        skipped = self._skipped_harvestable
+        """Head counts over the built bank entries: harvestable, kinematic (IK reaches the point), reachable
+        (passes `config.reachability`), their fractions of harvestable, and skipped_harvestable (harvestable
+        heads of plants rejected because none of their heads was reachable; the fractions include them)."""
+        entries = list(self._bank.values())
+        skipped, skipped_kin = self._skipped_harvestable, self._skipped_kinematic
+        harv = sum(e.n_harvestable for e in entries) + skipped
+        kin = sum(e.n_kinematic for e in entries) + skipped_kin
+        reach = sum(len(e.candidates) for e in entries)
         return {
             "harvestable": harv,
+            "kinematic": kin,
             "reachable": reach,
+            "kinematic_fraction": kin / harv if harv else 0.0,
             "fraction": reach / harv if harv else 0.0,
             "skipped_harvestable": skipped,
-            "fraction_incl_skipped": reach / (harv + skipped) if harv + skipped else 0.0,
+            "check": self.config.reachability,
         }
 
     # ------------------------------------------------------------------ reset
@@ -969,6 +1005,8 @@ _SENSOR_RENDERERS = 8
 """Sensor renderers (one OpenGL context per bank scene) kept alive per env; older ones are re-created."""
 _MIN_CLOUD_POINTS = 50
 _REACH_ITERS = 150
+_HOLD_STEPS = 20
+"""Control steps (1 s at 20 Hz) of the physical reachability check."""
 _MIN_TIMESTEP = 0.0005
 _MAX_TIMESTEP = 0.01
 """Physics timestep bounds of the scene builder, seconds."""

@@ -15,6 +15,7 @@ from typing import Any
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
 TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
 PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
+REACHABILITY_CHECKS: tuple[str, ...] = ("physical", "kinematic")
 CONTROLS: tuple[str, ...] = ("ee_delta", "joint_delta")
 REWARD_TYPES: tuple[str, ...] = ("dense", "sparse")
 NOISE_MODES: tuple[str, ...] = ("off", "realistic")
@@ -85,6 +86,10 @@ class EnvConfig:
         render_height: height of `render()` images, pixels, in [16, 4096].
         plant_bank_size: number of pre-built scenes (plants generated and compiled once per env instance, on
             first use); each reset draws one with `np_random`. In [1, 4096].
+        reachability: which heads count as reachable targets. "physical" (default): the IK solution for the
+            picking point (held TCP orientation), held by the arm's servos for 1 s of simulation against the
+            plant colliders, keeps the TCP within `tolerance` of the picking point (the cutter fits around the
+            head); "kinematic": the IK reaches the point within 2 mm (collisions ignored).
         bank_seed: seed of the scene bank (entry i is generated from (bank_seed, i)), >= 0.
         pointcloud_points: N, points of the observed cloud in "pointcloud" mode, in [16, 65536].
         pointcloud_every_k: re-render the observed cloud every k control steps ("pointcloud" mode),
@@ -126,6 +131,7 @@ class EnvConfig:
     render_width: int = 480
     render_height: int = 480
     plant_bank_size: int = 8
+    reachability: str = "physical"
     bank_seed: int = 0
     pointcloud_points: int = 1024
     pointcloud_every_k: int = 5
@@ -181,6 +187,7 @@ class EnvConfig:
         _check_range("render_width", self.render_width, 16, 4096, integer=True)
         _check_range("render_height", self.render_height, 16, 4096, integer=True)
         _check_range("plant_bank_size", self.plant_bank_size, 1, 4096, integer=True)
+        _check_choice("reachability", self.reachability, REACHABILITY_CHECKS)
         _check_range("bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
         _check_range("pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
         _check_range("pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)

@@ -531,3 +531,22 @@ def test_reset_frames_are_rendered_once_per_bank_scene():
     assert entry.frames is frames  # reused; only the depth noise is drawn again
     assert info["reset_time_s"]["render"] < 0.01
     env.close()
+
+
+def test_physical_reachability_is_a_subset_of_kinematic():
+    phys = make(plant_bank_size=3, bank_seed=3)
+    kin = make(plant_bank_size=3, bank_seed=3, reachability="kinematic")
+    phys.unwrapped.warm_bank()
+    kin.unwrapped.warm_bank()
+    rp, rk = phys.unwrapped.reachability(), kin.unwrapped.reachability()
+    assert 0 < rp["reachable"] <= rp["kinematic"] and rk["reachable"] == rk["kinematic"]
+    assert rp["check"] == "physical" and rk["check"] == "kinematic"
+    compared = 0
+    for i in range(3):
+        ep, ek = phys.unwrapped.bank_entry(i), kin.unwrapped.bank_entry(i)
+        if ep.scene.plants[0].seed == ek.scene.plants[0].seed:  # same plant (no rebuild attempt skipped it)
+            assert {c.head for c in ep.candidates} <= {c.head for c in ek.candidates}
+            compared += 1
+    assert compared >= 1
+    phys.close()
+    kin.close()
