@@ -99,7 +99,7 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
     from safflower_env.sensors.capture import capture_cloud
 
     last = getattr(env.unwrapped, "last_perception", None)
-    if info.get("target_source") == "perception" and last:
+    if last:  # set by the env's perception reset (also when it fell back to the oracle target)
         weights = getattr(getattr(env.unwrapped, "config", None), "weights", None)
         labels = (
             "ground-truth labels" if weights == "ground_truth" else f"{weights or 'PointSafNet'} prediction"

@@ -3,24 +3,32 @@
 `ScriptedPicker` reads only the observation: the TCP position and orientation, the target picking point and
 the target's approach axis (the head axis, fruit ball -> filaments). It never touches the simulator.
 
-Approach geometry (why from below, in the blade plane):
+Approach geometry (why nearly perpendicular to the head axis, slightly from below, in the blade plane):
     The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, and reach 8 mm
     above and below the cutting point (`tcp`) and 10 mm beyond it. The filament tuft sits on the neck and
     opens upwards along the head axis (its collider is an ellipsoid whose lower pole is the neck and whose
-    radius, ~24 mm at bloom, is wider than the jaw). A horizontal approach at neck height therefore drags the
-    upper blade edges through the lower tuft for the last ~3 cm. The picker instead moves *only within the
-    blade plane* (so the thin blades slice edge-on and never sweep broadside through anything) and comes in
-    from *below* the neck plane, at `approach_elevation_rad` above the plane perpendicular to the head axis:
-    the blade edges stay below the tuft until the last few millimetres, the peduncle below the head passes
-    between the blades, and the cutter housing stays 6 cm behind the cutting point on the arm's side.
+    radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would drive the cutter
+    through the whole tuft, so the picker comes in from the side: it moves *only within the blade plane* (the
+    thin blades slice edge-on and never sweep broadside through anything), along a direction
+    `approach_elevation_rad` (default 0.3 rad) above the plane perpendicular to the head axis, i.e. slightly
+    from below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
+    below the head passes between the blades and the cutter housing stays 6 cm behind the cutting point, on
+    the arm's side. It stops at a standoff point `standoff_m` (12 mm) before the neck, with the open jaw just
+    outside the tuft, and then closes the remaining distance in one stroke (the way a harvester positions
+    and then cuts), so the blades enter the tuft only on the stroke that reaches the neck.
     When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
     blade plane is perpendicular to it and the picker comes in straight along the tool axis.
+    Measured over 100 oracle episodes (issue 7 report): elevations 0.0 / 0.3 / 0.6 rad with the standoff
+    gave 86 / 86 / 74 % of episodes without a filament contact before the neck, all 100 % harvest success;
+    without the standoff 0.3 rad gave 61 %. The remaining contacts are bloom and wilting heads whose tuft
+    collider is wider than the jaw right above the neck (no straight approach of this cutter avoids them).
 
 Phases:
     1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
        approach direction described above;
-    2. approach: along `d` to the picking point at `approach_speed`, slowing to land on it;
-    The env ends the episode on success; without termination the picker holds the picking point.
+    2. approach: along `d` to the standoff point `target - standoff_m * d`, slowing down near it;
+    3. strike: the remaining `standoff_m` in one command; then hold the picking point (the env ends the
+       episode on success).
 
 Control is feedback on the measured TCP only (no internal model of the env's command).
 """
@@ -102,18 +110,30 @@ class PickerConfig:
             (the arm cannot come in steeply across its own tool axis).
         gain: fraction of the measured TCP error commanded per step, in (0, 1].
         approach_speed: speed of the last `slow_radius_m` of the approach, fraction of a full step, in (0, 1].
-        slow_radius_m: distance to the target below which the approach slows down, metres, in [0, 0.3].
+        slow_radius_m: distance to the standoff point below which the approach slows down, metres,
+            in [0, 0.3].
+        standoff_m: the approach stops this far before the picking point (open jaw just outside the tuft),
+            metres, in [0, 0.02]; 0 = no standoff (land directly).
+        settle_tol_m: the TCP counts as settled at the standoff point within this distance, metres,
+            in (0, 0.01].
+        strike_gain: fraction of the remaining way commanded per step in the final stroke, in (0, 1.5].
+        max_approach_steps: steps of the approach after which the stroke starts even if the TCP has not
+            settled at the standoff point, in (0, 100].
         waypoint_tol_m: the TCP counts as at the pre-pick point within this distance, metres, in (0, 0.05].
         max_ee_step_m: the env's TCP translation per full action (`EnvConfig.max_ee_step_m`), metres,
             in (0, 0.05].
     """
 
-    approach_elevation_rad: float = 0.6
+    approach_elevation_rad: float = 0.3
     approach_distance_m: float = 0.12
     max_tilt_rad: float = 1.0
     gain: float = 0.7
     approach_speed: float = 0.5
     slow_radius_m: float = 0.03
+    standoff_m: float = 0.012
+    settle_tol_m: float = 0.002
+    strike_gain: float = 1.0
+    max_approach_steps: int = 20
     waypoint_tol_m: float = 0.006
     max_ee_step_m: float = 0.02
 
@@ -125,6 +145,10 @@ class PickerConfig:
             "gain": (0.0, 1.0, True),
             "approach_speed": (0.0, 1.0, True),
             "slow_radius_m": (0.0, 0.3, False),
+            "standoff_m": (0.0, 0.02, False),
+            "settle_tol_m": (0.0, 0.01, True),
+            "strike_gain": (0.0, 1.5, True),
+            "max_approach_steps": (0, 100, True),
             "waypoint_tol_m": (0.0, 0.05, True),
             "max_ee_step_m": (0.0, 0.05, True),
         }
@@ -204,6 +228,7 @@ class ScriptedPicker:
         self.layout = layout or ObsLayout()
         self.phase = "transit"
         self._direction = np.zeros(3)
+        self._approach_steps = 0
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> ScriptedPicker:
@@ -228,6 +253,7 @@ class ScriptedPicker:
         self.layout.state(obs)  # validates the layout
         self.phase = "transit"
         self._direction = np.zeros(3)
+        self._approach_steps = 0
 
     def plan(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
         """Pre-pick point (3,) and approach direction (3,) for an observation, metres / unit."""
@@ -251,14 +277,23 @@ class ScriptedPicker:
         self._direction = d
         step = cfg.max_ee_step_m
         if self.phase == "transit" and np.linalg.norm(pre - tcp) <= cfg.waypoint_tol_m:
-            self.phase = "approach"
+            self.phase = "approach" if cfg.standoff_m > 0 else "strike"
+        stand = target - cfg.standoff_m * d
+        if self.phase == "approach":
+            self._approach_steps += 1
+            settled = np.linalg.norm(stand - tcp) <= cfg.settle_tol_m
+            if (
+                settled or self._approach_steps > cfg.max_approach_steps
+            ):  # contact may hold it off the standoff
+                self.phase = "strike"
         if self.phase == "transit":
             move = _limit(cfg.gain * (pre - tcp), step)
-        else:
-            err = target - tcp
-            dist = float(np.linalg.norm(err))
-            speed = step if dist > cfg.slow_radius_m else cfg.approach_speed * step
+        elif self.phase == "approach":
+            err = stand - tcp
+            speed = step if np.linalg.norm(err) > cfg.slow_radius_m else cfg.approach_speed * step
             move = _limit(cfg.gain * err, speed)
+        else:  # strike: the whole remaining way in one command, then hold
+            move = _limit(cfg.strike_gain * (target - tcp), step)
         return np.clip(move / step, -1.0, 1.0).astype(np.float32)
 
 

@@ -153,11 +153,6 @@ def test_summarize_rates_and_errors():
 
 
 # ----------------------------------------------------------------------------------------------- scripted
-@pytest.mark.xfail(
-    reason="env/scene blocker (agents report): the target head's solid fruit-ball and tuft colliders "
-    "overlap the cutter blades at the picking pose; some heads are reachable only through stems/leaves",
-    strict=False,
-)
 def test_scripted_picker_succeeds_on_seeded_oracle_episodes():
     env = gym.make("SafflowerPick-v0", **ORACLE)
     picker = ScriptedPicker.from_env(env)
