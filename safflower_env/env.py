@@ -68,12 +68,14 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
-    """A slice for contiguous ascending indices (views instead of copies), else the index array."""
+def _as_slice(idx: np.ndarray, what: str) -> slice:
+    """A slice for contiguous ascending indices, so that the step loop reads and writes MuJoCo arrays
+    through views. Raises RuntimeError otherwise (the arm is one chain: its joints and actuators are
+    contiguous in every scene the builder makes)."""
     idx = np.asarray(idx)
     if len(idx) and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
-    return idx
+    raise RuntimeError(f"the arm's {what} indices {idx.tolist()} are not contiguous in this scene")
 
 
 @dataclass
@@ -623,12 +625,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         template[k + 7 : k + 10] = self._target
         template[k + 10 : k + 13] = self._axis
         self._template = template
-        qs, ds = _as_slice(entry.qadr), _as_slice(entry.dadr)
+        qs, ds = _as_slice(entry.qadr, "qpos"), _as_slice(entry.dadr, "dof")
         self._qpos_v = d.qpos[qs]
         self._qvel_v = d.qvel[ds]
         self._tcp_v = d.site_xpos[entry.tcp_site]
         self._tcp_mat_v = d.site_xmat[entry.tcp_site]
-        self._ctrl_v = d.ctrl[_as_slice(entry.act)]
+        self._ctrl_v = d.ctrl[_as_slice(entry.act, "actuator")]
         self._sl = (slice(0, n), slice(n, k), slice(k, k + 3), slice(k + 3, k + 7), slice(k + 13, k + 16))
 
     # ------------------------------------------------------------------ perception
