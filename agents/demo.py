@@ -51,23 +51,54 @@ def project_points(
 
 
 def draw_markers(
-    frame: np.ndarray, target_px: np.ndarray | None, true_px: np.ndarray | None, text: str
+    frame: np.ndarray,
+    target_px: np.ndarray | None,
+    true_px: np.ndarray | None,
+    text: str,
+    zoom: float = 3.0,
 ) -> np.ndarray:
-    """Frame (H, W, 3) uint8 with a red ring at the target, a green cross at the true point and a caption."""
+    """Annotated copy of a frame (H, W, 3) uint8.
+
+    Red ring: the target picking point; green cross: the true picking point; a caption bar; and, when
+    `zoom` > 1 and the true point is in view, an inset (bottom right, a third of the frame) magnifying the
+    region around the true point by `zoom` (the markers are drawn at both scales).
+    """
     from PIL import Image, ImageDraw
 
+    h, w = frame.shape[:2]
     img = Image.fromarray(np.ascontiguousarray(frame))
-    draw = ImageDraw.Draw(img)
-    r = max(3, frame.shape[0] // 60)
-    if target_px is not None and np.isfinite(target_px).all():
-        u, v = float(target_px[0]), float(target_px[1])
-        draw.ellipse([u - r - 1, v - r - 1, u + r + 1, v + r + 1], outline=(255, 30, 30), width=2)
-    if true_px is not None and np.isfinite(true_px).all():
-        u, v = float(true_px[0]), float(true_px[1])
-        draw.line([u - r, v, u + r, v], fill=(40, 255, 40), width=1)
-        draw.line([u, v - r, u, v + r], fill=(40, 255, 40), width=1)
+
+    def mark(im: Image.Image, scale: float, origin: tuple[float, float]) -> None:
+        draw = ImageDraw.Draw(im)
+        r = max(3, h // 60) * (1.0 if scale == 1.0 else 1.5)
+        for px, kind in ((target_px, "ring"), (true_px, "cross")):
+            if px is None or not np.isfinite(px).all():
+                continue
+            u, v = (float(px[0]) - origin[0]) * scale, (float(px[1]) - origin[1]) * scale
+            if kind == "ring":
+                draw.ellipse([u - r - 1, v - r - 1, u + r + 1, v + r + 1], outline=(255, 30, 30), width=2)
+            else:
+                draw.line([u - r, v, u + r, v], fill=(40, 255, 40), width=1)
+                draw.line([u, v - r, u, v + r], fill=(40, 255, 40), width=1)
+
+    centre = true_px if true_px is not None and np.isfinite(true_px).all() else None
+    if zoom > 1.0 and centre is not None and 0 <= centre[0] < w and 0 <= centre[1] < h:
+        iw, ih = w // 3, h // 3
+        cw, ch = iw / zoom, ih / zoom
+        x0 = float(np.clip(centre[0] - cw / 2, 0, w - cw))
+        y0 = float(np.clip(centre[1] - ch / 2, 0, h - ch))
+        inset = img.crop((round(x0), round(y0), round(x0 + cw), round(y0 + ch))).resize(
+            (iw, ih), Image.LANCZOS
+        )
+        mark(inset, iw / round(cw), (round(x0), round(y0)))
+        ImageDraw.Draw(inset).rectangle([0, 0, iw - 1, ih - 1], outline=(255, 255, 255))
+        mark(img, 1.0, (0.0, 0.0))
+        img.paste(inset, (w - iw, h - ih))
+    else:
+        mark(img, 1.0, (0.0, 0.0))
     if text:
-        draw.rectangle([0, 0, frame.shape[1], 12], fill=(0, 0, 0))
+        draw = ImageDraw.Draw(img)
+        draw.rectangle([0, 0, w, 12], fill=(0, 0, 0))
         draw.text((2, 0), text, fill=(255, 255, 255))
     return np.asarray(img)
 
