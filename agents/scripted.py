@@ -60,22 +60,27 @@ class ObsLayout:
 
     @property
     def tcp(self) -> slice:
+        """TCP position (3,), metres, world frame."""
         return slice(2 * self.n_arm, 2 * self.n_arm + 3)
 
     @property
     def tcp_quat(self) -> slice:
+        """TCP orientation quaternion (4,), (w, x, y, z)."""
         return slice(2 * self.n_arm + 3, 2 * self.n_arm + 7)
 
     @property
     def target(self) -> slice:
+        """Target picking point (3,), metres, world frame."""
         return slice(2 * self.n_arm + 7, 2 * self.n_arm + 10)
 
     @property
     def axis(self) -> slice:
+        """Target approach (head) axis (3,), unit, fruit ball -> filaments."""
         return slice(2 * self.n_arm + 10, 2 * self.n_arm + 13)
 
     @property
     def size(self) -> int:
+        """Length of the state vector (2 n_arm + 16)."""
         return 2 * self.n_arm + 16
 
     def state(self, obs: Any) -> np.ndarray:
