@@ -550,3 +550,18 @@ def test_physical_reachability_is_a_subset_of_kinematic():
     assert compared >= 1
     phys.close()
     kin.close()
+
+
+@pytest.mark.slow
+def test_default_perception_env_passes_the_checkers():
+    """The registered defaults (perception with the shipped weights, realistic depth noise)."""
+    from safflower_env.env import shipped_weights_path
+
+    if not os.path.exists(shipped_weights_path()):
+        pytest.skip("no shipped PointSafNet weights")
+    env = gym.make("SafflowerPick-v0", plant_bank_size=2)
+    assert env.unwrapped.config.target_source == "perception"
+    assert _checker_warnings(env) == []
+    _, info = env.reset(seed=0)
+    assert info["target_source"] == "perception" and info["perception_error"] < 0.03
+    env.close()
