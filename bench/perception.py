@@ -1,10 +1,13 @@
 """Benchmark the segmentation networks on this machine; prints JSON.
 
 Per model (cpu profile unless ``--profile paper``) and per grouping backend, in the same run:
-- ``inference_ms``: median latency of one cloud (B=1, 1024 points, eval mode, no grad);
-- ``train_clouds_per_s``: training throughput (forward + backward + Adam step, batch 8 x 1024);
+- ``inference_ms_{median,min}``: latency of one cloud (B=1, 1024 points, eval mode, no grad);
+- ``train_clouds_per_s`` (median step) / ``_best`` (fastest step): training throughput (forward + backward +
+  Adam step, batch 8 x 1024);
 plus ``speedup_fast_vs_torch`` / ``speedup_fast_vs_reference`` (inference), and the whole-cloud
-``Segmenter.predict`` latency for M = 20 000 points (PointSafNet, sampling + network + label propagation).
+``Segmenter.predict`` latency for M = 1024 and 20 000 points (PointSafNet: sampling + network + propagation).
+Backends run round-robin within each round so that load from other processes affects them alike; on a shared
+machine the ``min`` figures are the better estimate of the uncontended cost.
 
 Backends: ``fast`` (fpsample + cKDTree, the CPU default), ``torch`` (plain torch with topk, the GPU path) and
 ``reference`` (the yanx27 PointNet++ formulation: sort-based ball query). Random weights: timing only.
@@ -42,15 +45,26 @@ def _batch(rng: np.random.Generator, b: int, n: int) -> tuple[torch.Tensor, torc
     return torch.from_numpy(normalize_points(np.stack(xs))), torch.from_numpy(np.stack(ys))
 
 
-def _median_s(fn, repeats: int, warmup: int = 2) -> float:
+def _interleaved(fns: dict, repeats: int, warmup: int) -> dict[str, list[float]]:
+    """Run each callable once per round, round-robin, so that load from other processes hits all alike."""
     for _ in range(warmup):
-        fn()
-    times = []
+        for fn in fns.values():
+            fn()
+    times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t)
+    return times
+
+
+def _with_backend(backend: str, fn):
+    def run() -> None:
+        with grouping_backend(backend):
+            fn()
+
+    return run
 
 
 def bench_model(name: str, profile: str, repeats: int, train_steps: int, rng: np.random.Generator) -> dict:
@@ -59,34 +73,49 @@ def bench_model(name: str, profile: str, repeats: int, train_steps: int, rng: np
     x1, _ = _batch(rng, 1, 1024)
     x8, y8 = _batch(rng, 8, 1024)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+
+    def infer() -> None:
+        with torch.inference_mode():
+            model(x1)
+
+    def step() -> None:
+        loss = torch.nn.functional.cross_entropy(model(x8).reshape(-1, 4), y8.reshape(-1))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    model.eval()
+    inf = _interleaved({b: _with_backend(b, infer) for b in BACKENDS}, repeats, warmup=2)
+    model.train()
+    tr = _interleaved({b: _with_backend(b, step) for b in BACKENDS}, train_steps, warmup=1)
     out: dict = {"params": count_parameters(model)}
-    for backend in BACKENDS:
-        with grouping_backend(backend):
-            model.eval()
-            with torch.inference_mode():
-                inf = _median_s(lambda: model(x1), repeats)
-            model.train()
-
-            def step() -> None:
-                loss = torch.nn.functional.cross_entropy(model(x8).reshape(-1, 4), y8.reshape(-1))
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-
-            tr = _median_s(step, train_steps, warmup=1)
-        out[backend] = {"inference_ms": 1000 * inf, "train_step_s": tr, "train_clouds_per_s": 8 / tr}
-    out["speedup_fast_vs_torch"] = out["torch"]["inference_ms"] / out["fast"]["inference_ms"]
-    out["speedup_fast_vs_reference"] = out["reference"]["inference_ms"] / out["fast"]["inference_ms"]
+    for b in BACKENDS:
+        out[b] = {
+            "inference_ms_median": 1000 * statistics.median(inf[b]),
+            "inference_ms_min": 1000 * min(inf[b]),
+            "train_step_s_median": statistics.median(tr[b]),
+            "train_clouds_per_s": 8 / statistics.median(tr[b]),
+            "train_clouds_per_s_best": 8 / min(tr[b]),
+        }
+    for ref in ("torch", "reference"):
+        out[f"speedup_fast_vs_{ref}"] = {
+            stat: out[ref][f"inference_ms_{stat}"] / out["fast"][f"inference_ms_{stat}"]
+            for stat in ("median", "min")
+        }
     return out
 
 
 def bench_segmenter(repeats: int, rng: np.random.Generator) -> dict:
     torch.manual_seed(0)
-    model = build_model("pointsafnet")
-    seg = Segmenter(model, {"name": "pointsafnet", "num_points": 1024})
-    cloud, _ = synthetic_cloud(rng, 20000)
-    t = _median_s(lambda: seg.predict(cloud, np.random.default_rng(0)), repeats)
-    return {"model": "pointsafnet", "m_points": 20000, "num_points": 1024, "predict_ms": 1000 * t}
+    seg = Segmenter(build_model("pointsafnet"), {"name": "pointsafnet", "num_points": 1024})
+    out: dict = {"model": "pointsafnet", "num_points": 1024}
+    for m in (1024, 20000):
+        cloud, _ = synthetic_cloud(rng, m)
+        t = _interleaved({"p": lambda c=cloud: seg.predict(c, np.random.default_rng(0))}, repeats, warmup=2)[
+            "p"
+        ]
+        out[f"predict_ms_m{m}"] = {"median": 1000 * statistics.median(t), "min": 1000 * min(t)}
+    return out
 
 
 def main() -> None:
