@@ -245,11 +245,16 @@ class CloudDataset:
             x = augment(x, rng, self.augment)
         return x, labels[idx]
 
-    def eval_sample(self, i: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Deterministic sample of cloud ``i`` (rng seeded by ``(seed, i)``), never augmented."""
+    def eval_sample(self, i: int, seed: int = 0, normalize: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Deterministic sample of cloud ``i`` (rng seeded by ``(seed, i)``), never augmented.
+
+        Returns:
+            ``(points (N, 6) float32, labels (N,) int64)``; points normalised, or in metres with
+            ``normalize=False``.
+        """
         points, labels = self.cloud(i)
         idx = network_sample(points, self.num_points, self.sampling, np.random.default_rng([seed, i]))
-        return normalize_points(points[idx]), labels[idx]
+        return (normalize_points(points[idx]) if normalize else points[idx]), labels[idx]
 
     def batches(
         self, batch_size: int, rng: np.random.Generator, shuffle: bool = True

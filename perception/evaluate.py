@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import CloudDataset
+from perception.data import CloudDataset, normalize_points
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
 from perception.segment import resolve_weights
@@ -52,23 +52,22 @@ def evaluate_model(
 
     Returns:
         ``(metrics, predictions)``: :func:`perception.metrics.summarize` output plus ``"loss"`` (mean
-        cross-entropy), and, with ``keep_predictions``, one ``(points (N, 6), labels (N,), pred (N,))`` per
-        cloud.
+        cross-entropy), and, with ``keep_predictions``, one ``(points (N, 6) xyz metres + rgb, labels (N,),
+        pred (N,))`` per cloud.
     """
     was_training = model.training
     model.eval()
     device = torch.device(device)
     cms, kept, losses = [], [], []
     for start in range(0, len(dataset), batch_size):
-        xs, ys = zip(
-            *(dataset.eval_sample(i, seed) for i in range(start, min(start + batch_size, len(dataset))))
-        )
-        x = torch.from_numpy(np.stack(xs)).to(device)
+        chunk = range(start, min(start + batch_size, len(dataset)))
+        raw, ys = zip(*(dataset.eval_sample(i, seed, normalize=False) for i in chunk))
+        x = torch.from_numpy(normalize_points(np.stack(raw))).to(device)
         y = torch.from_numpy(np.stack(ys)).to(device)
         logits = model(x)
         losses.append(float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))))
         pred = logits.argmax(-1).cpu().numpy()
-        for xi, yi, pi in zip(xs, ys, pred):
+        for xi, yi, pi in zip(raw, ys, pred):
             cms.append(confusion_matrix(yi, pi, logits.shape[-1]))
             if keep_predictions:
                 kept.append((xi, yi, pi))
@@ -123,7 +122,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", default="test", help="split to evaluate (default: test)")
     parser.add_argument("--json", required=True, help="output JSON file")
     parser.add_argument(
-        "--save-predictions", metavar="PDIR", help="write one .npz per cloud (points, labels, pred)"
+        "--save-predictions",
+        metavar="PDIR",
+        help="write one .npz per cloud: points (N, 6) in metres, labels, pred",
     )
     parser.add_argument("--markdown", action="store_true", help="print a Table-3-style markdown table")
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: as trained)")

@@ -91,6 +91,7 @@ def test_train_resume_eval_cli(data_dir, tmp_path, capsys):
     assert (tmp_path / "eval_confusion.png").is_file()
     saved = np.load(tmp_path / "pred" / "00008.npz")
     assert saved["points"].shape == (256, 6) and saved["pred"].shape == saved["labels"].shape == (256,)
+    assert saved["points"][:, 2].mean() > 0.1  # world metres (plants stand on z = 0), not normalised
     assert main(eval_args) == 0
     assert json.loads(out.read_text()) == res  # deterministic
 
