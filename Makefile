@@ -7,7 +7,10 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights clean
+.PHONY: setup syslibs demo test test-slow lint format bench results weights data clean
+SAFFLOWER := $(VENV)/bin/safflower
+MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
+EPOCHS ?= 8
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
@@ -47,6 +50,21 @@ lint: setup
 format: setup
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
+
+# Data for the shipped weights and the README tables (plants of one split never appear in another; the
+# held-out test sets come from a seed not used for training).
+data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldout_off/meta.json
+data/seg_train/meta.json:
+	$(SAFFLOWER) dataset --out data/seg_train --plants 300 --views 2 --seed 1000 --noise realistic --split all
+data/heldout_%/meta.json:
+	$(SAFFLOWER) dataset --out data/heldout_$* --plants 40 --seed 7000 --noise $* --split test
+
+# Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
+# trains two at a time, one torch thread each). Checkpoints are selected on the validation split.
+weights: $(addprefix weights-,$(MODELS))
+weights-%: setup data/seg_train/meta.json
+	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS) --seed 0 --threads 1
+	cp runs/$*/best.pt assets/weights/$*.pt
 
 bench: setup
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done
