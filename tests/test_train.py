@@ -134,3 +134,19 @@ def test_shipped_pointsafnet_weights_reach_miou(tmp_path):
     out = tmp_path / "e.json"
     assert main(["eval-seg", "--weights", "pointsafnet", "--data", str(data), "--json", str(out)]) == 0
     assert json.loads(out.read_text())["miou"] >= 0.80
+
+
+def test_augmentation_rotates_about_z_and_is_seeded():
+    from perception.data import AugmentConfig, augment
+
+    x = normalize_points(synthetic_cloud(np.random.default_rng(0), 500)[0])
+    cfg = AugmentConfig(scale_range=(1.0, 1.0), jitter_sigma=0.0, brightness=0.0)
+    y = augment(x, np.random.default_rng(1), cfg)
+    np.testing.assert_allclose(y[:, 2], x[:, 2], atol=1e-6)  # rotation about the vertical axis only
+    np.testing.assert_allclose(np.linalg.norm(y[:, :2], axis=1), np.linalg.norm(x[:, :2], axis=1), atol=1e-5)
+    assert not np.allclose(y[:, :2], x[:, :2])
+    a, b = augment(x, np.random.default_rng(2)), augment(x, np.random.default_rng(2))
+    np.testing.assert_array_equal(a, b)
+    assert a[:, 3:].min() >= 0 and a[:, 3:].max() <= 1
+    with pytest.raises(ValueError, match="scale_range"):
+        AugmentConfig(scale_range=(1.2, 0.8))
