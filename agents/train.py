@@ -71,7 +71,8 @@ class TrainConfig:
         gamma: discount factor.
         batch_size: minibatch size.
         buffer_size: replay-buffer capacity (SAC/TD3); None = min(steps, 1e6), capped at 5000 for point clouds
-            (each transition stores two (N, 6) float32 clouds: ~50 kB at N = 1024).
+            (each transition stores two (N, 6) float32 clouds: ~50 kB at N = 1024). A resumed run keeps the
+            capacity of its first part (the buffer is a ring: the oldest transitions are overwritten).
         learning_starts: env steps of random actions before SAC/TD3 updates.
         net_arch: hidden widths of the policy and value networks.
         torch_threads: torch intra-op threads (keep small on shared CPUs).
