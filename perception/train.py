@@ -326,7 +326,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
     parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
     parser.add_argument("--caa-layers", default=None, help="ablation: SA layers with CAA")
-    parser.add_argument("--literal-blocks", action="store_true", help="image-style (order-dependent) blocks")
+    parser.add_argument(
+        "--literal-blocks", action="store_true", help="literal image-style Star/CAA/DSC kernels"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -65,8 +65,9 @@ def test_pointsafnet_placements_and_ablation_switches():
     kinds = [{type(m) for m in sa.modules()} for sa in alt.sa]
     assert DepthwiseSeparable in kinds[0] and StarBlock in kinds[2] and ContextualAnchorAttention in kinds[1]
     lit = build_model("pointsafnet", literal_blocks=True).eval()
-    with torch.no_grad():
-        assert lit(_x(1, 256)).shape == (1, 256, 4)
+    x, perm = _x(1, 256), torch.randperm(256, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():  # canonical grouping order: even the literal port ignores input order
+        torch.testing.assert_close(lit(x[:, perm]), lit(x)[:, perm], atol=1e-4, rtol=1e-4)
     with pytest.raises(ValueError, match="dsc_layers"):
         build_model("pointsafnet", dsc_layers=[4])
     with pytest.raises(ValueError, match="unknown model options"):

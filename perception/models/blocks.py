@@ -4,9 +4,9 @@ Tensors are channels-last. Grouped neighbourhoods are ``(B, S, K, C)`` (S centro
 per-point features are ``(B, S, C)``.
 
 Star Block (StarNet) and Contextual Anchor Attention (PKINet) are image blocks: their 7x7 and strip kernels
-assume neighbouring grid cells are neighbours in space. In a grouped point tensor they are not (the S axis is
-in farthest-point order, the K axis in index order), so a literal port depends on point order. Each block
-therefore has two forms:
+assume neighbouring grid cells are neighbours in space. In a grouped point tensor they are not: the S axis is
+in farthest-point order (consecutive samples are *far* apart by construction) and, in the reference code, the
+K axis is in index order, so a literal port depends on point order. Each block therefore has two forms:
 
 - order-safe (default, ``literal=False``): every spatial kernel is replaced by an operator over point
   neighbourhoods that does not depend on point order: the depthwise kernel becomes a per-channel mix of each
@@ -14,7 +14,9 @@ therefore has two forms:
   becomes a mean over each point's k nearest neighbours and its strip convolutions become per-channel weights
   over the neighbours ranked by distance (:class:`RankedDepthwise`).
 - literal (``literal=True``): the image layers applied to the ``(B, C, K, S)`` / ``(B, C, S, 1)`` tensor as
-  in the original code (kept for comparison; not permutation invariant).
+  in the original code, kept for comparison. With this package's grouping (FPS from a geometric start,
+  distance-sorted neighbours) its output does not change when the input points are permuted, but its kernels
+  still mix centroids that are adjacent only in sampling order, i.e. spatially unrelated ones.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ class NeighbourhoodDepthwise(nn.Module):
 
 
 class LiteralDepthwise(nn.Module):
-    """Image-style depthwise k x k convolution over the (K, S) axes of a grouped tensor (order dependent)."""
+    """Image-style depthwise k x k convolution over the (K, S) axes of a grouped tensor (tensor order)."""
 
     def __init__(self, channels: int, kernel_size: int) -> None:
         super().__init__()

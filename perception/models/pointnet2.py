@@ -165,7 +165,7 @@ class PointNet2Seg(nn.Module):
         dsc_layers: SA layers (1-based) whose MLPs use depth-wise separable layers.
         star_layers: SA layers with a Star Block (between two DSC layers) in each scale's MLP.
         caa_layers: SA layers whose input features are gated by Contextual Anchor Attention.
-        literal_blocks: use the literal image-style Star/CAA/DSC kernels (order dependent) instead of the
+        literal_blocks: use the literal image-style Star/CAA/DSC kernels (mix by tensor order) instead of the
             order-safe adaptation.
         star_expansion: Star Block channel expansion factor.
     """
