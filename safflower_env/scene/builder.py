@@ -482,6 +482,25 @@ def _add_camera(parent: mujoco.MjsBody, name: str, cam: CameraConfig) -> None:
     parent.add_camera(name=name, pos=list(cam.position), quat=cam.quat_mujoco().tolist(), fovy=cam.fovy_deg)
 
 
+def _exact_speedup_flags(model: mujoco.MjModel) -> int:
+    """MuJoCo disable flags that speed up `mj_step` without changing the simulated motion.
+
+    - midphase: the bounding-volume trees only prune geom pairs before the same narrow-phase tests (MuJoCo
+      sorts their contacts into the all-pairs order), so disabling them gives bit-identical contacts; with
+      a few dozen primitive colliders the all-pairs loop is cheaper (measured 3 % of `mj_step`).
+    - gravity, when every moving body is fully gravity-compensated (`gravcomp="1"`, the arm) as a passive
+      force (not through actuators): gravity and its compensation then cancel exactly, so dropping both
+      changes the motion by rounding only (~1e-14) and saves ~8 % of `mj_step`. Scenes with wind joints
+      (heads that sag under gravity) keep gravity.
+    """
+    flags = int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+    moving = model.body_weldid[1:] != 0  # bodies that move relative to the world
+    compensated = model.body_gravcomp[1:] == 1.0
+    if np.all(compensated | ~moving) and not np.any(model.jnt_actgravcomp):
+        flags |= int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    return flags
+
+
 def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) -> Scene:
     """Build and compile a harvesting scene.
 
@@ -573,6 +592,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     )
 
     model = spec.compile()
+    model.opt.disableflags |= _exact_speedup_flags(model)
     data = mujoco.MjData(model)
 
     ngeom = model.ngeom
