@@ -65,6 +65,23 @@ weights: $(addprefix weights-,$(MODELS))
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS) --seed 0 --threads 1
 	cp runs/$*/best.pt assets/weights/$*.pt
+	mkdir -p docs/results/training && cp runs/$*/run.json docs/results/training/$*.json
+
+# README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
+R := docs/results
+results: setup data
+	mkdir -p $(R)
+	$(SAFFLOWER) eval-seg --weights $(foreach m,$(MODELS),assets/weights/$(m).pt) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
+	for v in paper corrected; do \
+	  $(SAFFLOWER) eval-picking --data data/heldout_off --gt-labels --variant $$v --json $(R)/picking_gt_off_$$v.json && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_e2e_realistic_$$v.json --png $(R)/picking_e2e_$$v.png || exit 1; \
+	done
+	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
+	$(PY) bench/dataset.py > $(R)/bench_dataset.json
+	$(PY) bench/perception.py --threads 1 > $(R)/bench_perception.json
+	$(PY) bench/env_step.py --json $(R)/bench_env.json > /dev/null
+	$(PY) bench/readme_tables.py
 
 bench: setup
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done

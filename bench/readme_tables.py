@@ -1,0 +1,294 @@
+"""Write the README's result tables from the JSON files under docs/results/ (made by `make results`).
+
+Every number in README.md between `<!-- BEGIN generated:NAME -->` and `<!-- END generated:NAME -->` comes from
+here; run `python bench/readme_tables.py` (or `make results`) to regenerate them. A missing JSON leaves a
+line saying which command makes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+CLASSES = ("filament", "fruit_ball", "leaf", "stem")
+MODEL_NAMES = {
+    "pointnet": "PointNet",
+    "pointnet2": "PointNet++",
+    "pointnet2_msg": "PointNet++-MSG",
+    "pointsafnet": "PointSafNet",
+}
+
+
+def _load(name: str):
+    path = RESULTS / name
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.2f}"
+
+
+def _ms(x, nd: int = 1) -> str:
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def segmentation() -> str | None:
+    res = _load("segmentation.json")
+    if res is None:
+        return None
+    res = res if isinstance(res, list) else [res]
+    head = ["Model", "Accuracy", *(f"IoU {c}" for c in CLASSES), "mIoU", "mIoU per cloud", "Params"]
+    rows = [
+        [
+            MODEL_NAMES.get(r["model"], r["model"]),
+            _pct(r["accuracy"]),
+            *(_pct(r["iou"].get(c)) for c in CLASSES),
+            f"**{_pct(r['miou'])}**",
+            _pct(r["miou_per_cloud"]),
+            f"{r['params']:,}",
+        ]
+        for r in res
+    ]
+    n = res[0].get("n_clouds")
+    return (
+        _table(head, rows)
+        + f"\n\nPercent, on {n} held-out test clouds (`data/heldout_realistic`, seed 7000, realistic noise; "
+        "trained on seed 1000). mIoU = class mean of IoUs from one confusion matrix over the split; "
+        "mIoU per cloud = mean over clouds of each cloud's class-mean IoU (the paper's likely definition)."
+    )
+
+
+def training() -> str | None:
+    runs = [(m, _load(f"training/{m}.json")) for m in MODEL_NAMES]
+    runs = [(m, r) for m, r in runs if r is not None]
+    if not runs:
+        return None
+    head = [
+        "Model",
+        "Epochs",
+        "Train / val clouds",
+        "Best epoch",
+        "Val mIoU",
+        "Wall time",
+        "Threads",
+        "Params",
+    ]
+    rows = []
+    for m, r in runs:
+        rows.append(
+            [
+                MODEL_NAMES[m],
+                str(r["epochs_run"]),
+                f"{r['n_train']} / {r['n_val']}",
+                str(r["best_epoch"]),
+                _pct(r["best_val_miou"]),
+                f"{r['wall_time_s'] / 60:.1f} min",
+                str(r["machine"]["torch_threads"]),
+                f"{r['params']:,}",
+            ]
+        )
+    mach = runs[0][1]["machine"]
+    return _table(head, rows) + (
+        f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
+        "(`make -j2 weights`), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3, weight decay 1e-4."
+    )
+
+
+def picking() -> str | None:
+    runs = [
+        ("GT labels, noise off", "picking_gt_off"),
+        ("GT labels, realistic noise", "picking_gt_realistic"),
+        ("PointSafNet, realistic noise (end to end)", "picking_e2e_realistic"),
+    ]
+    head = ["Labels, clouds", "Rule", "Heads", "≤ 3 mm", "≤ 5 mm", "≤ 10 mm", "Mean abs err x / y / z (mm)"]
+    head += ["Median (mm)", "p90 (mm)", "False picks", "Not visible"]
+    rows = []
+    for title, stem in runs:
+        for variant in ("paper", "corrected"):
+            r = _load(f"{stem}_{variant}.json")
+            if r is None:
+                continue
+            at = r["success_rate_at"]
+            e = r["mean_abs_error_mm"]
+            rows.append(
+                [
+                    title,
+                    variant,
+                    str(r["n_gt"]),
+                    _pct(at["3mm"]),
+                    f"**{_pct(at['5mm'])}**",
+                    _pct(at["10mm"]),
+                    f"{e['x']:.2f} / {e['y']:.2f} / {e['z']:.2f}",
+                    _ms(r["median_error_mm"], 2),
+                    _ms(r["p90_error_mm"], 2),
+                    str(r["false_picks"]),
+                    str(r["not_visible"]),
+                ]
+            )
+    if not rows:
+        return None
+    return _table(head, rows) + (
+        "\n\nPercent of the visible harvestable heads (≥ 20 filament and ≥ 20 fruit-ball points of the head "
+        "in the cloud) whose picking point is matched (Hungarian) within the radius; 40 held-out plants "
+        "(seed 7000), one camera. `paper` is the paper's rule exactly; `corrected` removes its single-view "
+        "bias (see Picking points)."
+    )
+
+
+def per_stage() -> str | None:
+    r = _load("picking_e2e_realistic_corrected.json")
+    p = _load("picking_e2e_realistic_paper.json")
+    if r is None or p is None:
+        return None
+    head = ["Stage", "Heads", "≤ 5 mm, paper rule", "≤ 5 mm, corrected", "Median err corrected (mm)"]
+    rows = []
+    for stage, s in r["per_stage"].items():
+        ps = p["per_stage"].get(stage, {})
+        rows.append(
+            [
+                stage,
+                str(s.get("n_gt", 0)),
+                _pct(ps.get("success_rate_at", {}).get("5mm")),
+                _pct(s.get("success_rate_at", {}).get("5mm")),
+                _ms(s.get("median_error_mm"), 2),
+            ]
+        )
+    return _table(head, rows) + "\n\nEnd to end (PointSafNet labels, realistic noise), per growth stage."
+
+
+def benches() -> str | None:
+    lines = []
+    plant = _load("bench_plant.json")
+    if plant:
+        for preset in ("potted", "field"):
+            d = plant.get(preset)
+            if d:
+                lines.append(
+                    f"| plant generation ({preset}) | {_ms(d['median_ms'])} ms median wall "
+                    f"({_ms(d['cpu_median_ms'])} ms CPU), {d['faces_median']:,} faces, "
+                    f"{d['heads_mean']:.1f} heads |"
+                )
+    data = _load("bench_dataset.json")
+    if data:
+        lines.append(
+            f"| render one 640×480 RGB-D + segmentation frame | {_ms(data['render_ms_per_frame'])} ms "
+            f"({_ms(data['render_cpu_ms_per_frame'])} ms CPU); "
+            f"depth noise {_ms(data['noise_ms_per_frame'])} ms |"
+        )
+        lines.append(
+            f"| labelled clouds/s, built scene (the env's path), 1 camera | noise on "
+            f"{data['capture_clouds_per_s_noise_on']:.1f}, off {data['capture_clouds_per_s_noise_off']:.1f} |"
+        )
+        lines.append(
+            "| `safflower dataset` clouds/s (plant + scene + render), noise on | 1 view/plant "
+            f"{data['dataset_clouds_per_s_noise_on_views1_workers1']:.1f}, 4 views/plant "
+            f"{data['dataset_clouds_per_s_noise_on_views4_workers1']:.1f} |"
+        )
+    perc = _load("bench_perception.json")
+    if perc:
+        for m, d in perc["models"].items():
+            lines.append(
+                f"| {MODEL_NAMES.get(m, m)} inference, B=1 × 1024 | fast grouping "
+                f"{_ms(d['fast']['inference_ms_median'])} ms, torch grouping "
+                f"{_ms(d['torch']['inference_ms_median'])} ms, reference "
+                f"{_ms(d['reference']['inference_ms_median'])} ms |"
+            )
+    env = _load("bench_env.json")
+    if env:
+        s = env["step"]
+        lines.append(
+            "| SafflowerPick-v0 step (state, oracle) | "
+            f"{s['safflower_state_oracle_steps_per_s']:,.0f} steps/s = "
+            f"{s['ratio_vs_pusher']:.2f}× Pusher-v5 ({s['pusher_v5_steps_per_s']:,.0f}/s), "
+            f"{s['ratio_vs_raw_physics']:.2f}× our raw physics |"
+        )
+        for key, title in (("reset_oracle", "reset, oracle"), ("reset_perception", "reset, perception")):
+            if key in env:
+                lines.append(f"| {title} | {_ms(env[key]['reset_wall_ms']['median'])} ms median |")
+    if not lines:
+        return None
+    return "| measure | result |\n|---|---|\n" + "\n".join(lines)
+
+
+def scripted() -> str | None:
+    rows = []
+    for src in ("oracle", "perception"):
+        r = _load(f"scripted_{src}.json")
+        if r is None:
+            continue
+        c = r["contacts"]
+        mean = {k: sum(v) / max(len(v), 1) for k, v in c.items()}
+        rows.append(
+            [
+                src,
+                str(r["episodes"]),
+                _pct(r["success_rate"]),
+                f"**{_pct(r['harvest_success_rate'])}**",
+                _ms(r["mean_true_error_mm"], 2),
+                _pct(r.get("no_filament_before_neck_rate")),
+                f"{mean.get('filament', 0):.2f} / {mean.get('stem', 0):.2f} / {mean.get('leaf', 0):.2f}",
+                _ms(r["mean_steps"], 1),
+                _ms(r["wall_s"], 1),
+            ]
+        )
+    if not rows:
+        return None
+    head = [
+        "Targets",
+        "Episodes",
+        "Success (vs target)",
+        "Harvest success (vs truth)",
+        "Mean true error (mm)",
+    ]
+    head += [
+        "No filament contact before the neck",
+        "Contacts/episode filament / stem / leaf",
+        "Steps",
+        "Wall (s)",
+    ]
+    return _table(head, rows)
+
+
+SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
+    "segmentation": (segmentation, "make results"),
+    "training": (training, "make -j2 weights"),
+    "picking": (picking, "make results"),
+    "per_stage": (per_stage, "make results"),
+    "benches": (benches, "make results"),
+    "scripted": (scripted, "make results"),
+}
+
+
+def render(readme: str) -> str:
+    """README text with every generated block replaced."""
+    for name, (fn, cmd) in SECTIONS.items():
+        pattern = re.compile(
+            rf"(<!-- BEGIN generated:{name} -->\n).*?(<!-- END generated:{name} -->)", flags=re.DOTALL
+        )
+        body = fn() or f"_Not generated yet: run `{cmd}`._"
+        readme = pattern.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), readme)
+    return readme
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--readme", default=str(ROOT / "README.md"))
+    args = parser.parse_args()
+    path = Path(args.readme)
+    path.write_text(render(path.read_text()))
+    print(f"updated {path}")
+
+
+if __name__ == "__main__":
+    main()
