@@ -260,7 +260,19 @@ def scripted() -> str | None:
     return _table(head, rows)
 
 
+def setup_times() -> str | None:
+    r = _load("setup_times.json")
+    if r is None:
+        return None
+    return (
+        f"On this {r['cpus']}-core machine, from a fresh clone: `make test` {r['make_test_s'] / 60:.1f} min "
+        f"(creating `.venv` and installing included; {r['tests']}), then `make demo` "
+        f"{r['make_demo_after_test_s'] / 60:.1f} min (measured by `bash bench/clean_clone.sh`)."
+    )
+
+
 SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
+    "setup_times": (setup_times, "bash bench/clean_clone.sh"),
     "segmentation": (segmentation, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),
