@@ -13,22 +13,25 @@ Approach geometry (why nearly perpendicular to the head axis, slightly from belo
     `approach_elevation_rad` (default 0.3 rad) above the plane perpendicular to the head axis, i.e. slightly
     from below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
     below the head passes between the blades and the cutter housing stays 6 cm behind the cutting point, on
-    the arm's side. It stops at a standoff point `standoff_m` (12 mm) before the neck, with the open jaw just
-    outside the tuft, and then closes the remaining distance in one stroke (the way a harvester positions
-    and then cuts), so the blades enter the tuft only on the stroke that reaches the neck.
+    the arm's side. Optionally (`standoff_m` > 0) it stops at a standoff point before the neck, with the
+    open jaw just outside a narrow tuft, and closes the remaining distance in one stroke (the way a harvester
+    positions and then cuts).
     When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
     blade plane is perpendicular to it and the picker comes in straight along the tool axis.
-    Measured over 100 oracle episodes (issue 7 report): elevations 0.0 / 0.3 / 0.6 rad with the standoff
-    gave 86 / 86 / 74 % of episodes without a filament contact before the neck, all 100 % harvest success;
-    without the standoff 0.3 rad gave 61 %. The remaining contacts are bloom and wilting heads whose tuft
-    collider is wider than the jaw right above the neck (no straight approach of this cutter avoids them).
+    Measured over 100 oracle episodes (issue 7 report, scene of 05:09 UTC): every variant harvests 100 %;
+    filament contact before the neck is avoided in 22-37 % of episodes (0.3 rad: 33 % direct, 22 % with a
+    12 mm standoff; when only narrow-tufted "opening" heads were reachable, the standoff gave 86 % vs 61 %).
+    Bloom / wilting heads cannot be reached without touching the tuft first: their tuft collider (an
+    ellipsoid with its lower pole at the neck, 20-27 mm radius) already encloses the blades 18-30 mm before
+    the neck along any straight approach of this cutter, more than one 20 mm control step.
 
 Phases:
     1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
        approach direction described above;
-    2. approach: along `d` to the standoff point `target - standoff_m * d`, slowing down near it;
-    3. strike: the remaining `standoff_m` in one command; then hold the picking point (the env ends the
-       episode on success).
+    2. approach (only with `standoff_m` > 0): along `d` to the standoff point `target - standoff_m * d`,
+       slowing down near it;
+    3. strike: straight along `d` to the picking point (at most one full step per control step), then hold
+       it (the env ends the episode on success).
 
 Control is feedback on the measured TCP only (no internal model of the env's command).
 """
@@ -135,7 +138,7 @@ class PickerConfig:
     gain: float = 0.7
     approach_speed: float = 0.5
     slow_radius_m: float = 0.03
-    standoff_m: float = 0.012
+    standoff_m: float = 0.0
     settle_tol_m: float = 0.002
     strike_gain: float = 1.0
     max_approach_steps: int = 20
