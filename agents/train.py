@@ -28,13 +28,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from safflower_env.registration import MAX_EPISODE_STEPS
 
 __all__ = [
     "ALGOS",
+    "GoalToleranceWrapper",
     "TrainConfig",
+    "her_tolerance",
+    "ToleranceSchedule",
     "train",
     "load_model",
     "make_single_env",
@@ -76,6 +81,12 @@ class TrainConfig:
         learning_starts: env steps of random actions before SAC/TD3 updates.
         net_arch: hidden widths of the policy and value networks.
         torch_threads: torch intra-op threads (keep small on shared CPUs).
+        her_tolerance_start_m: HER success-radius curriculum (sparse reward only): the training reward counts
+            a goal as reached within this radius, metres, shrinking geometrically to the env's `tolerance`
+            over the first `her_anneal_fraction` of the steps; None = always the env's tolerance. Success
+            (`is_success`), termination, the logged returns and the evaluations always use the env's own
+            tolerance. In (env tolerance, 0.5].
+        her_anneal_fraction: fraction of `steps` over which the HER radius shrinks, in (0, 1].
     """
 
     algo: str = "sac"
@@ -97,6 +108,8 @@ class TrainConfig:
     learning_starts: int = 1_000
     net_arch: tuple[int, ...] = (128, 128)
     torch_threads: int = 1
+    her_tolerance_start_m: float | None = 0.05
+    her_anneal_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> ValueError:
@@ -134,6 +147,11 @@ class TrainConfig:
                 "learning_starts",
                 f"> max_episode_steps * n_envs = {MAX_EPISODE_STEPS * self.n_envs} with HER",
             )
+        if self.curriculum_active:
+            if not self.env_tolerance < float(self.her_tolerance_start_m) <= 0.5:  # type: ignore[arg-type]
+                raise bad("her_tolerance_start_m", f"None or in ({self.env_tolerance}, 0.5] metres")
+        if not 0.0 < self.her_anneal_fraction <= 1.0:
+            raise bad("her_anneal_fraction", "0 < fraction <= 1")
         for key in ("obs_mode", "target_source", "reward_type"):
             if key in self.env_kwargs:
                 raise ValueError(f"TrainConfig.env_kwargs must not set {key!r}; use the TrainConfig field")
@@ -144,6 +162,20 @@ class TrainConfig:
         if self.her is None:
             return self.algo != "ppo" and self.obs_mode == "goal"
         return bool(self.her)
+
+    @property
+    def env_tolerance(self) -> float:
+        """The env's success radius, metres (`env_kwargs["tolerance"]` or the env default)."""
+        from safflower_env.env_config import EnvConfig
+
+        return float(self.env_kwargs.get("tolerance", EnvConfig().tolerance))
+
+    @property
+    def curriculum_active(self) -> bool:
+        """Whether the HER success-radius curriculum runs (HER, sparse reward, a start radius given)."""
+        return (
+            self.use_her and self.resolved_reward_type == "sparse" and self.her_tolerance_start_m is not None
+        )
 
     @property
     def resolved_reward_type(self) -> str:
@@ -188,19 +220,65 @@ def _make_env(**env_kwargs: Any) -> Any:
     return gym.make(ENV_ID, **env_kwargs)
 
 
+class GoalToleranceWrapper(gym.Wrapper):
+    """Training-only wrapper for the HER curriculum: the sparse goal reward uses a settable success radius.
+
+    `compute_reward(achieved_goal, desired_goal, info)` (what HER relabels with) and the step reward both
+    return `-(|achieved - desired| > tolerance)`; observations, `info` (its `is_success` included) and
+    termination are the wrapped env's.
+
+    Args:
+        env: a goal-observation SafflowerPick-v0 env.
+        tolerance: initial success radius, metres.
+    """
+
+    def __init__(self, env: gym.Env, tolerance: float):
+        super().__init__(env)
+        self.tolerance = float(tolerance)
+
+    def set_tolerance(self, tolerance: float) -> None:
+        """Set the success radius, metres (called by the curriculum callback through `env_method`)."""
+        self.tolerance = float(tolerance)
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        """Sparse reward for (batches of) goals: (..., 3), (..., 3) -> (...) float64, 0 or -1."""
+        diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
+        reward = -(np.linalg.norm(diff, axis=-1) > self.tolerance).astype(np.float64)
+        return float(reward) if reward.ndim == 0 else reward
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, _, terminated, truncated, info = self.env.step(action)
+        reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        return obs, float(reward), terminated, truncated, info
+
+
+def her_tolerance(cfg: TrainConfig, num_timesteps: int) -> float:
+    """The HER success radius of the curriculum after `num_timesteps` env steps, metres."""
+    start, end = float(cfg.her_tolerance_start_m or cfg.env_tolerance), cfg.env_tolerance
+    frac = min(1.0, num_timesteps / max(1.0, cfg.her_anneal_fraction * cfg.steps))
+    return start * (end / start) ** frac
+
+
 def make_single_env(env_kwargs: dict[str, Any]) -> Any:
     """One SafflowerPick-v0 env (with its TimeLimit) for evaluation and demos."""
     return _make_env(**env_kwargs)
 
 
 def _make_vec_env(
-    cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: Path | None, append: bool = False
+    cfg: TrainConfig,
+    n_envs: int,
+    seed: int,
+    monitor_dir: Path | None,
+    append: bool = False,
+    curriculum_start: float | None = None,
 ) -> Any:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     return make_vec_env(
         _make_env,
+        wrapper_class=GoalToleranceWrapper if curriculum_start is not None else None,
+        wrapper_kwargs={"tolerance": curriculum_start} if curriculum_start is not None else None,
         n_envs=n_envs,
         seed=seed,
         monitor_dir=str(monitor_dir) if monitor_dir is not None else None,
@@ -430,7 +508,12 @@ def train(
             raise FileNotFoundError(f"--resume: no checkpoint in {run_dir / 'checkpoints'}")
     config_path.write_text(json.dumps(cfg.to_json(), indent=2) + "\n")
 
-    env = _make_vec_env(cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume)
+    start_tol = (
+        her_tolerance(cfg, _latest_checkpoint(run_dir)[1] if resume else 0) if cfg.curriculum_active else None
+    )
+    env = _make_vec_env(
+        cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume, curriculum_start=start_tol
+    )
     eval_env = _make_vec_env(cfg, 1, cfg.seed + 100_000, None) if cfg.eval_freq else None
     part = len(list((run_dir / "logs").glob("part*"))) if resume else 0
     log_formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
@@ -447,6 +530,8 @@ def train(
             model = _build_model(cfg, env, run_dir)
         model.set_logger(sb3_logger)
         cbs: list[Any] = list(callbacks or [])
+        if cfg.curriculum_active:
+            cbs.append(ToleranceSchedule(cfg))
         if cfg.checkpoint_freq:
             cbs.append(
                 CheckpointCallback(
@@ -490,6 +575,27 @@ def train(
     plot_learning_curve(run_dir)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+class ToleranceSchedule(BaseCallback):
+    """SB3 callback that shrinks the HER success radius of `GoalToleranceWrapper` envs (see `TrainConfig`).
+
+    Args:
+        cfg: the run configuration (start radius, env tolerance, anneal fraction, total steps).
+        every: env-step calls between updates.
+    """
+
+    def __init__(self, cfg: TrainConfig, every: int = 100):
+        super().__init__()
+        self.cfg = cfg
+        self.every = int(every)
+
+    def _on_step(self) -> bool:
+        if self.n_calls == 1 or self.n_calls % self.every == 0:
+            tol = her_tolerance(self.cfg, self.num_timesteps)
+            self.training_env.env_method("set_tolerance", tol)
+            self.logger.record("train/her_tolerance_m", tol)
+        return True
 
 
 def _restore_evaluations(eval_cb: Any, path: Path, resume: bool) -> None:
@@ -573,6 +679,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--net-arch", default=",".join(map(str, d.net_arch)), help="hidden widths, e.g. 128,128"
     )
     parser.add_argument("--threads", type=int, default=d.torch_threads, help="torch threads (default 1)")
+    parser.add_argument(
+        "--her-tolerance-start",
+        type=float,
+        default=d.her_tolerance_start_m,
+        help="HER success-radius curriculum start, metres (sparse reward; default %(default)s; 0 disables)",
+    )
+    parser.add_argument("--her-anneal-fraction", type=float, default=d.her_anneal_fraction)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -624,6 +737,8 @@ def run(args: argparse.Namespace) -> int:
         learning_starts=args.learning_starts,
         net_arch=net_arch,
         torch_threads=args.threads,
+        her_tolerance_start_m=args.her_tolerance_start or None,
+        her_anneal_fraction=args.her_anneal_fraction,
     )
     start = 0
     if args.resume:

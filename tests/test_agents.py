@@ -293,6 +293,34 @@ def test_train_config_validation():
     assert not TrainConfig(algo="ppo").use_her and TrainConfig(algo="ppo").resolved_reward_type == "dense"
 
 
+def test_her_tolerance_curriculum_schedule_and_wrapper():
+    from agents.train import GoalToleranceWrapper, TrainConfig, her_tolerance
+
+    cfg = TrainConfig(steps=1000, her_tolerance_start_m=0.04, her_anneal_fraction=0.5)
+    assert cfg.curriculum_active and cfg.env_tolerance == 0.005
+    tols = [her_tolerance(cfg, t) for t in (0, 100, 250, 499, 500, 900)]
+    assert math.isclose(tols[0], 0.04) and math.isclose(tols[4], 0.005) and math.isclose(tols[5], 0.005)
+    assert all(a > b for a, b in zip(tols[:4], tols[1:5])), "the radius shrinks monotonically"
+    assert not TrainConfig(her_tolerance_start_m=None).curriculum_active
+    assert not TrainConfig(reward_type="dense").curriculum_active
+    with pytest.raises(ValueError, match="her_tolerance_start_m"):
+        TrainConfig(her_tolerance_start_m=0.004)  # must be wider than the env tolerance
+
+    env = GoalToleranceWrapper(
+        gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", **ORACLE), 0.05
+    )
+    obs, _ = env.reset(seed=0)
+    ag = obs["desired_goal"] + np.array([[0.0, 0.0, 0.03], [0.0, 0.0, 0.07]])
+    np.testing.assert_array_equal(env.compute_reward(ag, obs["desired_goal"][None], None), [0.0, -1.0])
+    env.set_tolerance(0.02)
+    np.testing.assert_array_equal(env.compute_reward(ag, obs["desired_goal"][None], None), [-1.0, -1.0])
+    for _ in range(5):
+        obs, reward, _, _, info = env.step(env.action_space.sample())
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)  # HER invariant
+        assert info["is_success"] == (info["distance"] <= 0.005)  # success stays the env's
+    env.close()
+
+
 def test_resume_without_a_run_fails_clearly(tmp_path):
     from agents import train
 
