@@ -89,6 +89,56 @@ def _joint_ids(model: mujoco.MjModel, joints: list[str] | list[int]) -> np.ndarr
     return np.asarray(ids, dtype=np.int64)
 
 
+def _kinematic_chain(
+    model: mujoco.MjModel, site_id: int, joint_ids: np.ndarray
+) -> tuple[mujoco.MjModel, int, np.ndarray] | None:
+    """A model of only the bodies from the world to `site_id`'s body, with the same body frames, joints and
+    site, for forward kinematics and Jacobians; None when that chain has joints other than `joint_ids`
+    (their reference positions would have to be kept) or lacks one of them.
+
+    Returns:
+        (chain model, its site id, its joint ids in the order of `joint_ids`).
+    """
+    chain = []
+    b = int(model.site_bodyid[site_id])
+    while b > 0:
+        chain.append(b)
+        b = int(model.body_parentid[b])
+    chain.reverse()
+    wanted = [int(j) for j in joint_ids]
+    on_chain = [
+        j for bb in chain for j in range(model.body_jntadr[bb], model.body_jntadr[bb] + model.body_jntnum[bb])
+    ]
+    if sorted(on_chain) != sorted(wanted) or len(set(wanted)) != len(wanted):
+        return None
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    parent = spec.worldbody
+    names: dict[int, str] = {}
+    for bb in chain:
+        body = parent.add_body(
+            name=f"b{bb}", pos=model.body_pos[bb].tolist(), quat=model.body_quat[bb].tolist()
+        )
+        # Inertia only makes the compiler accept moving bodies; kinematics and Jacobians do not use it.
+        body.mass = 1.0
+        body.inertia = [1e-3, 1e-3, 1e-3]
+        body.explicitinertial = True
+        for j in range(model.body_jntadr[bb], model.body_jntadr[bb] + model.body_jntnum[bb]):
+            names[j] = f"j{j}"
+            body.add_joint(
+                name=names[j],
+                type=mujoco.mjtJoint(int(model.jnt_type[j])),
+                axis=model.jnt_axis[j].tolist(),
+                pos=model.jnt_pos[j].tolist(),
+                ref=float(model.qpos0[model.jnt_qposadr[j]]),
+            )
+        parent = body
+    parent.add_site(name="tcp", pos=model.site_pos[site_id].tolist(), quat=model.site_quat[site_id].tolist())
+    km = spec.compile()
+    kin_joints = np.array([km.joint(names[j]).id for j in wanted], dtype=np.int64)
+    return km, km.site("tcp").id, kin_joints
+
+
 class TcpController:
     """Damped-least-squares IK for a TCP site driven by a set of 1-DoF arm joints.
 
@@ -119,11 +169,22 @@ class TcpController:
         rng = model.jnt_range[self.joint_ids].astype(np.float64)
         self.lower = np.where(limited, rng[:, 0], -np.inf)
         self.upper = np.where(limited, rng[:, 1], np.inf)
-        self._data = mujoco.MjData(model)
         n = len(self.joint_ids)
         self.n = n
-        nv = model.nv
+        # Scratch kinematics: a copy of just the kinematic chain from the world to the TCP (no geoms, no
+        # other bodies) when the chain's joints are exactly the driven ones, so each IK evaluation pays for
+        # ~10 bodies instead of the whole scene; otherwise the full model (other joints stay at qpos0).
+        chain = _kinematic_chain(model, sid, self.joint_ids)
+        if chain is not None:
+            self._kin_model, self._kin_site, kin_joints = chain
+        else:
+            self._kin_model, self._kin_site, kin_joints = model, sid, self.joint_ids
+        km = self._kin_model
+        self._data = mujoco.MjData(km)
         d = self._data
+        kq = km.jnt_qposadr[kin_joints].astype(np.int64)
+        kd = km.jnt_dofadr[kin_joints].astype(np.int64)
+        nv = km.nv
         # Fixed-memory views: MuJoCo writes into these buffers in place, so the views stay current.
         self._jac = np.zeros((6, nv))
         self._jacp, self._jacr = self._jac[:3], self._jac[3:]
@@ -139,17 +200,17 @@ class TcpController:
         self._err_pos, self._err_rot = self._err[:3], self._err[3:]
         self._quat = np.zeros(4)
         self._vel = np.zeros(3)
-        self._xpos = d.site_xpos[sid]
-        self._xmat = d.site_xmat[sid]
-        contiguous = n == 1 or bool(np.all(np.diff(self.dadr) == 1))
-        self._dsel: slice | np.ndarray = (
-            slice(int(self.dadr[0]), int(self.dadr[0]) + n) if contiguous else self.dadr
-        )
-        qcontig = n == 1 or bool(np.all(np.diff(self.qadr) == 1))
-        self._qsel: slice | np.ndarray = (
-            slice(int(self.qadr[0]), int(self.qadr[0]) + n) if qcontig else self.qadr
-        )
+        self._xpos = d.site_xpos[self._kin_site]
+        self._xmat = d.site_xmat[self._kin_site]
+        contiguous = n == 1 or bool(np.all(np.diff(kd) == 1))
+        self._dsel: slice | np.ndarray = slice(int(kd[0]), int(kd[0]) + n) if contiguous else kd
         self._max_step = float(self.config.max_step_rad)
+        # The scratch qpos written by `_fk_jac`: a view of the chain's contiguous block (`[:]` into it) or
+        # the whole vector with an index array.
+        if n == 1 or bool(np.all(np.diff(kq) == 1)):
+            self._q_v, self._qsel_v = d.qpos[int(kq[0]) : int(kq[0]) + n], slice(None)
+        else:
+            self._q_v, self._qsel_v = d.qpos, kq
 
     @property
     def num_joints(self) -> int:
@@ -162,18 +223,17 @@ class TcpController:
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose at joint angles `q` (n,): position (3,) metres and rotation matrix (3, 3), world frame."""
-        d = self._data
-        d.qpos[self._qsel] = q
-        mujoco.mj_kinematics(self.model, d)
+        self._q_v[self._qsel_v] = q
+        mujoco.mj_kinematics(self._kin_model, self._data)
         return self._xpos.copy(), self._xmat.reshape(3, 3).copy()
 
     def _fk_jac(self, q: np.ndarray) -> None:
         """Forward kinematics at `q` and the (6, nv) site Jacobian (columns of other joints are zero)."""
-        d = self._data
-        d.qpos[self._qsel] = q
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
-        mujoco.mj_jacSite(self.model, d, self._jacp, self._jacr, self.site_id)
+        self._q_v[self._qsel_v] = q
+        m, d = self._kin_model, self._data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._kin_site)
 
     def _rot_error(self, target_quat: np.ndarray) -> None:
         """Write into `_err_rot` the world-frame rotation vector from the TCP orientation to `target_quat`."""
@@ -214,17 +274,36 @@ class TcpController:
         Returns:
             (n,) new joint targets (radians, within the joint limits) and the (3,) target actually used.
         """
-        self._fk_jac(q_cmd)
+        # The step loop's hot path: `_fk_jac`, `_rot_error` and `_dls` inlined (same operations).
+        m, d, xpos, xmat, jac = self._kin_model, self._data, self._xpos, self._xmat, self._jac
+        self._q_v[self._qsel_v] = q_cmd
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._kin_site)
         ep = self._err_pos
-        np.subtract(target_pos, self._xpos, out=ep)
+        np.subtract(target_pos, xpos, out=ep)
         ex, ey, ez = ep.tolist()
         norm = math.sqrt(ex * ex + ey * ey + ez * ez)
         if norm > max_err_m:
             ep *= max_err_m / norm
-            target_pos = self._xpos + ep
-        self._rot_error(hold_quat)
-        q = q_cmd + self._dls()
-        return np.minimum(np.maximum(q, self.lower, out=q), self.upper, out=q), target_pos
+            target_pos = xpos + ep
+        quat, vel = self._quat, self._vel
+        mujoco.mju_mat2Quat(quat, xmat)
+        mujoco.mju_subQuat(vel, hold_quat, quat)
+        mujoco.mju_mulMatVec3(self._err_rot, xmat, vel)
+        jjt, y, dq = self._jjt, self._y, self._dq
+        mujoco.mju_mulMatMatT(jjt, jac, jac)
+        np.add(jjt, self._damp, out=jjt)
+        mujoco.mju_cholFactor(jjt, 0.0)
+        mujoco.mju_cholSolve(y, jjt, self._err)
+        mujoco.mju_mulMatTVec(dq, jac, y)
+        step = dq[self._dsel]
+        mx = max(map(abs, step.tolist()))
+        if mx > self._max_step:
+            step = step * (self._max_step / mx)
+        q = q_cmd + step
+        np.maximum(q, self.lower, out=q)
+        return np.minimum(q, self.upper, out=q), target_pos
 
     @property
     def last_tcp_pos(self) -> np.ndarray:

@@ -42,6 +42,9 @@ _BAD_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
 )
+_BAD_WARN_SLICE = slice(min(_BAD_WARNINGS), max(_BAD_WARNINGS) + 1)
+"""The bad-state warnings are adjacent in `mjtWarning`, so the step loop checks one view of three counters."""
+assert _BAD_WARN_SLICE.stop - _BAD_WARN_SLICE.start == len(_BAD_WARNINGS)
 _TERM_ORDER = ("distance", "filament", "stem", "leaf", "success")
 _ORGANS = ("filament", "fruit_ball", "stem", "leaf")
 
@@ -107,9 +110,10 @@ class BankEntry:
             actuator indices; tcp_site, key_id: TCP site and `arm/home` keyframe ids; home_q: (6,) home
             joint angles; hold_quat: (4,) TCP orientation held by `ee_delta`; frame_skip: physics steps per
             control step; arm_geom: (ngeom,) bool; geom_organ: (ngeom,) organ class (-1: not a plant, and
-            arm geoms); heads: plant 0's `Head`s; candidates: its `ReachableHead`s; n_harvestable: its
-            harvestable head count; wind_bodies: head body ids swayed by wind; build_s: seconds per build
-            stage.
+            arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of an
+            arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s; candidates:
+            its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
+            swayed by wind; build_s: seconds per build stage.
     """
 
     index: int
@@ -127,6 +131,7 @@ class BankEntry:
     frame_skip: int
     arm_geom: np.ndarray
     geom_organ: np.ndarray
+    contact_organ: np.ndarray
     heads: list[Any]
     candidates: list[ReachableHead]
     n_harvestable: int
@@ -293,6 +298,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self.state_dim = state_dim
         n_act = 3 if cfg.control == "ee_delta" else self.n_arm
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        self._act_shape = (n_act,)
         n = self.n_arm
         hi = np.concatenate(
             [
@@ -468,6 +474,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             frame_skip=self.frame_skip,
             arm_geom=arm_geom,
             geom_organ=geom_organ,
+            contact_organ=_contact_organ_table(arm_geom, geom_organ),
             heads=heads,
             candidates=candidates,
             n_harvestable=n_harv,
@@ -617,21 +624,24 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._true_point = np.array(true_point, dtype=np.float64)
         self._target_offset = self._target - self._true_point
         self._axis = np.asarray(axis, dtype=np.float64) / max(float(np.linalg.norm(axis)), 1e-12)
-        self._target_l = self._target.tolist()
         self._true_l = self._true_point.tolist()
         n = self.n_arm
         k = 2 * n
-        template = np.zeros(self.state_dim)
-        template[k + 7 : k + 10] = self._target
-        template[k + 10 : k + 13] = self._axis
-        self._template = template
+        # The state is assembled in `buf` through fixed views (target and axis are written once here) and
+        # returned as a clipped copy.
+        buf = np.zeros(self.state_dim)
+        buf[k + 7 : k + 10] = self._target
+        buf[k + 10 : k + 13] = self._axis
+        self._buf = buf
+        self._b_q, self._b_v, self._b_p = buf[:n], buf[n:k], buf[k : k + 3]
+        self._b_quat, self._b_diff = buf[k + 3 : k + 7], buf[k + 13 : k + 16]
         qs, ds = _as_slice(entry.qadr, "qpos"), _as_slice(entry.dadr, "dof")
         self._qpos_v = d.qpos[qs]
         self._qvel_v = d.qvel[ds]
         self._tcp_v = d.site_xpos[entry.tcp_site]
         self._tcp_mat_v = d.site_xmat[entry.tcp_site]
         self._ctrl_v = d.ctrl[_as_slice(entry.act, "actuator")]
-        self._sl = (slice(0, n), slice(n, k), slice(k, k + 3), slice(k + 3, k + 7), slice(k + 13, k + 16))
+        self._bad_warn_v = d.warning.number[_BAD_WARN_SLICE]
 
     # ------------------------------------------------------------------ perception
     def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
@@ -752,18 +762,18 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             raise RuntimeError("call reset() before step()")
         cfg = self.config
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
-        sq = float(a @ a)
-        if not math.isfinite(sq):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}; the policy output is invalid")
-        if sq > 1.0:  # some |a_i| may exceed 1 (sq <= 1 implies all are within [-1, 1])
+        if a.shape != self._act_shape:
+            raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}")
+        vals = a.tolist()
+        if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
+            raise ValueError(f"action contains NaN or inf: {vals}; the policy output is invalid")
+        if min(vals) < -1.0 or max(vals) > 1.0:
             a = np.minimum(np.maximum(a, -1.0), 1.0)
         if self._ee:
             step_m = cfg.max_ee_step_m
-            self._q_cmd, self._p_des = entry.ctrl.track_step(
-                self._q_cmd, self._p_des + a * step_m, entry.hold_quat, step_m
-            )
+            target = a * step_m
+            target += self._p_des
+            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, entry.hold_quat, step_m)
         else:
             self._q_cmd = entry.ctrl.clip(self._q_cmd + a * cfg.max_joint_step_rad)
         self._ctrl_v[:] = self._q_cmd
@@ -774,8 +784,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._steps += 1
 
         unstable = False
-        w = d.warning.number.tolist()
-        if w[_BAD_WARNINGS[0]] or w[_BAD_WARNINGS[1]] or w[_BAD_WARNINGS[2]]:
+        bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
+        if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
         if self._wind_on:
             site = d.site_xpos[self._cand.site_id]
@@ -841,32 +851,29 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """Arm contacts per plant organ at the end of the step (counts of contact points)."""
         d = entry.data
         geom = d.contact.geom[: d.ncon]
-        g1, g2 = geom[:, 0], geom[:, 1]
-        arm1, arm2 = entry.arm_geom[g1], entry.arm_geom[g2]
-        organ = np.where(arm1, entry.geom_organ[g2], np.where(arm2, entry.geom_organ[g1], -1))
-        counts = np.bincount(organ[organ >= 0], minlength=4)
+        pair = geom[:, 0] * entry.model.ngeom + geom[:, 1]
+        counts = np.bincount(entry.contact_organ[pair], minlength=5).tolist()
         return {
-            "filament": int(counts[FILAMENT]),
-            "fruit_ball": int(counts[FRUIT_BALL]),
-            "stem": int(counts[STEM]),
-            "leaf": int(counts[LEAF]),
+            "filament": counts[FILAMENT + 1],
+            "fruit_ball": counts[FRUIT_BALL + 1],
+            "stem": counts[STEM + 1],
+            "leaf": counts[LEAF + 1],
         }
 
     def _state(self) -> tuple[np.ndarray, float, float]:
         """The state vector (a new array), the TCP-target distance and the TCP-true-point distance, metres."""
-        st = self._template.copy()
-        s_q, s_v, s_p, s_quat, s_diff = self._sl
-        st[s_q] = self._qpos_v
-        st[s_v] = self._qvel_v
-        st[s_p] = self._tcp_v
-        mujoco.mju_mat2Quat(st[s_quat], self._tcp_mat_v)
-        diff = st[s_diff]
-        np.subtract(self._tcp_v, self._target, out=diff)
+        self._b_q[:] = self._qpos_v
+        self._b_v[:] = self._qvel_v
+        tcp = self._b_p
+        tcp[:] = self._tcp_v
+        mujoco.mju_mat2Quat(self._b_quat, self._tcp_mat_v)
+        diff = self._b_diff
+        np.subtract(tcp, self._target, out=diff)
         dx, dy, dz = diff.tolist()
-        px, py, pz = self._tcp_v.tolist()
+        px, py, pz = tcp.tolist()
         tx, ty, tz = self._true_l
         px, py, pz = px - tx, py - ty, pz - tz
-        np.maximum(st, self._state_lo, out=st)
+        st = np.maximum(self._buf, self._state_lo)
         np.minimum(st, self._state_hi, out=st)
         # Same operation order as `goal_distance`, so compute_reward reproduces the step reward exactly.
         return st, math.sqrt(dx * dx + dy * dy + dz * dz), math.sqrt(px * px + py * py + pz * pz)
@@ -1015,6 +1022,17 @@ _MAX_TIMESTEP = 0.01
 """Index of the target plant in a scene (the middle one of a row)."""
 _ROW_PLANTS = 5
 """Plants in a "row" scene: the target plant and its neighbours."""
+
+
+def _contact_organ_table(arm_geom: np.ndarray, geom_organ: np.ndarray) -> np.ndarray:
+    """(ngeom * ngeom,) int8 lookup for contact pairs (g1 * ngeom + g2): 1 + the organ class of the plant
+    geom when exactly one geom is on the arm and the other is a plant geom, else 0."""
+    arm = np.asarray(arm_geom, dtype=bool)
+    organ1 = np.asarray(geom_organ, dtype=np.int64) + 1  # 0: not a plant geom (arm geoms are -1 already)
+    first = arm[:, None] & ~arm[None, :]  # g1 on the arm: the organ of g2
+    second = ~arm[:, None] & arm[None, :]  # g2 on the arm: the organ of g1
+    table = np.where(first, organ1[None, :], np.where(second, organ1[:, None], 0))
+    return table.astype(np.int8).ravel()
 
 
 def _contact_terms(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
