@@ -565,3 +565,98 @@ def test_default_perception_env_passes_the_checkers():
     _, info = env.reset(seed=0)
     assert info["target_source"] == "perception" and info["perception_error"] < 0.03
     env.close()
+
+
+# ----------------------------------------------------------------------------- step-loop speedups
+def test_ik_chain_model_matches_the_full_scene_kinematics():
+    env = make(wind=True)  # wind joints: the scene has dofs the arm chain does not
+    env.reset(seed=0)
+    entry = env.unwrapped._entry
+    m = entry.model
+    ctrl = entry.ctrl
+    assert ctrl._kin_model.nv == 6 < m.nv and ctrl._kin_model.ngeom == 0
+    d = mujoco.MjData(m)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(-3.0, 3.0, 6)
+        d.qpos[:] = m.qpos0
+        d.qpos[entry.qadr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, entry.tcp_site)
+        pos, mat = ctrl.forward(q)
+        np.testing.assert_array_equal(pos, d.site_xpos[entry.tcp_site])
+        np.testing.assert_array_equal(mat.ravel(), d.site_xmat[entry.tcp_site])
+        ctrl._fk_jac(q)
+        full = np.vstack([jacp, jacr])[:, entry.dadr]
+        np.testing.assert_allclose(ctrl._jac[:, ctrl._dsel], full, rtol=0, atol=1e-12)
+    env.close()
+
+
+def _rollout(env, seed, steps=60):
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    obs = []
+    for _ in range(steps):
+        o, *_ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        obs.append(o)
+    return np.array(obs)
+
+
+def test_exact_speedup_flags_leave_the_motion_unchanged():
+    from safflower_env.scene import builder
+
+    base = make()
+    base.reset(seed=0)
+    flags = base.unwrapped._entry.model.opt.disableflags
+    midphase, gravity = int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE), int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    assert flags & midphase and flags & gravity  # every moving body (the arm) is gravity-compensated
+    ref = _rollout(base, 3)
+    for off, atol in ((midphase, 0.0), (gravity, 1e-9)):
+        env = make()
+        env.reset(seed=0)
+        for i in range(env.unwrapped.config.plant_bank_size):
+            env.unwrapped.bank_entry(i).model.opt.disableflags &= ~off  # back to MuJoCo's default
+        np.testing.assert_allclose(_rollout(env, 3), ref, rtol=0, atol=atol)
+        env.close()
+    base.close()
+    # Heads on wind joints are not compensated: their scene keeps gravity.
+    windy = make(wind=True)
+    windy.reset(seed=0)
+    assert not windy.unwrapped._entry.model.opt.disableflags & gravity
+    assert builder._exact_speedup_flags(windy.unwrapped._entry.model) == midphase
+    windy.close()
+
+
+def test_contact_counts_match_a_per_contact_classification():
+    env = make(tolerance=0.001, terminate_on_success=False)
+    obs, _ = env.reset(seed=1)
+    u = env.unwrapped
+    step = u.config.max_ee_step_m
+    seen = 0
+    for _ in range(60):  # straight into the head: the cutter brushes florets and the fruit ball
+        action = np.clip((obs[19:22] - obs[12:15]) / step + np.array([0.0, 0.0, 0.3]), -1, 1)
+        obs, _, _, _, info = env.step(action.astype(np.float32))
+        entry, d = u._entry, u._entry.data
+        want = dict.fromkeys(("filament", "fruit_ball", "stem", "leaf"), 0)
+        names = {0: "filament", 1: "fruit_ball", 2: "leaf", 3: "stem"}
+        for g1, g2 in d.contact.geom[: d.ncon]:
+            for arm_g, other in ((g1, g2), (g2, g1)):
+                if entry.arm_geom[arm_g] and not entry.arm_geom[other] and entry.geom_organ[other] >= 0:
+                    want[names[int(entry.geom_organ[other])]] += 1
+        assert info["contacts"] == want
+        seen += sum(want.values())
+    assert seen > 0  # the rollout did touch the plant
+    env.close()
+
+
+def test_large_finite_actions_are_clipped_not_rejected():
+    a, b = make(), make()
+    a.reset(seed=2)
+    b.reset(seed=2)
+    oa, *_ = a.step(np.array([1e308, -1e308, 0.5]))  # a @ a overflows, yet every entry is finite
+    ob, *_ = b.step(np.array([1.0, -1.0, 0.5]))
+    np.testing.assert_array_equal(oa, ob)
+    a.close()
+    b.close()
