@@ -1,7 +1,7 @@
 """Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5, the raw physics limit, the
 reset time per stage (oracle and perception), head reachability, and random / straight-line baselines.
 
-    python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20]
+    python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
 
 Prints one JSON object (and writes it to OUT). Step rates come from Gymnasium's `benchmark_step` (which
 samples actions and resets inside the timed loop) with the env made by `gym.make`, so both envs pay the same
@@ -76,6 +76,39 @@ def presampled_rate(env: gym.Env, duration: float, seed: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def per_call_us(env: gym.Env, pusher: gym.Env, repeats: int = 5, n: int = 2000) -> dict[str, float]:
+    """Isolated per-call costs, microseconds (min over `repeats` loops of `n` calls): action sampling, the
+    unwrapped step (with presampled actions), its IK update and state assembly, and the same for Pusher."""
+    u, pu = env.unwrapped, pusher.unwrapped
+    u.reset(seed=0)
+    pu.reset(seed=0)
+    acts = [env.action_space.sample() for _ in range(256)]
+    pacts = [pusher.action_space.sample() for _ in range(256)]
+    entry = u.bank_entry(0)
+    q, p = entry.home_q.copy(), u._p_des.copy()
+
+    def saff_step(i: int) -> None:
+        if u.step(acts[i & 255])[2]:
+            u.reset()
+
+    calls = {
+        "safflower_sample": lambda i: env.action_space.sample(),
+        "safflower_step_unwrapped": saff_step,
+        "safflower_ik_track_step": lambda i: entry.ctrl.track_step(q, p, entry.hold_quat, 0.02),
+        "safflower_state": lambda i: u._state(),
+        "pusher_sample": lambda i: pusher.action_space.sample(),
+        "pusher_step_unwrapped": lambda i: pu.step(pacts[i & 255]),
+    }
+    best = dict.fromkeys(calls, float("inf"))
+    for _ in range(repeats):
+        for name, fn in calls.items():
+            t0 = time.perf_counter()
+            for i in range(n):
+                fn(i)
+            best[name] = min(best[name], (time.perf_counter() - t0) / n)
+    return {k: round(v * 1e6, 2) for k, v in best.items()}
+
+
 def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     """Interleaved short runs (`duration / 4` s each, `rounds` x 4 of them) so that every env sees the same
     machine load; rates are medians over the runs and ratios medians of the per-run ratios."""
@@ -101,6 +134,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["joint"].append(benchmark_step(joint, target_duration=chunk, seed=r))  # type: ignore[arg-type]
         runs["saff_pre"].append(presampled_rate(saff, chunk, r))
         runs["pusher_pre"].append(presampled_rate(pusher, chunk, r))
+    calls = per_call_us(saff, pusher)
     for env in (saff, joint, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
@@ -123,6 +157,9 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "ratio_vs_pusher": ratio("saff_pre", "pusher_pre"),
             "ratio_vs_raw_physics": ratio("saff_pre", "raw"),
         },
+        "per_call_us_min": calls,
+        "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),
+        "pusher_raw_mj_step_us_per_control_step": round(1e6 / med["pusher_raw"], 2),
         "runs": 4 * rounds,
         "run_s": chunk,
         "frame_skip": entry.frame_skip,
@@ -234,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reach-plants", type=int, default=32, help="plants for the reachability count")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads for the network")
     parser.add_argument("--skip-perception", action="store_true")
+    parser.add_argument("--step-only", action="store_true", help="only the step rates (about 25 s)")
     args = parser.parse_args(argv)
 
     import torch
@@ -242,6 +280,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     result: dict[str, object] = {"env": ENV_ID, "machine_note": "2-core shared CPU; rates vary with load"}
     result["step"] = step_rates(args.bank, args.duration, args.rounds)
+    if args.step_only:
+        return _emit(result, t0, args.json)
     result["init"] = init_rate(args.bank, args.duration)
     result["reset_oracle"] = reset_times(args.bank, args.resets, target_source="oracle")
     if not args.skip_perception:
@@ -279,12 +319,17 @@ def main(argv: list[str] | None = None) -> int:
             result["reset_perception_gt_labels_noise_realistic"] = res
     result["reachability"] = reachability(args.reach_plants)
     result["baselines"] = baselines(args.episodes, args.bank)
+    return _emit(result, t0, args.json)
+
+
+def _emit(result: dict[str, object], t0: float, path: Path | None) -> int:
+    """Print the result as JSON (and write it to `path`)."""
     result["wall_s"] = round(time.perf_counter() - t0, 1)
     text = json.dumps(result, indent=2)
     print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text + "\n")
     return 0
 
 
