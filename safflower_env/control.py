@@ -3,7 +3,9 @@
 The controller works on a private scratch `MjData` so that it can evaluate forward kinematics at the
 commanded joint targets (not the measured, lagging joint angles): commands do not wind up while the position
 actuators track, and a zero action holds the arm still. Only the arm's own joints move; every other joint of
-the model (plant wind joints) stays at its reference position in the scratch data.
+the model (plant wind joints) stays at its reference position in the scratch data. The scratch data belongs
+to a geometry-free copy of the kinematic chain from the world to the TCP (same body frames and joints, FK
+bit-identical to the scene's), so one IK update costs ~10 bodies of kinematics instead of the whole scene.
 """
 
 from __future__ import annotations
