@@ -3,7 +3,8 @@
 Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--out` (default `demo_out`):
 
 * `demo.mp4` — the human render camera (`render_cam`) at 320x240, 20 fps, with the target picking point
-  (red ring) and the ground-truth picking point (green cross) projected onto every frame, and a status line;
+  (red ring) and the ground-truth picking point (green cross) projected onto every frame, a zoomed inset
+  around the picking point and a status line; `demo_frame.png` — the frame of episode 0's cut (README still);
 * `perception.png` — the first episode's sensed cloud coloured by organ (predicted by PointSafNet when the
   shipped weights exist, else the ground-truth labels, said in the title), with the picking points and the
   fruit-ball OBBs of `perception.picking.find_picking_points`, and the true picking points;
@@ -292,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
             ffmpeg_log_level="error",
         )
     rng = np.random.default_rng(args.seed)
+    stills: dict[str, Any] = {}
     results = []
     perception_meta: dict[str, Any] = {}
     try:
@@ -323,14 +325,15 @@ def run(args: argparse.Namespace) -> int:
                     f"ep {ep} step {state['step']:3d}  d={1000 * info.get('distance', np.nan):5.1f} mm  "
                     f"fil {c.get('filament', 0)} stem {c.get('stem', 0)} leaf {c.get('leaf', 0)}"
                 )
-                writer.append_data(
-                    draw_markers(
-                        frame,
-                        px[0] if px is not None else None,
-                        px[1] if px is not None and state["true"] is not None else None,
-                        text,
-                    )
+                annotated = draw_markers(
+                    frame,
+                    px[0] if px is not None else None,
+                    px[1] if px is not None and state["true"] is not None else None,
+                    text,
                 )
+                writer.append_data(annotated)
+                if ep == 0 and not stills.get("cut"):  # README still: episode 0 at its cut (or last) step
+                    stills["frame"], stills["cut"] = annotated, bool(info.get("is_success"))
                 state["step"] += 1
 
             res = run_episode(env, picker, seed=args.seed + ep, on_step=on_step)
@@ -338,6 +341,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if writer is not None:
             writer.close()
+            if "frame" in stills:
+                imageio.imwrite(out / "demo_frame.png", stills["frame"])
         env.close()
     wall = time.perf_counter() - t0
     full = summarize(results, wall_s=wall)
@@ -360,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
     }
     print(f"demo: {brief}")
     if writer is not None:
-        print(f"wrote {out / 'demo.mp4'}")
+        print(f"wrote {out / 'demo.mp4'} and {out / 'demo_frame.png'}")
     print(f"wrote {out / 'perception.png'}")
     print(f"wrote {json_path}")
     return 0

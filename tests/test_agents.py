@@ -336,7 +336,7 @@ def test_demo_one_episode_writes_all_files(tmp_path):
     out = tmp_path / "demo"
     args = _parse(demo, ["--episodes", "1", "--out", str(out), "--target-source", "oracle"])
     assert demo.run(args) == 0
-    for name in ("demo.mp4", "perception.png", "summary.json"):
+    for name in ("demo.mp4", "demo_frame.png", "perception.png", "summary.json"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
     for key in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm", "contacts"):
