@@ -660,3 +660,22 @@ def test_large_finite_actions_are_clipped_not_rejected():
     np.testing.assert_array_equal(oa, ob)
     a.close()
     b.close()
+
+
+def test_action_space_samples_are_bit_identical_to_gymnasium_box():
+    from gymnasium import spaces
+
+    for control in ("ee_delta", "joint_delta"):
+        env = make(control=control)
+        space = env.action_space
+        ref = spaces.Box(-1.0, 1.0, shape=space.shape, dtype=np.float32)
+        assert isinstance(space, spaces.Box) and space == ref
+        space.seed(11)
+        ref.seed(11)
+        for _ in range(200):
+            a, b = space.sample(), ref.sample()
+            assert a.dtype == b.dtype == np.float32 and space.contains(a)
+            np.testing.assert_array_equal(a, b)
+        clone = pickle.loads(pickle.dumps(space))
+        np.testing.assert_array_equal(clone.sample(), space.sample())
+        env.close()
