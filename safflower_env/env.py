@@ -350,6 +350,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
 
         self._bank: dict[int, BankEntry] = {}
+        self._views: dict[int, tuple[Any, ...]] = {}
+        """Per bank entry: its MjData and the live views `_set_target` hands to the step loop."""
         self._entry: BankEntry | None = None
         self._segmenter: Any = None
         self._renderers: Any = None
@@ -656,13 +658,20 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._buf = buf
         self._b_q, self._b_v, self._b_p = buf[:n], buf[n:k], buf[k : k + 3]
         self._b_quat, self._b_diff = buf[k + 3 : k + 7], buf[k + 13 : k + 16]
-        qs, ds = _as_slice(entry.qadr, "qpos"), _as_slice(entry.dadr, "dof")
-        self._qpos_v = d.qpos[qs]
-        self._qvel_v = d.qvel[ds]
-        self._tcp_v = d.site_xpos[entry.tcp_site]
-        self._tcp_mat_v = d.site_xmat[entry.tcp_site]
-        self._ctrl_v = d.ctrl[_as_slice(entry.act, "actuator")]
-        self._bad_warn_v = d.warning.number[_BAD_WARN_SLICE]
+        views = self._views.get(entry.index)
+        if views is None or views[0] is not d:
+            qs, ds = _as_slice(entry.qadr, "qpos"), _as_slice(entry.dadr, "dof")
+            views = (
+                d,
+                d.qpos[qs],
+                d.qvel[ds],
+                d.site_xpos[entry.tcp_site],
+                d.site_xmat[entry.tcp_site],
+                d.ctrl[_as_slice(entry.act, "actuator")],
+                d.warning.number[_BAD_WARN_SLICE],
+            )
+            self._views[entry.index] = views
+        _, self._qpos_v, self._qvel_v, self._tcp_v, self._tcp_mat_v, self._ctrl_v, self._bad_warn_v = views
 
     # ------------------------------------------------------------------ perception
     def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
