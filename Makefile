@@ -10,7 +10,7 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 .PHONY: setup syslibs demo test test-slow lint format bench results weights data clean
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
-EPOCHS ?= 8
+EPOCHS ?= 16
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
