@@ -295,7 +295,8 @@ def _algo_class(name: str) -> Any:
     return {"sac": SAC, "ppo": PPO, "td3": TD3}[name]
 
 
-def _build_model(cfg: TrainConfig, env: Any, log_dir: Path) -> Any:
+def _build_model(cfg: TrainConfig, env: Any) -> Any:
+    """A fresh SB3 model for `cfg` on the vectorised training env (HER, action noise, extractor)."""
     from gymnasium import spaces
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.noise import NormalActionNoise
@@ -306,7 +307,6 @@ def _build_model(cfg: TrainConfig, env: Any, log_dir: Path) -> Any:
     policy = "MultiInputPolicy" if isinstance(obs_space, spaces.Dict) else "MlpPolicy"
     policy_kwargs: dict[str, Any] = {"net_arch": list(cfg.net_arch)}
     if cfg.obs_mode == "pointcloud":
-        policy = "MultiInputPolicy" if isinstance(obs_space, spaces.Dict) else "MlpPolicy"
         policy_kwargs.update(features_extractor_class=PointCloudExtractor, features_extractor_kwargs={})
     common: dict[str, Any] = dict(
         policy=policy,
@@ -527,7 +527,7 @@ def train(
                 model.load_replay_buffer(buf)
             logger.info("resumed %s at %d steps", ckpt, start_steps)
         else:
-            model = _build_model(cfg, env, run_dir)
+            model = _build_model(cfg, env)
         model.set_logger(sb3_logger)
         cbs: list[Any] = list(callbacks or [])
         if cfg.curriculum_active:
