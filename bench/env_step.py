@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reach-plants", type=int, default=32, help="plants for the reachability count")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads for the network")
     parser.add_argument("--skip-perception", action="store_true")
-    parser.add_argument("--step-only", action="store_true", help="only the step rates (about 25 s)")
+    parser.add_argument("--step-only", action="store_true", help="only the step rates (30-70 s with load)")
     args = parser.parse_args(argv)
 
     import torch
