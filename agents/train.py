@@ -1,7 +1,10 @@
 """SB3 training on SafflowerPick-v0 and the `safflower train-agent` CLI.
 
-Default recipe: SAC with hindsight experience replay (HER, `future` strategy, 4 sampled goals) on
-`obs_mode="goal"` with the sparse reward and oracle targets. PPO and TD3 are available;
+Default recipe (`safflower train-agent --out RUN`): SAC with hindsight experience replay (HER, `future`
+strategy, 4 sampled goals) on `obs_mode="goal"` with the sparse reward and oracle targets, 50 000 env steps,
+and a HER success-radius curriculum (5 cm shrinking to the env's 5 mm over the first half): without it the
+5 mm sparse reward gives HER almost no positive relabelled goals (0 % success after 20 000 steps), with it
+the evaluation success passed 90 % at 35 000 steps (issue 7 report). PPO and TD3 are available;
 `obs_mode="pointcloud"` uses `agents.extractors.PointCloudExtractor`.
 
 A run folder holds::
@@ -91,7 +94,7 @@ class TrainConfig:
 
     algo: str = "sac"
     her: bool | None = None
-    steps: int = 20_000
+    steps: int = 50_000
     n_envs: int = 1
     seed: int = 0
     obs_mode: str = "goal"
