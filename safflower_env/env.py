@@ -751,7 +751,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             labels = segmenter.predict(dense, rng=self.np_random)
         timing["network"] = time.perf_counter() - t
         t = time.perf_counter()
-        picks = find_picking_points(dense[:, :3], labels, PickingConfig(variant=self.config.picking_variant))
+        # The corrected rule removes the single-view bias along the viewing ray of a one-camera cloud.
+        frames = entry.frames or ()
+        view_point = frames[0].cam_to_world[:3, 3] if len(frames) == 1 else None
+        picks = find_picking_points(
+            dense[:, :3], labels, PickingConfig(variant=self.config.picking_variant), view_point=view_point
+        )
         timing["picking"] = time.perf_counter() - t
         self.last_perception = {"points": dense, "labels": labels, "picks": picks}
         ok = [p for p in picks if p.ok]

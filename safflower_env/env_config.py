@@ -67,8 +67,9 @@ class EnvConfig:
             name ("pointsafnet", ...) or a checkpoint path (`safflower train` writes RUN/best.pt), or
             "ground_truth" (the rendered organ labels instead of a network: isolates the sensing and
             picking-rule error from the network's).
-        picking_variant: picking rule of "perception", "paper" (the published centroid + OBB rule) or
-            "corrected" (spheroid fit of the fruit ball, `perception.picking`).
+        picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
+            single-view bias removed, using the sensor camera's position; see `perception.picking`) or
+            "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
         control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
             (one target increment per arm joint).
         reward_type: "dense" (-distance - contact penalties + success bonus) or "sparse"
@@ -118,7 +119,7 @@ class EnvConfig:
     obs_mode: str = "state"
     target_source: str | None = None
     weights: str | None = None
-    picking_variant: str = "paper"
+    picking_variant: str = "corrected"
     control: str = "ee_delta"
     reward_type: str = "dense"
     tolerance: float = 0.005
