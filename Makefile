@@ -77,6 +77,9 @@ results: setup data
 	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json && \
 	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_e2e_realistic_$$v.json --png $(R)/picking_e2e_$$v.png || exit 1; \
 	done
+	for t in oracle perception; do \
+	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json || exit 1; \
+	done
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
 	$(PY) bench/perception.py --threads 1 > $(R)/bench_perception.json
