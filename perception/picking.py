@@ -24,6 +24,15 @@ our plants (measured in the report of issue 5):
    `view_bias_ball`·R̂ and P1 by `view_bias_tuft`·R̂ along the viewing direction, R̂ = a typical ball radius
    (`view_ball_radius_m`) or one estimated from the spread of the points. Without `view_point` (fused
    multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
+3. The view shift assumes the whole camera-facing half of the ball is seen. On bloom heads the drooping
+   florets (or a leaf, another head) often hide one SIDE of the ball, so its visible points and their
+   centroid are lopsided across the view (measured: 5-8 mm sideways on every bloom head that missed 5 mm),
+   and the axis through that centre tilts by 15-25 degrees. With a view point the corrected rule therefore
+   fits a sphere (radius prior R̂, Huber-weighted, `ball_fit_*`) to the ball points and takes the ball
+   centre's two image-plane components from the fit (the depth component stays the view-shifted
+   centroid: depth noise acts along the view ray). The fit is used only where the ball points lie on a
+   sphere (median absolute residual at most `ball_fit_max_residual_m`); noisy or bract-dominated balls
+   keep the view-shifted centroid.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -48,6 +57,7 @@ __all__ = [
     "PickingConfig",
     "dbscan",
     "find_picking_points",
+    "fit_sphere",
     "oriented_bounding_box",
     "pick_head",
 ]
@@ -106,6 +116,17 @@ class PickingConfig:
             0.011 fitted on rendered clouds (the involucre is 19.5-29 mm wide).
         expected_ball_size_m: (min, max) plausible fruit-ball diameter/height, metres, used by the
             confidence (0 < min < max <= 0.2).
+        ball_fit: corrected rule with a view point: refine the ball centre across the view by a sphere fit
+            (see the module docstring, point 3); False keeps the view-shifted centroid.
+        ball_fit_huber_m: Huber threshold of the sphere fit's radial residuals, metres (0.0002..0.01);
+            bract points farther off the sphere are down-weighted.
+        ball_fit_radius_weight: strength of the prior pulling the fitted radius to R̂, per point, relative to
+            one residual (0..100; 0 = free radius, unstable on a small cap of the ball).
+        ball_fit_max_residual_m: the fit is used only when the median absolute residual of the ball points
+            is at most this, metres (0.0001..0.01).
+        ball_fit_max_shift_m: a fit whose centre moves farther than this from the view-shifted centroid is
+            rejected, metres (0.001..0.05).
+        min_ball_fit_points: fewest ball points for the sphere fit (4..10_000).
     """
 
     cluster_eps_m: float = 0.006
@@ -125,6 +146,12 @@ class PickingConfig:
     view_bias_tuft: float = 0.3
     view_ball_radius_m: float | None = 0.011
     expected_ball_size_m: tuple[float, float] = (0.010, 0.045)
+    ball_fit: bool = True
+    ball_fit_huber_m: float = 0.002
+    ball_fit_radius_weight: float = 1.0
+    ball_fit_max_residual_m: float = 0.002
+    ball_fit_max_shift_m: float = 0.015
+    min_ball_fit_points: int = 8
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -143,6 +170,13 @@ class PickingConfig:
         _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
         if self.view_ball_radius_m is not None:
             _check_range("view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
+        if not isinstance(self.ball_fit, (bool, np.bool_)):
+            raise ValueError(f"PickingConfig.ball_fit must be True or False, got {self.ball_fit!r}")
+        _check_range("ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
+        _check_range("ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
+        _check_range("ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
+        _check_range("ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
+        _check_range("min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -271,6 +305,62 @@ def oriented_bounding_box(points: np.ndarray, center: np.ndarray | None = None) 
         lo[2], hi[2] = -hi[2], -lo[2]
     box_center = origin + (0.5 * (lo + hi)) @ axes
     return OBB(center=box_center, axes=axes, extents=extents)
+
+
+def fit_sphere(
+    points: np.ndarray,
+    center: np.ndarray,
+    radius: float,
+    radius_weight: float = 1.0,
+    huber_m: float = 0.002,
+    iterations: int = 10,
+) -> tuple[np.ndarray, float, float]:
+    """Robust sphere fit: Gauss-Newton on the radial residuals |x - c| - r with Huber weights (IRLS).
+
+    The radius is pulled towards its start value by a quadratic prior of weight `radius_weight` per point,
+    so a cap (one camera's view of a ball) still gives a stable centre.
+
+    Args:
+        points: (N, 3) float metres, N >= 4, finite.
+        center: (3,) start centre, metres.
+        radius: start and prior radius, metres (> 0).
+        radius_weight: prior strength relative to one unit-weight residual, per point (>= 0).
+        huber_m: Huber threshold, metres (> 0): residuals beyond it get weight huber_m / |residual|.
+        iterations: most Gauss-Newton steps.
+
+    Returns:
+        (centre (3,) float64 metres, radius metres, median absolute residual metres); NaN-free when the
+        input is (a non-finite solve returns the start centre and radius with an infinite residual).
+    """
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    c0 = np.asarray(center, dtype=np.float64)
+    c, r = c0.copy(), float(radius)
+    prior = radius_weight * len(x)
+    for _ in range(iterations):
+        d = x - c
+        n = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        res = n - r
+        a = np.abs(res)
+        w = np.where(a <= huber_m, 1.0, huber_m / np.maximum(a, 1e-12))
+        jac = np.concatenate([-d / n[:, None], -np.ones((len(x), 1))], axis=1)  # d res / d (c, r)
+        jw = jac * w[:, None]
+        lhs = jac.T @ jw
+        rhs = -(jw.T @ res)
+        lhs[3, 3] += prior
+        rhs[3] -= prior * (r - radius)
+        try:
+            step = np.linalg.solve(lhs + 1e-12 * np.eye(4), rhs)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)):
+            break
+        c, r = c + step[:3], r + float(step[3])
+        if float(np.linalg.norm(step)) < 1e-7:
+            break
+    if not (np.all(np.isfinite(c)) and np.isfinite(r)):
+        return c0, float(radius), float("inf")
+    resid = float(np.median(np.abs(np.linalg.norm(x - c, axis=1) - r)))
+    return c, r, resid
 
 
 def _frame_from_axis(axis: np.ndarray) -> np.ndarray:
@@ -488,6 +578,8 @@ def _corrected_point(
                 radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
             q2 = p2 - cfg.view_bias_ball * radius * d
             q1 = p1 - cfg.view_bias_tuft * radius * d
+            if cfg.ball_fit and len(ball) >= cfg.min_ball_fit_points:
+                q2 = _refine_across_view(ball, q2, radius, d, cfg)
             new_axis = _unit(q1 - q2)
             if new_axis is None:
                 q1, q2 = p1, p2
@@ -503,6 +595,21 @@ def _corrected_point(
         base = float(np.quantile(along[near], cfg.base_quantile))
         height = 0.5 * (top + float(np.clip(base, top - 0.005, top + 0.005)))
     return q2 + height * axis, q2, axis, found
+
+
+def _refine_across_view(
+    ball: np.ndarray, q2: np.ndarray, radius: float, d: np.ndarray, cfg: PickingConfig
+) -> np.ndarray:
+    """The view-shifted ball centre `q2` with its components across the view direction `d` from a fit.
+
+    Returns `q2` unchanged when the sphere fit is poor (median residual above `ball_fit_max_residual_m`)
+    or moves the centre more than `ball_fit_max_shift_m`.
+    """
+    c, _, resid = fit_sphere(ball, q2, radius, cfg.ball_fit_radius_weight, cfg.ball_fit_huber_m)
+    delta = c - q2
+    if not resid <= cfg.ball_fit_max_residual_m or not np.linalg.norm(delta) <= cfg.ball_fit_max_shift_m:
+        return q2
+    return q2 + delta - (delta @ d) * d
 
 
 # ----------------------------------------------------------------------------------------------------------

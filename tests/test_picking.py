@@ -14,6 +14,7 @@ from perception.picking import (
     PickResult,
     dbscan,
     find_picking_points,
+    fit_sphere,
     oriented_bounding_box,
     pick_head,
 )
@@ -156,6 +157,55 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
 
+def test_fit_sphere_on_a_cap_with_outliers():
+    """A 60-degree cap of a 12 mm sphere: the fit finds the centre; bract-like outliers barely move it."""
+    rng = np.random.default_rng(11)
+    centre, radius = np.array([0.1, -0.2, 0.7]), 0.012
+    v = rng.normal(size=(400, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    cap = centre + radius * v[v[:, 0] > 0.5]  # the side facing +x only
+    start = centre + np.array([0.004, 0.003, -0.002])
+    c, r, resid = fit_sphere(cap, start, radius)
+    assert np.linalg.norm(c - centre) < 1e-6 and abs(r - radius) < 1e-6 and resid < 1e-6
+    c, r, _ = fit_sphere(cap, start, 0.011)  # a wrong radius prior: the centre slides along the cap's axis
+    assert np.linalg.norm(c - centre) < 0.0015 and np.linalg.norm(c[1:] - centre[1:]) < 3e-4
+    spikes = centre + radius * 1.8 * np.repeat([[0.0, 1.0, 0.0], [0.0, 0.7, -0.7]], 5, axis=0)
+    pts = np.vstack([cap, spikes])  # 10 points 10 mm off the surface
+    c, r, resid = fit_sphere(pts, start, radius)
+    assert np.linalg.norm(c - centre) < 0.0015 and resid < 1e-3
+    assert np.linalg.norm(pts.mean(axis=0) - centre) > 0.008
+    # degenerate input never gives NaN
+    c, r, resid = fit_sphere(np.zeros((5, 3)), np.zeros(3), 0.01)
+    assert np.all(np.isfinite(c)) and np.isfinite(r)
+
+
+def test_corrected_rule_ball_fit_on_a_ball_hidden_on_one_side():
+    """Single view from +x with the -y half of the ball hidden (drooping florets on bloom heads): the view
+    shift alone leaves the ball centre ~R/2 sideways and tilts the axis; the sphere fit removes it."""
+    rng = np.random.default_rng(12)
+    pts, labels, truth, _ = synthetic_head(rng, semi=(0.012, 0.012, 0.012), n=20000)
+    pts, labels = front_view(pts, labels)
+    keep = (labels != FRUIT_BALL) | (pts[:, 1] > -0.004)
+    pts, labels = pts[keep], labels[keep]
+    view = np.array([0.5, 0.0, 0.0])
+    (plain,) = find_picking_points(pts, labels, PickingConfig(variant="corrected", ball_fit=False), view)
+    (fitted,) = find_picking_points(pts, labels, CORRECTED, view_point=view)
+    side_plain = abs(plain.point[1] - truth[1])  # across the view: what the fit is for
+    side_fit = abs(fitted.point[1] - truth[1])
+    assert abs(plain.ball_center[1]) > 0.0025 and side_plain > 0.0012, side_plain
+    assert abs(fitted.ball_center[1]) < 0.001 and side_fit < 0.0005 and side_fit < side_plain / 3, side_fit
+    assert abs(fitted.axis[1]) < abs(plain.axis[1]) / 3
+    # depth (x) component of the centre is the view-shifted centroid's, not the fit's
+    assert fitted.ball_center[0] == pytest.approx(plain.ball_center[0], abs=1e-4)
+    # a ball whose points do not lie on a sphere (depth noise) keeps the view-shifted centroid
+    noisy = pts.copy()
+    is_ball = labels == FRUIT_BALL
+    noisy[is_ball, 0] += rng.normal(0.0, 0.006, int(is_ball.sum()))
+    (np_plain,) = find_picking_points(noisy, labels, PickingConfig(variant="corrected", ball_fit=False), view)
+    (np_fit,) = find_picking_points(noisy, labels, CORRECTED, view_point=view)
+    np.testing.assert_allclose(np_fit.point, np_plain.point, atol=1e-12)
+
+
 def test_obb_of_a_box_and_fallback_on_planar_points():
     rng = np.random.default_rng(5)
     grid = np.linspace(-1.0, 1.0, 9)
@@ -288,6 +338,12 @@ def test_config_validation_names_the_field():
         ({"view_ball_radius_m": 0.5}, "view_ball_radius_m"),
         ({"expected_ball_size_m": (0.04, 0.01)}, "expected_ball_size_m"),
         ({"min_filament_points": True}, "min_filament_points"),
+        ({"ball_fit": 1}, "ball_fit"),
+        ({"ball_fit_huber_m": 0.0}, "ball_fit_huber_m"),
+        ({"ball_fit_radius_weight": -1.0}, "ball_fit_radius_weight"),
+        ({"ball_fit_max_residual_m": 1.0}, "ball_fit_max_residual_m"),
+        ({"ball_fit_max_shift_m": 0.0}, "ball_fit_max_shift_m"),
+        ({"min_ball_fit_points": 2}, "min_ball_fit_points"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
