@@ -127,6 +127,11 @@ class PickingConfig:
         ball_fit_max_shift_m: a fit whose centre moves farther than this from the view-shifted centroid is
             rejected, metres (0.001..0.05).
         min_ball_fit_points: fewest ball points for the sphere fit (4..10_000).
+        split_merged_balls: corrected rule: a fruit-ball cluster paired with tufts of several heads (balls of
+            neighbouring heads touching, one DBSCAN cluster) is split among them (see `_split_merged_balls`);
+            the paper variant keeps the plain head separation so that its numbers stay comparable.
+        min_head_separation_m: tufts paired with one ball whose bases are farther apart than this belong to
+            different heads, metres (0.005..0.1; a ball is 19.5-29 mm wide).
     """
 
     cluster_eps_m: float = 0.006
@@ -152,6 +157,8 @@ class PickingConfig:
     ball_fit_max_residual_m: float = 0.002
     ball_fit_max_shift_m: float = 0.015
     min_ball_fit_points: int = 8
+    split_merged_balls: bool = True
+    min_head_separation_m: float = 0.015
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -177,6 +184,11 @@ class PickingConfig:
         _check_range("ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
         _check_range("ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
         _check_range("min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True)
+        if not isinstance(self.split_merged_balls, (bool, np.bool_)):
+            raise ValueError(
+                f"PickingConfig.split_merged_balls must be True or False, got {self.split_merged_balls!r}"
+            )
+        _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -705,6 +717,74 @@ def _merge_fragments(ball: np.ndarray, ball_lab: np.ndarray, owner: np.ndarray, 
     return out
 
 
+def _split_merged_balls(
+    fil: np.ndarray,
+    fil_lab: np.ndarray,
+    owner: np.ndarray,
+    ball: np.ndarray,
+    ball_lab: np.ndarray,
+    cfg: PickingConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split fruit-ball clusters that carry the tufts of several heads.
+
+    Tufts (filament clusters of at least `min_filament_points`) paired with one ball are grouped by their
+    bases (the tuft points closest to the ball, within 4 mm of the smallest gap): bases closer than
+    `min_head_separation_m` belong to one head. With two or more heads, each head's ball centre is seeded
+    one typical radius below its base (away from the tuft centroid) and the ball points are assigned by
+    3 rounds of k-means; a split leaving a part below `min_fruit_ball_points` is not made.
+
+    Returns:
+        (owner (Nf,), ball_lab (Nb,)) with new ball ids for the split-off parts.
+    """
+    owner, ball_lab = owner.copy(), ball_lab.copy()
+    radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
+    next_id = int(ball_lab.max()) + 1 if len(ball_lab) else 0
+    for b in np.unique(owner[owner >= 0]):
+        in_b = owner == b
+        tufts = [t for t in np.unique(fil_lab[in_b & (fil_lab >= 0)]) if (in_b & (fil_lab == t)).sum() >= 1]
+        tufts = [t for t in tufts if int((in_b & (fil_lab == t)).sum()) >= cfg.min_filament_points]
+        bmask = ball_lab == b
+        if len(tufts) < 2 or int(bmask.sum()) < 2 * cfg.min_fruit_ball_points:
+            continue
+        bpts = ball[bmask]
+        tree = cKDTree(bpts)
+        bases, tops = [], []
+        for t in tufts:
+            tp = fil[in_b & (fil_lab == t)]
+            dist, _ = tree.query(tp, k=1)
+            bases.append(tp[dist <= dist.min() + 0.004].mean(axis=0))
+            tops.append(tp.mean(axis=0))
+        bases_a = np.array(bases)
+        close = np.linalg.norm(bases_a[:, None] - bases_a[None], axis=2) < cfg.min_head_separation_m
+        n_groups, group = connected_components(coo_matrix(close), directed=False)
+        if n_groups < 2:
+            continue
+        centres = []
+        for g in range(n_groups):
+            base = bases_a[group == g].mean(axis=0)
+            down = _unit(base - np.mean([tops[i] for i in np.flatnonzero(group == g)], axis=0))
+            centres.append(base + radius * (down if down is not None else -_UP))
+        centres_a = np.array(centres)
+        for _ in range(3):
+            assign = np.argmin(np.linalg.norm(bpts[:, None] - centres_a[None], axis=2), axis=1)
+            for g in range(n_groups):
+                if (assign == g).any():
+                    centres_a[g] = bpts[assign == g].mean(axis=0)
+        counts = np.bincount(assign, minlength=n_groups)
+        if counts.min() < cfg.min_fruit_ball_points:
+            continue
+        new_ids = np.array([b] + list(range(next_id, next_id + n_groups - 1)))
+        next_id += n_groups - 1
+        ball_lab[np.flatnonzero(bmask)] = new_ids[assign]
+        for i, t in enumerate(tufts):
+            owner[in_b & (fil_lab == t)] = new_ids[group[i]]
+        rest = np.flatnonzero(in_b & ~np.isin(fil_lab, tufts))  # noise and small clusters: nearest part
+        if len(rest):
+            _, idx = tree.query(fil[rest], k=1)
+            owner[rest] = new_ids[assign[idx]]
+    return owner, ball_lab
+
+
 def find_picking_points(
     points: np.ndarray,
     labels: np.ndarray,
@@ -758,6 +838,8 @@ def find_picking_points(
     ball_lab = _cluster(ball, cfg)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
+    if cfg.variant == "corrected" and cfg.split_merged_balls:
+        owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):

@@ -344,6 +344,8 @@ def test_config_validation_names_the_field():
         ({"ball_fit_max_residual_m": 1.0}, "ball_fit_max_residual_m"),
         ({"ball_fit_max_shift_m": 0.0}, "ball_fit_max_shift_m"),
         ({"min_ball_fit_points": 2}, "min_ball_fit_points"),
+        ({"split_merged_balls": "yes"}, "split_merged_balls"),
+        ({"min_head_separation_m": 0.5}, "min_head_separation_m"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
@@ -371,6 +373,36 @@ def three_heads(rng: np.random.Generator, spacing: float = 0.045):
     pts = np.vstack([c[0] for c in clouds] + [stem])
     labels = np.concatenate([c[1] for c in clouds] + [np.full(200, STEM)])
     return pts, labels, np.array(truths)
+
+
+def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
+    """Two heads 22 mm apart: their balls form ONE DBSCAN cluster, their narrow tufts two. The paper variant
+    keeps the plain head separation (one merged head); the corrected one splits the ball between the tufts."""
+    rng = np.random.default_rng(13)
+    semi = (0.0128, 0.0124, 0.0108)
+    pts, labels, truths = [], [], []
+    for x in (0.0, 0.022):
+        ball = ellipsoid_surface(800, semi, rng) + [x, 0.0, 0.8]
+        tuft = cone_tuft(400, semi[2], 0.02, np.radians(12), rng) + [x, 0.0, 0.8]
+        pts += [tuft, ball]
+        labels += [np.full(len(tuft), FILAMENT), np.full(len(ball), FRUIT_BALL)]
+        truths.append([x, 0.0, 0.8 + semi[2]])
+    pts, labels, truths = np.vstack(pts), np.concatenate(labels), np.array(truths)
+    paper = [r for r in find_picking_points(pts, labels) if r.ok]
+    assert len(paper) == 1 and paper[0].n_fruit_ball == 3200  # merged: one head
+    corr = [r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]
+    assert len(corr) == 2
+    got = np.array(sorted((r.point for r in corr), key=lambda p: p[0]))
+    np.testing.assert_allclose(got, truths, atol=0.0015)
+    assert sorted(r.n_filament for r in corr) == [800, 800]
+    assert all(abs(r.n_fruit_ball - 1600) < 250 for r in corr)
+    # one head whose tuft DBSCAN splits in two (bases at one neck) is NOT split
+    one_ball = ellipsoid_surface(800, semi, rng)
+    halves = cone_tuft(400, semi[2], 0.02, np.radians(40), rng)
+    halves = halves[np.abs(halves[:, 0]) > 0.004]  # a gap through the tuft: two filament clusters
+    pts1 = np.vstack([halves, one_ball])
+    lab1 = np.r_[np.full(len(halves), FILAMENT), np.full(len(one_ball), FRUIT_BALL)].astype(np.int64)
+    assert len([r for r in find_picking_points(pts1, lab1, CORRECTED) if r.ok]) == 1
 
 
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
