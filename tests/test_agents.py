@@ -278,6 +278,30 @@ def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
     assert metrics["episodes"] == 2 and len(metrics["contacts"]["filament"]) == 2
 
 
+def test_seeded_training_is_reproducible(tmp_path):
+    """Two runs with the same seed give bit-identical policies (SB3's determinism convention)."""
+    from agents.train import TrainConfig, load_model, train
+
+    cfg = TrainConfig(
+        steps=160,
+        learning_starts=110,
+        eval_freq=0,
+        checkpoint_freq=0,
+        batch_size=32,
+        env_kwargs={"plant_bank_size": 2},
+    )
+    params = []
+    for k in range(2):
+        train(cfg, tmp_path / f"run{k}")
+        model, _ = load_model(tmp_path / f"run{k}")
+        params.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+    assert torch.equal(params[0], params[1])
+    other = TrainConfig(**{**cfg.__dict__, "seed": 1})
+    train(other, tmp_path / "run_seed1")
+    model, _ = load_model(tmp_path / "run_seed1")
+    assert not torch.equal(params[0], torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+
+
 def test_train_config_validation():
     from agents.train import TrainConfig
 
