@@ -717,6 +717,46 @@ def _merge_fragments(ball: np.ndarray, ball_lab: np.ndarray, owner: np.ndarray, 
     return out
 
 
+def _absorb_small_balls(
+    fil_lab: np.ndarray, owner: np.ndarray, ball: np.ndarray, ball_lab: np.ndarray, cfg: PickingConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fruit-ball pieces below `min_fruit_ball_points` that share a tuft with a larger ball join it.
+
+    A ball broken into a main part and a few small pieces (depth noise, a leaf across it) lets a tuft that
+    touches them all be split point by point among them (`_pair`); the pieces, too small for a head, would
+    take those filament points with them. A piece within `merge_gap_m` of a larger ball that holds points
+    of the same tuft (filament cluster) gives its ball and filament points to that ball.
+
+    Returns:
+        (owner (Nf,), ball_lab (Nb,)).
+    """
+    valid = ball_lab >= 0
+    if not valid.any() or cfg.merge_gap_m <= 0:
+        return owner, ball_lab
+    sizes = np.bincount(ball_lab[valid])
+    small = np.flatnonzero((sizes > 0) & (sizes < cfg.min_fruit_ball_points))
+    if len(small) == 0:
+        return owner, ball_lab
+    owner, ball_lab = owner.copy(), ball_lab.copy()
+    for b in small:
+        tufts = np.unique(fil_lab[(owner == b) & (fil_lab >= 0)])
+        if len(tufts) == 0:
+            continue
+        partners = np.unique(owner[np.isin(fil_lab, tufts) & (owner >= 0) & (owner != b)])
+        partners = partners[sizes[partners] >= cfg.min_fruit_ball_points]
+        if len(partners) == 0:
+            continue
+        members = ball_lab == b
+        in_partner = np.isin(ball_lab, partners)
+        dist, idx = cKDTree(ball[in_partner]).query(ball[members], k=1)
+        best = int(np.argmin(dist))
+        if dist[best] <= cfg.merge_gap_m:
+            target = ball_lab[in_partner][idx[best]]
+            ball_lab[members] = target
+            owner[owner == b] = target
+    return owner, ball_lab
+
+
 def _split_merged_balls(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -838,8 +878,10 @@ def find_picking_points(
     ball_lab = _cluster(ball, cfg)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
-    if cfg.variant == "corrected" and cfg.split_merged_balls:
-        owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
+    if cfg.variant == "corrected":
+        owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
+        if cfg.split_merged_balls:
+            owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):

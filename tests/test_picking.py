@@ -405,6 +405,26 @@ def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     assert len([r for r in find_picking_points(pts1, lab1, CORRECTED) if r.ok]) == 1
 
 
+def test_small_ball_pieces_sharing_a_tuft_join_the_ball():
+    """A ball piece of 6 points (below min_fruit_ball_points) 8 mm off the ball, touching the tuft: the tuft
+    is split point by point between ball and piece; the corrected rule gives the piece and its filament
+    points back to the ball."""
+    rng = np.random.default_rng(14)
+    pts, labels, truth, _ = synthetic_head(rng, n=1500)
+    ball = pts[labels == FRUIT_BALL]
+    spot = np.array([0.006, 0.0, 0.018])  # on the tuft, beyond DBSCAN eps from the ball
+    assert 0.007 < np.min(np.linalg.norm(ball - spot, axis=1)) < 0.011
+    piece = spot + rng.uniform(-0.0005, 0.0005, (6, 3))
+    pts = np.vstack([pts, piece])
+    labels = np.r_[labels, np.full(6, FRUIT_BALL)].astype(np.int64)
+    n_fil = int((labels == FILAMENT).sum())
+    paper = find_picking_points(pts, labels)
+    assert paper[0].ok and paper[0].n_filament < n_fil  # plain separation: the piece takes tuft points
+    (corr,) = find_picking_points(pts, labels, CORRECTED)
+    assert corr.ok and corr.n_filament == n_fil and corr.n_fruit_ball == len(ball) + 6
+    assert np.linalg.norm(corr.point - truth) < 0.0015
+
+
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
 def test_three_heads_are_separated(variant):
     rng = np.random.default_rng(10)
