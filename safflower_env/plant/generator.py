@@ -38,6 +38,10 @@ GOLDEN_ANGLE = math.radians(137.5)
 """Phyllotaxis divergence angle, radians."""
 _Z = np.array([0.0, 0.0, 1.0])
 _BACK_OFFSET_M = 0.00025
+_TUFT_BASE_M = 0.008
+"""Height above the neck of the tuft's base capsule (the bundled floret tubes), metres."""
+_TUFT_BASE_PAD_M = 0.0015
+"""Radius of that capsule beyond the neck radius, metres (the floret tubes around the neck)."""
 """Offset of the back side of double-sided leaves and bracts, metres."""
 
 
@@ -302,18 +306,37 @@ def _build_head(
         floret_length_m=sizes["floret_length"],
     )
     quat = quat_from_matrix(rot)
-    colliders = [
-        Collider("ellipsoid", FRUIT_BALL, hid, base + axis * (h / 2), quat, np.array([d / 2, d / 2, h / 2])),
-        Collider(
-            "ellipsoid",
-            FILAMENT,
-            hid,
-            pick + axis * ((zmin + zmax) / 2),
-            quat,
-            np.array([max(spread / 2, neck), max(spread / 2, neck), max((zmax - zmin) / 2, 0.003)]),
-        ),
-    ]
-    return head, colliders
+    ball_size = np.array([d / 2, d / 2, h / 2])
+    ball = Collider("ellipsoid", FRUIT_BALL, hid, base + axis * (h / 2), quat, ball_size)
+    if zmin > -_TUFT_BASE_M / 4 and zmax > 2 * _TUFT_BASE_M:
+        # An upright tuft fans out from the neck: a thin capsule for the bundled floret bases just above the
+        # neck, then an ellipsoid for the fan. (One ellipsoid on the neck would be as wide as the fan right
+        # at the neck and report a cutter approaching the neck from the side as touching the florets.)
+        top = pick + axis * _TUFT_BASE_M
+        fan_half = (zmax - _TUFT_BASE_M) / 2
+        tuft = [
+            _capsule(pick, top, neck / 2 + _TUFT_BASE_PAD_M, organ=FILAMENT, head=hid),
+            Collider(
+                "ellipsoid",
+                FILAMENT,
+                hid,
+                top + axis * fan_half,
+                quat,
+                np.array([max(spread / 2, neck), max(spread / 2, neck), fan_half]),
+            ),
+        ]
+    else:  # drooping or collapsed florets hang around the ball: one ellipsoid over their whole extent
+        tuft = [
+            Collider(
+                "ellipsoid",
+                FILAMENT,
+                hid,
+                pick + axis * ((zmin + zmax) / 2),
+                quat,
+                np.array([max(spread / 2, neck), max(spread / 2, neck), max((zmax - zmin) / 2, 0.003)]),
+            )
+        ]
+    return head, [ball, *tuft]
 
 
 def _build_leaves(
