@@ -10,8 +10,8 @@ points are clustered separately (DBSCAN on a scipy k-d tree), every filament clu
 fruit-ball cluster(s) it touches (smallest point-to-point gap at most `PickingConfig.max_pair_gap_m`; a tuft
 touching several balls is split point by point to the nearest ball) and the rule runs per ball.
 
-`variant="corrected"` keeps the clustering and pairing and fixes the paper rule's two systematic offsets on
-our plants (measured in the report of issue 5):
+`variant="corrected"` fixes the paper rule's systematic offsets on our plants (measured in the report of
+issue 5) and two head-separation failures:
 
 1. ½·L_min along ê is the half height of the ball only when the shortest OBB edge IS the ball height; the
    reflexed outer bracts (labelled fruit ball) lengthen the box along the axis, and a ball taller than wide
@@ -26,13 +26,18 @@ our plants (measured in the report of issue 5):
    multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
 3. The view shift assumes the whole camera-facing half of the ball is seen. On bloom heads the drooping
    florets (or a leaf, another head) often hide one SIDE of the ball, so its visible points and their
-   centroid are lopsided across the view (measured: 5-8 mm sideways on every bloom head that missed 5 mm),
+   centroid are lopsided across the view (tuning clouds, seeds 8000/9000: 5-8 mm sideways on every bloom head that missed 5 mm),
    and the axis through that centre tilts by 15-25 degrees. With a view point the corrected rule therefore
    fits a sphere (radius prior R̂, Huber-weighted, `ball_fit_*`) to the ball points and takes the ball
    centre's two image-plane components from the fit (the depth component stays the view-shifted
    centroid: depth noise acts along the view ray). The fit is used only where the ball points lie on a
    sphere (median absolute residual at most `ball_fit_max_residual_m`); noisy or bract-dominated balls
    keep the view-shifted centroid.
+4. Head separation (corrected variant only; the paper variant keeps the plain clustering and pairing):
+   ball pieces below `min_fruit_ball_points` that share a tuft with a larger ball join it (otherwise the
+   tuft is split point by point between ball and pieces and most of its points are lost,
+   `_absorb_small_balls`), and one ball cluster carrying the tufts of several heads (touching balls) is
+   split among them (`_split_merged_balls`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
