@@ -26,8 +26,9 @@ issue 5) and two head-separation failures:
    multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
 3. The view shift assumes the whole camera-facing half of the ball is seen. On bloom heads the drooping
    florets (or a leaf, another head) often hide one SIDE of the ball, so its visible points and their
-   centroid are lopsided across the view (tuning clouds, seeds 8000/9000: 5-8 mm sideways on every bloom head that missed 5 mm),
-   and the axis through that centre tilts by 15-25 degrees. With a view point the corrected rule therefore
+   centroid are lopsided across the view (tuning clouds, seeds 8000/9000: 5-8 mm sideways on every bloom
+   head that missed 5 mm), and the axis through that centre tilts by 15-25 degrees. With a view point the
+   corrected rule therefore
    fits a sphere (radius prior R̂, Huber-weighted, `ball_fit_*`) to the ball points and takes the ball
    centre's two image-plane components from the fit (the depth component stays the view-shifted
    centroid: depth noise acts along the view ray). The fit is used only where the ball points lie on a
