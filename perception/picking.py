@@ -138,6 +138,9 @@ class PickingConfig:
             the paper variant keeps the plain head separation so that its numbers stay comparable.
         min_head_separation_m: tufts paired with one ball whose bases are farther apart than this belong to
             different heads, metres (0.005..0.1; a ball is 19.5-29 mm wide).
+        min_ball_separation_m: a split is kept only when the centroids of the ball parts are at least this
+            far apart, metres (0.005..0.1): two halves of ONE ball (a drooping floret cluster touching the
+            ball side looks like a second tuft) lie about a radius apart, two touching balls a diameter.
     """
 
     cluster_eps_m: float = 0.006
@@ -165,6 +168,7 @@ class PickingConfig:
     min_ball_fit_points: int = 8
     split_merged_balls: bool = True
     min_head_separation_m: float = 0.015
+    min_ball_separation_m: float = 0.02
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -195,6 +199,7 @@ class PickingConfig:
                 f"PickingConfig.split_merged_balls must be True or False, got {self.split_merged_balls!r}"
             )
         _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
+        _check_range("min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -777,7 +782,8 @@ def _split_merged_balls(
     bases (the tuft points closest to the ball, within 4 mm of the smallest gap): bases closer than
     `min_head_separation_m` belong to one head. With two or more heads, each head's ball centre is seeded
     one typical radius below its base (away from the tuft centroid) and the ball points are assigned by
-    3 rounds of k-means; a split leaving a part below `min_fruit_ball_points` is not made.
+    3 rounds of k-means; a split leaving a part below `min_fruit_ball_points`, or parts whose centroids
+    are closer than `min_ball_separation_m`, is not made.
 
     Returns:
         (owner (Nf,), ball_lab (Nb,)) with new ball ids for the split-off parts.
@@ -818,6 +824,9 @@ def _split_merged_balls(
                     centres_a[g] = bpts[assign == g].mean(axis=0)
         counts = np.bincount(assign, minlength=n_groups)
         if counts.min() < cfg.min_fruit_ball_points:
+            continue
+        gaps = np.linalg.norm(centres_a[:, None] - centres_a[None], axis=2) + np.eye(n_groups)
+        if gaps.min() < cfg.min_ball_separation_m:
             continue
         new_ids = np.array([b] + list(range(next_id, next_id + n_groups - 1)))
         next_id += n_groups - 1

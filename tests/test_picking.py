@@ -346,6 +346,7 @@ def test_config_validation_names_the_field():
         ({"min_ball_fit_points": 2}, "min_ball_fit_points"),
         ({"split_merged_balls": "yes"}, "split_merged_balls"),
         ({"min_head_separation_m": 0.5}, "min_head_separation_m"),
+        ({"min_ball_separation_m": 0.0}, "min_ball_separation_m"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
