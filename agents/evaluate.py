@@ -5,8 +5,9 @@ Metrics follow ManiSkill's evaluation conventions: whole episodes on one env, no
 `harvest_success` (at the *cut* step — the first step the target was reached, else the last step — the TCP is
 within the env's tolerance of the ground-truth picking point), the return, the episode length and the number
 of steps with arm–plant contact per organ (`filament`, `stem`, `leaf`, read from `info["contacts"]`).
-`filament_before_neck` flags a filament contact on any step before the cut step: touching the tuft on the way
-in is the damage a picker must avoid.
+`filament_before_neck` flags a contact with the target head's own florets (`info["contacts"]
+["target_filament"]`) on any step before the cut step: sweeping through the tuft on the way in is the damage a
+picker must avoid; `any_filament_before_neck` counts the florets of every head (neighbours brushed too).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ __all__ = [
     "run",
 ]
 
-CONTACT_ORGANS: tuple[str, ...] = ("filament", "stem", "leaf")
+CONTACT_ORGANS: tuple[str, ...] = ("filament", "stem", "leaf", "target_filament")
 """Organs whose contacts with the arm the env reports in `info["contacts"]`."""
 
 Policy = Callable[[Any], np.ndarray]
@@ -52,7 +53,8 @@ class EpisodeResult:
         true_error_mm: `info["true_distance"]` at the cut step, millimetres (NaN if the env lacks it).
         perception_error_mm: `info["perception_error"]` at reset, millimetres (NaN if absent).
         contacts: steps with contact per organ (`CONTACT_ORGANS`).
-        filament_before_neck: a filament contact occurred on a step before the cut step.
+        filament_before_neck: a contact with the target head's florets occurred on a step before the cut step.
+        any_filament_before_neck: a contact with any head's florets occurred on a step before the cut step.
         cut_step: 1-based step index of the first success (None if never reached).
         terminated: the episode ended by termination (not by the time limit).
         target_source: `info["target_source"]` at reset ("" if absent).
@@ -68,6 +70,7 @@ class EpisodeResult:
     perception_error_mm: float = math.nan
     contacts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(CONTACT_ORGANS, 0))
     filament_before_neck: bool = False
+    any_filament_before_neck: bool = False
     cut_step: int | None = None
     terminated: bool = False
     target_source: str = ""
@@ -113,7 +116,7 @@ def run_episode(
     res.perception_error_mm = _mm(info.get("perception_error", math.nan))
     if on_step is not None:
         on_step(obs, info)
-    filament_seen = False
+    filament_seen = any_seen = False
     last_info = info
     cap = max_steps if max_steps is not None else 10_000
     while res.steps < cap:
@@ -130,8 +133,9 @@ def run_episode(
             res.success_once = True
             res.harvest_success = bool(info.get("harvest_success", False))
             res.true_error_mm = _mm(info.get("true_distance", math.nan))
-            res.filament_before_neck = filament_seen
-        filament_seen = filament_seen or flags["filament"]
+            res.filament_before_neck, res.any_filament_before_neck = filament_seen, any_seen
+        filament_seen = filament_seen or flags["target_filament"]
+        any_seen = any_seen or flags["filament"]
         last_info = info
         if on_step is not None:
             on_step(obs, info)
@@ -142,7 +146,7 @@ def run_episode(
     if res.cut_step is None:
         res.harvest_success = bool(last_info.get("harvest_success", False))
         res.true_error_mm = _mm(last_info.get("true_distance", math.nan))
-        res.filament_before_neck = filament_seen
+        res.filament_before_neck, res.any_filament_before_neck = filament_seen, any_seen
     return res
 
 
@@ -175,6 +179,7 @@ def summarize(results: list[EpisodeResult], wall_s: float | None = None) -> dict
             organ: sum(r.contacts[organ] > 0 for r in results) / n for organ in CONTACT_ORGANS
         },
         "no_filament_before_neck_rate": sum(not r.filament_before_neck for r in results) / n,
+        "no_any_filament_before_neck_rate": sum(not r.any_filament_before_neck for r in results) / n,
         "target_sources": sorted({r.target_source for r in results}),
         "per_episode": [asdict(r) for r in results],
     }

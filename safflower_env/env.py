@@ -46,7 +46,7 @@ _BAD_WARN_SLICE = slice(min(_BAD_WARNINGS), max(_BAD_WARNINGS) + 1)
 """The bad-state warnings are adjacent in `mjtWarning`, so the step loop checks one view of three counters."""
 assert _BAD_WARN_SLICE.stop - _BAD_WARN_SLICE.start == len(_BAD_WARNINGS)
 _TERM_ORDER = ("distance", "filament", "stem", "leaf", "success")
-_ORGANS = ("filament", "fruit_ball", "stem", "leaf")
+_ORGANS = ("filament", "fruit_ball", "stem", "leaf", "target_filament")
 
 
 def shipped_weights_path() -> str:
@@ -251,7 +251,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     `is_success`, `distance` (m, TCP to target), `true_distance` (m, TCP to the true picking point),
     `harvest_success` (true distance <= tolerance), `perception_error` (m, target vs true point; 0 for the
     oracle), `contacts` (arm contact points per organ at the end of the step: `filament`, `fruit_ball`,
-    `stem`, `leaf`), `target_source` (the source actually used), `perception_fallback`,
+    `stem`, `leaf`, and `target_filament`, the filament contacts on the target head itself; the rest
+    brush neighbouring heads), `target_source` (the source actually used), `perception_fallback`,
     `perception_reason`, `head`, `bank_index`, `reward_terms`, `physics_unstable`; reset's info adds
     `reset_time_s` (seconds per stage).
 
@@ -834,7 +835,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             contacts = self._contacts(entry)
             fil, stem, leaf = contacts["filament"], contacts["stem"], contacts["leaf"]
         else:
-            contacts = {"filament": 0, "fruit_ball": 0, "stem": 0, "leaf": 0}
+            contacts = dict.fromkeys(_ORGANS, 0)
             fil = stem = leaf = 0
         state, dist, true_dist = self._state()
         tol = cfg.tolerance
@@ -889,12 +890,21 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         d = entry.data
         geom = d.contact.geom[: d.ncon]
         pair = geom[:, 0] * entry.model.ngeom + geom[:, 1]
-        counts = np.bincount(entry.contact_organ[pair], minlength=5).tolist()
+        organ = entry.contact_organ[pair]
+        counts = np.bincount(organ, minlength=5).tolist()
+        target_fil = 0
+        if counts[FILAMENT + 1]:  # which of them touch the target head's own florets (the rest: neighbours)
+            g = geom[organ == FILAMENT + 1]
+            plant_g = np.where(entry.arm_geom[g[:, 0]], g[:, 1], g[:, 0])
+            sc = entry.scene
+            own = (sc.geom_head[plant_g] == self._cand.head) & (sc.geom_plant[plant_g] == _TARGET_PLANT)
+            target_fil = int(np.count_nonzero(own))
         return {
             "filament": counts[FILAMENT + 1],
             "fruit_ball": counts[FRUIT_BALL + 1],
             "stem": counts[STEM + 1],
             "leaf": counts[LEAF + 1],
+            "target_filament": target_fil,
         }
 
     def _state(self) -> tuple[np.ndarray, float, float]:

@@ -118,12 +118,20 @@ class _ScriptedInfoEnv(gym.Env):
         return np.zeros(1, np.float32), -1.0, bool(info["is_success"]) and done, False, info
 
 
-def _info(success: bool, filament: int, true_d: float) -> dict[str, Any]:
+def _info(success: bool, filament: int, true_d: float, target: int | None = None) -> dict[str, Any]:
+    """`target`: contacts with the target head's own florets (default: all `filament` contacts)."""
+    own = filament if target is None else target
     return {
         "is_success": success,
         "harvest_success": true_d <= 0.005,
         "true_distance": true_d,
-        "contacts": {"filament": filament, "fruit_ball": 0, "stem": 0, "leaf": int(filament > 1)},
+        "contacts": {
+            "filament": filament,
+            "fruit_ball": 0,
+            "stem": 0,
+            "leaf": int(filament > 1),
+            "target_filament": own,
+        },
     }
 
 
@@ -138,6 +146,10 @@ def test_run_episode_metrics_cut_step_and_filament_before_neck():
     # contact only on the cut step itself is not damage on the way in
     res2 = run_episode(_ScriptedInfoEnv([_info(False, 0, 0.1), _info(True, 1, 0.003)]), lambda o: np.zeros(1))
     assert not res2.filament_before_neck and res2.contacts["filament"] == 1
+    # brushing a neighbour's florets on the way is counted apart from the target's own tuft
+    infos3 = [_info(False, 1, 0.1, target=0), _info(True, 1, 0.003, target=1)]
+    res3 = run_episode(_ScriptedInfoEnv(infos3), lambda o: np.zeros(1))
+    assert res3.any_filament_before_neck and not res3.filament_before_neck
 
 
 def test_summarize_rates_and_errors():
@@ -365,7 +377,8 @@ def test_demo_one_episode_writes_all_files(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     for key in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm", "contacts"):
         assert key in summary, key
-    assert summary["episodes"] == 1 and set(summary["contacts"]) == {"filament", "stem", "leaf"}
+    assert summary["episodes"] == 1
+    assert set(summary["contacts"]) == {"filament", "stem", "leaf", "target_filament"}
     assert summary["mean_steps"] >= 1 and summary["wall_s"] > 0
 
     import imageio.v2 as imageio

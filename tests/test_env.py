@@ -634,20 +634,24 @@ def test_contact_counts_match_a_per_contact_classification():
     obs, _ = env.reset(seed=1)
     u = env.unwrapped
     step = u.config.max_ee_step_m
-    seen = 0
+    seen = targeted = 0
     for _ in range(60):  # straight into the head: the cutter brushes florets and the fruit ball
         action = np.clip((obs[19:22] - obs[12:15]) / step + np.array([0.0, 0.0, 0.3]), -1, 1)
         obs, _, _, _, info = env.step(action.astype(np.float32))
         entry, d = u._entry, u._entry.data
-        want = dict.fromkeys(("filament", "fruit_ball", "stem", "leaf"), 0)
+        want = dict.fromkeys(("filament", "fruit_ball", "stem", "leaf", "target_filament"), 0)
         names = {0: "filament", 1: "fruit_ball", 2: "leaf", 3: "stem"}
         for g1, g2 in d.contact.geom[: d.ncon]:
             for arm_g, other in ((g1, g2), (g2, g1)):
                 if entry.arm_geom[arm_g] and not entry.arm_geom[other] and entry.geom_organ[other] >= 0:
                     want[names[int(entry.geom_organ[other])]] += 1
+                    own = entry.scene.geom_head[other] == info["head"] and entry.scene.geom_plant[other] == 0
+                    want["target_filament"] += int(entry.geom_organ[other] == 0 and own)
         assert info["contacts"] == want
+        targeted += want["target_filament"]
         seen += sum(want.values())
     assert seen > 0  # the rollout did touch the plant
+    assert targeted > 0  # ... and the target head's own florets
     env.close()
 
 
