@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights data clean
+.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent clean
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 EPOCHS ?= 16
@@ -85,6 +85,16 @@ results: setup data
 	$(PY) bench/perception.py --threads 1 > $(R)/bench_perception.json
 	$(PY) bench/env_step.py --json $(R)/bench_env.json > /dev/null
 	$(PY) bench/readme_tables.py
+
+# The SAC + HER recipe (about 15 min for 50k steps on this machine) and its 100-episode evaluations.
+agent: setup
+	mkdir -p $(R)/sac_her
+	$(SAFFLOWER) train-agent --out runs/sac_her --seed 0
+	cp runs/sac_her/summary.json $(R)/sac_her/summary_seed0.json
+	cp runs/sac_her/config.json $(R)/sac_her/config_seed0.json
+	cp runs/sac_her/learning_curve.png $(R)/sac_her/learning_curve_seed0.png
+	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json
+	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json
 
 bench: setup
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done

@@ -237,6 +237,7 @@ def scripted() -> str | None:
                 f"**{_pct(r['harvest_success_rate'])}**",
                 _ms(r["mean_true_error_mm"], 2),
                 _pct(r.get("no_filament_before_neck_rate")),
+                _pct(r.get("no_any_filament_before_neck_rate")),
                 f"{mean.get('filament', 0):.2f} / {mean.get('stem', 0):.2f} / {mean.get('leaf', 0):.2f}",
                 _ms(r["mean_steps"], 1),
                 _ms(r["wall_s"], 1),
@@ -260,6 +261,31 @@ def scripted() -> str | None:
     return _table(head, rows)
 
 
+def sac_her() -> str | None:
+    runs = [(k, _load(f"sac_her/summary_{k}.json")) for k in ("seed0", "seed1")]
+    runs = [(k, r) for k, r in runs if r]
+    if not runs:
+        return None
+    head = ["Run", "Steps", "Wall time", "Steps/s", "Eval success vs steps (20 episodes each)"]
+    rows = []
+    for k, r in runs:
+        curve = ", ".join(
+            f"{t // 1000}k: {100 * x:.0f} %" for t, x in zip(r["eval_timesteps"], r["eval_success_rate"])
+        )
+        rows.append([f"SAC + HER, {k}", f"{r['steps']:,}", f"{r['wall_s_total'] / 60:.1f} min",
+                     f"{r['steps_per_s_this_part']:.0f}", curve])  # fmt: skip
+    out = _table(head, rows)
+    for src in ("oracle", "perception"):
+        e = _load(f"sac_her/eval100_seed0_{src}.json")
+        if e:
+            out += (
+                f"\n\nseed0 best model, 100 episodes, {src} targets (`safflower eval-agent`): success "
+                f"{_pct(e['success_once'])} %, harvest success {_pct(e['harvest_success'])} %, "
+                f"mean episode length {e['episode_len']:.1f} steps."
+            )
+    return out
+
+
 def setup_times() -> str | None:
     r = _load("setup_times.json")
     if r is None:
@@ -273,6 +299,7 @@ def setup_times() -> str | None:
 
 SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "setup_times": (setup_times, "bash bench/clean_clone.sh"),
+    "sac_her": (sac_her, "make agent"),
     "segmentation": (segmentation, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),
