@@ -207,15 +207,32 @@ def benches() -> str | None:
     env = _load("bench_env.json")
     if env:
         s = env["step"]
+        pre = s.get("presampled_actions", {})
         lines.append(
-            "| SafflowerPick-v0 step (state, oracle) | "
-            f"{s['safflower_state_oracle_steps_per_s']:,.0f} steps/s = "
-            f"{s['ratio_vs_pusher']:.2f}× Pusher-v5 ({s['pusher_v5_steps_per_s']:,.0f}/s), "
-            f"{s['ratio_vs_raw_physics']:.2f}× our raw physics |"
+            "| SafflowerPick-v0 step (state, oracle), `benchmark_step` | "
+            f"{s['safflower_state_oracle_steps_per_s']:,.0f} steps/s = {s['ratio_vs_pusher']:.2f}× Pusher-v5 "
+            f"({s['pusher_v5_steps_per_s']:,.0f}/s); "
+            f"{s['ratio_vs_raw_physics']:.2f}× our raw `mj_step` limit |"
         )
-        for key, title in (("reset_oracle", "reset, oracle"), ("reset_perception", "reset, perception")):
-            if key in env:
-                lines.append(f"| {title} | {_ms(env[key]['reset_wall_ms']['median'])} ms median |")
+        if pre:
+            lines.append(
+                "| same, actions sampled beforehand (the envs' own step cost) | "
+                f"{pre['safflower_steps_per_s']:,.0f} steps/s = {pre['ratio_vs_pusher']:.2f}× Pusher-v5; "
+                f"{pre['ratio_vs_raw_physics']:.2f}× raw |"
+            )
+        for key, val in env.items():
+            if key.startswith("reset_") and isinstance(val, dict) and "reset_wall_ms" in val:
+                ms = val["reset_wall_ms"]
+                lines.append(
+                    f"| reset, {key[6:].replace('_', ' ')} | "
+                    f"{ms['median']:.1f} ms median, p90 {ms['p90']:.1f} |"
+                )
+        reach = env.get("reachability")
+        if reach:
+            lines.append(
+                f"| reachable harvestable heads | {reach['reachable']} of {reach['harvestable']} "
+                f"({reach['plants']} plants, {reach['check']} check) |"
+            )
     if not lines:
         return None
     return "| measure | result |\n|---|---|\n" + "\n".join(lines)
