@@ -270,8 +270,9 @@ def scripted() -> str | None:
         "Mean true error (mm)",
     ]
     head += [
-        "No filament contact before the neck",
-        "Contacts/episode filament / stem / leaf",
+        "No target-tuft contact before the neck",
+        "No contact with any tuft before the neck",
+        "Contact steps/episode filament / stem / leaf",
         "Steps",
         "Wall (s)",
     ]
