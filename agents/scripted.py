@@ -6,24 +6,27 @@ the target's approach axis (the head axis, fruit ball -> filaments). It never to
 Approach geometry (why nearly perpendicular to the head axis, slightly from below, in the blade plane):
     The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, and reach 8 mm
     above and below the cutting point (`tcp`) and 10 mm beyond it. The filament tuft sits on the neck and
-    opens upwards along the head axis (its collider is an ellipsoid whose lower pole is the neck and whose
-    radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would drive the cutter
-    through the whole tuft, so the picker comes in from the side: it moves *only within the blade plane* (the
-    thin blades slice edge-on and never sweep broadside through anything), along a direction
+    opens upwards along the head axis (its colliders: a thin capsule over the floret bases, then an
+    ellipsoid fan whose radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would
+    drive the cutter through the whole tuft, so the picker comes in from the side: it moves *only within the
+    blade plane* (the thin blades slice edge-on and never sweep broadside through anything), along a direction
     `approach_elevation_rad` (default 0.3 rad) above the plane perpendicular to the head axis, i.e. slightly
     from below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
     below the head passes between the blades and the cutter housing stays 6 cm behind the cutting point, on
-    the arm's side. Optionally (`standoff_m` > 0) it stops at a standoff point before the neck, with the
-    open jaw just outside a narrow tuft, and closes the remaining distance in one stroke (the way a harvester
-    positions and then cuts).
+    the arm's side. By default it stops at a standoff point 8 mm before the neck, waits until the TCP has
+    settled there (within 1 mm), and closes the remaining distance in one stroke (the way a harvester
+    positions and then cuts): the arm's servos lag about 15 % of a commanded move within one 50 ms control
+    step, so a short final stroke ends much closer to the target than a long one (`standoff_m=0` lands
+    directly).
     When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
     blade plane is perpendicular to it and the picker comes in straight along the tool axis.
-    Measured over 100 oracle episodes (issue 7 report, scene of 05:09 UTC): every variant harvests 100 %;
-    filament contact before the neck is avoided in 22-37 % of episodes (0.3 rad: 33 % direct, 22 % with a
-    12 mm standoff; when only narrow-tufted "opening" heads were reachable, the standoff gave 86 % vs 61 %).
-    Bloom / wilting heads cannot be reached without touching the tuft first: their tuft collider (an
-    ellipsoid with its lower pole at the neck, 20-27 mm radius) already encloses the blades 18-30 mm before
-    the neck along any straight approach of this cutter, more than one 20 mm control step.
+    Measured (tuned on reset seeds 1000-1059 with perception targets, checked on seeds 0-99, the
+    `make results` benchmark): the settled 8 mm standoff gives 97 % harvest success with perception targets
+    (true error 2.2 mm) against 90 % landing directly (3.5 mm); with oracle targets both harvest 100 %
+    (1.3 mm vs 3.1 mm). Contact with the target tuft before the neck is avoided in about 35-40 % of
+    episodes either way.
+    Tilted bloom / wilting heads are rarely reached without touching the tuft first: the 16 mm tall blades
+    meet the fan's lower side before the neck on a straight approach with the held tool orientation.
 
 Phases:
     1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
@@ -138,9 +141,9 @@ class PickerConfig:
     gain: float = 0.7
     approach_speed: float = 0.5
     slow_radius_m: float = 0.03
-    standoff_m: float = 0.0
-    settle_tol_m: float = 0.002
-    strike_gain: float = 1.0
+    standoff_m: float = 0.008
+    settle_tol_m: float = 0.001
+    strike_gain: float = 1.2
     max_approach_steps: int = 20
     waypoint_tol_m: float = 0.006
     max_ee_step_m: float = 0.02
