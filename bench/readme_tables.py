@@ -164,7 +164,10 @@ def per_stage() -> str | None:
                 _ms(s.get("median_error_mm"), 2),
             ]
         )
-    return _table(head, rows) + "\n\nEnd to end (PointSafNet labels, realistic noise), per growth stage."
+    return _table(head, rows) + (
+        "\n\nEnd to end (PointSafNet labels, realistic noise), per growth stage, over the visible heads of "
+        "each stage, harvestable or not (decayed heads are never harvestable)."
+    )
 
 
 def benches() -> str | None:
