@@ -311,10 +311,15 @@ def setup_times() -> str | None:
     r = _load("setup_times.json")
     if r is None:
         return None
+
+    def dur(sec: float) -> str:
+        return f"{sec:.0f} s" if sec < 120 else f"{sec / 60:.1f} min"
+
     return (
-        f"On this {r['cpus']}-core machine, from a fresh clone: `make test` {r['make_test_s'] / 60:.1f} min "
+        f"On this {r['cpus']}-core machine, from a fresh clone: `make test` takes {dur(r['make_test_s'])} "
         f"(creating `.venv` and installing included; {r['tests']}), then `make demo` "
-        f"{r['make_demo_after_test_s'] / 60:.1f} min (measured by `bash bench/clean_clone.sh`)."
+        f"{dur(r['make_demo_after_test_s'])} (measured by `bash bench/clean_clone.sh`). A first `make demo` "
+        "on its own also does the set-up."
     )
 
 
