@@ -10,8 +10,8 @@ Approach geometry (why nearly perpendicular to the head axis, slightly from belo
     ellipsoid fan whose radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would
     drive the cutter through the whole tuft, so the picker comes in from the side: it moves *only within the
     blade plane* (the thin blades slice edge-on and never sweep broadside through anything), along a direction
-    `approach_elevation_rad` (default 0.3 rad) above the plane perpendicular to the head axis, i.e. slightly
-    from below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
+    `approach_elevation_rad` (default 0.9 rad) above the plane perpendicular to the head axis, i.e. from
+    below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
     below the head passes between the blades and the cutter housing stays 6 cm behind the cutting point, on
     the arm's side. By default it stops at a standoff point 8 mm before the neck, waits until the TCP has
     settled there (within 1 mm), and closes the remaining distance in one stroke (the way a harvester
@@ -20,13 +20,13 @@ Approach geometry (why nearly perpendicular to the head axis, slightly from belo
     directly).
     When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
     blade plane is perpendicular to it and the picker comes in straight along the tool axis.
-    Measured (tuned on reset seeds 1000-1059 with perception targets, checked on seeds 0-99, the
-    `make results` benchmark): the settled 8 mm standoff gives 97 % harvest success with perception targets
-    (true error 2.2 mm) against 90 % landing directly (3.5 mm); with oracle targets both harvest 100 %
-    (1.3 mm vs 3.1 mm). Contact with the target tuft before the neck is avoided in about 35-40 % of
-    episodes either way.
-    Tilted bloom / wilting heads are rarely reached without touching the tuft first: the 16 mm tall blades
-    meet the fan's lower side before the neck on a straight approach with the held tool orientation.
+    Measured (chosen on reset seeds 1000-1059, checked on seeds 0-99, the `make results` benchmark): the
+    settled 8 mm standoff gives 97 % harvest success with perception targets against 90 % landing directly
+    (0.3 rad approach, 16 mm blades); coming in at 0.9 rad from below with the 10 mm blades raises the
+    episodes without target-tuft contact before the neck from 35 % to 89 % (oracle), harvest 100 % (oracle)
+    and 99 % (perception).
+    The remaining contacts are tilted bloom / wilting heads: the blades meet the fan's lower side before the
+    neck on a straight approach with the held tool orientation.
 
 Phases:
     1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
@@ -135,7 +135,7 @@ class PickerConfig:
             in (0, 0.05].
     """
 
-    approach_elevation_rad: float = 0.3
+    approach_elevation_rad: float = 0.9
     approach_distance_m: float = 0.12
     max_tilt_rad: float = 1.0
     gain: float = 0.7

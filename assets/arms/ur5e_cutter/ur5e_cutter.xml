@@ -113,17 +113,18 @@
                     <inertial pos="0 0 0.04" mass="0.25" diaginertia="0.0002 0.0002 0.0001"/>
                     <geom name="cutter_housing" class="visual_dark" type="cylinder" size="0.03 0.025"
                           pos="0 0 0.025"/>
-                    <!-- Blades: 4 mm thick, 16 mm wide, from z 0.05 to 0.12 m, 12 mm either side of the axis
+                    <!-- Blades: 4 mm thick, 10 mm wide (across the tool axis, along the head axis when cutting:
+                         narrow so that they pass under a tilted tuft), from z 0.05 to 0.12 m, 12 mm either side of the axis
                          (an open jaw of 24 mm, about the fruit-ball diameter, so the neck fits between). -->
-                    <geom name="blade_left" class="visual" type="box" size="0.002 0.008 0.035"
+                    <geom name="blade_left" class="visual" type="box" size="0.002 0.005 0.035"
                           pos="-0.012 0 0.085" rgba="0.85 0.85 0.9 1"/>
-                    <geom name="blade_right" class="visual" type="box" size="0.002 0.008 0.035"
+                    <geom name="blade_right" class="visual" type="box" size="0.002 0.005 0.035"
                           pos="0.012 0 0.085" rgba="0.85 0.85 0.9 1"/>
                     <geom name="cutter_collision" class="collision" type="cylinder" size="0.032 0.03"
                           pos="0 0 0.03"/>
-                    <geom name="blade_left_collision" class="collision" type="box" size="0.002 0.008 0.035"
+                    <geom name="blade_left_collision" class="collision" type="box" size="0.002 0.005 0.035"
                           pos="-0.012 0 0.085"/>
-                    <geom name="blade_right_collision" class="collision" type="box" size="0.002 0.008 0.035"
+                    <geom name="blade_right_collision" class="collision" type="box" size="0.002 0.005 0.035"
                           pos="0.012 0 0.085"/>
                     <!-- Cutting point: between the blades, 10 mm below their tips (z 0.12 m). -->
                     <site name="tcp" pos="0 0 0.11"/>
