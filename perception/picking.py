@@ -39,6 +39,12 @@ issue 5) and two head-separation failures:
    tuft is split point by point between ball and pieces and most of its points are lost,
    `_absorb_small_balls`), and one ball cluster carrying the tufts of several heads (touching balls) is
    split among them (`_split_merged_balls`).
+5. A camera below the ball's equator (looking up along the head axis, d·ê = -s < 0) never sees the top of
+   the ball: for a sphere the highest visible point is on the silhouette, R̂·(1 - sqrt(1 - s²)) lower
+   (2.6 mm at s = 0.65), and the tuft base seen beyond the junction is clipped to `junction_clip_m`, so the
+   junction came out 4-5 mm low on such heads (own sets, seeds 21000-24000: 2 of 5 misses). The corrected
+   rule adds that silhouette deficit to the visible top (`hidden_top_correction`, up to s =
+   `hidden_top_max_s`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -141,6 +147,15 @@ class PickingConfig:
         min_ball_separation_m: a split is kept only when the centroids of the ball parts are at least this
             far apart, metres (0.005..0.1): two halves of ONE ball (a drooping floret cluster touching the
             ball side looks like a second tuft) lie about a radius apart, two touching balls a diameter.
+        hidden_top_correction: corrected rule with a view point: when the camera sees the head from below
+            its equator (view direction d with d·ê = -s < 0), the highest visible ball point lies on the
+            silhouette, R̂·(1 - sqrt(1 - s²)) below the top of the ball; add that back (module docstring,
+            point 5). False keeps the visible top.
+        hidden_top_max_s: the correction applies only for s up to this (0..1): a camera nearly on the head
+            axis lies outside the rig's geometry (s <= 0.8 on rendered plants), where the deficit grows
+            steeply to R̂ and a fused or multi-view cloud would be pushed a radius too high.
+        junction_clip_m: corrected rule: the tuft base enters the junction height only within this distance
+            of the ball top along ê, metres (0..0.05; bounds the damage of a drooping tuft).
     """
 
     cluster_eps_m: float = 0.006
@@ -169,6 +184,9 @@ class PickingConfig:
     split_merged_balls: bool = True
     min_head_separation_m: float = 0.015
     min_ball_separation_m: float = 0.02
+    hidden_top_correction: bool = True
+    hidden_top_max_s: float = 0.85
+    junction_clip_m: float = 0.005
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -200,6 +218,13 @@ class PickingConfig:
             )
         _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
         _check_range("min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
+        if not isinstance(self.hidden_top_correction, (bool, np.bool_)):
+            raise ValueError(
+                "PickingConfig.hidden_top_correction must be True or False, "
+                f"got {self.hidden_top_correction!r}"
+            )
+        _check_range("hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
+        _check_range("junction_clip_m", self.junction_clip_m, 0.0, 0.05)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -591,13 +616,16 @@ def _corrected_point(
         (picking point (3,), ball centre used (3,), axis ê (3,), whether the tuft base was found).
     """
     q1, q2, axis = p1, p2, e_hat
+    radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
+    d = None
     if view_point is not None:
         d = _unit(view_point - p2)
         if d is not None:
             rel = ball - p2
             across = rel - np.outer(rel @ d, d)
-            radius = cfg.view_ball_radius_m
-            if radius is None:  # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+            if (
+                cfg.view_ball_radius_m is None
+            ):  # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
                 radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
             q2 = p2 - cfg.view_bias_ball * radius * d
             q1 = p1 - cfg.view_bias_tuft * radius * d
@@ -609,6 +637,10 @@ def _corrected_point(
             else:
                 axis = new_axis
     top = float(np.quantile((ball - q2) @ axis, cfg.top_quantile))
+    below = -float(d @ axis) if d is not None else 0.0
+    if cfg.hidden_top_correction and 0.0 < below <= cfg.hidden_top_max_s:
+        # camera below the ball's equator: the highest visible ball point lies on the silhouette, not on top
+        top += radius * (1.0 - float(np.sqrt(1.0 - below**2)))
     rel = fil - q2
     along = rel @ axis
     near = np.linalg.norm(rel - np.outer(along, axis), axis=1) <= cfg.base_radius_m
@@ -616,7 +648,7 @@ def _corrected_point(
     height = top
     if found:
         base = float(np.quantile(along[near], cfg.base_quantile))
-        height = 0.5 * (top + float(np.clip(base, top - 0.005, top + 0.005)))
+        height = 0.5 * (top + float(np.clip(base, top - cfg.junction_clip_m, top + cfg.junction_clip_m)))
     return q2 + height * axis, q2, axis, found
 
 

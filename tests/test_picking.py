@@ -157,6 +157,26 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
 
+def test_hidden_top_correction_for_a_camera_below_the_equator():
+    """Camera on +x, head axis tilted 50 degrees away from it (d·ê = -0.77): the top of the ball is behind
+    its silhouette, so the visible top is R(1 - sqrt(1 - s²)) low; the correction restores the height."""
+    view = np.array([0.5, 0.0, 0.0])
+    errors = {}
+    for deg in (-50, 20):
+        rng = np.random.default_rng(21)
+        rot = Rotation.from_euler("y", deg, degrees=True)
+        pts, labels, truth, axis = synthetic_head(rng, semi=(0.012, 0.012, 0.012), rot=rot, n=20000)
+        pts, labels = front_view(pts, labels)
+        for on in (False, True):
+            cfg = PickingConfig(variant="corrected", view_ball_radius_m=0.012, hidden_top_correction=on)
+            (r,) = find_picking_points(pts, labels, cfg, view)
+            errors[deg, on] = (r.point - truth) @ axis
+            assert r.ok and np.linalg.norm(r.point - truth) < (0.005 if on else 0.006)
+    assert errors[-50, False] < -0.0025, errors  # the junction comes out low without the correction
+    assert abs(errors[-50, True]) < 0.001, errors
+    assert errors[20, True] == errors[20, False]  # camera above the equator: nothing changes
+
+
 def test_fit_sphere_on_a_cap_with_outliers():
     """A 60-degree cap of a 12 mm sphere: the fit finds the centre; bract-like outliers barely move it."""
     rng = np.random.default_rng(11)
@@ -347,6 +367,9 @@ def test_config_validation_names_the_field():
         ({"split_merged_balls": "yes"}, "split_merged_balls"),
         ({"min_head_separation_m": 0.5}, "min_head_separation_m"),
         ({"min_ball_separation_m": 0.0}, "min_ball_separation_m"),
+        ({"hidden_top_correction": None}, "hidden_top_correction"),
+        ({"junction_clip_m": -0.001}, "junction_clip_m"),
+        ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
