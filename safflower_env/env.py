@@ -317,6 +317,18 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._dense = cfg.reward_type == "dense"
         self._wind_on = cfg.wind
         self._pc = cfg.obs_mode == "pointcloud"
+        # Per-step constants of the config (frozen), bound once so that `step` does no attribute lookups.
+        self._tol = cfg.tolerance
+        self._ee_step = cfg.max_ee_step_m
+        self._stop_on_success = cfg.terminate_on_success
+        self._rew_consts = (
+            -cfg.distance_weight,
+            -cfg.filament_penalty,
+            -cfg.stem_penalty,
+            -cfg.leaf_penalty,
+            cfg.success_bonus,
+        )
+        self._obs_state = cfg.obs_mode == "state"
         self.n_arm = len(names.ARM_JOINT_NAMES)
         state_dim = 2 * self.n_arm + STATE_DIM_EXTRA
         self.state_dim = state_dim
@@ -798,37 +810,43 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         entry = self._entry
         if entry is None:
             raise RuntimeError("call reset() before step()")
-        cfg = self.config
-        a = np.asarray(action, dtype=np.float64)
+        if type(action) is np.ndarray and action.dtype.kind == "f":
+            a = action  # float32/float64 arrays: the Python floats below are the exact float64 values
+        else:
+            a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}")
         vals = a.tolist()
         if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
             raise ValueError(f"action contains NaN or inf: {vals}; the policy output is invalid")
         if min(vals) < -1.0 or max(vals) > 1.0:
-            a = np.minimum(np.maximum(a, -1.0), 1.0)
+            vals = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in vals]
         if self._ee:
-            step_m = cfg.max_ee_step_m
-            target = a * step_m
-            target += self._p_des
-            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, entry.hold_quat, step_m)
+            # The same float64 operations as `a * step_m + p_des` elementwise, on Python floats.
+            s = self._ee_step
+            vx, vy, vz = vals
+            px, py, pz = self._p_des.tolist()
+            target = np.array((vx * s + px, vy * s + py, vz * s + pz))
+            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, entry.hold_quat, s)
         else:
-            self._q_cmd = entry.ctrl.clip(self._q_cmd + a * cfg.max_joint_step_rad)
+            a = np.array(vals)
+            self._q_cmd = entry.ctrl.clip(self._q_cmd + a * self.config.max_joint_step_rad)
         self._ctrl_v[:] = self._q_cmd
         d = entry.data
-        if self._wind_on:
+        wind = self._wind_on
+        if wind:
             self._apply_wind(entry)
-        mujoco.mj_step(entry.model, d, nstep=entry.frame_skip)
+        mujoco.mj_step(entry.model, d, entry.frame_skip)
         self._steps += 1
 
         unstable = False
         bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
         if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
-        if self._wind_on:
+        if wind:
             site = d.site_xpos[self._cand.site_id]
             self._set_target(site + self._target_offset, d.site_xmat[self._cand.site_id][2::3], site)
-        if self._pc and self._steps % cfg.pointcloud_every_k == 0:
+        if self._pc and self._steps % self.config.pointcloud_every_k == 0:
             self._cloud = self._observe_cloud(entry)
 
         if d.ncon:
@@ -838,32 +856,38 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             contacts = dict.fromkeys(_ORGANS, 0)
             fil = stem = leaf = 0
         state, dist, true_dist = self._state()
-        tol = cfg.tolerance
+        tol = self._tol
         success = dist <= tol
         if self._dense:
-            t_dist = -cfg.distance_weight * dist
-            t_fil = -cfg.filament_penalty if fil else 0.0
-            t_stem = -cfg.stem_penalty if stem else 0.0
-            t_leaf = -cfg.leaf_penalty if leaf else 0.0
-            t_succ = cfg.success_bonus if success else 0.0
+            w_dist, p_fil, p_stem, p_leaf, bonus = self._rew_consts
+            t_dist = w_dist * dist
+            t_fil = p_fil if fil else 0.0
+            t_stem = p_stem if stem else 0.0
+            t_leaf = p_leaf if leaf else 0.0
+            t_succ = bonus if success else 0.0
             reward = (((t_dist + t_fil) + t_stem) + t_leaf) + t_succ
         else:
             reward = t_dist = -1.0 if dist > tol else 0.0
             t_fil = t_stem = t_leaf = t_succ = 0.0
-        terms = {"distance": t_dist, "filament": t_fil, "stem": t_stem, "leaf": t_leaf, "success": t_succ}
-        info = {
-            **self._episode_info,
-            "is_success": success,
-            "distance": dist,
-            "true_distance": true_dist,
-            "harvest_success": true_dist <= tol,
-            "contacts": contacts,
-            "reward_terms": terms,
-            "physics_unstable": unstable,
+        info = self._episode_info.copy()
+        info["is_success"] = success
+        info["distance"] = dist
+        info["true_distance"] = true_dist
+        info["harvest_success"] = true_dist <= tol
+        info["contacts"] = contacts
+        info["reward_terms"] = {
+            "distance": t_dist,
+            "filament": t_fil,
+            "stem": t_stem,
+            "leaf": t_leaf,
+            "success": t_succ,
         }
+        info["physics_unstable"] = unstable
         if self.render_mode == "human":
             self.render()
-        return self._wrap_obs(state), reward, success and cfg.terminate_on_success, unstable, info
+        if self._obs_state:
+            return state, reward, success and self._stop_on_success, unstable, info
+        return self._wrap_obs(state), reward, success and self._stop_on_success, unstable, info
 
     def _recover(self, entry: BankEntry) -> bool:
         """After a MuJoCo instability warning: log, reset the physics to the home pose, report True."""
