@@ -37,8 +37,10 @@ issue 5) and two head-separation failures:
 4. Head separation (corrected variant only; the paper variant keeps the plain clustering and pairing):
    ball pieces below `min_fruit_ball_points` that share a tuft with a larger ball join it (otherwise the
    tuft is split point by point between ball and pieces and most of its points are lost,
-   `_absorb_small_balls`), and one ball cluster carrying the tufts of several heads (touching balls) is
-   split among them (`_split_merged_balls`).
+   `_absorb_small_balls`), large ball pieces whose shares of one tuft have one base join into one ball
+   (a ball seen in two pieces was two heads with lopsided centres, `_join_ball_pieces`), and one ball
+   cluster carrying the tufts of several heads (touching balls) is split among them
+   (`_split_merged_balls`).
 5. A camera below the ball's equator (looking up along the head axis, d·ê = -s < 0) never sees the top of
    the ball: for a sphere the highest visible point is on the silhouette, R̂·(1 - sqrt(1 - s²)) lower
    (2.6 mm at s = 0.65), and the tuft base seen beyond the junction is clipped to `junction_clip_m`, so the
@@ -147,6 +149,9 @@ class PickingConfig:
         min_ball_separation_m: a split is kept only when the centroids of the ball parts are at least this
             far apart, metres (0.005..0.1): two halves of ONE ball (a drooping floret cluster touching the
             ball side looks like a second tuft) lie about a radius apart, two touching balls a diameter.
+        join_ball_pieces: corrected rule: fruit-ball clusters sharing one tuft base, at most `merge_gap_m`
+            apart and together no larger than `expected_ball_size_m[1]` are pieces of one ball and join
+            (see `_join_ball_pieces`).
         hidden_top_correction: corrected rule with a view point: when the camera sees the head from below
             its equator (view direction d with d·ê = -s < 0), the highest visible ball point lies on the
             silhouette, R̂·(1 - sqrt(1 - s²)) below the top of the ball; add that back (module docstring,
@@ -184,6 +189,7 @@ class PickingConfig:
     split_merged_balls: bool = True
     min_head_separation_m: float = 0.015
     min_ball_separation_m: float = 0.02
+    join_ball_pieces: bool = True
     hidden_top_correction: bool = True
     hidden_top_max_s: float = 0.85
     junction_clip_m: float = 0.005
@@ -218,6 +224,10 @@ class PickingConfig:
             )
         _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
         _check_range("min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
+        if not isinstance(self.join_ball_pieces, (bool, np.bool_)):
+            raise ValueError(
+                f"PickingConfig.join_ball_pieces must be True or False, got {self.join_ball_pieces!r}"
+            )
         if not isinstance(self.hidden_top_correction, (bool, np.bool_)):
             raise ValueError(
                 "PickingConfig.hidden_top_correction must be True or False, "
@@ -800,6 +810,65 @@ def _absorb_small_balls(
     return owner, ball_lab
 
 
+def _join_ball_pieces(
+    fil: np.ndarray,
+    fil_lab: np.ndarray,
+    owner: np.ndarray,
+    ball: np.ndarray,
+    ball_lab: np.ndarray,
+    cfg: PickingConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fruit-ball clusters that are pieces of ONE ball sharing one tuft join into one ball.
+
+    A ball seen in several large pieces (florets or a leaf across it, the hidden junction between them)
+    gives DBSCAN clusters each above `min_fruit_ball_points`; `_pair` then splits the tuft that touches
+    them point by point, and each piece becomes a head of its own with a lopsided centre. Two ball clusters
+    join when a filament cluster is split between them, the bases of its two parts (the points nearest
+    each ball) are closer than `min_head_separation_m` (one tuft base, not the tufts of two heads),
+    their closest points are at most `merge_gap_m` apart and the joined ball is no larger than
+    `expected_ball_size_m[1]`.
+
+    Returns:
+        (owner (Nf,), ball_lab (Nb,)).
+    """
+    if cfg.merge_gap_m <= 0 or not (owner >= 0).any():
+        return owner, ball_lab
+    owner, ball_lab = owner.copy(), ball_lab.copy()
+    trees: dict[int, cKDTree] = {}
+
+    def tree(b: int) -> cKDTree:
+        if b not in trees:
+            trees[b] = cKDTree(ball[ball_lab == b])
+        return trees[b]
+
+    for t in np.unique(fil_lab[fil_lab >= 0]):
+        in_t = fil_lab == t
+        balls = [int(b) for b in np.unique(owner[in_t & (owner >= 0)])]
+        for i, b in enumerate(balls):
+            for c in balls[i + 1 :]:
+                if b == c or not ((ball_lab == b).any() and (ball_lab == c).any()):
+                    continue
+                bases = []
+                for x in (b, c):
+                    part = fil[in_t & (owner == x)]
+                    dist, _ = tree(x).query(part, k=1)
+                    bases.append(part[dist <= dist.min() + 0.004].mean(axis=0))
+                if not np.linalg.norm(bases[0] - bases[1]) < cfg.min_head_separation_m:
+                    continue
+                gap, _ = tree(b).query(ball[ball_lab == c], k=1)
+                if not gap.min() <= cfg.merge_gap_m:
+                    continue
+                union = ball[(ball_lab == b) | (ball_lab == c)]
+                if oriented_bounding_box(union).extents[0] > cfg.expected_ball_size_m[1]:
+                    continue
+                ball_lab[ball_lab == c] = b
+                owner[owner == c] = b
+                trees.pop(b, None)
+                trees.pop(c, None)
+                balls = [b if x == c else x for x in balls]
+    return owner, ball_lab
+
+
 def _split_merged_balls(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -927,6 +996,8 @@ def find_picking_points(
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
     if cfg.variant == "corrected":
         owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
+        if cfg.join_ball_pieces:
+            owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 

@@ -370,6 +370,7 @@ def test_config_validation_names_the_field():
         ({"hidden_top_correction": None}, "hidden_top_correction"),
         ({"junction_clip_m": -0.001}, "junction_clip_m"),
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
+        ({"join_ball_pieces": 0}, "join_ball_pieces"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
@@ -447,6 +448,23 @@ def test_small_ball_pieces_sharing_a_tuft_join_the_ball():
     (corr,) = find_picking_points(pts, labels, CORRECTED)
     assert corr.ok and corr.n_filament == n_fil and corr.n_fruit_ball == len(ball) + 6
     assert np.linalg.norm(corr.point - truth) < 0.0015
+
+
+def test_ball_seen_in_two_pieces_under_one_tuft_is_one_head():
+    """An 8 mm band across the ball hidden (a leaf): two large ball pieces share the tuft; the corrected
+    rule joins them into one head at the junction, the paper rule keeps two lopsided heads."""
+    rng = np.random.default_rng(31)
+    pts, labels, truth, _ = synthetic_head(rng, n=600)
+    keep = (labels != FRUIT_BALL) | (np.abs(pts[:, 1]) > 0.004)
+    pts, labels = pts[keep], labels[keep]
+    apart = find_picking_points(pts, labels, PickingConfig(variant="corrected", join_ball_pieces=False))
+    assert len([r for r in apart if r.ok]) == 2
+    assert all(np.linalg.norm(r.point - truth) > 0.005 for r in apart)
+    res = find_picking_points(pts, labels, CORRECTED)
+    assert_sane(res)
+    assert len(res) == 1 and res[0].ok and res[0].n_fruit_ball == int((labels == FRUIT_BALL).sum())
+    assert np.linalg.norm(res[0].point - truth) < 0.002
+    assert len([r for r in find_picking_points(pts, labels) if r.ok]) == 2  # paper variant unchanged
 
 
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
