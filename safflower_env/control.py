@@ -16,6 +16,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+try:  # NumPy's clip ufunc: one call where `np.clip` adds a Python wrapper and max+min take two
+    from numpy._core.umath import clip as clip_array
+except ImportError:  # pragma: no cover - NumPy builds without the private module
+
+    def clip_array(
+        x: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """`x` clipped elementwise to [lo, hi] (NaN kept), into `out` when given."""
+        return np.minimum(np.maximum(x, lo, out=out), hi, out=out)
+
 
 @dataclass(frozen=True)
 class IKConfig:
@@ -221,7 +231,7 @@ class TcpController:
 
     def clip(self, q: np.ndarray) -> np.ndarray:
         """Joint angles (n,) clipped to the joint limits."""
-        return np.minimum(np.maximum(q, self.lower), self.upper)
+        return clip_array(q, self.lower, self.upper)
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose at joint angles `q` (n,): position (3,) metres and rotation matrix (3, 3), world frame."""
@@ -304,8 +314,7 @@ class TcpController:
         if mx > self._max_step:
             step = step * (self._max_step / mx)
         q = q_cmd + step
-        np.maximum(q, self.lower, out=q)
-        return np.minimum(q, self.upper, out=q), target_pos
+        return clip_array(q, self.lower, self.upper, out=q), target_pos
 
     @property
     def last_tcp_pos(self) -> np.ndarray:

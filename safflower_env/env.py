@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from safflower_env.control import IKConfig, TcpController
+from safflower_env.control import IKConfig, TcpController, clip_array
 from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.scene import names
@@ -944,8 +944,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         px, py, pz = tcp.tolist()
         tx, ty, tz = self._true_l
         px, py, pz = px - tx, py - ty, pz - tz
-        st = np.maximum(self._buf, self._state_lo)
-        np.minimum(st, self._state_hi, out=st)
+        st = clip_array(self._buf, self._state_lo, self._state_hi)
         # Same operation order as `goal_distance`, so compute_reward reproduces the step reward exactly.
         return st, math.sqrt(dx * dx + dy * dy + dz * dz), math.sqrt(px * px + py * py + pz * pz)
 

@@ -683,3 +683,41 @@ def test_action_space_samples_are_bit_identical_to_gymnasium_box():
         clone = pickle.loads(pickle.dumps(space))
         np.testing.assert_array_equal(clone.sample(), space.sample())
         env.close()
+
+
+# ----------------------------------------------------------------------------- step fast paths
+def test_clip_array_matches_maximum_minimum():
+    from safflower_env.control import clip_array
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(0.0, 3.0, 50)
+    x[[3, 7]] = np.nan
+    lo, hi = np.full(50, -1.5), np.full(50, 2.0)
+    ref = np.minimum(np.maximum(x, lo), hi)
+    np.testing.assert_array_equal(clip_array(x, lo, hi), ref)
+    out = x.copy()
+    assert clip_array(out, lo, hi, out=out) is out
+    np.testing.assert_array_equal(out, ref)
+
+
+@pytest.mark.parametrize("control", ["ee_delta", "joint_delta"])
+def test_step_action_types_give_identical_steps(control):
+    """float32 arrays (the fast path), float64 arrays and lists of the clipped values step identically."""
+    envs = [make(control=control) for _ in range(3)]
+    for env in envs:
+        env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(12):
+        a32 = (rng.uniform(-1.6, 1.6, envs[0].action_space.shape)).astype(np.float32)
+        clipped = np.clip(a32.astype(np.float64), -1.0, 1.0)
+        outs = [envs[0].step(a32), envs[1].step(clipped), envs[2].step(clipped.tolist())]
+        for obs, reward, term, trunc, info in outs[1:]:
+            np.testing.assert_array_equal(obs, outs[0][0])
+            assert reward == outs[0][1] and term == outs[0][2] and trunc == outs[0][3]
+            assert info == outs[0][4] and list(info) == list(outs[0][4])
+    with pytest.raises(ValueError, match="NaN or inf"):
+        envs[0].step(np.full(envs[0].action_space.shape, np.nan, dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        envs[0].step(np.zeros(7, dtype=np.float32))
+    for env in envs:
+        env.close()
