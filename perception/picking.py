@@ -149,6 +149,8 @@ class PickingConfig:
         min_ball_separation_m: a split is kept only when the centroids of the ball parts are at least this
             far apart, metres (0.005..0.1): two halves of ONE ball (a drooping floret cluster touching the
             ball side looks like a second tuft) lie about a radius apart, two touching balls a diameter.
+            0.022: on 1719 heads (seeds 8000-13000, 21000-27000) the only splits with parts 20-22 mm apart
+            were of one ball seen in two pieces (one miss, two false picks at 0.020).
         join_ball_pieces: corrected rule: fruit-ball clusters sharing one tuft base, at most `merge_gap_m`
             apart and together no larger than `expected_ball_size_m[1]` are pieces of one ball and join
             (see `_join_ball_pieces`).
@@ -188,7 +190,7 @@ class PickingConfig:
     min_ball_fit_points: int = 8
     split_merged_balls: bool = True
     min_head_separation_m: float = 0.015
-    min_ball_separation_m: float = 0.02
+    min_ball_separation_m: float = 0.022
     join_ball_pieces: bool = True
     hidden_top_correction: bool = True
     hidden_top_max_s: float = 0.85
