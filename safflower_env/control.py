@@ -223,6 +223,32 @@ class TcpController:
             self._q_v, self._qsel_v = d.qpos[int(kq[0]) : int(kq[0]) + n], slice(None)
         else:
             self._q_v, self._qsel_v = d.qpos, kq
+        # `track_step`'s operands in one tuple (one attribute load and an unpack instead of ~20 loads).
+        self._hot = (
+            km,
+            d,
+            self._q_v,
+            self._qsel_v,
+            self._jacp,
+            self._jacr,
+            self._kin_site,
+            self._xpos,
+            self._xmat,
+            self._err_pos,
+            self._quat,
+            self._vel,
+            self._err_rot,
+            self._jac,
+            self._jjt,
+            self._damp,
+            self._y,
+            self._err,
+            self._dq,
+            self._dsel,
+            self._max_step,
+            self.lower,
+            self.upper,
+        )
 
     @property
     def num_joints(self) -> int:
@@ -287,34 +313,55 @@ class TcpController:
             (n,) new joint targets (radians, within the joint limits) and the (3,) target actually used.
         """
         # The step loop's hot path: `_fk_jac`, `_rot_error` and `_dls` inlined (same operations).
-        m, d, xpos, xmat, jac = self._kin_model, self._data, self._xpos, self._xmat, self._jac
-        self._q_v[self._qsel_v] = q_cmd
+        (
+            m,
+            d,
+            q_v,
+            qsel,
+            jacp,
+            jacr,
+            site,
+            xpos,
+            xmat,
+            ep,
+            quat,
+            vel,
+            err_rot,
+            jac,
+            jjt,
+            damp,
+            y,
+            err,
+            dq,
+            dsel,
+            max_step,
+            lower,
+            upper,
+        ) = self._hot
+        q_v[qsel] = q_cmd
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self._kin_site)
-        ep = self._err_pos
+        mujoco.mj_jacSite(m, d, jacp, jacr, site)
         np.subtract(target_pos, xpos, out=ep)
         ex, ey, ez = ep.tolist()
         norm = math.sqrt(ex * ex + ey * ey + ez * ez)
         if norm > max_err_m:
             ep *= max_err_m / norm
             target_pos = xpos + ep
-        quat, vel = self._quat, self._vel
         mujoco.mju_mat2Quat(quat, xmat)
         mujoco.mju_subQuat(vel, hold_quat, quat)
-        mujoco.mju_mulMatVec3(self._err_rot, xmat, vel)
-        jjt, y, dq = self._jjt, self._y, self._dq
+        mujoco.mju_mulMatVec3(err_rot, xmat, vel)
         mujoco.mju_mulMatMatT(jjt, jac, jac)
-        np.add(jjt, self._damp, out=jjt)
+        np.add(jjt, damp, out=jjt)
         mujoco.mju_cholFactor(jjt, 0.0)
-        mujoco.mju_cholSolve(y, jjt, self._err)
+        mujoco.mju_cholSolve(y, jjt, err)
         mujoco.mju_mulMatTVec(dq, jac, y)
-        step = dq[self._dsel]
+        step = dq[dsel]
         mx = max(map(abs, step.tolist()))
-        if mx > self._max_step:
-            step = step * (self._max_step / mx)
+        if mx > max_step:
+            step = step * (max_step / mx)
         q = q_cmd + step
-        return clip_array(q, self.lower, self.upper, out=q), target_pos
+        return clip_array(q, lower, upper, out=q), target_pos
 
     @property
     def last_tcp_pos(self) -> np.ndarray:

@@ -721,3 +721,18 @@ def test_step_action_types_give_identical_steps(control):
         envs[0].step(np.zeros(7, dtype=np.float32))
     for env in envs:
         env.close()
+
+
+@pytest.mark.parametrize(("low", "high", "shape"), [(-1.0, 1.0, (3,)), (0.0, 4.0, (2, 3)), (-0.3, 0.7, (5,))])
+def test_bounded_box_sample_paths_match_gymnasium(low, high, shape):
+    from gymnasium import spaces
+
+    from safflower_env.env import _BoundedBox
+
+    space, ref = (cls(low, high, shape=shape, dtype=np.float32) for cls in (_BoundedBox, spaces.Box))
+    space.seed(3)
+    ref.seed(3)
+    for _ in range(2000):
+        a, b = space.sample(), ref.sample()
+        assert a.shape == b.shape == shape and a.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
