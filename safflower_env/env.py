@@ -47,6 +47,7 @@ _BAD_WARN_SLICE = slice(min(_BAD_WARNINGS), max(_BAD_WARNINGS) + 1)
 assert _BAD_WARN_SLICE.stop - _BAD_WARN_SLICE.start == len(_BAD_WARNINGS)
 _TERM_ORDER = ("distance", "filament", "stem", "leaf", "success")
 _ORGANS = ("filament", "fruit_ball", "stem", "leaf", "target_filament")
+_NO_CONTACTS = dict.fromkeys(_ORGANS, 0)  # copied per contact-free step (never handed out)
 
 
 def shipped_weights_path() -> str:
@@ -698,6 +699,23 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
             self._views[entry.index] = views
         _, self._qpos_v, self._qvel_v, self._tcp_v, self._tcp_mat_v, self._ctrl_v, self._bad_warn_v = views
+        # `_state`'s operands in one tuple (one attribute load instead of ~14).
+        self._state_ops = (
+            self._b_q,
+            self._qpos_v,
+            self._b_v,
+            self._qvel_v,
+            self._b_p,
+            self._tcp_v,
+            self._b_quat,
+            self._tcp_mat_v,
+            self._b_diff,
+            self._target,
+            self._true_l,
+            buf,
+            self._state_lo,
+            self._state_hi,
+        )
 
     # ------------------------------------------------------------------ perception
     def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
@@ -864,7 +882,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             contacts = self._contacts(entry)
             fil, stem, leaf = contacts["filament"], contacts["stem"], contacts["leaf"]
         else:
-            contacts = dict.fromkeys(_ORGANS, 0)
+            contacts = _NO_CONTACTS.copy()
             fil = stem = leaf = 0
         state, dist, true_dist = self._state()
         tol = self._tol
@@ -944,18 +962,19 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def _state(self) -> tuple[np.ndarray, float, float]:
         """The state vector (a new array), the TCP-target distance and the TCP-true-point distance, metres."""
-        self._b_q[:] = self._qpos_v
-        self._b_v[:] = self._qvel_v
-        tcp = self._b_p
-        tcp[:] = self._tcp_v
-        mujoco.mju_mat2Quat(self._b_quat, self._tcp_mat_v)
-        diff = self._b_diff
-        np.subtract(tcp, self._target, out=diff)
+        b_q, qpos_v, b_v, qvel_v, tcp, tcp_v, b_quat, tcp_mat_v, diff, target, true_l, buf, lo, hi = (
+            self._state_ops
+        )
+        b_q[:] = qpos_v
+        b_v[:] = qvel_v
+        tcp[:] = tcp_v
+        mujoco.mju_mat2Quat(b_quat, tcp_mat_v)
+        np.subtract(tcp, target, out=diff)
         dx, dy, dz = diff.tolist()
         px, py, pz = tcp.tolist()
-        tx, ty, tz = self._true_l
+        tx, ty, tz = true_l
         px, py, pz = px - tx, py - ty, pz - tz
-        st = clip_array(self._buf, self._state_lo, self._state_hi)
+        st = clip_array(buf, lo, hi)
         # Same operation order as `goal_distance`, so compute_reward reproduces the step reward exactly.
         return st, math.sqrt(dx * dx + dy * dy + dz * dz), math.sqrt(px * px + py * py + pz * pz)
 
