@@ -244,7 +244,7 @@ class TcpController:
             self._y,
             self._err,
             self._dq,
-            self._dsel,
+            None if isinstance(self._dsel, slice) and self._dsel == slice(0, nv) else self._dsel,  # None: all
             self._max_step,
             self.lower,
             self.upper,
@@ -342,7 +342,7 @@ class TcpController:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jacp, jacr, site)
-        np.subtract(target_pos, xpos, out=ep)
+        np.subtract(target_pos, xpos, ep)
         ex, ey, ez = ep.tolist()
         norm = math.sqrt(ex * ex + ey * ey + ez * ez)
         if norm > max_err_m:
@@ -352,16 +352,16 @@ class TcpController:
         mujoco.mju_subQuat(vel, hold_quat, quat)
         mujoco.mju_mulMatVec3(err_rot, xmat, vel)
         mujoco.mju_mulMatMatT(jjt, jac, jac)
-        np.add(jjt, damp, out=jjt)
+        np.add(jjt, damp, jjt)
         mujoco.mju_cholFactor(jjt, 0.0)
         mujoco.mju_cholSolve(y, jjt, err)
         mujoco.mju_mulMatTVec(dq, jac, y)
-        step = dq[dsel]
+        step = dq if dsel is None else dq[dsel]
         mx = max(map(abs, step.tolist()))
         if mx > max_step:
             step = step * (max_step / mx)
         q = q_cmd + step
-        return clip_array(q, lower, upper, out=q), target_pos
+        return clip_array(q, lower, upper, q), target_pos
 
     @property
     def last_tcp_pos(self) -> np.ndarray:

@@ -969,7 +969,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         b_v[:] = qvel_v
         tcp[:] = tcp_v
         mujoco.mju_mat2Quat(b_quat, tcp_mat_v)
-        np.subtract(tcp, target, out=diff)
+        np.subtract(tcp, target, diff)
         dx, dy, dz = diff.tolist()
         px, py, pz = tcp.tolist()
         tx, ty, tz = true_l
