@@ -35,7 +35,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from safflower_env.registration import MAX_EPISODE_STEPS
+from safflower_env.env_config import OBS_MODES
+from safflower_env.registration import ENV_ID, MAX_EPISODE_STEPS
 
 __all__ = [
     "ALGOS",
@@ -54,8 +55,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
-OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
-ENV_ID = "SafflowerPick-v0"
 
 
 @dataclass(frozen=True)
