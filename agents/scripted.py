@@ -3,30 +3,33 @@
 `ScriptedPicker` reads only the observation: the TCP position and orientation, the target picking point and
 the target's approach axis (the head axis, fruit ball -> filaments). It never touches the simulator.
 
-Approach geometry (why nearly perpendicular to the head axis, slightly from below, in the blade plane):
-    The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, and reach 8 mm
-    above and below the cutting point (`tcp`) and 10 mm beyond it. The filament tuft sits on the neck and
-    opens upwards along the head axis (its colliders: a thin capsule over the floret bases, then an
+Approach geometry (why from below the neck, steeply, in the blade plane):
+    The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, are 10 mm wide
+    along the tool y axis and reach 10 mm beyond the cutting point (`tcp`). The filament tuft sits on the
+    neck and opens upwards along the head axis (its colliders: a thin capsule over the floret bases, then an
     ellipsoid fan whose radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would
-    drive the cutter through the whole tuft, so the picker comes in from the side: it moves *only within the
-    blade plane* (the thin blades slice edge-on and never sweep broadside through anything), along a direction
-    `approach_elevation_rad` (default 0.9 rad) above the plane perpendicular to the head axis, i.e. from
-    below the neck: the upper blade edges stay under the tuft's lower surface for longer, the peduncle
-    below the head passes between the blades and the cutter housing stays 6 cm behind the cutting point, on
-    the arm's side. By default it stops at a standoff point 8 mm before the neck, waits until the TCP has
-    settled there (within 1 mm), and closes the remaining distance in one stroke (the way a harvester
-    positions and then cuts): the arm's servos lag about 15 % of a commanded move within one 50 ms control
-    step, so a short final stroke ends much closer to the target than a long one (`standoff_m=0` lands
-    directly).
-    When the head axis lies along the blade-closing axis (a head leaning sideways), every direction in the
-    blade plane is perpendicular to it and the picker comes in straight along the tool axis.
-    Measured (chosen on reset seeds 1000-1059, checked on seeds 0-99, the `make results` benchmark): the
-    settled 8 mm standoff gives 97 % harvest success with perception targets against 90 % landing directly
-    (0.3 rad approach, 16 mm blades); coming in at 0.9 rad from below with the 10 mm blades raises the
-    episodes without target-tuft contact before the neck from 35 % to 89 % (oracle), harvest 100 % (oracle)
-    and 99 % (perception).
-    The remaining contacts are tilted bloom / wilting heads: the blades meet the fan's lower side before the
-    neck on a straight approach with the held tool orientation.
+    drive the cutter through the whole tuft, so the picker comes in from below: it moves *only within the
+    blade plane* of the orientation the env holds this episode (`info["tool_quat"]`; the thin blades slice
+    edge-on and never sweep broadside through anything), along a direction `approach_elevation_rad` above
+    the plane perpendicular to the head axis. By default (`tool_orientation="head"`) the env turns the
+    cutter so that tool y is the observed head axis: the blades' upper edges are then parallel to the
+    neck plane whatever the head's tilt, the picker comes up steeply (1.3 rad) beside the fruit ball, with
+    the peduncle between the blades, and its last straight stretch stays under the tuft. It stops at a
+    standoff point 8 mm before the neck, waits until the TCP has settled there (within 1 mm), and closes
+    the remaining distance in one stroke (the way a harvester positions and then cuts): the arm's servos lag
+    about 15 % of a commanded move within one 50 ms control step, so a short final stroke ends much closer to
+    the target than a long one (`standoff_m=0` lands directly).
+    With the home orientation held (`tool_orientation="home"`, blades level) `from_env` uses the flatter
+    `HOME_TOOL_APPROACH` (0.9 rad, tilt from the tool axis at most 1.0 rad), tuned for level blades.
+    When the head axis lies along the blade-closing axis (a head leaning sideways with level blades), every
+    direction in the blade plane is perpendicular to it and the picker comes in straight along the tool axis.
+    Measured (chosen on reset seeds 1000-1059 and 2000-2149, checked on seeds 0-99, the `make results`
+    benchmark, see the README): with level blades the target head's tuft was touched before the neck in
+    11 % (oracle) / 16 % (perception) of episodes, all on heads tilted 34-40 degrees (the blades' upper
+    edges met the fan's lower side). Blade-aligned, on the tuning seeds 2000-2149: no such contact with
+    oracle targets, 3 % with perception targets (heads tilted 36-40 degrees whose perceived axis is 6-17
+    degrees off), at the price of more peduncle (stem) contacts (53 % of episodes at 1.3 rad against 36 %
+    at 0.9 rad).
 
 Phases:
     1. transit: to the pre-pick point `target - approach_distance_m * d` at full speed, where `d` is the unit
@@ -135,9 +138,9 @@ class PickerConfig:
             in (0, 0.05].
     """
 
-    approach_elevation_rad: float = 0.9
+    approach_elevation_rad: float = 1.3
     approach_distance_m: float = 0.12
-    max_tilt_rad: float = 1.0
+    max_tilt_rad: float = 1.4
     gain: float = 0.7
     approach_speed: float = 0.5
     slow_radius_m: float = 0.03
@@ -169,6 +172,11 @@ class PickerConfig:
             if not ok or (v <= lo if lo_open else v < lo) or v > hi:
                 bracket = "(" if lo_open else "["
                 raise ValueError(f"PickerConfig.{name}={v!r} is invalid; valid range: {bracket}{lo}, {hi}]")
+
+
+HOME_TOOL_APPROACH: dict[str, float] = {"approach_elevation_rad": 0.9, "max_tilt_rad": 1.0}
+"""`PickerConfig` settings that `ScriptedPicker.from_env` uses with `tool_orientation="home"` (tuned for level
+blades, see the module docstring)."""
 
 
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
@@ -240,6 +248,7 @@ class ScriptedPicker:
         self.phase = "transit"
         self._direction = np.zeros(3)
         self._approach_steps = 0
+        self._hold_rot: np.ndarray | None = None
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> ScriptedPicker:
@@ -251,6 +260,8 @@ class ScriptedPicker:
         kwargs: dict[str, Any] = {}
         if cfg is not None and hasattr(cfg, "max_ee_step_m"):
             kwargs["max_ee_step_m"] = float(cfg.max_ee_step_m)
+        if cfg is not None and getattr(cfg, "tool_orientation", "head") == "home":
+            kwargs.update(HOME_TOOL_APPROACH)  # blades level: a flatter approach (see the module docstring)
         kwargs.update(overrides)
         return cls(PickerConfig(**kwargs), ObsLayout(int(getattr(base, "n_arm", 6))))
 
@@ -260,16 +271,23 @@ class ScriptedPicker:
         return self._direction.copy()
 
     def reset(self, obs: Any, info: dict[str, Any] | None = None) -> None:
-        """Start a new episode (call with its first observation)."""
+        """Start a new episode (call with its first observation and reset info).
+
+        When the info carries `tool_quat` (the orientation the env holds this episode, which the TCP turns
+        to over the first steps), the approach is planned in that frame; otherwise in the measured TCP frame
+        of each observation.
+        """
         self.layout.state(obs)  # validates the layout
         self.phase = "transit"
         self._direction = np.zeros(3)
         self._approach_steps = 0
+        quat = None if info is None else info.get("tool_quat")
+        self._hold_rot = None if quat is None else quat_to_mat(np.asarray(quat, dtype=np.float64))
 
     def plan(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
         """Pre-pick point (3,) and approach direction (3,) for an observation, metres / unit."""
         state = self.layout.state(obs)
-        rot = quat_to_mat(state[self.layout.tcp_quat])
+        rot = self._hold_rot if self._hold_rot is not None else quat_to_mat(state[self.layout.tcp_quat])
         d = approach_direction(
             rot, state[self.layout.axis], self.config.approach_elevation_rad, self.config.max_tilt_rad
         )

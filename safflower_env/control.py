@@ -27,6 +27,38 @@ except ImportError:  # pragma: no cover - NumPy builds without the private modul
         return np.minimum(np.maximum(x, lo, out=out), hi, out=out)
 
 
+def blade_aligned_quat(home_quat: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """TCP orientation with the cutter's blade plane perpendicular to a head axis.
+
+    The result has tool y = `axis` (the blades' 10 mm width along the head, so their upper edges stay under
+    the tuft of a tilted head), tool z = the home tool axis projected onto the plane perpendicular to
+    `axis` (the cutter still points away from the arm) and tool x = y x z (the blades close across the neck).
+    When the home tool axis is (nearly) parallel to `axis` the home tool x is projected instead.
+
+    Args:
+        home_quat: (4,) home TCP orientation (w, x, y, z), world frame.
+        axis: (3,) head axis (fruit ball -> filaments), any length > 0.
+
+    Returns:
+        (4,) float64 unit quaternion (w, x, y, z).
+    """
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(home_quat, dtype=np.float64))
+    rot = mat.reshape(3, 3)
+    y = np.asarray(axis, dtype=np.float64)
+    y = y / max(float(np.linalg.norm(y)), 1e-12)
+    z = rot[:, 2] - (rot[:, 2] @ y) * y
+    if float(np.linalg.norm(z)) < 1e-6:  # tool axis along the head axis: keep the blade-closing direction
+        x = rot[:, 0] - (rot[:, 0] @ y) * y
+        x /= np.linalg.norm(x)
+        z = np.cross(x, y)
+    z /= np.linalg.norm(z)
+    x = np.cross(y, z)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.column_stack([x, y, z]).ravel())
+    return quat
+
+
 @dataclass(frozen=True)
 class IKConfig:
     """Damped-least-squares IK settings.

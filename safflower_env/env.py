@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from safflower_env.control import IKConfig, TcpController, clip_array
+from safflower_env.control import IKConfig, TcpController, blade_aligned_quat, clip_array
 from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.scene import names
@@ -122,7 +122,10 @@ class ReachableHead:
         head: head id (`Head.id`) in plant 0.
         site_id, body_id: MuJoCo ids of its picking-point site and head body.
         point: (3,) world picking point at rest, metres; axis: (3,) unit head axis.
-        q_reach: (6,) arm joint angles (radians) that put the TCP on the point with the held orientation.
+        q_reach: (6,) arm joint angles (radians) that put the TCP on the point with `hold_quat`.
+        hold_quat: (4,) TCP orientation (w, x, y, z) held while picking this head: blade plane perpendicular
+            to its axis (`tool_orientation="head"`, when that pose passes the reachability check), else the
+            home orientation.
     """
 
     head: int
@@ -131,6 +134,7 @@ class ReachableHead:
     point: np.ndarray
     axis: np.ndarray
     q_reach: np.ndarray
+    hold_quat: np.ndarray
 
 
 @dataclass
@@ -141,7 +145,7 @@ class BankEntry:
         index: position in the bank; scene: the `safflower_env.scene.Scene`; model, data: its MuJoCo model
             and the data the env steps; ctrl: the TCP IK controller; qadr, dadr, act: arm qpos / dof /
             actuator indices; tcp_site, key_id: TCP site and `arm/home` keyframe ids; home_q: (6,) home
-            joint angles; hold_quat: (4,) TCP orientation held by `ee_delta`; frame_skip: physics steps per
+            joint angles; hold_quat: (4,) TCP orientation of the home pose; frame_skip: physics steps per
             control step; arm_geom: (ngeom,) bool; geom_organ: (ngeom,) organ class (-1: not a plant, and
             arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of an
             arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s; candidates:
@@ -190,7 +194,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     ## Action Space
     `control="ee_delta"` (default): `Box(-1, 1, (3,), float32)`, a world-frame TCP translation scaled to at
-    most `max_ee_step_m` (2 cm) per step; the TCP orientation of the home pose is held. Damped-least-squares
+    most `max_ee_step_m` (2 cm) per step, with a TCP orientation held for the episode: by default
+    (`tool_orientation="head"`) the cutter turned so that its blade plane is perpendicular to the target's
+    observed head axis (from the arm's home orientation, over the first steps), else the home orientation
+    (`"home"`, or a head whose aligned pose is not reachable). Damped-least-squares
     IK on MuJoCo's site Jacobian (`safflower_env.control.TcpController`), evaluated at the commanded joint
     targets, turns it into position targets of the arm's servos.
 
@@ -265,8 +272,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     oracle), `contacts` (arm contact points per organ at the end of the step: `filament`, `fruit_ball`,
     `stem`, `leaf`, and `target_filament`, the filament contacts on the target head itself; the rest
     brush neighbouring heads), `target_source` (the source actually used), `perception_fallback`,
-    `perception_reason`, `head`, `bank_index`, `reward_terms`, `physics_unstable`; reset's info adds
-    `reset_time_s` (seconds per stage).
+    `perception_reason`, `head`, `bank_index`, `tool_quat` (the TCP orientation `ee_delta` holds this episode,
+    a tuple w, x, y, z), `reward_terms`, `physics_unstable`; reset's info adds `reset_time_s` (seconds per
+    stage).
 
     ## Arguments
     Every field of `safflower_env.env_config.EnvConfig` is a keyword argument, e.g.
@@ -393,6 +401,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._cand: ReachableHead | None = None
         self._q_cmd = np.zeros(self.n_arm)
         self._p_des = np.zeros(3)
+        self._hold_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self._quat = np.zeros(4)
         self._cloud = np.zeros((cfg.pointcloud_points, 6), dtype=np.float32)
         self._steps = 0
@@ -500,13 +509,22 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             bid = int(scene.head_bodies[(_TARGET_PLANT, h.id)])
             point = data.site_xpos[sid].copy()
             axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
-            res = ctrl.solve(point, hold_quat, home_q, max_iters=_REACH_ITERS)
-            if not res.success:
-                n_kin_fail += 1
-                continue
-            if cfg.reachability == "physical" and not self._holds_at(scene, key, qadr, res.q, sid, scratch):
-                continue
-            candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy()))
+            # The blade-aligned orientation first (tool_orientation="head"), else the home orientation.
+            quats = [hold_quat]
+            if cfg.tool_orientation == "head":
+                quats.insert(0, blade_aligned_quat(hold_quat, axis))
+            kin_ok = False
+            for quat in quats:
+                res = ctrl.solve(point, quat, home_q, max_iters=_REACH_ITERS)
+                if not res.success:
+                    continue
+                kin_ok = True
+                physical = cfg.reachability == "physical"
+                if physical and not self._holds_at(scene, key, qadr, res.q, sid, scratch):
+                    continue
+                candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy(), quat.copy()))
+                break
+            n_kin_fail += not kin_ok
         wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
         return BankEntry(
             index=index,
@@ -640,11 +658,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             perceived, reason, ptime = self._perceive(entry, cand if head is not None else None)
             timing.update(ptime)
             if perceived is not None:
-                cand, target, axis = perceived
+                cand, target, axis, perceived_quat = perceived
                 source = "perception"
             else:
                 fallback = True
         self._cand = cand
+        self._hold_quat = cand.hold_quat if source == "oracle" else perceived_quat
         self._set_target(target, axis, cand.point)
         self._episode_info = {
             "target_source": source,
@@ -653,6 +672,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             "perception_error": float(np.linalg.norm(self._target_offset)),
             "head": cand.head,
             "bank_index": index,
+            "tool_quat": tuple(self._hold_quat.tolist()),
         }
         if self.config.obs_mode == "pointcloud":
             t = time.perf_counter()
@@ -817,8 +837,13 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             return None, f"no perceived picking point within {MATCH_RADIUS_M * 1e3:.0f} mm of {which}", timing
         for i in self.np_random.permutation(len(matches)):
             point, axis, cand = matches[int(i)]
-            if entry.ctrl.solve(point, entry.hold_quat, cand.q_reach, max_iters=50).success:
-                return (cand, point, axis), None, timing
+            # Align the blades with the perceived axis when the head's aligned pose was reachable.
+            quats = [cand.hold_quat]
+            if not np.array_equal(cand.hold_quat, entry.hold_quat):
+                quats.insert(0, blade_aligned_quat(entry.hold_quat, axis))
+            for quat in quats:
+                if entry.ctrl.solve(point, quat, cand.q_reach, max_iters=50).success:
+                    return (cand, point, axis, quat), None, timing
         return None, "no perceived picking point is reachable", timing
 
     def _observe_cloud(self, entry: BankEntry, reuse: bool = False) -> np.ndarray:
@@ -856,7 +881,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             vx, vy, vz = vals
             px, py, pz = self._p_des.tolist()
             target = np.array((vx * s + px, vy * s + py, vz * s + pz))
-            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, entry.hold_quat, s)
+            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, self._hold_quat, s)
         else:
             a = np.array(vals)
             self._q_cmd = entry.ctrl.clip(self._q_cmd + a * self.config.max_joint_step_rad)

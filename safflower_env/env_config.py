@@ -17,6 +17,7 @@ TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
 PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
 REACHABILITY_CHECKS: tuple[str, ...] = ("physical", "kinematic")
 CONTROLS: tuple[str, ...] = ("ee_delta", "joint_delta")
+TOOL_ORIENTATIONS: tuple[str, ...] = ("head", "home")
 REWARD_TYPES: tuple[str, ...] = ("dense", "sparse")
 NOISE_MODES: tuple[str, ...] = ("off", "realistic")
 PLANT_PRESET_NAMES: tuple[str, ...] = ("potted", "field")
@@ -72,6 +73,12 @@ class EnvConfig:
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
         control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
             (one target increment per arm joint).
+        tool_orientation: TCP orientation that "ee_delta" holds during an episode. "head" (default): the
+            cutter turned so that its blade plane is perpendicular to the target's (observed) head axis, the
+            way a harvester aligns its cutter with the perceived head before cutting (tool y = axis, tool z
+            = the home tool axis projected onto the neck plane); a head whose aligned pose fails the
+            reachability check keeps the home orientation. "home": the home pose's orientation for every
+            target (blades level whatever the head's tilt).
         reward_type: "dense" (-distance - contact penalties + success bonus) or "sparse"
             (-(distance > tolerance)).
         tolerance: success radius around the target picking point, metres, in (0, 0.1].
@@ -121,6 +128,7 @@ class EnvConfig:
     weights: str | None = None
     picking_variant: str = "corrected"
     control: str = "ee_delta"
+    tool_orientation: str = "head"
     reward_type: str = "dense"
     tolerance: float = 0.005
     noise: str = "realistic"
@@ -162,6 +170,7 @@ class EnvConfig:
             )
         _check_choice("picking_variant", self.picking_variant, PICKING_VARIANTS)
         _check_choice("control", self.control, CONTROLS)
+        _check_choice("tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
         _check_choice("reward_type", self.reward_type, REWARD_TYPES)
         _check_range("tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
         _check_choice("noise", self.noise, NOISE_MODES)

@@ -75,6 +75,37 @@ def test_approach_direction_for_the_home_tool_pose_and_an_upright_head():
     np.testing.assert_allclose(flat, [1.0, 0.0, 0.0], atol=1e-12)
 
 
+def test_picker_plans_in_the_held_tool_frame_of_the_reset_info():
+    # measured TCP still at home (tool y up); the env holds a blade-aligned frame for a tilted head
+    home = np.array([0.5, 0.5, 0.5, 0.5])
+    from safflower_env.control import blade_aligned_quat
+
+    axis = np.array([0.4, 0.2, 0.8])
+    axis /= np.linalg.norm(axis)
+    held = blade_aligned_quat(home, axis)
+    state = np.zeros(28)
+    state[15:19], state[19:22], state[22:25] = home, (0.5, 0.1, 1.0), axis
+    picker = ScriptedPicker(PickerConfig(approach_elevation_rad=1.3, max_tilt_rad=1.4))
+    picker.reset(state, {"tool_quat": tuple(held)})
+    pre, d = picker.plan(state)
+    rot = quat_to_mat(held)
+    assert d @ axis == pytest.approx(math.sin(1.3))  # the wanted elevation above the neck plane
+    assert abs(d @ rot[:, 0]) < 1e-9, "travel in the held blade plane"
+    np.testing.assert_allclose(pre, state[19:22] - 0.12 * d)
+    picker.reset(state, {})  # no held orientation in the info: the measured TCP frame
+    _, d_home = picker.plan(state)
+    assert abs(d_home @ quat_to_mat(home)[:, 0]) < 1e-9
+    assert not np.allclose(d_home, d)
+
+
+def test_from_env_uses_the_flatter_approach_with_level_blades():
+    env = gym.make("SafflowerPick-v0", tool_orientation="home", **ORACLE)
+    cfg = ScriptedPicker.from_env(env).config
+    assert (cfg.approach_elevation_rad, cfg.max_tilt_rad) == (0.9, 1.0)
+    assert ScriptedPicker.from_env(gym.make("SafflowerPick-v0", **ORACLE)).config == PickerConfig()
+    env.close()
+
+
 @pytest.mark.parametrize(
     "field,value",
     [

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from safflower_env.assets import arm_scene_xml_path
-from safflower_env.control import IKConfig, TcpController
+from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
 from safflower_env.env_config import EnvConfig
 
 ARM_JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
@@ -229,8 +229,9 @@ def test_pickle_round_trip_gives_the_same_episode():
 
 
 def test_ee_delta_moves_the_tcp_towards_the_commanded_direction():
-    env = make()
-    obs, _ = env.reset(seed=0)
+    env = make(tool_orientation="home")
+    obs, info = env.reset(seed=0)
+    np.testing.assert_array_equal(info["tool_quat"], env.unwrapped._entry.hold_quat)
     start = obs[12:15].copy()
     for _ in range(5):
         obs, *_ = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
@@ -239,6 +240,49 @@ def test_ee_delta_moves_the_tcp_towards_the_commanded_direction():
     assert np.linalg.norm(moved[:2]) < 0.01
     # orientation held
     assert abs(abs(float(np.dot(obs[15:19], env.unwrapped._entry.hold_quat))) - 1.0) < 1e-3
+    env.close()
+
+
+def _rot(quat):
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=np.float64))
+    return mat.reshape(3, 3)
+
+
+@pytest.mark.parametrize("axis", [(0.0, 0.0, 1.0), (0.3, -0.2, 0.9), (-0.6, 0.1, 0.5), (1.0, 0.0, 0.0)])
+def test_blade_aligned_quat_puts_tool_y_on_the_axis_and_keeps_the_tool_pointing_away(axis):
+    home = np.array([0.5, 0.5, 0.5, 0.5])  # tool z along world +x, tool y along world +z
+    rot, rot0 = _rot(blade_aligned_quat(home, np.array(axis) * 3.0)), _rot(home)
+    a = np.array(axis) / np.linalg.norm(axis)
+    np.testing.assert_allclose(rot @ rot.T, np.eye(3), atol=1e-9)
+    assert np.linalg.det(rot) == pytest.approx(1.0)
+    np.testing.assert_allclose(rot[:, 1], a, atol=1e-9)  # blade width along the head axis
+    if abs(a @ rot0[:, 2]) < 0.99:  # the cutter still points away from the arm, as much as it can
+        assert rot[:, 2] @ rot0[:, 2] == pytest.approx(np.sqrt(1.0 - (a @ rot0[:, 2]) ** 2))
+    else:  # head axis along the home tool axis: the blade-closing direction is kept
+        assert rot[:, 0] @ rot0[:, 0] == pytest.approx(1.0)
+    # an upright head keeps the home orientation
+    np.testing.assert_allclose(_rot(blade_aligned_quat(home, rot0[:, 1])), rot0, atol=1e-9)
+
+
+@pytest.mark.parametrize("source", ["oracle", "perception"])
+def test_head_tool_orientation_turns_the_blades_to_the_target_axis(source):
+    env = make(target_source=source)
+    tilted = 0
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        base = env.unwrapped
+        hold = _rot(info["tool_quat"])
+        axis = obs[22:25]
+        home = _rot(base._entry.hold_quat)
+        aligned = abs(float(hold[:, 1] @ axis) - 1.0) < 1e-6
+        # blade plane perpendicular to the observed axis, or (aligned pose unreachable) the home orientation
+        assert aligned or np.allclose(hold, home, atol=1e-9)
+        tilted += aligned and float(home[:, 1] @ axis) < 0.97
+        for _ in range(15):
+            obs, *_ = env.step(np.zeros(3, dtype=np.float32))
+        assert abs(abs(float(np.dot(obs[15:19], info["tool_quat"]))) - 1.0) < 1e-4, "the TCP turns to it"
+    assert tilted > 0, "some targets are tilted heads with the blades turned"
     env.close()
 
 
