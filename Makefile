@@ -79,6 +79,7 @@ results: setup data
 	done
 	for t in oracle perception; do \
 	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json || exit 1; \
+	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --tool-orientation home --out runs/scripted_home_$$t --json $(R)/scripted_home_$$t.json || exit 1; \
 	done
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json

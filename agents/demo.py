@@ -15,6 +15,7 @@ Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from pathlib import Path
@@ -241,6 +242,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="segmentation weights for perception targets: a checkpoint path, a model name, or "
         "'ground_truth' (the perception path with true labels); default: the shipped weights",
     )
+    parser.add_argument(
+        "--tool-orientation",
+        choices=("head", "home"),
+        default="head",
+        help="TCP orientation the env holds: 'head' (blades turned to the target's axis, default) or 'home' "
+        "(level blades; the picker then uses its flatter approach)",
+    )
     parser.add_argument("--no-video", action="store_true", help="skip demo.mp4 (faster)")
 
 
@@ -277,6 +285,7 @@ def run(args: argparse.Namespace) -> int:
         "SafflowerPick-v0",
         **extra,
         target_source=source,
+        tool_orientation=args.tool_orientation,
         render_mode=None if args.no_video else "rgb_array",
         render_width=args.width,
         render_height=args.height,
@@ -349,6 +358,8 @@ def run(args: argparse.Namespace) -> int:
     summary = {
         "episodes": full["episodes"],
         "target_source": source,
+        "tool_orientation": args.tool_orientation,
+        "picker": dataclasses.asdict(picker.config),
         "success_rate": full["success_once"],
         "harvest_success_rate": full["harvest_success"],
         "mean_true_error_mm": full["mean_true_error_mm"],

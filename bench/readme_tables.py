@@ -243,15 +243,19 @@ def benches() -> str | None:
 
 def scripted() -> str | None:
     rows = []
-    for src in ("oracle", "perception"):
-        r = _load(f"scripted_{src}.json")
+    runs = [(f"scripted_{src}.json", src, "head") for src in ("oracle", "perception")]
+    runs += [(f"scripted_home_{src}.json", src, "home") for src in ("oracle", "perception")]
+    for name, src, tool in runs:
+        r = _load(name)
         if r is None:
             continue
         c = r["contacts"]
         mean = {k: sum(v) / max(len(v), 1) for k, v in c.items()}
+        tool = r.get("tool_orientation", tool)
         rows.append(
             [
                 src,
+                "turned to the head" if tool == "head" else "home (level blades)",
                 str(r["episodes"]),
                 _pct(r["success_rate"]),
                 f"**{_pct(r['harvest_success_rate'])}**",
@@ -267,6 +271,7 @@ def scripted() -> str | None:
         return None
     head = [
         "Targets",
+        "Tool orientation",
         "Episodes",
         "Success (vs target)",
         "Harvest success (vs truth)",
