@@ -234,7 +234,13 @@ def benches() -> str | None:
         if reach:
             lines.append(
                 f"| reachable harvestable heads | {reach['reachable']} of {reach['harvestable']} "
-                f"({reach['plants']} plants, {reach['check']} check) |"
+                f"({reach['plants']} plants, {reach['check']} check"
+                + (
+                    f"; {reach['blade_aligned']} with the blades turned to the head"
+                    if "blade_aligned" in reach
+                    else ""
+                )
+                + ") |"
             )
     if not lines:
         return None

@@ -252,8 +252,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     +-`init_qpos_noise_rad`. The target is one harvestable, reachable head of the target plant, drawn with
     `np_random` or chosen with `reset(options={"head": i})` (`options={"bank_index": j}` picks the scene).
     Reachable (`reachability="physical"`, default): the IK puts the TCP on the picking point with the held
-    orientation, and the arm held there by its servos for 1 s against the plant colliders stays within
-    `tolerance` (the cutter fits around the head); `reachability="kinematic"`: the IK alone (2 mm).
+    orientation (blade-aligned first, else home), and the arm held there by its servos for 1 s against the
+    plant colliders stays within `tolerance` (the cutter fits around the head); `reachability="kinematic"`:
+    the IK alone (2 mm).
     Plants without a reachable head are replaced when the bank is built (`reachability()` counts them).
     With `target_source="perception"` the sensor cameras render once and the perceived picking point nearest
     a reachable head (within 3 cm of its true point, and itself reachable) is the target. When perception
@@ -585,8 +586,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def reachability(self) -> dict[str, float]:
         """Head counts over the built bank entries: harvestable, kinematic (IK reaches the point), reachable
-        (passes `config.reachability`), their fractions of harvestable, and skipped_harvestable (harvestable
-        heads of plants rejected because none of their heads was reachable; the fractions include them)."""
+        (passes `config.reachability`), their fractions of harvestable, skipped_harvestable (harvestable
+        heads of plants rejected because none of their heads was reachable; the fractions include them) and
+        blade_aligned (reachable heads picked with the blades turned to the head, `tool_orientation="head"`;
+        the others keep the home orientation)."""
         entries = list(self._bank.values())
         skipped, skipped_kin = self._skipped_harvestable, self._skipped_kinematic
         harv = sum(e.n_harvestable for e in entries) + skipped
@@ -599,6 +602,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             "kinematic_fraction": kin / harv if harv else 0.0,
             "fraction": reach / harv if harv else 0.0,
             "skipped_harvestable": skipped,
+            "blade_aligned": sum(
+                not np.array_equal(c.hold_quat, e.hold_quat) for e in entries for c in e.candidates
+            ),
             "check": self.config.reachability,
         }
 

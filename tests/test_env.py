@@ -585,6 +585,7 @@ def test_physical_reachability_is_a_subset_of_kinematic():
     rp, rk = phys.unwrapped.reachability(), kin.unwrapped.reachability()
     assert 0 < rp["reachable"] <= rp["kinematic"] and rk["reachable"] == rk["kinematic"]
     assert rp["check"] == "physical" and rk["check"] == "kinematic"
+    assert 0 < rp["blade_aligned"] <= rp["reachable"]  # most heads are picked with the blades turned
     compared = 0
     for i in range(3):
         ep, ek = phys.unwrapped.bank_entry(i), kin.unwrapped.bank_entry(i)
