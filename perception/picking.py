@@ -47,6 +47,19 @@ issue 5) and two head-separation failures:
    junction came out 4-5 mm low on such heads (own sets, seeds 21000-24000: 2 of 5 misses). The corrected
    rule adds that silhouette deficit to the visible top (`hidden_top_correction`, up to s =
    `hidden_top_max_s`).
+6. Head separation by size (corrected variant only, `_join_by_size`): the fruit-ball-labelled points of
+   one head (involucre and reflexed bracts) span at most 55 mm, those of two neighbouring heads together
+   at least 61.7 mm (ground-truth instances of 23 dev sets, seeds 8000-13000, 21000-27000, 30000-39000;
+   the plant generator keeps heads 60-70 mm apart). So ball clusters, and pieces of DBSCAN-noise ball
+   points, of at least `min_fruit_ball_points` each join (nearest first) while their union is at most
+   `max_head_extent_m` long, unless both carry a tuft of their own (different filament clusters) with
+   bases `min_head_separation_m` or more apart (a tuft whose ball is hidden, on a neighbour's ball
+   piece); and a ball cluster within `max_head_extent_m` is never split among tufts. Smaller pieces are
+   left to the merges above: on realistic-noise clouds they are mostly stray or mislabelled points, and
+   joining them cost 3-15 of 680 heads on dev sets 30000-34000 (realistic). On the 23 noise-off dev
+   sets the >10 mm misses were mostly a sparse or occluded ball seen in pieces (each piece a lopsided
+   head); with this rule 3344 -> 3346 of 3367 heads lie within 5 mm, misses beyond 10 mm 5 -> 3 and
+   false picks 10 -> 1 (realistic dev sets unchanged: 655/680 with true labels, 646/680 end to end).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -153,7 +166,8 @@ class PickingConfig:
             were of one ball seen in two pieces (one miss, two false picks at 0.020).
         join_ball_pieces: corrected rule: fruit-ball clusters sharing one tuft base, at most `merge_gap_m`
             apart and together no larger than `expected_ball_size_m[1]` are pieces of one ball and join
-            (see `_join_ball_pieces`).
+            (see `_join_ball_pieces`); then pieces whose union fits in one head's ball join
+            (`max_head_extent_m`, `_join_by_size`).
         hidden_top_correction: corrected rule with a view point: when the camera sees the head from below
             its equator (view direction d with d·ê = -s < 0), the highest visible ball point lies on the
             silhouette, R̂·(1 - sqrt(1 - s²)) below the top of the ball; add that back (module docstring,
@@ -163,6 +177,11 @@ class PickingConfig:
             steeply to R̂ and a fused or multi-view cloud would be pushed a radius too high.
         junction_clip_m: corrected rule: the tuft base enters the junction height only within this distance
             of the ball top along ê, metres (0..0.05; bounds the damage of a drooping tuft).
+        max_head_extent_m: corrected rule: ball clusters (and noise pieces) whose union has a longest OBB
+            edge up to this are one head's ball and join (with `join_ball_pieces`); a ball cluster up to
+            this long is not split among tufts (`split_merged_balls`), metres (0.02..0.2; module
+            docstring, point 6: one head's ball points span <= 55 mm, two heads' >= 61.7 mm on our
+            plants; lower it for touching heads).
     """
 
     cluster_eps_m: float = 0.006
@@ -195,6 +214,7 @@ class PickingConfig:
     hidden_top_correction: bool = True
     hidden_top_max_s: float = 0.85
     junction_clip_m: float = 0.005
+    max_head_extent_m: float = 0.058
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -237,6 +257,7 @@ class PickingConfig:
             )
         _check_range("hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
         _check_range("junction_clip_m", self.junction_clip_m, 0.0, 0.05)
+        _check_range("max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -477,6 +498,19 @@ def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray 
     return labels
 
 
+def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
+    """DBSCAN radius for (N, 3) `points`, metres: `cluster_eps_m` widened to `eps_spacing_factor` × the
+    median nearest-neighbour spacing (sparse clouds)."""
+    n = len(points)
+    eps = cfg.cluster_eps_m
+    if n >= 2:
+        probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+        dist, _ = cKDTree(points).query(probe, k=2)
+        spacing = float(np.median(dist[:, 1]))
+        eps = max(eps, cfg.eps_spacing_factor * spacing)
+    return float(eps)
+
+
 def _cluster(points: np.ndarray, cfg: PickingConfig) -> np.ndarray:
     """DBSCAN with the config's eps (widened on sparse clouds), run on voxel centroids of eps/3.
 
@@ -486,12 +520,7 @@ def _cluster(points: np.ndarray, cfg: PickingConfig) -> np.ndarray:
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    eps = cfg.cluster_eps_m
-    if n >= 2:
-        probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-        dist, _ = cKDTree(points).query(probe, k=2)
-        spacing = float(np.median(dist[:, 1]))
-        eps = max(eps, cfg.eps_spacing_factor * spacing)
+    eps = _cluster_eps(points, cfg)
     voxel = eps / 3.0
     keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
     _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
@@ -871,6 +900,102 @@ def _join_ball_pieces(
     return owner, ball_lab
 
 
+def _join_by_size(
+    fil: np.ndarray,
+    fil_lab: np.ndarray,
+    owner: np.ndarray,
+    ball: np.ndarray,
+    ball_lab: np.ndarray,
+    cfg: PickingConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fruit-ball pieces that together fit in one head's ball join into one ball (module docstring, 6).
+
+    DBSCAN-noise ball points are first grouped into pieces (connected at the clustering radius). Then,
+    nearest pair first, two ball clusters (or noise pieces) at most `max_pair_gap_m` apart, each of at
+    least `min_fruit_ball_points` points, join when the longest OBB edge of their union is at most
+    `max_head_extent_m`, unless both carry `min_filament_points` filament points of different filament
+    clusters whose bases (the points nearest each ball, within 4 mm of the smallest gap) are at least
+    `min_head_separation_m` apart (a tuft of a head whose own ball is hidden). Filament points go with
+    their ball; noise pieces that join nothing stay noise.
+
+    Args:
+        fil: (Nf, 3) filament points, metres; fil_lab: (Nf,) their clusters (-1 noise).
+        owner: (Nf,) ball id per filament point (-1 none).
+        ball: (Nb, 3) fruit-ball points, metres; ball_lab: (Nb,) their clusters (-1 noise).
+        cfg: configuration.
+
+    Returns:
+        (owner (Nf,), ball_lab (Nb,)).
+    """
+    owner, ball_lab = owner.copy(), ball_lab.copy()
+    if len(ball) == 0:
+        return owner, ball_lab
+    noise = np.flatnonzero(ball_lab < 0)
+    first_piece = int(ball_lab.max()) + 1
+    if len(noise):
+        pairs = cKDTree(ball[noise]).query_pairs(_cluster_eps(ball, cfg), output_type="ndarray")
+        graph = coo_matrix(
+            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
+            shape=(len(noise), len(noise)),
+        )
+        _, comp = connected_components(graph, directed=False)
+        ball_lab[noise] = first_piece + comp
+    sizes = dict(zip(*[x.tolist() for x in np.unique(ball_lab, return_counts=True)]))
+    ids = [b for b in sizes if sizes[b] >= cfg.min_fruit_ball_points]
+    trees = {b: cKDTree(ball[ball_lab == b]) for b in ids}
+    cache: dict[tuple[int, int], float] = {}
+
+    def base(b: int) -> np.ndarray | None:
+        """Tuft base of ball b, None when it carries fewer than `min_filament_points` filament points."""
+        part = fil[owner == b]
+        if len(part) < cfg.min_filament_points:
+            return None
+        dist, _ = trees[b].query(part, k=1)
+        return part[dist <= dist.min() + 0.004].mean(axis=0)
+
+    def joinable_gap(b: int, c: int) -> float:
+        """Gap between balls b and c, metres, when they may join; inf when not."""
+        key = (min(b, c), max(b, c))
+        if key not in cache:
+            cache[key] = np.inf
+            gap = float(trees[b].query(ball[ball_lab == c], k=1)[0].min())
+            if gap <= cfg.max_pair_gap_m:
+                base_b, base_c = base(b), base(c)
+                tufts_b = fil_lab[(owner == b) & (fil_lab >= 0)]
+                tufts_c = fil_lab[(owner == c) & (fil_lab >= 0)]
+                two_heads = (
+                    base_b is not None
+                    and base_c is not None
+                    and len(np.intersect1d(tufts_b, tufts_c)) == 0
+                    and np.linalg.norm(base_b - base_c) >= cfg.min_head_separation_m
+                )
+                union = ball[(ball_lab == b) | (ball_lab == c)]
+                if not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m:
+                    cache[key] = gap
+        return cache[key]
+
+    while len(ids) > 1:
+        best, pair = np.inf, None
+        for i, b in enumerate(ids):
+            for c in ids[i + 1 :]:
+                gap = joinable_gap(b, c)
+                if gap < best:
+                    best, pair = gap, (b, c)
+        if pair is None:
+            break
+        b, c = pair
+        if b >= first_piece or (c < first_piece and sizes[c] > sizes[b]):
+            b, c = c, b  # keep the id of a real cluster, the larger one
+        ball_lab[ball_lab == c] = b
+        owner[owner == c] = b
+        sizes[b] += sizes.pop(c)
+        ids.remove(c)
+        trees[b] = cKDTree(ball[ball_lab == b])
+        cache = {k: v for k, v in cache.items() if b not in k and c not in k}
+    ball_lab[ball_lab >= first_piece] = -1
+    return owner, ball_lab
+
+
 def _split_merged_balls(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -886,7 +1011,8 @@ def _split_merged_balls(
     `min_head_separation_m` belong to one head. With two or more heads, each head's ball centre is seeded
     one typical radius below its base (away from the tuft centroid) and the ball points are assigned by
     3 rounds of k-means; a split leaving a part below `min_fruit_ball_points`, or parts whose centroids
-    are closer than `min_ball_separation_m`, is not made.
+    are closer than `min_ball_separation_m`, is not made, and a ball cluster no longer than
+    `max_head_extent_m` (it fits in one head's ball) is not split at all.
 
     Returns:
         (owner (Nf,), ball_lab (Nb,)) with new ball ids for the split-off parts.
@@ -902,6 +1028,8 @@ def _split_merged_balls(
         if len(tufts) < 2 or int(bmask.sum()) < 2 * cfg.min_fruit_ball_points:
             continue
         bpts = ball[bmask]
+        if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
+            continue  # fits in one head's ball: one head, whatever its tufts look like
         tree = cKDTree(bpts)
         bases, tops = [], []
         for t in tufts:
@@ -1000,6 +1128,7 @@ def find_picking_points(
         owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
         if cfg.join_ball_pieces:
             owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
+            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 

@@ -371,6 +371,7 @@ def test_config_validation_names_the_field():
         ({"junction_clip_m": -0.001}, "junction_clip_m"),
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
         ({"join_ball_pieces": 0}, "join_ball_pieces"),
+        ({"max_head_extent_m": 0.01}, "max_head_extent_m"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
@@ -402,7 +403,9 @@ def three_heads(rng: np.random.Generator, spacing: float = 0.045):
 
 def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     """Two heads 22 mm apart: their balls form ONE DBSCAN cluster, their narrow tufts two. The paper variant
-    keeps the plain head separation (one merged head); the corrected one splits the ball between the tufts."""
+    keeps the plain head separation (one merged head); the corrected one splits the ball between the tufts
+    once the cluster is longer than `max_head_extent_m` (by default 58 mm: this 47.6 mm cluster fits in one
+    head's ball and stays one head; our generator keeps heads 60-70 mm apart)."""
     rng = np.random.default_rng(13)
     semi = (0.0128, 0.0124, 0.0108)
     pts, labels, truths = [], [], []
@@ -415,7 +418,9 @@ def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     pts, labels, truths = np.vstack(pts), np.concatenate(labels), np.array(truths)
     paper = [r for r in find_picking_points(pts, labels) if r.ok]
     assert len(paper) == 1 and paper[0].n_fruit_ball == 3200  # merged: one head
-    corr = [r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]
+    assert len([r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]) == 1
+    close_heads = PickingConfig(variant="corrected", max_head_extent_m=0.04)
+    corr = [r for r in find_picking_points(pts, labels, close_heads) if r.ok]
     assert len(corr) == 2
     got = np.array(sorted((r.point for r in corr), key=lambda p: p[0]))
     np.testing.assert_allclose(got, truths, atol=0.0015)
@@ -427,7 +432,7 @@ def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     halves = halves[np.abs(halves[:, 0]) > 0.004]  # a gap through the tuft: two filament clusters
     pts1 = np.vstack([halves, one_ball])
     lab1 = np.r_[np.full(len(halves), FILAMENT), np.full(len(one_ball), FRUIT_BALL)].astype(np.int64)
-    assert len([r for r in find_picking_points(pts1, lab1, CORRECTED) if r.ok]) == 1
+    assert len([r for r in find_picking_points(pts1, lab1, close_heads) if r.ok]) == 1
 
 
 def test_small_ball_pieces_sharing_a_tuft_join_the_ball():
@@ -465,6 +470,34 @@ def test_ball_seen_in_two_pieces_under_one_tuft_is_one_head():
     assert len(res) == 1 and res[0].ok and res[0].n_fruit_ball == int((labels == FRUIT_BALL).sum())
     assert np.linalg.norm(res[0].point - truth) < 0.002
     assert len([r for r in find_picking_points(pts, labels) if r.ok]) == 2  # paper variant unchanged
+
+
+def test_ball_in_pieces_far_apart_joins_by_size_but_not_a_neighbours_tuft():
+    """A sparse ball seen as two pieces 14 mm apart (a band across it hidden), beyond `merge_gap_m`: the
+    tuft is split point by point between them and the plain separation makes two lopsided heads. The
+    corrected rule joins the pieces (their union fits in one head's ball). A second tuft with its own base
+    20 mm away that touches only one piece (its own ball hidden) keeps that piece: two strong, distinct
+    tufts with bases apart are two heads."""
+    rng = np.random.default_rng(41)
+    pts, labels, truth, _ = synthetic_head(rng, n=300)
+    ball = pts[labels == FRUIT_BALL]
+    keep = (labels == FILAMENT) | (np.abs(pts[:, 0]) > 0.007)
+    pts, labels = pts[keep], labels[keep]
+    assert len([r for r in find_picking_points(pts, labels) if r.ok]) == 2
+    res = find_picking_points(pts, labels, CORRECTED)
+    assert_sane(res)
+    ok = [r for r in res if r.ok]
+    assert len(ok) == 1 and ok[0].n_fruit_ball == int((labels == FRUIT_BALL).sum()) < len(ball)
+    assert np.linalg.norm(ok[0].point - truth) < 0.003
+    # only the -x piece with the -x half of the tuft, and a tuft of another head on the +x piece
+    half = (labels == FRUIT_BALL) | (pts[:, 0] < -0.006)
+    other = cone_tuft(150, 0.0, 0.02, np.radians(20), rng) + [0.02, 0.0, 0.006]
+    pts2 = np.vstack([pts[half], other])
+    lab2 = np.r_[labels[half], np.full(len(other), FILAMENT)].astype(np.int64)
+    ok2 = [r for r in find_picking_points(pts2, lab2, CORRECTED) if r.ok]
+    assert len(ok2) == 2
+    no_veto = PickingConfig(variant="corrected", min_head_separation_m=0.1)  # bases never "apart"
+    assert len([r for r in find_picking_points(pts2, lab2, no_veto) if r.ok]) == 1
 
 
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
