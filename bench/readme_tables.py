@@ -298,7 +298,15 @@ def sac_her() -> str | None:
     runs = [(k, r) for k, r in runs if r]
     if not runs:
         return None
-    head = ["Run", "Steps", "Wall time", "Steps/s", "Eval success vs steps (20 episodes each)"]
+    cfgs = [_load(f"sac_her/config_{k}.json") for k, _ in runs]
+    per_eval = sorted({str(c["eval_episodes"]) for c in cfgs if c and "eval_episodes" in c}) or ["?"]
+    head = [
+        "Run",
+        "Steps",
+        "Wall time",
+        "Steps/s",
+        f"Eval success vs steps ({'/'.join(per_eval)} episodes each)",
+    ]
     rows = []
     for k, r in runs:
         curve = ", ".join(
