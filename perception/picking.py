@@ -60,6 +60,15 @@ issue 5) and two head-separation failures:
    sets the >10 mm misses were mostly a sparse or occluded ball seen in pieces (each piece a lopsided
    head); with this rule 3344 -> 3346 of 3367 heads lie within 5 mm, misses beyond 10 mm 5 -> 3 and
    false picks 10 -> 1 (realistic dev sets unchanged: 655/680 with true labels, 646/680 end to end).
+7. Head axis from the neck (`axis_neck_*`): the florets start along the head axis and droop or spread
+   further out, so the centroid of the whole tuft lies off the axis on drooping tufts and tilted ê by
+   20-42 degrees (4-8 mm sideways at the junction). ê is therefore taken from the ball centre to the
+   view-shifted centroid of the filament points within `axis_neck_radius_m` of the ball centre (the
+   whole tuft's when fewer than `axis_neck_min_points` are there). Against the true head axes of the 23
+   noise-off dev sets (3367 heads) the mean axis error drops 6.25 -> 5.85 degrees and heads more than
+   20 degrees off 29 -> 20; within 5 mm 3346 -> 3347; realistic dev sets 30000-34000: 655 -> 658 of 680
+   with true labels, 646 -> 648 end to end (PointSafNet). A radius of 18 mm gave 3346 / 658 / 649,
+   22 mm 3344 / 659 / 650; no view shift of the neck centroid 3346 / 650 (axis error 8.2 degrees).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -182,6 +191,14 @@ class PickingConfig:
             this long is not split among tufts (`split_merged_balls`), metres (0.02..0.2; module
             docstring, point 6: one head's ball points span <= 55 mm, two heads' >= 61.7 mm on our
             plants; lower it for touching heads).
+        axis_neck_radius_m: corrected rule: the head axis ê points from the ball centre to the (view-shifted)
+            centroid of the filament points within this distance of the ball centre, the florets' bases at
+            the neck, instead of the whole tuft's (module docstring, point 7), metres (0.005..0.1; a ball
+            radius is 10-14.5 mm), or None for the whole tuft.
+        axis_neck_min_points: with fewer filament points near the neck than this, ê stays the whole tuft's
+            (1..100_000).
+        axis_neck_view_bias: with a view point, the near-neck centroid is moved this many ball radii R̂
+            away from the camera, like P1 (`view_bias_tuft`) (0..2).
     """
 
     cluster_eps_m: float = 0.006
@@ -215,6 +232,9 @@ class PickingConfig:
     hidden_top_max_s: float = 0.85
     junction_clip_m: float = 0.005
     max_head_extent_m: float = 0.058
+    axis_neck_radius_m: float | None = 0.020
+    axis_neck_min_points: int = 20
+    axis_neck_view_bias: float = 0.3
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -258,6 +278,10 @@ class PickingConfig:
         _check_range("hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
         _check_range("junction_clip_m", self.junction_clip_m, 0.0, 0.05)
         _check_range("max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
+        if self.axis_neck_radius_m is not None:
+            _check_range("axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
+        _check_range("axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True)
+        _check_range("axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -677,6 +701,8 @@ def _corrected_point(
                 q1, q2 = p1, p2
             else:
                 axis = new_axis
+    if cfg.axis_neck_radius_m is not None:
+        axis = _neck_axis(fil, q2, axis, radius, d, cfg)
     top = float(np.quantile((ball - q2) @ axis, cfg.top_quantile))
     below = -float(d @ axis) if d is not None else 0.0
     if cfg.hidden_top_correction and 0.0 < below <= cfg.hidden_top_max_s:
@@ -691,6 +717,25 @@ def _corrected_point(
         base = float(np.quantile(along[near], cfg.base_quantile))
         height = 0.5 * (top + float(np.clip(base, top - cfg.junction_clip_m, top + cfg.junction_clip_m)))
     return q2 + height * axis, q2, axis, found
+
+
+def _neck_axis(
+    fil: np.ndarray, q2: np.ndarray, axis: np.ndarray, radius: float, d: np.ndarray | None, cfg: PickingConfig
+) -> np.ndarray:
+    """Head axis from the ball centre `q2` to the filament points near the neck (within
+    `axis_neck_radius_m` of `q2`), their centroid view-shifted by `axis_neck_view_bias`·R̂ along `d`.
+
+    Returns the whole-tuft `axis` when fewer than `axis_neck_min_points` points are near the neck or the
+    new axis would point away from the tuft (negative dot product with `axis`).
+    """
+    near = np.linalg.norm(fil - q2, axis=1) <= cfg.axis_neck_radius_m
+    if int(near.sum()) < cfg.axis_neck_min_points:
+        return axis
+    c = fil[near].mean(axis=0)
+    if d is not None:
+        c = c - cfg.axis_neck_view_bias * radius * d
+    new = _unit(c - q2)
+    return axis if new is None or new @ axis <= 0.0 else new
 
 
 def _refine_across_view(

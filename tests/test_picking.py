@@ -157,6 +157,28 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
 
+def test_head_axis_from_the_neck_tolerates_drooping_florets():
+    """Florets start along the axis (+z) and droop to one side further out: the whole tuft's centroid is off
+    the axis, the near-neck filament points are not."""
+    rng = np.random.default_rng(11)
+    semi = (0.012, 0.012, 0.011)
+    ball = ellipsoid_surface(2000, semi, rng)
+    neck = cone_tuft(800, semi[2], 0.006, np.radians(30), rng)
+    t = rng.uniform(0.0, 1.0, 1500)
+    droop = np.stack([0.010 + 0.02 * t, rng.normal(0.0, 0.002, len(t)), 0.018 - 0.004 * t], axis=1)
+    fil = np.vstack([neck, droop])
+    whole_cfg = dataclasses.replace(CORRECTED, axis_neck_radius_m=None)
+    whole = pick_head(fil, ball, whole_cfg)
+    neck_res = pick_head(fil, ball, CORRECTED)
+    assert whole.ok and neck_res.ok
+    assert np.degrees(np.arccos(whole.axis[2])) > 25
+    assert np.degrees(np.arccos(neck_res.axis[2])) < 8
+    assert np.linalg.norm(neck_res.point[:2]) < np.linalg.norm(whole.point[:2]) / 3
+    # too few points near the neck: the whole tuft's axis
+    few = dataclasses.replace(CORRECTED, axis_neck_min_points=100_000)
+    np.testing.assert_allclose(pick_head(fil, ball, few).axis, whole.axis)
+
+
 def test_hidden_top_correction_for_a_camera_below_the_equator():
     """Camera on +x, head axis tilted 50 degrees away from it (d·ê = -0.77): the top of the ball is behind
     its silhouette, so the visible top is R(1 - sqrt(1 - s²)) low; the correction restores the height."""
@@ -208,7 +230,9 @@ def test_corrected_rule_ball_fit_on_a_ball_hidden_on_one_side():
     keep = (labels != FRUIT_BALL) | (pts[:, 1] > -0.004)
     pts, labels = pts[keep], labels[keep]
     view = np.array([0.5, 0.0, 0.0])
-    (plain,) = find_picking_points(pts, labels, PickingConfig(variant="corrected", ball_fit=False), view)
+    # the whole tuft's axis (axis_neck_radius_m=None) isolates the fit's effect on the centre and the axis
+    plain_cfg = PickingConfig(variant="corrected", ball_fit=False, axis_neck_radius_m=None)
+    (plain,) = find_picking_points(pts, labels, plain_cfg, view)
     (fitted,) = find_picking_points(pts, labels, CORRECTED, view_point=view)
     side_plain = abs(plain.point[1] - truth[1])  # across the view: what the fit is for
     side_fit = abs(fitted.point[1] - truth[1])
@@ -372,6 +396,9 @@ def test_config_validation_names_the_field():
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
         ({"join_ball_pieces": 0}, "join_ball_pieces"),
         ({"max_head_extent_m": 0.01}, "max_head_extent_m"),
+        ({"axis_neck_radius_m": 0.001}, "axis_neck_radius_m"),
+        ({"axis_neck_min_points": 0}, "axis_neck_min_points"),
+        ({"axis_neck_view_bias": 3.0}, "axis_neck_view_bias"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
@@ -462,7 +489,9 @@ def test_ball_seen_in_two_pieces_under_one_tuft_is_one_head():
     pts, labels, truth, _ = synthetic_head(rng, n=600)
     keep = (labels != FRUIT_BALL) | (np.abs(pts[:, 1]) > 0.004)
     pts, labels = pts[keep], labels[keep]
-    apart = find_picking_points(pts, labels, PickingConfig(variant="corrected", join_ball_pieces=False))
+    # whole-tuft axis: the neck axis makes one lopsided piece less wrong and would blur the comparison
+    apart_cfg = PickingConfig(variant="corrected", join_ball_pieces=False, axis_neck_radius_m=None)
+    apart = find_picking_points(pts, labels, apart_cfg)
     assert len([r for r in apart if r.ok]) == 2
     assert all(np.linalg.norm(r.point - truth) > 0.005 for r in apart)
     res = find_picking_points(pts, labels, CORRECTED)
