@@ -69,6 +69,16 @@ issue 5) and two head-separation failures:
    20 degrees off 29 -> 20; within 5 mm 3346 -> 3347; realistic dev sets 30000-34000: 655 -> 658 of 680
    with true labels, 646 -> 648 end to end (PointSafNet). A radius of 18 mm gave 3346 / 658 / 649,
    22 mm 3344 / 659 / 650; no view shift of the neck centroid 3346 / 650 (axis error 8.2 degrees).
+8. Hidden neck (`base_fallback_radius_m`): seen from the side, the florets in front of the head often hide
+   the neck and the top of the ball together, so fewer than `min_base_points` filament points lie within
+   `base_radius_m` of the axis and the junction was the visible ball top alone, which lies below the
+   neck (23 noise-off dev sets: the true junction 3.5 mm above it in the median, up to 9 mm; the heads
+   4-9 mm too low with little tilt, e.g. seeds 27000/00020, 32000/00004). The corrected rule then takes
+   the tuft base from the filament points within `base_fallback_radius_m` of the axis (the florets just
+   around the neck). Within 5 mm 3347 -> 3350 of 3367 heads; realistic dev sets 30000-34000 unchanged
+   (658/680 true labels, 648/680 end to end). 8 mm gave the same, 10 mm 3350 / 657 / 647. The remaining
+   low heads have a tuft base 7-14 mm above the visible top that `junction_clip_m` bounds; a wider
+   upper clip (7 mm) gained 2 noise-off heads but lost one end to end.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -143,6 +153,10 @@ class PickingConfig:
             base, metres (0.001..0.05).
         min_base_points: corrected rule: fewest near-axis filament points to use the tuft base; with fewer,
             the junction is the top of the ball alone (1..10_000).
+        base_fallback_radius_m: corrected rule: with fewer than `min_base_points` filament points within
+            `base_radius_m` of the axis, those within this distance form the tuft base instead (module
+            docstring, point 8), metres (0.001..0.05, at least `base_radius_m`), or None for the top of
+            the ball alone.
         view_bias_ball: corrected rule with a view point: P2 is moved this many estimated ball radii away
             from the camera (0..2; 2/3 = the visible half of a sphere sampled uniformly per pixel).
         view_bias_tuft: the same for P1, in ball radii (0..2; 0.3 fitted on rendered clouds of plants).
@@ -214,6 +228,7 @@ class PickingConfig:
     base_quantile: float = 0.03
     base_radius_m: float = 0.006
     min_base_points: int = 5
+    base_fallback_radius_m: float | None = 0.009
     view_bias_ball: float = 2.0 / 3.0
     view_bias_tuft: float = 0.3
     view_ball_radius_m: float | None = 0.011
@@ -249,6 +264,8 @@ class PickingConfig:
         _check_range("base_quantile", self.base_quantile, 0.0, 0.5)
         _check_range("base_radius_m", self.base_radius_m, 0.001, 0.05)
         _check_range("min_base_points", self.min_base_points, 1, 10_000, integer=True)
+        if self.base_fallback_radius_m is not None:
+            _check_range("base_fallback_radius_m", self.base_fallback_radius_m, self.base_radius_m, 0.05)
         _check_range("view_bias_ball", self.view_bias_ball, 0.0, 2.0)
         _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
         if self.view_ball_radius_m is not None:
@@ -710,7 +727,10 @@ def _corrected_point(
         top += radius * (1.0 - float(np.sqrt(1.0 - below**2)))
     rel = fil - q2
     along = rel @ axis
-    near = np.linalg.norm(rel - np.outer(along, axis), axis=1) <= cfg.base_radius_m
+    radial = np.linalg.norm(rel - np.outer(along, axis), axis=1)
+    near = radial <= cfg.base_radius_m
+    if int(near.sum()) < cfg.min_base_points and cfg.base_fallback_radius_m is not None:
+        near = radial <= cfg.base_fallback_radius_m  # neck hidden: the florets just around it (point 8)
     found = int(near.sum()) >= cfg.min_base_points
     height = top
     if found:

@@ -199,6 +199,26 @@ def test_hidden_top_correction_for_a_camera_below_the_equator():
     assert errors[20, True] == errors[20, False]  # camera above the equator: nothing changes
 
 
+def test_tuft_base_from_the_florets_around_a_hidden_neck():
+    """Ball top and neck hidden (no filament point within `base_radius_m` of the axis, ball cut 5 mm below
+    the junction): the junction is the visible top without the fallback, the midpoint of it and the
+    florets around the neck with it."""
+    rng = np.random.default_rng(5)
+    ball = ellipsoid_surface(3000, (0.011, 0.011, 0.011), rng)
+    ball = ball[ball[:, 2] <= 0.006]
+    phi = rng.uniform(0.0, 2 * np.pi, 400)
+    r = rng.uniform(0.0065, 0.0085, 400)
+    fil = np.column_stack([r * np.cos(phi), r * np.sin(phi), rng.uniform(0.011, 0.03, 400)])
+    fil = np.vstack([fil, fil * [-1.0, -1.0, 1.0]])  # xy-antithetic: the axis stays on z
+    off = dataclasses.replace(CORRECTED, base_fallback_radius_m=None)
+    no_fallback, with_fallback = pick_head(fil, ball, off), pick_head(fil, ball, CORRECTED)
+    assert no_fallback.ok and with_fallback.ok
+    assert abs(no_fallback.point[2] - 0.006) < 0.0005
+    assert 0.0075 < with_fallback.point[2] < 0.0095  # (6 + 11) / 2, the base clipped to top + 5 mm: 8.5
+    narrow = dataclasses.replace(CORRECTED, base_fallback_radius_m=0.006)
+    np.testing.assert_allclose(pick_head(fil, ball, narrow).point, no_fallback.point)
+
+
 def test_fit_sphere_on_a_cap_with_outliers():
     """A 60-degree cap of a 12 mm sphere: the fit finds the centre; bract-like outliers barely move it."""
     rng = np.random.default_rng(11)
@@ -393,6 +413,7 @@ def test_config_validation_names_the_field():
         ({"min_ball_separation_m": 0.0}, "min_ball_separation_m"),
         ({"hidden_top_correction": None}, "hidden_top_correction"),
         ({"junction_clip_m": -0.001}, "junction_clip_m"),
+        ({"base_fallback_radius_m": 0.003}, "base_fallback_radius_m"),
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
         ({"join_ball_pieces": 0}, "join_ball_pieces"),
         ({"max_head_extent_m": 0.01}, "max_head_extent_m"),
