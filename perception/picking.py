@@ -72,8 +72,8 @@ issue 5) and two head-separation failures:
 8. Hidden neck (`base_fallback_radius_m`): seen from the side, the florets in front of the head often hide
    the neck and the top of the ball together, so fewer than `min_base_points` filament points lie within
    `base_radius_m` of the axis and the junction was the visible ball top alone, which lies below the
-   neck (23 noise-off dev sets: the true junction 3.5 mm above it in the median, up to 9 mm; the heads
-   4-9 mm too low with little tilt, e.g. seeds 27000/00020, 32000/00004). The corrected rule then takes
+   neck (23 noise-off dev sets: the true junction 3.5 mm above it in the median, 9 mm at the 95th
+   percentile; heads 4-9 mm too low, little tilt, e.g. 27000/00020, 32000/00004). The corrected rule takes
    the tuft base from the filament points within `base_fallback_radius_m` of the axis (the florets just
    around the neck). Within 5 mm 3347 -> 3350 of 3367 heads; realistic dev sets 30000-34000 unchanged
    (658/680 true labels, 648/680 end to end). 8 mm gave the same, 10 mm 3350 / 657 / 647. The remaining
