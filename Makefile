@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent clean
+.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent agent-seed1 clean
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 EPOCHS ?= 16
@@ -96,6 +96,13 @@ agent: setup
 	cp runs/sac_her/learning_curve.png $(R)/sac_her/learning_curve_seed0.png
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json
+
+# The second seed of the README's SAC table (training only).
+agent-seed1: setup
+	mkdir -p $(R)/sac_her
+	$(SAFFLOWER) train-agent --out runs/sac_her_seed1 --seed 1
+	cp runs/sac_her_seed1/summary.json $(R)/sac_her/summary_seed1.json
+	cp runs/sac_her_seed1/config.json $(R)/sac_her/config_seed1.json
 
 bench: setup
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done
