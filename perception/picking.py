@@ -906,6 +906,16 @@ def _absorb_small_balls(
     return owner, ball_lab
 
 
+_TUFT_BASE_BAND_M = 0.004
+"""A tuft's base: its points within this distance of its smallest gap to the ball, metres."""
+
+
+def _tuft_base(tuft: np.ndarray, ball_tree: cKDTree) -> np.ndarray:
+    """(3,) base of a tuft (M, 3) on a ball given by its k-d tree: the mean of its points nearest the ball."""
+    dist, _ = ball_tree.query(tuft, k=1)
+    return tuft[dist <= dist.min() + _TUFT_BASE_BAND_M].mean(axis=0)
+
+
 def _join_ball_pieces(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -946,9 +956,7 @@ def _join_ball_pieces(
                     continue
                 bases = []
                 for x in (b, c):
-                    part = fil[in_t & (owner == x)]
-                    dist, _ = tree(x).query(part, k=1)
-                    bases.append(part[dist <= dist.min() + 0.004].mean(axis=0))
+                    bases.append(_tuft_base(fil[in_t & (owner == x)], tree(x)))
                 if not np.linalg.norm(bases[0] - bases[1]) < cfg.min_head_separation_m:
                     continue
                 gap, _ = tree(b).query(ball[ball_lab == c], k=1)
@@ -1015,8 +1023,7 @@ def _join_by_size(
         part = fil[owner == b]
         if len(part) < cfg.min_filament_points:
             return None
-        dist, _ = trees[b].query(part, k=1)
-        return part[dist <= dist.min() + 0.004].mean(axis=0)
+        return _tuft_base(part, trees[b])
 
     def joinable_gap(b: int, c: int) -> float:
         """Gap between balls b and c, metres, when they may join; inf when not."""
@@ -1099,8 +1106,7 @@ def _split_merged_balls(
         bases, tops = [], []
         for t in tufts:
             tp = fil[in_b & (fil_lab == t)]
-            dist, _ = tree.query(tp, k=1)
-            bases.append(tp[dist <= dist.min() + 0.004].mean(axis=0))
+            bases.append(_tuft_base(tp, tree))
             tops.append(tp.mean(axis=0))
         bases_a = np.array(bases)
         close = np.linalg.norm(bases_a[:, None] - bases_a[None], axis=2) < cfg.min_head_separation_m

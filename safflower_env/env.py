@@ -126,6 +126,7 @@ class ReachableHead:
         hold_quat: (4,) TCP orientation (w, x, y, z) held while picking this head: blade plane perpendicular
             to its axis (`tool_orientation="head"`, when that pose passes the reachability check), else the
             home orientation.
+        blade_aligned: whether `hold_quat` is the blade-aligned orientation (False: the home one).
     """
 
     head: int
@@ -135,6 +136,7 @@ class ReachableHead:
     axis: np.ndarray
     q_reach: np.ndarray
     hold_quat: np.ndarray
+    blade_aligned: bool
 
 
 @dataclass
@@ -511,11 +513,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             point = data.site_xpos[sid].copy()
             axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
             # The blade-aligned orientation first (tool_orientation="head"), else the home orientation.
-            quats = [hold_quat]
+            quats = [(hold_quat, False)]
             if cfg.tool_orientation == "head":
-                quats.insert(0, blade_aligned_quat(hold_quat, axis))
+                quats.insert(0, (blade_aligned_quat(hold_quat, axis), True))
             kin_ok = False
-            for quat in quats:
+            for quat, aligned in quats:
                 res = ctrl.solve(point, quat, home_q, max_iters=_REACH_ITERS)
                 if not res.success:
                     continue
@@ -523,7 +525,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 physical = cfg.reachability == "physical"
                 if physical and not self._holds_at(scene, key, qadr, res.q, sid, scratch):
                     continue
-                candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy(), quat.copy()))
+                candidates.append(
+                    ReachableHead(h.id, sid, bid, point, axis, res.q.copy(), quat.copy(), aligned)
+                )
                 break
             n_kin_fail += not kin_ok
         wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
@@ -602,9 +606,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             "kinematic_fraction": kin / harv if harv else 0.0,
             "fraction": reach / harv if harv else 0.0,
             "skipped_harvestable": skipped,
-            "blade_aligned": sum(
-                not np.array_equal(c.hold_quat, e.hold_quat) for e in entries for c in e.candidates
-            ),
+            "blade_aligned": sum(c.blade_aligned for e in entries for c in e.candidates),
             "check": self.config.reachability,
         }
 
@@ -845,7 +847,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             point, axis, cand = matches[int(i)]
             # Align the blades with the perceived axis when the head's aligned pose was reachable.
             quats = [cand.hold_quat]
-            if not np.array_equal(cand.hold_quat, entry.hold_quat):
+            if cand.blade_aligned:
                 quats.insert(0, blade_aligned_quat(entry.hold_quat, axis))
             for quat in quats:
                 if entry.ctrl.solve(point, quat, cand.q_reach, max_iters=50).success:
