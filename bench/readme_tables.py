@@ -105,50 +105,62 @@ def training() -> str | None:
     )
 
 
+PICKING_SETS = (("40 plants, seed 7000", "picking"), ("200 plants, seed 7001", "picking7001"))
+"""The picking held-out sets: (README label, results-file prefix)."""
+
+
 def picking() -> str | None:
     runs = [
-        ("GT labels, noise off", "picking_gt_off"),
-        ("GT labels, realistic noise", "picking_gt_realistic"),
-        ("PointSafNet, realistic noise (end to end)", "picking_e2e_realistic"),
+        ("GT labels, noise off", "gt_off"),
+        ("GT labels, realistic noise", "gt_realistic"),
+        ("PointSafNet, realistic noise (end to end)", "e2e_realistic"),
     ]
-    head = ["Labels, clouds", "Rule", "Heads", "≤ 3 mm", "≤ 5 mm", "≤ 10 mm", "Mean abs err x / y / z (mm)"]
-    head += ["Median (mm)", "p90 (mm)", "False picks", "Not visible"]
+    head = ["Held-out set", "Labels, clouds", "Rule", "Heads", "≤ 3 mm", "≤ 5 mm", "≤ 10 mm"]
+    head += ["Mean abs err x / y / z (mm)", "Median (mm)", "p90 (mm)", "False picks", "Not visible"]
     rows = []
-    for title, stem in runs:
-        for variant in ("paper", "corrected"):
-            r = _load(f"{stem}_{variant}.json")
-            if r is None:
-                continue
-            at = r["success_rate_at"]
-            e = r["mean_abs_error_mm"]
-            rows.append(
-                [
-                    title,
-                    variant,
-                    str(r["n_gt"]),
-                    _pct(at["3mm"]),
-                    f"**{_pct(at['5mm'])}**",
-                    _pct(at["10mm"]),
-                    f"{e['x']:.2f} / {e['y']:.2f} / {e['z']:.2f}",
-                    _ms(r["median_error_mm"], 2),
-                    _ms(r["p90_error_mm"], 2),
-                    str(r["false_picks"]),
-                    str(r["not_visible"]),
-                ]
-            )
+    pooled: dict[str, list[int]] = {}
+    for set_title, prefix in PICKING_SETS:
+        for title, stem in runs:
+            for variant in ("paper", "corrected"):
+                r = _load(f"{prefix}_{stem}_{variant}.json")
+                if r is None:
+                    continue
+                at = r["success_rate_at"]
+                e = r["mean_abs_error_mm"]
+                if variant == "corrected":
+                    hit, n = pooled.setdefault(title, [0, 0])
+                    pooled[title] = [hit + round(at["5mm"] * r["n_gt"]), n + r["n_gt"]]
+                rows.append(
+                    [
+                        set_title,
+                        title,
+                        variant,
+                        str(r["n_gt"]),
+                        _pct(at["3mm"]),
+                        f"**{_pct(at['5mm'])}**",
+                        _pct(at["10mm"]),
+                        f"{e['x']:.2f} / {e['y']:.2f} / {e['z']:.2f}",
+                        _ms(r["median_error_mm"], 2),
+                        _ms(r["p90_error_mm"], 2),
+                        str(r["false_picks"]),
+                        str(r["not_visible"]),
+                    ]
+                )
     if not rows:
         return None
+    both = "; ".join(f"{t}: {_pct(h / n)} % ({h} / {n})" for t, (h, n) in pooled.items() if n)
     return _table(head, rows) + (
         "\n\nPercent of the visible harvestable heads (≥ 20 filament and ≥ 20 fruit-ball points of the head "
-        "in the cloud) whose picking point is matched (Hungarian) within the radius; 40 held-out plants "
-        "(seed 7000), one camera. `paper` is the paper's rule exactly; `corrected` removes its single-view "
-        "bias (see Picking points)."
+        "in the cloud) whose picking point is matched (Hungarian) within the radius; one camera per cloud; "
+        "neither held-out seed was used for tuning. `paper` is the paper's rule exactly; `corrected` removes "
+        "its single-view bias (see Picking points). Both sets together, corrected rule, ≤ 5 mm: "
+        f"{both}."
     )
 
 
 def per_stage() -> str | None:
-    r = _load("picking_e2e_realistic_corrected.json")
-    p = _load("picking_e2e_realistic_paper.json")
+    r = _load("picking7001_e2e_realistic_corrected.json")
+    p = _load("picking7001_e2e_realistic_paper.json")
     if r is None or p is None:
         return None
     head = ["Stage", "Heads", "≤ 5 mm, paper rule", "≤ 5 mm, corrected", "Median err corrected (mm)"]
@@ -166,7 +178,8 @@ def per_stage() -> str | None:
         )
     return _table(head, rows) + (
         "\n\nEnd to end (PointSafNet labels, realistic noise), per growth stage, over the visible heads of "
-        "each stage, harvestable or not (decayed heads are never harvestable)."
+        "each stage, harvestable or not (decayed heads are never harvestable); the larger held-out set "
+        "(200 plants, seed 7001)."
     )
 
 
