@@ -79,6 +79,22 @@ issue 5) and two head-separation failures:
    (658/680 true labels, 648/680 end to end). 8 mm gave the same, 10 mm 3350 / 657 / 647. The remaining
    low heads have a tuft base 7-14 mm above the visible top that `junction_clip_m` bounds; a wider
    upper clip (7 mm) gained 2 noise-off heads but lost one end to end.
+9. Clean clouds (`clean_cloud`, `surface_noise_ratio`): two refinements help on noise-free clouds and hurt
+   under depth noise, so the rule applies them only where the surfaces look clean (the local thickness /
+   width ratio of 10-point neighbourhoods: 0.07-0.31 on the 920 noise-off dev clouds, 0.52-0.65 on the
+   200 realistic ones; threshold 0.42). (a) Ball pieces of as few as `clean_join_min_points` points join
+   by size (point 6): on clean clouds a sparse ball seen in small pieces is one ball, under noise such
+   pieces are mostly stray points (joining them cost 3-15 of 680 realistic dev heads). (b) Where the
+   neck is in view (closest filament and fruit-ball points at most `neck_contact_max_gap_m` apart), the
+   view-shifted centre of their contact is the junction when it lies more than `neck_contact_gate_m`
+   from the rule's point; on the 23 noise-off dev sets this contact estimate (true instances) has its
+   centre 2.6 mm in front of the junction along the view ray (the shift) and, after the shift, 1.2 mm
+   median error where the organs come within 3 mm; but under realistic noise its closest points are
+   noise (realistic dev sets, true labels: beyond 5 mm on 67 of the 464 heads whose organs come within
+   3 mm).
+   Within 5 mm on the 23 noise-off dev sets: 3350 -> 3353 with (a), 3355 with (a) and (b) (a 3 mm gate:
+   3355 but 18 fewer heads within 3 mm; 5 mm: 3353); realistic dev sets unchanged (658/680 true labels,
+   648/680 end to end), as every realistic cloud is judged noisy.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
 """
@@ -106,6 +122,7 @@ __all__ = [
     "fit_sphere",
     "oriented_bounding_box",
     "pick_head",
+    "surface_noise_ratio",
 ]
 
 logger = logging.getLogger(__name__)
@@ -213,6 +230,23 @@ class PickingConfig:
             (1..100_000).
         axis_neck_view_bias: with a view point, the near-neck centroid is moved this many ball radii R̂
             away from the camera, like P1 (`view_bias_tuft`) (0..2).
+        clean_cloud: corrected rule: True for a noise-free cloud (rendered without depth noise, or a clean
+            reconstruction), whose fine detail the rule may trust (module docstring, point 9); False never;
+            None (default) decides per cloud from `surface_noise_ratio` (`find_picking_points` only;
+            `pick_head` takes `clean=`).
+        clean_noise_ratio: a cloud whose `surface_noise_ratio` is at most this is clean (0.01..1; 0.07-0.31
+            noise-free, 0.52-0.65 with realistic depth noise on our dev clouds).
+        clean_join_min_points: clean clouds: fewest points of a ball piece that may join another by size
+            (`_join_by_size`; 1..100_000; noisy clouds use `min_fruit_ball_points`).
+        neck_contact_max_gap_m: clean clouds: when the closest filament and fruit-ball points of a head are
+            at most this far apart (the neck is in view), the centre of their contact is a second estimate
+            of the junction, metres (0.0005..0.02), or None to skip it.
+        neck_contact_band_m: the contact = the filament and fruit-ball points within this distance of the
+            smallest gap between the two organs, metres (0..0.01).
+        neck_contact_view_bias_m: with a view point, the contact centre is moved this far away from the
+            camera (only the camera side of the neck is seen), metres (0..0.01; 2.6 mm measured).
+        neck_contact_gate_m: the contact replaces the rule's point only when the two are farther apart than
+            this, metres (0..0.05; where they agree the rule's point is the more precise one).
     """
 
     cluster_eps_m: float = 0.006
@@ -250,6 +284,13 @@ class PickingConfig:
     axis_neck_radius_m: float | None = 0.020
     axis_neck_min_points: int = 20
     axis_neck_view_bias: float = 0.3
+    clean_cloud: bool | None = None
+    clean_noise_ratio: float = 0.42
+    clean_join_min_points: int = 2
+    neck_contact_max_gap_m: float | None = 0.003
+    neck_contact_band_m: float = 0.001
+    neck_contact_view_bias_m: float = 0.0026
+    neck_contact_gate_m: float = 0.004
 
     def __post_init__(self) -> None:
         _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -299,6 +340,17 @@ class PickingConfig:
             _check_range("axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
         _check_range("axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True)
         _check_range("axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
+        if self.clean_cloud is not None and not isinstance(self.clean_cloud, (bool, np.bool_)):
+            raise ValueError(
+                f"PickingConfig.clean_cloud must be True, False or None, got {self.clean_cloud!r}"
+            )
+        _check_range("clean_noise_ratio", self.clean_noise_ratio, 0.01, 1.0)
+        _check_range("clean_join_min_points", self.clean_join_min_points, 1, 100_000, integer=True)
+        if self.neck_contact_max_gap_m is not None:
+            _check_range("neck_contact_max_gap_m", self.neck_contact_max_gap_m, 0.0005, 0.02)
+        _check_range("neck_contact_band_m", self.neck_contact_band_m, 0.0, 0.01)
+        _check_range("neck_contact_view_bias_m", self.neck_contact_view_bias_m, 0.0, 0.01)
+        _check_range("neck_contact_gate_m", self.neck_contact_gate_m, 0.0, 0.05)
         if self.variant not in VARIANTS:
             raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
         size = self.expected_ball_size_m
@@ -607,6 +659,8 @@ def pick_head(
     fruit_ball: np.ndarray,
     cfg: PickingConfig | None = None,
     view_point: np.ndarray | None = None,
+    *,
+    clean: bool | None = None,
 ) -> PickResult:
     """Apply the picking rule to the points of ONE head.
 
@@ -616,6 +670,8 @@ def pick_head(
         cfg: configuration; default `PickingConfig()` (the paper's rule).
         view_point: (3,) camera centre in the cloud's frame, metres, for a single-view cloud; used by the
             corrected rule only (see the module docstring).
+        clean: the cloud is noise-free (corrected rule, module docstring point 9); None uses
+            `cfg.clean_cloud` (None there counts as False: one head is too little to judge the noise).
 
     Returns:
         A `PickResult`; never raises on degenerate geometry and never holds NaN.
@@ -665,6 +721,8 @@ def pick_head(
         point = p2 + 0.5 * obb.min_edge * e_hat
     else:
         point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
+        if (cfg.clean_cloud if clean is None else clean) and cfg.neck_contact_max_gap_m is not None:
+            point = _neck_contact(fil, ball, point, view_point, cfg)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
     return PickResult(
@@ -756,6 +814,43 @@ def _neck_axis(
         c = c - cfg.axis_neck_view_bias * radius * d
     new = _unit(c - q2)
     return axis if new is None or new @ axis <= 0.0 else new
+
+
+def _neck_contact(
+    fil: np.ndarray, ball: np.ndarray, point: np.ndarray, view_point: np.ndarray | None, cfg: PickingConfig
+) -> np.ndarray:
+    """Clean clouds: `point`, or the view-shifted centre of the filament / fruit-ball contact where the neck
+    is in view and the two disagree (module docstring, point 9)."""
+    d_fil, _ = cKDTree(ball).query(fil, k=1)
+    gap = float(d_fil.min())
+    if gap > cfg.neck_contact_max_gap_m:
+        return point
+    d_ball, _ = cKDTree(fil).query(ball, k=1)
+    band = cfg.neck_contact_band_m
+    contact = np.vstack([fil[d_fil <= gap + band], ball[d_ball <= float(d_ball.min()) + band]]).mean(axis=0)
+    if view_point is not None:
+        d = _unit(view_point - contact)
+        if d is not None:
+            contact = contact - cfg.neck_contact_view_bias_m * d
+    if np.linalg.norm(contact - point) <= cfg.neck_contact_gate_m:
+        return point
+    return contact
+
+
+def surface_noise_ratio(points: np.ndarray, k: int = 10, max_probe: int = 1000) -> float:
+    """How noisy a cloud's surfaces look, scale-free: the median over points of sqrt(λ_min / λ_mid) of the
+    covariance of each point's `k` nearest neighbours (local thickness / local width), over at most
+    `max_probe` evenly strided points. 0.07-0.31 on our noise-free rendered clouds, 0.52-0.65 with the
+    realistic depth-noise model (1120 dev clouds); 1.0 (noisy) for fewer than `k` points."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) < k:
+        return 1.0
+    probe = pts if len(pts) <= max_probe else pts[:: int(np.ceil(len(pts) / max_probe))]
+    _, idx = cKDTree(pts).query(probe, k=k)
+    nb = pts[idx] - pts[idx].mean(axis=1, keepdims=True)
+    ev = np.maximum(np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb) / k), 0.0)
+    ratio = np.sqrt(ev[:, 0] / np.maximum(ev[:, 1], 1e-30))
+    return float(np.median(ratio))
 
 
 def _refine_across_view(
@@ -980,6 +1075,7 @@ def _join_by_size(
     ball: np.ndarray,
     ball_lab: np.ndarray,
     cfg: PickingConfig,
+    clean: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fruit-ball pieces that together fit in one head's ball join into one ball (module docstring, 6).
 
@@ -1014,7 +1110,8 @@ def _join_by_size(
         _, comp = connected_components(graph, directed=False)
         ball_lab[noise] = first_piece + comp
     sizes = dict(zip(*[x.tolist() for x in np.unique(ball_lab, return_counts=True)]))
-    ids = [b for b in sizes if sizes[b] >= cfg.min_fruit_ball_points]
+    min_pts = cfg.clean_join_min_points if clean else cfg.min_fruit_ball_points
+    ids = [b for b in sizes if sizes[b] >= min_pts]
     trees = {b: cKDTree(ball[ball_lab == b]) for b in ids}
     cache: dict[tuple[int, int], float] = {}
 
@@ -1191,6 +1288,11 @@ def find_picking_points(
     if len(ball) == 0 and len(fil) < cfg.min_filament_points:
         return nothing("no_fruit_ball", fil.mean(axis=0), len(fil), 0)
 
+    clean = False  # noise-free cloud (corrected rule, module docstring point 9)
+    if cfg.variant == "corrected":
+        clean = cfg.clean_cloud
+        if clean is None:
+            clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
     fil_lab = _cluster(fil, cfg)
     ball_lab = _cluster(ball, cfg)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
@@ -1199,13 +1301,13 @@ def find_picking_points(
         owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
         if cfg.join_ball_pieces:
             owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
-            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg)
+            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):
-        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point)
+        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point, clean=clean)
         if res.reason == "unpaired" and len(fil) == 0:
             res = _with_reason(res, "no_filament")
         results.append(res)

@@ -17,6 +17,7 @@ from perception.picking import (
     fit_sphere,
     oriented_bounding_box,
     pick_head,
+    surface_noise_ratio,
 )
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 
@@ -217,6 +218,69 @@ def test_tuft_base_from_the_florets_around_a_hidden_neck():
     assert 0.0075 < with_fallback.point[2] < 0.0095  # (6 + 11) / 2, the base clipped to top + 5 mm: 8.5
     narrow = dataclasses.replace(CORRECTED, base_fallback_radius_m=0.006)
     np.testing.assert_allclose(pick_head(fil, ball, narrow).point, no_fallback.point)
+
+
+def test_surface_noise_ratio_tells_clean_from_noisy_surfaces():
+    rng = np.random.default_rng(8)
+    sphere = ellipsoid_surface(3000, (0.011, 0.011, 0.011), rng)
+    plane = np.column_stack([rng.uniform(-0.05, 0.05, (4000, 2)), np.zeros(4000)])
+    cfg = PickingConfig()
+    for clean in (sphere, plane, sphere * 10.0):  # scale-free: a 10x larger ball looks as clean
+        assert surface_noise_ratio(clean) < 0.3 < cfg.clean_noise_ratio
+    for surf in (sphere, plane):
+        noisy = surf + rng.normal(0.0, 0.0015, surf.shape)
+        assert surface_noise_ratio(noisy) > cfg.clean_noise_ratio
+    assert surface_noise_ratio(np.zeros((3, 3))) == 1.0  # too few points to judge: noisy
+
+
+def test_clean_clouds_take_the_junction_from_the_visible_neck():
+    """A rule point far below the junction (`top_quantile` 0.5: the ball's middle) is replaced by the
+    centre of the filament / fruit-ball contact on a clean cloud, kept on a noisy one or near agreement."""
+    rng = np.random.default_rng(4)
+    pts, labels, truth, _ = synthetic_head(rng, semi=(0.011, 0.011, 0.011), n=3000)
+    fil, ball = pts[labels == FILAMENT], pts[labels == FRUIT_BALL]
+    low = dataclasses.replace(CORRECTED, top_quantile=0.5, junction_clip_m=0.0)
+    rule = pick_head(fil, ball, low, clean=False)
+    contact = pick_head(fil, ball, low, clean=True)
+    assert rule.ok and contact.ok
+    assert np.linalg.norm(rule.point - truth) > 0.008
+    assert np.linalg.norm(contact.point - truth) < 0.0015
+    np.testing.assert_allclose(contact.axis, rule.axis)
+    # the default clean_cloud=None means "not clean" for one head; True in the config turns it on
+    np.testing.assert_allclose(pick_head(fil, ball, low).point, rule.point)
+    on = dataclasses.replace(low, clean_cloud=True)
+    np.testing.assert_allclose(pick_head(fil, ball, on).point, contact.point)
+    # within the gate of the rule's point, or with the contact estimate off, the rule's point stays
+    wide = dataclasses.replace(low, neck_contact_gate_m=0.05)
+    np.testing.assert_allclose(pick_head(fil, ball, wide, clean=True).point, rule.point)
+    off = dataclasses.replace(low, neck_contact_max_gap_m=None)
+    np.testing.assert_allclose(pick_head(fil, ball, off, clean=True).point, rule.point)
+    # whole-cloud entry: judged clean from the cloud itself; with depth-like noise, judged noisy
+    (auto,) = find_picking_points(pts, labels, low)
+    np.testing.assert_allclose(auto.point, contact.point)
+    noisy_pts = pts + rng.normal(0.0, 0.0015, pts.shape)
+    (noisy,) = find_picking_points(noisy_pts, labels, low)
+    (forced,) = find_picking_points(noisy_pts, labels, dataclasses.replace(low, clean_cloud=False))
+    np.testing.assert_allclose(noisy.point, forced.point)
+    # the paper's rule never changes
+    paper = PickingConfig()
+    plain = pick_head(fil, ball, paper).point
+    np.testing.assert_allclose(pick_head(fil, ball, paper, clean=True).point, plain)
+
+
+def test_clean_clouds_join_small_ball_pieces_by_size():
+    """A 5-point piece of the ball 15 mm off (beyond `merge_gap_m`) joins the head's ball on a clean cloud
+    and is left out (too small to be a head, nor joined) on a noisy one."""
+    rng = np.random.default_rng(9)
+    pts, labels, _, _ = synthetic_head(rng, semi=(0.011, 0.011, 0.011), n=600)
+    piece = np.array([0.026, 0.0, -0.004]) + rng.normal(0.0, 0.0008, (5, 3))
+    pts = np.vstack([pts, piece])
+    labels = np.r_[labels, np.full(5, FRUIT_BALL)]
+    n_ball = int((labels == FRUIT_BALL).sum())
+    clean = find_picking_points(pts, labels, dataclasses.replace(CORRECTED, clean_cloud=True))
+    noisy = find_picking_points(pts, labels, dataclasses.replace(CORRECTED, clean_cloud=False))
+    assert [r.n_fruit_ball for r in clean if r.ok] == [n_ball]
+    assert [r.n_fruit_ball for r in noisy if r.ok] == [n_ball - 5]
 
 
 def test_fit_sphere_on_a_cap_with_outliers():
@@ -420,6 +484,13 @@ def test_config_validation_names_the_field():
         ({"axis_neck_radius_m": 0.001}, "axis_neck_radius_m"),
         ({"axis_neck_min_points": 0}, "axis_neck_min_points"),
         ({"axis_neck_view_bias": 3.0}, "axis_neck_view_bias"),
+        ({"clean_cloud": "auto"}, "clean_cloud"),
+        ({"clean_noise_ratio": 0.0}, "clean_noise_ratio"),
+        ({"clean_join_min_points": 0}, "clean_join_min_points"),
+        ({"neck_contact_max_gap_m": 0.1}, "neck_contact_max_gap_m"),
+        ({"neck_contact_band_m": -0.001}, "neck_contact_band_m"),
+        ({"neck_contact_view_bias_m": 0.02}, "neck_contact_view_bias_m"),
+        ({"neck_contact_gate_m": 0.1}, "neck_contact_gate_m"),
     ]:
         with pytest.raises(ValueError, match=name):
             PickingConfig(**kwargs)
