@@ -59,9 +59,9 @@ data/seg_train/meta.json:
 	$(SAFFLOWER) dataset --out data/seg_train --plants 300 --views 2 --seed 1000 --noise realistic --split all
 data/heldout_%/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_$* --plants 40 --seed 7000 --noise $* --split test
-# A second, larger picking held-out set: 200 plants of a seed never used for tuning (about 700 heads).
+# A second, larger picking held-out set: 400 plants of a seed never used for tuning (about 1400 heads).
 data/heldout7001_%/meta.json:
-	$(SAFFLOWER) dataset --out data/heldout7001_$* --plants 200 --seed 7001 --noise $* --split test
+	$(SAFFLOWER) dataset --out data/heldout7001_$* --plants 400 --seed 7001 --noise $* --split test
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
 # trains two at a time, one torch thread each). Checkpoints are selected on the validation split.

@@ -105,7 +105,7 @@ def training() -> str | None:
     )
 
 
-PICKING_SETS = (("40 plants, seed 7000", "picking"), ("200 plants, seed 7001", "picking7001"))
+PICKING_SETS = (("40 plants, seed 7000", "picking"), ("400 plants, seed 7001", "picking7001"))
 """The picking held-out sets: (README label, results-file prefix)."""
 
 
@@ -179,7 +179,7 @@ def per_stage() -> str | None:
     return _table(head, rows) + (
         "\n\nEnd to end (PointSafNet labels, realistic noise), per growth stage, over the visible heads of "
         "each stage, harvestable or not (decayed heads are never harvestable); the larger held-out set "
-        "(200 plants, seed 7001)."
+        "(400 plants, seed 7001)."
     )
 
 
