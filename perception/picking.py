@@ -1081,17 +1081,19 @@ def _join_by_size(
 
     DBSCAN-noise ball points are first grouped into pieces (connected at the clustering radius). Then,
     nearest pair first, two ball clusters (or noise pieces) at most `max_pair_gap_m` apart, each of at
-    least `min_fruit_ball_points` points, join when the longest OBB edge of their union is at most
-    `max_head_extent_m`, unless both carry `min_filament_points` filament points of different filament
-    clusters whose bases (the points nearest each ball, within 4 mm of the smallest gap) are at least
-    `min_head_separation_m` apart (a tuft of a head whose own ball is hidden). Filament points go with
-    their ball; noise pieces that join nothing stay noise.
+    least `min_fruit_ball_points` points (`clean_join_min_points` on a clean cloud, point 9), join when
+    the longest OBB edge of their union is at most `max_head_extent_m`, unless both carry
+    `min_filament_points` filament points of different filament clusters whose bases (the points nearest
+    each ball, within 4 mm of the smallest gap) are at least `min_head_separation_m` apart (a tuft of a
+    head whose own ball is hidden). Filament points go with their ball; noise pieces that join nothing
+    stay noise.
 
     Args:
         fil: (Nf, 3) filament points, metres; fil_lab: (Nf,) their clusters (-1 noise).
         owner: (Nf,) ball id per filament point (-1 none).
         ball: (Nb, 3) fruit-ball points, metres; ball_lab: (Nb,) their clusters (-1 noise).
         cfg: configuration.
+        clean: the cloud is noise-free (module docstring, point 9).
 
     Returns:
         (owner (Nf,), ball_lab (Nb,)).
