@@ -54,7 +54,8 @@ format: setup
 # Data for the shipped weights and the README tables (plants of one split never appear in another; the
 # held-out test sets come from a seed not used for training).
 data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldout_off/meta.json \
-	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json
+	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
+	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json
 data/seg_train/meta.json:
 	$(SAFFLOWER) dataset --out data/seg_train --plants 300 --views 2 --seed 1000 --noise realistic --split all
 data/heldout_%/meta.json:
@@ -62,6 +63,9 @@ data/heldout_%/meta.json:
 # A second, larger picking held-out set: 400 plants of a seed never used for tuning (about 1400 heads).
 data/heldout7001_%/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout7001_$* --plants 400 --seed 7001 --noise $* --split test
+# The paper's capture: three cameras around the plant fused into one cloud (40 plants, seed 7002).
+data/heldout_fused3_%/meta.json:
+	$(SAFFLOWER) dataset --out data/heldout_fused3_$* --plants 40 --seed 7002 --noise $* --split test --cameras 3
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
 # trains two at a time, one torch thread each). Checkpoints are selected on the validation split.
@@ -82,7 +86,10 @@ results: setup data
 	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_e2e_realistic_$$v.json --png $(R)/picking_e2e_$$v.png && \
 	  $(SAFFLOWER) eval-picking --data data/heldout7001_off --gt-labels --variant $$v --json $(R)/picking7001_gt_off_$$v.json && \
 	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --gt-labels --variant $$v --json $(R)/picking7001_gt_realistic_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking7001_e2e_realistic_$$v.json || exit 1; \
+	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking7001_e2e_realistic_$$v.json && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_off --gt-labels --variant $$v --json $(R)/picking_fused3_gt_off_$$v.json && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --gt-labels --variant $$v --json $(R)/picking_fused3_gt_realistic_$$v.json && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_fused3_e2e_realistic_$$v.json || exit 1; \
 	done
 	for t in oracle perception; do \
 	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json || exit 1; \

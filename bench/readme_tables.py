@@ -105,8 +105,12 @@ def training() -> str | None:
     )
 
 
-PICKING_SETS = (("40 plants, seed 7000", "picking"), ("400 plants, seed 7001", "picking7001"))
-"""The picking held-out sets: (README label, results-file prefix)."""
+PICKING_SETS = (
+    ("40 plants, seed 7000", "picking", True),
+    ("400 plants, seed 7001", "picking7001", True),
+    ("40 plants, seed 7002, 3 cameras fused", "picking_fused3", False),
+)
+"""The picking held-out sets: (README label, results-file prefix, counted in the pooled single-view line)."""
 
 
 def picking() -> str | None:
@@ -119,7 +123,7 @@ def picking() -> str | None:
     head += ["Mean abs err x / y / z (mm)", "Median (mm)", "p90 (mm)", "False picks", "Not visible"]
     rows = []
     pooled: dict[str, list[int]] = {}
-    for set_title, prefix in PICKING_SETS:
+    for set_title, prefix, pool in PICKING_SETS:
         for title, stem in runs:
             for variant in ("paper", "corrected"):
                 r = _load(f"{prefix}_{stem}_{variant}.json")
@@ -127,7 +131,7 @@ def picking() -> str | None:
                     continue
                 at = r["success_rate_at"]
                 e = r["mean_abs_error_mm"]
-                if variant == "corrected":
+                if variant == "corrected" and pool:
                     hit, n = pooled.setdefault(title, [0, 0])
                     pooled[title] = [hit + round(at["5mm"] * r["n_gt"]), n + r["n_gt"]]
                 rows.append(
@@ -151,10 +155,12 @@ def picking() -> str | None:
     both = "; ".join(f"{t}: {_pct(h / n)} % ({h} / {n})" for t, (h, n) in pooled.items() if n)
     return _table(head, rows) + (
         "\n\nPercent of the visible harvestable heads (≥ 20 filament and ≥ 20 fruit-ball points of the head "
-        "in the cloud) whose picking point is matched (Hungarian) within the radius; one camera per cloud; "
-        "neither held-out seed was used for tuning. `paper` is the paper's rule exactly; `corrected` removes "
-        "its single-view bias (see Picking points). Both sets together, corrected rule, ≤ 5 mm: "
-        f"{both}."
+        "in the cloud) whose picking point is matched (Hungarian) within the radius; no held-out seed was "
+        "used for tuning. Seeds 7000 and 7001: one camera per cloud, as in the env. Seed 7002: three cameras "
+        "around the plant fused into one cloud, the paper's multi-view capture; the corrected rule then has "
+        "no single view point and applies no view correction, and PointSafNet was trained on single-view "
+        "clouds only. `paper` is the paper's rule exactly; `corrected` removes its single-view bias (see "
+        f"Picking points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}."
     )
 
 
