@@ -22,8 +22,15 @@ issue 5) and two head-separation failures:
    camera (the visible half of a ball sampled uniformly per pixel has its centroid 2R/3 in front of the
    centre). Given the camera position (`view_point`), the corrected rule moves P2 back by
    `view_bias_ball`·R̂ and P1 by `view_bias_tuft`·R̂ along the viewing direction, R̂ = a typical ball radius
-   (`view_ball_radius_m`) or one estimated from the spread of the points. Without `view_point` (fused
-   multi-view or photogrammetry clouds, as in the paper) no view correction is applied.
+   (`view_ball_radius_m`) or one estimated from the spread of the points. A cloud fused from C cameras
+   (the paper's multi-view capture) is the concatenation of C such views: its centroids lean towards
+   v = sum_c w_c d_c / sum_c w_c, with d_c the unit direction to camera c and w_c = 1 / distance² (the
+   camera's share of a small object's points); |v| < 1 where the cameras see the head from different
+   sides. Given the (C, 3) camera centres the rule shifts by the same amounts along v (the sphere fit,
+   point 3, and the hidden-top correction, point 5, are single-view only). Fused three-camera dev sets
+   (seeds 8000-12000, noise off, 838 heads): within 5 mm 830 -> 837 of 838, median error 2.28 -> 0.69 mm;
+   realistic noise (seeds 30000-32000, 530 heads): 501 -> 520 with true labels, 433 -> 467 end to end.
+   Without `view_point` (e.g. photogrammetry clouds of unknown cameras) no view correction is applied.
 3. The view shift assumes the whole camera-facing half of the ball is seen. On bloom heads the drooping
    florets (or a leaf, another head) often hide one SIDE of the ball, so its visible points and their
    centroid are lopsided across the view (tuning clouds, seeds 8000/9000: 5-8 mm sideways on every bloom
@@ -668,8 +675,9 @@ def pick_head(
         filament: (Nf, 3) float metres, the head's filament points (may be empty).
         fruit_ball: (Nb, 3) float metres, the head's fruit-ball points (may be empty).
         cfg: configuration; default `PickingConfig()` (the paper's rule).
-        view_point: (3,) camera centre in the cloud's frame, metres, for a single-view cloud; used by the
-            corrected rule only (see the module docstring).
+        view_point: (3,) camera centre in the cloud's frame, metres, for a single-view cloud, or (C, 3) the
+            centres of the C cameras of a fused cloud; used by the corrected rule only (module docstring,
+            point 2).
         clean: the cloud is noise-free (corrected rule, module docstring point 9); None uses
             `cfg.clean_cloud` (None there counts as False: one head is too little to judge the noise).
 
@@ -677,6 +685,9 @@ def pick_head(
         A `PickResult`; never raises on degenerate geometry and never holds NaN.
     """
     cfg = PickingConfig() if cfg is None else cfg
+    if view_point is not None:
+        view_point = np.asarray(view_point, dtype=np.float64)
+        view_point = view_point[0] if view_point.shape == (1, 3) else view_point
     fil = np.asarray(filament, dtype=np.float64).reshape(-1, 3)
     ball = np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3)
     n_f, n_b = len(fil), len(ball)
@@ -757,19 +768,21 @@ def _corrected_point(
     """
     q1, q2, axis = p1, p2, e_hat
     radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
-    d = None
+    d = None  # unit view direction of a single-view cloud
+    v = None  # mean view vector: d, or the point-weighted mean of the directions to several cameras
     if view_point is not None:
-        d = _unit(view_point - p2)
-        if d is not None:
-            rel = ball - p2
-            across = rel - np.outer(rel @ d, d)
-            if (
-                cfg.view_ball_radius_m is None
-            ):  # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+        v = _view_vector(view_point, p2)
+        if v is not None:
+            d = v if view_point.ndim == 1 else None
+            u = _unit(v)
+            if cfg.view_ball_radius_m is None and u is not None:
+                # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+                rel = ball - p2
+                across = rel - np.outer(rel @ u, u)
                 radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
-            q2 = p2 - cfg.view_bias_ball * radius * d
-            q1 = p1 - cfg.view_bias_tuft * radius * d
-            if cfg.ball_fit and len(ball) >= cfg.min_ball_fit_points:
+            q2 = p2 - cfg.view_bias_ball * radius * v
+            q1 = p1 - cfg.view_bias_tuft * radius * v
+            if d is not None and cfg.ball_fit and len(ball) >= cfg.min_ball_fit_points:
                 q2 = _refine_across_view(ball, q2, radius, d, cfg)
             new_axis = _unit(q1 - q2)
             if new_axis is None:
@@ -777,7 +790,7 @@ def _corrected_point(
             else:
                 axis = new_axis
     if cfg.axis_neck_radius_m is not None:
-        axis = _neck_axis(fil, q2, axis, radius, d, cfg)
+        axis = _neck_axis(fil, q2, axis, radius, v, cfg)
     top = float(np.quantile((ball - q2) @ axis, cfg.top_quantile))
     below = -float(d @ axis) if d is not None else 0.0
     if cfg.hidden_top_correction and 0.0 < below <= cfg.hidden_top_max_s:
@@ -816,6 +829,22 @@ def _neck_axis(
     return axis if new is None or new @ axis <= 0.0 else new
 
 
+def _view_vector(view_point: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+    """The view direction from `p` to a camera at `view_point` (3,), or for the cameras of a fused cloud
+    ((C, 3)) the mean of their unit directions weighted by 1 / distance² (each camera's share of the points
+    of a small object): the direction of the fused view bias, of length <= 1. None when degenerate."""
+    if view_point.ndim == 1:
+        return _unit(view_point - p)
+    rel = view_point - p
+    dist = np.linalg.norm(rel, axis=1)
+    ok = dist > 1e-9
+    if not ok.any():
+        return None
+    w = 1.0 / dist[ok] ** 2
+    v = (rel[ok] / dist[ok, None] * w[:, None]).sum(axis=0) / w.sum()
+    return v if np.all(np.isfinite(v)) else None
+
+
 def _neck_contact(
     fil: np.ndarray, ball: np.ndarray, point: np.ndarray, view_point: np.ndarray | None, cfg: PickingConfig
 ) -> np.ndarray:
@@ -829,9 +858,9 @@ def _neck_contact(
     band = cfg.neck_contact_band_m
     contact = np.vstack([fil[d_fil <= gap + band], ball[d_ball <= float(d_ball.min()) + band]]).mean(axis=0)
     if view_point is not None:
-        d = _unit(view_point - contact)
-        if d is not None:
-            contact = contact - cfg.neck_contact_view_bias_m * d
+        v = _view_vector(view_point, contact)
+        if v is not None:
+            contact = contact - cfg.neck_contact_view_bias_m * v
     if np.linalg.norm(contact - point) <= cfg.neck_contact_gate_m:
         return point
     return contact
@@ -1254,8 +1283,9 @@ def find_picking_points(
             frame); non-finite rows are ignored.
         labels: (M,) integer class ids (0 filament, 1 fruit_ball, 2 leaf, 3 stem; anything else is ignored).
         cfg: configuration; default `PickingConfig()` (the paper's rule).
-        view_point: (3,) camera centre in the cloud's frame, metres, when the cloud is ONE camera's view;
-            the corrected rule then removes the view bias of the centroids (ignored by the paper rule).
+        view_point: (3,) camera centre in the cloud's frame, metres, when the cloud is ONE camera's view,
+            or (C, 3) the centres of the C cameras fused into it; the corrected rule then removes the view
+            bias of the centroids (module docstring, point 2; ignored by the paper rule).
 
     Returns:
         One `PickResult` per fruit-ball cluster (its paired filament points, if any) plus one per filament
@@ -1272,8 +1302,15 @@ def find_picking_points(
     xyz, lab = _validate(points, labels)
     if view_point is not None:
         view_point = np.asarray(view_point, dtype=np.float64)
-        if view_point.shape != (3,) or not np.all(np.isfinite(view_point)):
-            raise ValueError(f"view_point must be a finite (3,) camera position, got {view_point!r}")
+        if view_point.ndim == 2 and len(view_point) == 1:
+            view_point = view_point[0]
+        if (view_point.shape != (3,) and (view_point.ndim != 2 or view_point.shape[1] != 3)) or not np.all(
+            np.isfinite(view_point)
+        ):
+            raise ValueError(
+                "view_point must be a finite (3,) camera position or (C, 3) positions of the cameras "
+                f"fused into the cloud, got {view_point!r}"
+            )
     zero = np.zeros(3)
 
     def nothing(reason: str, point: np.ndarray = zero, n_f: int = 0, n_b: int = 0) -> list[PickResult]:

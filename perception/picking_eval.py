@@ -18,8 +18,8 @@ Definitions (also written into the JSON under "definitions"):
   `picks_on_non_harvestable` (a stage classifier would have to reject them). Picks on heads below the
   visibility threshold are counted in `picks_on_barely_visible`.
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
-- view point: a cloud from one camera (`camera_poses` of shape (1, 4, 4)) passes that camera's centre to the
-  rule (`--no-view-point` turns it off); only the corrected variant uses it.
+- view point: the centres of the cameras of a cloud (`camera_poses` (C, 4, 4): one camera, or C fused) are
+  passed to the rule (`--no-view-point` turns it off); only the corrected variant uses them.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class CloudRecord:
         match: (K,) int64 index into the usable predictions matched within the gate, -1 if none.
         error: (K, 3) float64 predicted - true, metres (NaN where unmatched).
         pred_match: (P,) int64 head row matched to each usable prediction, -1 if none.
-        view_point_used: whether the camera centre was passed to the picking rule.
+        view_point_used: whether the camera centre(s) were passed to the picking rule.
         present: (K,) bool, the head has at least one filament or fruit-ball point in the cloud.
     """
 
@@ -198,8 +198,8 @@ def evaluate_clouds(
         label_fn: (M, 6) points -> (M,) labels; None uses the file's ground-truth labels.
         gate_mm: matching gate, millimetres.
         min_visible_points: see `visible_heads`.
-        use_view_point: for a cloud from ONE camera (`camera_poses` (1, 4, 4)), pass the camera centre to
-            the picking rule as `view_point` (only the corrected rule uses it).
+        use_view_point: pass the camera centre(s) of the cloud (`camera_poses` (C, 4, 4)) to the picking
+            rule as `view_point`, (3,) for one camera, (C, 3) for C fused (only the corrected rule uses it).
 
     Returns:
         One `CloudRecord` per file, in order.
@@ -217,8 +217,8 @@ def evaluate_clouds(
         gt_labels = np.asarray(data.get("labels", labels), dtype=np.int64)
         view_point = None
         poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
-        if use_view_point and len(poses) == 1:
-            view_point = poses[0, :3, 3]
+        if use_view_point and len(poses) >= 1:
+            view_point = poses[0, :3, 3] if len(poses) == 1 else poses[:, :3, 3]
         results = find_picking_points(points, labels, cfg, view_point=view_point)
         gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
         k = len(gt)
@@ -480,7 +480,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-view-point",
         action="store_true",
-        help="do not pass the camera centre of single-camera clouds to the rule (corrected variant only)",
+        help="do not pass the clouds' camera centres to the rule (corrected variant only)",
     )
 
 

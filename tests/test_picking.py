@@ -158,6 +158,32 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
         find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0]))
 
 
+def test_fused_two_camera_bias_and_its_correction():
+    """Two cameras (+x and +y) fused into one cloud: the centroids lean towards both; the corrected rule
+    given both camera centres undoes it, as it does for one."""
+    rng = np.random.default_rng(3)
+    pts, labels, truth, _ = synthetic_head(rng, n=20000)
+    turn = Rotation.from_euler("z", -90, degrees=True)  # the +y camera seen as a +x camera
+    a_pts, a_lab = front_view(pts, labels)
+    b_pts, b_lab = front_view(turn.apply(pts), labels)
+    fused = np.vstack([a_pts, turn.inv().apply(b_pts)])
+    fused_lab = np.r_[a_lab, b_lab]
+    cams = np.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    (blind,) = find_picking_points(fused, fused_lab, CORRECTED)
+    (corr,) = find_picking_points(fused, fused_lab, CORRECTED, view_point=cams)
+    assert blind.fruit_ball_centroid[0] > 0.003 and blind.fruit_ball_centroid[1] > 0.003  # R/3 each way
+    err_blind, err_corr = np.linalg.norm(blind.point - truth), np.linalg.norm(corr.point - truth)
+    assert err_blind > 0.003 and err_corr < err_blind / 3, (err_blind, err_corr)
+    assert np.linalg.norm(corr.ball_center[:2]) < 0.0015
+    # one row of camera centres is one camera
+    (one,) = find_picking_points(a_pts, a_lab, CORRECTED, view_point=cams[:1])
+    (same,) = find_picking_points(a_pts, a_lab, CORRECTED, view_point=cams[0])
+    np.testing.assert_allclose(one.point, same.point)
+    for bad in (np.zeros((2, 2)), np.array([[np.nan, 0.0, 0.0], [0.0, 0.5, 0.0]])):
+        with pytest.raises(ValueError, match="view_point"):
+            find_picking_points(fused, fused_lab, CORRECTED, view_point=bad)
+
+
 def test_head_axis_from_the_neck_tolerates_drooping_florets():
     """Florets start along the axis (+z) and droop to one side further out: the whole tuft's centroid is off
     the axis, the near-neck filament points are not."""
