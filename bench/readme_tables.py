@@ -157,10 +157,10 @@ def picking() -> str | None:
         "\n\nPercent of the visible harvestable heads (≥ 20 filament and ≥ 20 fruit-ball points of the head "
         "in the cloud) whose picking point is matched (Hungarian) within the radius; no held-out seed was "
         "used for tuning. Seeds 7000 and 7001: one camera per cloud, as in the env. Seed 7002: three cameras "
-        "around the plant fused into one cloud, the paper's multi-view capture; the corrected rule then has "
-        "no single view point and applies no view correction, and PointSafNet was trained on single-view "
-        "clouds only. `paper` is the paper's rule exactly; `corrected` removes its single-view bias (see "
-        f"Picking points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}."
+        "around the plant fused into one cloud, the paper's multi-view capture (the corrected rule shifts "
+        "along the mean view direction of the three cameras; PointSafNet was trained on single-view clouds "
+        "only). `paper` is the paper's rule exactly; `corrected` removes its view bias (see Picking "
+        f"points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}."
     )
 
 
