@@ -153,6 +153,13 @@ def picking() -> str | None:
     if not rows:
         return None
     both = "; ".join(f"{t}: {_pct(h / n)} % ({h} / {n})" for t, (h, n) in pooled.items() if n)
+    small = _load("picking_gt_off_corrected.json")
+    step = (
+        f" One head of seed 7000's {small['n_gt']} (GT labels, noise off) is {100 / small['n_gt']:.2f} "
+        "points of its rate."
+        if small and small["n_gt"]
+        else ""
+    )
     return _table(head, rows) + (
         "\n\nPercent of the visible harvestable heads (≥ 20 filament and ≥ 20 fruit-ball points of the head "
         "in the cloud) whose picking point is matched (Hungarian) within the radius; no held-out seed was "
@@ -160,7 +167,7 @@ def picking() -> str | None:
         "around the plant fused into one cloud, the paper's multi-view capture (the corrected rule shifts "
         "along the mean view direction of the three cameras; PointSafNet was trained on single-view clouds "
         "only). `paper` is the paper's rule exactly; `corrected` removes its view bias (see Picking "
-        f"points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}."
+        f"points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}.{step}"
     )
 
 

@@ -318,28 +318,17 @@ class PickingConfig:
         _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
         if self.view_ball_radius_m is not None:
             _check_range("view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
-        if not isinstance(self.ball_fit, (bool, np.bool_)):
-            raise ValueError(f"PickingConfig.ball_fit must be True or False, got {self.ball_fit!r}")
+        _check_flag("ball_fit", self.ball_fit)
         _check_range("ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
         _check_range("ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
         _check_range("ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
         _check_range("ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
         _check_range("min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True)
-        if not isinstance(self.split_merged_balls, (bool, np.bool_)):
-            raise ValueError(
-                f"PickingConfig.split_merged_balls must be True or False, got {self.split_merged_balls!r}"
-            )
+        _check_flag("split_merged_balls", self.split_merged_balls)
         _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
         _check_range("min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
-        if not isinstance(self.join_ball_pieces, (bool, np.bool_)):
-            raise ValueError(
-                f"PickingConfig.join_ball_pieces must be True or False, got {self.join_ball_pieces!r}"
-            )
-        if not isinstance(self.hidden_top_correction, (bool, np.bool_)):
-            raise ValueError(
-                "PickingConfig.hidden_top_correction must be True or False, "
-                f"got {self.hidden_top_correction!r}"
-            )
+        _check_flag("join_ball_pieces", self.join_ball_pieces)
+        _check_flag("hidden_top_correction", self.hidden_top_correction)
         _check_range("hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
         _check_range("junction_clip_m", self.junction_clip_m, 0.0, 0.05)
         _check_range("max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
@@ -347,10 +336,7 @@ class PickingConfig:
             _check_range("axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
         _check_range("axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True)
         _check_range("axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
-        if self.clean_cloud is not None and not isinstance(self.clean_cloud, (bool, np.bool_)):
-            raise ValueError(
-                f"PickingConfig.clean_cloud must be True, False or None, got {self.clean_cloud!r}"
-            )
+        _check_flag("clean_cloud", self.clean_cloud, allow_none=True)
         _check_range("clean_noise_ratio", self.clean_noise_ratio, 0.01, 1.0)
         _check_range("clean_join_min_points", self.clean_join_min_points, 1, 100_000, integer=True)
         if self.neck_contact_max_gap_m is not None:
@@ -371,6 +357,12 @@ class PickingConfig:
                 f"PickingConfig.expected_ball_size_m must be a tuple (min, max) with 0 < min < max <= 0.2 m, "
                 f"got {size!r}"
             )
+
+
+def _check_flag(name: str, value: object, allow_none: bool = False) -> None:
+    if not (isinstance(value, (bool, np.bool_)) or (allow_none and value is None)):
+        choices = "True, False or None" if allow_none else "True or False"
+        raise ValueError(f"PickingConfig.{name} must be {choices}, got {value!r}")
 
 
 def _check_range(name: str, value: object, lo: float, hi: float, integer: bool = False) -> None:
@@ -683,11 +675,12 @@ def pick_head(
 
     Returns:
         A `PickResult`; never raises on degenerate geometry and never holds NaN.
+
+    Raises:
+        ValueError: a `view_point` of another shape than (3,) or (C, 3), or not finite (a caller bug).
     """
     cfg = PickingConfig() if cfg is None else cfg
-    if view_point is not None:
-        view_point = np.asarray(view_point, dtype=np.float64)
-        view_point = view_point[0] if view_point.shape == (1, 3) else view_point
+    view_point = _as_view_point(view_point)
     fil = np.asarray(filament, dtype=np.float64).reshape(-1, 3)
     ball = np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3)
     n_f, n_b = len(fil), len(ball)
@@ -827,6 +820,24 @@ def _neck_axis(
         c = c - cfg.axis_neck_view_bias * radius * d
     new = _unit(c - q2)
     return axis if new is None or new @ axis <= 0.0 else new
+
+
+def _as_view_point(view_point: np.ndarray | None) -> np.ndarray | None:
+    """`view_point` as float64 (3,) for one camera (a (1, 3) row included) or (C, 3) for C fused cameras.
+
+    Raises:
+        ValueError: another shape, or non-finite values.
+    """
+    if view_point is None:
+        return None
+    vp = np.asarray(view_point, dtype=np.float64)
+    vp = vp[0] if vp.shape == (1, 3) else vp
+    if (vp.shape != (3,) and (vp.ndim != 2 or vp.shape[1] != 3)) or not np.all(np.isfinite(vp)):
+        raise ValueError(
+            "view_point must be a finite (3,) camera position or (C, 3) positions of the cameras "
+            f"fused into the cloud, got {view_point!r}"
+        )
+    return vp
 
 
 def _view_vector(view_point: np.ndarray, p: np.ndarray) -> np.ndarray | None:
@@ -1300,17 +1311,7 @@ def find_picking_points(
     if not isinstance(cfg, PickingConfig):
         raise ValueError(f"cfg must be a PickingConfig or None, got {type(cfg).__name__}")
     xyz, lab = _validate(points, labels)
-    if view_point is not None:
-        view_point = np.asarray(view_point, dtype=np.float64)
-        if view_point.ndim == 2 and len(view_point) == 1:
-            view_point = view_point[0]
-        if (view_point.shape != (3,) and (view_point.ndim != 2 or view_point.shape[1] != 3)) or not np.all(
-            np.isfinite(view_point)
-        ):
-            raise ValueError(
-                "view_point must be a finite (3,) camera position or (C, 3) positions of the cameras "
-                f"fused into the cloud, got {view_point!r}"
-            )
+    view_point = _as_view_point(view_point)
     zero = np.zeros(3)
 
     def nothing(reason: str, point: np.ndarray = zero, n_f: int = 0, n_b: int = 0) -> list[PickResult]:
