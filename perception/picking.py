@@ -117,6 +117,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from perception.validate import check_extent
 from safflower_env.labels import FILAMENT, FRUIT_BALL
 
 __all__ = [
@@ -929,6 +930,7 @@ def _validate(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.nd
     finite = np.isfinite(xyz).all(axis=1)
     if not finite.all():
         logger.debug("dropping %d non-finite points", int((~finite).sum()))
+    check_extent(xyz[finite], "points")
     return xyz[finite], lab[finite]
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
+from perception.validate import check_labels, check_points, read_npz
 from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 
 __all__ = [
@@ -116,11 +117,13 @@ def list_split(data: Path | str, split: str) -> list[Path]:
 
 
 def _load(path: Path) -> dict[str, np.ndarray]:
-    with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
+    data = read_npz(path)
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         raise ValueError(f"{path}: missing keys {missing} (a labelled cloud needs {list(REQUIRED_KEYS)})")
+    data["points"] = check_points(data["points"], f"{path}: points")
+    if "labels" in data:
+        data["labels"] = check_labels(data["labels"], len(data["points"]), f"{path}: labels")
     return data
 
 

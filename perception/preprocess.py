@@ -23,6 +23,8 @@ from typing import Literal
 
 import numpy as np
 
+from perception.validate import check_labels, check_points
+
 __all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask"]
 
 Sampling = Literal["fps", "random"]
@@ -102,36 +104,8 @@ class Preprocessed:
 
 
 def _validate(points: np.ndarray, labels: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-    arr = np.asarray(points)
-    if arr.ndim != 2 or arr.shape[1] != 6:
-        raise ValueError(
-            f"points must be an (M, 6) array of xyz (metres) + rgb (0..1), got shape {arr.shape}; "
-            "for xyz-only clouds append colours, e.g. np.hstack([xyz, np.full((len(xyz), 3), 0.5)])"
-        )
-    if arr.shape[0] == 0:
-        raise ValueError("points is empty (0 rows): nothing to preprocess; check the crop box or the capture")
-    if not np.issubdtype(arr.dtype, np.number):
-        raise ValueError(f"points must be numeric, got dtype {arr.dtype}")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
-        raise ValueError(
-            f"points has {int(bad.sum())} rows with NaN or inf (first at row {int(np.flatnonzero(bad)[0])}); "
-            "drop them first, e.g. points[np.isfinite(points).all(axis=1)]"
-        )
-    rgb = arr[:, 3:]
-    if rgb.min() < -1e-6 or rgb.max() > 1.0 + 1e-6:
-        raise ValueError(
-            f"points colours must be rgb in 0..1, got range [{rgb.min():g}, {rgb.max():g}]; "
-            "divide 8-bit colours by 255"
-        )
-    if labels is not None:
-        lab = np.asarray(labels)
-        if lab.shape != (arr.shape[0],):
-            raise ValueError(f"labels must have shape ({arr.shape[0]},) to match points, got {lab.shape}")
-        if not np.issubdtype(lab.dtype, np.integer):
-            raise ValueError(f"labels must be integer class ids, got dtype {lab.dtype}")
-        labels = lab.astype(np.int64, copy=False)
-    return arr, labels
+    arr = check_points(points, "points")
+    return arr, None if labels is None else check_labels(labels, len(arr), "labels", class_ids=False)
 
 
 def radius_outlier_mask(xyz: np.ndarray, radius_m: float, min_neighbors: int) -> np.ndarray:

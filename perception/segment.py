@@ -2,7 +2,8 @@
 
 ``Segmenter.from_weights("pointsafnet")`` loads the shipped ``assets/weights/pointsafnet.pt``; ``predict``
 samples N points the way ``perception.preprocess`` does (farthest-point sampling unless the checkpoint says
-otherwise), normalises them (``perception.data.normalize_points``), runs the network and gives each of the M
+otherwise), normalises them (``perception.data.normalize_points``), keeps the channels the network takes
+(``perception.data.select_channels``: xyz only for an xyz model), runs it and gives each of the M
 input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
 """
 
@@ -16,8 +17,9 @@ import torch
 from scipy.spatial import cKDTree
 from torch import nn
 
-from perception.data import network_sample, normalize_points
+from perception.data import network_sample, normalize_points, select_channels
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
+from perception.validate import check_points
 
 
 def shipped_weights_path(name: str) -> Path:
@@ -96,14 +98,11 @@ class Segmenter:
         Returns:
             (M,) int64 class ids (``safflower_env.labels``).
         """
-        points = np.asarray(points, dtype=np.float32)
-        if points.ndim != 2 or points.shape[1] != 6 or len(points) == 0:
-            raise ValueError(f"points must be a non-empty (M, 6) xyz+rgb array, got shape {points.shape}")
-        if not np.isfinite(points).all():
-            raise ValueError("points contain NaN or inf; drop invalid depth pixels before segmenting")
+        points = np.asarray(check_points(points, "points"), dtype=np.float32)
         rng = np.random.default_rng(0) if rng is None else rng
         idx = network_sample(points, self.num_points, self.sampling, rng)
-        x = torch.from_numpy(normalize_points(points[idx])).unsqueeze(0).to(self.device)
+        x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
+        x = x.unsqueeze(0).to(self.device)
         pred = self.model(x)[0].argmax(-1).cpu().numpy().astype(np.int64)
         if len(points) <= self.num_points:  # every point was sampled at least once
             out = np.empty(len(points), dtype=np.int64)

@@ -111,7 +111,7 @@ def test_bad_input_raises_clear_errors() -> None:
         preprocess(np.hstack([good[:, :3], good[:, 3:] * 255]))
     with pytest.raises(ValueError, match="labels"):
         preprocess(good, labels=labels[:-1])
-    sparse = np.hstack([np.arange(50)[:, None] * np.ones((1, 3)), np.zeros((50, 3))]).astype(np.float32)
+    sparse = np.hstack([np.arange(50)[:, None] * np.full((1, 3), 0.1), np.zeros((50, 3))]).astype(np.float32)
     with pytest.raises(ValueError, match="radius_m"):
         preprocess(sparse)
 

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.validate import check_points
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
 from safflower_env.plant.types import Collider, Head, Plant
 
@@ -50,7 +51,8 @@ class LoadedCloud:
     """A point cloud read from a file.
 
     Attributes:
-        points: (M, 6) float32, xyz (file units, metres for ours) + rgb in 0..1.
+        points: (M, 6) float32, xyz metres (clouds spanning more than 20 m, i.e. millimetres, are refused)
+            + rgb in 0..1.
         labels: (M,) int64 class ids, or None when the file has none.
         instance: (M,) int64 head ids, or None when the file has none.
         path: the file read.
@@ -538,7 +540,8 @@ def load_cloud(path: PathLike) -> LoadedCloud:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: empty, corrupt or wrongly shaped file (the message names the file and the problem).
+        ValueError: empty, corrupt, wrongly shaped, non-finite or millimetre file (the message names the file
+            and the problem; see `perception.validate`).
     """
     p = _check_file(path)
     suffix = p.suffix.lower()
@@ -592,9 +595,7 @@ def load_cloud(path: PathLike) -> LoadedCloud:
         inst = None
     else:
         raise ValueError(f"{p}: unsupported cloud format {suffix!r} (use .ply, .txt, .xyz, .csv or .pts)")
-    if not np.all(np.isfinite(xyz)):
-        raise ValueError(f"{p}: coordinates contain NaN or infinity")
-    points = np.concatenate([xyz, rgb], 1).astype(np.float32)
+    points = check_points(np.concatenate([xyz, rgb], 1), str(p)).astype(np.float32)
     if labels is not None and (labels.min() < -1 or labels.max() >= 255):
         raise ValueError(f"{p}: label values {labels.min()}..{labels.max()} out of range")
     if labels is not None and labels.max() >= NUM_CLASSES:

@@ -25,6 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from perception.validate import check_labels, check_mesh
 from safflower_env.labels import (
     CLASS_NAMES,
     FILAMENT,
@@ -293,20 +294,12 @@ def plant_from_arrays(
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
     lab = np.asarray(face_label).astype(np.int64).ravel()
-    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
-        raise ValueError(f"vertices must be a non-empty (V, 3) array, got shape {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise ValueError(f"faces must be a non-empty (F, 3) array of triangles, got shape {f.shape}")
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError(f"faces index vertices out of range 0..{len(v) - 1}")
-    if lab.shape != (len(f),):
-        raise ValueError(f"face_label must have one entry per face ({len(f)}), got shape {lab.shape}")
-    if lab.min() < 0 or lab.max() >= NUM_CLASSES:
-        raise ValueError(f"face_label values must be class ids 0..{NUM_CLASSES - 1} {CLASS_NAMES}")
-    if stage not in STAGES:
-        raise ValueError(f"stage must be one of {STAGES}, got {stage!r}")
     if not (np.isfinite(scale) and scale > 0):
         raise ValueError(f"scale must be a positive number, got {scale!r}")
+    check_mesh(v * scale, f, "plant mesh", fix=f"pass scale=0.001 (scale={scale:g} given)")
+    lab = check_labels(lab, len(f), "face_label")
+    if stage not in STAGES:
+        raise ValueError(f"stage must be one of {STAGES}, got {stage!r}")
     if up_axis not in ("z", "y"):
         raise ValueError(f"up_axis must be 'z' or 'y', got {up_axis!r}")
     v = v * scale

@@ -1,0 +1,122 @@
+"""One validation layer for the clouds and meshes every entry point accepts (numpy only, no mujoco).
+
+Checks: shape, numeric dtype, size, finiteness, rgb range, label range and units. Units: SafflowerPick works
+in metres; a plant spans about 0.05-3 m (a bed row a few metres), so a cloud or mesh whose largest extent is
+above ``MAX_EXTENT_M`` is almost surely in millimetres and is refused with a one-line hint, instead of giving
+silently wrong segmentations and picking points. Every function raises ``ValueError`` naming ``source``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
+
+MAX_EXTENT_M = 20.0
+"""Largest accepted extent of a cloud or mesh, metres (a plant spans ~0.05-3 m)."""
+
+MAX_POINTS = 5_000_000
+"""Largest point count a command writes (``safflower plant --points``)."""
+
+
+def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz by 1000") -> None:
+    """Refuse coordinates spanning more than ``MAX_EXTENT_M`` (almost surely millimetres, not metres).
+
+    Args:
+        xyz: (M, 3) finite coordinates.
+        source: what to name in the message (a file path, "points", ...).
+        fix: the unit fix the message suggests.
+    """
+    if len(xyz) == 0:
+        return
+    extent = float(np.max(np.ptp(np.asarray(xyz, dtype=np.float64), axis=0)))
+    if extent > MAX_EXTENT_M:
+        raise ValueError(
+            f"{source}: coordinates span {extent:g} units, but SafflowerPick works in metres (a plant spans "
+            f"~0.05-3 m, at most {MAX_EXTENT_M:g} m accepted); is it in millimetres? {fix}"
+        )
+
+
+def check_points(points: np.ndarray, source: str = "points", widths: tuple[int, ...] = (6,)) -> np.ndarray:
+    """Validate a non-empty, finite, metric (M, C) cloud; C in ``widths``, columns 3..5 rgb in 0..1.
+
+    Returns:
+        the input as an array (not copied).
+    """
+    arr = np.asarray(points)
+    if arr.ndim != 2 or arr.shape[1] not in widths:
+        cols = " or ".join(map(str, widths))
+        raise ValueError(
+            f"{source} must be an (M, {cols}) array of xyz (metres) [+ rgb (0..1)], got shape {arr.shape}; "
+            "for xyz-only clouds append colours, e.g. np.hstack([xyz, np.full((len(xyz), 3), 0.5)])"
+        )
+    if arr.shape[0] == 0:
+        raise ValueError(f"{source} is empty (0 rows); check the crop box or the capture")
+    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.number):
+        raise ValueError(f"{source} must be numeric, got dtype {arr.dtype}")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise ValueError(
+            f"{source} has {int(bad.sum())} rows with NaN or inf (first at row {int(np.flatnonzero(bad)[0])}); "
+            "drop them first, e.g. points[np.isfinite(points).all(axis=1)]"
+        )
+    if arr.shape[1] >= 6:
+        rgb = arr[:, 3:6]
+        if rgb.min() < -1e-6 or rgb.max() > 1.0 + 1e-6:
+            raise ValueError(
+                f"{source} colours must be rgb in 0..1, got range [{rgb.min():g}, {rgb.max():g}]; "
+                "divide 8-bit colours by 255"
+            )
+    check_extent(arr[:, :3], source)
+    return arr
+
+
+def check_labels(labels: np.ndarray, n: int, source: str = "labels", class_ids: bool = True) -> np.ndarray:
+    """Validate (n,) integer labels; with ``class_ids`` they must be 0..NUM_CLASSES-1.
+
+    Returns:
+        the labels as int64.
+    """
+    lab = np.asarray(labels)
+    if lab.shape != (n,):
+        raise ValueError(f"{source} must have shape ({n},) to match the points, got {lab.shape}")
+    if lab.dtype == np.bool_ or not np.issubdtype(lab.dtype, np.integer):
+        raise ValueError(f"{source} must be integer class ids, got dtype {lab.dtype}")
+    if class_ids and n and (lab.min() < 0 or lab.max() >= NUM_CLASSES):
+        raise ValueError(
+            f"{source} must be class ids 0..{NUM_CLASSES - 1} {CLASS_NAMES}, got {lab.min()}..{lab.max()}"
+        )
+    return lab.astype(np.int64, copy=False)
+
+
+def check_mesh(
+    vertices: np.ndarray, faces: np.ndarray, source: str = "mesh", fix: str = "pass scale=0.001"
+) -> None:
+    """Validate a non-empty, finite, metric triangle mesh: (V, 3) vertices, (F, 3) in-range faces."""
+    v, f = np.asarray(vertices), np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise ValueError(f"{source}: vertices must be a non-empty (V, 3) array, got shape {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise ValueError(f"{source}: faces must be a non-empty (F, 3) array of triangles, got shape {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer) or f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"{source}: faces must index vertices 0..{len(v) - 1}")
+    if not np.isfinite(v).all():
+        raise ValueError(f"{source}: vertices contain NaN or infinity")
+    check_extent(v, source, fix)
+
+
+def read_npz(path: str | Path) -> dict[str, np.ndarray]:
+    """All arrays of an ``.npz`` file (never unpickling); a truncated or non-npz file is a ``ValueError``."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise ValueError("a single .npy array, not an .npz archive")
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        why = "not a NumPy .npz file" if "pickle" in str(exc) else f"{type(exc).__name__}: {exc}"
+        raise ValueError(f"{path}: unreadable .npz ({why}); regenerate it with `safflower dataset`") from None
