@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import CloudDataset, normalize_points
+from perception.data import CloudDataset, normalize_points, select_channels
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
 from perception.segment import resolve_weights
@@ -62,7 +62,7 @@ def evaluate_model(
     for start in range(0, len(dataset), batch_size):
         chunk = range(start, min(start + batch_size, len(dataset)))
         raw, ys = zip(*(dataset.eval_sample(i, seed, normalize=False) for i in chunk))
-        x = torch.from_numpy(normalize_points(np.stack(raw))).to(device)
+        x = torch.from_numpy(select_channels(normalize_points(np.stack(raw)), model)).to(device)
         y = torch.from_numpy(np.stack(ys)).to(device)
         logits = model(x)
         losses.append(float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))))

@@ -1,7 +1,10 @@
 """``safflower train``: train a segmentation network on a generated dataset.
 
-Adam + cross-entropy, augmentation (rotation about z, scale, jitter, brightness), N points resampled per
-cloud every epoch, cosine learning-rate decay, checkpoint selection on the *validation* mIoU (never test).
+Adam + cross-entropy, augmentation (``--augment``: ``transfer``, the default, changes colour widely and thins,
+crops and occludes the clouds so the network leans on shape and place; ``basic`` is the original rotation,
+scale, jitter and brightness; see ``perception.data.AUGMENT_PRESETS``), xyz+rgb or xyz-only input
+(``--channels``), N points resampled per cloud every epoch, cosine learning-rate decay, checkpoint selection
+on the *validation* mIoU (never test).
 The run folder gets ``best.pt`` (best val mIoU), ``last.pt`` (with optimiser state, for ``--resume``),
 ``metrics.csv`` (one row per epoch), ``curves.png`` (loss and mIoU) and ``run.json`` (settings, wall time,
 best epoch, machine).
@@ -25,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import NORM_SCALE_M, AugmentConfig, CloudDataset
+from perception.data import AUGMENT_PRESETS, CHANNELS, NORM_SCALE_M, CloudDataset, select_channels
 from perception.evaluate import evaluate_model, resolve_device
 from perception.models import (
     MODEL_NAMES,
@@ -66,6 +69,9 @@ class TrainConfig:
             ``"random"`` (as the paper).
         class_weighting: ``"none"`` or ``"inv_sqrt"`` (cross-entropy weights ~ 1/sqrt(class frequency)).
         threads: torch CPU threads (0: leave torch's default).
+        augment: training augmentation preset, a key of ``perception.data.AUGMENT_PRESETS`` (``"transfer"``
+            or ``"basic"``).
+        channels: network input, ``"xyzrgb"`` (in_channels 6) or ``"xyz"`` (3: colour ignored).
         ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).
     """
 
@@ -85,6 +91,8 @@ class TrainConfig:
     sampling: str = "fps"
     class_weighting: str = "none"
     threads: int = 0
+    augment: str = "transfer"
+    channels: str = "xyzrgb"
     ablation: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -113,6 +121,10 @@ class TrainConfig:
             raise ValueError(
                 f"TrainConfig.class_weighting must be 'none' or 'inv_sqrt', got {self.class_weighting!r}"
             )
+        if self.augment not in AUGMENT_PRESETS:
+            raise ValueError(f"TrainConfig.augment must be a key of AUGMENT_PRESETS, got {self.augment!r}")
+        if self.channels not in CHANNELS:
+            raise ValueError(f"TrainConfig.channels must be one of {tuple(CHANNELS)}, got {self.channels!r}")
         model_kwargs(self.model, profile=self.profile, **self.ablation)  # ValueError on bad ablation keys
 
 
@@ -163,12 +175,13 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     train_set = CloudDataset(
-        cfg.data, "train", cfg.num_points, augment=AugmentConfig(), sampling=cfg.sampling
+        cfg.data, "train", cfg.num_points, augment=AUGMENT_PRESETS[cfg.augment], sampling=cfg.sampling
     )
     val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        model = build_model(cfg.model, profile=cfg.profile, **cfg.ablation).to(device)
+        channels = CHANNELS[cfg.channels]
+        model = build_model(cfg.model, profile=cfg.profile, in_channels=channels, **cfg.ablation).to(device)
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
 
 
@@ -189,6 +202,8 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             raise ValueError(
                 f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
             )
+        if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
+            raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
         model.load_state_dict(state["state_dict"])
         ts = state["train_state"]
         opt.load_state_dict(ts["optimizer"])
@@ -207,6 +222,8 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         "num_points": cfg.num_points,
         "sampling": cfg.sampling,
         "norm_scale_m": NORM_SCALE_M,
+        "channels": cfg.channels,
+        "augment": _augment_settings(cfg),
         "config": _jsonable(cfg),
     }
     stopped_early = False
@@ -215,7 +232,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         model.train()
         losses, correct, seen = [], 0, 0
         for step, (x, y) in enumerate(train_set.batches(cfg.batch_size, rng), start=1):
-            x, y = x.to(device), y.to(device)
+            x, y = select_channels(x, model).to(device), y.to(device)
             if x.shape[0] < 2:  # BatchNorm needs more than one value per channel
                 continue
             logits = model(x)
@@ -269,6 +286,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         "profile": cfg.profile,
         "params": count_parameters(model),
         "config": _jsonable(cfg),
+        "augment_settings": _augment_settings(cfg),
         "epochs_run": rows[-1]["epoch"] if rows else 0,
         "stopped_by_max_minutes": stopped_early,
         "best_epoch": best_epoch,
@@ -291,6 +309,11 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
 
 def _jsonable(cfg: TrainConfig) -> dict:
     return json.loads(json.dumps(asdict(cfg), default=str))
+
+
+def _augment_settings(cfg: TrainConfig) -> dict:
+    """Every field of the run's augmentation preset (JSON-ready; tuples become lists)."""
+    return json.loads(json.dumps(asdict(AUGMENT_PRESETS[cfg.augment])))
 
 
 def _write_csv(rows: list[dict], path: Path) -> None:
@@ -323,6 +346,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sampling", default="fps", choices=("fps", "random"), help="N-point sampling")
     parser.add_argument("--class-weighting", default="none", choices=("none", "inv_sqrt"))
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
+    parser.add_argument(
+        "--augment", default="transfer", choices=tuple(AUGMENT_PRESETS),
+        help="augmentation: transfer (wide colour, thinning, crops, occluders) or basic (the original)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--channels", default="xyzrgb", choices=tuple(CHANNELS), help="network input: xyz+rgb or xyz only"
+    )
     parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
     parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
     parser.add_argument("--caa-layers", default=None, help="ablation: SA layers with CAA")
@@ -347,7 +377,8 @@ def run(args: argparse.Namespace) -> int:
         model=args.model, data=args.data, out=args.out, profile=args.profile, epochs=args.epochs,
         batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
         seed=args.seed, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
-        sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads, ablation=ablation,
+        sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads,
+        augment=args.augment, channels=args.channels, ablation=ablation,
     )  # fmt: skip
     n_train = len(CloudDataset(cfg.data, "train", cfg.num_points))
     steps = math.ceil(n_train / cfg.batch_size)
