@@ -22,6 +22,7 @@ A run folder holds::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import json
 import logging
@@ -357,54 +358,89 @@ def _latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
     return path, steps
 
 
+def _resolve_model_path(path: Path) -> Path:
+    """`path` itself, or for a run folder its `model.zip`, else `best_model.zip`, else the latest checkpoint."""
+    if path.is_dir():
+        for name in ("model.zip", "best_model.zip"):
+            if (path / name).is_file():
+                return path / name
+        latest = _latest_checkpoint(path)
+        if latest is None:
+            raise FileNotFoundError(f"no model.zip, best_model.zip or checkpoint in {path}")
+        return latest[0]
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    return path
+
+
+def _read_policy_weights(path: Path) -> tuple[dict[str, Any], int]:
+    """The `policy.pth` state dict (tensors only) and the plain-JSON `num_timesteps` of an SB3 zip.
+
+    Nothing in the zip is unpickled: the cloudpickled entries of its `data` JSON are never decoded.
+    """
+    import io
+    import zipfile
+
+    import torch
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            raw, data = zf.read("policy.pth"), zf.read("data") if "data" in zf.namelist() else b"{}"
+        state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+        steps = json.loads(data).get("num_timesteps", 0)
+    except (zipfile.BadZipFile, KeyError, OSError, RuntimeError, ValueError, EOFError) as exc:
+        raise ValueError(f"{path} is not a readable SB3 model zip ({type(exc).__name__}: {exc})") from None
+    except Exception as exc:  # torch's weights-only unpickler refuses code with pickle.UnpicklingError
+        raise ValueError(f"{path}: policy.pth holds more than tensors; refusing to load it ({exc})") from None
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: policy.pth is not a state dict")
+    return state, steps if isinstance(steps, int) else 0
+
+
 def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
-    """Load a trained model and its run config.
+    """Load a trained model safely: rebuild it from the run's `config.json`, then load only its weights.
+
+    The policy is built by this project's own `_build_model` from the run config and its weights are read
+    from the zip's `policy.pth` with `torch.load(weights_only=True)`; SB3's cloudpickled `data` entries,
+    which can run code, are never unpickled. Optimiser and replay-buffer states are not restored (acting
+    only; `train --resume` reads its own checkpoints).
 
     Args:
         path: a model `.zip`, or a run folder (its `model.zip`, else `best_model.zip`, else the latest
-            checkpoint).
-        env: optional env to attach (needed to continue training with HER).
+            checkpoint); the run's `config.json` must sit beside the zip or one folder up.
+        env: optional env to build the policy on (default: one made from the run's env kwargs).
 
     Returns:
-        `(model, config_json)`; `config_json` is `{}` when no `config.json` is found next to the model.
+        `(model, config_json)`.
 
     Raises:
         FileNotFoundError: if no model is found.
-        ValueError: if the file is not a SAC/PPO/TD3 model.
+        ValueError: no `config.json` to rebuild it from, or weights that are not this run's policy.
     """
-    path = Path(path)
-    if path.is_dir():
-        run_dir = path
-        for name in ("model.zip", "best_model.zip"):
-            if (run_dir / name).is_file():
-                path = run_dir / name
-                break
-        else:
-            latest = _latest_checkpoint(run_dir)
-            if latest is None:
-                raise FileNotFoundError(f"no model.zip, best_model.zip or checkpoint in {run_dir}")
-            path = latest[0]
-    if not path.is_file():
-        raise FileNotFoundError(f"model file {path} does not exist")
-    config: dict[str, Any] = {}
-    for cand in (path.parent / "config.json", path.parent.parent / "config.json"):
-        if cand.is_file():
-            config = json.loads(cand.read_text())
-            break
-    names = [config["algo"]] if config.get("algo") in ALGOS else list(ALGOS)
-    errors = []
-    # Without an env, load off-policy models with a 1-slot plain replay buffer (HER needs an env; acting not).
-    custom = (
-        None
-        if env is not None
-        else {"replay_buffer_class": None, "replay_buffer_kwargs": {}, "buffer_size": 1}
-    )
-    for name in names:
-        try:
-            return _algo_class(name).load(path, env=env, device="cpu", custom_objects=custom), config
-        except Exception as exc:  # noqa: BLE001 - try the next algorithm class
-            errors.append(f"{name}: {exc}")
-    raise ValueError(f"{path} is not a loadable SAC/PPO/TD3 model ({'; '.join(errors)})")
+    path = _resolve_model_path(Path(path))
+    cands = [path.parent / "config.json", path.parent.parent / "config.json"]
+    cfg_path = next((c for c in cands if c.is_file()), None)
+    if cfg_path is None:
+        raise ValueError(
+            f"no config.json beside {path}: refusing to load it (an SB3 zip can run code when unpickled; "
+            "this project rebuilds the policy from the run's config.json and loads only its weights)"
+        )
+    config = json.loads(cfg_path.read_text())
+    cfg = dataclasses.replace(TrainConfig.from_json(config), her=False, buffer_size=1, learning_starts=0)
+    state, steps = _read_policy_weights(path)
+    own_env = env is None
+    env = make_single_env(dict(config.get("env_kwargs", {}))) if own_env else env
+    try:
+        model = _build_model(cfg, env)
+    finally:
+        if own_env:
+            env.close()
+    try:
+        model.policy.load_state_dict(state)
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: weights do not fit the {cfg.algo} policy of {cfg_path} ({exc})") from None
+    model.num_timesteps = steps
+    return model, config
 
 
 # ------------------------------------------------------------------------------------------ curves
