@@ -73,7 +73,14 @@ NPZ_KEYS: tuple[str, ...] = (
     "camera_poses",
     "head_ids",
     "seed",
+    "capture",
 )
+CAPTURES: tuple[str, ...] = ("single", "fused", "dense", "surface", "mixed")
+"""Capture kinds: "single" (`cameras` fused RGB-D cameras per view, the default), "fused" (three cameras
+around the plant), "dense" (an all-round photogrammetry-like capture: `dense_views` views fused, noise-free
+depth plus `safflower_env.sensors.photogrammetry` artefacts), "surface" (an area-uniform sample of the whole
+mesh surface, occluded parts included, like `safflower plant --points`), "mixed" (one of them per view)."""
+_MIXED_CAPTURE_P = {"single": 0.55, "fused": 0.15, "dense": 0.1, "surface": 0.2}
 _KEEP_PLANTS = 64
 """Plants of the split pass kept in memory for rendering (~1-2 MB each); later ones are regenerated."""
 _FILE_RE = re.compile(r"^\d{5}\.(npz|txt)$")
@@ -90,7 +97,8 @@ class DatasetConfig:
         cameras: cameras fused per view, 1..8 (spread evenly in azimuth around the plant, jittered).
         noise: depth noise preset, "off" or "realistic".
         split: "all" (8:1:1 train/val/test, stratified by stage mix) or one split that gets every cloud.
-        preset: plant generator preset, "potted" or "field".
+        preset: plant variety, a name of `safflower_env.plant.config.PRESET_CHOICES` ("mixed": a training
+            variety per plant).
         txt: also write the `x y z r g b label` text export.
         distance_range_m: camera distance from the look-at point, metres, within [0.15, 3].
         elevation_range_rad: camera elevation above the horizontal through the look-at point, radians,
@@ -98,6 +106,12 @@ class DatasetConfig:
         width, height: sensor image size, pixels (D435-class default 640 x 480).
         crop_margin_m: margin around the plant's bounding box for the crop box, metres, in [0, 1].
         split_ratios: train/val/test fractions for split="all" (positive, summing to 1).
+        appearance: plant colour ranges, a name of `safflower_env.plant.appearance.APPEARANCES`.
+        lighting: light randomisation per view, a name of `safflower_env.sensors.photometric.LIGHTINGS`.
+        response: camera colour response per view, a name of `safflower_env.sensors.photometric.RESPONSES`.
+        capture: one of `CAPTURES`; "fused", "dense" and "mixed" need `cameras == 1`.
+        hfov_deg: horizontal field of view of the sensor camera, degrees, in [20, 120].
+        dense_views: views fused by a "dense" capture, 4..48.
     """
 
     plants: int = 10
@@ -114,6 +128,12 @@ class DatasetConfig:
     height: int = 480
     crop_margin_m: float = 0.05
     split_ratios: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    appearance: str = "randomised"
+    lighting: str = "fixed"
+    response: str = "ideal"
+    capture: str = "single"
+    hfov_deg: float = 87.0
+    dense_views: int = 12
 
     def __post_init__(self) -> None:
         _check_int("plants", self.plants, 1, 10**6)
@@ -122,7 +142,19 @@ class DatasetConfig:
         _check_int("cameras", self.cameras, 1, 8)
         _check_choice("noise", self.noise, ("off", "realistic"))
         _check_choice("split", self.split, SPLIT_CHOICES)
-        _check_choice("preset", self.preset, ("potted", "field"))
+        from safflower_env.plant.appearance import APPEARANCES
+        from safflower_env.plant.config import PRESET_CHOICES
+        from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
+
+        _check_choice("preset", self.preset, PRESET_CHOICES)
+        _check_choice("appearance", self.appearance, tuple(APPEARANCES))
+        _check_choice("lighting", self.lighting, tuple(LIGHTINGS))
+        _check_choice("response", self.response, tuple(RESPONSES))
+        _check_choice("capture", self.capture, CAPTURES)
+        if self.capture not in ("single", "surface") and self.cameras != 1:
+            raise ValueError(f"DatasetConfig.capture={self.capture!r} needs cameras=1, got {self.cameras}")
+        _check_pair("hfov_deg", (self.hfov_deg, self.hfov_deg), 20.0, 120.0)
+        _check_int("dense_views", self.dense_views, 4, 48)
         if not isinstance(self.txt, bool):
             raise ValueError(f"DatasetConfig.txt must be True or False, got {self.txt!r}")
         _check_pair("distance_range_m", self.distance_range_m, 0.15, 3.0)
@@ -322,18 +354,87 @@ class _PlantJob:
     out: Path
 
 
+def plant_config(cfg: DatasetConfig, seed: int) -> Any:
+    """The `PlantConfig` of the dataset plant with generator seed `seed` (preset and appearance applied)."""
+    from dataclasses import replace
+
+    from safflower_env.plant.appearance import APPEARANCES
+    from safflower_env.plant.config import preset_config
+
+    return replace(preset_config(cfg.preset, seed), appearance=APPEARANCES[cfg.appearance])
+
+
+def _fuse(clouds: list[Any]) -> Any:
+    """One `CapturedCloud` from several (points concatenated, camera indices renumbered)."""
+    from safflower_env.sensors.capture import CapturedCloud
+
+    offsets = np.cumsum([0] + [len(c.camera_poses) for c in clouds[:-1]])
+    return CapturedCloud(
+        points=np.concatenate([c.points for c in clouds]),
+        labels=np.concatenate([c.labels for c in clouds]),
+        instance=np.concatenate([c.instance for c in clouds]),
+        camera_index=np.concatenate([c.camera_index + o for c, o in zip(clouds, offsets)]),
+        camera_poses=np.concatenate([c.camera_poses for c in clouds]),
+    )
+
+
+def _capture_view(capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any) -> Any:
+    """One cloud of capture `kind` ("single", "fused", "dense" or "surface") of the plant of `capture`."""
+    from safflower_env.sensors.capture import CapturedCloud
+    from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
+    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES, apply_response, sample_response
+
+    lighting, response = LIGHTINGS[cfg.lighting], RESPONSES[cfg.response]
+    if kind == "single":
+        positions = sample_view_cameras(rng, target, cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad)
+        poses = np.stack([look_at(p, target) for p in positions])
+        return capture.capture(poses, noise, rng, lighting=lighting, response=response)
+    if kind == "surface":
+        from safflower_env.plant import sample_surface
+
+        pts, labels, inst = sample_surface(capture.scene.plants[0], int(rng.integers(15_000, 60_000)), rng)
+        pts[:, :3] += np.asarray(capture.scene.plant_positions[0], np.float32)
+        pts[:, :3] += rng.normal(0.0, rng.uniform(0.0005, 0.0015), (len(pts), 3)).astype(np.float32)
+        if response is not None:
+            rgb = (pts[:, 3:6] * 255.0 + 0.5).astype(np.uint8)[:, None, :]
+            pts[:, 3:6] = apply_response(rgb, sample_response(response, rng), rng)[:, 0, :] / 255.0
+        return CapturedCloud(pts, labels, inst, np.zeros(len(pts), np.int64), np.zeros((0, 4, 4)))
+    dense = kind == "dense"
+    n = cfg.dense_views if dense else 3
+    elev = (np.radians(-10.0), np.radians(70.0)) if dense else cfg.elevation_range_rad
+    dist = (0.4, 0.9) if dense else cfg.distance_range_m
+    positions = sample_view_cameras(rng, target, n, dist, elev)
+    drawn = sample_response(response, rng) if response is not None else None
+    view_noise = None if dense else noise
+    clouds = [
+        capture.capture(look_at(p, target)[None], view_noise, rng, lighting=lighting if i == 0 else None,
+                        response=drawn)
+        for i, p in enumerate(positions)
+    ]  # fmt: skip
+    cloud = _fuse(clouds)
+    if not dense:
+        return cloud
+    pts, labels, inst = photogrammetry_artifacts(cloud.points, cloud.labels, cloud.instance, rng)
+    return CapturedCloud(pts, labels, inst, np.zeros(len(pts), np.int64), cloud.camera_poses)
+
+
 def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.ndarray, float]:
     """Capture and write one plant's views; returns (paths, class point counts, capture seconds)."""
-    from safflower_env.plant import PRESETS, generate_plant
+    from safflower_env.plant import generate_plant
     from safflower_env.sensors.capture import PlantCapture
     from safflower_env.sensors.noise import noise_config
 
     cfg = job.cfg
-    plant = generate_plant(PRESETS[cfg.preset], job.seed) if plant is None else plant
+    plant = generate_plant(plant_config(cfg, job.seed), job.seed) if plant is None else plant
     noise = noise_config(cfg.noise)
     rng = _view_rng(cfg.seed, cfg.split, job.index)
     capture = PlantCapture(
-        plant, cameras=cfg.cameras, width=cfg.width, height=cfg.height, crop_margin_m=cfg.crop_margin_m
+        plant,
+        cameras=cfg.cameras,
+        width=cfg.width,
+        height=cfg.height,
+        hfov_deg=cfg.hfov_deg,
+        crop_margin_m=cfg.crop_margin_m,
     )
     paths: list[Path] = []
     counts = np.zeros(NUM_CLASSES, dtype=np.int64)
@@ -341,13 +442,11 @@ def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.nda
     try:
         heads = capture.heads_world()
         target = capture.look_at_target()
+        kinds, probs = list(_MIXED_CAPTURE_P), np.array(list(_MIXED_CAPTURE_P.values()))
         for v in range(cfg.views):
-            positions = sample_view_cameras(
-                rng, target, cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad
-            )
-            poses = np.stack([look_at(p, target) for p in positions])
+            kind = cfg.capture if cfg.capture != "mixed" else kinds[int(rng.choice(len(kinds), p=probs))]
             tc = time.perf_counter()
-            cloud = capture.capture(poses, noise, rng)
+            cloud = _capture_view(capture, kind, cfg, target, noise, rng)
             seconds += time.perf_counter() - tc
             path = job.out / job.split / f"{job.first_file + v:05d}.npz"
             np.savez_compressed(
@@ -357,6 +456,7 @@ def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.nda
                 instance=cloud.instance.astype(np.int64),
                 camera_poses=cloud.camera_poses.astype(np.float64),
                 seed=np.int64(job.seed),
+                capture=np.array(kind),
                 **heads,
             )
             if cfg.txt:
@@ -391,7 +491,7 @@ def generate_dataset(
     Returns:
         `DatasetSummary` of the files written; `out/meta.json` describes them.
     """
-    from safflower_env.plant import PRESETS, generate_plant
+    from safflower_env.plant import generate_plant
     from safflower_env.sensors.noise import noise_config
 
     cfg = DatasetConfig() if config is None else config
@@ -400,7 +500,6 @@ def generate_dataset(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    plant_cfg = PRESETS[cfg.preset]
     noise = noise_config(cfg.noise)
     seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
 
@@ -410,7 +509,7 @@ def generate_dataset(
     if cfg.split == "all":
         strata = np.empty(cfg.plants, dtype=np.int64)
         for i, s in enumerate(seeds):
-            plant = generate_plant(plant_cfg, s)
+            plant = generate_plant(plant_config(cfg, s), s)
             strata[i] = dominant_stage(h.stage for h in plant.heads)
             if i < _KEEP_PLANTS and workers == 1:
                 first_pass[i] = plant
@@ -538,7 +637,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cameras", type=int, default=d.cameras, help="cameras fused per view (default 1)")
     parser.add_argument("--noise", choices=("realistic", "off"), default=d.noise, help="depth noise model")
     parser.add_argument("--split", choices=SPLIT_CHOICES, default=d.split, help="all = 8:1:1 train/val/test")
-    parser.add_argument("--preset", choices=("potted", "field"), default=d.preset, help="plant preset")
+    from safflower_env.plant.appearance import APPEARANCES
+    from safflower_env.plant.config import PRESET_CHOICES
+    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
+
+    parser.add_argument("--preset", choices=PRESET_CHOICES, default=d.preset,
+                        help="plant variety (mixed: a training variety per plant)")  # fmt: skip
+    parser.add_argument("--appearance", choices=tuple(APPEARANCES), default=d.appearance, help="plant colours")
+    parser.add_argument("--lighting", choices=tuple(LIGHTINGS), default=d.lighting, help="lights per view")
+    parser.add_argument("--response", choices=tuple(RESPONSES), default=d.response, help="camera colour response")
+    parser.add_argument("--capture", choices=CAPTURES, default=d.capture, help="capture kind per view")
+    parser.add_argument("--hfov", type=float, default=d.hfov_deg, help="camera horizontal FOV, degrees")
+    parser.add_argument("--distance", type=float, nargs=2, default=d.distance_range_m, metavar=("MIN", "MAX"),
+                        help="camera distance range, metres (default 0.5 1.0)")  # fmt: skip
     parser.add_argument("--width", type=int, default=d.width, help="sensor image width, px (default 640)")
     parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
     parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
@@ -559,6 +670,12 @@ def run(args: argparse.Namespace) -> int:
         txt=args.txt,
         width=args.width,
         height=args.height,
+        appearance=args.appearance,
+        lighting=args.lighting,
+        response=args.response,
+        capture=args.capture,
+        hfov_deg=args.hfov,
+        distance_range_m=tuple(args.distance),
     )
     summary = generate_dataset(args.out, cfg, progress=not args.no_progress, workers=args.workers)
     for split, paths in summary.files.items():

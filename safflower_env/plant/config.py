@@ -13,7 +13,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from safflower_env.labels import STAGES
+from safflower_env.plant.appearance import AppearanceConfig
 
 Range = tuple[float, float]
 IntRange = tuple[int, int]
@@ -274,6 +277,8 @@ class PlantConfig:
         stem_sides: polygon sides of stem and branch tubes.
         head: capitulum configuration.
         leaf: leaf configuration.
+        appearance: colour ranges (`safflower_env.plant.appearance`); drawn from a stream of its own, so
+            the geometry of a seed is the same for every appearance.
     """
 
     height_m: Range = (0.35, 0.7)
@@ -297,6 +302,7 @@ class PlantConfig:
     stem_sides: int = 8
     head: HeadConfig = field(default_factory=HeadConfig)
     leaf: LeafConfig = field(default_factory=LeafConfig)
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
 
     def __post_init__(self) -> None:
         _check_range(self, "height_m", 0.15, 2.0)
@@ -336,6 +342,10 @@ class PlantConfig:
             raise ValueError(f"PlantConfig.head must be a HeadConfig, got {type(self.head).__name__}")
         if not isinstance(self.leaf, LeafConfig):
             raise ValueError(f"PlantConfig.leaf must be a LeafConfig, got {type(self.leaf).__name__}")
+        if not isinstance(self.appearance, AppearanceConfig):
+            raise ValueError(
+                f"PlantConfig.appearance must be an AppearanceConfig, got {type(self.appearance).__name__}"
+            )
 
     def harvestable(self, stage: str) -> bool:
         """Whether a head of `stage` should be picked under this configuration."""
@@ -354,7 +364,7 @@ class PlantConfig:
 
 
 _NESTED = {"head": HeadConfig, "leaf": LeafConfig, "opening": StageShape, "bloom": StageShape,
-           "wilting": StageShape, "decayed": StageShape}  # fmt: skip
+           "wilting": StageShape, "decayed": StageShape, "appearance": AppearanceConfig}  # fmt: skip
 
 
 def _from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
@@ -401,5 +411,111 @@ def field_config() -> PlantConfig:
     )
 
 
-PRESETS: dict[str, PlantConfig] = {"potted": potted_config(), "field": field_config()}
-"""Named configurations; "potted" is the default of the whole product."""
+def dwarf_config() -> PlantConfig:
+    """A dwarf cultivar: 0.3-0.45 m, few short branches, 2-5 heads close to the leaves."""
+    return PlantConfig(
+        height_m=(0.3, 0.45),
+        stem_base_diameter_m=(0.005, 0.008),
+        primary_branches=(1, 3),
+        first_branch_height_m=(0.08, 0.16),
+        branch_reach_m=(0.05, 0.1),
+        max_heads=5,
+        min_head_separation_m=0.06,
+        leaf=LeafConfig(length_m=(0.04, 0.09), width_m=(0.015, 0.03), stem_leaves=(6, 10)),
+    )
+
+
+def spiny_config() -> PlantConfig:
+    """A strongly spined cultivar: spiny leaf margins low and high, long spine-tipped outer bracts."""
+    return PlantConfig(
+        head=HeadConfig(bract_count=(9, 14), bract_length_m=(0.016, 0.03), bract_spine_m=0.003),
+        leaf=LeafConfig(spines_low=3, spines_high=10, spine_length_m=(0.002, 0.0045), width_m=(0.02, 0.045)),
+    )
+
+
+def branchy_config() -> PlantConfig:
+    """A many-headed field type: 0.6-1.0 m, 4-8 branches with secondaries, up to 24 smaller heads, tilted."""
+    return PlantConfig(
+        height_m=(0.6, 1.0),
+        stem_base_diameter_m=(0.009, 0.015),
+        primary_branches=(4, 8),
+        first_branch_height_m=(0.2, 0.35),
+        branch_reach_m=(0.08, 0.22),
+        secondary_branch_prob=0.7,
+        heads_per_branch=(1, 3),
+        max_heads=24,
+        min_head_separation_m=0.055,
+        max_head_tilt_rad=55 * _DEG,
+        head=HeadConfig(
+            fruit_ball_diameter_m=(0.0195, 0.025),
+            fruit_ball_height_m=(0.0171, 0.023),
+            floret_count=(30, 70),
+            floret_rings=5,
+            bract_count=(4, 8),
+        ),
+        leaf=LeafConfig(length_m=(0.06, 0.13), stem_leaves=(10, 15), branch_leaves=(1, 3)),
+    )
+
+
+def tall_spineless_config() -> PlantConfig:
+    """Held out for the shifted domain (never used for training): a tall (1.05-1.3 m), spineless cultivar
+    with large, dense, strongly tilted heads on long peduncles and long outer bracts."""
+    return PlantConfig(
+        height_m=(1.05, 1.3),
+        stem_base_diameter_m=(0.014, 0.02),
+        primary_branches=(5, 9),
+        first_branch_height_m=(0.35, 0.5),
+        top_branch_fraction=0.88,
+        branch_reach_m=(0.12, 0.3),
+        branch_top_fraction=(0.8, 0.98),
+        secondary_branch_prob=0.6,
+        heads_per_branch=(2, 3),
+        max_heads=30,
+        min_head_separation_m=0.06,
+        max_head_tilt_rad=65 * _DEG,
+        head=HeadConfig(
+            fruit_ball_diameter_m=(0.024, 0.029),
+            fruit_ball_height_m=(0.022, 0.0273),
+            floret_count=(110, 160),
+            floret_rings=5,
+            bract_count=(10, 14),
+            bract_length_m=(0.02, 0.032),
+            bract_spine_m=0.0,
+            peduncle_length_m=(0.04, 0.1),
+        ),
+        leaf=LeafConfig(
+            length_m=(0.1, 0.18),
+            width_m=(0.03, 0.06),
+            stem_leaves=(12, 18),
+            branch_leaves=(1, 3),
+            spines_low=0,
+            spines_high=0,
+        ),
+    )
+
+
+PRESETS: dict[str, PlantConfig] = {
+    "potted": potted_config(),
+    "field": field_config(),
+    "dwarf": dwarf_config(),
+    "spiny": spiny_config(),
+    "branchy": branchy_config(),
+    "tall_spineless": tall_spineless_config(),
+}
+"""Named configurations (varieties); "potted" is the default of the whole product. "tall_spineless" is held
+out for the shifted-domain test set and never used for training."""
+
+TRAINING_VARIETIES: tuple[str, ...] = ("potted", "field", "dwarf", "spiny", "branchy")
+"""The varieties that the "mixed" preset draws from (one per plant, uniformly)."""
+
+PRESET_CHOICES: tuple[str, ...] = (*PRESETS, "mixed")
+
+
+def preset_config(name: str, seed: int) -> PlantConfig:
+    """The `PlantConfig` of preset `name` for the plant of `seed` ("mixed": a training variety per seed)."""
+    if name == "mixed":
+        pick = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A51])).integers(len(TRAINING_VARIETIES))
+        name = TRAINING_VARIETIES[int(pick)]
+    if name not in PRESETS:
+        raise ValueError(f"unknown plant preset {name!r}; valid presets: {', '.join(PRESET_CHOICES)}")
+    return PRESETS[name]

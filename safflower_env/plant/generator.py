@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, NUM_CLASSES, STAGES, STEM
+from safflower_env.plant.appearance import Palette, sample_palette
 from safflower_env.plant.config import PlantConfig, StageShape
 from safflower_env.plant.geometry import (
     bezier,
@@ -171,6 +172,7 @@ def _build_head(
     cfg: PlantConfig,
     tint: np.ndarray,
     rng: np.random.Generator,
+    pal: Palette,
 ) -> tuple[Head, list[Collider]]:
     """Fruit ball, bracts and floret tuft of head `hid`, ball base at `base` (3,), along unit `axis`."""
     hc = cfg.head
@@ -194,15 +196,10 @@ def _build_head(
     top = (rings - 1) * sides
     cap = np.stack([top + k, top + (k + 1) % sides, np.full(sides, rings * sides)], -1)
     faces = np.concatenate([faces, cap])
-    ball_low = np.array([80.0, 118.0, 42.0])
-    ball_high = np.array([128.0, 146.0, 62.0])
-    if stage == "decayed":
-        ball_low, ball_high = np.array([96.0, 96.0, 44.0]), np.array([120.0, 104.0, 54.0])
-    elif stage == "wilting":
-        ball_high = np.array([140.0, 140.0, 58.0])
+    ball_low, ball_high = pal.ball[stage]
     t_col = np.concatenate([np.repeat(u, sides), [1.0]])[:, None]
     shade = np.concatenate([(ridge.ravel() - 1.0) * 2.0 + 1.0, [1.0]])[:, None]
-    colors = (ball_low + (ball_high - ball_low) * t_col) * shade * tint
+    colors = pal.mottled((ball_low + (ball_high - ball_low) * t_col) * shade * tint)
     mb.add(world(verts), faces, FRUIT_BALL, "involucre", colors, hid)
 
     # --- reflexed outer bracts with a tip spine
@@ -253,14 +250,15 @@ def _build_head(
         bf = (one[None] + (np.arange(nb) * nv)[:, None, None]).reshape(-1, 3)
         bv, bn = bv.reshape(-1, 3), bn.reshape(-1, 3)
         bv, bf = _double_sided(bv, bf, bn)
+        blade, tip_rgb = pal.bract_colors(stage)
         bcol = np.tile(
             np.concatenate(
-                [np.tile([[70.0, 110.0, 40.0]], (brows * 3, 1)), [[150, 150, 60]] * 2, [[205, 190, 90]]]
-                + [[[205, 190, 90]] * (2 * len(rows_m))]
+                [np.tile(blade, (brows * 3, 1)), np.tile(tip_rgb, (2, 1)), pal.spine[None]]
+                + [np.tile(pal.spine, (2 * len(rows_m), 1))]
             ),
             (nb, 1),
         )
-        bcol = np.concatenate([bcol, bcol * 0.92]) * tint
+        bcol = pal.mottled(np.concatenate([bcol, bcol * 0.92]) * tint)
         mb.add(world(bv), bf, FRUIT_BALL, "bract", bcol, hid)
 
     # --- floret tuft: tubes from the neck disc, fanned by the stage's cone angle, distal parts drooping
@@ -283,11 +281,11 @@ def _build_head(
     paths = np.concatenate([start[:, None], start[:, None] + np.cumsum(seg, axis=1)], axis=1)
     radius = sizes["floret_radius"] * (1.0 + 0.3 * s)[None, :] * np.ones((nf, 1))
     fv, ff = tubes(paths, radius, hc.floret_sides)
-    base_rgb, tip_rgb = np.array(shape.base_rgb, float), np.array(shape.tip_rgb, float)
+    base_rgb, tip_rgb = pal.floret[stage]
     fcol = base_rgb + (tip_rgb - base_rgb) * s[:, None]
     fjit = 1.0 + rng.uniform(-0.06, 0.06, (nf, 1, 1))
     fcol = np.repeat((fcol[None] * fjit)[:, :, None, :], hc.floret_sides, axis=2).reshape(-1, 3)
-    mb.add(world(fv), ff, FILAMENT, "floret", fcol * tint, hid)
+    mb.add(world(fv), ff, FILAMENT, "floret", pal.mottled(fcol * tint), hid)
 
     spread = 2.0 * float(np.hypot(fv[:, 0], fv[:, 1]).max())  # outer diameter of the tuft surface
     zmin, zmax = float(fv[:, 2].min()) - h, float(fv[:, 2].max()) - h
@@ -347,6 +345,7 @@ def _build_leaves(
     cfg: PlantConfig,
     tint: np.ndarray,
     rng: np.random.Generator,
+    pal: Palette,
 ) -> list[Collider]:
     """All leaves at once: bases at `attach` (N, 3), pointing out along `azimuth` (N,) radians."""
     lc = cfg.leaf
@@ -379,16 +378,17 @@ def _build_leaves(
     local_n = np.repeat(np.stack([nx, np.zeros_like(nx), nz], -1), cols, axis=1)
     colors = np.empty((n, rows, cols, 3))
     mid = np.abs(v) < 1e-9
-    colors[:] = np.array([46.0, 96.0, 34.0])
-    colors[:, :, mid] = np.array([104.0, 146.0, 66.0])
+    colors[:] = pal.leaf
+    colors[:, :, mid] = pal.midrib
     colors *= rng.uniform(0.9, 1.1, (n, 1, 1, 1))
+    colors = pal.mottled(colors)
     colors = colors.reshape(n, -1, 3)
 
     grid_f = grid_faces(rows, cols)
     colliders: list[Collider] = []
     all_v, all_f, all_c = [], [], []
     offset = 0
-    spine_rgb = np.array([205.0, 195.0, 110.0])
+    spine_rgb = pal.leaf_spine
     for i in range(n):
         # marginal spines: more towards the top of the plant, each a thin tooth pointing outward and forward
         k = int(
@@ -424,6 +424,7 @@ def _build_leaves(
         ln = np.concatenate([local_n[i], *ext_n])
         lf = np.concatenate([grid_f, *ext_f])
         lcol = np.concatenate([colors[i], np.tile(spine_rgb, (len(lv) - rows * cols, 1))])
+        lcol = pal.senesce(lcol, float(height_frac[i]))
         # to world: x out along the azimuth, y lateral, z up
         ca, sa = math.cos(azimuth[i]), math.sin(azimuth[i])
         rot = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
@@ -432,7 +433,7 @@ def _build_leaves(
         if lc.double_sided:
             nfront = len(wv)
             wv, lf = _double_sided(wv, lf, wn)
-            lcol = np.concatenate([lcol, lcol * np.array([1.2, 1.15, 1.2])])
+            lcol = np.concatenate([lcol, lcol * pal.leaf_back_gain])
             wn = np.concatenate([wn, -wn])
             del nfront
         all_v.append(wv)
@@ -480,6 +481,9 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
         raise ValueError(f"config must be a PlantConfig (or None), got {type(cfg).__name__}")
     rng, seed = _resolve_rng(rng)
     hc = cfg.head
+    pal = sample_palette(
+        cfg.appearance, {st: (hc.stage_shape(st).base_rgb, hc.stage_shape(st).tip_rgb) for st in STAGES}, seed
+    )
     mb = _MeshBuilder()
     colliders: list[Collider] = []
 
@@ -499,12 +503,10 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
     r_base = _u(rng, cfg.stem_base_diameter_m) / 2
     stem_r = r_base * (1.0 - (1.0 - cfg.stem_top_fraction) * z / height)
     sv, sf = tubes(stem[None], stem_r[None], cfg.stem_sides)
-    tan = np.array([166.0, 150.0, 88.0])
-    green = np.array([104.0, 148.0, 58.0])
+    green = pal.stem_green
 
     def stem_color(zz: np.ndarray) -> np.ndarray:
-        t = np.clip(zz / height, 0, 1)[:, None] ** 0.6
-        return (tan + (green - tan) * t) * green_tint
+        return pal.mottled(pal.stem_color(zz / height) * green_tint)
 
     mb.add(sv, sf, STEM, "main_stem", stem_color(sv[:, 2]))
     idx = np.linspace(0, n_stem - 1, 6).round().astype(int)  # 5 capsules follow the bent stem
@@ -655,6 +657,7 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
             cfg,
             head_tint,
             rng,
+            pal,
         )
         heads.append(head)
         colliders.extend(hcol)
@@ -673,7 +676,7 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
     if leaf_attach:
         att = np.asarray(leaf_attach)
         colliders.extend(
-            _build_leaves(mb, att, np.asarray(leaf_az), att[:, 2] / height, cfg, green_tint, rng)
+            _build_leaves(mb, att, np.asarray(leaf_az), att[:, 2] / height, cfg, green_tint, rng, pal)
         )
 
     vertices, faces, face_label, face_instance, vertex_colors, face_part = mb.build()

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from safflower_env.assets import arm_xml_path
-from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, NO_INSTANCE
+from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
 from safflower_env.plant.types import Plant
 from safflower_env.scene import names
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig
@@ -380,6 +380,65 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -
     return config.bed_height_m
 
 
+_ORGAN_SHINE = {FILAMENT: (0.1, 0.2), FRUIT_BALL: (0.25, 0.35), LEAF: (0.5, 0.7), STEM: (0.3, 0.4)}
+"""(specular, shininess) of each organ's material: leaves are glossy, florets matte."""
+
+
+def vertex_color_atlas(
+    faces: np.ndarray, vertex_colors: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex colours as a texture MuJoCo can render (it has no vertex colours).
+
+    Face k owns a 2 x 2 texel block holding its corner colours c0, c1, c2 and c1 + c2 - c0; its corners map
+    to the centres of the first three texels, so bilinear filtering reproduces the linear (Gouraud)
+    interpolation of the vertex colours over the face (exact up to clipping of the fourth texel).
+
+    Args:
+        faces: (F, 3) int vertex indices.
+        vertex_colors: (V, 3) uint8 RGB.
+
+    Returns:
+        (image (H, W, 3) uint8, uv (F, 3, 2) float32 texture coordinates of each face's corners).
+    """
+    nf = len(faces)
+    nb = max(1, math.ceil(math.sqrt(nf)))
+    size = 2 * nb
+    c = vertex_colors.astype(np.int16)[faces]  # (F, 3, 3)
+    block = np.stack(
+        [np.stack([c[:, 0], c[:, 1]], 1), np.stack([c[:, 2], np.clip(c[:, 1] + c[:, 2] - c[:, 0], 0, 255)], 1)],
+        1,
+    )  # (F, 2 rows, 2 cols, 3)
+    image = np.zeros((nb * nb, 2, 2, 3), dtype=np.uint8)
+    image[:nf] = block
+    image = image.reshape(nb, nb, 2, 2, 3).transpose(0, 2, 1, 3, 4).reshape(size, size, 3)
+    k = np.arange(nf)
+    x0, y0 = 2 * (k % nb), 2 * (k // nb)
+    corner = np.array([[0, 0], [1, 0], [0, 1]])
+    uv = (np.stack([x0, y0], -1)[:, None, :] + corner[None] + 0.5) / size
+    return image, uv.astype(np.float32)
+
+
+def _add_plant_materials(spec: mujoco.MjSpec, plant: Plant, index: int) -> tuple[dict[int, str], np.ndarray]:
+    """One vertex-colour texture per plant and a material per organ; returns (organ -> material, uv)."""
+    image, uv = vertex_color_atlas(plant.faces, plant.vertex_colors)
+    tex = spec.add_texture(
+        name=f"plant{index}_colors",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        width=image.shape[1],
+        height=image.shape[0],
+        nchannel=3,
+    )
+    tex.data = image.tobytes()
+    materials = {}
+    for organ, (specular, shininess) in _ORGAN_SHINE.items():
+        mat = spec.add_material(
+            name=f"plant{index}_{CLASS_NAMES[organ]}", specular=specular, shininess=shininess, reflectance=0.0
+        )
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+        materials[organ] = mat.name
+    return materials, uv
+
+
 def _add_plant(
     spec: mujoco.MjSpec, plant: Plant, index: int, pos: np.ndarray, config: SceneConfig, records: list
 ) -> None:
@@ -425,7 +484,7 @@ def _add_plant(
     groups = np.unique(
         np.stack([plant.face_label.astype(np.int64), plant.face_instance.astype(np.int64)]), axis=1
     )
-    colors = plant.vertex_colors.astype(np.float64) / 255.0
+    materials, uv = _add_plant_materials(spec, plant, index)
     for organ, head in groups.T.tolist():
         mask = (plant.face_label == organ) & (plant.face_instance == head)
         faces = plant.faces[mask]
@@ -437,9 +496,10 @@ def _add_plant(
             name=names.organ_mesh(index, organ, head),
             uservert=(verts - origin).astype(np.float32).ravel(),
             userface=inverse.astype(np.int32),
+            usertexcoord=uv[mask].ravel(),
+            userfacetexcoord=np.arange(3 * len(faces), dtype=np.int32),
         )
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # open surfaces have no volume
-        rgb = colors[used].mean(axis=0)
         gname = names.organ_geom(index, organ, head)
         parent.add_geom(
             name=gname,
@@ -449,7 +509,7 @@ def _add_plant(
             conaffinity=0,
             group=2,
             density=0.0,
-            rgba=[*rgb.tolist(), 1.0],
+            material=materials[organ],
         )
         records.append((gname, organ, head, index, False))
 

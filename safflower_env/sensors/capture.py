@@ -9,7 +9,7 @@ from arbitrary camera poses (the dataset's randomised views) by moving the scene
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from safflower_env._headless import configure_headless_gl
 
@@ -21,6 +21,14 @@ import numpy as np  # noqa: E402
 from safflower_env.plant.types import Plant  # noqa: E402
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig  # noqa: E402
 from safflower_env.sensors.noise import DepthNoiseConfig  # noqa: E402
+from safflower_env.sensors.photometric import (  # noqa: E402
+    CameraResponse,
+    CameraResponseConfig,
+    LightingConfig,
+    apply_response,
+    randomize_lights,
+    sample_response,
+)
 
 __all__ = ["CapturedCloud", "PlantCapture", "capture_cloud", "plant_crop_box"]
 
@@ -53,6 +61,7 @@ def capture_cloud(
     crop_box: tuple[np.ndarray, np.ndarray] | None = None,
     renderer_cache: object | None = None,
     plants: Sequence[int] | None = None,
+    response: CameraResponse | None = None,
 ) -> CapturedCloud:
     """Render the sensor cameras of `scene` and turn the frames into one labelled plant cloud.
 
@@ -64,6 +73,7 @@ def capture_cloud(
         crop_box: (lo (3,), hi (3,)) world box, metres, or None for no crop.
         renderer_cache: a `safflower_env.sensors.camera.RendererCache` to reuse renderers across calls.
         plants: keep only these plant indices (default all; `[0]` keeps the target plant of a row scene).
+        response: camera colour response applied to every RGB image before back-projection (None: ideal).
 
     Returns:
         `CapturedCloud` with plant-only points from all cameras.
@@ -73,6 +83,9 @@ def capture_cloud(
 
     rig = scene.config.rig if rig is None else rig  # type: ignore[attr-defined]
     frames = render_frames(scene, rig, renderer_cache)
+    if response is not None:
+        noise_rng = rng if rng is not None else np.random.default_rng(0)
+        frames = [replace(f, rgb=apply_response(f.rgb, response, noise_rng)) for f in frames]
     use_noise = noise if noise is not None and not noise.is_off else None
     cloud = frames_to_cloud(frames, crop_box=crop_box, noise=use_noise, rng=rng, plants=plants)
     return CapturedCloud(
@@ -179,12 +192,35 @@ class PlantCapture:
         return render_frames(self.scene, self.rig, self._cache)
 
     def capture(
-        self, poses: np.ndarray, noise: DepthNoiseConfig | None, rng: np.random.Generator | None
+        self,
+        poses: np.ndarray,
+        noise: DepthNoiseConfig | None,
+        rng: np.random.Generator | None,
+        *,
+        lighting: LightingConfig | None = None,
+        response: CameraResponseConfig | CameraResponse | None = None,
     ) -> CapturedCloud:
-        """One fused, cropped, plant-only cloud from the cameras at `poses` ((C, 4, 4), OpenCV)."""
+        """One fused, cropped, plant-only cloud from the cameras at `poses` ((C, 4, 4), OpenCV).
+
+        With `lighting` / `response`, the lights and the camera's colour response are drawn from `rng` first
+        (required then); without them nothing extra is drawn, so the clouds of a seed stay the same. A
+        drawn `CameraResponse` is used as it is (one response for the views of a fused capture).
+        """
+        if (lighting is not None or isinstance(response, CameraResponseConfig)) and rng is None:
+            raise ValueError("lighting and response randomisation need an rng")
+        if lighting is not None:
+            randomize_lights(self.scene.model, lighting, rng)
+        drawn = sample_response(response, rng) if isinstance(response, CameraResponseConfig) else response
         self.move_cameras(poses)
         return capture_cloud(
-            self.scene, self.rig, noise, rng, crop_box=self.crop_box, renderer_cache=self._cache, plants=[0]
+            self.scene,
+            self.rig,
+            noise,
+            rng,
+            crop_box=self.crop_box,
+            renderer_cache=self._cache,
+            plants=[0],
+            response=drawn,
         )
 
     def close(self) -> None:
