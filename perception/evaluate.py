@@ -24,19 +24,23 @@ from perception.data import CloudDataset, normalize_points, select_channels
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
 from perception.segment import resolve_weights
+from perception.validate import check_split
 from safflower_env.labels import CLASS_NAMES
 
 log = logging.getLogger(__name__)
 
 
 def resolve_device(name: str = "auto") -> torch.device:
-    """``"auto"`` -> CUDA when available else CPU; otherwise ``torch.device(name)``."""
+    """``"auto"`` -> CUDA when available else CPU; otherwise ``torch.device(name)`` (CUDA must be present)."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
-        return torch.device(name)
-    except RuntimeError as exc:
-        raise ValueError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N") from exc
+        device = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {name}: no CUDA GPU is available to torch here; use --device cpu or auto")
+    return device
 
 
 @torch.inference_mode()
@@ -135,14 +139,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate each ``--weights`` file; write JSON (+ confusion PNGs); print a summary or markdown table."""
+    if args.batch_size < 1:
+        raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
+    if args.num_points is not None and args.num_points < 1:
+        raise ValueError(f"--num-points must be >= 1, got {args.num_points}")
     device = resolve_device(args.device)
+    check_split(Path(args.data) / args.split)
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     results = []
     for w in args.weights:
         path = resolve_weights(w)
         model, meta = load_checkpoint(path, map_location=device)
-        n = args.num_points or int(meta.get("num_points", 1024))
+        n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
         dataset = CloudDataset(args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"))
         keep = args.save_predictions is not None
         metrics, preds = evaluate_model(

@@ -68,7 +68,7 @@ class Segmenter:
         device: str | torch.device = "cpu",
     ) -> None:
         self.meta = dict(meta or {})
-        self.num_points = int(num_points or self.meta.get("num_points", 1024))
+        self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
         self.sampling = str(self.meta.get("sampling", "fps"))

@@ -35,11 +35,16 @@ from perception.models import (
     PROFILES,
     build_model,
     count_parameters,
+    load_checkpoint_payload,
     model_kwargs,
     save_checkpoint,
 )
+from perception.validate import check_out_dir, check_split
 
 log = logging.getLogger(__name__)
+
+RUN_FILES = ("best.pt", "last.pt", "metrics.csv", "curves.png", "run.json")
+"""Files a training run writes into its folder."""
 
 CSV_FIELDS = (
     "epoch", "lr", "train_loss", "train_accuracy", "val_loss", "val_accuracy", "val_miou",
@@ -57,7 +62,7 @@ class TrainConfig:
         out: run folder (created).
         profile: ``"cpu"`` or ``"paper"`` layer sizes.
         epochs: passes over the training split, >= 1.
-        batch_size: clouds per step, >= 1.
+        batch_size: clouds per step, >= 2 (BatchNorm needs two clouds; a one-cloud batch is skipped).
         num_points: points sampled per cloud, >= 16.
         lr: Adam learning rate, > 0 (cosine-decayed to 1% over ``epochs``).
         weight_decay: Adam weight decay, >= 0.
@@ -102,7 +107,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.profile must be one of {PROFILES}, got {self.profile!r}")
         checks = {
             "epochs": self.epochs >= 1,
-            "batch_size": self.batch_size >= 1,
+            "batch_size": self.batch_size >= 2,
             "num_points": self.num_points >= 16,
             "lr": self.lr > 0,
             "weight_decay": self.weight_decay >= 0,
@@ -112,7 +117,7 @@ class TrainConfig:
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ValueError(
-                f"invalid TrainConfig.{bad[0]}={getattr(self, bad[0])!r} (epochs, batch_size >= 1; "
+                f"invalid TrainConfig.{bad[0]}={getattr(self, bad[0])!r} (epochs >= 1; batch_size >= 2; "
                 "num_points >= 16; lr, max_minutes > 0; weight_decay, threads >= 0)"
             )
         if self.sampling not in ("fps", "random"):
@@ -178,11 +183,18 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
         cfg.data, "train", cfg.num_points, augment=AUGMENT_PRESETS[cfg.augment], sampling=cfg.sampling
     )
     val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling)
+    _check_train_size(len(train_set), cfg.data)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         channels = CHANNELS[cfg.channels]
         model = build_model(cfg.model, profile=cfg.profile, in_channels=channels, **cfg.ablation).to(device)
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
+
+
+def _check_train_size(n_train: int, data: str) -> None:
+    """Refuse a train split of fewer than 2 clouds (every batch would be skipped: nothing trained)."""
+    if 0 < n_train < 2:
+        raise ValueError(f"the train split of {data} holds {n_train} cloud; training needs >= 2")
 
 
 def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict:
@@ -197,7 +209,9 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         last = out / "last.pt"
         if not last.is_file():
             raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
-        state = torch.load(last, map_location=device, weights_only=True)
+        state = load_checkpoint_payload(last, device)
+        if "train_state" not in state:
+            raise ValueError(f"--resume: {last} holds no training state; start a run without --resume")
         if state["name"] != cfg.model or state["profile"] != cfg.profile:
             raise ValueError(
                 f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
@@ -266,7 +280,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             "epoch": epoch,
             "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
         }
-        if val["miou"] > best_miou:
+        if losses and val["miou"] > best_miou:  # never save an epoch that trained no batch as best
             best_miou, best_epoch = val["miou"], epoch
             save_checkpoint(out / "best.pt", model, meta)
         train_state = {
@@ -342,6 +356,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument("--force", action="store_true", help="replace the run files of a non-empty --out")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
     parser.add_argument("--sampling", default="fps", choices=("fps", "random"), help="N-point sampling")
     parser.add_argument("--class-weighting", default="none", choices=("none", "inv_sqrt"))
@@ -380,7 +395,13 @@ def run(args: argparse.Namespace) -> int:
         sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads,
         augment=args.augment, channels=args.channels, ablation=ablation,
     )  # fmt: skip
-    n_train = len(CloudDataset(cfg.data, "train", cfg.num_points))
+    if args.resume and args.force:
+        raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
+    if not args.resume:
+        check_out_dir(cfg.out, args.force, RUN_FILES)
+    n_train = check_split(Path(cfg.data) / "train")
+    _check_train_size(n_train, cfg.data)
+    check_split(Path(cfg.data) / "val")
     steps = math.ceil(n_train / cfg.batch_size)
     bar = tqdm(total=cfg.epochs * steps, desc=f"{cfg.model} ({cfg.profile})", unit="step", mininterval=2.0)
 
@@ -388,8 +409,10 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(epoch=epoch, loss=f"{info['loss']:.3f}", refresh=False)
         bar.update((epoch - 1) * steps + step - bar.n)
 
-    summary = train(cfg, progress)
-    bar.close()
+    try:
+        summary = train(cfg, progress)
+    finally:
+        bar.close()  # before any error line
     minutes = summary["wall_time_s"] / 60
     print(
         f"{cfg.model} ({cfg.profile}): {summary['epochs_run']} epochs in {minutes:.1f} min (wall), best val "

@@ -60,7 +60,7 @@ def check_points(points: np.ndarray, source: str = "points", widths: tuple[int, 
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
         raise ValueError(
-            f"{source} has {int(bad.sum())} rows with NaN or inf (first at row {int(np.flatnonzero(bad)[0])}); "
+            f"{source} has {int(bad.sum())} rows with NaN or inf (first: row {np.flatnonzero(bad)[0]}); "
             "drop them first, e.g. points[np.isfinite(points).all(axis=1)]"
         )
     if arr.shape[1] >= 6:
@@ -100,7 +100,9 @@ def check_mesh(
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
         raise ValueError(f"{source}: vertices must be a non-empty (V, 3) array, got shape {v.shape}")
     if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise ValueError(f"{source}: faces must be a non-empty (F, 3) array of triangles, got shape {f.shape}")
+        raise ValueError(
+            f"{source}: faces must be a non-empty (F, 3) array of triangles, got shape {f.shape}"
+        )
     if not np.issubdtype(f.dtype, np.integer) or f.min() < 0 or f.max() >= len(v):
         raise ValueError(f"{source}: faces must index vertices 0..{len(v) - 1}")
     if not np.isfinite(v).all():
@@ -120,3 +122,41 @@ def read_npz(path: str | Path) -> dict[str, np.ndarray]:
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         why = "not a NumPy .npz file" if "pickle" in str(exc) else f"{type(exc).__name__}: {exc}"
         raise ValueError(f"{path}: unreadable .npz ({why}); regenerate it with `safflower dataset`") from None
+
+
+def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), what: str = "--out") -> Path:
+    """Refuse an output folder that is a file, or non-empty without ``force``; with it, remove ``outputs``.
+
+    Args:
+        path: the output folder (it need not exist).
+        force: replace an earlier run's outputs.
+        outputs: names of the files the command writes there (removed with ``force``, so none goes stale).
+        what: the option to name in the message.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{what} {p} is a file, not a folder; choose a folder path")
+    if p.is_dir() and any(p.iterdir()):
+        if not force:
+            raise ValueError(
+                f"{what} {p} is not empty; pass --force to replace its outputs, or choose a new folder"
+            )
+        for name in outputs:
+            (p / name).unlink(missing_ok=True)
+    return p
+
+
+def check_split(folder: str | Path) -> int:
+    """Validate every ``.npz`` cloud of a dataset split folder (readable, metric points, class-id labels).
+
+    Returns:
+        the number of clouds.
+    """
+    files = sorted(Path(folder).glob("*.npz"))
+    for f in files:
+        data = read_npz(f)
+        if "points" not in data or "labels" not in data:
+            raise ValueError(f"{f}: a dataset cloud needs 'points' and 'labels' arrays")
+        points = check_points(data["points"], f"{f}: points")
+        check_labels(data["labels"], len(points), f"{f}: labels")
+    return len(files)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import zipfile
 
 # subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -47,9 +48,23 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if args.command is None else 2
     try:
         return int(args._run(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:  # user errors: one clear line, no traceback
-        print(f"safflower {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"safflower {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, zipfile.BadZipFile) as exc:  # user errors: one clear line, no traceback
+        print(f"safflower {args.command}: error: {error_line(exc)}", file=sys.stderr)
         return 2
+
+
+def error_line(exc: BaseException) -> str:
+    """One line for a user error: the message, or for an OS error the path and the reason."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        text = f"{exc.filename}: {exc.strerror or type(exc).__name__}"
+    elif isinstance(exc, zipfile.BadZipFile):
+        text = f"{exc} (a truncated or corrupt .npz or .zip file; regenerate it)"
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
 
 
 if __name__ == "__main__":

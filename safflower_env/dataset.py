@@ -655,6 +655,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--force", action="store_true", help="replace the clouds of split folders holding files")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -677,6 +678,10 @@ def run(args: argparse.Namespace) -> int:
         hfov_deg=args.hfov,
         distance_range_m=tuple(args.distance),
     )
+    for split in SPLITS if cfg.split == "all" else (cfg.split,):  # the split folders generate_dataset clears
+        folder = args.out / split
+        if folder.is_dir() and any(folder.iterdir()) and not args.force:
+            raise ValueError(f"{folder} already holds files; pass --force to replace its clouds")
     summary = generate_dataset(args.out, cfg, progress=not args.no_progress, workers=args.workers)
     for split, paths in summary.files.items():
         counts = ", ".join(f"{c} {n}" for c, n in zip(CLASS_NAMES, summary.class_points[split]))

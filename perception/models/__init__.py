@@ -164,6 +164,34 @@ def save_checkpoint(
     tmp.replace(path)
 
 
+def load_checkpoint_payload(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """The dict of a checkpoint file written by :func:`save_checkpoint` (tensors and plain data only).
+
+    Raises:
+        FileNotFoundError: no file at ``path`` (the message says how to train one).
+        ValueError: a corrupt file, or not a SafflowerPick segmentation checkpoint (one line).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no weights file at {path}; " + TRAIN_HINT.format(model="pointsafnet"))
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)  # tensors + plain data
+    except Exception as exc:  # corrupt / not a torch file; torch's own text suggests weights_only=False
+        raise ValueError(
+            f"{path} is not a readable checkpoint (corrupt, truncated or not a torch file: "
+            f"{type(exc).__name__}); " + TRAIN_HINT.format(model="pointsafnet")
+        ) from None
+    keys = ("name", "profile", "kwargs", "state_dict")
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT or not all(
+        k in payload for k in keys
+    ):
+        raise ValueError(
+            f"{path} is not a SafflowerPick segmentation checkpoint ({CHECKPOINT_FORMAT}); "
+            + TRAIN_HINT.format(model="pointsafnet")
+        )
+    return payload
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> tuple[nn.Module, dict]:
     """Rebuild a model from a checkpoint written by :func:`save_checkpoint`.
 
@@ -174,37 +202,25 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         FileNotFoundError: no file at ``path`` (the message says how to train one).
         ValueError: the file is not a SafflowerPick checkpoint or its weights do not fit the model.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no weights file at {path}; " + TRAIN_HINT.format(model="pointsafnet"))
-    try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)  # tensors + plain data
-    except Exception as exc:  # corrupt / not a torch file
-        raise ValueError(
-            f"{path} is not a readable checkpoint ({exc.__class__.__name__}: {exc}); "
-            + TRAIN_HINT.format(model="pointsafnet")
-        ) from exc
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(
-            f"{path} is not a SafflowerPick segmentation checkpoint ({CHECKPOINT_FORMAT}); "
-            + TRAIN_HINT.format(model="pointsafnet")
-        )
+    payload = load_checkpoint_payload(path, map_location)
     name, profile, kwargs = payload["name"], payload["profile"], payload["kwargs"]
-    model = PointNetSeg(**kwargs) if name == "pointnet" else PointNet2Seg(**kwargs)
+    mismatch = f"weights in {path} do not match a {name} ({profile}) model"
+    try:
+        model = PointNetSeg(**kwargs) if name == "pointnet" else PointNet2Seg(**kwargs)
+    except (TypeError, ValueError) as exc:  # a checkpoint of another model or version
+        raise ValueError(f"{mismatch}: {exc}; retrain: " + TRAIN_HINT.format(model=name)) from None
     model.build_info = {"name": name, "profile": profile, "kwargs": kwargs}
     missing, unexpected = _key_mismatch(model, payload["state_dict"])
     if missing or unexpected:
         raise ValueError(
-            f"weights in {path} do not match a {name} ({profile}) model: missing {missing[:5]}, unexpected "
-            f"{unexpected[:5]}; retrain: " + TRAIN_HINT.format(model=name)
+            f"{mismatch}: missing {missing[:5]}, unexpected {unexpected[:5]}; retrain: "
+            + TRAIN_HINT.format(model=name)
         )
     try:
         model.load_state_dict(payload["state_dict"])
-    except RuntimeError as exc:  # shape mismatch
-        raise ValueError(
-            f"weights in {path} do not match a {name} ({profile}) model: {exc}; retrain: "
-            + TRAIN_HINT.format(model=name)
-        ) from exc
+    except RuntimeError as exc:  # shape mismatch; torch's message spans several lines
+        why = " ".join(str(exc).split())[:300]
+        raise ValueError(f"{mismatch}: {why}; retrain: " + TRAIN_HINT.format(model=name)) from None
     model.to(map_location).eval()
     meta = dict(payload.get("meta", {}))
     meta.update(name=name, profile=profile, kwargs=kwargs, params=count_parameters(model))
@@ -225,6 +241,7 @@ __all__ = [
     "build_model",
     "count_parameters",
     "load_checkpoint",
+    "load_checkpoint_payload",
     "model_kwargs",
     "save_checkpoint",
 ]

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from perception.validate import MAX_POINTS, check_out_dir
 from safflower_env.labels import STAGES
 
 
@@ -21,20 +22,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--preset", choices=("potted", "field"), default="potted", help="plant preset (default potted)"
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
-    parser.add_argument("--points", type=int, default=20000, help="points in the labelled surface sample")
+    parser.add_argument(
+        "--points", type=int, default=20000, help=f"points in the labelled surface sample (1..{MAX_POINTS:,})"
+    )
     parser.add_argument("--no-preview", action="store_true", help="skip preview.png")
+    parser.add_argument("--force", action="store_true", help="replace the plant files of a non-empty --out")
 
 
 def run(args: argparse.Namespace) -> int:
     """Generate, export and preview one plant; prints what it wrote. Returns the exit status."""
     from safflower_env.plant.config import PRESETS
     from safflower_env.plant.generator import generate_plant
-    from safflower_env.plant.io import export_plant
+    from safflower_env.plant.io import EXPORT_FILES, export_plant
 
     if args.seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.points < 1:
-        raise ValueError(f"--points must be at least 1, got {args.points}")
+    if not 1 <= args.points <= MAX_POINTS:
+        raise ValueError(f"--points must be in 1..{MAX_POINTS:,}, got {args.points:,}")
+    check_out_dir(args.out, args.force, (*EXPORT_FILES, "preview.png"))
     config = PRESETS[args.preset]
     if args.stage is not None:
         config = dataclasses.replace(config, stage=args.stage)

@@ -44,6 +44,10 @@ _NP_TO_PLY = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": 
 _COLOR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 _LABEL_NAMES = ("label", "class", "scalar_label", "semantic", "scalar_class")
 _INSTANCE_NAMES = ("instance", "scalar_instance", "instance_id")
+EXPORT_FILES: tuple[str, ...] = (
+    *(f"{n}.ply" for n in CLASS_NAMES), "plant.json", "plant_labelled.ply", "plant.txt"
+)
+"""Names of the files `export_plant` writes."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,137 @@
+"""User errors of the `safflower` CLI give one clear line and exit 2 (130 for Ctrl-C): no traceback, no silent
+overwrite, no untrained model saved as best."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from perception.data import write_synthetic_dataset
+from perception.models import build_model, save_checkpoint
+from safflower_env.cli import main
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory) -> Path:
+    return write_synthetic_dataset(
+        tmp_path_factory.mktemp("d"), {"train": 3, "val": 2, "test": 2}, num_points=600
+    )
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("w") / "pointnet.pt"
+    save_checkpoint(path, build_model("pointnet"), {"num_points": 64})
+    return path
+
+
+def _fails(capsys, argv: list, rc: int = 2, match: str = "") -> str:
+    """Run the CLI, expect exit `rc` and a one-line error containing `match`; returns that line."""
+    assert main([str(a) for a in argv]) == rc
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert match in err, err
+    return err
+
+
+def _train(data: Path, out: Path, *extra) -> list:
+    args = ["train", "--model", "pointnet", "--data", data, "--out", out, "--num-points", "64"]
+    return [*args, "--epochs", "1", *extra]
+
+
+# ------------------------------------------------------------------------- 4: untrained model saved as best
+def test_train_refuses_batch_size_one_and_a_one_cloud_split(data_dir, tmp_path, capsys):
+    _fails(capsys, _train(data_dir, tmp_path / "r1", "--batch-size", "1"), match="batch_size")
+    one = write_synthetic_dataset(tmp_path / "one", {"train": 1, "val": 1}, num_points=600)
+    _fails(capsys, _train(one, tmp_path / "r2"), match="needs >= 2")
+    assert not (tmp_path / "r1" / "best.pt").exists() and not (tmp_path / "r2" / "best.pt").exists()
+
+
+@pytest.mark.filterwarnings("ignore:Detected call of `lr_scheduler.step")
+def test_an_epoch_without_a_batch_is_never_saved_as_best(data_dir, tmp_path, monkeypatch):
+    from perception.data import CloudDataset
+    from perception.train import TrainConfig, train
+
+    monkeypatch.setattr(CloudDataset, "batches", lambda self, *a, **k: iter(()))
+    train(TrainConfig(model="pointnet", data=str(data_dir), out=str(tmp_path), epochs=1, num_points=64))
+    assert (tmp_path / "last.pt").is_file() and not (tmp_path / "best.pt").exists()
+
+
+# ------------------------------------------------------------------------------- 9: one line, no traceback
+def test_os_errors_and_bad_files_give_one_line(data_dir, weights, tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    _fails(capsys, ["plant", "--out", afile, "--no-preview"], match="is a file")
+    _fails(capsys, ["plant", "--out", afile / "sub", "--no-preview"], match="afile")  # NotADirectoryError
+    _fails(capsys, ["plant", "--out", "/proc/no/such", "--no-preview"], match="/proc/no")
+    bad = tmp_path / "bad"
+    write_synthetic_dataset(bad, {"test": 2}, num_points=600)
+    blob = (bad / "test" / "00001.npz").read_bytes()
+    (bad / "test" / "00001.npz").write_bytes(blob[: len(blob) // 2])
+    _fails(
+        capsys,
+        ["eval-seg", "--weights", weights, "--data", bad, "--json", tmp_path / "o.json"],
+        match="00001",
+    )
+    (bad / "test" / "00001.npz").write_bytes(np.random.default_rng(0).bytes(4096))
+    err = _fails(capsys, ["eval-seg", "--weights", weights, "--data", bad, "--json", tmp_path / "o.json"])
+    assert "00001.npz" in err and "allow_pickle" not in err
+
+
+def test_checkpoints_of_other_models_and_corrupt_files(data_dir, tmp_path, capsys):
+    other = tmp_path / "other.pt"
+    save_checkpoint(other, build_model("pointnet"), {"num_points": 64})
+    payload = torch.load(other, weights_only=True)
+    payload["kwargs"] = {"no_such_option": 3}
+    torch.save(payload, other)
+    args = ["eval-seg", "--data", data_dir, "--json", tmp_path / "o.json", "--weights"]
+    _fails(capsys, [*args, other], match="do not match")
+    (tmp_path / "corrupt.pt").write_bytes(np.random.default_rng(1).bytes(2048))
+    err = _fails(capsys, [*args, tmp_path / "corrupt.pt"], match="not a readable checkpoint")
+    assert "weights_only" not in err
+
+
+def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys, tmp_path):
+    import safflower_env.plant.cli as plant_cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plant_cli, "run", interrupted)
+    _fails(capsys, ["plant", "--out", tmp_path], rc=130, match="interrupted")
+
+
+# ------------------------------------------------------------------------------------- 10: no overwrites
+def test_plant_refuses_a_non_empty_folder_unless_forced(tmp_path, capsys):
+    out = tmp_path / "p"
+    assert main(["plant", "--out", str(out), "--points", "500", "--no-preview"]) == 0
+    (out / "preview.png").write_bytes(b"stale")
+    _fails(capsys, ["plant", "--out", out, "--points", "500", "--no-preview"], match="--force")
+    assert (
+        main(["plant", "--out", str(out), "--points", "500", "--no-preview", "--force", "--seed", "1"]) == 0
+    )
+    assert not (out / "preview.png").exists()  # nothing stale beside the new plant
+    _fails(capsys, ["plant", "--out", tmp_path / "q", "--points", "10000000"], match="--points")
+
+
+def test_train_and_dataset_refuse_non_empty_outputs(data_dir, tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.pt").write_bytes(b"old")
+    _fails(capsys, _train(data_dir, run, "--batch-size", "2"), match="--force")
+    _fails(capsys, _train(data_dir, run, "--resume", "--force"), match="--resume")
+    (tmp_path / "ds" / "test").mkdir(parents=True)
+    (tmp_path / "ds" / "test" / "00000.npz").write_bytes(b"old")
+    _fails(capsys, ["dataset", "--out", tmp_path / "ds", "--split", "test", "--plants", "1"], match="--force")
+
+
+# --------------------------------------------------------------------------------- 11: clear option errors
+def test_eval_seg_option_errors(data_dir, weights, tmp_path, capsys):
+    args = ["eval-seg", "--weights", weights, "--data", data_dir, "--json", tmp_path / "o.json"]
+    _fails(capsys, [*args, "--batch-size", "0"], match="--batch-size")
+    _fails(capsys, [*args, "--num-points", "0"], match="--num-points")
+    if not torch.cuda.is_available():
+        _fails(capsys, [*args, "--device", "cuda"], match="no CUDA GPU")
