@@ -395,7 +395,8 @@ def test_load_mesh_formats(tmp_path, potted):
 
 def test_sample_plant_asset_matches_generator():
     """Golden file: the packaged sample plant equals a fresh `generate_plant(potted, 5)` (if stale, regenerate
-    it: `safflower plant --seed 5 --out assets/sample_plants/potted_seed5 --points 1000 --no-preview --force`)."""
+    it: `safflower plant --seed 5 --out assets/sample_plants/potted_seed5 --points 1000 --no-preview
+    --force`)."""
     from importlib.resources import files
 
     sample = load_plant(files("assets") / "sample_plants" / "potted_seed5")
