@@ -359,7 +359,7 @@ def _latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
 
 
 def _resolve_model_path(path: Path) -> Path:
-    """`path` itself, or for a run folder its `model.zip`, else `best_model.zip`, else the latest checkpoint."""
+    """`path`, or for a run folder its `model.zip`, else `best_model.zip`, else the latest checkpoint."""
     if path.is_dir():
         for name in ("model.zip", "best_model.zip"):
             if (path / name).is_file():
