@@ -7,10 +7,11 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent agent-seed1 clean
+.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent agent-seed1 clean gallery
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
-EPOCHS ?= 16
+EPOCHS ?= 14
+MAX_MINUTES ?= 40
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
@@ -55,9 +56,13 @@ format: setup
 # held-out test sets come from a seed not used for training).
 data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldout_off/meta.json \
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
-	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json
+	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
+	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json
+# Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
+# response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
 data/seg_train/meta.json:
-	$(SAFFLOWER) dataset --out data/seg_train --plants 300 --views 2 --seed 1000 --noise realistic --split all
+	$(SAFFLOWER) dataset --out data/seg_train --plants 720 --views 3 --seed 1000 --noise realistic --split all \
+	  --preset mixed --lighting randomised --response randomised --capture mixed --workers 2
 data/heldout_%/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_$* --plants 40 --seed 7000 --noise $* --split test
 # A second, larger picking held-out set: 400 plants of a seed never used for tuning (about 1400 heads).
@@ -66,20 +71,45 @@ data/heldout7001_%/meta.json:
 # The paper's capture: three cameras around the plant fused into one cloud (40 plants, seed 7002).
 data/heldout_fused3_%/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_fused3_$* --plants 40 --seed 7002 --noise $* --split test --cameras 3
+# The shifted domain (cross-domain protocol; never used for training or tuning): the held-out variety
+# tall_spineless, the held-out glaucous palette, a low warm sun, a shifted camera response, and another
+# camera (848 x 480, 70 degree HFOV, 0.6-1.2 m), single view, realistic depth noise.
+data/shifted_realistic/meta.json:
+	$(SAFFLOWER) dataset --out data/shifted_realistic --plants 40 --seed 7100 --noise realistic --split test \
+	  --preset tall_spineless --appearance glaucous --lighting low_sun --response shifted \
+	  --width 848 --height 480 --hfov 70 --distance 0.6 1.2
+# Dense all-round clouds: a photogrammetry-like fused capture of 12 views, and whole-surface samples.
+data/heldout_dense/meta.json:
+	$(SAFFLOWER) dataset --out data/heldout_dense --plants 20 --seed 7200 --noise off --split test --capture dense
+data/heldout_surface/meta.json:
+	$(SAFFLOWER) dataset --out data/heldout_surface --plants 20 --seed 7201 --noise off --split test --capture surface
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
 # trains two at a time, one torch thread each). Checkpoints are selected on the validation split.
-weights: $(addprefix weights-,$(MODELS))
+weights: $(addprefix weights-,$(MODELS)) weights-xyz
 weights-%: setup data/seg_train/meta.json
-	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS) --seed 0 --threads 1
+	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS) --seed 0 --threads 1 \
+	  --max-minutes $(MAX_MINUTES) --force
 	cp runs/$*/best.pt assets/weights/$*.pt
 	mkdir -p docs/results/training && cp runs/$*/run.json docs/results/training/$*.json
+# The xyz-only PointNet++ (no colour input): how much colour carries.
+weights-xyz: setup data/seg_train/meta.json
+	$(SAFFLOWER) train --model pointnet2 --channels xyz --data data/seg_train --out runs/pointnet2_xyz \
+	  --epochs $(EPOCHS) --seed 0 --threads 1 --max-minutes $(MAX_MINUTES) --force
+	cp runs/pointnet2_xyz/best.pt assets/weights/pointnet2_xyz.pt
+	mkdir -p docs/results/training && cp runs/pointnet2_xyz/run.json docs/results/training/pointnet2_xyz.json
 
 # README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
 R := docs/results
+SEG_WEIGHTS := $(foreach m,$(MODELS) pointnet2_xyz,assets/weights/$(m).pt)
 results: setup data
 	mkdir -p $(R)
-	$(SAFFLOWER) eval-seg --weights $(foreach m,$(MODELS),assets/weights/$(m).pt) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_shifted_e2e_corrected.json
 	for v in paper corrected; do \
 	  $(SAFFLOWER) eval-picking --data data/heldout_off --gt-labels --variant $$v --json $(R)/picking_gt_off_$$v.json && \
 	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json && \
@@ -117,6 +147,9 @@ agent-seed1: setup
 	$(SAFFLOWER) train-agent --out runs/sac_her_seed1 --seed 1
 	cp runs/sac_her_seed1/summary.json $(R)/sac_her/summary_seed1.json
 	cp runs/sac_her_seed1/config.json $(R)/sac_her/config_seed1.json
+
+gallery: setup
+	$(PY) docs/make_gallery.py --out docs/randomised_plants.png
 
 bench: setup
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b; done

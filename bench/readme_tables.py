@@ -23,6 +23,8 @@ MODEL_NAMES = {
     "pointsafnet": "PointSafNet",
 }
 
+TRAINING_RUNS = {**MODEL_NAMES, "pointnet2_xyz": "PointNet++ (xyz only)"}
+
 
 def _load(name: str):
     path = RESULTS / name
@@ -51,7 +53,7 @@ def segmentation() -> str | None:
     head = ["Model", "Accuracy", *(f"IoU {c}" for c in CLASSES), "mIoU", "mIoU per cloud", "Params"]
     rows = [
         [
-            MODEL_NAMES.get(r["model"], r["model"]),
+            _model_title(r),
             _pct(r["accuracy"]),
             *(_pct(r["iou"].get(c)) for c in CLASSES),
             f"**{_pct(r['miou'])}**",
@@ -69,8 +71,58 @@ def segmentation() -> str | None:
     )
 
 
+def _model_title(r: dict) -> str:
+    name = MODEL_NAMES.get(r["model"], r["model"])
+    return f"{name} (xyz only)" if r.get("channels") == "xyz" else name
+
+
+def cross_domain() -> str | None:
+    """In-domain against shifted-domain segmentation per model, dense all-round clouds, picking end to end."""
+    sets = {
+        key: _load(f"segmentation{suffix}.json")
+        for key, suffix in (("in", ""), ("shift", "_shifted"), ("dense", "_dense"), ("surface", "_surface"))
+    }
+    if sets["in"] is None or sets["shift"] is None:
+        return None
+    head = ["Model", "In-domain mIoU", "min class IoU", "Shifted mIoU", *(f"shifted {c}" for c in CLASSES)]
+    head += ["Dense 12-view acc.", "Surface-sample acc."]
+    by_key = {k: {(_model_title(r)): r for r in (v or [])} for k, v in sets.items()}
+    rows = []
+    for title, r in by_key["in"].items():
+        s = by_key["shift"].get(title)
+        d, f = by_key["dense"].get(title), by_key["surface"].get(title)
+        rows.append(
+            [
+                title,
+                f"**{_pct(r['miou'])}**",
+                _pct(min(r["iou"].values())),
+                f"**{_pct(s['miou'])}**" if s else "–",
+                *(_pct(s["iou"].get(c)) if s else "–" for c in CLASSES),
+                _pct(d["accuracy"]) if d else "–",
+                _pct(f["accuracy"]) if f else "–",
+            ]
+        )
+    pick = []
+    for title, stem in (("in-domain (seed 7000)", "picking_e2e_realistic"), ("shifted (seed 7100)", "picking_shifted_e2e")):
+        r = _load(f"{stem}_corrected.json")
+        g = _load(stem.replace("e2e", "gt") + "_corrected.json")
+        if r is not None:
+            gt = f", true labels {_pct(g['success_rate_at']['5mm'])} %" if g else ""
+            pick.append(f"{title}: {_pct(r['success_rate_at']['5mm'])} % of {r['n_gt']} heads{gt}")
+    n = {k: (v[0]["n_clouds"] if v else 0) for k, v in sets.items()}
+    return _table(head, rows) + (
+        f"\n\nPercent. In-domain: {n['in']} clouds of `data/heldout_realistic` (seed 7000, potted, single view, "
+        f"randomised palette). Shifted: {n['shift']} clouds of `data/shifted_realistic` (seed 7100): the held-out "
+        "variety `tall_spineless`, the held-out `glaucous` palette, `low_sun` light, the `shifted` camera response "
+        "and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in training or tuning. Dense: "
+        f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
+        "whole-surface samples (`data/heldout_surface`), accuracy over all points. mIoU from one confusion matrix "
+        "per split. PointSafNet end to end (corrected rule, heads within 5 mm): " + ("; ".join(pick) or "–") + "."
+    )
+
+
 def training() -> str | None:
-    runs = [(m, _load(f"training/{m}.json")) for m in MODEL_NAMES]
+    runs = [(m, _load(f"training/{m}.json")) for m in TRAINING_RUNS]
     runs = [(m, r) for m, r in runs if r is not None]
     if not runs:
         return None
@@ -88,7 +140,7 @@ def training() -> str | None:
     for m, r in runs:
         rows.append(
             [
-                MODEL_NAMES[m],
+                TRAINING_RUNS[m],
                 str(r["epochs_run"]),
                 f"{r['n_train']} / {r['n_val']}",
                 str(r["best_epoch"]),
@@ -372,6 +424,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "setup_times": (setup_times, "bash bench/clean_clone.sh"),
     "sac_her": (sac_her, "make agent"),
     "segmentation": (segmentation, "make results"),
+    "cross_domain": (cross_domain, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),
     "per_stage": (per_stage, "make results"),

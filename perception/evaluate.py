@@ -164,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
             "miou_per_cloud": metrics["miou_per_cloud"],
             "n_clouds": metrics["n_clouds"],
             "model": meta["name"],
+            "channels": "xyz" if model.build_info["kwargs"]["in_channels"] == 3 else "xyzrgb",
             "profile": meta["profile"],
             "params": meta["params"],
             "weights": str(path),

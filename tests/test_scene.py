@@ -182,7 +182,7 @@ def test_scene_names_and_lookup_arrays(scene, plant):
     assert names.RENDER_CAMERA not in scene.sensor_cameras
     with pytest.raises(KeyError, match="no geom named 'nope'"):
         scene.id("geom", "nope")
-    # One mesh geom per (organ, head) group, visual only, coloured by the group's mean vertex colour.
+    # One mesh geom per (organ, head) group, visual only, textured with the plant's vertex colours.
     groups = set(zip(plant.face_label.tolist(), plant.face_instance.tolist()))
     meshes = np.flatnonzero(m.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
     assert len(meshes) == len(groups)
@@ -191,9 +191,9 @@ def test_scene_names_and_lookup_arrays(scene, plant):
         assert (organ, head) in groups
         assert m.geom(g).name == names.organ_geom(0, organ, head)
         assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
-        mask = (plant.face_label == organ) & (plant.face_instance == head)
-        mean = plant.vertex_colors[np.unique(plant.faces[mask])].mean(axis=0) / 255
-        np.testing.assert_allclose(m.geom_rgba[g, :3], mean, atol=1e-5)
+        mat = m.geom_matid[g]
+        assert m.material(mat).name == f"plant0_{CLASS_NAMES[organ]}"
+        assert m.texture(m.mat_texid[mat, mujoco.mjtTextureRole.mjTEXROLE_RGB]).name == "plant0_colors"
         if head >= 0:
             assert m.geom_bodyid[g] == scene.head_bodies[(0, head)]
     # Colliders: one per Plant.colliders entry, named by organ, colliding with the arm only.
@@ -392,3 +392,27 @@ def test_plant_from_exported_generated_plant(tmp_path):
     err = np.linalg.norm(truth[:, None] - found[None], axis=-1).min(axis=1)
     assert np.all(err < 0.005), err  # measured from the mesh: top of the ball on the head axis
     assert len(build_scene(loaded).head_sites) == len(plant.heads)
+
+
+def test_vertex_color_atlas_reproduces_vertex_colours():
+    """Each face's corners sample exactly their vertex colours; the face centre gets their mean (Gouraud)."""
+    from safflower_env.scene.builder import vertex_color_atlas
+
+    rng = np.random.default_rng(0)
+    faces = rng.integers(0, 50, (37, 3))
+    colors = rng.integers(40, 200, (50, 3)).astype(np.uint8)
+    image, uv = vertex_color_atlas(faces, colors)
+    h, w, _ = image.shape
+    px = np.floor(uv * [w, h]).astype(int)  # texel of each corner (uv at texel centres)
+    np.testing.assert_array_equal(image[px[..., 1], px[..., 0]], colors[faces])
+    assert uv.shape == (37, 3, 2) and (uv > 0).all() and (uv < 1).all()
+    # bilinear sample at a face's centroid in texel space = mean of the three corner colours
+    fourth = colors[faces[:, 1]].astype(int) + colors[faces[:, 2]] - colors[faces[:, 0]]
+    k = int(np.flatnonzero(((fourth >= 0) & (fourth <= 255)).all(axis=1))[0])  # a face without clipping
+    centre = (uv[k] * [w, h] - 0.5).mean(axis=0)
+    x0, y0 = np.floor(centre).astype(int)
+    fx, fy = centre - [x0, y0]
+    tex = image.astype(float)
+    sample = (tex[y0, x0] * (1 - fx) * (1 - fy) + tex[y0, x0 + 1] * fx * (1 - fy)
+              + tex[y0 + 1, x0] * (1 - fx) * fy + tex[y0 + 1, x0 + 1] * fx * fy)  # fmt: skip
+    np.testing.assert_allclose(sample, colors[faces[k]].astype(float).mean(axis=0), atol=1e-6)
