@@ -57,7 +57,8 @@ format: setup
 data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldout_off/meta.json \
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
 	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
-	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json
+	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json \
+	data/shifted_primitives/test/00039.npz
 # Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
 # response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
 data/seg_train/meta.json:
@@ -83,6 +84,10 @@ data/heldout_dense/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_dense --plants 20 --seed 7200 --noise off --split test --capture dense
 data/heldout_surface/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_surface --plants 20 --seed 7201 --noise off --split test --capture surface
+# A second shifted source with other modelling (perception.data.synthetic_cloud: cylinder stems, flat elliptic
+# leaves, sphere fruit balls, a point tuft), seen by one noisy depth camera (Open3D hidden-point removal).
+data/shifted_primitives/test/00039.npz:
+	$(PY) -c "from perception.data import write_synthetic_dataset as w; w('data/shifted_primitives', {'test': 40}, seed=7300, num_points=60000, view=True)"
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
 # trains two at a time, one torch thread each). Checkpoints are selected on the validation split.
@@ -106,6 +111,7 @@ results: setup data
 	mkdir -p $(R)
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json

@@ -80,17 +80,19 @@ def cross_domain() -> str | None:
     """In-domain against shifted-domain segmentation per model, dense all-round clouds, picking end to end."""
     sets = {
         key: _load(f"segmentation{suffix}.json")
-        for key, suffix in (("in", ""), ("shift", "_shifted"), ("dense", "_dense"), ("surface", "_surface"))
+        for key, suffix in (
+            ("in", ""), ("shift", "_shifted"), ("prim", "_primitives"), ("dense", "_dense"), ("surface", "_surface")
+        )
     }
     if sets["in"] is None or sets["shift"] is None:
         return None
     head = ["Model", "In-domain mIoU", "min class IoU", "Shifted mIoU", *(f"shifted {c}" for c in CLASSES)]
-    head += ["Dense 12-view acc.", "Surface-sample acc."]
+    head += ["Primitives mIoU", "min class IoU", "Dense 12-view acc.", "Surface-sample acc."]
     by_key = {k: {(_model_title(r)): r for r in (v or [])} for k, v in sets.items()}
     rows = []
     for title, r in by_key["in"].items():
         s = by_key["shift"].get(title)
-        d, f = by_key["dense"].get(title), by_key["surface"].get(title)
+        d, f, p = by_key["dense"].get(title), by_key["surface"].get(title), by_key["prim"].get(title)
         rows.append(
             [
                 title,
@@ -98,6 +100,8 @@ def cross_domain() -> str | None:
                 _pct(min(r["iou"].values())),
                 f"**{_pct(s['miou'])}**" if s else "–",
                 *(_pct(s["iou"].get(c)) if s else "–" for c in CLASSES),
+                f"**{_pct(p['miou'])}**" if p else "–",
+                _pct(min(p["iou"].values())) if p else "–",
                 _pct(d["accuracy"]) if d else "–",
                 _pct(f["accuracy"]) if f else "–",
             ]
@@ -114,7 +118,10 @@ def cross_domain() -> str | None:
         f"\n\nPercent. In-domain: {n['in']} clouds of `data/heldout_realistic` (seed 7000, potted, single view, "
         f"randomised palette). Shifted: {n['shift']} clouds of `data/shifted_realistic` (seed 7100): the held-out "
         "variety `tall_spineless`, the held-out `glaucous` palette, `low_sun` light, the `shifted` camera response "
-        "and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in training or tuning. Dense: "
+        "and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in training or tuning. "
+        f"Primitives: {n['prim']} single-view clouds of another generator (`perception.data.synthetic_cloud`: "
+        "cylinder stems, flat elliptic leaves, sphere fruit balls, a point tuft; Open3D hidden-point removal "
+        "and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
         "whole-surface samples (`data/heldout_surface`), accuracy over all points. mIoU from one confusion matrix "
         "per split. PointSafNet end to end (corrected rule, heads within 5 mm): " + ("; ".join(pick) or "–") + "."

@@ -590,10 +590,41 @@ def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[n
     return pts[idx], labels[idx]
 
 
+def single_view(
+    points: np.ndarray, labels: np.ndarray, rng: np.random.Generator, stereo_coeff: float = 0.004
+) -> tuple[np.ndarray, np.ndarray]:
+    """What one depth camera sees of a whole-surface cloud: Open3D hidden-point removal from a random viewpoint
+    0.5-1 m away (5-50 degrees elevation), then depth noise along each ray with std ``stereo_coeff * Z**2``
+    (metres; 0.004 gives 1 mm at 0.5 m and 4 mm at 1 m, a D435-class camera).
+
+    Returns:
+        ``(points (K, 6) float32, labels (K,) int64)`` of the visible points.
+    """
+    import open3d as o3d
+
+    xyz = points[:, :3].astype(np.float64)
+    centre = 0.5 * (xyz.min(axis=0) + xyz.max(axis=0))
+    az, el, dist = rng.uniform(0, 2 * np.pi), rng.uniform(np.radians(5), np.radians(50)), rng.uniform(0.5, 1.0)
+    cam = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    _, seen = cloud.hidden_point_removal(cam, dist * 100.0)
+    seen = np.sort(np.asarray(seen, dtype=np.int64))
+    out = points[seen].copy()
+    ray = out[:, :3] - cam
+    z = np.linalg.norm(ray, axis=1, keepdims=True)
+    out[:, :3] += ray / z * rng.normal(0.0, 1.0, z.shape) * stereo_coeff * z**2
+    return out.astype(np.float32), labels[seen]
+
+
 def write_synthetic_dataset(
-    root: str | Path, counts: dict[str, int], seed: int = 0, num_points: int = 4000
+    root: str | Path, counts: dict[str, int], seed: int = 0, num_points: int = 4000, view: bool = False
 ) -> Path:
-    """Write :func:`synthetic_cloud` files as ``root/<split>/NNNNN.npz``; ``counts`` maps split -> clouds."""
+    """Write :func:`synthetic_cloud` files as ``root/<split>/NNNNN.npz``; ``counts`` maps split -> clouds.
+
+    With ``view`` each cloud is what one noisy depth camera sees of it (:func:`single_view`): the
+    "primitives" shifted source of the cross-domain protocol (other modelling: cylinder stems, flat elliptic
+    leaves, sphere fruit balls, a point tuft; never used for training).
+    """
     root = Path(root)
     rng = np.random.default_rng(seed)
     k = 0
@@ -601,6 +632,8 @@ def write_synthetic_dataset(
         (root / split).mkdir(parents=True, exist_ok=True)
         for _ in range(n):
             points, labels = synthetic_cloud(rng, num_points)
+            if view:
+                points, labels = single_view(points, labels, rng)
             np.savez(root / split / f"{k:05d}.npz", points=points, labels=labels)
             k += 1
     return root
