@@ -10,8 +10,17 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 .PHONY: setup syslibs demo test test-slow lint format bench results weights data agent agent-seed1 clean gallery
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
-EPOCHS ?= 14
-MAX_MINUTES ?= 40
+# Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
+EPOCHS_pointsafnet ?= 20
+MINUTES_pointsafnet ?= 62
+EPOCHS_pointnet ?= 6
+MINUTES_pointnet ?= 8
+EPOCHS_pointnet2 ?= 6
+MINUTES_pointnet2 ?= 15
+EPOCHS_pointnet2_msg ?= 6
+MINUTES_pointnet2_msg ?= 21
+EPOCHS_pointnet2_xyz ?= 5
+MINUTES_pointnet2_xyz ?= 14
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
@@ -90,17 +99,19 @@ data/shifted_primitives/test/00039.npz:
 	$(PY) -c "from perception.data import write_synthetic_dataset as w; w('data/shifted_primitives', {'test': 40}, seed=7300, num_points=60000, view=True)"
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
-# trains two at a time, one torch thread each). Checkpoints are selected on the validation split.
+# trains two at a time, one torch thread each: `make weights-pointsafnet & make weights-pointnet2
+# weights-pointnet2_msg weights-xyz weights-pointnet` is how the shipped ones were run). Checkpoints are
+# selected on the validation split.
 weights: $(addprefix weights-,$(MODELS)) weights-xyz
 weights-%: setup data/seg_train/meta.json
-	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS) --seed 0 --threads 1 \
-	  --max-minutes $(MAX_MINUTES) --force
+	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
+	  --max-minutes $(MINUTES_$*) --force
 	cp runs/$*/best.pt assets/weights/$*.pt
 	mkdir -p docs/results/training && cp runs/$*/run.json docs/results/training/$*.json
 # The xyz-only PointNet++ (no colour input): how much colour carries.
 weights-xyz: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model pointnet2 --channels xyz --data data/seg_train --out runs/pointnet2_xyz \
-	  --epochs $(EPOCHS) --seed 0 --threads 1 --max-minutes $(MAX_MINUTES) --force
+	  --epochs $(EPOCHS_pointnet2_xyz) --seed 0 --threads 1 --max-minutes $(MINUTES_pointnet2_xyz) --force
 	cp runs/pointnet2_xyz/best.pt assets/weights/pointnet2_xyz.pt
 	mkdir -p docs/results/training && cp runs/pointnet2_xyz/run.json docs/results/training/pointnet2_xyz.json
 

@@ -135,7 +135,8 @@ def training() -> str | None:
         return None
     head = [
         "Model",
-        "Epochs",
+        "Epochs run / planned",
+        "Augment",
         "Train / val clouds",
         "Best epoch",
         "Val mIoU",
@@ -148,7 +149,8 @@ def training() -> str | None:
         rows.append(
             [
                 TRAINING_RUNS[m],
-                str(r["epochs_run"]),
+                f"{r['epochs_run']} / {r['config']['epochs']}" + (" (time cap)" if r["stopped_by_max_minutes"] else ""),
+                str(r["config"].get("augment", "basic")),
                 f"{r['n_train']} / {r['n_val']}",
                 str(r["best_epoch"]),
                 _pct(r["best_val_miou"]),
@@ -160,7 +162,8 @@ def training() -> str | None:
     mach = runs[0][1]["machine"]
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
-        "(`make -j2 weights`), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3, weight decay 1e-4."
+        "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 (cosine over the planned epochs), "
+        "weight decay 1e-4."
     )
 
 

@@ -371,28 +371,21 @@ def thin_cloud(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig)
 
 
 def load_labelled_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read one dataset file.
+    """Read one dataset file (checked by `perception.validate`: readable, metric, finite, class-id labels).
 
     Returns:
         ``(points (M, 6) float32, labels (M,) int64)``.
 
     Raises:
-        ValueError: missing keys, wrong shapes or labels outside 0..NUM_CLASSES-1.
+        ValueError: unreadable file, missing keys, wrong shapes, units or labels outside 0..NUM_CLASSES-1.
     """
-    with np.load(path) as data:
-        if "points" not in data or "labels" not in data:
-            raise ValueError(f"{path}: dataset file needs 'points' and 'labels' arrays; {DATASET_HINT}")
-        points = np.asarray(data["points"], dtype=np.float32)
-        labels = np.asarray(data["labels"], dtype=np.int64)
-    if points.ndim != 2 or points.shape[1] != 6 or labels.shape != (points.shape[0],) or len(points) == 0:
-        raise ValueError(
-            f"{path}: expected points (M, 6) and labels (M,), got {points.shape} and {labels.shape}"
-        )
-    if labels.min() < 0 or labels.max() >= NUM_CLASSES:
-        raise ValueError(
-            f"{path}: labels must be class ids 0..{NUM_CLASSES - 1}, got {labels.min()}..{labels.max()}"
-        )
-    return points, labels
+    from perception.validate import check_labels, check_points, read_npz
+
+    data = read_npz(path)
+    if "points" not in data or "labels" not in data:
+        raise ValueError(f"{path}: dataset file needs 'points' and 'labels' arrays; {DATASET_HINT}")
+    points = check_points(data["points"], f"{path}: points").astype(np.float32, copy=False)
+    return points, check_labels(data["labels"], len(points), f"{path}: labels")
 
 
 Sampling = Literal["fps", "random"]

@@ -61,7 +61,7 @@ def test_dataset_sampling_is_seeded_and_validated(data_dir, tmp_path):
         CloudDataset(tmp_path, "train")
     (tmp_path / "train").mkdir()
     np.savez(tmp_path / "train" / "00000.npz", points=np.zeros((5, 3)), labels=np.zeros(5))
-    with pytest.raises(ValueError, match=r"points \(M, 6\)"):
+    with pytest.raises(ValueError, match=r"points must be an \(M, 6\)"):
         CloudDataset(tmp_path, "train").sample(0, np.random.default_rng(0))
 
 
