@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -66,17 +67,26 @@ class RendererCache:
     """Keeps one `mujoco.Renderer` per (model, width, height) and reuses it across calls.
 
     An OpenGL context costs ~0.1-0.3 s to create; rendering with a cached one costs only the passes.
-    Least-recently used renderers beyond `max_size` are closed.
+    Least-recently used renderers beyond `max_size` are closed. Each renderer's offscreen buffer is made
+    exactly `width` x `height` (any size up to the GL limit works, whatever the model's `offwidth`);
+    sensor renderers also get no shadow map (MuJoCo's default 4096^2 shadow map is 64 MiB of a ~95 MiB
+    renderer; sensor passes render without shadows), so a sensor renderer costs ~30 MiB. Every live cache
+    is closed before the process forks (`safflower_env._headless`): an OpenGL context inherited across
+    fork deadlocks the child's driver.
 
     Args:
         max_size: most renderers kept alive at once (>= 1).
+        sensor: sensor passes (no shadows, reflections or skybox); False keeps the model's visual settings
+            (the env's `render()`).
     """
 
-    def __init__(self, max_size: int = 8) -> None:
+    def __init__(self, max_size: int = 8, *, sensor: bool = True) -> None:
         if max_size < 1:
             raise ValueError(f"RendererCache max_size must be >= 1, got {max_size}")
         self.max_size = max_size
+        self.sensor = sensor
         self._items: OrderedDict[tuple[int, int, int], tuple[mujoco.MjModel, mujoco.Renderer]] = OrderedDict()
+        _LIVE_CACHES.add(self)
 
     def get(self, model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
         """The renderer for `model` at `width` x `height` pixels (created on first use)."""
@@ -87,24 +97,36 @@ class RendererCache:
             return item[1]
         if item is not None:  # a dead model's id was reused
             item[1].close()
+        renderer = self._create(model, int(width), int(height))
+        self._items[key] = (model, renderer)
+        while len(self._items) > self.max_size:
+            _, (_, old) = self._items.popitem(last=False)
+            old.close()
+        return renderer
+
+    def _create(self, model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+        """A new renderer with a `width` x `height` offscreen buffer (the model's settings are restored)."""
+        vis = model.vis
+        saved = (vis.global_.offwidth, vis.global_.offheight, vis.quality.shadowsize)
+        vis.global_.offwidth, vis.global_.offheight = width, height
+        if self.sensor:
+            vis.quality.shadowsize = 0
         try:
-            renderer = mujoco.Renderer(model, height=int(height), width=int(width))
+            renderer = mujoco.Renderer(model, height=height, width=width)
         except mujoco.FatalError as err:
             raise RuntimeError(
                 f"could not create an OpenGL context ({err}); on a machine without a display set "
                 "MUJOCO_GL=egl (or osmesa) before mujoco is first imported, e.g. import safflower_env first"
             ) from err
-        # Sensor passes: no shadows, reflections or skybox.
-        for flag in (
-            mujoco.mjtRndFlag.mjRND_SHADOW,
-            mujoco.mjtRndFlag.mjRND_REFLECTION,
-            mujoco.mjtRndFlag.mjRND_SKYBOX,
-        ):
-            renderer.scene.flags[flag] = False
-        self._items[key] = (model, renderer)
-        while len(self._items) > self.max_size:
-            _, (_, old) = self._items.popitem(last=False)
-            old.close()
+        finally:
+            vis.global_.offwidth, vis.global_.offheight, vis.quality.shadowsize = saved
+        if self.sensor:
+            for flag in (
+                mujoco.mjtRndFlag.mjRND_SHADOW,
+                mujoco.mjtRndFlag.mjRND_REFLECTION,
+                mujoco.mjtRndFlag.mjRND_SKYBOX,
+            ):
+                renderer.scene.flags[flag] = False
         return renderer
 
     def close(self) -> None:
@@ -121,6 +143,16 @@ class RendererCache:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_LIVE_CACHES: weakref.WeakSet[RendererCache] = weakref.WeakSet()
+"""Every `RendererCache` alive in this process (closed together before a fork)."""
+
+
+def close_all_renderers() -> None:
+    """Close the renderers of every live `RendererCache` (they re-create theirs on next use)."""
+    for cache in list(_LIVE_CACHES):
+        cache.close()
 
 
 def _sensor_option() -> mujoco.MjvOption:
