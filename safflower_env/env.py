@@ -5,11 +5,14 @@ The only module of SafflowerPick that imports Gymnasium's environment machinery.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
+import sys
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any
@@ -20,6 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from safflower_env import _headless
 from safflower_env.control import IKConfig, TcpController, blade_aligned_quat, clip_array
 from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
@@ -80,6 +84,33 @@ def _as_slice(idx: np.ndarray, what: str) -> slice:
     if len(idx) and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     raise RuntimeError(f"the arm's {what} indices {idx.tolist()} are not contiguous in this scene")
+
+
+def _check_index(name: str, value: Any) -> int:
+    """`value` as an int; anything but an integer (bools, floats such as 1.7, strings) raises ValueError."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name}={value!r} is invalid; give an integer")
+    return int(value)
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with torch at `n` intra-op threads (restored after); None leaves torch alone.
+
+    A child forked after torch was used stays at one thread (its inherited OpenMP team is gone)."""
+    torch = sys.modules.get("torch")
+    if n is None or torch is None:
+        yield
+        return
+    n = 1 if _headless.FORKED_AFTER_TORCH else n
+    prev = torch.get_num_threads()
+    if prev != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if prev != n:
+            torch.set_num_threads(prev)
 
 
 class _BoundedBox(spaces.Box):
@@ -177,7 +208,6 @@ class BankEntry:
     n_kinematic: int
     wind_bodies: np.ndarray
     build_s: dict[str, float] = field(default_factory=dict)
-    renderers: dict[str, Any] = field(default_factory=dict)
     crop: Any = None
     frames: Any = None
 
@@ -393,6 +423,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._entry: BankEntry | None = None
         self._segmenter: Any = None
         self._renderers: Any = None
+        """Sensor renderers (`RendererCache`), created on first use."""
+        self._render_cache: Any = None
+        """The `render()` renderer (`RendererCache(sensor=False)`, one scene at a time)."""
         self.last_perception: dict[str, Any] | None = None
         """After a perception reset: the cleaned cloud `points` (M, 6), its `labels` (M,) and the `picks`."""
         self._viewer: Any = None
@@ -468,7 +501,6 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
             self._skipped_harvestable += entry.n_harvestable
             self._skipped_kinematic += entry.n_kinematic
-            self._close_entry(entry)
         raise RuntimeError(
             f"SafflowerPick: no plant with a harvestable, reachable head in {_MAX_BUILD_ATTEMPTS} attempts "
             f"for bank entry {index} ({last_reason}); check the plant ({cfg.plant!r}) and the scene "
@@ -573,6 +605,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def bank_entry(self, index: int) -> BankEntry:
         """The bank entry `index` (built on first use)."""
+        index = _check_index("bank index", index)
         if not 0 <= index < self.config.plant_bank_size:
             raise ValueError(
                 f"bank index {index} is out of range; valid: 0..{self.config.plant_bank_size - 1}"
@@ -614,23 +647,74 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        """Start an episode; `options`: `head` (head id of the target plant), `bank_index` (bank scene)."""
+        """Start an episode; `options`: `head` (head id of the target plant), `bank_index` (bank scene).
+
+        Invalid options raise ValueError before anything changes: the previous episode (and `np_random`)
+        stay as they were. Should a later stage fail, the env refuses `step()` until the next good reset.
+        """
+        t0 = time.perf_counter()
+        head, index = self._check_options(options)
+        saved_rng = self._rng_snapshot()
         super().reset(seed=seed)
+        try:
+            if index is None:
+                index = int(self.np_random.integers(self.config.plant_bank_size))
+            built = index not in self._bank
+            entry = self.bank_entry(index)
+            cand = self._requested_head(entry, head)
+        except Exception:
+            self._rng_restore(saved_rng)
+            raise
+        timing = {"bank_build" if built else "bank_lookup": time.perf_counter() - t0}
+        if built:
+            timing.update({f"bank_{k}": v for k, v in entry.build_s.items()})
+        self._entry = None  # until the episode below is fully set up: step() refuses a half-reset env
+        obs, info = self._start_episode(entry, cand, timing)
+        info["reset_time_s"]["total"] = time.perf_counter() - t0
+        return obs, info
+
+    @staticmethod
+    def _check_options(options: dict[str, Any] | None) -> tuple[int | None, int | None]:
+        """(head, bank_index) of reset options, None where not given; bad names or types raise ValueError."""
         options = dict(options or {})
         unknown = set(options) - {"head", "bank_index"}
         if unknown:
             raise ValueError(
                 f"unknown reset option(s) {sorted(unknown)}; valid options: 'head', 'bank_index'"
             )
-        t0 = time.perf_counter()
-        if options.get("bank_index") is not None:
-            index = int(options["bank_index"])
-        else:
-            index = int(self.np_random.integers(self.config.plant_bank_size))
-        built = index not in self._bank
-        entry = self.bank_entry(index)
-        self._entry = entry
-        t_bank = time.perf_counter()
+        head, index = options.get("head"), options.get("bank_index")
+        return (
+            None if head is None else _check_index("reset option head", head),
+            None if index is None else _check_index("reset option bank_index", index),
+        )
+
+    def _rng_snapshot(self) -> tuple[Any, Any, Any]:
+        rng = self._np_random
+        return rng, self._np_random_seed, None if rng is None else rng.bit_generator.state
+
+    def _rng_restore(self, saved: tuple[Any, Any, Any]) -> None:
+        rng, seed, state = saved
+        if rng is not None:
+            rng.bit_generator.state = state
+        self._np_random, self._np_random_seed = rng, seed
+
+    @staticmethod
+    def _requested_head(entry: BankEntry, head: int | None) -> ReachableHead | None:
+        """The candidate for a requested head id (None when none was requested); ValueError if invalid."""
+        if head is None:
+            return None
+        valid = [c.head for c in entry.candidates]
+        if head not in valid:
+            raise ValueError(
+                f"reset option head={head!r} is not a harvestable, reachable head of this scene "
+                f"(bank entry {entry.index}); valid heads: {valid}"
+            )
+        return entry.candidates[valid.index(head)]
+
+    def _start_episode(
+        self, entry: BankEntry, wanted: ReachableHead | None, timing: dict[str, float]
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset the physics of `entry`, choose the target and make the episode current."""
         m, d = entry.model, entry.data
         if entry.key_id >= 0:
             mujoco.mj_resetDataKeyframe(m, d, entry.key_id)
@@ -641,52 +725,41 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         d.qpos[entry.qadr] = q
         d.ctrl[entry.act] = q
         mujoco.mj_forward(m, d)
-        self._q_cmd = q.copy()
-        self._p_des = d.site_xpos[entry.tcp_site].copy()
-        self._steps = 0
-        self._wind_force = np.zeros((len(entry.wind_bodies), 3))
-
-        head = options.get("head")
-        valid = [c.head for c in entry.candidates]
-        if head is not None and int(head) not in valid:
-            raise ValueError(
-                f"reset option head={head!r} is not a harvestable, reachable head of this scene "
-                f"(bank entry {index}); valid heads: {valid}"
-            )
-        if head is None:
-            cand = entry.candidates[int(self.np_random.integers(len(entry.candidates)))]
-        else:
-            cand = entry.candidates[valid.index(int(head))]
-        timing = {"bank_build" if built else "bank_lookup": t_bank - t0}
-        if built:
-            timing.update({f"bank_{k}": v for k, v in entry.build_s.items()})
+        q_cmd, p_des = q.copy(), d.site_xpos[entry.tcp_site].copy()
+        cand = wanted or entry.candidates[int(self.np_random.integers(len(entry.candidates)))]
         source, fallback, reason = "oracle", False, None
-        target, axis = cand.point.copy(), cand.axis.copy()
+        target, axis, hold_quat = cand.point.copy(), cand.axis.copy(), cand.hold_quat
         if self.config.target_source == "perception":
-            perceived, reason, ptime = self._perceive(entry, cand if head is not None else None)
+            perceived, reason, ptime = self._perceive(entry, wanted)
             timing.update(ptime)
             if perceived is not None:
-                cand, target, axis, perceived_quat = perceived
+                cand, target, axis, hold_quat = perceived
                 source = "perception"
             else:
                 fallback = True
-        self._cand = cand
-        self._hold_quat = cand.hold_quat if source == "oracle" else perceived_quat
-        self._set_target(target, axis, cand.point)
+        self._cand, self._hold_quat = cand, hold_quat
+        self._q_cmd, self._p_des = q_cmd, p_des
+        self._steps = 0
+        self._wind_force = np.zeros((len(entry.wind_bodies), 3))
+        self._entry = entry
+        try:
+            self._set_target(target, axis, cand.point)
+            if self._pc:
+                t = time.perf_counter()
+                self._cloud = self._observe_cloud(entry, reuse=True)
+                timing["pointcloud"] = time.perf_counter() - t
+        except BaseException:
+            self._entry = None
+            raise
         self._episode_info = {
             "target_source": source,
             "perception_fallback": fallback,
             "perception_reason": reason,
             "perception_error": float(np.linalg.norm(self._target_offset)),
             "head": cand.head,
-            "bank_index": index,
+            "bank_index": entry.index,
             "tool_quat": tuple(self._hold_quat.tolist()),
         }
-        if self.config.obs_mode == "pointcloud":
-            t = time.perf_counter()
-            self._cloud = self._observe_cloud(entry, reuse=True)
-            timing["pointcloud"] = time.perf_counter() - t
-        timing["total"] = time.perf_counter() - t0
         state, dist, true_dist = self._state()
         info = self._info(dist, true_dist, dict.fromkeys(_TERM_ORDER, 0.0), dict.fromkeys(_ORGANS, 0), False)
         info["reset_time_s"] = timing
@@ -697,6 +770,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def _set_target(self, target: np.ndarray, axis: np.ndarray, true_point: np.ndarray) -> None:
         """Store the episode's target and the per-episode observation template."""
         entry = self._entry
+        assert entry is not None
         d = entry.data
         self._target = np.array(target, dtype=np.float64)
         self._true_point = np.array(true_point, dtype=np.float64)
@@ -749,9 +823,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
         """The target plant's labelled cloud (`LabelledCloud`) from the sensor cameras, depth noise applied.
 
-        With `reuse`, the frames rendered at the first reset of this bank entry are reused: at reset the
-        plant is at rest and the arm at home (its pixels are not plant points), so only the depth noise
-        (drawn anew from `np_random`) and the back-projection run.
+        With `reuse`, the bank entry's rest frames (`_rest_frames`) are used: at reset the plant is at rest
+        and the arm near home, so only the depth noise (drawn anew from `np_random`) and the back-projection
+        run. Without it, the current state is rendered (point-cloud observations during an episode).
         """
         from safflower_env.sensors import frames_to_cloud, render_frames
         from safflower_env.sensors.capture import plant_crop_box
@@ -760,15 +834,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         t = time.perf_counter()
         if entry.crop is None:
             entry.crop = plant_crop_box(entry.scene, _TARGET_PLANT)
-        frames = entry.frames if reuse else None
-        if frames is None:
-            if self._renderers is None:
-                from safflower_env.sensors import RendererCache
-
-                self._renderers = RendererCache(max_size=min(self.config.plant_bank_size, _SENSOR_RENDERERS))
-            frames = render_frames(entry.scene, None, self._renderers)
-            if reuse:
-                entry.frames = frames
+        if reuse:
+            frames = self._rest_frames(entry)
+        else:
+            frames = render_frames(entry.scene, None, self._sensor_cache(), data=entry.data)
         t1 = time.perf_counter()
         noise = noise_config(self.config.noise)
         cloud = frames_to_cloud(
@@ -778,6 +847,34 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             timing["render"] = t1 - t
             timing["cloud"] = time.perf_counter() - t1
         return cloud
+
+    def _sensor_cache(self) -> Any:
+        """This env's sensor renderers: at most `_SENSOR_RENDERERS` (~30 MiB each), least recently used
+        closed first."""
+        if self._renderers is None:
+            from safflower_env.sensors import RendererCache
+
+            self._renderers = RendererCache(max_size=min(self.config.plant_bank_size, _SENSOR_RENDERERS))
+        return self._renderers
+
+    def _rest_frames(self, entry: BankEntry) -> Any:
+        """The sensor frames of `entry` at rest with the arm exactly at its home keyframe, rendered once.
+
+        They depend on the bank entry alone (not on the reset seed, the arm's reset noise or earlier
+        episodes), so a fresh env and a reused one given the same seed sense the same cloud. Envs that
+        render nothing else (no point-cloud observations) then close their sensor renderer.
+        """
+        if entry.frames is None:
+            from safflower_env.sensors import render_frames
+
+            rest = mujoco.MjData(entry.model)
+            if entry.key_id >= 0:
+                mujoco.mj_resetDataKeyframe(entry.model, rest, entry.key_id)
+            mujoco.mj_forward(entry.model, rest)
+            entry.frames = render_frames(entry.scene, None, self._sensor_cache(), data=rest)
+            if not self._pc:
+                self._renderers.close()
+        return entry.frames
 
     def _load_segmenter(self) -> Any:
         weights = self.config.weights
@@ -818,7 +915,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         if segmenter is None:
             labels = cloud.labels[pre.kept_index]
         else:
-            labels = segmenter.predict(dense, rng=self.np_random)
+            with _torch_threads(self.config.torch_threads):
+                labels = segmenter.predict(dense, rng=self.np_random)
         timing["network"] = time.perf_counter() - t
         t = time.perf_counter()
         # The corrected rule removes the single-view bias along the viewing ray of a one-camera cloud.
@@ -871,10 +969,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """Apply one control step (`frame_skip` physics steps). NaN/inf actions raise ValueError."""
         entry = self._entry
         if entry is None:
-            raise RuntimeError("call reset() before step()")
+            raise RuntimeError(_NO_EPISODE)
         if type(action) is np.ndarray and action.dtype.kind == "f":
             a = action  # float32/float64 arrays: the Python floats below are the exact float64 values
         else:
+            if np.iscomplexobj(action):
+                raise ValueError(f"action {action!r} is complex; give real numbers in [-1, 1]")
             a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}")
@@ -1113,38 +1213,37 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 self._viewer_model = entry.model
             self._viewer.sync()
             return None
-        key = self.render_mode
-        renderer = entry.renderers.get(key)
-        if renderer is None:
-            renderer = mujoco.Renderer(entry.model, self.config.render_height, self.config.render_width)
-            if key == "depth_array":
-                renderer.enable_depth_rendering()
-            entry.renderers[key] = renderer
+        if self._render_cache is None:
+            from safflower_env.sensors import RendererCache
+
+            self._render_cache = RendererCache(max_size=1, sensor=False)
+        renderer = self._render_cache.get(entry.model, self.config.render_width, self.config.render_height)
+        depth = self.render_mode == "depth_array"
+        if depth:
+            renderer.enable_depth_rendering()
         renderer.update_scene(entry.data, camera=cam if cam >= 0 else -1)
         out = renderer.render()
-        return out.astype(np.float32) if key == "depth_array" else out
-
-    def _close_entry(self, entry: BankEntry) -> None:
-        for renderer in entry.renderers.values():
-            renderer.close()
-        entry.renderers.clear()
+        return out.astype(np.float32) if depth else out
 
     def close(self) -> None:
-        """Release renderers and the viewer; safe to call more than once."""
+        """Release the renderers, the viewer and the scene bank; safe to call more than once."""
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-        for entry in self._bank.values():
-            self._close_entry(entry)
-        if self._renderers is not None:
-            self._renderers.close()
-            self._renderers = None
+        for cache in (self._renderers, self._render_cache):
+            if cache is not None:
+                cache.close()
+        self._renderers = self._render_cache = None
+        self._bank.clear()
+        self._views.clear()
+        self._entry = self._cand = self.last_perception = None
 
 
 _TARGET_PLANT = 0
 _MAX_BUILD_ATTEMPTS = 20
-_SENSOR_RENDERERS = 8
-"""Sensor renderers (one OpenGL context per bank scene) kept alive per env; older ones are re-created."""
+_SENSOR_RENDERERS = 4
+"""Sensor renderers (one OpenGL context per bank scene, ~30 MiB each) kept alive by a point-cloud env;
+older ones are re-created. Other envs render each scene's rest frames once and keep no renderer."""
 _MIN_CLOUD_POINTS = 50
 _REACH_ITERS = 150
 _HOLD_STEPS = 20
@@ -1191,6 +1290,7 @@ def _contact_terms(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.nd
 
 
 _NO_TERMS = {"filament": 0.0, "stem": 0.0, "leaf": 0.0}
+_NO_EPISODE = "no episode is running (none started yet, or the last reset failed); call reset() before step()"
 
 
 __all__ = ["BankEntry", "ReachableHead", "SafflowerPickEnv", "goal_distance", "shipped_weights_path"]

@@ -2,7 +2,7 @@
 
 `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse")` builds an `EnvConfig` from the keyword
 arguments; unknown keys and invalid values raise `ValueError` naming the field and what is allowed.
-This module imports neither gymnasium nor mujoco.
+This module imports neither gymnasium nor mujoco (numpy only).
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, fields
 from typing import Any
+
+import numpy as np
 
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
 TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
@@ -27,6 +29,16 @@ CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist
 """Named sensor-camera rigs (`safflower_env.sensors.SensorRigConfig.preset`): one fixed D435-class camera, the
 paper's proposed three-camera rig, each optionally with a wrist camera."""
 MAX_CAMERAS = 3
+MAX_PLANT_BANK = 64
+"""Most pre-built scenes per env: each holds a compiled scene and cached sensor frames (about 5 MiB)."""
+MAX_RENDER_SIZE = 4096
+"""Largest `render()` image side, pixels (the env sizes each scene's offscreen buffer to fit)."""
+MAX_TORCH_THREADS = 256
+
+
+def _as_python_scalar(value: Any) -> Any:
+    """`value`, with a numpy bool / integer / float scalar turned into the Python value (complex stays)."""
+    return value.item() if isinstance(value, (np.bool_, np.integer, np.floating)) else value
 
 
 def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
@@ -90,10 +102,12 @@ class EnvConfig:
         scene: scene layout, "potted" (one plant in a pot) or "row" (a field row; neighbours occlude).
         wind: heads on damped spring joints swayed by a random force (drawn from the env's `np_random`).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
-        render_width: width of `render()` images, pixels, in [16, 4096].
+        render_width: width of `render()` images, pixels, in [16, 4096] (each scene's offscreen buffer is
+            sized to fit).
         render_height: height of `render()` images, pixels, in [16, 4096].
         plant_bank_size: number of pre-built scenes (plants generated and compiled once per env instance, on
-            first use); each reset draws one with `np_random`. In [1, 4096].
+            first use; about 5 MiB each, released by `close()`); each reset draws one with `np_random`.
+            In [1, 64].
         reachability: which heads count as reachable targets. "physical" (default): the IK solution for the
             picking point (held TCP orientation), held by the arm's servos for 1 s of simulation against the
             plant colliders, keeps the TCP within `tolerance` of the picking point (the cutter fits around the
@@ -121,6 +135,11 @@ class EnvConfig:
         success_bonus: dense reward bonus on a step that ends within `tolerance`, in [0, 1000].
         wind_force_n: standard deviation of the wind force on each head, newtons, in [0, 10].
         wind_tau_s: correlation time of the wind force (Ornstein-Uhlenbeck), seconds, in (0, 100].
+        torch_threads: torch intra-op threads while perception runs (set around each network call and
+            restored after), in [1, 256], or None to leave torch's setting alone. Default 1: one env per
+            process is the usual layout (vector envs, dataset workers), and many threads per process
+            oversubscribe the cores (one PointSafNet call: 32 ms with 1 thread, 1.29 s with every core
+            while the other cores were busy). In a process forked after torch was used, 1 is enforced.
     """
 
     obs_mode: str = "state"
@@ -158,8 +177,14 @@ class EnvConfig:
     success_bonus: float = 1.0
     wind_force_n: float = 0.05
     wind_tau_s: float = 0.5
+    torch_threads: int | None = 1
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # numpy scalars (np.float32(0.01), np.int64(4)) count as their Python values
+            value = getattr(self, f.name)
+            converted = _as_python_scalar(value)
+            if converted is not value:
+                object.__setattr__(self, f.name, converted)
         _check_choice("obs_mode", self.obs_mode, OBS_MODES)
         if self.target_source is not None:
             _check_choice("target_source", self.target_source, TARGET_SOURCES)
@@ -194,9 +219,9 @@ class EnvConfig:
         _check_bool("wind", self.wind)
         if self.render_mode is not None:
             _check_choice("render_mode", self.render_mode, RENDER_MODES)
-        _check_range("render_width", self.render_width, 16, 4096, integer=True)
-        _check_range("render_height", self.render_height, 16, 4096, integer=True)
-        _check_range("plant_bank_size", self.plant_bank_size, 1, 4096, integer=True)
+        _check_range("render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)
+        _check_range("render_height", self.render_height, 16, MAX_RENDER_SIZE, integer=True)
+        _check_range("plant_bank_size", self.plant_bank_size, 1, MAX_PLANT_BANK, integer=True)
         _check_choice("reachability", self.reachability, REACHABILITY_CHECKS)
         _check_range("bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
         _check_range("pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
@@ -212,6 +237,8 @@ class EnvConfig:
             _check_range(name, getattr(self, name), 0.0, 1000.0)
         _check_range("wind_force_n", self.wind_force_n, 0.0, 10.0)
         _check_range("wind_tau_s", self.wind_tau_s, 0.0, 100.0, lo_open=True)
+        if self.torch_threads is not None:
+            _check_range("torch_threads", self.torch_threads, 1, MAX_TORCH_THREADS, integer=True)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:

@@ -781,3 +781,186 @@ def test_bounded_box_sample_paths_match_gymnasium(low, high, shape):
         a, b = space.sample(), ref.sample()
         assert a.shape == b.shape == shape and a.dtype == np.float32
         np.testing.assert_array_equal(a, b)
+
+
+# ----------------------------------------------------------------------------- reliability
+_FORK_SCRIPT = """
+import safflower_env
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AsyncVectorEnv
+
+kw = dict(plant_bank_size=1, weights={weights!r})
+parent = gym.make("SafflowerPick-v0", **kw)
+parent.reset(seed=0)  # the parent has rendered (EGL) and run torch
+envs = AsyncVectorEnv([lambda: gym.make("SafflowerPick-v0", **kw)] * 2, context="fork")
+obs, _ = envs.reset(seed=0)
+envs.step(np.zeros((2, 3), dtype=np.float32))
+envs.close()
+parent.reset(seed=1)  # the parent renders again after the fork
+print("fork ok", obs.shape)
+"""
+
+
+def _run_python(code: str, timeout_s: float) -> str:
+    """Run `code` in a fresh interpreter; a hang fails the test after `timeout_s` instead of blocking it."""
+    import subprocess
+    import sys
+
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout_s, check=False
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the subprocess hung for {timeout_s} s (deadlock)")
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
+
+
+def test_async_vector_env_forked_after_the_parent_rendered_and_ran_torch_does_not_hang():
+    from safflower_env.env import shipped_weights_path
+
+    weights = None if os.path.exists(shipped_weights_path()) else "ground_truth"
+    assert "fork ok (2, 28)" in _run_python(_FORK_SCRIPT.format(weights=weights), timeout_s=240)
+
+
+def _episode(env, seed: int, steps: int = 4) -> list:
+    """Reset with `seed` and step fixed actions: the observations, rewards and infos (timings dropped)."""
+    obs, info = env.reset(seed=seed)
+    info.pop("reset_time_s")
+    out = [(obs, info)]
+    for i in range(steps):
+        action = np.full(env.action_space.shape, 0.5 - 0.3 * i, dtype=np.float32)
+        out.append(env.step(action))
+    return out
+
+
+def _assert_bit_identical(a, b) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _assert_bit_identical(a[k], b[k])
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _assert_bit_identical(x, y)
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    else:
+        assert a == b or (a != a and b != b), (a, b)
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "goal", "pointcloud"])
+@pytest.mark.parametrize("source", ["oracle", "perception"])
+def test_a_reused_env_reseeded_repeats_a_fresh_envs_episode(obs_mode, source):
+    kw = dict(obs_mode=obs_mode, target_source=source, plant_bank_size=1, pointcloud_every_k=2)
+    if source == "perception":
+        kw["weights"] = "ground_truth"
+    used = make(**kw)
+    _episode(used, seed=5)  # renders the bank scene's frames with another arm pose
+    _episode(used, seed=6)
+    fresh = make(**kw)
+    _assert_bit_identical(_episode(used, seed=0), _episode(fresh, seed=0))
+    used.close()
+    fresh.close()
+
+
+def test_a_failed_reset_leaves_the_previous_episode_intact():
+    env, twin = make(), make()
+    for e in (env, twin):
+        e.reset(seed=3, options={"bank_index": 0})
+    for bad in ({"bank_index": 1, "head": 999}, {"bank_index": 1.7}, {"bank_index": True}, {"head": "2"}):
+        with pytest.raises(ValueError, match="valid heads|give an integer"):
+            env.reset(seed=9, options=bad)
+    action = np.array([0.3, -0.2, 0.1], dtype=np.float32)
+    _assert_bit_identical(env.step(action), twin.step(action))  # same scene, same controls, same RNG
+    _, info = env.reset(options={"bank_index": np.int64(1)})
+    assert info["bank_index"] == 1
+    env.close()
+    twin.close()
+
+
+def test_a_reset_failing_midway_makes_step_refuse_until_the_next_good_reset(monkeypatch):
+    env = make(target_source="perception", weights="ground_truth", plant_bank_size=2)
+    env.reset(seed=0, options={"bank_index": 0})
+    inner = env.unwrapped
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("sensor failure")
+
+    monkeypatch.setattr(inner, "_perceive", broken)
+    with pytest.raises(RuntimeError, match="sensor failure"):
+        env.reset(seed=1, options={"bank_index": 1})
+    with pytest.raises(RuntimeError, match=r"the last reset failed\); call reset\(\)"):
+        inner.step(np.zeros(3, dtype=np.float32))
+    monkeypatch.undo()
+    env.reset(seed=1, options={"bank_index": 1})
+    assert np.isfinite(env.step(np.zeros(3, dtype=np.float32))[1])
+    env.close()
+
+
+def test_sensor_renderers_are_bounded_and_the_bank_is_released():
+    from safflower_env.env_config import MAX_PLANT_BANK
+
+    env = make(target_source="perception", weights="ground_truth", plant_bank_size=3)
+    for i in range(3):
+        env.reset(seed=i, options={"bank_index": i})
+    inner = env.unwrapped
+    assert inner._renderers is None or len(inner._renderers) == 0  # rest frames only: no renderer kept
+    env.close()
+    assert inner._bank == {} and inner._renderers is None
+    pc = make(obs_mode="pointcloud", plant_bank_size=6, pointcloud_every_k=1)
+    for i in range(6):
+        pc.reset(seed=i, options={"bank_index": i})
+        pc.step(np.zeros(3, dtype=np.float32))
+    renderer = next(iter(pc.unwrapped._renderers._items.values()))[1]
+    assert len(pc.unwrapped._renderers) <= 4 and renderer._mjr_context.shadowSize == 0
+    pc.close()
+    bound = rf"plant_bank_size=4096 is out of range; valid range: \[1, {MAX_PLANT_BANK}\]"
+    with pytest.raises(ValueError, match=bound):
+        make(plant_bank_size=4096)
+
+
+def test_perception_runs_torch_on_the_configured_threads(monkeypatch):
+    import torch
+
+    from perception.segment import Segmenter
+    from safflower_env.env import shipped_weights_path
+
+    if not os.path.exists(shipped_weights_path()):
+        pytest.skip("no shipped PointSafNet weights")
+    seen = []
+    predict = Segmenter.predict
+
+    def spy(self, *args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return predict(self, *args, **kwargs)
+
+    monkeypatch.setattr(Segmenter, "predict", spy)
+    before = torch.get_num_threads()
+    for threads in (None, 1, 2):
+        env = make(target_source="perception", plant_bank_size=1, torch_threads=threads)
+        env.reset(seed=0)
+        env.close()
+        assert torch.get_num_threads() == before  # restored after each network call
+    assert seen == [before, 1, 2]
+    with pytest.raises(ValueError, match="torch_threads=0"):
+        make(torch_threads=0)
+
+
+def test_large_render_sizes_complex_actions_and_numpy_scalars():
+    env = make(render_mode="rgb_array", render_width=1500, render_height=32, plant_bank_size=1)
+    env.reset(seed=0)
+    assert env.render().shape == (32, 1500, 3)  # wider than the model's 1280-pixel offscreen buffer
+    with pytest.raises(ValueError, match="complex"):
+        env.step(np.array([0.1 + 1j, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="complex"):
+        env.step([0.1, 0.2j, 0.0])
+    env.close()
+    cfg = EnvConfig(tolerance=np.float32(0.01), plant_bank_size=np.int64(2), wind=np.bool_(False))
+    assert type(cfg.tolerance) is float and type(cfg.plant_bank_size) is int and cfg.wind is False
+    with pytest.raises(ValueError, match="tolerance"):
+        EnvConfig(tolerance=np.complex128(0.01))
+    with pytest.raises(ValueError, match="plant_bank_size=2.0"):
+        EnvConfig(plant_bank_size=np.float64(2.0))
