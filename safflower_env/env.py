@@ -849,7 +849,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         return cloud
 
     def _sensor_cache(self) -> Any:
-        """This env's sensor renderers: at most `_SENSOR_RENDERERS` (~30 MiB each), least recently used
+        """This env's sensor renderers: at most `_SENSOR_RENDERERS` (~20 MiB each), least recently used
         closed first."""
         if self._renderers is None:
             from safflower_env.sensors import RendererCache
@@ -1242,7 +1242,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 _TARGET_PLANT = 0
 _MAX_BUILD_ATTEMPTS = 20
 _SENSOR_RENDERERS = 4
-"""Sensor renderers (one OpenGL context per bank scene, ~30 MiB each) kept alive by a point-cloud env;
+"""Sensor renderers (one per bank scene, ~20 MiB each, sharing one GL context) kept by a point-cloud env;
 older ones are re-created. Other envs render each scene's rest frames once and keep no renderer."""
 _MIN_CLOUD_POINTS = 50
 _REACH_ITERS = 150

@@ -8,6 +8,8 @@ the optical axis) and geom segmentation, mapped to organ class and head instance
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import logging
 import math
 import weakref
@@ -17,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+from mujoco import gl_context
 
 from safflower_env.labels import BACKGROUND, NO_INSTANCE
 from safflower_env.sensors.config import SensorRigConfig
@@ -63,14 +66,57 @@ class Frame:
         return float(self.K[0, 0])
 
 
+class _SharedContextRenderer(mujoco.Renderer):
+    """A `mujoco.Renderer` that draws in an OpenGL context shared with the other renderers of its cache.
+
+    Creating and destroying GL contexts leaks driver memory (~0.1-0.2 MiB per context with Mesa's
+    llvmpipe) and costs 0.1-0.3 s; MuJoCo render contexts (`MjrContext`) created and freed in one GL
+    context do not leak. This is `mujoco.Renderer.__init__` without its GL-context creation (the
+    attribute names of mujoco >= 3.2); `close()` frees the `MjrContext` only.
+    """
+
+    def __init__(self, model: mujoco.MjModel, height: int, width: int, context: object) -> None:
+        self._gl_context = None
+        self._mjr_context = None
+        self._width, self._height, self._model = width, height, model
+        self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self._scene_option = mujoco.MjvOption()
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        context.make_current()
+        self._mjr_context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        self._gl_context = context
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._mjr_context)
+        self._mjr_context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._depth_rendering = False
+        self._segmentation_rendering = False
+
+    def render(self, *, out: np.ndarray | None = None) -> np.ndarray:
+        """`mujoco.Renderer.render`, after binding this renderer's own offscreen buffer (the GL context's
+        bound framebuffer is that of whichever `MjrContext` was made or used last)."""
+        if self._mjr_context is not None and self._gl_context is not None:
+            self._gl_context.make_current()
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._mjr_context)
+        return super().render(out=out)
+
+    def close(self) -> None:
+        """Free the `MjrContext` (the shared GL context belongs to the cache)."""
+        if self._mjr_context is not None and self._gl_context is not None:
+            with self._gl_context.as_current():
+                self._mjr_context.free()
+        self._mjr_context = None
+        self._gl_context = None
+
+
 class RendererCache:
     """Keeps one `mujoco.Renderer` per (model, width, height) and reuses it across calls.
 
-    An OpenGL context costs ~0.1-0.3 s to create; rendering with a cached one costs only the passes.
-    Least-recently used renderers beyond `max_size` are closed. Each renderer's offscreen buffer is made
+    The renderers of a cache share one OpenGL context (created on first use, ~0.1-0.3 s); rendering with a
+    cached renderer costs only the passes. Least-recently used renderers beyond `max_size` are closed
+    (their MuJoCo render contexts are freed; the GL context stays until `close()`). Each renderer's
+    offscreen buffer is made
     exactly `width` x `height` (any size up to the GL limit works, whatever the model's `offwidth`);
     sensor renderers also get no shadow map (MuJoCo's default 4096^2 shadow map is 64 MiB of a ~95 MiB
-    renderer; sensor passes render without shadows), so a sensor renderer costs ~30 MiB. Every live cache
+    renderer; sensor passes render without shadows), so a sensor renderer costs ~20 MiB. Every live cache
     is closed before the process forks (`safflower_env._headless`): an OpenGL context inherited across
     fork deadlocks the child's driver.
 
@@ -86,6 +132,7 @@ class RendererCache:
         self.max_size = max_size
         self.sensor = sensor
         self._items: OrderedDict[tuple[int, int, int], tuple[mujoco.MjModel, mujoco.Renderer]] = OrderedDict()
+        self._context: object | None = None
         _LIVE_CACHES.add(self)
 
     def get(self, model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -99,9 +146,11 @@ class RendererCache:
             item[1].close()
         renderer = self._create(model, int(width), int(height))
         self._items[key] = (model, renderer)
-        while len(self._items) > self.max_size:
-            _, (_, old) = self._items.popitem(last=False)
-            old.close()
+        if len(self._items) > self.max_size:
+            while len(self._items) > self.max_size:
+                _, (_, old) = self._items.popitem(last=False)
+                old.close()
+            _trim_heap()
         return renderer
 
     def _create(self, model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -112,7 +161,12 @@ class RendererCache:
         if self.sensor:
             vis.quality.shadowsize = 0
         try:
-            renderer = mujoco.Renderer(model, height=height, width=width)
+            if self._context is None and gl_context.GLContext is not None:
+                self._context = gl_context.GLContext(width, height)
+            if self._context is None:  # a backend without GL contexts of its own
+                renderer = mujoco.Renderer(model, height=height, width=width)
+            else:
+                renderer = _SharedContextRenderer(model, height, width, self._context)
         except mujoco.FatalError as err:
             raise RuntimeError(
                 f"could not create an OpenGL context ({err}); on a machine without a display set "
@@ -130,10 +184,13 @@ class RendererCache:
         return renderer
 
     def close(self) -> None:
-        """Close every renderer (the cache stays usable)."""
+        """Close every renderer and the shared GL context (the cache stays usable)."""
         while self._items:
             _, (_, r) = self._items.popitem()
             r.close()
+        if self._context is not None:
+            self._context.free()
+            self._context = None
 
     def __len__(self) -> int:
         return len(self._items)
@@ -143,6 +200,23 @@ class RendererCache:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _trim_heap() -> None:
+    """Return freed heap memory to the OS (glibc `malloc_trim`; a no-op elsewhere). The GL driver frees an
+    evicted render context in pieces that glibc would otherwise keep, and a cycling cache's RSS would creep
+    up by ~2 % before levelling off."""
+    trim = getattr(_libc(), "malloc_trim", None)
+    if trim is not None:
+        trim(0)
+
+
+@functools.lru_cache(maxsize=1)
+def _libc() -> object:
+    try:
+        return ctypes.CDLL(None)
+    except OSError:
+        return None
 
 
 _LIVE_CACHES: weakref.WeakSet[RendererCache] = weakref.WeakSet()
