@@ -96,8 +96,8 @@ LIGHTINGS: dict[str, LightingConfig | None] = {
         sun_elevation_deg=(8.0, 22.0),
         sun_intensity=(0.8, 1.0),
         fill_intensity=(0.0, 0.0),
-        ambient=(0.08, 0.18),
-        headlight=(0.08, 0.18),
+        ambient=(0.12, 0.22),
+        headlight=(0.1, 0.2),
         specular=(0.3, 0.6),
         warmth=(0.85, 1.0),
     ),
@@ -105,9 +105,10 @@ LIGHTINGS: dict[str, LightingConfig | None] = {
 RESPONSES: dict[str, CameraResponseConfig | None] = {
     "ideal": None,
     "randomised": CameraResponseConfig(),
-    # Held out (shifted domain): under-exposed, strong white-balance errors, a darkening tone curve.
+    # Held out (shifted domain): strong white-balance errors, a darkening tone curve, washed-out colours and more
+    # gain noise (auto exposure keeps the brightness near the training range).
     "shifted": CameraResponseConfig(
-        exposure=(0.75, 0.95), white_balance=(0.8, 1.2), gamma=(1.2, 1.4), saturation=(0.6, 0.8), noise=(0.02, 0.04)
+        exposure=(0.9, 1.2), white_balance=(0.8, 1.2), gamma=(1.1, 1.3), saturation=(0.6, 0.8), noise=(0.02, 0.04)
     ),
 }
 
