@@ -81,7 +81,11 @@ def cross_domain() -> str | None:
     sets = {
         key: _load(f"segmentation{suffix}.json")
         for key, suffix in (
-            ("in", ""), ("shift", "_shifted"), ("prim", "_primitives"), ("dense", "_dense"), ("surface", "_surface")
+            ("in", ""),
+            ("shift", "_shifted"),
+            ("prim", "_primitives"),
+            ("dense", "_dense"),
+            ("surface", "_surface"),
         )
     }
     if sets["in"] is None or sets["shift"] is None:
@@ -107,7 +111,10 @@ def cross_domain() -> str | None:
             ]
         )
     pick = []
-    for title, stem in (("in-domain (seed 7000)", "picking_e2e_realistic"), ("shifted (seed 7100)", "picking_shifted_e2e")):
+    for title, stem in (
+        ("in-domain (seed 7000)", "picking_e2e_realistic"),
+        ("shifted (seed 7100)", "picking_shifted_e2e"),
+    ):
         r = _load(f"{stem}_corrected.json")
         g = _load(stem.replace("e2e", "gt") + "_corrected.json")
         if r is not None:
@@ -115,16 +122,18 @@ def cross_domain() -> str | None:
             pick.append(f"{title}: {_pct(r['success_rate_at']['5mm'])} % of {r['n_gt']} heads{gt}")
     n = {k: (v[0]["n_clouds"] if v else 0) for k, v in sets.items()}
     return _table(head, rows) + (
-        f"\n\nPercent. In-domain: {n['in']} clouds of `data/heldout_realistic` (seed 7000, potted, single view, "
-        f"randomised palette). Shifted: {n['shift']} clouds of `data/shifted_realistic` (seed 7100): the held-out "
-        "variety `tall_spineless`, the held-out `glaucous` palette, `low_sun` light, the `shifted` camera response "
-        "and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in training or tuning. "
-        f"Primitives: {n['prim']} single-view clouds of another generator (`perception.data.synthetic_cloud`: "
-        "cylinder stems, flat elliptic leaves, sphere fruit balls, a point tuft; Open3D hidden-point removal "
-        "and Z² depth noise), never used in training. Dense: "
+        f"\n\nPercent. In-domain: {n['in']} clouds of `data/heldout_realistic` (seed 7000, potted, single "
+        f"view, randomised palette). Shifted: {n['shift']} clouds of `data/shifted_realistic` (seed 7100): "
+        "the held-out variety `tall_spineless`, the held-out `glaucous` palette, `low_sun` light, the "
+        "`shifted` camera response and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in training "
+        f"or tuning. Primitives: {n['prim']} single-view clouds of another generator "
+        "(`perception.data.synthetic_cloud`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
+        "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
-        "whole-surface samples (`data/heldout_surface`), accuracy over all points. mIoU from one confusion matrix "
-        "per split. PointSafNet end to end (corrected rule, heads within 5 mm): " + ("; ".join(pick) or "–") + "."
+        "whole-surface samples (`data/heldout_surface`), accuracy over all points. mIoU from one confusion "
+        "matrix per split. PointSafNet end to end (corrected rule, heads within 5 mm): "
+        + ("; ".join(pick) or "–")
+        + "."
     )
 
 
@@ -149,7 +158,8 @@ def training() -> str | None:
         rows.append(
             [
                 TRAINING_RUNS[m],
-                f"{r['epochs_run']} / {r['config']['epochs']}" + (" (time cap)" if r["stopped_by_max_minutes"] else ""),
+                f"{r['epochs_run']} / {r['config']['epochs']}"
+                + (" (time cap)" if r["stopped_by_max_minutes"] else ""),
                 str(r["config"].get("augment", "basic")),
                 f"{r['n_train']} / {r['n_val']}",
                 str(r["best_epoch"]),
@@ -162,7 +172,8 @@ def training() -> str | None:
     mach = runs[0][1]["machine"]
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
-        "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 (cosine over the planned epochs), "
+        "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 (cosine over the planned "
+        "epochs), "
         "weight decay 1e-4."
     )
 

@@ -84,7 +84,9 @@ def main() -> None:
         _scatter(axes[2, col], points, CLASS_RGB[labels])
     axes[1, 0].set_ylabel("cloud, rgb")
     axes[2, 0].set_ylabel("cloud, organ")
-    handles = [plt.Line2D([], [], ls="", marker="o", color=c, label=n) for n, c in zip(CLASS_NAMES, CLASS_RGB)]
+    handles = [
+        plt.Line2D([], [], ls="", marker="o", color=c, label=n) for n, c in zip(CLASS_NAMES, CLASS_RGB)
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     args.out.parent.mkdir(parents=True, exist_ok=True)

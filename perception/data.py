@@ -586,9 +586,9 @@ def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[n
 def single_view(
     points: np.ndarray, labels: np.ndarray, rng: np.random.Generator, stereo_coeff: float = 0.004
 ) -> tuple[np.ndarray, np.ndarray]:
-    """What one depth camera sees of a whole-surface cloud: Open3D hidden-point removal from a random viewpoint
-    0.5-1 m away (5-50 degrees elevation), then depth noise along each ray with std ``stereo_coeff * Z**2``
-    (metres; 0.004 gives 1 mm at 0.5 m and 4 mm at 1 m, a D435-class camera).
+    """What one depth camera sees of a whole-surface cloud: Open3D hidden-point removal from a random
+    viewpoint 0.5-1 m away (5-50 degrees elevation), then depth noise along each ray with std
+    ``stereo_coeff * Z**2`` (metres; 0.004 gives 1 mm at 0.5 m and 4 mm at 1 m, a D435-class camera).
 
     Returns:
         ``(points (K, 6) float32, labels (K,) int64)`` of the visible points.
@@ -597,7 +597,11 @@ def single_view(
 
     xyz = points[:, :3].astype(np.float64)
     centre = 0.5 * (xyz.min(axis=0) + xyz.max(axis=0))
-    az, el, dist = rng.uniform(0, 2 * np.pi), rng.uniform(np.radians(5), np.radians(50)), rng.uniform(0.5, 1.0)
+    az, el, dist = (
+        rng.uniform(0, 2 * np.pi),
+        rng.uniform(np.radians(5), np.radians(50)),
+        rng.uniform(0.5, 1.0),
+    )
     cam = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
     _, seen = cloud.hidden_point_removal(cam, dist * 100.0)

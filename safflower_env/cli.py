@@ -18,6 +18,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("perception.train", "train a segmentation network (PointSafNet or a baseline)"),
     "eval-seg": ("perception.evaluate", "evaluate segmentation weights on a dataset split"),
     "eval-picking": ("perception.picking_eval", "evaluate picking points on a dataset split"),
+    "segment": (
+        "perception.pipeline",
+        "segment a point cloud file and find its picking points (PLY, PCD, TXT)",
+    ),
     "demo": ("agents.demo", "headless scripted reach-to-pick demo (video, perception image, summary)"),
     "train-agent": ("agents.train", "train an SB3 agent on SafflowerPick-v0"),
     "eval-agent": ("agents.evaluate", "evaluate a trained SB3 agent"),

@@ -378,7 +378,9 @@ def _fuse(clouds: list[Any]) -> Any:
     )
 
 
-def _capture_view(capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any) -> Any:
+def _capture_view(
+    capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any
+) -> Any:
     """One cloud of capture `kind` ("single", "fused", "dense" or "surface") of the plant of `capture`."""
     from safflower_env.sensors.capture import CapturedCloud
     from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
@@ -386,7 +388,9 @@ def _capture_view(capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarra
 
     lighting, response = LIGHTINGS[cfg.lighting], RESPONSES[cfg.response]
     if kind == "single":
-        positions = sample_view_cameras(rng, target, cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad)
+        positions = sample_view_cameras(
+            rng, target, cfg.cameras, cfg.distance_range_m, cfg.elevation_range_rad
+        )
         poses = np.stack([look_at(p, target) for p in positions])
         return capture.capture(poses, noise, rng, lighting=lighting, response=response)
     if kind == "surface":
@@ -643,9 +647,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--preset", choices=PRESET_CHOICES, default=d.preset,
                         help="plant variety (mixed: a training variety per plant)")  # fmt: skip
-    parser.add_argument("--appearance", choices=tuple(APPEARANCES), default=d.appearance, help="plant colours")
+    parser.add_argument(
+        "--appearance", choices=tuple(APPEARANCES), default=d.appearance, help="plant colours"
+    )
     parser.add_argument("--lighting", choices=tuple(LIGHTINGS), default=d.lighting, help="lights per view")
-    parser.add_argument("--response", choices=tuple(RESPONSES), default=d.response, help="camera colour response")
+    parser.add_argument(
+        "--response", choices=tuple(RESPONSES), default=d.response, help="camera colour response"
+    )
     parser.add_argument("--capture", choices=CAPTURES, default=d.capture, help="capture kind per view")
     parser.add_argument("--hfov", type=float, default=d.hfov_deg, help="camera horizontal FOV, degrees")
     parser.add_argument("--distance", type=float, nargs=2, default=d.distance_range_m, metavar=("MIN", "MAX"),
@@ -655,7 +663,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--force", action="store_true", help="replace the clouds of split folders holding files")
+    parser.add_argument(
+        "--force", action="store_true", help="replace the clouds of split folders holding files"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,7 +24,9 @@ def test_appearance_changes_colours_never_geometry():
     for p in plants[1:]:
         np.testing.assert_array_equal(p.vertices, plants[0].vertices)
         np.testing.assert_array_equal(p.faces, plants[0].faces)
-        assert [h.picking_point.tolist() for h in p.heads] == [h.picking_point.tolist() for h in plants[0].heads]
+        assert [h.picking_point.tolist() for h in p.heads] == [
+            h.picking_point.tolist() for h in plants[0].heads
+        ]
     assert not np.array_equal(plants[0].vertex_colors, plants[1].vertex_colors)
     again = generate_plant(cfg, 21)
     np.testing.assert_array_equal(again.vertex_colors, generate_plant(cfg, 21).vertex_colors)  # deterministic
@@ -115,7 +117,9 @@ def test_photogrammetry_artifacts():
     xyz = np.column_stack([rng.uniform(0, 0.2, n), rng.uniform(0, 0.2, n), np.zeros(n)])
     labels = (xyz[:, 0] > 0.1).astype(np.int64)  # two organs touching along x = 0.1
     pts = np.column_stack([xyz, np.full((n, 3), 0.5)]).astype(np.float32)
-    cfg = PhotogrammetryConfig(sigma_m=(0.0, 0.0), hole_prob=1.0, silhouette_fraction=0.0, floater_fraction=0.0)
+    cfg = PhotogrammetryConfig(
+        sigma_m=(0.0, 0.0), hole_prob=1.0, silhouette_fraction=0.0, floater_fraction=0.0
+    )
     out, out_labels, _ = photogrammetry_artifacts(pts, labels, np.full(n, -1), rng, cfg)
     gone = len(pts) - len(out)
     assert gone > 0
@@ -140,7 +144,9 @@ def test_dataset_capture_kinds(tmp_path):
         with np.load(summary.files["test"][0]) as d:
             kinds[kind] = (str(d["capture"]), d["camera_poses"].shape, len(d["points"]))
     assert kinds["fused"][0] == "fused" and kinds["fused"][1] == (3, 4, 4)
-    assert kinds["surface"][0] == "surface" and kinds["surface"][1] == (0, 4, 4) and kinds["surface"][2] >= 15000
+    assert (
+        kinds["surface"][0] == "surface" and kinds["surface"][1] == (0, 4, 4) and kinds["surface"][2] >= 15000
+    )
 
 
 def test_primitives_single_view_sees_part_of_the_plant():

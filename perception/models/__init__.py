@@ -182,8 +182,10 @@ def load_checkpoint_payload(path: str | Path, map_location: str | torch.device =
             f"{type(exc).__name__}); " + TRAIN_HINT.format(model="pointsafnet")
         ) from None
     keys = ("name", "profile", "kwargs", "state_dict")
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT or not all(
-        k in payload for k in keys
+    if (
+        not isinstance(payload, dict)
+        or payload.get("format") != CHECKPOINT_FORMAT
+        or not all(k in payload for k in keys)
     ):
         raise ValueError(
             f"{path} is not a SafflowerPick segmentation checkpoint ({CHECKPOINT_FORMAT}); "

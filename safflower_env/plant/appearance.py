@@ -85,9 +85,17 @@ class AppearanceConfig:
             ("mottle", 0.0, 0.5),
         ):
             _check_pair(self, name, lo, hi)
-        for name, hi in (("organ_hue_spread_deg", 90.0), ("organ_value_spread", 0.9), ("floret_hue_shift_deg", 90.0)):
+        for name, hi in (
+            ("organ_hue_spread_deg", 90.0),
+            ("organ_value_spread", 0.9),
+            ("floret_hue_shift_deg", 90.0),
+        ):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not 0 <= value <= hi:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float, np.number))
+                or not 0 <= value <= hi
+            ):
                 raise ValueError(f"AppearanceConfig.{name} = {value!r} must be a number in [0, {hi}]")
             object.__setattr__(self, name, float(value))
 
@@ -129,7 +137,9 @@ def _rgb(h_deg: float, s: float, v: float) -> np.ndarray:
     return hsv_to_rgb([(h_deg % 360.0) / 360.0, float(np.clip(s, 0, 1)), float(np.clip(v, 0, 1))]) * 255.0
 
 
-def _shift(rgb: tuple[int, int, int] | np.ndarray, dh_deg: float, s_scale: float, v_scale: float) -> np.ndarray:
+def _shift(
+    rgb: tuple[int, int, int] | np.ndarray, dh_deg: float, s_scale: float, v_scale: float
+) -> np.ndarray:
     h, s, v = rgb_to_hsv(np.asarray(rgb, dtype=np.float64) / 255.0)
     return _rgb(h * 360.0 + dh_deg, s * s_scale, v * v_scale)
 
@@ -203,7 +213,9 @@ class Palette:
         return colors + (target - colors) * min(1.0, 0.35 + age)
 
 
-def _classic(stage_colors: dict[str, tuple[tuple[int, ...], tuple[int, ...]]], rng: np.random.Generator) -> Palette:
+def _classic(
+    stage_colors: dict[str, tuple[tuple[int, ...], tuple[int, ...]]], rng: np.random.Generator
+) -> Palette:
     a = np.array
     return Palette(
         ball={

@@ -514,7 +514,9 @@ PRESET_CHOICES: tuple[str, ...] = (*PRESETS, "mixed")
 def preset_config(name: str, seed: int) -> PlantConfig:
     """The `PlantConfig` of preset `name` for the plant of `seed` ("mixed": a training variety per seed)."""
     if name == "mixed":
-        pick = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A51])).integers(len(TRAINING_VARIETIES))
+        pick = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A51])).integers(
+            len(TRAINING_VARIETIES)
+        )
         name = TRAINING_VARIETIES[int(pick)]
     if name not in PRESETS:
         raise ValueError(f"unknown plant preset {name!r}; valid presets: {', '.join(PRESET_CHOICES)}")

@@ -45,7 +45,10 @@ _COLOR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diff
 _LABEL_NAMES = ("label", "class", "scalar_label", "semantic", "scalar_class")
 _INSTANCE_NAMES = ("instance", "scalar_instance", "instance_id")
 EXPORT_FILES: tuple[str, ...] = (
-    *(f"{n}.ply" for n in CLASS_NAMES), "plant.json", "plant_labelled.ply", "plant.txt"
+    *(f"{n}.ply" for n in CLASS_NAMES),
+    "plant.json",
+    "plant_labelled.ply",
+    "plant.txt",
 )
 """Names of the files `export_plant` writes."""
 

@@ -384,9 +384,7 @@ _ORGAN_SHINE = {FILAMENT: (0.1, 0.2), FRUIT_BALL: (0.25, 0.35), LEAF: (0.5, 0.7)
 """(specular, shininess) of each organ's material: leaves are glossy, florets matte."""
 
 
-def vertex_color_atlas(
-    faces: np.ndarray, vertex_colors: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def vertex_color_atlas(faces: np.ndarray, vertex_colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-vertex colours as a texture MuJoCo can render (it has no vertex colours).
 
     Face k owns a 2 x 2 texel block holding its corner colours c0, c1, c2 and c1 + c2 - c0; its corners map
@@ -405,7 +403,10 @@ def vertex_color_atlas(
     size = 2 * nb
     c = vertex_colors.astype(np.int16)[faces]  # (F, 3, 3)
     block = np.stack(
-        [np.stack([c[:, 0], c[:, 1]], 1), np.stack([c[:, 2], np.clip(c[:, 1] + c[:, 2] - c[:, 0], 0, 255)], 1)],
+        [
+            np.stack([c[:, 0], c[:, 1]], 1),
+            np.stack([c[:, 2], np.clip(c[:, 1] + c[:, 2] - c[:, 0], 0, 255)], 1),
+        ],
         1,
     )  # (F, 2 rows, 2 cols, 3)
     image = np.zeros((nb * nb, 2, 2, 3), dtype=np.uint8)

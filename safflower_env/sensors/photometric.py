@@ -105,10 +105,14 @@ LIGHTINGS: dict[str, LightingConfig | None] = {
 RESPONSES: dict[str, CameraResponseConfig | None] = {
     "ideal": None,
     "randomised": CameraResponseConfig(),
-    # Held out (shifted domain): strong white-balance errors, a darkening tone curve, washed-out colours and more
-    # gain noise (auto exposure keeps the brightness near the training range).
+    # Held out (shifted domain): strong white-balance errors, a darkening tone curve, washed-out colours and
+    # more gain noise (auto exposure keeps the brightness near the training range).
     "shifted": CameraResponseConfig(
-        exposure=(0.9, 1.2), white_balance=(0.8, 1.2), gamma=(1.1, 1.3), saturation=(0.6, 0.8), noise=(0.02, 0.04)
+        exposure=(0.9, 1.2),
+        white_balance=(0.8, 1.2),
+        gamma=(1.1, 1.3),
+        saturation=(0.6, 0.8),
+        noise=(0.02, 0.04),
     ),
 }
 
@@ -122,7 +126,7 @@ def _tint(warmth: float) -> np.ndarray:
 
 
 def randomize_lights(model: mujoco.MjModel, cfg: LightingConfig, rng: np.random.Generator) -> None:
-    """Draw the model's lights from `cfg` in place: light 0 is the sun, light 1 the fill, plus the headlight."""
+    """Draw the model's lights from `cfg` in place: light 0 (sun), light 1 (fill) and the headlight."""
     if model.nlight < 1:
         raise ValueError("the scene has no light to randomise")
     warm = _u(rng, cfg.warmth)

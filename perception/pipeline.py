@@ -1,0 +1,301 @@
+"""One perception call for a cloud: preprocessing -> segmentation -> picking rule, and `safflower segment`.
+
+`perceive(points, segmenter, view_points=...)` runs the paper's pipeline on one cloud (numpy, no MuJoCo):
+radius outlier removal (`perception.preprocess`; the network samples its own N points), organ labels from a
+`Segmenter` (or the given true labels), then `find_picking_points` with the corrected rule by default. It
+returns a `Perception` with every intermediate and the seconds each stage took.
+
+`safflower segment CLOUD --out DIR` does the same for a user's file (PLY, PCD, XYZ/TXT through Open3D or
+`safflower_env.plant.load_cloud`) and writes a labelled PLY (opens in CloudCompare / MeshLab), the picking
+points with their axes and fruit-ball boxes as JSON, and a picture. Units: `--units auto` takes a cloud
+spanning more than 20 m for millimetres (with a warning on stderr); `--units mm` / `m` say so explicitly.
+The camera centre of a single-view cloud (`--camera X,Y,Z`, or a PCD's VIEWPOINT) lets the corrected rule
+remove the view bias; without one the rule falls back to the uncorrected centroids (a warning says so).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
+from perception.preprocess import PreprocessConfig, preprocess
+from perception.validate import MAX_EXTENT_M, check_labels, check_points
+
+__all__ = ["Perception", "perceive", "read_cloud", "write_outputs"]
+
+OUTPUTS = ("labelled.ply", "picks.json", "segmentation.png")
+"""Files `safflower segment` writes into --out."""
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What `perceive` found in one cloud.
+
+    Attributes:
+        points: (K, 6) float32, the cleaned cloud (xyz metres + rgb) the rule worked on.
+        labels: (K,) int64 organ class per point (predicted, or the true labels given).
+        kept_index: (K,) int64 rows of the input that survived the outlier filter.
+        picks: one `PickResult` per head, usable ones first.
+        seconds: stage name -> wall seconds ("preprocessing", "network", "picking").
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    kept_index: np.ndarray
+    picks: list[PickResult]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def perceive(
+    points: np.ndarray,
+    segmenter: object | None = None,
+    *,
+    labels: np.ndarray | None = None,
+    view_points: np.ndarray | None = None,
+    variant: str = "corrected",
+    preprocess_config: PreprocessConfig | None = None,
+    rng: np.random.Generator | None = None,
+) -> Perception:
+    """Preprocess, segment and pick on one cloud.
+
+    Args:
+        points: (M, 6) xyz metres + rgb 0..1.
+        segmenter: a `perception.segment.Segmenter`; None uses `labels` (true labels, for scoring only).
+        labels: (M,) true class ids, required when `segmenter` is None.
+        view_points: (3,) camera centre of a one-camera cloud or (C, 3) centres of a fused one, metres.
+        variant: picking rule, "corrected" (default) or "paper".
+        preprocess_config: outlier filter settings (default: the env's, random network sampling).
+        rng: randomness of the preprocessing and the network's point sampling (None: seed 0).
+    """
+    pts = check_points(points, "points")
+    if segmenter is None and labels is None:
+        raise ValueError("perceive needs a segmenter or the true labels")
+    rng = np.random.default_rng(0) if rng is None else rng
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    pre = preprocess(pts, preprocess_config or PreprocessConfig(sampling="random"), rng=rng)
+    dense = np.asarray(pts, dtype=np.float32)[pre.kept_index]
+    seconds["preprocessing"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if segmenter is None:
+        lab = check_labels(labels, len(pts), "labels")[pre.kept_index]
+    else:
+        lab = segmenter.predict(dense, rng=rng)  # type: ignore[attr-defined]
+    seconds["network"] = time.perf_counter() - t
+    t = time.perf_counter()
+    picks = find_picking_points(dense[:, :3], lab, PickingConfig(variant=variant), view_point=view_points)
+    seconds["picking"] = time.perf_counter() - t
+    return Perception(dense, lab, np.asarray(pre.kept_index, dtype=np.int64), picks, seconds)
+
+
+def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:
+    """A user's cloud as ((M, 6) xyz metres + rgb, camera centre (3,) or None, a note on its units).
+
+    PCD files are read with Open3D (its VIEWPOINT is the camera centre when not the origin); PLY and text
+    files with `safflower_env.plant.load_cloud` (which also reads `label` columns). `units`: "auto" (extent >
+    20 m means millimetres), "m" or "mm".
+    """
+    import open3d as o3d
+
+    if units not in ("auto", "m", "mm"):
+        raise ValueError(f"--units must be auto, m or mm, got {units!r}")
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"no such cloud file: {p}")
+    viewpoint = None
+    if p.suffix.lower() == ".pcd":
+        cloud = o3d.t.io.read_point_cloud(str(p))
+        if "positions" not in cloud.point or len(cloud.point.positions) == 0:
+            raise ValueError(f"{p}: PCD holds no points")
+        xyz = cloud.point.positions.numpy().astype(np.float64)
+        rgb = (
+            cloud.point.colors.numpy().astype(np.float64)
+            if "colors" in cloud.point
+            else np.full_like(xyz, 0.5)
+        )
+        rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
+        viewpoint = _pcd_viewpoint(p)
+    else:
+        raw = _read_raw(p)
+        xyz, rgb = raw[:, :3].astype(np.float64), raw[:, 3:6].astype(np.float64)
+    extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
+    scale, note = 1.0, "metres"
+    if units == "mm" or (units == "auto" and extent > MAX_EXTENT_M):
+        scale, note = 0.001, f"millimetres (extent {extent:g}; converted to metres)"
+    points = np.column_stack([xyz * scale, np.clip(rgb, 0.0, 1.0)]).astype(np.float32)
+    check_points(points, str(p))
+    if viewpoint is not None:
+        viewpoint = viewpoint * scale
+    return points, viewpoint, note
+
+
+def _read_raw(p: Path) -> np.ndarray:
+    """PLY / text rows (M, 6) as written, before any unit check (load_cloud refuses millimetres)."""
+    import open3d as o3d
+
+    if p.suffix.lower() == ".ply":
+        cloud = o3d.t.io.read_point_cloud(str(p))
+        if "positions" not in cloud.point or len(cloud.point.positions) == 0:
+            raise ValueError(f"{p}: PLY holds no points")
+        xyz = cloud.point.positions.numpy()
+        rgb = cloud.point.colors.numpy() if "colors" in cloud.point else np.full_like(xyz, 0.5)
+        rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
+        return np.column_stack([xyz, rgb])
+    text = p.read_text(errors="replace").replace(",", " ")
+    try:
+        rows = np.loadtxt(io.StringIO(text), comments=("#", "//"), ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{p}: not a table of numbers ({exc})") from None
+    if rows.shape[1] < 3:
+        raise ValueError(f"{p}: need x y z [r g b ...] columns, got {rows.shape[1]}")
+    rgb = rows[:, 3:6] if rows.shape[1] >= 6 else np.full((len(rows), 3), 0.5)
+    rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
+    return np.column_stack([rows[:, :3], rgb])
+
+
+def _pcd_viewpoint(p: Path) -> np.ndarray | None:
+    """Translation of a PCD header's VIEWPOINT (None when absent or at the origin)."""
+    with open(p, "rb") as f:
+        for raw in f:
+            line = raw.decode("ascii", errors="replace").strip()
+            if line.upper().startswith("VIEWPOINT"):
+                vals = np.array([float(v) for v in line.split()[1:4]])
+                return vals if np.abs(vals).max() > 0 else None
+            if line.upper().startswith("DATA"):
+                break
+    return None
+
+
+def pick_record(p: PickResult) -> dict:
+    """JSON-ready dict of one pick (metres)."""
+    rec = {
+        "ok": bool(p.ok),
+        "point": [float(v) for v in p.point],
+        "axis": [float(v) for v in p.axis],
+        "confidence": float(p.confidence),
+        "reason": p.reason,
+        "n_filament": int(p.n_filament),
+        "n_fruit_ball": int(p.n_fruit_ball),
+    }
+    if p.obb is not None:
+        rec["fruit_ball_obb"] = {
+            "center": [float(v) for v in p.obb.center],
+            "axes": np.asarray(p.obb.axes, dtype=float).tolist(),
+            "extents": [float(v) for v in p.obb.extents],
+        }
+    return rec
+
+
+def write_outputs(out: Path, result: Perception, meta: dict) -> None:
+    """labelled.ply (x y z red green blue label), picks.json and segmentation.png into `out`."""
+    import open3d as o3d
+
+    from safflower_env.labels import CLASS_NAMES
+
+    out.mkdir(parents=True, exist_ok=True)
+    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.points[:, :3].astype(np.float32)))
+    cloud.point.colors = o3d.core.Tensor((result.points[:, 3:6] * 255 + 0.5).astype(np.uint8))
+    cloud.point.label = o3d.core.Tensor(result.labels.astype(np.int32)[:, None])
+    o3d.t.io.write_point_cloud(str(out / "labelled.ply"), cloud)
+    counts = np.bincount(result.labels, minlength=len(CLASS_NAMES))[: len(CLASS_NAMES)]
+    summary = {
+        **meta,
+        "classes": list(CLASS_NAMES),
+        "points_per_class": dict(zip(CLASS_NAMES, counts.tolist())),
+        "picks": [pick_record(p) for p in result.picks],
+        "seconds": {k: round(v, 4) for k, v in result.seconds.items()},
+    }
+    (out / "picks.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _picture(out / "segmentation.png", result)
+
+
+def _picture(path: Path, result: Perception) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from safflower_env.labels import CLASS_NAMES
+
+    colours = np.array([[0.95, 0.45, 0.1], [0.1, 0.45, 0.9], [0.2, 0.7, 0.2], [0.55, 0.35, 0.2]])
+    xyz = result.points[:, :3]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 6))
+    for ax, (u, v, name) in zip(axes, ((0, 2, "x-z"), (1, 2, "y-z"))):
+        ax.scatter(xyz[:, u], xyz[:, v], c=colours[result.labels], s=1, linewidths=0)
+        for p in result.picks:
+            if p.ok:
+                ax.scatter(p.point[u], p.point[v], marker="x", c="k", s=40)
+                ax.plot(
+                    [p.point[u], p.point[u] + 0.03 * p.axis[u]],
+                    [p.point[v], p.point[v] + 0.03 * p.axis[v]],
+                    "k-",
+                )
+        ax.set_aspect("equal")
+        ax.set_title(f"{name} view (metres); x = picking point, line = axis", fontsize=9)
+    handles = [plt.Line2D([], [], ls="", marker="o", color=c, label=n) for n, c in zip(CLASS_NAMES, colours)]
+    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `safflower segment`."""
+    parser.add_argument(
+        "cloud", type=Path, help="point cloud file: .ply, .pcd, .xyz, .txt (x y z [r g b ...])"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--weights", default="pointsafnet", help="weights file or shipped model name")
+    parser.add_argument(
+        "--camera", help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds)"
+    )
+    parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
+    parser.add_argument(
+        "--variant", choices=VARIANTS, default="corrected", help="picking rule (default corrected)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
+    parser.add_argument("--force", action="store_true", help="replace the outputs of a non-empty --out")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run `safflower segment`; prints the picks as JSON lines on stdout."""
+    from perception.segment import Segmenter
+    from perception.validate import check_out_dir
+
+    out = check_out_dir(args.out, args.force, OUTPUTS)
+    points, viewpoint, units = read_cloud(args.cloud, args.units)
+    if units != "metres":
+        print(
+            f"safflower segment: warning: {args.cloud} looks like {units}; pass --units m to keep it",
+            file=sys.stderr,
+        )
+    if args.camera is not None:
+        try:
+            cam = np.array([float(v) for v in args.camera.split(",")])
+        except ValueError:
+            cam = np.zeros(0)
+        if cam.shape != (3,) or not np.isfinite(cam).all():
+            raise ValueError(f"--camera must be three numbers X,Y,Z, got {args.camera!r}")
+        viewpoint = cam * (0.001 if units != "metres" else 1.0)
+    if viewpoint is None and args.variant == "corrected":
+        print(
+            "safflower segment: warning: no camera centre (--camera X,Y,Z or a PCD VIEWPOINT): the corrected "
+            "rule cannot remove the single-view bias (errors grow by ~5 mm on single-view clouds)",
+            file=sys.stderr,
+        )
+    segmenter = Segmenter.from_weights(args.weights)
+    result = perceive(points, segmenter, view_points=viewpoint, variant=args.variant,
+                      rng=np.random.default_rng(args.seed))  # fmt: skip
+    meta = {"cloud": str(args.cloud), "units": units, "weights": str(args.weights), "variant": args.variant,
+            "camera": None if viewpoint is None else [float(v) for v in viewpoint]}  # fmt: skip
+    write_outputs(out, result, meta)
+    print(json.dumps({"out": str(out), "points": len(result.points),
+                      "picks": [pick_record(p) for p in result.picks if p.ok]}))  # fmt: skip
+    return 0

@@ -1,0 +1,87 @@
+"""`perception.pipeline`: one perception call, and `safflower segment` on PLY, PCD and millimetre text."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from perception.data import synthetic_cloud
+from perception.picking import PickingConfig, find_picking_points
+from perception.pipeline import perceive, read_cloud
+from perception.preprocess import PreprocessConfig, preprocess
+from safflower_env.cli import main
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    return synthetic_cloud(np.random.default_rng(3), 6000)
+
+
+def _write_pcd(path, points, viewpoint=None):
+    o3d.t.io.write_point_cloud(str(path), _tensor_cloud(points))
+    if viewpoint is not None:
+        text = path.read_bytes().replace(
+            b"VIEWPOINT 0 0 0 1 0 0 0", "VIEWPOINT {:g} {:g} {:g} 1 0 0 0".format(*viewpoint).encode()
+        )
+        path.write_bytes(text)
+
+
+def test_perceive_with_true_labels_is_preprocess_then_the_rule(cloud):
+    points, labels = cloud
+    res = perceive(points, labels=labels, rng=np.random.default_rng(1))
+    pre = preprocess(points, PreprocessConfig(sampling="random"), rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(res.kept_index, pre.kept_index)
+    np.testing.assert_array_equal(res.labels, labels[pre.kept_index])
+    ref = find_picking_points(
+        points[pre.kept_index, :3], labels[pre.kept_index], PickingConfig(variant="corrected")
+    )
+    assert [p.point.tolist() for p in res.picks] == [p.point.tolist() for p in ref]
+    assert set(res.seconds) == {"preprocessing", "network", "picking"}
+    with pytest.raises(ValueError, match="segmenter or the true labels"):
+        perceive(points)
+
+
+def test_read_cloud_formats_units_and_viewpoint(tmp_path, cloud):
+    points, _ = cloud
+    _write_pcd(tmp_path / "c.pcd", points, viewpoint=(0.5, -0.2, 0.9))
+    pts, view, units = read_cloud(tmp_path / "c.pcd")
+    np.testing.assert_allclose(pts[:, :3], points[:, :3], atol=1e-6)
+    np.testing.assert_allclose(view, [0.5, -0.2, 0.9])
+    assert units == "metres"
+    mm = np.column_stack([points[:, :3] * 1000, points[:, 3:6] * 255])
+    np.savetxt(tmp_path / "c_mm.txt", mm, fmt="%.3f")
+    pts, view, units = read_cloud(tmp_path / "c_mm.txt")
+    assert view is None and units.startswith("millimetres")
+    np.testing.assert_allclose(pts[:, :3], points[:, :3], atol=2e-6)
+    np.testing.assert_allclose(pts[:, 3:6], points[:, 3:6], atol=2e-3)
+    with pytest.raises(ValueError, match="millimetres"):
+        read_cloud(tmp_path / "c_mm.txt", units="m")
+
+
+def test_segment_command_writes_labelled_ply_picks_and_picture(tmp_path, cloud, capsys):
+    points, _ = cloud
+    o3d.t.io.write_point_cloud(str(tmp_path / "c.ply"), _tensor_cloud(points))
+    out = tmp_path / "out"
+    assert main(["segment", str(tmp_path / "c.ply"), "--out", str(out), "--camera", "0.6,0,0.5"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["points"] > 0
+    ply = o3d.t.io.read_point_cloud(str(out / "labelled.ply"))
+    labels = ply.point.label.numpy().ravel()
+    assert len(labels) == report["points"] and set(np.unique(labels)) <= {0, 1, 2, 3}
+    summary = json.loads((out / "picks.json").read_text())
+    assert summary["camera"] == [0.6, 0.0, 0.5] and summary["variant"] == "corrected"
+    assert sum(summary["points_per_class"].values()) == report["points"]
+    assert (out / "segmentation.png").stat().st_size > 0
+    assert main(["segment", str(tmp_path / "c.ply"), "--out", str(out)]) == 2  # non-empty without --force
+    assert "--force" in capsys.readouterr().err
+    assert main(["segment", str(tmp_path / "c.ply"), "--out", str(out), "--camera", "1,2", "--force"]) == 2
+    assert "--camera must be three numbers" in capsys.readouterr().err
+
+
+def _tensor_cloud(points):
+    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(points[:, :3].astype(np.float32)))
+    pc.point.colors = o3d.core.Tensor(points[:, 3:6].astype(np.float32))
+    return pc
