@@ -66,7 +66,7 @@ def segmentation() -> str | None:
     return (
         _table(head, rows)
         + f"\n\nPercent, on {n} held-out test clouds (`data/heldout_realistic`, seed 7000, realistic noise; "
-        "trained on seed 1000). mIoU = class mean of IoUs from one confusion matrix over the split; "
+        "trained on the seed-1000 mix). mIoU = class mean of IoUs from one confusion matrix over the split; "
         "mIoU per cloud = mean over clouds of each cloud's class-mean IoU (the paper's likely definition)."
     )
 
@@ -238,9 +238,9 @@ def picking() -> str | None:
         "in the cloud) whose picking point is matched (Hungarian) within the radius; no held-out seed was "
         "used for tuning. Seeds 7000 and 7001: one camera per cloud, as in the env. Seed 7002: three cameras "
         "around the plant fused into one cloud, the paper's multi-view capture (the corrected rule shifts "
-        "along the mean view direction of the three cameras; PointSafNet was trained on single-view clouds "
-        "only). `paper` is the paper's rule exactly; `corrected` removes its view bias (see Picking "
-        f"points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}.{step}"
+        "along the mean view direction of the three cameras; 15 % of PointSafNet's training clouds are "
+        "fused three-camera clouds). `paper` is the paper's rule exactly; `corrected` removes its view bias "
+        f"(see Picking points). Seeds 7000 and 7001 together, corrected rule, ≤ 5 mm: {both}.{step}"
     )
 
 
