@@ -15,14 +15,7 @@ from perception.models import (
 )
 from perception.models.blocks import ContextualAnchorAttention, DepthwiseSeparable, LinearBNReLU, StarBlock
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """The CI machine has 2 shared cores: one torch thread avoids oversubscription."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _x(b=2, n=256, seed=0) -> torch.Tensor:

@@ -17,13 +17,7 @@ from safflower_env.cli import main
 EVAL_KEYS = {"accuracy", "iou", "miou", "miou_per_cloud", "n_clouds", "model", "profile", "params"}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """The CI machine has 2 shared cores: one torch thread avoids oversubscription."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
