@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from safflower_env.dataset import DatasetConfig, _capture_view, plant_config, sample_view_cameras  # noqa: E402
+from safflower_env.dataset import DatasetConfig, capture_view, plant_config, sample_view_cameras  # noqa: E402
 from safflower_env.labels import CLASS_NAMES  # noqa: E402
 from safflower_env.plant import generate_plant  # noqa: E402
 from safflower_env.sensors.capture import PlantCapture  # noqa: E402
@@ -47,7 +47,7 @@ def _shot(cfg: DatasetConfig, seed: int) -> tuple[np.ndarray, np.ndarray, np.nda
         rng = np.random.default_rng(seed)
         target = cap.look_at_target()
         state = rng.bit_generator.state
-        cloud = _capture_view(cap, "single", cfg, target, noise_config("realistic"), rng)
+        cloud = capture_view(cap, "single", cfg, target, noise_config("realistic"), rng)
         rng.bit_generator.state = state  # replay the same draws: the same view, lights and response
         sample_view_cameras(rng, target, 1, cfg.distance_range_m, cfg.elevation_range_rad)
         randomize_lights(cap.scene.model, LIGHTINGS[cfg.lighting], rng)

@@ -49,6 +49,7 @@ __all__ = [
     "DatasetSummary",
     "add_arguments",
     "assign_splits",
+    "capture_view",
     "generate_dataset",
     "look_at",
     "plant_seed",
@@ -153,7 +154,9 @@ class DatasetConfig:
         _check_choice("capture", self.capture, CAPTURES)
         if self.capture not in ("single", "surface") and self.cameras != 1:
             raise ValueError(f"DatasetConfig.capture={self.capture!r} needs cameras=1, got {self.cameras}")
-        _check_pair("hfov_deg", (self.hfov_deg, self.hfov_deg), 20.0, 120.0)
+        h = self.hfov_deg
+        if isinstance(h, bool) or not isinstance(h, (int, float, np.number)) or not 20.0 <= h <= 120.0:
+            raise ValueError(f"DatasetConfig.hfov_deg must be a number of degrees in [20, 120], got {h!r}")
         _check_int("dense_views", self.dense_views, 4, 48)
         if not isinstance(self.txt, bool):
             raise ValueError(f"DatasetConfig.txt must be True or False, got {self.txt!r}")
@@ -378,7 +381,7 @@ def _fuse(clouds: list[Any]) -> Any:
     )
 
 
-def _capture_view(
+def capture_view(
     capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any
 ) -> Any:
     """One cloud of capture `kind` ("single", "fused", "dense" or "surface") of the plant of `capture`."""
@@ -450,7 +453,7 @@ def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.nda
         for v in range(cfg.views):
             kind = cfg.capture if cfg.capture != "mixed" else kinds[int(rng.choice(len(kinds), p=probs))]
             tc = time.perf_counter()
-            cloud = _capture_view(capture, kind, cfg, target, noise, rng)
+            cloud = capture_view(capture, kind, cfg, target, noise, rng)
             seconds += time.perf_counter() - tc
             path = job.out / job.split / f"{job.first_file + v:05d}.npz"
             np.savez_compressed(
