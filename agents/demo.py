@@ -120,14 +120,14 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
     """The labelled sensor cloud and picking results of the episode's scene.
 
     Uses the env's own perception result (`env.unwrapped.last_perception`, set by a perception reset) when
-    there is one; otherwise senses the scene (`capture_cloud`), preprocesses it and labels it with the shipped
-    PointSafNet weights if present, else with the ground-truth labels (said in `source`).
+    there is one; otherwise senses the scene (`capture_cloud`) and runs `perception.pipeline.perceive` on it
+    with the env's picking rule and the cameras' centres, labelling it with the shipped PointSafNet weights if
+    present, else with the ground-truth labels (said in `source`).
 
     Returns:
         dict with `points` (M, 6), `labels` (M,), `picks` (list of `PickResult`) and `source` (str).
     """
-    from perception.picking import find_picking_points
-    from perception.preprocess import preprocess
+    from perception.pipeline import perceive
     from safflower_env.env import shipped_weights_path
     from safflower_env.sensors.capture import capture_cloud
 
@@ -142,23 +142,17 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
     cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
     if len(cloud.points) < 10:
         return {"points": np.zeros((0, 6)), "labels": np.zeros(0, np.int64), "picks": [], "source": "none"}
-    pre = preprocess(cloud.points, rng=rng, labels=cloud.labels)
-    pts = np.asarray(pre.points)
-    weights = shipped_weights_path()
-    if os.path.exists(weights):
+    segmenter, source = None, "ground-truth labels (no shipped weights)"
+    if os.path.exists(shipped_weights_path()):
         from perception.segment import Segmenter
 
-        labels = Segmenter.from_weights(weights).predict(pts, rng=rng)
-        source = "PointSafNet prediction"
-    else:
-        labels = np.asarray(pre.labels)
-        source = "ground-truth labels (no shipped weights)"
-    return {
-        "points": pts,
-        "labels": labels,
-        "picks": find_picking_points(pts[:, :3], labels),
-        "source": source,
-    }
+        segmenter, source = Segmenter.from_weights(shipped_weights_path()), "PointSafNet prediction"
+    variant = getattr(getattr(env.unwrapped, "config", None), "picking_variant", "corrected")
+    centres = cloud.camera_poses[:, :3, 3]  # the corrected rule removes the view bias of these cameras
+    res = perceive(
+        cloud.points, segmenter, labels=cloud.labels, view_points=centres, variant=variant, rng=rng
+    )
+    return {"points": res.points, "labels": res.labels, "picks": res.picks, "source": source}
 
 
 def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.Generator) -> dict[str, Any]:

@@ -475,7 +475,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--tolerance-mm", type=float, default=5.0, help="success radius, mm (default 5)")
     parser.add_argument("--gate-mm", type=float, default=20.0, help="matching gate, mm (default 20)")
-    parser.add_argument("--variant", choices=VARIANTS, default="paper", help="picking rule (default paper)")
+    parser.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="corrected",
+        help="picking rule (default corrected, as the env)",
+    )
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")

@@ -89,7 +89,16 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def run_cli(*argv: str) -> int:
-    return main(["eval-picking", *map(str, argv)])
+    """`safflower eval-picking` with the paper's rule unless a variant is given (the synthetic heads' known
+    offsets are built for it; the command's own default is the corrected rule, as in the env)."""
+    args = [str(a) for a in argv]
+    return main(["eval-picking", *args, *([] if "--variant" in args else ["--variant", "paper"])])
+
+
+def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
+    out = tmp_path / "default.json"
+    assert main(["eval-picking", "--data", str(dataset), "--gt-labels", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["variant"] == "corrected"
 
 
 def test_eval_cli_on_synthetic_dataset(dataset: Path, tmp_path: Path, capsys):
