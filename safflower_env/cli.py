@@ -30,7 +30,14 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The top-level parser; only `command`'s module is imported (all are listed in the help)."""
+    from importlib.metadata import PackageNotFoundError, version
+
     parser = argparse.ArgumentParser(prog="safflower", description=__doc__.splitlines()[0])
+    try:
+        ver = version("safflower-pick")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        ver = "unknown"
+    parser.add_argument("--version", action="version", version=f"safflower {ver}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)

@@ -135,3 +135,12 @@ def test_eval_seg_option_errors(data_dir, weights, tmp_path, capsys):
     _fails(capsys, [*args, "--num-points", "0"], match="--num-points")
     if not torch.cuda.is_available():
         _fails(capsys, [*args, "--device", "cuda"], match="no CUDA GPU")
+
+
+def test_version_flag(capsys):
+    import safflower_env
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"safflower {safflower_env.__version__}"
