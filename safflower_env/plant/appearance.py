@@ -22,13 +22,13 @@ blue-green foliage, value 0.2-0.7 dark glossy to pale leaves; stage colours open
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
 from safflower_env.labels import STAGES
+from safflower_env.plant._checks import _check_range, _check_value
 
 __all__ = ["APPEARANCES", "AppearanceConfig", "Palette", "sample_palette"]
 
@@ -84,32 +84,14 @@ class AppearanceConfig:
             ("senescent_fraction", 0.0, 1.0),
             ("mottle", 0.0, 0.5),
         ):
-            _check_pair(self, name, lo, hi)
+            _check_range(self, name, lo, hi)
         for name, hi in (
             ("organ_hue_spread_deg", 90.0),
             ("organ_value_spread", 0.9),
             ("floret_hue_shift_deg", 90.0),
         ):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float, np.number))
-                or not 0 <= value <= hi
-            ):
-                raise ValueError(f"AppearanceConfig.{name} = {value!r} must be a number in [0, {hi}]")
-            object.__setattr__(self, name, float(value))
-
-
-def _check_pair(obj: AppearanceConfig, name: str, lo: float, hi: float) -> None:
-    value = getattr(obj, name)
-    try:
-        a, b = (float(v) for v in value)
-        ok = math.isfinite(a) and math.isfinite(b) and lo <= a <= b <= hi
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"AppearanceConfig.{name} = {value!r} must be a (min, max) pair in [{lo}, {hi}]")
-    object.__setattr__(obj, name, (a, b))
+            _check_value(self, name, 0.0, hi)
+            object.__setattr__(self, name, float(getattr(self, name)))
 
 
 APPEARANCES: dict[str, AppearanceConfig] = {
