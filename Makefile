@@ -67,7 +67,7 @@ data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldo
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
 	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
 	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json \
-	data/shifted_primitives/test/00039.npz
+	data/shifted_primitives/test/00039.npz data/shifted_overcast/meta.json
 # Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
 # response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
 data/seg_train/meta.json:
@@ -88,6 +88,13 @@ data/shifted_realistic/meta.json:
 	$(SAFFLOWER) dataset --out data/shifted_realistic --plants 40 --seed 7100 --noise realistic --split test \
 	  --preset tall_spineless --appearance glaucous --lighting low_sun --response shifted \
 	  --width 848 --height 480 --hfov 70 --distance 0.6 1.2
+# A second shifted set, defined after the training ranges were last changed and never looked at before the
+# final evaluation: fresh random cultivars, the glaucous palette, an overcast sky brighter and flatter than any
+# training light, the shifted camera response, and a close-range camera (1280 x 720, 0.35-0.5 m).
+data/shifted_overcast/meta.json:
+	$(SAFFLOWER) dataset --out data/shifted_overcast --plants 40 --seed 7500 --noise realistic --split test \
+	  --preset randomised --appearance glaucous --lighting overcast --response shifted \
+	  --width 1280 --height 720 --distance 0.35 0.5
 # Dense all-round clouds: a photogrammetry-like fused capture of 12 views, and whole-surface samples.
 data/heldout_dense/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_dense --plants 20 --seed 7200 --noise off --split test --capture dense
@@ -123,6 +130,9 @@ results: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json
+	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json
+	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json

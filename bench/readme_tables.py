@@ -84,6 +84,7 @@ def cross_domain() -> str | None:
             ("in", ""),
             ("shift", "_shifted"),
             ("prim", "_primitives"),
+            ("over", "_overcast"),
             ("dense", "_dense"),
             ("surface", "_surface"),
         )
@@ -91,12 +92,14 @@ def cross_domain() -> str | None:
     if sets["in"] is None or sets["shift"] is None:
         return None
     head = ["Model", "In-domain mIoU", "min class IoU", "Shifted mIoU", *(f"shifted {c}" for c in CLASSES)]
-    head += ["Primitives mIoU", "min class IoU", "Dense 12-view acc.", "Surface-sample acc."]
+    head += ["Overcast mIoU", "min class IoU", "Primitives mIoU", "min class IoU"]
+    head += ["Dense 12-view acc.", "Surface-sample acc."]
     by_key = {k: {(_model_title(r)): r for r in (v or [])} for k, v in sets.items()}
     rows = []
     for title, r in by_key["in"].items():
         s = by_key["shift"].get(title)
         d, f, p = by_key["dense"].get(title), by_key["surface"].get(title), by_key["prim"].get(title)
+        o = by_key["over"].get(title)
         rows.append(
             [
                 title,
@@ -104,6 +107,8 @@ def cross_domain() -> str | None:
                 _pct(min(r["iou"].values())),
                 f"**{_pct(s['miou'])}**" if s else "–",
                 *(_pct(s["iou"].get(c)) if s else "–" for c in CLASSES),
+                f"**{_pct(o['miou'])}**" if o else "–",
+                _pct(min(o["iou"].values())) if o else "–",
                 f"**{_pct(p['miou'])}**" if p else "–",
                 _pct(min(p["iou"].values())) if p else "–",
                 _pct(d["accuracy"]) if d else "–",
@@ -114,6 +119,7 @@ def cross_domain() -> str | None:
     for title, stem in (
         ("in-domain (seed 7000)", "picking_e2e_realistic"),
         ("shifted (seed 7100)", "picking_shifted_e2e"),
+        ("overcast (seed 7500)", "picking_overcast_e2e"),
     ):
         r = _load(f"{stem}_corrected.json")
         g = _load(stem.replace("e2e", "gt") + "_corrected.json")
@@ -125,8 +131,12 @@ def cross_domain() -> str | None:
         f"\n\nPercent. In-domain: {n['in']} clouds of `data/heldout_realistic` (seed 7000, potted, single "
         f"view, randomised palette). Shifted: {n['shift']} clouds of `data/shifted_realistic` (seed 7100): "
         "the held-out variety `tall_spineless`, the held-out `glaucous` palette, `low_sun` light, the "
-        "`shifted` camera response and another camera (848 × 480, 70° HFOV, 0.6–1.2 m), none of them used in "
-        f"training or tuning. Primitives: {n['prim']} single-view clouds of another generator "
+        "`shifted` camera response and another camera (848 × 480, 70° HFOV, 0.6–1.2 m); since the random "
+        "cultivars and the wider training light came in, its plants' traits and its light lie inside the "
+        "training ranges (only the combination, palette, response and camera stay held out). Overcast: "
+        f"{n['over']} clouds of `data/shifted_overcast` (seed 7500), defined after the training ranges were "
+        "last changed: fresh random cultivars, the `glaucous` palette, an `overcast` sky outside the training "
+        "light range, the `shifted` response and a close camera (1280 × 720, 0.35–0.5 m). Primitives: {n['prim']} single-view clouds of another generator "
         "(`perception.data.synthetic_cloud`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
         "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "

@@ -59,16 +59,37 @@ def test_appearance_config_validates():
         AppearanceConfig(mottle=(0.0, 0.9))
 
 
-def test_mixed_preset_draws_training_varieties_only():
+def test_mixed_preset_draws_training_varieties_and_random_cultivars():
     names = {id(PRESETS[v]): v for v in PRESETS}
-    drawn = {names[id(preset_config("mixed", s))] for s in range(200)}
-    assert drawn == set(TRAINING_VARIETIES)
+    drawn = [names.get(id(preset_config("mixed", s)), "random") for s in range(200)]
+    assert set(drawn) == {*TRAINING_VARIETIES, "random"}
+    assert 0.35 < drawn.count("random") / len(drawn) < 0.65  # MIXED_RANDOM_FRACTION = 0.5
     assert "tall_spineless" not in TRAINING_VARIETIES
-    assert preset_config("mixed", 5) is preset_config("mixed", 5)
+    assert preset_config("mixed", 5) == preset_config("mixed", 5)
     with pytest.raises(ValueError, match="unknown plant preset"):
         preset_config("giant", 0)
     tall = generate_plant(PRESETS["tall_spineless"], 0)
     assert tall.height_m >= 1.05 and len(tall.heads) >= 5
+
+
+def test_random_cultivars_span_the_documented_envelope():
+    configs = [preset_config("randomised", s) for s in range(300)]
+    assert configs[7] == preset_config("randomised", 7) and configs[7] != configs[8]
+    heights = np.array([c.height_m for c in configs])
+    balls = np.array([c.head.fruit_ball_diameter_m for c in configs])
+    # plant height 0.3-1.5 m, fruit ball 19.5-29 mm (safflower-morphology.md): both ends are reached
+    assert heights.min() < 0.32 and heights.max() > 1.3 and heights.max() <= 1.5
+    assert balls.min() >= 0.0195 - 1e-9 and balls.max() <= 0.029 + 1e-9
+    assert balls[:, 0].min() < 0.021 and balls[:, 1].max() > 0.027
+    assert any(c.leaf.spines_high == 0 for c in configs) and any(c.leaf.spines_high >= 8 for c in configs)
+    assert any(c.head.bract_spine_m == 0 for c in configs) and any(c.head.bract_spine_m > 0 for c in configs)
+    # stem diameter grows with the height
+    stems = np.array([c.stem_base_diameter_m[0] for c in configs])
+    assert np.corrcoef(heights[:, 0], stems)[0, 1] > 0.8
+    for s in (0, 1, 2):
+        plant = generate_plant(configs[s], s)
+        assert configs[s].height_m[0] <= plant.height_m <= configs[s].height_m[1] + 1e-9
+        assert len(plant.heads) >= 1
 
 
 def test_camera_response_and_lights():

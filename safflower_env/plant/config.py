@@ -463,19 +463,107 @@ PRESETS: dict[str, PlantConfig] = {
 """Named configurations (varieties); "potted" is the default of the whole product. "tall_spineless" is held
 out for the shifted-domain test set and never used for training."""
 
-TRAINING_VARIETIES: tuple[str, ...] = ("potted", "field", "dwarf", "spiny", "branchy")
-"""The varieties that the "mixed" preset draws from (one per plant, uniformly)."""
+def _span(rng: np.random.Generator, lo: float, hi: float, width: float) -> Range:
+    """A sub-range of [lo, hi] of ``width`` times its length at a uniform position."""
+    a = float(rng.uniform(lo, hi - width * (hi - lo)))
+    return (a, a + width * (hi - lo))
 
-PRESET_CHOICES: tuple[str, ...] = (*PRESETS, "mixed")
+
+def _ispan(rng: np.random.Generator, lo: int, hi: int, width: int) -> IntRange:
+    """An integer sub-range of [lo, hi] holding ``width + 1`` values at a uniform position."""
+    a = int(rng.integers(lo, hi - width + 1))
+    return (a, a + width)
+
+
+def random_cultivar(rng: np.random.Generator) -> PlantConfig:
+    """One cultivar drawn from the envelope of documented safflower sizes (`safflower-morphology.md`).
+
+    Cultivars differ continuously, not as five presets: each call draws a height class in 0.3-1.4 m (plant
+    height 0.3-1.5 m in general) with the stem diameter (5-20 mm; field mean 15.8 mm), first-branch height
+    (~0.3-0.4 of the height) and branch reach scaling with it, 1-9 primary branches, 0-0.7 secondary-branch
+    probability, 3-30 heads, head tilt up to 20-65 degrees; fruit balls inside 19.5-29 mm (height 17.1-27.3
+    mm, following the diameter), 25-170 florets, 4-14 outer bracts of 8-34 mm (up to ~38 mm), with or
+    without yellow spines; leaves 40-160 mm x 13-50 mm, from spineless to strongly spined. The plant of a
+    seed then draws its own values inside these (narrow) ranges as usual.
+    Held-out varieties (``tall_spineless``) are named presets, never drawn here.
+
+    Args:
+        rng: source of the cultivar's traits (same state -> same config).
+
+    Returns:
+        A validated `PlantConfig` (default appearance; the dataset's appearance replaces it).
+    """
+    h = float(rng.uniform(0.33, 1.38))  # the plant's height range is 0.92-1.08 h: 0.3-1.49 m
+    size = (h - 0.33) / 1.05  # 0 (dwarf) .. 1 (tallest)
+    stem_d = 0.005 + 0.013 * size + float(rng.uniform(0.0, 0.003))
+    ball = _span(rng, 0.0195, 0.029, 0.45)
+    ball_h = (max(0.0171, ball[0] * 0.85), min(0.0273, max(ball[1] * 0.95, ball[0] * 0.85 + 0.002)))
+    bract_lo = float(rng.uniform(0.008, 0.026))
+    bract_spine = 0.0 if rng.random() < 0.3 else float(rng.uniform(0.001, 0.003))
+    spines_high = 0 if rng.random() < 0.25 else int(rng.integers(2, 11))
+    leaf_len = _span(rng, 0.04, 0.16, 0.45)
+    leaf_w = _span(rng, 0.013, 0.05, 0.5)
+    first = h * float(rng.uniform(0.28, 0.42))
+    branches = _ispan(rng, 1, 9, int(rng.integers(1, 4)))
+    heads = int(rng.integers(3, 31))
+    return PlantConfig(
+        height_m=(0.92 * h, 1.08 * h),
+        stem_base_diameter_m=(0.85 * stem_d, 1.1 * stem_d),
+        primary_branches=branches,
+        first_branch_height_m=(0.85 * first, 1.1 * first),
+        top_branch_fraction=float(rng.uniform(0.78, 0.9)),
+        branch_angle_rad=_span(rng, 20 * _DEG, 50 * _DEG, 0.5),
+        branch_reach_m=(0.05 + 0.08 * size, 0.1 + 0.2 * size),
+        branch_top_fraction=(float(rng.uniform(0.7, 0.8)), float(rng.uniform(0.9, 0.98))),
+        secondary_branch_prob=float(rng.uniform(0.0, 0.7)) * size,
+        heads_per_branch=(1, int(rng.integers(1, 4))),
+        max_heads=heads,
+        min_head_separation_m=float(rng.uniform(0.055, 0.08)),
+        max_head_tilt_rad=float(rng.uniform(20, 65)) * _DEG,
+        head=HeadConfig(
+            fruit_ball_diameter_m=ball,
+            fruit_ball_height_m=ball_h,
+            floret_count=_ispan(rng, 25, 170, int(rng.integers(20, 60))),
+            floret_rings=int(rng.integers(4, 7)),
+            bract_count=_ispan(rng, 4, 14, int(rng.integers(2, 5))),
+            bract_length_m=(bract_lo, bract_lo + float(rng.uniform(0.004, 0.008))),
+            bract_spine_m=bract_spine,
+            peduncle_length_m=_span(rng, 0.015, 0.1, 0.4),
+        ),
+        leaf=LeafConfig(
+            length_m=leaf_len,
+            width_m=leaf_w,
+            stem_leaves=_ispan(rng, 6, 18, int(rng.integers(3, 6))),
+            branch_leaves=(1, int(rng.integers(1, 4))),
+            spines_low=min(spines_high, int(rng.integers(0, 4))),
+            spines_high=spines_high,
+        ),
+    )
+
+
+TRAINING_VARIETIES: tuple[str, ...] = ("potted", "field", "dwarf", "spiny", "branchy")
+"""The named varieties that the "mixed" preset draws from (besides random cultivars)."""
+
+MIXED_RANDOM_FRACTION = 0.5
+"""Share of the "mixed" preset's plants that are a `random_cultivar`; the rest is a training variety."""
+
+PRESET_CHOICES: tuple[str, ...] = (*PRESETS, "randomised", "mixed")
 
 
 def preset_config(name: str, seed: int) -> PlantConfig:
-    """The `PlantConfig` of preset `name` for the plant of `seed` ("mixed": a training variety per seed)."""
+    """The `PlantConfig` of preset `name` for the plant of `seed`.
+
+    "randomised": a `random_cultivar` drawn from the seed; "mixed" (training): a random cultivar for a share
+    `MIXED_RANDOM_FRACTION` of the seeds, else one of `TRAINING_VARIETIES` (uniformly). Both use their own
+    random stream of the seed, so the plant's other draws do not change.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A51]))
     if name == "mixed":
-        pick = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A51])).integers(
-            len(TRAINING_VARIETIES)
-        )
-        name = TRAINING_VARIETIES[int(pick)]
+        if rng.random() < MIXED_RANDOM_FRACTION:
+            return random_cultivar(rng)
+        name = TRAINING_VARIETIES[int(rng.integers(len(TRAINING_VARIETIES)))]
+    elif name == "randomised":
+        return random_cultivar(rng)
     if name not in PRESETS:
         raise ValueError(f"unknown plant preset {name!r}; valid presets: {', '.join(PRESET_CHOICES)}")
     return PRESETS[name]

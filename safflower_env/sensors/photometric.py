@@ -7,8 +7,8 @@ lights, the ambient headlight, specular highlights); `CameraResponseConfig` rang
 `CameraResponse` per capture (`sample_response`) that `apply_response` applies to the rendered RGB images
 before back-projection (`safflower_env.sensors.capture.capture_cloud`). Depth and labels never change.
 
-Named settings: `LIGHTINGS` ("fixed": the scene's own lights, "randomised": the training range, "low_sun":
-the held-out shifted-domain light) and `RESPONSES` ("ideal", "randomised", "shifted").
+Named settings: `LIGHTINGS` ("fixed": the scene's own lights, "randomised": the training range, "low_sun"
+and "overcast": held-out shifted-domain lights) and `RESPONSES` ("ideal", "randomised", "shifted").
 """
 
 from __future__ import annotations
@@ -49,13 +49,13 @@ class LightingConfig:
         warmth: colour temperature, 0 = cool (overcast, bluish) .. 1 = warm (low sun).
     """
 
-    sun_elevation_deg: Range = (25.0, 90.0)
+    sun_elevation_deg: Range = (8.0, 90.0)
     sun_intensity: Range = (0.35, 1.0)
     fill_intensity: Range = (0.0, 0.45)
     ambient: Range = (0.1, 0.45)
     headlight: Range = (0.1, 0.45)
-    specular: Range = (0.0, 0.4)
-    warmth: Range = (0.15, 0.85)
+    specular: Range = (0.0, 0.5)
+    warmth: Range = (0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -100,6 +100,17 @@ LIGHTINGS: dict[str, LightingConfig | None] = {
         headlight=(0.1, 0.2),
         specular=(0.3, 0.6),
         warmth=(0.85, 1.0),
+    ),
+    # Held out (second shifted set, made after the training ranges were last changed): a flat, bluish
+    # overcast sky, far more ambient light than the training range allows and almost no direct sun.
+    "overcast": LightingConfig(
+        sun_elevation_deg=(60.0, 90.0),
+        sun_intensity=(0.05, 0.2),
+        fill_intensity=(0.3, 0.5),
+        ambient=(0.55, 0.7),
+        headlight=(0.05, 0.15),
+        specular=(0.0, 0.05),
+        warmth=(0.0, 0.1),
     ),
 }
 RESPONSES: dict[str, CameraResponseConfig | None] = {
