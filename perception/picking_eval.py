@@ -1,9 +1,11 @@
 """`safflower eval-picking`: offline evaluation of picking points on a labelled dataset split.
 
-For every cloud `DIR/<split>/NNNNN.npz` (keys as in docs/ARCHITECTURE.md "Labelled cloud") the labels come
-either from the file (`--gt-labels`, isolates the geometric rule) or from a segmentation network
-(`--weights W`, end to end), `perception.picking.find_picking_points` gives the predicted points, and they are
-matched to the ground-truth picking points of the cloud.
+For every cloud `DIR/<split>/NNNNN.npz` (keys as in docs/ARCHITECTURE.md "Labelled cloud") the env's own
+perception call, `perception.pipeline.perceive`, runs: the radius outlier filter (`perception.preprocess`,
+the env's settings), labels either from the file (`--gt-labels`, isolates the geometric rule) or from a
+segmentation network (`--weights W`, end to end), then `perception.picking.find_picking_points` with the
+centres of all the cloud's cameras; the predicted points are matched to the ground-truth picking points of
+the cloud. So the end-to-end figures measure exactly the path of `SafflowerPick-v0`'s perception targets.
 
 Definitions (also written into the JSON under "definitions"):
 - visible head: at least `--min-visible-points` (20) filament AND fruit-ball points carry its instance id;
@@ -13,13 +15,16 @@ Definitions (also written into the JSON under "definitions"):
   distance; a pair counts only within `--gate-mm` (20 mm).
 - success_rate = harvestable visible heads whose matched prediction lies within `--tolerance-mm` / n_gt;
   `success_rate_at` the same at 3, 5 and 10 mm. Error statistics are over matched harvestable heads.
-- false_picks: usable predictions matched to no head. A prediction on a NON-harvestable head (e.g. a
-  decayed one) is not a false pick: the rule has no stage information; such picks are counted in
-  `picks_on_non_harvestable` (a stage classifier would have to reject them). Picks on heads below the
-  visibility threshold are counted in `picks_on_barely_visible`.
+- false_picks: usable predictions matched to no head; false_pick_rate = false_picks / n_pred. A prediction
+  on a NON-harvestable head (e.g. a decayed one) is not a false pick: the rule has no stage information;
+  such picks are counted in `picks_on_non_harvestable` (a stage classifier would have to reject them).
+  Picks on heads below the visibility threshold are counted in `picks_on_barely_visible`.
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
 - view point: the centres of the cameras of a cloud (`camera_poses` (C, 4, 4): one camera, or C fused) are
   passed to the rule (`--no-view-point` turns it off); only the corrected variant uses them.
+- preprocessing: the radius outlier filter runs before labelling and picking, as in the env; the rule and
+  the saved labels see the cleaned cloud (saved `labels` are -1 on removed points). The network's point
+  sampling of cloud i draws from `np.random.default_rng([--seed, i])`.
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
+from perception.picking import VARIANTS, PickingConfig, PickResult
+from perception.pipeline import perceive
 from perception.validate import check_labels, check_points, read_npz
 from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 
@@ -78,6 +84,8 @@ class CloudRecord:
         pred_match: (P,) int64 head row matched to each usable prediction, -1 if none.
         view_point_used: whether the camera centre(s) were passed to the picking rule.
         present: (K,) bool, the head has at least one filament or fruit-ball point in the cloud.
+        kept_index: (M,) int64 rows of the file's cloud that survived the outlier filter (`points` are them).
+        n_input: number of points in the file's cloud.
     """
 
     name: str
@@ -94,6 +102,8 @@ class CloudRecord:
     pred_match: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     view_point_used: bool = False
     present: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    kept_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    n_input: int = 0
 
     @property
     def usable(self) -> list[PickResult]:
@@ -185,6 +195,16 @@ def match_points(pred: np.ndarray, gt: np.ndarray, gate_m: float) -> tuple[np.nd
 # ---------------------------------------------------------------------------------------------- eval
 
 
+class _LabelFnSegmenter:
+    """A `label_fn` (points -> labels) with the `predict(points, rng=...)` interface `perceive` calls."""
+
+    def __init__(self, label_fn: LabelFn) -> None:
+        self._fn = label_fn
+
+    def predict(self, points: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        return np.asarray(self._fn(points), dtype=np.int64)
+
+
 def evaluate_clouds(
     files: Sequence[Path],
     cfg: PickingConfig,
@@ -192,44 +212,59 @@ def evaluate_clouds(
     gate_mm: float = 20.0,
     min_visible_points: int = 20,
     use_view_point: bool = True,
+    *,
+    segmenter: object | None = None,
+    seed: int = 0,
 ) -> list[CloudRecord]:
-    """Pick and match every cloud.
+    """Perceive (`perception.pipeline.perceive`: outlier filter, labels, rule), then match every cloud.
 
     Args:
         files: dataset `.npz` paths.
         cfg: picking configuration.
-        label_fn: (M, 6) points -> (M,) labels; None uses the file's ground-truth labels.
+        label_fn: (K, 6) cleaned points -> (K,) labels; None (and no `segmenter`) uses the file's
+            ground-truth labels.
         gate_mm: matching gate, millimetres.
         min_visible_points: see `visible_heads`.
-        use_view_point: pass the camera centre(s) of the cloud (`camera_poses` (C, 4, 4)) to the picking
-            rule as `view_point`, (3,) for one camera, (C, 3) for C fused (only the corrected rule uses it).
+        use_view_point: pass the centres of all the cloud's cameras (`camera_poses` (C, 4, 4)) to the picking
+            rule, (1, 3) for one camera, (C, 3) for C fused (only the corrected rule uses them).
+        segmenter: an object with `predict(points, rng=...)` (a `perception.segment.Segmenter`); overrides
+            `label_fn`.
+        seed: cloud i's preprocessing and network sampling draw from `np.random.default_rng([seed, i])`.
 
     Returns:
         One `CloudRecord` per file, in order.
     """
+    if segmenter is None and label_fn is not None:
+        segmenter = _LabelFnSegmenter(label_fn)
     records = []
-    for path in files:
+    for i, path in enumerate(files):
         data = _load(path)
         points = np.asarray(data["points"], dtype=np.float32)
-        if label_fn is None:
-            if "labels" not in data:
-                raise ValueError(f"{path}: no 'labels' array for --gt-labels")
-            labels = np.asarray(data["labels"], dtype=np.int64)
-        else:
-            labels = np.asarray(label_fn(points), dtype=np.int64)
-        gt_labels = np.asarray(data.get("labels", labels), dtype=np.int64)
-        view_point = None
+        if segmenter is None and "labels" not in data:
+            raise ValueError(f"{path}: no 'labels' array for --gt-labels")
         poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
-        if use_view_point and len(poses) >= 1:
-            view_point = poses[0, :3, 3] if len(poses) == 1 else poses[:, :3, 3]
-        results = find_picking_points(points, labels, cfg, view_point=view_point)
+        views = poses[:, :3, 3] if use_view_point and len(poses) >= 1 else None
+        seen = perceive(
+            points,
+            segmenter,
+            labels=data.get("labels") if segmenter is None else None,
+            view_points=views,
+            picking_config=cfg,
+            rng=np.random.default_rng([seed, i]),
+        )
+        if seen.failure:
+            logger.warning("%s: %s", path.name, seen.failure)
+        results = seen.picks
+        full = np.full(len(points), -1, np.int64)  # labels per input row, -1 where the filter removed it
+        full[seen.kept_index] = seen.labels
+        gt_labels = np.asarray(data["labels"], dtype=np.int64) if "labels" in data else full
         gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
         k = len(gt)
         axes = (
             np.asarray(data["axes"], dtype=np.float64).reshape(-1, 3) if "axes" in data else np.zeros((k, 3))
         )
         visible, n_f, n_b = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
-        usable = [r for r in results if r.ok]
+        usable = seen.usable
         pred = np.array([r.point for r in usable]).reshape(-1, 3)
         vis_rows = np.flatnonzero(n_f + n_b > 0)  # matched against every head seen at all
         gm, pm = match_points(pred, gt[vis_rows], gate_mm / 1000.0)
@@ -245,8 +280,8 @@ def evaluate_clouds(
         records.append(
             CloudRecord(
                 name=path.stem,
-                points=points,
-                labels=labels,
+                points=seen.points,
+                labels=seen.labels,
                 results=results,
                 gt_points=gt,
                 gt_axes=axes,
@@ -256,8 +291,10 @@ def evaluate_clouds(
                 match=match,
                 error=error,
                 pred_match=np.asarray(pred_match, dtype=np.int64),
-                view_point_used=view_point is not None,
+                view_point_used=views is not None,
                 present=present,
+                kept_index=seen.kept_index,
+                n_input=len(points),
             )
         )
         logger.debug(
@@ -345,6 +382,7 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
         "n_clouds_with_view_point": int(sum(r.view_point_used for r in records)),
         "n_pred": int(n_pred),
         "false_picks": int(false_picks),
+        "false_pick_rate": _none_if_nan(false_picks / n_pred) if n_pred else None,
         "picks_on_non_harvestable": int(on_non_harvestable),
         "picks_on_barely_visible": int(on_barely_visible),
         "not_visible": int(sum(int((r.harvestable & ~r.visible).sum()) for r in records)),
@@ -376,9 +414,12 @@ def _save_predictions(folder: Path, records: Sequence[CloudRecord]) -> None:
         matched = np.array(
             [r.pred_match[usable_index[i]] if x.ok else -1 for i, x in enumerate(res)], dtype=np.int64
         ).reshape(-1)
+        labels = np.full(r.n_input, -1, np.int64)  # per input row; -1: removed by the outlier filter
+        labels[r.kept_index] = r.labels
         np.savez_compressed(
             folder / f"{r.name}.npz",
-            labels=r.labels,
+            labels=labels,
+            kept_index=r.kept_index,
             picking_points=np.array([x.point for x in r.usable]).reshape(-1, 3),
             axes=np.array([x.axis for x in r.usable]).reshape(-1, 3),
             confidence=np.array([x.confidence for x in r.usable], dtype=np.float64),
@@ -484,7 +525,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the segmenter's point sampling")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the preprocessing and the segmenter's point sampling"
+    )
     parser.add_argument(
         "--no-view-point",
         action="store_true",
@@ -492,7 +535,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _segmenter_labels(weights: str, rng: np.random.Generator) -> LabelFn:
+def _segmenter(weights: str) -> object:
     try:
         from perception.segment import Segmenter  # lazy: torch is heavy
     except ImportError as exc:
@@ -500,8 +543,7 @@ def _segmenter_labels(weights: str, rng: np.random.Generator) -> LabelFn:
             f"--weights needs perception.segment.Segmenter, which cannot be imported ({exc}); "
             "use --gt-labels to evaluate the picking rule alone"
         ) from None
-    seg = Segmenter.from_weights(weights)
-    return lambda points: seg.predict(points, rng=rng)
+    return Segmenter.from_weights(weights)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -517,10 +559,17 @@ def run(args: argparse.Namespace) -> int:
         if args.max_clouds < 1:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
-    label_fn = None if args.gt_labels else _segmenter_labels(args.weights, np.random.default_rng(args.seed))
+    segmenter = None if args.gt_labels else _segmenter(args.weights)
     cfg = PickingConfig(variant=args.variant)
     records = evaluate_clouds(
-        files, cfg, label_fn, args.gate_mm, args.min_visible_points, use_view_point=not args.no_view_point
+        files,
+        cfg,
+        None,
+        args.gate_mm,
+        args.min_visible_points,
+        use_view_point=not args.no_view_point,
+        segmenter=segmenter,
+        seed=args.seed,
     )
     summary = summarise(records, args.tolerance_mm)
     summary = {

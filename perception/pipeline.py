@@ -3,7 +3,10 @@
 `perceive(points, segmenter, view_points=...)` runs the paper's pipeline on one cloud (numpy, no MuJoCo):
 radius outlier removal (`perception.preprocess`; the network samples its own N points), organ labels from a
 `Segmenter` (or the given true labels), then `find_picking_points` with the corrected rule by default. It
-returns a `Perception` with every intermediate and the seconds each stage took.
+returns a `Perception` with every intermediate and the seconds each stage took. It is the one wiring of the
+pipeline: the env (`SafflowerPickEnv`, perception targets), `safflower eval-picking`, `safflower segment` and
+the demo all call it, so the end-to-end picking figures measure exactly the env's path. Pass the centres of
+ALL cameras of a fused cloud as `view_points` ((C, 3)); one camera's centre as (3,) or (1, 3).
 
 `safflower segment CLOUD --out DIR` does the same for a user's file (PLY, PCD, XYZ/TXT through Open3D or
 `safflower_env.plant.load_cloud`) and writes a labelled PLY (opens in CloudCompare / MeshLab), the picking
@@ -43,8 +46,12 @@ class Perception:
         points: (K, 6) float32, the cleaned cloud (xyz metres + rgb) the rule worked on.
         labels: (K,) int64 organ class per point (predicted, or the true labels given).
         kept_index: (K,) int64 rows of the input that survived the outlier filter.
-        picks: one `PickResult` per head, usable ones first.
-        seconds: stage name -> wall seconds ("preprocessing", "network", "picking").
+        picks: one `PickResult` per head, usable ones first (by decreasing confidence).
+        seconds: stage name -> wall seconds ("preprocessing", "network", "picking"; a stage that did not
+            run is absent).
+        view_points: (C, 3) float64 camera centres given to the rule (None: none given).
+        failure: why no stage after preprocessing ran (e.g. the outlier filter removed every point), else
+            None. Then `points` is empty and `picks` is [].
     """
 
     points: np.ndarray
@@ -52,6 +59,37 @@ class Perception:
     kept_index: np.ndarray
     picks: list[PickResult]
     seconds: dict[str, float] = field(default_factory=dict)
+    view_points: np.ndarray | None = None
+    failure: str | None = None
+
+    @property
+    def usable(self) -> list[PickResult]:
+        """The picks with a usable picking point (`ok`), most confident first."""
+        return [p for p in self.picks if p.ok]
+
+    @property
+    def reasons(self) -> list[str]:
+        """Why heads gave no usable point: the distinct reasons of the other picks and `failure`, sorted."""
+        out = {str(p.reason) for p in self.picks if not p.ok}
+        return sorted(out | ({self.failure} if self.failure else set()))
+
+    @property
+    def stages(self) -> list[str | None]:
+        """Per pick, the perceived growth stage when the picking result carries one (`stage`), else None.
+
+        The shipped rule estimates no stage yet, so this is all None today; consumers (the env's target
+        choice) skip a pick whose perceived stage is not harvestable once a rule provides it.
+        """
+        return [getattr(p, "stage", None) for p in self.picks]
+
+    @property
+    def reason(self) -> str | None:
+        """None when at least one pick is usable, else one line saying why not."""
+        if self.usable:
+            return None
+        if self.failure:
+            return self.failure
+        return "perception found no picking point: " + (", ".join(self.reasons) or "no head found")
 
 
 def perceive(
@@ -61,6 +99,7 @@ def perceive(
     labels: np.ndarray | None = None,
     view_points: np.ndarray | None = None,
     variant: str = "corrected",
+    picking_config: PickingConfig | None = None,
     preprocess_config: PreprocessConfig | None = None,
     rng: np.random.Generator | None = None,
 ) -> Perception:
@@ -68,32 +107,53 @@ def perceive(
 
     Args:
         points: (M, 6) xyz metres + rgb 0..1.
-        segmenter: a `perception.segment.Segmenter`; None uses `labels` (true labels, for scoring only).
-        labels: (M,) true class ids, required when `segmenter` is None.
-        view_points: (3,) camera centre of a one-camera cloud or (C, 3) centres of a fused one, metres.
-        variant: picking rule, "corrected" (default) or "paper".
+        segmenter: an object with `predict(points (K, 6), rng=...) -> (K,) labels` (a
+            `perception.segment.Segmenter`); None uses `labels` (true labels, for scoring only).
+        labels: (M,) true class ids, required when `segmenter` is None (ignored otherwise).
+        view_points: (3,) camera centre of a one-camera cloud or (C, 3) centres of ALL cameras of a fused one,
+            metres, in the cloud's frame (only the corrected rule uses them).
+        variant: picking rule, "corrected" (default) or "paper"; ignored when `picking_config` is given.
+        picking_config: the full picking configuration (default `PickingConfig(variant=variant)`).
         preprocess_config: outlier filter settings (default: the env's, random network sampling).
         rng: randomness of the preprocessing and the network's point sampling (None: seed 0).
+
+    Returns:
+        The `Perception`. When the outlier filter keeps no point, no exception: an empty result whose
+        `failure` says so (the env then falls back; `safflower segment` reports it as an error).
+
+    Raises:
+        ValueError: an invalid cloud (shape, non-finite rows, colours), labels or view points.
     """
     pts = check_points(points, "points")
     if segmenter is None and labels is None:
         raise ValueError("perceive needs a segmenter or the true labels")
+    true_labels = check_labels(labels, len(pts), "labels") if segmenter is None else None
+    cfg = picking_config if picking_config is not None else PickingConfig(variant=variant)
+    views = None if view_points is None else np.asarray(view_points, dtype=np.float64).reshape(-1, 3)
     rng = np.random.default_rng(0) if rng is None else rng
     seconds: dict[str, float] = {}
     t = time.perf_counter()
-    pre = preprocess(pts, preprocess_config or PreprocessConfig(sampling="random"), rng=rng)
-    dense = np.asarray(pts, dtype=np.float32)[pre.kept_index]
+    try:
+        pre = preprocess(pts, preprocess_config or PreprocessConfig(sampling="random"), rng=rng)
+    except ValueError as err:
+        seconds["preprocessing"] = time.perf_counter() - t
+        empty = np.zeros((0, 6), np.float32)
+        none = np.zeros(0, np.int64)
+        return Perception(empty, none, none, [], seconds, views, f"preprocessing failed: {err}")
+    kept = np.asarray(pre.kept_index, dtype=np.int64)
+    dense = np.asarray(pts, dtype=np.float32)[kept]
     seconds["preprocessing"] = time.perf_counter() - t
     t = time.perf_counter()
-    if segmenter is None:
-        lab = check_labels(labels, len(pts), "labels")[pre.kept_index]
+    if true_labels is not None:
+        lab = np.asarray(true_labels, dtype=np.int64)[kept]
     else:
-        lab = segmenter.predict(dense, rng=rng)  # type: ignore[attr-defined]
+        lab = np.asarray(segmenter.predict(dense, rng=rng), dtype=np.int64)  # type: ignore[attr-defined]
     seconds["network"] = time.perf_counter() - t
     t = time.perf_counter()
-    picks = find_picking_points(dense[:, :3], lab, PickingConfig(variant=variant), view_point=view_points)
+    view = None if views is None else (views[0] if len(views) == 1 else views)
+    picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
     seconds["picking"] = time.perf_counter() - t
-    return Perception(dense, lab, np.asarray(pre.kept_index, dtype=np.int64), picks, seconds)
+    return Perception(dense, lab, kept, picks, seconds, views)
 
 
 def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:
@@ -293,6 +353,8 @@ def run(args: argparse.Namespace) -> int:
     segmenter = Segmenter.from_weights(args.weights)
     result = perceive(points, segmenter, view_points=viewpoint, variant=args.variant,
                       rng=np.random.default_rng(args.seed))  # fmt: skip
+    if result.failure:
+        raise ValueError(f"{args.cloud}: {result.failure}")
     meta = {"cloud": str(args.cloud), "units": units, "weights": str(args.weights), "variant": args.variant,
             "camera": None if viewpoint is None else [float(v) for v in viewpoint]}  # fmt: skip
     write_outputs(out, result, meta)

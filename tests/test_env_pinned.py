@@ -28,9 +28,18 @@ CASES: dict[str, dict] = {
 }
 PINNED: dict[str, tuple[str, tuple[float, ...]]] = {
     # case: (sha256 of the episodes, (first target x, y, z of seed 0, return of seed 0) rounded to 1e-9)
-    'goal_sparse': ('a5eb9acd174a0e51cbc839e86099168f0ada3c91255328c67ce957f70a70fe66', (0.109607675, 0.038271403, 0.622323783, -25.0)),
-    'state_dense': ('4984b4c3088f8b9e1555aa3503e23cb5690de41a01ec90bb758b2f0a148c608b', (0.109607675, 0.038271403, 0.622323783, -7.913885778)),
-    'state_wind_home': ('bd85b912e073f853a265cc5fbbad3e2ee8f4aa6d89f2a4e527a08dae9429bf14', (0.109607675, 0.038271403, 0.622323783, -7.634498895)),
+    "goal_sparse": (
+        "a5eb9acd174a0e51cbc839e86099168f0ada3c91255328c67ce957f70a70fe66",
+        (0.109607675, 0.038271403, 0.622323783, -25.0),
+    ),
+    "state_dense": (
+        "4984b4c3088f8b9e1555aa3503e23cb5690de41a01ec90bb758b2f0a148c608b",
+        (0.109607675, 0.038271403, 0.622323783, -7.913885778),
+    ),
+    "state_wind_home": (
+        "bd85b912e073f853a265cc5fbbad3e2ee8f4aa6d89f2a4e527a08dae9429bf14",
+        (0.109607675, 0.038271403, 0.622323783, -7.634498895),
+    ),
 }
 
 
