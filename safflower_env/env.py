@@ -40,7 +40,13 @@ JOINT_SPEED_BOUND = 30.0
 WORKSPACE_BOUND_M = 5.0
 """Observation bound of world positions, metres (the scene fits in +-2 m)."""
 MATCH_RADIUS_M = 0.03
-"""A perceived picking point counts for a head when it lies within 3 cm of the head's true picking point."""
+"""Scoring only: a perceived picking point belongs to a head when it lies within 3 cm of the head's true
+picking point; a perception target farther than this from every harvestable head is a `false_pick`."""
+MIN_PICK_CONFIDENCE = 0.25
+"""Perception targets: the least `PickResult.confidence` of a pick the env may target. The rule's confidence
+is >= 0.2 for any pick whose fruit ball has the expected size (0.4 for a ball seen as a ball); a pick below
+0.25 has a ball far outside the expected size range or barely any points. Set from the confidence formula
+(`perception.picking`), not tuned on any evaluation set."""
 _BAD_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
@@ -145,9 +151,30 @@ class _BoundedBox(spaces.Box):
         return self.np_random.uniform(lo, hi, self.shape).astype(self.dtype)
 
 
+@dataclass(frozen=True)
+class TrueHead:
+    """A head of the target plant as the ground truth knows it (for scoring only).
+
+    Attributes:
+        head: head id (`Head.id`) in plant 0.
+        site_id, body_id: MuJoCo ids of its picking-point site and head body.
+        point: (3,) world picking point at rest, metres; axis: (3,) unit head axis.
+        harvestable: whether its stage is harvestable (`Head.harvestable`).
+    """
+
+    head: int
+    site_id: int
+    body_id: int
+    point: np.ndarray
+    axis: np.ndarray
+    harvestable: bool
+
+
 @dataclass
 class ReachableHead:
-    """A harvestable, IK-reachable head of the target plant.
+    """A harvestable, IK-reachable head of the target plant (the oracle's candidates), or the episode's
+    scored head (`_cand`): for a perception target, the harvestable head nearest the perceived point, with
+    the IK solution and orientation of the perceived target in `q_reach` / `hold_quat`.
 
     Attributes:
         head: head id (`Head.id`) in plant 0.
@@ -183,7 +210,8 @@ class BankEntry:
             arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of an
             arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s; candidates:
             its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
-            swayed by wind; build_s: seconds per build stage.
+            swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
+            (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them).
     """
 
     index: int
@@ -210,6 +238,7 @@ class BankEntry:
     build_s: dict[str, float] = field(default_factory=dict)
     crop: Any = None
     frames: Any = None
+    true_heads: list[TrueHead] = field(default_factory=list)
 
 
 class SafflowerPickEnv(gym.Env, EzPickle):
@@ -220,8 +249,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     UR5e-class arm whose tool is a compact opposed-blade cutter (`assets/arms/ur5e_cutter`). At reset one
     harvestable head that the arm can reach is the target. Its picking point (the centre of the filament /
     fruit-ball junction, where the paper cuts) comes from the ground truth ("oracle") or from the paper's
-    perception pipeline: sensor cameras -> depth noise -> preprocessing -> PointSafNet segmentation ->
-    centroid + OBB picking rule ("perception"). The agent moves the cutting point (site `arm/tcp`) to the
+    perception pipeline: sensor cameras -> depth noise -> `perception.pipeline.perceive` (preprocessing ->
+    PointSafNet segmentation -> centroid + OBB picking rule; the call `safflower eval-picking` measures)
+    ("perception"). The agent moves the cutting point (site `arm/tcp`) to the
     target without damaging the flower (filament contacts) or hitting stems and leaves.
 
     ## Action Space
@@ -288,10 +318,20 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     plant colliders stays within `tolerance` (the cutter fits around the head); `reachability="kinematic"`:
     the IK alone (2 mm).
     Plants without a reachable head are replaced when the bank is built (`reachability()` counts them).
-    With `target_source="perception"` the sensor cameras render once and the perceived picking point nearest
-    a reachable head (within 3 cm of its true point, and itself reachable) is the target. When perception
-    finds none, the documented fallback applies: the oracle target, with `info["perception_fallback"] =
-    True` and the reason in `info["perception_reason"]`.
+    With `target_source="perception"` the sensor cameras render once (the plant at rest) and the target is
+    chosen among the perceived picks with what a robot knows, never the ground truth: a usable pick
+    (`ok`) with `confidence >= MIN_PICK_CONFIDENCE` (0.25), of a harvestable perceived stage when the picking
+    rule estimates one (the shipped rule does not: picks on decayed heads are possible), whose point the IK
+    reaches with the blades turned to the perceived axis (else the home orientation); among several, the
+    order is drawn with `np_random`. The ground truth only scores the episode: the scored head is the
+    harvestable head whose true picking point is nearest the target (`info["head"]`), `true_distance` and
+    `harvest_success` are measured to it, and `info["false_pick"]` is set when the target lies more than
+    `MATCH_RADIUS_M` (3 cm) from every harvestable head's true picking point (a pick on a leaf, between two
+    heads, or on a decayed head: `info["false_pick_on_non_harvestable"]`). The reward and `distance` always
+    use the perceived target. Only `reset(options={"head": i})` lets the truth steer the choice: the
+    eligible pick nearest head i's true point, within 3 cm. When perception finds no eligible, reachable
+    pick, the documented fallback applies: the oracle target, with `info["perception_fallback"] = True`
+    and the reason in `info["perception_reason"]`.
 
     ## Episode End
     Terminated on success (d <= `tolerance`) when `terminate_on_success` (default True). Truncated after 100
@@ -300,14 +340,17 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     the home pose, never an exception.
 
     ## Info
-    `is_success`, `distance` (m, TCP to target), `true_distance` (m, TCP to the true picking point),
-    `harvest_success` (true distance <= tolerance), `perception_error` (m, target vs true point; 0 for the
-    oracle), `contacts` (arm contact points per organ at the end of the step: `filament`, `fruit_ball`,
-    `stem`, `leaf`, and `target_filament`, the filament contacts on the target head itself; the rest
-    brush neighbouring heads), `target_source` (the source actually used), `perception_fallback`,
-    `perception_reason`, `head`, `bank_index`, `tool_quat` (the TCP orientation `ee_delta` holds this episode,
-    a tuple w, x, y, z), `reward_terms`, `physics_unstable`; reset's info adds `reset_time_s` (seconds per
-    stage).
+    `is_success`, `distance` (m, TCP to target), `true_distance` (m, TCP to the true picking point of the
+    scored head), `harvest_success` (true distance <= tolerance), `perception_error` (m, target vs that true
+    point; 0 for the oracle), `false_pick` (the perception target lies within 3 cm of no harvestable head;
+    False for the oracle), `false_pick_on_non_harvestable` (a false pick within 3 cm of a non-harvestable
+    head), `pick_confidence` (the chosen pick's confidence; None for the oracle), `contacts` (arm contact
+    points per organ at the end of the step: `filament`, `fruit_ball`, `stem`, `leaf`, and
+    `target_filament`, the filament contacts on the target head itself; the rest brush neighbouring heads),
+    `target_source` (the source actually used), `perception_fallback`, `perception_reason`, `head` (the
+    target head; for perception targets the scored head), `bank_index`, `tool_quat` (the TCP orientation
+    `ee_delta` holds this episode, a tuple w, x, y, z), `reward_terms`, `physics_unstable`; reset's info adds
+    `reset_time_s` (seconds per stage: `render`, `cloud`, `preprocessing`, `network`, `picking`, ...).
 
     ## Arguments
     Every field of `safflower_env.env_config.EnvConfig` is a keyword argument, e.g.
@@ -315,10 +358,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     invalid values raise `ValueError` listing the valid ones. The physics timestep is
     `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped spring hinges
     swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
-    `render_mode="human"` is declared only where a display exists.
+    `render_mode="human"` is declared only where a display exists. `env.unwrapped.last_perception` holds
+    the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
+    same perception on a bank scene without touching the episode (the demo's figure).
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version. Perception targets are chosen without the ground truth (they were kept only
+      within 3 cm of a true head's picking point before; the `false_pick` info keys came with the change),
+      and the env passes every camera centre of a fused cloud to the picking rule (it passed none with
+      more than one camera). Oracle observations, rewards and episodes are unchanged (pinned by
+      `tests/test_env_pinned.py`).
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
@@ -426,8 +475,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """Sensor renderers (`RendererCache`), created on first use."""
         self._render_cache: Any = None
         """The `render()` renderer (`RendererCache(sensor=False)`, one scene at a time)."""
-        self.last_perception: dict[str, Any] | None = None
-        """After a perception reset: the cleaned cloud `points` (M, 6), its `labels` (M,) and the `picks`."""
+        self.last_perception: Any = None
+        """After a perception reset: its `perception.pipeline.Perception` (the cleaned cloud `points` (M, 6),
+        `labels` (M,), `picks`, `seconds`, `view_points`), None before or when the cloud was too small."""
         self._viewer: Any = None
         self._viewer_model: Any = None
         self._target = np.zeros(3)
@@ -534,16 +584,18 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
         heads = list(scene.plants[_TARGET_PLANT].heads)
         candidates: list[ReachableHead] = []
+        true_heads: list[TrueHead] = []
         n_harv = n_kin_fail = 0
         scratch = mujoco.MjData(model) if cfg.reachability == "physical" else None
         for h in heads:
-            if not h.harvestable:
-                continue
-            n_harv += 1
             sid = int(scene.head_sites[(_TARGET_PLANT, h.id)])
             bid = int(scene.head_bodies[(_TARGET_PLANT, h.id)])
             point = data.site_xpos[sid].copy()
             axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
+            true_heads.append(TrueHead(h.id, sid, bid, point.copy(), axis.copy(), bool(h.harvestable)))
+            if not h.harvestable:
+                continue
+            n_harv += 1
             # The blade-aligned orientation first (tool_orientation="head"), else the home orientation.
             quats = [(hold_quat, False)]
             if cfg.tool_orientation == "head":
@@ -585,6 +637,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             n_harvestable=n_harv,
             n_kinematic=n_harv - n_kin_fail,
             wind_bodies=wind_bodies,
+            true_heads=true_heads,
         )
 
     def _holds_at(
@@ -726,17 +779,22 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         d.ctrl[entry.act] = q
         mujoco.mj_forward(m, d)
         q_cmd, p_des = q.copy(), d.site_xpos[entry.tcp_site].copy()
-        cand = wanted or entry.candidates[int(self.np_random.integers(len(entry.candidates)))]
         source, fallback, reason = "oracle", False, None
-        target, axis, hold_quat = cand.point.copy(), cand.axis.copy(), cand.hold_quat
+        false_pick = on_other = False
+        confidence, perceived = None, None
         if self.config.target_source == "perception":
+            # Perception first: its draws from np_random do not depend on how many true heads are reachable.
             perceived, reason, ptime = self._perceive(entry, wanted)
             timing.update(ptime)
-            if perceived is not None:
-                cand, target, axis, hold_quat = perceived
-                source = "perception"
-            else:
-                fallback = True
+            fallback = perceived is None
+        if perceived is not None:
+            target, axis, hold_quat = perceived.point, perceived.axis, perceived.quat
+            cand, false_pick = perceived.scored, perceived.false_pick
+            on_other, confidence = perceived.on_non_harvestable, perceived.confidence
+            source = "perception"
+        else:  # the oracle target (also the documented perception fallback)
+            cand = wanted or entry.candidates[int(self.np_random.integers(len(entry.candidates)))]
+            target, axis, hold_quat = cand.point.copy(), cand.axis.copy(), cand.hold_quat
         self._cand, self._hold_quat = cand, hold_quat
         self._q_cmd, self._p_des = q_cmd, p_des
         self._steps = 0
@@ -756,6 +814,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             "perception_fallback": fallback,
             "perception_reason": reason,
             "perception_error": float(np.linalg.norm(self._target_offset)),
+            "false_pick": false_pick,
+            "false_pick_on_non_harvestable": on_other,
+            "pick_confidence": confidence,
             "head": cand.head,
             "bank_index": entry.index,
             "tool_quat": tuple(self._hold_quat.tolist()),
@@ -820,12 +881,19 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         )
 
     # ------------------------------------------------------------------ perception
-    def _sense(self, entry: BankEntry, timing: dict[str, float] | None = None, reuse: bool = False) -> Any:
+    def _sense(
+        self,
+        entry: BankEntry,
+        timing: dict[str, float] | None = None,
+        reuse: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> Any:
         """The target plant's labelled cloud (`LabelledCloud`) from the sensor cameras, depth noise applied.
 
         With `reuse`, the bank entry's rest frames (`_rest_frames`) are used: at reset the plant is at rest
         and the arm near home, so only the depth noise (drawn anew from `np_random`) and the back-projection
         run. Without it, the current state is rendered (point-cloud observations during an episode).
+        The depth noise draws from `rng` (default `np_random`).
         """
         from safflower_env.sensors import frames_to_cloud, render_frames
         from safflower_env.sensors.capture import plant_crop_box
@@ -841,7 +909,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         t1 = time.perf_counter()
         noise = noise_config(self.config.noise)
         cloud = frames_to_cloud(
-            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=self.np_random
+            frames,
+            crop_box=entry.crop,
+            noise=None if noise.is_off else noise,
+            rng=self.np_random if rng is None else rng,
         )
         if timing is not None:
             timing["render"] = t1 - t
@@ -888,69 +959,146 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def _perceive(
         self, entry: BankEntry, wanted: ReachableHead | None
-    ) -> tuple[tuple[ReachableHead, np.ndarray, np.ndarray] | None, str | None, dict[str, float]]:
-        """Sensing -> preprocessing -> segmentation -> picking rule; match a pick to a reachable head.
+    ) -> tuple[_PerceivedTarget | None, str | None, dict[str, float]]:
+        """Sensing -> `perception.pipeline.perceive` -> a target chosen without the ground truth.
 
         Returns:
-            ((head, target point (3,), axis (3,)) or None, the reason when None, seconds per stage).
+            (the chosen target or None, the reason when None, seconds per stage).
         """
-        from perception.picking import PickingConfig, find_picking_points
-        from perception.preprocess import PreprocessConfig, preprocess
-
         timing: dict[str, float] = {}
         self.last_perception = None
         cloud = self._sense(entry, timing, reuse=True)
         if len(cloud.points) < _MIN_CLOUD_POINTS:
             return None, f"the sensor cloud has only {len(cloud.points)} plant points", timing
-        t = time.perf_counter()
-        try:
-            # Random sampling: only the cleaned dense cloud is used; the network samples its own N points.
-            pre = preprocess(cloud.points, PreprocessConfig(sampling="random"), rng=self.np_random)
-        except ValueError as err:
-            return None, f"preprocessing failed: {err}", timing
-        dense = cloud.points[pre.kept_index]
-        timing["preprocessing"] = time.perf_counter() - t
-        t = time.perf_counter()
-        segmenter = self._load_segmenter()
-        if segmenter is None:
-            labels = cloud.labels[pre.kept_index]
+        seen = self._run_pipeline(entry, cloud, self.np_random)
+        timing.update(seen.seconds)
+        self.last_perception = seen
+        if seen.reason is not None:
+            return None, seen.reason, timing
+        chosen, reason = self._choose_target(entry, seen, wanted)
+        return chosen, reason, timing
+
+    def perceive_scene(
+        self, bank_index: int, rng: np.random.Generator | None = None, *, true_labels: bool = False
+    ) -> Any:
+        """The env's perception of bank scene `bank_index` at rest, as a perception reset runs it.
+
+        The same sensing (rest frames, depth noise), `perception.pipeline.perceive` call (outlier filter,
+        the configured weights, `picking_variant`, every camera centre) as `reset` with
+        `target_source="perception"`, drawing from `rng` (default seed 0) instead of `np_random`: the current
+        episode and the env's generator are left as they are. `true_labels` uses the cloud's true labels
+        instead of the network (as `weights="ground_truth"` does).
+
+        Returns:
+            A `perception.pipeline.Perception` (its `failure` set when the cloud is too small).
+        """
+        from perception.pipeline import Perception
+
+        entry = self.bank_entry(bank_index)
+        rng = np.random.default_rng(0) if rng is None else rng
+        cloud = self._sense(entry, reuse=True, rng=rng)
+        if len(cloud.points) < _MIN_CLOUD_POINTS:
+            none = np.zeros(0, np.int64)
+            msg = f"the sensor cloud has only {len(cloud.points)} plant points"
+            return Perception(np.zeros((0, 6), np.float32), none, none, [], failure=msg)
+        return self._run_pipeline(entry, cloud, rng, true_labels=true_labels)
+
+    def _run_pipeline(
+        self, entry: BankEntry, cloud: Any, rng: np.random.Generator, true_labels: bool = False
+    ) -> Any:
+        """`perception.pipeline.perceive` on a sensed cloud: the one perception call of the project."""
+        from perception.pipeline import perceive
+
+        segmenter = None if true_labels else self._load_segmenter()
+        # All camera centres (one camera or a fused rig): the corrected rule removes the view bias.
+        centres = np.stack([np.asarray(f.cam_to_world, dtype=np.float64)[:3, 3] for f in entry.frames])
+        with _torch_threads(self.config.torch_threads):
+            return perceive(
+                cloud.points,
+                segmenter,
+                labels=cloud.labels if segmenter is None else None,
+                view_points=centres,
+                variant=self.config.picking_variant,
+                rng=rng,
+            )
+
+    def _choose_target(
+        self, entry: BankEntry, seen: Any, wanted: ReachableHead | None
+    ) -> tuple[_PerceivedTarget | None, str | None]:
+        """The target among the perceived picks, from what the robot knows only.
+
+        Eligible: usable picks (`ok`) with `confidence >= MIN_PICK_CONFIDENCE` whose perceived stage (when
+        the picking result has one) is harvestable under the plant config. They are tried in an order drawn
+        from `np_random`; the first whose point the IK reaches (blade-aligned to the perceived axis first
+        with `tool_orientation="head"`, else the home orientation, from the home pose) is the target. No true
+        point or label is read. Only with an explicit `reset(options={"head": i})` does the ground truth
+        steer the choice: then the eligible picks within `MATCH_RADIUS_M` of head i's true point are tried,
+        nearest first. The truth then scores the target (`_score`).
+        """
+        plant_cfg = self._plant_config()
+        harvest = getattr(plant_cfg, "harvestable", None)
+        eligible = []
+        for pick, stage in zip(seen.picks, seen.stages):
+            if not pick.ok or pick.confidence < MIN_PICK_CONFIDENCE:
+                continue
+            if stage is not None and harvest is not None and not harvest(stage):
+                continue
+            eligible.append(pick)
+        if not eligible:
+            return None, (
+                f"no perceived picking point with confidence >= {MIN_PICK_CONFIDENCE} "
+                f"({len(seen.usable)} usable, best {max(p.confidence for p in seen.usable):.2f})"
+            )
+        if wanted is not None:
+            dist = [float(np.linalg.norm(np.asarray(p.point) - wanted.point)) for p in eligible]
+            order = [int(i) for i in np.argsort(dist, kind="stable") if dist[int(i)] <= MATCH_RADIUS_M]
+            if not order:
+                return (
+                    None,
+                    f"no perceived picking point within {MATCH_RADIUS_M * 1e3:.0f} mm of the requested head",
+                )
         else:
-            with _torch_threads(self.config.torch_threads):
-                labels = segmenter.predict(dense, rng=self.np_random)
-        timing["network"] = time.perf_counter() - t
-        t = time.perf_counter()
-        # The corrected rule removes the single-view bias along the viewing ray of a one-camera cloud.
-        frames = entry.frames or ()
-        view_point = frames[0].cam_to_world[:3, 3] if len(frames) == 1 else None
-        picks = find_picking_points(
-            dense[:, :3], labels, PickingConfig(variant=self.config.picking_variant), view_point=view_point
-        )
-        timing["picking"] = time.perf_counter() - t
-        self.last_perception = {"points": dense, "labels": labels, "picks": picks}
-        ok = [p for p in picks if p.ok]
-        if not ok:
-            reasons = sorted({str(p.reason) for p in picks}) or ["no head found"]
-            return None, "perception found no picking point: " + ", ".join(reasons), timing
-        cands = [c for c in entry.candidates if wanted is None or c.head == wanted.head]
-        matches = []
-        for p in ok:
-            point = np.asarray(p.point, dtype=np.float64)
-            dist = [float(np.linalg.norm(point - c.point)) for c in cands]
-            if dist and min(dist) <= MATCH_RADIUS_M:
-                matches.append((point, np.asarray(p.axis, dtype=np.float64), cands[int(np.argmin(dist))]))
-        if not matches:
-            which = "the requested head" if wanted is not None else "a reachable head"
-            return None, f"no perceived picking point within {MATCH_RADIUS_M * 1e3:.0f} mm of {which}", timing
-        for i in self.np_random.permutation(len(matches)):
-            point, axis, cand = matches[int(i)]
-            # Align the blades with the perceived axis when the head's aligned pose was reachable.
-            quats = [cand.hold_quat]
-            if cand.blade_aligned:
-                quats.insert(0, blade_aligned_quat(entry.hold_quat, axis))
-            for quat in quats:
-                if entry.ctrl.solve(point, quat, cand.q_reach, max_iters=50).success:
-                    return (cand, point, axis, quat), None, timing
-        return None, "no perceived picking point is reachable", timing
+            order = [int(i) for i in self.np_random.permutation(len(eligible))]
+        for i in order:
+            pick = eligible[i]
+            point = np.asarray(pick.point, dtype=np.float64).copy()
+            axis = np.asarray(pick.axis, dtype=np.float64).copy()
+            solved = self._reach_perceived(entry, point, axis)
+            if solved is not None:
+                quat, q, aligned = solved
+                scored, false_pick, on_other = self._score(entry, point, wanted)
+                head = ReachableHead(
+                    scored.head, scored.site_id, scored.body_id, scored.point, scored.axis, q, quat, aligned
+                )
+                conf = float(pick.confidence)
+                return _PerceivedTarget(point, axis, quat, conf, head, false_pick, on_other), None
+        return None, "no perceived picking point is reachable"
+
+    def _reach_perceived(
+        self, entry: BankEntry, point: np.ndarray, axis: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """(TCP orientation, joint angles, blade-aligned) that put the TCP on a perceived point, or None."""
+        quats = [(entry.hold_quat, False)]
+        if self.config.tool_orientation == "head":
+            quats.insert(0, (blade_aligned_quat(entry.hold_quat, axis), True))
+        for quat, aligned in quats:
+            res = entry.ctrl.solve(point, quat, entry.home_q, max_iters=_REACH_ITERS)
+            if res.success:
+                return np.array(quat, dtype=np.float64), res.q.copy(), aligned
+        return None
+
+    @staticmethod
+    def _score(entry: BankEntry, point: np.ndarray, wanted: ReachableHead | None) -> tuple[Any, bool, bool]:
+        """Ground truth, for scoring only: (the head a perceived target is scored against: the requested
+        head, else the harvestable head of the target plant whose true picking point is nearest; whether the
+        target is a false pick: no harvestable head's true picking point within `MATCH_RADIUS_M`; whether
+        it is instead within `MATCH_RADIUS_M` of a non-harvestable head, e.g. a decayed one)."""
+        heads = [h for h in entry.true_heads if h.harvestable]
+        dist = np.array([float(np.linalg.norm(point - h.point)) for h in heads])
+        false_pick = float(dist.min()) > MATCH_RADIUS_M
+        other = [float(np.linalg.norm(point - h.point)) for h in entry.true_heads if not h.harvestable]
+        on_other = false_pick and bool(other) and min(other) <= MATCH_RADIUS_M
+        return (wanted if wanted is not None else heads[int(np.argmin(dist))]), false_pick, on_other
 
     def _observe_cloud(self, entry: BankEntry, reuse: bool = False) -> np.ndarray:
         """The fixed-size (N, 6) float32 observed cloud, drawn from the sensed cloud with `np_random`."""
@@ -1239,6 +1387,21 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._entry = self._cand = self.last_perception = None
 
 
+@dataclass(frozen=True)
+class _PerceivedTarget:
+    """A perception target: the perceived point (3,) and axis (3,), the TCP orientation (4,) the IK reached
+    it with, the pick's confidence, the head it is scored against, whether it is a false pick and whether
+    that false pick lies on a non-harvestable head."""
+
+    point: np.ndarray
+    axis: np.ndarray
+    quat: np.ndarray
+    confidence: float
+    scored: ReachableHead
+    false_pick: bool
+    on_non_harvestable: bool
+
+
 _TARGET_PLANT = 0
 _MAX_BUILD_ATTEMPTS = 20
 _SENSOR_RENDERERS = 4
@@ -1293,4 +1456,13 @@ _NO_TERMS = {"filament": 0.0, "stem": 0.0, "leaf": 0.0}
 _NO_EPISODE = "no episode is running (none started yet, or the last reset failed); call reset() before step()"
 
 
-__all__ = ["BankEntry", "ReachableHead", "SafflowerPickEnv", "goal_distance", "shipped_weights_path"]
+__all__ = [
+    "MATCH_RADIUS_M",
+    "MIN_PICK_CONFIDENCE",
+    "BankEntry",
+    "ReachableHead",
+    "SafflowerPickEnv",
+    "TrueHead",
+    "goal_distance",
+    "shipped_weights_path",
+]

@@ -457,15 +457,24 @@ def test_pointcloud_mode_checkers_only_warn_about_the_cloud_shape():
 
 
 def test_perception_with_ground_truth_labels_targets_a_real_head():
+    from safflower_env.env import MATCH_RADIUS_M
+
     env = make(target_source="perception", weights="ground_truth", noise="realistic")
     for seed in range(3):
         _, info = env.reset(seed=seed)
         assert info["target_source"] == "perception" and not info["perception_fallback"]
-        assert 0.0 < info["perception_error"] < 0.03
+        entry = env.unwrapped.bank_entry(info["bank_index"])
+        target = env.unwrapped._target
+        # true labels: the target lies on some head (harvestable or not); scored against a harvestable one
+        assert min(np.linalg.norm(target - h.point) for h in entry.true_heads) < MATCH_RADIUS_M
+        assert info["false_pick"] == (info["perception_error"] > MATCH_RADIUS_M)
+        assert info["false_pick"] == info["false_pick_on_non_harvestable"]
+        assert 0.0 < info["perception_error"] and info["pick_confidence"] >= 0.25
         t = info["reset_time_s"]
         assert {"render", "cloud", "preprocessing", "network", "picking"} <= set(t)
         lp = env.unwrapped.last_perception
-        assert lp["points"].shape[1] == 6 and len(lp["labels"]) == len(lp["points"])
+        assert lp.points.shape[1] == 6 and len(lp.labels) == len(lp.points)
+        assert lp.view_points.shape == (1, 3)  # the one sensor camera's centre reached the rule
     env.close()
 
 
@@ -608,7 +617,8 @@ def test_default_perception_env_passes_the_checkers():
     assert env.unwrapped.config.target_source == "perception"
     assert _checker_warnings(env) == []
     _, info = env.reset(seed=0)
-    assert info["target_source"] == "perception" and info["perception_error"] < 0.03
+    assert info["target_source"] == "perception"
+    assert info["false_pick"] == (info["perception_error"] > 0.03)  # chosen without the truth, scored by it
     env.close()
 
 
