@@ -7,7 +7,9 @@ Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--o
   around the picking point and a status line; `demo_frame.png` — the frame of episode 0's cut (README still);
 * `perception.png` — the first episode's sensed cloud coloured by organ (predicted by PointSafNet when the
   shipped weights exist, else the ground-truth labels, said in the title), with the picking points and the
-  fruit-ball OBBs of `perception.picking.find_picking_points`, and the true picking points;
+  fruit-ball OBBs, and the true picking points: the env's own perception path
+  (`perception.pipeline.perceive` with the env's picking rule, the corrected one by default, and all
+  camera centres), whatever the target source;
 * `summary.json` (or `--json PATH`) — episodes, success_rate, harvest_success_rate, mean_true_error_mm,
   contacts (filament, stem, leaf per episode), mean_steps, wall_s and the per-episode details.
 """
@@ -117,42 +119,40 @@ def _true_point(env: Any, info: dict[str, Any]) -> np.ndarray | None:
 
 
 def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
-    """The labelled sensor cloud and picking results of the episode's scene.
+    """The labelled sensor cloud and picking results of the episode's scene, from the env's own path.
 
     Uses the env's own perception result (`env.unwrapped.last_perception`, set by a perception reset) when
-    there is one; otherwise senses the scene (`capture_cloud`) and runs `perception.pipeline.perceive` on it
-    with the env's picking rule and the cameras' centres, labelling it with the shipped PointSafNet weights if
-    present, else with the ground-truth labels (said in `source`).
+    there is one; otherwise runs the same perception on the scene (`env.unwrapped.perceive_scene`: the env's
+    sensing, `perception.pipeline.perceive` with its picking rule, `picking_variant`, and all camera centres)
+    with the env's weights, or the shipped PointSafNet weights, else the ground-truth labels (said in
+    `source`).
 
     Returns:
         dict with `points` (M, 6), `labels` (M,), `picks` (list of `PickResult`) and `source` (str).
     """
-    from perception.pipeline import perceive
     from safflower_env.env import shipped_weights_path
-    from safflower_env.sensors.capture import capture_cloud
 
-    last = getattr(env.unwrapped, "last_perception", None)
-    if last:  # set by the env's perception reset (also when it fell back to the oracle target)
-        weights = getattr(getattr(env.unwrapped, "config", None), "weights", None)
+    base = env.unwrapped
+    weights = getattr(getattr(base, "config", None), "weights", None)
+    last = getattr(base, "last_perception", None)
+    if last is not None:  # set by the env's perception reset (also when it fell back to the oracle target)
         labels = (
             "ground-truth labels" if weights == "ground_truth" else f"{weights or 'PointSafNet'} prediction"
         )
-        return {**last, "source": f"the env's perception path ({labels})"}
-    entry = env.unwrapped.bank_entry(int(info["bank_index"]))
-    cloud = capture_cloud(entry.scene, rng=rng, plants=[0])
-    if len(cloud.points) < 10:
+        seen, source = last, f"the env's perception path ({labels})"
+    else:
+        true_labels = weights == "ground_truth" or (
+            weights is None and not os.path.exists(shipped_weights_path())
+        )
+        source = (
+            "ground-truth labels" + (" (no shipped weights)" if weights is None else "")
+            if true_labels
+            else f"{weights or 'PointSafNet'} prediction"
+        )
+        seen = base.perceive_scene(int(info["bank_index"]), rng, true_labels=true_labels)
+    if seen.failure or len(seen.points) == 0:
         return {"points": np.zeros((0, 6)), "labels": np.zeros(0, np.int64), "picks": [], "source": "none"}
-    segmenter, source = None, "ground-truth labels (no shipped weights)"
-    if os.path.exists(shipped_weights_path()):
-        from perception.segment import Segmenter
-
-        segmenter, source = Segmenter.from_weights(shipped_weights_path()), "PointSafNet prediction"
-    variant = getattr(getattr(env.unwrapped, "config", None), "picking_variant", "corrected")
-    centres = cloud.camera_poses[:, :3, 3]  # the corrected rule removes the view bias of these cameras
-    res = perceive(
-        cloud.points, segmenter, labels=cloud.labels, view_points=centres, variant=variant, rng=rng
-    )
-    return {"points": res.points, "labels": res.labels, "picks": res.picks, "source": source}
+    return {"points": seen.points, "labels": seen.labels, "picks": seen.picks, "source": source}
 
 
 def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.Generator) -> dict[str, Any]:
@@ -356,6 +356,7 @@ def run(args: argparse.Namespace) -> int:
         "picker": dataclasses.asdict(picker.config),
         "success_rate": full["success_once"],
         "harvest_success_rate": full["harvest_success"],
+        "false_pick_rate": full["false_pick_rate"],
         "mean_true_error_mm": full["mean_true_error_mm"],
         "contacts": {k: full["contacts"][k] for k in ("filament", "stem", "leaf", "target_filament")},
         "no_filament_before_neck_rate": full["no_filament_before_neck_rate"],

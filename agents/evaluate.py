@@ -58,6 +58,9 @@ class EpisodeResult:
         cut_step: 1-based step index of the first success (None if never reached).
         terminated: the episode ended by termination (not by the time limit).
         target_source: `info["target_source"]` at reset ("" if absent).
+        false_pick: `info["false_pick"]` at reset: the perception target lies within 3 cm of no harvestable
+            head (scored by the ground truth; False for oracle targets).
+        perception_fallback: `info["perception_fallback"]` at reset (perception found no target).
     """
 
     seed: int | None
@@ -74,6 +77,8 @@ class EpisodeResult:
     cut_step: int | None = None
     terminated: bool = False
     target_source: str = ""
+    false_pick: bool = False
+    perception_fallback: bool = False
 
 
 def _contact_flags(info: dict[str, Any]) -> dict[str, bool]:
@@ -113,6 +118,8 @@ def run_episode(
     if hasattr(policy, "reset"):
         policy.reset(obs, info)
     res = EpisodeResult(seed=seed, target_source=str(info.get("target_source", "")))
+    res.false_pick = bool(info.get("false_pick", False))
+    res.perception_fallback = bool(info.get("perception_fallback", False))
     res.perception_error_mm = _mm(info.get("perception_error", math.nan))
     if on_step is not None:
         on_step(obs, info)
@@ -181,6 +188,8 @@ def summarize(results: list[EpisodeResult], wall_s: float | None = None) -> dict
         "no_filament_before_neck_rate": sum(not r.filament_before_neck for r in results) / n,
         "no_any_filament_before_neck_rate": sum(not r.any_filament_before_neck for r in results) / n,
         "target_sources": sorted({r.target_source for r in results}),
+        "false_pick_rate": sum(r.false_pick for r in results) / n,
+        "perception_fallback_rate": sum(r.perception_fallback for r in results) / n,
         "per_episode": [asdict(r) for r in results],
     }
     if wall_s is not None:

@@ -191,6 +191,11 @@ def test_summarize_rates_and_errors():
     assert s["success_once"] == 0.5 and s["harvest_success"] == 0.5
     assert s["episode_len"] == 20.0 and s["return"] == -2.0 and s["mean_true_error_mm"] == 2.0
     assert s["contacts"]["filament"] == [0, 4] and s["no_filament_before_neck_rate"] == 0.5
+    assert s["false_pick_rate"] == 0.0 and s["perception_fallback_rate"] == 0.0
+    c = EpisodeResult(seed=2, target_source="perception", false_pick=True)
+    d = EpisodeResult(seed=3, target_source="oracle", perception_fallback=True)
+    s = summarize([a, b, c, d])
+    assert s["false_pick_rate"] == 0.25 and s["perception_fallback_rate"] == 0.25
     with pytest.raises(ValueError):
         summarize([])
 

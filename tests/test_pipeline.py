@@ -85,3 +85,22 @@ def _tensor_cloud(points):
     pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(points[:, :3].astype(np.float32)))
     pc.point.colors = o3d.core.Tensor(points[:, 3:6].astype(np.float32))
     return pc
+
+
+def test_perceive_passes_every_camera_centre_and_reports_a_filtered_out_cloud(cloud):
+    points, labels = cloud
+    centres = np.array([[0.6, 0.0, 0.5], [-0.3, 0.5, 0.5], [-0.3, -0.5, 0.5]])
+    res = perceive(points, labels=labels, view_points=centres)
+    ref = find_picking_points(
+        points[res.kept_index, :3], labels[res.kept_index], PickingConfig(variant="corrected"), centres
+    )
+    assert [p.point.tolist() for p in res.picks] == [p.point.tolist() for p in ref]
+    np.testing.assert_array_equal(res.view_points, centres)
+    one = perceive(points, labels=labels, view_points=centres[0])
+    assert one.view_points.shape == (1, 3) and one.failure is None
+    assert res.usable == [p for p in res.picks if p.ok] and res.stages == [None] * len(res.picks)
+    # every point isolated: the outlier filter keeps none; a result that says so, no exception
+    sparse = np.column_stack([np.arange(30)[:, None] * np.array([[0.5, 0.0, 0.0]]), np.full((30, 3), 0.5)])
+    empty = perceive(sparse, labels=np.zeros(30, np.int64))
+    assert empty.picks == [] and empty.failure.startswith("preprocessing failed")
+    assert empty.reason == empty.failure and set(empty.seconds) == {"preprocessing"}
