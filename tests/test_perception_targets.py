@@ -177,3 +177,16 @@ def test_the_demo_defaults_to_the_envs_picking_rule():
     picks = sensed_perception(env, info, np.random.default_rng(0))["picks"]
     assert picks and {p.variant for p in picks} == {env.unwrapped.config.picking_variant} == {"corrected"}
     env.close()
+
+
+def test_a_requested_head_steers_the_perceived_choice_and_is_scored():
+    env = make(plant_bank_size=1)
+    env.reset(seed=0)
+    heads = [c.head for c in env.unwrapped.bank_entry(0).candidates]
+    for head in heads[:3]:
+        _, info = env.reset(seed=0, options={"bank_index": 0, "head": head})
+        if info["perception_fallback"]:  # no eligible pick within 3 cm of it: the oracle target of that head
+            assert info["target_source"] == "oracle" and info["head"] == head
+            continue
+        assert info["head"] == head and info["perception_error"] <= MATCH_RADIUS_M
+    env.close()
