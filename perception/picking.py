@@ -109,6 +109,7 @@ Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -510,31 +511,52 @@ def fit_sphere(
     c0 = np.asarray(center, dtype=np.float64)
     c, r = c0.copy(), float(radius)
     prior = radius_weight * len(x)
+    ridge = 1e-12 * np.eye(4)
+    jac = np.full((len(x), 4), -1.0)  # d res / d (c, r); the radius column stays -1
     for _ in range(iterations):
         d = x - c
-        n = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        n = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-12)
         res = n - r
-        a = np.abs(res)
-        w = np.where(a <= huber_m, 1.0, huber_m / np.maximum(a, 1e-12))
-        jac = np.concatenate([-d / n[:, None], -np.ones((len(x), 1))], axis=1)  # d res / d (c, r)
+        w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
+        np.divide(d, -n[:, None], out=jac[:, :3])
         jw = jac * w[:, None]
         lhs = jac.T @ jw
         rhs = -(jw.T @ res)
         lhs[3, 3] += prior
         rhs[3] -= prior * (r - radius)
         try:
-            step = np.linalg.solve(lhs + 1e-12 * np.eye(4), rhs)
+            step = np.linalg.solve(lhs + ridge, rhs)
         except np.linalg.LinAlgError:
             break
-        if not np.all(np.isfinite(step)):
+        if not np.isfinite(step).all():
             break
         c, r = c + step[:3], r + float(step[3])
-        if float(np.linalg.norm(step)) < 1e-7:
+        if math.sqrt(step @ step) < 1e-7:  # |step|, as np.linalg.norm computes it
             break
     if not (np.all(np.isfinite(c)) and np.isfinite(r)):
         return c0, float(radius), float("inf")
-    resid = float(np.median(np.abs(np.linalg.norm(x - c, axis=1) - r)))
+    resid = _median(np.abs(np.linalg.norm(x - c, axis=1) - r))
     return c, r, resid
+
+
+def _quantile(values: np.ndarray, q: float) -> float:
+    """`np.quantile(values, q)` of 1-D finite `values` (N >= 1), bit for bit (numpy's default "linear"
+    method), without np.quantile's per-call overhead (~20x a sort of a few hundred points)."""
+    s = np.sort(values)
+    pos = (len(s) - 1) * q
+    if pos >= len(s) - 1:
+        return float(s[-1])
+    lo = math.floor(pos)
+    a, b, g = float(s[lo]), float(s[lo + 1]), pos - lo
+    diff = b - a
+    return b - diff * (1 - g) if g >= 0.5 else a + diff * g  # numpy's _lerp
+
+
+def _median(values: np.ndarray) -> float:
+    """`np.median(values)` of 1-D finite `values` (N >= 1), bit for bit, without its per-call overhead."""
+    s = np.sort(values)
+    h = len(s) // 2
+    return float(s[h]) if len(s) % 2 else (float(s[h - 1]) + float(s[h])) / 2.0
 
 
 def _frame_from_axis(axis: np.ndarray) -> np.ndarray:
@@ -599,28 +621,44 @@ def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     if n >= 2:
         probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
         dist, _ = cKDTree(points).query(probe, k=2)
-        spacing = float(np.median(dist[:, 1]))
+        spacing = _median(dist[:, 1])
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
 
 
-def _cluster(points: np.ndarray, cfg: PickingConfig) -> np.ndarray:
+def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """Voxels of edge `voxel` (metres) holding (N, 3) `points`, N >= 1.
+
+    Returns:
+        (inverse (N,) int64 voxel id per point, counts (V,) points per voxel); voxel ids in lexicographic
+        order of the integer (x, y, z) voxel keys, as `np.unique(keys, axis=0)` numbers them (the keys are
+        encoded into one int64 first, which sorts the same and is several times faster).
+    """
+    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+    span = keys.max(axis=0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+        _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    else:  # pragma: no cover - a cloud too wide for one int64 key at this voxel size
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    return inverse.ravel(), counts
+
+
+def _cluster(points: np.ndarray, cfg: PickingConfig, eps: float | None = None) -> np.ndarray:
     """DBSCAN with the config's eps (widened on sparse clouds), run on voxel centroids of eps/3.
 
     Voxel thinning bounds the number of neighbour pairs on dense clouds; every voxel centroid carries its
-    point count as DBSCAN weight, and each point takes its voxel's cluster.
+    point count as DBSCAN weight, and each point takes its voxel's cluster. `eps`: `_cluster_eps(points,
+    cfg)` when the caller has it already.
     """
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    eps = _cluster_eps(points, cfg)
-    voxel = eps / 3.0
-    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    centroids = np.zeros((len(counts), 3))
-    np.add.at(centroids, inverse, points)
-    centroids /= counts[:, None]
+    eps = _cluster_eps(points, cfg) if eps is None else eps
+    inverse, counts = _voxel_index(points, eps / 3.0)
+    # per-voxel sums in point order (the same sums as np.add.at, without its per-element overhead)
+    sums = [np.bincount(inverse, weights=points[:, i], minlength=len(counts)) for i in range(3)]
+    centroids = np.stack(sums, axis=1) / counts[:, None]
     rep_labels = dbscan(centroids, eps, cfg.cluster_min_points, weights=counts)
     return rep_labels[inverse]
 
@@ -785,7 +823,7 @@ def _corrected_point(
                 axis = new_axis
     if cfg.axis_neck_radius_m is not None:
         axis = _neck_axis(fil, q2, axis, radius, v, cfg)
-    top = float(np.quantile((ball - q2) @ axis, cfg.top_quantile))
+    top = _quantile((ball - q2) @ axis, cfg.top_quantile)
     below = -float(d @ axis) if d is not None else 0.0
     if cfg.hidden_top_correction and 0.0 < below <= cfg.hidden_top_max_s:
         # camera below the ball's equator: the highest visible ball point lies on the silhouette, not on top
@@ -799,7 +837,7 @@ def _corrected_point(
     found = int(near.sum()) >= cfg.min_base_points
     height = top
     if found:
-        base = float(np.quantile(along[near], cfg.base_quantile))
+        base = _quantile(along[near], cfg.base_quantile)
         height = 0.5 * (top + float(np.clip(base, top - cfg.junction_clip_m, top + cfg.junction_clip_m)))
     return q2 + height * axis, q2, axis, found
 
@@ -888,10 +926,11 @@ def surface_noise_ratio(points: np.ndarray, k: int = 10, max_probe: int = 1000) 
         return 1.0
     probe = pts if len(pts) <= max_probe else pts[:: int(np.ceil(len(pts) / max_probe))]
     _, idx = cKDTree(pts).query(probe, k=k)
-    nb = pts[idx] - pts[idx].mean(axis=1, keepdims=True)
-    ev = np.maximum(np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb) / k), 0.0)
+    nbrs = pts[idx]
+    nb = nbrs - nbrs.mean(axis=1, keepdims=True)
+    ev = np.maximum(np.linalg.eigvalsh(np.matmul(nb.transpose(0, 2, 1), nb) / k), 0.0)
     ratio = np.sqrt(ev[:, 0] / np.maximum(ev[:, 1], 1e-30))
-    return float(np.median(ratio))
+    return _median(ratio)
 
 
 def _refine_across_view(
@@ -1118,6 +1157,7 @@ def _join_by_size(
     ball_lab: np.ndarray,
     cfg: PickingConfig,
     clean: bool = False,
+    eps: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fruit-ball pieces that together fit in one head's ball join into one ball (module docstring, 6).
 
@@ -1136,6 +1176,7 @@ def _join_by_size(
         ball: (Nb, 3) fruit-ball points, metres; ball_lab: (Nb,) their clusters (-1 noise).
         cfg: configuration.
         clean: the cloud is noise-free (module docstring, point 9).
+        eps: `_cluster_eps(ball, cfg)` when the caller has it already.
 
     Returns:
         (owner (Nf,), ball_lab (Nb,)).
@@ -1146,7 +1187,8 @@ def _join_by_size(
     noise = np.flatnonzero(ball_lab < 0)
     first_piece = int(ball_lab.max()) + 1
     if len(noise):
-        pairs = cKDTree(ball[noise]).query_pairs(_cluster_eps(ball, cfg), output_type="ndarray")
+        eps = _cluster_eps(ball, cfg) if eps is None else eps
+        pairs = cKDTree(ball[noise]).query_pairs(eps, output_type="ndarray")
         graph = coo_matrix(
             (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
             shape=(len(noise), len(noise)),
@@ -1336,14 +1378,15 @@ def find_picking_points(
         if clean is None:
             clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
     fil_lab = _cluster(fil, cfg)
-    ball_lab = _cluster(ball, cfg)
+    ball_eps = _cluster_eps(ball, cfg)
+    ball_lab = _cluster(ball, cfg, ball_eps)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
     if cfg.variant == "corrected":
         owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
         if cfg.join_ball_pieces:
             owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
-            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean)
+            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean, ball_eps)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
 

@@ -77,6 +77,17 @@ def test_ball_query_fast_equals_torch_and_reference(radius, k):
                 assert set(fast[b, s]) <= set(np.flatnonzero(d[s] <= radius))
 
 
+@pytest.mark.parametrize("backend", ["fast", "torch", "reference"])
+def test_ball_query_scales_equal_one_query_per_scale(backend):
+    xyz = _cloud()
+    new = g.index_points(xyz, g.farthest_point_sample(xyz, 40))
+    radii, ks = (0.05, 0.1, 0.2), (8, 16, 16)
+    with g.grouping_backend(backend):
+        joint = g.ball_query_scales(radii, ks, xyz, new)
+        for idx, radius, k in zip(joint, radii, ks):
+            torch.testing.assert_close(idx, g.ball_query(radius, k, xyz, new), rtol=0, atol=0)
+
+
 def test_ball_query_pads_sparse_neighbourhoods():
     xyz = torch.tensor([[[0.0, 0, 0], [0.05, 0, 0], [1, 1, 1], [2, 2, 2]]])
     idx = g.ball_query(0.1, 4, xyz, xyz[:, :1])

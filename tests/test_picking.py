@@ -246,6 +246,23 @@ def test_tuft_base_from_the_florets_around_a_hidden_neck():
     np.testing.assert_allclose(pick_head(fil, ball, narrow).point, no_fallback.point)
 
 
+def test_fast_helpers_equal_numpy_bit_for_bit():
+    from perception.picking import _median, _quantile, _voxel_index
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 10, 11, 400, 1001):
+        v = rng.normal(size=n) * 0.01
+        assert _median(v) == float(np.median(v))
+        for q in (0.0, 0.03, 0.5, 0.99, 1.0):
+            assert _quantile(v, q) == float(np.quantile(v, q))
+    pts = rng.uniform(-0.3, 0.3, (2000, 3))
+    inverse, counts = _voxel_index(pts, 0.01)
+    keys = np.floor((pts - pts.min(axis=0)) / 0.01).astype(np.int64)
+    _, inv_ref, counts_ref = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    np.testing.assert_array_equal(inverse, inv_ref.ravel())
+    np.testing.assert_array_equal(counts, counts_ref)
+
+
 def test_surface_noise_ratio_tells_clean_from_noisy_surfaces():
     rng = np.random.default_rng(8)
     sphere = ellipsoid_surface(3000, (0.011, 0.011, 0.011), rng)

@@ -47,7 +47,8 @@ class LinearBNReLU(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.bn(self.linear(x))
-        return F.relu(x) if self.relu else x
+        # in place on the fresh BN output (BN's backward needs its input, not its output)
+        return F.relu(x, inplace=True) if self.relu else x
 
 
 def _to_image(x: torch.Tensor) -> torch.Tensor:
@@ -74,7 +75,9 @@ class NeighbourhoodDepthwise(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, S, K, C) -> (B, S, K, C)."""
-        return x * self.self_weight + x.mean(dim=2, keepdim=True) * self.context_weight + self.bias
+        # the same sums in the same order as x * a + mean * b + bias, in place on the fresh product
+        out = x * self.self_weight
+        return out.add_(x.mean(dim=2, keepdim=True) * self.context_weight).add_(self.bias)
 
 
 class LiteralDepthwise(nn.Module):
@@ -136,7 +139,7 @@ class StarBlock(nn.Module):
         h = self.bn1(self.dw1(x))
         f1, f2 = self.expand(h).chunk(2, dim=-1)
         h = self.bn2(self.project(F.relu6(f1) * f2))
-        return x + self.dw2(h)
+        return self.dw2(h).add_(x)  # x + dw2(h), in place on the fresh dw2 output
 
 
 class RankedDepthwise(nn.Module):

@@ -22,7 +22,7 @@ Both backends select the same sets (up to exact distance ties):
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Literal
 
 import fpsample
@@ -133,25 +133,51 @@ def ball_query(radius: float, k: int, xyz: torch.Tensor, new_xyz: torch.Tensor) 
     Returns:
         (B, S, k) int64 indices into ``xyz``, sorted by distance.
     """
+    return ball_query_scales((radius,), (k,), xyz, new_xyz)[0]
+
+
+def ball_query_scales(
+    radii: Sequence[float], ks: Sequence[int], xyz: torch.Tensor, new_xyz: torch.Tensor
+) -> list[torch.Tensor]:
+    """:func:`ball_query` for several ``(radius, k)`` scales of the same points and centres (multi-scale
+    grouping), sharing one k-d tree (fast backend) or one distance matrix (torch backend).
+
+    Returns:
+        One (B, S, k_j) int64 index tensor per scale, each exactly what ``ball_query(radii[j], ks[j], ...)``
+        gives on its own.
+    """
     b, n, _ = xyz.shape
-    k = min(int(k), n)
+    ks = [min(int(k), n) for k in ks]
     if _use_fast(xyz):
         pts, qs = _np(xyz), _np(new_xyz)
-        out = np.empty((b, qs.shape[1], k), dtype=np.int64)
+        outs = [np.empty((b, qs.shape[1], k), dtype=np.int64) for k in ks]
         for i in range(b):
             tree = cKDTree(pts[i])
-            _, idx = tree.query(qs[i], k=k, distance_upper_bound=radius * (1 + 1e-6))
-            idx = np.asarray(idx).reshape(qs.shape[1], k)
-            first = idx[:, :1]
-            first = np.where(first >= n, tree.query(qs[i], k=1)[1][:, None], first)
-            out[i] = np.where(idx >= n, first, idx)
-        return torch.from_numpy(out).to(xyz.device)
+            for out, radius, k in zip(outs, radii, ks):
+                out[i] = _ball_query_tree(tree, qs[i], radius, k)
+        return [torch.from_numpy(out).to(xyz.device) for out in outs]
     if _backend == "reference":
-        return _ball_query_reference(radius, k, xyz, new_xyz)
+        return [_ball_query_reference(r, k, xyz, new_xyz) for r, k in zip(radii, ks)]
     d = torch.cdist(new_xyz, xyz)
-    vals, idx = d.masked_fill(d > radius * (1 + 1e-6), float("inf")).topk(k, dim=-1, largest=False)
-    first = torch.where(torch.isinf(vals[..., :1]), d.argmin(-1, keepdim=True), idx[..., :1])
-    return torch.where(torch.isinf(vals), first.expand_as(idx), idx)
+    nearest = d.argmin(-1, keepdim=True)
+    outs = []
+    for radius, k in zip(radii, ks):
+        vals, idx = d.masked_fill(d > radius * (1 + 1e-6), float("inf")).topk(k, dim=-1, largest=False)
+        first = torch.where(torch.isinf(vals[..., :1]), nearest, idx[..., :1])
+        outs.append(torch.where(torch.isinf(vals), first.expand_as(idx), idx))
+    return outs
+
+
+def _ball_query_tree(tree: cKDTree, queries: np.ndarray, radius: float, k: int) -> np.ndarray:
+    """One cloud's ball query on its k-d tree: (S, k) int64 indices (see :func:`ball_query`)."""
+    n = tree.n
+    _, idx = tree.query(queries, k=k, distance_upper_bound=radius * (1 + 1e-6))
+    idx = np.asarray(idx).reshape(len(queries), k)
+    first = idx[:, :1]
+    empty = first[:, 0] >= n  # no point within the radius: pad with the nearest point
+    if empty.any():
+        first = np.where(empty[:, None], tree.query(queries, k=1)[1].reshape(-1, 1), first)
+    return np.where(idx >= n, first, idx)
 
 
 def _ball_query_reference(radius: float, k: int, xyz: torch.Tensor, new_xyz: torch.Tensor) -> torch.Tensor:

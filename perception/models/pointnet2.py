@@ -15,7 +15,12 @@ import torch
 from torch import nn
 
 from perception.models.blocks import ContextualAnchorAttention, DepthwiseSeparable, LinearBNReLU, StarBlock
-from perception.models.grouping import ball_query, farthest_point_sample, index_points, three_nn_interpolate
+from perception.models.grouping import (
+    ball_query_scales,
+    farthest_point_sample,
+    index_points,
+    three_nn_interpolate,
+)
 
 
 @dataclass(frozen=True)
@@ -116,8 +121,8 @@ class SetAbstraction(nn.Module):
         source = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
         centre = new_xyz.unsqueeze(2)  # (B, S, 1, 3)
         outs = []
-        for radius, k, mlp in zip(self.spec.radii, self.spec.nsamples, self.scales):
-            idx = ball_query(radius, k, xyz, new_xyz)  # (B, S, K)
+        idxs = ball_query_scales(self.spec.radii, self.spec.nsamples, xyz, new_xyz)  # (B, S, K) per scale
+        for idx, mlp in zip(idxs, self.scales):
             grouped = index_points(source, idx)  # (B, S, K, 3 + C): xyz relative to the centroid, then feats
             grouped[..., :3] -= centre
             outs.append(mlp(grouped).amax(dim=2))
