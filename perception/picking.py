@@ -515,7 +515,7 @@ def fit_sphere(
     jac = np.full((len(x), 4), -1.0)  # d res / d (c, r); the radius column stays -1
     for _ in range(iterations):
         d = x - c
-        n = np.maximum(np.sqrt(np.einsum("ij,ij->i", d, d)), 1e-12)
+        n = np.maximum(np.sqrt((d * d).sum(axis=1)), 1e-12)  # np.linalg.norm(d, axis=1), bit for bit
         res = n - r
         w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
         np.divide(d, -n[:, None], out=jac[:, :3])

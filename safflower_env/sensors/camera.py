@@ -14,8 +14,9 @@ import logging
 import math
 import weakref
 from collections import OrderedDict
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -59,11 +60,20 @@ class Frame:
     K: np.ndarray
     cam_to_world: np.ndarray
     camera: str
+    _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def fx(self) -> float:
         """Horizontal focal length, pixels."""
         return float(self.K[0, 0])
+
+    def derived(self, key: Hashable, make: Callable[[], Any]) -> Any:
+        """`make()`, computed on the first call for `key` and kept with the frame: for values that depend on
+        the frame's images alone (the clean-depth terms of the noise model), which are not modified after
+        rendering. `dataclasses.replace` gives a frame with nothing kept."""
+        if key not in self._derived:
+            self._derived[key] = make()
+        return self._derived[key]
 
 
 class _SharedContextRenderer(mujoco.Renderer):

@@ -9,6 +9,7 @@ invalidated them. So noisy clouds hold the sensor's depth error on plant pixels,
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -61,6 +62,13 @@ def backproject(
     """
     keep = depth > 0 if mask is None else (depth > 0) & mask
     v, u = np.nonzero(keep)
+    return _backproject_pixels(depth, K, cam_to_world, v, u)
+
+
+def _backproject_pixels(
+    depth: np.ndarray, K: np.ndarray, cam_to_world: np.ndarray, v: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """(N, 3) float64 world points of the pixels (row `v`, column `u`), metres (see `backproject`)."""
     z = depth[v, u].astype(np.float64)
     x = (u - K[0, 2]) / K[0, 0] * z
     y = (v - K[1, 2]) / K[1, 1] * z
@@ -75,6 +83,14 @@ def _crop_bounds(crop_box: object) -> tuple[np.ndarray, np.ndarray]:
     if np.any(box[0] > box[1]):
         raise ValueError(f"crop_box lo must be <= hi on every axis, got lo={box[0]}, hi={box[1]}")
     return box[0], box[1]
+
+
+def _plant_pixels(frame: Frame, plants: Sequence[int] | None) -> np.ndarray:
+    """Row-major flat indices of the frame's non-background pixels (of `plants` only, when given)."""
+    mask = frame.label != BACKGROUND
+    if plants is not None:
+        mask &= np.isin(frame.plant, np.asarray(plants))
+    return np.flatnonzero(mask)
 
 
 def frames_to_cloud(
@@ -99,24 +115,27 @@ def frames_to_cloud(
         `LabelledCloud` with points from all frames in frame order; background pixels are never included.
     """
     if noise is not None:
-        from safflower_env.sensors.noise import apply_depth_noise
+        from safflower_env.sensors.noise import apply_depth_noise, clean_depth_terms
     lo_hi = _crop_bounds(crop_box) if crop_box is not None else None
+    plant_key = None if plants is None else tuple(int(p) for p in plants)
     parts: list[tuple[np.ndarray, ...]] = []
     for ci, f in enumerate(frames):
         depth = f.depth
         if noise is not None:
-            depth = apply_depth_noise(
-                depth, f.fx, noise, rng, fy=float(f.K[1, 1]), cx=float(f.K[0, 2]), cy=float(f.K[1, 2])
-            )
-        mask = f.label != BACKGROUND
-        if plants is not None:
-            mask &= np.isin(f.plant, np.asarray(plants))
-        keep = mask & (depth > 0)
-        xyz = backproject(depth, f.K, f.cam_to_world, keep)
-        rgb = f.rgb[keep].astype(np.float32) / 255.0
-        labels = f.label[keep].astype(np.int64)
-        inst = f.instance[keep].astype(np.int64)
-        plant = f.plant[keep].astype(np.int64)
+            intrinsics = {"fy": float(f.K[1, 1]), "cx": float(f.K[0, 2]), "cy": float(f.K[1, 2])}
+            terms = None
+            if not noise.is_off:  # the draw-free terms once per frame: re-sensed frames only draw anew
+                make = functools.partial(clean_depth_terms, f.depth, f.fx, noise, **intrinsics)
+                terms = f.derived(("depth_noise", noise), make)
+            depth = apply_depth_noise(depth, f.fx, noise, rng, terms=terms, **intrinsics)
+        # plant pixels (row-major flat indices) once per frame; then those with a depth, in the same order
+        pixels = f.derived(("plant_pixels", plant_key), functools.partial(_plant_pixels, f, plants))
+        keep = pixels[depth.reshape(-1)[pixels] > 0]
+        xyz = _backproject_pixels(depth, f.K, f.cam_to_world, *np.divmod(keep, depth.shape[1]))
+        rgb = f.rgb.reshape(-1, 3)[keep].astype(np.float32) / 255.0
+        labels = f.label.reshape(-1)[keep].astype(np.int64)
+        inst = f.instance.reshape(-1)[keep].astype(np.int64)
+        plant = f.plant.reshape(-1)[keep].astype(np.int64)
         if lo_hi is not None:
             inside = np.all((xyz >= lo_hi[0]) & (xyz <= lo_hi[1]), axis=1)
             xyz, rgb, labels, inst, plant = (

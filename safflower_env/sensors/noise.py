@@ -42,7 +42,14 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["DepthNoiseConfig", "NoiseName", "apply_depth_noise", "noise_config"]
+__all__ = [
+    "CleanDepthTerms",
+    "DepthNoiseConfig",
+    "NoiseName",
+    "apply_depth_noise",
+    "clean_depth_terms",
+    "noise_config",
+]
 
 NoiseName = Literal["off", "realistic"]
 
@@ -247,12 +254,98 @@ def _stereo_unmatched(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return valid & ((xr < 0) | occluded)
 
 
-def _bernoulli(mask: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:
-    """Subset of `mask` (H, W) bool keeping each True pixel with probability `prob` (draws only for those)."""
-    out = np.zeros_like(mask)
-    idx = np.flatnonzero(mask)
-    out.reshape(-1)[idx[rng.random(idx.size) < prob]] = True
-    return out
+def _keep(candidates: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:
+    """Boolean selection keeping each of `candidates` (N,) with probability `prob` (N draws)."""
+    return rng.random(candidates.size) < prob
+
+
+@dataclass(frozen=True)
+class CleanDepthTerms:
+    """What `apply_depth_noise` derives from one clean depth image and config alone, before any draw.
+
+    Computing these (masks, filters, normals: most of the model's cost) once per frame lets every new draw
+    of the noise on the same frame (the env's resets re-sense the same rest frames) do only the random part.
+    Pixel sets are row-major flat indices, in the order `apply_depth_noise` draws for them.
+
+    Attributes:
+        cfg: the noise config they were computed for.
+        shape: (H, W) of the depth image.
+        fb: fx * baseline, pixels * metres (disparity = fb / depth).
+        valid: (H, W) bool, depth within the config's range.
+        base: (H, W) float32: the clean disparity, pixels (disparity noise on), else the valid depth, metres.
+        drop: (H, W) bool, pixels always dropped (stereo-unmatched, left-edge band).
+        thin: flat indices of thin-structure pixels (dropout candidates), or None when that term is off.
+        grazing: flat indices of grazing-angle pixels (dropout candidates), or None when off.
+        step: flat indices of depth-step pixels (flying-pixel candidates), or None when off.
+        step_lo: (len(step),) float32 3x3 minimum valid depth at `step`, metres (None when off).
+        step_hi: (len(step),) float32 3x3 maximum valid depth at `step`, metres (None when off).
+    """
+
+    cfg: DepthNoiseConfig
+    shape: tuple[int, int]
+    fb: np.float32
+    valid: np.ndarray
+    base: np.ndarray
+    drop: np.ndarray
+    thin: np.ndarray | None
+    grazing: np.ndarray | None
+    step: np.ndarray | None
+    step_lo: np.ndarray | None
+    step_hi: np.ndarray | None
+
+
+def _clean_depth(depth: np.ndarray, fx: float) -> np.ndarray:
+    depth = np.asarray(depth)
+    if depth.ndim != 2 or depth.size == 0:
+        raise ValueError(f"depth must be a non-empty (H, W) image, got shape {depth.shape}")
+    if not (math.isfinite(fx) and fx > 0):
+        raise ValueError(f"fx must be a positive focal length in pixels, got {fx!r}")
+    return depth.astype(np.float32, copy=False)
+
+
+def clean_depth_terms(
+    depth: np.ndarray,
+    fx: float,
+    cfg: DepthNoiseConfig | None = None,
+    *,
+    fy: float | None = None,
+    cx: float | None = None,
+    cy: float | None = None,
+) -> CleanDepthTerms:
+    """The draw-free part of `apply_depth_noise` for one depth image (same arguments, no rng).
+
+    Raises:
+        ValueError: an empty or non-2-D depth image, a non-positive fx, or a noise config that is off.
+    """
+    cfg = DepthNoiseConfig.realistic() if cfg is None else cfg
+    z = _clean_depth(depth, fx)
+    if cfg.is_off:
+        raise ValueError("clean_depth_terms needs a noise config that is not off")
+    h, w = z.shape
+    fy = fx if fy is None else fy
+    cx = (w - 1) / 2.0 if cx is None else cx
+    cy = (h - 1) / 2.0 if cy is None else cy
+    fb = np.float32(fx * cfg.baseline_m)
+
+    valid = (z >= max(cfg.min_range_m, 1e-9)) & (z <= cfg.max_range_m)  # NaN and 0 are never valid
+    z = np.where(valid, z, np.float32(0.0))
+    disparity = fb / np.where(valid, z, np.float32(1.0))  # pixels; finite everywhere
+    drop = np.zeros((h, w), dtype=bool)
+    if cfg.stereo_occlusion:
+        drop |= _stereo_unmatched(disparity, valid)
+    if cfg.edge_band_px > 0:
+        drop[:, : cfg.edge_band_px] = True
+    thin = grazing = step = lo = hi = None
+    if cfg.thin_structure_px > 1 and cfg.thin_dropout_prob > 0:
+        thin = np.flatnonzero(_thin_mask(z, valid, cfg.thin_structure_px, cfg.depth_step_m))
+    if cfg.grazing_dropout_prob > 0:
+        grazing = np.flatnonzero(_grazing_mask(z, valid, fx, fy, cx, cy, cfg.grazing_angle_rad))
+    if cfg.flying_pixel_prob > 0:
+        lo_img, hi_img = _neighbourhood_min_max(z, valid)
+        step = np.flatnonzero(valid & (hi_img - lo_img > cfg.depth_step_m))
+        lo, hi = lo_img.reshape(-1)[step], hi_img.reshape(-1)[step]
+    base = disparity if cfg.disparity_sigma_px > 0 else z
+    return CleanDepthTerms(cfg, (h, w), fb, valid, base, drop, thin, grazing, step, lo, hi)
 
 
 def apply_depth_noise(
@@ -264,6 +357,7 @@ def apply_depth_noise(
     fy: float | None = None,
     cx: float | None = None,
     cy: float | None = None,
+    terms: CleanDepthTerms | None = None,
 ) -> np.ndarray:
     """Apply the stereo depth noise model to a metric depth image.
 
@@ -273,59 +367,53 @@ def apply_depth_noise(
         cfg: noise parameters (default: `DepthNoiseConfig.realistic()`).
         rng: source of all randomness (required unless `cfg` is off; same seed -> identical output).
         fy, cx, cy: remaining intrinsics, pixels (default fx and the image centre); used for normals only.
+        terms: `clean_depth_terms` of this very depth image, intrinsics and `cfg`, when the caller keeps
+            them (the same output, without recomputing them); default computed here.
 
     Returns:
         (H, W) float32 depth in metres, 0 = invalid. The input is not modified.
+
+    Raises:
+        ValueError: a bad depth image or fx, no rng for a noise model that is not off, or `terms` of
+            another config or image size.
     """
     cfg = DepthNoiseConfig.realistic() if cfg is None else cfg
-    depth = np.asarray(depth)
-    if depth.ndim != 2 or depth.size == 0:
-        raise ValueError(f"depth must be a non-empty (H, W) image, got shape {depth.shape}")
-    if not (math.isfinite(fx) and fx > 0):
-        raise ValueError(f"fx must be a positive focal length in pixels, got {fx!r}")
-    z = depth.astype(np.float32, copy=False)
+    z = _clean_depth(depth, fx)
     if cfg.is_off:
         return np.where(z > 0, z, np.float32(0.0))  # NaN compares False: non-finite and negative -> 0
     if rng is None:
         raise ValueError("apply_depth_noise needs rng=np.random.Generator for a noise model that is not off")
-    h, w = z.shape
-    fy = fx if fy is None else fy
-    cx = (w - 1) / 2.0 if cx is None else cx
-    cy = (h - 1) / 2.0 if cy is None else cy
-    fb = np.float32(fx * cfg.baseline_m)
+    if terms is None:
+        terms = clean_depth_terms(z, fx, cfg, fy=fy, cx=cx, cy=cy)
+    elif terms.cfg != cfg or terms.shape != z.shape:
+        raise ValueError("apply_depth_noise: terms were computed for another noise config or image size")
+    return _noisy_depth(terms, rng)
 
-    valid = (z >= max(cfg.min_range_m, 1e-9)) & (z <= cfg.max_range_m)  # NaN and 0 are never valid
-    z = np.where(valid, z, np.float32(0.0))
-    disparity = fb / np.where(valid, z, np.float32(1.0))  # pixels; finite everywhere
-    # Masks from the clean geometry.
-    drop = np.zeros((h, w), dtype=bool)
-    if cfg.stereo_occlusion:
-        drop |= _stereo_unmatched(disparity, valid)
-    if cfg.edge_band_px > 0:
-        drop[:, : cfg.edge_band_px] = True
-    if cfg.thin_structure_px > 1 and cfg.thin_dropout_prob > 0:
-        thin = _thin_mask(z, valid, cfg.thin_structure_px, cfg.depth_step_m)
-        drop |= _bernoulli(thin, cfg.thin_dropout_prob, rng)
-    if cfg.grazing_dropout_prob > 0:
-        grazing = _grazing_mask(z, valid, fx, fy, cx, cy, cfg.grazing_angle_rad)
-        drop |= _bernoulli(grazing, cfg.grazing_dropout_prob, rng)
-    flying = None
-    if cfg.flying_pixel_prob > 0:
-        lo, hi = _neighbourhood_min_max(z, valid)
-        at_step = valid & (hi - lo > cfg.depth_step_m)
-        flying = _bernoulli(at_step, cfg.flying_pixel_prob, rng)
 
+def _noisy_depth(terms: CleanDepthTerms, rng: np.random.Generator) -> np.ndarray:
+    """The random part of the noise model, drawn in a fixed order: thin and grazing dropout, flying-pixel
+    choice, disparity noise, flying-pixel depths."""
+    cfg = terms.cfg
+    drop = terms.drop.copy()
+    for candidates, prob in ((terms.thin, cfg.thin_dropout_prob), (terms.grazing, cfg.grazing_dropout_prob)):
+        if candidates is not None:
+            drop.reshape(-1)[candidates[_keep(candidates, prob, rng)]] = True
+    flying = None if terms.step is None else _keep(terms.step, cfg.flying_pixel_prob, rng)
+
+    valid = terms.valid.copy()
     if cfg.disparity_sigma_px > 0:
-        d = rng.standard_normal((h, w), dtype=np.float32)
+        d = rng.standard_normal(terms.shape, dtype=np.float32)
         d *= np.float32(cfg.disparity_sigma_px)
-        d += disparity
+        d += terms.base
         valid &= d > 0
-        out = fb / np.where(valid, d, np.float32(1.0))
+        np.copyto(d, np.float32(1.0), where=~valid)  # np.where(valid, d, 1) in place
+        out = terms.fb / d
     else:
-        out = np.where(valid, z, np.float32(1.0))
+        out = np.where(valid, terms.base, np.float32(1.0))
     if flying is not None and flying.any():
         t = rng.random(int(flying.sum()), dtype=np.float32)
-        out[flying] = lo[flying] + t * (hi[flying] - lo[flying])
+        lo, hi = terms.step_lo[flying], terms.step_hi[flying]
+        out.reshape(-1)[terms.step[flying]] = lo + t * (hi - lo)
     if cfg.quantization_m > 0:
         q = np.float32(cfg.quantization_m)
         out /= q
