@@ -11,16 +11,16 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
-EPOCHS_pointsafnet ?= 20
-MINUTES_pointsafnet ?= 62
+EPOCHS_pointsafnet ?= 16
+MINUTES_pointsafnet ?= 120
 EPOCHS_pointnet ?= 6
-MINUTES_pointnet ?= 8
+MINUTES_pointnet ?= 16
 EPOCHS_pointnet2 ?= 6
-MINUTES_pointnet2 ?= 15
+MINUTES_pointnet2 ?= 28
 EPOCHS_pointnet2_msg ?= 6
-MINUTES_pointnet2_msg ?= 21
+MINUTES_pointnet2_msg ?= 34
 EPOCHS_pointnet2_xyz ?= 5
-MINUTES_pointnet2_xyz ?= 14
+MINUTES_pointnet2_xyz ?= 26
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
