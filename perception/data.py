@@ -3,7 +3,7 @@ inference, augmentation.
 
 Dataset layout (written by ``safflower dataset``): ``DIR/{train,val,test}/NNNNN.npz`` with ``points (M, 6)
 float32`` (world-frame xyz in metres, rgb in 0..1) and ``labels (M,) int64`` (class ids of
-``safflower_env.labels``); other keys are ignored here.
+``perception.labels``); other keys are ignored here.
 
 Normalisation (:func:`normalize_points`) is *metric*: xyz is centred on the centroid of the sampled points and
 divided by the fixed ``NORM_SCALE_M`` (0.5 m), so one unit is always 0.5 m and the networks' ball radii are
@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from safflower_env.labels import NUM_CLASSES
+from perception.labels import NUM_CLASSES
 
 NORM_SCALE_M = 0.5
 """Metres per normalised coordinate unit."""

@@ -25,7 +25,7 @@ from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
 from perception.segment import resolve_weights
 from perception.validate import check_split
-from safflower_env.labels import CLASS_NAMES
+from perception.labels import CLASS_NAMES
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
+from perception.labels import CLASS_NAMES, NUM_CLASSES
 
 
 def confusion_matrix(labels: np.ndarray, pred: np.ndarray, num_classes: int = NUM_CLASSES) -> np.ndarray:

@@ -103,7 +103,7 @@ issue 5) and two head-separation failures:
    3355 but 18 fewer heads within 3 mm; 5 mm: 3353); realistic dev sets unchanged (658/680 true labels,
    648/680 end to end), as every realistic cloud is judged noisy.
 
-Pure numpy + scipy; never imports mujoco. Class ids are those of `safflower_env.labels`.
+Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from perception.validate import check_extent
-from safflower_env.labels import FILAMENT, FRUIT_BALL
+from perception.labels import FILAMENT, FRUIT_BALL
 
 __all__ = [
     "OBB",

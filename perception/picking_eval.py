@@ -42,7 +42,7 @@ from scipy.optimize import linear_sum_assignment
 from perception.picking import VARIANTS, PickingConfig, PickResult
 from perception.pipeline import perceive
 from perception.validate import check_labels, check_points, read_npz
-from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
+from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 
 __all__ = [
     "CloudRecord",

@@ -258,7 +258,7 @@ def write_outputs(out: Path, result: Perception, meta: dict) -> None:
     """labelled.ply (x y z red green blue label), picks.json and segmentation.png into `out`."""
     import open3d as o3d
 
-    from safflower_env.labels import CLASS_NAMES
+    from perception.labels import CLASS_NAMES
 
     out.mkdir(parents=True, exist_ok=True)
     cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.points[:, :3].astype(np.float32)))
@@ -283,7 +283,7 @@ def _picture(path: Path, result: Perception) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from safflower_env.labels import CLASS_NAMES
+    from perception.labels import CLASS_NAMES
 
     colours = np.array([[0.95, 0.45, 0.1], [0.1, 0.45, 0.9], [0.2, 0.7, 0.2], [0.55, 0.35, 0.2]])
     xyz = result.points[:, :3]

@@ -96,7 +96,7 @@ class Segmenter:
             rng: generator for the choice of the N network points; None uses a fixed seed (deterministic).
 
         Returns:
-            (M,) int64 class ids (``safflower_env.labels``).
+            (M,) int64 class ids (``perception.labels``).
         """
         points = np.asarray(check_points(points, "points"), dtype=np.float32)
         rng = np.random.default_rng(0) if rng is None else rng

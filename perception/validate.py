@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
+from perception.labels import CLASS_NAMES, NUM_CLASSES
 
 MAX_EXTENT_M = 20.0
 """Largest accepted extent of a cloud or mesh, metres (a plant spans ~0.05-3 m)."""

@@ -1,31 +1,31 @@
-"""Organ classes and growth stages shared by every stage of the pipeline.
-
-Class ids follow the paper's order (PointSafNet, Agronomy 2025): 0 filament, 1 fruit ball, 2 leaf, 3 stem.
-Bracts belong to the fruit ball (as in the paper's annotation); peduncles belong to the stem.
-This module imports nothing heavy so that `perception/` can use it without MuJoCo.
-"""
+"""Organ classes and growth stages: re-exported from their one definition, `perception.labels`."""
 
 from __future__ import annotations
 
-FILAMENT = 0
-FRUIT_BALL = 1
-LEAF = 2
-STEM = 3
-CLASS_NAMES: tuple[str, ...] = ("filament", "fruit_ball", "leaf", "stem")
-NUM_CLASSES = len(CLASS_NAMES)
-NO_INSTANCE = -1
-"""Instance id of points/faces that belong to no flower head (leaves, stems, background)."""
-BACKGROUND = -1
-"""Label of pixels that show no plant (floor, pot, arm, sky)."""
+from perception.labels import (
+    BACKGROUND,
+    CLASS_NAMES,
+    FILAMENT,
+    FRUIT_BALL,
+    LEAF,
+    NO_INSTANCE,
+    NUM_CLASSES,
+    STAGE_CODES,
+    STAGES,
+    STEM,
+    stage_code,
+)
 
-STAGES: tuple[str, ...] = ("opening", "bloom", "wilting", "decayed")
-"""Growth stages of one head, the paper's Figure 12. Stage codes in arrays are indices into this tuple."""
-STAGE_CODES: dict[str, int] = {name: i for i, name in enumerate(STAGES)}
-
-
-def stage_code(stage: str) -> int:
-    """Integer code of a stage name; raises ValueError listing the valid names."""
-    try:
-        return STAGE_CODES[stage]
-    except KeyError:
-        raise ValueError(f"unknown stage {stage!r}; valid stages: {', '.join(STAGES)}") from None
+__all__ = [
+    "BACKGROUND",
+    "CLASS_NAMES",
+    "FILAMENT",
+    "FRUIT_BALL",
+    "LEAF",
+    "NO_INSTANCE",
+    "NUM_CLASSES",
+    "STAGES",
+    "STAGE_CODES",
+    "STEM",
+    "stage_code",
+]
