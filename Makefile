@@ -67,7 +67,8 @@ data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldo
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
 	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
 	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json \
-	data/shifted_primitives/test/00039.npz data/shifted_overcast/meta.json
+	data/shifted_primitives/test/00039.npz data/shifted_overcast/meta.json \
+	$(foreach f,$(SHIFT_FACTORS),data/factor_$(f)/meta.json)
 # Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
 # response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
 data/seg_train/meta.json:
@@ -95,6 +96,17 @@ data/shifted_overcast/meta.json:
 	$(SAFFLOWER) dataset --out data/shifted_overcast --plants 40 --seed 7500 --noise realistic --split test \
 	  --preset randomised --appearance glaucous --lighting overcast --response shifted \
 	  --width 1280 --height 720 --distance 0.35 0.5
+# The shifted domain one factor at a time (diagnosis, never training or tuning): 20 potted plants of seed 7400
+# each, with only that factor of data/shifted_realistic changed ("none": the in-domain settings).
+SHIFT_FACTORS := none variety palette light response camera
+FACTOR_none :=
+FACTOR_variety := --preset tall_spineless
+FACTOR_palette := --appearance glaucous
+FACTOR_light := --lighting low_sun
+FACTOR_response := --response shifted
+FACTOR_camera := --width 848 --height 480 --hfov 70 --distance 0.6 1.2
+data/factor_%/meta.json:
+	$(SAFFLOWER) dataset --out data/factor_$* --plants 20 --seed 7400 --noise realistic --split test $(FACTOR_$*)
 # Dense all-round clouds: a photogrammetry-like fused capture of 12 views, and whole-surface samples.
 data/heldout_dense/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_dense --plants 20 --seed 7200 --noise off --split test --capture dense
@@ -133,6 +145,9 @@ results: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json
+	for f in $(SHIFT_FACTORS); do \
+	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/factor_$$f --split test --json $(R)/factor_$$f.json || exit 1; \
+	done
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json

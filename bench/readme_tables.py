@@ -147,6 +147,40 @@ def cross_domain() -> str | None:
     )
 
 
+SHIFT_FACTORS: tuple[tuple[str, str], ...] = (
+    ("none", "none (in-domain settings)"),
+    ("variety", "variety `tall_spineless`"),
+    ("palette", "palette `glaucous`"),
+    ("light", "light `low_sun`"),
+    ("response", "camera response `shifted`"),
+    ("camera", "camera 848 × 480, 70°, 0.6–1.2 m"),
+)
+
+
+def shift_factors() -> str | None:
+    """PointSafNet on the shifted domain one factor at a time (`data/factor_*`), beside the whole shift."""
+    rows = []
+    for key, title in SHIFT_FACTORS:
+        r = _load(f"factor_{key}.json")
+        r = r[0] if isinstance(r, list) else r
+        if r is not None:
+            rows.append([title, f"**{_pct(r['miou'])}**", *(_pct(r["iou"].get(c)) for c in CLASSES)])
+    whole = [r for r in (_load("segmentation_shifted.json") or []) if r["model"] == "pointsafnet"]
+    if not rows:
+        return None
+    if whole:
+        w = whole[0]
+        rows.append(["all of them (`data/shifted_realistic`)", f"**{_pct(w['miou'])}**"])
+        rows[-1] += [_pct(w["iou"].get(c)) for c in CLASSES]
+    head = ["Shifted factor", "mIoU", *(f"IoU {c}" for c in CLASSES)]
+    return _table(head, rows) + (
+        "\n\nPercent, PointSafNet, 20 single-view clouds of 20 plants (seed 7400; potted unless the variety "
+        "changes) per row, realistic depth noise; only the named setting of the shifted domain differs from "
+        "the in-domain one; the last row is the whole shift (40 clouds of seed 7100). Diagnosis only: none of "
+        "these sets is used for training or tuning."
+    )
+
+
 def training() -> str | None:
     runs = [(m, _load(f"training/{m}.json")) for m in TRAINING_RUNS]
     runs = [(m, r) for m, r in runs if r is not None]
@@ -456,6 +490,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "sac_her": (sac_her, "make agent"),
     "segmentation": (segmentation, "make results"),
     "cross_domain": (cross_domain, "make results"),
+    "shift_factors": (shift_factors, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),
     "per_stage": (per_stage, "make results"),
