@@ -135,8 +135,9 @@ def cross_domain() -> str | None:
         "cultivars and the wider training light came in, its plants' traits and its light lie inside the "
         "training ranges (only the combination, palette, response and camera stay held out). Overcast: "
         f"{n['over']} clouds of `data/shifted_overcast` (seed 7500), defined after the training ranges were "
-        "last changed: fresh random cultivars, the `glaucous` palette, an `overcast` sky outside the training "
-        "light range, the `shifted` response and a close camera (1280 × 720, 0.35–0.5 m). Primitives: {n['prim']} single-view clouds of another generator "
+        "last changed: fresh random cultivars, the `glaucous` palette, an `overcast` sky outside the "
+        "training light range, the `shifted` response and a close camera (1280 × 720, 0.35–0.5 m). "
+        f"Primitives: {n['prim']} single-view clouds of another generator "
         "(`perception.data.synthetic_cloud`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
         "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
@@ -176,8 +177,8 @@ def shift_factors() -> str | None:
     return _table(head, rows) + (
         "\n\nPercent, PointSafNet, 20 single-view clouds of 20 plants (seed 7400; potted unless the variety "
         "changes) per row, realistic depth noise; only the named setting of the shifted domain differs from "
-        "the in-domain one; the last row is the whole shift (40 clouds of seed 7100). Diagnosis only: none of "
-        "these sets is used for training or tuning."
+        "the in-domain one; the last row is the whole shift (40 clouds of seed 7100). Diagnosis only: "
+        "none of these sets is used for training or tuning."
     )
 
 
