@@ -496,10 +496,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ bank
     def _plant_config(self) -> Any:
-        from safflower_env.plant import PRESETS
+        """The `PlantConfig` of `config.plant`, or its fixed `Plant` (`env_config.plant_source`)."""
+        from safflower_env.env_config import plant_source
 
-        plant = self.config.plant
-        return PRESETS[plant] if isinstance(plant, str) else plant
+        return plant_source(self.config.plant)
 
     def _rig(self) -> Any:
         from safflower_env.sensors import SensorRigConfig, ring_cameras
@@ -520,7 +520,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         )
 
     def _build_entry(self, index: int) -> BankEntry:
-        from safflower_env.plant import generate_plant
+        from safflower_env.env_config import make_plant
         from safflower_env.scene import build_scene
 
         cfg = self.config
@@ -531,7 +531,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             rng = np.random.default_rng([cfg.bank_seed, index, attempt])
             t0 = time.perf_counter()
             n_plants = 1 if cfg.scene == "potted" else _ROW_PLANTS
-            plants = [generate_plant(self._plant_config(), rng) for _ in range(n_plants)]
+            plants = [make_plant(self._plant_config(), rng) for _ in range(n_plants)]
             t1 = time.perf_counter()
             scene = build_scene(plants, scene_cfg)
             t2 = time.perf_counter()

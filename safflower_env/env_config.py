@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,11 @@ MAX_PLANT_BANK = 64
 MAX_RENDER_SIZE = 4096
 """Largest `render()` image side, pixels (the env sizes each scene's offscreen buffer to fit)."""
 MAX_TORCH_THREADS = 256
+PLANT_MESH_SUFFIXES: tuple[str, ...] = (".ply", ".obj", ".stl")
+"""Mesh files `plant=` loads with `safflower_env.scene.plant_from_mesh` (a folder works too)."""
+_CLOUD_SUFFIXES = (".txt", ".pcd", ".xyz", ".npz", ".npy", ".las", ".laz")
+_PLANT_CACHE_SIZE = 4
+_plant_cache: dict[tuple[str, tuple[tuple[str, int, int], ...]], Any] = {}
 
 
 def _as_python_scalar(value: Any) -> Any:
@@ -98,7 +105,17 @@ class EnvConfig:
             `safflower_env.sensors.noise`, default) or "off".
         cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist") or a count
             1..3 of fixed cameras on a ring around the plant.
-        plant: plant generator preset name ("potted", "field") or a `safflower_env.plant.PlantConfig`.
+        plant: the plant of the scene. A generator preset name ("potted", "field") or a
+            `safflower_env.plant.PlantConfig`: each bank entry draws a procedural plant. Or one fixed plant,
+            e.g. a user's reconstructed plant: a `safflower_env.plant.Plant` (what
+            `safflower_env.scene.plant_from_mesh` and `safflower_env.plant.load_plant` return), or the path
+            (str or PathLike) of what those read with their defaults (metres, z up): a labelled mesh file
+            (.ply with a face or vertex `label`, .obj with groups named after the classes, .stl), a folder
+            of organ files (`stem.ply`, `leaf.obj`, ...) or a folder written by `safflower plant`
+            (`plant.json` + organ PLYs). The path is loaded when the config is made (errors name the file);
+            for other units or a y-up mesh call `plant_from_mesh(path, scale=..., up_axis=...)` and pass the
+            `Plant`. A fixed plant stands in every bank entry (and at every position of the "row" scene),
+            so `plant_bank_size=1` builds it once; it needs at least one harvestable head.
         scene: scene layout, "potted" (one plant in a pot) or "row" (a field row; neighbours occlude).
         wind: heads on damped spring joints swayed by a random force (drawn from the env's `np_random`).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
@@ -208,13 +225,7 @@ class EnvConfig:
             )
         else:
             _check_range("cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
-        if isinstance(self.plant, str):
-            _check_choice("plant", self.plant, PLANT_PRESET_NAMES)
-        elif type(self.plant).__name__ != "PlantConfig":
-            raise ValueError(
-                f"plant={self.plant!r} is invalid; give a preset name ({', '.join(PLANT_PRESET_NAMES)}) "
-                "or a safflower_env.plant.PlantConfig"
-            )
+        plant_source(self.plant)  # validates (and loads a path once; cached per file version)
         _check_choice("scene", self.scene, SCENE_LAYOUTS)
         _check_bool("wind", self.wind)
         if self.render_mode is not None:
@@ -261,3 +272,112 @@ class EnvConfig:
         if isinstance(self.cameras, int):
             return self.cameras
         return 3 if self.cameras.startswith("rig3") else 1
+
+
+# ----------------------------------------------------------------------------------------------- plant
+def _plant_error(plant: Any, why: str) -> ValueError:
+    small = isinstance(plant, (str, os.PathLike, int, float)) or plant is None
+    shown = repr(plant) if small else f"<{type(plant).__name__}>"  # not a Plant's arrays
+    return ValueError(f"plant={shown} is invalid; {why}".replace("\n", " "))
+
+
+def _check_fixed_plant(plant: Any, shown: Any) -> Any:
+    """`plant` (a `Plant`) when it can stand in the scene, else ValueError naming what is missing."""
+    if len(plant.faces) == 0:
+        raise _plant_error(shown, "the plant mesh has no faces")
+    if not plant.heads:
+        raise _plant_error(
+            shown, "the plant has no flower head (no filament or fruit_ball faces); label the head faces"
+        )
+    if not any(h.harvestable for h in plant.heads):
+        raise _plant_error(shown, f"none of the plant's {len(plant.heads)} heads is harvestable")
+    return plant
+
+
+def _file_versions(path: Path) -> tuple[tuple[str, int, int], ...]:
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+    return tuple((p.name, p.stat().st_mtime_ns, p.stat().st_size) for p in files)
+
+
+def _load_plant_path(plant: str | os.PathLike) -> Any:
+    """The `Plant` at a mesh file or folder (`EnvConfig.plant`), loaded once per file version."""
+    path = Path(plant).expanduser()
+    if not path.exists():
+        raise _plant_error(
+            plant,
+            f"give a preset name ({', '.join(repr(p) for p in PLANT_PRESET_NAMES)}), a PlantConfig, a Plant "
+            f"(safflower_env.scene.plant_from_mesh) or the path of a labelled mesh file "
+            f"({', '.join(PLANT_MESH_SUFFIXES)}) or folder; no such file or folder",
+        )
+    suffix = path.suffix.lower()
+    if path.is_file() and suffix in _CLOUD_SUFFIXES:
+        raise _plant_error(
+            plant,
+            f"{suffix} is a point-cloud format and the scene needs a surface: give a labelled mesh "
+            f"({', '.join(PLANT_MESH_SUFFIXES)}) or a folder of organ meshes",
+        )
+    if path.is_file() and suffix not in PLANT_MESH_SUFFIXES:
+        raise _plant_error(
+            plant, f"unknown mesh type {suffix or '(none)'!r}; valid: {', '.join(PLANT_MESH_SUFFIXES)}"
+        )
+    key = (str(path.resolve()), _file_versions(path))
+    if key in _plant_cache:
+        return _plant_cache[key]
+    from safflower_env.plant.io import load_plant
+    from safflower_env.scene.user_plant import plant_from_mesh
+
+    try:
+        loaded = load_plant(path) if (path / "plant.json").is_file() else plant_from_mesh(path)
+    except Exception as exc:  # trimesh and the readers raise many types; the message names the file
+        raise _plant_error(plant, f"could not load it as a plant ({type(exc).__name__}: {exc})") from None
+    _check_fixed_plant(loaded, plant)
+    while len(_plant_cache) >= _PLANT_CACHE_SIZE:
+        _plant_cache.pop(next(iter(_plant_cache)))
+    _plant_cache[key] = loaded
+    return loaded
+
+
+def plant_source(plant: Any) -> Any:
+    """What an `EnvConfig.plant` value stands for: a `PlantConfig` to generate from, or one fixed `Plant`.
+
+    Args:
+        plant: a preset name, a `PlantConfig`, a `Plant`, or the path of a mesh file or folder.
+
+    Returns:
+        The preset's or given `PlantConfig`, the given `Plant`, or the `Plant` loaded from the path.
+
+    Raises:
+        ValueError: one line naming the value and what is wrong (unknown preset, missing or unreadable
+            file, a point-cloud file, a plant without a harvestable head, another type).
+    """
+    if isinstance(plant, str) and plant in PLANT_PRESET_NAMES:
+        from safflower_env.plant import PRESETS
+
+        return PRESETS[plant]
+    if type(plant).__name__ == "PlantConfig":
+        return plant
+    if isinstance(plant, str) and not plant.strip():
+        raise _plant_error(plant, f"valid preset names: {', '.join(repr(p) for p in PLANT_PRESET_NAMES)}")
+    if isinstance(plant, (str, os.PathLike)):
+        return _load_plant_path(plant)
+    from safflower_env.plant.types import Plant
+
+    if isinstance(plant, Plant):
+        return _check_fixed_plant(plant, plant)
+    raise _plant_error(
+        plant,
+        f"give a preset name ({', '.join(repr(p) for p in PLANT_PRESET_NAMES)}), a "
+        "safflower_env.plant.PlantConfig, a safflower_env.plant.Plant (safflower_env.scene.plant_from_mesh) "
+        "or the path of a labelled mesh file or folder",
+    )
+
+
+def make_plant(source: Any, rng: np.random.Generator) -> Any:
+    """A `Plant` of a `plant_source` result: the fixed `Plant` itself, else one generated with `rng`."""
+    from safflower_env.plant.types import Plant
+
+    if isinstance(source, Plant):
+        return source
+    from safflower_env.plant import generate_plant
+
+    return generate_plant(source, rng)
