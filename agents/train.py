@@ -2,10 +2,11 @@
 
 Default recipe (`safflower train-agent --out RUN`): SAC with hindsight experience replay (HER, `future`
 strategy, 4 sampled goals) on `obs_mode="goal"` with the sparse reward and oracle targets, 50 000 env steps,
-and a HER success-radius curriculum (5 cm shrinking to the env's 5 mm over the first half): without it the
-5 mm sparse reward gives HER almost no positive relabelled goals (0 % success after 20 000 steps), with it
-the evaluation success passed 90 % at 35 000 steps (issue 7 report). PPO and TD3 are available;
-`obs_mode="pointcloud"` uses `agents.extractors.PointCloudExtractor`.
+and a HER success-radius curriculum (5 cm shrinking to the env's 5 mm over the first half; the shipped
+`safflower_env.wrappers.SuccessRadiusCurriculum`, which any other training script can use in one line):
+without it the 5 mm sparse reward gives HER almost no positive relabelled goals (0 % success after 20 000
+steps), with it the evaluation success passed 90 % at 35 000 steps (issue 7 report). PPO and TD3 are
+available; `obs_mode="pointcloud"` uses `agents.extractors.PointCloudExtractor`.
 
 A run folder holds::
 
@@ -32,17 +33,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from safflower_env.env_config import OBS_MODES
 from safflower_env.registration import ENV_ID, MAX_EPISODE_STEPS
+from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
 
 __all__ = [
     "ALGOS",
-    "GoalToleranceWrapper",
     "TrainConfig",
+    "curriculum_kwargs",
     "her_tolerance",
     "ToleranceSchedule",
     "train",
@@ -84,11 +85,12 @@ class TrainConfig:
         learning_starts: env steps of random actions before SAC/TD3 updates.
         net_arch: hidden widths of the policy and value networks.
         torch_threads: torch intra-op threads (keep small on shared CPUs).
-        her_tolerance_start_m: HER success-radius curriculum (sparse reward only): the training reward counts
-            a goal as reached within this radius, metres, shrinking geometrically to the env's `tolerance`
-            over the first `her_anneal_fraction` of the steps; None = always the env's tolerance. Success
-            (`is_success`), termination, the logged returns and the evaluations always use the env's own
-            tolerance. In (env tolerance, 0.5].
+        her_tolerance_start_m: HER success-radius curriculum (sparse reward only;
+            `safflower_env.wrappers.SuccessRadiusCurriculum` around each training env): the training reward
+            counts a goal as reached within this radius, metres, shrinking geometrically to the env's
+            `tolerance` over the first `her_anneal_fraction` of the steps; None = always the env's
+            tolerance. Success (`is_success`), termination, the logged returns and the evaluations always use
+            the env's own tolerance. In (env tolerance, 0.5].
         her_anneal_fraction: fraction of `steps` over which the HER radius shrinks, in (0, 1].
     """
 
@@ -223,43 +225,26 @@ def _make_env(**env_kwargs: Any) -> Any:
     return gym.make(ENV_ID, **env_kwargs)
 
 
-class GoalToleranceWrapper(gym.Wrapper):
-    """Training-only wrapper for the HER curriculum: the sparse goal reward uses a settable success radius.
-
-    `compute_reward(achieved_goal, desired_goal, info)` (what HER relabels with) and the step reward both
-    return `-(|achieved - desired| > tolerance)`; observations, `info` (its `is_success` included) and
-    termination are the wrapped env's.
-
-    Args:
-        env: a goal-observation SafflowerPick-v0 env.
-        tolerance: initial success radius, metres.
-    """
-
-    def __init__(self, env: gym.Env, tolerance: float):
-        super().__init__(env)
-        self.tolerance = float(tolerance)
-
-    def set_tolerance(self, tolerance: float) -> None:
-        """Set the success radius, metres (called by the curriculum callback through `env_method`)."""
-        self.tolerance = float(tolerance)
-
-    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
-        """Sparse reward for (batches of) goals: (..., 3), (..., 3) -> (...) float64, 0 or -1."""
-        diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
-        reward = -(np.linalg.norm(diff, axis=-1) > self.tolerance).astype(np.float64)
-        return float(reward) if reward.ndim == 0 else reward
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        obs, _, terminated, truncated, info = self.env.step(action)
-        reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
-        return obs, float(reward), terminated, truncated, info
-
-
 def her_tolerance(cfg: TrainConfig, num_timesteps: int) -> float:
-    """The HER success radius of the curriculum after `num_timesteps` env steps, metres."""
+    """The HER success radius of the curriculum after `num_timesteps` env steps (over all envs), metres."""
     start, end = float(cfg.her_tolerance_start_m or cfg.env_tolerance), cfg.env_tolerance
-    frac = min(1.0, num_timesteps / max(1.0, cfg.her_anneal_fraction * cfg.steps))
-    return start * (end / start) ** frac
+    return curriculum_radius(num_timesteps, start, end, cfg.her_anneal_fraction * cfg.steps)
+
+
+def curriculum_kwargs(cfg: TrainConfig, start_steps: int = 0) -> dict[str, Any] | None:
+    """`SuccessRadiusCurriculum` kwargs of each of the run's `n_envs` training envs (None: no curriculum).
+
+    Each env counts its own steps, `1 / n_envs` of the run's, so the anneal length and the steps already
+    taken (`start_steps`, on resume) are divided by `n_envs`: every env follows `her_tolerance(cfg, ...)`.
+    """
+    if not cfg.curriculum_active:
+        return None
+    return {
+        "start_m": float(cfg.her_tolerance_start_m),  # type: ignore[arg-type]
+        "end_m": cfg.env_tolerance,
+        "anneal_steps": max(1, round(cfg.her_anneal_fraction * cfg.steps / cfg.n_envs)),
+        "start_step": int(start_steps) // cfg.n_envs,
+    }
 
 
 def make_single_env(env_kwargs: dict[str, Any]) -> Any:
@@ -273,15 +258,15 @@ def _make_vec_env(
     seed: int,
     monitor_dir: Path | None,
     append: bool = False,
-    curriculum_start: float | None = None,
+    curriculum: dict[str, Any] | None = None,
 ) -> Any:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     return make_vec_env(
         _make_env,
-        wrapper_class=GoalToleranceWrapper if curriculum_start is not None else None,
-        wrapper_kwargs={"tolerance": curriculum_start} if curriculum_start is not None else None,
+        wrapper_class=SuccessRadiusCurriculum if curriculum is not None else None,
+        wrapper_kwargs=curriculum,
         n_envs=n_envs,
         seed=seed,
         monitor_dir=str(monitor_dir) if monitor_dir is not None else None,
@@ -546,12 +531,8 @@ def train(
             raise FileNotFoundError(f"--resume: no checkpoint in {run_dir / 'checkpoints'}")
     config_path.write_text(json.dumps(cfg.to_json(), indent=2) + "\n")
 
-    start_tol = (
-        her_tolerance(cfg, _latest_checkpoint(run_dir)[1] if resume else 0) if cfg.curriculum_active else None
-    )
-    env = _make_vec_env(
-        cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume, curriculum_start=start_tol
-    )
+    curriculum = curriculum_kwargs(cfg, _latest_checkpoint(run_dir)[1] if resume else 0)
+    env = _make_vec_env(cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume, curriculum=curriculum)
     eval_env = _make_vec_env(cfg, 1, cfg.seed + 100_000, None) if cfg.eval_freq else None
     part = len(list((run_dir / "logs").glob("part*"))) if resume else 0
     log_formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
@@ -616,11 +597,13 @@ def train(
 
 
 class ToleranceSchedule(BaseCallback):
-    """SB3 callback that shrinks the HER success radius of `GoalToleranceWrapper` envs (see `TrainConfig`).
+    """SB3 callback that logs the HER success radius (`train/her_tolerance_m`) of the training envs.
+
+    The `SuccessRadiusCurriculum` wrappers shrink their radius themselves (see `curriculum_kwargs`).
 
     Args:
-        cfg: the run configuration (start radius, env tolerance, anneal fraction, total steps).
-        every: env-step calls between updates.
+        cfg: the run configuration.
+        every: env-step calls between log records.
     """
 
     def __init__(self, cfg: TrainConfig, every: int = 100):
@@ -630,9 +613,8 @@ class ToleranceSchedule(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls == 1 or self.n_calls % self.every == 0:
-            tol = her_tolerance(self.cfg, self.num_timesteps)
-            self.training_env.env_method("set_tolerance", tol)
-            self.logger.record("train/her_tolerance_m", tol)
+            radius = self.training_env.get_attr("radius", indices=[0])[0]
+            self.logger.record("train/her_tolerance_m", float(radius))
         return True
 
 

@@ -366,7 +366,8 @@ def test_train_config_validation():
 
 
 def test_her_tolerance_curriculum_schedule_and_wrapper():
-    from agents.train import GoalToleranceWrapper, TrainConfig, her_tolerance
+    from agents.train import TrainConfig, curriculum_kwargs, her_tolerance
+    from safflower_env.wrappers import SuccessRadiusCurriculum
 
     cfg = TrainConfig(steps=1000, her_tolerance_start_m=0.04, her_anneal_fraction=0.5)
     assert cfg.curriculum_active and cfg.env_tolerance == 0.005
@@ -378,13 +379,22 @@ def test_her_tolerance_curriculum_schedule_and_wrapper():
     with pytest.raises(ValueError, match="her_tolerance_start_m"):
         TrainConfig(her_tolerance_start_m=0.004)  # must be wider than the env tolerance
 
-    env = GoalToleranceWrapper(
-        gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", **ORACLE), 0.05
-    )
+    # train-agent wraps each training env in the shipped curriculum, following her_tolerance per env
+    assert curriculum_kwargs(TrainConfig(her_tolerance_start_m=None)) is None
+    two = TrainConfig(steps=1000, n_envs=2, learning_starts=201, her_tolerance_start_m=0.04)
+    kw = curriculum_kwargs(two, start_steps=300)
+    assert kw == {"start_m": 0.04, "end_m": 0.005, "anneal_steps": 250, "start_step": 150}
+    base = gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", **ORACLE)
+    wrapped = SuccessRadiusCurriculum(base, **kw)
+    assert math.isclose(wrapped.radius, her_tolerance(two, 300))
+    wrapped.set_num_steps(200)
+    assert math.isclose(wrapped.radius, her_tolerance(two, 400))
+
+    env = SuccessRadiusCurriculum(base, **curriculum_kwargs(cfg))
     obs, _ = env.reset(seed=0)
     ag = obs["desired_goal"] + np.array([[0.0, 0.0, 0.03], [0.0, 0.0, 0.07]])
     np.testing.assert_array_equal(env.compute_reward(ag, obs["desired_goal"][None], None), [0.0, -1.0])
-    env.set_tolerance(0.02)
+    env.set_num_steps(300)  # radius her_tolerance(cfg, 300) < 0.02 m
     np.testing.assert_array_equal(env.compute_reward(ag, obs["desired_goal"][None], None), [-1.0, -1.0])
     for _ in range(5):
         obs, reward, _, _, info = env.step(env.action_space.sample())
