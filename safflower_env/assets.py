@@ -9,10 +9,6 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-ARM_PACKAGE = "assets.arms.ur5e_cutter"
-ARM_XML = "ur5e_cutter.xml"
-ARM_SCENE_XML = "scene.xml"
-
 
 def asset_path(package: str, name: str) -> Path:
     """Filesystem path of packaged asset `name` inside `package` (e.g. `"assets.arms.ur5e_cutter"`).
@@ -33,10 +29,14 @@ def asset_path(package: str, name: str) -> Path:
 
 
 def arm_xml_path() -> Path:
-    """Path of the arm MJCF `assets/arms/ur5e_cutter/ur5e_cutter.xml`."""
-    return asset_path(ARM_PACKAGE, ARM_XML)
+    """Path of the arm MJCF `assets/arms/ur5e_cutter/ur5e_cutter.xml` (`UR5E_CUTTER.mjcf_path()`)."""
+    from safflower_env.robot import UR5E_CUTTER
+
+    return UR5E_CUTTER.mjcf_path()
 
 
 def arm_scene_xml_path() -> Path:
     """Path of the stand-alone arm scene `assets/arms/ur5e_cutter/scene.xml` (floor, light, arm)."""
-    return asset_path(ARM_PACKAGE, ARM_SCENE_XML)
+    from safflower_env.robot import UR5E_CUTTER
+
+    return UR5E_CUTTER.scene_mjcf_path()

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from safflower_env.robot import RobotDescription
+
 try:  # NumPy's clip ufunc: one call where `np.clip` adds a Python wrapper and max+min take two
     from numpy._core.umath import clip as clip_array
 except ImportError:  # pragma: no cover - NumPy builds without the private module
@@ -290,6 +292,14 @@ class TcpController:
     def clip(self, q: np.ndarray) -> np.ndarray:
         """Joint angles (n,) clipped to the joint limits."""
         return clip_array(q, self.lower, self.upper)
+
+    @classmethod
+    def from_robot(
+        cls, model: mujoco.MjModel, robot: RobotDescription, config: IKConfig | None = None
+    ) -> TcpController:
+        """The controller of `robot` in a scene: its TCP site driven by its joints (names from the
+        description, with its prefix)."""
+        return cls(model, robot.scoped(robot.tcp_site), list(robot.joint_names), config)
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP pose at joint angles `q` (n,): position (3,) metres and rotation matrix (3, 3), world frame."""

@@ -19,9 +19,9 @@ from typing import Literal
 import mujoco
 import numpy as np
 
-from safflower_env.assets import arm_xml_path
 from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
 from safflower_env.plant.types import Plant
+from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig
 
@@ -45,9 +45,6 @@ PLANT_CONTACT_MODELS: dict[str, dict] = {
     "compliant": {"priority": 1, "solref": [-1.0, -0.1], "solimp": [0.01, 0.01, 0.001, 0.5, 2.0]},
     "rigid": {},
 }
-
-ARM_HOME_LATERAL_M = 0.1333
-"""At the `home` keyframe the TCP lies d4 = 0.1333 m to the base's -y; the base is shifted to cancel it."""
 
 _GEOM_TYPES = {
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -611,11 +608,12 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     for i, p in enumerate(plant_list):
         _add_plant(spec, p, i, positions[i], config, records)
 
-    # Arm on its pedestal, front (the base's -x) facing plant 0.
+    # Arm (the robot description) on its pedestal, front (the base's -x) facing plant 0.
+    robot = UR5E_CUTTER
     az = config.arm_azimuth_rad
     base_xy = config.arm_distance_m * np.array([math.cos(az), math.sin(az)])
     base_y_axis = np.array([-math.sin(az), math.cos(az)])
-    base_xy = base_xy + ARM_HOME_LATERAL_M * base_y_axis
+    base_xy = base_xy + robot.home_lateral_m * base_y_axis  # cancels the home TCP's lateral offset
     mount = spec.worldbody.add_body(
         name=names.ARM_MOUNT_BODY, pos=[*base_xy.tolist(), 0.0], quat=_yaw_quat(az).tolist()
     )
@@ -633,8 +631,8 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
             group=2,
         )
     frame = mount.add_frame(pos=[0.0, 0.0, config.arm_base_height_m])
-    arm = mujoco.MjSpec.from_file(str(arm_xml_path()))
-    spec.attach(arm, prefix=names.ARM_PREFIX, frame=frame)
+    arm = mujoco.MjSpec.from_file(str(robot.mjcf_path()))
+    spec.attach(arm, prefix=robot.prefix, frame=frame)
 
     # Cameras: sensors (fixed, then wrist) and the human render camera.
     sensor_names = []
@@ -642,7 +640,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         _add_camera(spec.worldbody, names.sensor_camera(i), cam)
         sensor_names.append(names.sensor_camera(i))
     if config.rig.wrist_camera is not None:
-        _add_camera(spec.body(names.FLANGE_BODY), names.WRIST_CAMERA, config.rig.wrist_camera)
+        _add_camera(spec.body(robot.scoped(robot.flange_body)), names.WRIST_CAMERA, config.rig.wrist_camera)
         sensor_names.append(names.WRIST_CAMERA)
     render_cam = CameraConfig(position=config.render_camera_position, target=config.render_camera_target)
     spec.worldbody.add_camera(
@@ -673,7 +671,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
             head_bodies[(pi, h.id)] = mujoco.mj_name2id(
                 model, mujoco.mjtObj.mjOBJ_BODY, names.head_body(pi, h.id)
             )
-    jids = [model.joint(n).id for n in names.ARM_JOINT_NAMES]
+    jids = [model.joint(n).id for n in robot.joint_names]
     scene = Scene(
         model=model,
         data=data,
@@ -688,11 +686,11 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         head_bodies=head_bodies,
         sensor_cameras=tuple(sensor_names),
         render_camera=names.RENDER_CAMERA,
-        tcp_site=model.site(names.TCP_SITE).id,
+        tcp_site=model.site(robot.scoped(robot.tcp_site)).id,
         arm_qpos_adr=model.jnt_qposadr[jids].astype(np.int64),
         arm_dof_adr=model.jnt_dofadr[jids].astype(np.int64),
-        arm_actuators=np.array([model.actuator(n).id for n in names.ARM_ACTUATOR_NAMES], dtype=np.int64),
-        home_key=model.key(names.HOME_KEY).id,
+        arm_actuators=np.array([model.actuator(n).id for n in robot.actuator_names], dtype=np.int64),
+        home_key=model.key(robot.scoped(robot.home_key)).id,
     )
     scene.reset()
     scene.build_time_s = time.perf_counter() - t0

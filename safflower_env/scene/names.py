@@ -1,37 +1,32 @@
 """Every MJCF element name used by SafflowerPick scenes, in one place.
 
 `MjSpec.attach` prefixes are flat, so per-plant and per-head names carry their own index:
-`plant0/head3_pick` is the picking-point site of head 3 of plant 0. Arm names are the arm MJCF's names with
-the `arm/` prefix.
+`plant0/head3_pick` is the picking-point site of head 3 of plant 0. Arm names are the robot description's
+names (`safflower_env.robot.UR5E_CUTTER`) with its `arm/` prefix.
 """
 
 from __future__ import annotations
 
 from safflower_env.labels import CLASS_NAMES
+from safflower_env.robot import UR5E_CUTTER as _ROBOT
 
-# --- arm (assets/arms/ur5e_cutter/ur5e_cutter.xml, attached with ARM_PREFIX) ---
-ARM_PREFIX = "arm/"
-ARM_JOINTS: tuple[str, ...] = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+# --- arm (the robot description `safflower_env.robot.UR5E_CUTTER`, attached with ARM_PREFIX) ---
+ARM_PREFIX = _ROBOT.prefix
+ARM_JOINTS: tuple[str, ...] = _ROBOT.joints
 """Unprefixed joint names (the actuators carry the same names)."""
-ARM_JOINT_NAMES: tuple[str, ...] = tuple(ARM_PREFIX + j for j in ARM_JOINTS)
-ARM_ACTUATOR_NAMES: tuple[str, ...] = ARM_JOINT_NAMES
-ARM_BODIES: tuple[str, ...] = tuple(
-    ARM_PREFIX + b
-    for b in ("base", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
-              "wrist_3_link", "flange")
-)  # fmt: skip
+ARM_JOINT_NAMES: tuple[str, ...] = _ROBOT.joint_names
+ARM_ACTUATOR_NAMES: tuple[str, ...] = _ROBOT.actuator_names
+ARM_BODIES: tuple[str, ...] = tuple(_ROBOT.scoped(b) for b in _ROBOT.bodies)
 """Arm bodies from the base to the tool flange."""
-ARM_BASE_BODY = ARM_PREFIX + "base"
-FLANGE_BODY = ARM_PREFIX + "flange"
-TCP_SITE = ARM_PREFIX + "tcp"
-CUTTER_COLLISION_GEOMS: tuple[str, ...] = tuple(
-    ARM_PREFIX + g for g in ("cutter_collision", "blade_left_collision", "blade_right_collision")
-)
+ARM_BASE_BODY = _ROBOT.scoped(_ROBOT.base_body)
+FLANGE_BODY = _ROBOT.scoped(_ROBOT.flange_body)
+TCP_SITE = _ROBOT.scoped(_ROBOT.tcp_site)
+CUTTER_COLLISION_GEOMS: tuple[str, ...] = tuple(_ROBOT.scoped(g) for g in _ROBOT.cutter.collision_geoms)
 """Collision geoms of the end effector (housing and the two blades)."""
-HOME_KEY = ARM_PREFIX + "home"
+HOME_KEY = _ROBOT.scoped(_ROBOT.home_key)
 ARM_MOUNT_BODY = "arm_mount"
 PEDESTAL_GEOM = "pedestal"
-WRIST_CAMERA = ARM_PREFIX + "wrist_cam"
+WRIST_CAMERA = _ROBOT.scoped(_ROBOT.wrist_camera)
 
 # --- environment ---
 FLOOR_GEOM = "floor"
