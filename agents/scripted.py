@@ -3,9 +3,13 @@
 `ScriptedPicker` reads only the observation: the TCP position and orientation, the target picking point and
 the target's approach axis (the head axis, fruit ball -> filaments). It never touches the simulator.
 
+The state layout is the env's own (`safflower_env.observation.ObsLayout`, re-exported here); the cutter is
+the robot description's (`safflower_env.robot.UR5E_CUTTER.cutter`).
+
 Approach geometry (why from below the neck, steeply, in the blade plane):
-    The cutter's two blades lie in the tool's y-z plane, 24 mm apart along the tool x axis, are 10 mm wide
-    along the tool y axis and reach 10 mm beyond the cutting point (`tcp`). The filament tuft sits on the
+    The cutter's two blades lie in the tool's y-z plane, `blade_gap_m` (24 mm) apart along the tool x axis,
+    are `blade_width_m` (10 mm) wide along the tool y axis and reach `blade_reach_m` (10 mm) beyond the
+    cutting point (`tcp`). The filament tuft sits on the
     neck and opens upwards along the head axis (its colliders: a thin capsule over the floret bases, then an
     ellipsoid fan whose radius, 20-27 mm at bloom, is wider than the jaw). Coming down along the axis would
     drive the cutter through the whole tuft, so the picker comes in from below: it moves *only within the
@@ -50,65 +54,10 @@ from typing import Any
 
 import numpy as np
 
+from safflower_env.observation import ObsLayout
+from safflower_env.robot import UR5E_CUTTER
+
 __all__ = ["ObsLayout", "PickerConfig", "ScriptedPicker", "approach_direction", "quat_to_mat"]
-
-
-@dataclass(frozen=True)
-class ObsLayout:
-    """Index ranges of the SafflowerPick-v0 state vector (see the env's Observation Space table).
-
-    Attributes:
-        n_arm: number of arm joints (6); the state starts with n_arm angles and n_arm velocities.
-    """
-
-    n_arm: int = 6
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.n_arm, int) or not 1 <= self.n_arm <= 32:
-            raise ValueError(f"ObsLayout.n_arm={self.n_arm!r} is invalid; valid range: [1, 32]")
-
-    @property
-    def tcp(self) -> slice:
-        """TCP position (3,), metres, world frame."""
-        return slice(2 * self.n_arm, 2 * self.n_arm + 3)
-
-    @property
-    def tcp_quat(self) -> slice:
-        """TCP orientation quaternion (4,), (w, x, y, z)."""
-        return slice(2 * self.n_arm + 3, 2 * self.n_arm + 7)
-
-    @property
-    def target(self) -> slice:
-        """Target picking point (3,), metres, world frame."""
-        return slice(2 * self.n_arm + 7, 2 * self.n_arm + 10)
-
-    @property
-    def axis(self) -> slice:
-        """Target approach (head) axis (3,), unit, fruit ball -> filaments."""
-        return slice(2 * self.n_arm + 10, 2 * self.n_arm + 13)
-
-    @property
-    def size(self) -> int:
-        """Length of the state vector (2 n_arm + 16)."""
-        return 2 * self.n_arm + 16
-
-    def state(self, obs: Any) -> np.ndarray:
-        """The flat state vector of a `state`, `goal` (`observation`) or `pointcloud` (`state`) obs."""
-        if isinstance(obs, dict):
-            for key in ("observation", "state"):
-                if key in obs:
-                    obs = obs[key]
-                    break
-            else:
-                raise ValueError(
-                    f"observation dict has no 'observation' or 'state' key (keys: {sorted(obs)})"
-                )
-        state = np.asarray(obs, dtype=np.float64)
-        if state.ndim != 1 or state.shape[0] != self.size:
-            raise ValueError(
-                f"state vector has shape {state.shape}; expected ({self.size},) for {self.n_arm} arm joints"
-            )
-        return state
 
 
 @dataclass(frozen=True)
@@ -263,7 +212,8 @@ class ScriptedPicker:
         if cfg is not None and getattr(cfg, "tool_orientation", "head") == "home":
             kwargs.update(HOME_TOOL_APPROACH)  # blades level: a flatter approach (see the module docstring)
         kwargs.update(overrides)
-        return cls(PickerConfig(**kwargs), ObsLayout(int(getattr(base, "n_arm", 6))))
+        robot = getattr(base, "robot", UR5E_CUTTER)
+        return cls(PickerConfig(**kwargs), ObsLayout(int(robot.n_joints)))
 
     @property
     def approach_dir(self) -> np.ndarray:

@@ -899,7 +899,7 @@ def test_a_reset_failing_midway_makes_step_refuse_until_the_next_good_reset(monk
     def broken(*args, **kwargs):
         raise RuntimeError("sensor failure")
 
-    monkeypatch.setattr(inner, "_perceive", broken)
+    monkeypatch.setattr(inner.task, "_perceive", broken)
     with pytest.raises(RuntimeError, match="sensor failure"):
         env.reset(seed=1, options={"bank_index": 1})
     with pytest.raises(RuntimeError, match=r"the last reset failed\); call reset\(\)"):
@@ -917,15 +917,16 @@ def test_sensor_renderers_are_bounded_and_the_bank_is_released():
     for i in range(3):
         env.reset(seed=i, options={"bank_index": i})
     inner = env.unwrapped
-    assert inner._renderers is None or len(inner._renderers) == 0  # rest frames only: no renderer kept
+    renderers = inner.sensors.renderers
+    assert renderers is None or len(renderers) == 0  # rest frames only: no renderer kept
     env.close()
-    assert inner._bank == {} and inner._renderers is None
+    assert inner._bank == {} and inner.sensors.renderers is None
     pc = make(obs_mode="pointcloud", plant_bank_size=6, pointcloud_every_k=1)
     for i in range(6):
         pc.reset(seed=i, options={"bank_index": i})
         pc.step(np.zeros(3, dtype=np.float32))
-    renderer = next(iter(pc.unwrapped._renderers._items.values()))[1]
-    assert len(pc.unwrapped._renderers) <= 4 and renderer._mjr_context.shadowSize == 0
+    renderer = next(iter(pc.unwrapped.sensors.renderers._items.values()))[1]
+    assert len(pc.unwrapped.sensors.renderers) <= 4 and renderer._mjr_context.shadowSize == 0
     pc.close()
     bound = rf"plant_bank_size=4096 is out of range; valid range: \[1, {MAX_PLANT_BANK}\]"
     with pytest.raises(ValueError, match=bound):

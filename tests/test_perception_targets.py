@@ -19,7 +19,7 @@ import pytest
 
 from perception.picking import PickingConfig
 from perception.picking_eval import evaluate_clouds
-from safflower_env.env import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE, SafflowerPickEnv, TrueHead
+from safflower_env.env import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE, TrueHead
 from safflower_env.labels import stage_code
 
 
@@ -40,7 +40,8 @@ def test_false_pick_and_the_scored_head_come_from_the_truth_only():
             _head(2, [0.0, 0.1, 0.5], harvestable=False),
         ]
     )
-    score = SafflowerPickEnv._score
+    from safflower_env.tasks.perception_target import score
+
     head, false_pick, on_other = score(entry, np.array([0.09, 0.0, 0.5]), None)  # 1 cm from head 1
     assert head.head == 1 and not false_pick and not on_other
     head, false_pick, on_other = score(entry, np.array([0.0, 0.1, 0.51]), None)  # on the decayed head 2
@@ -103,13 +104,13 @@ def test_eval_picking_and_the_env_find_the_same_picks_on_the_same_cloud(cameras,
     env = make(cameras=cameras, plant_bank_size=1)
     inner = env.unwrapped
     sensed = []
-    sense = inner._sense
+    sense = inner.sensors.sense
 
     def spy(*args, **kwargs):
         sensed.append(sense(*args, **kwargs))
         return sensed[-1]
 
-    monkeypatch.setattr(inner, "_sense", spy)
+    monkeypatch.setattr(inner.sensors, "sense", spy)
     env.reset(seed=1)
     cloud, entry = sensed[0], inner.bank_entry(0)
     poses = np.stack([np.asarray(f.cam_to_world, dtype=np.float64) for f in entry.frames])

@@ -1,0 +1,355 @@
+"""The scene bank of a SafflowerPick env: pre-built scenes with the robot's controller, arm/plant contact
+tables and the target plant's heads (reachable candidates for the oracle, every head for scoring).
+
+Entry i is built from the seed `(bank_seed, i, attempt)`, so the bank does not depend on reset seeds; plants
+without a reachable harvestable head are replaced (`build_entry`).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
+from safflower_env.env_config import EnvConfig, make_plant, plant_source
+from safflower_env.robot import RobotDescription
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["BAD_WARNINGS", "BankEntry", "ReachableHead", "TrueHead", "build_entry", "plant_config"]
+
+TARGET_PLANT = 0
+"""Index of the target plant in a scene (the middle one of a row)."""
+ROW_PLANTS = 5
+"""Plants in a "row" scene: the target plant and its neighbours."""
+MAX_BUILD_ATTEMPTS = 20
+REACH_ITERS = 150
+"""IK iterations of the reachability checks (oracle candidates and perceived targets)."""
+HOLD_STEPS = 20
+"""Control steps (1 s at 20 Hz) of the physical reachability check."""
+BAD_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+)
+BAD_WARN_SLICE = slice(min(BAD_WARNINGS), max(BAD_WARNINGS) + 1)
+"""The bad-state warnings are adjacent in `mjtWarning`, so the step loop checks one view of three counters."""
+assert BAD_WARN_SLICE.stop - BAD_WARN_SLICE.start == len(BAD_WARNINGS)
+
+
+@dataclass(frozen=True)
+class TrueHead:
+    """A head of the target plant as the ground truth knows it (for scoring only).
+
+    Attributes:
+        head: head id (`Head.id`) in plant 0.
+        site_id, body_id: MuJoCo ids of its picking-point site and head body.
+        point: (3,) world picking point at rest, metres; axis: (3,) unit head axis.
+        harvestable: whether its stage is harvestable (`Head.harvestable`).
+    """
+
+    head: int
+    site_id: int
+    body_id: int
+    point: np.ndarray
+    axis: np.ndarray
+    harvestable: bool
+
+
+@dataclass
+class ReachableHead:
+    """A harvestable, IK-reachable head of the target plant (the oracle's candidates), or the episode's
+    scored head: for a perception target, the harvestable head nearest the perceived point, with the IK
+    solution and orientation of the perceived target in `q_reach` / `hold_quat`.
+
+    Attributes:
+        head: head id (`Head.id`) in plant 0.
+        site_id, body_id: MuJoCo ids of its picking-point site and head body.
+        point: (3,) world picking point at rest, metres; axis: (3,) unit head axis.
+        q_reach: (6,) arm joint angles (radians) that put the TCP on the point with `hold_quat`.
+        hold_quat: (4,) TCP orientation (w, x, y, z) held while picking this head: blade plane perpendicular
+            to its axis (`tool_orientation="head"`, when that pose passes the reachability check), else the
+            home orientation.
+        blade_aligned: whether `hold_quat` is the blade-aligned orientation (False: the home one).
+    """
+
+    head: int
+    site_id: int
+    body_id: int
+    point: np.ndarray
+    axis: np.ndarray
+    q_reach: np.ndarray
+    hold_quat: np.ndarray
+    blade_aligned: bool
+
+
+@dataclass
+class BankEntry:
+    """One pre-built scene of the bank (`SafflowerPickEnv.bank_entry(i)`), with what the step loop needs.
+
+    Attributes:
+        index: position in the bank; scene: the `safflower_env.scene.Scene`; model, data: its MuJoCo model
+            and the data the env steps; ctrl: the TCP IK controller; qadr, dadr, act: arm qpos / dof /
+            actuator indices; tcp_site, key_id: TCP site and `arm/home` keyframe ids; home_q: (6,) home
+            joint angles; hold_quat: (4,) TCP orientation of the home pose; frame_skip: physics steps per
+            control step; arm_geom: (ngeom,) bool; geom_organ: (ngeom,) organ class (-1: not a plant, and
+            arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of an
+            arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s; candidates:
+            its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
+            swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
+            (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
+            views: the live MuJoCo views of the step loop (`live_views`).
+    """
+
+    index: int
+    scene: Any
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    ctrl: TcpController
+    qadr: np.ndarray
+    dadr: np.ndarray
+    act: np.ndarray
+    tcp_site: int
+    key_id: int
+    home_q: np.ndarray
+    hold_quat: np.ndarray
+    frame_skip: int
+    arm_geom: np.ndarray
+    geom_organ: np.ndarray
+    contact_organ: np.ndarray
+    heads: list[Any]
+    candidates: list[ReachableHead]
+    n_harvestable: int
+    n_kinematic: int
+    wind_bodies: np.ndarray
+    build_s: dict[str, float] = field(default_factory=dict)
+    crop: Any = None
+    frames: Any = None
+    true_heads: list[TrueHead] = field(default_factory=list)
+    views: tuple[Any, ...] | None = None
+
+    def live_views(self) -> tuple[Any, ...]:
+        """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
+        views into `data` that MuJoCo updates in place, made once per entry."""
+        d = self.data
+        if self.views is None or self.views[0] is not d:
+            qs, ds = _as_slice(self.qadr, "qpos"), _as_slice(self.dadr, "dof")
+            self.views = (
+                d,
+                d.qpos[qs],
+                d.qvel[ds],
+                d.site_xpos[self.tcp_site],
+                d.site_xmat[self.tcp_site],
+                d.ctrl[_as_slice(self.act, "actuator")],
+                d.warning.number[BAD_WARN_SLICE],
+            )
+        return self.views
+
+
+def _as_slice(idx: np.ndarray, what: str) -> slice:
+    """A slice for contiguous ascending indices, so that the step loop reads and writes MuJoCo arrays
+    through views. Raises RuntimeError otherwise (the arm is one chain: its joints and actuators are
+    contiguous in every scene the builder makes)."""
+    idx = np.asarray(idx)
+    if len(idx) and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    raise RuntimeError(f"the arm's {what} indices {idx.tolist()} are not contiguous in this scene")
+
+
+def plant_config(cfg: EnvConfig) -> Any:
+    """The `PlantConfig` of the env config's `plant`, or its fixed `Plant` (`env_config.plant_source`)."""
+    return plant_source(cfg.plant)
+
+
+def _rig(cfg: EnvConfig) -> Any:
+    from safflower_env.sensors import SensorRigConfig, ring_cameras
+
+    cams = cfg.cameras
+    if isinstance(cams, str):
+        return SensorRigConfig.preset(cams)
+    if cams == 1:
+        return SensorRigConfig.preset("single")
+    return SensorRigConfig(cameras=tuple(ring_cameras(cams)))
+
+
+def _scene_config(cfg: EnvConfig, timestep_s: float) -> Any:
+    from safflower_env.scene import SceneConfig
+
+    return SceneConfig(layout=cfg.scene, wind_joints=cfg.wind, timestep_s=timestep_s, rig=_rig(cfg))
+
+
+@dataclass
+class BuildStats:
+    """Harvestable and IK-reachable heads of plants the bank rejected (none of their heads was reachable)."""
+
+    skipped_harvestable: int = 0
+    skipped_kinematic: int = 0
+
+
+def build_entry(
+    cfg: EnvConfig, robot: RobotDescription, index: int, timestep_s: float, stats: BuildStats
+) -> BankEntry:
+    """Build bank entry `index`: plants from `(bank_seed, index, attempt)` until one has a reachable head.
+
+    Raises:
+        RuntimeError: when `MAX_BUILD_ATTEMPTS` plants have no harvestable, reachable head.
+    """
+    from safflower_env.scene import build_scene
+
+    scene_cfg = _scene_config(cfg, timestep_s)
+    timings: dict[str, float] = {"plant": 0.0, "scene": 0.0, "reachability": 0.0}
+    last_reason = ""
+    for attempt in range(MAX_BUILD_ATTEMPTS):
+        rng = np.random.default_rng([cfg.bank_seed, index, attempt])
+        t0 = time.perf_counter()
+        n_plants = 1 if cfg.scene == "potted" else ROW_PLANTS
+        plants = [make_plant(plant_config(cfg), rng) for _ in range(n_plants)]
+        t1 = time.perf_counter()
+        scene = build_scene(plants, scene_cfg)
+        t2 = time.perf_counter()
+        entry = make_entry(cfg, robot, index, scene)
+        t3 = time.perf_counter()
+        timings["plant"] += t1 - t0
+        timings["scene"] += t2 - t1
+        timings["reachability"] += t3 - t2
+        if entry.candidates:
+            entry.build_s = timings
+            if attempt:
+                logger.info("bank entry %d: used attempt %d (%s)", index, attempt, last_reason)
+            return entry
+        last_reason = (
+            f"attempt {attempt}: {entry.n_harvestable} harvestable heads, {entry.n_kinematic} within IK "
+            f"reach, none {cfg.reachability}ly reachable"
+        )
+        stats.skipped_harvestable += entry.n_harvestable
+        stats.skipped_kinematic += entry.n_kinematic
+    raise RuntimeError(
+        f"SafflowerPick: no plant with a harvestable, reachable head in {MAX_BUILD_ATTEMPTS} attempts "
+        f"for bank entry {index} ({last_reason}); check the plant ({cfg.plant!r}) and the scene "
+        f"({cfg.scene!r})"
+    )
+
+
+def _arm_geoms(model: mujoco.MjModel, robot: RobotDescription) -> np.ndarray:
+    """(ngeom,) bool: every geom on a body below the robot's base body."""
+    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.scoped(robot.base_body))
+    in_arm = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        p = b
+        while p > 0 and p != base:
+            p = model.body_parentid[p]
+        in_arm[b] = p == base
+    return in_arm[model.geom_bodyid]
+
+
+def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) -> BankEntry:
+    """The bank entry of a built scene: controller, contact tables, heads and reachable candidates."""
+    model, data = scene.model, scene.data
+    qadr = np.asarray(scene.arm_qpos_adr, dtype=np.int64)
+    key = int(scene.home_key)
+    home_q = model.key_qpos[key][qadr].copy()
+    ctrl = TcpController.from_robot(model, robot, IKConfig(damping=cfg.ik_damping))
+    _, mat = ctrl.forward(home_q)
+    hold_quat = np.zeros(4)
+    mujoco.mju_mat2Quat(hold_quat, mat.ravel())
+    arm_geom = _arm_geoms(model, robot)
+    geom_organ = np.asarray(scene.geom_organ, dtype=np.int64).copy()
+    geom_organ[arm_geom] = -1
+    heads = list(scene.plants[TARGET_PLANT].heads)
+    true_heads, candidates, n_harv, n_kin = _head_candidates(cfg, scene, ctrl, home_q, hold_quat, heads)
+    wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
+    return BankEntry(
+        index=index,
+        scene=scene,
+        model=model,
+        data=data,
+        ctrl=ctrl,
+        qadr=qadr,
+        dadr=np.asarray(scene.arm_dof_adr, dtype=np.int64),
+        act=np.asarray(scene.arm_actuators, dtype=np.int64),
+        tcp_site=int(scene.tcp_site),
+        key_id=key,
+        home_q=home_q,
+        hold_quat=hold_quat,
+        frame_skip=cfg.frame_skip,
+        arm_geom=arm_geom,
+        geom_organ=geom_organ,
+        contact_organ=_contact_organ_table(arm_geom, geom_organ),
+        heads=heads,
+        candidates=candidates,
+        n_harvestable=n_harv,
+        n_kinematic=n_kin,
+        wind_bodies=wind_bodies,
+        true_heads=true_heads,
+    )
+
+
+def _head_candidates(
+    cfg: EnvConfig, scene: Any, ctrl: TcpController, home_q: np.ndarray, hold_quat: np.ndarray, heads: list
+) -> tuple[list[TrueHead], list[ReachableHead], int, int]:
+    """(every head as `TrueHead`, the reachable harvestable ones, harvestable count, IK-reachable count)."""
+    data, key = scene.data, int(scene.home_key)
+    qadr = np.asarray(scene.arm_qpos_adr, dtype=np.int64)
+    candidates: list[ReachableHead] = []
+    true_heads: list[TrueHead] = []
+    n_harv = n_kin_fail = 0
+    physical = cfg.reachability == "physical"
+    scratch = mujoco.MjData(scene.model) if physical else None
+    for h in heads:
+        sid = int(scene.head_sites[(TARGET_PLANT, h.id)])
+        bid = int(scene.head_bodies[(TARGET_PLANT, h.id)])
+        point = data.site_xpos[sid].copy()
+        axis = data.site_xmat[sid].reshape(3, 3)[:, 2].copy()
+        true_heads.append(TrueHead(h.id, sid, bid, point.copy(), axis.copy(), bool(h.harvestable)))
+        if not h.harvestable:
+            continue
+        n_harv += 1
+        # The blade-aligned orientation first (tool_orientation="head"), else the home orientation.
+        quats = [(hold_quat, False)]
+        if cfg.tool_orientation == "head":
+            quats.insert(0, (blade_aligned_quat(hold_quat, axis), True))
+        kin_ok = False
+        for quat, aligned in quats:
+            res = ctrl.solve(point, quat, home_q, max_iters=REACH_ITERS)
+            if not res.success:
+                continue
+            kin_ok = True
+            if physical and not _holds_at(cfg, scene, key, qadr, res.q, sid, scratch):
+                continue
+            candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy(), quat.copy(), aligned))
+            break
+        n_kin_fail += not kin_ok
+    return true_heads, candidates, n_harv, n_harv - n_kin_fail
+
+
+def _holds_at(
+    cfg: EnvConfig, scene: Any, key: int, qadr: np.ndarray, q: np.ndarray, site: int, data: mujoco.MjData
+) -> bool:
+    """Whether the arm, put at joint angles `q` and held there by its servos for `HOLD_STEPS` control steps,
+    keeps the TCP within `tolerance` of the picking-point site (which follows a compliant head)."""
+    model = scene.model
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    data.qpos[qadr] = q
+    data.ctrl[scene.arm_actuators] = q
+    mujoco.mj_forward(model, data)
+    mujoco.mj_step(model, data, nstep=HOLD_STEPS * cfg.frame_skip)
+    if any(data.warning[w].number for w in BAD_WARNINGS):
+        return False
+    diff = data.site_xpos[scene.tcp_site] - data.site_xpos[site]
+    return float(np.sqrt(diff @ diff)) <= cfg.tolerance
+
+
+def _contact_organ_table(arm_geom: np.ndarray, geom_organ: np.ndarray) -> np.ndarray:
+    """(ngeom * ngeom,) int8 lookup for contact pairs (g1 * ngeom + g2): 1 + the organ class of the plant
+    geom when exactly one geom is on the arm and the other is a plant geom, else 0."""
+    arm = np.asarray(arm_geom, dtype=bool)
+    organ1 = np.asarray(geom_organ, dtype=np.int64) + 1  # 0: not a plant geom (arm geoms are -1 already)
+    first = arm[:, None] & ~arm[None, :]  # g1 on the arm: the organ of g2
+    second = ~arm[:, None] & arm[None, :]  # g2 on the arm: the organ of g1
+    table = np.where(first, organ1[None, :], np.where(second, organ1[:, None], 0))
+    return table.astype(np.int8).ravel()

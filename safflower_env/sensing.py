@@ -1,0 +1,179 @@
+"""The env's sensors: the sensor cameras' labelled cloud of the target plant, the fixed-size point-cloud
+observation, and the one perception call (`perception.pipeline.perceive`) on a sensed cloud.
+
+Sensor cameras are separate from the human render camera (`SafflowerPickEnv.render`). Every random draw
+(depth noise, point sampling, preprocessing) comes from a generator the caller passes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Iterator
+from importlib import resources
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from safflower_env import _headless
+from safflower_env.bank import TARGET_PLANT, BankEntry
+from safflower_env.env_config import EnvConfig
+
+__all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "shipped_weights_path"]
+
+MIN_CLOUD_POINTS = 50
+"""A sensed cloud with fewer plant points is not perceived (the perception target falls back)."""
+SENSOR_RENDERERS = 4
+"""Sensor renderers (one per bank scene, ~20 MiB each, sharing one GL context) kept by a point-cloud env;
+older ones are re-created. Other envs render each scene's rest frames once and keep no renderer."""
+
+
+def shipped_weights_path() -> str:
+    """Path of the shipped PointSafNet weights `assets/weights/pointsafnet.pt` (it may not exist)."""
+    return str(resources.files("assets") / "weights" / "pointsafnet.pt")
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with torch at `n` intra-op threads (restored after); None leaves torch alone.
+
+    A child forked after torch was used stays at one thread (its inherited OpenMP team is gone)."""
+    torch = sys.modules.get("torch")
+    if n is None or torch is None:
+        yield
+        return
+    n = 1 if _headless.FORKED_AFTER_TORCH else n
+    prev = torch.get_num_threads()
+    if prev != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if prev != n:
+            torch.set_num_threads(prev)
+
+
+class EnvSensors:
+    """Sensor cameras, depth noise and perception of one env (renderers and network made on first use).
+
+    Args:
+        config: the env config (`noise`, `weights`, `picking_variant`, `torch_threads`, `pointcloud_points`,
+            `plant_bank_size`, `obs_mode`).
+    """
+
+    def __init__(self, config: EnvConfig) -> None:
+        self.config = config
+        self.keep_renderers = config.obs_mode == "pointcloud"
+        self.renderers: Any = None
+        """Sensor renderers (`RendererCache`), created on first use."""
+        self._segmenter: Any = None
+
+    def sense(
+        self,
+        entry: BankEntry,
+        rng: np.random.Generator,
+        timing: dict[str, float] | None = None,
+        reuse: bool = False,
+    ) -> Any:
+        """The target plant's labelled cloud (`LabelledCloud`) from the sensor cameras, depth noise applied.
+
+        With `reuse`, the bank entry's rest frames (`rest_frames`) are used: at reset the plant is at rest
+        and the arm near home, so only the depth noise (drawn anew from `rng`) and the back-projection run.
+        Without it, the current state is rendered (point-cloud observations during an episode).
+        """
+        from safflower_env.sensors import frames_to_cloud, render_frames
+        from safflower_env.sensors.capture import plant_crop_box
+        from safflower_env.sensors.noise import noise_config
+
+        t = time.perf_counter()
+        if entry.crop is None:
+            entry.crop = plant_crop_box(entry.scene, TARGET_PLANT)
+        if reuse:
+            frames = self.rest_frames(entry)
+        else:
+            frames = render_frames(entry.scene, None, self.cache(), data=entry.data)
+        t1 = time.perf_counter()
+        noise = noise_config(self.config.noise)
+        cloud = frames_to_cloud(frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng)
+        if timing is not None:
+            timing["render"] = t1 - t
+            timing["cloud"] = time.perf_counter() - t1
+        return cloud
+
+    def cache(self) -> Any:
+        """The sensor renderers: at most `SENSOR_RENDERERS` (~20 MiB each), least recently used closed
+        first."""
+        if self.renderers is None:
+            from safflower_env.sensors import RendererCache
+
+            self.renderers = RendererCache(max_size=min(self.config.plant_bank_size, SENSOR_RENDERERS))
+        return self.renderers
+
+    def rest_frames(self, entry: BankEntry) -> Any:
+        """The sensor frames of `entry` at rest with the arm exactly at its home keyframe, rendered once.
+
+        They depend on the bank entry alone (not on the reset seed, the arm's reset noise or earlier
+        episodes), so a fresh env and a reused one given the same seed sense the same cloud. Envs that
+        render nothing else (no point-cloud observations) then close their sensor renderer.
+        """
+        if entry.frames is None:
+            from safflower_env.sensors import render_frames
+
+            rest = mujoco.MjData(entry.model)
+            if entry.key_id >= 0:
+                mujoco.mj_resetDataKeyframe(entry.model, rest, entry.key_id)
+            mujoco.mj_forward(entry.model, rest)
+            entry.frames = render_frames(entry.scene, None, self.cache(), data=rest)
+            if not self.keep_renderers:
+                self.renderers.close()
+        return entry.frames
+
+    def observe_cloud(self, entry: BankEntry, rng: np.random.Generator, reuse: bool = False) -> np.ndarray:
+        """The fixed-size (N, 6) float32 observed cloud, drawn from the sensed cloud with `rng`."""
+        n = self.config.pointcloud_points
+        cloud = self.sense(entry, rng, reuse=reuse)
+        pts = np.asarray(cloud.points, dtype=np.float32)
+        if len(pts) == 0:
+            return np.zeros((n, 6), dtype=np.float32)
+        idx = rng.choice(len(pts), size=n, replace=len(pts) < n)
+        out = pts[idx].copy()
+        np.clip(out[:, 3:], 0.0, 1.0, out=out[:, 3:])
+        return out
+
+    def segmenter(self) -> Any:
+        """The configured segmentation network (None for `weights="ground_truth"`), loaded once."""
+        weights = self.config.weights
+        if weights == "ground_truth":
+            return None
+        if self._segmenter is None:
+            from perception.segment import Segmenter
+
+            self._segmenter = Segmenter.from_weights(weights or shipped_weights_path())
+        return self._segmenter
+
+    def perceive(
+        self, entry: BankEntry, cloud: Any, rng: np.random.Generator, true_labels: bool = False
+    ) -> Any:
+        """`perception.pipeline.perceive` on a sensed cloud: the one perception call of the project."""
+        from perception.pipeline import perceive
+
+        segmenter = None if true_labels else self.segmenter()
+        # All camera centres (one camera or a fused rig): the corrected rule removes the view bias.
+        centres = np.stack([np.asarray(f.cam_to_world, dtype=np.float64)[:3, 3] for f in entry.frames])
+        with torch_threads(self.config.torch_threads):
+            return perceive(
+                cloud.points,
+                segmenter,
+                labels=cloud.labels if segmenter is None else None,
+                view_points=centres,
+                variant=self.config.picking_variant,
+                rng=rng,
+            )
+
+    def close(self) -> None:
+        """Release the sensor renderers (the network stays loaded)."""
+        if self.renderers is not None:
+            self.renderers.close()
+        self.renderers = None
