@@ -975,3 +975,21 @@ def test_large_render_sizes_complex_actions_and_numpy_scalars():
         EnvConfig(tolerance=np.complex128(0.01))
     with pytest.raises(ValueError, match="plant_bank_size=2.0"):
         EnvConfig(plant_bank_size=np.float64(2.0))
+
+
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+def test_the_reward_has_one_definition_for_steps_and_batches(reward_type):
+    """`ReachReward.compute` on Python scalars (the step) and on arrays (compute_reward): the same bits."""
+    from safflower_env.tasks.reach import ReachReward
+
+    rew = ReachReward.from_config(EnvConfig(reward_type=reward_type, tolerance=0.01))
+    rng = np.random.default_rng(0)
+    dist = np.concatenate([rng.uniform(0.0, 0.05, 200), [0.0, 0.01]])
+    flags = rng.integers(0, 3, (3, dist.size))
+    batch, batch_terms = rew.compute(dist, *flags)
+    for i, d in enumerate(dist.tolist()):
+        r, terms = rew.compute(d, *(int(f[i]) for f in flags))
+        assert type(r) is float and r == sum(terms.values())
+        assert np.float64(r).tobytes() == batch[i].tobytes()
+        for k, v in terms.items():
+            assert np.float64(v).tobytes() == np.broadcast_to(batch_terms[k], dist.shape)[i].tobytes(), k

@@ -416,3 +416,22 @@ def test_vertex_color_atlas_reproduces_vertex_colours():
     sample = (tex[y0, x0] * (1 - fx) * (1 - fy) + tex[y0, x0 + 1] * fx * (1 - fy)
               + tex[y0 + 1, x0] * (1 - fx) * fy + tex[y0 + 1, x0 + 1] * fx * fy)  # fmt: skip
     np.testing.assert_allclose(sample, colors[faces[k]].astype(float).mean(axis=0), atol=1e-6)
+
+
+def test_the_robot_description_matches_its_mjcf():
+    from safflower_env.robot import UR5E_CUTTER as robot
+
+    model = mujoco.MjModel.from_xml_path(str(robot.mjcf_path()))
+    for j in robot.joints:
+        assert model.joint(j).id >= 0 and model.actuator(j).id >= 0
+    assert robot.actuators == robot.joints and robot.n_joints == 6
+    for name in (*robot.bodies, robot.base_body, robot.flange_body):
+        assert model.body(name).id >= 0
+    for g in robot.cutter.collision_geoms:
+        assert model.geom(g).id >= 0
+    assert model.key(robot.home_key).id >= 0
+    left, right = model.geom("blade_left_collision"), model.geom("blade_right_collision")
+    tcp = model.site(robot.tcp_site)
+    assert abs(right.pos[0] - left.pos[0]) == pytest.approx(robot.cutter.blade_gap_m)
+    assert 2 * left.size[1] == pytest.approx(robot.cutter.blade_width_m)
+    assert left.pos[2] + left.size[2] - tcp.pos[2] == pytest.approx(robot.cutter.blade_reach_m)
