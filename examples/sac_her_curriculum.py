@@ -1,11 +1,13 @@
 """SAC + HER on SafflowerPick-v0 with stable-baselines3's defaults and the one-line success-radius curriculum.
 
-A plain outside script, written from the README only: every SAC and `HerReplayBuffer` setting is SB3's
-default; the one project-specific line is `SuccessRadiusCurriculum(...)` around the training env. It trains,
-evaluates the deterministic policy on a plain (unwrapped) env with the env's own 5 mm success radius, and
-writes a JSON with the success rate, the steps, the wall time and the command::
+A plain outside script, written from the README only: the one project-specific line is
+`SuccessRadiusCurriculum(...)` around the training env. `--recipe sb3-defaults` (default) leaves every SAC and
+`HerReplayBuffer` setting at SB3's default; `--recipe train-agent` sets the five SAC settings of `safflower
+train-agent` (learning rate 1e-3, gamma 0.95, tau 0.05, 1000 random steps, 128 x 128 networks; the rl-zoo's
+HER settings). It trains, evaluates the deterministic policy on a plain (unwrapped) env with the env's own
+5 mm success radius, and writes a JSON with the success rate, the steps, the wall time and the command::
 
-    python examples/sac_her_curriculum.py --steps 60000 --out docs/results/sac_her_curriculum.json
+    python examples/sac_her_curriculum.py --steps 60000 --out docs/results/sac_her_curriculum_seed0.json
 
 Evaluation episodes use reset seeds 10_000, 10_001, ... (training resets are seeded once with `--seed`); the
 env's default scene bank (8 plants, `bank_seed=0`) is shared by training and evaluation, with a new target
@@ -34,6 +36,16 @@ from safflower_env.wrappers import SuccessRadiusCurriculum
 
 ENV_KWARGS = {"obs_mode": "goal", "target_source": "oracle", "reward_type": "sparse"}
 EVAL_SEED = 10_000
+RECIPES = {
+    "sb3-defaults": {},
+    "train-agent": {
+        "learning_rate": 1e-3,
+        "gamma": 0.95,
+        "tau": 0.05,
+        "learning_starts": 1000,
+        "policy_kwargs": {"net_arch": [128, 128]},
+    },
+}
 
 
 def evaluate(model: SAC, episodes: int) -> float:
@@ -83,12 +95,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=50, help="final evaluation episodes")
     parser.add_argument("--eval-every", type=int, default=10_000, help="steps between curve points (0: none)")
     parser.add_argument("--curve-episodes", type=int, default=20, help="episodes per curve point")
+    parser.add_argument("--recipe", choices=sorted(RECIPES), default="sb3-defaults", help="SAC settings")
     parser.add_argument("--out", type=Path, default=None, help="JSON result file")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
 
     env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **ENV_KWARGS))  # the one-line curriculum
-    model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=args.seed, verbose=0)
+    sac_kwargs = RECIPES[args.recipe]
+    model = SAC(
+        "MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=args.seed, verbose=0, **sac_kwargs
+    )
 
     t0 = time.perf_counter()
     callback = PeriodicEval(args.eval_every, args.curve_episodes)
@@ -99,9 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     env.close()
 
     result = {
-        "what": "SAC + HerReplayBuffer, stable-baselines3 defaults, SafflowerPick-v0 goal obs, oracle "
-        "targets, sparse reward, SuccessRadiusCurriculum with its defaults (5 cm -> the env's 5 mm over "
-        "25 000 steps)",
+        "what": f"SAC + HerReplayBuffer ({args.recipe}: SB3 defaults except {sac_kwargs or 'none'}), "
+        "SafflowerPick-v0 goal obs, oracle targets, sparse reward, SuccessRadiusCurriculum with its defaults "
+        "(5 cm -> the env's 5 mm over 25 000 steps)",
+        "recipe": args.recipe,
         "command": shlex.join(
             ["python", "examples/sac_her_curriculum.py", *(sys.argv[1:] if argv is None else argv)]
         ),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -102,12 +103,24 @@ def _load_example():
     return module
 
 
-def test_plain_sac_her_example_runs_and_writes_its_result(tmp_path, one_torch_thread):
+@pytest.mark.parametrize("recipe", ["sb3-defaults", "train-agent"])
+def test_plain_sac_her_example_runs_and_writes_its_result(tmp_path, one_torch_thread, recipe):
     out = tmp_path / "result.json"
-    args = ["--steps", "150", "--eval-episodes", "1", "--eval-every", "0", "--out", str(out)]
+    args = [
+        "--steps",
+        "150",
+        "--eval-episodes",
+        "1",
+        "--eval-every",
+        "0",
+        "--recipe",
+        recipe,
+        "--out",
+        str(out),
+    ]
     assert _load_example().main(args) == 0
     result = json.loads(out.read_text())
-    assert result["steps"] == 150 and 0.0 <= result["success_rate"] <= 1.0
+    assert result["steps"] == 150 and 0.0 <= result["success_rate"] <= 1.0 and result["recipe"] == recipe
     assert result["env_kwargs"] == {"obs_mode": "goal", "target_source": "oracle", "reward_type": "sparse"}
     for key in ("command", "wall_s", "train_wall_s", "versions", "curve"):
         assert key in result
@@ -115,8 +128,22 @@ def test_plain_sac_her_example_runs_and_writes_its_result(tmp_path, one_torch_th
 
 @pytest.mark.slow
 def test_plain_sac_her_example_reaches_80_percent_in_60k_steps(tmp_path, one_torch_thread):
-    """The done-when of issue 13, item 5 (about 25 min on one CPU core)."""
+    """Issue 13's done-when with the README's SAC settings (about 25 min on one CPU core). With SB3's default
+    SAC settings the same script reached 2 % (docs/results/sac_her_curriculum_seed0.json)."""
     out = tmp_path / "result.json"
-    assert _load_example().main(["--steps", "60000", "--eval-every", "0", "--out", str(out)]) == 0
+    args = ["--steps", "60000", "--eval-every", "0", "--recipe", "train-agent", "--out", str(out)]
+    assert _load_example().main(args) == 0
     assert json.loads(out.read_text())["success_rate"] >= 0.8
 
+
+def test_readme_rl_example_runs_as_written_with_fewer_steps(one_torch_thread):
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL)
+    blocks = [b for b in blocks if "HerReplayBuffer" in b]
+    assert blocks, "the README's first RL example uses SAC + HerReplayBuffer"
+    code = blocks[0].replace(".learn(50_000)", ".learn(150)")
+    assert "SuccessRadiusCurriculum(env)" in code and ".learn(150)" in code
+    namespace: dict = {"gym": gym}
+    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own documentation
+    assert namespace["model"].num_timesteps == 150 and namespace["env"].num_steps == 150
+    namespace["env"].close()
