@@ -20,7 +20,8 @@ import math
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
+
+from safflower_env.tasks.reach import ReachReward
 
 __all__ = ["DEFAULT_ANNEAL_STEPS", "DEFAULT_START_RADIUS_M", "SuccessRadiusCurriculum", "curriculum_radius"]
 
@@ -137,9 +138,7 @@ class SuccessRadiusCurriculum(gym.Wrapper):
 
         0 within `radius` of the desired goal, else -1 (a Python float for single goals); `info` is unused.
         """
-        diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
-        reward = -(np.linalg.norm(diff, axis=-1) > self.radius).astype(np.float64)
-        return float(reward) if reward.ndim == 0 else reward
+        return ReachReward(dense=False, tolerance=self.radius)(achieved_goal, desired_goal, info)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Step the env; the reward is the sparse reward at the radius of this step."""
