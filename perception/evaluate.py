@@ -21,11 +21,11 @@ import torch
 from torch import nn
 
 from perception.data import CloudDataset, normalize_points, select_channels
+from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
 from perception.segment import resolve_weights
 from perception.validate import check_split
-from perception.labels import CLASS_NAMES
 
 log = logging.getLogger(__name__)
 

@@ -118,8 +118,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from perception.validate import check_extent
 from perception.labels import FILAMENT, FRUIT_BALL
+from perception.validate import check_extent
 
 __all__ = [
     "OBB",

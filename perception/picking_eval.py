@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
 from perception.pipeline import perceive
 from perception.validate import check_labels, check_points, read_npz
-from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 
 __all__ = [
     "CloudRecord",

@@ -8,6 +8,7 @@ without a reachable harvestable head are replaced (`build_entry`).
 from __future__ import annotations
 
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -230,9 +231,17 @@ def build_entry(
         stats.skipped_kinematic += entry.n_kinematic
     raise RuntimeError(
         f"SafflowerPick: no plant with a harvestable, reachable head in {MAX_BUILD_ATTEMPTS} attempts "
-        f"for bank entry {index} ({last_reason}); check the plant ({cfg.plant!r}) and the scene "
-        f"({cfg.scene!r})"
+        f"for bank entry {index} ({last_reason}); check the plant ({_describe_plant(cfg.plant)}) "
+        f"and the scene ({cfg.scene!r})"
     )
+
+
+def _describe_plant(plant: Any) -> str:
+    """A short description of `EnvConfig.plant` for error messages (a `Plant`'s repr is its whole mesh)."""
+    if plant is None or isinstance(plant, (str, os.PathLike)):
+        return repr(plant if plant is None else str(plant))
+    heads = getattr(plant, "heads", None)
+    return f"a {type(plant).__name__}" + (f" with {len(heads)} heads" if heads is not None else "")
 
 
 def _arm_geoms(model: mujoco.MjModel, robot: RobotDescription) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""`perception/` is usable without the simulator: importing it loads neither mujoco nor the env registration."""
+"""`perception/` works without the simulator: no import of mujoco or of the env registration."""
 
 from __future__ import annotations
 

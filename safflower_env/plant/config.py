@@ -463,6 +463,7 @@ PRESETS: dict[str, PlantConfig] = {
 """Named configurations (varieties); "potted" is the default of the whole product. "tall_spineless" is held
 out for the shifted-domain test set and never used for training."""
 
+
 def _span(rng: np.random.Generator, lo: float, hi: float, width: float) -> Range:
     """A sub-range of [lo, hi] of ``width`` times its length at a uniform position."""
     a = float(rng.uniform(lo, hi - width * (hi - lo)))
