@@ -410,6 +410,7 @@ def scripted() -> str | None:
                 str(r["episodes"]),
                 _pct(r["success_rate"]),
                 f"**{_pct(r['harvest_success_rate'])}**",
+                _pct(r["false_pick_rate"]) if "false_pick_rate" in r else "–",
                 _ms(r["mean_true_error_mm"], 2),
                 _pct(r.get("no_filament_before_neck_rate")),
                 _pct(r.get("no_any_filament_before_neck_rate")),
@@ -426,6 +427,7 @@ def scripted() -> str | None:
         "Episodes",
         "Success (vs target)",
         "Harvest success (vs truth)",
+        "False picks",
         "Mean true error (mm)",
     ]
     head += [
@@ -466,7 +468,8 @@ def sac_her() -> str | None:
             out += (
                 f"\n\nseed0 best model, 100 episodes, {src} targets (`safflower eval-agent`): success "
                 f"{_pct(e['success_once'])} %, harvest success {_pct(e['harvest_success'])} %, "
-                f"mean episode length {e['episode_len']:.1f} steps."
+                + (f"false picks {_pct(e['false_pick_rate'])} %, " if "false_pick_rate" in e else "")
+                + f"mean episode length {e['episode_len']:.1f} steps."
             )
     return out
 
