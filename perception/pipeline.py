@@ -27,7 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from perception.labels import FILAMENT
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
@@ -61,6 +63,7 @@ class Perception:
     seconds: dict[str, float] = field(default_factory=dict)
     view_points: np.ndarray | None = None
     failure: str | None = None
+    perceived_stages: tuple[str | None, ...] = ()
 
     @property
     def usable(self) -> list[PickResult]:
@@ -75,12 +78,9 @@ class Perception:
 
     @property
     def stages(self) -> list[str | None]:
-        """Per pick, the perceived growth stage when the picking result carries one (`stage`), else None.
-
-        The shipped rule estimates no stage yet, so this is all None today; consumers (the env's target
-        choice) skip a pick whose perceived stage is not harvestable once a rule provides it.
-        """
-        return [getattr(p, "stage", None) for p in self.picks]
+        """Per pick, the perceived growth stage (`estimate_stages`: "decayed" or None, not estimated); the
+        env's target choice skips a pick whose perceived stage is not harvestable."""
+        return list(self.perceived_stages) or [None] * len(self.picks)
 
     @property
     def reason(self) -> str | None:
@@ -152,8 +152,56 @@ def perceive(
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)
     picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
+    stages = tuple(estimate_stages(dense, lab, picks))
     seconds["picking"] = time.perf_counter() - t
-    return Perception(dense, lab, kept, picks, seconds, views)
+    return Perception(dense, lab, kept, picks, seconds, views, perceived_stages=stages)
+
+
+DECAYED_MAX_VALUE = 0.45
+"""A tuft is perceived as decayed when its median brightness max(r, g, b) is below this (rgb 0..1) ..."""
+DECAYED_MAX_RELATIVE = 0.5
+"""... and below this fraction of the brightest tuft's in the same cloud (same light and camera)."""
+STAGE_TUFT_RADIUS_M = 0.05
+"""Filament points within this distance of a pick's filament centroid (the nearest pick's) form its tuft."""
+STAGE_MIN_POINTS = 10
+"""Fewer tuft points than this: no stage estimate."""
+
+
+def estimate_stages(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) -> list[str | None]:
+    """Per pick, "decayed" when its filament tuft is dark, else None (stage not estimated).
+
+    Decayed florets are dark brown, the other stages yellow to red (safflower-morphology.md): a tuft whose
+    median max(r, g, b) is below `DECAYED_MAX_VALUE` and below `DECAYED_MAX_RELATIVE` × the brightest tuft of
+    the cloud counts as decayed. The two thresholds were set on the training data's validation split
+    (seed 1000; 80 % of the decayed tufts flagged, 1.3 % of the harvestable ones); a cloud with one tuft or
+    without colour gets no estimate.
+
+    Args:
+        points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
+
+    Returns:
+        One entry per pick.
+    """
+    out: list[str | None] = [None] * len(picks)
+    fil = points[labels == FILAMENT]
+    with_tuft = [i for i, p in enumerate(picks) if p.n_filament > 0]
+    if len(fil) == 0 or len(with_tuft) < 2 or points.shape[1] < 6:
+        return out
+    centres = np.stack([np.asarray(picks[i].filament_centroid, dtype=np.float64) for i in with_tuft])
+    dist, owner = cKDTree(centres).query(fil[:, :3].astype(np.float64))
+    value = fil[:, 3:6].max(axis=1)
+    tuft = {}
+    for k, i in enumerate(with_tuft):
+        mine = (owner == k) & (dist <= STAGE_TUFT_RADIUS_M)
+        if int(mine.sum()) >= STAGE_MIN_POINTS:
+            tuft[i] = float(np.median(value[mine]))
+    if len(tuft) < 2:
+        return out
+    brightest = max(tuft.values())
+    for i, v in tuft.items():
+        if v < DECAYED_MAX_VALUE and v < DECAYED_MAX_RELATIVE * brightest:
+            out[i] = "decayed"
+    return out
 
 
 def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:

@@ -163,8 +163,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     Plants without a reachable head are replaced when the bank is built (`reachability()` counts them).
     With `target_source="perception"` the sensor cameras render once (the plant at rest) and the target is
     chosen among the perceived picks with what a robot knows, never the ground truth: a usable pick
-    (`ok`) with `confidence >= MIN_PICK_CONFIDENCE` (0.25), of a harvestable perceived stage when the picking
-    rule estimates one (the shipped rule does not: picks on decayed heads are possible), whose point the IK
+    (`ok`) with `confidence >= MIN_PICK_CONFIDENCE` (0.25), not perceived as decayed
+    (`perception.pipeline.estimate_stages`: a tuft much darker than the plant's brightest), whose point the IK
     reaches with the blades turned to the perceived axis (else the home orientation); among several, the
     order is drawn with `np_random`. The ground truth only scores the episode: the scored head is the
     harvestable head whose true picking point is nearest the target (`info["head"]`), `true_distance` and

@@ -98,9 +98,36 @@ def test_perceive_passes_every_camera_centre_and_reports_a_filtered_out_cloud(cl
     np.testing.assert_array_equal(res.view_points, centres)
     one = perceive(points, labels=labels, view_points=centres[0])
     assert one.view_points.shape == (1, 3) and one.failure is None
-    assert res.usable == [p for p in res.picks if p.ok] and res.stages == [None] * len(res.picks)
+    assert res.usable == [p for p in res.picks if p.ok] and len(res.stages) == len(res.picks)
     # every point isolated: the outlier filter keeps none; a result that says so, no exception
     sparse = np.column_stack([np.arange(30)[:, None] * np.array([[0.5, 0.0, 0.0]]), np.full((30, 3), 0.5)])
     empty = perceive(sparse, labels=np.zeros(30, np.int64))
     assert empty.picks == [] and empty.failure.startswith("preprocessing failed")
     assert empty.reason == empty.failure and set(empty.seconds) == {"preprocessing"}
+
+
+def test_a_dark_tuft_beside_bright_ones_is_perceived_as_decayed() -> None:
+    from perception.labels import FILAMENT
+    from perception.picking import PickResult
+    from perception.pipeline import estimate_stages
+
+    rng = np.random.default_rng(0)
+    centres = np.array([[0.0, 0.0, 0.5], [0.2, 0.0, 0.5], [0.0, 0.2, 0.5]])
+    colours = np.array([[0.95, 0.55, 0.1], [0.9, 0.3, 0.1], [0.4, 0.15, 0.1]])  # bloom, wilting, decayed
+    pts = np.concatenate(
+        [
+            np.hstack([c + rng.normal(0, 0.005, (40, 3)), np.tile(col, (40, 1))])
+            for c, col in zip(centres, colours)
+        ]
+    )
+    labels = np.full(len(pts), FILAMENT)
+    picks = [
+        PickResult(True, c, np.array([0, 0, 1.0]), None, 40, 40, 0.9, None, filament_centroid=c)
+        for c in centres
+    ]
+    assert estimate_stages(pts, labels, picks) == [None, None, "decayed"]
+    # the same dark tuft alone, or without colour, gets no estimate
+    assert estimate_stages(pts[80:], labels[80:], picks[2:]) == [None]
+    grey = pts.copy()
+    grey[:, 3:6] = 0.5
+    assert estimate_stages(grey, labels, picks) == [None, None, None]
