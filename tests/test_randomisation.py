@@ -193,3 +193,17 @@ def test_radius_outlier_mask_matches_open3d():
     ref[np.asarray(kept)] = True
     np.testing.assert_array_equal(ours, ref)
     assert 0 < ours.sum() < len(xyz)
+
+
+def test_light_and_response_ranges_are_checked() -> None:
+    from safflower_env.sensors.photometric import CameraResponseConfig, LightingConfig
+
+    with pytest.raises(ValueError, match=r"LightingConfig\.ambient"):
+        LightingConfig(ambient=(0.5, 0.2))
+    with pytest.raises(ValueError, match=r"LightingConfig\.sun_elevation_deg"):
+        LightingConfig(sun_elevation_deg=(10.0, 120.0))
+    with pytest.raises(ValueError, match=r"LightingConfig\.warmth"):
+        LightingConfig(warmth=(0.0, float("nan")))
+    with pytest.raises(ValueError, match=r"CameraResponseConfig\.gamma"):
+        CameraResponseConfig(gamma=(0.0, 1.0))
+    assert LightingConfig(ambient=[0.2, 0.3]).ambient == (0.2, 0.3)  # lists stored as tuples

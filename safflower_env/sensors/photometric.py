@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from safflower_env.plant._checks import _check_range
+
 __all__ = [
     "LIGHTINGS",
     "RESPONSES",
@@ -37,7 +39,8 @@ _COOL = np.array([0.78, 0.88, 1.0])
 
 @dataclass(frozen=True)
 class LightingConfig:
-    """Ranges of the scene lights drawn per capture.
+    """Ranges of the scene lights drawn per capture; each a (min, max) pair checked on construction
+    (elevation 0..90 degrees, sun and fill intensity 0..2, the others 0..1), ValueError naming the field.
 
     Attributes:
         sun_elevation_deg: elevation of the main (directional) light above the horizon, degrees.
@@ -57,10 +60,18 @@ class LightingConfig:
     specular: Range = (0.0, 0.5)
     warmth: Range = (0.0, 1.0)
 
+    def __post_init__(self) -> None:
+        for name, hi in (("sun_elevation_deg", 90.0), ("sun_intensity", 2.0), ("fill_intensity", 2.0)):
+            _check_range(self, name, 0.0, hi)
+        for name in ("ambient", "headlight", "specular", "warmth"):
+            _check_range(self, name, 0.0, 1.0)
+
 
 @dataclass(frozen=True)
 class CameraResponseConfig:
-    """Ranges of the camera's colour response drawn per capture (images in 0..1).
+    """Ranges of the camera's colour response drawn per capture (images in 0..1); each a (min, max) pair
+    checked on construction (exposure 0.05..5, white balance 0.1..3, gamma 0.2..5, saturation 0..3, noise
+    0..0.5), ValueError naming the field.
 
     Attributes:
         exposure: brightness gain.
@@ -75,6 +86,13 @@ class CameraResponseConfig:
     gamma: Range = (0.8, 1.25)
     saturation: Range = (0.7, 1.3)
     noise: Range = (0.0, 0.025)
+
+    def __post_init__(self) -> None:
+        _check_range(self, "exposure", 0.05, 5.0)
+        _check_range(self, "white_balance", 0.1, 3.0)
+        _check_range(self, "gamma", 0.2, 5.0)
+        _check_range(self, "saturation", 0.0, 3.0)
+        _check_range(self, "noise", 0.0, 0.5)
 
 
 @dataclass(frozen=True)
