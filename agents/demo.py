@@ -244,6 +244,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(level blades; the picker then uses its flatter approach)",
     )
     parser.add_argument("--no-video", action="store_true", help="skip demo.mp4 (faster)")
+    parser.add_argument(
+        "--task",
+        choices=("reach", "harvest"),
+        default="reach",
+        help="'reach' (SafflowerPick-v0, the scripted picker, default) or 'harvest' (SafflowerHarvest-v0: "
+        "the scripted harvester cuts every head of each plant)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -273,6 +280,8 @@ def run(args: argparse.Namespace) -> int:
             )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if getattr(args, "task", "reach") == "harvest":
+        return run_harvest(args, source, out)
     t0 = time.perf_counter()
     extra = {"weights": args.weights} if args.weights is not None and source == "perception" else {}
     env = gym.make(
@@ -374,5 +383,105 @@ def run(args: argparse.Namespace) -> int:
     if writer is not None:
         print(f"wrote {out / 'demo.mp4'} and {out / 'demo_frame.png'}")
     print(f"wrote {out / 'perception.png'}")
+    print(f"wrote {json_path}")
+    return 0
+
+
+def harvest_episode(env: Any, harvester: Any, seed: int, on_step: Any = None) -> dict[str, Any]:
+    """One `SafflowerHarvest-v0` episode with a harvester policy; its final harvest metrics."""
+    obs, info = env.reset(seed=seed)
+    harvester.reset(obs, info)
+    cuts: list[dict[str, Any]] = []
+    steps, done, ret = 0, False, 0.0
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(harvester(obs, info))
+        steps, ret = steps + 1, ret + float(reward)
+        if info["cut"] is not None:
+            cuts.append({"step": steps, **info["cut"], "true_distance_m": round(info["true_distance"], 5)})
+        if on_step is not None:
+            on_step(obs, info)
+        done = terminated or truncated
+    keys = ("heads_harvested", "harvestable_heads", "damaged_heads", "cuts", "false_cuts", "empty_cuts")
+    row = {k: int(info[k]) for k in keys}
+    row.update(seed=seed, bank_index=int(info["bank_index"]), steps=steps, sim_time_s=info["sim_time_s"])
+    row.update(terminated=bool(terminated), return_=round(ret, 4), cut_log=cuts)
+    return row
+
+
+def harvest_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Totals over harvest episodes: heads cut / harvestable, false-cut episodes, damage, time per head."""
+    harvested = sum(r["heads_harvested"] for r in rows)
+    harvestable = sum(r["harvestable_heads"] for r in rows)
+    sim = sum(r["sim_time_s"] for r in rows)
+    return {
+        "episodes": len(rows),
+        "heads_harvested": harvested,
+        "harvestable_heads": harvestable,
+        "harvest_rate": harvested / harvestable if harvestable else 0.0,
+        "false_cut_episode_rate": float(np.mean([r["false_cuts"] > 0 for r in rows])),
+        "false_cuts": sum(r["false_cuts"] for r in rows),
+        "damaged_heads": sum(r["damaged_heads"] for r in rows),
+        "damaged_rate": sum(r["damaged_heads"] for r in rows) / harvestable if harvestable else 0.0,
+        "empty_cuts": sum(r["empty_cuts"] for r in rows),
+        "cuts": sum(r["cuts"] for r in rows),
+        "sim_time_per_head_s": sim / harvested if harvested else None,
+    }
+
+
+def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
+    """`safflower demo --task harvest`: the scripted harvester on `SafflowerHarvest-v0`, headless."""
+    import gymnasium as gym
+    import imageio.v2 as imageio
+    from tqdm import tqdm
+
+    from agents.evaluate import write_json
+    from agents.scripted import ScriptedHarvester
+
+    t0 = time.perf_counter()
+    extra = {"weights": args.weights} if args.weights is not None and source == "perception" else {}
+    env = gym.make(
+        "SafflowerHarvest-v0",
+        **extra,
+        target_source=source,
+        tool_orientation=args.tool_orientation,
+        render_mode=None if args.no_video else "rgb_array",
+        render_width=args.width,
+        render_height=args.height,
+    )
+    harvester = ScriptedHarvester.from_env(env)
+    writer = None
+    if not args.no_video:
+        writer = imageio.get_writer(
+            out / "harvest.mp4", fps=args.fps, codec="libx264", quality=6, macro_block_size=8,
+            ffmpeg_log_level="error",
+        )  # fmt: skip
+
+    def on_step(obs: Any, info: dict[str, Any]) -> None:
+        if writer is not None:
+            text = f"harvested {info['heads_harvested']}/{info['harvestable_heads']}  cuts {info['cuts']}"
+            writer.append_data(draw_markers(env.render(), None, None, text))
+
+    rows = []
+    try:
+        for ep in tqdm(range(args.episodes), desc="harvest", unit="ep"):
+            rows.append(harvest_episode(env, harvester, args.seed + ep, on_step))
+    finally:
+        if writer is not None:
+            writer.close()
+        env.close()
+    summary = {
+        "env": "SafflowerHarvest-v0",
+        "target_source": source,
+        "tool_orientation": args.tool_orientation,
+        "seeds": [args.seed, args.seed + args.episodes - 1],
+        **harvest_summary(rows),
+        "wall_s": round(time.perf_counter() - t0, 2),
+        "per_episode": rows,
+    }
+    json_path = write_json(summary, args.json or out / "harvest_summary.json")
+    keys = ("episodes", "harvest_rate", "false_cut_episode_rate", "damaged_rate", "sim_time_per_head_s")
+    print(f"harvest demo: { {k: summary[k] for k in keys} }")
+    if writer is not None:
+        print(f"wrote {out / 'harvest.mp4'}")
     print(f"wrote {json_path}")
     return 0

@@ -279,3 +279,99 @@ class ScriptedPicker:
 def _limit(v: np.ndarray, max_norm: float) -> np.ndarray:
     n = float(np.linalg.norm(v))
     return v * (max_norm / n) if n > max_norm else v
+
+
+class ScriptedHarvester:
+    """Harvest every head of a `SafflowerHarvest-v0` plant: `ScriptedPicker` to each target, cut, retreat.
+
+    Reads only the observation and the step info's `tool_quat` (the orientation the env holds for the
+    current target). A new target (the observed target point moves by more than 1 mm) restarts the picker;
+    once the picker strikes and the measured TCP is within `cut_radius_m` of the target and has come to
+    rest (moved at most `still_m` since the last step; or the strike has lasted `max_strike_steps`), the
+    cutter closes for one step with the TCP held; then the harvester backs off along the
+    approach direction by `retreat_m` and on to the episode's first TCP position (near home, out of the
+    sensor cameras' view of the plant) until the env gives the next target.
+
+    Args:
+        picker: the reach policy (`ScriptedPicker.from_env(env)`).
+        cut_radius_m: close the blades when the TCP is this close to the target, metres.
+        max_strike_steps: close anyway after this many strike steps (contact may hold the TCP off).
+        retreat_m: how far to back off after a cut, metres.
+        still_m: the TCP counts as at rest when it moved at most this far in the last step, metres.
+        max_retries: approaches started again when a strike times out away from the target, before the
+            harvester cuts where it is.
+    """
+
+    def __init__(
+        self, picker: ScriptedPicker, cut_radius_m: float = 0.003, max_strike_steps: int = 20,
+        retreat_m: float = 0.08, still_m: float = 0.001, max_retries: int = 1,
+    ) -> None:  # fmt: skip
+        self.picker = picker
+        self.max_retries = int(max_retries)
+        self._retries = 0
+        self._info: dict[str, Any] | None = None
+        self.still_m = float(still_m)
+        self._prev_tcp: np.ndarray | None = None
+        self.cut_radius_m = float(cut_radius_m)
+        self.max_strike_steps = int(max_strike_steps)
+        self.retreat_m = float(retreat_m)
+        self._target: np.ndarray | None = None
+        self._strike = 0
+        self._retreat_from: np.ndarray | None = None
+        self._dir = np.zeros(3)
+        self._home: np.ndarray | None = None
+
+    @classmethod
+    def from_env(cls, env: Any, **overrides: Any) -> ScriptedHarvester:
+        """A harvester for an env (its picker from `ScriptedPicker.from_env`)."""
+        return cls(ScriptedPicker.from_env(env), **overrides)
+
+    def reset(self, obs: Any, info: dict[str, Any] | None = None) -> None:
+        """Start an episode (its first observation and reset info)."""
+        self._start(obs, info)
+        self._home = self.picker.layout.state(obs)[self.picker.layout.tcp].copy()
+
+    def _start(self, obs: Any, info: dict[str, Any] | None) -> None:
+        self.picker.reset(obs, info)
+        self._info = info
+        self._retries = 0
+        state = self.picker.layout.state(obs)
+        self._target = state[self.picker.layout.target].copy()
+        self._strike = 0
+        self._retreat_from = None
+        self._prev_tcp = None
+
+    def __call__(self, obs: Any, info: dict[str, Any] | None = None) -> np.ndarray:
+        """(4,) float32 action: the TCP translation and the cutter command (1 closes, -1 open)."""
+        layout = self.picker.layout
+        state = layout.state(obs)
+        target, tcp = state[layout.target], state[layout.tcp]
+        if self._target is None or float(np.linalg.norm(target - self._target)) > 1e-3:
+            self._start(obs, info)  # the env gave a new target
+        if self._retreat_from is not None:
+            step = self.picker.config.max_ee_step_m
+            goal = self._retreat_from - self.retreat_m * self._dir
+            if float(np.linalg.norm(goal - tcp)) <= self.picker.config.waypoint_tol_m:
+                self._retreat_from = self._home if self._home is not None else tcp.copy()
+                self._dir = np.zeros(3)
+            move = _limit(self.picker.config.gain * (goal - tcp), step)
+            return np.append(np.clip(move / step, -1.0, 1.0), -1.0).astype(np.float32)
+        move = self.picker(obs)
+        cut = -1.0
+        if self.picker.phase == "strike":
+            self._strike += 1
+            near = float(np.linalg.norm(target - tcp)) <= self.cut_radius_m
+            still = self._prev_tcp is not None and float(np.linalg.norm(tcp - self._prev_tcp)) <= self.still_m
+            if not near and self._strike > self.max_strike_steps and self._retries < self.max_retries:
+                # Contact holds the TCP off the neck: come in again from the pre-pick point.
+                self._retries += 1
+                self.picker.reset(obs, self._info)
+                self._strike = 0
+            elif (near and still) or self._strike > self.max_strike_steps:
+                # Hold where the TCP is (the blades close during this step) and cut.
+                move = np.zeros(3, dtype=np.float32)
+                cut = 1.0
+                self._retreat_from = tcp.copy()
+                self._dir = self.picker.approach_dir
+        self._prev_tcp = tcp.copy()
+        return np.append(move, cut).astype(np.float32)

@@ -1,6 +1,6 @@
 """SafflowerPick: a simulated safflower harvesting environment (MuJoCo + Gymnasium).
 
-`import safflower_env` registers `SafflowerPick-v0` with Gymnasium and, on a machine without a display,
+`import safflower_env` registers `SafflowerPick-v0` and `SafflowerHarvest-v0` with Gymnasium and, on a machine without a display,
 selects MuJoCo's headless EGL backend (`MUJOCO_GL=egl`) unless the user chose a backend already.
 """
 

@@ -178,10 +178,11 @@ def _rig(cfg: EnvConfig) -> Any:
     return SensorRigConfig(cameras=tuple(ring_cameras(cams)))
 
 
-def _scene_config(cfg: EnvConfig, timestep_s: float) -> Any:
+def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
     from safflower_env.scene import SceneConfig
 
-    return SceneConfig(layout=cfg.scene, wind_joints=cfg.wind, timestep_s=timestep_s, rig=_rig(cfg))
+    base = {"layout": cfg.scene, "wind_joints": cfg.wind, "timestep_s": timestep_s, "rig": _rig(cfg)}
+    return SceneConfig(**{**base, **overrides})
 
 
 @dataclass
@@ -193,16 +194,23 @@ class BuildStats:
 
 
 def build_entry(
-    cfg: EnvConfig, robot: RobotDescription, index: int, timestep_s: float, stats: BuildStats
+    cfg: EnvConfig,
+    robot: RobotDescription,
+    index: int,
+    timestep_s: float,
+    stats: BuildStats,
+    scene_overrides: dict[str, Any] | None = None,
 ) -> BankEntry:
     """Build bank entry `index`: plants from `(bank_seed, index, attempt)` until one has a reachable head.
+
+    `scene_overrides` are `SceneConfig` fields a task needs (the harvest task's detachable tufts).
 
     Raises:
         RuntimeError: when `MAX_BUILD_ATTEMPTS` plants have no harvestable, reachable head.
     """
     from safflower_env.scene import build_scene
 
-    scene_cfg = _scene_config(cfg, timestep_s)
+    scene_cfg = _scene_config(cfg, timestep_s, **(scene_overrides or {}))
     timings: dict[str, float] = {"plant": 0.0, "scene": 0.0, "reachability": 0.0}
     last_reason = ""
     for attempt in range(MAX_BUILD_ATTEMPTS):

@@ -217,6 +217,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
+    _scene_overrides: dict[str, Any] = {}  # `SceneConfig` fields a task needs (`SafflowerHarvestEnv`)
 
     def __init__(
         self, render_mode: str | None = None, config: EnvConfig | None = None, **kwargs: Any
@@ -307,7 +308,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
         entry = self._bank.get(index)
         if entry is None:
-            entry = build_entry(self.config, self.robot, index, self.physics_timestep, self._build_stats)
+            entry = build_entry(
+                self.config, self.robot, index, self.physics_timestep, self._build_stats,
+                self._scene_overrides,
+            )  # fmt: skip
             self._bank[index] = entry
         return entry
 

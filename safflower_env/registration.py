@@ -7,14 +7,22 @@ import gymnasium as gym
 ENV_ID = "SafflowerPick-v0"
 MAX_EPISODE_STEPS = 100
 """100 control steps at 20 Hz = 5 s of simulated time."""
+HARVEST_ENV_ID = "SafflowerHarvest-v0"
+HARVEST_MAX_EPISODE_STEPS = 600
+"""600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6 harvestable heads)."""
 
 
 def register_envs() -> None:
-    """Register `SafflowerPick-v0` once (idempotent)."""
-    if ENV_ID in gym.registry:
-        return
-    gym.register(
-        id=ENV_ID,
-        entry_point="safflower_env.env:SafflowerPickEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+    """Register `SafflowerPick-v0` and `SafflowerHarvest-v0` once (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(
+            id=ENV_ID,
+            entry_point="safflower_env.env:SafflowerPickEnv",
+            max_episode_steps=MAX_EPISODE_STEPS,
+        )
+    if HARVEST_ENV_ID not in gym.registry:
+        gym.register(
+            id=HARVEST_ENV_ID,
+            entry_point="safflower_env.harvest_env:SafflowerHarvestEnv",
+            max_episode_steps=HARVEST_MAX_EPISODE_STEPS,
+        )

@@ -29,13 +29,25 @@ class CutterDescription:
         blade_gap_m: distance between the two blades along tool x, metres (open jaw).
         blade_width_m: width of a blade along tool y, metres.
         blade_reach_m: how far the blade tips reach beyond the cutting point (`tcp`) along tool z, metres.
+        blade_thickness_m: thickness of a blade along tool x, metres (the open jaw between the blades' inner
+            faces is `blade_gap_m - blade_thickness_m`).
+        blade_length_m: length of a blade along tool z, metres (the jaw runs from `blade_reach_m -
+            blade_length_m` to `blade_reach_m` about the cutting point).
         collision_geoms: unprefixed collision geoms of the end effector (housing and the two blades).
     """
 
     blade_gap_m: float = 0.024
     blade_width_m: float = 0.010
     blade_reach_m: float = 0.010
+    blade_thickness_m: float = 0.004
+    blade_length_m: float = 0.070
     collision_geoms: tuple[str, ...] = ("cutter_collision", "blade_left_collision", "blade_right_collision")
+
+
+    @property
+    def jaw_half_m(self) -> float:
+        """Half the open jaw between the blades' inner faces, along tool x, metres."""
+        return (self.blade_gap_m - self.blade_thickness_m) / 2
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
@@ -88,6 +88,10 @@ class SceneConfig:
         plant_contact: "compliant" (default): arm-plant contacts are detected and reported (for rewards and
             damage counts) but the plant's colliders yield almost freely (see `PLANT_CONTACT_MODELS`), as
             florets, leaves and thin peduncles yield to a cutter; "rigid": plant colliders are solid.
+        detachable_tufts: give every head of plant 0 a separate filament-tuft body (its filament meshes and
+            colliders) on a free joint, welded to the head and gravity-compensated until a cut releases it
+            (`Scene.release_tuft`; the harvest task). Not with `wind_joints`.
+        tuft_mass_kg: mass of a detachable tuft, kg (0.0005-0.05).
     """
 
     layout: Layout = "potted"
@@ -112,8 +116,13 @@ class SceneConfig:
     render_fovy_deg: float = 45.0
     shadows: bool = True
     plant_contact: str = "compliant"
+    detachable_tufts: bool = False
+    tuft_mass_kg: float = 0.01
 
     def __post_init__(self) -> None:
+        if self.detachable_tufts and self.wind_joints:
+            raise ValueError("SceneConfig: detachable_tufts and wind_joints cannot be combined (yet)")
+        _check("tuft_mass_kg", self.tuft_mass_kg, 0.0005, 0.05)
         if self.plant_contact not in PLANT_CONTACT_MODELS:
             raise ValueError(
                 f"SceneConfig.plant_contact must be one of {sorted(PLANT_CONTACT_MODELS)}, "
@@ -158,6 +167,8 @@ class Scene:
         geom_is_collider: (ngeom,) bool, True for the plant's primitive colliders.
         head_sites: {(plant, head): site id} of the ground-truth picking points (site z axis = head axis).
         head_bodies: {(plant, head): body id} of the head bodies.
+        tuft_bodies: {(plant, head): body id} of the detachable tufts (`SceneConfig.detachable_tufts`).
+        tuft_welds: {(plant, head): equality id} of the welds holding them to their heads.
         sensor_cameras: names of the sensor cameras, in `config.rig.all_cameras` order.
         render_camera: name of the human render camera.
         tcp_site: site id of the cutter's TCP.
@@ -186,6 +197,22 @@ class Scene:
     arm_actuators: np.ndarray
     home_key: int
     build_time_s: float = 0.0
+    tuft_bodies: dict[tuple[int, int], int] = field(default_factory=dict)
+    tuft_welds: dict[tuple[int, int], int] = field(default_factory=dict)
+
+    def release_tuft(self, plant: int, head: int, data: mujoco.MjData | None = None) -> None:
+        """Cut tuft (plant, head) off its head: its weld is switched off and gravity acts on it (it falls).
+
+        The weld's state lives in `data.eq_active` (reset by `mj_resetData*`); the gravity compensation is
+        the model's and is restored by `restore_tufts`."""
+        d = self.data if data is None else data
+        d.eq_active[self.tuft_welds[(plant, head)]] = 0
+        self.model.body_gravcomp[self.tuft_bodies[(plant, head)]] = 0.0
+
+    def restore_tufts(self) -> None:
+        """Every tuft gravity-compensated again (call with a reset; the welds come back with the data)."""
+        for b in self.tuft_bodies.values():
+            self.model.body_gravcomp[b] = 1.0
 
     @property
     def camera_ids(self) -> dict[str, int]:
@@ -301,6 +328,9 @@ def plant_positions(config: SceneConfig, count: int) -> np.ndarray:
 def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -> float:
     """Floor, lights, pot or bed; returns the height of the plants' stem bases, metres."""
     wb = spec.worldbody
+    # With detachable tufts the ground's own (rigid) contact model wins over the compliant plant colliders
+    # (priority above theirs), so that a cut tuft lands instead of sinking; the arm's contacts are the same.
+    rigid = 2 if config.detachable_tufts else 0
     # Sky for the human render camera (sensor renders switch the skybox off): a small gradient texture.
     spec.add_texture(
         name="sky",
@@ -329,6 +359,7 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -
         material="ground",
         contype=ENV_BIT,
         conaffinity=ARM_BIT,
+        priority=rigid,
     )
     # Sun from above-front and a weak fill from the opposite side.
     sun = wb.add_light(name=names.MAIN_LIGHT, pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0])
@@ -350,6 +381,7 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -
             rgba=[0.55, 0.3, 0.18, 1],
             contype=ENV_BIT,
             conaffinity=ARM_BIT,
+            priority=rigid,
         )
         # Soil: a 5 mm dark disc flush with the pot top (visual only).
         pot.add_geom(
@@ -373,6 +405,7 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig, xy: np.ndarray) -
         rgba=[0.3, 0.22, 0.14, 1],
         contype=ENV_BIT,
         conaffinity=ARM_BIT,
+        priority=rigid,
     )
     return config.bed_height_m
 
@@ -443,6 +476,8 @@ def _add_plant(
     """Add plant `index` at world `pos`; append (geom name, organ, head, plant, is_collider) to `records`."""
     body = spec.worldbody.add_body(name=names.plant_body(index), pos=pos.tolist())
     head_bodies: dict[int, tuple[mujoco.MjsBody, np.ndarray]] = {}
+    tuft_bodies: dict[int, tuple[mujoco.MjsBody, np.ndarray]] = {}
+    tufts = config.detachable_tufts and index == 0
     for head in plant.heads:
         axis = np.asarray(head.axis, dtype=np.float64)
         axis = axis / max(np.linalg.norm(axis), 1e-12)
@@ -477,6 +512,9 @@ def _add_plant(
             rgba=[1, 0, 1, 1],
         )
         head_bodies[head.id] = (hb, pivot)
+        if tufts:
+            com = np.asarray(head.picking_point) - pivot + 0.01 * axis  # ~1 cm up the tuft from the neck
+            tuft_bodies[head.id] = (_add_tuft(spec, index, head, pos + pivot, com, config), pivot)
 
     # One visual mesh geom per (organ, head) group.
     groups = np.unique(
@@ -488,8 +526,7 @@ def _add_plant(
         faces = plant.faces[mask]
         used, inverse = np.unique(faces.ravel(), return_inverse=True)
         verts = plant.vertices[used].astype(np.float64)
-        on_head = head >= 0 and organ in (FILAMENT, FRUIT_BALL) and head in head_bodies
-        parent, origin = head_bodies[head] if on_head else (body, np.zeros(3))
+        parent, origin = _organ_parent(body, head_bodies, tuft_bodies, organ, head)
         mesh = spec.add_mesh(
             name=names.organ_mesh(index, organ, head),
             uservert=(verts - origin).astype(np.float32).ravel(),
@@ -517,8 +554,10 @@ def _add_plant(
                 f"plant {index} collider {ci}: unknown kind {col.kind!r} (capsule, ellipsoid, sphere)"
             )
         on_head = col.head >= 0 and col.organ in (FILAMENT, FRUIT_BALL) and col.head in head_bodies
-        parent, origin = head_bodies[col.head] if on_head else (body, np.zeros(3))
+        parent, origin = _organ_parent(body, head_bodies, tuft_bodies, col.organ, col.head)
         gname = names.collider_geom(index, col.organ, ci, col.head if on_head else -1)
+        # A detachable tuft's colliders also meet the pot and the floor (where a cut tuft lands).
+        falls = col.organ == FILAMENT and col.head in tuft_bodies
         parent.add_geom(
             name=gname,
             type=_GEOM_TYPES[col.kind],
@@ -526,7 +565,7 @@ def _add_plant(
             quat=np.asarray(col.quat, dtype=np.float64).tolist(),
             size=np.asarray(col.size, dtype=np.float64).tolist(),
             contype=PLANT_BIT,
-            conaffinity=ARM_BIT,
+            conaffinity=ARM_BIT | (ENV_BIT if falls else 0),
             group=3,
             density=0.0,
             condim=3,
@@ -536,11 +575,51 @@ def _add_plant(
         records.append((gname, col.organ, col.head, index, True))
 
 
+def _organ_parent(
+    body: mujoco.MjsBody, heads: dict[int, tuple], tufts: dict[int, tuple], organ: int, head: int
+) -> tuple[mujoco.MjsBody, np.ndarray]:
+    """(body, its origin in the plant frame) that carries a geom of (organ, head): a detachable tuft for
+    filaments when the head has one, the head body for its fruit ball and filaments, else the plant body."""
+    if head >= 0 and organ == FILAMENT and head in tufts:
+        return tufts[head]
+    if head >= 0 and organ in (FILAMENT, FRUIT_BALL) and head in heads:
+        return heads[head]
+    return body, np.zeros(3)
+
+
+def _add_tuft(
+    spec: mujoco.MjSpec, plant: int, head: Any, world_pos: np.ndarray, com: np.ndarray, config: SceneConfig
+) -> mujoco.MjsBody:
+    """A free filament-tuft body at `world_pos` (the head body's origin; centre of mass at `com` in its
+    frame), welded to its head body."""
+    tb = spec.worldbody.add_body(name=names.tuft_body(plant, head.id), pos=world_pos.tolist())
+    # Damped (air drag and the florets' give, 0.2 s time constant) so that a cut tuft comes to rest.
+    fj = tb.add_freejoint(name=names.tuft_joint(plant, head.id))
+    fj.damping = [config.tuft_mass_kg / 0.2, 0.0, 0.0]
+    tb.gravcomp = 1.0  # held by its weld without sagging until a cut releases it
+    m = config.tuft_mass_kg
+    r = max(head.fruit_ball_diameter_m, 0.02)  # a tuft spreads wider than the ball: 2-4 cm
+    tb.mass = m
+    tb.ipos = np.asarray(com, dtype=np.float64).tolist()
+    tb.inertia = [0.4 * m * r * r] * 3
+    tb.explicitinertial = True
+    weld = spec.add_equality(
+        name=names.tuft_weld(plant, head.id),
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1=names.tuft_body(plant, head.id),
+        name2=names.head_body(plant, head.id),
+    )
+    weld.data[3:10] = [0.0] * 7  # relative pose from the reference configuration (the tuft at rest)
+    weld.data[10] = 1.0  # torquescale
+    return tb
+
+
 def _add_camera(parent: mujoco.MjsBody, name: str, cam: CameraConfig) -> None:
     parent.add_camera(name=name, pos=list(cam.position), quat=cam.quat_mujoco().tolist(), fovy=cam.fovy_deg)
 
 
-def _exact_speedup_flags(model: mujoco.MjModel) -> int:
+def _exact_speedup_flags(model: mujoco.MjModel, keep_gravity: bool = False) -> int:
     """MuJoCo disable flags that speed up `mj_step` without changing the simulated motion.
 
     - midphase: the bounding-volume trees only prune geom pairs before the same narrow-phase tests (MuJoCo
@@ -549,12 +628,13 @@ def _exact_speedup_flags(model: mujoco.MjModel) -> int:
     - gravity, when every moving body is fully gravity-compensated (`gravcomp="1"`, the arm) as a passive
       force (not through actuators): gravity and its compensation then cancel exactly, so dropping both
       changes the motion by rounding only (~1e-14) and saves ~8 % of `mj_step`. Scenes with wind joints
-      (heads that sag under gravity) keep gravity.
+      (heads that sag under gravity) and detachable tufts (`keep_gravity`: compensated until a cut
+      releases them) keep gravity.
     """
     flags = int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
     moving = model.body_weldid[1:] != 0  # bodies that move relative to the world
     compensated = model.body_gravcomp[1:] == 1.0
-    if np.all(compensated | ~moving) and not np.any(model.jnt_actgravcomp):
+    if not keep_gravity and np.all(compensated | ~moving) and not np.any(model.jnt_actgravcomp):
         flags |= int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
     return flags
 
@@ -651,7 +731,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     )
 
     model = spec.compile()
-    model.opt.disableflags |= _exact_speedup_flags(model)
+    model.opt.disableflags |= _exact_speedup_flags(model, keep_gravity=config.detachable_tufts)
     data = mujoco.MjData(model)
 
     ngeom = model.ngeom
@@ -671,6 +751,11 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
             head_bodies[(pi, h.id)] = mujoco.mj_name2id(
                 model, mujoco.mjtObj.mjOBJ_BODY, names.head_body(pi, h.id)
             )
+    tuft_bodies, tuft_welds = {}, {}
+    if config.detachable_tufts:
+        for h in plant_list[0].heads:
+            tuft_bodies[(0, h.id)] = model.body(names.tuft_body(0, h.id)).id
+            tuft_welds[(0, h.id)] = model.equality(names.tuft_weld(0, h.id)).id
     jids = [model.joint(n).id for n in robot.joint_names]
     scene = Scene(
         model=model,
@@ -691,6 +776,8 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         arm_dof_adr=model.jnt_dofadr[jids].astype(np.int64),
         arm_actuators=np.array([model.actuator(n).id for n in robot.actuator_names], dtype=np.int64),
         home_key=model.key(robot.scoped(robot.home_key)).id,
+        tuft_bodies=tuft_bodies,
+        tuft_welds=tuft_welds,
     )
     scene.reset()
     scene.build_time_s = time.perf_counter() - t0

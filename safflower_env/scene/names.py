@@ -62,6 +62,21 @@ def head_body(plant: int, head: int) -> str:
     return f"{plant_prefix(plant)}head{head}"
 
 
+def tuft_body(plant: int, head: int) -> str:
+    """Detachable filament-tuft body of a head (harvest scenes, `plant0/head3_tuft`)."""
+    return f"{plant_prefix(plant)}head{head}_tuft"
+
+
+def tuft_joint(plant: int, head: int) -> str:
+    """Free joint of a detachable tuft (`plant0/head3_tuft_free`)."""
+    return f"{plant_prefix(plant)}head{head}_tuft_free"
+
+
+def tuft_weld(plant: int, head: int) -> str:
+    """Weld holding a detachable tuft on its head until a cut (`plant0/head3_tuft_weld`)."""
+    return f"{plant_prefix(plant)}head{head}_tuft_weld"
+
+
 def head_site(plant: int, head: int) -> str:
     """Ground-truth picking-point site; its z axis is the head axis (`plant0/head3_pick`)."""
     return f"{plant_prefix(plant)}head{head}_pick"

@@ -1,0 +1,400 @@
+"""The harvest task of `SafflowerHarvest-v0`: cut every harvestable head of a plant, one after another.
+
+`HarvestTask` extends the reach task (`ReachTask`: the target, the distance reward, the info keys) with the
+cutter: a cut (`evaluate_cut`) takes a head off only with its neck (the filament / fruit-ball junction, the
+picking point) between the blades and the blades across the head axis; the cut tuft is released in the
+physics (`Scene.release_tuft`: its weld switches off and it falls); after each cut the task re-runs
+perception on the current sensor frames and chooses the next target without the ground truth. The truth
+only scores: which heads a cut takes off or damages, false cuts, missed heads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
+from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.robot import CutterDescription
+from safflower_env.sensing import MIN_CLOUD_POINTS
+from safflower_env.tasks.perception_target import PerceivedTarget, choose_target
+from safflower_env.tasks.reach import ReachReward, ReachTask, goal_distance
+
+__all__ = ["CUT_TERMS", "CutOutcome", "HarvestConfig", "HarvestTask", "evaluate_cut"]
+
+CUT_TERMS = ("harvest", "damage", "false_cut", "empty_cut", "missed")
+"""Reward terms of the harvest task beyond the reach terms (`reach.TERM_ORDER`), in summation order."""
+
+
+@dataclass(frozen=True)
+class HarvestConfig:
+    """Settings of the harvest task (keyword arguments of `gym.make("SafflowerHarvest-v0", ...)`).
+
+    Attributes:
+        max_axis_angle_deg: a cut takes a head off only when the head axis lies within this angle of the
+            blades' width direction (tool y: the blades then close across the neck), degrees, (0, 90).
+        neck_band_m: ... and when the neck lies within this distance of the blades' mid-plane along tool y,
+            metres (default: half the 10 mm blade width), (0, 0.02].
+        harvest_bonus: reward per harvestable head cut off.
+        damage_penalty: per head whose florets or fruit ball a cut hit without taking it off.
+        false_cut_penalty: per cut through a stem, a leaf or a non-harvestable (decayed) head.
+        empty_cut_penalty: per cut with nothing between the blades.
+        missed_head_penalty: per harvestable head still on the plant when the episode terminates.
+        settle_steps: control steps after a cut before perception re-runs for the next target (the cut
+            tuft falls away meanwhile; the policy sees the old target until then), [0, 100].
+        tried_radius_m: the robot's memory: a perceived pick within this distance of a point it has already
+            cut at, or of a pick it perceived as decayed earlier in the episode, is not targeted, metres,
+            (0, 0.05].
+    """
+
+    max_axis_angle_deg: float = 40.0
+    neck_band_m: float = 0.005
+    harvest_bonus: float = 1.0
+    damage_penalty: float = 0.5
+    false_cut_penalty: float = 0.5
+    empty_cut_penalty: float = 0.05
+    missed_head_penalty: float = 0.5
+    settle_steps: int = 20
+    tried_radius_m: float = 0.015
+
+    def __post_init__(self) -> None:
+        checks = {
+            "max_axis_angle_deg": (0.0, 90.0, True, True),
+            "neck_band_m": (0.0, 0.02, True, False),
+            "harvest_bonus": (0.0, 100.0, False, False),
+            "damage_penalty": (0.0, 100.0, False, False),
+            "false_cut_penalty": (0.0, 100.0, False, False),
+            "empty_cut_penalty": (0.0, 100.0, False, False),
+            "missed_head_penalty": (0.0, 100.0, False, False),
+            "settle_steps": (0, 100, False, False),
+            "tried_radius_m": (0.0, 0.05, True, False),
+        }
+        for name, (lo, hi, lo_open, hi_open) in checks.items():
+            v = getattr(self, name)
+            integer = name == "settle_steps"
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            ok = ok and (float(v).is_integer() if integer else True)
+            ok = ok and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+            if not ok:
+                lb, rb = "(" if lo_open else "[", ")" if hi_open else "]"
+                kind = "an integer" if integer else "a number"
+                raise ValueError(f"HarvestConfig.{name}={v!r} is invalid; give {kind} in {lb}{lo}, {hi}{rb}")
+
+    @classmethod
+    def split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[HarvestConfig, dict[str, Any]]:
+        """(the HarvestConfig of the harvest keys in `kwargs`, the remaining env keyword arguments)."""
+        names = {f.name for f in fields(cls)}
+        mine = {k: v for k, v in kwargs.items() if k in names}
+        return cls(**mine), {k: v for k, v in kwargs.items() if k not in names}
+
+
+@dataclass(frozen=True)
+class CutOutcome:
+    """What one closing of the blades did (ground truth; scoring and reward only).
+
+    Attributes:
+        harvested: harvestable heads of the target plant taken off (neck between the blades, aligned).
+        cut_non_harvestable: non-harvestable heads taken off (a false cut).
+        damaged: heads whose florets or fruit ball the blades hit without taking them off.
+        stem, leaf: whether the blades cut through a stem (or peduncle) / a leaf (a false cut).
+    """
+
+    harvested: tuple[int, ...] = ()
+    cut_non_harvestable: tuple[int, ...] = ()
+    damaged: tuple[int, ...] = ()
+    stem: bool = False
+    leaf: bool = False
+
+    @property
+    def false_cut(self) -> bool:
+        """The cut went through a stem, a leaf or a non-harvestable head."""
+        return self.stem or self.leaf or bool(self.cut_non_harvestable)
+
+    @property
+    def empty(self) -> bool:
+        """Nothing was between the blades."""
+        return not (self.harvested or self.cut_non_harvestable or self.damaged or self.stem or self.leaf)
+
+
+_RAY_Y = (-0.8, 0.0, 0.8)  # fractions of the half blade width across which the blades' sweep is sampled
+_RAY_Z = 8  # samples along the blade length
+_VISUAL_GROUP = np.array([0, 0, 1, 0, 0, 0], dtype=np.uint8)  # the plants' detailed meshes (group 2)
+
+
+def evaluate_cut(
+    entry: BankEntry,
+    data: Any,
+    tcp: np.ndarray,
+    tcp_mat: np.ndarray,
+    cutter: CutterDescription,
+    cfg: HarvestConfig,
+    attached: set[int],
+    flange_body: int,
+) -> CutOutcome:
+    """What closing the blades at TCP pose (`tcp` (3,), `tcp_mat` (3, 3) world columns x, y, z) cuts.
+
+    A head of the target plant still `attached` is taken off when its true neck (picking point) lies in the
+    jaw (|x| <= the jaw half width, |y| <= `neck_band_m`, z within the blade length) and its axis is within
+    `max_axis_angle_deg` of tool y. The blades' closing sweep is sampled with rays across the jaw (along
+    tool x, from either blade's inner face, on the plants' visual meshes): every other organ they meet is
+    cut too (florets or fruit ball of another head: damage; a stem or a leaf: a false cut).
+    """
+    heads = {h.head: h for h in entry.true_heads}
+    half = cutter.jaw_half_m
+    z_lo, z_hi = cutter.blade_reach_m - cutter.blade_length_m, cutter.blade_reach_m
+    cos_max = math.cos(math.radians(cfg.max_axis_angle_deg))
+    taken: list[int] = []
+    for hid in sorted(attached):
+        h = heads.get(hid)
+        if h is None:
+            continue
+        site = entry.scene.head_sites[(TARGET_PLANT, hid)]
+        v = tcp_mat.T @ (data.site_xpos[site] - tcp)
+        axis = data.site_xmat[site].reshape(3, 3)[:, 2]
+        inside = abs(v[0]) <= half and abs(v[1]) <= cfg.neck_band_m and z_lo <= v[2] <= z_hi
+        if inside and abs(float(axis @ tcp_mat[:, 1])) >= cos_max:
+            taken.append(hid)
+    hit = _swept_geoms(entry, data, tcp, tcp_mat, cutter, flange_body)
+    sc = entry.scene
+    damaged, stem, leaf = set(), False, False
+    for g in hit:
+        organ, head, plant = int(sc.geom_organ[g]), int(sc.geom_head[g]), int(sc.geom_plant[g])
+        if organ in (FILAMENT, FRUIT_BALL) and head >= 0:
+            if plant != TARGET_PLANT or head not in taken:
+                if plant == TARGET_PLANT and head in attached:
+                    damaged.add(head)
+        elif organ == STEM:
+            stem = True
+        elif organ == LEAF:
+            leaf = True
+    good = tuple(h for h in taken if heads[h].harvestable)
+    bad = tuple(h for h in taken if not heads[h].harvestable)
+    return CutOutcome(good, bad, tuple(sorted(damaged)), stem, leaf)
+
+
+def _swept_geoms(
+    entry: BankEntry, data: Any, tcp: np.ndarray, tcp_mat: np.ndarray, cutter: CutterDescription, flange: int
+) -> set[int]:
+    """Plant geoms the closing blades meet: rays across the jaw from both blades' inner faces."""
+    half = cutter.jaw_half_m
+    z_lo, z_hi = cutter.blade_reach_m - cutter.blade_length_m, cutter.blade_reach_m
+    x_axis = np.ascontiguousarray(tcp_mat[:, 0], dtype=np.float64)
+    geomid = np.zeros(1, dtype=np.int32)
+    hits: set[int] = set()
+    for fy in _RAY_Y:
+        y = fy * cutter.blade_width_m / 2
+        for z in np.linspace(z_lo + 0.002, z_hi - 0.001, _RAY_Z):
+            for sign in (1.0, -1.0):
+                origin = tcp + tcp_mat @ np.array([-sign * half, y, z])
+                vec = sign * x_axis
+                dist = mujoco.mj_ray(entry.model, data, origin, vec, _VISUAL_GROUP, 1, flange, geomid)
+                if 0.0 <= dist <= 2 * half and geomid[0] >= 0 and entry.scene.geom_plant[geomid[0]] >= 0:
+                    hits.add(int(geomid[0]))
+    return hits
+
+
+class HarvestTask(ReachTask):
+    """Harvest every harvestable head of the target plant (SafflowerHarvest-v0); see the env docstring.
+
+    Episode state beyond `ReachTask`'s: `attached` (head ids still on the plant), `harvested`,
+    `damaged`, `tried` (points the robot has cut at, its memory), the cut counters and the steps until the
+    next perception (`pending`).
+    """
+
+    name = "harvest"
+
+    def __init__(self, config: Any, robot: Any, harvest: HarvestConfig | None = None) -> None:
+        super().__init__(config, robot)
+        self.harvest = harvest or HarvestConfig()
+        # The reach reward without its success bonus: here a harvested head is the success.
+        self.reward_fn = replace(ReachReward.from_config(config), success_bonus=0.0)
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self.attached: set[int] = set()
+        self.harvested: list[int] = []
+        self.damaged: set[int] = set()
+        self.tried: list[np.ndarray] = []
+        self.decayed: list[np.ndarray] = []
+        self.cuts = self.false_cuts = self.empty_cuts = 0
+        self.pending = -1
+        self.done = False
+        self.steps = 0
+        self.n_harvestable = 0
+
+    def initialize_episode(
+        self, env: Any, entry: BankEntry, wanted: ReachableHead | None, timing: dict[str, float]
+    ) -> None:
+        """Every head back on the plant, the counters cleared, then the first target (as the reach task)."""
+        entry.scene.restore_tufts()
+        self._reset_counters()
+        self.attached = {h.head for h in entry.true_heads}
+        self.n_harvestable = sum(h.harvestable for h in entry.true_heads)
+        super().initialize_episode(env, entry, wanted, timing)
+        self._remember_decayed(self.last_perception)
+
+    def _remember_decayed(self, seen: Any) -> None:
+        """The robot's memory of the picks it perceived as decayed: the stage estimate compares each tuft
+        with the brightest in view, so it cannot flag a decayed head once the bright ones are harvested."""
+        if seen is None:
+            return
+        for pick, stage in zip(seen.picks, seen.stages):
+            if pick.ok and stage == "decayed":
+                self.decayed.append(np.asarray(pick.point, dtype=np.float64).copy())
+
+    # ------------------------------------------------------------------ the step
+    def harvest_step(
+        self, env: Any, entry: BankEntry, cut: bool, tcp: np.ndarray, tcp_mat: np.ndarray
+    ) -> tuple[dict[str, float], CutOutcome | None]:
+        """Cut (when `cut`), count, and re-target once the settle time after a cut has passed.
+
+        Returns:
+            (the cut reward terms `CUT_TERMS`, the cut's outcome or None).
+        """
+        h = self.harvest
+        self.steps += 1
+        terms = dict.fromkeys(CUT_TERMS, 0.0)
+        outcome = None
+        if cut and not self.done:
+            flange = entry.model.body(env.robot.scoped(env.robot.flange_body)).id
+            outcome = evaluate_cut(
+                entry, entry.data, tcp, tcp_mat, env.robot.cutter, h, self.attached, flange
+            )
+            self._apply_cut(entry, outcome, tcp)
+            terms["harvest"] = h.harvest_bonus * len(outcome.harvested)
+            terms["damage"] = -h.damage_penalty * len(outcome.damaged)
+            terms["false_cut"] = -h.false_cut_penalty * float(outcome.false_cut)
+            terms["empty_cut"] = -h.empty_cut_penalty * float(outcome.empty)
+            self.pending = h.settle_steps
+        if self.pending == 0:
+            self._next_target(env, entry)
+        if self.pending >= 0:
+            self.pending -= 1
+        if self.done:
+            missed = sum(heads.harvestable for heads in entry.true_heads if heads.head in self.attached)
+            terms["missed"] = -h.missed_head_penalty * missed
+        return terms, outcome
+
+    def _apply_cut(self, entry: BankEntry, outcome: CutOutcome, tcp: np.ndarray) -> None:
+        self.cuts += 1
+        self.false_cuts += int(outcome.false_cut)
+        self.empty_cuts += int(outcome.empty)
+        self.tried.append(np.asarray(self.target, dtype=np.float64).copy())
+        for hid in (*outcome.harvested, *outcome.cut_non_harvestable):
+            entry.scene.release_tuft(TARGET_PLANT, hid, entry.data)
+            self.attached.discard(hid)
+        self.harvested.extend(outcome.harvested)
+        self.damaged.update(outcome.damaged)
+
+    def _next_target(self, env: Any, entry: BankEntry) -> None:
+        """The next target: perception on the current frames (or the oracle's next head); done when none."""
+        rng = env.np_random
+        if self.config.target_source == "perception":
+            chosen = self._perceive_now(env, entry)
+            if chosen is not None:
+                self._set_perceived(chosen)
+                return
+            self.done = True
+            return
+        left = [c for c in entry.candidates if c.head in self.attached and not self._was_tried(c.point)]
+        if not left:
+            self.done = True
+            return
+        cand = left[int(rng.integers(len(left)))]
+        self.cand, self.hold_quat = cand, cand.hold_quat
+        self.set_target(cand.point.copy(), cand.axis.copy(), cand.point)
+        self.episode_info.update(head=cand.head, tool_quat=tuple(cand.hold_quat.tolist()))
+
+    def _was_tried(self, point: np.ndarray) -> bool:
+        return self._near(point, self.tried)
+
+    def _near(self, point: np.ndarray, memory: list[np.ndarray]) -> bool:
+        r = self.harvest.tried_radius_m
+        return any(float(np.linalg.norm(np.asarray(point) - t)) <= r for t in memory)
+
+    def _perceive_now(self, env: Any, entry: BankEntry) -> PerceivedTarget | None:
+        """Sense the current scene, perceive, and choose an eligible pick the robot has not cut at."""
+        rng = env.np_random
+        cloud = env.sensors.sense(entry, rng, reuse=False)
+        if len(cloud.points) < MIN_CLOUD_POINTS:
+            return None
+        seen = env.sensors.perceive(entry, cloud, rng)
+        self.last_perception = seen
+        if seen.reason is not None:
+            return None
+        self._remember_decayed(seen)
+        keep = [
+            i for i, p in enumerate(seen.picks)
+            if p.ok and not self._was_tried(p.point) and not self._near(p.point, self.decayed)
+        ]  # fmt: skip
+        if not keep:
+            return None
+        stages = seen.stages
+        untried = replace(
+            seen, picks=[seen.picks[i] for i in keep], perceived_stages=tuple(stages[i] for i in keep)
+        )
+        cfg = self.config
+        chosen, _ = choose_target(entry, untried, None, rng, plant_config(cfg), cfg.tool_orientation)
+        return chosen
+
+    def _set_perceived(self, chosen: PerceivedTarget) -> None:
+        self.cand, self.hold_quat = chosen.scored, chosen.quat
+        self.set_target(chosen.point, chosen.axis, chosen.scored.point)
+        self.episode_info.update(
+            head=chosen.scored.head,
+            tool_quat=tuple(chosen.quat.tolist()),
+            false_pick=chosen.false_pick,
+            false_pick_on_non_harvestable=chosen.on_non_harvestable,
+            pick_confidence=chosen.confidence,
+            perception_error=float(np.linalg.norm(self.target_offset)),
+        )
+
+    # ------------------------------------------------------------------ reward and info
+    def harvest_info(self, info: dict[str, Any], dt: float) -> dict[str, Any]:
+        """Add the harvest metrics to a step or reset info (ground truth, scoring only)."""
+        n = len(self.harvested)
+        sim_time = self.steps * dt
+        info["heads_harvested"] = n
+        info["harvestable_heads"] = self.n_harvestable
+        info["harvested_fraction"] = n / self.n_harvestable if self.n_harvestable else 0.0
+        info["damaged_heads"] = len(self.damaged - set(self.harvested))
+        info["cuts"] = self.cuts
+        info["false_cuts"] = self.false_cuts
+        info["empty_cuts"] = self.empty_cuts
+        info["sim_time_s"] = sim_time
+        info["time_per_head_s"] = sim_time / n if n else None
+        info["harvest_done"] = self.done
+        info["is_success"] = bool(self.n_harvestable) and n == self.n_harvestable
+        return info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
+        """The reach terms from the goals plus the step's cut terms from `info["reward_terms"]` (HER)."""
+        reach = self.reward_fn(achieved_goal, desired_goal, info)
+        return reach + _cut_sum(info, np.shape(goal_distance(achieved_goal, desired_goal)))
+
+    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
+        """Termination is the harvest's end (no target left), recorded in the info."""
+        shape = np.shape(goal_distance(achieved_goal, desired_goal))
+        if info is None or isinstance(info, dict):
+            done = bool((info or {}).get("harvest_done", False))
+            return done if shape == () else np.full(shape, done)
+        flat = [bool((i or {}).get("harvest_done", False)) for i in np.asarray(info, dtype=object).ravel()]
+        return np.array(flat, dtype=bool).reshape(shape)
+
+
+def _cut_sum(info: Any, shape: tuple[int, ...]) -> Any:
+    """Sum of the cut terms of one info dict or an array of them, shaped like `shape`."""
+    if info is None or isinstance(info, dict):
+        t = (info or {}).get("reward_terms") or {}
+        s = sum(float(t.get(k, 0.0)) for k in CUT_TERMS)
+        return s if shape == () else np.full(shape, s)
+    rows = [
+        sum(float(((i or {}).get("reward_terms") or {}).get(k, 0.0)) for k in CUT_TERMS)
+        for i in np.asarray(info, dtype=object).ravel()
+    ]
+    return np.array(rows, dtype=np.float64).reshape(shape)
+

@@ -1,0 +1,169 @@
+"""SafflowerHarvest-v0: detachable tufts, the cut rule, sequential targets, metrics, determinism."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import safflower_env  # noqa: F401
+from agents.demo import harvest_episode, harvest_summary
+from agents.scripted import ScriptedHarvester
+from safflower_env.env_config import EnvConfig, make_plant
+from safflower_env.bank import plant_config
+from safflower_env.scene import SceneConfig, build_scene
+from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, evaluate_cut
+
+
+@pytest.fixture(scope="module")
+def oracle_env():
+    env = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=2)
+    yield env
+    env.close()
+
+
+def test_tuft_is_held_until_released_then_falls():
+    plant = make_plant(plant_config(EnvConfig()), np.random.default_rng(3))
+    sc = build_scene(plant, SceneConfig(detachable_tufts=True, timestep_s=0.01))
+    m, d = sc.model, sc.data
+    assert not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    (plant_i, head), body = next(iter(sc.tuft_bodies.items()))
+    start = d.xpos[body].copy()
+    mujoco.mj_step(m, d, 100)
+    assert np.linalg.norm(d.xpos[body] - start) < 1e-6  # welded and gravity-compensated: no sag
+    sc.release_tuft(plant_i, head)
+    mujoco.mj_step(m, d, 200)
+    z = d.xpos[body][2]
+    assert start[2] - z > 0.1 and z > -0.05  # fell, and came to rest on the pot or the floor
+    sc.reset()
+    sc.restore_tufts()
+    assert np.linalg.norm(d.xpos[body] - start) < 1e-9 and d.eq_active[sc.tuft_welds[(plant_i, head)]]
+
+
+def test_detachable_tufts_reject_wind():
+    with pytest.raises(ValueError, match="wind"):
+        SceneConfig(detachable_tufts=True, wind_joints=True)
+
+
+def test_harvest_config_validation():
+    with pytest.raises(ValueError, match="max_axis_angle_deg"):
+        HarvestConfig(max_axis_angle_deg=95.0)
+    with pytest.raises(ValueError, match="settle_steps"):
+        HarvestConfig(settle_steps=2.5)
+    with pytest.raises(ValueError, match="either"):
+        gym.make("SafflowerHarvest-v0", harvest=HarvestConfig(), settle_steps=3)
+    with pytest.raises(ValueError, match="ee_delta"):
+        gym.make("SafflowerHarvest-v0", control="joint_delta", target_source="oracle")
+
+
+def test_cut_rule_at_the_neck_and_beside_it(oracle_env):
+    """Blades on the true neck, aligned: the head comes off; 12 mm along the axis: it is only damaged."""
+    u = oracle_env.unwrapped
+    oracle_env.reset(seed=0)
+    entry = u._entry
+    cand = u.task.cand
+    d = entry.data
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, cand.hold_quat)
+    rot = rot.reshape(3, 3)
+    flange = entry.model.body(u.robot.scoped(u.robot.flange_body)).id
+    cfg = HarvestConfig()
+    attached = {h.head for h in entry.true_heads}
+    on_neck = evaluate_cut(entry, d, cand.point, rot, u.robot.cutter, cfg, attached, flange)
+    assert on_neck.harvested == (cand.head,) and not on_neck.false_cut
+    high = cand.point + 0.012 * rot[:, 1]  # into the tuft, above the neck
+    above = evaluate_cut(entry, d, high, rot, u.robot.cutter, cfg, attached, flange)
+    assert cand.head not in above.harvested and cand.head in above.damaged
+    far = evaluate_cut(entry, d, cand.point + np.array([0.0, 0.0, 2.0]), rot, u.robot.cutter, cfg, attached, flange)
+    assert far.empty and not far.false_cut
+
+
+def test_action_space_and_bad_actions(oracle_env):
+    assert oracle_env.action_space.shape == (4,)
+    oracle_env.reset(seed=1)
+    with pytest.raises(ValueError, match="shape"):
+        oracle_env.step(np.zeros(3, dtype=np.float32))
+    with pytest.raises(ValueError, match="NaN"):
+        oracle_env.step(np.array([0, 0, np.nan, 0], dtype=np.float32))
+
+
+def test_scripted_harvest_cuts_heads_and_reward_terms_sum(oracle_env):
+    harvester = ScriptedHarvester.from_env(oracle_env)
+    obs, info = oracle_env.reset(seed=3)
+    harvester.reset(obs, info)
+    assert info["heads_harvested"] == 0 and info["harvestable_heads"] >= 1
+    targets, done, cut_rewards = set(), False, []
+    while not done:
+        targets.add(tuple(np.round(oracle_env.unwrapped.task.target, 6)))
+        obs, reward, term, trunc, info = oracle_env.step(harvester(obs, info))
+        terms = info["reward_terms"]
+        assert set(CUT_TERMS) <= set(terms)
+        assert reward == pytest.approx(sum(terms.values()), abs=1e-12)
+        if info["cut"] is not None:
+            cut_rewards.append(terms["harvest"])
+        done = term or trunc
+    assert term and info["harvest_done"]
+    assert info["heads_harvested"] >= 1 and len(targets) >= 2  # sequential targets
+    assert sum(cut_rewards) == pytest.approx(info["heads_harvested"])
+    # The cut tufts left the plant: they lie well below their heads now.
+    entry = oracle_env.unwrapped._entry
+    for hid in oracle_env.unwrapped.task.harvested:
+        body = entry.scene.tuft_bodies[(0, hid)]
+        site = entry.scene.head_sites[(0, hid)]
+        assert entry.data.xpos[body][2] < entry.data.site_xpos[site][2] - 0.05
+
+
+def test_harvest_is_deterministic_on_a_used_env(oracle_env):
+    harvester = ScriptedHarvester.from_env(oracle_env)
+    a = harvest_episode(oracle_env, harvester, seed=11)
+    harvest_episode(oracle_env, harvester, seed=12)
+    b = harvest_episode(oracle_env, harvester, seed=11)
+    assert a == b
+    fresh = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=2)
+    try:
+        c = harvest_episode(fresh, ScriptedHarvester.from_env(fresh), seed=11)
+    finally:
+        fresh.close()
+    assert c == a
+    s = harvest_summary([a, b])
+    assert s["harvestable_heads"] == 2 * a["harvestable_heads"]
+    assert 0.0 <= s["harvest_rate"] <= 1.0
+
+
+def test_goal_mode_compute_reward_matches_step():
+    env = gym.make("SafflowerHarvest-v0", target_source="oracle", obs_mode="goal", plant_bank_size=1)
+    try:
+        harvester = ScriptedHarvester.from_env(env)
+        obs, info = env.reset(seed=5)
+        harvester.reset(obs, info)
+        for _ in range(80):
+            obs, reward, term, trunc, info = env.step(harvester(obs["observation"], info))
+            again = env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+            assert again == reward
+            if term or trunc:
+                break
+    finally:
+        env.close()
+
+
+def test_env_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=1)
+    try:
+        check_env(env.unwrapped, skip_render_check=True)
+        sb3_check(env.unwrapped, warn=True)
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_perception_harvest_end_to_end():
+    env = gym.make("SafflowerHarvest-v0", target_source="perception", plant_bank_size=2)
+    try:
+        row = harvest_episode(env, ScriptedHarvester.from_env(env), seed=0)
+    finally:
+        env.close()
+    assert row["heads_harvested"] >= 1
