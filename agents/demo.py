@@ -245,6 +245,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-video", action="store_true", help="skip demo.mp4 (faster)")
     parser.add_argument(
+        "--bank-seed",
+        type=int,
+        default=0,
+        help="the env's scene-bank seed (its 8 plants; default 0, the env's default bank)",
+    )
+    parser.add_argument(
         "--task",
         choices=("reach", "harvest"),
         default="reach",
@@ -287,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
     env = gym.make(
         "SafflowerPick-v0",
         **extra,
+        bank_seed=args.bank_seed,
         target_source=source,
         tool_orientation=args.tool_orientation,
         render_mode=None if args.no_video else "rgb_array",
@@ -442,6 +449,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     env = gym.make(
         "SafflowerHarvest-v0",
         **extra,
+        bank_seed=args.bank_seed,
         target_source=source,
         tool_orientation=args.tool_orientation,
         render_mode=None if args.no_video else "rgb_array",
@@ -472,6 +480,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     summary = {
         "env": "SafflowerHarvest-v0",
         "target_source": source,
+        "bank_seed": args.bank_seed,
         "tool_orientation": args.tool_orientation,
         "seeds": [args.seed, args.seed + args.episodes - 1],
         **harvest_summary(rows),

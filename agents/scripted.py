@@ -300,13 +300,15 @@ class ScriptedHarvester:
         still_m: the TCP counts as at rest when it moved at most this far in the last step, metres.
         max_retries: approaches started again when a strike times out away from the target, before the
             harvester cuts where it is.
+        correct_gain: after the picker's stroke, the fraction of the remaining TCP error commanded per step.
     """
 
     def __init__(
         self, picker: ScriptedPicker, cut_radius_m: float = 0.003, max_strike_steps: int = 20,
-        retreat_m: float = 0.08, still_m: float = 0.001, max_retries: int = 1,
+        retreat_m: float = 0.08, still_m: float = 0.001, max_retries: int = 1, correct_gain: float = 0.3,
     ) -> None:  # fmt: skip
         self.picker = picker
+        self.correct_gain = float(correct_gain)
         self.max_retries = int(max_retries)
         self._retries = 0
         self._info: dict[str, Any] | None = None
@@ -360,6 +362,11 @@ class ScriptedHarvester:
         cut = -1.0
         if self.picker.phase == "strike":
             self._strike += 1
+            if self._strike > 1:
+                # After the stroke: small proportional corrections (the picker's strike keeps integrating
+                # its full-gain command, which overshoots and drifts while the servos lag).
+                step = self.picker.config.max_ee_step_m
+                move = np.clip(_limit(self.correct_gain * (target - tcp), step) / step, -1.0, 1.0)
             near = float(np.linalg.norm(target - tcp)) <= self.cut_radius_m
             still = self._prev_tcp is not None and float(np.linalg.norm(tcp - self._prev_tcp)) <= self.still_m
             if not near and self._strike > self.max_strike_steps and self._retries < self.max_retries:

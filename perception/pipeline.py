@@ -54,6 +54,8 @@ class Perception:
         view_points: (C, 3) float64 camera centres given to the rule (None: none given).
         failure: why no stage after preprocessing ran (e.g. the outlier filter removed every point), else
             None. Then `points` is empty and `picks` is [].
+        perceived_stages: per pick, the stage estimate (`stages`).
+        brightest_tuft: the median max(r, g, b) of the brightest tuft (`tuft_values`), None without one.
     """
 
     points: np.ndarray
@@ -64,6 +66,7 @@ class Perception:
     view_points: np.ndarray | None = None
     failure: str | None = None
     perceived_stages: tuple[str | None, ...] = ()
+    brightest_tuft: float | None = None
 
     @property
     def usable(self) -> list[PickResult]:
@@ -102,6 +105,7 @@ def perceive(
     picking_config: PickingConfig | None = None,
     preprocess_config: PreprocessConfig | None = None,
     rng: np.random.Generator | None = None,
+    stage_reference: float | None = None,
 ) -> Perception:
     """Preprocess, segment and pick on one cloud.
 
@@ -116,6 +120,8 @@ def perceive(
         picking_config: the full picking configuration (default `PickingConfig(variant=variant)`).
         preprocess_config: outlier filter settings (default: the env's, random network sampling).
         rng: randomness of the preprocessing and the network's point sampling (None: seed 0).
+        stage_reference: brightness of the brightest tuft seen earlier of the same plant
+            (`Perception.brightest_tuft` of an earlier perception; see `estimate_stages`), None: this cloud's.
 
     Returns:
         The `Perception`. When the outlier filter keeps no point, no exception: an empty result whose
@@ -152,9 +158,13 @@ def perceive(
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)
     picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
-    stages = tuple(estimate_stages(dense, lab, picks))
+    values = tuft_values(dense, lab, picks)
+    stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference, values=values))
     seconds["picking"] = time.perf_counter() - t
-    return Perception(dense, lab, kept, picks, seconds, views, perceived_stages=stages)
+    brightest = max(values.values()) if values else None
+    return Perception(
+        dense, lab, kept, picks, seconds, views, perceived_stages=stages, brightest_tuft=brightest
+    )
 
 
 DECAYED_MAX_VALUE = 0.45
@@ -167,26 +177,13 @@ STAGE_MIN_POINTS = 10
 """Fewer tuft points than this: no stage estimate."""
 
 
-def estimate_stages(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) -> list[str | None]:
-    """Per pick, "decayed" when its filament tuft is dark, else None (stage not estimated).
-
-    Decayed florets are dark brown, the other stages yellow to red (safflower-morphology.md): a tuft whose
-    median max(r, g, b) is below `DECAYED_MAX_VALUE` and below `DECAYED_MAX_RELATIVE` × the brightest tuft of
-    the cloud counts as decayed. The two thresholds were set on the training data's validation split
-    (seed 1000; 80 % of the decayed tufts flagged, 1.3 % of the harvestable ones); a cloud with one tuft or
-    without colour gets no estimate.
-
-    Args:
-        points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
-
-    Returns:
-        One entry per pick.
-    """
-    out: list[str | None] = [None] * len(picks)
+def tuft_values(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) -> dict[int, float]:
+    """Per pick with a tuft, the median max(r, g, b) of its filament points (within `STAGE_TUFT_RADIUS_M`
+    of its filament centroid, nearest tuft only; at least `STAGE_MIN_POINTS`), by pick index."""
     fil = points[labels == FILAMENT]
     with_tuft = [i for i, p in enumerate(picks) if p.n_filament > 0]
-    if len(fil) == 0 or len(with_tuft) < 2 or points.shape[1] < 6:
-        return out
+    if len(fil) == 0 or not with_tuft or points.shape[1] < 6:
+        return {}
     centres = np.stack([np.asarray(picks[i].filament_centroid, dtype=np.float64) for i in with_tuft])
     dist, owner = cKDTree(centres).query(fil[:, :3].astype(np.float64))
     value = fil[:, 3:6].max(axis=1)
@@ -195,9 +192,38 @@ def estimate_stages(points: np.ndarray, labels: np.ndarray, picks: list[PickResu
         mine = (owner == k) & (dist <= STAGE_TUFT_RADIUS_M)
         if int(mine.sum()) >= STAGE_MIN_POINTS:
             tuft[i] = float(np.median(value[mine]))
-    if len(tuft) < 2:
+    return tuft
+
+
+def estimate_stages(
+    points: np.ndarray,
+    labels: np.ndarray,
+    picks: list[PickResult],
+    reference: float | None = None,
+    values: dict[int, float] | None = None,
+) -> list[str | None]:
+    """Per pick, "decayed" when its filament tuft is dark, else None (stage not estimated).
+
+    Decayed florets are dark brown, the other stages yellow to red (safflower-morphology.md): a tuft whose
+    median max(r, g, b) is below `DECAYED_MAX_VALUE` and below `DECAYED_MAX_RELATIVE` × the brightest tuft
+    (of the cloud, or `reference` when brighter: the brightest tuft seen earlier of the same plant, e.g.
+    before a harvester cut the bright ones) counts as decayed. The two thresholds were set on the training
+    data's validation split (seed 1000; 80 % of the decayed tufts flagged, 1.3 % of the harvestable ones);
+    a cloud with one tuft and no reference, or without colour, gets no estimate.
+
+    Args:
+        points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
+        reference: an earlier brightest-tuft value (`Perception.brightest_tuft`), or None.
+        values: `tuft_values(points, labels, picks)` when already computed.
+
+    Returns:
+        One entry per pick.
+    """
+    out: list[str | None] = [None] * len(picks)
+    tuft = tuft_values(points, labels, picks) if values is None else values
+    if not tuft or (len(tuft) < 2 and reference is None):
         return out
-    brightest = max(tuft.values())
+    brightest = max(max(tuft.values()), reference or 0.0)
     for i, v in tuft.items():
         if v < DECAYED_MAX_VALUE and v < DECAYED_MAX_RELATIVE * brightest:
             out[i] = "decayed"

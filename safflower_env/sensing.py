@@ -154,9 +154,15 @@ class EnvSensors:
         return self._segmenter
 
     def perceive(
-        self, entry: BankEntry, cloud: Any, rng: np.random.Generator, true_labels: bool = False
+        self,
+        entry: BankEntry,
+        cloud: Any,
+        rng: np.random.Generator,
+        true_labels: bool = False,
+        stage_reference: float | None = None,
     ) -> Any:
-        """`perception.pipeline.perceive` on a sensed cloud: the one perception call of the project."""
+        """`perception.pipeline.perceive` on a sensed cloud: the one perception call of the project
+        (`stage_reference`: the brightest tuft of an earlier perception of the plant, see `perceive`)."""
         from perception.pipeline import perceive
 
         segmenter = None if true_labels else self.segmenter()
@@ -170,6 +176,7 @@ class EnvSensors:
                 view_points=centres,
                 variant=self.config.picking_variant,
                 rng=rng,
+                stage_reference=stage_reference,
             )
 
     def close(self) -> None:

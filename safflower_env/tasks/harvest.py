@@ -220,6 +220,8 @@ class HarvestTask(ReachTask):
         self.damaged: set[int] = set()
         self.tried: list[np.ndarray] = []
         self.decayed: list[np.ndarray] = []
+        self.memory: list[tuple[Any, str | None]] = []
+        self.brightest: float | None = None
         self.cuts = self.false_cuts = self.empty_cuts = 0
         self.pending = -1
         self.done = False
@@ -235,11 +237,13 @@ class HarvestTask(ReachTask):
         self.attached = {h.head for h in entry.true_heads}
         self.n_harvestable = sum(h.harvestable for h in entry.true_heads)
         super().initialize_episode(env, entry, wanted, timing)
-        self._remember_decayed(self.last_perception)
+        if self.last_perception is not None:
+            self._remember(self.last_perception)
 
     def _remember_decayed(self, seen: Any) -> None:
-        """The robot's memory of the picks it perceived as decayed: the stage estimate compares each tuft
-        with the brightest in view, so it cannot flag a decayed head once the bright ones are harvested."""
+        """The robot's memory of the picks it perceived as decayed (a later view may miss what an earlier
+        one flagged); later perceptions also compare tufts with the brightest tuft seen this episode
+        (`brightest`), so that a decayed head is still flagged once the bright ones are harvested."""
         if seen is None:
             return
         for pick, stage in zip(seen.picks, seen.stages):
@@ -317,29 +321,48 @@ class HarvestTask(ReachTask):
         return any(float(np.linalg.norm(np.asarray(point) - t)) <= r for t in memory)
 
     def _perceive_now(self, env: Any, entry: BankEntry) -> PerceivedTarget | None:
-        """Sense the current scene, perceive, and choose an eligible pick the robot has not cut at."""
+        """Sense the current scene, perceive, and choose a pick the robot has neither cut at nor seen as
+        decayed: among this perception's picks first, else among those remembered from earlier
+        perceptions of the episode (a small tuft may drop below the rule's point count in one view)."""
         rng = env.np_random
         cloud = env.sensors.sense(entry, rng, reuse=False)
-        if len(cloud.points) < MIN_CLOUD_POINTS:
-            return None
-        seen = env.sensors.perceive(entry, cloud, rng)
-        self.last_perception = seen
-        if seen.reason is not None:
-            return None
-        self._remember_decayed(seen)
-        keep = [
-            i for i, p in enumerate(seen.picks)
-            if p.ok and not self._was_tried(p.point) and not self._near(p.point, self.decayed)
-        ]  # fmt: skip
-        if not keep:
-            return None
-        stages = seen.stages
-        untried = replace(
-            seen, picks=[seen.picks[i] for i in keep], perceived_stages=tuple(stages[i] for i in keep)
-        )
+        seen = None
+        if len(cloud.points) >= MIN_CLOUD_POINTS:
+            seen = env.sensors.perceive(entry, cloud, rng, stage_reference=self.brightest)
+            self.last_perception = seen
+            self._remember(seen)
+        fresh = [] if seen is None else [(p, st) for p, st in zip(seen.picks, seen.stages) if p.ok]
+        fresh_pts = [np.asarray(p.point, dtype=np.float64) for p, _ in fresh]
+        remembered = [(p, st) for p, st in self.memory if not self._near(p.point, fresh_pts)]
         cfg = self.config
-        chosen, _ = choose_target(entry, untried, None, rng, plant_config(cfg), cfg.tool_orientation)
-        return chosen
+        for group in (fresh, remembered):
+            group = [(p, st) for p, st in group if not self._was_tried(p.point)]
+            group = [(p, st) for p, st in group if not self._near(p.point, self.decayed)]
+            if not group or self.last_perception is None:
+                continue
+            picks = replace(
+                self.last_perception, picks=[p for p, _ in group], perceived_stages=tuple(st for _, st in group)
+            )
+            chosen, _ = choose_target(entry, picks, None, rng, plant_config(cfg), cfg.tool_orientation)
+            if chosen is not None:
+                return chosen
+        return None
+
+    def _remember(self, seen: Any) -> None:
+        """Add a perception to the robot's memory: its decayed picks, and its usable picks (a fresher pick
+        replaces a remembered one within `tried_radius_m`)."""
+        self._remember_decayed(seen)
+        if seen.brightest_tuft is not None:
+            self.brightest = max(self.brightest or 0.0, seen.brightest_tuft)
+        for pick, stage in zip(seen.picks, seen.stages):
+            if not pick.ok:
+                continue
+            point = np.asarray(pick.point, dtype=np.float64)
+            self.memory = [
+                (p, st) for p, st in self.memory
+                if float(np.linalg.norm(np.asarray(p.point) - point)) > self.harvest.tried_radius_m
+            ]  # fmt: skip
+            self.memory.append((pick, stage))
 
     def _set_perceived(self, chosen: PerceivedTarget) -> None:
         self.cand, self.hold_quat = chosen.scored, chosen.quat
