@@ -167,6 +167,11 @@ results: setup data
 	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json || exit 1; \
 	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --tool-orientation home --out runs/scripted_home_$$t --json $(R)/scripted_home_$$t.json || exit 1; \
 	done
+	for t in perception oracle; do for b in 1 2; do \
+	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --no-video \
+	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json || exit 1; \
+	done; done
+	$(PY) bench/stage_thresholds.py --data data/seg_train --split val > $(R)/stage_thresholds.json
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
 	$(PY) bench/perception.py --threads 1 > $(R)/bench_perception.json

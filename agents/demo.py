@@ -251,6 +251,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the env's scene-bank seed (its 8 plants; default 0, the env's default bank)",
     )
     parser.add_argument(
+        "--bank-size",
+        type=int,
+        default=None,
+        help="plants in the env's scene bank (default: the env's, 8); with --task harvest episode i "
+        "harvests bank plant i mod N",
+    )
+    parser.add_argument(
         "--task",
         choices=("reach", "harvest"),
         default="reach",
@@ -394,9 +401,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def harvest_episode(env: Any, harvester: Any, seed: int, on_step: Any = None) -> dict[str, Any]:
-    """One `SafflowerHarvest-v0` episode with a harvester policy; its final harvest metrics."""
-    obs, info = env.reset(seed=seed)
+def harvest_episode(
+    env: Any, harvester: Any, seed: int, on_step: Any = None, bank_index: int | None = None
+) -> dict[str, Any]:
+    """One `SafflowerHarvest-v0` episode with a harvester policy (on bank plant `bank_index`, default drawn
+    by the env); its final harvest metrics."""
+    obs, info = env.reset(seed=seed, options=None if bank_index is None else {"bank_index": bank_index})
     harvester.reset(obs, info)
     cuts: list[dict[str, Any]] = []
     steps, done, ret = 0, False, 0.0
@@ -450,12 +460,14 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
         "SafflowerHarvest-v0",
         **extra,
         bank_seed=args.bank_seed,
+        **({} if args.bank_size is None else {"plant_bank_size": args.bank_size}),
         target_source=source,
         tool_orientation=args.tool_orientation,
         render_mode=None if args.no_video else "rgb_array",
         render_width=args.width,
         render_height=args.height,
     )
+    bank_size = env.unwrapped.config.plant_bank_size
     harvester = ScriptedHarvester.from_env(env)
     writer = None
     if not args.no_video:
@@ -472,7 +484,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     rows = []
     try:
         for ep in tqdm(range(args.episodes), desc="harvest", unit="ep"):
-            rows.append(harvest_episode(env, harvester, args.seed + ep, on_step))
+            rows.append(harvest_episode(env, harvester, args.seed + ep, on_step, bank_index=ep % bank_size))
     finally:
         if writer is not None:
             writer.close()
@@ -481,6 +493,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
         "env": "SafflowerHarvest-v0",
         "target_source": source,
         "bank_seed": args.bank_seed,
+        "bank_size": bank_size,
         "tool_orientation": args.tool_orientation,
         "seeds": [args.seed, args.seed + args.episodes - 1],
         **harvest_summary(rows),

@@ -440,6 +440,45 @@ def scripted() -> str | None:
     return _table(head, rows)
 
 
+def harvest() -> str | None:
+    rows = []
+    for src in ("perception", "oracle"):
+        for bank in (1, 2):
+            r = _load(f"harvest_{src}_bank{bank}.json")
+            if r is None:
+                continue
+            tph = r.get("sim_time_per_head_s")
+            rows.append(
+                [
+                    src,
+                    str(r.get("bank_seed", bank)),
+                    str(r["episodes"]),
+                    f"{r['heads_harvested']} / {r['harvestable_heads']}",
+                    f"**{_pct(r['harvest_rate'])}**",
+                    _pct(r["false_cut_episode_rate"]),
+                    _pct(r["damaged_rate"]),
+                    str(r["empty_cuts"]),
+                    "–" if tph is None else f"{tph:.2f}",
+                    _ms(r["wall_s"], 1),
+                ]
+            )
+    if not rows:
+        return None
+    head = [
+        "Targets",
+        "Bank seed",
+        "Episodes (plants)",
+        "Heads cut / harvestable",
+        "Harvest rate",
+        "Episodes with a false cut",
+        "Damaged heads (of harvestable)",
+        "Empty cuts",
+        "Sim. time per head (s)",
+        "Wall (s)",
+    ]
+    return _table(head, rows)
+
+
 def sac_her() -> str | None:
     runs = [(k, _load(f"sac_her/summary_{k}.json")) for k in ("seed0", "seed1")]
     runs = [(k, r) for k, r in runs if r]
@@ -501,6 +540,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "per_stage": (per_stage, "make results"),
     "benches": (benches, "make results"),
     "scripted": (scripted, "make results"),
+    "harvest": (harvest, "make results"),
 }
 
 

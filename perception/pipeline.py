@@ -167,8 +167,10 @@ def perceive(
     )
 
 
-DECAYED_MAX_VALUE = 0.45
-"""A tuft is perceived as decayed when its median brightness max(r, g, b) is below this (rgb 0..1) ..."""
+DECAYED_MAX_VALUE = 0.5
+"""A tuft is perceived as decayed when its median brightness max(r, g, b) is below this (rgb 0..1) ...
+(both thresholds: `bench/stage_thresholds.py`, the training validation split, the most decayed heads
+flagged with at most 2 % of the harvestable ones)."""
 DECAYED_MAX_RELATIVE = 0.5
 """... and below this fraction of the brightest tuft's in the same cloud (same light and camera)."""
 STAGE_TUFT_RADIUS_M = 0.05
@@ -207,9 +209,10 @@ def estimate_stages(
     Decayed florets are dark brown, the other stages yellow to red (safflower-morphology.md): a tuft whose
     median max(r, g, b) is below `DECAYED_MAX_VALUE` and below `DECAYED_MAX_RELATIVE` × the brightest tuft
     (of the cloud, or `reference` when brighter: the brightest tuft seen earlier of the same plant, e.g.
-    before a harvester cut the bright ones) counts as decayed. The two thresholds were set on the training
-    data's validation split (seed 1000; 80 % of the decayed tufts flagged, 1.3 % of the harvestable ones);
-    a cloud with one tuft and no reference, or without colour, gets no estimate.
+    before a harvester cut the bright ones) counts as decayed. The two thresholds come from the training
+    data's validation split (seed 1000, true labels: `bench/stage_thresholds.py`; 88 % of the decayed tufts
+    flagged, 1.7 % of the harvestable ones); a cloud with one tuft and no reference, or without colour, gets
+    no estimate.
 
     Args:
         points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
