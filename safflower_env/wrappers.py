@@ -21,7 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from safflower_env.tasks.reach import ReachReward
+from safflower_env.tasks.reach import ReachReward, goal_distance
 
 __all__ = ["DEFAULT_ANNEAL_STEPS", "DEFAULT_START_RADIUS_M", "SuccessRadiusCurriculum", "curriculum_radius"]
 
@@ -118,6 +118,7 @@ class SuccessRadiusCurriculum(gym.Wrapper):
             raise ValueError(
                 f"SuccessRadiusCurriculum: start_m={start_m!r} must exceed the final radius end_m={end_m!r}"
             )
+        self._extra = getattr(getattr(env.unwrapped, "task", None), "extra_reward", None)
         self.start_m = float(start_m)
         self.end_m = float(end_m)
         self.anneal_steps = int(anneal_steps)
@@ -136,9 +137,14 @@ class SuccessRadiusCurriculum(gym.Wrapper):
     def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
         """Sparse reward of (batches of) goals at the current radius: (..., 3), (..., 3) -> (...) float64.
 
-        0 within `radius` of the desired goal, else -1 (a Python float for single goals); `info` is unused.
+        0 within `radius` of the desired goal, else -1 (a Python float for single goals), plus the task's
+        terms that do not depend on the goals, from `info` (`SafflowerHarvest-v0`'s cut terms; none for the
+        reach task).
         """
-        return ReachReward(dense=False, tolerance=self.radius)(achieved_goal, desired_goal, info)
+        reward = ReachReward(dense=False, tolerance=self.radius)(achieved_goal, desired_goal, info)
+        if self._extra is None:
+            return reward
+        return reward + self._extra(info, goal_distance(achieved_goal, desired_goal).shape)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Step the env; the reward is the sparse reward at the radius of this step."""

@@ -256,6 +256,10 @@ class HarvestTask(ReachTask):
     ) -> tuple[dict[str, float], CutOutcome | None]:
         """Cut (when `cut`), count, and re-target once the settle time after a cut has passed.
 
+        A cut within `tried_radius_m` of the target, or one that took a head off, re-runs perception (after
+        `settle_steps`; the target is remembered as tried when the cut was at it); a cut elsewhere that took
+        nothing off keeps the target (its penalty is its only effect).
+
         Returns:
             (the cut reward terms `CUT_TERMS`, the cut's outcome or None).
         """
@@ -268,12 +272,14 @@ class HarvestTask(ReachTask):
             outcome = evaluate_cut(
                 entry, entry.data, tcp, tcp_mat, env.robot.cutter, h, self.attached, flange
             )
-            self._apply_cut(entry, outcome, tcp)
+            at_target = float(np.linalg.norm(tcp - self.target)) <= h.tried_radius_m
+            self._apply_cut(entry, outcome, at_target)
             terms["harvest"] = h.harvest_bonus * len(outcome.harvested)
             terms["damage"] = -h.damage_penalty * len(outcome.damaged)
             terms["false_cut"] = -h.false_cut_penalty * float(outcome.false_cut)
             terms["empty_cut"] = -h.empty_cut_penalty * float(outcome.empty)
-            self.pending = h.settle_steps
+            if at_target or outcome.harvested or outcome.cut_non_harvestable:
+                self.pending = h.settle_steps  # a cut at the target, or one that took a head off
         if self.pending == 0:
             self._next_target(env, entry)
         if self.pending >= 0:
@@ -283,11 +289,12 @@ class HarvestTask(ReachTask):
             terms["missed"] = -h.missed_head_penalty * missed
         return terms, outcome
 
-    def _apply_cut(self, entry: BankEntry, outcome: CutOutcome, tcp: np.ndarray) -> None:
+    def _apply_cut(self, entry: BankEntry, outcome: CutOutcome, at_target: bool) -> None:
         self.cuts += 1
         self.false_cuts += int(outcome.false_cut)
         self.empty_cuts += int(outcome.empty)
-        self.tried.append(np.asarray(self.target, dtype=np.float64).copy())
+        if at_target:  # the robot's memory: it has cut at this target
+            self.tried.append(np.asarray(self.target, dtype=np.float64).copy())
         for hid in (*outcome.harvested, *outcome.cut_non_harvestable):
             entry.scene.release_tuft(TARGET_PLANT, hid, entry.data)
             self.attached.discard(hid)
@@ -397,7 +404,13 @@ class HarvestTask(ReachTask):
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
         """The reach terms from the goals plus the step's cut terms from `info["reward_terms"]` (HER)."""
         reach = self.reward_fn(achieved_goal, desired_goal, info)
-        return reach + _cut_sum(info, np.shape(goal_distance(achieved_goal, desired_goal)))
+        return reach + self.extra_reward(info, np.shape(goal_distance(achieved_goal, desired_goal)))
+
+    @staticmethod
+    def extra_reward(info: Any, shape: tuple[int, ...]) -> Any:
+        """The cut terms of one info dict or an array of them (the reward beyond the goals), shaped like
+        `shape` (a Python float for `()`); `SuccessRadiusCurriculum` adds them to its reward."""
+        return _cut_sum(info, shape)
 
     def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
         """Termination is the harvest's end (no target left), recorded in the info."""
