@@ -72,7 +72,9 @@ def main() -> None:
                 "decayed_flagged": float(flag[dec].mean()) if dec.any() else None,
                 "harvestable_flagged": float(flag[~dec].mean()) if (~dec).any() else None,
             })  # fmt: skip
-    ok = [g for g in grid if g["harvestable_flagged"] is not None and g["harvestable_flagged"] <= MAX_FALSE_FLAG]
+    ok = [
+        g for g in grid if g["harvestable_flagged"] is not None and g["harvestable_flagged"] <= MAX_FALSE_FLAG
+    ]
     best = max(ok, key=lambda g: (g["decayed_flagged"] or 0.0, g["factor"], g["value"])) if ok else None
     out = {
         "data": args.data, "split": args.split, "picks": len(rows), "decayed": int(dec.sum()),

@@ -7,7 +7,8 @@ HER's relabelled rewards keep them with `copy_info_dict=True`). SAC settings: `s
 the deterministic policy harvests `--curve-episodes` plants of a plain env (its own 5 mm tolerance; reset
 seeds 10_000, ...); the JSON holds that curve (heads harvested / harvestable, false cuts) and the command::
 
-    python examples/sac_harvest.py --steps 40000 --out docs/results/sac_harvest_seed0.json --png docs/results/sac_harvest_curve.png
+    python examples/sac_harvest.py --steps 40000 --out docs/results/sac_harvest_seed0.json \
+        --png docs/results/sac_harvest_curve.png
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 import stable_baselines3
 import torch
 from stable_baselines3 import SAC, HerReplayBuffer
@@ -92,7 +92,12 @@ def plot(curve: list[dict[str, float]], path: Path) -> None:
     steps = [r["steps"] for r in curve]
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
     ax.plot(steps, [100 * r["harvest_rate"] for r in curve], "o-", label="heads harvested (%)")
-    ax.plot(steps, [100 * r["false_cut_episode_rate"] for r in curve], "s--", label="episodes with a false cut (%)")
+    ax.plot(
+        steps,
+        [100 * r["false_cut_episode_rate"] for r in curve],
+        "s--",
+        label="episodes with a false cut (%)",
+    )
     ax.set_xlabel("env steps")
     ax.set_ylim(-2, 102)
     ax.set_title("SAC + HER + curriculum, SafflowerHarvest-v0 (oracle)")
@@ -123,9 +128,11 @@ def main(argv: list[str] | None = None) -> int:
     model.learn(total_timesteps=args.steps, callback=callback)
     env.close()
     result = {
-        "what": "SAC + HerReplayBuffer (copy_info_dict) on SafflowerHarvest-v0, goal obs, oracle targets, sparse "
-        f"reward + cut terms, SuccessRadiusCurriculum defaults; SAC settings {SAC_KWARGS}",
-        "command": shlex.join(["python", "examples/sac_harvest.py", *(sys.argv[1:] if argv is None else argv)]),
+        "what": "SAC + HerReplayBuffer (copy_info_dict) on SafflowerHarvest-v0, goal obs, oracle targets, "
+        f"sparse reward + cut terms, SuccessRadiusCurriculum defaults; SAC settings {SAC_KWARGS}",
+        "command": shlex.join(
+            ["python", "examples/sac_harvest.py", *(sys.argv[1:] if argv is None else argv)]
+        ),
         "env_kwargs": ENV_KWARGS,
         "steps": int(model.num_timesteps),
         "seed": args.seed,

@@ -9,7 +9,8 @@ MAX_EPISODE_STEPS = 100
 """100 control steps at 20 Hz = 5 s of simulated time."""
 HARVEST_ENV_ID = "SafflowerHarvest-v0"
 HARVEST_MAX_EPISODE_STEPS = 600
-"""600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6 harvestable heads)."""
+"""600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6
+harvestable heads; the scripted harvester takes about 2.4 s per head)."""
 
 
 def register_envs() -> None:

@@ -43,7 +43,6 @@ class CutterDescription:
     blade_length_m: float = 0.070
     collision_geoms: tuple[str, ...] = ("cutter_collision", "blade_left_collision", "blade_right_collision")
 
-
     @property
     def jaw_half_m(self) -> float:
         """Half the open jaw between the blades' inner faces, along tool x, metres."""

@@ -10,8 +10,8 @@ import pytest
 import safflower_env  # noqa: F401
 from agents.demo import harvest_episode, harvest_summary
 from agents.scripted import ScriptedHarvester
-from safflower_env.env_config import EnvConfig, make_plant
 from safflower_env.bank import plant_config
+from safflower_env.env_config import EnvConfig, make_plant
 from safflower_env.scene import SceneConfig, build_scene
 from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, evaluate_cut
 
@@ -75,7 +75,9 @@ def test_cut_rule_at_the_neck_and_beside_it(oracle_env):
     high = cand.point + 0.012 * rot[:, 1]  # into the tuft, above the neck
     above = evaluate_cut(entry, d, high, rot, u.robot.cutter, cfg, attached, flange)
     assert cand.head not in above.harvested and cand.head in above.damaged
-    far = evaluate_cut(entry, d, cand.point + np.array([0.0, 0.0, 2.0]), rot, u.robot.cutter, cfg, attached, flange)
+    far = evaluate_cut(
+        entry, d, cand.point + np.array([0.0, 0.0, 2.0]), rot, u.robot.cutter, cfg, attached, flange
+    )
     assert far.empty and not far.false_cut
 
 
@@ -167,3 +169,28 @@ def test_perception_harvest_end_to_end():
     finally:
         env.close()
     assert row["heads_harvested"] >= 1
+
+
+def test_curriculum_wrapper_keeps_the_cut_terms():
+    from safflower_env.wrappers import SuccessRadiusCurriculum
+
+    env = SuccessRadiusCurriculum(
+        gym.make("SafflowerHarvest-v0", target_source="oracle", obs_mode="goal", reward_type="sparse",
+                 plant_bank_size=1)
+    )  # fmt: skip
+    try:
+        harvester = ScriptedHarvester.from_env(env)
+        obs, info = env.reset(seed=2)
+        harvester.reset(obs, info)
+        seen_cut = False
+        for _ in range(120):
+            obs, reward, term, trunc, info = env.step(harvester(obs, info))
+            assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+            if info["cut"] is not None and info["cut"]["harvested"]:
+                seen_cut = True
+                assert reward >= 0.0  # -(d > radius) + 1 for the head: the cut term is in the reward
+            if term or trunc:
+                break
+        assert seen_cut
+    finally:
+        env.close()

@@ -1,4 +1,5 @@
-"""Tasks of the SafflowerPick env loop: `Task` (the interface) and `ReachTask` (SafflowerPick-v0).
+"""Tasks of the SafflowerPick env loop: `Task` (the interface), `ReachTask` (SafflowerPick-v0) and
+`HarvestTask` (SafflowerHarvest-v0).
 
 `TASKS` maps a task name to its class (the env's task registry).
 """
@@ -6,8 +7,9 @@
 from __future__ import annotations
 
 from safflower_env.tasks.base import Task
+from safflower_env.tasks.harvest import HarvestConfig, HarvestTask
 from safflower_env.tasks.reach import ReachReward, ReachTask, goal_distance
 
-TASKS: dict[str, type[Task]] = {ReachTask.name: ReachTask}
+TASKS: dict[str, type[Task]] = {ReachTask.name: ReachTask, HarvestTask.name: HarvestTask}
 
-__all__ = ["TASKS", "ReachReward", "ReachTask", "Task", "goal_distance"]
+__all__ = ["TASKS", "HarvestConfig", "HarvestTask", "ReachReward", "ReachTask", "Task", "goal_distance"]

@@ -348,7 +348,9 @@ class HarvestTask(ReachTask):
             if not group or self.last_perception is None:
                 continue
             picks = replace(
-                self.last_perception, picks=[p for p, _ in group], perceived_stages=tuple(st for _, st in group)
+                self.last_perception,
+                picks=[p for p, _ in group],
+                perceived_stages=tuple(st for _, st in group),
             )
             chosen, _ = choose_target(entry, picks, None, rng, plant_config(cfg), cfg.tool_orientation)
             if chosen is not None:
@@ -433,4 +435,3 @@ def _cut_sum(info: Any, shape: tuple[int, ...]) -> Any:
         for i in np.asarray(info, dtype=object).ravel()
     ]
     return np.array(rows, dtype=np.float64).reshape(shape)
-
