@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("agents.demo", "headless scripted reach-to-pick demo (video, perception image, summary)"),
     "train-agent": ("agents.train", "train an SB3 agent on SafflowerPick-v0"),
     "eval-agent": ("agents.evaluate", "evaluate a trained SB3 agent"),
+    "record": ("agents.record", "record scripted episodes as a Minari dataset (imitation learning)"),
 }
 
 
