@@ -69,6 +69,8 @@ class TrainConfig:
         seed: seed of initialisation, sampling and augmentation.
         device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
         resume: continue from ``out/last.pt``.
+        init: fine-tune: start from these weights (a checkpoint path or a shipped model name, e.g.
+            ``"pointsafnet"``; the same model, profile and channels), with a fresh optimiser and schedule.
         max_minutes: stop (after validating) once this wall time is spent; None: no limit.
         sampling: how the N points are drawn: ``"fps"`` (as the env's ``perception.preprocess``) or
             ``"random"`` (as the paper).
@@ -92,6 +94,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "auto"
     resume: bool = False
+    init: str | None = None
     max_minutes: float | None = None
     sampling: str = "fps"
     class_weighting: str = "none"
@@ -131,6 +134,8 @@ class TrainConfig:
         if self.channels not in CHANNELS:
             raise ValueError(f"TrainConfig.channels must be one of {tuple(CHANNELS)}, got {self.channels!r}")
         model_kwargs(self.model, profile=self.profile, **self.ablation)  # ValueError on bad ablation keys
+        if self.init is not None and self.resume:
+            raise ValueError("give --init (fine-tune from weights) or --resume (continue a run), not both")
 
 
 def _class_weights(dataset: CloudDataset, mode: str) -> torch.Tensor | None:
@@ -188,7 +193,22 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
         torch.manual_seed(cfg.seed)
         channels = CHANNELS[cfg.channels]
         model = build_model(cfg.model, profile=cfg.profile, in_channels=channels, **cfg.ablation).to(device)
+        if cfg.init is not None:
+            _load_init(model, cfg, device)
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
+
+
+def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None:
+    """Load the `--init` weights into a freshly built model (ValueError when they are another model's)."""
+    from perception.segment import resolve_weights
+
+    path = resolve_weights(cfg.init)
+    state = load_checkpoint_payload(path, device)
+    if state["name"] != cfg.model or state["profile"] != cfg.profile:
+        raise ValueError(f"--init: {path} holds a {state['name']} ({state['profile']}), not a {cfg.model}")
+    if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
+        raise ValueError(f"--init: {path} takes other input channels than --channels {cfg.channels}")
+    model.load_state_dict(state["state_dict"])
 
 
 def _check_train_size(n_train: int, data: str) -> None:
@@ -356,6 +376,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument(
+        "--init",
+        default=None,
+        help="fine-tune: start from these weights (a checkpoint or a shipped name such as pointsafnet)",
+    )
     parser.add_argument("--force", action="store_true", help="replace the run files of a non-empty --out")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
     parser.add_argument("--sampling", default="fps", choices=("fps", "random"), help="N-point sampling")
@@ -391,7 +416,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         model=args.model, data=args.data, out=args.out, profile=args.profile, epochs=args.epochs,
         batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
-        seed=args.seed, device=args.device, resume=args.resume, max_minutes=args.max_minutes,
+        seed=args.seed, device=args.device, resume=args.resume, init=args.init, max_minutes=args.max_minutes,
         sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads,
         augment=args.augment, channels=args.channels, ablation=ablation,
     )  # fmt: skip

@@ -147,16 +147,15 @@ def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), 
 
 
 def check_split(folder: str | Path) -> int:
-    """Validate every ``.npz`` cloud of a dataset split folder (readable, metric points, class-id labels).
+    """Validate every labelled cloud of a dataset split folder (``.npz``, or a user's labelled ``.ply`` /
+    ``.txt``: readable, metric points, class-id labels; `perception.data.load_labelled_cloud`).
 
     Returns:
         the number of clouds.
     """
-    files = sorted(Path(folder).glob("*.npz"))
+    from perception.data import CLOUD_SUFFIXES, load_labelled_cloud
+
+    files = sorted(f for f in Path(folder).glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
     for f in files:
-        data = read_npz(f)
-        if "points" not in data or "labels" not in data:
-            raise ValueError(f"{f}: a dataset cloud needs 'points' and 'labels' arrays")
-        points = check_points(data["points"], f"{f}: points")
-        check_labels(data["labels"], len(points), f"{f}: labels")
+        load_labelled_cloud(f)
     return len(files)
