@@ -479,6 +479,23 @@ def harvest() -> str | None:
     return _table(head, rows)
 
 
+def sac_harvest() -> str | None:
+    r = _load("sac_harvest_seed0.json")
+    if r is None:
+        return None
+    curve = ", ".join(
+        f"{c['steps'] // 1000}k: {100 * c['harvest_rate']:.0f} % ({c['cuts_per_episode']:.1f} cuts)"
+        for c in r["curve"]
+    )
+    return (
+        f"SAC + HER + `SuccessRadiusCurriculum` on `SafflowerHarvest-v0` (goal observations, oracle targets, "
+        f"sparse reward plus the cut terms; `{r['command']}`), seed {r['seed']}, {r['steps']:,} steps in "
+        f"{r['wall_s'] / 60:.1f} min: heads harvested by the deterministic policy on {r['curve_episodes']} "
+        f"plants (cuts per plant) every {r['curve'][0]['steps']:,} steps: {curve}. Curve: "
+        "`docs/results/sac_harvest_curve.png`."
+    )
+
+
 def sac_her() -> str | None:
     runs = [(k, _load(f"sac_her/summary_{k}.json")) for k in ("seed0", "seed1")]
     runs = [(k, r) for k, r in runs if r]
@@ -541,6 +558,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "benches": (benches, "make results"),
     "scripted": (scripted, "make results"),
     "harvest": (harvest, "make results"),
+    "sac_harvest": (sac_harvest, "python examples/sac_harvest.py --out docs/results/sac_harvest_seed0.json"),
 }
 
 
