@@ -11,8 +11,8 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
-EPOCHS_pointsafnet ?= 16
-MINUTES_pointsafnet ?= 120
+EPOCHS_pointsafnet ?= 30
+MINUTES_pointsafnet ?= 110
 EPOCHS_pointnet ?= 6
 MINUTES_pointnet ?= 16
 EPOCHS_pointnet2 ?= 6
@@ -174,7 +174,7 @@ results: setup data
 	$(PY) bench/stage_thresholds.py --data data/seg_train --split val > $(R)/stage_thresholds.json
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
-	$(PY) bench/perception.py --threads 1 > $(R)/bench_perception.json
+	$(PY) bench/perception_speed.py --threads 1 > $(R)/bench_perception.json
 	$(PY) bench/env_step.py --json $(R)/bench_env.json > /dev/null
 	$(PY) bench/readme_tables.py
 

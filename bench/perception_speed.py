@@ -12,7 +12,7 @@ machine the ``min`` figures are the better estimate of the uncontended cost.
 Backends: ``fast`` (fpsample + cKDTree, the CPU default), ``torch`` (plain torch with topk, the GPU path) and
 ``reference`` (the yanx27 PointNet++ formulation: sort-based ball query). Random weights: timing only.
 
-    .venv/bin/python bench/perception.py [--models pointsafnet ...] [--threads 2] [--repeats 10]
+    .venv/bin/python bench/perception_speed.py [--models pointsafnet ...] [--threads 2] [--repeats 10]
 """
 
 from __future__ import annotations
@@ -25,9 +25,7 @@ import statistics
 import sys
 import time
 
-# This file shares the `perception` package's name: drop its folder from sys.path so imports find the package.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from a checkout
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
