@@ -266,9 +266,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def make_env(env_id: str, args: argparse.Namespace, source: str) -> Any:
+    """The demo's env from its arguments (weights, bank, targets, tool orientation, video size)."""
+    import gymnasium as gym
+
+    extra: dict[str, Any] = {"bank_seed": args.bank_seed}
+    if args.weights is not None and source == "perception":
+        extra["weights"] = args.weights
+    if args.bank_size is not None:
+        extra["plant_bank_size"] = args.bank_size
+    return gym.make(
+        env_id,
+        **extra,
+        target_source=source,
+        tool_orientation=args.tool_orientation,
+        render_mode=None if args.no_video else "rgb_array",
+        render_width=args.width,
+        render_height=args.height,
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """`safflower demo`: run the scripted picker headless; write the video, perception image and summary."""
-    import gymnasium as gym
     import imageio.v2 as imageio
     from tqdm import tqdm
 
@@ -296,17 +315,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "task", "reach") == "harvest":
         return run_harvest(args, source, out)
     t0 = time.perf_counter()
-    extra = {"weights": args.weights} if args.weights is not None and source == "perception" else {}
-    env = gym.make(
-        "SafflowerPick-v0",
-        **extra,
-        bank_seed=args.bank_seed,
-        target_source=source,
-        tool_orientation=args.tool_orientation,
-        render_mode=None if args.no_video else "rgb_array",
-        render_width=args.width,
-        render_height=args.height,
-    )
+    env = make_env("SafflowerPick-v0", args, source)
     picker = ScriptedPicker.from_env(env)
     writer = None
     if not args.no_video:
@@ -447,7 +456,6 @@ def harvest_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     """`safflower demo --task harvest`: the scripted harvester on `SafflowerHarvest-v0`, headless."""
-    import gymnasium as gym
     import imageio.v2 as imageio
     from tqdm import tqdm
 
@@ -455,18 +463,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     from agents.scripted import ScriptedHarvester
 
     t0 = time.perf_counter()
-    extra = {"weights": args.weights} if args.weights is not None and source == "perception" else {}
-    env = gym.make(
-        "SafflowerHarvest-v0",
-        **extra,
-        bank_seed=args.bank_seed,
-        **({} if args.bank_size is None else {"plant_bank_size": args.bank_size}),
-        target_source=source,
-        tool_orientation=args.tool_orientation,
-        render_mode=None if args.no_video else "rgb_array",
-        render_width=args.width,
-        render_height=args.height,
-    )
+    env = make_env("SafflowerHarvest-v0", args, source)
     bank_size = env.unwrapped.config.plant_bank_size
     harvester = ScriptedHarvester.from_env(env)
     writer = None

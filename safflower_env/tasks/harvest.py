@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
+from safflower_env.env_config import _check_range
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.robot import CutterDescription
 from safflower_env.sensing import MIN_CLOUD_POINTS
@@ -36,7 +37,7 @@ class HarvestConfig:
 
     Attributes:
         max_axis_angle_deg: a cut takes a head off only when the head axis lies within this angle of the
-            blades' width direction (tool y: the blades then close across the neck), degrees, (0, 90).
+            blades' width direction (tool y: the blades then close across the neck), degrees, (0, 90].
         neck_band_m: ... and when the neck lies within this distance of the blades' mid-plane along tool y,
             metres (default: half the 10 mm blade width), (0, 0.02].
         harvest_bonus: reward per harvestable head cut off.
@@ -62,27 +63,22 @@ class HarvestConfig:
     tried_radius_m: float = 0.015
 
     def __post_init__(self) -> None:
-        checks = {
-            "max_axis_angle_deg": (0.0, 90.0, True, True),
-            "neck_band_m": (0.0, 0.02, True, False),
-            "harvest_bonus": (0.0, 100.0, False, False),
-            "damage_penalty": (0.0, 100.0, False, False),
-            "false_cut_penalty": (0.0, 100.0, False, False),
-            "empty_cut_penalty": (0.0, 100.0, False, False),
-            "missed_head_penalty": (0.0, 100.0, False, False),
-            "settle_steps": (0, 100, False, False),
-            "tried_radius_m": (0.0, 0.05, True, False),
+        ranges = {  # name: (low, high, low end open), the env config's range check
+            "max_axis_angle_deg": (0.0, 90.0, True),
+            "neck_band_m": (0.0, 0.02, True),
+            "harvest_bonus": (0.0, 100.0, False),
+            "damage_penalty": (0.0, 100.0, False),
+            "false_cut_penalty": (0.0, 100.0, False),
+            "empty_cut_penalty": (0.0, 100.0, False),
+            "missed_head_penalty": (0.0, 100.0, False),
+            "settle_steps": (0, 100, False),
+            "tried_radius_m": (0.0, 0.05, True),
         }
-        for name, (lo, hi, lo_open, hi_open) in checks.items():
-            v = getattr(self, name)
+        for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            ok = ok and (float(v).is_integer() if integer else True)
-            ok = ok and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
-            if not ok:
-                lb, rb = "(" if lo_open else "[", ")" if hi_open else "]"
-                kind = "an integer" if integer else "a number"
-                raise ValueError(f"HarvestConfig.{name}={v!r} is invalid; give {kind} in {lb}{lo}, {hi}{rb}")
+            _check_range(
+                f"HarvestConfig.{name}", getattr(self, name), lo, hi, integer=integer, lo_open=lo_open
+            )
 
     @classmethod
     def split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[HarvestConfig, dict[str, Any]]:
