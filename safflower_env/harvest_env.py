@@ -107,7 +107,7 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         obs, info = super()._start_episode(entry, wanted, timing)
         info["cut"] = None
         info["reward_terms"].update(dict.fromkeys(CUT_TERMS, 0.0))
-        return obs, self.task.harvest_info(info, self._dt)
+        return obs, self.task.harvest_info(info, self._steps * self._dt)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """One control step: controller -> physics -> sensors -> the harvest task (cut, re-target)."""
@@ -142,7 +142,7 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         info["reward_terms"].update(cut_terms)
         reward = float(reward + sum(cut_terms[k] for k in CUT_TERMS))
         info["cut"] = None if outcome is None else _outcome_dict(outcome)
-        info = task.harvest_info(info, self._dt)
+        info = task.harvest_info(info, self._steps * self._dt)
         if self.render_mode == "human":
             self.render()
         obs = state if self._obs_state else self._wrap_obs(state)

@@ -48,6 +48,11 @@ class CutterDescription:
         """Half the open jaw between the blades' inner faces, along tool x, metres."""
         return (self.blade_gap_m - self.blade_thickness_m) / 2
 
+    @property
+    def jaw_z_m(self) -> tuple[float, float]:
+        """(low, high) extent of the blades along the tool axis about the cutting point, metres."""
+        return self.blade_reach_m - self.blade_length_m, self.blade_reach_m
+
 
 @dataclass(frozen=True)
 class RobotDescription:

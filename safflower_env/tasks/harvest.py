@@ -141,7 +141,7 @@ def evaluate_cut(
     """
     heads = {h.head: h for h in entry.true_heads}
     half = cutter.jaw_half_m
-    z_lo, z_hi = cutter.blade_reach_m - cutter.blade_length_m, cutter.blade_reach_m
+    z_lo, z_hi = cutter.jaw_z_m
     cos_max = math.cos(math.radians(cfg.max_axis_angle_deg))
     taken: list[int] = []
     for hid in sorted(attached):
@@ -160,9 +160,8 @@ def evaluate_cut(
     for g in hit:
         organ, head, plant = int(sc.geom_organ[g]), int(sc.geom_head[g]), int(sc.geom_plant[g])
         if organ in (FILAMENT, FRUIT_BALL) and head >= 0:
-            if plant != TARGET_PLANT or head not in taken:
-                if plant == TARGET_PLANT and head in attached:
-                    damaged.add(head)
+            if plant == TARGET_PLANT and head in attached and head not in taken:
+                damaged.add(head)
         elif organ == STEM:
             stem = True
         elif organ == LEAF:
@@ -177,7 +176,7 @@ def _swept_geoms(
 ) -> set[int]:
     """Plant geoms the closing blades meet: rays across the jaw from both blades' inner faces."""
     half = cutter.jaw_half_m
-    z_lo, z_hi = cutter.blade_reach_m - cutter.blade_length_m, cutter.blade_reach_m
+    z_lo, z_hi = cutter.jaw_z_m
     x_axis = np.ascontiguousarray(tcp_mat[:, 0], dtype=np.float64)
     geomid = np.zeros(1, dtype=np.int32)
     hits: set[int] = set()
@@ -221,7 +220,6 @@ class HarvestTask(ReachTask):
         self.cuts = self.false_cuts = self.empty_cuts = 0
         self.pending = -1
         self.done = False
-        self.steps = 0
         self.n_harvestable = 0
 
     def initialize_episode(
@@ -260,7 +258,6 @@ class HarvestTask(ReachTask):
             (the cut reward terms `CUT_TERMS`, the cut's outcome or None).
         """
         h = self.harvest
-        self.steps += 1
         terms = dict.fromkeys(CUT_TERMS, 0.0)
         outcome = None
         if cut and not self.done:
@@ -382,10 +379,10 @@ class HarvestTask(ReachTask):
         )
 
     # ------------------------------------------------------------------ reward and info
-    def harvest_info(self, info: dict[str, Any], dt: float) -> dict[str, Any]:
-        """Add the harvest metrics to a step or reset info (ground truth, scoring only)."""
+    def harvest_info(self, info: dict[str, Any], sim_time: float) -> dict[str, Any]:
+        """Add the harvest metrics to a step or reset info (ground truth, scoring only); `sim_time`: the
+        episode's simulated seconds so far."""
         n = len(self.harvested)
-        sim_time = self.steps * dt
         info["heads_harvested"] = n
         info["harvestable_heads"] = self.n_harvestable
         info["harvested_fraction"] = n / self.n_harvestable if self.n_harvestable else 0.0
