@@ -1,4 +1,5 @@
-"""Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5, the raw physics limit, the
+"""Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5 (random actions, presampled
+actions, and the scripted picker's recorded motion replayed), the raw physics limit, the
 reset time per stage (oracle and perception), head reachability, and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
@@ -76,6 +77,46 @@ def presampled_rate(env: gym.Env, duration: float, seed: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def record_scripted(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
+    """(reset seed, actions) of `episodes` scripted-picker episodes (the policy's motion across the
+    workspace, replayed by `replay_rate` so that the policy's own cost is not timed)."""
+    from agents.scripted import ScriptedPicker
+
+    picker = ScriptedPicker.from_env(env)
+    out = []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        picker.reset(obs, info)
+        actions, done = [], False
+        while not done:
+            a = picker(obs)
+            actions.append(a)
+            obs, _, term, trunc, _ = env.step(a)
+            done = term or trunc
+        out.append((seed + i, actions))
+    return out
+
+
+def replay_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float) -> float:
+    """Steps per second of `env.step` alone (resets untimed) replaying recorded (seed, actions) episodes."""
+    steps, busy = 0, 0.0
+    while busy < duration:
+        for seed, actions in episodes:
+            env.reset(seed=seed)
+            t0 = time.perf_counter()
+            for a in actions:
+                env.step(a)
+            busy += time.perf_counter() - t0
+            steps += len(actions)
+    return steps / busy
+
+
+def pusher_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
+    """Pusher-v5's comparison for `replay_rate`: full 100-step episodes of presampled random actions."""
+    env.action_space.seed(seed)
+    return [(seed + i, [env.action_space.sample() for _ in range(100)]) for i in range(episodes)]
+
+
 def per_call_us(env: gym.Env, pusher: gym.Env, repeats: int = 5, n: int = 2000) -> dict[str, float]:
     """Isolated per-call costs, microseconds (min over `repeats` loops of `n` calls): action sampling, the
     unwrapped step (with presampled actions), its IK update and state assembly, and the same for Pusher."""
@@ -123,8 +164,14 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     entry = saff.unwrapped.bank_entry(0)
     pu = pusher.unwrapped
     runs: dict[str, list[float]] = {
-        k: [] for k in ("saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre")
-    }
+        k: []
+        for k in (
+            "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
+            "pusher_policy",
+        )
+    }  # fmt: skip
+    scripted = record_scripted(saff, 16)
+    pusher_eps = pusher_episodes(pusher, 8)
     chunk = duration / 4
     for r in range(4 * rounds):
         runs["saff"].append(benchmark_step(saff, target_duration=chunk, seed=r))  # type: ignore[arg-type]
@@ -134,6 +181,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["joint"].append(benchmark_step(joint, target_duration=chunk, seed=r))  # type: ignore[arg-type]
         runs["saff_pre"].append(presampled_rate(saff, chunk, r))
         runs["pusher_pre"].append(presampled_rate(pusher, chunk, r))
+        runs["saff_policy"].append(replay_rate(saff, scripted, chunk))
+        runs["pusher_policy"].append(replay_rate(pusher, pusher_eps, chunk))
     calls = per_call_us(saff, pusher)
     for env in (saff, joint, pusher):
         env.close()
@@ -156,6 +205,15 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "pusher_v5_steps_per_s": round(med["pusher_pre"], 1),
             "ratio_vs_pusher": ratio("saff_pre", "pusher_pre"),
             "ratio_vs_raw_physics": ratio("saff_pre", "raw"),
+        },
+        "scripted_policy_replay": {
+            "what": "env.step alone (resets untimed) replaying 16 recorded scripted-picker episodes (its "
+            "motion across the workspace; the policy's own cost not timed) against Pusher-v5 replaying "
+            "100-step episodes of presampled random actions",
+            "safflower_steps_per_s": round(med["saff_policy"], 1),
+            "pusher_v5_steps_per_s": round(med["pusher_policy"], 1),
+            "ratio_vs_pusher": ratio("saff_policy", "pusher_policy"),
+            "ratio_vs_raw_physics": ratio("saff_policy", "raw"),
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),

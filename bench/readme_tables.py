@@ -368,6 +368,13 @@ def benches() -> str | None:
                 f"{pre['safflower_steps_per_s']:,.0f} steps/s = {pre['ratio_vs_pusher']:.2f}× Pusher-v5; "
                 f"{pre['ratio_vs_raw_physics']:.2f}× raw |"
             )
+        pol = s.get("scripted_policy_replay")
+        if pol:
+            lines.append(
+                "| same, the scripted picker's motion replayed (what a policy pays; resets untimed) | "
+                f"{pol['safflower_steps_per_s']:,.0f} steps/s = {pol['ratio_vs_pusher']:.2f}× Pusher-v5 "
+                f"(its presampled random episodes); {pol['ratio_vs_raw_physics']:.2f}× raw |"
+            )
         for key, val in env.items():
             if key.startswith("reset_") and isinstance(val, dict) and "reset_wall_ms" in val:
                 ms = val["reset_wall_ms"]
