@@ -76,7 +76,10 @@ class PeriodicEval(BaseCallback):
     def _on_step(self) -> bool:
         if self.every and self.num_timesteps % self.every == 0:
             rate = evaluate(self.model, self.episodes)
-            radius = self.training_env.get_attr("radius", indices=[0])[0]
+            try:
+                radius = self.training_env.get_attr("radius", indices=[0])[0]
+            except AttributeError:  # --reward dense: no curriculum wrapper
+                radius = float("nan")
             row = {
                 "steps": self.num_timesteps,
                 "success_rate": rate,
@@ -97,10 +100,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--curve-episodes", type=int, default=20, help="episodes per curve point")
     parser.add_argument("--recipe", choices=sorted(RECIPES), default="sb3-defaults", help="SAC settings")
     parser.add_argument("--out", type=Path, default=None, help="JSON result file")
+    parser.add_argument(
+        "--reward",
+        choices=("curriculum", "dense"),
+        default="curriculum",
+        help="training reward: the sparse reward with the one-line curriculum (default), or, for comparison, "
+        "the env's own dense reward without a curriculum",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
 
-    env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **ENV_KWARGS))  # the one-line curriculum
+    if args.reward == "dense":
+        env = gym.make("SafflowerPick-v0", **{**ENV_KWARGS, "reward_type": "dense"})
+    else:
+        env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **ENV_KWARGS))  # the one-line curriculum
     sac_kwargs = RECIPES[args.recipe]
     model = SAC(
         "MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=args.seed, verbose=0, **sac_kwargs
@@ -116,8 +129,14 @@ def main(argv: list[str] | None = None) -> int:
 
     result = {
         "what": f"SAC + HerReplayBuffer ({args.recipe}: SB3 defaults except {sac_kwargs or 'none'}), "
-        "SafflowerPick-v0 goal obs, oracle targets, sparse reward, SuccessRadiusCurriculum with its defaults "
-        "(5 cm -> the env's 5 mm over 25 000 steps)",
+        "SafflowerPick-v0 goal obs, oracle targets, "
+        + (
+            "the env's dense reward, no curriculum"
+            if args.reward == "dense"
+            else "sparse reward, SuccessRadiusCurriculum with its defaults (5 cm -> the env's 5 mm over "
+            "25 000 steps)"
+        ),
+        "reward": args.reward,
         "recipe": args.recipe,
         "command": shlex.join(
             ["python", "examples/sac_her_curriculum.py", *(sys.argv[1:] if argv is None else argv)]
