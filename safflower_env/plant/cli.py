@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 from pathlib import Path
 
 from perception.validate import MAX_POINTS, check_out_dir
@@ -49,11 +50,14 @@ def run(args: argparse.Namespace) -> int:
         from safflower_env.plant.preview import render_preview
 
         written["preview"] = render_preview(plant, Path(args.out) / "preview.png")
-    stages = ", ".join(f"{h.id}:{h.stage}" for h in plant.heads)
-    print(
-        f"plant seed {plant.seed} ({args.preset}): height {plant.height_m:.3f} m, {len(plant.heads)} heads "
-        f"[{stages}], {len(plant.faces)} faces, {len(plant.colliders)} colliders"
-    )
-    for kind, path in written.items():
-        print(f"  wrote {kind:13s} {path}")
+    summary = {
+        "seed": plant.seed,
+        "preset": args.preset,
+        "height_m": round(float(plant.height_m), 4),
+        "heads": [{"id": h.id, "stage": h.stage, "harvestable": bool(h.harvestable)} for h in plant.heads],
+        "faces": len(plant.faces),
+        "colliders": len(plant.colliders),
+        "wrote": {kind: str(path) for kind, path in written.items()},
+    }
+    print(json.dumps(summary))  # one JSON object on stdout, as every reporting command
     return 0
