@@ -149,7 +149,9 @@ def test_version_flag(capsys):
 def test_plant_reports_one_json_object(tmp_path, capsys):
     import json
 
-    assert main(["plant", "--out", str(tmp_path / "p"), "--points", "500", "--no-preview", "--seed", "3"]) == 0
+    assert (
+        main(["plant", "--out", str(tmp_path / "p"), "--points", "500", "--no-preview", "--seed", "3"]) == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert report["seed"] == 3 and report["heads"] and (tmp_path / "p" / "plant.json").exists()
     assert all(isinstance(h["harvestable"], bool) for h in report["heads"])
