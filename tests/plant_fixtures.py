@@ -10,6 +10,7 @@ import numpy as np
 import trimesh
 
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
+from safflower_env.plant.geometry import shortest_quat_z_to
 from safflower_env.plant.types import Collider, Head, Plant
 
 STEM_HEIGHT_M = 0.5
@@ -18,17 +19,6 @@ HEAD_CENTERS = (np.array([0.0, 0.0, 0.52]), np.array([0.09, 0.02, 0.42]))
 BALL_RADII_M = (0.0125, 0.0125, 0.011)
 TUFT_RADIUS_M = 0.022
 TUFT_HEIGHT_M = 0.03
-
-
-def _quat_z_to(axis: np.ndarray) -> np.ndarray:
-    """Quaternion (w, x, y, z) rotating +z onto unit `axis`."""
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(z, axis)
-    c = float(z @ axis)
-    if np.linalg.norm(v) < 1e-9:
-        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
-    q = np.array([1.0 + c, *v])
-    return q / np.linalg.norm(q)
 
 
 def make_test_plant(seed: int = 0) -> Plant:
@@ -109,7 +99,7 @@ def make_test_plant(seed: int = 0) -> Plant:
             STEM,
             1,
             (ped_start + ped_end) / 2,
-            _quat_z_to(ped_axis),
+            shortest_quat_z_to(ped_axis),
             np.array([0.004, np.linalg.norm(ped_end - ped_start) / 2, 0.0]),
         )
     )

@@ -52,6 +52,17 @@ def quat_from_matrix(r: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
+def shortest_quat_z_to(axis: np.ndarray) -> np.ndarray:
+    """(4,) unit quaternion (w, x, y, z) of the shortest rotation taking +z onto `axis` (any length > 0)."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / max(np.linalg.norm(a), 1e-12)
+    c = a[2]
+    if c < -1.0 + 1e-9:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    q = np.array([1.0 + c, -a[1], a[0], 0.0])
+    return q / np.linalg.norm(q)
+
+
 def quat_z_to(direction: np.ndarray) -> np.ndarray:
     """(4,) quaternion (w, x, y, z) rotating the local +z axis onto unit `direction`."""
     return quat_from_matrix(frame_from_axis(direction))

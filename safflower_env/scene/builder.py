@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
+from safflower_env.plant.geometry import shortest_quat_z_to
 from safflower_env.plant.types import Plant
 from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
@@ -284,17 +285,6 @@ class Scene:
         return out
 
 
-def _quat_z_to(axis: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) rotating +z onto `axis`."""
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / max(np.linalg.norm(a), 1e-12)
-    c = a[2]
-    if c < -1.0 + 1e-9:
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    q = np.array([1.0 + c, -a[1], a[0], 0.0])
-    return q / np.linalg.norm(q)
-
-
 def _yaw_quat(yaw: float) -> np.ndarray:
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
@@ -506,7 +496,7 @@ def _add_plant(
         hb.add_site(
             name=names.head_site(index, head.id),
             pos=site_pos.tolist(),
-            quat=_quat_z_to(axis).tolist(),
+            quat=shortest_quat_z_to(axis).tolist(),
             size=[0.003, 0, 0],
             group=4,
             rgba=[1, 0, 1, 1],

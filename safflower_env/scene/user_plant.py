@@ -36,6 +36,7 @@ from safflower_env.labels import (
     STAGES,
     STEM,
 )
+from safflower_env.plant.geometry import shortest_quat_z_to
 from safflower_env.plant.types import Collider, Head, Plant
 
 PathLike = str | os.PathLike
@@ -45,14 +46,6 @@ DEFAULT_COLORS = np.array([[240, 140, 30], [70, 110, 40], [40, 100, 35], [110, 1
 STEM_SEGMENT_M = 0.04
 """Length of the stem pieces that each get one capsule collider, metres."""
 _MESH_SUFFIXES = (".ply", ".obj", ".stl")
-
-
-def _quat_z_to(axis: np.ndarray) -> np.ndarray:
-    a = axis / max(np.linalg.norm(axis), 1e-12)
-    if a[2] < -1.0 + 1e-9:
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    q = np.array([1.0 + a[2], -a[1], a[0], 0.0])
-    return q / np.linalg.norm(q)
 
 
 def _quat_from_frame(r: np.ndarray) -> np.ndarray:
@@ -173,7 +166,7 @@ def _head_truth(
                 FRUIT_BALL,
                 hid,
                 bc.copy(),
-                _quat_z_to(axis),
+                shortest_quat_z_to(axis),
                 np.array([diameter / 2, diameter / 2, height / 2]),
             )
         )
@@ -192,7 +185,7 @@ def _head_truth(
                 FILAMENT,
                 hid,
                 pick + axis * length / 2,
-                _quat_z_to(axis),
+                shortest_quat_z_to(axis),
                 np.array([max(spread / 2, 1e-3), max(spread / 2, 1e-3), length / 2]),
             )
         )
