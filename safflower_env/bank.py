@@ -171,6 +171,8 @@ def _rig(cfg: EnvConfig) -> Any:
     from safflower_env.sensors import SensorRigConfig, ring_cameras
 
     cams = cfg.cameras
+    if isinstance(cams, SensorRigConfig):
+        return cams
     if isinstance(cams, str):
         return SensorRigConfig.preset(cams)
     if cams == 1:

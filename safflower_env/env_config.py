@@ -103,8 +103,9 @@ class EnvConfig:
         tolerance: success radius around the target picking point, metres, in (0, 0.1].
         noise: depth-sensor noise of the sensor cameras, "realistic" (stereo model of
             `safflower_env.sensors.noise`, default) or "off".
-        cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist") or a count
-            1..3 of fixed cameras on a ring around the plant.
+        cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist"), a count
+            1..3 of fixed cameras on a ring around the plant, or a `safflower_env.sensors.SensorRigConfig`
+            (any cameras: poses, resolutions, fields of view, a wrist camera).
         plant: the plant of the scene. A generator preset name ("potted", "field") or a
             `safflower_env.plant.PlantConfig`: each bank entry draws a procedural plant. Or one fixed plant,
             e.g. a user's reconstructed plant: a `safflower_env.plant.Plant` (what
@@ -168,7 +169,7 @@ class EnvConfig:
     reward_type: str = "dense"
     tolerance: float = 0.005
     noise: str = "realistic"
-    cameras: str | int = "single"
+    cameras: Any = "single"
     plant: Any = "potted"
     scene: str = "potted"
     wind: bool = False
@@ -216,12 +217,16 @@ class EnvConfig:
         _check_choice("reward_type", self.reward_type, REWARD_TYPES)
         _check_range("tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
         _check_choice("noise", self.noise, NOISE_MODES)
-        if isinstance(self.cameras, str):
+        from safflower_env.sensors.config import SensorRigConfig
+
+        if isinstance(self.cameras, SensorRigConfig):
+            pass  # validated on construction
+        elif isinstance(self.cameras, str):
             _check_choice("cameras", self.cameras, CAMERA_PRESETS)
         elif isinstance(self.cameras, bool) or not isinstance(self.cameras, int):
             raise ValueError(
-                f"cameras={self.cameras!r} is invalid; give a preset name ({', '.join(CAMERA_PRESETS)}) "
-                f"or a camera count 1..{MAX_CAMERAS}"
+                f"cameras={self.cameras!r} is invalid; give a preset name ({', '.join(CAMERA_PRESETS)}), "
+                f"a camera count 1..{MAX_CAMERAS} or a SensorRigConfig"
             )
         else:
             _check_range("cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
@@ -271,7 +276,9 @@ class EnvConfig:
         """Number of fixed sensor cameras of the rig."""
         if isinstance(self.cameras, int):
             return self.cameras
-        return 3 if self.cameras.startswith("rig3") else 1
+        if isinstance(self.cameras, str):
+            return 3 if self.cameras.startswith("rig3") else 1
+        return len(self.cameras.cameras)
 
 
 # ----------------------------------------------------------------------------------------------- plant

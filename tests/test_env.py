@@ -993,3 +993,21 @@ def test_the_reward_has_one_definition_for_steps_and_batches(reward_type):
         assert np.float64(r).tobytes() == batch[i].tobytes()
         for k, v in terms.items():
             assert np.float64(v).tobytes() == np.broadcast_to(batch_terms[k], dist.shape)[i].tobytes(), k
+
+
+def test_cameras_accepts_a_sensor_rig_config():
+    from safflower_env.sensors import SensorRigConfig
+
+    a = gym.make("SafflowerPick-v0", target_source="oracle", plant_bank_size=1, cameras="rig3")
+    b = gym.make("SafflowerPick-v0", target_source="oracle", plant_bank_size=1,
+                 cameras=SensorRigConfig.preset("rig3"))  # fmt: skip
+    try:
+        assert b.unwrapped.config.camera_count == 3
+        pa = a.unwrapped.perceive_scene(0, np.random.default_rng(0), true_labels=True)
+        pb = b.unwrapped.perceive_scene(0, np.random.default_rng(0), true_labels=True)
+        assert np.array_equal(pa.points, pb.points)
+    finally:
+        a.close()
+        b.close()
+    with pytest.raises(ValueError, match="SensorRigConfig"):
+        gym.make("SafflowerPick-v0", target_source="oracle", cameras=2.5)
