@@ -171,6 +171,10 @@ results: setup data
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --no-video \
 	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json || exit 1; \
 	done; done
+	for b in 1 2; do \
+	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras rig3 --no-video \
+	    --out runs/harvest_perception_rig3_bank$$b --json $(R)/harvest_perception_rig3_bank$$b.json || exit 1; \
+	done
 	$(PY) bench/stage_thresholds.py --data data/seg_train --split val > $(R)/stage_thresholds.json
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json

@@ -258,6 +258,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "harvests bank plant i mod N",
     )
     parser.add_argument(
+        "--cameras",
+        choices=("single", "rig3", "single_wrist", "rig3_wrist"),
+        default="single",
+        help="sensor cameras (default single, the env's default)",
+    )
+    parser.add_argument(
         "--task",
         choices=("reach", "harvest"),
         default="reach",
@@ -270,7 +276,7 @@ def make_env(env_id: str, args: argparse.Namespace, source: str) -> Any:
     """The demo's env from its arguments (weights, bank, targets, tool orientation, video size)."""
     import gymnasium as gym
 
-    extra: dict[str, Any] = {"bank_seed": args.bank_seed}
+    extra: dict[str, Any] = {"bank_seed": args.bank_seed, "cameras": args.cameras}
     if args.weights is not None and source == "perception":
         extra["weights"] = args.weights
     if args.bank_size is not None:
@@ -491,6 +497,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
         "target_source": source,
         "bank_seed": args.bank_seed,
         "bank_size": bank_size,
+        "cameras": args.cameras,
         "tool_orientation": args.tool_orientation,
         "seeds": [args.seed, args.seed + args.episodes - 1],
         **harvest_summary(rows),

@@ -449,7 +449,7 @@ def scripted() -> str | None:
 
 def harvest() -> str | None:
     rows = []
-    for src in ("perception", "oracle"):
+    for src in ("perception", "perception_rig3", "oracle"):
         for bank in (1, 2):
             r = _load(f"harvest_{src}_bank{bank}.json")
             if r is None:
@@ -457,7 +457,7 @@ def harvest() -> str | None:
             tph = r.get("sim_time_per_head_s")
             rows.append(
                 [
-                    src,
+                    src.replace("_rig3", ", 3 cameras (`rig3`)"),
                     str(r.get("bank_seed", bank)),
                     str(r["episodes"]),
                     f"{r['heads_harvested']} / {r['harvestable_heads']}",
