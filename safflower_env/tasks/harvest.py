@@ -250,9 +250,9 @@ class HarvestTask(ReachTask):
     ) -> tuple[dict[str, float], CutOutcome | None]:
         """Cut (when `cut`), count, and re-target once the settle time after a cut has passed.
 
-        A cut within `tried_radius_m` of the target, or one that took a head off, re-runs perception (after
-        `settle_steps`; the target is remembered as tried when the cut was at it); a cut elsewhere that took
-        nothing off keeps the target (its penalty is its only effect).
+        A cut within `tried_radius_m` of the target re-runs perception after `settle_steps` (the target is
+        remembered as tried); a cut elsewhere keeps the target (its penalty is its only effect), except that
+        oracle targets move on when the target head itself came off.
 
         Returns:
             (the cut reward terms `CUT_TERMS`, the cut's outcome or None).
@@ -271,8 +271,11 @@ class HarvestTask(ReachTask):
             terms["damage"] = -h.damage_penalty * len(outcome.damaged)
             terms["false_cut"] = -h.false_cut_penalty * float(outcome.false_cut)
             terms["empty_cut"] = -h.empty_cut_penalty * float(outcome.empty)
-            if at_target or outcome.harvested or outcome.cut_non_harvestable:
-                self.pending = h.settle_steps  # a cut at the target, or one that took a head off
+            # Perception re-runs after a cut at the target (what the robot knows); only the oracle may also
+            # re-target because the truth says its head came off elsewhere.
+            oracle_lost = self.config.target_source == "oracle" and self.cand.head not in self.attached
+            if at_target or oracle_lost:
+                self.pending = h.settle_steps
         if self.pending == 0:
             self._next_target(env, entry)
         if self.pending >= 0:
