@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights data agent agent-seed1 clean gallery
+.PHONY: setup syslibs demo test test-slow lint format bench results weights stage-model data agent agent-seed1 clean gallery
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -121,7 +121,10 @@ data/shifted_primitives/test/00039.npz:
 # trains two at a time, one torch thread each: `make weights-pointsafnet & make weights-pointnet2
 # weights-pointnet2_msg weights-xyz weights-pointnet` is how the shipped ones were run). Checkpoints are
 # selected on the validation split.
-weights: $(addprefix weights-,$(MODELS)) weights-xyz
+weights: $(addprefix weights-,$(MODELS)) weights-xyz stage-model
+# The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
+stage-model: setup data/seg_train/meta.json
+	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
 	  --max-minutes $(MINUTES_$*) --force
@@ -171,11 +174,10 @@ results: setup data
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --no-video \
 	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json || exit 1; \
 	done; done
-	for b in 1 2; do \
-	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras rig3 --no-video \
-	    --out runs/harvest_perception_rig3_bank$$b --json $(R)/harvest_perception_rig3_bank$$b.json || exit 1; \
-	done
-	$(PY) bench/stage_thresholds.py --data data/seg_train --split val > $(R)/stage_thresholds.json
+	for c in rig3 single_wrist; do for b in 1 2; do \
+	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras $$c --no-video \
+	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json || exit 1; \
+	done; done
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
 	$(PY) bench/perception_speed.py --threads 1 > $(R)/bench_perception.json

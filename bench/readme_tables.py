@@ -449,7 +449,13 @@ def scripted() -> str | None:
 
 def harvest() -> str | None:
     rows = []
-    for src in ("perception", "perception_rig3", "oracle"):
+    names = {
+        "perception": "perception, 1 camera",
+        "perception_single_wrist": "perception, 1 camera + wrist camera (`single_wrist`)",
+        "perception_rig3": "perception, 3 cameras (`rig3`)",
+        "oracle": "oracle",
+    }
+    for src, name in names.items():
         for bank in (1, 2):
             r = _load(f"harvest_{src}_bank{bank}.json")
             if r is None:
@@ -457,7 +463,7 @@ def harvest() -> str | None:
             tph = r.get("sim_time_per_head_s")
             rows.append(
                 [
-                    src.replace("_rig3", ", 3 cameras (`rig3`)"),
+                    name,
                     str(r.get("bank_seed", bank)),
                     str(r["episodes"]),
                     f"{r['heads_harvested']} / {r['harvestable_heads']}",

@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from perception.labels import FILAMENT
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
+from perception.stage import estimate_stages, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
 
 __all__ = ["Perception", "perceive", "read_cloud", "write_outputs"]
@@ -81,8 +80,8 @@ class Perception:
 
     @property
     def stages(self) -> list[str | None]:
-        """Per pick, the perceived growth stage (`estimate_stages`: "decayed" or None, not estimated); the
-        env's target choice skips a pick whose perceived stage is not harvestable."""
+        """Per pick, the perceived growth stage (`perception.stage.estimate_stages`: "decayed" or None, not
+        estimated); the env's target choice skips a pick whose perceived stage is not harvestable."""
         return list(self.perceived_stages) or [None] * len(self.picks)
 
     @property
@@ -106,6 +105,7 @@ def perceive(
     preprocess_config: PreprocessConfig | None = None,
     rng: np.random.Generator | None = None,
     stage_reference: float | None = None,
+    estimate_stage: bool = True,
 ) -> Perception:
     """Preprocess, segment and pick on one cloud.
 
@@ -121,7 +121,10 @@ def perceive(
         preprocess_config: outlier filter settings (default: the env's, random network sampling).
         rng: randomness of the preprocessing and the network's point sampling (None: seed 0).
         stage_reference: brightness of the brightest tuft seen earlier of the same plant
-            (`Perception.brightest_tuft` of an earlier perception; see `estimate_stages`), None: this cloud's.
+            (`Perception.brightest_tuft` of an earlier perception; see `perception.stage`), None: this
+            cloud's.
+        estimate_stage: run the stage model (`perception.stage`); False leaves every stage None (used
+            while fitting that model).
 
     Returns:
         The `Perception`. When the outlier filter keeps no point, no exception: an empty result whose
@@ -159,78 +162,12 @@ def perceive(
     view = None if views is None else (views[0] if len(views) == 1 else views)
     picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
     values = tuft_values(dense, lab, picks)
-    stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference, values=values))
+    stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference)) if estimate_stage else ()
     seconds["picking"] = time.perf_counter() - t
     brightest = max(values.values()) if values else None
     return Perception(
         dense, lab, kept, picks, seconds, views, perceived_stages=stages, brightest_tuft=brightest
     )
-
-
-DECAYED_MAX_VALUE = 0.5
-"""A tuft is perceived as decayed when its median brightness max(r, g, b) is below this (rgb 0..1) ...
-(both thresholds: `bench/stage_thresholds.py`, the training validation split, the most decayed heads
-flagged with at most 2 % of the harvestable ones)."""
-DECAYED_MAX_RELATIVE = 0.5
-"""... and below this fraction of the brightest tuft's in the same cloud (same light and camera)."""
-STAGE_TUFT_RADIUS_M = 0.05
-"""Filament points within this distance of a pick's filament centroid (the nearest pick's) form its tuft."""
-STAGE_MIN_POINTS = 10
-"""Fewer tuft points than this: no stage estimate."""
-
-
-def tuft_values(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) -> dict[int, float]:
-    """Per pick with a tuft, the median max(r, g, b) of its filament points (within `STAGE_TUFT_RADIUS_M`
-    of its filament centroid, nearest tuft only; at least `STAGE_MIN_POINTS`), by pick index."""
-    fil = points[labels == FILAMENT]
-    with_tuft = [i for i, p in enumerate(picks) if p.n_filament > 0]
-    if len(fil) == 0 or not with_tuft or points.shape[1] < 6:
-        return {}
-    centres = np.stack([np.asarray(picks[i].filament_centroid, dtype=np.float64) for i in with_tuft])
-    dist, owner = cKDTree(centres).query(fil[:, :3].astype(np.float64))
-    value = fil[:, 3:6].max(axis=1)
-    tuft = {}
-    for k, i in enumerate(with_tuft):
-        mine = (owner == k) & (dist <= STAGE_TUFT_RADIUS_M)
-        if int(mine.sum()) >= STAGE_MIN_POINTS:
-            tuft[i] = float(np.median(value[mine]))
-    return tuft
-
-
-def estimate_stages(
-    points: np.ndarray,
-    labels: np.ndarray,
-    picks: list[PickResult],
-    reference: float | None = None,
-    values: dict[int, float] | None = None,
-) -> list[str | None]:
-    """Per pick, "decayed" when its filament tuft is dark, else None (stage not estimated).
-
-    Decayed florets are dark brown, the other stages yellow to red (safflower-morphology.md): a tuft whose
-    median max(r, g, b) is below `DECAYED_MAX_VALUE` and below `DECAYED_MAX_RELATIVE` × the brightest tuft
-    (of the cloud, or `reference` when brighter: the brightest tuft seen earlier of the same plant, e.g.
-    before a harvester cut the bright ones) counts as decayed. The two thresholds come from the training
-    data's validation split (seed 1000, true labels: `bench/stage_thresholds.py`; 88 % of the decayed tufts
-    flagged, 1.7 % of the harvestable ones); a cloud with one tuft and no reference, or without colour, gets
-    no estimate.
-
-    Args:
-        points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
-        reference: an earlier brightest-tuft value (`Perception.brightest_tuft`), or None.
-        values: `tuft_values(points, labels, picks)` when already computed.
-
-    Returns:
-        One entry per pick.
-    """
-    out: list[str | None] = [None] * len(picks)
-    tuft = tuft_values(points, labels, picks) if values is None else values
-    if not tuft or (len(tuft) < 2 and reference is None):
-        return out
-    brightest = max(max(tuft.values()), reference or 0.0)
-    for i, v in tuft.items():
-        if v < DECAYED_MAX_VALUE and v < DECAYED_MAX_RELATIVE * brightest:
-            out[i] = "decayed"
-    return out
 
 
 def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:

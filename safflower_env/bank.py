@@ -167,7 +167,8 @@ def plant_config(cfg: EnvConfig) -> Any:
     return plant_source(cfg.plant)
 
 
-def _rig(cfg: EnvConfig) -> Any:
+def sensor_rig(cfg: EnvConfig) -> Any:
+    """The `SensorRigConfig` of the env config's `cameras`."""
     from safflower_env.sensors import SensorRigConfig, ring_cameras
 
     cams = cfg.cameras
@@ -183,7 +184,7 @@ def _rig(cfg: EnvConfig) -> Any:
 def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
     from safflower_env.scene import SceneConfig
 
-    base = {"layout": cfg.scene, "wind_joints": cfg.wind, "timestep_s": timestep_s, "rig": _rig(cfg)}
+    base = {"layout": cfg.scene, "wind_joints": cfg.wind, "timestep_s": timestep_s, "rig": sensor_rig(cfg)}
     return SceneConfig(**{**base, **overrides})
 
 

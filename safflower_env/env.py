@@ -29,10 +29,11 @@ from safflower_env.bank import (
     ReachableHead,
     TrueHead,
     build_entry,
+    sensor_rig,
 )
-from safflower_env.env_config import EnvConfig
+from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
-from safflower_env.observation import ObsLayout, StateObserver, observation_space
+from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, observation_space
 from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
@@ -250,7 +251,15 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self.state_dim = self.layout.size
         n_act = 3 if cfg.control == "ee_delta" else self.n_arm
         self.action_space = _BoundedBox(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
-        self.observation_space = observation_space(cfg.obs_mode, self.layout, cfg.pointcloud_points)
+        self.images = (
+            ImageSpec.from_config(cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height)
+            if cfg.obs_mode in IMAGE_OBS_MODES
+            else None
+        )
+        """The image observations' `ImageSpec` (None outside the "rgb", "depth" and "rgbd" modes)."""
+        self.observation_space = observation_space(
+            cfg.obs_mode, self.layout, cfg.pointcloud_points, self.images
+        )
         self._init_runtime(cfg, n_act)
 
     def _init_runtime(self, cfg: EnvConfig, n_act: int) -> None:
@@ -259,6 +268,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._ee = cfg.control == "ee_delta"
         self._wind_on = cfg.wind
         self._pc = cfg.obs_mode == "pointcloud"
+        self._img = cfg.obs_mode in IMAGE_OBS_MODES
         self._obs_state = cfg.obs_mode == "state"
         self._ee_step = cfg.max_ee_step_m
         self._stop_on_success = cfg.terminate_on_success
@@ -276,6 +286,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._p_des = np.zeros(3)
         self._hold_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self._cloud = np.zeros((cfg.pointcloud_points, 6), dtype=np.float32)
+        self._frames: dict[str, np.ndarray] = {}
         self._steps = 0
         self._wind_force = np.zeros((0, 3))
 
@@ -415,6 +426,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 t = time.perf_counter()
                 self._cloud = self.sensors.observe_cloud(entry, self.np_random, reuse=True)
                 timing["pointcloud"] = time.perf_counter() - t
+            if self._img:
+                t = time.perf_counter()
+                self._frames = self.sensors.observe_images(entry, self.images)
+                timing["images"] = time.perf_counter() - t
         except BaseException:
             self._entry = None
             raise
@@ -496,6 +511,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._observer.retarget(task.target, task.axis, task.true_point)
         if self._pc and self._steps % self.config.pointcloud_every_k == 0:
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
+        elif self._img and self._steps % self.config.pointcloud_every_k == 0:
+            self._frames = self.sensors.observe_images(entry, self.images)
         contacts = self._contacts(entry) if entry.data.ncon else NO_CONTACTS.copy()
         # Task: reward, success and info from the observed distances and the contacts.
         state, dist, true_dist = self._observer.read()
@@ -589,6 +606,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 "achieved_goal": state[self._tcp_slice].copy(),
                 "desired_goal": self.task.target.copy(),
             }
+        if self._img:
+            return {"state": state, **{k: v.copy() for k, v in self._frames.items()}}
         return {"state": state, "pointcloud": self._cloud.copy()}
 
     # ------------------------------------------------------------------ goal-env API

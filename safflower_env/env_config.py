@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud")
+OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud", "rgb", "depth", "rgbd")
+IMAGE_OBS_MODES: tuple[str, ...] = ("rgb", "depth", "rgbd")
+"""Observation modes with per-camera images (`safflower_env.observation.observation_space`)."""
 TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
 PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
 REACHABILITY_CHECKS: tuple[str, ...] = ("physical", "kinematic")
@@ -79,7 +81,9 @@ class EnvConfig:
 
     Attributes:
         obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
-            desired_goal), or "pointcloud" (dict: state vector + a fixed-size `(N, 6)` world-frame cloud).
+            desired_goal), "pointcloud" (dict: state vector + a fixed-size `(N, 6)` world-frame cloud), or
+            "rgb" / "depth" / "rgbd" (dict: state vector + per sensor camera `<camera>_rgb` (H, W, 3) uint8
+            and / or `<camera>_depth` (H, W, 1) float32 metres, 0 where out of range).
         target_source: "perception" (sensor cameras -> depth noise -> preprocessing -> PointSafNet -> picking
             rule) or "oracle" (ground-truth picking point). None picks "perception" when the shipped weights
             `assets/weights/pointsafnet.pt` exist, else "oracle" with a warning.
@@ -132,8 +136,10 @@ class EnvConfig:
             head); "kinematic": the IK reaches the point within 2 mm (collisions ignored).
         bank_seed: seed of the scene bank (entry i is generated from (bank_seed, i)), >= 0.
         pointcloud_points: N, points of the observed cloud in "pointcloud" mode, in [16, 65536].
-        pointcloud_every_k: re-render the observed cloud every k control steps ("pointcloud" mode),
-            in [1, 1000].
+        pointcloud_every_k: re-render the observed cloud or images every k control steps ("pointcloud" and
+            image modes), in [1, 1000].
+        image_width, image_height: pixels of the image observations ("rgb", "depth", "rgbd"), in
+            [16, 1024]; each sensor camera keeps its vertical field of view.
         terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the
             target.
         control_hz: control rate, Hz, in (0, 1000].
@@ -181,6 +187,8 @@ class EnvConfig:
     bank_seed: int = 0
     pointcloud_points: int = 1024
     pointcloud_every_k: int = 5
+    image_width: int = 128
+    image_height: int = 128
     terminate_on_success: bool = True
     control_hz: float = 20.0
     frame_skip: int = 5
@@ -242,6 +250,8 @@ class EnvConfig:
         _check_range("bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
         _check_range("pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
         _check_range("pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
+        _check_range("image_width", self.image_width, 16, 1024, integer=True)
+        _check_range("image_height", self.image_height, 16, 1024, integer=True)
         _check_bool("terminate_on_success", self.terminate_on_success)
         _check_range("control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
         _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)

@@ -128,8 +128,52 @@ class ObsLayout:
         return state
 
 
-def observation_space(obs_mode: str, layout: ObsLayout, pointcloud_points: int) -> Any:
-    """The observation space of `obs_mode` (`state`, `goal` or `pointcloud`) for a state `layout`."""
+@dataclass(frozen=True)
+class ImageSpec:
+    """What the image observation modes hold: per sensor camera (render order) `<name>_rgb` (H, W, 3) uint8
+    and / or `<name>_depth` (H, W, 1) float32 metres (0 where outside the camera's depth range).
+
+    Attributes:
+        names: key prefix per sensor camera (`sensor0`, `sensor1`, ..., `wrist`).
+        width, height: pixels.
+        max_range_m: far end of each camera's depth range, metres (the depth space's upper bound).
+        rgb, depth: which images the observation holds.
+    """
+
+    names: tuple[str, ...]
+    width: int
+    height: int
+    max_range_m: tuple[float, ...]
+    rgb: bool = True
+    depth: bool = True
+
+    @classmethod
+    def from_config(cls, obs_mode: str, rig: Any, width: int, height: int) -> ImageSpec:
+        """The spec of an image `obs_mode` ("rgb", "depth", "rgbd") for a `SensorRigConfig`."""
+        names = tuple(f"sensor{i}" for i in range(len(rig.cameras)))
+        names += ("wrist",) if rig.wrist_camera is not None else ()
+        ranges = tuple(float(c.max_range_m) for c in rig.all_cameras)
+        return cls(names, int(width), int(height), ranges, rgb=obs_mode != "depth", depth=obs_mode != "rgb")
+
+    def spaces(self) -> dict[str, Any]:
+        """Observation key -> gymnasium Box."""
+        from gymnasium import spaces
+
+        out: dict[str, Any] = {}
+        for name, far in zip(self.names, self.max_range_m):
+            if self.rgb:
+                out[f"{name}_rgb"] = spaces.Box(0, 255, (self.height, self.width, 3), dtype=np.uint8)
+            if self.depth:
+                out[f"{name}_depth"] = spaces.Box(0.0, far, (self.height, self.width, 1), dtype=np.float32)
+        return out
+
+
+def observation_space(
+    obs_mode: str, layout: ObsLayout, pointcloud_points: int, images: ImageSpec | None = None
+) -> Any:
+    """The observation space of `obs_mode` for a state `layout`: `state`, `goal`, `pointcloud`, or an
+    image mode (`rgb`, `depth`, `rgbd`: the state plus `images`' per-camera keys, flat so that SB3's
+    `MultiInputPolicy` takes it)."""
     from gymnasium import spaces
 
     hi = layout.bounds()
@@ -139,6 +183,10 @@ def observation_space(obs_mode: str, layout: ObsLayout, pointcloud_points: int) 
     if obs_mode == "goal":
         goal = spaces.Box(-WORKSPACE_BOUND_M, WORKSPACE_BOUND_M, shape=(3,), dtype=np.float64)
         return spaces.Dict({"observation": state_space, "achieved_goal": goal, "desired_goal": goal})
+    if obs_mode != "pointcloud":
+        if images is None:
+            raise ValueError(f"obs_mode={obs_mode!r} needs an ImageSpec")
+        return spaces.Dict({"state": state_space, **images.spaces()})
     w = WORKSPACE_BOUND_M
     lo_pt = np.tile(np.array([-w, -w, -w, 0.0, 0.0, 0.0], dtype=np.float32), (pointcloud_points, 1))
     hi_pt = np.tile(np.array([w, w, w, 1.0, 1.0, 1.0], dtype=np.float32), (pointcloud_points, 1))

@@ -19,7 +19,8 @@ import numpy as np
 
 from safflower_env import _headless
 from safflower_env.bank import TARGET_PLANT, BankEntry
-from safflower_env.env_config import EnvConfig
+from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
+from safflower_env.observation import ImageSpec
 
 __all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "shipped_weights_path"]
 
@@ -65,7 +66,7 @@ class EnvSensors:
 
     def __init__(self, config: EnvConfig) -> None:
         self.config = config
-        self.keep_renderers = config.obs_mode == "pointcloud"
+        self.keep_renderers = config.obs_mode in ("pointcloud", *IMAGE_OBS_MODES)
         self.renderers: Any = None
         """Sensor renderers (`RendererCache`), created on first use."""
         self._segmenter: Any = None
@@ -140,6 +141,27 @@ class EnvSensors:
         idx = rng.choice(len(pts), size=n, replace=len(pts) < n)
         out = pts[idx].copy()
         np.clip(out[:, 3:], 0.0, 1.0, out=out[:, 3:])
+        return out
+
+    def observe_images(self, entry: BankEntry, spec: ImageSpec) -> dict[str, np.ndarray]:
+        """The image observation (`ImageSpec` keys -> arrays) of the current state of `entry`."""
+        from safflower_env.sensors import render_images
+
+        shots = render_images(
+            entry.scene,
+            self.cache(),
+            spec.width,
+            spec.height,
+            rgb=spec.rgb,
+            depth=spec.depth,
+            data=entry.data,
+        )
+        out: dict[str, np.ndarray] = {}
+        for name, (rgb, depth) in zip(spec.names, shots):
+            if rgb is not None:
+                out[f"{name}_rgb"] = rgb
+            if depth is not None:
+                out[f"{name}_depth"] = depth
         return out
 
     def segmenter(self) -> Any:

@@ -35,7 +35,8 @@ def test_config_defaults_are_valid_and_frozen():
 @pytest.mark.parametrize(
     ("kwargs", "needle"),
     [
-        ({"obs_mode": "pixels"}, "'state', 'goal', 'pointcloud'"),
+        ({"obs_mode": "pixels"}, "'state', 'goal', 'pointcloud', 'rgb', 'depth', 'rgbd'"),
+        ({"image_width": 8}, "image_width"),
         ({"target_source": "gt"}, "'perception', 'oracle'"),
         ({"control": "torque"}, "'ee_delta', 'joint_delta'"),
         ({"reward_type": "shaped"}, "'dense', 'sparse'"),
@@ -74,7 +75,7 @@ def test_unknown_kwarg_lists_valid_arguments():
 
 def test_gym_make_rejects_bad_kwargs():
     with pytest.raises(ValueError, match="obs_mode"):
-        gym.make("SafflowerPick-v0", obs_mode="rgbd", target_source="oracle")
+        gym.make("SafflowerPick-v0", obs_mode="pixels", target_source="oracle")
     with pytest.raises(ValueError, match="unknown SafflowerPick argument"):
         gym.make("SafflowerPick-v0", bogus=1)
 
@@ -453,6 +454,36 @@ def test_pointcloud_mode_checkers_only_warn_about_the_cloud_shape():
     obs3, *_ = env.step(np.zeros(3, dtype=np.float32))  # step 2: re-rendered
     np.testing.assert_array_equal(obs2["pointcloud"], cloud)
     assert not np.array_equal(obs3["pointcloud"], cloud)
+    env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["rgb", "depth", "rgbd"])
+def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
+    env = make(obs_mode=obs_mode, cameras="single_wrist", image_width=64, image_height=48, pointcloud_every_k=2)
+    caught = _checker_warnings(env)
+    # SB3 only notes that depth images are float32 metres, not uint8 (its CNN takes uint8 images)
+    assert all("sensor0_depth" in w or "wrist_depth" in w for w in caught), caught
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    want = {"state"}
+    if obs_mode != "depth":
+        want |= {"sensor0_rgb", "wrist_rgb"}
+    if obs_mode != "rgb":
+        want |= {"sensor0_depth", "wrist_depth"}
+    assert set(obs) == want
+    for key in want - {"state"}:
+        assert obs[key].shape[:2] == (48, 64)
+    if obs_mode != "depth":
+        assert obs["sensor0_rgb"].std() > 5  # a picture, not a blank frame
+    if obs_mode != "rgb":
+        depth = obs["sensor0_depth"]
+        assert 0.2 < float(np.median(depth[depth > 0])) < 3.0  # metres: the plant and the floor
+    # the wrist camera moves with the arm: its image changes when the arm does, at the k-th step
+    key = "wrist_rgb" if obs_mode != "depth" else "wrist_depth"
+    obs1, *_ = env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
+    np.testing.assert_array_equal(obs1[key], obs[key])
+    obs2, *_ = env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
+    assert not np.array_equal(obs2[key], obs[key])
     env.close()
 
 
@@ -861,7 +892,7 @@ def _assert_bit_identical(a, b) -> None:
         assert a == b or (a != a and b != b), (a, b)
 
 
-@pytest.mark.parametrize("obs_mode", ["state", "goal", "pointcloud"])
+@pytest.mark.parametrize("obs_mode", ["state", "goal", "pointcloud", "rgbd"])
 @pytest.mark.parametrize("source", ["oracle", "perception"])
 def test_a_reused_env_reseeded_repeats_a_fresh_envs_episode(obs_mode, source):
     kw = dict(obs_mode=obs_mode, target_source=source, plant_bank_size=1, pointcloud_every_k=2)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import dataclasses
+
 import numpy as np
 import open3d as o3d
 import pytest
@@ -106,28 +108,41 @@ def test_perceive_passes_every_camera_centre_and_reports_a_filtered_out_cloud(cl
     assert empty.reason == empty.failure and set(empty.seconds) == {"preprocessing"}
 
 
-def test_a_dark_tuft_beside_bright_ones_is_perceived_as_decayed() -> None:
+def _tufts(colours: np.ndarray, offsets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """Tufts of 40 filament points (one colour each) whose centroids sit `offsets_m` above their ball centre."""
     from perception.labels import FILAMENT
     from perception.picking import PickResult
-    from perception.pipeline import estimate_stages
 
     rng = np.random.default_rng(0)
-    centres = np.array([[0.0, 0.0, 0.5], [0.2, 0.0, 0.5], [0.0, 0.2, 0.5]])
-    colours = np.array([[0.95, 0.55, 0.1], [0.9, 0.3, 0.1], [0.4, 0.15, 0.1]])  # bloom, wilting, decayed
+    centres = np.array([[0.0, 0.0, 0.5], [0.2, 0.0, 0.5], [0.0, 0.2, 0.5]])[: len(colours)]
     pts = np.concatenate(
-        [
-            np.hstack([c + rng.normal(0, 0.005, (40, 3)), np.tile(col, (40, 1))])
-            for c, col in zip(centres, colours)
-        ]
+        [np.hstack([c + rng.normal(0, 0.005, (40, 3)), np.tile(col, (40, 1))]) for c, col in zip(centres, colours)]
     )
     labels = np.full(len(pts), FILAMENT)
     picks = [
-        PickResult(True, c, np.array([0, 0, 1.0]), None, 40, 40, 0.9, None, filament_centroid=c)
-        for c in centres
+        PickResult(
+            True, c, np.array([0, 0, 1.0]), None, 40, 40, 0.9, None,
+            filament_centroid=c, ball_center=c - np.array([0.0, 0.0, off]),
+        )  # fmt: skip
+        for c, off in zip(centres, offsets_m)
     ]
+    return pts, labels, picks
+
+
+def test_a_dark_tuft_beside_bright_ones_is_perceived_as_decayed() -> None:
+    from perception.stage import estimate_stages
+
+    colours = np.array([[0.95, 0.55, 0.1], [0.9, 0.3, 0.1], [0.4, 0.15, 0.1]])  # bloom, wilting, decayed
+    pts, labels, picks = _tufts(colours, np.array([0.022, 0.021, 0.016]))
     assert estimate_stages(pts, labels, picks) == [None, None, "decayed"]
     # the same dark tuft alone, or without colour, gets no estimate
     assert estimate_stages(pts[80:], labels[80:], picks[2:]) == [None]
+    assert estimate_stages(pts[80:, :3], labels[80:], picks[2:]) == [None]
+    # ... but beside the brightest tuft seen earlier of the plant (a harvester's memory) it is flagged
+    assert estimate_stages(pts[80:], labels[80:], picks[2:], reference=0.95) == ["decayed"]
     grey = pts.copy()
     grey[:, 3:6] = 0.5
     assert estimate_stages(grey, labels, picks) == [None, None, None]
+    # a pick without fruit-ball points has no offset along its axis: no estimate
+    picks[2] = dataclasses.replace(picks[2], n_fruit_ball=0)
+    assert estimate_stages(pts, labels, picks)[2] is None

@@ -13,7 +13,14 @@ from safflower_env._headless import configure_headless_gl
 # without safflower_env/__init__.py having run).
 configure_headless_gl()
 
-from safflower_env.sensors.camera import Frame, RendererCache, camera_intrinsics, camera_pose, render_frames  # noqa: E402
+from safflower_env.sensors.camera import (  # noqa: E402
+    Frame,
+    RendererCache,
+    camera_intrinsics,
+    camera_pose,
+    render_frames,
+    render_images,
+)
 from safflower_env.sensors.cloud import LabelledCloud, backproject, frames_to_cloud  # noqa: E402
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig, default_wrist_camera, ring_cameras  # noqa: E402
 
@@ -29,5 +36,6 @@ __all__ = [
     "default_wrist_camera",
     "frames_to_cloud",
     "render_frames",
+    "render_images",
     "ring_cameras",
 ]

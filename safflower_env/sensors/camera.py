@@ -335,3 +335,40 @@ def render_frames(
         if own_cache:
             cache.close()
     return frames
+
+
+def render_images(
+    scene: Scene,
+    renderer_cache: RendererCache,
+    width: int,
+    height: int,
+    *,
+    rgb: bool = True,
+    depth: bool = True,
+    data: mujoco.MjData | None = None,
+) -> list[tuple[np.ndarray | None, np.ndarray | None]]:
+    """Colour and depth images of every sensor camera at `width` x `height` (image observations).
+
+    Only the passes asked for run (no segmentation pass); each camera keeps its vertical field of view
+    (`model.cam_fovy`) and its rig's depth range.
+
+    Returns:
+        Per sensor camera (`scene.sensor_cameras` order): (rgb (H, W, 3) uint8 or None, depth (H, W, 1)
+        float32 metres, 0 outside the camera's range, or None).
+    """
+    data = scene.data if data is None else data
+    option = _sensor_option()
+    r = renderer_cache.get(scene.model, width, height)
+    out = []
+    for name, cfg in zip(scene.sensor_cameras, scene.config.rig.all_cameras):
+        r.update_scene(data, camera=scene.id("camera", name), scene_option=option)
+        colour = r.render().copy() if rgb else None
+        dist = None
+        if depth:
+            r.enable_depth_rendering()
+            d = r.render()
+            r.disable_depth_rendering()
+            valid = (d >= cfg.min_range_m) & (d <= cfg.max_range_m)
+            dist = np.where(valid, d, 0.0).astype(np.float32)[..., None]
+        out.append((colour, dist))
+    return out
