@@ -24,8 +24,10 @@ MINUTES_pointnet2_xyz ?= 26
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
+# The slow tests also open the 3-D viewer (`safflower view`) in a real headless browser.
+SLOW_SYSLIBS := chromium
 syslibs:
-	@missing=""; for p in $(SYSLIBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	@missing=""; for p in $(SYSLIBS) $(EXTRA_SYSLIBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    echo "Installing system libraries:$$missing"; \
@@ -51,6 +53,7 @@ test: setup
 	$(PY) -m pytest -q -m "not slow" --timeout=900
 
 test-slow: setup
+	@$(MAKE) --no-print-directory syslibs EXTRA_SYSLIBS="$(SLOW_SYSLIBS)"
 	$(PY) -m pytest -q -m slow --timeout=3600
 
 lint: setup

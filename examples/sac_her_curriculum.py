@@ -107,13 +107,20 @@ def main(argv: list[str] | None = None) -> int:
         help="training reward: the sparse reward with the one-line curriculum (default), or, for comparison, "
         "the env's own dense reward without a curriculum",
     )
+    parser.add_argument(
+        "--schedule",
+        choices=("steps", "success"),
+        default="steps",
+        help="the curriculum's schedule: over 25 000 steps (default) or gated by the episodes' success",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
 
     if args.reward == "dense":
         env = gym.make("SafflowerPick-v0", **{**ENV_KWARGS, "reward_type": "dense"})
     else:
-        env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **ENV_KWARGS))  # the one-line curriculum
+        schedule = {} if args.schedule == "steps" else {"schedule": args.schedule}
+        env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **ENV_KWARGS), **schedule)  # one line
     sac_kwargs = RECIPES[args.recipe]
     model = SAC(
         "MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=args.seed, verbose=0, **sac_kwargs
@@ -133,10 +140,16 @@ def main(argv: list[str] | None = None) -> int:
         + (
             "the env's dense reward, no curriculum"
             if args.reward == "dense"
-            else "sparse reward, SuccessRadiusCurriculum with its defaults (5 cm -> the env's 5 mm over "
-            "25 000 steps)"
+            else "sparse reward, SuccessRadiusCurriculum "
+            + (
+                "with its defaults (5 cm -> the env's 5 mm over 25 000 steps)"
+                if args.schedule == "steps"
+                else "(schedule='success': 5 cm shrinking by 0.8 whenever 12 of the last 20 episodes ended "
+                "within it, down to the env's 5 mm)"
+            )
         ),
         "reward": args.reward,
+        "schedule": args.schedule,
         "recipe": args.recipe,
         "command": shlex.join(
             ["python", "examples/sac_her_curriculum.py", *(sys.argv[1:] if argv is None else argv)]

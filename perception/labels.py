@@ -14,6 +14,14 @@ LEAF = 2
 STEM = 3
 CLASS_NAMES: tuple[str, ...] = ("filament", "fruit_ball", "leaf", "stem")
 NUM_CLASSES = len(CLASS_NAMES)
+CLASS_COLORS: tuple[tuple[float, float, float], ...] = (
+    (0.95, 0.45, 0.1),
+    (0.1, 0.45, 0.9),
+    (0.2, 0.7, 0.2),
+    (0.55, 0.35, 0.2),
+)
+"""Display colour (rgb 0..1) per class: orange filament, blue fruit ball (told apart from the green leaf at a
+glance), green leaf, brown stem; pictures and the 3-D viewer use it."""
 NO_INSTANCE = -1
 """Instance id of points/faces that belong to no flower head (leaves, stems, background)."""
 BACKGROUND = -1

@@ -297,9 +297,9 @@ def _picture(path: Path, result: Perception) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from perception.labels import CLASS_NAMES
+    from perception.labels import CLASS_COLORS, CLASS_NAMES
 
-    colours = np.array([[0.95, 0.45, 0.1], [0.1, 0.45, 0.9], [0.2, 0.7, 0.2], [0.55, 0.35, 0.2]])
+    colours = np.array(CLASS_COLORS)
     xyz = result.points[:, :3]
     fig, axes = plt.subplots(1, 2, figsize=(10, 6))
     for ax, (u, v, name) in zip(axes, ((0, 2, "x-z"), (1, 2, "y-z"))):
@@ -318,6 +318,17 @@ def _picture(path: Path, result: Perception) -> None:
     fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def parse_camera(text: str, scale: float = 1.0) -> np.ndarray:
+    """The (3,) camera centre of a `--camera X,Y,Z` option, times `scale` (0.001 for a millimetre cloud)."""
+    try:
+        cam = np.array([float(v) for v in str(text).split(",")])
+    except ValueError:
+        cam = np.zeros(0)
+    if cam.shape != (3,) or not np.isfinite(cam).all():
+        raise ValueError(f"--camera must be three numbers X,Y,Z, got {text!r}")
+    return cam * scale
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -351,13 +362,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if args.camera is not None:
-        try:
-            cam = np.array([float(v) for v in args.camera.split(",")])
-        except ValueError:
-            cam = np.zeros(0)
-        if cam.shape != (3,) or not np.isfinite(cam).all():
-            raise ValueError(f"--camera must be three numbers X,Y,Z, got {args.camera!r}")
-        viewpoint = cam * (0.001 if units != "metres" else 1.0)
+        viewpoint = parse_camera(args.camera, 0.001 if units != "metres" else 1.0)
     if viewpoint is None and args.variant == "corrected":
         print(
             "safflower segment: warning: no camera centre (--camera X,Y,Z or a PCD VIEWPOINT): the corrected "

@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "perception.pipeline",
         "segment a point cloud file and find its picking points (PLY, PCD, TXT)",
     ),
+    "view": ("perception.viewer", "3-D web view of a cloud: organs, picking points, axes, boxes (viser)"),
     "demo": ("agents.demo", "headless scripted reach-to-pick demo (video, perception image, summary)"),
     "train-agent": ("agents.train", "train an SB3 agent on SafflowerPick-v0"),
     "eval-agent": ("agents.evaluate", "evaluate a trained SB3 agent"),

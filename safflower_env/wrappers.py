@@ -28,6 +28,8 @@ __all__ = ["DEFAULT_ANNEAL_STEPS", "DEFAULT_START_RADIUS_M", "SuccessRadiusCurri
 DEFAULT_START_RADIUS_M = 0.05
 """Start of the curriculum, metres: 10x the env's default 5 mm tolerance (the recipe of `safflower
 train-agent`, 90 % evaluation success at 35 000 steps with it, 0 % at 20 000 without it)."""
+SCHEDULES = ("steps", "success")
+"""How the radius shrinks: with the step count, or with the episodes' success at the current radius."""
 DEFAULT_ANNEAL_STEPS = 25_000
 """Env steps (of the wrapped env) over which the radius shrinks to the env's tolerance."""
 
@@ -78,6 +80,11 @@ class SuccessRadiusCurriculum(gym.Wrapper):
             envs each counts its own steps: pass `total_anneal_steps // n`.
         end_m: final radius, metres; None (default) reads the env's `tolerance`.
         start_step: steps already taken, e.g. when resuming a run (default 0).
+        schedule: "steps" (default): the radius follows `curriculum_radius` over the step count;
+            "success": it shrinks by `shrink` each time `gate` of the last `window` episodes ended within the
+            current radius (final TCP-goal distance), so a slower learner keeps the wide radius longer.
+        gate, window, shrink: the "success" schedule's settings (0 < gate <= 1, window >= 1,
+            0 < shrink < 1).
 
     Raises:
         ValueError: for a non-goal env, a dense reward, or bad radii / step counts (one line each).
@@ -90,6 +97,10 @@ class SuccessRadiusCurriculum(gym.Wrapper):
         anneal_steps: int = DEFAULT_ANNEAL_STEPS,
         end_m: float | None = None,
         start_step: int = 0,
+        schedule: str = "steps",
+        gate: float = 0.6,
+        window: int = 20,
+        shrink: float = 0.8,
     ):
         super().__init__(env)
         space = env.observation_space
@@ -118,6 +129,18 @@ class SuccessRadiusCurriculum(gym.Wrapper):
             raise ValueError(
                 f"SuccessRadiusCurriculum: start_m={start_m!r} must exceed the final radius end_m={end_m!r}"
             )
+        if schedule not in SCHEDULES:
+            raise ValueError(f"SuccessRadiusCurriculum: schedule={schedule!r}; valid: {', '.join(SCHEDULES)}")
+        bad_window = isinstance(window, bool) or not isinstance(window, int) or window < 1
+        if not (0 < float(gate) <= 1 and 0 < float(shrink) < 1) or bad_window:
+            raise ValueError(
+                f"SuccessRadiusCurriculum: gate={gate!r} must be in (0, 1], shrink={shrink!r} in (0, 1), "
+                f"window={window!r} an integer >= 1"
+            )
+        self.schedule = schedule
+        self.gate, self.window, self.shrink = float(gate), int(window), float(shrink)
+        self._outcomes: list[bool] = []
+        self._gated_m = float(start_m)
         self._extra = getattr(getattr(env.unwrapped, "task", None), "extra_reward", None)
         self.start_m = float(start_m)
         self.end_m = float(end_m)
@@ -127,6 +150,8 @@ class SuccessRadiusCurriculum(gym.Wrapper):
     @property
     def radius(self) -> float:
         """The current success radius of the reward, metres."""
+        if self.schedule == "success":
+            return self._gated_m
         return curriculum_radius(self.num_steps, self.start_m, self.end_m, self.anneal_steps)
 
     def set_num_steps(self, num_steps: int) -> None:
@@ -151,4 +176,14 @@ class SuccessRadiusCurriculum(gym.Wrapper):
         obs, _, terminated, truncated, info = self.env.step(action)
         self.num_steps += 1  # before the reward, so that compute_reward right after the step agrees with it
         reward = self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        if self.schedule == "success" and (terminated or truncated):
+            self._episode_end(float(goal_distance(obs["achieved_goal"], obs["desired_goal"])))
         return obs, float(reward), terminated, truncated, info
+
+    def _episode_end(self, distance_m: float) -> None:
+        """The "success" schedule: count the episode, shrink the radius once the gate is passed."""
+        self._outcomes.append(distance_m <= self._gated_m)
+        self._outcomes = self._outcomes[-self.window :]
+        if len(self._outcomes) == self.window and sum(self._outcomes) >= self.gate * self.window:
+            self._gated_m = max(self.end_m, self._gated_m * self.shrink)
+            self._outcomes = []

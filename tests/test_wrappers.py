@@ -64,6 +64,10 @@ def test_curriculum_wrapper_defaults_reward_and_env_success():
         ({}, {"anneal_steps": 2.5}, "anneal_steps"),
         ({}, {"start_step": -1}, "start_step"),
         ({}, {"end_m": 0.0}, "end_m"),
+        ({}, {"schedule": "linear"}, "steps, success"),
+        ({}, {"schedule": "success", "gate": 0.0}, "gate"),
+        ({}, {"schedule": "success", "window": 2.5}, "window"),
+        ({}, {"schedule": "success", "shrink": 1.0}, "shrink"),
     ],
 )
 def test_curriculum_wrapper_rejects_bad_envs_and_values(kwargs, kw, match):
@@ -73,6 +77,30 @@ def test_curriculum_wrapper_rejects_bad_envs_and_values(kwargs, kw, match):
         SuccessRadiusCurriculum(base, **kw)
     assert "\n" not in str(err.value)
     base.close()
+
+
+def test_success_schedule_shrinks_only_after_enough_episodes_end_within_the_radius():
+    env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **GOAL), schedule="success", window=3, gate=0.6)
+    assert env.radius == env.start_m
+    env.set_num_steps(10**6)  # the step count does not move this schedule
+    assert env.radius == env.start_m
+    # a policy that stays put ends its episodes far from the goal: the radius holds
+    for seed in range(3):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            _, _, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+            done = term or trunc
+        assert info["distance"] > env.start_m or seed < 2
+    assert env.radius == env.start_m
+    # episodes that end within the radius (counted directly) shrink it by `shrink` once the gate is passed
+    for d in (0.01, 0.06, 0.01):
+        env._episode_end(d)
+    assert math.isclose(env.radius, 0.8 * env.start_m)
+    for _ in range(40):
+        env._episode_end(0.0)
+    assert env.radius == env.end_m  # never below the env's tolerance
+    env.close()
 
 
 def test_curriculum_wrapper_inside_sb3_sac_her_relabels_at_its_radius(one_torch_thread):
