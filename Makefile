@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results weights stage-model data agent agent-seed1 clean gallery
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 clean gallery
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -128,6 +128,16 @@ weights: $(addprefix weights-,$(MODELS)) weights-xyz stage-model
 # The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
 stage-model: setup data/seg_train/meta.json
 	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
+# PointSafNet: the 30-epoch run, then a 10-epoch warm restart from its best checkpoint (lr 3e-4, seed 1), kept
+# because its validation mIoU was higher (0.9129 against 0.9098; the rule: the higher validation mIoU ships).
+weights-pointsafnet: setup data/seg_train/meta.json
+	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet --epochs $(EPOCHS_pointsafnet) \
+	  --seed 0 --threads 1 --max-minutes $(MINUTES_pointsafnet) --force
+	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet_ft --init runs/pointsafnet/best.pt \
+	  --epochs 10 --lr 3e-4 --seed 1 --threads 1 --max-minutes 70 --force
+	cp runs/pointsafnet_ft/best.pt assets/weights/pointsafnet.pt
+	mkdir -p docs/results/training && cp runs/pointsafnet/run.json docs/results/training/pointsafnet_stage1.json
+	cp runs/pointsafnet_ft/run.json docs/results/training/pointsafnet.json
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
 	  --max-minutes $(MINUTES_$*) --force
@@ -143,7 +153,11 @@ weights-xyz: setup data/seg_train/meta.json
 # README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
 R := docs/results
 SEG_WEIGHTS := $(foreach m,$(MODELS) pointnet2_xyz,assets/weights/$(m).pt)
-results: setup data
+results: results-eval results-bench
+	$(PY) bench/readme_tables.py
+# The evaluations (segmentation, picking, scripted reach and harvest, the shipped SAC agent's perception run),
+# then the benchmarks (run them on a quiet machine: they time).
+results-eval: setup data
 	mkdir -p $(R)
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
@@ -181,11 +195,13 @@ results: setup data
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras $$c --no-video \
 	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json || exit 1; \
 	done; done
+	test ! -d runs/sac_her || $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception \
+	  --json $(R)/sac_her/eval100_seed0_perception.json
+results-bench: setup
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
 	$(PY) bench/perception_speed.py --threads 1 > $(R)/bench_perception.json
 	$(PY) bench/env_step.py --json $(R)/bench_env.json > /dev/null
-	$(PY) bench/readme_tables.py
 
 # The SAC + HER recipe (about 15 min for 50k steps on this machine) and its 100-episode evaluations.
 agent: setup

@@ -6,8 +6,9 @@
 Figures: render ms per frame (RGB + depth + segmentation of one sensor camera), depth-noise ms per frame,
 labelled clouds per second of the capture alone (scene built; render -> noise -> cloud, as in the env), and
 end-to-end dataset clouds per second (plant generation + scene build + renderer + capture + compressed npz):
-noise on and off, 1 or 4 views per plant, 1 or 2 worker processes. The machine is shared: the load average
-before and after is reported with the figures.
+noise on and off, 1 or 4 views per plant, 1 or 2 worker processes; and `--ray` on a local 2-CPU Ray
+against the local one-process run, per plant (Ray's start-up reported apart). The machine is shared: the
+load average before and after is reported with the figures.
 """
 
 from __future__ import annotations
@@ -102,6 +103,33 @@ def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
     return out
 
 
+def bench_ray(plants: int, width: int, height: int) -> dict[str, float]:
+    """`safflower dataset --ray` (a local Ray with 2 CPUs) against the local run in one process, per plant:
+    Ray's start-up (`ray.init`, paid once per run) timed apart from the rendering."""
+    import ray
+
+    cfg = DatasetConfig(plants=plants, seed=2, views=1, noise="realistic", width=width, height=height)
+    out: dict[str, float] = {"ray_plants": plants}
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        generate_dataset(Path(tmp) / "local", cfg, workers=1)
+        out["local_workers1_s_per_plant"] = (time.perf_counter() - t) / plants
+        t = time.perf_counter()
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        out["ray_init_s"] = time.perf_counter() - t
+        try:
+            t = time.perf_counter()
+            generate_dataset(Path(tmp) / "ray", cfg, workers=2, ray_address="local")
+            out["ray_2cpu_s_per_plant"] = (time.perf_counter() - t) / plants
+        finally:
+            ray.shutdown()
+    out["ray_speed_vs_local"] = out["local_workers1_s_per_plant"] / out["ray_2cpu_s_per_plant"]
+    out["ray_speed_vs_local_with_init"] = out["local_workers1_s_per_plant"] / (
+        out["ray_2cpu_s_per_plant"] + out["ray_init_s"] / plants
+    )
+    return out
+
+
 def write_png(path: Path, width: int, height: int) -> None:
     import matplotlib
 
@@ -150,6 +178,7 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=10, help="captures per measurement")
     parser.add_argument("--plants", type=int, default=12, help="plants of the end-to-end dataset runs")
     parser.add_argument("--png", type=Path, default=None, help="also write a PNG of one noisy labelled cloud")
+    parser.add_argument("--ray-plants", type=int, default=24, help="plants of the Ray comparison (0: skip)")
     args = parser.parse_args()
     try:
         import torch
@@ -167,6 +196,8 @@ def main() -> int:
     }
     result.update(bench_capture(args.width, args.height, args.repeats))
     result.update(bench_dataset(args.plants, args.width, args.height))
+    if args.ray_plants > 0:
+        result.update(bench_ray(args.ray_plants, args.width, args.height))
     result["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     if args.png is not None:
         write_png(args.png, args.width, args.height)

@@ -23,7 +23,12 @@ MODEL_NAMES = {
     "pointsafnet": "PointSafNet",
 }
 
-TRAINING_RUNS = {**MODEL_NAMES, "pointnet2_xyz": "PointNet++ (xyz only)"}
+TRAINING_RUNS = {
+    "pointsafnet_stage1": "PointSafNet, first run",
+    **MODEL_NAMES,
+    "pointnet2_xyz": "PointNet++ (xyz only)",
+}
+TRAINING_RUNS["pointsafnet"] = "PointSafNet, warm restart from the first run (shipped)"
 
 
 def _load(name: str):
@@ -201,11 +206,13 @@ def training() -> str | None:
     ]
     rows = []
     for m, r in runs:
+        lr = r["config"].get("lr", 1e-3)
         rows.append(
             [
                 TRAINING_RUNS[m],
                 f"{r['epochs_run']} / {r['config']['epochs']}"
-                + (" (time cap)" if r["stopped_by_max_minutes"] else ""),
+                + (" (time cap)" if r["stopped_by_max_minutes"] else "")
+                + ("" if lr == 1e-3 else f", lr {lr:g}"),
                 str(r["config"].get("augment", "basic")),
                 f"{r['n_train']} / {r['n_val']}",
                 str(r["best_epoch"]),
@@ -218,9 +225,9 @@ def training() -> str | None:
     mach = runs[0][1]["machine"]
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
-        "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 (cosine over the planned "
-        "epochs), "
-        "weight decay 1e-4."
+        "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 unless shown (cosine over the "
+        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the warm restart (`make "
+        "weights-pointsafnet` runs both; the restart's validation mIoU was the higher)."
     )
 
 

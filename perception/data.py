@@ -562,12 +562,14 @@ class CloudDataset:
         return (normalize_points(points[idx]) if normalize else points[idx]), labels[idx]
 
     def batches(
-        self, batch_size: int, rng: np.random.Generator, shuffle: bool = True
+        self, batch_size: int, rng: np.random.Generator, shuffle: bool = True, order: np.ndarray | None = None
     ) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-        """One epoch of ``(x (B, N, 6) float32, y (B, N) int64)`` CPU batches (the last may be smaller)."""
+        """One epoch of ``(x (B, N, 6) float32, y (B, N) int64)`` CPU batches (the last may be smaller), in
+        `order` (cloud indices: a DDP rank's share) when given, else shuffled with `rng` (or file order)."""
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        order = rng.permutation(len(self)) if shuffle else np.arange(len(self))
+        if order is None:
+            order = rng.permutation(len(self)) if shuffle else np.arange(len(self))
         for start in range(0, len(order), batch_size):
             xs, ys = zip(*(self.sample(int(i), rng) for i in order[start : start + batch_size]))
             yield torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))

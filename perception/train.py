@@ -19,6 +19,7 @@ import logging
 import math
 import os
 import platform
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -217,7 +218,49 @@ def _check_train_size(n_train: int, data: str) -> None:
         raise ValueError(f"the train split of {data} holds {n_train} cloud; training needs >= 2")
 
 
+def _world() -> tuple[int, int]:
+    """(rank, world size) of this process: (0, 1) unless torch.distributed is initialised (`--ddp`)."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def _rank_order(n: int, seed: int, epoch: int, rank: int, world: int) -> np.ndarray:
+    """This rank's clouds of an epoch: one permutation shared by the ranks (seeded by (seed, epoch)), dealt
+    out round-robin and cut to the same length on every rank (every rank takes the same number of steps)."""
+    order = np.random.default_rng([seed, epoch]).permutation(n)
+    return order[rank::world][: n // world]
+
+
+def _any_rank(flag: bool) -> bool:
+    """True on every rank when `flag` is true on any (the ranks stop at the same step)."""
+    import torch.distributed as dist
+
+    t = _control([1.0 if flag else 0.0])
+    dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return bool(t.item() > 0)
+
+
+def _from_rank0(flag: bool) -> bool:
+    """Rank 0's `flag` on every rank (rank 0 decides when the run stops)."""
+    import torch.distributed as dist
+
+    t = _control([1.0 if flag else 0.0])
+    dist.broadcast(t, src=0)
+    return bool(t.item() > 0)
+
+
 def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict:
+    rank, world = _world()
+    if world > 1 and cfg.resume:
+        raise ValueError("--resume is not supported with --ddp; resume in one process")
+    net = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs, eta_min=cfg.lr * 0.01)
     weights = _class_weights(train_set, cfg.class_weighting)
@@ -265,11 +308,17 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         t_ep = time.perf_counter()
         model.train()
         losses, correct, seen = [], 0, 0
-        for step, (x, y) in enumerate(train_set.batches(cfg.batch_size, rng), start=1):
+        if world > 1:  # each rank its share of one shared permutation, its own sampling draws
+            order = _rank_order(len(train_set), cfg.seed, epoch, rank, world)
+            draws = np.random.default_rng([cfg.seed, epoch, rank])
+            batches = train_set.batches(cfg.batch_size, draws, order=order)
+        else:
+            batches = train_set.batches(cfg.batch_size, rng)
+        for step, (x, y) in enumerate(batches, start=1):
             x, y = select_channels(x, model).to(device), y.to(device)
-            if x.shape[0] < 2:  # BatchNorm needs more than one value per channel
+            if x.shape[0] < 2:  # BatchNorm needs more than one value per channel (same on every rank)
                 continue
-            logits = model(x)
+            logits = net(x)
             loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -279,11 +328,16 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             seen += y.numel()
             if progress is not None:
                 progress(epoch, step, {"loss": losses[-1]})
-            if deadline is not None and time.perf_counter() > deadline:
+            late = deadline is not None and time.perf_counter() > deadline
+            if _any_rank(late) if world > 1 else late:
                 stopped_early = True
                 break
         lr = opt.param_groups[0]["lr"]
         sched.step()
+        if rank != 0:  # rank 0 validates and writes the run's files; the others wait for its decision
+            if _from_rank0(False):
+                break
+            continue
         val, _ = evaluate_model(model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size)
         elapsed = prior_s + time.perf_counter() - t_start
         row = {
@@ -311,10 +365,16 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
         _write_csv(rows, out / "metrics.csv")
         _save_curves(rows, out / "curves.png")
-        if stopped_early or (deadline is not None and time.perf_counter() > deadline):
+        stop = stopped_early or (deadline is not None and time.perf_counter() > deadline)
+        if world > 1:
+            _from_rank0(stop)
+        if stop:
             stopped_early = True
             break
     wall = prior_s + time.perf_counter() - t_start
+    ddp = _ddp_record(model, world)
+    if rank != 0:
+        return {"rank": rank, **ddp}
     summary = {
         "model": cfg.model,
         "profile": cfg.profile,
@@ -330,6 +390,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         "n_train": len(train_set),
         "n_val": len(val_set),
         "device": str(device),
+        **ddp,
         "machine": {
             "cpu_count": os.cpu_count(),
             "platform": platform.platform(),
@@ -339,6 +400,27 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     }
     (out / "run.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _ddp_record(model: nn.Module, world: int) -> dict:
+    """With DDP: the world size, the backend and every rank's parameter checksum (DDP keeps them equal)."""
+    if world == 1:
+        return {}
+    import torch.distributed as dist
+
+    mine = _control([float(sum(p.detach().double().abs().sum() for p in model.parameters()))])
+    sums = [torch.zeros_like(mine) for _ in range(world)]
+    dist.all_gather(sums, mine)
+    checks = [float(t.item()) for t in sums]
+    return {"ddp": {"world_size": world, "backend": dist.get_backend(), "param_checksums": checks}}
+
+
+def _control(values: list[float]) -> torch.Tensor:
+    """A small float64 tensor for a collective call, on the device the backend needs (CUDA for nccl)."""
+    import torch.distributed as dist
+
+    device = torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else "cpu"
+    return torch.tensor(values, dtype=torch.float64, device=device)
 
 
 def _jsonable(cfg: TrainConfig) -> dict:
@@ -399,6 +481,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--literal-blocks", action="store_true", help="literal image-style Star/CAA/DSC kernels"
     )
+    parser.add_argument(
+        "--ddp", type=int, default=1, metavar="N",
+        help="data-parallel training in N processes (torchrun; gloo on CPU, nccl on GPU); --batch-size is "
+        "per process",
+    )  # fmt: skip
+
+
+def _launch_ddp(nproc: int, argv: list[str] | None) -> int:
+    """Run this `safflower train` command in `nproc` processes through torchrun (`torch.distributed.run`)."""
+    import subprocess
+
+    if argv is None:
+        raise ValueError("--ddp needs the command line (run it through the safflower command)")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
+           "-m", "safflower_env.cli", *argv]  # fmt: skip
+    return subprocess.run(cmd, check=False).returncode
+
+
+def _ddp_worker(cfg: TrainConfig) -> int:
+    """One torchrun worker: join the process group (nccl on CUDA, else gloo), train, leave."""
+    import torch.distributed as dist
+
+    device = resolve_device(cfg.device)
+    if device.type == "cuda":
+        torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", 0)))
+    dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
+    try:
+        summary = train(cfg)
+        if dist.get_rank() == 0:
+            print(
+                f"{cfg.model} ({cfg.profile}), DDP x{dist.get_world_size()}: {summary['epochs_run']} epochs "
+                f"in {summary['wall_time_s'] / 60:.1f} min, best val mIoU {summary['best_val_miou']:.4f} "
+                f"-> {Path(cfg.out) / 'best.pt'}"
+            )
+    finally:
+        dist.destroy_process_group()
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -422,6 +541,16 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if args.resume and args.force:
         raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
+    if args.ddp < 1:
+        raise ValueError(f"--ddp must be >= 1 processes, got {args.ddp}")
+    if args.ddp > 1 and args.resume:
+        raise ValueError("--resume is not supported with --ddp; resume in one process")
+    if args.ddp > 1 and "RANK" not in os.environ:  # the launcher: torchrun starts the N workers
+        if not args.resume:
+            check_out_dir(cfg.out, args.force, RUN_FILES)
+        return _launch_ddp(args.ddp, getattr(args, "argv", None))
+    if "RANK" in os.environ:
+        return _ddp_worker(cfg)
     if not args.resume:
         check_out_dir(cfg.out, args.force, RUN_FILES)
     n_train = check_split(Path(cfg.data) / "train")

@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0 if args.command is None else 2
+    args.argv = argv  # the command line as given (`safflower train --ddp` relaunches it under torchrun)
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:

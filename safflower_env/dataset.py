@@ -29,8 +29,9 @@ import json
 import logging
 import math
 import re
+import shutil
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -479,12 +480,87 @@ def _render_plant_worker(job: _PlantJob) -> tuple[list[Path], np.ndarray, float]
     return _render_plant(job)
 
 
+RAY_SHARD_PLANTS = 4
+"""Plants per Ray task (`generate_dataset(ray_address=...)`)."""
+SHARD_DIR = ".shards"
+"""Folder (inside the dataset) of the finished Ray shards' records, removed when the dataset is complete."""
+
+
+def _render_shard(jobs: list[_PlantJob], record: Path) -> list[tuple[list[Path], np.ndarray, float]]:
+    """One Ray task: render its plants, then write the shard's record (what makes it resumable)."""
+    rows = [_render_plant(job) for job in jobs]
+    tmp = record.with_suffix(".tmp")
+    tmp.write_text(json.dumps({
+        "config": jobs[0].cfg.to_dict(),
+        "plants": [job.index for job in jobs],
+        "rows": [[[str(p) for p in paths], counts.tolist(), secs] for paths, counts, secs in rows],
+    }))  # fmt: skip
+    tmp.replace(record)  # atomic: a record exists only for a complete shard
+    return rows
+
+
+def _finished_shards(out: Path, cfg: DatasetConfig) -> dict[tuple[int, ...], list]:
+    """Records of the shards an earlier Ray run of the same config finished (plant indices -> rows)."""
+    done: dict[tuple[int, ...], list] = {}
+    for record in sorted((out / SHARD_DIR).glob("*.json")):
+        try:
+            d = json.loads(record.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        rows = [
+            (tuple(Path(p) for p in paths), np.asarray(c, np.int64), float(t)) for paths, c, t in d["rows"]
+        ]
+        if d.get("config") == json.loads(json.dumps(cfg.to_dict())) and all(
+            p.is_file() for paths, _, _ in rows for p in paths
+        ):
+            done[tuple(d["plants"])] = [(list(paths), c, t) for paths, c, t in rows]
+    return done
+
+
+def ray_shards(
+    jobs: list[_PlantJob],
+    address: str,
+    cpus: int,
+    shard_plants: int,
+    done: dict[tuple[int, ...], list],
+) -> Iterator[tuple[list[Path], np.ndarray, float]]:
+    """Each plant's (paths, class counts, seconds), in plant order, rendered by Ray tasks of `shard_plants`
+    plants (one CPU each); shards in `done` are not rendered again. A Ray started here is shut down after."""
+    import ray
+
+    if isinstance(shard_plants, bool) or not isinstance(shard_plants, int) or shard_plants < 1:
+        raise ValueError(f"shard_plants must be an integer >= 1, got {shard_plants!r}")
+    started = not ray.is_initialized()
+    if started:
+        kw: dict[str, Any] = {"num_cpus": cpus} if address == "local" else {"address": address}
+        ray.init(**kw, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        records = jobs[0].out / SHARD_DIR if jobs else None
+        if records is not None:
+            records.mkdir(parents=True, exist_ok=True)
+        task = ray.remote(num_cpus=1)(_render_shard)
+        shards = [jobs[i : i + shard_plants] for i in range(0, len(jobs), shard_plants)]
+        pending = {}
+        for k, shard in enumerate(shards):
+            key = tuple(job.index for job in shard)
+            if key not in done:
+                pending[k] = task.remote(shard, records / f"{shard[0].index:06d}.json")
+        for k, shard in enumerate(shards):
+            key = tuple(job.index for job in shard)
+            yield from done[key] if k not in pending else ray.get(pending[k])
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def generate_dataset(
     out: str | Path,
     config: DatasetConfig | None = None,
     *,
     progress: bool | Callable[[Iterable[Any]], Iterable[Any]] = False,
     workers: int = 1,
+    ray_address: str | None = None,
+    shard_plants: int = RAY_SHARD_PLANTS,
 ) -> DatasetSummary:
     """Generate and write a labelled point-cloud dataset (deterministic for a config).
 
@@ -494,6 +570,10 @@ def generate_dataset(
         progress: True for a tqdm progress bar on stderr, or a wrapper `f(iterable) -> iterable`.
         workers: worker processes (1: in this process). Each plant depends only on (config, plant index),
             so the files are identical for any number of workers.
+        ray_address: render on Ray instead (`ray_shards`): "local" starts a local Ray with `workers` CPUs,
+            "auto" or "HOST:PORT" joins a running cluster. The files are the same as a local run's, and a
+            run stopped midway resumes: the shards finished for the same config are kept.
+        shard_plants: plants per Ray task.
 
     Returns:
         `DatasetSummary` of the files written; `out/meta.json` describes them.
@@ -524,8 +604,10 @@ def generate_dataset(
         split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
     else:
         split_of = [cfg.split] * cfg.plants
+    done_shards = _finished_shards(out, cfg) if ray_address is not None else {}
     for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
-        _clear_split_dir(out / name)
+        if not done_shards:  # a resumed Ray run keeps its finished shards' files
+            _clear_split_dir(out / name)
     for name in sorted(set(split_of)):
         (out / name).mkdir(parents=True, exist_ok=True)
 
@@ -535,10 +617,13 @@ def generate_dataset(
         jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
         rank[split_of[i]] += 1
 
-    if workers == 1:
-        results: Iterable[tuple[list[Path], np.ndarray, float]] = (
-            _render_plant(job, first_pass.pop(job.index, None)) for job in jobs
+    if ray_address is not None:
+        results: Iterable[tuple[list[Path], np.ndarray, float]] = ray_shards(
+            jobs, ray_address, workers, shard_plants, done_shards
         )
+        pool = None
+    elif workers == 1:
+        results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
         pool = None
     else:
         import multiprocessing
@@ -578,6 +663,7 @@ def generate_dataset(
         clouds_per_second=n_clouds / seconds if seconds > 0 else float("inf"),
     )
     _write_meta(out, cfg, noise.to_dict(), summary, plant_seeds, n_clouds / max(capture_seconds, 1e-9))
+    shutil.rmtree(out / SHARD_DIR, ignore_errors=True)  # complete: nothing to resume
     log.info(
         "wrote %d clouds to %s in %.1f s (%.2f clouds/s)", n_clouds, out, seconds, summary.clouds_per_second
     )
@@ -665,6 +751,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
     parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
+    parser.add_argument(
+        "--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+        help="render on Ray: a local Ray with --workers CPUs, or ADDRESS (auto, HOST:PORT) of a cluster "
+        "whose nodes share --out; same files, and an interrupted run resumes its finished shards",
+    )  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--force", action="store_true", help="replace the clouds of split folders holding files"
@@ -691,11 +782,14 @@ def run(args: argparse.Namespace) -> int:
         hfov_deg=args.hfov,
         distance_range_m=tuple(args.distance),
     )
+    resuming = args.ray is not None and bool(_finished_shards(args.out, cfg))
     for split in SPLITS if cfg.split == "all" else (cfg.split,):  # the split folders generate_dataset clears
         folder = args.out / split
-        if folder.is_dir() and any(folder.iterdir()) and not args.force:
+        if folder.is_dir() and any(folder.iterdir()) and not args.force and not resuming:
             raise ValueError(f"{folder} already holds files; pass --force to replace its clouds")
-    summary = generate_dataset(args.out, cfg, progress=not args.no_progress, workers=args.workers)
+    summary = generate_dataset(
+        args.out, cfg, progress=not args.no_progress, workers=args.workers, ray_address=args.ray
+    )
     for split, paths in summary.files.items():
         counts = ", ".join(f"{c} {n}" for c, n in zip(CLASS_NAMES, summary.class_points[split]))
         print(f"{split}: {len(paths)} clouds in {args.out / split} (points: {counts})")

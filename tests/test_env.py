@@ -459,7 +459,9 @@ def test_pointcloud_mode_checkers_only_warn_about_the_cloud_shape():
 
 @pytest.mark.parametrize("obs_mode", ["rgb", "depth", "rgbd"])
 def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
-    env = make(obs_mode=obs_mode, cameras="single_wrist", image_width=64, image_height=48, pointcloud_every_k=2)
+    env = make(
+        obs_mode=obs_mode, cameras="single_wrist", image_width=64, image_height=48, pointcloud_every_k=2
+    )
     caught = _checker_warnings(env)
     # SB3 only notes that depth images are float32 metres, not uint8 (its CNN takes uint8 images)
     assert all("sensor0_depth" in w or "wrist_depth" in w for w in caught), caught

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
 import dataclasses
+import json
 
 import numpy as np
 import open3d as o3d
@@ -109,20 +108,31 @@ def test_perceive_passes_every_camera_centre_and_reports_a_filtered_out_cloud(cl
 
 
 def _tufts(colours: np.ndarray, offsets_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
-    """Tufts of 40 filament points (one colour each) whose centroids sit `offsets_m` above their ball centre."""
+    """Tufts of 40 filament points (one colour each), centroids `offsets_m` above their ball centres."""
     from perception.labels import FILAMENT
     from perception.picking import PickResult
 
     rng = np.random.default_rng(0)
     centres = np.array([[0.0, 0.0, 0.5], [0.2, 0.0, 0.5], [0.0, 0.2, 0.5]])[: len(colours)]
     pts = np.concatenate(
-        [np.hstack([c + rng.normal(0, 0.005, (40, 3)), np.tile(col, (40, 1))]) for c, col in zip(centres, colours)]
+        [
+            np.hstack([c + rng.normal(0, 0.005, (40, 3)), np.tile(col, (40, 1))])
+            for c, col in zip(centres, colours)
+        ]
     )
     labels = np.full(len(pts), FILAMENT)
     picks = [
         PickResult(
-            True, c, np.array([0, 0, 1.0]), None, 40, 40, 0.9, None,
-            filament_centroid=c, ball_center=c - np.array([0.0, 0.0, off]),
+            True,
+            c,
+            np.array([0, 0, 1.0]),
+            None,
+            40,
+            40,
+            0.9,
+            None,
+            filament_centroid=c,
+            ball_center=c - np.array([0.0, 0.0, off]),
         )  # fmt: skip
         for c, off in zip(centres, offsets_m)
     ]

@@ -144,3 +144,28 @@ def test_augmentation_rotates_about_z_and_is_seeded():
     assert a[:, 3:].min() >= 0 and a[:, 3:].max() <= 1
     with pytest.raises(ValueError, match="scale_range"):
         AugmentConfig(scale_range=(1.2, 0.8))
+
+
+def test_ddp_two_processes_keep_one_model(data_dir, tmp_path, capsys):
+    """`--ddp 2`: torchrun starts two gloo workers, each trains on its share; DDP keeps one set of weights."""
+    from perception.models import load_checkpoint
+    from perception.train import _rank_order
+
+    out = tmp_path / "ddp"
+    argv = ["train", "--model", "pointnet", "--data", str(data_dir), "--out", str(out), "--epochs", "2",
+            "--batch-size", "2", "--num-points", "128", "--threads", "1", "--ddp", "2"]  # fmt: skip
+    assert main(argv) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["ddp"]["world_size"] == 2 and run["ddp"]["backend"] == "gloo"
+    a, b = run["ddp"]["param_checksums"]
+    assert a == b and a > 0  # gradients were averaged: both ranks hold the same weights
+    assert run["epochs_run"] == 2
+    load_checkpoint(out / "best.pt")
+    # the ranks' shares of an epoch are disjoint, equally long, and the epoch's permutation changes
+    r0, r1 = _rank_order(6, 0, 1, 0, 2), _rank_order(6, 0, 1, 1, 2)
+    assert len(r0) == len(r1) == 3 and not set(r0) & set(r1)
+    assert not np.array_equal(_rank_order(6, 0, 2, 0, 2), r0) or not np.array_equal(
+        _rank_order(6, 0, 2, 1, 2), r1
+    )
+    # --resume with --ddp is refused in one line
+    assert main([*argv[:-2], "--ddp", "2", "--resume"]) == 2

@@ -73,7 +73,16 @@ def test_the_viewer_page_renders_the_organs_in_headless_chromium(labelled_npz, t
     import imageio.v2 as imageio
 
     shot = tmp_path / "view.png"
-    argv = ["view", str(labelled_npz), "--labels", "true", "--screenshot", str(shot), "--port", str(_free_port())]
+    argv = [
+        "view",
+        str(labelled_npz),
+        "--labels",
+        "true",
+        "--screenshot",
+        str(shot),
+        "--port",
+        str(_free_port()),
+    ]
     assert main(argv) == 0
     assert '"picks": ' in capsys.readouterr().out
     img = imageio.imread(shot)[..., :3].astype(np.int32)

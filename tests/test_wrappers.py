@@ -80,7 +80,9 @@ def test_curriculum_wrapper_rejects_bad_envs_and_values(kwargs, kw, match):
 
 
 def test_success_schedule_shrinks_only_after_enough_episodes_end_within_the_radius():
-    env = SuccessRadiusCurriculum(gym.make("SafflowerPick-v0", **GOAL), schedule="success", window=3, gate=0.6)
+    env = SuccessRadiusCurriculum(
+        gym.make("SafflowerPick-v0", **GOAL), schedule="success", window=3, gate=0.6
+    )
     assert env.radius == env.start_m
     env.set_num_steps(10**6)  # the step count does not move this schedule
     assert env.radius == env.start_m
