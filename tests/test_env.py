@@ -420,6 +420,20 @@ def test_async_vector_env_with_two_envs():
     envs.close()
 
 
+def _pointcloud_env() -> gym.Env:
+    return make(obs_mode="pointcloud", pointcloud_points=64, pointcloud_every_k=1)
+
+
+def test_spawned_vector_workers_render_point_clouds_with_their_own_egl_contexts():
+    envs = gym.vector.AsyncVectorEnv([_pointcloud_env] * 2, context="spawn")
+    obs, _ = envs.reset(seed=[0, 1])
+    first = obs["pointcloud"]
+    assert first.shape == (2, 64, 6) and np.ptp(first[..., :3], axis=1).max() > 0.1  # plants, not zeros
+    obs, *_ = envs.step(np.full((2, 3), 0.5, dtype=np.float32))
+    assert obs["pointcloud"].shape == (2, 64, 6) and not np.array_equal(obs["pointcloud"], first)
+    envs.close()
+
+
 def test_joint_delta_control():
     env = make(control="joint_delta")
     assert env.action_space.shape == (6,)
