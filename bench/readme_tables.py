@@ -350,6 +350,29 @@ def benches() -> str | None:
             f"{data['dataset_clouds_per_s_noise_on_views1_workers1']:.1f}, 4 views/plant "
             f"{data['dataset_clouds_per_s_noise_on_views4_workers1']:.1f} |"
         )
+        if "ray_2cpu_s_per_plant" in data:
+            lines.append(
+                f"| `safflower dataset --ray`, local Ray with 2 CPUs, {data['ray_plants']} plants | "
+                f"{data['ray_2cpu_s_per_plant']:.2f} s/plant against "
+                f"{data['local_workers1_s_per_plant']:.2f} in one process: "
+                f"**{data['ray_speed_vs_local']:.2f}×**; with Ray's start-up "
+                f"({data['ray_init_s']:.1f} s) {data['ray_speed_vs_local_with_init']:.2f}× |"
+            )
+    vec = _load("bench_vector_env.json")
+    if vec:
+        for mode in ("state", "pointcloud"):
+            single = vec.get(f"{mode}_single_steps_per_s")
+            parts = [
+                f"{kind} {n}: {vec[f'{mode}_{kind}_{n}_steps_per_s']:,.0f}"
+                for kind in ("async", "subproc")
+                for n in (1, 2, 4)
+                if f"{mode}_{kind}_{n}_steps_per_s" in vec
+            ]
+            if single and parts:
+                lines.append(
+                    f"| vector envs, {mode} mode, steps/s summed over the spawned workers "
+                    f"| one env {single:,.0f}; " + ", ".join(parts) + " |"
+                )
     perc = _load("bench_perception.json")
     if perc:
         for m, d in perc["models"].items():

@@ -141,6 +141,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     fixed-size world-frame cloud of the target plant from the sensor cameras (x, y, z metres, r, g, b in
     0..1), N = `pointcloud_points`, re-rendered every `pointcloud_every_k` steps (drawn with replacement when
     fewer points are visible, all zeros when none are).
+    `obs_mode="rgb"` / `"depth"` / `"rgbd"`: `Dict(state=Box(28,), <camera>_rgb=Box((H, W, 3), uint8),
+    <camera>_depth=Box((H, W, 1), float32 metres, 0 outside the camera's range))` per sensor camera
+    (`sensor0`, ..., `wrist`), H x W = `image_height` x `image_width`, re-rendered every
+    `pointcloud_every_k` steps (`safflower_env.observation.ImageSpec`).
 
     ## Rewards
     `reward_type="dense"`: `distance + filament + stem + leaf + success` where `distance =
@@ -165,7 +169,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     With `target_source="perception"` the sensor cameras render once (the plant at rest) and the target is
     chosen among the perceived picks with what a robot knows, never the ground truth: a usable pick
     (`ok`) with `confidence >= MIN_PICK_CONFIDENCE` (0.25), not perceived as decayed
-    (`perception.pipeline.estimate_stages`: a tuft much darker than the plant's brightest), whose point the IK
+    (`perception.stage.estimate_stages`: a dark, dull or collapsed tuft), whose point the IK
     reaches with the blades turned to the perceived axis (else the home orientation); among several, the
     order is drawn with `np_random`. The ground truth only scores the episode: the scored head is the
     harvestable head whose true picking point is nearest the target (`info["head"]`), `true_distance` and
