@@ -188,7 +188,7 @@ results-eval: setup data
 	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --tool-orientation home --out runs/scripted_home_$$t --json $(R)/scripted_home_$$t.json || exit 1; \
 	done
 	for t in perception oracle; do for b in 1 2; do \
-	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --no-video \
+	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --cameras single --no-video \
 	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json || exit 1; \
 	done; done
 	for c in rig3 single_wrist; do for b in 1 2; do \

@@ -260,8 +260,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cameras",
         choices=("single", "rig3", "single_wrist", "rig3_wrist"),
-        default="single",
-        help="sensor cameras (default single, the env's default)",
+        default=None,
+        help="sensor cameras (default: the env's, single for reach, single_wrist for harvest)",
     )
     parser.add_argument(
         "--task",
@@ -276,7 +276,9 @@ def make_env(env_id: str, args: argparse.Namespace, source: str) -> Any:
     """The demo's env from its arguments (weights, bank, targets, tool orientation, video size)."""
     import gymnasium as gym
 
-    extra: dict[str, Any] = {"bank_seed": args.bank_seed, "cameras": args.cameras}
+    extra: dict[str, Any] = {"bank_seed": args.bank_seed}
+    if args.cameras is not None:
+        extra["cameras"] = args.cameras
     if args.weights is not None and source == "perception":
         extra["weights"] = args.weights
     if args.bank_size is not None:
@@ -471,6 +473,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
     t0 = time.perf_counter()
     env = make_env("SafflowerHarvest-v0", args, source)
     bank_size = env.unwrapped.config.plant_bank_size
+    cameras = env.unwrapped.config.cameras
     harvester = ScriptedHarvester.from_env(env)
     writer = None
     if not args.no_video:
@@ -497,7 +500,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
         "target_source": source,
         "bank_seed": args.bank_seed,
         "bank_size": bank_size,
-        "cameras": args.cameras,
+        "cameras": cameras if isinstance(cameras, (str, int)) else "custom rig",
         "tool_orientation": args.tool_orientation,
         "seeds": [args.seed, args.seed + args.episodes - 1],
         **harvest_summary(rows),

@@ -20,8 +20,12 @@ from safflower_env.env_config import EnvConfig
 from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, HarvestTask
 from safflower_env.tasks.reach import NO_CONTACTS
 
-__all__ = ["CUT_THRESHOLD", "SafflowerHarvestEnv"]
+__all__ = ["CUT_THRESHOLD", "DEFAULT_CAMERAS", "SafflowerHarvestEnv"]
 
+DEFAULT_CAMERAS = "single_wrist"
+"""The harvest env's sensor rig unless `cameras` is given: the fixed camera and the wrist camera (from the
+harvester's retreat pose it sees the plant from a second side; heads hidden from the fixed camera are
+found). `SafflowerPick-v0` keeps the fixed camera alone."""
 CUT_THRESHOLD = 0.0
 """The blades close on a step whose cutter command (the action's last component) exceeds this and whose
 previous command did not (one cut per closing)."""
@@ -49,7 +53,8 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
     Only `control="ee_delta"`.
 
     ## Observation Space
-    The reach env's (`obs_mode` "state", "goal" or "pointcloud"), the target being the current head's.
+    The reach env's (`obs_mode` "state", "goal", "pointcloud", "rgb", "depth" or "rgbd"), the target being
+    the current head's.
 
     ## Rewards
     The reach env's distance and contact terms to the current target (its success bonus replaced by the
@@ -67,9 +72,9 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
     every harvestable head harvested.
 
     ## Arguments
-    Every `EnvConfig` field, and the `safflower_env.tasks.harvest.HarvestConfig` fields
-    (`gym.make("SafflowerHarvest-v0", settle_steps=5)`), or `harvest=HarvestConfig(...)`. `wind=True` is
-    not supported.
+    Every `EnvConfig` field (`cameras` defaults to `DEFAULT_CAMERAS`, "single_wrist"), and the
+    `safflower_env.tasks.harvest.HarvestConfig` fields (`gym.make("SafflowerHarvest-v0", settle_steps=5)`),
+    or `harvest=HarvestConfig(...)`. `wind=True` is not supported.
 
     ## Version History
     * v0: initial version.
@@ -88,6 +93,8 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         if harvest is not None and split != HarvestConfig():
             raise ValueError("give either harvest=HarvestConfig(...) or its fields as keywords, not both")
         hcfg = harvest if harvest is not None else split
+        if config is None:
+            rest.setdefault("cameras", DEFAULT_CAMERAS)
         super().__init__(render_mode=render_mode, config=config, **rest)
         EzPickle.__init__(self, render_mode=render_mode, config=config, harvest=hcfg, **rest)
         cfg = self.config
