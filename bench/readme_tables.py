@@ -480,8 +480,8 @@ def scripted() -> str | None:
 def harvest() -> str | None:
     rows = []
     names = {
-        "perception": "perception, 1 camera",
-        "perception_single_wrist": "perception, 1 camera + wrist camera (`single_wrist`)",
+        "perception": "perception, 1 camera (`single`)",
+        "perception_single_wrist": "perception, 1 camera + wrist camera (`single_wrist`, the default)",
         "perception_rig3": "perception, 3 cameras (`rig3`)",
         "oracle": "oracle",
     }
