@@ -195,6 +195,10 @@ results-eval: setup data
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras $$c --no-video \
 	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json || exit 1; \
 	done; done
+	$(PY) bench/shifted_picks.py --data data/shifted_realistic --split test > $(R)/diagnosis_shifted_picks.json
+	for c in single single_wrist; do \
+	  $(PY) bench/harvest_misses.py --bank-seed 0 --plants 50 --cameras $$c > $(R)/diagnosis_harvest_misses_bank0_$$c.json || exit 1; \
+	done
 	test ! -d runs/sac_her || $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception \
 	  --json $(R)/sac_her/eval100_seed0_perception.json
 results-bench: setup
