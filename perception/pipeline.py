@@ -30,7 +30,7 @@ import numpy as np
 
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
-from perception.stage import estimate_stages, tuft_values
+from perception.stage import estimate_stages, tuft_masks, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
 
 __all__ = ["Perception", "perceive", "read_cloud", "write_outputs"]
@@ -161,8 +161,11 @@ def perceive(
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)
     picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
-    values = tuft_values(dense, lab, picks)
-    stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference)) if estimate_stage else ()
+    masks = tuft_masks(dense, lab, picks)  # each pick's tuft, found once for its brightness and its stage
+    values = tuft_values(dense, lab, picks, masks)
+    stages: tuple[str | None, ...] = ()
+    if estimate_stage:
+        stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference, masks=masks))
     seconds["picking"] = time.perf_counter() - t
     brightest = max(values.values()) if values else None
     return Perception(

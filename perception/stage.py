@@ -69,13 +69,19 @@ def tuft_masks(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) 
     return out
 
 
-def tuft_values(points: np.ndarray, labels: np.ndarray, picks: list[PickResult]) -> dict[int, float]:
-    """Per pick with a tuft (`tuft_masks`), the median max(r, g, b) of its filament points, by pick index;
-    {} for a cloud without colour ((K, 3))."""
+def tuft_values(
+    points: np.ndarray,
+    labels: np.ndarray,
+    picks: list[PickResult],
+    masks: dict[int, np.ndarray] | None = None,
+) -> dict[int, float]:
+    """Per pick with a tuft (`tuft_masks`, or `masks` when already computed), the median max(r, g, b) of its
+    filament points, by pick index; {} for a cloud without colour ((K, 3))."""
     if points.shape[1] < 6:
         return {}
     rgb = points[labels == FILAMENT, 3:6]
-    return {i: float(np.median(rgb[m].max(axis=1))) for i, m in tuft_masks(points, labels, picks).items()}
+    masks = tuft_masks(points, labels, picks) if masks is None else masks
+    return {i: float(np.median(rgb[m].max(axis=1))) for i, m in masks.items()}
 
 
 def tuft_features(
@@ -83,12 +89,14 @@ def tuft_features(
     labels: np.ndarray,
     picks: list[PickResult],
     reference: float | None = None,
+    masks: dict[int, np.ndarray] | None = None,
 ) -> dict[int, np.ndarray]:
     """Per pick with a tuft and fruit-ball points, its (4,) `STAGE_FEATURES` row, by pick index.
 
     Args:
         points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
         reference: the brightest tuft value seen earlier of the same plant, or None.
+        masks: `tuft_masks(points, labels, picks)` when already computed.
 
     Returns:
         {} when the cloud has no colour, no tuft, or one tuft and no reference.
@@ -96,7 +104,7 @@ def tuft_features(
     if points.shape[1] < 6:
         return {}
     fil = points[labels == FILAMENT]
-    masks = tuft_masks(points, labels, picks)
+    masks = tuft_masks(points, labels, picks) if masks is None else masks
     if not masks or (len(masks) < 2 and reference is None):
         return {}
     rgb = {i: fil[m, 3:6].astype(np.float64) for i, m in masks.items()}
@@ -191,6 +199,7 @@ def estimate_stages(
     picks: list[PickResult],
     reference: float | None = None,
     model: StageModel | None = None,
+    masks: dict[int, np.ndarray] | None = None,
 ) -> list[str | None]:
     """Per pick, "decayed" when the stage model flags its tuft, else None (not estimated or not decayed).
 
@@ -198,12 +207,13 @@ def estimate_stages(
         points: (K, 6) xyz metres + rgb 0..1; labels: (K,) class ids; picks: the rule's results.
         reference: an earlier brightest-tuft value (`Perception.brightest_tuft`), or None.
         model: the stage model (default: the shipped one).
+        masks: `tuft_masks(points, labels, picks)` when already computed.
 
     Returns:
         One entry per pick.
     """
     out: list[str | None] = [None] * len(picks)
-    feats = tuft_features(points, labels, picks, reference)
+    feats = tuft_features(points, labels, picks, reference, masks)
     if not feats:
         return out
     model = shipped_stage_model() if model is None else model
