@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import torch
@@ -499,8 +500,8 @@ def _launch_ddp(nproc: int, argv: list[str] | None) -> int:
     return subprocess.run(cmd, check=False).returncode
 
 
-def _ddp_worker(cfg: TrainConfig) -> int:
-    """One torchrun worker: join the process group (nccl on CUDA, else gloo), train, leave."""
+def _ddp_worker(cfg: TrainConfig) -> NoReturn:
+    """One torchrun worker: join the process group (nccl on CUDA, else gloo), train, leave the process."""
     import torch.distributed as dist
 
     device = resolve_device(cfg.device)
@@ -515,9 +516,14 @@ def _ddp_worker(cfg: TrainConfig) -> int:
                 f"in {summary['wall_time_s'] / 60:.1f} min, best val mIoU {summary['best_val_miou']:.4f} "
                 f"-> {Path(cfg.out) / 'best.pt'}"
             )
+        dist.barrier()  # every rank done before the group goes
     finally:
         dist.destroy_process_group()
-    return 0
+    # The run's files are written and closed. Leave without the interpreter's teardown: a library thread
+    # still joinable at exit made one worker in ~7 abort (std::terminate) after a complete run.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def run(args: argparse.Namespace) -> int:
