@@ -334,6 +334,22 @@ def parse_camera(text: str, scale: float = 1.0) -> np.ndarray:
     return cam * scale
 
 
+def read_user_cloud(
+    path: str | Path, units: str, camera: str | None, command: str
+) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """`read_cloud` for a CLI command: warns on stderr when the file looks like millimetres, and a
+    `--camera X,Y,Z` (in the file's units) replaces its view point. Returns (points, view point, units)."""
+    points, viewpoint, found = read_cloud(path, units)
+    if found != "metres":
+        print(
+            f"safflower {command}: warning: {path} looks like {found}; pass --units m to keep it",
+            file=sys.stderr,
+        )
+    if camera is not None:
+        viewpoint = parse_camera(camera, 0.001 if found != "metres" else 1.0)
+    return points, viewpoint, found
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower segment`."""
     parser.add_argument(
@@ -358,14 +374,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.validate import check_out_dir
 
     out = check_out_dir(args.out, args.force, OUTPUTS)
-    points, viewpoint, units = read_cloud(args.cloud, args.units)
-    if units != "metres":
-        print(
-            f"safflower segment: warning: {args.cloud} looks like {units}; pass --units m to keep it",
-            file=sys.stderr,
-        )
-    if args.camera is not None:
-        viewpoint = parse_camera(args.camera, 0.001 if units != "metres" else 1.0)
+    points, viewpoint, units = read_user_cloud(args.cloud, args.units, args.camera, "segment")
     if viewpoint is None and args.variant == "corrected":
         print(
             "safflower segment: warning: no camera centre (--camera X,Y,Z or a PCD VIEWPOINT): the corrected "

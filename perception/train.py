@@ -330,7 +330,9 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             if progress is not None:
                 progress(epoch, step, {"loss": losses[-1]})
             late = deadline is not None and time.perf_counter() > deadline
-            if _any_rank(late) if world > 1 else late:
+            if world > 1 and deadline is not None:  # the ranks agree on the step they stop at
+                late = _any_rank(late)
+            if late:
                 stopped_early = True
                 break
         lr = opt.param_groups[0]["lr"]

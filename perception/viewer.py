@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,7 +49,7 @@ class ViewInput:
 
 def load_view_input(path: Path, units: str = "auto", camera: str | None = None) -> ViewInput:
     """Read a cloud file (see the module docstring); `camera` "X,Y,Z" overrides the file's view point."""
-    from perception.pipeline import parse_camera, read_cloud
+    from perception.pipeline import parse_camera, read_user_cloud
     from perception.validate import check_labels, check_points
 
     path = Path(path)
@@ -68,13 +67,7 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
         if camera is not None:
             views, rotations = parse_camera(camera, 1.0)[None], None
         return ViewInput(points, labels, views, rotations)
-    points, viewpoint, found = read_cloud(path, units)
-    if found != "metres":
-        print(
-            f"safflower view: warning: {path} looks like {found}; pass --units m to keep it", file=sys.stderr
-        )
-    if camera is not None:
-        viewpoint = parse_camera(camera, 0.001 if found != "metres" else 1.0)
+    points, viewpoint, _ = read_user_cloud(path, units, camera, "view")
     return ViewInput(points, None, None if viewpoint is None else np.asarray(viewpoint)[None])
 
 

@@ -150,7 +150,9 @@ class ImageSpec:
     @classmethod
     def from_config(cls, obs_mode: str, rig: Any, width: int, height: int) -> ImageSpec:
         """The spec of an image `obs_mode` ("rgb", "depth", "rgbd") for a `SensorRigConfig`."""
-        names = tuple(f"sensor{i}" for i in range(len(rig.cameras)))
+        from safflower_env.scene.names import sensor_camera
+
+        names = tuple(sensor_camera(i) for i in range(len(rig.cameras)))  # the MJCF camera names
         names += ("wrist",) if rig.wrist_camera is not None else ()
         ranges = tuple(float(c.max_range_m) for c in rig.all_cameras)
         return cls(names, int(width), int(height), ranges, rgb=obs_mode != "depth", depth=obs_mode != "rgb")
