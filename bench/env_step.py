@@ -230,6 +230,46 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     }
 
 
+def pointcloud_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
+    """`obs_mode="pointcloud"` (defaults: 1024 points re-sensed every 5 steps, realistic noise) with and
+    without `pointcloud_reuse_static`, interleaved like `step_rates`: presampled random actions, and the
+    scripted picker's recorded episodes replayed (its motion; the arm crosses the camera's view)."""
+    kwargs = {"obs_mode": "pointcloud", "target_source": "oracle", "plant_bank_size": bank}
+    envs = {
+        "reuse": gym.make(ENV_ID, **kwargs),
+        "full": gym.make(ENV_ID, pointcloud_reuse_static=False, **kwargs),
+    }
+    for env in envs.values():
+        env.reset(seed=0)
+        env.unwrapped.warm_bank()
+    state = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
+    scripted = record_scripted(state, 8)  # the same bank and physics: the same episodes in every mode
+    state.close()
+    chunk = duration / 2
+    runs: dict[str, list[float]] = {f"{k}_{w}": [] for k in envs for w in ("pre", "policy")}
+    for r in range(2 * rounds):
+        for k, env in envs.items():
+            runs[f"{k}_pre"].append(presampled_rate(env, chunk, r))
+            runs[f"{k}_policy"].append(replay_rate(env, scripted, chunk))
+    for env in envs.values():
+        env.close()
+
+    def ratio(a: str, b: str) -> float:
+        return round(statistics.median(x / y for x, y in zip(runs[a], runs[b])), 3)
+
+    return {
+        "what": "SafflowerPick-v0 obs_mode=pointcloud, 1024 points every 5 steps, realistic depth noise, one "
+        "fixed camera; reuse: the static scene's frames + one depth pass of the arm per re-sense, full: "
+        "three passes of the whole scene",
+        **{f"{k}_steps_per_s": round(statistics.median(v), 1) for k, v in runs.items()},
+        "reuse_vs_full_presampled": ratio("reuse_pre", "full_pre"),
+        "reuse_vs_full_policy": ratio("reuse_policy", "full_policy"),
+        "runs": 2 * rounds,
+        "run_s": chunk,
+        "acceptance": {"pointcloud_policy_ge_200": statistics.median(runs["reuse_policy"]) >= 200},
+    }
+
+
 def init_rate(bank: int, duration: float) -> dict[str, float]:
     def make() -> gym.Env:
         return gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
@@ -340,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     result["step"] = step_rates(args.bank, args.duration, args.rounds)
     if args.step_only:
         return _emit(result, t0, args.json)
+    result["pointcloud"] = pointcloud_rates(args.bank, args.duration, args.rounds)
     result["init"] = init_rate(args.bank, args.duration)
     result["reset_oracle"] = reset_times(args.bank, args.resets, target_source="oracle")
     if not args.skip_perception:

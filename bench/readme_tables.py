@@ -405,6 +405,15 @@ def benches() -> str | None:
                 f"{pol['safflower_steps_per_s']:,.0f} steps/s = {pol['ratio_vs_pusher']:.2f}× Pusher-v5 "
                 f"(its presampled random episodes); {pol['ratio_vs_raw_physics']:.2f}× raw |"
             )
+        pc = env.get("pointcloud")
+        if pc:
+            lines.append(
+                "| SafflowerPick-v0 step, `obs_mode=\"pointcloud\"` (1024 points every 5 steps, realistic noise), "
+                "the scripted picker's motion replayed | "
+                f"{pc['reuse_policy_steps_per_s']:,.0f} steps/s reusing the static scene "
+                f"({pc['reuse_pre_steps_per_s']:,.0f}/s random actions); {pc['full_policy_steps_per_s']:,.0f}/s "
+                f"with a full render each time: **{pc['reuse_vs_full_policy']:.2f}×** |"
+            )
         for key, val in env.items():
             if key.startswith("reset_") and isinstance(val, dict) and "reset_wall_ms" in val:
                 ms = val["reset_wall_ms"]

@@ -131,6 +131,7 @@ class BankEntry:
     build_s: dict[str, float] = field(default_factory=dict)
     crop: Any = None
     frames: Any = None
+    static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
 

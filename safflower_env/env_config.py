@@ -138,6 +138,11 @@ class EnvConfig:
         pointcloud_points: N, points of the observed cloud in "pointcloud" mode, in [16, 65536].
         pointcloud_every_k: re-render the observed cloud or images every k control steps ("pointcloud" and
             image modes), in [1, 1000].
+        pointcloud_reuse_static: re-sense the observed cloud from the static scene's frames, rendered once per
+            plant, and one depth pass of the moving geoms (the arm) per fixed camera, which hides what it
+            covers: the same clean cloud as a full three-pass render, bit for bit, at a fraction of the cost.
+            Depth noise is then drawn on the whole plant frame (no flying pixels along the arm's outline).
+            Cameras that move, moving plant parts (wind) or moving lights always get the full render.
         image_width, image_height: pixels of the image observations ("rgb", "depth", "rgbd"), in
             [16, 1024]; each sensor camera keeps its vertical field of view.
         terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the
@@ -187,6 +192,7 @@ class EnvConfig:
     bank_seed: int = 0
     pointcloud_points: int = 1024
     pointcloud_every_k: int = 5
+    pointcloud_reuse_static: bool = True
     image_width: int = 128
     image_height: int = 128
     terminate_on_success: bool = True
@@ -253,6 +259,7 @@ class EnvConfig:
         _check_range("image_width", self.image_width, 16, 1024, integer=True)
         _check_range("image_height", self.image_height, 16, 1024, integer=True)
         _check_bool("terminate_on_success", self.terminate_on_success)
+        _check_bool("pointcloud_reuse_static", self.pointcloud_reuse_static)
         _check_range("control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
         _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)
         _check_range("max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)

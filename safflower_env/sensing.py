@@ -82,7 +82,9 @@ class EnvSensors:
 
         With `reuse`, the bank entry's rest frames (`rest_frames`) are used: at reset the plant is at rest
         and the arm near home, so only the depth noise (drawn anew from `rng`) and the back-projection run.
-        Without it, the current state is rendered (point-cloud observations during an episode).
+        Without it, the current state is sensed (point-cloud observations during an episode): with
+        `pointcloud_reuse_static`, from the static scene's frames (`static_frames`) and one depth pass of
+        the moving geoms per fixed camera; else (or for a moving camera) by a full render.
         """
         from safflower_env.sensors import frames_to_cloud, render_frames
         from safflower_env.sensors.capture import plant_crop_box
@@ -91,17 +93,43 @@ class EnvSensors:
         t = time.perf_counter()
         if entry.crop is None:
             entry.crop = plant_crop_box(entry.scene, TARGET_PLANT)
+        occluders = None
         if reuse:
             frames = self.rest_frames(entry)
+        elif self.config.pointcloud_reuse_static and self.static_frames(entry) is not None:
+            from safflower_env.sensors.camera import render_moving_frames
+
+            static, still = entry.static_frames
+            frames, occluders = render_moving_frames(entry.scene, still, self.cache(), entry.data, static)
         else:
             frames = render_frames(entry.scene, None, self.cache(), data=entry.data)
         t1 = time.perf_counter()
         noise = noise_config(self.config.noise)
-        cloud = frames_to_cloud(frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng)
+        cloud = frames_to_cloud(
+            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng, occluders=occluders
+        )
         if timing is not None:
             timing["render"] = t1 - t
             timing["cloud"] = time.perf_counter() - t1
         return cloud
+
+    def static_frames(self, entry: BankEntry) -> Any:
+        """`entry.static_frames`: (which sensor cameras are static, their frames of the scene without its
+        moving geoms), rendered once per entry (`safflower_env.sensors.camera.static_sensing`); None when
+        no camera qualifies (moving plant parts or lights, only moving cameras)."""
+        if entry.static_frames is None:
+            from safflower_env.sensors import render_frames
+            from safflower_env.sensors.camera import moving_geoms, static_sensing
+
+            static = static_sensing(entry.scene)
+            if static is None or not static.any():
+                entry.static_frames = False
+            else:
+                rest = self._rest_data(entry)
+                hide = moving_geoms(entry.model)
+                frames = render_frames(entry.scene, None, self.cache(), data=rest, hide=hide)
+                entry.static_frames = (static, frames)
+        return entry.static_frames or None
 
     def cache(self) -> Any:
         """The sensor renderers: at most `SENSOR_RENDERERS` (~20 MiB each), least recently used closed
@@ -122,14 +150,19 @@ class EnvSensors:
         if entry.frames is None:
             from safflower_env.sensors import render_frames
 
-            rest = mujoco.MjData(entry.model)
-            if entry.key_id >= 0:
-                mujoco.mj_resetDataKeyframe(entry.model, rest, entry.key_id)
-            mujoco.mj_forward(entry.model, rest)
-            entry.frames = render_frames(entry.scene, None, self.cache(), data=rest)
+            entry.frames = render_frames(entry.scene, None, self.cache(), data=self._rest_data(entry))
             if not self.keep_renderers:
                 self.renderers.close()
         return entry.frames
+
+    @staticmethod
+    def _rest_data(entry: BankEntry) -> mujoco.MjData:
+        """A fresh `MjData` of `entry` at its home keyframe, kinematics current."""
+        rest = mujoco.MjData(entry.model)
+        if entry.key_id >= 0:
+            mujoco.mj_resetDataKeyframe(entry.model, rest, entry.key_id)
+        mujoco.mj_forward(entry.model, rest)
+        return rest
 
     def observe_cloud(self, entry: BankEntry, rng: np.random.Generator, reuse: bool = False) -> np.ndarray:
         """The fixed-size (N, 6) float32 observed cloud, drawn from the sensed cloud with `rng`."""

@@ -57,6 +57,7 @@ def test_config_defaults_are_valid_and_frozen():
         ({"control_hz": -1.0}, "control_hz"),
         ({"max_ee_step_m": 0.5}, "(0.0, 0.05]"),
         ({"terminate_on_success": "yes"}, "terminate_on_success"),
+        ({"pointcloud_reuse_static": 1}, "pointcloud_reuse_static"),
     ],
 )
 def test_bad_config_values_raise_value_error_naming_valid_values(kwargs, needle):
@@ -469,6 +470,43 @@ def test_pointcloud_mode_checkers_only_warn_about_the_cloud_shape():
     np.testing.assert_array_equal(obs2["pointcloud"], cloud)
     assert not np.array_equal(obs3["pointcloud"], cloud)
     env.close()
+
+
+def test_pointcloud_reuse_of_the_static_scene_equals_a_full_render_while_the_arm_occludes():
+    """The static scene's frames plus a depth pass of the moving geoms give the full render's clean cloud,
+    bit for bit, on a fixed camera (hidden points dropped) and on the wrist camera (rendered in full)."""
+    from agents.scripted import ScriptedPicker
+    from safflower_env.sensors import frames_to_cloud, render_frames
+    from safflower_env.sensors.camera import static_sensing
+
+    env = make(obs_mode="pointcloud", noise="off", cameras="single_wrist")
+    u = env.unwrapped
+    picker = ScriptedPicker.from_env(env)
+    obs, info = env.reset(seed=0)
+    picker.reset(obs, info)
+    entry = u._entry
+    assert static_sensing(entry.scene).tolist() == [True, False]  # sensor0 fixed, the wrist camera moves
+    at_rest = len(u.sensors.sense(entry, np.random.default_rng(0), reuse=True).points)
+    counts = []
+    for k in range(40):
+        obs, _, term, trunc, _ = env.step(picker(obs))
+        if k % 4 == 3:
+            fast = u.sensors.sense(entry, np.random.default_rng(0))
+            frames = render_frames(entry.scene, None, u.sensors.cache(), data=entry.data)
+            full = frames_to_cloud(frames, crop_box=entry.crop)
+            np.testing.assert_array_equal(fast.points, full.points)
+            np.testing.assert_array_equal(fast.labels, full.labels)
+            np.testing.assert_array_equal(fast.camera_index, full.camera_index)
+            counts.append(int((full.camera_index == 0).sum()))
+        if term or trunc:
+            break
+    rest0 = int((u.sensors.sense(entry, np.random.default_rng(0), reuse=True).camera_index == 0).sum())
+    assert at_rest > 0 and min(counts) < rest0  # the arm did hide part of the plant from sensor0
+    env.close()
+    windy = make(obs_mode="pointcloud", wind=True)
+    windy.reset(seed=0)
+    assert static_sensing(windy.unwrapped._entry.scene) is None  # swaying heads: always the full render
+    windy.close()
 
 
 @pytest.mark.parametrize("obs_mode", ["rgb", "depth", "rgbd"])

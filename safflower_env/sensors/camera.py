@@ -8,13 +8,14 @@ the optical axis) and geom segmentation, mapped to organ class and head instance
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import logging
 import math
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -269,6 +270,7 @@ def render_frames(
     renderer_cache: RendererCache | None = None,
     *,
     data: mujoco.MjData | None = None,
+    hide: np.ndarray | None = None,
 ) -> list[Frame]:
     """Render every sensor camera of `scene` into a labelled `Frame`.
 
@@ -280,6 +282,7 @@ def render_frames(
         renderer_cache: renderers to reuse; without one a temporary renderer is created and closed (slow).
         data: state to render (default `scene.data`); kinematics must be current (after `mj_step` or
             `mj_forward` / `mj_kinematics` + `mj_camlight`).
+        hide: optional (ngeom,) bool, geoms left out of every pass (e.g. `moving_geoms`: the static scene).
 
     Returns:
         One `Frame` per camera, in `rig.all_cameras` order.
@@ -297,44 +300,134 @@ def render_frames(
         )
     own_cache = renderer_cache is None
     cache = RendererCache() if own_cache else renderer_cache
-    model = scene.model
-    organ_lut = np.append(scene.geom_organ, BACKGROUND).astype(np.int8)
-    head_lut = np.append(scene.geom_head, NO_INSTANCE).astype(np.int32)
-    plant_lut = np.append(scene.geom_plant, -1).astype(np.int16)
-    option = _sensor_option()
-    frames = []
     try:
-        for name, cfg in zip(scene.sensor_cameras, cams):
-            cid = scene.id("camera", name)
-            r = cache.get(model, cfg.width, cfg.height)
-            r.update_scene(data, camera=cid, scene_option=option)
-            rgb = r.render()
-            r.enable_depth_rendering()
-            depth = r.render()
-            r.disable_depth_rendering()
-            r.enable_segmentation_rendering()
-            seg = r.render()
-            r.disable_segmentation_rendering()
-            geom = np.where(seg[..., 1] == _OBJ_GEOM, seg[..., 0], -1)
-            depth = np.where((depth >= cfg.min_range_m) & (depth <= cfg.max_range_m), depth, 0.0).astype(
-                np.float32
-            )
-            frames.append(
-                Frame(
-                    rgb=rgb,
-                    depth=depth,
-                    label=organ_lut[geom],
-                    instance=head_lut[geom],
-                    plant=plant_lut[geom],
-                    K=camera_intrinsics(model, cid, cfg.width, cfg.height),
-                    cam_to_world=camera_pose(data, cid),
-                    camera=name,
-                )
-            )
+        with _hidden(scene.model, hide):
+            return [_render_frame(scene, cache, data, name, cfg) for name, cfg in zip(scene.sensor_cameras, cams)]
     finally:
         if own_cache:
             cache.close()
-    return frames
+
+
+def _render_frame(scene: Scene, cache: RendererCache, data: mujoco.MjData, name: str, cfg: Any) -> Frame:
+    """The three passes of one sensor camera (`cfg`: its `CameraConfig`) as a labelled `Frame`."""
+    model = scene.model
+    cid = scene.id("camera", name)
+    r = cache.get(model, cfg.width, cfg.height)
+    r.update_scene(data, camera=cid, scene_option=_sensor_option())
+    rgb = r.render()
+    r.enable_depth_rendering()
+    depth = r.render()
+    r.disable_depth_rendering()
+    r.enable_segmentation_rendering()
+    seg = r.render()
+    r.disable_segmentation_rendering()
+    geom = np.where(seg[..., 1] == _OBJ_GEOM, seg[..., 0], -1)
+    depth = np.where((depth >= cfg.min_range_m) & (depth <= cfg.max_range_m), depth, 0.0).astype(np.float32)
+    luts = _label_luts(scene)
+    return Frame(
+        rgb=rgb,
+        depth=depth,
+        label=luts[0][geom],
+        instance=luts[1][geom],
+        plant=luts[2][geom],
+        K=camera_intrinsics(model, cid, cfg.width, cfg.height),
+        cam_to_world=camera_pose(data, cid),
+        camera=name,
+    )
+
+
+def _label_luts(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Geom id (-1 = none, the last entry) -> organ class, head instance and plant index lookup tables."""
+    return (
+        np.append(scene.geom_organ, BACKGROUND).astype(np.int8),
+        np.append(scene.geom_head, NO_INSTANCE).astype(np.int32),
+        np.append(scene.geom_plant, -1).astype(np.int16),
+    )
+
+
+_HIDDEN_GROUP = 5
+"""A geom group no sensor pass shows (`_sensor_option` shows groups 0-2)."""
+
+
+@contextlib.contextmanager
+def _hidden(model: mujoco.MjModel, hide: np.ndarray | None) -> Iterator[None]:
+    """Geoms of the (ngeom,) bool mask `hide` moved to a group the sensor passes skip, restored after."""
+    if hide is None or not np.any(hide):
+        yield
+        return
+    saved = model.geom_group.copy()
+    model.geom_group[np.asarray(hide, dtype=bool)] = _HIDDEN_GROUP
+    try:
+        yield
+    finally:
+        model.geom_group[:] = saved
+
+
+def moving_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """(ngeom,) bool: geoms on bodies that can move (not welded to the world: the arm, detachable tufts)."""
+    return model.body_weldid[model.geom_bodyid] != 0
+
+
+def static_sensing(scene: Scene) -> np.ndarray | None:
+    """Which sensor cameras see a scene whose image changes only where moving geoms cover it.
+
+    That holds for a camera fixed in the world (`mjCAMLIGHT_FIXED` on a world-welded body) when no plant geom
+    moves and every light is fixed in the world (sensor passes have no shadows or reflections). Such a
+    camera's frame is the frame of the static scene (`render_frames(..., hide=moving_geoms(model))`) minus
+    the pixels where a moving geom is nearer (`occluder_depths`), bit for bit (a test compares).
+
+    Returns:
+        (n_cameras,) bool in `scene.sensor_cameras` order, or None when a plant geom or a light moves.
+    """
+    model = scene.model
+    moving = moving_geoms(model)
+    if np.any(moving & (np.asarray(scene.geom_organ) != BACKGROUND)):
+        return None
+    fixed = int(mujoco.mjtCamLight.mjCAMLIGHT_FIXED)
+    lights_fixed = (model.light_mode == fixed) & (model.body_weldid[model.light_bodyid] == 0)
+    if not np.all(lights_fixed | ~model.light_active.astype(bool)):
+        return None
+    cams = np.array([scene.id("camera", n) for n in scene.sensor_cameras], dtype=np.int64)
+    return (model.cam_mode[cams] == fixed) & (model.body_weldid[model.cam_bodyid[cams]] == 0)
+
+
+def render_moving_frames(
+    scene: Scene,
+    static_frames: list[Frame],
+    renderer_cache: RendererCache,
+    data: mujoco.MjData,
+    static: np.ndarray,
+) -> tuple[list[Frame], list[np.ndarray | None]]:
+    """The sensor frames of the current state, reusing the static scene's frames where nothing else changes.
+
+    A camera with `static[i]` gets `static_frames[i]` and one depth pass of the moving geoms alone (the
+    occluder depth, metres along the optical axis, large where none is hit; `frames_to_cloud` drops the
+    pixels it covers); any other camera (a wrist camera) is rendered in full, with occluder None.
+
+    Args:
+        scene: the scene; `static_frames`: `render_frames(scene, ..., hide=moving_geoms(scene.model))`.
+        renderer_cache: the sensor renderers; `data`: the state (kinematics current).
+        static: `static_sensing(scene)`.
+    """
+    model = scene.model
+    moving = moving_geoms(model)
+    frames: list[Frame] = []
+    occluders: list[np.ndarray | None] = []
+    option = _sensor_option()
+    for i, (name, cfg) in enumerate(zip(scene.sensor_cameras, scene.config.rig.all_cameras)):
+        if not static[i]:
+            frames.append(_render_frame(scene, renderer_cache, data, name, cfg))
+            occluders.append(None)
+            continue
+        r = renderer_cache.get(model, cfg.width, cfg.height)
+        with _hidden(model, ~moving):
+            r.update_scene(data, camera=scene.id("camera", name), scene_option=option)
+        r.enable_depth_rendering()
+        depth = r.render()
+        r.disable_depth_rendering()
+        frames.append(static_frames[i])
+        occluders.append(depth)
+    return frames, occluders
 
 
 def render_images(

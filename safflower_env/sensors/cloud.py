@@ -100,6 +100,7 @@ def frames_to_cloud(
     rng: np.random.Generator | None = None,
     *,
     plants: Sequence[int] | None = None,
+    occluders: Sequence[np.ndarray | None] | None = None,
 ) -> LabelledCloud:
     """Fuse frames into one labelled plant-only cloud.
 
@@ -110,12 +111,17 @@ def frames_to_cloud(
             back-projection (see the module docstring for what happens to labels).
         rng: generator for the noise (required when the noise model is not off).
         plants: keep only these plant indices (default all plants; `[0]` keeps the target plant).
+        occluders: per frame None or an (H, W) depth, metres, of geoms not in the frame (the moving ones,
+            `safflower_env.sensors.camera.render_moving_frames`): pixels whose clean depth is not nearer are
+            hidden behind them and dropped (after the noise is drawn on the whole frame).
 
     Returns:
         `LabelledCloud` with points from all frames in frame order; background pixels are never included.
     """
     if noise is not None:
         from safflower_env.sensors.noise import apply_depth_noise, clean_depth_terms
+    if occluders is not None and len(occluders) != len(frames):
+        raise ValueError(f"frames_to_cloud: {len(occluders)} occluders for {len(frames)} frames")
     lo_hi = _crop_bounds(crop_box) if crop_box is not None else None
     plant_key = None if plants is None else tuple(int(p) for p in plants)
     parts: list[tuple[np.ndarray, ...]] = []
@@ -130,6 +136,9 @@ def frames_to_cloud(
             depth = apply_depth_noise(depth, f.fx, noise, rng, terms=terms, **intrinsics)
         # plant pixels (row-major flat indices) once per frame; then those with a depth, in the same order
         pixels = f.derived(("plant_pixels", plant_key), functools.partial(_plant_pixels, f, plants))
+        if occluders is not None and occluders[ci] is not None:
+            front = f.depth.reshape(-1)[pixels] < np.asarray(occluders[ci]).reshape(-1)[pixels]
+            pixels = pixels[front]
         keep = pixels[depth.reshape(-1)[pixels] > 0]
         xyz = _backproject_pixels(depth, f.K, f.cam_to_world, *np.divmod(keep, depth.shape[1]))
         rgb = f.rgb.reshape(-1, 3)[keep].astype(np.float32) / 255.0
