@@ -408,11 +408,12 @@ def benches() -> str | None:
         pc = env.get("pointcloud")
         if pc:
             lines.append(
-                "| SafflowerPick-v0 step, `obs_mode=\"pointcloud\"` (1024 points every 5 steps, realistic noise), "
-                "the scripted picker's motion replayed | "
+                "| SafflowerPick-v0 step, `obs_mode=\"pointcloud\"` (1024 points every 5 steps, realistic "
+                "noise), the scripted picker's motion replayed | "
                 f"{pc['reuse_policy_steps_per_s']:,.0f} steps/s reusing the static scene "
-                f"({pc['reuse_pre_steps_per_s']:,.0f}/s random actions); {pc['full_policy_steps_per_s']:,.0f}/s "
-                f"with a full render each time: **{pc['reuse_vs_full_policy']:.2f}×** |"
+                f"({pc['reuse_pre_steps_per_s']:,.0f}/s random actions); "
+                f"{pc['full_policy_steps_per_s']:,.0f}/s with a full render each time: "
+                f"**{pc['reuse_vs_full_policy']:.2f}×** |"
             )
         for key, val in env.items():
             if key.startswith("reset_") and isinstance(val, dict) and "reset_wall_ms" in val:

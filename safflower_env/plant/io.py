@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,13 +33,6 @@ from safflower_env.plant.types import Collider, Head, Plant
 
 PathLike = str | os.PathLike
 
-_PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}  # fmt: skip
-_NP_TO_PLY = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint",
-              "f4": "float", "f8": "double"}  # fmt: skip
 _COLOR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 _LABEL_NAMES = ("label", "class", "scalar_label", "semantic", "scalar_class")
 _INSTANCE_NAMES = ("instance", "scalar_instance", "instance_id")
@@ -91,183 +83,67 @@ class LoadedMesh:
     path: Path
 
 
-# ------------------------------------------------------------------------------------------- PLY (own)
+# ------------------------------------------------------------------------------------------- PLY (plyfile)
 
 
 def _write_ply(path: Path, vertex: dict[str, np.ndarray], faces: np.ndarray | None = None,
                face_props: dict[str, np.ndarray] | None = None) -> None:  # fmt: skip
-    """Binary little-endian PLY with the given vertex properties (name -> (N,) array) and triangle faces."""
-    n = len(next(iter(vertex.values())))
-    vdtype = np.dtype([(k, v.dtype.newbyteorder("<")) for k, v in vertex.items()])
-    lines = [
-        "ply",
-        "format binary_little_endian 1.0",
-        "comment SafflowerPick plant export",
-        f"element vertex {n}",
-    ]
-    lines += [f"property {_ply_type(v)} {k}" for k, v in vertex.items()]
-    varr = np.empty(n, vdtype)
-    for k, v in vertex.items():
-        varr[k] = v
-    body = [varr.tobytes()]
+    """Binary little-endian PLY (`plyfile`) with the given vertex properties (name -> (N,) array) and
+    triangle faces (`vertex_indices`, uchar count and int indices) with per-face properties."""
+    from plyfile import PlyData, PlyElement
+
+    def table(n: int, columns: dict[str, np.ndarray], first: list[tuple] = ()) -> np.ndarray:
+        arr = np.empty(n, [*first, *((k, v.dtype.newbyteorder("<")) for k, v in columns.items())])
+        for k, v in columns.items():
+            arr[k] = v
+        return arr
+
+    elements = [PlyElement.describe(table(len(next(iter(vertex.values()))), vertex), "vertex")]
     if faces is not None:
-        face_props = face_props or {}
-        lines += [f"element face {len(faces)}", "property list uchar int vertex_indices"]
-        lines += [f"property {_ply_type(v)} {k}" for k, v in face_props.items()]
-        fdtype = np.dtype([("n", "u1"), ("idx", "<i4", (3,))] + [(k, v.dtype.newbyteorder("<"))
-                                                                for k, v in face_props.items()])  # fmt: skip
-        farr = np.empty(len(faces), fdtype)
-        farr["n"] = 3
-        farr["idx"] = faces
-        for k, v in face_props.items():
-            farr[k] = v
-        body.append(farr.tobytes())
-    lines.append("end_header")
-    with open(path, "wb") as fh:
-        fh.write(("\n".join(lines) + "\n").encode("ascii"))
-        for b in body:
-            fh.write(b)
-
-
-def _ply_type(a: np.ndarray) -> str:
-    key = a.dtype.str[1:]
-    if key not in _NP_TO_PLY:
-        raise ValueError(f"dtype {a.dtype} cannot be written to PLY")
-    return _NP_TO_PLY[key]
+        farr = table(len(faces), face_props or {}, [("vertex_indices", "<i4", (3,))])
+        farr["vertex_indices"] = faces
+        lists = {"len_types": {"vertex_indices": "u1"}, "val_types": {"vertex_indices": "i4"}}
+        elements.append(PlyElement.describe(farr, "face", **lists))
+    PlyData(elements, byte_order="<", comments=["SafflowerPick plant export"]).write(str(path))
 
 
 def _read_ply(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Parse a PLY file into {element: {property: array}}; list properties come back as (N, k) if uniform.
+    """Parse a PLY file (`plyfile`: ascii or binary) into {element: {property: array}}; list properties
+    come back as (N, k) arrays when every row holds k values, else as object arrays of rows.
 
     Raises ValueError naming the file for anything malformed (bad magic, header, truncated body).
     """
-    data = path.read_bytes()
-    if not data.startswith(b"ply"):
+    from plyfile import PlyData, PlyListProperty
+
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    if not head.startswith(b"ply"):
         raise ValueError(f"{path}: not a PLY file (it does not start with 'ply')")
-    m = re.search(rb"end_header\r?\n", data)
-    if m is None:
+    if b"end_header" not in head:
         raise ValueError(f"{path}: corrupt PLY header (no 'end_header' line)")
-    header = data[: m.start()].decode("ascii", errors="replace").splitlines()
-    body = data[m.end() :]
-    fmt = None
-    elements: list[tuple[str, int, list[tuple]]] = []
-    for line in header[1:]:
-        tok = line.split()
-        if not tok or tok[0] in ("comment", "obj_info"):
-            continue
-        if tok[0] == "format" and len(tok) >= 2:
-            fmt = tok[1]
-        elif tok[0] == "element" and len(tok) == 3 and tok[2].isdigit():
-            elements.append((tok[1], int(tok[2]), []))
-        elif tok[0] == "property" and elements:
-            if len(tok) == 5 and tok[1] == "list" and tok[2] in _PLY_TYPES and tok[3] in _PLY_TYPES:
-                elements[-1][2].append(("list", tok[4], _PLY_TYPES[tok[2]], _PLY_TYPES[tok[3]]))
-            elif len(tok) == 3 and tok[1] in _PLY_TYPES:
-                elements[-1][2].append(("scalar", tok[2], _PLY_TYPES[tok[1]]))
-            else:
-                raise ValueError(f"{path}: corrupt PLY header line {line!r}")
-        else:
-            raise ValueError(f"{path}: corrupt PLY header line {line!r}")
-    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise ValueError(f"{path}: unsupported or missing PLY format {fmt!r}")
-    out: dict[str, dict[str, np.ndarray]] = {}
-    if fmt == "ascii":
-        tokens = body.split()
-        pos = 0
-        for name, count, props in elements:
-            cols: dict[str, list] = {}
-            if all(p[0] == "scalar" for p in props):
-                k = len(props)
-                chunk = tokens[pos : pos + count * k]
-                if len(chunk) < count * k:
-                    raise ValueError(f"{path}: PLY ends early in element '{name}' (expected {count} rows)")
-                try:
-                    arr = np.array(chunk, dtype=np.float64).reshape(count, k)
-                except ValueError:
-                    raise ValueError(f"{path}: non-numeric value in PLY element '{name}'") from None
-                pos += count * k
-                out[name] = {p[1]: arr[:, i].astype(p[2]) for i, p in enumerate(props)}
-                continue
-            rows = {p[1]: [] for p in props}
-            try:
-                for _ in range(count):
-                    for p in props:
-                        if p[0] == "list":
-                            n = int(tokens[pos])
-                            rows[p[1]].append([float(t) for t in tokens[pos + 1 : pos + 1 + n]])
-                            if len(rows[p[1]][-1]) < n:
-                                raise IndexError
-                            pos += 1 + n
-                        else:
-                            rows[p[1]].append(float(tokens[pos]))
-                            pos += 1
-            except (IndexError, ValueError):
-                raise ValueError(f"{path}: PLY ends early or holds bad values in element '{name}'") from None
-            for p in props:
-                cols[p[1]] = rows[p[1]]
-            out[name] = {p[1]: _list_to_array(cols[p[1]], p) for p in props}
-        return out
-    endian = "<" if fmt == "binary_little_endian" else ">"
-    pos = 0
-    for name, count, props in elements:
-        lists = [p for p in props if p[0] == "list"]
-        if not lists:
-            dt = np.dtype([(p[1], endian + p[2]) for p in props])
-            need = dt.itemsize * count
-            if len(body) - pos < need:
-                raise ValueError(f"{path}: PLY ends early in element '{name}' (expected {count} rows)")
-            arr = np.frombuffer(body, dt, count, pos)
-            pos += need
-            out[name] = {p[1]: arr[p[1]].astype(p[2]) for p in props}
-            continue
-        # fast path: every list has the count of the first row (triangles)
-        fields, ok = [], True
-        off = pos
-        for p in props:
-            if p[0] == "list":
-                if len(body) < off + np.dtype(p[2]).itemsize:
-                    ok = False
-                    break
-                k = int(np.frombuffer(body, endian + p[2], 1, off)[0])
-                fields.append((p[1] + "__n", endian + p[2]))
-                fields.append((p[1], endian + p[3], (k,)))
-                off += np.dtype(p[2]).itemsize + k * np.dtype(p[3]).itemsize
-            else:
-                fields.append((p[1], endian + p[2]))
-                off += np.dtype(p[2]).itemsize
-        if ok and count > 0:
-            dt = np.dtype(fields)
-            if len(body) - pos >= dt.itemsize * count:
-                arr = np.frombuffer(body, dt, count, pos)
-                if all(np.all(arr[p[1] + "__n"] == arr[p[1]].shape[1]) for p in lists):
-                    pos += dt.itemsize * count
-                    out[name] = {p[1]: arr[p[1]].astype(p[3] if p[0] == "list" else p[2]) for p in props}
-                    continue
-        rows = {p[1]: [] for p in props}
+    try:
+        # faces are nearly always triangles: read them at numpy speed, and row by row when they are not
         try:
-            for _ in range(count):
-                for p in props:
-                    if p[0] == "list":
-                        n = int(np.frombuffer(body, endian + p[2], 1, pos)[0])
-                        pos += np.dtype(p[2]).itemsize
-                        rows[p[1]].append(np.frombuffer(body, endian + p[3], n, pos).tolist())
-                        pos += n * np.dtype(p[3]).itemsize
-                    else:
-                        rows[p[1]].append(np.frombuffer(body, endian + p[2], 1, pos)[0])
-                        pos += np.dtype(p[2]).itemsize
-        except ValueError:
-            raise ValueError(f"{path}: PLY ends early in element '{name}' (expected {count} rows)") from None
-        out[name] = {p[1]: _list_to_array(rows[p[1]], p) for p in props}
+            ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
+        except Exception:
+            ply = PlyData.read(str(path))
+    except Exception as exc:  # plyfile raises its parse errors, ValueError and struct/EOF errors
+        what = "PLY ends early" if "end-of-file" in str(exc) else "corrupt or unsupported PLY file"
+        raise ValueError(f"{path}: {what} ({type(exc).__name__}: {exc})") from None
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for el in ply.elements:
+        cols = {}
+        for prop in el.properties:
+            col = el.data[prop.name]
+            if isinstance(prop, PlyListProperty) and col.dtype == object:
+                lens = {len(v) for v in col}
+                if len(lens) <= 1:
+                    col = np.asarray(list(col), dtype=prop.val_dtype).reshape(len(col), -1)
+            if col.dtype != object and not col.dtype.isnative:
+                col = col.astype(col.dtype.newbyteorder("="))  # native byte order, as numpy computes in
+            cols[prop.name] = np.asarray(col)
+        out[el.name] = cols
     return out
-
-
-def _list_to_array(values: list, prop: tuple) -> np.ndarray:
-    if prop[0] == "scalar":
-        return np.asarray(values, dtype=prop[2])
-    lens = {len(v) for v in values}
-    if len(lens) <= 1:
-        return np.asarray(values, dtype=prop[3]).reshape(len(values), -1)
-    return np.array([np.asarray(v, dtype=prop[3]) for v in values], dtype=object)
 
 
 def _triangulate(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

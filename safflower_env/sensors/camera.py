@@ -302,7 +302,7 @@ def render_frames(
     cache = RendererCache() if own_cache else renderer_cache
     try:
         with _hidden(scene.model, hide):
-            return [_render_frame(scene, cache, data, name, cfg) for name, cfg in zip(scene.sensor_cameras, cams)]
+            return [_render_frame(scene, cache, data, n, c) for n, c in zip(scene.sensor_cameras, cams)]
     finally:
         if own_cache:
             cache.close()
