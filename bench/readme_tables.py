@@ -408,7 +408,7 @@ def benches() -> str | None:
         pc = env.get("pointcloud")
         if pc:
             lines.append(
-                "| SafflowerPick-v0 step, `obs_mode=\"pointcloud\"` (1024 points every 5 steps, realistic "
+                '| SafflowerPick-v0 step, `obs_mode="pointcloud"` (1024 points every 5 steps, realistic '
                 "noise), the scripted picker's motion replayed | "
                 f"{pc['reuse_policy_steps_per_s']:,.0f} steps/s reusing the static scene "
                 f"({pc['reuse_pre_steps_per_s']:,.0f}/s random actions); "
