@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from perception.labels import NUM_CLASSES
+from perception.labels import CLASS_NAMES, parse_classes
 
 NORM_SCALE_M = 0.5
 """Metres per normalised coordinate unit."""
@@ -375,16 +375,18 @@ CLOUD_SUFFIXES = (".npz", ".ply", ".txt")
 property `label`, read with Open3D) or text (`x y z r g b label` rows, rgb 0..1 or 0..255)."""
 
 
-def load_labelled_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read one labelled cloud file (checked by `perception.validate`: readable, metric, finite, class-id
-    labels): a dataset `.npz`, a labelled `.ply` or a `.txt` (see `CLOUD_SUFFIXES`).
+def load_labelled_cloud(
+    path: str | Path, classes: tuple[str, ...] = CLASS_NAMES
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read one labelled cloud file (checked by `perception.validate`: readable, metric, finite, labels ids
+    of the class map `classes`): a dataset `.npz`, a labelled `.ply` or a `.txt` (see `CLOUD_SUFFIXES`).
 
     Returns:
         ``(points (M, 6) float32, labels (M,) int64)``.
 
     Raises:
         ValueError: unreadable file, missing keys or columns, wrong shapes, units or labels outside
-            0..NUM_CLASSES-1.
+            0..len(classes)-1.
     """
     from perception.validate import check_labels, check_points, read_npz
 
@@ -399,7 +401,7 @@ def load_labelled_cloud(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise ValueError(f"{path}: dataset file needs 'points' and 'labels' arrays; {DATASET_HINT}")
         points, labels = data["points"], data["labels"]
     points = check_points(points, f"{path}: points").astype(np.float32, copy=False)
-    return points, check_labels(labels, len(points), f"{path}: labels")
+    return points, check_labels(labels, len(points), f"{path}: labels", classes=classes)
 
 
 def _rgb01(rgb: np.ndarray) -> np.ndarray:
@@ -488,6 +490,7 @@ class CloudDataset:
         augment: augmentation for training (None: none).
         sampling: ``"fps"`` (as ``perception.preprocess`` by default) or ``"random"`` (as the paper).
         clean: apply the outlier removal first.
+        classes: the class map of the files' labels (names of ids 0..K-1; default this project's four).
     """
 
     def __init__(
@@ -498,6 +501,7 @@ class CloudDataset:
         augment: AugmentConfig | None = None,
         sampling: Sampling = "fps",
         clean: bool = True,
+        classes: tuple[str, ...] = CLASS_NAMES,
     ) -> None:
         if num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {num_points}")
@@ -509,6 +513,7 @@ class CloudDataset:
         self.augment = augment
         self.sampling: Sampling = sampling
         self.clean = clean
+        self.classes = parse_classes(classes)
         folder = self.root / split
         self.files = sorted(f for f in folder.glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
         if not self.files:
@@ -523,7 +528,7 @@ class CloudDataset:
 
     def cloud(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Cloud ``i`` after outlier removal: ``(points (K, 6) float32 metres, labels (K,) int64)``."""
-        points, labels = load_labelled_cloud(self.files[i])
+        points, labels = load_labelled_cloud(self.files[i], self.classes)
         if not self.clean:
             return points, labels
         if i not in self._kept:
@@ -575,10 +580,11 @@ class CloudDataset:
             yield torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys))
 
     def label_counts(self) -> np.ndarray:
-        """(NUM_CLASSES,) int64 point counts per class over all clouds of the split."""
-        counts = np.zeros(NUM_CLASSES, dtype=np.int64)
+        """(K,) int64 point counts per class of the class map over all clouds of the split."""
+        k = len(self.classes)
+        counts = np.zeros(k, dtype=np.int64)
         for f in self.files:
-            counts += np.bincount(load_labelled_cloud(f)[1], minlength=NUM_CLASSES)
+            counts += np.bincount(load_labelled_cloud(f, self.classes)[1], minlength=k)
         return counts
 
 

@@ -51,8 +51,10 @@ def evaluate_model(
     seed: int = 0,
     batch_size: int = 8,
     keep_predictions: bool = False,
+    class_names: tuple[str, ...] = CLASS_NAMES,
 ) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
-    """Segment every cloud of ``dataset`` (deterministic sampling) and score it.
+    """Segment every cloud of ``dataset`` (deterministic sampling) and score it; ``class_names``: the
+    model's class map (one name per output).
 
     Returns:
         ``(metrics, predictions)``: :func:`perception.metrics.summarize` output plus ``"loss"`` (mean
@@ -76,12 +78,14 @@ def evaluate_model(
             if keep_predictions:
                 kept.append((xi, yi, pi))
     model.train(was_training)
-    metrics = summarize(cms)
+    metrics = summarize(cms, class_names)
     metrics["loss"] = float(np.mean(losses))
     return metrics, kept
 
 
-def save_confusion_png(cm: np.ndarray, path: str | Path, title: str = "") -> None:
+def save_confusion_png(
+    cm: np.ndarray, path: str | Path, title: str = "", class_names: tuple[str, ...] = CLASS_NAMES
+) -> None:
     """Row-normalised confusion matrix heat map (rows: true class) with counts."""
     import matplotlib
 
@@ -96,8 +100,8 @@ def save_confusion_png(cm: np.ndarray, path: str | Path, title: str = "") -> Non
         for j in range(len(cm)):
             ax.text(j, i, f"{norm[i, j]:.2f}\n{int(cm[i, j])}", ha="center", va="center", fontsize=8,
                     color="white" if norm[i, j] > 0.5 else "black")  # fmt: skip
-    ax.set_xticks(range(len(cm)), CLASS_NAMES[: len(cm)], rotation=30)
-    ax.set_yticks(range(len(cm)), CLASS_NAMES[: len(cm)])
+    ax.set_xticks(range(len(cm)), class_names[: len(cm)], rotation=30)
+    ax.set_yticks(range(len(cm)), class_names[: len(cm)])
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
     ax.set_title(title)
@@ -108,11 +112,12 @@ def save_confusion_png(cm: np.ndarray, path: str | Path, title: str = "") -> Non
 
 def markdown_table(results: list[dict]) -> str:
     """A table like the paper's Table 3 (percent), plus the per-cloud mIoU and parameter count."""
-    head = ["Model", "Profile", "Accuracy (%)", *(f"IoU {c} (%)" for c in CLASS_NAMES), "mIoU (%)"]
+    names = list(dict.fromkeys(c for r in results for c in r["iou"]))  # every model's classes, in order
+    head = ["Model", "Profile", "Accuracy (%)", *(f"IoU {c} (%)" for c in names), "mIoU (%)"]
     head += ["mIoU per cloud (%)", "Params"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        ious = [("-" if r["iou"][c] is None else f"{100 * r['iou'][c]:.2f}") for c in CLASS_NAMES]
+        ious = [("-" if r["iou"].get(c) is None else f"{100 * r['iou'][c]:.2f}") for c in names]
         row = [r["model"], r["profile"], f"{100 * r['accuracy']:.2f}", *ious, f"{100 * r['miou']:.2f}"]
         row += [f"{100 * r['miou_per_cloud']:.2f}", f"{r['params']:,}"]
         lines.append("| " + " | ".join(row) + " |")
@@ -152,10 +157,13 @@ def run(args: argparse.Namespace) -> int:
         path = resolve_weights(w)
         model, meta = load_checkpoint(path, map_location=device)
         n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
-        dataset = CloudDataset(args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"))
+        classes = tuple(meta.get("classes", CLASS_NAMES))
+        dataset = CloudDataset(
+            args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
+        )
         keep = args.save_predictions is not None
         metrics, preds = evaluate_model(
-            model, dataset, device, args.seed, args.batch_size, keep_predictions=keep
+            model, dataset, device, args.seed, args.batch_size, keep_predictions=keep, class_names=classes
         )
         result = {
             "accuracy": metrics["accuracy"],
@@ -175,8 +183,12 @@ def run(args: argparse.Namespace) -> int:
         }
         results.append(result)
         tag = "" if len(args.weights) == 1 else f"_{meta['name']}_{len(results)}"
-        save_confusion_png(np.array(metrics["confusion"]), out.with_name(f"{out.stem}{tag}_confusion.png"),
-                           title=f"{meta['name']} ({meta['profile']}) on {args.split}")  # fmt: skip
+        save_confusion_png(
+            np.array(metrics["confusion"]),
+            out.with_name(f"{out.stem}{tag}_confusion.png"),
+            title=f"{meta['name']} ({meta['profile']}) on {args.split}",
+            class_names=classes,
+        )
         if keep:
             pdir = Path(args.save_predictions) / (meta["name"] if len(args.weights) > 1 else "")
             pdir.mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,10 @@ It lives in `perception/` (which never imports mujoco or the env registration) a
 
 from __future__ import annotations
 
+import re
+
+import numpy as np
+
 FILAMENT = 0
 FRUIT_BALL = 1
 LEAF = 2
@@ -26,6 +30,31 @@ NO_INSTANCE = -1
 """Instance id of points/faces that belong to no flower head (leaves, stems, background)."""
 BACKGROUND = -1
 """Label of pixels that show no plant (floor, pot, arm, sky)."""
+
+_CLASS_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]*")
+
+
+def parse_classes(text: str | tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """A class map: the names of label ids 0..K-1, from ``"filament,fruit_ball,leaf,stem"`` or a sequence.
+
+    Raises ValueError (one line) unless there are >= 2 distinct names of letters, digits, ``_`` or ``-``.
+    """
+    names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
+    bad = next((n for n in names if not _CLASS_NAME.fullmatch(n)), None)
+    if bad is not None or len(names) < 2 or len(set(names)) != len(names):
+        raise ValueError(
+            f"classes {','.join(names)!r} are invalid: give >= 2 distinct comma-separated names of letters, "
+            f"digits, _ or -, label id 0 first (this project's: {','.join(CLASS_NAMES)})"
+        )
+    return names
+
+
+def to_project_labels(labels: np.ndarray, classes: tuple[str, ...]) -> np.ndarray:
+    """(M,) ids of a model with class map `classes` -> this project's organ ids (`CLASS_NAMES`), matched by
+    name; a class without a counterpart becomes -1 (the picking rule ignores it)."""
+    lut = np.array([CLASS_NAMES.index(c) if c in CLASS_NAMES else -1 for c in classes], dtype=np.int64)
+    return lut[np.asarray(labels, dtype=np.int64)]
+
 
 STAGES: tuple[str, ...] = ("opening", "bloom", "wilting", "decayed")
 """Growth stages of one head, the paper's Figure 12. Stage codes in arrays are indices into this tuple."""

@@ -112,7 +112,8 @@ def perceive(
     Args:
         points: (M, 6) xyz metres + rgb 0..1.
         segmenter: an object with `predict(points (K, 6), rng=...) -> (K,) labels` (a
-            `perception.segment.Segmenter`); None uses `labels` (true labels, for scoring only).
+            `perception.segment.Segmenter`; a model trained with another class map has its classes mapped
+            to the four organs by name, others to -1); None uses `labels` (true labels, for scoring only).
         labels: (M,) true class ids, required when `segmenter` is None (ignored otherwise).
         view_points: (3,) camera centre of a one-camera cloud or (C, 3) centres of ALL cameras of a fused one,
             metres, in the cloud's frame (only the corrected rule uses them).
@@ -157,6 +158,8 @@ def perceive(
         lab = np.asarray(true_labels, dtype=np.int64)[kept]
     else:
         lab = np.asarray(segmenter.predict(dense, rng=rng), dtype=np.int64)  # type: ignore[attr-defined]
+        if hasattr(segmenter, "organ_labels"):  # a model with its own class map: organ ids for the rule
+            lab = segmenter.organ_labels(lab)
     seconds["network"] = time.perf_counter() - t
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)

@@ -18,6 +18,7 @@ from scipy.spatial import cKDTree
 from torch import nn
 
 from perception.data import network_sample, normalize_points, select_channels
+from perception.labels import CLASS_NAMES, to_project_labels
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
 from perception.validate import check_points
 
@@ -86,6 +87,18 @@ class Segmenter:
     @property
     def name(self) -> str:
         return str(self.meta.get("name", type(self.model).__name__))
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        """The model's class map: the name of each output id (this project's four organs unless it was
+        trained with `safflower train --classes`)."""
+        return tuple(self.meta.get("classes", CLASS_NAMES))
+
+    def organ_labels(self, labels: np.ndarray) -> np.ndarray:
+        """(M,) output ids of `predict` -> this project's organ ids (`perception.labels`), matched by class
+        name; a class that is none of the four organs becomes -1 (the picking rule ignores it)."""
+        labels = np.asarray(labels, dtype=np.int64)
+        return labels if self.classes == CLASS_NAMES else to_project_labels(labels, self.classes)
 
     @torch.inference_mode()
     def predict(self, points: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:

@@ -32,6 +32,7 @@ from torch import nn
 
 from perception.data import AUGMENT_PRESETS, CHANNELS, NORM_SCALE_M, CloudDataset, select_channels
 from perception.evaluate import evaluate_model, resolve_device
+from perception.labels import CLASS_NAMES, parse_classes
 from perception.models import (
     MODEL_NAMES,
     PROFILES,
@@ -82,6 +83,9 @@ class TrainConfig:
             or ``"basic"``).
         channels: network input, ``"xyzrgb"`` (in_channels 6) or ``"xyz"`` (3: colour ignored).
         ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).
+        classes: the class map, names of label ids 0..K-1 in the data (default this project's four organs);
+            the model gets K outputs and the checkpoint keeps the names. With ``init``, the classifier rows
+            of classes the init weights know (by name) are copied, the others start fresh.
     """
 
     model: str
@@ -104,8 +108,10 @@ class TrainConfig:
     augment: str = "transfer"
     channels: str = "xyzrgb"
     ablation: dict = field(default_factory=dict)
+    classes: tuple[str, ...] = CLASS_NAMES
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "classes", parse_classes(self.classes))
         if self.model not in MODEL_NAMES:
             raise ValueError(f"TrainConfig.model must be one of {MODEL_NAMES}, got {self.model!r}")
         if self.profile not in PROFILES:
@@ -187,21 +193,32 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     train_set = CloudDataset(
-        cfg.data, "train", cfg.num_points, augment=AUGMENT_PRESETS[cfg.augment], sampling=cfg.sampling
+        cfg.data,
+        "train",
+        cfg.num_points,
+        augment=AUGMENT_PRESETS[cfg.augment],
+        sampling=cfg.sampling,
+        classes=cfg.classes,
     )
-    val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling)
+    val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling, classes=cfg.classes)
     _check_train_size(len(train_set), cfg.data)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         channels = CHANNELS[cfg.channels]
-        model = build_model(cfg.model, profile=cfg.profile, in_channels=channels, **cfg.ablation).to(device)
+        model = build_model(
+            cfg.model, num_classes=len(cfg.classes), profile=cfg.profile, in_channels=channels, **cfg.ablation
+        ).to(device)
         if cfg.init is not None:
             _load_init(model, cfg, device)
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
 
 
 def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None:
-    """Load the `--init` weights into a freshly built model (ValueError when they are another model's)."""
+    """Load the `--init` weights into a freshly built model (ValueError when they are another model's).
+
+    The classifier's rows follow the class names: a class of `cfg.classes` the init weights know takes
+    their row (also in another order); a new class keeps its fresh initialisation.
+    """
     from perception.segment import resolve_weights
 
     path = resolve_weights(cfg.init)
@@ -210,7 +227,19 @@ def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None
         raise ValueError(f"--init: {path} holds a {state['name']} ({state['profile']}), not a {cfg.model}")
     if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
         raise ValueError(f"--init: {path} takes other input channels than --channels {cfg.channels}")
-    model.load_state_dict(state["state_dict"])
+    weights = dict(state["state_dict"])
+    known = tuple(state.get("meta", {}).get("classes", CLASS_NAMES))
+    if known != cfg.classes:
+        own = model.state_dict()
+        for key in (k for k in weights if k.startswith("classifier.")):  # every model's output layer
+            rows = own[key].clone()
+            for j, name in enumerate(cfg.classes):
+                if name in known:
+                    rows[j] = weights[key][known.index(name)]
+            weights[key] = rows
+        shared = [c for c in cfg.classes if c in known]
+        log.info("--init: classifier rows of %s from %s, fresh for the others", shared, path)
+    model.load_state_dict(weights)
 
 
 def _check_train_size(n_train: int, data: str) -> None:
@@ -282,6 +311,8 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             )
         if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
             raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
+        if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
+            raise ValueError(f"--resume: {last} was trained with another class map than --classes")
         model.load_state_dict(state["state_dict"])
         ts = state["train_state"]
         opt.load_state_dict(ts["optimizer"])
@@ -301,6 +332,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         "sampling": cfg.sampling,
         "norm_scale_m": NORM_SCALE_M,
         "channels": cfg.channels,
+        "classes": list(cfg.classes),
         "augment": _augment_settings(cfg),
         "config": _jsonable(cfg),
     }
@@ -341,7 +373,9 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             if _from_rank0(False):
                 break
             continue
-        val, _ = evaluate_model(model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size)
+        val, _ = evaluate_model(
+            model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size, class_names=cfg.classes
+        )
         elapsed = prior_s + time.perf_counter() - t_start
         row = {
             "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
@@ -478,6 +512,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--channels", default="xyzrgb", choices=tuple(CHANNELS), help="network input: xyz+rgb or xyz only"
     )
+    parser.add_argument(
+        "--classes", default=",".join(CLASS_NAMES), metavar="NAMES",
+        help="class map of the data's labels, ids 0..K-1 in order (default: %(default)s); with --init the "
+        "classifier rows of the classes the weights know are kept (matched by name)",
+    )  # fmt: skip
     parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
     parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
     parser.add_argument("--caa-layers", default=None, help="ablation: SA layers with CAA")
@@ -545,7 +584,7 @@ def run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
         seed=args.seed, device=args.device, resume=args.resume, init=args.init, max_minutes=args.max_minutes,
         sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads,
-        augment=args.augment, channels=args.channels, ablation=ablation,
+        augment=args.augment, channels=args.channels, ablation=ablation, classes=parse_classes(args.classes),
     )  # fmt: skip
     if args.resume and args.force:
         raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.labels import CLASS_NAMES, NUM_CLASSES
+from perception.labels import CLASS_NAMES
 
 MAX_EXTENT_M = 20.0
 """Largest accepted extent of a cloud or mesh, metres (a plant spans ~0.05-3 m)."""
@@ -74,8 +74,14 @@ def check_points(points: np.ndarray, source: str = "points", widths: tuple[int, 
     return arr
 
 
-def check_labels(labels: np.ndarray, n: int, source: str = "labels", class_ids: bool = True) -> np.ndarray:
-    """Validate (n,) integer labels; with ``class_ids`` they must be 0..NUM_CLASSES-1.
+def check_labels(
+    labels: np.ndarray,
+    n: int,
+    source: str = "labels",
+    class_ids: bool = True,
+    classes: tuple[str, ...] = CLASS_NAMES,
+) -> np.ndarray:
+    """Validate (n,) integer labels; with ``class_ids`` they must be ids 0..K-1 of the class map `classes`.
 
     Returns:
         the labels as int64.
@@ -85,9 +91,11 @@ def check_labels(labels: np.ndarray, n: int, source: str = "labels", class_ids: 
         raise ValueError(f"{source} must have shape ({n},) to match the points, got {lab.shape}")
     if lab.dtype == np.bool_ or not np.issubdtype(lab.dtype, np.integer):
         raise ValueError(f"{source} must be integer class ids, got dtype {lab.dtype}")
-    if class_ids and n and (lab.min() < 0 or lab.max() >= NUM_CLASSES):
+    k = len(classes)
+    if class_ids and n and (lab.min() < 0 or lab.max() >= k):
+        hint = "" if classes != CLASS_NAMES else "; other classes: give them with --classes"
         raise ValueError(
-            f"{source} must be class ids 0..{NUM_CLASSES - 1} {CLASS_NAMES}, got {lab.min()}..{lab.max()}"
+            f"{source} must be class ids 0..{k - 1} {tuple(classes)}, got {lab.min()}..{lab.max()}{hint}"
         )
     return lab.astype(np.int64, copy=False)
 

@@ -75,3 +75,67 @@ def test_fine_tune_on_user_clouds_then_evaluate(user_folder, tmp_path, capsys):
     assert main(["eval-seg", "--weights", str(run / "best.pt"), "--data", str(user_folder), "--split", "test",
                  "--json", str(out)]) == 0  # fmt: skip
     assert out.exists()
+
+
+def test_a_permuted_class_map_keeps_what_the_shipped_weights_know(user_folder):
+    """--classes in another order: the init classifier rows follow the names, so the fine-tune starts from
+    the same predictions (permuted); the pipeline maps them back to the organs; a new class starts fresh."""
+    from perception.data import normalize_points, select_channels
+    from perception.segment import Segmenter
+
+    shipped = Segmenter.from_weights("pointsafnet")
+    order = ("stem", "leaf", "fruit_ball", "filament")
+    torch.manual_seed(0)
+    model = build_model("pointsafnet", num_classes=4)
+    _load_init(model, TrainConfig(model="pointsafnet", data=".", out=".", init="pointsafnet", classes=order),
+               torch.device("cpu"))  # fmt: skip
+    points, _ = load_labelled_cloud(sorted((user_folder / "test").iterdir())[0])
+    x = torch.from_numpy(select_channels(normalize_points(points[:512]), model))[None]
+    with torch.inference_mode():
+        ref, got = shipped.model(x)[0], model.eval()(x)[0]
+    np.testing.assert_array_equal(got.numpy(), ref[:, [3, 2, 1, 0]].numpy())
+    permuted = Segmenter(model, {**shipped.meta, "classes": list(order)})
+    assert permuted.classes == order
+    np.testing.assert_array_equal(permuted.organ_labels(permuted.predict(points)), shipped.predict(points))
+    assert (permuted.organ_labels(np.arange(4)) == np.array([3, 2, 1, 0])).all()
+    # a new class ("bract") keeps its fresh row; the known ones are copied from the shipped weights
+    torch.manual_seed(0)
+    fresh = build_model("pointsafnet", num_classes=5)
+    before = fresh.classifier.weight.detach().clone()
+    classes = ("filament", "fruit_ball", "leaf", "stem", "bract")
+    _load_init(fresh, TrainConfig(model="pointsafnet", data=".", out=".", init="pointsafnet", classes=classes),
+               torch.device("cpu"))  # fmt: skip
+    w = load_checkpoint_payload(resolve_weights("pointsafnet"), "cpu")["state_dict"]["classifier.weight"]
+    assert torch.equal(fresh.classifier.weight[:4], w) and torch.equal(fresh.classifier.weight[4], before[4])
+    assert (Segmenter(fresh, {"classes": list(classes)}).organ_labels(np.array([4, 0, 3])) == [-1, 0, 3]).all()
+
+
+def test_training_with_a_class_map_of_its_own(user_folder, tmp_path, capsys):
+    """Three classes (the heads' two organs merged into "head"): a 3-output model, its checkpoint names
+    them, eval-seg scores them; labels outside the map get a clear one-line error."""
+    import shutil
+
+    data = tmp_path / "merged"
+    for split in ("train", "val", "test"):
+        (data / split).mkdir(parents=True)
+        for f in sorted((user_folder / split).iterdir()):
+            points, labels = load_labelled_cloud(f)
+            merged = np.where(labels <= 1, 0, labels - 1)  # filament, fruit_ball -> head; leaf 1; stem 2
+            np.savez(data / split / f"{f.stem}.npz", points=points, labels=merged)
+    with pytest.raises(ValueError, match=r"class ids 0\.\.1 \('a', 'b'\)"):
+        train(TrainConfig(model="pointnet", data=str(data), out=str(tmp_path / "bad"), epochs=1,
+                          batch_size=2, threads=1, classes=("a", "b")))  # fmt: skip
+    with pytest.raises(ValueError, match="distinct"):
+        TrainConfig(model="pointnet", data=".", out=".", classes="head,head")
+    run = tmp_path / "run3"
+    assert main(["train", "--model", "pointnet", "--data", str(data), "--out", str(run), "--epochs", "1",
+                 "--batch-size", "2", "--threads", "1", "--classes", "head,leaf,stem"]) == 0  # fmt: skip
+    payload = load_checkpoint_payload(run / "best.pt", "cpu")
+    assert payload["meta"]["classes"] == ["head", "leaf", "stem"] and payload["kwargs"]["num_classes"] == 3
+    out = tmp_path / "eval3.json"
+    assert main(["eval-seg", "--weights", str(run / "best.pt"), "--data", str(data), "--json", str(out)]) == 0
+    import json
+
+    result = json.loads(out.read_text())
+    assert list(result["iou"]) == ["head", "leaf", "stem"] and np.array(result["confusion"]).shape == (3, 3)
+    shutil.rmtree(data)
