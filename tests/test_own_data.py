@@ -103,11 +103,12 @@ def test_a_permuted_class_map_keeps_what_the_shipped_weights_know(user_folder):
     fresh = build_model("pointsafnet", num_classes=5)
     before = fresh.classifier.weight.detach().clone()
     classes = ("filament", "fruit_ball", "leaf", "stem", "bract")
-    _load_init(fresh, TrainConfig(model="pointsafnet", data=".", out=".", init="pointsafnet", classes=classes),
-               torch.device("cpu"))  # fmt: skip
+    cfg = TrainConfig(model="pointsafnet", data=".", out=".", init="pointsafnet", classes=classes)
+    _load_init(fresh, cfg, torch.device("cpu"))
     w = load_checkpoint_payload(resolve_weights("pointsafnet"), "cpu")["state_dict"]["classifier.weight"]
     assert torch.equal(fresh.classifier.weight[:4], w) and torch.equal(fresh.classifier.weight[4], before[4])
-    assert (Segmenter(fresh, {"classes": list(classes)}).organ_labels(np.array([4, 0, 3])) == [-1, 0, 3]).all()
+    mapped = Segmenter(fresh, {"classes": list(classes)}).organ_labels(np.array([4, 0, 3]))
+    assert mapped.tolist() == [-1, 0, 3]
 
 
 def test_training_with_a_class_map_of_its_own(user_folder, tmp_path, capsys):
