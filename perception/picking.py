@@ -119,7 +119,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from perception.labels import FILAMENT, FRUIT_BALL
-from perception.validate import check_extent
+from perception.validate import check_choice, check_extent, check_flag, check_number
 
 __all__ = [
     "OBB",
@@ -302,52 +302,67 @@ class PickingConfig:
     neck_contact_gate_m: float = 0.004
 
     def __post_init__(self) -> None:
-        _check_range("cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
-        _check_range("eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
-        _check_range("cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
-        _check_range("max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
-        _check_range("merge_gap_m", self.merge_gap_m, 0.0, 0.1)
-        _check_range("min_filament_points", self.min_filament_points, 1, 100_000, integer=True)
-        _check_range("min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True)
-        _check_range("min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
-        _check_range("top_quantile", self.top_quantile, 0.5, 1.0)
-        _check_range("base_quantile", self.base_quantile, 0.0, 0.5)
-        _check_range("base_radius_m", self.base_radius_m, 0.001, 0.05)
-        _check_range("min_base_points", self.min_base_points, 1, 10_000, integer=True)
+        check_number("PickingConfig", "cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
+        check_number("PickingConfig", "eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
+        check_number("PickingConfig", "cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
+        check_number("PickingConfig", "max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
+        check_number("PickingConfig", "merge_gap_m", self.merge_gap_m, 0.0, 0.1)
+        check_number(
+            "PickingConfig", "min_filament_points", self.min_filament_points, 1, 100_000, integer=True
+        )
+        check_number(
+            "PickingConfig", "min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True
+        )
+        check_number("PickingConfig", "min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
+        check_number("PickingConfig", "top_quantile", self.top_quantile, 0.5, 1.0)
+        check_number("PickingConfig", "base_quantile", self.base_quantile, 0.0, 0.5)
+        check_number("PickingConfig", "base_radius_m", self.base_radius_m, 0.001, 0.05)
+        check_number("PickingConfig", "min_base_points", self.min_base_points, 1, 10_000, integer=True)
         if self.base_fallback_radius_m is not None:
-            _check_range("base_fallback_radius_m", self.base_fallback_radius_m, self.base_radius_m, 0.05)
-        _check_range("view_bias_ball", self.view_bias_ball, 0.0, 2.0)
-        _check_range("view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
+            check_number(
+                "PickingConfig",
+                "base_fallback_radius_m",
+                self.base_fallback_radius_m,
+                self.base_radius_m,
+                0.05,
+            )
+        check_number("PickingConfig", "view_bias_ball", self.view_bias_ball, 0.0, 2.0)
+        check_number("PickingConfig", "view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
         if self.view_ball_radius_m is not None:
-            _check_range("view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
-        _check_flag("ball_fit", self.ball_fit)
-        _check_range("ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
-        _check_range("ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
-        _check_range("ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
-        _check_range("ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
-        _check_range("min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True)
-        _check_flag("split_merged_balls", self.split_merged_balls)
-        _check_range("min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
-        _check_range("min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
-        _check_flag("join_ball_pieces", self.join_ball_pieces)
-        _check_flag("hidden_top_correction", self.hidden_top_correction)
-        _check_range("hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
-        _check_range("junction_clip_m", self.junction_clip_m, 0.0, 0.05)
-        _check_range("max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
+            check_number("PickingConfig", "view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
+        check_flag("PickingConfig", "ball_fit", self.ball_fit)
+        check_number("PickingConfig", "ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
+        check_number("PickingConfig", "ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
+        check_number("PickingConfig", "ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
+        check_number("PickingConfig", "ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
+        check_number(
+            "PickingConfig", "min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True
+        )
+        check_flag("PickingConfig", "split_merged_balls", self.split_merged_balls)
+        check_number("PickingConfig", "min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
+        check_number("PickingConfig", "min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
+        check_flag("PickingConfig", "join_ball_pieces", self.join_ball_pieces)
+        check_flag("PickingConfig", "hidden_top_correction", self.hidden_top_correction)
+        check_number("PickingConfig", "hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
+        check_number("PickingConfig", "junction_clip_m", self.junction_clip_m, 0.0, 0.05)
+        check_number("PickingConfig", "max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
         if self.axis_neck_radius_m is not None:
-            _check_range("axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
-        _check_range("axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True)
-        _check_range("axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
-        _check_flag("clean_cloud", self.clean_cloud, allow_none=True)
-        _check_range("clean_noise_ratio", self.clean_noise_ratio, 0.01, 1.0)
-        _check_range("clean_join_min_points", self.clean_join_min_points, 1, 100_000, integer=True)
+            check_number("PickingConfig", "axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
+        check_number(
+            "PickingConfig", "axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True
+        )
+        check_number("PickingConfig", "axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
+        check_flag("PickingConfig", "clean_cloud", self.clean_cloud, allow_none=True)
+        check_number("PickingConfig", "clean_noise_ratio", self.clean_noise_ratio, 0.01, 1.0)
+        check_number(
+            "PickingConfig", "clean_join_min_points", self.clean_join_min_points, 1, 100_000, integer=True
+        )
         if self.neck_contact_max_gap_m is not None:
-            _check_range("neck_contact_max_gap_m", self.neck_contact_max_gap_m, 0.0005, 0.02)
-        _check_range("neck_contact_band_m", self.neck_contact_band_m, 0.0, 0.01)
-        _check_range("neck_contact_view_bias_m", self.neck_contact_view_bias_m, 0.0, 0.01)
-        _check_range("neck_contact_gate_m", self.neck_contact_gate_m, 0.0, 0.05)
-        if self.variant not in VARIANTS:
-            raise ValueError(f"PickingConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
+            check_number("PickingConfig", "neck_contact_max_gap_m", self.neck_contact_max_gap_m, 0.0005, 0.02)
+        check_number("PickingConfig", "neck_contact_band_m", self.neck_contact_band_m, 0.0, 0.01)
+        check_number("PickingConfig", "neck_contact_view_bias_m", self.neck_contact_view_bias_m, 0.0, 0.01)
+        check_number("PickingConfig", "neck_contact_gate_m", self.neck_contact_gate_m, 0.0, 0.05)
+        check_choice("PickingConfig", "variant", self.variant, VARIANTS)
         size = self.expected_ball_size_m
         if (
             not isinstance(size, tuple)
@@ -359,20 +374,6 @@ class PickingConfig:
                 f"PickingConfig.expected_ball_size_m must be a tuple (min, max) with 0 < min < max <= 0.2 m, "
                 f"got {size!r}"
             )
-
-
-def _check_flag(name: str, value: object, allow_none: bool = False) -> None:
-    if not (isinstance(value, (bool, np.bool_)) or (allow_none and value is None)):
-        choices = "True, False or None" if allow_none else "True or False"
-        raise ValueError(f"PickingConfig.{name} must be {choices}, got {value!r}")
-
-
-def _check_range(name: str, value: object, lo: float, hi: float, integer: bool = False) -> None:
-    kind = "an integer" if integer else "a number"
-    types = (int, np.integer) if integer else (int, float, np.integer, np.floating)
-    ok_type = isinstance(value, types)
-    if isinstance(value, bool) or not ok_type or not (lo <= value <= hi):  # type: ignore[operator]
-        raise ValueError(f"PickingConfig.{name} must be {kind} in [{lo}, {hi}], got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ from perception.models import (
     model_kwargs,
     save_checkpoint,
 )
-from perception.validate import check_out_dir, check_split
+from perception.validate import check_choice, check_number, check_out_dir, check_split
 
 log = logging.getLogger(__name__)
 
@@ -112,35 +112,21 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "classes", parse_classes(self.classes))
-        if self.model not in MODEL_NAMES:
-            raise ValueError(f"TrainConfig.model must be one of {MODEL_NAMES}, got {self.model!r}")
-        if self.profile not in PROFILES:
-            raise ValueError(f"TrainConfig.profile must be one of {PROFILES}, got {self.profile!r}")
-        checks = {
-            "epochs": self.epochs >= 1,
-            "batch_size": self.batch_size >= 2,
-            "num_points": self.num_points >= 16,
-            "lr": self.lr > 0,
-            "weight_decay": self.weight_decay >= 0,
-            "threads": self.threads >= 0,
-            "max_minutes": self.max_minutes is None or self.max_minutes > 0,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(
-                f"invalid TrainConfig.{bad[0]}={getattr(self, bad[0])!r} (epochs >= 1; batch_size >= 2; "
-                "num_points >= 16; lr, max_minutes > 0; weight_decay, threads >= 0)"
-            )
-        if self.sampling not in ("fps", "random"):
-            raise ValueError(f"TrainConfig.sampling must be 'fps' or 'random', got {self.sampling!r}")
-        if self.class_weighting not in ("none", "inv_sqrt"):
-            raise ValueError(
-                f"TrainConfig.class_weighting must be 'none' or 'inv_sqrt', got {self.class_weighting!r}"
-            )
-        if self.augment not in AUGMENT_PRESETS:
-            raise ValueError(f"TrainConfig.augment must be a key of AUGMENT_PRESETS, got {self.augment!r}")
-        if self.channels not in CHANNELS:
-            raise ValueError(f"TrainConfig.channels must be one of {tuple(CHANNELS)}, got {self.channels!r}")
+        owner = "TrainConfig"
+        check_choice(owner, "model", self.model, MODEL_NAMES)
+        check_choice(owner, "profile", self.profile, PROFILES)
+        check_number(owner, "epochs", self.epochs, 1, 10**6, integer=True)
+        check_number(owner, "batch_size", self.batch_size, 2, 4096, integer=True)  # BatchNorm needs 2 clouds
+        check_number(owner, "num_points", self.num_points, 16, 10**6, integer=True)
+        check_number(owner, "lr", self.lr, 0.0, 10.0, lo_open=True)
+        check_number(owner, "weight_decay", self.weight_decay, 0.0, 10.0)
+        check_number(owner, "threads", self.threads, 0, 1024, integer=True)
+        if self.max_minutes is not None:
+            check_number(owner, "max_minutes", self.max_minutes, 0.0, 1e6, lo_open=True)
+        check_choice(owner, "sampling", self.sampling, ("fps", "random"))
+        check_choice(owner, "class_weighting", self.class_weighting, ("none", "inv_sqrt"))
+        check_choice(owner, "augment", self.augment, tuple(AUGMENT_PRESETS))
+        check_choice(owner, "channels", self.channels, tuple(CHANNELS))
         model_kwargs(self.model, profile=self.profile, **self.ablation)  # ValueError on bad ablation keys
         if self.init is not None and self.resume:
             raise ValueError("give --init (fine-tune from weights) or --resume (continue a run), not both")

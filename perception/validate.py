@@ -1,6 +1,9 @@
-"""One validation layer for the clouds and meshes every entry point accepts (numpy only, no mujoco).
+"""One validation layer for the clouds, meshes and config fields every entry point accepts (numpy only, no
+mujoco).
 
-Checks: shape, numeric dtype, size, finiteness, rgb range, label range and units. Units: SafflowerPick works
+Checks: shape, numeric dtype, size, finiteness, rgb range, label range and units; and the config dataclasses'
+fields (`check_number`, `check_choice`, `check_flag`, `check_pair`, `check_vec3`: one message format,
+``Owner.field=value is invalid / out of range; ...``). Units: SafflowerPick works
 in metres; a plant spans about 0.05-3 m (a bed row a few metres), so a cloud or mesh whose largest extent is
 above ``MAX_EXTENT_M`` is almost surely in millimetres and is refused with a one-line hint, instead of giving
 silently wrong segmentations and picking points. Every function raises ``ValueError`` naming ``source``.
@@ -8,8 +11,11 @@ silently wrong segmentations and picking points. Every function raises ``ValueEr
 
 from __future__ import annotations
 
+import math
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +26,74 @@ MAX_EXTENT_M = 20.0
 
 MAX_POINTS = 5_000_000
 """Largest point count a command writes (``safflower plant --points``)."""
+
+
+def _field(owner: str, name: str, value: Any) -> str:
+    return f"{owner}.{name}={value!r}" if owner else f"{name}={value!r}"
+
+
+def check_number(
+    owner: str, name: str, value: Any, lo: float, hi: float, *, integer: bool = False, lo_open: bool = False
+) -> None:
+    """A config field that must be a finite number (an integer with `integer`; numpy scalars count, bools
+    do not) in [lo, hi], or (lo, hi] with `lo_open`. `owner`: the dataclass name ("" for a bare name)."""
+    span = f"{'(' if lo_open else '['}{lo}, {hi}]"
+    ints = (int, np.integer)
+    ok_type = isinstance(value, ints) if integer else isinstance(value, (*ints, float, np.floating))
+    if isinstance(value, (bool, np.bool_)) or not ok_type or not math.isfinite(value):
+        kind = "an integer" if integer else "a finite number"
+        raise ValueError(f"{_field(owner, name, value)} is invalid; it must be {kind} in {span}")
+    if (value <= lo if lo_open else value < lo) or value > hi:
+        raise ValueError(f"{_field(owner, name, value)} is out of range; valid range: {span}")
+
+
+def check_choice(owner: str, name: str, value: Any, allowed: Sequence[str]) -> None:
+    """A config field that must be one of the strings `allowed`."""
+    if not isinstance(value, str) or value not in allowed:
+        valid = ", ".join(repr(a) for a in allowed)
+        raise ValueError(f"{_field(owner, name, value)} is invalid; valid values: {valid}")
+
+
+def check_flag(owner: str, name: str, value: Any, allow_none: bool = False) -> None:
+    """A config field that must be True or False (or None with `allow_none`)."""
+    if not (isinstance(value, (bool, np.bool_)) or (allow_none and value is None)):
+        valid = "True, False, None" if allow_none else "True, False"
+        raise ValueError(f"{_field(owner, name, value)} is invalid; valid values: {valid}")
+
+
+def check_pair(
+    owner: str, name: str, value: Any, lo: float, hi: float, *, integer: bool = False
+) -> tuple[float, float] | tuple[int, int]:
+    """A config field that must be a (min, max) pair of finite numbers (integers with `integer`) with
+    lo <= min <= max <= hi; returns it as a tuple of floats (ints)."""
+    kind = "integers" if integer else "numbers"
+    try:
+        a, b = value
+        ok = all(
+            not isinstance(v, (bool, np.bool_))
+            and isinstance(v, (int, float, np.integer, np.floating))
+            and math.isfinite(v)
+            and (not integer or float(v).is_integer())
+            for v in (a, b)
+        )
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or not lo <= a <= b <= hi:
+        raise ValueError(
+            f"{_field(owner, name, value)} is invalid; it must be a (min, max) pair of {kind} with "
+            f"{lo} <= min <= max <= {hi}"
+        )
+    return (int(a), int(b)) if integer else (float(a), float(b))
+
+
+def check_vec3(owner: str, name: str, value: Any) -> None:
+    """A config field that must be 3 finite numbers (a point or direction, metres)."""
+    try:
+        ok = len(value) == 3 and all(math.isfinite(float(v)) for v in value)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{_field(owner, name, value)} is invalid; it must be 3 finite numbers (metres)")
 
 
 def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz by 1000") -> None:

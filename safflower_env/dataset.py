@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from perception.validate import check_choice, check_flag, check_number, check_pair
 from safflower_env._headless import configure_headless_gl
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
 
@@ -138,37 +139,33 @@ class DatasetConfig:
     dense_views: int = 12
 
     def __post_init__(self) -> None:
-        _check_int("plants", self.plants, 1, 10**6)
-        _check_int("seed", self.seed, 0, 2**63 - 1)
-        _check_int("views", self.views, 1, 64)
-        _check_int("cameras", self.cameras, 1, 8)
-        _check_choice("noise", self.noise, ("off", "realistic"))
-        _check_choice("split", self.split, SPLIT_CHOICES)
+        check_number("DatasetConfig", "plants", self.plants, 1, 10**6, integer=True)
+        check_number("DatasetConfig", "seed", self.seed, 0, 2**63 - 1, integer=True)
+        check_number("DatasetConfig", "views", self.views, 1, 64, integer=True)
+        check_number("DatasetConfig", "cameras", self.cameras, 1, 8, integer=True)
+        check_choice("DatasetConfig", "noise", self.noise, ("off", "realistic"))
+        check_choice("DatasetConfig", "split", self.split, SPLIT_CHOICES)
         from safflower_env.plant.appearance import APPEARANCES
         from safflower_env.plant.config import PRESET_CHOICES
         from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
 
-        _check_choice("preset", self.preset, PRESET_CHOICES)
-        _check_choice("appearance", self.appearance, tuple(APPEARANCES))
-        _check_choice("lighting", self.lighting, tuple(LIGHTINGS))
-        _check_choice("response", self.response, tuple(RESPONSES))
-        _check_choice("capture", self.capture, CAPTURES)
+        check_choice("DatasetConfig", "preset", self.preset, PRESET_CHOICES)
+        check_choice("DatasetConfig", "appearance", self.appearance, tuple(APPEARANCES))
+        check_choice("DatasetConfig", "lighting", self.lighting, tuple(LIGHTINGS))
+        check_choice("DatasetConfig", "response", self.response, tuple(RESPONSES))
+        check_choice("DatasetConfig", "capture", self.capture, CAPTURES)
         if self.capture not in ("single", "surface") and self.cameras != 1:
             raise ValueError(f"DatasetConfig.capture={self.capture!r} needs cameras=1, got {self.cameras}")
-        h = self.hfov_deg
-        if isinstance(h, bool) or not isinstance(h, (int, float, np.number)) or not 20.0 <= h <= 120.0:
-            raise ValueError(f"DatasetConfig.hfov_deg must be a number of degrees in [20, 120], got {h!r}")
-        _check_int("dense_views", self.dense_views, 4, 48)
-        if not isinstance(self.txt, bool):
-            raise ValueError(f"DatasetConfig.txt must be True or False, got {self.txt!r}")
-        _check_pair("distance_range_m", self.distance_range_m, 0.15, 3.0)
-        _check_pair("elevation_range_rad", self.elevation_range_rad, -math.pi / 2, math.pi / 2)
-        _check_int("width", self.width, 16, 4096)
-        _check_int("height", self.height, 16, 4096)
-        if not (isinstance(self.crop_margin_m, (int, float)) and 0.0 <= self.crop_margin_m <= 1.0):
-            raise ValueError(
-                f"DatasetConfig.crop_margin_m must be in [0, 1] metres, got {self.crop_margin_m!r}"
-            )
+        check_number("DatasetConfig", "hfov_deg", self.hfov_deg, 20.0, 120.0)
+        check_number("DatasetConfig", "dense_views", self.dense_views, 4, 48, integer=True)
+        check_flag("DatasetConfig", "txt", self.txt)
+        check_pair("DatasetConfig", "distance_range_m", self.distance_range_m, 0.15, 3.0)
+        check_pair(
+            "DatasetConfig", "elevation_range_rad", self.elevation_range_rad, -math.pi / 2, math.pi / 2
+        )
+        check_number("DatasetConfig", "width", self.width, 16, 4096, integer=True)
+        check_number("DatasetConfig", "height", self.height, 16, 4096, integer=True)
+        check_number("DatasetConfig", "crop_margin_m", self.crop_margin_m, 0.0, 1.0)
         r = tuple(self.split_ratios)
         if len(r) != 3 or any(not isinstance(x, (int, float)) or x <= 0 for x in r) or abs(sum(r) - 1) > 1e-6:
             raise ValueError(
@@ -178,26 +175,6 @@ class DatasetConfig:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of the fields."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-
-def _check_int(name: str, value: object, low: int, high: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise ValueError(f"DatasetConfig.{name} must be an integer in [{low}, {high}], got {value!r}")
-
-
-def _check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(f"DatasetConfig.{name} must be one of {', '.join(allowed)}; got {value!r}")
-
-
-def _check_pair(name: str, value: object, low: float, high: float) -> None:
-    try:
-        a, b = value  # type: ignore[misc]
-        ok = all(isinstance(v, (int, float)) and math.isfinite(v) for v in (a, b)) and low <= a <= b <= high
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"DatasetConfig.{name} must be a (min, max) pair with {low} <= min <= max <= {high}")
 
 
 @dataclass(frozen=True)

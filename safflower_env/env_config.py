@@ -8,13 +8,14 @@ This module imports neither gymnasium nor mujoco (numpy only).
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from perception.validate import check_choice, check_flag, check_number
 
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud", "rgb", "depth", "rgbd")
 IMAGE_OBS_MODES: tuple[str, ...] = ("rgb", "depth", "rgbd")
@@ -48,31 +49,6 @@ _plant_cache: dict[tuple[str, tuple[tuple[str, int, int], ...]], Any] = {}
 def _as_python_scalar(value: Any) -> Any:
     """`value`, with a numpy bool / integer / float scalar turned into the Python value (complex stays)."""
     return value.item() if isinstance(value, (np.bool_, np.integer, np.floating)) else value
-
-
-def _check_choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
-    if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name}={value!r} is invalid; valid values: {', '.join(repr(a) for a in allowed)}")
-
-
-def _check_range(
-    name: str, value: Any, lo: float, hi: float, *, integer: bool = False, lo_open: bool = False
-) -> None:
-    kind = "an integer" if integer else "a number"
-    ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok_type or (not integer and not math.isfinite(value)):
-        raise ValueError(
-            f"{name}={value!r} is invalid; it must be {kind} in {'(' if lo_open else '['}{lo}, {hi}]"
-        )
-    if (value <= lo if lo_open else value < lo) or value > hi:
-        raise ValueError(
-            f"{name}={value!r} is out of range; valid range: {'(' if lo_open else '['}{lo}, {hi}]"
-        )
-
-
-def _check_bool(name: str, value: Any) -> None:
-    if not isinstance(value, bool):
-        raise ValueError(f"{name}={value!r} is invalid; valid values: True, False")
 
 
 @dataclass(frozen=True)
@@ -217,61 +193,61 @@ class EnvConfig:
             converted = _as_python_scalar(value)
             if converted is not value:
                 object.__setattr__(self, f.name, converted)
-        _check_choice("obs_mode", self.obs_mode, OBS_MODES)
+        check_choice("", "obs_mode", self.obs_mode, OBS_MODES)
         if self.target_source is not None:
-            _check_choice("target_source", self.target_source, TARGET_SOURCES)
+            check_choice("", "target_source", self.target_source, TARGET_SOURCES)
         if self.weights is not None and (not isinstance(self.weights, str) or not self.weights):
             raise ValueError(
                 f"weights={self.weights!r} is invalid; give None, a model name, a checkpoint path or "
                 "'ground_truth'"
             )
-        _check_choice("picking_variant", self.picking_variant, PICKING_VARIANTS)
-        _check_choice("control", self.control, CONTROLS)
-        _check_choice("tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
-        _check_choice("reward_type", self.reward_type, REWARD_TYPES)
-        _check_range("tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
-        _check_choice("noise", self.noise, NOISE_MODES)
+        check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
+        check_choice("", "control", self.control, CONTROLS)
+        check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
+        check_choice("", "reward_type", self.reward_type, REWARD_TYPES)
+        check_number("", "tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
+        check_choice("", "noise", self.noise, NOISE_MODES)
         from safflower_env.sensors.config import SensorRigConfig
 
         if isinstance(self.cameras, SensorRigConfig):
             pass  # validated on construction
         elif isinstance(self.cameras, str):
-            _check_choice("cameras", self.cameras, CAMERA_PRESETS)
+            check_choice("", "cameras", self.cameras, CAMERA_PRESETS)
         elif isinstance(self.cameras, bool) or not isinstance(self.cameras, int):
             raise ValueError(
                 f"cameras={self.cameras!r} is invalid; give a preset name ({', '.join(CAMERA_PRESETS)}), "
                 f"a camera count 1..{MAX_CAMERAS} or a SensorRigConfig"
             )
         else:
-            _check_range("cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
+            check_number("", "cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
         plant_source(self.plant)  # validates (and loads a path once; cached per file version)
-        _check_choice("scene", self.scene, SCENE_LAYOUTS)
-        _check_bool("wind", self.wind)
+        check_choice("", "scene", self.scene, SCENE_LAYOUTS)
+        check_flag("", "wind", self.wind)
         if self.render_mode is not None:
-            _check_choice("render_mode", self.render_mode, RENDER_MODES)
-        _check_range("render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)
-        _check_range("render_height", self.render_height, 16, MAX_RENDER_SIZE, integer=True)
-        _check_range("plant_bank_size", self.plant_bank_size, 1, MAX_PLANT_BANK, integer=True)
-        _check_choice("reachability", self.reachability, REACHABILITY_CHECKS)
-        _check_range("bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
-        _check_range("pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
-        _check_range("pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
-        _check_range("image_width", self.image_width, 16, 1024, integer=True)
-        _check_range("image_height", self.image_height, 16, 1024, integer=True)
-        _check_bool("terminate_on_success", self.terminate_on_success)
-        _check_bool("pointcloud_reuse_static", self.pointcloud_reuse_static)
-        _check_range("control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
-        _check_range("frame_skip", self.frame_skip, 1, 1000, integer=True)
-        _check_range("max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)
-        _check_range("max_joint_step_rad", self.max_joint_step_rad, 0.0, 0.5, lo_open=True)
-        _check_range("init_qpos_noise_rad", self.init_qpos_noise_rad, 0.0, 0.2)
-        _check_range("ik_damping", self.ik_damping, 0.0, 1.0, lo_open=True)
+            check_choice("", "render_mode", self.render_mode, RENDER_MODES)
+        check_number("", "render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)
+        check_number("", "render_height", self.render_height, 16, MAX_RENDER_SIZE, integer=True)
+        check_number("", "plant_bank_size", self.plant_bank_size, 1, MAX_PLANT_BANK, integer=True)
+        check_choice("", "reachability", self.reachability, REACHABILITY_CHECKS)
+        check_number("", "bank_seed", self.bank_seed, 0, 2**63 - 1, integer=True)
+        check_number("", "pointcloud_points", self.pointcloud_points, 16, 65536, integer=True)
+        check_number("", "pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
+        check_number("", "image_width", self.image_width, 16, 1024, integer=True)
+        check_number("", "image_height", self.image_height, 16, 1024, integer=True)
+        check_flag("", "terminate_on_success", self.terminate_on_success)
+        check_flag("", "pointcloud_reuse_static", self.pointcloud_reuse_static)
+        check_number("", "control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
+        check_number("", "frame_skip", self.frame_skip, 1, 1000, integer=True)
+        check_number("", "max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)
+        check_number("", "max_joint_step_rad", self.max_joint_step_rad, 0.0, 0.5, lo_open=True)
+        check_number("", "init_qpos_noise_rad", self.init_qpos_noise_rad, 0.0, 0.2)
+        check_number("", "ik_damping", self.ik_damping, 0.0, 1.0, lo_open=True)
         for name in ("distance_weight", "filament_penalty", "stem_penalty", "leaf_penalty", "success_bonus"):
-            _check_range(name, getattr(self, name), 0.0, 1000.0)
-        _check_range("wind_force_n", self.wind_force_n, 0.0, 10.0)
-        _check_range("wind_tau_s", self.wind_tau_s, 0.0, 100.0, lo_open=True)
+            check_number("", name, getattr(self, name), 0.0, 1000.0)
+        check_number("", "wind_force_n", self.wind_force_n, 0.0, 10.0)
+        check_number("", "wind_tau_s", self.wind_tau_s, 0.0, 100.0, lo_open=True)
         if self.torch_threads is not None:
-            _check_range("torch_threads", self.torch_threads, 1, MAX_TORCH_THREADS, integer=True)
+            check_number("", "torch_threads", self.torch_threads, 1, MAX_TORCH_THREADS, integer=True)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> EnvConfig:

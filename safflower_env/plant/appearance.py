@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
+from perception.validate import check_choice
 from safflower_env.labels import STAGES
 from safflower_env.plant._checks import _check_range, _check_value
 
@@ -71,8 +72,7 @@ class AppearanceConfig:
     mottle: Range = (0.02, 0.12)
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"AppearanceConfig.mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        check_choice("AppearanceConfig", "mode", self.mode, MODES)
         for name, lo, hi in (
             ("green_hue_deg", 0.0, 360.0),
             ("green_saturation", 0.0, 1.0),

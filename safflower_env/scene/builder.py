@@ -19,6 +19,7 @@ from typing import Any, Literal
 import mujoco
 import numpy as np
 
+from perception.validate import check_choice, check_number
 from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
 from safflower_env.plant.geometry import shortest_quat_z_to
 from safflower_env.plant.types import Plant
@@ -52,11 +53,6 @@ _GEOM_TYPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
 }
-
-
-def _check(name: str, value: float, low: float, high: float) -> None:
-    if not (math.isfinite(value) and low <= value <= high):
-        raise ValueError(f"SceneConfig.{name} must be in [{low}, {high}], got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -123,30 +119,24 @@ class SceneConfig:
     def __post_init__(self) -> None:
         if self.detachable_tufts and self.wind_joints:
             raise ValueError("SceneConfig: detachable_tufts and wind_joints cannot be combined (yet)")
-        _check("tuft_mass_kg", self.tuft_mass_kg, 0.0005, 0.05)
-        if self.plant_contact not in PLANT_CONTACT_MODELS:
-            raise ValueError(
-                f"SceneConfig.plant_contact must be one of {sorted(PLANT_CONTACT_MODELS)}, "
-                f"got {self.plant_contact!r}"
-            )
-        if self.layout not in ("potted", "row"):
-            raise ValueError(f"SceneConfig.layout must be 'potted' or 'row', got {self.layout!r}")
-        _check("pot_radius_m", self.pot_radius_m, 0.03, 0.5)
-        _check("pot_height_m", self.pot_height_m, 0.0, 0.5)
-        _check("bed_height_m", self.bed_height_m, 0.0, 0.5)
-        _check("row_spacing_m", self.row_spacing_m, 0.30, 0.40)
-        _check("in_row_spacing_m", self.in_row_spacing_m, 0.10, 0.15)
-        if not isinstance(self.row_count, (int, np.integer)) or not 1 <= self.row_count <= 5:
-            raise ValueError(f"SceneConfig.row_count must be an integer in [1, 5], got {self.row_count!r}")
-        _check("arm_distance_m", self.arm_distance_m, 0.3, 0.9)
-        _check("arm_azimuth_rad", self.arm_azimuth_rad, -2 * math.pi, 2 * math.pi)
-        _check("arm_base_height_m", self.arm_base_height_m, 0.0, 1.0)
-        _check("wind_stiffness_nm_per_rad", self.wind_stiffness_nm_per_rad, 1e-6, 100.0)
-        _check("wind_damping_nms_per_rad", self.wind_damping_nms_per_rad, 0.0, 10.0)
-        _check("wind_pivot_offset_m", self.wind_pivot_offset_m, 0.0, 0.2)
-        _check("head_mass_kg", self.head_mass_kg, 0.001, 0.2)
-        _check("timestep_s", self.timestep_s, 0.0005, 0.01)
-        _check("render_fovy_deg", self.render_fovy_deg, 5.0, 150.0)
+        check_number("SceneConfig", "tuft_mass_kg", self.tuft_mass_kg, 0.0005, 0.05)
+        check_choice("SceneConfig", "plant_contact", self.plant_contact, sorted(PLANT_CONTACT_MODELS))
+        check_choice("SceneConfig", "layout", self.layout, ("potted", "row"))
+        check_number("SceneConfig", "pot_radius_m", self.pot_radius_m, 0.03, 0.5)
+        check_number("SceneConfig", "pot_height_m", self.pot_height_m, 0.0, 0.5)
+        check_number("SceneConfig", "bed_height_m", self.bed_height_m, 0.0, 0.5)
+        check_number("SceneConfig", "row_spacing_m", self.row_spacing_m, 0.30, 0.40)
+        check_number("SceneConfig", "in_row_spacing_m", self.in_row_spacing_m, 0.10, 0.15)
+        check_number("SceneConfig", "row_count", self.row_count, 1, 5, integer=True)
+        check_number("SceneConfig", "arm_distance_m", self.arm_distance_m, 0.3, 0.9)
+        check_number("SceneConfig", "arm_azimuth_rad", self.arm_azimuth_rad, -2 * math.pi, 2 * math.pi)
+        check_number("SceneConfig", "arm_base_height_m", self.arm_base_height_m, 0.0, 1.0)
+        check_number("SceneConfig", "wind_stiffness_nm_per_rad", self.wind_stiffness_nm_per_rad, 1e-6, 100.0)
+        check_number("SceneConfig", "wind_damping_nms_per_rad", self.wind_damping_nms_per_rad, 0.0, 10.0)
+        check_number("SceneConfig", "wind_pivot_offset_m", self.wind_pivot_offset_m, 0.0, 0.2)
+        check_number("SceneConfig", "head_mass_kg", self.head_mass_kg, 0.001, 0.2)
+        check_number("SceneConfig", "timestep_s", self.timestep_s, 0.0005, 0.01)
+        check_number("SceneConfig", "render_fovy_deg", self.render_fovy_deg, 5.0, 150.0)
         if not isinstance(self.rig, SensorRigConfig):
             raise ValueError(f"SceneConfig.rig must be a SensorRigConfig, got {type(self.rig).__name__}")
         # Validates the render camera pose (distinct points, not looking straight down).

@@ -13,17 +13,15 @@ from typing import Literal
 
 import numpy as np
 
+from perception.validate import check_choice, check_number, check_vec3
+from safflower_env.plant.geometry import quat_from_matrix
+
 CameraMount = Literal["world", "wrist"]
 RigPreset = Literal["single", "rig3", "single_wrist", "rig3_wrist"]
 RIG_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist")
 
 DEFAULT_TARGET: tuple[float, float, float] = (0.0, 0.0, 0.55)
 """Default look-at point, metres: above the pot (0.15 m) at mid-canopy height of a potted plant."""
-
-
-def _check_vec3(name: str, value: tuple[float, ...]) -> None:
-    if len(value) != 3 or not all(math.isfinite(float(v)) for v in value):
-        raise ValueError(f"{name} must be 3 finite numbers (metres), got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -56,11 +54,8 @@ class CameraConfig:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or not 16 <= v <= 4096:
-                raise ValueError(f"CameraConfig.{name} must be an integer in [16, 4096] pixels, got {v!r}")
-        if not 10.0 <= self.hfov_deg <= 150.0:
-            raise ValueError(f"CameraConfig.hfov_deg must be in [10, 150] degrees, got {self.hfov_deg!r}")
+            check_number("CameraConfig", name, getattr(self, name), 16, 4096, integer=True)
+        check_number("CameraConfig", "hfov_deg", self.hfov_deg, 10.0, 150.0)
         if self.fx is not None and not (math.isfinite(self.fx) and self.fx > 0):
             raise ValueError(
                 f"CameraConfig.fx must be a positive focal length in pixels or None, got {self.fx!r}"
@@ -71,9 +66,8 @@ class CameraConfig:
                 f"{self.min_range_m!r}, {self.max_range_m!r}"
             )
         for name in ("position", "target", "up"):
-            _check_vec3(f"CameraConfig.{name}", getattr(self, name))
-        if self.mount not in ("world", "wrist"):
-            raise ValueError(f"CameraConfig.mount must be 'world' or 'wrist', got {self.mount!r}")
+            check_vec3("CameraConfig", name, getattr(self, name))
+        check_choice("CameraConfig", "mount", self.mount, ("world", "wrist"))
         view = np.subtract(self.target, self.position)
         if np.linalg.norm(view) < 1e-6:
             raise ValueError("CameraConfig.target must differ from CameraConfig.position")
@@ -112,26 +106,7 @@ class CameraConfig:
 
     def quat_mujoco(self) -> np.ndarray:
         """(4,) unit quaternion (w, x, y, z) of `rotation_mujoco()`."""
-        return _mat_to_quat(self.rotation_mujoco())
-
-
-def _mat_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    tr = np.trace(r)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2]) * 2
-        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-    elif r[1, 1] > r[2, 2]:
-        s = math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2]) * 2
-        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-    else:
-        s = math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1]) * 2
-        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
+        return quat_from_matrix(self.rotation_mujoco())
 
 
 def ring_cameras(

@@ -42,6 +42,8 @@ from typing import Literal
 
 import numpy as np
 
+from perception.validate import check_number
+
 __all__ = [
     "CleanDepthTerms",
     "DepthNoiseConfig",
@@ -52,18 +54,6 @@ __all__ = [
 ]
 
 NoiseName = Literal["off", "realistic"]
-
-
-def _check_range(name: str, value: float, low: float, high: float, *, low_open: bool = False) -> None:
-    ok = (low < value if low_open else low <= value) and value <= high and math.isfinite(value)
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(f"DepthNoiseConfig.{name} must be in {bracket}{low}, {high}], got {value!r}")
-
-
-def _check_int(name: str, value: int, low: int, high: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ValueError(f"DepthNoiseConfig.{name} must be an int in [{low}, {high}], got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -103,17 +93,17 @@ class DepthNoiseConfig:
     max_range_m: float = 3.0
 
     def __post_init__(self) -> None:
-        _check_range("baseline_m", self.baseline_m, 0.0, 1.0, low_open=True)
-        _check_range("disparity_sigma_px", self.disparity_sigma_px, 0.0, 5.0)
-        _check_range("quantization_m", self.quantization_m, 0.0, 0.1)
-        _check_range("depth_step_m", self.depth_step_m, 0.0, 1.0, low_open=True)
+        check_number("DepthNoiseConfig", "baseline_m", self.baseline_m, 0.0, 1.0, lo_open=True)
+        check_number("DepthNoiseConfig", "disparity_sigma_px", self.disparity_sigma_px, 0.0, 5.0)
+        check_number("DepthNoiseConfig", "quantization_m", self.quantization_m, 0.0, 0.1)
+        check_number("DepthNoiseConfig", "depth_step_m", self.depth_step_m, 0.0, 1.0, lo_open=True)
         for name in ("flying_pixel_prob", "thin_dropout_prob", "grazing_dropout_prob"):
-            _check_range(name, getattr(self, name), 0.0, 1.0)
-        _check_int("thin_structure_px", self.thin_structure_px, 0, 16)
-        _check_range("grazing_angle_rad", self.grazing_angle_rad, 0.0, math.pi / 2)
-        _check_int("edge_band_px", self.edge_band_px, 0, 4096)
-        _check_range("min_range_m", self.min_range_m, 0.0, 100.0)
-        _check_range("max_range_m", self.max_range_m, 0.0, 1000.0, low_open=True)
+            check_number("DepthNoiseConfig", name, getattr(self, name), 0.0, 1.0)
+        check_number("DepthNoiseConfig", "thin_structure_px", self.thin_structure_px, 0, 16, integer=True)
+        check_number("DepthNoiseConfig", "grazing_angle_rad", self.grazing_angle_rad, 0.0, math.pi / 2)
+        check_number("DepthNoiseConfig", "edge_band_px", self.edge_band_px, 0, 4096, integer=True)
+        check_number("DepthNoiseConfig", "min_range_m", self.min_range_m, 0.0, 100.0)
+        check_number("DepthNoiseConfig", "max_range_m", self.max_range_m, 0.0, 1000.0, lo_open=True)
         if self.min_range_m >= self.max_range_m:
             raise ValueError(
                 f"DepthNoiseConfig.min_range_m ({self.min_range_m}) must be below "

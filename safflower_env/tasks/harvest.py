@@ -17,8 +17,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from perception.validate import check_number
 from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
-from safflower_env.env_config import _check_range
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.robot import CutterDescription
 from safflower_env.sensing import MIN_CLOUD_POINTS
@@ -76,9 +76,7 @@ class HarvestConfig:
         }
         for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
-            _check_range(
-                f"HarvestConfig.{name}", getattr(self, name), lo, hi, integer=integer, lo_open=lo_open
-            )
+            check_number("HarvestConfig", name, getattr(self, name), lo, hi, integer=integer, lo_open=lo_open)
 
     @classmethod
     def split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[HarvestConfig, dict[str, Any]]:
