@@ -340,7 +340,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     perception_meta: dict[str, Any] = {}
     try:
-        for ep in tqdm(range(args.episodes), desc="demo", unit="ep"):
+        for ep in tqdm(range(args.episodes), desc="demo", unit="ep", disable=args.no_progress):
             state: dict[str, Any] = {"step": 0}
 
             def on_step(obs: Any, info: dict[str, Any], ep: int = ep, state: dict[str, Any] = state) -> None:
@@ -489,7 +489,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
 
     rows = []
     try:
-        for ep in tqdm(range(args.episodes), desc="harvest", unit="ep"):
+        for ep in tqdm(range(args.episodes), desc="harvest", unit="ep", disable=args.no_progress):
             rows.append(harvest_episode(env, harvester, args.seed + ep, on_step, bank_index=ep % bank_size))
     finally:
         if writer is not None:

@@ -265,7 +265,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     results = []
     try:
-        for i in tqdm(range(args.episodes), desc="eval-agent", unit="ep"):
+        for i in tqdm(range(args.episodes), desc="eval-agent", unit="ep", disable=args.no_progress):
             results.append(run_episode(env, policy, seed=args.seed + i))
     finally:
         env.close()

@@ -56,6 +56,7 @@ def record(
     seed: int = 0,
     target_source: str = "oracle",
     force: bool = False,
+    progress: bool = False,
 ) -> Path:
     """Record `episodes` scripted episodes into a Minari dataset under `out`; returns the dataset folder.
 
@@ -83,7 +84,12 @@ def record(
     env = gym.make(ENV_IDS[task], target_source=target_source)
     policy = (ScriptedHarvester if task == "harvest" else ScriptedPicker).from_env(env)
     buffers, seeds = [], []
-    for i in range(episodes):
+    indices: Any = range(episodes)
+    if progress:
+        from tqdm import tqdm
+
+        indices = tqdm(indices, desc="record", unit="ep")
+    for i in indices:
         obs, info = env.reset(seed=seed + i)
         policy.reset(obs, info)
         seeds.append(seed + i)
@@ -157,7 +163,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """`safflower record`: write the dataset, then load it back and report its size."""
-    folder = record(args.out, args.task, args.episodes, args.seed, args.target_source, args.force)
+    folder = record(
+        args.out,
+        args.task,
+        args.episodes,
+        args.seed,
+        args.target_source,
+        args.force,
+        progress=not args.no_progress,
+    )
     ds = load(args.out, args.task)
     print(json.dumps({"dataset": str(folder), "episodes": ds.total_episodes, "steps": ds.total_steps}))
     return 0

@@ -706,7 +706,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="HER success-radius curriculum start, metres (sparse reward; default %(default)s; 0 disables)",
     )
     parser.add_argument("--her-anneal-fraction", type=float, default=d.her_anneal_fraction)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _progress_callback(total: int, start: int) -> Any:

@@ -52,9 +52,10 @@ def evaluate_model(
     batch_size: int = 8,
     keep_predictions: bool = False,
     class_names: tuple[str, ...] = CLASS_NAMES,
+    progress: str | None = None,
 ) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
     """Segment every cloud of ``dataset`` (deterministic sampling) and score it; ``class_names``: the
-    model's class map (one name per output).
+    model's class map (one name per output); ``progress``: a progress bar (tqdm) with this label.
 
     Returns:
         ``(metrics, predictions)``: :func:`perception.metrics.summarize` output plus ``"loss"`` (mean
@@ -65,7 +66,12 @@ def evaluate_model(
     model.eval()
     device = torch.device(device)
     cms, kept, losses = [], [], []
-    for start in range(0, len(dataset), batch_size):
+    starts = range(0, len(dataset), batch_size)
+    if progress is not None:
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0)
+    for start in starts:
         chunk = range(start, min(start + batch_size, len(dataset)))
         raw, ys = zip(*(dataset.eval_sample(i, seed, normalize=False) for i in chunk))
         x = torch.from_numpy(select_channels(normalize_points(np.stack(raw)), model)).to(device)
@@ -163,7 +169,14 @@ def run(args: argparse.Namespace) -> int:
         )
         keep = args.save_predictions is not None
         metrics, preds = evaluate_model(
-            model, dataset, device, args.seed, args.batch_size, keep_predictions=keep, class_names=classes
+            model,
+            dataset,
+            device,
+            args.seed,
+            args.batch_size,
+            keep_predictions=keep,
+            class_names=classes,
+            progress=None if args.no_progress else f"eval-seg {meta['name']}",
         )
         result = {
             "accuracy": metrics["accuracy"],

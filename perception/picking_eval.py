@@ -215,6 +215,7 @@ def evaluate_clouds(
     *,
     segmenter: object | None = None,
     seed: int = 0,
+    progress: bool = False,
 ) -> list[CloudRecord]:
     """Perceive (`perception.pipeline.perceive`: outlier filter, labels, rule), then match every cloud.
 
@@ -230,6 +231,7 @@ def evaluate_clouds(
         segmenter: an object with `predict(points, rng=...)` (a `perception.segment.Segmenter`); overrides
             `label_fn`.
         seed: cloud i's preprocessing and network sampling draw from `np.random.default_rng([seed, i])`.
+        progress: a progress bar (tqdm) over the clouds.
 
     Returns:
         One `CloudRecord` per file, in order.
@@ -237,6 +239,10 @@ def evaluate_clouds(
     if segmenter is None and label_fn is not None:
         segmenter = _LabelFnSegmenter(label_fn)
     records = []
+    if progress:
+        from tqdm import tqdm
+
+        files = tqdm(files, desc="eval-picking", unit="cloud", mininterval=1.0)
     for i, path in enumerate(files):
         data = _load(path)
         points = np.asarray(data["points"], dtype=np.float32)
@@ -570,6 +576,7 @@ def run(args: argparse.Namespace) -> int:
         use_view_point=not args.no_view_point,
         segmenter=segmenter,
         seed=args.seed,
+        progress=not args.no_progress,
     )
     summary = summarise(records, args.tolerance_mm)
     summary = {

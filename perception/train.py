@@ -590,7 +590,13 @@ def run(args: argparse.Namespace) -> int:
     _check_train_size(n_train, cfg.data)
     check_split(Path(cfg.data) / "val")
     steps = math.ceil(n_train / cfg.batch_size)
-    bar = tqdm(total=cfg.epochs * steps, desc=f"{cfg.model} ({cfg.profile})", unit="step", mininterval=2.0)
+    bar = tqdm(
+        total=cfg.epochs * steps,
+        desc=f"{cfg.model} ({cfg.profile})",
+        unit="step",
+        mininterval=2.0,
+        disable=args.no_progress,
+    )
 
     def progress(epoch: int, step: int, info: dict) -> None:
         bar.set_postfix(epoch=epoch, loss=f"{info['loss']:.3f}", refresh=False)

@@ -43,6 +43,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--no-progress", action="store_true", help="no progress bar (logs, CI)")
         if name == command:
             module = importlib.import_module(module_name)
             module.add_arguments(p)

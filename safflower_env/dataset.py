@@ -733,7 +733,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="render on Ray: a local Ray with --workers CPUs, or ADDRESS (auto, HOST:PORT) of a cluster "
         "whose nodes share --out; same files, and an interrupted run resumes its finished shards",
     )  # fmt: skip
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--force", action="store_true", help="replace the clouds of split folders holding files"
     )

@@ -101,6 +101,18 @@ def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
     assert json.loads(out.read_text())["variant"] == "corrected"
 
 
+def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path, tmp_path: Path, capsys):
+    from safflower_env.cli import COMMANDS, build_parser
+
+    for name in COMMANDS:
+        assert "--no-progress" in build_parser(name)._subparsers._group_actions[0].choices[name].format_help()
+    out = tmp_path / "p.json"
+    assert run_cli("--data", dataset, "--gt-labels", "--json", out) == 0
+    assert "eval-picking" in capsys.readouterr().err  # the bar, on stderr
+    assert run_cli("--data", dataset, "--gt-labels", "--json", out, "--no-progress") == 0
+    assert "eval-picking" not in capsys.readouterr().err
+
+
 def test_eval_cli_on_synthetic_dataset(dataset: Path, tmp_path: Path, capsys):
     out = tmp_path / "pick.json"
     pdir = tmp_path / "pred"
