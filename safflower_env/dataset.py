@@ -403,6 +403,21 @@ def capture_view(
     return CapturedCloud(pts, labels, inst, np.zeros(len(pts), np.int64), cloud.camera_poses)
 
 
+_RENDERERS: list[Any] = []
+"""This process's sensor renderers, shared by the plants it renders (`_process_renderers`)."""
+
+
+def _process_renderers() -> Any:
+    """One `RendererCache` per process: its GL context outlives each plant (~0.4 s saved per plant); each
+    plant's render context is freed after it (`PlantCapture.close`). A fork closes it first
+    (`safflower_env._headless`); it re-creates its context on next use."""
+    if not _RENDERERS:
+        from safflower_env.sensors.camera import RendererCache
+
+        _RENDERERS.append(RendererCache(max_size=2))
+    return _RENDERERS[0]
+
+
 def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.ndarray, float]:
     """Capture and write one plant's views; returns (paths, class point counts, capture seconds)."""
     from safflower_env.plant import generate_plant
@@ -420,6 +435,7 @@ def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.nda
         height=cfg.height,
         hfov_deg=cfg.hfov_deg,
         crop_margin_m=cfg.crop_margin_m,
+        renderer_cache=_process_renderers(),
     )
     paths: list[Path] = []
     counts = np.zeros(NUM_CLASSES, dtype=np.int64)

@@ -45,3 +45,33 @@ def test_shared_context_renderers_match_plain_renderers_and_close_together():
     close_all_renderers()
     assert len(cache) == 0 and cache._context is None
     env.close()
+
+
+def test_plant_captures_share_one_gl_context_and_release_only_their_renderer():
+    """The dataset's per-process cache: a plant's `close()` frees its render context, not the GL context;
+    the next plant renders the same frames as with a cache of its own."""
+    from safflower_env.plant import generate_plant
+    from safflower_env.plant.config import PlantConfig
+    from safflower_env.sensors.capture import PlantCapture
+
+    pose = np.eye(4)
+    pose[:3, 3] = (0.6, -0.2, 0.6)
+    look = np.array([0.0, 0.0, 0.45]) - pose[:3, 3]
+    z = look / np.linalg.norm(look)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    pose[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)  # OpenCV: x right, y down, z forward
+    shared = RendererCache(max_size=2)
+    for seed in (1, 2):
+        plant = generate_plant(PlantConfig(), seed)
+        first = PlantCapture(plant, width=160, height=120, renderer_cache=shared)
+        got = first.render(pose[None])[0]
+        first.close()
+        assert len(shared) == 0 and shared._context is not None  # the GL context outlives the plant
+        alone = PlantCapture(plant, width=160, height=120)
+        want = alone.render(pose[None])[0]
+        alone.close()
+        for name in ("rgb", "depth", "label", "instance"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        assert (got.label >= 0).any()  # the plant is in view
+    shared.close()

@@ -497,9 +497,11 @@ def _add_plant(
             tuft_bodies[head.id] = (_add_tuft(spec, index, head, pos + pivot, com, config), pivot)
 
     # One visual mesh geom per (organ, head) group.
-    groups = np.unique(
-        np.stack([plant.face_label.astype(np.int64), plant.face_instance.astype(np.int64)]), axis=1
-    )
+    # (organ, head) pairs in lexicographic order, through one int64 key (instances are >= -1)
+    label, inst = plant.face_label.astype(np.int64), plant.face_instance.astype(np.int64)
+    span = int(inst.max()) + 2 if len(inst) else 1
+    keys = np.unique(label * span + (inst + 1))
+    groups = np.stack([keys // span, keys % span - 1])
     materials, uv = _add_plant_materials(spec, plant, index)
     for organ, head in groups.T.tolist():
         mask = (plant.face_label == organ) & (plant.face_instance == head)
@@ -507,12 +509,13 @@ def _add_plant(
         used, inverse = np.unique(faces.ravel(), return_inverse=True)
         verts = plant.vertices[used].astype(np.float64)
         parent, origin = _organ_parent(body, head_bodies, tuft_bodies, organ, head)
+        # lists: the bindings copy a list ~2x faster than a numpy array (the same float32 / int32 values)
         mesh = spec.add_mesh(
             name=names.organ_mesh(index, organ, head),
-            uservert=(verts - origin).astype(np.float32).ravel(),
-            userface=inverse.astype(np.int32),
-            usertexcoord=uv[mask].ravel(),
-            userfacetexcoord=np.arange(3 * len(faces), dtype=np.int32),
+            uservert=(verts - origin).astype(np.float32).ravel().tolist(),
+            userface=inverse.astype(np.int32).tolist(),
+            usertexcoord=uv[mask].astype(np.float32).ravel().tolist(),
+            userfacetexcoord=list(range(3 * len(faces))),
         )
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # open surfaces have no volume
         gname = names.organ_geom(index, organ, head)

@@ -194,6 +194,11 @@ class RendererCache:
                 renderer.scene.flags[flag] = False
         return renderer
 
+    def release(self, model: mujoco.MjModel) -> None:
+        """Close the renderers of `model` (the GL context stays for the next model)."""
+        for key in [k for k, (m, _) in self._items.items() if m is model]:
+            self._items.pop(key)[1].close()
+
     def close(self) -> None:
         """Close every renderer and the shared GL context (the cache stays usable)."""
         while self._items:

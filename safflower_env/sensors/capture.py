@@ -126,6 +126,9 @@ class PlantCapture:
         hfov_deg: horizontal field of view, degrees (D435-class 87).
         crop_margin_m: margin of the crop box around the plant's mesh, metres.
         scene_config: optional `SceneConfig` (its rig is replaced).
+        renderer_cache: renderers to use (one GL context shared by many plants: a fresh GL context's first
+            render context costs ~0.3 s on llvmpipe, the next ones ~15 ms); default a cache of its own,
+            freed by `close()`. A given cache is not closed; this plant's renderer leaves it with `close()`.
     """
 
     def __init__(
@@ -137,6 +140,7 @@ class PlantCapture:
         hfov_deg: float = 87.0,
         crop_margin_m: float = 0.05,
         scene_config: object | None = None,
+        renderer_cache: object | None = None,
     ) -> None:
         from dataclasses import replace
 
@@ -149,7 +153,8 @@ class PlantCapture:
         self.scene = build_scene(plant, replace(base, rig=self.rig))
         self.cam_ids = [self.scene.id("camera", n) for n in self.scene.sensor_cameras[:cameras]]
         self.crop_box = plant_crop_box(self.scene, 0, crop_margin_m)
-        self._cache = RendererCache()
+        self._own_cache = renderer_cache is None
+        self._cache = RendererCache() if renderer_cache is None else renderer_cache
 
     def look_at_target(self) -> np.ndarray:
         """(3,) world point the dataset's cameras look at: the centre of the plant's bounding box."""
@@ -224,7 +229,8 @@ class PlantCapture:
         )
 
     def close(self) -> None:
-        """Free the renderers."""
-        close = getattr(self._cache, "close", None)
-        if callable(close):
-            close()
+        """Free the renderers (of this plant only, when the cache was given)."""
+        if self._own_cache:
+            self._cache.close()
+        else:
+            self._cache.release(self.scene.model)
