@@ -224,6 +224,7 @@ def build_entry(
         plants = [make_plant(plant_config(cfg), rng) for _ in range(n_plants)]
         t1 = time.perf_counter()
         scene = build_scene(plants, scene_cfg)
+        _draw_lights(cfg, scene.model, index)
         t2 = time.perf_counter()
         entry = make_entry(cfg, robot, index, scene)
         t3 = time.perf_counter()
@@ -246,6 +247,21 @@ def build_entry(
         f"for bank entry {index} ({last_reason}); check the plant ({_describe_plant(cfg.plant)}) "
         f"and the scene ({cfg.scene!r})"
     )
+
+
+LIGHTING_STREAM = 7
+"""Third seed word of the lights of a bank entry: `(bank_seed, index, LIGHTING_STREAM)`."""
+
+
+def _draw_lights(cfg: EnvConfig, model: mujoco.MjModel, index: int) -> None:
+    """The entry's lights from `cfg.lighting` (`safflower_env.sensors.photometric.LIGHTINGS`), drawn once
+    per entry from `(bank_seed, index, LIGHTING_STREAM)`: each plant of the bank has its own sun, fill,
+    ambient and headlight, the same on every env with this bank seed (no draw for "fixed")."""
+    from safflower_env.sensors.photometric import LIGHTINGS, randomize_lights
+
+    lights = LIGHTINGS[cfg.lighting]
+    if lights is not None:
+        randomize_lights(model, lights, np.random.default_rng([cfg.bank_seed, index, LIGHTING_STREAM]))
 
 
 def _describe_plant(plant: Any) -> str:

@@ -114,6 +114,12 @@ class EnvConfig:
         pointcloud_points: N, points of the observed cloud in "pointcloud" mode, in [16, 65536].
         pointcloud_every_k: re-render the observed cloud or images every k control steps ("pointcloud" and
             image modes), in [1, 1000].
+        lighting: the scene's lights, a key of `safflower_env.sensors.photometric.LIGHTINGS`: "fixed"
+            (default: the scene's own sun, fill and headlight), "randomised" (sun elevation, azimuth and
+            intensity, fill, ambient, headlight, specular and colour temperature drawn per bank entry, from
+            the bank seed: every plant of the bank under its own light, the same on every env with that
+            seed), or a named held-out setting ("low_sun", "overcast"); it changes what the cameras see
+            (images, point clouds, perception), not the physics.
         pointcloud_reuse_static: re-sense the observed cloud from the static scene's frames, rendered once per
             plant, and one depth pass of the moving geoms (the arm) per fixed camera, which hides what it
             covers: the same clean cloud as a full three-pass render, bit for bit, at a fraction of the cost.
@@ -169,6 +175,7 @@ class EnvConfig:
     pointcloud_points: int = 1024
     pointcloud_every_k: int = 5
     pointcloud_reuse_static: bool = True
+    lighting: str = "fixed"
     image_width: int = 128
     image_height: int = 128
     terminate_on_success: bool = True
@@ -236,6 +243,9 @@ class EnvConfig:
         check_number("", "image_height", self.image_height, 16, 1024, integer=True)
         check_flag("", "terminate_on_success", self.terminate_on_success)
         check_flag("", "pointcloud_reuse_static", self.pointcloud_reuse_static)
+        from safflower_env.sensors.photometric import LIGHTINGS
+
+        check_choice("", "lighting", self.lighting, tuple(LIGHTINGS))
         check_number("", "control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
         check_number("", "frame_skip", self.frame_skip, 1, 1000, integer=True)
         check_number("", "max_ee_step_m", self.max_ee_step_m, 0.0, 0.05, lo_open=True)

@@ -509,6 +509,30 @@ def test_pointcloud_reuse_of_the_static_scene_equals_a_full_render_while_the_arm
     windy.close()
 
 
+def test_lighting_is_drawn_per_bank_entry_from_the_bank_seed():
+    """lighting="randomised": every plant of the bank under its own lights, the same for the same bank seed
+    on any env; the cameras see it; "fixed" keeps the scene's own lights (no draw)."""
+    kw = dict(obs_mode="rgb", image_width=64, image_height=48, plant_bank_size=2)
+    fixed, lit, again = make(**kw), make(lighting="randomised", **kw), make(lighting="randomised", **kw)
+    other = make(lighting="randomised", bank_seed=5, **kw)
+    lights = []
+    for env in (fixed, lit, again, other):
+        obs, _ = env.reset(seed=0, options={"bank_index": 0})
+        m = env.unwrapped.bank_entry(0).model
+        lights.append((m.light_dir.copy(), m.light_diffuse.copy(), obs["sensor0_rgb"]))
+    m1 = lit.unwrapped.bank_entry(1).model
+    for a, b in zip(lights[1], lights[2]):
+        np.testing.assert_array_equal(a, b)  # same bank seed: the same lights and image
+    assert not np.array_equal(lights[0][0], lights[1][0])  # drawn, not the scene's own
+    assert not np.array_equal(lights[1][1], lights[3][1])  # another bank seed, other lights
+    assert not np.array_equal(m1.light_diffuse, lights[1][1])  # each entry its own
+    assert not np.array_equal(lights[0][2], lights[1][2])  # and the camera sees it
+    for env in (fixed, lit, again, other):
+        env.close()
+    with pytest.raises(ValueError, match="lighting='noon' is invalid; valid values: 'fixed', 'randomised'"):
+        EnvConfig(lighting="noon")
+
+
 @pytest.mark.parametrize("obs_mode", ["rgb", "depth", "rgbd"])
 def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
     env = make(

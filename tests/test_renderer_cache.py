@@ -75,3 +75,30 @@ def test_plant_captures_share_one_gl_context_and_release_only_their_renderer():
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
         assert (got.label >= 0).any()  # the plant is in view
     shared.close()
+
+
+def test_one_pass_gives_the_geoms_and_depth_of_the_two_separate_passes():
+    """`geoms_and_depth` reads one render's colour-id and depth buffers: what MuJoCo's Renderer gives in its
+    depth pass and its segmentation pass, bit for bit, on a fixed and a wrist camera, at two sizes."""
+    from safflower_env.sensors.camera import _OBJ_GEOM, _sensor_option, geoms_and_depth
+
+    env = gym.make("SafflowerPick-v0", target_source="oracle", plant_bank_size=1, cameras="single_wrist")
+    env.reset(seed=0)
+    e = env.unwrapped.bank_entry(0)
+    cache = RendererCache(max_size=2)
+    for name in e.scene.sensor_cameras:
+        for width, height in ((640, 480), (96, 64)):
+            r = cache.get(e.model, width, height)
+            r.update_scene(e.data, camera=e.scene.id("camera", name), scene_option=_sensor_option())
+            r.enable_depth_rendering()
+            depth = r.render().copy()
+            r.disable_depth_rendering()
+            r.enable_segmentation_rendering()
+            seg = r.render().copy()
+            r.disable_segmentation_rendering()
+            geom, one_depth = geoms_and_depth(r)
+            np.testing.assert_array_equal(one_depth, depth)
+            np.testing.assert_array_equal(geom, np.where(seg[..., 1] == _OBJ_GEOM, seg[..., 0], -1))
+            assert (geom >= 0).mean() > 0.2 and np.isfinite(depth).all()
+    cache.close()
+    env.close()

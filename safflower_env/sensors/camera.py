@@ -320,13 +320,7 @@ def _render_frame(scene: Scene, cache: RendererCache, data: mujoco.MjData, name:
     r = cache.get(model, cfg.width, cfg.height)
     r.update_scene(data, camera=cid, scene_option=_sensor_option())
     rgb = r.render()
-    r.enable_depth_rendering()
-    depth = r.render()
-    r.disable_depth_rendering()
-    r.enable_segmentation_rendering()
-    seg = r.render()
-    r.disable_segmentation_rendering()
-    geom = np.where(seg[..., 1] == _OBJ_GEOM, seg[..., 0], -1)
+    geom, depth = geoms_and_depth(r)
     depth = np.where((depth >= cfg.min_range_m) & (depth <= cfg.max_range_m), depth, 0.0).astype(np.float32)
     luts = _label_luts(scene)
     return Frame(
@@ -339,6 +333,58 @@ def _render_frame(scene: Scene, cache: RendererCache, data: mujoco.MjData, name:
         cam_to_world=camera_pose(data, cid),
         camera=name,
     )
+
+
+def geoms_and_depth(r: mujoco.Renderer) -> tuple[np.ndarray, np.ndarray]:
+    """`r`'s geom id per pixel ((H, W) int32, -1 where no geom is hit) and metric depth ((H, W) float32
+    metres along the optical axis) from ONE render. MuJoCo's Renderer draws its depth pass with the
+    segmentation flags on, so the two buffers of that one pass are what its separate depth and segmentation
+    passes read, bit for bit (`tests/test_renderer_cache.py` compares); the conversions are those of
+    `mujoco.Renderer.render`."""
+    scene, ctx = r._scene, r._mjr_context  # noqa: SLF001  (the attribute names of mujoco >= 3.2)
+    if ctx is None:
+        raise RuntimeError("render cannot be called after close.")
+    height, width = r._height, r._width  # noqa: SLF001
+    flags = scene.flags.copy()
+    try:
+        scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        if r._gl_context:  # noqa: SLF001
+            r._gl_context.make_current()  # noqa: SLF001
+            if isinstance(r, _SharedContextRenderer):
+                mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, ctx)
+        rgb = np.empty((height, width, 3), dtype=np.uint8)
+        depth = np.empty((height, width), dtype=np.float32)
+        mujoco.mjr_render(r._rect, scene, ctx)  # noqa: SLF001
+        mujoco.mjr_readPixels(rgb, depth, r._rect, ctx)  # noqa: SLF001
+        # depth: the z-buffer (reversed Z) to metres, in float32 coefficients and float64 arithmetic
+        extent = r._model.stat.extent  # noqa: SLF001
+        zfar = np.float32(r._model.vis.map.zfar * extent)  # noqa: SLF001
+        znear = np.float32(r._model.vis.map.znear * extent)  # noqa: SLF001
+        z64 = depth.astype(np.float64)
+        if scene.camera[0].orthographic:
+            z64 = zfar - z64 * (zfar - znear)
+        else:
+            c_coef = -(zfar + znear) / (zfar - znear)
+            d_coef = -(np.float32(2) * zfar * znear) / (zfar - znear)
+            c_coef = np.float32(-0.5) * c_coef - np.float32(0.5)
+            d_coef = np.float32(-0.5) * d_coef
+            z64 = d_coef / (z64 + c_coef)
+        depth[:] = z64.astype(np.float32)
+        # segmentation: colour-coded segment ids (0 = background) -> the geom drawn there, -1 for none
+        segimage = rgb[:, :, 0].astype(np.int32)
+        segimage |= rgb[:, :, 1].astype(np.int32) << 8
+        segimage |= rgb[:, :, 2].astype(np.int32) << 16
+        lut = np.full(scene.ngeom + 1, -1, dtype=np.int32)  # a segment id is at most ngeom
+        for g in scene.geoms[: scene.ngeom]:
+            if g.segid != -1 and g.objtype == _OBJ_GEOM:
+                lut[g.segid + 1] = g.objid
+        geom = lut[segimage]
+        if r._gl_context:  # noqa: SLF001  (EGL / OSMesa / GLFW images come out upside down)
+            geom, depth = np.flipud(geom).copy(), np.flipud(depth).copy()
+        return geom, depth
+    finally:
+        np.copyto(scene.flags, flags)
 
 
 def _label_luts(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
