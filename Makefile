@@ -54,6 +54,7 @@ test: setup
 
 test-slow: setup
 	@$(MAKE) --no-print-directory syslibs EXTRA_SYSLIBS="$(SLOW_SYSLIBS)"
+	$(PY) -m pip install -q -e '.[dev,rllib]'  # the RLlib backend's runtime libraries (tests/test_rllib.py)
 	$(PY) -m pytest -q -m slow --timeout=3600
 
 lint: setup

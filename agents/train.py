@@ -392,7 +392,8 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
 
     Args:
         path: a model `.zip`, or a run folder (its `model.zip`, else `best_model.zip`, else the latest
-            checkpoint); the run's `config.json` must sit beside the zip or one folder up.
+            checkpoint); the run's `config.json` must sit beside the zip or one folder up. An RLlib run
+            folder (`--backend rllib`) gives an `agents.rllib_backend.RLlibPolicy` (the same `predict`).
         env: optional env to build the policy on (default: one made from the run's env kwargs).
 
     Returns:
@@ -402,6 +403,13 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
         FileNotFoundError: if no model is found.
         ValueError: no `config.json` to rebuild it from, or weights that are not this run's policy.
     """
+    run_dir = Path(path)
+    if run_dir.is_dir() and (run_dir / "config.json").is_file():
+        config = json.loads((run_dir / "config.json").read_text())
+        if config.get("backend") == "rllib":  # an RLlib run: its policy from plain-tensor weights
+            from agents.rllib_backend import RLlibPolicy
+
+            return RLlibPolicy(run_dir, config, env), config
     path = _resolve_model_path(Path(path))
     cands = [path.parent / "config.json", path.parent.parent / "config.json"]
     cfg_path = next((c for c in cands if c.is_file()), None)
@@ -706,6 +714,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="HER success-radius curriculum start, metres (sparse reward; default %(default)s; 0 disables)",
     )
     parser.add_argument("--her-anneal-fraction", type=float, default=d.her_anneal_fraction)
+    parser.add_argument(
+        "--backend", choices=("sb3", "rllib"), default="sb3",
+        help="stable-baselines3 (default) or RLlib (ppo / sac, --obs-mode state; its env runners on Ray)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--env-runners", type=int, default=1, help="RLlib env-runner actors (0: sample in the driver)"
+    )
+    parser.add_argument(
+        "--ray-address", default=None, metavar="ADDRESS",
+        help="RLlib on a Ray cluster (auto, HOST:PORT); default a local Ray on this machine",
+    )  # fmt: skip
 
 
 def _progress_callback(total: int, start: int) -> Any:
@@ -725,6 +744,33 @@ def _progress_callback(total: int, start: int) -> Any:
             self.bar.close()
 
     return _Tqdm()
+
+
+def _run_rllib(args: argparse.Namespace, cfg: TrainConfig) -> int:
+    """`safflower train-agent --backend rllib`: RLlib's PPO / SAC with a progress bar; prints the summary."""
+    from tqdm import tqdm
+
+    from agents.rllib_backend import check_config, train_rllib
+
+    check_config(cfg)
+    if args.resume:
+        raise ValueError("--resume is for SB3 runs; an RLlib run restores from OUT/rllib_checkpoint")
+    if args.env_runners < 0:
+        raise ValueError(f"--env-runners must be >= 0, got {args.env_runners}")
+    out = Path(args.out)
+    if (out / "config.json").exists():
+        raise ValueError(f"{out} holds a run already; give another --out")
+    bar = tqdm(total=cfg.steps, desc="train-agent rllib", unit="step", disable=args.no_progress)
+
+    def progress(done: int, total: int) -> None:
+        bar.update(min(done, total) - bar.n)
+
+    try:
+        summary = train_rllib(cfg, out, args.env_runners, cfg.n_envs, args.ray_address, progress)
+    finally:
+        bar.close()
+    print(json.dumps(summary, indent=2))
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -759,6 +805,8 @@ def run(args: argparse.Namespace) -> int:
         her_tolerance_start_m=args.her_tolerance_start or None,
         her_anneal_fraction=args.her_anneal_fraction,
     )
+    if args.backend == "rllib":
+        return _run_rllib(args, cfg)
     start = 0
     if args.resume:
         latest = _latest_checkpoint(Path(args.out))
