@@ -21,6 +21,8 @@ EPOCHS_pointnet2_msg ?= 6
 MINUTES_pointnet2_msg ?= 34
 EPOCHS_pointnet2_xyz ?= 5
 MINUTES_pointnet2_xyz ?= 26
+EPOCHS_pointsafnet_xyz ?= 15
+MINUTES_pointsafnet_xyz ?= 62
 
 # System libraries: Open3D needs libusb-1.0-0; headless MuJoCo rendering needs EGL (libegl1, Mesa's drivers).
 SYSLIBS := libusb-1.0-0 libegl1 libgl1 libgl1-mesa-dri
@@ -125,7 +127,7 @@ data/shifted_primitives/test/00039.npz:
 # trains two at a time, one torch thread each: `make weights-pointsafnet & make weights-pointnet2
 # weights-pointnet2_msg weights-xyz weights-pointnet` is how the shipped ones were run). Checkpoints are
 # selected on the validation split.
-weights: $(addprefix weights-,$(MODELS)) weights-xyz stage-model
+weights: $(addprefix weights-,$(MODELS)) weights-xyz weights-pointsafnet-xyz stage-model
 # The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
 stage-model: setup data/seg_train/meta.json
 	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
@@ -150,6 +152,12 @@ weights-xyz: setup data/seg_train/meta.json
 	  --epochs $(EPOCHS_pointnet2_xyz) --seed 0 --threads 1 --max-minutes $(MINUTES_pointnet2_xyz) --force
 	cp runs/pointnet2_xyz/best.pt assets/weights/pointnet2_xyz.pt
 	mkdir -p docs/results/training && cp runs/pointnet2_xyz/run.json docs/results/training/pointnet2_xyz.json
+# The xyz-only PointSafNet (the shipped architecture without colour), one 15-epoch run on one core.
+weights-pointsafnet-xyz: setup data/seg_train/meta.json
+	$(SAFFLOWER) train --model pointsafnet --channels xyz --data data/seg_train --out runs/pointsafnet_xyz \
+	  --epochs $(EPOCHS_pointsafnet_xyz) --seed 0 --threads 1 --max-minutes $(MINUTES_pointsafnet_xyz) --force
+	cp runs/pointsafnet_xyz/best.pt assets/weights/pointsafnet_xyz.pt
+	mkdir -p docs/results/training && cp runs/pointsafnet_xyz/run.json docs/results/training/pointsafnet_xyz.json
 
 # README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
 R := docs/results

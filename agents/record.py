@@ -88,7 +88,7 @@ def record(
     if progress:
         from tqdm import tqdm
 
-        indices = tqdm(indices, desc="record", unit="ep")
+        indices = tqdm(indices, desc="record", unit="ep", delay=1.0)
     for i in indices:
         obs, info = env.reset(seed=seed + i)
         policy.reset(obs, info)

@@ -70,7 +70,7 @@ def evaluate_model(
     if progress is not None:
         from tqdm import tqdm
 
-        starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0)
+        starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0, delay=1.0)
     for start in starts:
         chunk = range(start, min(start + batch_size, len(dataset)))
         raw, ys = zip(*(dataset.eval_sample(i, seed, normalize=False) for i in chunk))

@@ -242,7 +242,7 @@ def evaluate_clouds(
     if progress:
         from tqdm import tqdm
 
-        files = tqdm(files, desc="eval-picking", unit="cloud", mininterval=1.0)
+        files = tqdm(files, desc="eval-picking", unit="cloud", mininterval=1.0, delay=1.0)
     for i, path in enumerate(files):
         data = _load(path)
         points = np.asarray(data["points"], dtype=np.float32)

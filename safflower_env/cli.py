@@ -30,6 +30,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options every subcommand takes (`--no-progress`)."""
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (logs, CI)")
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The top-level parser; only `command`'s module is imported (all are listed in the help)."""
     from importlib.metadata import PackageNotFoundError, version
@@ -43,7 +48,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--no-progress", action="store_true", help="no progress bar (logs, CI)")
+        add_common_arguments(p)
         if name == command:
             module = importlib.import_module(module_name)
             module.add_arguments(p)

@@ -17,6 +17,7 @@ import safflower_env  # noqa: F401  (registers SafflowerPick-v0)
 from agents.evaluate import EpisodeResult, run_episode, summarize
 from agents.extractors import PointCloudExtractor, split_point_keys
 from agents.scripted import ObsLayout, PickerConfig, ScriptedPicker, approach_direction, quat_to_mat
+from safflower_env.cli import add_common_arguments
 
 ORACLE = {"target_source": "oracle", "plant_bank_size": 4}
 
@@ -24,6 +25,7 @@ ORACLE = {"target_source": "oracle", "plant_bank_size": 4}
 def _parse(module: Any, argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     module.add_arguments(parser)
+    add_common_arguments(parser)  # what `safflower` adds to every subcommand
     return parser.parse_args(argv)
 
 
