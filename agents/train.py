@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from perception.validate import check_choice, check_flag, check_number
 from safflower_env.env_config import OBS_MODES
 from safflower_env.registration import ENV_ID, MAX_EPISODE_STEPS
 from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
@@ -118,45 +119,39 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> ValueError:
-            return ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is invalid; allowed: {allowed}")
+            return ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is invalid; {allowed}")
 
-        if self.algo not in ALGOS:
-            raise bad("algo", ", ".join(ALGOS))
-        if self.obs_mode not in OBS_MODES:
-            raise bad("obs_mode", ", ".join(OBS_MODES))
-        if self.target_source not in ("oracle", "perception"):
-            raise bad("target_source", "oracle, perception")
-        if self.reward_type not in (None, "dense", "sparse"):
-            raise bad("reward_type", "dense, sparse (or None for the default)")
+        o = "TrainConfig"
+        check_choice(o, "algo", self.algo, ALGOS)
+        check_choice(o, "obs_mode", self.obs_mode, OBS_MODES)
+        check_choice(o, "target_source", self.target_source, ("oracle", "perception"))
+        if self.reward_type is not None:
+            check_choice(o, "reward_type", self.reward_type, ("dense", "sparse"))
+        if self.her is not None:
+            check_flag(o, "her", self.her)
         if self.her and (self.algo == "ppo" or self.obs_mode != "goal"):
             raise bad("her", "True only with algo sac/td3 and obs_mode='goal'")
         for name, low in (("steps", 1), ("n_envs", 1), ("eval_episodes", 1), ("batch_size", 1)):
-            if int(getattr(self, name)) < low:
-                raise bad(name, f">= {low}")
+            check_number(o, name, getattr(self, name), low, 10**12, integer=True)
         for name in ("eval_freq", "checkpoint_freq", "learning_starts"):
-            if int(getattr(self, name)) < 0:
-                raise bad(name, ">= 0")
-        if not 0.0 < self.gamma <= 1.0:
-            raise bad("gamma", "0 < gamma <= 1")
-        if not self.learning_rate > 0.0:
-            raise bad("learning_rate", "> 0")
-        if self.buffer_size is not None and self.buffer_size < 1:
-            raise bad("buffer_size", ">= 1 or None")
+            check_number(o, name, getattr(self, name), 0, 10**12, integer=True)
+        check_number(o, "gamma", self.gamma, 0.0, 1.0, lo_open=True)
+        check_number(o, "learning_rate", self.learning_rate, 0.0, 10.0, lo_open=True)
+        if self.buffer_size is not None:
+            check_number(o, "buffer_size", self.buffer_size, 1, 10**12, integer=True)
         if not self.net_arch or any(int(w) < 1 for w in self.net_arch):
-            raise bad("net_arch", "a non-empty tuple of positive widths")
-        if self.torch_threads < 1:
-            raise bad("torch_threads", ">= 1")
+            raise bad("net_arch", "it must be a non-empty tuple of positive widths")
+        check_number(o, "torch_threads", self.torch_threads, 1, 1024, integer=True)
         if self.use_her and self.learning_starts <= MAX_EPISODE_STEPS * self.n_envs:
             # HER samples goals from finished episodes: every env must have ended one before the first update
             raise bad(
                 "learning_starts",
-                f"> max_episode_steps * n_envs = {MAX_EPISODE_STEPS * self.n_envs} with HER",
+                f"it must be > max_episode_steps * n_envs = {MAX_EPISODE_STEPS * self.n_envs} with HER",
             )
         if self.curriculum_active:
-            if not self.env_tolerance < float(self.her_tolerance_start_m) <= 0.5:  # type: ignore[arg-type]
-                raise bad("her_tolerance_start_m", f"None or in ({self.env_tolerance}, 0.5] metres")
-        if not 0.0 < self.her_anneal_fraction <= 1.0:
-            raise bad("her_anneal_fraction", "0 < fraction <= 1")
+            start = float(self.her_tolerance_start_m)  # type: ignore[arg-type]
+            check_number(o, "her_tolerance_start_m", start, self.env_tolerance, 0.5, lo_open=True)
+        check_number(o, "her_anneal_fraction", self.her_anneal_fraction, 0.0, 1.0, lo_open=True)
         for key in ("obs_mode", "target_source", "reward_type"):
             if key in self.env_kwargs:
                 raise ValueError(f"TrainConfig.env_kwargs must not set {key!r}; use the TrainConfig field")
