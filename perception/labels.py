@@ -26,6 +26,17 @@ CLASS_COLORS: tuple[tuple[float, float, float], ...] = (
 )
 """Display colour (rgb 0..1) per class: orange filament, blue fruit ball (told apart from the green leaf at a
 glance), green leaf, brown stem; pictures and the 3-D viewer use it."""
+OTHER_COLOR: tuple[float, float, float] = (0.6, 0.6, 0.6)
+"""Display colour of a point of no organ class (-1: a class of a model's own map that is none of the four)."""
+
+
+def label_colors(labels: np.ndarray) -> np.ndarray:
+    """(N, 3) float display colours (rgb 0..1) of (N,) organ ids; any other id gets `OTHER_COLOR`."""
+    lab = np.asarray(labels, dtype=np.int64)
+    lut = np.array((*CLASS_COLORS, OTHER_COLOR))
+    return lut[np.where((lab >= 0) & (lab < NUM_CLASSES), lab, NUM_CLASSES)]
+
+
 NO_INSTANCE = -1
 """Instance id of points/faces that belong to no flower head (leaves, stems, background)."""
 BACKGROUND = -1

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.labels import CLASS_NAMES
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
 from perception.stage import estimate_stages, tuft_masks, tuft_values
@@ -55,6 +56,9 @@ class Perception:
             None. Then `points` is empty and `picks` is [].
         perceived_stages: per pick, the stage estimate (`stages`).
         brightest_tuft: the median max(r, g, b) of the brightest tuft (`tuft_values`), None without one.
+        model_labels: (K,) int64 the network's own class ids, when its class map (`model_classes`) is not
+            the four organs (`labels` then holds the organs by name, other classes -1); else None.
+        model_classes: that class map (names of ids 0..C-1), else None.
     """
 
     points: np.ndarray
@@ -66,6 +70,8 @@ class Perception:
     failure: str | None = None
     perceived_stages: tuple[str | None, ...] = ()
     brightest_tuft: float | None = None
+    model_labels: np.ndarray | None = None
+    model_classes: tuple[str, ...] | None = None
 
     @property
     def usable(self) -> list[PickResult]:
@@ -142,6 +148,7 @@ def perceive(
     views = None if view_points is None else np.asarray(view_points, dtype=np.float64).reshape(-1, 3)
     rng = np.random.default_rng(0) if rng is None else rng
     seconds: dict[str, float] = {}
+    model_labels, model_classes = None, None
     t = time.perf_counter()
     try:
         pre = preprocess(pts, preprocess_config or PreprocessConfig(sampling="random"), rng=rng)
@@ -158,8 +165,10 @@ def perceive(
         lab = np.asarray(true_labels, dtype=np.int64)[kept]
     else:
         lab = np.asarray(segmenter.predict(dense, rng=rng), dtype=np.int64)  # type: ignore[attr-defined]
-        if hasattr(segmenter, "organ_labels"):  # a model with its own class map: organ ids for the rule
-            lab = segmenter.organ_labels(lab)
+        classes = tuple(getattr(segmenter, "classes", CLASS_NAMES))
+        if classes != CLASS_NAMES:  # a model with its own class map: the organs by name for the rule
+            model_labels, model_classes = lab, classes
+            lab = segmenter.organ_labels(lab)  # type: ignore[attr-defined]
     seconds["network"] = time.perf_counter() - t
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)
@@ -172,7 +181,16 @@ def perceive(
     seconds["picking"] = time.perf_counter() - t
     brightest = max(values.values()) if values else None
     return Perception(
-        dense, lab, kept, picks, seconds, views, perceived_stages=stages, brightest_tuft=brightest
+        dense,
+        lab,
+        kept,
+        picks,
+        seconds,
+        views,
+        perceived_stages=stages,
+        brightest_tuft=brightest,
+        model_labels=model_labels,
+        model_classes=model_classes,
     )
 
 
@@ -275,21 +293,30 @@ def pick_record(p: PickResult) -> dict:
 
 
 def write_outputs(out: Path, result: Perception, meta: dict) -> None:
-    """labelled.ply (x y z red green blue label), picks.json and segmentation.png into `out`."""
+    """labelled.ply (x y z red green blue label; `class` too for a model with its own class map: its ids),
+    picks.json and segmentation.png into `out`."""
     import open3d as o3d
-
-    from perception.labels import CLASS_NAMES
 
     out.mkdir(parents=True, exist_ok=True)
     cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.points[:, :3].astype(np.float32)))
     cloud.point.colors = o3d.core.Tensor((result.points[:, 3:6] * 255 + 0.5).astype(np.uint8))
     cloud.point.label = o3d.core.Tensor(result.labels.astype(np.int32)[:, None])
+    extra = {}
+    if result.model_labels is not None and result.model_classes is not None:
+        cloud.point["class"] = o3d.core.Tensor(result.model_labels.astype(np.int32)[:, None])
+        per = np.bincount(result.model_labels, minlength=len(result.model_classes))
+        extra = {
+            "model_classes": list(result.model_classes),
+            "points_per_model_class": dict(zip(result.model_classes, per.tolist())),
+        }
     o3d.t.io.write_point_cloud(str(out / "labelled.ply"), cloud)
-    counts = np.bincount(result.labels, minlength=len(CLASS_NAMES))[: len(CLASS_NAMES)]
+    organs = result.labels[result.labels >= 0]  # -1: a class of the model's own map that is no organ
+    counts = np.bincount(organs, minlength=len(CLASS_NAMES))[: len(CLASS_NAMES)]
     summary = {
         **meta,
         "classes": list(CLASS_NAMES),
         "points_per_class": dict(zip(CLASS_NAMES, counts.tolist())),
+        **extra,
         "picks": [pick_record(p) for p in result.picks],
         "seconds": {k: round(v, 4) for k, v in result.seconds.items()},
     }
@@ -303,13 +330,12 @@ def _picture(path: Path, result: Perception) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from perception.labels import CLASS_COLORS, CLASS_NAMES
+    from perception.labels import CLASS_COLORS, label_colors
 
-    colours = np.array(CLASS_COLORS)
     xyz = result.points[:, :3]
     fig, axes = plt.subplots(1, 2, figsize=(10, 6))
     for ax, (u, v, name) in zip(axes, ((0, 2, "x-z"), (1, 2, "y-z"))):
-        ax.scatter(xyz[:, u], xyz[:, v], c=colours[result.labels], s=1, linewidths=0)
+        ax.scatter(xyz[:, u], xyz[:, v], c=label_colors(result.labels), s=1, linewidths=0)
         for p in result.picks:
             if p.ok:
                 ax.scatter(p.point[u], p.point[v], marker="x", c="k", s=40)
@@ -320,7 +346,9 @@ def _picture(path: Path, result: Perception) -> None:
                 )
         ax.set_aspect("equal")
         ax.set_title(f"{name} view (metres); x = picking point, line = axis", fontsize=9)
-    handles = [plt.Line2D([], [], ls="", marker="o", color=c, label=n) for n, c in zip(CLASS_NAMES, colours)]
+    handles = [
+        plt.Line2D([], [], ls="", marker="o", color=c, label=n) for n, c in zip(CLASS_NAMES, CLASS_COLORS)
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
     fig.savefig(path, dpi=100)
     plt.close(fig)

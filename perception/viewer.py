@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.labels import CLASS_COLORS, CLASS_NAMES
+from perception.labels import CLASS_NAMES, label_colors
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -100,7 +100,7 @@ def build_scene(server: object, view: ViewInput, seen: object, show_truth: bool)
 
     pts = np.asarray(seen.points, dtype=np.float32)  # type: ignore[attr-defined]
     labels = np.asarray(seen.labels, dtype=np.int64)  # type: ignore[attr-defined]
-    organ = (np.asarray(CLASS_COLORS)[np.clip(labels, 0, len(CLASS_NAMES) - 1)] * 255).astype(np.uint8)
+    organ = (label_colors(labels) * 255).astype(np.uint8)
     own = (np.clip(pts[:, 3:6], 0, 1) * 255).astype(np.uint8)
     scene = server.scene  # type: ignore[attr-defined]
     gui = server.gui  # type: ignore[attr-defined]

@@ -139,4 +139,17 @@ def test_training_with_a_class_map_of_its_own(user_folder, tmp_path, capsys):
 
     result = json.loads(out.read_text())
     assert list(result["iou"]) == ["head", "leaf", "stem"] and np.array(result["confusion"]).shape == (3, 3)
+    # `safflower segment` with it: the organs by name for the rule ("head" is none: -1), the model's own
+    # ids and names beside them
+    cloud = sorted((user_folder / "test").glob("*.ply"))[0]
+    seg_out = tmp_path / "seg3"
+    assert main(["segment", str(cloud), "--weights", str(run / "best.pt"), "--out", str(seg_out)]) == 0
+    picks = json.loads((seg_out / "picks.json").read_text())
+    assert picks["model_classes"] == ["head", "leaf", "stem"]
+    import open3d as o3d
+
+    ply = o3d.t.io.read_point_cloud(str(seg_out / "labelled.ply"))
+    own, organ = ply.point["class"].numpy().ravel(), ply.point["label"].numpy().ravel()
+    np.testing.assert_array_equal(organ, np.array([-1, 2, 3])[own])
+    assert sum(picks["points_per_model_class"].values()) == len(own)
     shutil.rmtree(data)
