@@ -161,7 +161,7 @@ weights-pointsafnet-xyz: setup data/seg_train/meta.json
 
 # README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
 R := docs/results
-SEG_WEIGHTS := $(foreach m,$(MODELS) pointnet2_xyz,assets/weights/$(m).pt)
+SEG_WEIGHTS := $(foreach m,$(MODELS) pointnet2_xyz pointsafnet_xyz,assets/weights/$(m).pt)
 results: results-eval results-bench
 	$(PY) bench/readme_tables.py
 # The evaluations (segmentation, picking, scripted reach and harvest, the shipped SAC agent's perception run),

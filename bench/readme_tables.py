@@ -27,6 +27,7 @@ TRAINING_RUNS = {
     "pointsafnet_stage1": "PointSafNet, first run",
     **MODEL_NAMES,
     "pointnet2_xyz": "PointNet++ (xyz only)",
+    "pointsafnet_xyz": "PointSafNet (xyz only)",
 }
 TRAINING_RUNS["pointsafnet"] = "PointSafNet, warm restart from the first run (shipped)"
 
