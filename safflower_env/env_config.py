@@ -124,7 +124,8 @@ class EnvConfig:
             plant, and one depth pass of the moving geoms (the arm) per fixed camera, which hides what it
             covers: the same clean cloud as a full three-pass render, bit for bit, at a fraction of the cost.
             Depth noise is then drawn on the whole plant frame (no flying pixels along the arm's outline).
-            Cameras that move, moving plant parts (wind) or moving lights always get the full render.
+            Cameras that move, moving plant parts (wind) or moving lights always get the full render. Keeps
+            one more frame per fixed camera and bank entry (~4 MiB at 640 x 480).
         image_width, image_height: pixels of the image observations ("rgb", "depth", "rgbd"), in
             [16, 1024]; each sensor camera keeps its vertical field of view.
         terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the

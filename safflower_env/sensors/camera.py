@@ -1,9 +1,10 @@
 """Render a scene's sensor cameras into labelled RGB-D frames with `mujoco.Renderer` (EGL when headless).
 
-Three passes per camera on one reused renderer: colour (no shadows, reflections or skybox: cheaper and
-closer to a sensor's colour stream), metric depth (MuJoCo's Renderer converts the z-buffer to metres along
-the optical axis) and geom segmentation, mapped to organ class and head instance through
-`Scene.geom_organ` / `Scene.geom_head`. Rendering happens only when `render_frames` is called.
+Two passes per camera on one reused renderer: colour (no shadows, reflections or skybox: cheaper and
+closer to a sensor's colour stream), then one segmentation pass whose colour-id and depth buffers give the
+geom per pixel and the metric depth (the z-buffer converted to metres along the optical axis as MuJoCo's
+Renderer does; `geoms_and_depth`), mapped to organ class and head instance through `Scene.geom_organ` /
+`Scene.geom_head`. Rendering happens only when `render_frames` is called.
 """
 
 from __future__ import annotations
@@ -314,7 +315,8 @@ def render_frames(
 
 
 def _render_frame(scene: Scene, cache: RendererCache, data: mujoco.MjData, name: str, cfg: Any) -> Frame:
-    """The three passes of one sensor camera (`cfg`: its `CameraConfig`) as a labelled `Frame`."""
+    """The colour pass and the segmentation + depth pass of one sensor camera (`cfg`: its `CameraConfig`)
+    as a labelled `Frame`."""
     model = scene.model
     cid = scene.id("camera", name)
     r = cache.get(model, cfg.width, cfg.height)
