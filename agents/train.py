@@ -714,7 +714,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="stable-baselines3 (default) or RLlib (ppo / sac, --obs-mode state; its env runners on Ray)",
     )  # fmt: skip
     parser.add_argument(
-        "--env-runners", type=int, default=1, help="RLlib env-runner actors (0: sample in the driver)"
+        "--env-runners",
+        type=int,
+        default=1,
+        help="RLlib env-runner actors (0: sample in the driver); --n-envs is then the envs per runner",
     )
     parser.add_argument(
         "--ray-address", default=None, metavar="ADDRESS",
