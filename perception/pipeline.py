@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.labels import CLASS_NAMES
+from perception.labels import CLASS_NAMES, to_project_labels
 from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
 from perception.stage import estimate_stages, tuft_masks, tuft_values
@@ -168,7 +168,7 @@ def perceive(
         classes = tuple(getattr(segmenter, "classes", CLASS_NAMES))
         if classes != CLASS_NAMES:  # a model with its own class map: the organs by name for the rule
             model_labels, model_classes = lab, classes
-            lab = segmenter.organ_labels(lab)  # type: ignore[attr-defined]
+            lab = to_project_labels(lab, classes)
     seconds["network"] = time.perf_counter() - t
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)

@@ -101,14 +101,25 @@ def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
     assert json.loads(out.read_text())["variant"] == "corrected"
 
 
-def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path, tmp_path: Path, capsys):
+def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path, tmp_path: Path, monkeypatch):
+    import tqdm
+
     from safflower_env.cli import COMMANDS, build_parser
 
     for name in COMMANDS:
         assert "--no-progress" in build_parser(name)._subparsers._group_actions[0].choices[name].format_help()
-    out = tmp_path / "p.json"  # (a bar shows after 1 s only: a quick run or an early error prints none)
+    bars: list[str] = []  # the bars the command opens (a real one shows after 1 s only)
+
+    def fake_tqdm(iterable=None, *args, **kwargs):
+        bars.append(kwargs.get("desc", ""))
+        return iterable
+
+    monkeypatch.setattr(tqdm, "tqdm", fake_tqdm)
+    out = tmp_path / "p.json"
+    assert run_cli("--data", dataset, "--gt-labels", "--json", out) == 0
+    assert bars == ["eval-picking"]
     assert run_cli("--data", dataset, "--gt-labels", "--json", out, "--no-progress") == 0
-    assert "eval-picking" not in capsys.readouterr().err
+    assert bars == ["eval-picking"]  # no second bar
 
 
 def test_eval_cli_on_synthetic_dataset(dataset: Path, tmp_path: Path, capsys):

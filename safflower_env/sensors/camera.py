@@ -427,7 +427,7 @@ def static_sensing(scene: Scene) -> np.ndarray | None:
     That holds for a camera fixed in the world (`mjCAMLIGHT_FIXED` on a world-welded body) when no plant geom
     moves and every light is fixed in the world (sensor passes have no shadows or reflections). Such a
     camera's frame is the frame of the static scene (`render_frames(..., hide=moving_geoms(model))`) minus
-    the pixels where a moving geom is nearer (`occluder_depths`), bit for bit (a test compares).
+    the pixels where a moving geom is nearer (`render_moving_frames`), bit for bit (a test compares).
 
     Returns:
         (n_cameras,) bool in `scene.sensor_cameras` order, or None when a plant geom or a light moves.
