@@ -13,7 +13,13 @@ from perception.models import (
     load_checkpoint,
     save_checkpoint,
 )
-from perception.models.blocks import ContextualAnchorAttention, DepthwiseSeparable, LinearBNReLU, StarBlock
+from perception.models.blocks import (
+    ContextualAnchorAttention,
+    DepthwiseSeparable,
+    LinearBNReLU,
+    StarBlock,
+    fuse_batchnorm,
+)
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -35,6 +41,34 @@ def test_forward_shape_and_permutation_invariance(name):
         out_perm = model(x[:, perm])
     assert out.shape == (2, 256, 4)
     torch.testing.assert_close(out_perm, out[:, perm], atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "name,ablation",
+    [(n, {}) for n in MODEL_NAMES] + [("pointsafnet", {"literal_blocks": True, "star_layers": [1, 2]})],
+)
+def test_fused_batchnorm_gives_the_eval_output(name, ablation):
+    torch.manual_seed(0)
+    model = build_model(name, **ablation)
+    with torch.no_grad():  # non-trivial norms: running statistics of a few batches, random affine terms
+        for i in range(3):
+            model.train()(_x(4, 256, seed=10 + i) * (1 + i))
+        for bn in (m for m in model.modules() if isinstance(m, torch.nn.BatchNorm1d)):
+            bn.weight.uniform_(0.5, 1.5)
+            bn.bias.uniform_(-0.3, 0.3)
+    model.eval()
+    fused = fuse_batchnorm(model)
+    x = _x(2, 256, seed=1)
+    with torch.no_grad():
+        ref, out = model(x), fused(x)
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
+    assert not model.training and any(isinstance(m, torch.nn.BatchNorm1d) for m in model.modules())
+    left = [m for m in fused.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    # only a literal Star Block's first norm (after a convolution) stays
+    literal_star = (
+        sum(isinstance(m, StarBlock) for m in fused.modules()) if ablation.get("literal_blocks") else 0
+    )
+    assert len(left) == literal_star
 
 
 def test_paper_profile_is_larger_and_runs():

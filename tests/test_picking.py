@@ -12,6 +12,7 @@ from perception.picking import (
     REASONS,
     PickingConfig,
     PickResult,
+    _two_smallest_eigvals,
     dbscan,
     find_picking_points,
     fit_sphere,
@@ -274,6 +275,19 @@ def test_surface_noise_ratio_tells_clean_from_noisy_surfaces():
         noisy = surf + rng.normal(0.0, 0.0015, surf.shape)
         assert surface_noise_ratio(noisy) > cfg.clean_noise_ratio
     assert surface_noise_ratio(np.zeros((3, 3))) == 1.0  # too few points to judge: noisy
+
+
+def test_closed_form_eigenvalues_match_numpy():
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(3000, 10, 3)) * rng.uniform(1e-4, 1.0, (3000, 1, 3))  # flat to round, any scale
+    pts -= pts.mean(axis=1, keepdims=True)
+    cov = np.matmul(pts.transpose(0, 2, 1), pts) / 10
+    cov = np.concatenate([cov, [np.eye(3), np.diag([2.0, 2.0, 1.0]), np.diag([1.0, 3.0, 3.0])]])
+    low, mid = _two_smallest_eigvals(cov)
+    ref = np.linalg.eigvalsh(cov)
+    top = ref[:, 2]
+    np.testing.assert_array_less(np.abs(low - ref[:, 0]), 1e-12 * top + 1e-300)
+    np.testing.assert_array_less(np.abs(mid - ref[:, 1]), 1e-12 * top + 1e-300)
 
 
 def test_clean_clouds_take_the_junction_from_the_visible_neck():
