@@ -28,6 +28,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import re
 import shutil
 import time
@@ -473,6 +474,15 @@ def _render_plant_worker(job: _PlantJob) -> tuple[list[Path], np.ndarray, float]
     return _render_plant(job)
 
 
+def _share_render_threads(threads: int) -> None:
+    """Cap Mesa's software rasteriser (llvmpipe) at `threads` threads in this process, unless the user set
+    `LP_NUM_THREADS`: it starts one thread per core in every process, so N workers on N cores would
+    otherwise fight over the cores (measured on 2 cores: 2 workers at 3.1 clouds/s, below one worker's
+    4.1). Read when the process opens its first GL context, so call it before the first render; the
+    pixels do not depend on the thread count."""
+    os.environ.setdefault("LP_NUM_THREADS", str(max(1, int(threads))))
+
+
 RAY_SHARD_PLANTS = 4
 """Plants per Ray task (`generate_dataset(ray_address=...)`)."""
 SHARD_DIR = ".shards"
@@ -481,6 +491,7 @@ SHARD_DIR = ".shards"
 
 def _render_shard(jobs: list[_PlantJob], record: Path) -> list[tuple[list[Path], np.ndarray, float]]:
     """One Ray task: render its plants, then write the shard's record (what makes it resumable)."""
+    _share_render_threads(1)  # a one-CPU task
     rows = [_render_plant(job) for job in jobs]
     tmp = record.with_suffix(".tmp")
     tmp.write_text(json.dumps({
@@ -623,7 +634,12 @@ def generate_dataset(
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_share_render_threads,
+            initargs=((os.cpu_count() or workers) // workers,),
+        )
         results = pool.map(_render_plant_worker, jobs)
     if progress is True:
         from tqdm import tqdm

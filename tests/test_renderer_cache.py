@@ -47,6 +47,27 @@ def test_shared_context_renderers_match_plain_renderers_and_close_together():
     env.close()
 
 
+def test_a_sensor_scene_holds_every_geom_of_a_row_of_plants():
+    """The sensor renderers' scenes are sized from the model (`scene_capacity`), not mujoco.Renderer's fixed
+    10,000: a five-plant row with its rig renders with room to spare and no dropped geom."""
+    from plant_fixtures import make_test_plant
+
+    from safflower_env.scene import SceneConfig, build_scene
+    from safflower_env.sensors import SensorRigConfig
+
+    scene = build_scene(
+        [make_test_plant(i) for i in range(5)], SceneConfig(layout="row", rig=SensorRigConfig.preset("rig3"))
+    )
+    m, d = scene.model, scene.data
+    cache = RendererCache(max_size=1)
+    r = cache.get(m, 160, 120)
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = 1  # every group visible: the most geoms a scene can hold
+    r.update_scene(d, camera=scene.id("camera", scene.sensor_cameras[0]), scene_option=opt)
+    assert m.ngeom <= r.scene.ngeom < r.scene.maxgeom < 10_000  # a full scene would stop at maxgeom
+    cache.close()
+
+
 def test_plant_captures_share_one_gl_context_and_release_only_their_renderer():
     """The dataset's per-process cache: a plant's `close()` frees its render context, not the GL context;
     the next plant renders the same frames as with a cache of its own."""

@@ -78,6 +78,14 @@ class Frame:
         return self._derived[key]
 
 
+def scene_capacity(model: mujoco.MjModel) -> int:
+    """Geoms an `MjvScene` of `model` needs room for: every geom and site, twice over, plus 500 for
+    decorations. `mujoco.Renderer`'s fixed 10,000 costs ~25 ms per renderer to allocate (the largest part of
+    making a sensor renderer for a new plant); a scene that is too small would drop geoms, never change
+    the pixels of those it keeps."""
+    return 2 * (model.ngeom + model.nsite) + 500
+
+
 class _SharedContextRenderer(mujoco.Renderer):
     """A `mujoco.Renderer` that draws in an OpenGL context shared with the other renderers of its cache.
 
@@ -91,7 +99,7 @@ class _SharedContextRenderer(mujoco.Renderer):
         self._gl_context = None
         self._mjr_context = None
         self._width, self._height, self._model = width, height, model
-        self._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+        self._scene = mujoco.MjvScene(model=model, maxgeom=scene_capacity(model))
         self._scene_option = mujoco.MjvOption()
         self._rect = mujoco.MjrRect(0, 0, width, height)
         context.make_current()
