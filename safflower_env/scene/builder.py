@@ -603,11 +603,13 @@ def _add_camera(parent: mujoco.MjsBody, name: str, cam: CameraConfig) -> None:
 
 
 def _exact_speedup_flags(model: mujoco.MjModel, keep_gravity: bool = False) -> int:
-    """MuJoCo disable flags that speed up `mj_step` without changing the simulated motion.
+    """The scene's MuJoCo disable flags: gravity where it cancels (a speed-up) and the midphase (as recorded).
 
-    - midphase: the bounding-volume trees only prune geom pairs before the same narrow-phase tests (MuJoCo
-      sorts their contacts into the all-pairs order), so disabling them gives bit-identical contacts; with
-      a few dozen primitive colliders the all-pairs loop is cheaper (measured 3 % of `mj_step`).
+    - midphase: the bounding-volume trees only prune geom pairs before the same narrow-phase tests, so both
+      find the same contacts, but not in the same order: with the trees on, a replay of 16 scripted
+      episodes ends in other bits (measured, MuJoCo 4.1), and the trees cost 3 % of `mj_step` near the home
+      pose while saving ~10 % of it when the arm works inside the plant. Off, as the pinned episodes
+      (`tests/test_env_pinned.py`) were recorded; turning it on is a physics change (a new env version).
     - gravity, when every moving body is fully gravity-compensated (`gravcomp="1"`, the arm) as a passive
       force (not through actuators): gravity and its compensation then cancel exactly, so dropping both
       changes the motion by rounding only (~1e-14) and saves ~8 % of `mj_step`. Scenes with wind joints
