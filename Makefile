@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 clean gallery
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 clean gallery calibrate-weights
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -159,6 +159,13 @@ weights-pointsafnet-xyz: setup data/seg_train/meta.json
 	cp runs/pointsafnet_xyz/best.pt assets/weights/pointsafnet_xyz.pt
 	mkdir -p docs/results/training && cp runs/pointsafnet_xyz/run.json docs/results/training/pointsafnet_xyz.json
 
+# The shipped checkpoints predate `safflower train` recording the training samples' density (density
+# matching, `sample_spacing_m`); this adds it from their training data (the value training now records).
+calibrate-weights: setup data/seg_train/meta.json
+	for m in $(MODELS) pointnet2_xyz pointsafnet_xyz; do \
+	  $(SAFFLOWER) calibrate assets/weights/$$m.pt --data data/seg_train --force || exit 1; \
+	done
+
 # README tables: evaluations on the held-out data, benchmarks, then bench/readme_tables.py writes them in.
 R := docs/results
 SEG_WEIGHTS := $(foreach m,$(MODELS) pointnet2_xyz pointsafnet_xyz,assets/weights/$(m).pt)
@@ -168,6 +175,8 @@ results: results-eval results-bench
 # then the benchmarks (run them on a quiet machine: they time).
 results-eval: setup data
 	mkdir -p $(R)
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --json $(R)/segmentation_val_matched.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --no-density-matching --json $(R)/segmentation_val_fixed.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json

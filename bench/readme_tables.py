@@ -77,6 +77,32 @@ def segmentation() -> str | None:
     )
 
 
+def density_matching() -> str | None:
+    """Validation mIoU of every model with N points per cloud against density-matched samples."""
+    fixed, matched = _load("segmentation_val_fixed.json"), _load("segmentation_val_matched.json")
+    if fixed is None or matched is None:
+        return None
+    fixed = fixed if isinstance(fixed, list) else [fixed]
+    matched = matched if isinstance(matched, list) else [matched]
+    head = ["Model", "Val mIoU, N = 1024 always", "Val mIoU, density-matched", "Clouds given more points"]
+    rows = [
+        [
+            _model_title(a),
+            _pct(a["miou"]),
+            f"**{_pct(b['miou'])}**",
+            f"{b.get('density_matched_clouds', '–')} / {b['n_clouds']}",
+        ]
+        for a, b in zip(fixed, matched)
+    ]
+    spacing = matched[0].get("reference_spacing_m")
+    ref = "–" if spacing is None else f"{1e3 * spacing:.2f} mm"
+    return (
+        _table(head, rows)
+        + f"\n\nPercent, the {matched[0]['n_clouds']} clouds of the training data's own validation split "
+        f"(`data/seg_train`, val), scored at the network's points; median training-sample spacing {ref}."
+    )
+
+
 def _model_title(r: dict) -> str:
     name = MODEL_NAMES.get(r["model"], r["model"])
     return f"{name} (xyz only)" if r.get("channels") == "xyz" else name
@@ -605,6 +631,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "sac_her": (sac_her, "make agent"),
     "segmentation": (segmentation, "make results"),
     "cross_domain": (cross_domain, "make results"),
+    "density_matching": (density_matching, "make results"),
     "shift_factors": (shift_factors, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),

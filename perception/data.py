@@ -469,6 +469,78 @@ def network_sample(
     return preprocess(points, cfg, rng).index
 
 
+SPACING_KEY = "sample_spacing_m"
+"""Checkpoint metadata key of the training samples' median spacing (:func:`reference_spacing`), metres."""
+MAX_DENSITY_FACTOR = 4.0
+"""Most points a density-matched sample takes, as a multiple of N (the network's cost grows with it)."""
+
+
+def sample_spacing(xyz: np.ndarray) -> float:
+    """Median nearest-neighbour distance (metres) of (K, 3) points, K >= 2: how dense a network sample is."""
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(xyz).query(xyz, k=2)
+    return float(np.median(dist[:, 1]))
+
+
+def density_matched_sample(
+    points: np.ndarray,
+    num_points: int,
+    sampling: Sampling,
+    rng: np.random.Generator,
+    reference_spacing_m: float | None,
+    max_factor: float = MAX_DENSITY_FACTOR,
+) -> tuple[np.ndarray, float]:
+    """The network's points, as many as it takes to be as dense as the training clouds' samples were.
+
+    N points of a large or sparsely seen plant lie further apart than N points of the plants the network was
+    trained on (a 1.3 m plant at 1.2 m against a 0.6 m pot at 0.7 m): its layers then see organs at another
+    density than they learned. When the spacing of the first N-point sample (:func:`sample_spacing`)
+    exceeds the training samples' median (`reference_spacing_m`, kept in the checkpoint), the sample is
+    drawn again with N * (spacing / reference)^2 points (a surface's spacing falls with the square root
+    of the count), at most `max_factor` * N and the cloud's size; the network then takes the same
+    multiple of its centroids (`centroid_scale`). Clouds as dense as training keep their N points.
+
+    Args:
+        points: (M, C >= 3) float, xyz metres first.
+        num_points: N, the training sample size.
+        sampling: ``"fps"`` or ``"random"`` (:func:`network_sample`).
+        rng: source of randomness (consumed twice when the sample is redrawn).
+        reference_spacing_m: the training samples' median spacing, metres; None: always N points.
+        max_factor: most points as a multiple of N (>= 1).
+
+    Returns:
+        ((K,) int64 rows, K >= N unless M < N; the centroid scale K / N, 1.0 when not redrawn).
+    """
+    idx = network_sample(points, num_points, sampling, rng)
+    if reference_spacing_m is None or len(points) <= num_points:
+        return idx, 1.0
+    factor = min((sample_spacing(points[idx, :3]) / reference_spacing_m) ** 2, max_factor)
+    n = min(int(round(num_points * factor)), len(points))
+    if n < 1.05 * num_points:  # within 5 %: not worth a second pass
+        return idx, 1.0
+    return network_sample(points, n, sampling, rng), n / num_points
+
+
+def reference_spacing(dataset: CloudDataset, seed: int = 0, max_clouds: int = 400) -> float:
+    """Median :func:`sample_spacing` of the N-point samples of (up to `max_clouds` evenly spread) clouds of
+    `dataset` (cleaned, not augmented; cloud i sampled with ``rng([seed, i])``), metres: the density a
+    network trained on it expects (:func:`density_matched_sample`)."""
+    n = len(dataset)
+    if n == 0:
+        raise ValueError("reference_spacing needs at least one cloud")
+    spacings = []
+    for i in np.unique(np.linspace(0, n - 1, min(n, max_clouds)).round().astype(int)):
+        points, _ = dataset.cloud(int(i))
+        rng = np.random.default_rng([seed, int(i)])
+        idx = np.unique(network_sample(points, dataset.num_points, dataset.sampling, rng))
+        if len(idx) >= 2:
+            spacings.append(sample_spacing(points[idx, :3]))
+    if not spacings:
+        raise ValueError("reference_spacing: no cloud has two distinct points")
+    return float(np.median(spacings))
+
+
 def clean_index(points: np.ndarray) -> np.ndarray:
     """Rows that survive ``perception.preprocess``'s default radius outlier removal (sorted int64)."""
     from perception.preprocess import PreprocessConfig, preprocess
@@ -565,6 +637,19 @@ class CloudDataset:
         points, labels = self.cloud(i)
         idx = network_sample(points, self.num_points, self.sampling, np.random.default_rng([seed, i]))
         return (normalize_points(points[idx]) if normalize else points[idx]), labels[idx]
+
+    def eval_sample_matched(
+        self, i: int, seed: int, reference_spacing_m: float | None
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """:meth:`eval_sample` with the density-matched point count (:func:`density_matched_sample`).
+
+        Returns:
+            ``(points (K, 6) float32 metres, labels (K,) int64, centroid scale)``.
+        """
+        points, labels = self.cloud(i)
+        rng = np.random.default_rng([seed, i])
+        idx, scale = density_matched_sample(points, self.num_points, self.sampling, rng, reference_spacing_m)
+        return points[idx], labels[idx], scale
 
     def batches(
         self, batch_size: int, rng: np.random.Generator, shuffle: bool = True, order: np.ndarray | None = None

@@ -2,11 +2,15 @@
 
 Each cloud is cleaned and sampled to N points like the env's ``perception.preprocess`` (radius outlier
 removal, then FPS or random sampling as in training) with a generator seeded by ``(seed, cloud index)``
-(deterministic), normalised, segmented, and scored on those N points. JSON keys: ``accuracy``, ``iou`` (per
-class), ``miou`` (class mean of the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``,
-``n_clouds``, ``model``, ``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``seed``,
-``confusion``); fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in
-the order given.
+(deterministic), normalised, segmented, and scored on those points. A cloud sparser than the training
+samples gets more points, as ``perception.segment.Segmenter`` gives it (density matching,
+``perception.data.density_matched_sample``, when the checkpoint records ``sample_spacing_m``;
+``--no-density-matching``: N always). JSON keys: ``accuracy``, ``iou`` (per class), ``miou`` (class mean of
+the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n_clouds``, ``model``,
+``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``density_matching``,
+``density_matched_clouds`` (how many got more points), ``reference_spacing_m``, ``seed``, ``confusion``);
+fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in the order
+given.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import CloudDataset, normalize_points, select_channels
+from perception.data import SPACING_KEY, CloudDataset, normalize_points, select_channels
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
@@ -53,9 +57,12 @@ def evaluate_model(
     keep_predictions: bool = False,
     class_names: tuple[str, ...] = CLASS_NAMES,
     progress: str | None = None,
+    reference_spacing_m: float | None = None,
 ) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
-    """Segment every cloud of ``dataset`` (deterministic sampling) and score it; ``class_names``: the
-    model's class map (one name per output); ``progress``: a progress bar (tqdm) with this label.
+    """Segment every cloud of ``dataset`` (deterministic sampling) and score it at the sampled points;
+    ``class_names``: the model's class map (one name per output); ``progress``: a progress bar (tqdm) with
+    this label; ``reference_spacing_m``: density-matched samples (``perception.data.density_matched_sample``,
+    as ``perception.segment.Segmenter`` takes them) for a model trained at that spacing, None: N points each.
 
     Returns:
         ``(metrics, predictions)``: :func:`perception.metrics.summarize` output plus ``"loss"`` (mean
@@ -71,21 +78,38 @@ def evaluate_model(
         from tqdm import tqdm
 
         starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0, delay=1.0)
-    for start in starts:
-        chunk = range(start, min(start + batch_size, len(dataset)))
-        raw, ys = zip(*(dataset.eval_sample(i, seed, normalize=False) for i in chunk))
+    n_out = [len(class_names)]  # the model's outputs, as its logits say
+    matched = 0  # clouds given more than N points
+
+    def run(raw: list[np.ndarray], ys: list[np.ndarray], scale: float) -> list[np.ndarray]:
         x = torch.from_numpy(select_channels(normalize_points(np.stack(raw)), model)).to(device)
         y = torch.from_numpy(np.stack(ys)).to(device)
-        logits = model(x)
-        losses.append(float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))))
-        pred = logits.argmax(-1).cpu().numpy()
-        for xi, yi, pi in zip(raw, ys, pred):
-            cms.append(confusion_matrix(yi, pi, logits.shape[-1]))
+        logits = model(x, centroid_scale=scale)
+        loss = float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1)))
+        losses.extend([loss] * len(raw))
+        n_out[0] = logits.shape[-1]
+        return list(logits.argmax(-1).cpu().numpy())
+
+    for start in starts:
+        chunk = range(start, min(start + batch_size, len(dataset)))
+        samples = [dataset.eval_sample_matched(i, seed, reference_spacing_m) for i in chunk]
+        plain = [k for k, (_, _, scale) in enumerate(samples) if scale == 1.0]
+        preds: dict[int, np.ndarray] = {}
+        if plain:  # clouds of the training density: one batch of N points each
+            out = run([samples[k][0] for k in plain], [samples[k][1] for k in plain], 1.0)
+            preds.update(zip(plain, out))
+        for k, (xi, yi, scale) in enumerate(samples):  # denser samples: one cloud at a time
+            if k not in preds:
+                preds[k] = run([xi], [yi], scale)[0]
+                matched += 1
+        for k, (xi, yi, _) in enumerate(samples):
+            cms.append(confusion_matrix(yi, preds[k], n_out[0]))
             if keep_predictions:
-                kept.append((xi, yi, pi))
+                kept.append((xi, yi, preds[k]))
     model.train(was_training)
     metrics = summarize(cms, class_names)
     metrics["loss"] = float(np.mean(losses))
+    metrics["density_matched_clouds"] = matched
     return metrics, kept
 
 
@@ -145,6 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: as trained)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the per-cloud point sampling")
     parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument(
+        "--no-density-matching",
+        action="store_true",
+        help="N points per cloud always (default: as many as match the training density, as the env and "
+        "`safflower segment` take them, when the checkpoint records it)",
+    )
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
 
 
@@ -168,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
             args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
         )
         keep = args.save_predictions is not None
+        spacing = None if args.no_density_matching else meta.get(SPACING_KEY)
         metrics, preds = evaluate_model(
             model,
             dataset,
@@ -177,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
             keep_predictions=keep,
             class_names=classes,
             progress=None if args.no_progress else f"eval-seg {meta['name']}",
+            reference_spacing_m=spacing,
         )
         result = {
             "accuracy": metrics["accuracy"],
@@ -191,6 +223,9 @@ def run(args: argparse.Namespace) -> int:
             "weights": str(path),
             "split": args.split,
             "num_points": n,
+            "density_matching": spacing is not None,
+            "density_matched_clouds": metrics["density_matched_clouds"],
+            "reference_spacing_m": spacing,
             "seed": args.seed,
             "confusion": metrics["confusion"],
         }

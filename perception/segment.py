@@ -2,10 +2,12 @@
 
 ``Segmenter.from_weights("pointsafnet")`` loads the shipped ``assets/weights/pointsafnet.pt``; ``predict``
 samples N points the way ``perception.preprocess`` does (farthest-point sampling unless the checkpoint says
-otherwise), normalises them (``perception.data.normalize_points``), keeps the channels the network takes
-(``perception.data.select_channels``: xyz only for an xyz model), runs it and gives each of the M
-input points the label of its nearest sampled point (``scipy.spatial.cKDTree``). It runs the network with its
-BatchNorms folded into the layers before them (``perception.models.blocks.fuse_batchnorm``).
+otherwise; more than N for a cloud sparser than the training samples, see
+``perception.data.density_matched_sample``), normalises them (``perception.data.normalize_points``), keeps
+the channels the network takes (``perception.data.select_channels``: xyz only for an xyz model), runs it
+and gives each of the M input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
+It runs the network with its BatchNorms folded into the layers before them
+(``perception.models.blocks.fuse_batchnorm``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import torch
 from scipy.spatial import cKDTree
 from torch import nn
 
-from perception.data import network_sample, normalize_points, select_channels
+from perception.data import SPACING_KEY, density_matched_sample, normalize_points, select_channels
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
 from perception.models.blocks import fuse_batchnorm
@@ -58,9 +60,14 @@ class Segmenter:
 
     Args:
         model: network from ``perception.models.load_checkpoint`` (or ``build_model``).
-        meta: checkpoint metadata (``num_points`` is used when ``num_points`` is None).
+        meta: checkpoint metadata (``num_points`` is used when ``num_points`` is None; ``sample_spacing_m``,
+            the training samples' density, turns on density matching).
         num_points: points N fed to the network per cloud.
         device: torch device for inference.
+        density_matching: feed a sparse cloud more than N points, as many as bring it to the training
+            samples' density (``perception.data.density_matched_sample``; at most 4 N); needs the
+            checkpoint's ``sample_spacing_m`` (``safflower train`` records it; ``safflower calibrate`` adds
+            it to an older checkpoint). False: always N points.
     """
 
     def __init__(
@@ -69,8 +76,11 @@ class Segmenter:
         meta: dict | None = None,
         num_points: int | None = None,
         device: str | torch.device = "cpu",
+        density_matching: bool = True,
     ) -> None:
         self.meta = dict(meta or {})
+        spacing = self.meta.get(SPACING_KEY) if density_matching else None
+        self.reference_spacing_m = None if spacing is None else float(spacing)
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
@@ -82,11 +92,15 @@ class Segmenter:
 
     @classmethod
     def from_weights(
-        cls, path_or_name: str | Path = "pointsafnet", num_points: int | None = None, device: str = "cpu"
+        cls,
+        path_or_name: str | Path = "pointsafnet",
+        num_points: int | None = None,
+        device: str = "cpu",
+        density_matching: bool = True,
     ) -> Segmenter:
         """Load a checkpoint file or a shipped model by name (see :func:`resolve_weights`)."""
         model, meta = load_checkpoint(resolve_weights(path_or_name), map_location=device)
-        return cls(model, meta, num_points=num_points, device=device)
+        return cls(model, meta, num_points=num_points, device=device, density_matching=density_matching)
 
     @property
     def name(self) -> str:
@@ -117,11 +131,12 @@ class Segmenter:
         """
         points = np.asarray(check_points(points, "points"), dtype=np.float32)
         rng = np.random.default_rng(0) if rng is None else rng
-        idx = network_sample(points, self.num_points, self.sampling, rng)
+        ref = self.reference_spacing_m
+        idx, scale = density_matched_sample(points, self.num_points, self.sampling, rng, ref)
         x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
         x = x.unsqueeze(0).to(self.device)
-        pred = self.inference_model(x)[0].argmax(-1).cpu().numpy().astype(np.int64)
-        if len(points) <= self.num_points:  # every point was sampled at least once
+        pred = self.inference_model(x, centroid_scale=scale)[0].argmax(-1).cpu().numpy().astype(np.int64)
+        if len(points) <= len(idx):  # every point was sampled at least once
             out = np.empty(len(points), dtype=np.int64)
             out[idx] = pred
             return out

@@ -30,7 +30,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import AUGMENT_PRESETS, CHANNELS, NORM_SCALE_M, CloudDataset, select_channels
+from perception.data import (
+    AUGMENT_PRESETS,
+    CHANNELS,
+    NORM_SCALE_M,
+    SPACING_KEY,
+    CloudDataset,
+    reference_spacing,
+    select_channels,
+)
 from perception.evaluate import evaluate_model, resolve_device
 from perception.labels import CLASS_NAMES, parse_classes
 from perception.models import (
@@ -315,6 +323,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     deadline = None if cfg.max_minutes is None else t_start + 60.0 * cfg.max_minutes - prior_s
     meta_base = {
         "num_points": cfg.num_points,
+        SPACING_KEY: reference_spacing(train_set),  # the density the network learns (density matching)
         "sampling": cfg.sampling,
         "norm_scale_m": NORM_SCALE_M,
         "channels": cfg.channels,

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("perception.train", "train a segmentation network (PointSafNet or a baseline)"),
     "eval-seg": ("perception.evaluate", "evaluate segmentation weights on a dataset split"),
     "eval-picking": ("perception.picking_eval", "evaluate picking points on a dataset split"),
+    "calibrate": ("perception.calibrate", "record a checkpoint's training-sample density (density matching)"),
     "segment": (
         "perception.pipeline",
         "segment a point cloud file and find its picking points (PLY, PCD, TXT)",

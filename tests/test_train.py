@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 import torch
 
-from perception.data import CloudDataset, normalize_points, synthetic_cloud, write_synthetic_dataset
-from perception.models import build_model
+from perception.data import (
+    SPACING_KEY,
+    CloudDataset,
+    normalize_points,
+    reference_spacing,
+    synthetic_cloud,
+    write_synthetic_dataset,
+)
+from perception.models import build_model, load_checkpoint_payload
 from perception.segment import Segmenter, resolve_weights, shipped_weights_path
 from safflower_env.cli import main
 
@@ -66,6 +73,8 @@ def test_train_resume_eval_cli(data_dir, tmp_path, capsys):
     assert main(args) == 0
     for f in ("best.pt", "last.pt", "metrics.csv", "curves.png", "run.json"):
         assert (run / f).is_file(), f
+    meta = load_checkpoint_payload(run / "best.pt")["meta"]  # the training density, for density matching
+    assert meta[SPACING_KEY] == reference_spacing(CloudDataset(data_dir, "train", num_points=256))
     summary = json.loads((run / "run.json").read_text())
     assert summary["wall_time_s"] > 0 and summary["epochs_run"] == 2 and 1 <= summary["best_epoch"] <= 2
     assert main(args[:-4] + ["--epochs", "3", "--seed", "1", "--resume"]) == 0

@@ -61,8 +61,9 @@ class PointNetSeg(nn.Module):
         self.dropout = nn.Dropout(dropout)
         self.classifier = nn.Linear(c_seg, num_classes)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x: (B, N, in_channels) normalised points -> logits (B, N, num_classes)."""
+    def forward(self, x: torch.Tensor, centroid_scale: float = 1.0) -> torch.Tensor:
+        """x: (B, N, in_channels) normalised points -> logits (B, N, num_classes); ``centroid_scale`` is
+        accepted for a common signature with PointNet++ and unused (PointNet has no centroids)."""
         if x.ndim != 3 or x.shape[-1] != self.in_channels:
             raise ValueError(f"expected input (B, N, {self.in_channels}), got {tuple(x.shape)}")
         local = self.local(x)

@@ -109,15 +109,19 @@ class SetAbstraction(nn.Module):
             _scale_mlp(in_features + 3, m, dsc, star, literal, star_expansion) for m in spec.mlps
         )
 
-    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
-        """xyz: (B, N, 3), feats: (B, N, C) or None -> new_xyz (B, S, 3), new_feats (B, S, C_out)."""
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None, npoint: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """xyz: (B, N, 3), feats: (B, N, C) or None -> new_xyz (B, S, 3), new_feats (B, S, C_out).
+
+        ``npoint``: the centroid count S (default the spec's; ignored by a global layer)."""
         if self.caa is not None and feats is not None:
             feats = self.caa(xyz, feats)
         if self.spec.npoint is None:
             grouped = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
             new_feats = self.scales[0](grouped.unsqueeze(1)).amax(dim=2)
             return xyz.mean(dim=1, keepdim=True), new_feats
-        new_xyz = index_points(xyz, farthest_point_sample(xyz, self.spec.npoint))
+        new_xyz = index_points(xyz, farthest_point_sample(xyz, npoint or self.spec.npoint))
         source = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
         centre = new_xyz.unsqueeze(2)  # (B, S, 1, 3)
         outs = []
@@ -230,15 +234,24 @@ class PointNet2Seg(nn.Module):
         self.head = nn.Sequential(LinearBNReLU(below, head_width), nn.Dropout(dropout))
         self.classifier = nn.Linear(head_width, num_classes)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """x: (B, N, in_channels) normalised points -> logits (B, N, num_classes)."""
+    def forward(self, x: torch.Tensor, centroid_scale: float = 1.0) -> torch.Tensor:
+        """x: (B, N, in_channels) normalised points -> logits (B, N, num_classes).
+
+        ``centroid_scale``: every set abstraction takes this many times its spec's centroids (at least 1,
+        at most its input points), e.g. N / N_train for a cloud given more points than in training, so that
+        the centroids keep the spacing the layers were trained on (the weights do not depend on it)."""
         if x.ndim != 3 or x.shape[-1] != self.in_channels:
             raise ValueError(f"expected input (B, N, {self.in_channels}), got {tuple(x.shape)}")
+        if not centroid_scale > 0:
+            raise ValueError(f"centroid_scale must be > 0, got {centroid_scale}")
         xyz = x[..., :3].contiguous()
         feats = x[..., 3:].contiguous() if self.in_channels > 3 else None
         xyzs, featss = [xyz], [feats]
         for sa in self.sa:
-            xyz, feats = sa(xyz, feats)
+            npoint = sa.spec.npoint
+            if npoint is not None and centroid_scale != 1.0:
+                npoint = min(max(1, round(npoint * centroid_scale)), xyz.shape[1])
+            xyz, feats = sa(xyz, feats, npoint)
             xyzs.append(xyz)
             featss.append(feats)
         h = featss[-1]

@@ -1,0 +1,73 @@
+"""``safflower calibrate``: record in a checkpoint how dense its training samples were (density matching).
+
+``safflower train`` records it in every checkpoint it writes (``sample_spacing_m``: the median
+nearest-neighbour spacing of the N-point samples of the training split's clouds, metres; see
+``perception.data.reference_spacing``). This adds it to a checkpoint written without it, from the data the
+model was trained on; ``perception.segment.Segmenter`` and ``safflower eval-seg`` then give a sparser cloud
+more points (``perception.data.density_matched_sample``). The weights are not changed.
+
+    safflower calibrate assets/weights/pointsafnet.pt --data data/seg_train --force   # in place
+    safflower calibrate RUN/best.pt --data DIR --out RUN/best_calibrated.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from perception.data import SPACING_KEY, CloudDataset, reference_spacing
+from perception.labels import CLASS_NAMES
+from perception.models import load_checkpoint_payload
+from perception.segment import resolve_weights
+
+
+def calibrate(weights: str | Path, data: str | Path, split: str = "train", out: str | Path | None = None,
+              force: bool = False) -> tuple[Path, float]:  # fmt: skip
+    """Write `weights` with ``meta["sample_spacing_m"]`` measured on `data`/`split` to `out` (default: in
+    place); the checkpoint's own N, sampling and class map are used.
+
+    Returns:
+        (the file written, the spacing in metres).
+
+    Raises:
+        FileExistsError: the target exists (in place or `out`) and `force` is not set.
+        FileNotFoundError / ValueError: no such checkpoint or split, or an unreadable one.
+    """
+    src = resolve_weights(weights)
+    dst = Path(out) if out is not None else src
+    if dst.exists() and not force:
+        what = "overwrite the checkpoint in place" if dst == src else f"replace {dst}"
+        raise FileExistsError(f"calibrate would {what}; pass --force, or --out NEW.pt")
+    payload = load_checkpoint_payload(src)
+    meta = dict(payload.get("meta", {}))
+    dataset = CloudDataset(
+        data,
+        split,
+        num_points=int(meta.get("num_points", 1024)),
+        sampling=meta.get("sampling", "fps"),
+        classes=tuple(meta.get("classes", CLASS_NAMES)),
+    )
+    spacing = reference_spacing(dataset)
+    payload["meta"] = {**meta, SPACING_KEY: spacing}
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_suffix(dst.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(dst)  # atomic: a failed run leaves the old file
+    return dst, spacing
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``safflower calibrate``."""
+    parser.add_argument("weights", help="checkpoint file (RUN/best.pt) or shipped model name")
+    parser.add_argument("--data", required=True, help="the dataset folder the model was trained on")
+    parser.add_argument("--split", default="train", help="split to measure (default: train)")
+    parser.add_argument("--out", default=None, help="write here (default: the checkpoint, with --force)")
+    parser.add_argument("--force", action="store_true", help="replace an existing output file")
+
+
+def run(args: argparse.Namespace) -> int:
+    dst, spacing = calibrate(args.weights, args.data, args.split, args.out, args.force)
+    print(f"wrote {dst}: {SPACING_KEY} = {spacing * 1e3:.3f} mm")
+    return 0
