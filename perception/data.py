@@ -522,6 +522,14 @@ def density_matched_sample(
     return network_sample(points, n, sampling, rng), n / num_points
 
 
+def matching_spacing(model: torch.nn.Module, meta: dict) -> float | None:
+    """The reference spacing density matching uses for `model` (its checkpoint `meta`'s
+    ``sample_spacing_m``), or None: a checkpoint without it, or a network without centroids (PointNet:
+    on its validation split, more points lowered it)."""
+    spacing = meta.get(SPACING_KEY)
+    return float(spacing) if spacing is not None and getattr(model, "scales_centroids", False) else None
+
+
 def reference_spacing(dataset: CloudDataset, seed: int = 0, max_clouds: int = 400) -> float:
     """Median :func:`sample_spacing` of the N-point samples of (up to `max_clouds` evenly spread) clouds of
     `dataset` (cleaned, not augmented; cloud i sampled with ``rng([seed, i])``), metres: the density a

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.data import SPACING_KEY, CloudDataset, normalize_points, select_channels
+from perception.data import CloudDataset, matching_spacing, normalize_points, select_channels
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
             args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
         )
         keep = args.save_predictions is not None
-        spacing = None if args.no_density_matching else meta.get(SPACING_KEY)
+        spacing = None if args.no_density_matching else matching_spacing(model, meta)
         metrics, preds = evaluate_model(
             model,
             dataset,

@@ -20,7 +20,7 @@ import torch
 from scipy.spatial import cKDTree
 from torch import nn
 
-from perception.data import SPACING_KEY, density_matched_sample, normalize_points, select_channels
+from perception.data import density_matched_sample, matching_spacing, normalize_points, select_channels
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
 from perception.models.blocks import fuse_batchnorm
@@ -67,7 +67,7 @@ class Segmenter:
         density_matching: feed a sparse cloud more than N points, as many as bring it to the training
             samples' density (``perception.data.density_matched_sample``; at most 4 N); needs the
             checkpoint's ``sample_spacing_m`` (``safflower train`` records it; ``safflower calibrate`` adds
-            it to an older checkpoint). False: always N points.
+            it to an older checkpoint) and a network with centroids (not PointNet). False: always N.
     """
 
     def __init__(
@@ -79,8 +79,7 @@ class Segmenter:
         density_matching: bool = True,
     ) -> None:
         self.meta = dict(meta or {})
-        spacing = self.meta.get(SPACING_KEY) if density_matching else None
-        self.reference_spacing_m = None if spacing is None else float(spacing)
+        self.reference_spacing_m = matching_spacing(model, self.meta) if density_matching else None
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")

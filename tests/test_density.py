@@ -90,6 +90,10 @@ def test_segmenter_matches_density_only_with_a_recorded_spacing(tmp_path):
         n, scale = scales[-1]
         assert (n > 512 and scale == n / 512) if want_more else (n == 512 and scale == 1.0)
         np.testing.assert_array_equal(pred, seg.predict(cloud, rng=np.random.default_rng(1)))  # deterministic
+    # PointNet has no centroids to keep at their spacing: it always takes N points
+    pointnet = Segmenter(build_model("pointnet").eval(), {"num_points": 512, SPACING_KEY: ref})
+    assert pointnet.reference_spacing_m is None and seg.reference_spacing_m is None
+    assert Segmenter(model, {"num_points": 512, SPACING_KEY: ref}).reference_spacing_m == ref
 
 
 def test_calibrate_adds_the_spacing_to_an_old_checkpoint(tmp_path):

@@ -35,6 +35,9 @@ class PointNetSeg(nn.Module):
         dropout: dropout before the classifier.
     """
 
+    scales_centroids = False
+    """No centroids: density matching does not apply (more points change its global max-pool instead)."""
+
     def __init__(
         self,
         num_classes: int = 4,

@@ -179,6 +179,9 @@ class PointNet2Seg(nn.Module):
         star_expansion: Star Block channel expansion factor.
     """
 
+    scales_centroids = True
+    """Density matching applies: ``forward(x, centroid_scale)`` keeps the centroids' training spacing."""
+
     def __init__(
         self,
         sa: Sequence[SASpec | dict],
