@@ -111,6 +111,21 @@ def replay_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], dura
     return steps / busy
 
 
+def contacts_off_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float) -> float:
+    """`replay_rate` with `mjDSBL_CONTACT` set on every bank scene (restored after): the headroom that
+    collision detection and contact solving take under the policy's motion (a measurement only)."""
+    models = [env.unwrapped.bank_entry(i).model for i in range(env.unwrapped.config.plant_bank_size)]
+    flag = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    saved = [m.opt.disableflags for m in models]
+    try:
+        for m in models:
+            m.opt.disableflags |= flag
+        return replay_rate(env, episodes, duration)
+    finally:
+        for m, f in zip(models, saved):
+            m.opt.disableflags = f
+
+
 def pusher_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
     """Pusher-v5's comparison for `replay_rate`: full 100-step episodes of presampled random actions."""
     env.action_space.seed(seed)
@@ -167,7 +182,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         k: []
         for k in (
             "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
-            "pusher_policy",
+            "pusher_policy", "saff_policy_nocontact",
         )
     }  # fmt: skip
     scripted = record_scripted(saff, 16)
@@ -183,6 +198,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["pusher_pre"].append(presampled_rate(pusher, chunk, r))
         runs["saff_policy"].append(replay_rate(saff, scripted, chunk))
         runs["pusher_policy"].append(replay_rate(pusher, pusher_eps, chunk))
+        runs["saff_policy_nocontact"].append(contacts_off_rate(saff, scripted, chunk))
     calls = per_call_us(saff, pusher)
     for env in (saff, joint, pusher):
         env.close()
@@ -214,6 +230,10 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "pusher_v5_steps_per_s": round(med["pusher_policy"], 1),
             "ratio_vs_pusher": ratio("saff_policy", "pusher_policy"),
             "ratio_vs_raw_physics": ratio("saff_policy", "raw"),
+            "contacts_off_steps_per_s": round(med["saff_policy_nocontact"], 1),
+            "contacts_off_ratio_vs_pusher": ratio("saff_policy_nocontact", "pusher_policy"),
+            "contacts_off_what": "the same replay with MuJoCo's contact pipeline disabled (not a valid "
+            "simulation: the arm passes through the plant): what collision detection and contact cost",
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),

@@ -432,6 +432,12 @@ def benches() -> str | None:
                 f"{pol['safflower_steps_per_s']:,.0f} steps/s = {pol['ratio_vs_pusher']:.2f}× Pusher-v5 "
                 f"(its presampled random episodes); {pol['ratio_vs_raw_physics']:.2f}× raw |"
             )
+            if "contacts_off_steps_per_s" in pol:
+                lines.append(
+                    "| same replay with MuJoCo's contacts disabled (not a valid simulation: what collision "
+                    f"and contact cost) | {pol['contacts_off_steps_per_s']:,.0f} steps/s = "
+                    f"{pol['contacts_off_ratio_vs_pusher']:.2f}× Pusher-v5 |"
+                )
         pc = env.get("pointcloud")
         if pc:
             lines.append(
