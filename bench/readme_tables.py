@@ -94,7 +94,7 @@ def density_matching() -> str | None:
         ]
         for a, b in zip(fixed, matched)
     ]
-    spacing = matched[0].get("reference_spacing_m")
+    spacing = next((r["reference_spacing_m"] for r in matched if r.get("reference_spacing_m")), None)
     ref = "–" if spacing is None else f"{1e3 * spacing:.2f} mm"
     return (
         _table(head, rows)
