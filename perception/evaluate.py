@@ -198,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
             args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
         )
         keep = args.save_predictions is not None
-        spacing = None if args.no_density_matching else matching_spacing(model, meta)
+        trained_n = n == int(meta.get("num_points", n))  # the recorded spacing is that of the training N
+        spacing = None if args.no_density_matching or not trained_n else matching_spacing(model, meta)
         metrics, preds = evaluate_model(
             model,
             dataset,

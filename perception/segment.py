@@ -67,7 +67,8 @@ class Segmenter:
         density_matching: feed a sparse cloud more than N points, as many as bring it to the training
             samples' density (``perception.data.density_matched_sample``; at most 4 N); needs the
             checkpoint's ``sample_spacing_m`` (``safflower train`` records it; ``safflower calibrate`` adds
-            it to an older checkpoint) and a network with centroids (not PointNet). False: always N.
+            it to an older checkpoint), a network with centroids (not PointNet) and the training N (no
+            `num_points` override). False: always N.
     """
 
     def __init__(
@@ -79,8 +80,11 @@ class Segmenter:
         density_matching: bool = True,
     ) -> None:
         self.meta = dict(meta or {})
-        self.reference_spacing_m = matching_spacing(model, self.meta) if density_matching else None
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
+        # the recorded spacing is that of the training N: another N turns density matching off
+        trained_n = self.num_points == int(self.meta.get("num_points", self.num_points))
+        matching = density_matching and trained_n
+        self.reference_spacing_m = matching_spacing(model, self.meta) if matching else None
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
         self.sampling = str(self.meta.get("sampling", "fps"))

@@ -476,10 +476,11 @@ def _render_plant_worker(job: _PlantJob) -> tuple[list[Path], np.ndarray, float]
 
 def _share_render_threads(threads: int) -> None:
     """Cap Mesa's software rasteriser (llvmpipe) at `threads` threads in this process, unless the user set
-    `LP_NUM_THREADS`: it starts one thread per core in every process, so N workers on N cores would
-    otherwise fight over the cores (measured on 2 cores: 2 workers at 3.1 clouds/s, below one worker's
-    4.1). Read when the process opens its first GL context, so call it before the first render; the
-    pixels do not depend on the thread count."""
+    `LP_NUM_THREADS`: it starts one thread per core in every process, so N workers would run N x cores
+    render threads (as OMP_NUM_THREADS=1 for BLAS in worker pools). Read when the process opens its first
+    GL context, so call it before the first render; the pixels do not depend on the thread count. On this
+    2-core machine it made no measurable difference: two workers stay slower than one on a 12-plant run
+    (`bench/dataset.py`; each worker's start-up and first GL context dominate short runs)."""
     os.environ.setdefault("LP_NUM_THREADS", str(max(1, int(threads))))
 
 

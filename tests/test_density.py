@@ -94,6 +94,9 @@ def test_segmenter_matches_density_only_with_a_recorded_spacing(tmp_path):
     pointnet = Segmenter(build_model("pointnet").eval(), {"num_points": 512, SPACING_KEY: ref})
     assert pointnet.reference_spacing_m is None and seg.reference_spacing_m is None
     assert Segmenter(model, {"num_points": 512, SPACING_KEY: ref}).reference_spacing_m == ref
+    # another N than the training one: the recorded spacing does not apply
+    other_n = Segmenter(model, {"num_points": 512, SPACING_KEY: ref}, num_points=1024)
+    assert other_n.reference_spacing_m is None
 
 
 def test_calibrate_adds_the_spacing_to_an_old_checkpoint(tmp_path):
