@@ -103,6 +103,20 @@ def bench_dataset(plants: int, width: int, height: int) -> dict[str, float]:
     return out
 
 
+def bench_workers(plants: int, width: int, height: int) -> dict[str, float]:
+    """`--workers 2` against one process on a run long enough (`plants`, one view, noise on) for the
+    workers' start-up (spawn, imports, first GL context: ~2 s each) not to dominate."""
+    out: dict[str, float] = {"workers_plants": plants}
+    cfg = DatasetConfig(plants=plants, seed=3, views=1, noise="realistic", width=width, height=height)
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            generate_dataset(tmp, cfg, workers=workers)
+            out[f"workers{workers}_clouds_per_s"] = plants / (time.perf_counter() - t)
+    out["workers2_speedup"] = out["workers2_clouds_per_s"] / out["workers1_clouds_per_s"]
+    return out
+
+
 def bench_ray(plants: int, width: int, height: int) -> dict[str, float]:
     """`safflower dataset --ray` (a local Ray with 2 CPUs) against the local run in one process, per plant:
     Ray's start-up (`ray.init`, paid once per run) timed apart from the rendering."""
@@ -179,6 +193,7 @@ def main() -> int:
     parser.add_argument("--plants", type=int, default=12, help="plants of the end-to-end dataset runs")
     parser.add_argument("--png", type=Path, default=None, help="also write a PNG of one noisy labelled cloud")
     parser.add_argument("--ray-plants", type=int, default=24, help="plants of the Ray comparison (0: skip)")
+    parser.add_argument("--workers-plants", type=int, default=48, help="plants of the 1-vs-2 workers run")
     args = parser.parse_args()
     try:
         import torch
@@ -196,6 +211,7 @@ def main() -> int:
     }
     result.update(bench_capture(args.width, args.height, args.repeats))
     result.update(bench_dataset(args.plants, args.width, args.height))
+    result.update(bench_workers(args.workers_plants, args.width, args.height))
     if args.ray_plants > 0:
         result.update(bench_ray(args.ray_plants, args.width, args.height))
     result["load_average_1min_after"] = round(os.getloadavg()[0], 2)

@@ -377,6 +377,13 @@ def benches() -> str | None:
             f"{data['dataset_clouds_per_s_noise_on_views1_workers1']:.1f}, 4 views/plant "
             f"{data['dataset_clouds_per_s_noise_on_views4_workers1']:.1f} |"
         )
+        if "workers2_speedup" in data:
+            lines.append(
+                f"| `safflower dataset --workers 2`, {data['workers_plants']} plants, 1 view | "
+                f"{data['workers2_clouds_per_s']:.1f} clouds/s against {data['workers1_clouds_per_s']:.1f} "
+                f"in one process: **{data['workers2_speedup']:.2f}×** (2 cores; llvmpipe renders with "
+                "threads of its own) |"
+            )
         if "ray_2cpu_s_per_plant" in data:
             lines.append(
                 f"| `safflower dataset --ray`, local Ray with 2 CPUs, {data['ray_plants']} plants | "
