@@ -178,6 +178,9 @@ results-eval: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --json $(R)/segmentation_val_matched.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --no-density-matching --json $(R)/segmentation_val_fixed.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
+	for s in heldout_realistic shifted_realistic heldout_dense; do \
+	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/$$s --split test --per-point --json $(R)/per_point_$$s.json || exit 1; \
+	done
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json

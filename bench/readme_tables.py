@@ -174,10 +174,25 @@ def cross_domain() -> str | None:
         "(`perception.data.synthetic_cloud`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
         "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
-        "whole-surface samples (`data/heldout_surface`), accuracy over all points. mIoU from one confusion "
-        "matrix per split. PointSafNet end to end (corrected rule, heads within 5 mm): "
-        + ("; ".join(pick) or "–")
-        + "."
+        "whole-surface samples (`data/heldout_surface`). Scored at the network's points (1024, more for a "
+        "sparse cloud: density matching); mIoU from one confusion matrix per split. PointSafNet end to end "
+        "(corrected rule, heads within 5 mm): " + ("; ".join(pick) or "–") + "." + _per_point_note()
+    )
+
+
+def _per_point_note() -> str:
+    """PointSafNet scored at every point (`eval-seg --per-point`: as `safflower segment` labels them)."""
+    sets = (("heldout_realistic", "in-domain"), ("shifted_realistic", "shifted"), ("heldout_dense", "dense"))
+    parts = []
+    for key, title in sets:
+        r = _load(f"per_point_{key}.json")
+        if r is not None:
+            parts.append(f"{title} mIoU {_pct(r['miou'])}, accuracy {_pct(r['accuracy'])}")
+    if not parts:
+        return ""
+    return (
+        " PointSafNet at every point of each cloud (`eval-seg --per-point`: each point labelled as "
+        "`safflower segment` labels it, from its nearest network point): " + "; ".join(parts) + "."
     )
 
 

@@ -7,7 +7,8 @@ samples gets more points, as ``perception.segment.Segmenter`` gives it (density 
 ``perception.data.density_matched_sample``, when the checkpoint records ``sample_spacing_m``;
 ``--no-density-matching``: N always). JSON keys: ``accuracy``, ``iou`` (per class), ``miou`` (class mean of
 the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n_clouds``, ``model``,
-``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``density_matching``,
+``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``scored`` (``--per-point``: every
+point of each cloud, as ``safflower segment`` labels it; default the network's points), ``density_matching``,
 ``density_matched_clouds`` (how many got more points), ``reference_spacing_m``, ``seed``, ``confusion``);
 fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in the order
 given.
@@ -28,7 +29,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
-from perception.segment import resolve_weights
+from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
 log = logging.getLogger(__name__)
@@ -113,6 +114,35 @@ def evaluate_model(
     return metrics, kept
 
 
+def evaluate_per_point(
+    segmenter: Segmenter,
+    dataset: CloudDataset,
+    seed: int = 0,
+    keep_predictions: bool = False,
+    class_names: tuple[str, ...] = CLASS_NAMES,
+    progress: str | None = None,
+) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Score every (cleaned) point of each cloud of ``dataset``, labelled as ``safflower segment`` labels it
+    (``segmenter.predict``: the network's points, then each point the label of its nearest one; cloud i
+    sampled with ``rng([seed, i])``). Returns what :func:`evaluate_model` returns (``"loss"`` None: the
+    segmenter gives labels, not logits), predictions over all the points."""
+    cms, kept = [], []
+    items = range(len(dataset))
+    if progress is not None:
+        from tqdm import tqdm
+
+        items = tqdm(items, desc=progress, unit="cloud", mininterval=1.0, delay=1.0)
+    for i in items:
+        points, labels = dataset.cloud(i)
+        pred = segmenter.predict(points, rng=np.random.default_rng([seed, i]))
+        cms.append(confusion_matrix(labels, pred, len(class_names)))
+        if keep_predictions:
+            kept.append((points, labels, pred))
+    metrics = summarize(cms, class_names)
+    metrics["loss"] = None
+    return metrics, kept
+
+
 def save_confusion_png(
     cm: np.ndarray, path: str | Path, title: str = "", class_names: tuple[str, ...] = CLASS_NAMES
 ) -> None:
@@ -170,6 +200,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the per-cloud point sampling")
     parser.add_argument("--batch-size", type=int, default=8)
     parser.add_argument(
+        "--per-point",
+        action="store_true",
+        help="score every point of each cloud, labelled as `safflower segment` labels it (nearest sampled "
+        "point); default: the network's sampled points",
+    )
+    parser.add_argument(
         "--no-density-matching",
         action="store_true",
         help="N points per cloud always (default: as many as match the training density, as the env and "
@@ -200,17 +236,16 @@ def run(args: argparse.Namespace) -> int:
         keep = args.save_predictions is not None
         trained_n = n == int(meta.get("num_points", n))  # the recorded spacing is that of the training N
         spacing = None if args.no_density_matching or not trained_n else matching_spacing(model, meta)
-        metrics, preds = evaluate_model(
-            model,
-            dataset,
-            device,
-            args.seed,
-            args.batch_size,
-            keep_predictions=keep,
-            class_names=classes,
-            progress=None if args.no_progress else f"eval-seg {meta['name']}",
-            reference_spacing_m=spacing,
-        )
+        label = None if args.no_progress else f"eval-seg {meta['name']}"
+        if args.per_point:
+            seg = Segmenter(model, meta, num_points=n, device=device, density_matching=spacing is not None)
+            metrics, preds = evaluate_per_point(seg, dataset, args.seed, keep, classes, label)
+            metrics["density_matched_clouds"] = None  # not counted by the segmenter
+        else:
+            metrics, preds = evaluate_model(
+                model, dataset, device, args.seed, args.batch_size, keep_predictions=keep,
+                class_names=classes, progress=label, reference_spacing_m=spacing,
+            )  # fmt: skip
         result = {
             "accuracy": metrics["accuracy"],
             "iou": metrics["iou"],
@@ -224,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
             "weights": str(path),
             "split": args.split,
             "num_points": n,
+            "scored": "every point" if args.per_point else "network points",
             "density_matching": spacing is not None,
             "density_matched_clouds": metrics["density_matched_clouds"],
             "reference_spacing_m": spacing,

@@ -107,6 +107,21 @@ def test_train_resume_eval_cli(data_dir, tmp_path, capsys):
     assert len(json.loads((tmp_path / "both.json").read_text())) == 2
 
     seg = Segmenter.from_weights(run / "best.pt")
+    # --per-point: every cleaned point, labelled as `safflower segment` labels it
+    pp = tmp_path / "per_point.json"
+    per_point = ["--json", str(pp), "--per-point", "--save-predictions", str(tmp_path / "pp")]
+    assert main(eval_args[:5] + per_point) == 0
+    res_pp = json.loads(pp.read_text())
+    assert res_pp["scored"] == "every point" and res["scored"] == "network points"
+    test = CloudDataset(data_dir, "test", num_points=256)
+    hits = total = 0
+    for i in range(len(test)):
+        points, labels = test.cloud(i)
+        pred = seg.predict(points, rng=np.random.default_rng([0, i]))
+        hits, total = hits + int((pred == labels).sum()), total + len(labels)
+    assert res_pp["accuracy"] == pytest.approx(hits / total)
+    assert np.load(tmp_path / "pp" / "00008.npz")["pred"].shape == (len(test.cloud(0)[1]),)
+
     cloud, _ = synthetic_cloud(np.random.default_rng(9), 3000)
     pred = seg.predict(cloud)
     assert pred.shape == (3000,) and pred.dtype == np.int64 and pred.min() >= 0 and pred.max() <= 3
