@@ -29,6 +29,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
+from perception.pipeline import add_density_matching_argument
 from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
@@ -205,12 +206,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="score every point of each cloud, labelled as `safflower segment` labels it (nearest sampled "
         "point); default: the network's sampled points",
     )
-    parser.add_argument(
-        "--no-density-matching",
-        action="store_true",
-        help="N points per cloud always (default: as many as match the training density, as the env and "
-        "`safflower segment` take them, when the checkpoint records it)",
-    )
+    add_density_matching_argument(parser)
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
 
 

@@ -41,7 +41,7 @@ from scipy.optimize import linear_sum_assignment
 
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
-from perception.pipeline import perceive
+from perception.pipeline import add_density_matching_argument, perceive
 from perception.validate import check_labels, check_points, read_npz
 
 __all__ = [
@@ -539,9 +539,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="do not pass the clouds' camera centres to the rule (corrected variant only)",
     )
+    add_density_matching_argument(parser)
 
 
-def _segmenter(weights: str) -> object:
+def _segmenter(weights: str, density_matching: bool = True) -> object:
     try:
         from perception.segment import Segmenter  # lazy: torch is heavy
     except ImportError as exc:
@@ -549,7 +550,7 @@ def _segmenter(weights: str) -> object:
             f"--weights needs perception.segment.Segmenter, which cannot be imported ({exc}); "
             "use --gt-labels to evaluate the picking rule alone"
         ) from None
-    return Segmenter.from_weights(weights)
+    return Segmenter.from_weights(weights, density_matching=density_matching)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -565,7 +566,7 @@ def run(args: argparse.Namespace) -> int:
         if args.max_clouds < 1:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
-    segmenter = None if args.gt_labels else _segmenter(args.weights)
+    segmenter = None if args.gt_labels else _segmenter(args.weights, not args.no_density_matching)
     cfg = PickingConfig(variant=args.variant)
     records = evaluate_clouds(
         files,

@@ -381,6 +381,16 @@ def read_user_cloud(
     return points, viewpoint, found
 
 
+def add_density_matching_argument(parser: argparse.ArgumentParser) -> None:
+    """`--no-density-matching`, for every command that segments with a checkpoint (`perception.segment`)."""
+    parser.add_argument(
+        "--no-density-matching",
+        action="store_true",
+        help="always N network points (default: as many as bring a sparse cloud to the training samples' "
+        "density, when the checkpoint records it; perception.data.density_matched_sample)",
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower segment`."""
     parser.add_argument(
@@ -397,6 +407,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
     parser.add_argument("--force", action="store_true", help="replace the outputs of a non-empty --out")
+    add_density_matching_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -412,7 +423,7 @@ def run(args: argparse.Namespace) -> int:
             "rule cannot remove the single-view bias (errors grow by ~5 mm on single-view clouds)",
             file=sys.stderr,
         )
-    segmenter = Segmenter.from_weights(args.weights)
+    segmenter = Segmenter.from_weights(args.weights, density_matching=not args.no_density_matching)
     result = perceive(points, segmenter, view_points=viewpoint, variant=args.variant,
                       rng=np.random.default_rng(args.seed))  # fmt: skip
     if result.failure:

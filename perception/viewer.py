@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.labels import CLASS_NAMES, label_colors
+from perception.pipeline import add_density_matching_argument
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -194,6 +195,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
     parser.add_argument("--force", action="store_true", help="replace an existing --screenshot file")
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
+    add_density_matching_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -217,9 +219,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         from perception.segment import Segmenter
 
-        seen = perceive(
-            view.points, Segmenter.from_weights(args.weights), view_points=view.view_points, rng=rng
-        )
+        segmenter = Segmenter.from_weights(args.weights, density_matching=not args.no_density_matching)
+        seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng)
     if seen.failure:
         raise ValueError(f"{args.cloud}: {seen.failure}")
     server = viser.ViserServer(host=args.host, port=args.port, verbose=False)

@@ -204,8 +204,8 @@ def test_weights_use_the_segmenter_labels(dataset: Path, tmp_path: Path, monkeyp
 
     class FakeSegmenter:
         @classmethod
-        def from_weights(cls, path):
-            calls.append(path)
+        def from_weights(cls, path, density_matching=True):
+            calls.append((path, density_matching))
             return cls()
 
         def predict(self, points, rng=None):
@@ -218,9 +218,11 @@ def test_weights_use_the_segmenter_labels(dataset: Path, tmp_path: Path, monkeyp
     out = tmp_path / "w.json"
     assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out) == 0
     s = json.loads(out.read_text())
-    assert calls == ["my.pt"] and s["labels"] == "segmenter my.pt"
+    assert calls == [("my.pt", True)] and s["labels"] == "segmenter my.pt"
     assert s["n_gt"] == 6 and s["n_pred"] == 0 and s["success_rate"] == 0.0
     assert s["failed_head_reasons"] == {"no_head_points": 3}
+    assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out, "--no-density-matching") == 0
+    assert calls[-1] == ("my.pt", False)
 
 
 def test_match_points_is_optimal_and_gated():

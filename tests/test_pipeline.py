@@ -80,6 +80,8 @@ def test_segment_command_writes_labelled_ply_picks_and_picture(tmp_path, cloud, 
     assert "--force" in capsys.readouterr().err
     assert main(["segment", str(tmp_path / "c.ply"), "--out", str(out), "--camera", "1,2", "--force"]) == 2
     assert "--camera must be three numbers" in capsys.readouterr().err
+    fixed = ["segment", str(tmp_path / "c.ply"), "--out", str(out), "--force", "--no-density-matching"]
+    assert main(fixed) == 0 and (out / "picks.json").is_file()
 
 
 def _tensor_cloud(points):
