@@ -522,12 +522,15 @@ def density_matched_sample(
     return network_sample(points, n, sampling, rng), n / num_points
 
 
-def matching_spacing(model: torch.nn.Module, meta: dict) -> float | None:
+def matching_spacing(model: torch.nn.Module, meta: dict, num_points: int | None = None) -> float | None:
     """The reference spacing density matching uses for `model` (its checkpoint `meta`'s
-    ``sample_spacing_m``), or None: a checkpoint without it, or a network without centroids (PointNet:
-    on its validation split, more points lowered it)."""
+    ``sample_spacing_m``), or None: a checkpoint without it, a network without centroids (PointNet: on its
+    validation split, more points lowered it), or `num_points` other than the training N (the recorded
+    spacing is that of N-point samples)."""
     spacing = meta.get(SPACING_KEY)
-    return float(spacing) if spacing is not None and getattr(model, "scales_centroids", False) else None
+    trained_n = num_points is None or int(num_points) == int(meta.get("num_points", num_points))
+    usable = spacing is not None and trained_n and getattr(model, "scales_centroids", False)
+    return float(spacing) if usable else None
 
 
 def reference_spacing(dataset: CloudDataset, seed: int = 0, max_clouds: int = 400) -> float:

@@ -230,8 +230,7 @@ def run(args: argparse.Namespace) -> int:
             args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
         )
         keep = args.save_predictions is not None
-        trained_n = n == int(meta.get("num_points", n))  # the recorded spacing is that of the training N
-        spacing = None if args.no_density_matching or not trained_n else matching_spacing(model, meta)
+        spacing = None if args.no_density_matching else matching_spacing(model, meta, n)
         label = None if args.no_progress else f"eval-seg {meta['name']}"
         if args.per_point:
             seg = Segmenter(model, meta, num_points=n, device=device, density_matching=spacing is not None)

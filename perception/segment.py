@@ -81,10 +81,8 @@ class Segmenter:
     ) -> None:
         self.meta = dict(meta or {})
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
-        # the recorded spacing is that of the training N: another N turns density matching off
-        trained_n = self.num_points == int(self.meta.get("num_points", self.num_points))
-        matching = density_matching and trained_n
-        self.reference_spacing_m = matching_spacing(model, self.meta) if matching else None
+        spacing = matching_spacing(model, self.meta, self.num_points)
+        self.reference_spacing_m = spacing if density_matching else None
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
         self.sampling = str(self.meta.get("sampling", "fps"))
