@@ -80,16 +80,17 @@ def evaluate_model(
         from tqdm import tqdm
 
         starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0, delay=1.0)
-    n_out = [len(class_names)]  # the model's outputs, as its logits say
+    n_out = len(class_names)  # the model's outputs, as its logits say
     matched = 0  # clouds given more than N points
 
     def run(raw: list[np.ndarray], ys: list[np.ndarray], scale: float) -> list[np.ndarray]:
+        nonlocal n_out
         x = torch.from_numpy(select_channels(normalize_points(np.stack(raw)), model)).to(device)
         y = torch.from_numpy(np.stack(ys)).to(device)
         logits = model(x, centroid_scale=scale)
         loss = float(nn.functional.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1)))
         losses.extend([loss] * len(raw))
-        n_out[0] = logits.shape[-1]
+        n_out = logits.shape[-1]
         return list(logits.argmax(-1).cpu().numpy())
 
     for start in starts:
@@ -105,7 +106,7 @@ def evaluate_model(
                 preds[k] = run([xi], [yi], scale)[0]
                 matched += 1
         for k, (xi, yi, _) in enumerate(samples):
-            cms.append(confusion_matrix(yi, preds[k], n_out[0]))
+            cms.append(confusion_matrix(yi, preds[k], n_out))
             if keep_predictions:
                 kept.append((xi, yi, preds[k]))
     model.train(was_training)
