@@ -645,9 +645,8 @@ class CloudDataset:
             ``(points (N, 6) float32, labels (N,) int64)``; points normalised, or in metres with
             ``normalize=False``.
         """
-        points, labels = self.cloud(i)
-        idx = network_sample(points, self.num_points, self.sampling, np.random.default_rng([seed, i]))
-        return (normalize_points(points[idx]) if normalize else points[idx]), labels[idx]
+        points, labels, _ = self.eval_sample_matched(i, seed, None)
+        return (normalize_points(points) if normalize else points), labels
 
     def eval_sample_matched(
         self, i: int, seed: int, reference_spacing_m: float | None
