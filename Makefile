@@ -177,6 +177,9 @@ results-eval: setup data
 	mkdir -p $(R)
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --json $(R)/segmentation_val_matched.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --no-density-matching --json $(R)/segmentation_val_fixed.json
+	$(PY) bench/voting.py --data data/seg_train --split val > $(R)/voting_val.json
+	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/picking_val_one_vote.json
+	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_val.json
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
 	for s in heldout_realistic shifted_realistic heldout_dense; do \
 	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/$$s --split test --per-point --json $(R)/per_point_$$s.json || exit 1; \

@@ -103,6 +103,39 @@ def density_matching() -> str | None:
     )
 
 
+def voting() -> str | None:
+    """PointSafNet with 1, 2, 4, 8 votes on the validation split (`bench/voting.py`) and end-to-end picking
+    on it with one vote and with the default."""
+    res = _load("voting_val.json")
+    if res is None:
+        return None
+    head = ["Votes", "mIoU, every point", "Accuracy, every point", "mIoU, network points", "s per cloud"]
+    rows = [
+        [
+            f"**{r['votes']}**" if r["votes"] == res["default_votes"] else str(r["votes"]),
+            _pct(r["every_point"]["miou"]),
+            _pct(r["every_point"]["accuracy"]),
+            _pct(r["network_points"]["miou"]),
+            f"{r['every_point_s_per_cloud']:.3f}",
+        ]
+        for r in res["rows"]
+    ]
+    picks = []
+    for name in ("picking_val_one_vote.json", "picking_val.json"):
+        r = _load(name)
+        if r is not None:
+            k = r["votes"]
+            picks.append(f"{k} vote{'s' if k > 1 else ''}: {_pct(r['success_rate'])} % of {r['n_gt']} heads "
+                         f"within 5 mm, {_pct(r['false_pick_rate'])} % false picks")  # fmt: skip
+    note = " End to end (`eval-picking --variant corrected`) on the same split: " + "; ".join(picks) + "."
+    return (
+        _table(head, rows)
+        + f"\n\nPercent, PointSafNet on the {res['n_clouds']} clouds of the training data's validation split "
+        "(`data/seg_train`, val; the default, bold, was chosen here, never on a test set); seconds per cloud "
+        "on one torch thread, cloud loading included." + (note if picks else "")
+    )
+
+
 def _model_title(r: dict) -> str:
     name = MODEL_NAMES.get(r["model"], r["model"])
     return f"{name} (xyz only)" if r.get("channels") == "xyz" else name
@@ -660,6 +693,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "segmentation": (segmentation, "make results"),
     "cross_domain": (cross_domain, "make results"),
     "density_matching": (density_matching, "make results"),
+    "voting": (voting, "make results"),
     "shift_factors": (shift_factors, "make results"),
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),

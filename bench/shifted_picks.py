@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from perception.labels import FILAMENT, FRUIT_BALL  # noqa: E402
-from perception.pipeline import perceive  # noqa: E402
+from perception.pipeline import DEFAULT_VOTES, perceive  # noqa: E402
 from perception.segment import Segmenter  # noqa: E402
 
 
@@ -29,8 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", default="data/shifted_realistic")
     parser.add_argument("--split", default="test")
     parser.add_argument("--weights", default="pointsafnet")
+    parser.add_argument("--votes", type=int, default=DEFAULT_VOTES, help="as `safflower eval-picking` labels")
     args = parser.parse_args(argv)
-    seg = Segmenter.from_weights(args.weights)
+    seg = Segmenter.from_weights(args.weights, votes=args.votes)
     dists, far, dup, total = [], 0, 0, 0
     for i, path in enumerate(sorted(glob.glob(os.path.join(args.data, args.split, "*.npz")))):
         d = np.load(path)
@@ -49,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         dup += len(nearest) - len(set(nearest))
     dd = np.asarray(dists)
     out = {
-        "data": args.data, "split": args.split, "weights": args.weights, "usable_picks": total,
+        "data": args.data, "split": args.split, "weights": args.weights, "votes": args.votes,
+        "usable_picks": total,
         "sharing_a_nearest_head": dup, "more_than_2cm_from_every_true_head_point": int(far),
         "distance_to_nearest_picking_point": {
             "under_5mm": float((dd < 0.005).mean()), "5_to_20mm": float(((dd >= 0.005) & (dd < 0.02)).mean()),

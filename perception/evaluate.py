@@ -2,16 +2,17 @@
 
 Each cloud is cleaned and sampled to N points like the env's ``perception.preprocess`` (radius outlier
 removal, then FPS or random sampling as in training) with a generator seeded by ``(seed, cloud index)``
-(deterministic), normalised, segmented, and scored on those points. A cloud sparser than the training
-samples gets more points, as ``perception.segment.Segmenter`` gives it (density matching,
-``perception.data.density_matched_sample``, when the checkpoint records ``sample_spacing_m``;
+(deterministic), normalised, segmented, and scored on those points (``--votes K`` > 1, the default: labelled
+as ``perception.segment.Segmenter`` labels them, voting over K samples, that sample the first). A cloud
+sparser than the training samples gets more points, as ``perception.segment.Segmenter`` gives it (density
+matching, ``perception.data.density_matched_sample``, when the checkpoint records ``sample_spacing_m``;
 ``--no-density-matching``: N always). JSON keys: ``accuracy``, ``iou`` (per class), ``miou`` (class mean of
 the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n_clouds``, ``model``,
-``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``scored`` (``--per-point``: every
-point of each cloud, as ``safflower segment`` labels it; default the network's points), ``density_matching``,
-``density_matched_clouds`` (how many got more points), ``reference_spacing_m``, ``seed``, ``confusion``);
-fractions in 0..1. With several ``--weights`` the JSON file holds a list of such objects, in the order
-given.
+``profile``, ``params`` (plus ``weights``, ``split``, ``num_points``, ``scored`` (``--per-point``: every point
+of each cloud, as ``safflower segment`` labels it; default the network's points), ``votes``,
+``density_matching``, ``density_matched_clouds`` (how many got more points), ``reference_spacing_m``,
+``seed``, ``confusion``); fractions in 0..1. With several ``--weights`` the JSON file holds a list of such
+objects, in the order given.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
-from perception.pipeline import add_density_matching_argument
+from perception.pipeline import add_segmenter_arguments
 from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
@@ -116,18 +117,20 @@ def evaluate_model(
     return metrics, kept
 
 
-def evaluate_per_point(
+def evaluate_segmenter(
     segmenter: Segmenter,
     dataset: CloudDataset,
     seed: int = 0,
     keep_predictions: bool = False,
     class_names: tuple[str, ...] = CLASS_NAMES,
     progress: str | None = None,
+    per_point: bool = True,
 ) -> tuple[dict, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
-    """Score every (cleaned) point of each cloud of ``dataset``, labelled as ``safflower segment`` labels it
-    (``segmenter.predict``: the network's points, then each point the label of its nearest one; cloud i
-    sampled with ``rng([seed, i])``). Returns what :func:`evaluate_model` returns (``"loss"`` None: the
-    segmenter gives labels, not logits), predictions over all the points."""
+    """Label each (cleaned) cloud of ``dataset`` as ``safflower segment`` labels it (``segmenter.predict``,
+    its votes; cloud i sampled with ``rng([seed, i])``) and score every point (``per_point``) or the first
+    vote's network points (the points :func:`evaluate_model` scores: the same sample). Returns what
+    :func:`evaluate_model` returns (``"loss"`` None: the segmenter gives labels, not logits), predictions
+    over the points scored."""
     cms, kept = [], []
     items = range(len(dataset))
     if progress is not None:
@@ -136,7 +139,9 @@ def evaluate_per_point(
         items = tqdm(items, desc=progress, unit="cloud", mininterval=1.0, delay=1.0)
     for i in items:
         points, labels = dataset.cloud(i)
-        pred = segmenter.predict(points, rng=np.random.default_rng([seed, i]))
+        pred, first = segmenter.predict_sampled(points, rng=np.random.default_rng([seed, i]))
+        if not per_point:
+            points, labels, pred = points[first], labels[first], pred[first]
         cms.append(confusion_matrix(labels, pred, len(class_names)))
         if keep_predictions:
             kept.append((points, labels, pred))
@@ -207,7 +212,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="score every point of each cloud, labelled as `safflower segment` labels it (nearest sampled "
         "point); default: the network's sampled points",
     )
-    add_density_matching_argument(parser)
+    add_segmenter_arguments(parser)
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
 
 
@@ -215,6 +220,8 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate each ``--weights`` file; write JSON (+ confusion PNGs); print a summary or markdown table."""
     if args.batch_size < 1:
         raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
+    if args.votes < 1:
+        raise ValueError(f"--votes must be >= 1, got {args.votes}")
     if args.num_points is not None and args.num_points < 1:
         raise ValueError(f"--num-points must be >= 1, got {args.num_points}")
     device = resolve_device(args.device)
@@ -233,9 +240,9 @@ def run(args: argparse.Namespace) -> int:
         keep = args.save_predictions is not None
         spacing = None if args.no_density_matching else matching_spacing(model, meta, n)
         label = None if args.no_progress else f"eval-seg {meta['name']}"
-        if args.per_point:
-            seg = Segmenter(model, meta, num_points=n, device=device, density_matching=spacing is not None)
-            metrics, preds = evaluate_per_point(seg, dataset, args.seed, keep, classes, label)
+        if args.per_point or args.votes > 1:
+            seg = Segmenter(model, meta, n, device, density_matching=spacing is not None, votes=args.votes)
+            metrics, preds = evaluate_segmenter(seg, dataset, args.seed, keep, classes, label, args.per_point)
             metrics["density_matched_clouds"] = None  # not counted by the segmenter
         else:
             metrics, preds = evaluate_model(
@@ -256,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
             "split": args.split,
             "num_points": n,
             "scored": "every point" if args.per_point else "network points",
+            "votes": args.votes,
             "density_matching": spacing is not None,
             "density_matched_clouds": metrics["density_matched_clouds"],
             "reference_spacing_m": spacing,

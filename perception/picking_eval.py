@@ -41,7 +41,7 @@ from scipy.optimize import linear_sum_assignment
 
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
-from perception.pipeline import add_density_matching_argument, perceive
+from perception.pipeline import add_segmenter_arguments, perceive, segmenter_from_args
 from perception.validate import check_labels, check_points, read_npz
 
 __all__ = [
@@ -539,18 +539,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="do not pass the clouds' camera centres to the rule (corrected variant only)",
     )
-    add_density_matching_argument(parser)
+    add_segmenter_arguments(parser)
 
 
-def _segmenter(weights: str, density_matching: bool = True) -> object:
+def _segmenter(args: argparse.Namespace) -> object:
     try:
-        from perception.segment import Segmenter  # lazy: torch is heavy
+        return segmenter_from_args(args)  # imports torch (lazily: it is heavy)
     except ImportError as exc:
         raise ValueError(
             f"--weights needs perception.segment.Segmenter, which cannot be imported ({exc}); "
             "use --gt-labels to evaluate the picking rule alone"
         ) from None
-    return Segmenter.from_weights(weights, density_matching=density_matching)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -566,7 +565,7 @@ def run(args: argparse.Namespace) -> int:
         if args.max_clouds < 1:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
-    segmenter = None if args.gt_labels else _segmenter(args.weights, not args.no_density_matching)
+    segmenter = None if args.gt_labels else _segmenter(args)
     cfg = PickingConfig(variant=args.variant)
     records = evaluate_clouds(
         files,
@@ -584,6 +583,8 @@ def run(args: argparse.Namespace) -> int:
         "data": str(args.data),
         "split": args.split,
         "labels": "ground truth" if args.gt_labels else f"segmenter {args.weights}",
+        "votes": None if args.gt_labels else args.votes,
+        "density_matching": None if args.gt_labels else not args.no_density_matching,
         "variant": args.variant,
         "tolerance_mm": args.tolerance_mm,
         "gate_mm": args.gate_mm,

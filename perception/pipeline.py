@@ -25,6 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,15 @@ from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking
 from perception.preprocess import PreprocessConfig, preprocess
 from perception.stage import estimate_stages, tuft_masks, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
+
+if TYPE_CHECKING:
+    from perception.segment import Segmenter
+
+# Samples voted over per cloud by the offline commands (`safflower segment`, `view`, `eval-seg`,
+# `eval-picking`), chosen on seg_train's validation split (`bench/voting.py` -> docs/results/voting_val.json):
+# voting mostly helps the points no single sample holds, and end-to-end picking; 4 costs 4 network passes.
+# The env perceives with one (its reset budget; `EnvConfig.perception_votes`).
+DEFAULT_VOTES = 4
 
 __all__ = ["Perception", "perceive", "read_cloud", "write_outputs"]
 
@@ -381,14 +391,32 @@ def read_user_cloud(
     return points, viewpoint, found
 
 
-def add_density_matching_argument(parser: argparse.ArgumentParser) -> None:
-    """`--no-density-matching`, for every command that segments with a checkpoint (`perception.segment`)."""
+def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--no-density-matching` and `--votes`, for every command that segments with a checkpoint
+    (`perception.segment.Segmenter`)."""
     parser.add_argument(
         "--no-density-matching",
         action="store_true",
         help="always N network points (default: as many as bring a sparse cloud to the training samples' "
         "density, when the checkpoint records it; perception.data.density_matched_sample)",
     )
+    parser.add_argument(
+        "--votes",
+        type=int,
+        default=DEFAULT_VOTES,
+        help=f"samples of each cloud the network labels, class probabilities summed (default "
+        f"{DEFAULT_VOTES}; 1: one pass, as the env perceives)",
+    )
+
+
+def segmenter_from_args(args: argparse.Namespace, weights: str | Path | None = None) -> Segmenter:
+    """The `Segmenter` of `--weights` (or `weights`) with the options of `add_segmenter_arguments`."""
+    if args.votes < 1:
+        raise ValueError(f"--votes must be >= 1, got {args.votes}")
+    from perception.segment import Segmenter
+
+    w = args.weights if weights is None else weights
+    return Segmenter.from_weights(w, density_matching=not args.no_density_matching, votes=args.votes)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -407,12 +435,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
     parser.add_argument("--force", action="store_true", help="replace the outputs of a non-empty --out")
-    add_density_matching_argument(parser)
+    add_segmenter_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run `safflower segment`; prints the picks as JSON lines on stdout."""
-    from perception.segment import Segmenter
     from perception.validate import check_out_dir
 
     out = check_out_dir(args.out, args.force, OUTPUTS)
@@ -423,7 +450,7 @@ def run(args: argparse.Namespace) -> int:
             "rule cannot remove the single-view bias (errors grow by ~5 mm on single-view clouds)",
             file=sys.stderr,
         )
-    segmenter = Segmenter.from_weights(args.weights, density_matching=not args.no_density_matching)
+    segmenter = segmenter_from_args(args)
     result = perceive(points, segmenter, view_points=viewpoint, variant=args.variant,
                       rng=np.random.default_rng(args.seed))  # fmt: skip
     if result.failure:

@@ -6,7 +6,9 @@ otherwise; more than N for a cloud sparser than the training samples, see
 ``perception.data.density_matched_sample``), normalises them (``perception.data.normalize_points``), keeps
 the channels the network takes (``perception.data.select_channels``: xyz only for an xyz model), runs it
 and gives each of the M input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
-It runs the network with its BatchNorms folded into the layers before them
+With ``votes`` > 1 it does this for that many independent samples of the cloud and gives each point the class
+of the highest summed probability (test-time voting: points no sample holds are labelled from several
+neighbourhoods). It runs the network with its BatchNorms folded into the layers before them
 (``perception.models.blocks.fuse_batchnorm``).
 """
 
@@ -69,6 +71,8 @@ class Segmenter:
             checkpoint's ``sample_spacing_m`` (``safflower train`` records it; ``safflower calibrate`` adds
             it to an older checkpoint), a network with centroids (not PointNet) and the training N (no
             `num_points` override). False: always N.
+        votes: independent samples per cloud whose class probabilities are summed (>= 1; 1: one pass, the
+            labels of that sample's argmax).
     """
 
     def __init__(
@@ -78,7 +82,11 @@ class Segmenter:
         num_points: int | None = None,
         device: str | torch.device = "cpu",
         density_matching: bool = True,
+        votes: int = 1,
     ) -> None:
+        if isinstance(votes, bool) or not isinstance(votes, int) or votes < 1:
+            raise ValueError(f"votes must be an integer >= 1, got {votes!r}")
+        self.votes = votes
         self.meta = dict(meta or {})
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         spacing = matching_spacing(model, self.meta, self.num_points)
@@ -98,10 +106,11 @@ class Segmenter:
         num_points: int | None = None,
         device: str = "cpu",
         density_matching: bool = True,
+        votes: int = 1,
     ) -> Segmenter:
         """Load a checkpoint file or a shipped model by name (see :func:`resolve_weights`)."""
         model, meta = load_checkpoint(resolve_weights(path_or_name), map_location=device)
-        return cls(model, meta, num_points=num_points, device=device, density_matching=density_matching)
+        return cls(model, meta, num_points, device, density_matching, votes)
 
     @property
     def name(self) -> str:
@@ -119,27 +128,44 @@ class Segmenter:
         labels = np.asarray(labels, dtype=np.int64)
         return labels if self.classes == CLASS_NAMES else to_project_labels(labels, self.classes)
 
-    @torch.inference_mode()
     def predict(self, points: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """Label every point of a cloud.
 
         Args:
             points: (M, 6) float xyz (metres) + rgb (0..1).
-            rng: generator for the choice of the N network points; None uses a fixed seed (deterministic).
+            rng: generator for the choice of the network points (drawn from once per vote); None uses a
+                fixed seed (deterministic).
 
         Returns:
             (M,) int64 class ids (``perception.labels``).
         """
+        return self.predict_sampled(points, rng)[0]
+
+    @torch.inference_mode()
+    def predict_sampled(
+        self, points: np.ndarray, rng: np.random.Generator | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict`, and the rows of the first vote's network points ((K,) int64: the points
+        ``perception.evaluate`` scores, the sample ``CloudDataset.eval_sample_matched`` draws for the same
+        generator)."""
         points = np.asarray(check_points(points, "points"), dtype=np.float32)
         rng = np.random.default_rng(0) if rng is None else rng
-        ref = self.reference_spacing_m
-        idx, scale = density_matched_sample(points, self.num_points, self.sampling, rng, ref)
-        x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
-        x = x.unsqueeze(0).to(self.device)
-        pred = self.inference_model(x, centroid_scale=scale)[0].argmax(-1).cpu().numpy().astype(np.int64)
-        if len(points) <= len(idx):  # every point was sampled at least once
-            out = np.empty(len(points), dtype=np.int64)
-            out[idx] = pred
-            return out
-        _, nearest = cKDTree(points[idx, :3]).query(points[:, :3], k=1)
-        return pred[nearest]
+        first, total = None, None
+        for _ in range(self.votes):
+            idx, scale = density_matched_sample(
+                points, self.num_points, self.sampling, rng, self.reference_spacing_m
+            )
+            x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
+            logits = self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
+            if self.votes == 1:  # one pass: its labels, each point that of its nearest sampled point
+                pred = logits.argmax(-1).cpu().numpy().astype(np.int64)
+                if len(points) <= len(idx):  # every point was sampled at least once
+                    out = np.empty(len(points), dtype=np.int64)
+                    out[idx] = pred
+                    return out, idx
+                return pred[cKDTree(points[idx, :3]).query(points[:, :3], k=1)[1]], idx
+            prob = logits.softmax(-1).cpu().numpy().astype(np.float64)
+            nearest = cKDTree(points[idx, :3]).query(points[:, :3], k=1)[1]
+            total = prob[nearest] if total is None else total + prob[nearest]
+            first = idx if first is None else first
+        return total.argmax(1).astype(np.int64), first

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.labels import CLASS_NAMES, label_colors
-from perception.pipeline import add_density_matching_argument
+from perception.pipeline import add_segmenter_arguments
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -195,14 +195,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
     parser.add_argument("--force", action="store_true", help="replace an existing --screenshot file")
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
-    add_density_matching_argument(parser)
+    add_segmenter_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run `safflower view`: serve until Ctrl-C, or write `--screenshot` and exit."""
     import viser
 
-    from perception.pipeline import perceive
+    from perception.pipeline import perceive, segmenter_from_args
 
     if args.screenshot is not None:
         if args.screenshot.exists() and not args.force:
@@ -217,9 +217,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"{args.cloud} has no true labels; use --labels predicted")
         seen = perceive(view.points, labels=view.labels, view_points=view.view_points, rng=rng)
     else:
-        from perception.segment import Segmenter
-
-        segmenter = Segmenter.from_weights(args.weights, density_matching=not args.no_density_matching)
+        segmenter = segmenter_from_args(args)
         seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng)
     if seen.failure:
         raise ValueError(f"{args.cloud}: {seen.failure}")

@@ -67,6 +67,9 @@ class EnvConfig:
             name ("pointsafnet", ...) or a checkpoint path (`safflower train` writes RUN/best.pt), or
             "ground_truth" (the rendered organ labels instead of a network: isolates the sensing and
             picking-rule error from the network's).
+        perception_votes: samples of the cloud the network labels per perception, their class
+            probabilities summed (`perception.segment.Segmenter`, votes). Default 1: one network pass
+            (~27 ms of a ~58 ms reset); the offline commands vote over `perception.segment.DEFAULT_VOTES`.
         picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
             single-view bias removed, using the sensor camera's position; see `perception.picking`) or
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
@@ -157,6 +160,7 @@ class EnvConfig:
     obs_mode: str = "state"
     target_source: str | None = None
     weights: str | None = None
+    perception_votes: int = 1
     picking_variant: str = "corrected"
     control: str = "ee_delta"
     tool_orientation: str = "head"
@@ -209,6 +213,7 @@ class EnvConfig:
                 f"weights={self.weights!r} is invalid; give None, a model name, a checkpoint path or "
                 "'ground_truth'"
             )
+        check_number("", "perception_votes", self.perception_votes, 1, 64, integer=True)
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
         check_choice("", "control", self.control, CONTROLS)
         check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)

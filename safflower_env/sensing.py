@@ -205,7 +205,8 @@ class EnvSensors:
         if self._segmenter is None:
             from perception.segment import Segmenter
 
-            self._segmenter = Segmenter.from_weights(weights or shipped_weights_path())
+            votes = self.config.perception_votes
+            self._segmenter = Segmenter.from_weights(weights or shipped_weights_path(), votes=votes)
         return self._segmenter
 
     def perceive(

@@ -12,6 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from perception.picking_eval import match_points, visible_heads
+from perception.pipeline import DEFAULT_VOTES
 from safflower_env.cli import main
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM, stage_code
 
@@ -198,14 +199,14 @@ def test_weights_without_segmenter_module_errors_clearly(dataset: Path, tmp_path
     assert "perception.segment" in err and "--gt-labels" in err
 
 
-def test_weights_use_the_segmenter_labels(dataset: Path, tmp_path: Path, monkeypatch):
+def test_weights_use_the_segmenter_labels(dataset: Path, tmp_path: Path, monkeypatch, capsys):
     """A stand-in Segmenter that labels everything 'leaf': no picks, every harvestable head missed."""
     calls = []
 
     class FakeSegmenter:
         @classmethod
-        def from_weights(cls, path, density_matching=True):
-            calls.append((path, density_matching))
+        def from_weights(cls, path, density_matching=True, votes=1):
+            calls.append((path, density_matching, votes))
             return cls()
 
         def predict(self, points, rng=None):
@@ -218,11 +219,17 @@ def test_weights_use_the_segmenter_labels(dataset: Path, tmp_path: Path, monkeyp
     out = tmp_path / "w.json"
     assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out) == 0
     s = json.loads(out.read_text())
-    assert calls == [("my.pt", True)] and s["labels"] == "segmenter my.pt"
+    assert calls == [("my.pt", True, DEFAULT_VOTES)] and s["labels"] == "segmenter my.pt"
+    assert s["votes"] == DEFAULT_VOTES and s["density_matching"] is True
     assert s["n_gt"] == 6 and s["n_pred"] == 0 and s["success_rate"] == 0.0
     assert s["failed_head_reasons"] == {"no_head_points": 3}
     assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out, "--no-density-matching") == 0
-    assert calls[-1] == ("my.pt", False)
+    assert calls[-1] == ("my.pt", False, DEFAULT_VOTES)
+    assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out, "--votes", "1") == 0
+    assert calls[-1] == ("my.pt", True, 1) and json.loads(out.read_text())["votes"] == 1
+    before = out.read_text()
+    assert run_cli("--data", dataset, "--weights", "my.pt", "--json", out, "--votes", "0") != 0
+    assert "--votes must be >= 1" in capsys.readouterr().err and out.read_text() == before
 
 
 def test_match_points_is_optimal_and_gated():
