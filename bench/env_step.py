@@ -111,10 +111,14 @@ def replay_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], dura
     return steps / busy
 
 
+def _bank_models(env: gym.Env) -> list[mujoco.MjModel]:
+    return [env.unwrapped.bank_entry(i).model for i in range(env.unwrapped.config.plant_bank_size)]
+
+
 def contacts_off_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float) -> float:
     """`replay_rate` with `mjDSBL_CONTACT` set on every bank scene (restored after): the headroom that
     collision detection and contact solving take under the policy's motion (a measurement only)."""
-    models = [env.unwrapped.bank_entry(i).model for i in range(env.unwrapped.config.plant_bank_size)]
+    models = _bank_models(env)
     flag = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     saved = [m.opt.disableflags for m in models]
     try:
@@ -124,6 +128,33 @@ def contacts_off_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]]
     finally:
         for m, f in zip(models, saved):
             m.opt.disableflags = f
+
+
+def analytic_colliders_rate(
+    env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float
+) -> float:
+    """`replay_rate` on bank scenes whose collision geometry MuJoCo collides in closed form (restored after):
+    every ellipsoid and colliding cylinder (plant organs, the cutter) made a box of the same half-extents,
+    with the midphase on. Another physics (the episodes were recorded on the real one): an estimate of what
+    cheaper colliders could win, not an env."""
+    models = _bank_models(env)
+    ell, cyl, box = (int(t) for t in (mujoco.mjtGeom.mjGEOM_ELLIPSOID, mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                      mujoco.mjtGeom.mjGEOM_BOX))  # fmt: skip
+    saved = [
+        (m.opt.disableflags, m.geom_type.copy(), m.geom_size.copy(), m.geom_rbound.copy()) for m in models
+    ]
+    try:
+        for m in models:
+            m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+            c = (m.geom_type == cyl) & (m.geom_contype != 0)
+            m.geom_size[c] = np.column_stack([m.geom_size[c, 0], m.geom_size[c, 0], m.geom_size[c, 1]])
+            sel = c | (m.geom_type == ell)
+            m.geom_type[sel] = box
+            m.geom_rbound[sel] = np.linalg.norm(m.geom_size[sel], axis=1)
+        return replay_rate(env, episodes, duration)
+    finally:
+        for m, (f, t, size, rb) in zip(models, saved):
+            m.opt.disableflags, m.geom_type[:], m.geom_size[:], m.geom_rbound[:] = f, t, size, rb
 
 
 def pusher_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
@@ -182,7 +213,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         k: []
         for k in (
             "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
-            "pusher_policy", "saff_policy_nocontact",
+            "pusher_policy", "saff_policy_nocontact", "saff_policy_analytic",
         )
     }  # fmt: skip
     scripted = record_scripted(saff, 16)
@@ -199,6 +230,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["saff_policy"].append(replay_rate(saff, scripted, chunk))
         runs["pusher_policy"].append(replay_rate(pusher, pusher_eps, chunk))
         runs["saff_policy_nocontact"].append(contacts_off_rate(saff, scripted, chunk))
+        runs["saff_policy_analytic"].append(analytic_colliders_rate(saff, scripted, chunk))
     calls = per_call_us(saff, pusher)
     for env in (saff, joint, pusher):
         env.close()
@@ -234,6 +266,11 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "contacts_off_ratio_vs_pusher": ratio("saff_policy_nocontact", "pusher_policy"),
             "contacts_off_what": "the same replay with MuJoCo's contact pipeline disabled (not a valid "
             "simulation: the arm passes through the plant): what collision detection and contact cost",
+            "analytic_colliders_steps_per_s": round(med["saff_policy_analytic"], 1),
+            "analytic_colliders_ratio_vs_pusher": ratio("saff_policy_analytic", "pusher_policy"),
+            "analytic_colliders_what": "the same replay with every ellipsoid and colliding cylinder made a "
+            "box of its half-extents (closed-form collisions with the arm's capsules and boxes) and the "
+            "midphase on: another physics, an estimate of what cheaper colliders could win",
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),

@@ -493,6 +493,13 @@ def benches() -> str | None:
                     f"and contact cost) | {pol['contacts_off_steps_per_s']:,.0f} steps/s = "
                     f"{pol['contacts_off_ratio_vs_pusher']:.2f}× Pusher-v5 |"
                 )
+            if "analytic_colliders_steps_per_s" in pol:
+                lines.append(
+                    "| same replay, every ellipsoid and colliding cylinder made a box and the midphase on "
+                    "(another physics: what cheaper colliders could win) | "
+                    f"{pol['analytic_colliders_steps_per_s']:,.0f} steps/s = "
+                    f"{pol['analytic_colliders_ratio_vs_pusher']:.2f}× Pusher-v5 |"
+                )
         pc = env.get("pointcloud")
         if pc:
             lines.append(
