@@ -131,16 +131,20 @@ weights: $(addprefix weights-,$(MODELS)) weights-xyz weights-pointsafnet-xyz sta
 # The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
 stage-model: setup data/seg_train/meta.json
 	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
-# PointSafNet: the 30-epoch run, then a 10-epoch warm restart from its best checkpoint (lr 3e-4, seed 1), kept
-# because its validation mIoU was higher (0.9129 against 0.9098; the rule: the higher validation mIoU ships).
+# PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
+# 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
+# against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch).
 weights-pointsafnet: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet --epochs $(EPOCHS_pointsafnet) \
 	  --seed 0 --threads 1 --max-minutes $(MINUTES_pointsafnet) --force
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet_ft --init runs/pointsafnet/best.pt \
 	  --epochs 10 --lr 3e-4 --seed 1 --threads 1 --max-minutes 70 --force
-	cp runs/pointsafnet_ft/best.pt assets/weights/pointsafnet.pt
+	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet_ft2 --init runs/pointsafnet_ft/best.pt \
+	  --epochs 10 --lr 3e-4 --seed 2 --threads 1 --max-minutes 70 --force
+	cp runs/pointsafnet_ft2/best.pt assets/weights/pointsafnet.pt
 	mkdir -p docs/results/training && cp runs/pointsafnet/run.json docs/results/training/pointsafnet_stage1.json
-	cp runs/pointsafnet_ft/run.json docs/results/training/pointsafnet.json
+	cp runs/pointsafnet_ft/run.json docs/results/training/pointsafnet_stage2.json
+	cp runs/pointsafnet_ft2/run.json docs/results/training/pointsafnet.json
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
 	  --max-minutes $(MINUTES_$*) --force

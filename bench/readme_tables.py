@@ -25,11 +25,12 @@ MODEL_NAMES = {
 
 TRAINING_RUNS = {
     "pointsafnet_stage1": "PointSafNet, first run",
+    "pointsafnet_stage2": "PointSafNet, warm restart from the first run",
     **MODEL_NAMES,
     "pointnet2_xyz": "PointNet++ (xyz only)",
     "pointsafnet_xyz": "PointSafNet (xyz only)",
 }
-TRAINING_RUNS["pointsafnet"] = "PointSafNet, warm restart from the first run (shipped)"
+TRAINING_RUNS["pointsafnet"] = "PointSafNet, second warm restart, from the first restart (shipped)"
 
 
 def _load(name: str):
@@ -72,7 +73,8 @@ def segmentation() -> str | None:
     return (
         _table(head, rows)
         + f"\n\nPercent, on {n} held-out test clouds (`data/heldout_realistic`, seed 7000, realistic noise; "
-        "trained on the seed-1000 mix). mIoU = class mean of IoUs from one confusion matrix over the split; "
+        f"trained on the seed-1000 mix; {_votes(res)}). mIoU = class mean of IoUs from one confusion matrix "
+        "over the split; "
         "mIoU per cloud = mean over clouds of each cloud's class-mean IoU (the paper's likely definition)."
     )
 
@@ -136,6 +138,12 @@ def voting() -> str | None:
     )
 
 
+def _votes(results: list[dict]) -> str:
+    """How many votes (`--votes`) the evaluations in `results` labelled each cloud with."""
+    k = sorted({r.get("votes", 1) for r in results})
+    return " / ".join(map(str, k)) + (" vote" if k == [1] else " votes") + " per cloud"
+
+
 def _model_title(r: dict) -> str:
     name = MODEL_NAMES.get(r["model"], r["model"])
     return f"{name} (xyz only)" if r.get("channels") == "xyz" else name
@@ -180,6 +188,7 @@ def cross_domain() -> str | None:
                 _pct(f["accuracy"]) if f else "–",
             ]
         )
+    votes = _votes([r for v in sets.values() for r in (v or [])])
     pick = []
     for title, stem in (
         ("in-domain (seed 7000)", "picking_e2e_realistic"),
@@ -208,7 +217,8 @@ def cross_domain() -> str | None:
         "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
         "whole-surface samples (`data/heldout_surface`). Scored at the network's points (1024, more for a "
-        "sparse cloud: density matching); mIoU from one confusion matrix per split. PointSafNet end to end "
+        f"sparse cloud: density matching; labelled with {votes}); mIoU from one confusion matrix per "
+        "split. PointSafNet end to end "
         "(corrected rule, heads within 5 mm): " + ("; ".join(pick) or "–") + "." + _per_point_note()
     )
 
@@ -301,8 +311,9 @@ def training() -> str | None:
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
         "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 unless shown (cosine over the "
-        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the warm restart (`make "
-        "weights-pointsafnet` runs both; the restart's validation mIoU was the higher)."
+        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the second warm restart (`make "
+        "weights-pointsafnet` runs all three; each restart's validation mIoU was higher than the run before "
+        "it)."
     )
 
 
