@@ -200,6 +200,10 @@ results-eval: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_shifted_e2e_corrected.json
+	# the same three PointSafNet figures of the shifted set with one vote (what voting changes there; chosen on val)
+	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --json $(R)/one_vote_shifted.json
+	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --per-point --json $(R)/one_vote_per_point_shifted.json
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/one_vote_picking_shifted_e2e.json
 	for v in paper corrected; do \
 	  $(SAFFLOWER) eval-picking --data data/heldout_off --gt-labels --variant $$v --json $(R)/picking_gt_off_$$v.json && \
 	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json && \

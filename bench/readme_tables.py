@@ -130,11 +130,25 @@ def voting() -> str | None:
             picks.append(f"{k} vote{'s' if k > 1 else ''}: {_pct(r['success_rate'])} % of {r['n_gt']} heads "
                          f"within 5 mm, {_pct(r['false_pick_rate'])} % false picks")  # fmt: skip
     note = " End to end (`eval-picking --variant corrected`) on the same split: " + "; ".join(picks) + "."
+    shifted = ""
+    one = [_load(f) for f in ("one_vote_shifted.json", "one_vote_per_point_shifted.json",
+                              "one_vote_picking_shifted_e2e.json")]  # fmt: skip
+    full = [_load("segmentation_shifted.json"), _load("per_point_shifted_realistic.json"),
+            _load("picking_shifted_e2e_corrected.json")]  # fmt: skip
+    if all(r is not None for r in one + full):
+        seg = next(r for r in full[0] if r["model"] == "pointsafnet" and r.get("channels") != "xyz")
+        shifted = (
+            f" On the shifted test set (`data/shifted_realistic`; reported, never used to choose), 1 → "
+            f"{full[2]['votes']} votes: mIoU {_pct(one[0]['miou'])} → {_pct(seg['miou'])} at the network's "
+            f"points, {_pct(one[1]['miou'])} → {_pct(full[1]['miou'])} at every point; heads within 5 mm "
+            f"{_pct(one[2]['success_rate'])} → {_pct(full[2]['success_rate'])} %, false picks "
+            f"{_pct(one[2]['false_pick_rate'])} → {_pct(full[2]['false_pick_rate'])} %."
+        )
     return (
         _table(head, rows)
         + f"\n\nPercent, PointSafNet on the {res['n_clouds']} clouds of the training data's validation split "
         "(`data/seg_train`, val; the default, bold, was chosen here, never on a test set); seconds per cloud "
-        "on one torch thread, cloud loading included." + (note if picks else "")
+        "on one torch thread, cloud loading included." + (note if picks else "") + shifted
     )
 
 

@@ -30,7 +30,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
-from perception.pipeline import add_segmenter_arguments
+from perception.pipeline import add_segmenter_arguments, check_votes
 from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
@@ -132,6 +132,7 @@ def evaluate_segmenter(
     :func:`evaluate_model` returns (``"loss"`` None: the segmenter gives labels, not logits), predictions
     over the points scored."""
     cms, kept = [], []
+    matched = 0  # clouds given more than N points
     items = range(len(dataset))
     if progress is not None:
         from tqdm import tqdm
@@ -140,6 +141,7 @@ def evaluate_segmenter(
     for i in items:
         points, labels = dataset.cloud(i)
         pred, first = segmenter.predict_sampled(points, rng=np.random.default_rng([seed, i]))
+        matched += len(first) > segmenter.num_points
         if not per_point:
             points, labels, pred = points[first], labels[first], pred[first]
         cms.append(confusion_matrix(labels, pred, len(class_names)))
@@ -147,6 +149,7 @@ def evaluate_segmenter(
             kept.append((points, labels, pred))
     metrics = summarize(cms, class_names)
     metrics["loss"] = None
+    metrics["density_matched_clouds"] = matched
     return metrics, kept
 
 
@@ -220,8 +223,7 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate each ``--weights`` file; write JSON (+ confusion PNGs); print a summary or markdown table."""
     if args.batch_size < 1:
         raise ValueError(f"--batch-size must be >= 1, got {args.batch_size}")
-    if args.votes < 1:
-        raise ValueError(f"--votes must be >= 1, got {args.votes}")
+    check_votes(args)
     if args.num_points is not None and args.num_points < 1:
         raise ValueError(f"--num-points must be >= 1, got {args.num_points}")
     device = resolve_device(args.device)
@@ -243,7 +245,6 @@ def run(args: argparse.Namespace) -> int:
         if args.per_point or args.votes > 1:
             seg = Segmenter(model, meta, n, device, density_matching=spacing is not None, votes=args.votes)
             metrics, preds = evaluate_segmenter(seg, dataset, args.seed, keep, classes, label, args.per_point)
-            metrics["density_matched_clouds"] = None  # not counted by the segmenter
         else:
             metrics, preds = evaluate_model(
                 model, dataset, device, args.seed, args.batch_size, keep_predictions=keep,

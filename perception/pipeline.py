@@ -409,14 +409,20 @@ def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def segmenter_from_args(args: argparse.Namespace, weights: str | Path | None = None) -> Segmenter:
-    """The `Segmenter` of `--weights` (or `weights`) with the options of `add_segmenter_arguments`."""
+def check_votes(args: argparse.Namespace) -> None:
+    """Refuse a `--votes` below 1 (one line naming the flag)."""
     if args.votes < 1:
         raise ValueError(f"--votes must be >= 1, got {args.votes}")
+
+
+def segmenter_from_args(args: argparse.Namespace) -> Segmenter:
+    """The `Segmenter` of `--weights` with the options of `add_segmenter_arguments`."""
+    check_votes(args)
     from perception.segment import Segmenter
 
-    w = args.weights if weights is None else weights
-    return Segmenter.from_weights(w, density_matching=not args.no_density_matching, votes=args.votes)
+    return Segmenter.from_weights(
+        args.weights, density_matching=not args.no_density_matching, votes=args.votes
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

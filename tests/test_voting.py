@@ -8,9 +8,11 @@ import torch
 from scipy.spatial import cKDTree
 
 from perception.data import (
+    SPACING_KEY,
     CloudDataset,
     density_matched_sample,
     normalize_points,
+    reference_spacing,
     synthetic_cloud,
     write_synthetic_dataset,
 )
@@ -73,14 +75,20 @@ def test_network_point_scores_of_one_vote_equal_the_batched_evaluation(tmp_path)
     data = write_synthetic_dataset(tmp_path / "d", {"test": 5}, seed=2, num_points=1200)
     ds = CloudDataset(data, "test", num_points=256)
     model = _model()
-    batched, _ = evaluate_model(model, ds, seed=3, batch_size=2)
-    seg = Segmenter(model, {"num_points": 256})
+    ref = 0.6 * reference_spacing(ds)  # sparser than this reference: every cloud gets more points
+    batched, _ = evaluate_model(model, ds, seed=3, batch_size=2, reference_spacing_m=ref)
+    seg = Segmenter(model, {"num_points": 256, SPACING_KEY: ref})
     single, kept = evaluate_segmenter(seg, ds, seed=3, keep_predictions=True, per_point=False)
     assert single["confusion"] == batched["confusion"]
+    assert single["density_matched_clouds"] == batched["density_matched_clouds"] == len(ds)
     for i, (points, labels, pred) in enumerate(kept):  # scored on eval_sample_matched's points
-        xs, ys, _ = ds.eval_sample_matched(i, 3, None)
+        xs, ys, _ = ds.eval_sample_matched(i, 3, ref)
         np.testing.assert_array_equal(points, xs)
         np.testing.assert_array_equal(labels, ys)
         assert confusion_matrix(labels, pred, 4).sum() == len(xs)
     every, kept = evaluate_segmenter(seg, ds, seed=3, keep_predictions=True, per_point=True)
-    assert sum(len(p) for p, _, _ in kept) == np.asarray(every["confusion"]).sum() > single["n_clouds"] * 256
+    assert (
+        sum(len(p) for p, _, _ in kept)
+        == np.asarray(every["confusion"]).sum()
+        > np.asarray(single["confusion"]).sum()
+    )
