@@ -67,9 +67,10 @@ class EnvConfig:
             name ("pointsafnet", ...) or a checkpoint path (`safflower train` writes RUN/best.pt), or
             "ground_truth" (the rendered organ labels instead of a network: isolates the sensing and
             picking-rule error from the network's).
-        perception_votes: samples of the cloud the network labels per perception, their class
-            probabilities summed (`perception.segment.Segmenter`, votes). Default 1: one network pass
-            (~27 ms of a ~58 ms reset); the offline commands vote over `perception.segment.DEFAULT_VOTES`.
+        perception_votes: samples of the cloud the network labels per perception, in [1, 64], their class
+            probabilities summed (`perception.segment.Segmenter`, votes). Default 1: one network pass, about
+            half of a perception reset (`bench/env_step.py`); the offline commands vote over
+            `perception.pipeline.DEFAULT_VOTES`.
         picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
             single-view bias removed, using the sensor camera's position; see `perception.picking`) or
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
