@@ -73,7 +73,7 @@ data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldo
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
 	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
 	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json \
-	data/shifted_primitives/test/00039.npz data/shifted_overcast/meta.json \
+	data/shifted_primitives/meta.json data/shifted_overcast/meta.json \
 	$(foreach f,$(SHIFT_FACTORS),data/factor_$(f)/meta.json)
 # Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
 # response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
@@ -118,9 +118,11 @@ data/heldout_dense/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_dense --plants 20 --seed 7200 --noise off --split test --capture dense
 data/heldout_surface/meta.json:
 	$(SAFFLOWER) dataset --out data/heldout_surface --plants 20 --seed 7201 --noise off --split test --capture surface
-# A second shifted source with other modelling (perception.data.synthetic_cloud: cylinder stems, flat elliptic
-# leaves, sphere fruit balls, a point tuft), seen by one noisy depth camera (Open3D hidden-point removal).
-data/shifted_primitives/test/00039.npz:
+# A second shifted source with other modelling (perception.data.synthetic_plant: cylinder stems, flat elliptic
+# leaves, sphere fruit balls, a point tuft; with each head's picking point), seen by one noisy depth camera
+# (Open3D hidden-point removal).
+data/shifted_primitives/meta.json:
+	rm -rf data/shifted_primitives  # an older copy without the heads' truth
 	$(PY) -c "from perception.data import write_synthetic_dataset as w; w('data/shifted_primitives', {'test': 40}, seed=7300, num_points=60000, view=True)"
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
@@ -193,6 +195,11 @@ results-eval: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json
+	# end to end on the other generator (primitives) and on the dense all-round captures
+	for s in shifted_primitives:primitives heldout_dense:dense; do \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --gt-labels --variant corrected --json $(R)/picking_$${s##*:}_gt_corrected.json && \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_$${s##*:}_e2e_corrected.json || exit 1; \
+	done
 	for f in $(SHIFT_FACTORS); do \
 	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/factor_$$f --split test --json $(R)/factor_$$f.json || exit 1; \
 	done

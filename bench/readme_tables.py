@@ -208,6 +208,8 @@ def cross_domain() -> str | None:
         ("in-domain (seed 7000)", "picking_e2e_realistic"),
         ("shifted (seed 7100)", "picking_shifted_e2e"),
         ("overcast (seed 7500)", "picking_overcast_e2e"),
+        ("primitives (seed 7300)", "picking_primitives_e2e"),
+        ("dense (seed 7200)", "picking_dense_e2e"),
     ):
         r = _load(f"{stem}_corrected.json")
         g = _load(stem.replace("e2e", "gt") + "_corrected.json")
@@ -227,8 +229,9 @@ def cross_domain() -> str | None:
         "last changed: fresh random cultivars, the `glaucous` palette, an `overcast` sky outside the "
         "training light range, the `shifted` response and a close camera (1280 × 720, 0.35–0.5 m). "
         f"Primitives: {n['prim']} single-view clouds of another generator "
-        "(`perception.data.synthetic_cloud`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
-        "point tuft; Open3D hidden-point removal and Z² depth noise), never used in training. Dense: "
+        "(`perception.data.synthetic_plant`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
+        "point tuft from the ball's top, the picking point; Open3D hidden-point removal and Z² depth "
+        "noise), never used in training. Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
         "whole-surface samples (`data/heldout_surface`). Scored at the network's points (1024, more for a "
         f"sparse cloud: density matching; labelled with {votes}); mIoU from one confusion matrix per "

@@ -13,6 +13,7 @@ used because it would shrink the small organs (heads, stems) of tall plants rela
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from perception.labels import CLASS_NAMES, parse_classes
+from perception.labels import CLASS_NAMES, NO_INSTANCE, STAGE_CODES, parse_classes
 
 NORM_SCALE_M = 0.5
 """Metres per normalised coordinate unit."""
@@ -683,19 +684,45 @@ class CloudDataset:
         return counts
 
 
-def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
-    """A labelled stand-in plant made of primitives, for tests and benchmarks (not for shipped weights).
+@dataclass(frozen=True)
+class SyntheticPlant:
+    """A labelled primitives plant (:func:`synthetic_plant`) with its heads' ground truth.
+
+    Attributes:
+        points: (M, 6) float32 xyz metres + rgb 0..1.
+        labels: (M,) int64 class ids (`perception.labels`).
+        instance: (M,) int64 head id of every fruit-ball and filament point, ``NO_INSTANCE`` (-1) elsewhere.
+        picking_points: (H, 3) float64 metres, each head's filament / fruit-ball junction on its axis (the top
+            of the ball sphere, where the tuft starts).
+        axes: (H, 3) float64 unit head axes (ball towards tuft).
+    """
+
+    points: np.ndarray
+    labels: np.ndarray
+    instance: np.ndarray
+    picking_points: np.ndarray
+    axes: np.ndarray
+
+
+SYNTHETIC_BALL_RADIUS_M = 0.012
+"""Fruit-ball sphere radius of :func:`synthetic_plant`, metres."""
+
+
+def synthetic_plant(rng: np.random.Generator, num_points: int = 4000) -> SyntheticPlant:
+    """A labelled stand-in plant made of primitives, for tests and the "primitives" shifted source.
 
     A vertical stem cylinder (0.5-0.7 m), 3-5 elliptic leaves, 2-3 heads on side branches, each a fruit-ball
-    sphere (r ~ 1.2 cm) under a filament tuft; colours per organ with noise.
+    sphere (radius ``SYNTHETIC_BALL_RADIUS_M``) under a filament tuft that starts at the ball's top (the
+    picking point; head axes +z); colours per organ with noise. Other modelling than
+    `safflower_env.plant` (no meshes, no renderer): a second generator for the cross-domain protocol.
 
     Returns:
-        ``(points (M, 6) float32 xyz metres + rgb 0..1, labels (M,) int64)`` with M == ``num_points``.
+        A `SyntheticPlant` with M == ``num_points`` points (drawn with replacement from the primitives).
     """
     if num_points < 100:
         raise ValueError(f"num_points must be >= 100, got {num_points}")
     height = rng.uniform(0.5, 0.7)
-    parts: list[tuple[np.ndarray, int, tuple[float, float, float]]] = []
+    parts: list[tuple[np.ndarray, int, tuple[float, float, float], int]] = []
 
     def segment(p0: np.ndarray, p1: np.ndarray, r: float, n: int) -> np.ndarray:
         t = rng.random(n)[:, None]
@@ -708,7 +735,7 @@ def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[n
         return p0 + t * axis + r * (np.cos(phi) * u + np.sin(phi) * v)
 
     top = np.array([0.0, 0.0, height])
-    parts.append((segment(np.zeros(3), top, 0.006, 600), 3, (0.35, 0.5, 0.2)))
+    parts.append((segment(np.zeros(3), top, 0.006, 600), 3, (0.35, 0.5, 0.2), NO_INSTANCE))
     for _ in range(int(rng.integers(3, 6))):
         z, ang = rng.uniform(0.1, height * 0.8), rng.uniform(0, 2 * np.pi)
         length, width = rng.uniform(0.08, 0.14), rng.uniform(0.02, 0.035)
@@ -718,39 +745,71 @@ def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[n
         side = np.array([-d[1], d[0], 0.0])
         pts = s[:, None] * length * d + (w * width)[:, None] * side
         pts[:, 2] += z + 0.3 * s * length
-        parts.append((pts, 2, (0.2, 0.55, 0.2)))
-    for _ in range(int(rng.integers(2, 4))):
+        parts.append((pts, 2, (0.2, 0.55, 0.2), NO_INSTANCE))
+    r_ball = SYNTHETIC_BALL_RADIUS_M
+    picks = []
+    for h in range(int(rng.integers(2, 4))):
         ang = rng.uniform(0, 2 * np.pi)
         base = top * rng.uniform(0.6, 0.9)
         head = base + np.array([0.12 * np.cos(ang), 0.12 * np.sin(ang), rng.uniform(0.08, 0.15)])
-        parts.append((segment(base, head, 0.003, 200), 3, (0.35, 0.5, 0.2)))
+        parts.append((segment(base, head, 0.003, 200), 3, (0.35, 0.5, 0.2), NO_INSTANCE))
         d = rng.normal(size=(400, 3))
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        parts.append((head + 0.012 * d + [0, 0, 0.012], 1, (0.45, 0.6, 0.25)))
+        parts.append((head + r_ball * d + [0, 0, r_ball], 1, (0.45, 0.6, 0.25), h))
         f = rng.normal(size=(400, 3))
         f[:, 2] = np.abs(f[:, 2]) + 0.5
         f /= np.linalg.norm(f, axis=1, keepdims=True)
-        parts.append((head + [0, 0, 0.024] + f * rng.uniform(0.005, 0.02, (400, 1)), 0, (0.9, 0.4, 0.1)))
-    xyz = np.concatenate([p for p, _, _ in parts])
-    labels = np.concatenate([np.full(len(p), c, dtype=np.int64) for p, c, _ in parts])
-    rgb = np.concatenate([np.tile(col, (len(p), 1)) for p, _, col in parts]) + rng.normal(
+        junction = head + [0, 0, 2 * r_ball]
+        parts.append((junction + f * rng.uniform(0.005, 0.02, (400, 1)), 0, (0.9, 0.4, 0.1), h))
+        picks.append(junction)
+    xyz = np.concatenate([p for p, _, _, _ in parts])
+    labels = np.concatenate([np.full(len(p), c, dtype=np.int64) for p, c, _, _ in parts])
+    instance = np.concatenate([np.full(len(p), i, dtype=np.int64) for p, _, _, i in parts])
+    rgb = np.concatenate([np.tile(col, (len(p), 1)) for p, _, col, _ in parts]) + rng.normal(
         0, 0.04, (len(xyz), 3)
     )
     pts = np.concatenate([xyz, np.clip(rgb, 0, 1)], axis=1).astype(np.float32)
     pts[:, :3] += rng.normal(0, 0.001, (len(pts), 3))
     idx = sample_indices(len(pts), num_points, rng)
-    return pts[idx], labels[idx]
+    picking = np.asarray(picks, dtype=np.float64).reshape(-1, 3)
+    axes = np.tile([0.0, 0.0, 1.0], (len(picking), 1))
+    return SyntheticPlant(pts[idx], labels[idx], instance[idx], picking, axes)
+
+
+def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`synthetic_plant`'s ``(points (M, 6) float32, labels (M,) int64)`` only."""
+    plant = synthetic_plant(rng, num_points)
+    return plant.points, plant.labels
+
+
+def _look_at_pose(cam: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(4, 4) camera-to-world pose at `cam` looking at `target` (OpenCV axes: +z forward, +y down)."""
+    z = target - cam
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x = x / max(np.linalg.norm(x), 1e-12)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, y, z], axis=1)
+    pose[:3, 3] = cam
+    return pose
 
 
 def single_view(
-    points: np.ndarray, labels: np.ndarray, rng: np.random.Generator, stereo_coeff: float = 0.004
-) -> tuple[np.ndarray, np.ndarray]:
+    points: np.ndarray,
+    labels: np.ndarray,
+    rng: np.random.Generator,
+    stereo_coeff: float = 0.004,
+    return_view: bool = False,
+) -> tuple[np.ndarray, ...]:
     """What one depth camera sees of a whole-surface cloud: Open3D hidden-point removal from a random
     viewpoint 0.5-1 m away (5-50 degrees elevation), then depth noise along each ray with std
     ``stereo_coeff * Z**2`` (metres; 0.004 gives 1 mm at 0.5 m and 4 mm at 1 m, a D435-class camera).
 
     Returns:
-        ``(points (K, 6) float32, labels (K,) int64)`` of the visible points.
+        ``(points (K, 6) float32, labels (K,) int64)`` of the visible points; with ``return_view`` also
+        their rows in the input (K,) int64 and the camera pose (4, 4) float64 (camera to world, looking at
+        the cloud's bounding-box centre).
     """
     import open3d as o3d
 
@@ -769,15 +828,20 @@ def single_view(
     ray = out[:, :3] - cam
     z = np.linalg.norm(ray, axis=1, keepdims=True)
     out[:, :3] += ray / z * rng.normal(0.0, 1.0, z.shape) * stereo_coeff * z**2
+    if return_view:
+        return out.astype(np.float32), labels[seen], seen, _look_at_pose(cam, centre)
     return out.astype(np.float32), labels[seen]
 
 
 def write_synthetic_dataset(
     root: str | Path, counts: dict[str, int], seed: int = 0, num_points: int = 4000, view: bool = False
 ) -> Path:
-    """Write :func:`synthetic_cloud` files as ``root/<split>/NNNNN.npz``; ``counts`` maps split -> clouds.
+    """Write :func:`synthetic_plant` files as ``root/<split>/NNNNN.npz``; ``counts`` maps split -> clouds.
 
-    With ``view`` each cloud is what one noisy depth camera sees of it (:func:`single_view`): the
+    Every file holds the labelled-cloud keys (``points``, ``labels``, ``instance``) and the heads' truth
+    (``picking_points``, ``axes``, ``head_ids``; every head a harvestable ``bloom`` head), so that both
+    ``safflower eval-seg`` and ``safflower eval-picking`` score it. With ``view`` each cloud is what one
+    noisy depth camera sees of it (:func:`single_view`; its pose in ``camera_poses`` (1, 4, 4)): the
     "primitives" shifted source of the cross-domain protocol (other modelling: cylinder stems, flat elliptic
     leaves, sphere fruit balls, a point tuft; never used for training).
     """
@@ -787,9 +851,32 @@ def write_synthetic_dataset(
     for split, n in counts.items():
         (root / split).mkdir(parents=True, exist_ok=True)
         for _ in range(n):
-            points, labels = synthetic_cloud(rng, num_points)
+            plant = synthetic_plant(rng, num_points)
+            points, labels, instance = plant.points, plant.labels, plant.instance
+            extra = {}
             if view:
-                points, labels = single_view(points, labels, rng)
-            np.savez(root / split / f"{k:05d}.npz", points=points, labels=labels)
+                points, labels, rows, pose = single_view(points, labels, rng, return_view=True)
+                instance = instance[rows]
+                extra["camera_poses"] = pose[None]
+            heads = len(plant.picking_points)
+            np.savez(
+                root / split / f"{k:05d}.npz",
+                points=points,
+                labels=labels,
+                instance=instance,
+                picking_points=plant.picking_points,
+                axes=plant.axes,
+                head_ids=np.arange(heads, dtype=np.int64),
+                stages=np.full(heads, STAGE_CODES["bloom"], dtype=np.int64),
+                harvestable=np.ones(heads, dtype=bool),
+                **extra,
+            )
             k += 1
+    meta = {
+        "format": "SafflowerPick labelled clouds v1 (docs/ARCHITECTURE.md, 'Labelled cloud')",
+        "generator": "perception.data.synthetic_plant",
+        "class_names": list(CLASS_NAMES),
+        "config": {"counts": dict(counts), "seed": seed, "num_points": num_points, "view": view},
+    }
+    (root / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     return root

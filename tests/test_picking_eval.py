@@ -270,3 +270,35 @@ def test_eval_on_rendered_single_view_clouds(tmp_path: Path):
     assert corrected["success_rate_at"]["5mm"] >= 0.9 and corrected["median_error_mm"] < 2.5
     assert paper["median_error_mm"] > 3.0 > corrected["median_error_mm"]  # ~5 mm towards the camera
     assert corrected["false_picks"] == 0
+
+
+def test_primitives_source_carries_its_heads_truth(tmp_path: Path):
+    """The other generator's files score end to end: every head's picking point is the top of its ball
+    sphere (where the tuft starts), instances cover exactly the head organs, and the corrected rule finds
+    the heads on its noisy single views from their truth alone."""
+    from perception.data import SYNTHETIC_BALL_RADIUS_M as R
+    from perception.data import synthetic_cloud, synthetic_plant, write_synthetic_dataset
+
+    plant = synthetic_plant(np.random.default_rng(4), 3000)
+    pts, lab = synthetic_cloud(np.random.default_rng(4), 3000)
+    assert np.array_equal(pts, plant.points) and np.array_equal(lab, plant.labels)
+    head_pt = plant.instance >= 0
+    assert set(np.unique(plant.labels[head_pt])) == {FILAMENT, FRUIT_BALL}
+    assert not np.any(np.isin(plant.labels[~head_pt], [FILAMENT, FRUIT_BALL]))
+    for h, (pick, axis) in enumerate(zip(plant.picking_points, plant.axes)):
+        ball = plant.points[(plant.instance == h) & (plant.labels == FRUIT_BALL), :3]
+        tuft = plant.points[(plant.instance == h) & (plant.labels == FILAMENT), :3]
+        centre = pick - R * axis
+        assert np.median(np.linalg.norm(ball - centre, axis=1)) == pytest.approx(R, abs=0.001)
+        assert np.percentile((tuft - pick) @ axis, 5) > -0.002  # the tuft starts at the picking point
+
+    data = write_synthetic_dataset(tmp_path / "prim", {"test": 8}, seed=11, num_points=20000, view=True)
+    f = np.load(data / "test" / "00000.npz")
+    assert f["camera_poses"].shape == (1, 4, 4) and len(f["instance"]) == len(f["points"])
+    assert json.loads((data / "meta.json").read_text())["generator"] == "perception.data.synthetic_plant"
+    out = tmp_path / "gt.json"
+    argv = ["eval-picking", "--data", str(data), "--gt-labels", "--json", str(out), "--no-progress"]
+    assert main(argv) == 0
+    r = json.loads(out.read_text())
+    assert r["n_gt"] >= 12 and r["n_clouds_with_view_point"] == 8
+    assert r["success_rate_at"]["10mm"] >= 0.7 and r["false_pick_rate"] <= 0.1
