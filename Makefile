@@ -73,7 +73,7 @@ data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldo
 	data/heldout7001_realistic/meta.json data/heldout7001_off/meta.json \
 	data/heldout_fused3_realistic/meta.json data/heldout_fused3_off/meta.json \
 	data/shifted_realistic/meta.json data/heldout_dense/meta.json data/heldout_surface/meta.json \
-	data/shifted_primitives/meta.json data/shifted_overcast/meta.json \
+	data/shifted_primitives/meta.json data/shifted_raycast/meta.json data/shifted_overcast/meta.json \
 	$(foreach f,$(SHIFT_FACTORS),data/factor_$(f)/meta.json)
 # Training data for transfer: the five training varieties mixed, randomised palettes, lights and camera
 # response, and mixed captures (single view, fused rig, dense photogrammetry-like, whole-surface samples).
@@ -124,6 +124,9 @@ data/heldout_surface/meta.json:
 data/shifted_primitives/meta.json:
 	rm -rf data/shifted_primitives  # an older copy without the heads' truth
 	$(PY) -c "from perception.data import write_synthetic_dataset as w; w('data/shifted_primitives', {'test': 40}, seed=7300, num_points=60000, view=True)"
+# A second sensing path: random cultivars of the training ranges ray-cast by Open3D (no MuJoCo renderer).
+data/shifted_raycast/meta.json:
+	$(PY) bench/raycast_source.py --out data/shifted_raycast --plants 40 --seed 7600 --force
 
 # Shipped weights: each model trained with the project's own command on data/seg_train (`make -j2 weights`
 # trains two at a time, one torch thread each: `make weights-pointsafnet & make weights-pointnet2
@@ -195,8 +198,9 @@ results-eval: setup data
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json
 	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json
-	# end to end on the other generator (primitives) and on the dense all-round captures
-	for s in shifted_primitives:primitives heldout_dense:dense; do \
+	# end to end on the other generator (primitives), the other sensing path (ray-cast) and dense captures
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_raycast --split test --json $(R)/segmentation_raycast.json
+	for s in shifted_primitives:primitives shifted_raycast:raycast heldout_dense:dense; do \
 	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --gt-labels --variant corrected --json $(R)/picking_$${s##*:}_gt_corrected.json && \
 	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_$${s##*:}_e2e_corrected.json || exit 1; \
 	done

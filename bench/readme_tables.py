@@ -172,6 +172,7 @@ def cross_domain() -> str | None:
             ("shift", "_shifted"),
             ("prim", "_primitives"),
             ("over", "_overcast"),
+            ("ray", "_raycast"),
             ("dense", "_dense"),
             ("surface", "_surface"),
         )
@@ -180,13 +181,14 @@ def cross_domain() -> str | None:
         return None
     head = ["Model", "In-domain mIoU", "min class IoU", "Shifted mIoU", *(f"shifted {c}" for c in CLASSES)]
     head += ["Overcast mIoU", "min class IoU", "Primitives mIoU", "min class IoU"]
+    head += ["Ray-cast mIoU", "min class IoU"]
     head += ["Dense 12-view acc.", "Surface-sample acc."]
     by_key = {k: {(_model_title(r)): r for r in (v or [])} for k, v in sets.items()}
     rows = []
     for title, r in by_key["in"].items():
         s = by_key["shift"].get(title)
         d, f, p = by_key["dense"].get(title), by_key["surface"].get(title), by_key["prim"].get(title)
-        o = by_key["over"].get(title)
+        o, c = by_key["over"].get(title), by_key["ray"].get(title)
         rows.append(
             [
                 title,
@@ -198,6 +200,8 @@ def cross_domain() -> str | None:
                 _pct(min(o["iou"].values())) if o else "–",
                 f"**{_pct(p['miou'])}**" if p else "–",
                 _pct(min(p["iou"].values())) if p else "–",
+                f"**{_pct(c['miou'])}**" if c else "–",
+                _pct(min(c["iou"].values())) if c else "–",
                 _pct(d["accuracy"]) if d else "–",
                 _pct(f["accuracy"]) if f else "–",
             ]
@@ -209,6 +213,7 @@ def cross_domain() -> str | None:
         ("shifted (seed 7100)", "picking_shifted_e2e"),
         ("overcast (seed 7500)", "picking_overcast_e2e"),
         ("primitives (seed 7300)", "picking_primitives_e2e"),
+        ("ray-cast (seed 7600)", "picking_raycast_e2e"),
         ("dense (seed 7200)", "picking_dense_e2e"),
     ):
         r = _load(f"{stem}_corrected.json")
@@ -231,7 +236,11 @@ def cross_domain() -> str | None:
         f"Primitives: {n['prim']} single-view clouds of another generator "
         "(`perception.data.synthetic_plant`: cylinder stems, flat elliptic leaves, sphere fruit balls, a "
         "point tuft from the ball's top, the picking point; Open3D hidden-point removal and Z² depth "
-        "noise), never used in training. Dense: "
+        "noise), never used in training. Ray-cast: "
+        f"{n['ray']} clouds of `data/shifted_raycast` (seed 7600): random cultivars of the training ranges "
+        "seen through another sensing path (`bench/raycast_source.py`: Open3D ray casting of the plant "
+        "meshes by an ideal pinhole camera, Lambertian shading under a random sun, Z² depth noise; no "
+        "MuJoCo, no camera response). Dense: "
         f"{n['dense']} photogrammetry-like 12-view clouds (`data/heldout_dense`); surface: {n['surface']} "
         "whole-surface samples (`data/heldout_surface`). Scored at the network's points (1024, more for a "
         f"sparse cloud: density matching; labelled with {votes}); mIoU from one confusion matrix per "
