@@ -14,6 +14,10 @@ points with their axes and fruit-ball boxes as JSON, and a picture. Units: `--un
 spanning more than 20 m for millimetres (with a warning on stderr); `--units mm` / `m` say so explicitly.
 The camera centre of a single-view cloud (`--camera X,Y,Z`, or a PCD's VIEWPOINT) lets the corrected rule
 remove the view bias; without one the rule falls back to the uncorrected centroids (a warning says so).
+The networks and the rule work in a z-up frame (the training clouds': gravity along -z); `--up y` (or
+`-y`, `x`, ...) names another up axis of the file (many photogrammetry and phone scans are y-up), and
+`--up auto` takes the axis the network labels most confidently (`choose_up`). The cloud is turned into the
+z-up frame for perception and every output is turned back: labelled PLY and picks stay in the file's frame.
 """
 
 from __future__ import annotations
@@ -23,14 +27,14 @@ import io
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from perception.labels import CLASS_NAMES, to_project_labels
-from perception.picking import VARIANTS, PickingConfig, PickResult, find_picking_points
+from perception.picking import OBB, VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
 from perception.stage import estimate_stages, tuft_masks, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
@@ -44,10 +48,26 @@ if TYPE_CHECKING:
 # The env perceives with one (its reset budget; `EnvConfig.perception_votes`).
 DEFAULT_VOTES = 4
 
-__all__ = ["Perception", "perceive", "read_cloud", "write_outputs"]
+__all__ = [
+    "Perception",
+    "choose_up",
+    "perceive",
+    "perceive_oriented",
+    "read_cloud",
+    "up_rotation",
+    "write_outputs",
+]
 
 OUTPUTS = ("labelled.ply", "picks.json", "segmentation.png")
 """Files `safflower segment` writes into --out."""
+
+UP_AXES: dict[str, tuple[float, float, float]] = {
+    "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+    "x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
+}  # fmt: skip
+"""A cloud file's up direction (against gravity) -> that axis in the file's frame."""
+UP_CHOICES: tuple[str, ...] = ("auto", *UP_AXES)
+"""Values of `--up`: an axis of `UP_AXES`, or "auto" (`choose_up`)."""
 
 
 @dataclass(frozen=True)
@@ -202,6 +222,94 @@ def perceive(
         model_labels=model_labels,
         model_classes=model_classes,
     )
+
+
+def up_rotation(up: str) -> np.ndarray:
+    """(3, 3) rotation (det +1) taking a cloud whose up direction is the axis `up` (`UP_AXES`) into the
+    project's z-up frame: ``xyz_z_up = xyz @ R.T``."""
+    if up not in UP_AXES:
+        raise ValueError(f"--up must be one of {', '.join(UP_CHOICES)}, got {up!r}")
+    if up == "z":
+        return np.eye(3)
+    if up == "-z":
+        return np.diag([1.0, -1.0, -1.0])  # a half turn about x
+    from scipy.spatial.transform import Rotation
+
+    rot, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [UP_AXES[up]])
+    return np.round(rot.as_matrix())  # a signed permutation: exact, so a turned cloud keeps its bits
+
+
+def rotate_points(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """`points` (M, 3+) with xyz turned by `rot` (3, 3); the other columns (rgb) unchanged."""
+    out = np.array(points, copy=True)
+    out[:, :3] = (np.asarray(points[:, :3], np.float64) @ rot.T).astype(out.dtype)
+    return out
+
+
+def _rotate_pick(pick: PickResult, rot: np.ndarray) -> PickResult:
+    obb = pick.obb
+    if obb is not None:
+        obb = OBB(center=rot @ obb.center, axes=obb.axes @ rot.T, extents=obb.extents.copy())
+    return replace(
+        pick, point=rot @ pick.point, axis=rot @ pick.axis, obb=obb,
+        filament_centroid=rot @ pick.filament_centroid, fruit_ball_centroid=rot @ pick.fruit_ball_centroid,
+        ball_center=rot @ pick.ball_center,
+    )  # fmt: skip
+
+
+def rotate_perception(result: Perception, rot: np.ndarray) -> Perception:
+    """`result` with its cloud, picks (points, axes, boxes, centroids) and view points turned by `rot`."""
+    views = None if result.view_points is None else np.asarray(result.view_points) @ rot.T
+    return replace(
+        result, points=rotate_points(result.points, rot), picks=[_rotate_pick(p, rot) for p in result.picks],
+        view_points=views,
+    )  # fmt: skip
+
+
+def choose_up(points: np.ndarray, segmenter: Segmenter, seed: int = 0) -> tuple[str, dict[str, float]]:
+    """The up axis of a cloud of unknown orientation: the one (`UP_AXES`) under which `segmenter` labels it
+    most confidently (`Segmenter.confidence`, the same network points for every axis).
+
+    Measured (`bench/up_axis.py` -> docs/results/up_axis.json; 20 clouds per set, each written z-up, y-up
+    and -x-up): right in 60 of 60 trials on the in-domain, ray-cast and dense clouds, 59 of 60 on the
+    primitives, but 52 of 60 on the overcast and 43 of 60 on the shifted set, where the network is least
+    sure of anything: name the axis (`--up y`) when it is known.
+
+    Returns:
+        (the chosen axis, axis -> mean top class probability).
+    """
+    scores = {
+        up: segmenter.confidence(rotate_points(points, up_rotation(up)), np.random.default_rng(seed))
+        for up in UP_AXES
+    }
+    return max(scores, key=scores.__getitem__), scores
+
+
+def perceive_oriented(
+    points: np.ndarray,
+    segmenter: Segmenter,
+    up: str = "z",
+    *,
+    view_points: np.ndarray | None = None,
+    seed: int = 0,
+    **kwargs: object,
+) -> tuple[Perception, str, dict[str, float] | None]:
+    """`perceive` on a cloud whose up axis is `up` (`UP_CHOICES`; "auto": `choose_up`), in the file's frame.
+
+    The cloud and `view_points` are turned into the z-up frame, perceived (`kwargs` go to `perceive`, with
+    `rng=np.random.default_rng(seed)`), and the result is turned back.
+
+    Returns:
+        (the `Perception` in the cloud's own frame, the up axis used, the scores of "auto" or None).
+    """
+    scores = None
+    if up == "auto":
+        up, scores = choose_up(points, segmenter, seed)
+    rot = up_rotation(up)
+    views = None if view_points is None else np.asarray(view_points, np.float64) @ rot.T
+    seen = perceive(rotate_points(points, rot), segmenter, view_points=views,
+                    rng=np.random.default_rng(seed), **kwargs)  # type: ignore[arg-type]  # fmt: skip
+    return (seen if up == "z" else rotate_perception(seen, rot.T)), up, scores
 
 
 def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:
@@ -409,6 +517,15 @@ def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_up_argument(parser: argparse.ArgumentParser) -> None:
+    """`--up`, for the commands that read a user's cloud (`segment`, `view`)."""
+    parser.add_argument(
+        "--up", choices=UP_CHOICES, default="z",
+        help="the file's up axis (default z; many photogrammetry and phone scans are y-up); auto: the axis "
+        "the network labels most confidently (6 extra network passes)",
+    )  # fmt: skip
+
+
 def check_votes(args: argparse.Namespace) -> None:
     """Refuse a `--votes` below 1 (one line naming the flag)."""
     if args.votes < 1:
@@ -436,6 +553,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--camera", help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds)"
     )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
+    add_up_argument(parser)
     parser.add_argument(
         "--variant", choices=VARIANTS, default="corrected", help="picking rule (default corrected)"
     )
@@ -457,12 +575,16 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     segmenter = segmenter_from_args(args)
-    result = perceive(points, segmenter, view_points=viewpoint, variant=args.variant,
-                      rng=np.random.default_rng(args.seed))  # fmt: skip
+    result, up, scores = perceive_oriented(
+        points, segmenter, args.up, view_points=viewpoint, variant=args.variant, seed=args.seed
+    )
     if result.failure:
         raise ValueError(f"{args.cloud}: {result.failure}")
-    meta = {"cloud": str(args.cloud), "units": units, "weights": str(args.weights), "variant": args.variant,
-            "camera": None if viewpoint is None else [float(v) for v in viewpoint]}  # fmt: skip
+    camera = None if viewpoint is None else [float(v) for v in viewpoint]
+    meta = {"cloud": str(args.cloud), "units": units, "up": up, "weights": str(args.weights),
+            "variant": args.variant, "camera": camera}  # fmt: skip
+    if scores is not None:
+        meta["up_confidence"] = {k: round(v, 4) for k, v in scores.items()}
     write_outputs(out, result, meta)
     print(json.dumps({"out": str(out), "points": len(result.points),
                       "picks": [pick_record(p) for p in result.picks if p.ok]}))  # fmt: skip

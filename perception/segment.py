@@ -142,6 +142,24 @@ class Segmenter:
         return self.predict_sampled(points, rng)[0]
 
     @torch.inference_mode()
+    def confidence(self, points: np.ndarray, rng: np.random.Generator | None = None) -> float:
+        """Mean top class probability over one sample of network points (0..1): how sure the network is
+        of a cloud's labels; `perception.pipeline.choose_up` compares orientations of one cloud with it.
+
+        Args:
+            points: (M, 6) float xyz (metres) + rgb (0..1).
+            rng: generator of the network points (one draw, as the first vote of `predict`); None: seed 0.
+        """
+        points = np.asarray(check_points(points, "points"), dtype=np.float32)
+        rng = np.random.default_rng(0) if rng is None else rng
+        idx, scale = density_matched_sample(
+            points, self.num_points, self.sampling, rng, self.reference_spacing_m
+        )
+        x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))
+        logits = self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
+        return float(logits.softmax(-1).max(-1).values.mean())
+
+    @torch.inference_mode()
     def predict_sampled(
         self, points: np.ndarray, rng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, np.ndarray]:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.labels import CLASS_NAMES, label_colors
-from perception.pipeline import add_segmenter_arguments
+from perception.pipeline import add_segmenter_arguments, add_up_argument
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -70,6 +70,15 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
         return ViewInput(points, labels, views, rotations)
     points, viewpoint, _ = read_user_cloud(path, units, camera, "view")
     return ViewInput(points, None, None if viewpoint is None else np.asarray(viewpoint)[None])
+
+
+def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
+    """`view` with its points, view points and camera rotations turned by `rot` (3, 3)."""
+    from perception.pipeline import rotate_points
+
+    views = None if view.view_points is None else view.view_points @ rot.T
+    rotations = None if view.rotations is None else rot @ view.rotations
+    return ViewInput(rotate_points(view.points, rot), view.labels, views, rotations)
 
 
 def _quat_wxyz(rows: np.ndarray) -> np.ndarray:
@@ -190,6 +199,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--camera", help="camera centre X,Y,Z in the cloud's frame and units")
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
+    add_up_argument(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
     parser.add_argument("--port", type=int, default=8080)
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
@@ -202,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower view`: serve until Ctrl-C, or write `--screenshot` and exit."""
     import viser
 
-    from perception.pipeline import perceive, segmenter_from_args
+    from perception.pipeline import choose_up, perceive, segmenter_from_args, up_rotation
 
     if args.screenshot is not None:
         if args.screenshot.exists() and not args.force:
@@ -211,6 +221,11 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.port < 65536:
         raise ValueError(f"--port must be in 1..65535, got {args.port}")
     view = load_view_input(args.cloud, args.units, args.camera)
+    up = args.up
+    if up == "auto":
+        up, _ = choose_up(view.points, segmenter_from_args(args), args.seed)
+    if up != "z":  # shown in the z-up frame the network works in
+        view = turned_view(view, up_rotation(up))
     rng = np.random.default_rng(args.seed)
     if args.labels == "true":
         if view.labels is None:

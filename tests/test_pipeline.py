@@ -158,3 +158,56 @@ def test_a_dark_tuft_beside_bright_ones_is_perceived_as_decayed() -> None:
     # a pick without fruit-ball points has no offset along its axis: no estimate
     picks[2] = dataclasses.replace(picks[2], n_fruit_ball=0)
     assert estimate_stages(pts, labels, picks)[2] is None
+
+
+def test_up_rotations_are_exact_turns_onto_z():
+    from perception.pipeline import UP_AXES, up_rotation
+
+    for name, axis in UP_AXES.items():
+        rot = up_rotation(name)
+        np.testing.assert_array_equal(rot @ np.array(axis), [0.0, 0.0, 1.0])
+        assert np.linalg.det(rot) == pytest.approx(1.0) and set(np.unique(rot)) <= {-1.0, 0.0, 1.0}
+    with pytest.raises(ValueError, match="--up must be one of auto, z"):
+        up_rotation("w")
+
+
+def test_a_y_up_file_is_perceived_as_its_z_up_twin_and_answered_in_its_own_frame(tmp_path, capsys):
+    """The file's cloud is turned onto z-up for the network and the rule, and every output turned back:
+    labels equal the z-up cloud's bit for bit, picks are the z-up picks in the file's frame, and
+    `--up auto` finds y."""
+    from perception.data import single_view, synthetic_plant
+    from perception.pipeline import choose_up, perceive_oriented, rotate_points, up_rotation
+    from perception.segment import Segmenter
+
+    rng = np.random.default_rng(5)
+    plant = synthetic_plant(rng, 20000)
+    z_up, _, _, pose = single_view(plant.points, plant.labels, rng, return_view=True)
+    cam = pose[:3, 3]
+    to_file = up_rotation("y").T  # z-up -> a file whose up is +y
+    y_up = rotate_points(z_up, to_file)
+    seg = Segmenter.from_weights("pointsafnet", votes=1)
+    ref, _, _ = perceive_oriented(z_up, seg, "z", view_points=cam, seed=3)
+    got, up, scores = perceive_oriented(y_up, seg, "y", view_points=to_file @ cam, seed=3)
+    assert up == "y" and scores is None
+    np.testing.assert_array_equal(got.labels, ref.labels)
+    np.testing.assert_allclose(got.points[:, :3], y_up[got.kept_index, :3], atol=1e-6)
+    assert [p.ok for p in got.picks] == [p.ok for p in ref.picks] and any(p.ok for p in ref.picks)
+    for g, r in zip(got.picks, ref.picks):
+        np.testing.assert_allclose(g.point, to_file @ r.point, atol=1e-9)
+        np.testing.assert_allclose(g.axis, to_file @ r.axis, atol=1e-9)
+        if r.obb is not None:
+            np.testing.assert_allclose(g.obb.center, to_file @ r.obb.center, atol=1e-9)
+            np.testing.assert_allclose(g.obb.axes, r.obb.axes @ to_file.T, atol=1e-9)
+    chosen, scores = choose_up(y_up, seg)
+    assert chosen == "y" and set(scores) == {"z", "-z", "y", "-y", "x", "-x"}
+    # The CLI: --up auto answers in the file's frame and records the axis and its scores.
+    o3d.t.io.write_point_cloud(str(tmp_path / "y.ply"), _tensor_cloud(y_up))
+    out = tmp_path / "out"
+    cam_arg = ",".join(f"{v:.9f}" for v in to_file @ cam)
+    argv = ["segment", str(tmp_path / "y.ply"), "--out", str(out), "--up", "auto", "--camera", cam_arg]
+    assert main(argv) == 0
+    summary = json.loads((out / "picks.json").read_text())
+    assert summary["up"] == "y" and max(summary["up_confidence"], key=summary["up_confidence"].get) == "y"
+    ok = [p for p in summary["picks"] if p["ok"]]
+    assert ok and all(p["point"][1] > 0.3 for p in ok)  # heads high up the file's y axis, as the plant's
+    capsys.readouterr()
