@@ -35,7 +35,7 @@ import numpy as np
 
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.picking import OBB, VARIANTS, PickingConfig, PickResult, find_picking_points
-from perception.preprocess import PreprocessConfig, preprocess
+from perception.preprocess import UP_AXES, PreprocessConfig, preprocess, rotate_points, up_rotation
 from perception.stage import estimate_stages, tuft_masks, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
 
@@ -54,18 +54,12 @@ __all__ = [
     "perceive",
     "perceive_oriented",
     "read_cloud",
-    "up_rotation",
     "write_outputs",
 ]
 
 OUTPUTS = ("labelled.ply", "picks.json", "segmentation.png")
 """Files `safflower segment` writes into --out."""
 
-UP_AXES: dict[str, tuple[float, float, float]] = {
-    "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-    "x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
-}  # fmt: skip
-"""A cloud file's up direction (against gravity) -> that axis in the file's frame."""
 UP_CHOICES: tuple[str, ...] = ("auto", *UP_AXES)
 """Values of `--up`: an axis of `UP_AXES`, or "auto" (`choose_up`)."""
 
@@ -222,28 +216,6 @@ def perceive(
         model_labels=model_labels,
         model_classes=model_classes,
     )
-
-
-def up_rotation(up: str) -> np.ndarray:
-    """(3, 3) rotation (det +1) taking a cloud whose up direction is the axis `up` (`UP_AXES`) into the
-    project's z-up frame: ``xyz_z_up = xyz @ R.T``."""
-    if up not in UP_AXES:
-        raise ValueError(f"--up must be one of {', '.join(UP_CHOICES)}, got {up!r}")
-    if up == "z":
-        return np.eye(3)
-    if up == "-z":
-        return np.diag([1.0, -1.0, -1.0])  # a half turn about x
-    from scipy.spatial.transform import Rotation
-
-    rot, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [UP_AXES[up]])
-    return np.round(rot.as_matrix())  # a signed permutation: exact, so a turned cloud keeps its bits
-
-
-def rotate_points(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """`points` (M, 3+) with xyz turned by `rot` (3, 3); the other columns (rgb) unchanged."""
-    out = np.array(points, copy=True)
-    out[:, :3] = (np.asarray(points[:, :3], np.float64) @ rot.T).astype(out.dtype)
-    return out
 
 
 def _rotate_pick(pick: PickResult, rot: np.ndarray) -> PickResult:

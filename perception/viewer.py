@@ -74,7 +74,7 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
 
 def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
     """`view` with its points, view points and camera rotations turned by `rot` (3, 3)."""
-    from perception.pipeline import rotate_points
+    from perception.preprocess import rotate_points
 
     views = None if view.view_points is None else view.view_points @ rot.T
     rotations = None if view.rotations is None else rot @ view.rotations
@@ -212,7 +212,8 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower view`: serve until Ctrl-C, or write `--screenshot` and exit."""
     import viser
 
-    from perception.pipeline import choose_up, perceive, segmenter_from_args, up_rotation
+    from perception.pipeline import choose_up, perceive, segmenter_from_args
+    from perception.preprocess import up_rotation
 
     if args.screenshot is not None:
         if args.screenshot.exists() and not args.force:

@@ -356,6 +356,15 @@ def test_plant_from_obj_groups_and_organ_files(tmp_path, plant):
     mm_y_up = plant.vertices[:, [0, 2, 1]] * np.array([1000.0, 1000.0, -1000.0])
     loaded_mm = plant_from_arrays_helper(mm_y_up, plant)
     np.testing.assert_allclose(loaded_mm.vertices, plant.vertices, atol=1e-5)
+    # Any other up axis (-x: the plant's z turned onto -x) comes back the same way; unknown ones are refused.
+    from perception.preprocess import up_rotation
+    from safflower_env.scene import plant_from_arrays
+
+    x_down = plant.vertices @ up_rotation("-x")  # rows v @ R = R.T v: the z-up plant as a -x-up file
+    back = plant_from_arrays(x_down, plant.faces, plant.face_label, up_axis="-x")
+    np.testing.assert_allclose(back.vertices, plant.vertices, atol=1e-6)
+    with pytest.raises(ValueError, match="up_axis must be one of z, -z, y"):
+        plant_from_arrays(plant.vertices, plant.faces, plant.face_label, up_axis="w")
 
 
 def plant_from_arrays_helper(vertices, plant):

@@ -18,13 +18,13 @@ import re
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from perception.preprocess import UP_AXES, up_rotation
 from perception.validate import check_labels, check_mesh
 from safflower_env.labels import (
     CLASS_NAMES,
@@ -256,7 +256,7 @@ def plant_from_arrays(
     vertex_colors: np.ndarray | None = None,
     *,
     scale: float = 1.0,
-    up_axis: Literal["z", "y"] = "z",
+    up_axis: str = "z",
     recenter: bool = True,
     stage: str = "bloom",
     harvestable: bool = True,
@@ -272,7 +272,8 @@ def plant_from_arrays(
             are found by clustering (fruit-ball faces within `head_link_m`, filaments join the nearest ball).
         vertex_colors: optional (V, 3) uint8 RGB; default per-class colours.
         scale: multiply coordinates by this to get metres (0.001 for millimetres).
-        up_axis: the mesh's up axis; "y" meshes (common in scanning tools) are rotated to +z up.
+        up_axis: the mesh's up axis, a key of `perception.preprocess.UP_AXES` (z, -z, y, -y, x, -x); "y"
+            meshes (common in scanning tools) are turned to +z up (`up_rotation`: (x, y, z) -> (x, -z, y)).
         recenter: move the stem base to the origin (lowest stem point at z = 0, x/y at the stem's foot).
         stage: growth stage given to every head (one of `STAGES`; unknown from a mesh).
         harvestable: harvestable flag given to every head.
@@ -293,11 +294,11 @@ def plant_from_arrays(
     lab = check_labels(lab, len(f), "face_label")
     if stage not in STAGES:
         raise ValueError(f"stage must be one of {STAGES}, got {stage!r}")
-    if up_axis not in ("z", "y"):
-        raise ValueError(f"up_axis must be 'z' or 'y', got {up_axis!r}")
+    if up_axis not in UP_AXES:
+        raise ValueError(f"up_axis must be one of {', '.join(UP_AXES)}, got {up_axis!r}")
     v = v * scale
-    if up_axis == "y":  # (x, y, z) y-up -> (x, -z, y) z-up, a proper rotation about x
-        v = np.stack([v[:, 0], -v[:, 2], v[:, 1]], axis=1)
+    if up_axis != "z":  # an exact signed permutation of the axes
+        v = v @ up_rotation(up_axis).T
     if recenter:
         stem_v = v[np.unique(f[lab == STEM])] if np.any(lab == STEM) else v
         z0 = stem_v[:, 2].min()
@@ -454,7 +455,7 @@ def plant_from_mesh(
     source: PathLike | Mapping[str | int, PathLike] | Sequence[PathLike],
     *,
     scale: float = 1.0,
-    up_axis: Literal["z", "y"] = "z",
+    up_axis: str = "z",
     recenter: bool = True,
     stage: str = "bloom",
     harvestable: bool = True,
