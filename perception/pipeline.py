@@ -29,7 +29,7 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -264,7 +264,7 @@ def perceive_oriented(
     *,
     view_points: np.ndarray | None = None,
     seed: int = 0,
-    **kwargs: object,
+    **kwargs: Any,
 ) -> tuple[Perception, str, dict[str, float] | None]:
     """`perceive` on a cloud whose up axis is `up` (`UP_CHOICES`; "auto": `choose_up`), in the file's frame.
 
@@ -277,11 +277,13 @@ def perceive_oriented(
     scores = None
     if up == "auto":
         up, scores = choose_up(points, segmenter, seed)
+    rng = np.random.default_rng(seed)
+    if up == "z":
+        return perceive(points, segmenter, view_points=view_points, rng=rng, **kwargs), up, scores
     rot = up_rotation(up)
     views = None if view_points is None else np.asarray(view_points, np.float64) @ rot.T
-    seen = perceive(rotate_points(points, rot), segmenter, view_points=views,
-                    rng=np.random.default_rng(seed), **kwargs)  # type: ignore[arg-type]  # fmt: skip
-    return (seen if up == "z" else rotate_perception(seen, rot.T)), up, scores
+    seen = perceive(rotate_points(points, rot), segmenter, view_points=views, rng=rng, **kwargs)
+    return rotate_perception(seen, rot.T), up, scores
 
 
 def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:

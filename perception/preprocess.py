@@ -26,7 +26,10 @@ from scipy.spatial import cKDTree
 
 from perception.validate import check_labels, check_points
 
-__all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask"]
+__all__ = [
+    "UP_AXES", "PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask", "rotate_points",
+    "up_rotation",
+]  # fmt: skip
 
 Sampling = Literal["fps", "random"]
 

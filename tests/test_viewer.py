@@ -95,3 +95,18 @@ def test_the_viewer_page_renders_the_organs_in_headless_chromium(labelled_npz, t
     # the browser drew the cloud in the organ colours (WebGL through SwiftShader), not a blank page
     assert pixels_near(CLASS_COLORS[FILAMENT]) > 50
     assert pixels_near(CLASS_COLORS[FRUIT_BALL]) > 50
+
+
+def test_a_turned_view_keeps_points_cameras_and_labels_together(labelled_npz) -> None:
+    """`--up`: the viewer shows a file of another up axis in the z-up frame, cameras turned with it."""
+    from perception.preprocess import up_rotation
+    from perception.viewer import turned_view
+
+    view = load_view_input(labelled_npz)
+    rot = up_rotation("-y")
+    turned = turned_view(view, rot)
+    np.testing.assert_allclose(turned.points[:, :3], view.points[:, :3] @ rot.T, atol=1e-6)
+    np.testing.assert_array_equal(turned.points[:, 3:], view.points[:, 3:])
+    np.testing.assert_array_equal(turned.labels, view.labels)
+    np.testing.assert_allclose(turned.view_points, view.view_points @ rot.T)
+    np.testing.assert_allclose(turned.rotations, rot @ view.rotations)
