@@ -26,18 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
+from perception.frames import look_at  # noqa: E402
 from perception.labels import CLASS_NAMES, STAGE_CODES  # noqa: E402
-
-
-def look_at_pose(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """(4, 4) camera-to-world pose (OpenCV axes: +z forward, +y down) at `eye` looking at `target`."""
-    z = (target - eye) / np.linalg.norm(target - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= max(np.linalg.norm(x), 1e-12)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
-    pose[:3, 3] = eye
-    return pose
 
 
 def raycast_cloud(
@@ -93,7 +83,7 @@ def raycast_cloud(
         "points": points,
         "labels": np.asarray(plant.face_label, dtype=np.int64)[prim],
         "instance": np.asarray(plant.face_instance, dtype=np.int64)[prim],
-        "camera_poses": look_at_pose(eye, target)[None],
+        "camera_poses": look_at(eye, target)[None],
     }
 
 

@@ -22,9 +22,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from perception.frames import rotate_points, up_rotation  # noqa: E402
 from perception.metrics import confusion_matrix, mean_iou  # noqa: E402
 from perception.pipeline import choose_up  # noqa: E402
-from perception.preprocess import rotate_points, up_rotation  # noqa: E402
 from perception.segment import Segmenter  # noqa: E402
 
 SETS = ("heldout_realistic", "shifted_realistic", "shifted_overcast", "shifted_raycast", "shifted_primitives",

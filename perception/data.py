@@ -22,6 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from perception.frames import look_at
 from perception.labels import CLASS_NAMES, NO_INSTANCE, STAGE_CODES, parse_classes
 
 NORM_SCALE_M = 0.5
@@ -717,7 +718,7 @@ def synthetic_plant(rng: np.random.Generator, num_points: int = 4000) -> Synthet
     `safflower_env.plant` (no meshes, no renderer): a second generator for the cross-domain protocol.
 
     Returns:
-        A `SyntheticPlant` with M == ``num_points`` points (drawn with replacement from the primitives).
+        A `SyntheticPlant` with M == ``num_points`` points (`sample_indices` of the primitives' points).
     """
     if num_points < 100:
         raise ValueError(f"num_points must be >= 100, got {num_points}")
@@ -782,19 +783,6 @@ def synthetic_cloud(rng: np.random.Generator, num_points: int = 4000) -> tuple[n
     return plant.points, plant.labels
 
 
-def _look_at_pose(cam: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """(4, 4) camera-to-world pose at `cam` looking at `target` (OpenCV axes: +z forward, +y down)."""
-    z = target - cam
-    z = z / np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x = x / max(np.linalg.norm(x), 1e-12)
-    y = np.cross(z, x)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([x, y, z], axis=1)
-    pose[:3, 3] = cam
-    return pose
-
-
 def single_view(
     points: np.ndarray,
     labels: np.ndarray,
@@ -829,7 +817,7 @@ def single_view(
     z = np.linalg.norm(ray, axis=1, keepdims=True)
     out[:, :3] += ray / z * rng.normal(0.0, 1.0, z.shape) * stereo_coeff * z**2
     if return_view:
-        return out.astype(np.float32), labels[seen], seen, _look_at_pose(cam, centre)
+        return out.astype(np.float32), labels[seen], seen, look_at(cam, centre)
     return out.astype(np.float32), labels[seen]
 
 

@@ -33,9 +33,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from perception.frames import UP_AXES, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.picking import OBB, VARIANTS, PickingConfig, PickResult, find_picking_points
-from perception.preprocess import UP_AXES, PreprocessConfig, preprocess, rotate_points, up_rotation
+from perception.preprocess import PreprocessConfig, preprocess
 from perception.stage import estimate_stages, tuft_masks, tuft_values
 from perception.validate import MAX_EXTENT_M, check_labels, check_points
 

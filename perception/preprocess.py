@@ -26,41 +26,9 @@ from scipy.spatial import cKDTree
 
 from perception.validate import check_labels, check_points
 
-__all__ = [
-    "UP_AXES", "PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask", "rotate_points",
-    "up_rotation",
-]  # fmt: skip
+__all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask"]
 
 Sampling = Literal["fps", "random"]
-
-
-UP_AXES: dict[str, tuple[float, float, float]] = {
-    "z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
-    "x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0),
-}  # fmt: skip
-"""A cloud file's up direction (against gravity) -> that axis in the file's frame."""
-
-
-def up_rotation(up: str) -> np.ndarray:
-    """(3, 3) rotation (det +1) taking a cloud whose up direction is the axis `up` (`UP_AXES`) into the
-    project's z-up frame: ``xyz_z_up = xyz @ R.T``."""
-    if up not in UP_AXES:
-        raise ValueError(f"up axis must be one of {', '.join(UP_AXES)} (--up also takes auto), got {up!r}")
-    if up == "z":
-        return np.eye(3)
-    if up == "-z":
-        return np.diag([1.0, -1.0, -1.0])  # a half turn about x
-    from scipy.spatial.transform import Rotation
-
-    rot, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [UP_AXES[up]])
-    return np.round(rot.as_matrix())  # a signed permutation: exact, so a turned cloud keeps its bits
-
-
-def rotate_points(points: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """`points` (M, 3+) with xyz turned by `rot` (3, 3); the other columns (rgb) unchanged."""
-    out = np.array(points, copy=True)
-    out[:, :3] = (np.asarray(points[:, :3], np.float64) @ rot.T).astype(out.dtype)
-    return out
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.frames import look_at
 from perception.labels import CLASS_NAMES, label_colors
 from perception.pipeline import add_segmenter_arguments, add_up_argument
 
@@ -74,7 +75,7 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
 
 def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
     """`view` with its points, view points and camera rotations turned by `rot` (3, 3)."""
-    from perception.preprocess import rotate_points
+    from perception.frames import rotate_points
 
     views = None if view.view_points is None else view.view_points @ rot.T
     rotations = None if view.rotations is None else rot @ view.rotations
@@ -90,18 +91,6 @@ def _quat_wxyz(rows: np.ndarray) -> np.ndarray:
         mat[:, 2] *= -1.0  # a right-handed frame of the same box
     x, y, z, w = Rotation.from_matrix(mat).as_quat()
     return np.array([w, x, y, z])
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera-to-world rotation (OpenCV axes: +z forward, +y down) of a camera at `eye` facing `target`."""
-    fwd = target - eye
-    fwd /= np.linalg.norm(fwd) + 1e-12
-    down = np.array([0.0, 0.0, -1.0])
-    right = np.cross(down, fwd)
-    if np.linalg.norm(right) < 1e-6:
-        right = np.array([1.0, 0.0, 0.0])
-    right /= np.linalg.norm(right)
-    return np.column_stack([right, np.cross(fwd, right), fwd])
 
 
 def build_scene(server: object, view: ViewInput, seen: object, show_truth: bool) -> None:
@@ -145,7 +134,7 @@ def build_scene(server: object, view: ViewInput, seen: object, show_truth: bool)
     views = view.view_points
     if views is not None:
         for c, eye in enumerate(np.asarray(views, float).reshape(-1, 3)):
-            rot = view.rotations[c] if view.rotations is not None else _look_at(eye, centre)
+            rot = view.rotations[c] if view.rotations is not None else look_at(eye, centre)[:3, :3]
             x, y, z, w = Rotation.from_matrix(rot).as_quat()
             scene.add_camera_frustum(f"/cameras/{c}", fov=np.deg2rad(58.0), aspect=4 / 3, scale=0.05,
                                      thickness=0.002, color=(90, 90, 90), wxyz=(w, x, y, z),
@@ -212,8 +201,8 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower view`: serve until Ctrl-C, or write `--screenshot` and exit."""
     import viser
 
+    from perception.frames import up_rotation
     from perception.pipeline import choose_up, perceive, segmenter_from_args
-    from perception.preprocess import up_rotation
 
     if args.screenshot is not None:
         if args.screenshot.exists() and not args.force:

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from perception.frames import look_at
 from perception.validate import check_choice, check_flag, check_number, check_pair
 from safflower_env._headless import configure_headless_gl
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
@@ -252,21 +253,6 @@ def assign_splits(
     out = np.empty(p, dtype=np.int64)
     out[order] = codes_in_order
     return out
-
-
-def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera-to-world (4, 4) pose in the OpenCV convention (x right, y down, z forward) looking at target."""
-    z = np.asarray(target, float) - np.asarray(position, float)
-    z /= np.linalg.norm(z)
-    up = np.array([0.0, 0.0, 1.0])
-    x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-6:  # looking straight up/down
-        x = np.array([1.0, 0.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, position
-    return pose
 
 
 def sample_view_cameras(

@@ -161,7 +161,7 @@ def test_a_dark_tuft_beside_bright_ones_is_perceived_as_decayed() -> None:
 
 
 def test_up_rotations_are_exact_turns_onto_z():
-    from perception.preprocess import UP_AXES, up_rotation
+    from perception.frames import UP_AXES, up_rotation
 
     for name, axis in UP_AXES.items():
         rot = up_rotation(name)
@@ -176,8 +176,8 @@ def test_a_y_up_file_is_perceived_as_its_z_up_twin_and_answered_in_its_own_frame
     labels equal the z-up cloud's bit for bit, picks are the z-up picks in the file's frame, and
     `--up auto` finds y."""
     from perception.data import single_view, synthetic_plant
+    from perception.frames import rotate_points, up_rotation
     from perception.pipeline import choose_up, perceive_oriented
-    from perception.preprocess import rotate_points, up_rotation
     from perception.segment import Segmenter
 
     rng = np.random.default_rng(5)

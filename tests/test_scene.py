@@ -357,7 +357,7 @@ def test_plant_from_obj_groups_and_organ_files(tmp_path, plant):
     loaded_mm = plant_from_arrays_helper(mm_y_up, plant)
     np.testing.assert_allclose(loaded_mm.vertices, plant.vertices, atol=1e-5)
     # Any other up axis (-x: the plant's z turned onto -x) comes back the same way; unknown ones are refused.
-    from perception.preprocess import up_rotation
+    from perception.frames import up_rotation
     from safflower_env.scene import plant_from_arrays
 
     x_down = plant.vertices @ up_rotation("-x")  # rows v @ R = R.T v: the z-up plant as a -x-up file

@@ -99,7 +99,7 @@ def test_the_viewer_page_renders_the_organs_in_headless_chromium(labelled_npz, t
 
 def test_a_turned_view_keeps_points_cameras_and_labels_together(labelled_npz) -> None:
     """`--up`: the viewer shows a file of another up axis in the z-up frame, cameras turned with it."""
-    from perception.preprocess import up_rotation
+    from perception.frames import up_rotation
     from perception.viewer import turned_view
 
     view = load_view_input(labelled_npz)

@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from perception.preprocess import UP_AXES, up_rotation
+from perception.frames import UP_AXES, up_rotation
 from perception.validate import check_labels, check_mesh
 from safflower_env.labels import (
     CLASS_NAMES,
@@ -272,7 +272,7 @@ def plant_from_arrays(
             are found by clustering (fruit-ball faces within `head_link_m`, filaments join the nearest ball).
         vertex_colors: optional (V, 3) uint8 RGB; default per-class colours.
         scale: multiply coordinates by this to get metres (0.001 for millimetres).
-        up_axis: the mesh's up axis, a key of `perception.preprocess.UP_AXES` (z, -z, y, -y, x, -x); "y"
+        up_axis: the mesh's up axis, a key of `perception.frames.UP_AXES` (z, -z, y, -y, x, -x); "y"
             meshes (common in scanning tools) are turned to +z up (`up_rotation`: (x, y, z) -> (x, -z, y)).
         recenter: move the stem base to the origin (lowest stem point at z = 0, x/y at the stem's foot).
         stage: growth stage given to every head (one of `STAGES`; unknown from a mesh).
