@@ -492,13 +492,23 @@ def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_up_argument(parser: argparse.ArgumentParser) -> None:
-    """`--up`, for the commands that read a user's cloud (`segment`, `view`)."""
+def add_user_cloud_arguments(parser: argparse.ArgumentParser) -> None:
+    """`--up` and `--remove-ground`, for the commands that read a user's cloud (`segment`, `view`)."""
     parser.add_argument(
         "--up", choices=UP_CHOICES, default="z",
         help="the file's up axis (default z; many photogrammetry and phone scans are y-up); auto: the axis "
         "the network labels most confidently (6 extra network passes)",
     )  # fmt: skip
+    parser.add_argument(
+        "--remove-ground", action="store_true",
+        help="drop the floor or table a scanned plant stands on (the largest near-horizontal plane under "
+        "it, Open3D RANSAC) before perception",
+    )  # fmt: skip
+
+
+def user_preprocess_config(args: argparse.Namespace) -> PreprocessConfig:
+    """`perceive`'s preprocessing for a user's cloud: its default, with `--remove-ground`."""
+    return PreprocessConfig(sampling="random", remove_ground=bool(args.remove_ground))
 
 
 def check_votes(args: argparse.Namespace) -> None:
@@ -528,7 +538,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--camera", help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds)"
     )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
-    add_up_argument(parser)
+    add_user_cloud_arguments(parser)
     parser.add_argument(
         "--variant", choices=VARIANTS, default="corrected", help="picking rule (default corrected)"
     )
@@ -551,13 +561,14 @@ def run(args: argparse.Namespace) -> int:
         )
     segmenter = segmenter_from_args(args)
     result, up, scores = perceive_oriented(
-        points, segmenter, args.up, view_points=viewpoint, variant=args.variant, seed=args.seed
-    )
+        points, segmenter, args.up, view_points=viewpoint, variant=args.variant, seed=args.seed,
+        preprocess_config=user_preprocess_config(args),
+    )  # fmt: skip
     if result.failure:
         raise ValueError(f"{args.cloud}: {result.failure}")
     camera = None if viewpoint is None else [float(v) for v in viewpoint]
-    meta = {"cloud": str(args.cloud), "units": units, "up": up, "weights": str(args.weights),
-            "variant": args.variant, "camera": camera}  # fmt: skip
+    meta = {"cloud": str(args.cloud), "units": units, "up": up, "remove_ground": bool(args.remove_ground),
+            "weights": str(args.weights), "variant": args.variant, "camera": camera}  # fmt: skip
     if scores is not None:
         meta["up_confidence"] = {k: round(v, 4) for k, v in scores.items()}
     write_outputs(out, result, meta)

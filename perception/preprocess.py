@@ -24,9 +24,9 @@ from typing import Literal
 import numpy as np
 from scipy.spatial import cKDTree
 
-from perception.validate import check_labels, check_points
+from perception.validate import check_flag, check_labels, check_number, check_points
 
-__all__ = ["PreprocessConfig", "Preprocessed", "preprocess", "radius_outlier_mask"]
+__all__ = ["PreprocessConfig", "Preprocessed", "ground_plane_mask", "preprocess", "radius_outlier_mask"]
 
 Sampling = Literal["fps", "random"]
 
@@ -46,6 +46,13 @@ class PreprocessConfig:
             already fragmented by stereo dropout, suffer most).
         num_points: N, the number of points given to the network.
         sampling: "fps" (farthest-point sampling, fpsample) or "random".
+        remove_ground: drop the ground of a scan (`ground_plane_mask`: the floor or table a reconstructed
+            plant stands on) before the outlier filter; the env's clouds have none (off by default).
+        ground_distance_m: points within this distance of the ground plane, or below it, are dropped,
+            metres (0.001-0.1).
+        ground_min_fraction: the plane must hold at least this share of the points to count as ground
+            (0-1).
+        ground_max_tilt_deg: and be within this angle of horizontal (the z-up frame), degrees (0-45).
     """
 
     downsample_fraction: float = 1.0
@@ -54,6 +61,10 @@ class PreprocessConfig:
     min_neighbors: int = 3
     num_points: int = 1024
     sampling: Sampling = "fps"
+    remove_ground: bool = False
+    ground_distance_m: float = 0.01
+    ground_min_fraction: float = 0.1
+    ground_max_tilt_deg: float = 20.0
 
     def __post_init__(self) -> None:
         f = self.downsample_fraction
@@ -76,6 +87,10 @@ class PreprocessConfig:
             )
         if self.sampling not in ("fps", "random"):
             raise ValueError(f"PreprocessConfig.sampling must be 'fps' or 'random', got {self.sampling!r}")
+        check_flag("PreprocessConfig", "remove_ground", self.remove_ground)
+        check_number("PreprocessConfig", "ground_distance_m", self.ground_distance_m, 0.001, 0.1)
+        check_number("PreprocessConfig", "ground_min_fraction", self.ground_min_fraction, 0.0, 1.0)
+        check_number("PreprocessConfig", "ground_max_tilt_deg", self.ground_max_tilt_deg, 0.0, 45.0)
 
     def to_dict(self) -> dict[str, object]:
         """Plain dict of the fields (for meta files)."""
@@ -134,6 +149,57 @@ def radius_outlier_mask(xyz: np.ndarray, radius_m: float, min_neighbors: int) ->
     return np.isfinite(dist[:, -1])
 
 
+def ground_plane_mask(
+    xyz: np.ndarray,
+    distance_m: float = 0.01,
+    min_fraction: float = 0.1,
+    max_tilt_deg: float = 20.0,
+    seed: int = 0,
+    attempts: int = 3,
+    max_below: float = 0.05,
+) -> tuple[np.ndarray, bool]:
+    """Which points are not the ground of a scan (the floor or table the plant stands on).
+
+    The largest plane (Open3D RANSAC, `segment_plane`) counts as ground when it holds at least
+    `min_fraction` of the points, lies within `max_tilt_deg` of horizontal (z up) and has at most
+    `max_below` of the points more than `distance_m` under it (a level leaf halfway up a plant has its stem
+    below); then the points within `distance_m` of it or below it go. A plane that fails (a single view of a
+    plant is itself nearly planar, seen edge-on by the floor) is set aside and the next largest one tried,
+    `attempts` planes in all. A plant's leaves hold far fewer points, so a cloud without ground keeps all.
+
+    Args:
+        xyz: (M, 3) metres, z up.
+        seed: Open3D's RANSAC seed (the same cloud and seed give the same plane).
+
+    Returns:
+        ((M,) bool keep mask, whether a ground plane was found).
+    """
+    import open3d as o3d
+
+    pts = np.asarray(xyz, dtype=np.float64)
+    keep = np.ones(len(pts), dtype=bool)
+    rest = np.arange(len(pts))
+    o3d.utility.random.seed(int(seed))
+    for _ in range(attempts):
+        if len(rest) < max(3, min_fraction * len(pts)):
+            break
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[rest]))
+        plane, inliers = cloud.segment_plane(distance_threshold=distance_m, ransac_n=3, num_iterations=1000)
+        normal, offset = np.asarray(plane[:3], dtype=np.float64), float(plane[3])
+        scale = float(np.linalg.norm(normal))
+        if scale == 0.0 or len(inliers) < min_fraction * len(pts):
+            break  # the largest plane left is too small: no ground
+        normal, offset = normal / scale, offset / scale
+        if normal[2] < 0:
+            normal, offset = -normal, -offset
+        height = pts @ normal + offset
+        level = math.degrees(math.acos(min(1.0, normal[2]))) <= max_tilt_deg
+        if level and np.mean(height < -distance_m) <= max_below:  # under everything: a floor, not a leaf
+            return height > distance_m, True
+        rest = np.delete(rest, np.asarray(inliers, dtype=np.int64))
+    return keep, False
+
+
 def _sample(xyz: np.ndarray, n: int, method: Sampling, rng: np.random.Generator) -> np.ndarray:
     """Indices (n,) int64 into `xyz` (K, 3); all K taken once plus random repeats when K < n."""
     k = len(xyz)
@@ -160,7 +226,8 @@ def preprocess(
     rng: np.random.Generator | None = None,
     labels: np.ndarray | None = None,
 ) -> Preprocessed:
-    """Random down-sample, remove radius outliers, and sample `cfg.num_points` points.
+    """Random down-sample, drop the ground (`cfg.remove_ground` only), remove radius outliers, and sample
+    `cfg.num_points` points.
 
     Args:
         points: (M, 6) xyz (metres) + rgb (0..1), any float dtype; world or camera frame.
@@ -185,6 +252,12 @@ def preprocess(
         keep = min(keep, cfg.max_points)
     down = np.arange(m, dtype=np.int64) if keep == m else np.sort(rng.choice(m, size=keep, replace=False))
 
+    if cfg.remove_ground:
+        seed = int(rng.integers(2**31))
+        ground_keep, _ = ground_plane_mask(
+            arr[down, :3], cfg.ground_distance_m, cfg.ground_min_fraction, cfg.ground_max_tilt_deg, seed
+        )
+        down = down[ground_keep]
     xyz = arr[down, :3]
     mask = radius_outlier_mask(xyz, cfg.radius_m, cfg.min_neighbors)
     kept_index = down[mask]

@@ -30,7 +30,7 @@ import numpy as np
 
 from perception.frames import look_at
 from perception.labels import CLASS_NAMES, label_colors
-from perception.pipeline import add_segmenter_arguments, add_up_argument
+from perception.pipeline import add_segmenter_arguments, add_user_cloud_arguments
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -188,7 +188,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--camera", help="camera centre X,Y,Z in the cloud's frame and units")
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
-    add_up_argument(parser)
+    add_user_cloud_arguments(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
     parser.add_argument("--port", type=int, default=8080)
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
@@ -202,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
     import viser
 
     from perception.frames import up_rotation
-    from perception.pipeline import choose_up, perceive, segmenter_from_args
+    from perception.pipeline import choose_up, perceive, segmenter_from_args, user_preprocess_config
 
     if args.screenshot is not None:
         if args.screenshot.exists() and not args.force:
@@ -217,13 +217,16 @@ def run(args: argparse.Namespace) -> int:
     if up != "z":  # shown in the z-up frame the network works in
         view = turned_view(view, up_rotation(up))
     rng = np.random.default_rng(args.seed)
+    pre = user_preprocess_config(args)
     if args.labels == "true":
         if view.labels is None:
             raise ValueError(f"{args.cloud} has no true labels; use --labels predicted")
-        seen = perceive(view.points, labels=view.labels, view_points=view.view_points, rng=rng)
+        seen = perceive(
+            view.points, labels=view.labels, view_points=view.view_points, rng=rng, preprocess_config=pre
+        )
     else:
         segmenter = segmenter_from_args(args)
-        seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng)
+        seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng, preprocess_config=pre)
     if seen.failure:
         raise ValueError(f"{args.cloud}: {seen.failure}")
     server = viser.ViserServer(host=args.host, port=args.port, verbose=False)

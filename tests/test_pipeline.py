@@ -212,3 +212,21 @@ def test_a_y_up_file_is_perceived_as_its_z_up_twin_and_answered_in_its_own_frame
     ok = [p for p in summary["picks"] if p["ok"]]
     assert ok and all(p["point"][1] > 0.3 for p in ok)  # heads high up the file's y axis, as the plant's
     capsys.readouterr()
+
+
+def test_segment_remove_ground_drops_the_floor_of_a_scan(tmp_path, cloud, capsys):
+    points, _ = cloud
+    rng = np.random.default_rng(1)
+    n = 3000
+    r, a = 0.4 * np.sqrt(rng.random(n)), rng.uniform(0, 2 * np.pi, n)
+    floor = np.column_stack([r * np.cos(a), r * np.sin(a), np.full(n, -0.05), np.full((n, 3), 0.3)])
+    o3d.t.io.write_point_cloud(str(tmp_path / "scan.ply"), _tensor_cloud(np.vstack([points, floor])))
+    counts = {}
+    for flag in ([], ["--remove-ground"]):
+        out = tmp_path / f"out{len(flag)}"
+        assert main(["segment", str(tmp_path / "scan.ply"), "--out", str(out), "--votes", "1", *flag]) == 0
+        summary = json.loads((out / "picks.json").read_text())
+        assert summary["remove_ground"] is bool(flag)
+        counts[bool(flag)] = sum(summary["points_per_class"].values())
+    assert counts[False] - counts[True] > 2000 and 0.9 * len(points) <= counts[True] <= len(points) + 30
+    capsys.readouterr()

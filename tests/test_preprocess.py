@@ -157,3 +157,47 @@ def test_user_reconstructed_cloud_file(tmp_path) -> None:
     # floaters that happen to land inside the canopy may keep neighbours; nearly all others go
     assert removed.mean() > 0.9
     assert res.points.shape == (1024, 6) and set(np.unique(res.labels)) == {0, 1, 2, 3}
+
+
+def _plant_on_a_floor(rng: np.random.Generator, tilt_deg: float = 0.0) -> tuple[np.ndarray, int]:
+    """A primitives plant (z up) on a floor disc 5 cm below its base, tilted by `tilt_deg` about x."""
+    from perception.data import synthetic_cloud
+
+    plant, _ = synthetic_cloud(rng, 6000)
+    n = 3000
+    r, a = 0.4 * np.sqrt(rng.random(n)), rng.uniform(0, 2 * np.pi, n)
+    floor = np.column_stack([r * np.cos(a), r * np.sin(a), np.full(n, -0.05) + rng.normal(0, 0.002, n)])
+    t = np.radians(tilt_deg)
+    rot = np.array([[1, 0, 0], [0, np.cos(t), -np.sin(t)], [0, np.sin(t), np.cos(t)]])
+    floor = floor @ rot.T
+    rgb = np.full((n, 3), 0.3)
+    return np.vstack([plant, np.column_stack([floor, rgb]).astype(np.float32)]), len(plant)
+
+
+def test_ground_plane_mask_drops_the_floor_and_keeps_a_plant_without_one() -> None:
+    from perception.preprocess import ground_plane_mask
+
+    scan, n_plant = _plant_on_a_floor(np.random.default_rng(2))
+    keep, found = ground_plane_mask(scan[:, :3])
+    assert found
+    assert keep[:n_plant].mean() > 0.99 and keep[n_plant:].mean() < 0.02
+    # Deterministic for a seed; no floor: nothing dropped; a steep "floor" (a wall) is no ground.
+    again, _ = ground_plane_mask(scan[:, :3])
+    np.testing.assert_array_equal(keep, again)
+    alone, found_alone = ground_plane_mask(scan[:n_plant, :3])
+    assert not found_alone and alone.all()
+    wall, _ = _plant_on_a_floor(np.random.default_rng(2), tilt_deg=60.0)
+    assert not ground_plane_mask(wall[:, :3])[1]
+
+
+def test_preprocess_remove_ground_keeps_rows_of_the_input() -> None:
+    scan, n_plant = _plant_on_a_floor(np.random.default_rng(3))
+    off = preprocess(scan, PreprocessConfig(sampling="random"), rng=np.random.default_rng(0))
+    on = preprocess(
+        scan, PreprocessConfig(sampling="random", remove_ground=True), rng=np.random.default_rng(0)
+    )
+    assert np.count_nonzero(off.kept_index >= n_plant) > 2000  # most of the floor passes the outlier filter
+    assert np.count_nonzero(on.kept_index >= n_plant) < 60 and np.all(np.diff(on.kept_index) > 0)
+    assert np.isin(on.index, on.kept_index).all()
+    with pytest.raises(ValueError, match="ground_max_tilt_deg"):
+        PreprocessConfig(ground_max_tilt_deg=60.0)
