@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["UP_AXES", "look_at", "rotate_points", "up_rotation"]
+__all__ = ["UP_AXES", "estimate_camera_centre", "lattice_score", "look_at", "rotate_points", "up_rotation"]
 
 
 UP_AXES: dict[str, tuple[float, float, float]] = {
@@ -53,3 +53,81 @@ def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, y, z, position
     return pose
+
+
+def lattice_score(xyz: np.ndarray, centre: np.ndarray) -> float:
+    """How far `centre` is from being the centre of the depth camera that captured `xyz`, 0..1.
+
+    A single-view depth cloud is one point per pixel, back-projected from the camera centre, with its depth
+    noise along the rays: seen from that centre its points lie on the pixel lattice, so no two of them come
+    closer in the image plane than a pixel pitch. The score is the share of points whose nearest image-plane
+    neighbour is closer than half the median neighbour distance: 0 from the capturing centre (every cloud of
+    our test sets), about 0.01 from 1 cm beside it, 0.03-0.07 from 5 cm, 0.25-0.3 from the plant's base.
+    A centre behind any point scores 1.
+
+    Args:
+        xyz: (M, 3) points, metres (M >= 3).
+        centre: (3,) candidate camera centre, same frame.
+    """
+    from scipy.spatial import cKDTree
+
+    rel = np.asarray(xyz, dtype=np.float64) - np.asarray(centre, dtype=np.float64)
+    fwd = rel.mean(axis=0)
+    fwd /= max(np.linalg.norm(fwd), 1e-12)
+    side = np.cross(fwd, [0.0, 0.0, 1.0])
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    depth = rel @ fwd
+    if len(rel) < 3 or np.any(depth <= 0.02):
+        return 1.0
+    image = np.column_stack([rel @ side, rel @ np.cross(fwd, side)]) / depth[:, None]
+    gap = cKDTree(image).query(image, k=2)[0][:, 1]
+    return float(np.mean(gap < 0.5 * np.median(gap)))
+
+
+def _sphere_directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread evenly over the sphere (Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    polar, azimuth = np.arccos(1.0 - 2.0 * i / n), np.pi * (1.0 + 5.0**0.5) * i
+    return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)])
+
+
+def estimate_camera_centre(
+    xyz: np.ndarray,
+    max_points: int = 3000,
+    distances_m: tuple[float, ...] = (0.4, 0.6, 0.85, 1.2, 1.7),
+    directions: int = 300,
+    starts: int = 6,
+    max_score: float = 0.03,
+    seed: int = 0,
+) -> tuple[np.ndarray | None, float]:
+    """The camera centre of a single-view depth cloud from its pixel lattice (`lattice_score`), or None.
+
+    Candidates on spheres of `distances_m` around the cloud (`directions` each) are scored on a random
+    subset of `max_points` points, and the `starts` best refined by Nelder-Mead (scipy). A cloud that is no
+    single depth view (fused, photogrammetry, resampled) has no lattice: then no centre scores at most
+    `max_score` and None is returned. `max_score` was set on development clouds
+    (`bench/camera_estimate.py`, seeds 42000-43200, never a test set): 40 single views of training-like
+    plants scored 0-0.024 at their estimates (median 1.8 cm from the true centre, the worst 29 cm), 30
+    fused three-camera, dense 12-view and primitives clouds 0.08-0.15. The picking rule needs little more:
+    it uses the direction from a head to the camera.
+
+    Returns:
+        (centre (3,) or None, its score).
+    """
+    from scipy.optimize import minimize
+
+    pts = np.asarray(xyz, dtype=np.float64)
+    if len(pts) > max_points:
+        pts = pts[np.random.default_rng(seed).choice(len(pts), max_points, replace=False)]
+    mid = pts.mean(axis=0)
+    cands = [mid + r * v for r in distances_m for v in _sphere_directions(directions)]
+    scores = np.array([lattice_score(pts, c) for c in cands])
+    best: tuple[float, np.ndarray] = (float("inf"), mid)
+    for i in np.argsort(scores, kind="stable")[:starts]:
+        simplex = cands[i] + np.vstack([np.zeros(3), 0.08 * np.eye(3)])
+        options = {"xatol": 1e-3, "fatol": 1e-4, "maxfev": 150, "initial_simplex": simplex}
+        res = minimize(lambda c: lattice_score(pts, c), cands[i], method="Nelder-Mead", options=options)
+        if res.fun < best[0]:
+            best = (float(res.fun), np.asarray(res.x, dtype=np.float64))
+    score, centre = best
+    return (centre if score <= max_score else None), score

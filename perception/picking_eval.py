@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from perception.frames import estimate_camera_centre
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
 from perception.pipeline import add_segmenter_arguments, perceive, segmenter_from_args
@@ -213,6 +214,7 @@ def evaluate_clouds(
     min_visible_points: int = 20,
     use_view_point: bool = True,
     *,
+    estimate_view_point: bool = False,
     segmenter: object | None = None,
     seed: int = 0,
     progress: bool = False,
@@ -228,6 +230,8 @@ def evaluate_clouds(
         min_visible_points: see `visible_heads`.
         use_view_point: pass the centres of all the cloud's cameras (`camera_poses` (C, 4, 4)) to the picking
             rule, (1, 3) for one camera, (C, 3) for C fused (only the corrected rule uses them).
+        estimate_view_point: instead, estimate one camera centre from each cloud's pixel lattice
+            (`perception.frames.estimate_camera_centre`; none where the cloud has no lattice).
         segmenter: an object with `predict(points, rng=...)` (a `perception.segment.Segmenter`); overrides
             `label_fn`.
         seed: cloud i's preprocessing and network sampling draw from `np.random.default_rng([seed, i])`.
@@ -250,6 +254,9 @@ def evaluate_clouds(
             raise ValueError(f"{path}: no 'labels' array for --gt-labels")
         poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
         views = poses[:, :3, 3] if use_view_point and len(poses) >= 1 else None
+        if estimate_view_point:
+            centre, _ = estimate_camera_centre(points[:, :3])
+            views = None if centre is None else centre[None]
         seen = perceive(
             points,
             segmenter,
@@ -534,10 +541,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the preprocessing and the segmenter's point sampling"
     )
-    parser.add_argument(
+    views = parser.add_mutually_exclusive_group()
+    views.add_argument(
         "--no-view-point",
         action="store_true",
         help="do not pass the clouds' camera centres to the rule (corrected variant only)",
+    )
+    views.add_argument(
+        "--estimate-view-point",
+        action="store_true",
+        help="ignore the files' camera poses and estimate each single-view cloud's camera centre from its "
+        "pixel lattice (perception.frames.estimate_camera_centre), as `safflower segment` does without one",
     )
     add_segmenter_arguments(parser)
 
@@ -574,6 +588,7 @@ def run(args: argparse.Namespace) -> int:
         args.gate_mm,
         args.min_visible_points,
         use_view_point=not args.no_view_point,
+        estimate_view_point=args.estimate_view_point,
         segmenter=segmenter,
         seed=args.seed,
         progress=not args.no_progress,
@@ -586,6 +601,9 @@ def run(args: argparse.Namespace) -> int:
         "votes": None if args.gt_labels else args.votes,
         "density_matching": None if args.gt_labels else not args.no_density_matching,
         "variant": args.variant,
+        "view_points": "estimated from each cloud"
+        if args.estimate_view_point
+        else ("none" if args.no_view_point else "the files' camera poses"),
         "tolerance_mm": args.tolerance_mm,
         "gate_mm": args.gate_mm,
         "min_visible_points": args.min_visible_points,

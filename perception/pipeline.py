@@ -13,7 +13,9 @@ ALL cameras of a fused cloud as `view_points` ((C, 3)); one camera's centre as (
 points with their axes and fruit-ball boxes as JSON, and a picture. Units: `--units auto` takes a cloud
 spanning more than 20 m for millimetres (with a warning on stderr); `--units mm` / `m` say so explicitly.
 The camera centre of a single-view cloud (`--camera X,Y,Z`, or a PCD's VIEWPOINT) lets the corrected rule
-remove the view bias; without one the rule falls back to the uncorrected centroids (a warning says so).
+remove the view bias; without either it is estimated from a single depth view's pixel lattice
+(`perception.frames.estimate_camera_centre`), and a cloud with none (fused, photogrammetry) falls back to the
+uncorrected centroids (a warning says so).
 The networks and the rule work in a z-up frame (the training clouds': gravity along -z); `--up y` (or
 `-y`, `x`, ...) names another up axis of the file (many photogrammetry and phone scans are y-up), and
 `--up auto` takes the axis the network labels most confidently (`choose_up`). The cloud is turned into the
@@ -33,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from perception.frames import UP_AXES, rotate_points, up_rotation
+from perception.frames import UP_AXES, estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.picking import OBB, VARIANTS, PickingConfig, PickResult, find_picking_points
 from perception.preprocess import PreprocessConfig, preprocess
@@ -461,16 +463,30 @@ def parse_camera(text: str, scale: float = 1.0) -> np.ndarray:
 def read_user_cloud(
     path: str | Path, units: str, camera: str | None, command: str
 ) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """`read_cloud` for a CLI command: warns on stderr when the file looks like millimetres, and a
-    `--camera X,Y,Z` (in the file's units) replaces its view point. Returns (points, view point, units)."""
+    """`read_cloud` for a CLI command: warns on stderr when the file looks like millimetres; a
+    `--camera X,Y,Z` (in the file's units) replaces its view point, `--camera none` drops it; without
+    either, and without a PCD VIEWPOINT, the camera centre of a single-view cloud is estimated from its
+    pixel lattice (`perception.frames.estimate_camera_centre`, a note on stderr). Returns (points, view
+    point, units)."""
     points, viewpoint, found = read_cloud(path, units)
     if found != "metres":
         print(
             f"safflower {command}: warning: {path} looks like {found}; pass --units m to keep it",
             file=sys.stderr,
         )
+    if camera is not None and camera.strip().lower() == "none":
+        return points, None, found
     if camera is not None:
         viewpoint = parse_camera(camera, 0.001 if found != "metres" else 1.0)
+    elif viewpoint is None:
+        viewpoint, _ = estimate_camera_centre(points[:, :3])
+        if viewpoint is not None:
+            at = ",".join(f"{v:.3f}" for v in viewpoint)
+            print(
+                f"safflower {command}: the camera centre, estimated from the cloud's pixel lattice, is {at} "
+                "(metres; --camera X,Y,Z or --camera none to override)",
+                file=sys.stderr,
+            )
     return points, viewpoint, found
 
 
@@ -535,7 +551,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--weights", default="pointsafnet", help="weights file or shipped model name")
     parser.add_argument(
-        "--camera", help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds)"
+        "--camera",
+        help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds); default: the file's "
+        "(PCD VIEWPOINT) or one estimated from a single depth view's pixel lattice; none: no camera",
     )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
     add_user_cloud_arguments(parser)
@@ -555,8 +573,9 @@ def run(args: argparse.Namespace) -> int:
     points, viewpoint, units = read_user_cloud(args.cloud, args.units, args.camera, "segment")
     if viewpoint is None and args.variant == "corrected":
         print(
-            "safflower segment: warning: no camera centre (--camera X,Y,Z or a PCD VIEWPOINT): the corrected "
-            "rule cannot remove the single-view bias (errors grow by ~5 mm on single-view clouds)",
+            "safflower segment: warning: no camera centre (--camera X,Y,Z, a PCD VIEWPOINT, or a single "
+            "depth view to estimate it from): the corrected rule cannot remove the single-view bias (errors "
+            "grow by ~5 mm on single-view clouds)",
             file=sys.stderr,
         )
     segmenter = segmenter_from_args(args)

@@ -50,7 +50,8 @@ class ViewInput:
 
 
 def load_view_input(path: Path, units: str = "auto", camera: str | None = None) -> ViewInput:
-    """Read a cloud file (see the module docstring); `camera` "X,Y,Z" overrides the file's view point."""
+    """Read a cloud file (see the module docstring); `camera` "X,Y,Z" overrides the file's view point,
+    "none" drops it (`perception.pipeline.read_user_cloud` estimates one for a cloud file without)."""
     from perception.pipeline import parse_camera, read_user_cloud
     from perception.validate import check_labels, check_points
 
@@ -66,7 +67,9 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
             poses = np.asarray(d["camera_poses"], float).reshape(-1, 4, 4) if "camera_poses" in d else None
         views = None if poses is None else poses[:, :3, 3]
         rotations = None if poses is None else poses[:, :3, :3]
-        if camera is not None:
+        if camera is not None and camera.strip().lower() == "none":
+            views, rotations = None, None
+        elif camera is not None:
             views, rotations = parse_camera(camera, 1.0)[None], None
         return ViewInput(points, labels, views, rotations)
     points, viewpoint, _ = read_user_cloud(path, units, camera, "view")
@@ -186,7 +189,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--labels", choices=("predicted", "true"), default="predicted",
         help="organs from the network (default) or the file's true labels (labelled .npz / PLY)",
     )  # fmt: skip
-    parser.add_argument("--camera", help="camera centre X,Y,Z in the cloud's frame and units")
+    parser.add_argument(
+        "--camera",
+        help="camera centre X,Y,Z in the cloud's frame and units; default: the file's, or one estimated from "
+        "a single depth view's pixel lattice; none: no camera",
+    )
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
     add_user_cloud_arguments(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")

@@ -1,0 +1,70 @@
+"""perception.frames: a single depth view's camera centre from its pixel lattice."""
+
+from __future__ import annotations
+
+from importlib.util import module_from_spec, spec_from_file_location
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from perception.data import single_view, synthetic_plant
+from perception.frames import estimate_camera_centre, lattice_score
+from safflower_env.cli import main
+
+SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "raycast_source.py"
+
+
+@pytest.fixture(scope="module")
+def depth_view():
+    """A ray-cast depth view (pixel lattice, Z^2 noise along its rays) of a generated plant and its camera."""
+    from safflower_env.plant import generate_plant
+
+    spec = spec_from_file_location("raycast_source", SCRIPT)
+    mod = module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    cloud = mod.raycast_cloud(generate_plant(None, 3), np.random.default_rng(3))
+    return cloud["points"], cloud["camera_poses"][0, :3, 3]
+
+
+def test_the_capturing_centre_scores_zero_and_is_found(depth_view):
+    points, cam = depth_view
+    assert lattice_score(points[:, :3], cam) == 0.0
+    side = np.cross(cam - points[:, :3].mean(axis=0), [0.0, 0.0, 1.0])
+    assert lattice_score(points[:, :3], cam + 0.05 * side / np.linalg.norm(side)) > 0.01  # 5 cm sideways
+    centre, score = estimate_camera_centre(points[:, :3])
+    assert centre is not None and score <= 0.03
+    assert np.linalg.norm(centre - cam) < 0.1
+
+
+def test_a_cloud_without_a_pixel_lattice_gets_no_centre():
+    rng = np.random.default_rng(5)
+    plant = synthetic_plant(rng, 20000)
+    seen, *_ = single_view(
+        plant.points, plant.labels, rng, return_view=True
+    )  # hidden-point removal, no pixels
+    centre, score = estimate_camera_centre(seen[:, :3])
+    assert centre is None and score > 0.03
+
+
+def test_segment_estimates_the_camera_of_a_depth_view_unless_told_not_to(depth_view, tmp_path, capsys):
+    points, cam = depth_view
+    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(points[:, :3]))
+    pc.point.colors = o3d.core.Tensor(points[:, 3:6])
+    o3d.t.io.write_point_cloud(str(tmp_path / "view.ply"), pc)
+    assert main(["segment", str(tmp_path / "view.ply"), "--out", str(tmp_path / "a"), "--votes", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "estimated from the cloud's pixel lattice" in err and "no camera centre" not in err
+    argv = [
+        "segment",
+        str(tmp_path / "view.ply"),
+        "--out",
+        str(tmp_path / "b"),
+        "--votes",
+        "1",
+        "--camera",
+        "none",
+    ]
+    assert main(argv) == 0
+    assert "no camera centre" in capsys.readouterr().err
