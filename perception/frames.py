@@ -61,9 +61,9 @@ def lattice_score(xyz: np.ndarray, centre: np.ndarray) -> float:
     A single-view depth cloud is one point per pixel, back-projected from the camera centre, with its depth
     noise along the rays: seen from that centre its points lie on the pixel lattice, so no two of them come
     closer in the image plane than a pixel pitch. The score is the share of points whose nearest image-plane
-    neighbour is closer than half the median neighbour distance: 0 from the capturing centre (every cloud of
-    our test sets), about 0.01 from 1 cm beside it, 0.03-0.07 from 5 cm, 0.25-0.3 from the plant's base.
-    A centre behind any point scores 1.
+    neighbour is closer than half the median neighbour distance: 0 from the capturing centre, rising within
+    centimetres of it (on our rendered and ray-cast views: about 0.01 at 1 cm, a few hundredths at 5 cm)
+    to about 0.25 far from it. A centre behind any point scores 1.
 
     Args:
         xyz: (M, 3) points, metres (M >= 3).
