@@ -102,8 +102,10 @@ def estimate_camera_centre(
 ) -> tuple[np.ndarray | None, float]:
     """The camera centre of a single-view depth cloud from its pixel lattice (`lattice_score`), or None.
 
-    Candidates on spheres of `distances_m` around the cloud (`directions` each) are scored on a random
-    subset of `max_points` points, and the `starts` best refined by Nelder-Mead (scipy). A cloud that is no
+    The origin is tried first (a cloud in its camera's own frame, as depth-camera SDKs export them, is
+    done at once); otherwise candidates on spheres of `distances_m` around the cloud (`directions` each)
+    are scored on a random subset of `max_points` points, and the `starts` best refined by Nelder-Mead
+    (scipy). A cloud that is no
     single depth view (fused, photogrammetry, resampled) has no lattice: then no centre scores at most
     `max_score` and None is returned. `max_score` was set on development clouds
     (`bench/camera_estimate.py`, seeds 42000-43200, never a test set): 40 single views of training-like
@@ -119,6 +121,9 @@ def estimate_camera_centre(
     pts = np.asarray(xyz, dtype=np.float64)
     if len(pts) > max_points:
         pts = pts[np.random.default_rng(seed).choice(len(pts), max_points, replace=False)]
+    origin = lattice_score(pts, np.zeros(3))
+    if origin <= min(max_score, 0.01):  # a camera-frame export (depth-camera SDKs write them): camera at 0
+        return np.zeros(3), origin
     mid = pts.mean(axis=0)
     cands = [mid + r * v for r in distances_m for v in _sphere_directions(directions)]
     scores = np.array([lattice_score(pts, c) for c in cands])

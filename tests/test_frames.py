@@ -68,3 +68,15 @@ def test_segment_estimates_the_camera_of_a_depth_view_unless_told_not_to(depth_v
     ]
     assert main(argv) == 0
     assert "no camera centre" in capsys.readouterr().err
+
+
+def test_a_cloud_in_its_camera_frame_is_recognised_at_once(depth_view):
+    """The origin is tried first: exactly (0, 0, 0) comes back, not a search's approximation of it."""
+    points, cam = depth_view
+    world_to_cam = np.linalg.inv(
+        np.vstack([np.column_stack([np.eye(3), cam]), [0.0, 0.0, 0.0, 1.0]])
+    )  # a pure translation: the camera at the origin
+    local = points[:, :3] @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+    centre, score = estimate_camera_centre(local)
+    assert score == 0.0
+    np.testing.assert_array_equal(centre, np.zeros(3))
