@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.frames import look_at
+from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, label_colors
 from perception.pipeline import add_segmenter_arguments, add_user_cloud_arguments
 
@@ -78,8 +78,6 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
 
 def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
     """`view` with its points, view points and camera rotations turned by `rot` (3, 3)."""
-    from perception.frames import rotate_points
-
     views = None if view.view_points is None else view.view_points @ rot.T
     rotations = None if view.rotations is None else rot @ view.rotations
     return ViewInput(rotate_points(view.points, rot), view.labels, views, rotations)
@@ -208,7 +206,6 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower view`: serve until Ctrl-C, or write `--screenshot` and exit."""
     import viser
 
-    from perception.frames import up_rotation
     from perception.pipeline import choose_up, perceive, segmenter_from_args, user_preprocess_config
 
     if args.screenshot is not None:
