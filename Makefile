@@ -203,6 +203,7 @@ results-eval: setup data
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --no-view-point --json $(R)/picking_e2e_no_view_point.json
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json
 	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json
 	# end to end on the other generator (primitives), the other sensing path (ray-cast) and dense captures
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_raycast --split test --json $(R)/segmentation_raycast.json
 	for s in shifted_primitives:primitives shifted_raycast:raycast heldout_dense:dense; do \

@@ -1,9 +1,10 @@
 """What a scan's floor and pot cost end to end, and what `--remove-ground` wins back (JSON on stdout).
 
-A user's reconstruction keeps what the plant stands on. Each of the first `--clouds` in-domain test clouds
-(`data/heldout_realistic`, z up) gets a soil-coloured floor disc 0.15 m below its lowest point (0.5 m radius,
-half as many points as the plant) and a pot wall (a quarter as many) around its stem base; PointSafNet (one
-vote) + the corrected rule then runs on the plain cloud, on the cloud with floor and pot, and on both with
+A user's reconstruction keeps what the plant stands on. Each of the first `--clouds` test clouds of every
+`--data` set (default: the in-domain `data/heldout_realistic` and the shifted `data/shifted_realistic`;
+z up) gets a soil-coloured floor disc 0.15 m below its lowest point (0.5 m radius, half as many points as
+the plant) and a pot wall (a quarter as many) around its stem base; PointSafNet (one vote) + the corrected
+rule then runs on the plain cloud, on the cloud with floor and pot, and on both with
 `PreprocessConfig(remove_ground=True)`. Heads within 5 mm of a harvestable head's picking point (Hungarian
 matching) and picks matching none are counted. `false_grounds`: on every test cloud of the plant-only sets
 (no floor in them), how often `ground_plane_mask` finds a ground anyway and how many points it drops.
@@ -49,27 +50,23 @@ def with_floor_and_pot(points: np.ndarray, rng: np.random.Generator) -> np.ndarr
     return np.vstack([points, np.column_stack([np.vstack([floor, pot]), rgb])]).astype(np.float32)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default="data/heldout_realistic")
-    parser.add_argument("--clouds", type=int, default=20)
-    parser.add_argument("--weights", default="pointsafnet")
-    parser.add_argument(
-        "--data-root", default="data", help="where the plant-only sets of `false_grounds` are"
-    )
-    args = parser.parse_args(argv)
-    seg = Segmenter.from_weights(args.weights, votes=1)
-    runs = {"plain": (False, False), "floor_and_pot": (True, False), "plain_remove_ground": (False, True),
-            "floor_and_pot_remove_ground": (True, True)}  # fmt: skip
-    out = {k: {"heads": 0, "within_5mm": 0, "unmatched_picks": 0} for k in runs}
+RUNS = {"plain": (False, False), "floor_and_pot": (True, False), "plain_remove_ground": (False, True),
+        "floor_and_pot_remove_ground": (True, True)}  # fmt: skip
+"""Run name -> (floor and pot added, `remove_ground`)."""
+
+
+def scan_runs(folder: str, seg: Segmenter, clouds: int) -> dict:
+    """Heads within 5 mm and unmatched picks of the first `clouds` test clouds of `folder`, per run."""
+    out: dict = {"clouds": 0, **{k: {"heads": 0, "within_5mm": 0, "unmatched_picks": 0} for k in RUNS}}
     rng = np.random.default_rng(0)
-    files = sorted(glob.glob(os.path.join(args.data, "test", "*.npz")))[: args.clouds]
+    files = sorted(glob.glob(os.path.join(folder, "test", "*.npz")))[:clouds]
+    out["clouds"] = len(files)
     for i, f in enumerate(files):
         d = np.load(f)
         plain = d["points"].astype(np.float32)
         scan = with_floor_and_pot(plain, rng)
         gt = d["picking_points"][d["harvestable"]]
-        for name, (ground, remove) in runs.items():
+        for name, (ground, remove) in RUNS.items():
             seen = perceive(
                 scan if ground else plain, seg, view_points=d["camera_poses"][0, :3, 3],
                 preprocess_config=PreprocessConfig(sampling="random", remove_ground=remove),
@@ -80,6 +77,20 @@ def main(argv: list[str] | None = None) -> int:
             out[name]["heads"] += len(gt)
             out[name]["within_5mm"] += int((gm >= 0).sum())
             out[name]["unmatched_picks"] += int((pm < 0).sum())
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", nargs="+", default=["data/heldout_realistic", "data/shifted_realistic"])
+    parser.add_argument("--clouds", type=int, default=20)
+    parser.add_argument("--weights", default="pointsafnet")
+    parser.add_argument(
+        "--data-root", default="data", help="where the plant-only sets of `false_grounds` are"
+    )
+    args = parser.parse_args(argv)
+    seg = Segmenter.from_weights(args.weights, votes=1)
+    sets = {os.path.basename(os.path.normpath(f)): scan_runs(f, seg, args.clouds) for f in args.data}
     false = {}
     for name in PLANT_ONLY_SETS:
         paths = sorted(glob.glob(os.path.join(args.data_root, name, "test", "*.npz")))
@@ -87,8 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             masks = [ground_plane_mask(np.load(p)["points"][:, :3]) for p in paths]
             false[name] = {"clouds": len(paths), "found": sum(ok for _, ok in masks),
                            "points_dropped": int(sum((~keep).sum() for keep, _ in masks))}  # fmt: skip
-    print(json.dumps({"data": args.data, "clouds": len(files), "weights": args.weights, "votes": 1, **out,
-                      "false_grounds": false}, indent=2))  # fmt: skip
+    print(json.dumps({"weights": args.weights, "votes": 1, "sets": sets, "false_grounds": false}, indent=2))
     return 0
 
 

@@ -253,9 +253,10 @@ def preprocess(
     down = np.arange(m, dtype=np.int64) if keep == m else np.sort(rng.choice(m, size=keep, replace=False))
 
     if cfg.remove_ground:
-        seed = int(rng.integers(2**31))
+        # RANSAC seeded by the cloud alone (seed 0), not from `rng`: a cloud without ground then keeps
+        # every point and the same network sample as with the option off.
         ground_keep, _ = ground_plane_mask(
-            arr[down, :3], cfg.ground_distance_m, cfg.ground_min_fraction, cfg.ground_max_tilt_deg, seed
+            arr[down, :3], cfg.ground_distance_m, cfg.ground_min_fraction, cfg.ground_max_tilt_deg
         )
         down = down[ground_keep]
     xyz = arr[down, :3]

@@ -151,13 +151,17 @@ class Segmenter:
             rng: generator of the network points (one draw, as the first vote of `predict`); None: seed 0.
         """
         points = np.asarray(check_points(points, "points"), dtype=np.float32)
-        rng = np.random.default_rng(0) if rng is None else rng
+        _, logits = self._one_pass(points, np.random.default_rng(0) if rng is None else rng)
+        return float(logits.softmax(-1).max(-1).values.mean())
+
+    def _one_pass(self, points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, torch.Tensor]:
+        """One network pass: the sampled rows (K,) of the validated (M, 6) float32 `points` (density
+        matched) and their (K, C) logits."""
         idx, scale = density_matched_sample(
             points, self.num_points, self.sampling, rng, self.reference_spacing_m
         )
-        x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))
-        logits = self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
-        return float(logits.softmax(-1).max(-1).values.mean())
+        x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
+        return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
 
     @torch.inference_mode()
     def predict_sampled(
@@ -170,11 +174,7 @@ class Segmenter:
         rng = np.random.default_rng(0) if rng is None else rng
         first, total = None, None
         for _ in range(self.votes):
-            idx, scale = density_matched_sample(
-                points, self.num_points, self.sampling, rng, self.reference_spacing_m
-            )
-            x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
-            logits = self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
+            idx, logits = self._one_pass(points, rng)
             if self.votes == 1:  # one pass: its labels, each point that of its nearest sampled point
                 pred = logits.argmax(-1).cpu().numpy().astype(np.int64)
                 if len(points) <= len(idx):  # every point was sampled at least once
