@@ -130,6 +130,29 @@ def contacts_off_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]]
             m.opt.disableflags = f
 
 
+def no_plant_collision_rate(
+    env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float
+) -> float:
+    """`replay_rate` with the arm's and the plant's collision bits set so that no arm-plant pair is ever
+    tested (restored after); the arm still meets the floor and the pot. The ceiling of any plant collision
+    model: a scene whose plant costs nothing in collision detection (not a valid task: the contact terms of
+    the reward read zero)."""
+    from safflower_env.scene.builder import ARM_BIT, PLANT_BIT
+
+    models = _bank_models(env)
+    saved = [(m.geom_contype.copy(), m.geom_conaffinity.copy()) for m in models]
+    try:
+        for m in models:
+            plant = (m.geom_contype & PLANT_BIT) != 0
+            arm = (m.geom_contype & ARM_BIT) != 0
+            m.geom_conaffinity[plant] &= ~ARM_BIT
+            m.geom_conaffinity[arm] &= ~PLANT_BIT
+        return replay_rate(env, episodes, duration)
+    finally:
+        for m, (ct, ca) in zip(models, saved):
+            m.geom_contype[:], m.geom_conaffinity[:] = ct, ca
+
+
 def analytic_colliders_rate(
     env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float
 ) -> float:
@@ -205,6 +228,9 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     joint = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, control="joint_delta")
     joint.reset(seed=0)
     joint.unwrapped.warm_bank()
+    sensed = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, plant_contact="sensed")
+    sensed.reset(seed=0)
+    sensed.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
     pusher.reset(seed=0)
     entry = saff.unwrapped.bank_entry(0)
@@ -213,10 +239,12 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         k: []
         for k in (
             "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
-            "pusher_policy", "saff_policy_nocontact", "saff_policy_analytic",
+            "pusher_policy", "saff_policy_nocontact", "saff_policy_analytic", "saff_policy_noplant",
+            "sensed_pre", "sensed_policy",
         )
     }  # fmt: skip
     scripted = record_scripted(saff, 16)
+    scripted_sensed = record_scripted(sensed, 16)  # its own motion (the same policy, another contact model)
     pusher_eps = pusher_episodes(pusher, 8)
     chunk = duration / 4
     for r in range(4 * rounds):
@@ -231,8 +259,11 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["pusher_policy"].append(replay_rate(pusher, pusher_eps, chunk))
         runs["saff_policy_nocontact"].append(contacts_off_rate(saff, scripted, chunk))
         runs["saff_policy_analytic"].append(analytic_colliders_rate(saff, scripted, chunk))
+        runs["saff_policy_noplant"].append(no_plant_collision_rate(saff, scripted, chunk))
+        runs["sensed_pre"].append(presampled_rate(sensed, chunk, r))
+        runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
     calls = per_call_us(saff, pusher)
-    for env in (saff, joint, pusher):
+    for env in (saff, joint, sensed, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
 
@@ -266,11 +297,26 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "contacts_off_ratio_vs_pusher": ratio("saff_policy_nocontact", "pusher_policy"),
             "contacts_off_what": "the same replay with MuJoCo's contact pipeline disabled (not a valid "
             "simulation: the arm passes through the plant): what collision detection and contact cost",
+            "no_plant_collision_steps_per_s": round(med["saff_policy_noplant"], 1),
+            "no_plant_collision_ratio_vs_pusher": ratio("saff_policy_noplant", "pusher_policy"),
+            "no_plant_collision_what": "the same replay with no arm-plant pair ever tested (the arm still "
+            "meets the floor and the pot): the ceiling of any plant collision model, not a valid task (the "
+            "reward's contact terms read zero)",
             "analytic_colliders_steps_per_s": round(med["saff_policy_analytic"], 1),
             "analytic_colliders_ratio_vs_pusher": ratio("saff_policy_analytic", "pusher_policy"),
             "analytic_colliders_what": "the same replay with every ellipsoid and colliding cylinder made a "
             "box of its half-extents (closed-form collisions with the arm's capsules and boxes) and the "
             "midphase on: another physics, an estimate of what cheaper colliders could win",
+        },
+        "plant_contact_sensed": {
+            "what": "SafflowerPick-v0 with plant_contact='sensed' (the plant yields freely: arm-plant pairs "
+            "never enter the physics and are found once per control step), presampled actions and its own "
+            "recorded scripted-picker episodes, against the same Pusher-v5 runs",
+            "presampled_steps_per_s": round(med["sensed_pre"], 1),
+            "presampled_ratio_vs_pusher": ratio("sensed_pre", "pusher_pre"),
+            "scripted_replay_steps_per_s": round(med["sensed_policy"], 1),
+            "scripted_replay_ratio_vs_pusher": ratio("sensed_policy", "pusher_policy"),
+            "scripted_replay_vs_compliant": ratio("sensed_policy", "saff_policy"),
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),

@@ -530,6 +530,23 @@ def benches() -> str | None:
                     f"and contact cost) | {pol['contacts_off_steps_per_s']:,.0f} steps/s = "
                     f"{pol['contacts_off_ratio_vs_pusher']:.2f}× Pusher-v5 |"
                 )
+            sen = s.get("plant_contact_sensed")
+            if sen:
+                lines.append(
+                    "| `plant_contact=\"sensed\"` (opt-in: the plant yields freely, its contacts found once "
+                    "per step), the scripted picker's own motion replayed | "
+                    f"{sen['scripted_replay_steps_per_s']:,.0f} steps/s = "
+                    f"{sen['scripted_replay_ratio_vs_pusher']:.2f}× Pusher-v5, "
+                    f"**{sen['scripted_replay_vs_compliant']:.2f}×** the default; presampled actions "
+                    f"{sen['presampled_ratio_vs_pusher']:.2f}× Pusher-v5 |"
+                )
+            if "no_plant_collision_steps_per_s" in pol:
+                lines.append(
+                    "| same replay, no arm-plant pair ever tested (the arm still meets floor and pot; not a "
+                    "valid task: the ceiling of any plant collision model) | "
+                    f"{pol['no_plant_collision_steps_per_s']:,.0f} steps/s = "
+                    f"{pol['no_plant_collision_ratio_vs_pusher']:.2f}× Pusher-v5 |"
+                )
             if "analytic_colliders_steps_per_s" in pol:
                 lines.append(
                     "| same replay, every ellipsoid and colliding cylinder made a box and the midphase on "

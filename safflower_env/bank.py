@@ -104,7 +104,9 @@ class BankEntry:
             its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
             swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
-            views: the live MuJoCo views of the step loop (`live_views`).
+            views: the live MuJoCo views of the step loop (`live_views`); sensing: the scene's
+            `SensingMasks` (`plant_contact="sensed"`: the step finds the arm-plant contacts with them) or
+            None.
     """
 
     index: int
@@ -134,6 +136,7 @@ class BankEntry:
     static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
+    sensing: Any = None
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
@@ -185,7 +188,13 @@ def sensor_rig(cfg: EnvConfig) -> Any:
 def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
     from safflower_env.scene import SceneConfig
 
-    base = {"layout": cfg.scene, "wind_joints": cfg.wind, "timestep_s": timestep_s, "rig": sensor_rig(cfg)}
+    base = {
+        "layout": cfg.scene,
+        "wind_joints": cfg.wind,
+        "timestep_s": timestep_s,
+        "rig": sensor_rig(cfg),
+        "plant_contact": cfg.plant_contact,
+    }
     return SceneConfig(**{**base, **overrides})
 
 
@@ -323,6 +332,7 @@ def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) 
         n_kinematic=n_kin,
         wind_bodies=wind_bodies,
         true_heads=true_heads,
+        sensing=scene.sensing_masks,
     )
 
 

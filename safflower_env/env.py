@@ -218,7 +218,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       within 3 cm of a true head's picking point before; the `false_pick` info keys came with the change),
       and the env passes every camera centre of a fused cloud to the picking rule (it passed none with
       more than one camera). Oracle observations, rewards and episodes are unchanged (pinned by
-      `tests/test_env_pinned.py`).
+      `tests/test_env_pinned.py`). The opt-in `plant_contact="sensed"` (the plant yields freely; its
+      contacts are found once per step) came later; the default, "compliant", is unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
@@ -508,6 +509,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
         if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
+        if entry.sensing is not None:  # plant_contact="sensed": the arm-plant contacts, once per step
+            entry.sensing.collide(entry.model, entry.data)
         # Sensors: the target follows its swaying head; the point-cloud observation every k steps.
         if self._wind_on:
             task = self.task

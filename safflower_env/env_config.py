@@ -103,6 +103,11 @@ class EnvConfig:
             so `plant_bank_size=1` builds it once; it needs at least one harvestable head.
         scene: scene layout, "potted" (one plant in a pot) or "row" (a field row; neighbours occlude).
         wind: heads on damped spring joints swayed by a random force (drawn from the env's `np_random`).
+        plant_contact: how the arm meets the plant (`safflower_env.scene.SceneConfig.plant_contact`):
+            "compliant" (default: contacts in every physics step, the plant yields almost freely), "sensed"
+            (the plant yields freely: the contacts are found once per control step, for the reward and
+            `info["contacts"]`, and never enter the physics; faster while the arm works in the plant,
+            `bench/env_step.py`) or "rigid" (solid plant colliders).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
         render_width: width of `render()` images, pixels, in [16, 4096] (each scene's offscreen buffer is
             sized to fit).
@@ -172,6 +177,7 @@ class EnvConfig:
     plant: Any = "potted"
     scene: str = "potted"
     wind: bool = False
+    plant_contact: str = "compliant"
     render_mode: str | None = None
     render_width: int = 480
     render_height: int = 480
@@ -237,6 +243,9 @@ class EnvConfig:
         plant_source(self.plant)  # validates (and loads a path once; cached per file version)
         check_choice("", "scene", self.scene, SCENE_LAYOUTS)
         check_flag("", "wind", self.wind)
+        from safflower_env.scene.builder import PLANT_CONTACT_MODELS
+
+        check_choice("", "plant_contact", self.plant_contact, tuple(PLANT_CONTACT_MODELS))
         if self.render_mode is not None:
             check_choice("", "render_mode", self.render_mode, RENDER_MODES)
         check_number("", "render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)

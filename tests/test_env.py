@@ -793,8 +793,9 @@ def test_exact_speedup_flags_leave_the_motion_unchanged():
     windy.close()
 
 
-def test_contact_counts_match_a_per_contact_classification():
-    env = make(tolerance=0.001, terminate_on_success=False)
+@pytest.mark.parametrize("plant_contact", ["compliant", "sensed"])
+def test_contact_counts_match_a_per_contact_classification(plant_contact):
+    env = make(tolerance=0.001, terminate_on_success=False, plant_contact=plant_contact)
     obs, _ = env.reset(seed=1)
     u = env.unwrapped
     step = u.config.max_ee_step_m
@@ -817,6 +818,39 @@ def test_contact_counts_match_a_per_contact_classification():
     assert seen > 0  # the rollout did touch the plant
     assert targeted > 0  # ... and the target head's own florets
     env.close()
+
+
+def _straight_in(env, seed, steps=60):
+    """TCP positions and contact counts of a rollout straight into the target head."""
+    obs, _ = env.reset(seed=seed)
+    step = env.unwrapped.config.max_ee_step_m
+    tcp, touched = [], 0
+    for _ in range(steps):
+        action = np.clip((obs[19:22] - obs[12:15]) / step + np.array([0.0, 0.0, 0.3]), -1, 1)
+        obs, _, _, _, info = env.step(action.astype(np.float32))
+        tcp.append(obs[12:15].copy())
+        touched += sum(info["contacts"].values()) > 0
+    return np.array(tcp), touched
+
+
+def test_sensed_plant_contact_moves_like_the_compliant_plant():
+    """The compliant plant's forces are small by design; "sensed" drops them (and their cost): the same
+    rollout pressed into a head for 3 s (60 steps) stays within 2 mm (1.63 mm measured) and within 0.5 mm
+    for its first half (0.38), touches the plant on about as many steps, and is deterministic (also on an env
+    that was used before)."""
+    kw = dict(tolerance=0.001, terminate_on_success=False)
+    compliant, sensed = make(**kw), make(plant_contact="sensed", **kw)
+    a, touched_a = _straight_in(compliant, 1)
+    b, touched_b = _straight_in(sensed, 1)
+    assert touched_a > 0 and abs(touched_a - touched_b) <= 0.2 * touched_a
+    dev = np.linalg.norm(a - b, axis=1)
+    assert dev.max() < 2e-3 and dev[:30].max() < 5e-4
+    _straight_in(sensed, 3)
+    np.testing.assert_array_equal(_straight_in(sensed, 1)[0], b)
+    compliant.close()
+    sensed.close()
+    with pytest.raises(ValueError, match="plant_contact"):
+        EnvConfig(plant_contact="soft")
 
 
 def test_large_finite_actions_are_clipped_not_rejected():

@@ -232,6 +232,51 @@ def test_arm_contact_with_filament_collider_is_classified(plant):
         assert any(b.startswith(names.ARM_PREFIX) for b in bodies), bodies
 
 
+def _arm_plant_pairs(scene) -> set[tuple[int, int]]:
+    d = scene.data
+    return {
+        tuple(sorted((int(g1), int(g2))))
+        for g1, g2 in d.contact.geom[: d.ncon]
+        if (scene.geom_organ[g1] >= 0) != (scene.geom_organ[g2] >= 0)
+    }
+
+
+def test_sensed_plant_contacts_are_found_but_never_simulated(plant):
+    """plant_contact="sensed": the physics skips arm-plant pairs (no constraint, no force), and the sensing
+    pass finds exactly the pairs the compliant physics finds at the same pose."""
+    probe = build_scene(plant)
+    fil = next(c for c in plant.colliders if c.organ == FILAMENT and c.head == 0)
+    moved = _translated(plant, probe.tcp_pos() - probe.plant_positions[0] - fil.pos)
+    compliant = build_scene(moved)
+    sensed = build_scene(moved, SceneConfig(plant_contact="sensed"))
+    masks = [a.copy() for a in (sensed.model.geom_contype, sensed.model.geom_conaffinity)]
+    mujoco.mj_forward(compliant.model, compliant.data)
+    mujoco.mj_forward(sensed.model, sensed.data)
+    want = _arm_plant_pairs(compliant)
+    assert want  # the cutter sits in head 0's florets
+    assert not _arm_plant_pairs(sensed)  # the physics never tests them ...
+    sensed.sense_contacts()
+    assert _arm_plant_pairs(sensed) == want  # ... the sensing pass finds the same pairs
+    assert sensed.arm_contacts() == compliant.arm_contacts()
+    # The physics' masks are back after the pass (the next step skips the plant again).
+    np.testing.assert_array_equal(sensed.model.geom_contype, masks[0])
+    np.testing.assert_array_equal(sensed.model.geom_conaffinity, masks[1])
+    c = mujoco.mjtConstraint
+    contact_rows = (c.mjCNSTR_CONTACT_FRICTIONLESS, c.mjCNSTR_CONTACT_PYRAMIDAL, c.mjCNSTR_CONTACT_ELLIPTIC)
+    for _ in range(3):
+        mujoco.mj_step(sensed.model, sensed.data, 5)
+        assert not _arm_plant_pairs(sensed)
+        assert not np.isin(sensed.data.efc_type[: sensed.data.nefc], [int(r) for r in contact_rows]).any()
+    mujoco.mj_step(compliant.model, compliant.data, 5)
+    assert np.isin(compliant.data.efc_type[: compliant.data.nefc], [int(r) for r in contact_rows]).any()
+    # Compliant and rigid scenes have nothing to sense: the call leaves their contacts as the physics found.
+    before = _arm_plant_pairs(compliant)
+    compliant.sense_contacts()
+    assert _arm_plant_pairs(compliant) == before
+    with pytest.raises(ValueError, match="plant_contact"):
+        SceneConfig(plant_contact="soft")
+
+
 def test_wind_joints_spring_back(plant):
     scene = build_scene(plant, SceneConfig(wind_joints=True))
     m, d = scene.model, scene.data

@@ -43,9 +43,12 @@ PLANT_BIT = 4
 # a cutter, so the arm can reach a neck between fruit ball and tuft, and every touch still appears in
 # `data.contact` (rewards and damage counts use it). Measured: the IK pick pose held 1 s keeps the TCP within
 # 5 mm for 27 of 27 heads (median 0.5 mm) vs 12 of 30 with MuJoCo's default contacts. "rigid": defaults.
+# "sensed": the plant yields freely: no arm-plant pair enters the physics, and `Scene.sense_contacts` finds
+# them once per control step (the contact parameters are never used).
 PLANT_CONTACT_MODELS: dict[str, dict] = {
     "compliant": {"priority": 1, "solref": [-1.0, -0.1], "solimp": [0.01, 0.01, 0.001, 0.5, 2.0]},
     "rigid": {},
+    "sensed": {},
 }
 
 _GEOM_TYPES = {
@@ -84,7 +87,10 @@ class SceneConfig:
         shadows: let the sun cast shadows (human render camera only; sensor renders switch them off).
         plant_contact: "compliant" (default): arm-plant contacts are detected and reported (for rewards and
             damage counts) but the plant's colliders yield almost freely (see `PLANT_CONTACT_MODELS`), as
-            florets, leaves and thin peduncles yield to a cutter; "rigid": plant colliders are solid.
+            florets, leaves and thin peduncles yield to a cutter; "rigid": plant colliders are solid;
+            "sensed": the plant yields freely: arm-plant pairs never enter the physics (every physics step
+            skips them) and `Scene.sense_contacts` reports them once per control step (the env's step
+            does), at the pose where the other models report theirs.
         detachable_tufts: give every head of plant 0 a separate filament-tuft body (its filament meshes and
             colliders) on a free joint, welded to the head and gravity-compensated until a cut releases it
             (`Scene.release_tuft`; the harvest task). Not with `wind_joints`.
@@ -190,6 +196,15 @@ class Scene:
     build_time_s: float = 0.0
     tuft_bodies: dict[tuple[int, int], int] = field(default_factory=dict)
     tuft_welds: dict[tuple[int, int], int] = field(default_factory=dict)
+    sensing_masks: SensingMasks | None = None
+
+    def sense_contacts(self, data: mujoco.MjData | None = None) -> None:
+        """`plant_contact="sensed"`: refill `data.contact` with every contact at the data's geom poses,
+        arm-plant pairs included (the physics never sees those: its masks skip them). Nothing to do for the
+        other contact models, whose physics steps already find them. After `mj_step` the geom poses are
+        those of the last substep's start, where the other models' contacts are found too."""
+        if self.sensing_masks is not None:
+            self.sensing_masks.collide(self.model, self.data if data is None else data)
 
     def release_tuft(self, plant: int, head: int, data: mujoco.MjData | None = None) -> None:
         """Cut tuft (plant, head) off its head: its weld is switched off and gravity acts on it (it falls).
@@ -265,8 +280,10 @@ class Scene:
         return BACKGROUND, -1, NO_INSTANCE
 
     def arm_contacts(self, data: mujoco.MjData | None = None) -> list[tuple[str, int, int]]:
-        """Active contacts between the arm and plant colliders: a list of (organ name, plant, head)."""
+        """Active contacts between the arm and plant colliders: a list of (organ name, plant, head) (with
+        `plant_contact="sensed"`, found now by `sense_contacts`)."""
         data = self.data if data is None else data
+        self.sense_contacts(data)
         out = []
         for c in data.contact[: data.ncon]:
             organ, plant, head = self.contact_organ(int(c.geom1), int(c.geom2))
@@ -624,6 +641,54 @@ def _exact_speedup_flags(model: mujoco.MjModel, keep_gravity: bool = False) -> i
     return flags
 
 
+def _with_body_masks(
+    model: mujoco.MjModel, g_type: np.ndarray, g_aff: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(geom contype, geom conaffinity, body contype, body conaffinity): a body's masks are the OR of its
+    geoms' (as MuJoCo compiles them; its broadphase filters body pairs by them)."""
+    b_type, b_aff = np.zeros_like(model.body_contype), np.zeros_like(model.body_conaffinity)
+    np.bitwise_or.at(b_type, model.geom_bodyid, g_type)
+    np.bitwise_or.at(b_aff, model.geom_bodyid, g_aff)
+    return g_type, g_aff, b_type, b_aff
+
+
+@dataclass(frozen=True)
+class SensingMasks:
+    """The collision masks of a `plant_contact="sensed"` scene: the physics' (every compiled pair but
+    arm-plant) and the sensing pass's (the compiled ones: every pair), each (geom contype, geom
+    conaffinity, body contype, body conaffinity) as int32 arrays."""
+
+    physics: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    sensing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+    @classmethod
+    def install(cls, model: mujoco.MjModel) -> SensingMasks:
+        """Derive both mask sets from a compiled model and leave the model with the physics' ones."""
+        c_type, c_aff = model.geom_contype.copy(), model.geom_conaffinity.copy()
+        plant, arm = (c_type & PLANT_BIT) != 0, (c_type & ARM_BIT) != 0
+        # Physics: every compiled pair but arm-plant; a plant collider nothing else meets (all but falling
+        # tufts) leaves the broadphase.
+        p_type, p_aff = c_type.copy(), c_aff.copy()
+        p_aff[plant] &= ~ARM_BIT
+        p_aff[arm] &= ~PLANT_BIT
+        p_type[plant & (p_aff == 0)] = 0
+        masks = cls(_with_body_masks(model, p_type, p_aff), _with_body_masks(model, c_type, c_aff))
+        masks._set(model, masks.physics)
+        return masks
+
+    @staticmethod
+    def _set(model: mujoco.MjModel, m: tuple[np.ndarray, ...]) -> None:
+        model.geom_contype[:], model.geom_conaffinity[:], model.body_contype[:], model.body_conaffinity[:] = m
+
+    def collide(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """`mj_collision` under the sensing masks (the physics' ones restored after, also on error)."""
+        self._set(model, self.sensing)
+        try:
+            mujoco.mj_collision(model, data)
+        finally:
+            self._set(model, self.physics)
+
+
 def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) -> Scene:
     """Build and compile a harvesting scene.
 
@@ -717,6 +782,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
 
     model = spec.compile()
     model.opt.disableflags |= _exact_speedup_flags(model, keep_gravity=config.detachable_tufts)
+    sensing = SensingMasks.install(model) if config.plant_contact == "sensed" else None
     data = mujoco.MjData(model)
 
     ngeom = model.ngeom
@@ -763,6 +829,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         home_key=model.key(robot.scoped(robot.home_key)).id,
         tuft_bodies=tuft_bodies,
         tuft_welds=tuft_welds,
+        sensing_masks=sensing,
     )
     scene.reset()
     scene.build_time_s = time.perf_counter() - t0
