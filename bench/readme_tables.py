@@ -533,7 +533,7 @@ def benches() -> str | None:
             sen = s.get("plant_contact_sensed")
             if sen:
                 lines.append(
-                    "| `plant_contact=\"sensed\"` (opt-in: the plant yields freely, its contacts found once "
+                    '| `plant_contact="sensed"` (opt-in: the plant yields freely, its contacts found once '
                     "per step), the scripted picker's own motion replayed | "
                     f"{sen['scripted_replay_steps_per_s']:,.0f} steps/s = "
                     f"{sen['scripted_replay_ratio_vs_pusher']:.2f}× Pusher-v5, "
