@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from perception.frames import look_at
+from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, NO_INSTANCE, STAGE_CODES, parse_classes
 
 NORM_SCALE_M = 0.5
@@ -576,6 +576,7 @@ class CloudDataset:
         sampling: ``"fps"`` (as ``perception.preprocess`` by default) or ``"random"`` (as the paper).
         clean: apply the outlier removal first.
         classes: the class map of the files' labels (names of ids 0..K-1; default this project's four).
+        up: the files' up axis (`perception.frames.UP_AXES`); each cloud is turned z-up as it is read.
     """
 
     def __init__(
@@ -587,9 +588,11 @@ class CloudDataset:
         sampling: Sampling = "fps",
         clean: bool = True,
         classes: tuple[str, ...] = CLASS_NAMES,
+        up: str = "z",
     ) -> None:
         if num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {num_points}")
+        self._rot = None if up == "z" else up_rotation(up)  # raises for an unknown axis
         if sampling not in ("fps", "random"):
             raise ValueError(f"sampling must be 'fps' or 'random', got {sampling!r}")
         self.root = Path(root)
@@ -612,8 +615,10 @@ class CloudDataset:
         return len(self.files)
 
     def cloud(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Cloud ``i`` after outlier removal: ``(points (K, 6) float32 metres, labels (K,) int64)``."""
+        """Cloud ``i`` after outlier removal, z-up: ``(points (K, 6) float32 metres, labels (K,) int64)``."""
         points, labels = load_labelled_cloud(self.files[i], self.classes)
+        if self._rot is not None:
+            points = rotate_points(points, self._rot)
         if not self.clean:
             return points, labels
         if i not in self._kept:

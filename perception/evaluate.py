@@ -30,7 +30,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
-from perception.pipeline import add_segmenter_arguments, check_votes
+from perception.pipeline import add_dataset_up_argument, add_segmenter_arguments, check_votes
 from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
@@ -215,6 +215,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="score every point of each cloud, labelled as `safflower segment` labels it (nearest sampled "
         "point); default: the network's sampled points",
     )
+    add_dataset_up_argument(parser)
     add_segmenter_arguments(parser)
     parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
 
@@ -237,8 +238,9 @@ def run(args: argparse.Namespace) -> int:
         n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
         classes = tuple(meta.get("classes", CLASS_NAMES))
         dataset = CloudDataset(
-            args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes
-        )
+            args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes,
+            up=args.up,
+        )  # fmt: skip
         keep = args.save_predictions is not None
         spacing = None if args.no_density_matching else matching_spacing(model, meta, n)
         label = None if args.no_progress else f"eval-seg {meta['name']}"
@@ -262,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
             "params": meta["params"],
             "weights": str(path),
             "split": args.split,
+            "up": args.up,
             "num_points": n,
             "scored": "every point" if args.per_point else "network points",
             "votes": args.votes,

@@ -39,10 +39,15 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from perception.frames import estimate_camera_centre
+from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
-from perception.pipeline import add_segmenter_arguments, perceive, segmenter_from_args
+from perception.pipeline import (
+    add_dataset_up_argument,
+    add_segmenter_arguments,
+    perceive,
+    segmenter_from_args,
+)
 from perception.validate import check_labels, check_points, read_npz
 
 __all__ = [
@@ -127,7 +132,8 @@ def list_split(data: Path | str, split: str) -> list[Path]:
     return files
 
 
-def _load(path: Path) -> dict[str, np.ndarray]:
+def _load(path: Path, rot: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """A labelled cloud file, checked; with `rot` (3, 3) its frame quantities turned by it (`turn_cloud`)."""
     data = read_npz(path)
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
@@ -135,6 +141,20 @@ def _load(path: Path) -> dict[str, np.ndarray]:
     data["points"] = check_points(data["points"], f"{path}: points")
     if "labels" in data:
         data["labels"] = check_labels(data["labels"], len(data["points"]), f"{path}: labels")
+    return data if rot is None else turn_cloud(data, rot)
+
+
+def turn_cloud(data: dict[str, np.ndarray], rot: np.ndarray) -> dict[str, np.ndarray]:
+    """A labelled cloud's frame quantities turned by `rot` (3, 3): `points` xyz, `picking_points`, head
+    `axes` and `camera_poses` (C, 4, 4) (in place; returns `data`). Labels and ids do not change."""
+    data["points"] = rotate_points(data["points"], rot)
+    for key in ("picking_points", "axes"):
+        if key in data:
+            data[key] = np.asarray(data[key], dtype=np.float64).reshape(-1, 3) @ rot.T
+    if "camera_poses" in data:
+        poses = np.asarray(data["camera_poses"], dtype=np.float64).reshape(-1, 4, 4).copy()
+        poses[:, :3, :] = rot @ poses[:, :3, :]  # [R | t] -> [rot R | rot t]
+        data["camera_poses"] = poses
     return data
 
 
@@ -218,6 +238,7 @@ def evaluate_clouds(
     segmenter: object | None = None,
     seed: int = 0,
     progress: bool = False,
+    up: str = "z",
 ) -> list[CloudRecord]:
     """Perceive (`perception.pipeline.perceive`: outlier filter, labels, rule), then match every cloud.
 
@@ -236,6 +257,8 @@ def evaluate_clouds(
             `label_fn`.
         seed: cloud i's preprocessing and network sampling draw from `np.random.default_rng([seed, i])`.
         progress: a progress bar (tqdm) over the clouds.
+        up: the files' up axis (`perception.frames.UP_AXES`): each cloud, with its picking points, head axes
+            and camera poses, is turned z-up as it is read.
 
     Returns:
         One `CloudRecord` per file, in order.
@@ -243,12 +266,13 @@ def evaluate_clouds(
     if segmenter is None and label_fn is not None:
         segmenter = _LabelFnSegmenter(label_fn)
     records = []
+    rot = None if up == "z" else up_rotation(up)
     if progress:
         from tqdm import tqdm
 
         files = tqdm(files, desc="eval-picking", unit="cloud", mininterval=1.0, delay=1.0)
     for i, path in enumerate(files):
-        data = _load(path)
+        data = _load(path, rot)
         points = np.asarray(data["points"], dtype=np.float32)
         if segmenter is None and "labels" not in data:
             raise ValueError(f"{path}: no 'labels' array for --gt-labels")
@@ -553,6 +577,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="ignore the files' camera poses and estimate each single-view cloud's camera centre from its "
         "pixel lattice (perception.frames.estimate_camera_centre), as `safflower segment` does without one",
     )
+    add_dataset_up_argument(parser)
     add_segmenter_arguments(parser)
 
 
@@ -592,11 +617,13 @@ def run(args: argparse.Namespace) -> int:
         segmenter=segmenter,
         seed=args.seed,
         progress=not args.no_progress,
+        up=args.up,
     )
     summary = summarise(records, args.tolerance_mm)
     summary = {
         "data": str(args.data),
         "split": args.split,
+        "up": args.up,
         "labels": "ground truth" if args.gt_labels else f"segmenter {args.weights}",
         "votes": None if args.gt_labels else args.votes,
         "density_matching": None if args.gt_labels else not args.no_density_matching,

@@ -508,6 +508,16 @@ def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_dataset_up_argument(parser: argparse.ArgumentParser) -> None:
+    """`--up` for the commands that score a labelled dataset (`eval-seg`, `eval-picking`): one fixed axis,
+    every cloud (and its picking points, head axes and camera poses) turned z-up as it is read."""
+    parser.add_argument(
+        "--up", choices=tuple(UP_AXES), default="z",
+        help="the dataset's up axis (default z, as `safflower dataset` writes); each cloud is turned z-up "
+        "before it is scored (labels unchanged; saved predictions and figures in that frame)",
+    )  # fmt: skip
+
+
 def add_user_cloud_arguments(parser: argparse.ArgumentParser) -> None:
     """`--up` and `--remove-ground`, for the commands that read a user's cloud (`segment`, `view`)."""
     parser.add_argument(

@@ -153,3 +153,28 @@ def test_training_with_a_class_map_of_its_own(user_folder, tmp_path, capsys):
     np.testing.assert_array_equal(organ, np.array([-1, 2, 3])[own])
     assert sum(picks["points_per_model_class"].values()) == len(own)
     shutil.rmtree(data)
+
+
+def test_eval_seg_up_scores_a_y_up_copy_as_the_original(user_folder, tmp_path):
+    """A labelled set written y-up: `eval-seg --up y` turns it back and scores exactly what the z-up
+    original scores; read as z-up it scores otherwise (the network knows which way is up)."""
+    import json
+
+    from perception.frames import rotate_points, up_rotation
+
+    inv = up_rotation("y").T
+    for f in sorted((user_folder / "test").iterdir()):
+        points, labels = load_labelled_cloud(f)
+        for name, pts in (("z", points), ("y", rotate_points(points, inv))):
+            (tmp_path / name / "test").mkdir(parents=True, exist_ok=True)
+            np.savez(tmp_path / name / "test" / f"{f.stem}.npz", points=pts, labels=labels)
+    scores = {}
+    for name, extra in (("z", []), ("y", ["--up", "y"]), ("y_as_z", [])):
+        out = tmp_path / f"{name}.json"
+        data = tmp_path / name[0]
+        assert main(["eval-seg", "--weights", "pointsafnet", "--data", str(data), "--split", "test",
+                     "--votes", "1", "--json", str(out), *extra]) == 0  # fmt: skip
+        scores[name] = json.loads(out.read_text())
+    assert scores["y"]["up"] == "y" and scores["z"]["up"] == "z"
+    assert scores["y"]["confusion"] == scores["z"]["confusion"]
+    assert scores["y_as_z"]["confusion"] != scores["z"]["confusion"]

@@ -302,3 +302,40 @@ def test_primitives_source_carries_its_heads_truth(tmp_path: Path):
     r = json.loads(out.read_text())
     assert r["n_gt"] >= 12 and r["n_clouds_with_view_point"] == 8
     assert r["success_rate_at"]["10mm"] >= 0.7 and r["false_pick_rate"] <= 0.1
+
+
+def _turned_copy(src: Path, dst: Path, up: str, camera=(0.45, -0.35, 0.75)) -> tuple[Path, Path]:
+    """`src`'s test split twice: z-up with a camera at `camera` looking at the plant, and the same clouds
+    written with `up` as their up axis (every frame quantity turned by the inverse of `up_rotation(up)`)."""
+    from perception.frames import look_at, up_rotation
+    from perception.picking_eval import turn_cloud
+
+    inv = up_rotation(up).T
+    for f in sorted((src / "test").glob("*.npz")):
+        with np.load(f) as z:
+            data = {k: z[k] for k in z.files}
+        data["camera_poses"] = look_at(np.array(camera), np.array([0.0, 0.0, 0.5]))[None]
+        for root, rot in ((dst / "z", np.eye(3)), (dst / up, inv)):
+            (root / "test").mkdir(parents=True, exist_ok=True)
+            np.savez(root / "test" / f.name, **turn_cloud(dict(data), rot))
+    return dst / "z", dst / up
+
+
+@pytest.mark.parametrize("up", ["y", "-x"])
+def test_up_turns_a_dataset_of_another_frame_back(dataset: Path, tmp_path: Path, up: str):
+    """`eval-picking --up AXIS` on a dataset written with AXIS up scores exactly what the z-up original
+    scores (points, picking points, head axes and the camera centre all turned)."""
+    z_root, turned = _turned_copy(dataset, tmp_path, up)
+    with np.load(sorted((turned / "test").glob("*.npz"))[0]) as z:
+        assert np.abs(z["points"][:, 2]).max() < 0.2  # that copy's plant really stands along another axis
+    outs = {}
+    for name, root, extra in (("z", z_root, []), ("turned", turned, [f"--up={up}"])):  # --up=-x: argparse
+        outs[name] = tmp_path / f"{name}.json"
+        args = ["--data", root, "--gt-labels", "--json", outs[name], "--variant", "corrected", *extra]
+        assert run_cli(*args) == 0
+    a, b = (json.loads(p.read_text()) for p in outs.values())
+    assert b["up"] == up and a["up"] == "z" and a["n_clouds_with_view_point"] == 3
+    for key in ("success_rate", "success_rate_at", "n_pred", "false_picks", "mean_abs_error_mm"):
+        assert a[key] == b[key], key
+    with pytest.raises(SystemExit):
+        run_cli("--data", turned, "--gt-labels", "--json", tmp_path / "bad.json", "--up", "w")
