@@ -20,6 +20,7 @@ import glob
 import json
 import os
 import sys
+import time
 from multiprocessing import Pool
 from pathlib import Path
 
@@ -30,10 +31,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from perception.frames import estimate_camera_centre  # noqa: E402
 
 
-def _one(path: str) -> tuple[float, float]:
+SEARCH: dict[str, int] = {}  # estimate_camera_centre's search settings (--directions, --starts, --max-evals)
+
+
+def _one(path: str) -> tuple[float, float, float]:
     d = np.load(path)
-    centre, score = estimate_camera_centre(d["points"][:, :3], max_score=1.0)
-    return score, float(np.linalg.norm(centre - d["camera_poses"][0, :3, 3]))
+    t0 = time.process_time()
+    centre, score = estimate_camera_centre(d["points"][:, :3], max_score=1.0, **SEARCH)
+    cpu = time.process_time() - t0
+    return score, float(np.linalg.norm(centre - d["camera_poses"][0, :3, 3])), cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,13 +48,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clouds", type=int, default=40, help="first N clouds of each")
     parser.add_argument("--max-score", type=float, default=0.03, help="the estimator's acceptance threshold")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--directions", type=int, default=None, help="candidates per sphere (default: the estimator's)"
+    )
+    parser.add_argument(
+        "--starts", type=int, default=None, help="Nelder-Mead starts (default: the estimator's)"
+    )
+    parser.add_argument(
+        "--max-evals", type=int, default=None, help="scores per start (default: the estimator's)"
+    )
     args = parser.parse_args(argv)
-    out = {"max_score": args.max_score, "sets": {}}
+    for key in ("directions", "starts", "max_evals"):
+        if getattr(args, key) is not None:
+            SEARCH[key] = getattr(args, key)
+    out = {"max_score": args.max_score, "search": dict(SEARCH) or "defaults", "sets": {}}
     for folder in args.data:
         files = sorted(glob.glob(os.path.join(folder, "test", "*.npz")))[: args.clouds]
         with Pool(args.workers) as pool:
             res = pool.map(_one, files)
         scores, errors = np.array([r[0] for r in res]), np.array([r[1] for r in res])
+        cpu = np.array([r[2] for r in res])
         ok = scores <= args.max_score
         out["sets"][os.path.basename(os.path.normpath(folder))] = {
             "clouds": len(files),
@@ -56,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             "score_range": [round(float(scores.min()), 4), round(float(scores.max()), 4)],
             "median_error_m": round(float(np.median(errors[ok])), 4) if ok.any() else None,
             "max_error_m": round(float(errors[ok].max()), 4) if ok.any() else None,
+            "cpu_s_per_cloud_median": round(float(np.median(cpu)), 3),
         }
     print(json.dumps(out, indent=2))
     return 0

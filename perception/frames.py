@@ -99,19 +99,23 @@ def estimate_camera_centre(
     starts: int = 6,
     max_score: float = 0.03,
     seed: int = 0,
+    max_evals: int = 150,
 ) -> tuple[np.ndarray | None, float]:
     """The camera centre of a single-view depth cloud from its pixel lattice (`lattice_score`), or None.
 
     The origin is tried first (a cloud in its camera's own frame, as depth-camera SDKs export them, is
     done at once); otherwise candidates on spheres of `distances_m` around the cloud (`directions` each)
     are scored on a random subset of `max_points` points, and the `starts` best refined by Nelder-Mead
-    (scipy). A cloud that is no
+    (scipy, at most `max_evals` scores each). A cloud that is no
     single depth view (fused, photogrammetry, resampled) has no lattice: then no centre scores at most
     `max_score` and None is returned. `max_score` was set on development clouds
     (`bench/camera_estimate.py`, seeds 42000-43200, never a test set): 40 single views of training-like
     plants scored 0-0.024 at their estimates (median 1.8 cm from the true centre, the worst 29 cm), 30
     fused three-camera, dense 12-view and primitives clouds 0.08-0.15. The picking rule needs little more:
-    it uses the direction from a head to the camera.
+    it uses the direction from a head to the camera. The search takes seconds (6.4 s of CPU per dev cloud
+    with two running at once); coarser ones lost estimates there (`bench/camera_estimate.py --directions 75
+    --starts 3 --max-evals 100`: 34 of 40 found, 2.0 s; 100 / 4 / 120: 37 of 40, 2.8 s), so it keeps its
+    size.
 
     Returns:
         (centre (3,) or None, its score).
@@ -130,7 +134,7 @@ def estimate_camera_centre(
     best: tuple[float, np.ndarray] = (float("inf"), mid)
     for i in np.argsort(scores, kind="stable")[:starts]:
         simplex = cands[i] + np.vstack([np.zeros(3), 0.08 * np.eye(3)])
-        options = {"xatol": 1e-3, "fatol": 1e-4, "maxfev": 150, "initial_simplex": simplex}
+        options = {"xatol": 1e-3, "fatol": 1e-4, "maxfev": max_evals, "initial_simplex": simplex}
         res = minimize(lambda c: lattice_score(pts, c), cands[i], method="Nelder-Mead", options=options)
         if res.fun < best[0]:
             best = (float(res.fun), np.asarray(res.x, dtype=np.float64))
