@@ -30,7 +30,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from perception.frames import estimate_camera_centre  # noqa: E402
 
-
 SEARCH: dict[str, int] = {}  # estimate_camera_centre's search settings (--directions, --starts, --max-evals)
 
 
