@@ -107,7 +107,8 @@ class EnvConfig:
             "compliant" (default: contacts in every physics step, the plant yields almost freely), "sensed"
             (the plant yields freely: the contacts are found once per control step, for the reward and
             `info["contacts"]`, and never enter the physics; faster while the arm works in the plant,
-            `bench/env_step.py`) or "rigid" (solid plant colliders).
+            `bench/env_step.py`; the "physical" reachability check then meets no plant forces either) or
+            "rigid" (solid plant colliders).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
         render_width: width of `render()` images, pixels, in [16, 4096] (each scene's offscreen buffer is
             sized to fit).
