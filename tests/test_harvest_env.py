@@ -133,6 +133,29 @@ def test_harvest_is_deterministic_on_a_used_env(oracle_env):
     assert 0.0 <= s["harvest_rate"] <= 1.0
 
 
+def test_sensed_plant_contact_harvests_the_same_heads(oracle_env):
+    """plant_contact="sensed" (the plant yields freely, contacts found once per step): the scripted
+    harvester cuts the same heads of the same plants as with the compliant default, and the falling tufts
+    still land (they keep their floor and pot contacts)."""
+    kw = dict(target_source="oracle", plant_bank_size=2, plant_contact="sensed")
+    sensed = gym.make("SafflowerHarvest-v0", **kw)
+    try:
+        for seed in (0, 1):
+            a = harvest_episode(oracle_env, ScriptedHarvester.from_env(oracle_env), seed=seed)
+            b = harvest_episode(sensed, ScriptedHarvester.from_env(sensed), seed=seed)
+            assert b["heads_harvested"] == a["heads_harvested"] >= 1
+            assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
+            assert b["damaged_heads"] <= a["damaged_heads"] + 1
+        entry = sensed.unwrapped._entry
+        m, d = entry.model, entry.data
+        for hid in sensed.unwrapped.task.harvested:  # cut tufts rest on the pot or the floor, not below it
+            geoms = m.geom_bodyid == entry.scene.tuft_bodies[(0, hid)]
+            low = float(d.geom_xpos[geoms, 2].min())
+            assert -0.005 < low < d.site_xpos[entry.scene.head_sites[(0, hid)]][2] - 0.05
+    finally:
+        sensed.close()
+
+
 def test_goal_mode_compute_reward_matches_step():
     env = gym.make("SafflowerHarvest-v0", target_source="oracle", obs_mode="goal", plant_bank_size=1)
     try:
