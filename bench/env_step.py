@@ -133,24 +133,25 @@ def contacts_off_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]]
 def no_plant_collision_rate(
     env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float
 ) -> float:
-    """`replay_rate` with the arm's and the plant's collision bits set so that no arm-plant pair is ever
-    tested (restored after); the arm still meets the floor and the pot. The ceiling of any plant collision
-    model: a scene whose plant costs nothing in collision detection (not a valid task: the contact terms of
-    the reward read zero)."""
-    from safflower_env.scene.builder import ARM_BIT, PLANT_BIT
+    """`replay_rate` under the physics masks of `plant_contact="sensed"` (`SensingMasks`: no arm-plant pair
+    enters collision detection, the plant's colliders leave the broadphase) and no sensing pass (restored
+    after); the arm still meets the floor and the pot. The ceiling of any plant collision model: a scene
+    whose plant costs nothing in collision detection (not a valid task: the contact terms of the reward
+    read zero)."""
+    from safflower_env.scene.builder import SensingMasks
 
     models = _bank_models(env)
-    saved = [(m.geom_contype.copy(), m.geom_conaffinity.copy()) for m in models]
+    saved = [
+        tuple(a.copy() for a in (m.geom_contype, m.geom_conaffinity, m.body_contype, m.body_conaffinity))
+        for m in models
+    ]
     try:
         for m in models:
-            plant = (m.geom_contype & PLANT_BIT) != 0
-            arm = (m.geom_contype & ARM_BIT) != 0
-            m.geom_conaffinity[plant] &= ~ARM_BIT
-            m.geom_conaffinity[arm] &= ~PLANT_BIT
+            SensingMasks.install(m)
         return replay_rate(env, episodes, duration)
     finally:
-        for m, (ct, ca) in zip(models, saved):
-            m.geom_contype[:], m.geom_conaffinity[:] = ct, ca
+        for m, masks in zip(models, saved):
+            SensingMasks.apply(m, masks)
 
 
 def analytic_colliders_rate(

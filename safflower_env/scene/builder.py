@@ -673,20 +673,21 @@ class SensingMasks:
         p_aff[arm] &= ~PLANT_BIT
         p_type[plant & (p_aff == 0)] = 0
         masks = cls(_with_body_masks(model, p_type, p_aff), _with_body_masks(model, c_type, c_aff))
-        masks._set(model, masks.physics)
+        masks.apply(model, masks.physics)
         return masks
 
     @staticmethod
-    def _set(model: mujoco.MjModel, m: tuple[np.ndarray, ...]) -> None:
+    def apply(model: mujoco.MjModel, m: tuple[np.ndarray, ...]) -> None:
+        """Write a mask set (geom contype, geom conaffinity, body contype, body conaffinity) into `model`."""
         model.geom_contype[:], model.geom_conaffinity[:], model.body_contype[:], model.body_conaffinity[:] = m
 
     def collide(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """`mj_collision` under the sensing masks (the physics' ones restored after, also on error)."""
-        self._set(model, self.sensing)
+        self.apply(model, self.sensing)
         try:
             mujoco.mj_collision(model, data)
         finally:
-            self._set(model, self.physics)
+            self.apply(model, self.physics)
 
 
 def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) -> Scene:
