@@ -59,6 +59,7 @@ __all__ = [
     "match_points",
     "run",
     "summarise",
+    "turn_cloud",
     "visible_heads",
 ]
 
