@@ -104,9 +104,7 @@ class BankEntry:
             its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
             swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
-            views: the live MuJoCo views of the step loop (`live_views`); sensing: the scene's
-            `SensingMasks` (`plant_contact="sensed"`: the step finds the arm-plant contacts with them) or
-            None.
+            views: the live MuJoCo views of the step loop (`live_views`).
     """
 
     index: int
@@ -136,7 +134,6 @@ class BankEntry:
     static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
-    sensing: Any = None
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
@@ -332,7 +329,6 @@ def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) 
         n_kinematic=n_kin,
         wind_bodies=wind_bodies,
         true_heads=true_heads,
-        sensing=scene.sensing_masks,
     )
 
 

@@ -509,8 +509,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
         if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
-        if entry.sensing is not None:  # plant_contact="sensed": the arm-plant contacts, once per step
-            entry.sensing.collide(entry.model, entry.data)
+        if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
+            entry.scene.sense_contacts(entry.data)
         # Sensors: the target follows its swaying head; the point-cloud observation every k steps.
         if self._wind_on:
             task = self.task

@@ -134,8 +134,8 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         self._steps += 1
         bad = self._bad_warn_v
         unstable = bool(bad[0] or bad[1] or bad[2]) and self._recover(entry)
-        if entry.sensing is not None:  # plant_contact="sensed": the arm-plant contacts, once per step
-            entry.sensing.collide(entry.model, entry.data)
+        if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
+            entry.scene.sense_contacts(entry.data)
         d = entry.data
         tcp = d.site_xpos[entry.tcp_site].copy()
         tcp_mat = d.site_xmat[entry.tcp_site].reshape(3, 3).copy()
