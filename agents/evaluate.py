@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from safflower_env.registration import TASK_ENV_IDS
+
 __all__ = [
     "CONTACT_ORGANS",
     "EpisodeResult",
@@ -32,6 +34,9 @@ __all__ = [
     "run",
 ]
 
+TEST_BANK_SEED = 1000
+"""`safflower eval-agent`'s default bank seed: plants that no training run of this project sees (runs train
+on bank seed 0, select their best model on bank seed 1)."""
 CONTACT_ORGANS: tuple[str, ...] = ("filament", "stem", "leaf", "target_filament")
 """Organs whose contacts with the arm the env reports in `info["contacts"]`."""
 
@@ -61,6 +66,9 @@ class EpisodeResult:
         false_pick: `info["false_pick"]` at reset: the perception target lies within 3 cm of no harvestable
             head (scored by the ground truth; False for oracle targets).
         perception_fallback: `info["perception_fallback"]` at reset (perception found no target).
+        bank_index: `info["bank_index"]` at reset (the bank scene of the episode).
+        heads_harvested, harvestable_heads, cuts, false_cuts, damaged_heads: the harvest env's counts at the
+            last step (None for SafflowerPick-v0).
     """
 
     seed: int | None
@@ -79,6 +87,12 @@ class EpisodeResult:
     target_source: str = ""
     false_pick: bool = False
     perception_fallback: bool = False
+    bank_index: int | None = None
+    heads_harvested: int | None = None
+    harvestable_heads: int | None = None
+    cuts: int | None = None
+    false_cuts: int | None = None
+    damaged_heads: int | None = None
 
 
 def _contact_flags(info: dict[str, Any]) -> dict[str, bool]:
@@ -121,6 +135,7 @@ def run_episode(
     res.false_pick = bool(info.get("false_pick", False))
     res.perception_fallback = bool(info.get("perception_fallback", False))
     res.perception_error_mm = _mm(info.get("perception_error", math.nan))
+    res.bank_index = None if info.get("bank_index") is None else int(info["bank_index"])
     if on_step is not None:
         on_step(obs, info)
     filament_seen = any_seen = False
@@ -150,11 +165,40 @@ def run_episode(
             res.terminated = bool(terminated)
             break
     res.success_at_end = bool(last_info.get("is_success", False))
+    if "harvestable_heads" in last_info:
+        for key in _HARVEST_COUNTS:
+            setattr(res, key, int(last_info[key]))
     if res.cut_step is None:
         res.harvest_success = bool(last_info.get("harvest_success", False))
         res.true_error_mm = _mm(last_info.get("true_distance", math.nan))
         res.filament_before_neck, res.any_filament_before_neck = filament_seen, any_seen
     return res
+
+
+_HARVEST_COUNTS = ("heads_harvested", "harvestable_heads", "cuts", "false_cuts", "damaged_heads")
+
+
+def harvest_metrics(results: list[EpisodeResult]) -> dict[str, Any]:
+    """Harvest figures of SafflowerHarvest-v0 episodes: `harvest_rate` (heads cut off / harvestable heads,
+    over all episodes), `false_cut_episode_rate` (episodes with a cut through a stem, a leaf or a decayed
+    head), `plant_success_rate` (every harvestable head cut), `damaged_rate` (damaged heads / harvestable),
+    `cuts_per_episode`, the totals and `plants` (distinct bank scenes). Empty for reach episodes."""
+    rows = [r for r in results if r.harvestable_heads is not None]
+    if not rows:
+        return {}
+    n = len(rows)
+    harvestable = sum(r.harvestable_heads or 0 for r in rows)
+    cut = sum(r.heads_harvested or 0 for r in rows)
+    return {
+        "harvest_rate": cut / harvestable if harvestable else 0.0,
+        "heads_harvested": cut,
+        "harvestable_heads": harvestable,
+        "false_cut_episode_rate": sum((r.false_cuts or 0) > 0 for r in rows) / n,
+        "plant_success_rate": sum(r.heads_harvested == r.harvestable_heads for r in rows) / n,
+        "damaged_rate": sum(r.damaged_heads or 0 for r in rows) / harvestable if harvestable else 0.0,
+        "cuts_per_episode": sum(r.cuts or 0 for r in rows) / n,
+        "plants": len({r.bank_index for r in rows}),
+    }
 
 
 def _nanmean(values: Iterable[float]) -> float | None:
@@ -190,6 +234,7 @@ def summarize(results: list[EpisodeResult], wall_s: float | None = None) -> dict
         "target_sources": sorted({r.target_source for r in results}),
         "false_pick_rate": sum(r.false_pick for r in results) / n,
         "perception_fallback_rate": sum(r.perception_fallback for r in results) / n,
+        **harvest_metrics(results),
         "per_episode": [asdict(r) for r in results],
     }
     if wall_s is not None:
@@ -240,6 +285,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--env-kwargs", default=None, help="JSON dict of extra env kwargs, e.g. '{\"wind\": true}'"
     )
+    parser.add_argument(
+        "--bank-seed", type=int, default=None,
+        help=f"bank seed of the plants (default {TEST_BANK_SEED}: plants never trained on; a run trains on "
+        "bank seed 0 and selects its best model on bank seed 1)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--plants", type=int, default=None,
+        help="bank scenes to evaluate on; episode i on scene i mod PLANTS (default --episodes)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -252,11 +306,19 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     model, run_config = load_model(args.model)
     env_kwargs = dict(run_config.get("env_kwargs", {}))
+    plants = args.episodes if args.plants is None else args.plants
+    if plants < 1:
+        raise ValueError(f"--plants must be >= 1, got {plants}")
+    env_kwargs.update(bank_seed=TEST_BANK_SEED, plant_bank_size=plants)
     if args.env_kwargs:
         env_kwargs.update(json.loads(args.env_kwargs))
+    if args.bank_seed is not None:
+        env_kwargs["bank_seed"] = args.bank_seed
     if args.target_source is not None:
         env_kwargs["target_source"] = args.target_source
-    env = make_single_env(env_kwargs)
+    env_id = str(run_config.get("env_id", TASK_ENV_IDS["reach"]))
+    env = make_single_env(env_kwargs, env_id)
+    bank_size = int(env.unwrapped.config.plant_bank_size)
 
     def policy(obs: Any) -> np.ndarray:
         action, _ = model.predict(obs, deterministic=not args.stochastic)
@@ -266,14 +328,18 @@ def run(args: argparse.Namespace) -> int:
     results = []
     try:
         for i in tqdm(range(args.episodes), desc="eval-agent", unit="ep", disable=args.no_progress):
-            results.append(run_episode(env, policy, seed=args.seed + i))
+            options = {"bank_index": i % bank_size}
+            results.append(run_episode(env, policy, seed=args.seed + i, options=options))
     finally:
         env.close()
     summary = summarize(results, wall_s=time.perf_counter() - t0)
     summary["model"] = str(args.model)
     summary["env_kwargs"] = env_kwargs
-    brief = {k: summary[k] for k in ("episodes", "success_once", "success_at_end", "harvest_success")}
-    brief.update({k: summary[k] for k in ("return", "episode_len", "contact_episode_rate")})
+    summary["env_id"] = env_id
+    keys = ("episodes", "success_once", "success_at_end", "harvest_success", "return", "episode_len")
+    keys += ("harvest_rate", "false_cut_episode_rate", "plants") if "harvest_rate" in summary else ()
+    brief = {k: summary[k] for k in keys}
+    brief.update(bank_seed=env_kwargs["bank_seed"], contact_episode_rate=summary["contact_episode_rate"])
     print(json.dumps(brief, indent=2, default=_json_default))
     if args.json:
         path = write_json(summary, args.json)

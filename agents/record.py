@@ -29,10 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from safflower_env.registration import TASK_ENV_IDS
+
 __all__ = ["DATASET_IDS", "load", "record", "replay_episode"]
 
 DATASET_IDS = {"reach": "safflower/pick-scripted-v0", "harvest": "safflower/harvest-scripted-v0"}
-ENV_IDS = {"reach": "SafflowerPick-v0", "harvest": "SafflowerHarvest-v0"}
 
 
 @contextlib.contextmanager
@@ -73,7 +74,7 @@ def record(
         raise ValueError(f"unknown task {task!r}; valid: {sorted(DATASET_IDS)}")
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    dataset_id = DATASET_IDS[task]
+    dataset_id, env_id = DATASET_IDS[task], TASK_ENV_IDS[task]
     folder = Path(out) / dataset_id
     if folder.exists():
         if not force:
@@ -81,7 +82,7 @@ def record(
         shutil.rmtree(folder)
     from minari.data_collector import EpisodeBuffer
 
-    env = gym.make(ENV_IDS[task], target_source=target_source)
+    env = gym.make(env_id, target_source=target_source)
     policy = (ScriptedHarvester if task == "harvest" else ScriptedPicker).from_env(env)
     buffers, seeds = [], []
     indices: Any = range(episodes)
@@ -113,11 +114,11 @@ def record(
             eval_env=env.spec,
             algorithm_name=f"agents.scripted.{name}",
             author="SafflowerPick",
-            description=f"{episodes} episodes of {ENV_IDS[task]} ({target_source} targets) driven by {name}; "
+            description=f"{episodes} episodes of {env_id} ({target_source} targets) driven by {name}; "
             f"episode i was reset with seed {seed} + i",
         )
     env.close()
-    meta = {"dataset_id": dataset_id, "env": ENV_IDS[task], "target_source": target_source, "seeds": seeds}
+    meta = {"dataset_id": dataset_id, "env": env_id, "target_source": target_source, "seeds": seeds}
     from_cli = sys.argv[1:2] == ["record"]
     meta["command"] = shlex.join(["safflower", "record", *sys.argv[2:]]) if from_cli else None
     (folder / "record.json").write_text(json.dumps(meta, indent=1) + "\n")

@@ -38,7 +38,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from perception.validate import check_choice, check_flag, check_number
 from safflower_env.env_config import OBS_MODES
-from safflower_env.registration import ENV_ID, MAX_EPISODE_STEPS
+from safflower_env.registration import MAX_STEPS, TASK_ENV_IDS
 from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
 
 __all__ = [
@@ -58,6 +58,12 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
+TRAIN_BANK_SIZE = 64
+"""Plants in the training envs' scene bank unless `env_kwargs` sets `plant_bank_size` (the env's own default
+is 8: a policy trained on 8 plants has learned 8 plants)."""
+VALIDATION_BANK_SEED = 1
+"""Bank seed of the evaluation env that picks `best_model.zip` during training (never the training bank, nor
+a bank seed that results are reported on: the README's held-out figures use bank seeds >= 1000)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,7 @@ class TrainConfig:
     """Configuration of one training run.
 
     Attributes:
+        task: "reach" (SafflowerPick-v0) or "harvest" (SafflowerHarvest-v0).
         algo: "sac", "ppo" or "td3".
         her: use HER (SAC/TD3 on `obs_mode="goal"` only); None picks it for SAC/TD3 with goal observations.
         steps: total env steps (over all envs).
@@ -73,7 +80,8 @@ class TrainConfig:
         obs_mode: env observation mode.
         target_source: "oracle" or "perception".
         reward_type: "dense" or "sparse"; None picks sparse with HER, dense otherwise.
-        env_kwargs: extra SafflowerPick-v0 kwargs (JSON-serialisable).
+        env_kwargs: extra env kwargs (JSON-serialisable); `plant_bank_size` defaults to `TRAIN_BANK_SIZE`
+            and `bank_seed` to 0 for the training envs; the evaluation env uses `VALIDATION_BANK_SEED`.
         eval_freq: env steps between evaluations (0 disables the EvalCallback).
         eval_episodes: episodes per evaluation.
         checkpoint_freq: env steps between checkpoints (0 disables them).
@@ -93,8 +101,20 @@ class TrainConfig:
             tolerance. Success (`is_success`), termination, the logged returns and the evaluations always use
             the env's own tolerance. In (env tolerance, 0.5].
         her_anneal_fraction: fraction of `steps` over which the HER radius shrinks, in (0, 1].
+        tau: Polyak coefficient of the target critics (SAC/TD3), in (0, 1].
+        ent_coef: SAC's entropy coefficient: "auto", "auto_<initial value>" or a number as a string.
+        demo_episodes: SAC only, `obs_mode="state"`, one env, no HER: episodes of the task's scripted
+            policy (`agents.scripted.ScriptedHarvester` / `ScriptedPicker`, oracle targets, reset seeds
+            `DEMO_SEED + i` on the training bank) that start the run (`bootstrap_from_demonstrations`:
+            replay buffer, behaviour cloning, critic warm-up; then `agents.demos.DemoSAC`); their env steps
+            count towards `steps`. 0: no demonstrations.
+        bc_iterations: behaviour-cloning batches before RL (with demonstrations).
+        critic_warmup: critic updates on the demonstrations before RL (with demonstrations).
+        bc_weight: weight of `DemoSAC`'s Q-filtered cloning step after each SAC update (0: plain SAC after
+            the cloned start).
     """
 
+    task: str = "reach"
     algo: str = "sac"
     her: bool | None = None
     steps: int = 50_000
@@ -116,12 +136,19 @@ class TrainConfig:
     torch_threads: int = 1
     her_tolerance_start_m: float | None = 0.05
     her_anneal_fraction: float = 0.5
+    tau: float = 0.05
+    ent_coef: str = "auto"
+    demo_episodes: int = 0
+    bc_iterations: int = 8_000
+    critic_warmup: int = 2_000
+    bc_weight: float = 1.0
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> ValueError:
             return ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is invalid; {allowed}")
 
         o = "TrainConfig"
+        check_choice(o, "task", self.task, tuple(TASK_ENV_IDS))
         check_choice(o, "algo", self.algo, ALGOS)
         check_choice(o, "obs_mode", self.obs_mode, OBS_MODES)
         check_choice(o, "target_source", self.target_source, ("oracle", "perception"))
@@ -142,12 +169,22 @@ class TrainConfig:
         if not self.net_arch or any(int(w) < 1 for w in self.net_arch):
             raise bad("net_arch", "it must be a non-empty tuple of positive widths")
         check_number(o, "torch_threads", self.torch_threads, 1, 1024, integer=True)
-        if self.use_her and self.learning_starts <= MAX_EPISODE_STEPS * self.n_envs:
+        max_steps = MAX_STEPS[self.task]
+        if self.use_her and self.learning_starts <= max_steps * self.n_envs:
             # HER samples goals from finished episodes: every env must have ended one before the first update
             raise bad(
                 "learning_starts",
-                f"it must be > max_episode_steps * n_envs = {MAX_EPISODE_STEPS * self.n_envs} with HER",
+                f"it must be > max_episode_steps * n_envs = {max_steps * self.n_envs} with HER",
             )
+        check_number(o, "tau", self.tau, 0.0, 1.0, lo_open=True)
+        _check_ent_coef(self.ent_coef)
+        for name in ("demo_episodes", "bc_iterations", "critic_warmup"):
+            check_number(o, name, getattr(self, name), 0, 10**9, integer=True)
+        check_number(o, "bc_weight", self.bc_weight, 0.0, 1000.0)
+        if self.demo_episodes and (
+            self.algo != "sac" or self.use_her or self.n_envs != 1 or self.obs_mode != "state"
+        ):
+            raise bad("demo_episodes", "demonstrations need algo sac, obs_mode state, no HER and n_envs=1")
         if self.curriculum_active:
             start = float(self.her_tolerance_start_m)  # type: ignore[arg-type]
             check_number(o, "her_tolerance_start_m", start, self.env_tolerance, 0.5, lo_open=True)
@@ -182,9 +219,14 @@ class TrainConfig:
         """The reward type actually used (resolves `reward_type=None`)."""
         return self.reward_type or ("sparse" if self.use_her else "dense")
 
+    @property
+    def env_id(self) -> str:
+        """The Gymnasium id of the task's env."""
+        return TASK_ENV_IDS[self.task]
+
     def full_env_kwargs(self) -> dict[str, Any]:
-        """All SafflowerPick-v0 kwargs of the run."""
-        kw = dict(self.env_kwargs)
+        """All env kwargs of the run's training envs."""
+        kw = {"plant_bank_size": TRAIN_BANK_SIZE, **self.env_kwargs}
         kw.update(
             obs_mode=self.obs_mode, target_source=self.target_source, reward_type=self.resolved_reward_type
         )
@@ -196,11 +238,15 @@ class TrainConfig:
         d["her"] = self.use_her
         d["reward_type"] = self.resolved_reward_type
         d["env_kwargs"] = self.full_env_kwargs()
+        d["env_id"] = self.env_id
         return d
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> TrainConfig:
         d = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        if "task" not in data:  # a run of an earlier release: it trained on the env's own 8-plant bank
+            d.setdefault("env_kwargs", {})
+            d["env_kwargs"] = {"plant_bank_size": 8, **d["env_kwargs"]}
         env_kwargs = dict(d.get("env_kwargs", {}))
         for key in ("obs_mode", "target_source", "reward_type"):
             if key in env_kwargs:
@@ -210,14 +256,26 @@ class TrainConfig:
         return cls(**d)
 
 
+def _check_ent_coef(value: str) -> None:
+    """SB3's entropy-coefficient forms: "auto", "auto_<float > 0>", or a float >= 0 (as a string)."""
+    text = str(value)
+    try:
+        number = float(text[5:]) if text.startswith("auto_") else (None if text == "auto" else float(text))
+    except ValueError:
+        number = -1.0
+    bad = number is not None and (not np.isfinite(number) or number < 0)
+    if bad or (text.startswith("auto_") and not number):
+        raise ValueError(f"TrainConfig.ent_coef={value!r} is invalid; give auto, auto_0.1 or a number >= 0")
+
+
 # ------------------------------------------------------------------------------------------ envs
-def _make_env(**env_kwargs: Any) -> Any:
-    """Env factory run inside SubprocVecEnv workers (imports the package so the id is registered)."""
+def _make_env(env_id: str = TASK_ENV_IDS["reach"], **env_kwargs: Any) -> Any:
+    """Env factory run inside SubprocVecEnv workers (imports the package so the ids are registered)."""
     import gymnasium as gym
 
-    import safflower_env  # noqa: F401  (registers SafflowerPick-v0)
+    import safflower_env  # noqa: F401  (registers the envs)
 
-    return gym.make(ENV_ID, **env_kwargs)
+    return gym.make(env_id, **env_kwargs)
 
 
 def her_tolerance(cfg: TrainConfig, num_timesteps: int) -> float:
@@ -242,9 +300,9 @@ def curriculum_kwargs(cfg: TrainConfig, start_steps: int = 0) -> dict[str, Any] 
     }
 
 
-def make_single_env(env_kwargs: dict[str, Any]) -> Any:
-    """One SafflowerPick-v0 env (with its TimeLimit) for evaluation and demos."""
-    return _make_env(**env_kwargs)
+def make_single_env(env_kwargs: dict[str, Any], env_id: str = TASK_ENV_IDS["reach"]) -> Any:
+    """One env of `env_id` (with its TimeLimit) for evaluation and demos."""
+    return _make_env(env_id, **env_kwargs)
 
 
 def _make_vec_env(
@@ -254,6 +312,7 @@ def _make_vec_env(
     monitor_dir: Path | None,
     append: bool = False,
     curriculum: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> Any:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -265,10 +324,66 @@ def _make_vec_env(
         n_envs=n_envs,
         seed=seed,
         monitor_dir=str(monitor_dir) if monitor_dir is not None else None,
-        env_kwargs=cfg.full_env_kwargs(),
+        env_kwargs={"env_id": cfg.env_id, **(env_kwargs or cfg.full_env_kwargs())},
         vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv,
-        monitor_kwargs={"info_keywords": ("is_success",), "override_existing": not append},
+        monitor_kwargs={"info_keywords": _monitor_keys(cfg), "override_existing": not append},
     )
+
+
+def _monitor_keys(cfg: TrainConfig) -> tuple[str, ...]:
+    """Info keys each training episode's Monitor row records (the harvest adds its head counts)."""
+    if cfg.task == "harvest":
+        return ("is_success", "heads_harvested", "harvestable_heads", "false_cuts")
+    return ("is_success",)
+
+
+def validation_env_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    """Env kwargs of the evaluation env that selects `best_model.zip`: the training envs' with the
+    validation bank (`VALIDATION_BANK_SEED`, never trained on)."""
+    return {**cfg.full_env_kwargs(), "bank_seed": VALIDATION_BANK_SEED}
+
+
+DEMO_SEED = 500_000
+"""First reset seed of the scripted demonstrations (`TrainConfig.demo_episodes`)."""
+BC_LEARNING_RATE = 1e-3
+"""Adam step size of the behaviour-cloning start (the RL updates use `TrainConfig.learning_rate`)."""
+
+
+def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any]:
+    """The demonstration start of a `DemoSAC` run (`agents.demos`): `cfg.demo_episodes` episodes of the
+    task's scripted policy (`ScriptedHarvester` / `ScriptedPicker`) on a plain env of the run's kwargs (the
+    training bank, oracle targets: the demonstrations show the motion; reset seeds `DEMO_SEED + i`) go into
+    the replay buffer, the actor is cloned from them (`bc_iterations`), the critics evaluate the clone
+    (`critic_warmup`), and the demonstrations stay with the model for its Q-filtered cloning steps.
+
+    Returns:
+        What was done, JSON-ready (`demo_steps`, the scripted policy's own scores, the last losses).
+    """
+    from agents.demos import behaviour_clone, collect_demonstrations, warm_critic
+    from agents.scripted import ScriptedHarvester, ScriptedPicker
+
+    env = make_single_env({**cfg.full_env_kwargs(), "target_source": "oracle"}, cfg.env_id)
+    harvest = cfg.task == "harvest"
+    try:
+        policy = (ScriptedHarvester if harvest else ScriptedPicker).from_env(env.unwrapped)
+        buffer = model.replay_buffer
+        demos = collect_demonstrations(env, policy, cfg.demo_episodes, DEMO_SEED, buffer, harvest)
+    finally:
+        env.close()
+    rng = np.random.default_rng(cfg.seed)
+    bc_loss = behaviour_clone(model.actor, demos, cfg.bc_iterations, rng, lr=BC_LEARNING_RATE)
+    critic_loss = warm_critic(model, cfg.critic_warmup)
+    model.set_demonstrations(demos)
+    return {
+        "demo_steps": int(demos.stats["steps"]),
+        "demo_episodes": demos.episodes,
+        "demo_seeds": [DEMO_SEED, DEMO_SEED + demos.episodes - 1],
+        "demo_scores": {k: v for k, v in demos.stats.items() if k not in ("steps", "episodes")},
+        "bc_iterations": cfg.bc_iterations,
+        "bc_final_loss": bc_loss,
+        "critic_warmup": cfg.critic_warmup,
+        "critic_warmup_final_loss": critic_loss,
+    }
 
 
 # ------------------------------------------------------------------------------------------ models
@@ -311,7 +426,7 @@ def _build_model(cfg: TrainConfig, env: Any) -> Any:
     buffer_size = cfg.buffer_size
     if buffer_size is None:
         buffer_size = min(cfg.steps, 5_000 if cfg.obs_mode == "pointcloud" else 1_000_000)
-    off: dict[str, Any] = dict(buffer_size=buffer_size, learning_starts=cfg.learning_starts, tau=0.05)
+    off: dict[str, Any] = dict(buffer_size=buffer_size, learning_starts=cfg.learning_starts, tau=cfg.tau)
     if cfg.use_her:
         off.update(
             replay_buffer_class=HerReplayBuffer,
@@ -320,7 +435,13 @@ def _build_model(cfg: TrainConfig, env: Any) -> Any:
     if cfg.algo == "td3":
         n_act = env.action_space.shape[0]
         off["action_noise"] = NormalActionNoise(np.zeros(n_act), 0.1 * np.ones(n_act))
-    return _algo_class(cfg.algo)(**off, **common)
+        return _algo_class(cfg.algo)(**off, **common)
+    ent = cfg.ent_coef if cfg.ent_coef.startswith("auto") else float(cfg.ent_coef)
+    if cfg.demo_episodes:
+        from agents.demos import DemoSAC
+
+        return DemoSAC(bc_weight=cfg.bc_weight, ent_coef=ent, **off, **common)
+    return _algo_class(cfg.algo)(ent_coef=ent, **off, **common)
 
 
 _CKPT_RE = re.compile(r"rl_model_(\d+)_steps\.zip$")
@@ -417,7 +538,7 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
     cfg = dataclasses.replace(TrainConfig.from_json(config), her=False, buffer_size=1, learning_starts=0)
     state, steps = _read_policy_weights(path)
     own_env = env is None
-    env = make_single_env(dict(config.get("env_kwargs", {}))) if own_env else env
+    env = make_single_env(dict(config.get("env_kwargs", {})), cfg.env_id) if own_env else env
     try:
         model = _build_model(cfg, env)
     finally:
@@ -536,7 +657,9 @@ def train(
 
     curriculum = curriculum_kwargs(cfg, _latest_checkpoint(run_dir)[1] if resume else 0)
     env = _make_vec_env(cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume, curriculum=curriculum)
-    eval_env = _make_vec_env(cfg, 1, cfg.seed + 100_000, None) if cfg.eval_freq else None
+    eval_env = None
+    if cfg.eval_freq:
+        eval_env = _make_vec_env(cfg, 1, cfg.seed + 100_000, None, env_kwargs=validation_env_kwargs(cfg))
     part = len(list((run_dir / "logs").glob("part*"))) if resume else 0
     log_formats = ["csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
     sb3_logger = configure(str(run_dir / "logs" / f"part{part}"), log_formats)
@@ -550,6 +673,10 @@ def train(
             logger.info("resumed %s at %d steps", ckpt, start_steps)
         else:
             model = _build_model(cfg, env)
+            if cfg.demo_episodes:
+                demos = bootstrap_from_demonstrations(model, cfg)
+                model.num_timesteps = int(demos["demo_steps"])  # the demonstrations' steps count
+                (run_dir / "demonstrations.json").write_text(json.dumps(demos, indent=2) + "\n")
         model.set_logger(sb3_logger)
         cbs: list[Any] = list(callbacks or [])
         if cfg.curriculum_active:
@@ -578,7 +705,8 @@ def train(
         remaining = max(0, cfg.steps - model.num_timesteps)
         t0 = time.perf_counter()
         if remaining:
-            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=not resume)
+            first = not resume and not cfg.demo_episodes
+            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=first)
         wall = time.perf_counter() - t0
         model.save(run_dir / "model.zip")
         if cfg.checkpoint_freq and cfg.algo != "ppo":
@@ -650,6 +778,9 @@ def _run_summary(
         summary["wall_s_total"] = round(json.loads(prev.read_text()).get("wall_s_total", 0.0) + wall, 2)
     else:
         summary["wall_s_total"] = round(wall, 2)
+    demos = run_dir / "demonstrations.json"
+    if demos.is_file():
+        summary.update(json.loads(demos.read_text()))
     evals = run_dir / "evaluations.npz"
     if evals.is_file():
         data = np.load(evals)
@@ -669,6 +800,10 @@ def _run_summary(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower train-agent`."""
     d = TrainConfig()
+    parser.add_argument(
+        "--task", choices=tuple(TASK_ENV_IDS), default=d.task,
+        help="reach (SafflowerPick-v0, default) or harvest (SafflowerHarvest-v0)",
+    )  # fmt: skip
     parser.add_argument("--algo", choices=ALGOS, default=d.algo, help="RL algorithm (default sac)")
     parser.add_argument(
         "--her",
@@ -709,6 +844,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="HER success-radius curriculum start, metres (sparse reward; default %(default)s; 0 disables)",
     )
     parser.add_argument("--her-anneal-fraction", type=float, default=d.her_anneal_fraction)
+    parser.add_argument("--tau", type=float, default=d.tau, help="target-critic Polyak coefficient")
+    parser.add_argument("--ent-coef", default=d.ent_coef, help="SAC entropy coefficient")
+    parser.add_argument(
+        "--demo-episodes", type=int, default=d.demo_episodes,
+        help="scripted-policy episodes that start the run: replay buffer, behaviour cloning, critic warm-up, "
+        "then SAC with Q-filtered cloning (sac, --obs-mode state; they count towards --steps)",
+    )  # fmt: skip
+    parser.add_argument("--bc-iterations", type=int, default=d.bc_iterations)
+    parser.add_argument("--critic-warmup", type=int, default=d.critic_warmup)
+    parser.add_argument("--bc-weight", type=float, default=d.bc_weight)
     parser.add_argument(
         "--backend", choices=("sb3", "rllib"), default="sb3",
         help="stable-baselines3 (default) or RLlib (ppo / sac, --obs-mode state; its env runners on Ray)",
@@ -781,6 +926,7 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
     cfg = TrainConfig(
+        task=args.task,
         algo=args.algo,
         her=args.her,
         steps=args.steps,
@@ -802,6 +948,12 @@ def run(args: argparse.Namespace) -> int:
         torch_threads=args.threads,
         her_tolerance_start_m=args.her_tolerance_start or None,
         her_anneal_fraction=args.her_anneal_fraction,
+        tau=args.tau,
+        ent_coef=args.ent_coef,
+        demo_episodes=args.demo_episodes,
+        bc_iterations=args.bc_iterations,
+        critic_warmup=args.critic_warmup,
+        bc_weight=args.bc_weight,
     )
     if args.backend == "rllib":
         return _run_rllib(args, cfg)

@@ -17,8 +17,9 @@ from gymnasium.utils import EzPickle
 from safflower_env.action_space import BoundedBox
 from safflower_env.env import SafflowerPickEnv
 from safflower_env.env_config import EnvConfig
-from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, HarvestTask
-from safflower_env.tasks.reach import NO_CONTACTS
+from safflower_env.observation import observation_space
+from safflower_env.tasks.harvest import CUT_TERMS, CUTTER_OBS_BOUNDS, HarvestConfig, HarvestTask
+from safflower_env.tasks.reach import NO_CONTACTS, TERM_ORDER
 
 __all__ = ["CUT_THRESHOLD", "DEFAULT_CAMERAS", "SafflowerHarvestEnv"]
 
@@ -106,15 +107,32 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         self.task = HarvestTask(cfg, self.robot, hcfg)
         self.sensors.keep_renderers = True  # perception re-runs on the current frames after every cut
         self.action_space = BoundedBox(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        self.observation_space = observation_space(
+            cfg.obs_mode, self.layout, cfg.pointcloud_points, self.images, CUTTER_OBS_BOUNDS
+        )
+        self.state_dim = self.layout.size + len(CUTTER_OBS_BOUNDS)
+        self._obs_state = False  # every observation passes `_wrap_obs` (the cutter entries)
         self._cut_prev = False
         self._dt = 1.0 / cfg.control_hz
 
     def _start_episode(self, entry: Any, wanted: Any, timing: dict[str, float]) -> tuple[Any, dict[str, Any]]:
         self._cut_prev = False
         obs, info = super()._start_episode(entry, wanted, timing)
+        self.task.start_potential(info["distance"])
         info["cut"] = None
         info["reward_terms"].update(dict.fromkeys(CUT_TERMS, 0.0))
         return obs, self.task.harvest_info(info, self._steps * self._dt)
+
+    def _wrap_obs(self, state: np.ndarray) -> Any:
+        """The reach env's observation with the harvest task's cutter entries appended to the state."""
+        entry = self._entry
+        if entry is not None:
+            d = entry.data
+            tcp, tcp_mat = d.site_xpos[entry.tcp_site], d.site_xmat[entry.tcp_site].reshape(3, 3)
+            state = np.concatenate([state, self.task.cutter_obs(tcp, tcp_mat, self._cut_prev)])
+        else:
+            state = np.concatenate([state, np.zeros(len(CUTTER_OBS_BOUNDS))])
+        return super()._wrap_obs(state)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """One control step: controller -> physics -> sensors -> the harvest task (cut, re-target)."""
@@ -147,15 +165,20 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
         contacts = self._contacts(entry) if d.ncon else NO_CONTACTS.copy()
         state, dist, true_dist = self._observer.read()
-        reward, info = task.evaluate(dist, true_dist, contacts, unstable)
-        info["reward_terms"].update(cut_terms)
-        reward = float(reward + sum(cut_terms[k] for k in CUT_TERMS))
+        _, info = task.evaluate(dist, true_dist, contacts, unstable)
+        terms = info["reward_terms"]
+        if task.shaped:
+            terms["distance"] = task.shaping_term(dist)
+        terms.update(cut_terms)
+        reward = 0.0
+        for k in (*TERM_ORDER, *CUT_TERMS):  # the terms' sum, in their order
+            reward += terms[k]
+        reward = float(reward)
         info["cut"] = None if outcome is None else _outcome_dict(outcome)
         info = task.harvest_info(info, self._steps * self._dt)
         if self.render_mode == "human":
             self.render()
-        obs = state if self._obs_state else self._wrap_obs(state)
-        return obs, reward, bool(task.done), unstable, info
+        return self._wrap_obs(state), reward, bool(task.done), unstable, info
 
 
 def _outcome_dict(outcome: Any) -> dict[str, Any]:

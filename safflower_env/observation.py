@@ -110,7 +110,8 @@ class ObsLayout:
         )
 
     def state(self, obs: Any) -> np.ndarray:
-        """The flat state vector of a `state`, `goal` (`observation`) or `pointcloud` (`state`) obs."""
+        """The flat state vector (size,) of a `state`, `goal` (`observation`) or `pointcloud` (`state`) obs;
+        a task's entries after the layout's (the harvest task's cutter observation) are left off."""
         if isinstance(obs, dict):
             for key in ("observation", "state"):
                 if key in obs:
@@ -121,11 +122,12 @@ class ObsLayout:
                     f"observation dict has no 'observation' or 'state' key (keys: {sorted(obs)})"
                 )
         state = np.asarray(obs, dtype=np.float64)
-        if state.ndim != 1 or state.shape[0] != self.size:
+        if state.ndim != 1 or state.shape[0] < self.size:
             raise ValueError(
-                f"state vector has shape {state.shape}; expected ({self.size},) for {self.n_arm} arm joints"
+                f"state vector has shape {state.shape}; expected ({self.size},) for {self.n_arm} arm joints "
+                "(or more, with a task's entries after them)"
             )
-        return state
+        return state[: self.size] if state.shape[0] > self.size else state
 
 
 @dataclass(frozen=True)
@@ -171,14 +173,21 @@ class ImageSpec:
 
 
 def observation_space(
-    obs_mode: str, layout: ObsLayout, pointcloud_points: int, images: ImageSpec | None = None
+    obs_mode: str,
+    layout: ObsLayout,
+    pointcloud_points: int,
+    images: ImageSpec | None = None,
+    extra_bounds: np.ndarray | None = None,
 ) -> Any:
     """The observation space of `obs_mode` for a state `layout`: `state`, `goal`, `pointcloud`, or an
     image mode (`rgb`, `depth`, `rgbd`: the state plus `images`' per-camera keys, flat so that SB3's
-    `MultiInputPolicy` takes it)."""
+    `MultiInputPolicy` takes it). `extra_bounds` (k,): symmetric bounds of k task entries appended to the
+    state (the harvest task's cutter observation)."""
     from gymnasium import spaces
 
     hi = layout.bounds()
+    if extra_bounds is not None:
+        hi = np.concatenate([hi, np.asarray(extra_bounds, dtype=np.float64)])
     state_space = spaces.Box(-hi, hi, dtype=np.float64)
     if obs_mode == "state":
         return state_space

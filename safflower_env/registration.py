@@ -11,6 +11,10 @@ HARVEST_ENV_ID = "SafflowerHarvest-v0"
 HARVEST_MAX_EPISODE_STEPS = 600
 """600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6
 harvestable heads; the scripted harvester takes about 2.4 s per head)."""
+TASK_ENV_IDS = {"reach": ENV_ID, "harvest": HARVEST_ENV_ID}
+"""The env id of each task name (`safflower_env.tasks.TASKS`)."""
+MAX_STEPS = {"reach": MAX_EPISODE_STEPS, "harvest": HARVEST_MAX_EPISODE_STEPS}
+"""The registered time limit of each task's env, control steps."""
 
 
 def register_envs() -> None:

@@ -23,12 +23,14 @@ from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.robot import CutterDescription
 from safflower_env.sensing import MIN_CLOUD_POINTS
 from safflower_env.tasks.perception_target import PerceivedTarget, choose_target
-from safflower_env.tasks.reach import ReachReward, ReachTask, goal_distance
+from safflower_env.tasks.reach import TERM_ORDER, ReachReward, ReachTask, goal_distance
 
-__all__ = ["CUT_TERMS", "CutOutcome", "HarvestConfig", "HarvestTask", "evaluate_cut"]
+__all__ = ["CUTTER_OBS_BOUNDS", "CUT_TERMS", "CutOutcome", "HarvestConfig", "HarvestTask", "evaluate_cut"]
 
 CUT_TERMS = ("harvest", "damage", "false_cut", "empty_cut", "missed")
 """Reward terms of the harvest task beyond the reach terms (`reach.TERM_ORDER`), in summation order."""
+CUTTER_OBS_BOUNDS = np.array([10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+"""Bounds of the harvest task's 8 state entries (`HarvestTask.cutter_obs`)."""
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,9 @@ class HarvestConfig:
             blades' width direction (tool y: the blades then close across the neck), degrees, (0, 90].
         neck_band_m: ... and when the neck lies within this distance of the blades' mid-plane along tool y,
             metres (default: half the 10 mm blade width), (0, 0.02].
-        harvest_bonus: reward per harvestable head cut off.
+        harvest_bonus: reward per harvestable head cut off (10: well above the arm-plant contact penalties
+            that reaching a head among its neighbours costs, 2-7 a head for the scripted harvester; at 1
+            its return was below that of a policy that never moves).
         damage_penalty: per head whose florets or fruit ball a cut hit without taking it off.
         false_cut_penalty: per cut through a stem, a leaf or a non-harvestable (decayed) head.
         empty_cut_penalty: per cut with nothing between the blades.
@@ -50,17 +54,32 @@ class HarvestConfig:
         tried_radius_m: the robot's memory: a perceived pick within this distance of a point it has already
             cut at, or of a pick it perceived as decayed earlier in the episode, is not targeted, metres,
             (0, 0.05].
+        shaping_weight: the reach part of the dense reward, per metre: with a weight w > 0 the step's
+            `distance` term is the potential-based shaping `shaping_gamma * phi(s') - phi(s)` with
+            `phi = -w * d` (d: TCP to the current target, metres; phi = 0 once the harvest is done),
+            which leaves the optimal policy of the other terms unchanged (Ng, Harada & Russell 1999) and
+            pays the approach to each new target; 0 = the reach env's per-step penalty
+            `-distance_weight * d` instead (under which staying at a reached neck beats cutting it: the
+            next target's distance is then penalised). [0, 1000].
+        shaping_gamma: the discount of the shaping term, (0, 1]. 1 (default): the terms telescope in the
+            undiscounted return (an episode's return is its cut and contact terms plus phi(last) -
+            phi(first), so returns and best-model selection rank policies by what they cut; below 1 a
+            policy that stands still far from the target collects (1 - gamma) w d a step); for a learner
+            of discount g it adds (1 - g) w d a step to the distance penalty, small beside the cut terms.
+            The learner's own gamma makes it exactly policy-invariant for that learner.
     """
 
     max_axis_angle_deg: float = 40.0
     neck_band_m: float = 0.005
-    harvest_bonus: float = 1.0
-    damage_penalty: float = 0.5
-    false_cut_penalty: float = 0.5
+    harvest_bonus: float = 10.0
+    damage_penalty: float = 5.0
+    false_cut_penalty: float = 5.0
     empty_cut_penalty: float = 0.05
-    missed_head_penalty: float = 0.5
+    missed_head_penalty: float = 5.0
     settle_steps: int = 20
     tried_radius_m: float = 0.015
+    shaping_weight: float = 5.0
+    shaping_gamma: float = 1.0
 
     def __post_init__(self) -> None:
         ranges = {  # name: (low, high, low end open), the env config's range check
@@ -73,6 +92,8 @@ class HarvestConfig:
             "missed_head_penalty": (0.0, 100.0, False),
             "settle_steps": (0, 100, False),
             "tried_radius_m": (0.0, 0.05, True),
+            "shaping_weight": (0.0, 1000.0, False),
+            "shaping_gamma": (0.0, 1.0, True),
         }
         for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
@@ -203,8 +224,13 @@ class HarvestTask(ReachTask):
     def __init__(self, config: Any, robot: Any, harvest: HarvestConfig | None = None) -> None:
         super().__init__(config, robot)
         self.harvest = harvest or HarvestConfig()
-        # The reach reward without its success bonus: here a harvested head is the success.
-        self.reward_fn = replace(ReachReward.from_config(config), success_bonus=0.0)
+        # The reach reward without its success bonus (here a harvested head is the success), and without its
+        # distance penalty when the distance term is the potential-based shaping.
+        reach = replace(ReachReward.from_config(config), success_bonus=0.0)
+        self.shaped = self.harvest.shaping_weight > 0 and config.reward_type == "dense"
+        self.reward_fn = replace(reach, distance_weight=0.0) if self.shaped else reach
+        self._phi = 0.0
+        self._max_step = float(config.max_ee_step_m)
         self._reset_counters()
 
     def _reset_counters(self) -> None:
@@ -379,7 +405,34 @@ class HarvestTask(ReachTask):
             perception_error=float(np.linalg.norm(self.target_offset)),
         )
 
-    # ------------------------------------------------------------------ reward and info
+    # ------------------------------------------------------------------ observation and reward
+    def cutter_obs(self, tcp: np.ndarray, tcp_mat: np.ndarray, closed: bool) -> np.ndarray:
+        """(8,) the cutter observation appended to the state (`CUTTER_OBS_BOUNDS`): the target in the TCP
+        frame `R^T (target - tcp)` in units of `max_ee_step_m` (one full action step), clipped to +-10; the
+        target axis in the TCP frame; `awaiting` (1.0 from a cut at the current target until the next target
+        is set, else 0.0); `closed` (1.0 while the last cutter command was above the threshold: the blades
+        cut only when they close, so a policy must see whether they are open)."""
+        rel = (tcp_mat.T @ (self.target - tcp)) / self._max_step
+        out = np.empty(8)
+        out[:3] = np.clip(rel, -CUTTER_OBS_BOUNDS[0], CUTTER_OBS_BOUNDS[0])
+        out[3:6] = tcp_mat.T @ self.axis
+        out[6] = 1.0 if self.pending >= 0 else 0.0
+        out[7] = 1.0 if closed else 0.0
+        return out
+
+    def start_potential(self, dist: float) -> None:
+        """The shaping potential of the episode's first state (`dist`: TCP to the target, metres)."""
+        self._phi = -self.harvest.shaping_weight * dist
+
+    def shaping_term(self, dist: float) -> float:
+        """The step's potential-based `distance` term (0.0 without shaping); advances the potential."""
+        if not self.shaped:
+            return 0.0
+        phi = 0.0 if self.done else -self.harvest.shaping_weight * dist
+        term = self.harvest.shaping_gamma * phi - self._phi
+        self._phi = phi
+        return term
+
     def harvest_info(self, info: dict[str, Any], sim_time: float) -> dict[str, Any]:
         """Add the harvest metrics to a step or reset info (ground truth, scoring only); `sim_time`: the
         episode's simulated seconds so far."""
@@ -398,9 +451,13 @@ class HarvestTask(ReachTask):
         return info
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
-        """The reach terms from the goals plus the step's cut terms from `info["reward_terms"]` (HER)."""
-        reach = self.reward_fn(achieved_goal, desired_goal, info)
-        return reach + self.extra_reward(info, np.shape(goal_distance(achieved_goal, desired_goal)))
+        """The reach terms from the goals plus the step's cut terms from `info["reward_terms"]` (HER). With
+        the shaping (`shaped`) every term is the step's own, from the info: the potential-based distance
+        term depends on the previous state, which the goals do not hold."""
+        shape = np.shape(goal_distance(achieved_goal, desired_goal))
+        if self.shaped:
+            return _cut_sum(info, shape, TERM_ORDER + CUT_TERMS)
+        return self.reward_fn(achieved_goal, desired_goal, info) + self.extra_reward(info, shape)
 
     @staticmethod
     def extra_reward(info: Any, shape: tuple[int, ...]) -> Any:
@@ -418,14 +475,14 @@ class HarvestTask(ReachTask):
         return np.array(flat, dtype=bool).reshape(shape)
 
 
-def _cut_sum(info: Any, shape: tuple[int, ...]) -> Any:
-    """Sum of the cut terms of one info dict or an array of them, shaped like `shape`."""
+def _cut_sum(info: Any, shape: tuple[int, ...], keys: tuple[str, ...] = CUT_TERMS) -> Any:
+    """Sum of the `keys` terms of one info dict or an array of them, shaped like `shape`."""
     if info is None or isinstance(info, dict):
         t = (info or {}).get("reward_terms") or {}
-        s = sum(float(t.get(k, 0.0)) for k in CUT_TERMS)
+        s = sum(float(t.get(k, 0.0)) for k in keys)
         return s if shape == () else np.full(shape, s)
     rows = [
-        sum(float(((i or {}).get("reward_terms") or {}).get(k, 0.0)) for k in CUT_TERMS)
+        sum(float(((i or {}).get("reward_terms") or {}).get(k, 0.0)) for k in keys)
         for i in np.asarray(info, dtype=object).ravel()
     ]
     return np.array(rows, dtype=np.float64).reshape(shape)
