@@ -109,7 +109,8 @@ def test_cutter_observation_is_the_target_in_the_tool_frame_and_the_cutter_state
             assert env.observation_space.contains(obs)
             tcp, quat, target, axis = obs[12:15], obs[15:19], obs[19:22], obs[22:25]
             rot = quat_to_mat(quat)
-            np.testing.assert_allclose(obs[28:31], np.clip(rot.T @ (target - tcp) / step_m, -10, 10), atol=1e-6)
+            rel = np.clip(rot.T @ (target - tcp) / step_m, -10, 10)
+            np.testing.assert_allclose(obs[28:31], rel, atol=1e-6)
             np.testing.assert_allclose(obs[31:34], rot.T @ axis, atol=1e-6)
             if info["cut"] is not None and info["distance"] <= 0.015:
                 assert obs[34] == 1.0  # a cut at the target: awaiting the next target
