@@ -2,19 +2,19 @@
 
 The harvest is a long task (reach a neck to within the 5 mm neck band, close the blades there, on to the
 next head, for 2-6 heads) whose reward a randomly exploring agent almost never earns: SAC alone harvested 0 %
-of the heads after 40 000 steps. The recipe of `safflower train-agent --task harvest` bootstraps it from the
-scripted harvester (`agents.scripted.ScriptedHarvester`), in the way of "overcoming exploration with
-demonstrations" (Nair et al. 2018) and demonstration-augmented off-policy RL:
+of the heads after 40 000 steps. `safflower train-agent --demo-episodes N` bootstraps it from the scripted
+harvester (`agents.scripted.ScriptedHarvester`): behaviour cloning, then RL from the cloned policy, as in
+"overcoming exploration with demonstrations" (Nair et al. 2018) and BC-then-PPO fine-tuning:
 
-1. `collect_demonstrations`: episodes of the scripted policy on the training bank, oracle targets;
-   their transitions go into the replay buffer (and stay there: the buffer holds the whole run);
-2. `behaviour_clone`: the actor's deterministic action (tanh of its mean) is fitted to the demonstrated
-   actions (mean squared error; the rare cut steps weighted up);
-3. `warm_critic`: the critics evaluate that policy on the demonstrations (TD targets, actor fixed), so that
-   the first policy updates follow a critic that knows the task instead of a random one;
-4. `DemoSAC`: SB3's SAC whose every update is followed by a Q-filtered behaviour-cloning step on a
-   demonstration batch: the actor is pulled towards the demonstrated action only where the critic rates it
-   above the actor's own (`Q(s, a_demo) >= Q(s, pi(s))`), so RL may improve on the demonstrations.
+1. `collect_demonstrations`: episodes of the scripted policy on the training bank, oracle targets (for
+   SAC their transitions also go into the replay buffer and stay there);
+2. `behaviour_clone`: the policy's deterministic action is fitted to the demonstrated actions (mean
+   squared error; the rare cut steps weighted up), its exploration noise set small;
+3. PPO (the harvest recipe): SB3's PPO from that policy, with a small step size and clip range (its
+   trust region keeps the updates near the clone while the value function learns);
+   SAC: `warm_critic` (the critics evaluate the clone on the demonstrations) and `DemoSAC`, SB3's SAC
+   whose every update is followed by a Q-filtered behaviour-cloning step (measured: its actor still drifts
+   off the clone within a few hundred updates, see the README).
 
 The demonstrations' env steps count towards the run's `steps`.
 """
@@ -104,6 +104,20 @@ def collect_demonstrations(
     return Demonstrations(np.stack(obs_rows), actions, weights, episodes, stats)
 
 
+MEAN_CLAMP = 1.5
+"""An unsquashed Gaussian policy's (PPO's) mean is fitted after clamping to +-1.5: the env clips actions to
+[-1, 1], so a mean beyond the box's edge acts as the edge and costs nothing."""
+
+
+def _deterministic(actor: Any, obs: Any) -> Any:
+    """The deterministic action of an SB3 SAC actor (tanh of its mean) or the clamped mean of an
+    `ActorCriticPolicy` (PPO)."""
+    if hasattr(actor, "action_net"):
+        latent = actor.mlp_extractor.forward_actor(actor.extract_features(obs))
+        return actor.action_net(latent).clamp(-MEAN_CLAMP, MEAN_CLAMP)
+    return actor(obs, deterministic=True)
+
+
 def _bc_loss(actor: Any, demos: Demonstrations, idx: np.ndarray, mask: Any = None) -> Any:
     """Weighted squared error of the actor's deterministic actions on demonstration rows `idx`."""
     import torch
@@ -111,42 +125,51 @@ def _bc_loss(actor: Any, demos: Demonstrations, idx: np.ndarray, mask: Any = Non
     obs = torch.as_tensor(demos.obs[idx])
     target = torch.as_tensor(demos.actions[idx])
     weight = torch.as_tensor(demos.weights[idx])
-    err = (actor(obs, deterministic=True) - target) ** 2 * weight
+    err = (_deterministic(actor, obs) - target) ** 2 * weight
     if mask is not None:
         err = err * mask
     return err.mean()
 
 
 def behaviour_clone(
-    actor: Any,
+    model: Any,
     demos: Demonstrations,
     iterations: int,
     rng: np.random.Generator,
     batch_size: int = 256,
-    init_std: float | None = 0.1,
+    init_std: float | tuple[float, ...] | None = 0.1,
     lr: float | None = None,
 ) -> float:
-    """Fit `actor`'s deterministic action to the demonstrations with its own optimiser (Adam).
+    """Fit an SB3 model's deterministic action to the demonstrations with the policy's own optimiser (Adam):
+    SAC's actor (tanh of its mean), or PPO's `ActorCriticPolicy` mean (its action head and policy branch;
+    the value branch is left to PPO).
 
-    `init_std`: the actor's Gaussian (before the tanh) then starts with this standard deviation in every
-    state (its log-std layer set to a constant), so that the first SAC updates explore around the cloned
-    action rather than over the whole action box (SB3 starts it at 1, which undoes the cloning within a few
-    hundred updates); None leaves it. `lr`: the optimiser's step size while cloning (restored after).
+    `init_std`: the policy's Gaussian (before SAC's tanh) then starts with this standard deviation (one
+    value or one per action entry) in every state, so that the first RL updates explore around the cloned
+    action rather than over the whole action box (SB3 starts it at 1); None leaves it. `lr`: the optimiser's
+    step size while cloning (restored after).
 
     Returns:
         The loss of the last batch.
     """
+    import torch
+
+    ppo = hasattr(model.policy, "action_net")
+    actor = model.policy if ppo else model.actor
+    if init_std is not None:
+        with torch.no_grad():
+            if ppo:
+                std = np.broadcast_to(np.asarray(init_std, dtype=np.float32), actor.log_std.shape)
+                actor.log_std.copy_(torch.as_tensor(np.log(std)))
+            else:
+                std = np.broadcast_to(np.asarray(init_std, dtype=np.float32), actor.log_std.bias.shape)
+                actor.log_std.weight.zero_()
+                actor.log_std.bias.copy_(torch.as_tensor(np.log(std)))
     groups = actor.optimizer.param_groups
     saved = [g["lr"] for g in groups]
     if lr is not None:
         for g in groups:
             g["lr"] = float(lr)
-    if init_std is not None:
-        import torch
-
-        with torch.no_grad():
-            actor.log_std.weight.zero_()
-            actor.log_std.bias.fill_(float(np.log(init_std)))
     loss = float("nan")
     n = len(demos.actions)
     for _ in range(iterations):
@@ -202,10 +225,16 @@ class DemoSAC(SAC):
         **kwargs: SAC's.
     """
 
-    def __init__(self, *args: Any, bc_weight: float = 1.0, q_filter: bool = True, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, bc_weight: float = 1.0, q_filter: bool = True, actor_delay: int = 0,
+        actor_lr_scale: float = 1.0, **kwargs: Any,
+    ) -> None:  # fmt: skip
         super().__init__(*args, **kwargs)
         self.bc_weight = float(bc_weight)
         self.q_filter = bool(q_filter)
+        self.actor_delay = int(actor_delay)
+        self.actor_lr_scale = float(actor_lr_scale)
+        self._actor_from: int | None = None
         self.demonstrations: Demonstrations | None = None
         self._bc_rng = np.random.default_rng(self.seed)
 
@@ -213,7 +242,19 @@ class DemoSAC(SAC):
         """The demonstrations of the behaviour-cloning steps."""
         self.demonstrations = demos
 
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        super()._update_learning_rate(optimizers)
+        for group in self.actor.optimizer.param_groups:
+            group["lr"] = group["lr"] * self.actor_lr_scale
+
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        if self._actor_from is None:
+            self._actor_from = self.num_timesteps + self.actor_delay
+        if self.num_timesteps < self._actor_from:  # the critics first learn the cloned policy's own data
+            self._update_learning_rate([self.critic.optimizer])
+            loss = warm_critic(self, gradient_steps, batch_size)
+            self.logger.record("train/critic_loss", loss)
+            return
         super().train(gradient_steps, batch_size)
         demos = self.demonstrations
         if demos is None or self.bc_weight <= 0:

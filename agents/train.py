@@ -112,6 +112,9 @@ class TrainConfig:
         critic_warmup: critic updates on the demonstrations before RL (with demonstrations).
         bc_weight: weight of `DemoSAC`'s Q-filtered cloning step after each SAC update (0: plain SAC after
             the cloned start).
+        n_steps: PPO's rollout length per env; None = max(64, 1024 // n_envs).
+        n_epochs: PPO's epochs per rollout.
+        clip_range: PPO's clip range, (0, 1].
     """
 
     task: str = "reach"
@@ -142,6 +145,9 @@ class TrainConfig:
     bc_iterations: int = 8_000
     critic_warmup: int = 2_000
     bc_weight: float = 1.0
+    n_steps: int | None = None
+    n_epochs: int = 10
+    clip_range: float = 0.2
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> ValueError:
@@ -181,10 +187,14 @@ class TrainConfig:
         for name in ("demo_episodes", "bc_iterations", "critic_warmup"):
             check_number(o, name, getattr(self, name), 0, 10**9, integer=True)
         check_number(o, "bc_weight", self.bc_weight, 0.0, 1000.0)
-        if self.demo_episodes and (
-            self.algo != "sac" or self.use_her or self.n_envs != 1 or self.obs_mode != "state"
-        ):
-            raise bad("demo_episodes", "demonstrations need algo sac, obs_mode state, no HER and n_envs=1")
+        one_env = self.algo == "ppo" or self.n_envs == 1  # SAC's demonstrations go into a one-env buffer
+        usable = self.algo != "td3" and not self.use_her and one_env and self.obs_mode == "state"
+        if self.demo_episodes and not usable:
+            raise bad("demo_episodes", "they need algo ppo or sac (n_envs=1), obs_mode state and no HER")
+        check_number(o, "clip_range", self.clip_range, 0.0, 1.0, lo_open=True)
+        check_number(o, "n_epochs", self.n_epochs, 1, 1000, integer=True)
+        if self.n_steps is not None:
+            check_number(o, "n_steps", self.n_steps, 2, 10**7, integer=True)
         if self.curriculum_active:
             start = float(self.her_tolerance_start_m)  # type: ignore[arg-type]
             check_number(o, "her_tolerance_start_m", start, self.env_tolerance, 0.5, lo_open=True)
@@ -347,6 +357,8 @@ DEMO_SEED = 500_000
 """First reset seed of the scripted demonstrations (`TrainConfig.demo_episodes`)."""
 BC_LEARNING_RATE = 1e-3
 """Adam step size of the behaviour-cloning start (the RL updates use `TrainConfig.learning_rate`)."""
+BC_INIT_STD = 0.1
+"""The cloned policy's exploration noise (Gaussian standard deviation, before SAC's tanh) when RL starts."""
 
 
 def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any]:
@@ -364,16 +376,19 @@ def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any
 
     env = make_single_env({**cfg.full_env_kwargs(), "target_source": "oracle"}, cfg.env_id)
     harvest = cfg.task == "harvest"
+    ppo = cfg.algo == "ppo"
     try:
         policy = (ScriptedHarvester if harvest else ScriptedPicker).from_env(env.unwrapped)
-        buffer = model.replay_buffer
+        buffer = None if ppo else model.replay_buffer
         demos = collect_demonstrations(env, policy, cfg.demo_episodes, DEMO_SEED, buffer, harvest)
     finally:
         env.close()
     rng = np.random.default_rng(cfg.seed)
-    bc_loss = behaviour_clone(model.actor, demos, cfg.bc_iterations, rng, lr=BC_LEARNING_RATE)
-    critic_loss = warm_critic(model, cfg.critic_warmup)
-    model.set_demonstrations(demos)
+    bc_loss = behaviour_clone(model, demos, cfg.bc_iterations, rng, init_std=BC_INIT_STD, lr=BC_LEARNING_RATE)
+    critic_loss = None
+    if not ppo:
+        critic_loss = warm_critic(model, cfg.critic_warmup)
+        model.set_demonstrations(demos)
     return {
         "demo_steps": int(demos.stats["steps"]),
         "demo_episodes": demos.episodes,
@@ -381,7 +396,8 @@ def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any
         "demo_scores": {k: v for k, v in demos.stats.items() if k not in ("steps", "episodes")},
         "bc_iterations": cfg.bc_iterations,
         "bc_final_loss": bc_loss,
-        "critic_warmup": cfg.critic_warmup,
+        "bc_init_std": BC_INIT_STD,
+        "critic_warmup": 0 if ppo else cfg.critic_warmup,
         "critic_warmup_final_loss": critic_loss,
     }
 
@@ -419,10 +435,13 @@ def _build_model(cfg: TrainConfig, env: Any) -> Any:
         tensorboard_log=None,
     )
     if cfg.algo == "ppo":
-        n_steps = max(64, 1024 // cfg.n_envs)
+        n_steps = cfg.n_steps or max(64, 1024 // cfg.n_envs)
         batch = min(cfg.batch_size, n_steps * cfg.n_envs)
         common["batch_size"] = batch
-        return _algo_class("ppo")(n_steps=n_steps, **common)
+        ent = 0.0 if cfg.ent_coef.startswith("auto") else float(cfg.ent_coef)
+        return _algo_class("ppo")(
+            n_steps=n_steps, n_epochs=cfg.n_epochs, clip_range=cfg.clip_range, ent_coef=ent, **common
+        )
     buffer_size = cfg.buffer_size
     if buffer_size is None:
         buffer_size = min(cfg.steps, 5_000 if cfg.obs_mode == "pointcloud" else 1_000_000)
@@ -854,6 +873,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bc-iterations", type=int, default=d.bc_iterations)
     parser.add_argument("--critic-warmup", type=int, default=d.critic_warmup)
     parser.add_argument("--bc-weight", type=float, default=d.bc_weight)
+    parser.add_argument("--n-steps", type=int, default=None, help="PPO rollout steps per env")
+    parser.add_argument("--n-epochs", type=int, default=d.n_epochs, help="PPO epochs per rollout")
+    parser.add_argument("--clip-range", type=float, default=d.clip_range, help="PPO clip range")
     parser.add_argument(
         "--backend", choices=("sb3", "rllib"), default="sb3",
         help="stable-baselines3 (default) or RLlib (ppo / sac, --obs-mode state; its env runners on Ray)",
@@ -954,6 +976,9 @@ def run(args: argparse.Namespace) -> int:
         bc_iterations=args.bc_iterations,
         critic_warmup=args.critic_warmup,
         bc_weight=args.bc_weight,
+        n_steps=args.n_steps,
+        n_epochs=args.n_epochs,
+        clip_range=args.clip_range,
     )
     if args.backend == "rllib":
         return _run_rllib(args, cfg)

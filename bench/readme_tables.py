@@ -698,6 +698,51 @@ def sac_harvest() -> str | None:
     )
 
 
+HARVEST_RUNS = (
+    ("sac_demos", "SAC from 100 scripted demonstrations (`DemoSAC`)"),
+    ("sac", "SAC, no demonstrations"),
+    ("ppo", "PPO, 4 vector envs"),
+)
+"""The harvest baselines of `make agent-harvest` (run folder names under docs/results/harvest_rl/)."""
+
+
+def harvest_rl() -> str | None:
+    """The harvest baselines: held-out and training plants, oracle and perception targets."""
+    rows = []
+    for name, title in HARVEST_RUNS:
+        summary = _load(f"harvest_rl/{name}/summary.json")
+        if summary is None:
+            continue
+        evals = {
+            key: _load(f"harvest_rl/{name}/eval_{key}.json")
+            for key in ("heldout_oracle", "heldout_perception", "train_oracle")
+        }
+
+        def cell(e: dict | None, full: bool = False) -> str:
+            if e is None:
+                return "-"
+            rate = f"**{_pct(e['harvest_rate'])}**"
+            if not full:
+                return rate
+            return f"{e['heads_harvested']} / {e['harvestable_heads']} = {rate}"
+
+        held = evals["heldout_oracle"]
+        demo = summary.get("demo_steps")
+        steps = f"{summary['steps']:,}" + (f" ({demo:,} demo)" if demo else "")
+        rows.append([
+            title, steps, f"{summary['wall_s_total'] / 60:.0f} min",
+            cell(held, full=True), "-" if held is None else _pct(held["false_cut_episode_rate"]),
+            cell(evals["heldout_perception"]), cell(evals["train_oracle"]),
+        ])  # fmt: skip
+    if not rows:
+        return None
+    head = [
+        "Agent", "Env steps", "Wall (train)", "Held-out plants, oracle: heads cut", "False-cut episodes (%)",
+        "Held-out, perception targets", "Training plants, oracle",
+    ]  # fmt: skip
+    return _table(head, rows)
+
+
 def sac_her() -> str | None:
     runs = [(k, _load(f"sac_her/summary_{k}.json")) for k in ("seed0", "seed1")]
     runs = [(k, r) for k, r in runs if r]
@@ -763,6 +808,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "scripted": (scripted, "make results"),
     "harvest": (harvest, "make results"),
     "sac_harvest": (sac_harvest, "python examples/sac_harvest.py --out docs/results/sac_harvest_seed0.json"),
+    "harvest_rl": (harvest_rl, "make agent-harvest"),
 }
 
 

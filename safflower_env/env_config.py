@@ -34,7 +34,7 @@ CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist
 """Named sensor-camera rigs (`safflower_env.sensors.SensorRigConfig.preset`): one fixed D435-class camera, the
 paper's proposed three-camera rig, each optionally with a wrist camera."""
 MAX_CAMERAS = 3
-MAX_PLANT_BANK = 64
+MAX_PLANT_BANK = 256
 """Most pre-built scenes per env: each holds a compiled scene and cached sensor frames (about 5 MiB)."""
 MAX_RENDER_SIZE = 4096
 """Largest `render()` image side, pixels (the env sizes each scene's offscreen buffer to fit)."""
@@ -115,7 +115,7 @@ class EnvConfig:
         render_height: height of `render()` images, pixels, in [16, 4096].
         plant_bank_size: number of pre-built scenes (plants generated and compiled once per env instance, on
             first use; about 5 MiB each, released by `close()`); each reset draws one with `np_random`.
-            In [1, 64].
+            In [1, 256].
         reachability: which heads count as reachable targets. "physical" (default): the IK solution for the
             picking point (held TCP orientation), held by the arm's servos for 1 s of simulation against the
             plant colliders, keeps the TCP within `tolerance` of the picking point (the cutter fits around the

@@ -113,6 +113,7 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         self.state_dim = self.layout.size + len(CUTTER_OBS_BOUNDS)
         self._obs_state = False  # every observation passes `_wrap_obs` (the cutter entries)
         self._cut_prev = False
+        self._level = hcfg.cut_trigger == "level"
         self._dt = 1.0 / cfg.control_hz
 
     def _start_episode(self, entry: Any, wanted: Any, timing: dict[str, float]) -> tuple[Any, dict[str, Any]]:
@@ -145,7 +146,7 @@ class SafflowerHarvestEnv(SafflowerPickEnv):
         if not all(map(math.isfinite, a.tolist())):
             raise ValueError(f"action contains NaN or inf: {a.tolist()}; the policy output is invalid")
         closing = bool(a[3] > CUT_THRESHOLD)
-        cut = closing and not self._cut_prev
+        cut = closing and (self._level or not self._cut_prev)
         self._cut_prev = closing
         self._control(entry, a[:3])
         mujoco.mj_step(entry.model, entry.data, entry.frame_skip)

@@ -104,7 +104,7 @@ def test_cutter_observation_is_the_target_in_the_tool_frame_and_the_cutter_state
         step_m = env.unwrapped.config.max_ee_step_m
         _, rows = _scripted_episode(env, seed=7, max_steps=200)
         saw_await = saw_closed = False
-        prev_closed, prev_target = 0.0, None
+        prev_target = None
         for obs, _, info, _ in rows:
             assert env.observation_space.contains(obs)
             tcp, quat, target, axis = obs[12:15], obs[15:19], obs[19:22], obs[22:25]
@@ -119,9 +119,23 @@ def test_cutter_observation_is_the_target_in_the_tool_frame_and_the_cutter_state
             saw_await |= obs[34] == 1.0
             saw_closed |= obs[35] == 1.0
             if info["cut"] is not None:
-                assert prev_closed == 0.0 and obs[35] == 1.0  # blades close on a rising command only
-            prev_closed, prev_target = obs[35], target.copy()
+                assert obs[35] == 1.0  # the command that cut is up
+            prev_target = target.copy()
         assert saw_await and saw_closed
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(("trigger", "cuts"), [("level", 5), ("rising", 1)])
+def test_cut_trigger_level_cuts_every_raised_step_rising_only_the_first(trigger, cuts):
+    env = _env(cut_trigger=trigger)
+    try:
+        env.reset(seed=8)
+        for _ in range(5):
+            _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 1.0], np.float32))
+        assert info["cuts"] == cuts
+        with pytest.raises(ValueError, match="cut_trigger"):
+            HarvestConfig(cut_trigger="toggle")
     finally:
         env.close()
 
@@ -146,7 +160,7 @@ def test_demonstration_config_is_validated():
     with pytest.raises(ValueError, match="demo_episodes"):
         TrainConfig(task="harvest", obs_mode="goal", demo_episodes=2)  # HER / goal observations
     with pytest.raises(ValueError, match="demo_episodes"):
-        TrainConfig(task="harvest", obs_mode="state", algo="ppo", demo_episodes=2)
+        TrainConfig(task="harvest", obs_mode="state", algo="td3", demo_episodes=2)
     with pytest.raises(ValueError, match="task"):
         TrainConfig(task="prune")
     with pytest.raises(ValueError, match="ent_coef"):

@@ -54,6 +54,11 @@ class HarvestConfig:
         tried_radius_m: the robot's memory: a perceived pick within this distance of a point it has already
             cut at, or of a pick it perceived as decayed earlier in the episode, is not targeted, metres,
             (0, 0.05].
+        cut_trigger: "level" (default): every step whose cutter command is above the threshold is one cut
+            (the blades close and open again within the step); "rising": a cut only when the command rises
+            above it (holding it up keeps the blades shut: no further cut until it drops). Under "rising" a
+            learner can hold the blades shut at the price of one empty cut; under "level" every closing
+            away from a neck costs `empty_cut_penalty`, which is what lets a critic learn when to cut.
         shaping_weight: the reach part of the dense reward, per metre: with a weight w > 0 the step's
             `distance` term is the potential-based shaping `shaping_gamma * phi(s') - phi(s)` with
             `phi = -w * d` (d: TCP to the current target, metres; phi = 0 once the harvest is done),
@@ -78,6 +83,7 @@ class HarvestConfig:
     missed_head_penalty: float = 5.0
     settle_steps: int = 20
     tried_radius_m: float = 0.015
+    cut_trigger: str = "level"
     shaping_weight: float = 5.0
     shaping_gamma: float = 1.0
 
@@ -95,6 +101,9 @@ class HarvestConfig:
             "shaping_weight": (0.0, 1000.0, False),
             "shaping_gamma": (0.0, 1.0, True),
         }
+        if self.cut_trigger not in ("level", "rising"):
+            valid = "valid: 'level', 'rising'"
+            raise ValueError(f"HarvestConfig.cut_trigger={self.cut_trigger!r} is invalid; {valid}")
         for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
             check_number("HarvestConfig", name, getattr(self, name), lo, hi, integer=integer, lo_open=lo_open)
