@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 clean gallery calibrate-weights
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 agent-harvest clean gallery calibrate-weights
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -266,6 +266,26 @@ agent: setup
 	cp runs/sac_her/learning_curve.png $(R)/sac_her/learning_curve_seed0.png
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json
+	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --plants 64 --bank-seed 0 --target-source oracle --json $(R)/sac_her/eval100_seed0_train_oracle.json
+
+# The harvest baselines (README "Learning the harvest"): the recipe (PPO started from behaviour cloning of 100
+# scripted demonstrations), PPO and SAC without demonstrations, SAC from the same demonstrations (DemoSAC);
+# each scored on 50 held-out plants (bank seed 1000, oracle and perception targets) and 50 training plants.
+HARVEST_COMMON := --task harvest --obs-mode state --gamma 0.98 --net-arch 256,256 --eval-freq 10000 --eval-episodes 20 --checkpoint-freq 0 --seed 0
+HARVEST_PPO := --algo ppo --n-envs 4 --n-steps 512 --n-epochs 5 --batch-size 256
+HARVEST_RUN_ppo_demos := $(HARVEST_PPO) --demo-episodes 100 --steps 120000 --learning-rate 3e-5 --clip-range 0.05
+HARVEST_RUN_ppo := $(HARVEST_PPO) --steps 150000 --learning-rate 3e-4
+HARVEST_RUN_sac := --algo sac --steps 60000 --learning-rate 3e-4 --tau 0.005
+HARVEST_RUN_sac_demos := --algo sac --demo-episodes 100 --steps 40000 --learning-rate 3e-4 --tau 0.005 --ent-coef auto_0.01
+HARVEST_RUNS := ppo_demos ppo sac sac_demos
+agent-harvest: setup $(foreach r,$(HARVEST_RUNS),agent-harvest-$(r))
+agent-harvest-%: setup
+	mkdir -p $(R)/harvest_rl/$*
+	$(SAFFLOWER) train-agent $(HARVEST_COMMON) $(HARVEST_RUN_$*) --out runs/harvest_$* --no-progress --force > $(R)/harvest_rl/$*/train_stdout.json
+	cp runs/harvest_$*/summary.json runs/harvest_$*/config.json runs/harvest_$*/learning_curve.png $(R)/harvest_rl/$*/
+	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source oracle --bank-seed 1000 --json $(R)/harvest_rl/$*/eval_heldout_oracle.json --no-progress --force > /dev/null
+	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/$*/eval_heldout_perception.json --no-progress --force > /dev/null
+	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source oracle --bank-seed 0 --json $(R)/harvest_rl/$*/eval_train_oracle.json --no-progress --force > /dev/null
 
 # The second seed of the README's SAC table (training only).
 agent-seed1: setup

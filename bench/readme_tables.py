@@ -681,27 +681,11 @@ def harvest() -> str | None:
     return _table(head, rows)
 
 
-def sac_harvest() -> str | None:
-    r = _load("sac_harvest_seed0.json")
-    if r is None:
-        return None
-    curve = ", ".join(
-        f"{c['steps'] // 1000}k: {100 * c['harvest_rate']:.0f} % ({c['cuts_per_episode']:.1f} cuts)"
-        for c in r["curve"]
-    )
-    return (
-        f"SAC + HER + `SuccessRadiusCurriculum` on `SafflowerHarvest-v0` (goal observations, oracle targets, "
-        f"sparse reward plus the cut terms; `{r['command']}`), seed {r['seed']}, {r['steps']:,} steps in "
-        f"{r['wall_s'] / 60:.1f} min: heads harvested by the deterministic policy on {r['curve_episodes']} "
-        f"plants (cuts per plant) every {r['curve'][0]['steps']:,} steps: {curve}. Curve: "
-        "`docs/results/sac_harvest_curve.png`."
-    )
-
-
 HARVEST_RUNS = (
-    ("sac_demos", "SAC from 100 scripted demonstrations (`DemoSAC`)"),
+    ("ppo_demos", "**PPO from behaviour cloning of 100 scripted demonstrations** (the recipe)"),
+    ("ppo", "PPO, no demonstrations"),
     ("sac", "SAC, no demonstrations"),
-    ("ppo", "PPO, 4 vector envs"),
+    ("sac_demos", "SAC from the same demonstrations (`DemoSAC`)"),
 )
 """The harvest baselines of `make agent-harvest` (run folder names under docs/results/harvest_rl/)."""
 
@@ -765,11 +749,16 @@ def sac_her() -> str | None:
         rows.append([f"SAC + HER, {k}", f"{r['steps']:,}", f"{r['wall_s_total'] / 60:.1f} min",
                      f"{r['steps_per_s_this_part']:.0f}", curve])  # fmt: skip
     out = _table(head, rows)
-    for src in ("oracle", "perception"):
+    for src in ("oracle", "perception", "train_oracle"):
         e = _load(f"sac_her/eval100_seed0_{src}.json")
         if e:
+            bank = e["env_kwargs"].get("bank_seed", 0)
+            plants = e.get("plants") or len({p.get("bank_index") for p in e["per_episode"]})
+            where = "training plants" if src.startswith("train") else "plants never trained on"
+            targets = src.replace("train_", "")
             out += (
-                f"\n\nseed0 best model, 100 episodes, {src} targets (`safflower eval-agent`): success "
+                f"\n\nseed0 final model, {e['episodes']} episodes on {plants} {where} (bank seed {bank}), "
+                f"{targets} targets (`safflower eval-agent`): success "
                 f"{_pct(e['success_once'])} %, harvest success {_pct(e['harvest_success'])} %, "
                 + (f"false picks {_pct(e['false_pick_rate'])} %, " if "false_pick_rate" in e else "")
                 + f"mean episode length {e['episode_len']:.1f} steps."
@@ -807,7 +796,6 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "benches": (benches, "make results"),
     "scripted": (scripted, "make results"),
     "harvest": (harvest, "make results"),
-    "sac_harvest": (sac_harvest, "python examples/sac_harvest.py --out docs/results/sac_harvest_seed0.json"),
     "harvest_rl": (harvest_rl, "make agent-harvest"),
 }
 
