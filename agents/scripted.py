@@ -201,7 +201,7 @@ class ScriptedPicker:
 
     @classmethod
     def from_env(cls, env: Any, **overrides: Any) -> ScriptedPicker:
-        """A picker matching an env's step size and arm (reads its config, not its state)."""
+        """A picker matching an env's step size, arm and state layout (reads its config, not its state)."""
         base = env.unwrapped
         cfg = getattr(base, "config", None)
         if cfg is not None and getattr(cfg, "control", "ee_delta") != "ee_delta":
@@ -212,8 +212,10 @@ class ScriptedPicker:
         if cfg is not None and getattr(cfg, "tool_orientation", "head") == "home":
             kwargs.update(HOME_TOOL_APPROACH)  # blades level: a flatter approach (see the module docstring)
         kwargs.update(overrides)
-        robot = getattr(base, "robot", UR5E_CUTTER)
-        return cls(PickerConfig(**kwargs), ObsLayout(int(robot.n_joints)))
+        layout = getattr(base, "layout", None)  # the env's own, with its task's state entries
+        if not isinstance(layout, ObsLayout):
+            layout = ObsLayout(int(getattr(base, "robot", UR5E_CUTTER).n_joints))
+        return cls(PickerConfig(**kwargs), layout)
 
     @property
     def approach_dir(self) -> np.ndarray:

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
     TARGET_PLANT,
@@ -37,8 +38,9 @@ from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, obser
 from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
+from safflower_env.tasks import TASKS, Task, TaskContext
 from safflower_env.tasks.perception_target import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE
-from safflower_env.tasks.reach import NO_CONTACTS, ReachTask, goal_distance
+from safflower_env.tasks.reach import NO_CONTACTS, goal_distance
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +59,12 @@ def _check_index(name: str, value: Any) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name}={value!r} is invalid; give an integer")
     return int(value)
+
+
+def task_class(task: str) -> type[Task]:
+    """The task class registered as `task` in `safflower_env.tasks.TASKS` (ValueError listing the valid)."""
+    check_choice("", "task", task, tuple(TASKS))
+    return TASKS[task]
 
 
 def _resolve_config(render_mode: str | None, config: EnvConfig | None, kwargs: dict[str, Any]) -> EnvConfig:
@@ -223,13 +231,18 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
-    _scene_overrides: dict[str, Any] = {}  # `SceneConfig` fields a task needs (`SafflowerHarvestEnv`)
 
     def __init__(
-        self, render_mode: str | None = None, config: EnvConfig | None = None, **kwargs: Any
-    ) -> None:
-        EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
+        self, render_mode: str | None = None, config: EnvConfig | None = None, task: str = "reach",
+        **kwargs: Any,
+    ) -> None:  # fmt: skip
+        EzPickle.__init__(self, render_mode=render_mode, config=config, task=task, **kwargs)
+        task_cls = task_class(task)
+        task_kwargs, kwargs = task_cls.split_kwargs(kwargs)
+        if config is None and task_cls.default_cameras is not None:
+            kwargs.setdefault("cameras", task_cls.default_cameras)
         cfg = _resolve_config(render_mode, config, kwargs)
+        task_cls.check_config(cfg)
         self.config = cfg
         self.render_mode = cfg.render_mode
         modes = list(type(self).metadata["render_modes"])
@@ -246,18 +259,22 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
         self.robot = UR5E_CUTTER
         """The arm's `RobotDescription` (scene, controller and scripted policy read it)."""
-        self.task = ReachTask(cfg, self.robot)
-        """The task: target, reward, success and info (`safflower_env.tasks.reach.ReachTask`)."""
-        self.sensors = EnvSensors(cfg)
+        self.sensors = EnvSensors(cfg, keep_renderers=task_cls.keep_renderers)
         """Sensor cameras, depth noise and perception (`safflower_env.sensing.EnvSensors`)."""
+        self.task = task_cls(TaskContext(cfg, self.robot, self.sensors), **task_kwargs)
+        """The task (`safflower_env.tasks`: `ReachTask` or `HarvestTask`): target, its part of the action,
+        after-physics hooks, reward, termination and info."""
         self.n_arm = self.robot.n_joints
-        self.layout = ObsLayout(self.n_arm)
-        """The state-vector layout (`safflower_env.observation.ObsLayout`)."""
+        self.layout = ObsLayout(self.n_arm, task_cls.state_terms)
+        """The state-vector layout (`safflower_env.observation.ObsLayout`, with the task's entries)."""
         self.state_dim = self.layout.size
-        n_act = 3 if cfg.control == "ee_delta" else self.n_arm
+        n_ctrl = 3 if cfg.control == "ee_delta" else self.n_arm
+        n_act = n_ctrl + task_cls.extra_action_dims
         self.action_space = _BoundedBox(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.images = (
-            ImageSpec.from_config(cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height)
+            ImageSpec.from_config(
+                cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height, cfg.depth_dtype
+            )
             if cfg.obs_mode in IMAGE_OBS_MODES
             else None
         )
@@ -265,21 +282,29 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self.observation_space = observation_space(
             cfg.obs_mode, self.layout, cfg.pointcloud_points, self.images
         )
-        self._init_runtime(cfg, n_act)
+        self._scene_overrides = dict(task_cls.scene_overrides)
+        self._init_runtime(cfg, n_ctrl, n_act)
 
-    def _init_runtime(self, cfg: EnvConfig, n_act: int) -> None:
-        """Per-step constants of the (frozen) config, bound once so that `step` does no attribute chains, and
-        the state of the loop between steps."""
+    def _init_runtime(self, cfg: EnvConfig, n_ctrl: int, n_act: int) -> None:
+        """Per-step constants of the (frozen) config and the task, bound once so that `step` does no
+        attribute chains, and the state of the loop between steps."""
+        task = self.task
         self._ee = cfg.control == "ee_delta"
         self._wind_on = cfg.wind
         self._pc = cfg.obs_mode == "pointcloud"
         self._img = cfg.obs_mode in IMAGE_OBS_MODES
+        self._every_k = cfg.pointcloud_every_k
         self._obs_state = cfg.obs_mode == "state"
         self._ee_step = cfg.max_ee_step_m
-        self._stop_on_success = cfg.terminate_on_success
         self._act_shape = (n_act,)
+        names = ("TCP translation x, y, z",) if self._ee else ("joint target increments",)
+        self._act_doc = f" ({', '.join(names + type(task).action_names)})"
+        self._n_ctrl = n_ctrl
+        self._n_task_act = n_act - n_ctrl
+        self._task_action = task.apply_action
+        self._after_physics = task.after_physics if task.needs_after_physics else None
         self._tcp_slice = self.layout.tcp
-        self._observer = StateObserver(self.layout)
+        self._observer = StateObserver(self.layout, task.fill_state if self.layout.extra else None)
         self._build_stats = BuildStats()
         self._bank: dict[int, BankEntry] = {}
         self._entry: BankEntry | None = None
@@ -419,7 +444,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """Reset the robot in `entry`, let the task choose the target, make the episode current."""
         q_cmd, p_des = self._reset_robot(entry)
         task = self.task
-        task.initialize_episode(self, entry, wanted, timing)
+        task.initialize_episode(entry, wanted, self.np_random, timing)
         self._hold_quat = task.hold_quat
         self._q_cmd, self._p_des = q_cmd, p_des
         self._steps = 0
@@ -439,7 +464,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._entry = None
             raise
         state, dist, true_dist = self._observer.read()
-        info = task.info(dist, true_dist)
+        info = task.reset_info(dist, true_dist)
         info["reset_time_s"] = timing
         if self.render_mode == "human":
             self.render()
@@ -493,7 +518,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ step
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """One control step: controller -> physics (`frame_skip` steps) -> sensors -> task.
+        """One control step: controller (and the task's part of the action) -> physics (`frame_skip` steps)
+        -> the task's after-physics hook -> sensors -> the task's reward, termination and info.
 
         NaN/inf actions raise ValueError."""
         entry = self._entry
@@ -511,28 +537,30 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             unstable = self._recover(entry)
         if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
             entry.scene.sense_contacts(entry.data)
-        # Sensors: the target follows its swaying head; the point-cloud observation every k steps.
-        if self._wind_on:
+        # The task after the physics (a cut, re-perception, a target that follows its swaying head).
+        after = self._after_physics
+        if after is not None and after(entry, self.np_random):
             task = self.task
-            task.follow_head(entry.data)
+            self._hold_quat = task.hold_quat
             self._observer.retarget(task.target, task.axis, task.true_point)
-        if self._pc and self._steps % self.config.pointcloud_every_k == 0:
+        # Sensors: the point-cloud or image observation every k steps.
+        if self._pc and self._steps % self._every_k == 0:
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
-        elif self._img and self._steps % self.config.pointcloud_every_k == 0:
+        elif self._img and self._steps % self._every_k == 0:
             self._frames = self.sensors.observe_images(entry, self.images)
         contacts = self._contacts(entry) if entry.data.ncon else NO_CONTACTS.copy()
-        # Task: reward, success and info from the observed distances and the contacts.
+        # Task: the whole reward, termination and info from the observed distances and the contacts.
         state, dist, true_dist = self._observer.read()
-        reward, info = self.task.evaluate(dist, true_dist, contacts, unstable)
+        reward, terminated, info = self.task.evaluate(dist, true_dist, contacts, unstable)
         if self.render_mode == "human":
             self.render()
-        terminated = info["is_success"] and self._stop_on_success
         if self._obs_state:
             return state, reward, terminated, unstable, info
         return self._wrap_obs(state), reward, terminated, unstable, info
 
     def _control(self, entry: BankEntry, action: Any) -> None:
-        """Validate and clip the action, run the controller, write the servo targets."""
+        """Validate and clip the action, hand the task its part, run the controller, write the servo
+        targets."""
         if type(action) is np.ndarray and action.dtype.kind == "f":
             a = action  # float32/float64 arrays: the Python floats below are the exact float64 values
         else:
@@ -540,12 +568,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 raise ValueError(f"action {action!r} is complex; give real numbers in [-1, 1]")
             a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
-            raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}")
+            raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}{self._act_doc}")
         vals = a.tolist()
         if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
             raise ValueError(f"action contains NaN or inf: {vals}; the policy output is invalid")
         if min(vals) < -1.0 or max(vals) > 1.0:
             vals = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in vals]
+        if self._n_task_act:
+            n = self._n_ctrl
+            self._task_action(vals[n:])
+            vals = vals[:n]
         if self._ee:
             # The same float64 operations as `a * step_m + p_des` elementwise, on Python floats.
             s = self._ee_step

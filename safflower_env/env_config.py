@@ -20,6 +20,8 @@ from perception.validate import check_choice, check_flag, check_number
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud", "rgb", "depth", "rgbd")
 IMAGE_OBS_MODES: tuple[str, ...] = ("rgb", "depth", "rgbd")
 """Observation modes with per-camera images (`safflower_env.observation.observation_space`)."""
+DEPTH_DTYPES: tuple[str, ...] = ("uint8", "float32")
+"""Encodings of the image modes' depth (`EnvConfig.depth_dtype`)."""
 TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
 PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
 REACHABILITY_CHECKS: tuple[str, ...] = ("physical", "kinematic")
@@ -59,7 +61,7 @@ class EnvConfig:
         obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
             desired_goal), "pointcloud" (dict: state vector + a fixed-size `(N, 6)` world-frame cloud), or
             "rgb" / "depth" / "rgbd" (dict: state vector + per sensor camera `<camera>_rgb` (H, W, 3) uint8
-            and / or `<camera>_depth` (H, W, 1) float32 metres, 0 where out of range).
+            and / or `<camera>_depth` (H, W, 1), encoded as `depth_dtype` says).
         target_source: "perception" (sensor cameras -> depth noise -> preprocessing -> PointSafNet -> picking
             rule) or "oracle" (ground-truth picking point). None picks "perception" when the shipped weights
             `assets/weights/pointsafnet.pt` exist, else "oracle" with a warning.
@@ -138,6 +140,10 @@ class EnvConfig:
             one more frame per fixed camera and bank entry (~4 MiB at 640 x 480).
         image_width, image_height: pixels of the image observations ("rgb", "depth", "rgbd"), in
             [16, 1024]; each sensor camera keeps its vertical field of view.
+        depth_dtype: the depth images of the "depth" and "rgbd" modes: "uint8" (default; an image SB3's CNN
+            takes: 0 where there is no depth, else 1..255 linear over the camera's depth range
+            [min_range_m, max_range_m], `safflower_env.observation.depth_to_uint8`, 11 mm steps for the
+            default 0.1-3 m camera) or "float32" (metres, 0 where out of range).
         terminate_on_success: end the episode (terminated=True) when the TCP is within `tolerance` of the
             target.
         control_hz: control rate, Hz, in (0, 1000].
@@ -191,6 +197,7 @@ class EnvConfig:
     lighting: str = "fixed"
     image_width: int = 128
     image_height: int = 128
+    depth_dtype: str = "uint8"
     terminate_on_success: bool = True
     control_hz: float = 20.0
     frame_skip: int = 5
@@ -258,6 +265,7 @@ class EnvConfig:
         check_number("", "pointcloud_every_k", self.pointcloud_every_k, 1, 1000, integer=True)
         check_number("", "image_width", self.image_width, 16, 1024, integer=True)
         check_number("", "image_height", self.image_height, 16, 1024, integer=True)
+        check_choice("", "depth_dtype", self.depth_dtype, DEPTH_DTYPES)
         check_flag("", "terminate_on_success", self.terminate_on_success)
         check_flag("", "pointcloud_reuse_static", self.pointcloud_reuse_static)
         from safflower_env.sensors.photometric import LIGHTINGS

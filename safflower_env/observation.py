@@ -2,12 +2,14 @@
 bounds and observation spaces, and `StateObserver`, which assembles it from live MuJoCo views.
 
 Layout (n = the robot's joint count, 6): joint angles [0, n), joint speeds [n, 2n), TCP position (3),
-TCP quaternion w, x, y, z (4), target picking point (3), target axis (3), TCP - target (3).
+TCP quaternion w, x, y, z (4), target picking point (3), target axis (3), TCP - target (3), then the task's
+own entries (`StateTerm`s a task declares, e.g. the harvest task's target and axis in the TCP frame).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,6 +17,7 @@ import mujoco
 import numpy as np
 
 from safflower_env.control import clip_array
+from safflower_env.env_config import DEPTH_DTYPES
 from safflower_env.robot import UR5E_CUTTER
 
 __all__ = [
@@ -22,8 +25,13 @@ __all__ = [
     "JOINT_SPEED_BOUND",
     "STATE_DIM_EXTRA",
     "WORKSPACE_BOUND_M",
+    "ImageSpec",
     "ObsLayout",
+    "StateFill",
     "StateObserver",
+    "StateTerm",
+    "depth_from_uint8",
+    "depth_to_uint8",
 ]
 
 _mat2quat = mujoco.mju_mat2Quat  # bound once: `StateObserver.read` runs every step
@@ -40,19 +48,48 @@ WORKSPACE_BOUND_M = 5.0
 
 
 @dataclass(frozen=True)
+class StateTerm:
+    """Entries a task appends to the state vector (after the reach entries, in declaration order).
+
+    Attributes:
+        name: the term's name (`ObsLayout.term(name)` gives its slice).
+        size: number of entries, >= 1.
+        bound: symmetric observation bound (the values are clipped to [-bound, bound]).
+    """
+
+    name: str
+    size: int
+    bound: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.size, int) or self.size < 1:
+            raise ValueError(f"StateTerm {self.name!r}: size={self.size!r} is invalid; give an integer >= 1")
+        if not math.isfinite(self.bound) or self.bound <= 0:
+            raise ValueError(
+                f"StateTerm {self.name!r}: bound={self.bound!r} is invalid; give a finite bound > 0"
+            )
+
+
+@dataclass(frozen=True)
 class ObsLayout:
-    """Index ranges of the SafflowerPick-v0 state vector (see the env's Observation Space table).
+    """Index ranges of the SafflowerPick state vector (see the env's Observation Space table).
 
     Attributes:
         n_arm: number of arm joints (default: the robot description's, 6); the state starts with n_arm
             angles and n_arm velocities.
+        extra: the task's own entries after the reach entries (`Task.state_terms`; none for the reach
+            task, the harvest task's `HARVEST_STATE_TERMS`).
     """
 
     n_arm: int = UR5E_CUTTER.n_joints
+    extra: tuple[StateTerm, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_arm, int) or not 1 <= self.n_arm <= 32:
             raise ValueError(f"ObsLayout.n_arm={self.n_arm!r} is invalid; valid range: [1, 32]")
+        names = [t.name for t in self.extra]
+        if len(set(names)) != len(names):
+            raise ValueError(f"ObsLayout.extra has repeated term names: {names}")
 
     @property
     def joints(self) -> slice:
@@ -90,9 +127,28 @@ class ObsLayout:
         return slice(2 * self.n_arm + 13, 2 * self.n_arm + 16)
 
     @property
-    def size(self) -> int:
-        """Length of the state vector (2 n_arm + 16)."""
+    def reach_size(self) -> int:
+        """Length of the reach entries, the part every task's state starts with (2 n_arm + 16)."""
         return 2 * self.n_arm + STATE_DIM_EXTRA
+
+    @property
+    def task_entries(self) -> slice:
+        """The task's own entries (`extra`), after the reach entries (empty for the reach task)."""
+        return slice(self.reach_size, self.size)
+
+    def term(self, name: str) -> slice:
+        """The slice of the task's state term `name` (ValueError naming the valid terms otherwise)."""
+        start = self.reach_size
+        for t in self.extra:
+            if t.name == name:
+                return slice(start, start + t.size)
+            start += t.size
+        raise ValueError(f"state term {name!r} is not in this layout; valid: {[t.name for t in self.extra]}")
+
+    @property
+    def size(self) -> int:
+        """Length of the state vector (2 n_arm + 16 + the task's entries)."""
+        return self.reach_size + sum(t.size for t in self.extra)
 
     def bounds(self) -> np.ndarray:
         """(size,) float64 symmetric bounds of the state (the observation space is [-hi, hi])."""
@@ -106,6 +162,7 @@ class ObsLayout:
                 np.full(3, WORKSPACE_BOUND_M),
                 np.ones(3),
                 np.full(3, 2 * WORKSPACE_BOUND_M),
+                *(np.full(t.size, float(t.bound)) for t in self.extra),
             ]
         )
 
@@ -122,22 +179,45 @@ class ObsLayout:
                 )
         state = np.asarray(obs, dtype=np.float64)
         if state.ndim != 1 or state.shape[0] != self.size:
+            extra = f" and the task's {[t.name for t in self.extra]}" if self.extra else ""
             raise ValueError(
                 f"state vector has shape {state.shape}; expected ({self.size},) for {self.n_arm} arm joints"
+                f"{extra}"
             )
         return state
+
+
+def depth_to_uint8(depth: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
+    """Metric depth as a uint8 image a CNN takes: 0 where there is no depth (0: out of the camera's range),
+    else `1 + round(254 * (d - near_m) / (far_m - near_m))` (1 = `near_m`, 255 = `far_m`; the steps are
+    (far_m - near_m) / 254 metres). Same shape as `depth` (metres, float)."""
+    d = np.asarray(depth, dtype=np.float32)
+    code = np.rint(1.0 + 254.0 * (d - near_m) / (far_m - near_m))
+    np.clip(code, 1.0, 255.0, out=code)
+    return np.where(d > 0.0, code, 0.0).astype(np.uint8)
+
+
+def depth_from_uint8(code: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
+    """The metres (float32) of a `depth_to_uint8` image, 0 where it holds no depth (to within half a step)."""
+    q = np.asarray(code).astype(np.float32)
+    d = near_m + (q - 1.0) * ((far_m - near_m) / 254.0)
+    return np.where(q > 0, d, 0.0).astype(np.float32)
 
 
 @dataclass(frozen=True)
 class ImageSpec:
     """What the image observation modes hold: per sensor camera (render order) `<name>_rgb` (H, W, 3) uint8
-    and / or `<name>_depth` (H, W, 1) float32 metres (0 where outside the camera's depth range).
+    and / or `<name>_depth` (H, W, 1): uint8 codes over the camera's depth range (`depth_to_uint8`: 0 = no
+    depth, 1..255 = `min_range_m`..`max_range_m`; the default, an image SB3's CNN takes) or float32 metres
+    (0 where outside the camera's depth range; `depth_dtype="float32"`).
 
     Attributes:
         names: key prefix per sensor camera (`sensor0`, `sensor1`, ..., `wrist`).
         width, height: pixels.
-        max_range_m: far end of each camera's depth range, metres (the depth space's upper bound).
+        max_range_m: far end of each camera's depth range, metres.
+        min_range_m: near end of each camera's depth range, metres (empty: 0).
         rgb, depth: which images the observation holds.
+        depth_dtype: "uint8" (codes) or "float32" (metres).
     """
 
     names: tuple[str, ...]
@@ -146,27 +226,59 @@ class ImageSpec:
     max_range_m: tuple[float, ...]
     rgb: bool = True
     depth: bool = True
+    min_range_m: tuple[float, ...] = ()
+    depth_dtype: str = "uint8"
+
+    def __post_init__(self) -> None:
+        if self.depth_dtype not in DEPTH_DTYPES:
+            raise ValueError(f"depth_dtype={self.depth_dtype!r} is invalid; valid values: {DEPTH_DTYPES}")
+        if not self.min_range_m:
+            object.__setattr__(self, "min_range_m", (0.0,) * len(self.max_range_m))
+        if not len(self.names) == len(self.max_range_m) == len(self.min_range_m):
+            raise ValueError("ImageSpec needs one name, min_range_m and max_range_m per camera")
 
     @classmethod
-    def from_config(cls, obs_mode: str, rig: Any, width: int, height: int) -> ImageSpec:
+    def from_config(
+        cls, obs_mode: str, rig: Any, width: int, height: int, depth_dtype: str = "uint8"
+    ) -> ImageSpec:
         """The spec of an image `obs_mode` ("rgb", "depth", "rgbd") for a `SensorRigConfig`."""
         from safflower_env.scene.names import sensor_camera
 
         names = tuple(sensor_camera(i) for i in range(len(rig.cameras)))  # the MJCF camera names
         names += ("wrist",) if rig.wrist_camera is not None else ()
-        ranges = tuple(float(c.max_range_m) for c in rig.all_cameras)
-        return cls(names, int(width), int(height), ranges, rgb=obs_mode != "depth", depth=obs_mode != "rgb")
+        far = tuple(float(c.max_range_m) for c in rig.all_cameras)
+        near = tuple(float(c.min_range_m) for c in rig.all_cameras)
+        return cls(
+            names, int(width), int(height), far, rgb=obs_mode != "depth", depth=obs_mode != "rgb",
+            min_range_m=near, depth_dtype=depth_dtype,
+        )  # fmt: skip
+
+    def encode_depth(self, camera: int, depth: np.ndarray) -> np.ndarray:
+        """Camera `camera`'s (H, W, 1) float32 metric depth (0 = none) as the observation holds it."""
+        if self.depth_dtype == "float32":
+            return depth
+        return depth_to_uint8(depth, self.min_range_m[camera], self.max_range_m[camera])
+
+    def depth_metres(self, key: str, image: np.ndarray) -> np.ndarray:
+        """The float32 metres of the observation's depth image `key` (`<name>_depth`), 0 where none."""
+        camera = self.names.index(key.removesuffix("_depth"))
+        if self.depth_dtype == "float32":
+            return np.asarray(image, dtype=np.float32)
+        return depth_from_uint8(image, self.min_range_m[camera], self.max_range_m[camera])
 
     def spaces(self) -> dict[str, Any]:
         """Observation key -> gymnasium Box."""
         from gymnasium import spaces
 
         out: dict[str, Any] = {}
+        shape = (self.height, self.width)
         for name, far in zip(self.names, self.max_range_m):
             if self.rgb:
-                out[f"{name}_rgb"] = spaces.Box(0, 255, (self.height, self.width, 3), dtype=np.uint8)
-            if self.depth:
-                out[f"{name}_depth"] = spaces.Box(0.0, far, (self.height, self.width, 1), dtype=np.float32)
+                out[f"{name}_rgb"] = spaces.Box(0, 255, (*shape, 3), dtype=np.uint8)
+            if self.depth and self.depth_dtype == "uint8":
+                out[f"{name}_depth"] = spaces.Box(0, 255, (*shape, 1), dtype=np.uint8)
+            elif self.depth:
+                out[f"{name}_depth"] = spaces.Box(0.0, far, (*shape, 1), dtype=np.float32)
         return out
 
 
@@ -195,21 +307,34 @@ def observation_space(
     return spaces.Dict({"state": state_space, "pointcloud": spaces.Box(lo_pt, hi_pt, dtype=np.float32)})
 
 
+StateFill = Callable[[np.ndarray, np.ndarray, np.ndarray], None]
+"""A task's filler of its state entries: `fill(out, tcp, tcp_mat)` writes the task's entries (`out`, a view of
+`ObsLayout.task_entries`, unclipped) from the TCP position (3,) and rotation matrix (9,) row-major, metres."""
+
+
 class StateObserver:
     """Assembles the state vector from live MuJoCo views into one buffer and returns clipped copies.
 
     `bind` fixes the episode's views and target (written into the buffer once); `read` copies the arm
-    state, computes the TCP quaternion and the TCP - target difference, and returns the clipped state with
-    the TCP-target and TCP-true-point distances (metres), in `goal_distance`'s operation order so that
-    `compute_reward` reproduces step rewards bit for bit.
+    state, computes the TCP quaternion and the TCP - target difference, lets the task fill its own entries
+    (`fill`, when the layout has any), and returns the clipped state with the TCP-target and TCP-true-point
+    distances (metres), in `goal_distance`'s operation order so that `compute_reward` reproduces step
+    rewards bit for bit.
+
+    Args:
+        layout: the state layout.
+        fill: the task's `StateFill` (`Task.fill_state`); needed when `layout.extra` is not empty.
     """
 
-    def __init__(self, layout: ObsLayout) -> None:
+    def __init__(self, layout: ObsLayout, fill: StateFill | None = None) -> None:
+        if bool(layout.extra) != (fill is not None):
+            raise ValueError("StateObserver needs a fill function exactly when the layout has task entries")
         self.layout = layout
         hi = layout.bounds()
         self._lo, self._hi = -hi, hi
         lay = layout
         self._slices = (lay.joints, lay.velocities, lay.tcp, lay.tcp_quat, lay.target, lay.axis, lay.diff)
+        self._fill = fill
         self._ops: tuple[Any, ...] = ()
         self._views: tuple[Any, ...] = ()
 
@@ -223,10 +348,10 @@ class StateObserver:
         buf = np.zeros(self._lo.shape[0])
         buf[s_target] = target
         buf[s_axis] = axis
-        # `read`'s operands in one tuple (one attribute load instead of ~14).
+        # `read`'s operands in one tuple (one attribute load instead of ~16).
         self._ops = (
             buf[s_q], qpos, buf[s_v], qvel, buf[s_tcp], tcp_pos, buf[s_quat], tcp_mat, buf[s_diff], target,
-            true_point.tolist(), buf, self._lo, self._hi,
+            true_point.tolist(), buf, self._lo, self._hi, self._fill, buf[self.layout.task_entries],
         )  # fmt: skip
 
     def retarget(self, target: np.ndarray, axis: np.ndarray, true_point: np.ndarray) -> None:
@@ -235,12 +360,17 @@ class StateObserver:
 
     def read(self) -> tuple[np.ndarray, float, float]:
         """The state vector (a new array), the TCP-target distance and the TCP-true-point distance, metres."""
-        b_q, qpos_v, b_v, qvel_v, tcp, tcp_v, b_quat, tcp_mat_v, diff, target, true_l, buf, lo, hi = self._ops
+        (
+            b_q, qpos_v, b_v, qvel_v, tcp, tcp_v, b_quat, tcp_mat_v, diff, target, true_l, buf, lo, hi, fill,
+            task_buf,
+        ) = self._ops  # fmt: skip
         b_q[:] = qpos_v
         b_v[:] = qvel_v
         tcp[:] = tcp_v
         _mat2quat(b_quat, tcp_mat_v)
         np.subtract(tcp, target, diff)
+        if fill is not None:
+            fill(task_buf, tcp, tcp_mat_v)
         dx, dy, dz = diff.tolist()
         px, py, pz = tcp.tolist()
         tx, ty, tz = true_l

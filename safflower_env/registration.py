@@ -1,4 +1,13 @@
-"""Gymnasium registration of SafflowerPick environments (one `register` per version)."""
+"""Gymnasium registration of SafflowerPick environments (one `register` per version).
+
+Both ids are the one env class, `safflower_env.env:SafflowerPickEnv`; a task is a registration keyword
+(`task="harvest"`, resolved through `safflower_env.tasks.TASKS`), as Gymnasium-Robotics' Fetch variants are.
+Gymnasium's passive env checker is off (`disable_env_checker=True`): the env passes the full
+`gymnasium.utils.env_checker.check_env` in its tests, and the passive wrapper breaks after a failed first
+reset (its first step then fails inside the checker with "cannot unpack non-iterable NoneType", upstream,
+also for CartPole). `gym.make(..., disable_env_checker=False)` turns it back on; after a failed first reset
+such an env must be made again.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +20,7 @@ HARVEST_ENV_ID = "SafflowerHarvest-v0"
 HARVEST_MAX_EPISODE_STEPS = 600
 """600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6
 harvestable heads; the scripted harvester takes about 2.4 s per head)."""
+ENTRY_POINT = "safflower_env.env:SafflowerPickEnv"
 
 
 def register_envs() -> None:
@@ -18,12 +28,15 @@ def register_envs() -> None:
     if ENV_ID not in gym.registry:
         gym.register(
             id=ENV_ID,
-            entry_point="safflower_env.env:SafflowerPickEnv",
+            entry_point=ENTRY_POINT,
             max_episode_steps=MAX_EPISODE_STEPS,
+            disable_env_checker=True,
         )
     if HARVEST_ENV_ID not in gym.registry:
         gym.register(
             id=HARVEST_ENV_ID,
-            entry_point="safflower_env.harvest_env:SafflowerHarvestEnv",
+            entry_point=ENTRY_POINT,
             max_episode_steps=HARVEST_MAX_EPISODE_STEPS,
+            disable_env_checker=True,
+            kwargs={"task": "harvest"},
         )

@@ -62,11 +62,13 @@ class EnvSensors:
     Args:
         config: the env config (`noise`, `weights`, `picking_variant`, `torch_threads`, `pointcloud_points`,
             `plant_bank_size`, `obs_mode`).
+        keep_renderers: keep the sensor renderers after the rest frames are rendered (a task that senses
+            during episodes); point-cloud and image observation modes always keep them.
     """
 
-    def __init__(self, config: EnvConfig) -> None:
+    def __init__(self, config: EnvConfig, keep_renderers: bool = False) -> None:
         self.config = config
-        self.keep_renderers = config.obs_mode in ("pointcloud", *IMAGE_OBS_MODES)
+        self.keep_renderers = keep_renderers or config.obs_mode in ("pointcloud", *IMAGE_OBS_MODES)
         self.renderers: Any = None
         """Sensor renderers (`RendererCache`), created on first use."""
         self._segmenter: Any = None
@@ -177,7 +179,8 @@ class EnvSensors:
         return out
 
     def observe_images(self, entry: BankEntry, spec: ImageSpec) -> dict[str, np.ndarray]:
-        """The image observation (`ImageSpec` keys -> arrays) of the current state of `entry`."""
+        """The image observation (`ImageSpec` keys -> arrays, depth encoded as `spec.depth_dtype` says) of
+        the current state of `entry`."""
         from safflower_env.sensors import render_images
 
         shots = render_images(
@@ -190,11 +193,11 @@ class EnvSensors:
             data=entry.data,
         )
         out: dict[str, np.ndarray] = {}
-        for name, (rgb, depth) in zip(spec.names, shots):
+        for i, (name, (rgb, depth)) in enumerate(zip(spec.names, shots)):
             if rgb is not None:
                 out[f"{name}_rgb"] = rgb
             if depth is not None:
-                out[f"{name}_depth"] = depth
+                out[f"{name}_depth"] = spec.encode_depth(i, depth)
         return out
 
     def segmenter(self) -> Any:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from types import MappingProxyType
 from typing import Any
 
 import mujoco
@@ -19,16 +20,48 @@ import numpy as np
 
 from perception.validate import check_number
 from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
+from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.observation import StateTerm
 from safflower_env.robot import CutterDescription
 from safflower_env.sensing import MIN_CLOUD_POINTS
+from safflower_env.tasks.base import TaskContext
 from safflower_env.tasks.perception_target import PerceivedTarget, choose_target
 from safflower_env.tasks.reach import ReachReward, ReachTask, goal_distance
 
-__all__ = ["CUT_TERMS", "CutOutcome", "HarvestConfig", "HarvestTask", "evaluate_cut"]
+__all__ = [
+    "CUT_TERMS",
+    "CUT_THRESHOLD",
+    "DEFAULT_CAMERAS",
+    "HARVEST_STATE_TERMS",
+    "TARGET_IN_TCP_BOUND",
+    "CutOutcome",
+    "HarvestConfig",
+    "HarvestTask",
+    "evaluate_cut",
+]
 
 CUT_TERMS = ("harvest", "damage", "false_cut", "empty_cut", "missed")
 """Reward terms of the harvest task beyond the reach terms (`reach.TERM_ORDER`), in summation order."""
+DEFAULT_CAMERAS = "single_wrist"
+"""The harvest task's sensor rig unless `cameras` is given: the fixed camera and the wrist camera (from the
+harvester's retreat pose it sees the plant from a second side; heads hidden from the fixed camera are
+found). `SafflowerPick-v0` keeps the fixed camera alone."""
+CUT_THRESHOLD = 0.0
+"""The blades close on a step whose cutter command (the action's last component) exceeds this and whose
+previous command did not (one cut per closing)."""
+TARGET_IN_TCP_BOUND = 10.0
+"""Bound (clip) of the target-in-TCP-frame state entries, in full action steps (`max_ee_step_m`)."""
+HARVEST_STATE_TERMS = (
+    StateTerm("target_in_tcp", 3, TARGET_IN_TCP_BOUND),
+    StateTerm("axis_in_tcp", 3, 1.0),
+    StateTerm("awaiting", 1, 1.0),
+)
+"""The harvest task's state entries after the reach entries (`HarvestTask.fill_state`): the target picking
+point in the TCP frame, `R_tcp^T (target - tcp) / max_ee_step_m` (1.0 = one full action step), clipped to
++-10; the target's unit axis in the TCP frame, `R_tcp^T axis`; `awaiting`, 1.0 from a cut at the current
+target (within `tried_radius_m`: the task then re-perceives after `settle_steps`) until the next target is
+set, else 0.0."""
 
 
 @dataclass(frozen=True)
@@ -193,19 +226,61 @@ def _swept_geoms(
 class HarvestTask(ReachTask):
     """Harvest every harvestable head of the target plant (SafflowerHarvest-v0); see the env docstring.
 
-    Episode state beyond `ReachTask`'s: `attached` (head ids still on the plant), `harvested`,
-    `damaged`, `tried` (points the robot has cut at, its memory), the cut counters and the steps until the
-    next perception (`pending`).
+    The reach task (target, distance reward, info keys) plus the cutter: one extra action entry (the cutter
+    command, `apply_action`), the cut and re-targeting after the physics (`after_physics`), the cut terms in
+    the reward (`evaluate`) and `HARVEST_STATE_TERMS` in the state (`fill_state`). Episode state beyond
+    `ReachTask`'s: `attached` (head ids still on the plant), `harvested`, `damaged`, `tried` (points the
+    robot has cut at, its memory), the cut counters, the steps until the next perception (`pending`) and
+    `awaiting` (a cut at the current target, the next target not yet set).
+
+    Args:
+        context: config, robot and sensors.
+        harvest: the task's settings (default `HarvestConfig()`).
     """
 
     name = "harvest"
+    extra_action_dims = 1
+    action_names = ("cutter",)
+    scene_overrides = MappingProxyType({"detachable_tufts": True})
+    default_cameras = DEFAULT_CAMERAS
+    keep_renderers = True  # perception re-runs on the current frames after every cut
+    state_terms = HARVEST_STATE_TERMS
 
-    def __init__(self, config: Any, robot: Any, harvest: HarvestConfig | None = None) -> None:
-        super().__init__(config, robot)
+    def __init__(self, context: TaskContext, harvest: HarvestConfig | None = None) -> None:
+        super().__init__(context)
         self.harvest = harvest or HarvestConfig()
         # The reach reward without its success bonus: here a harvested head is the success.
-        self.reward_fn = replace(ReachReward.from_config(config), success_bonus=0.0)
+        self.reward_fn = replace(ReachReward.from_config(self.config), success_bonus=0.0)
+        self._dt = 1.0 / self.config.control_hz
+        self._per_step = 1.0 / self.config.max_ee_step_m
         self._reset_counters()
+
+    @classmethod
+    def split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[dict[str, object], dict[str, Any]]:
+        """`harvest=HarvestConfig(...)` or the `HarvestConfig` fields as keywords (not both)."""
+        rest = dict(kwargs)
+        harvest = rest.pop("harvest", None)
+        split, rest = HarvestConfig.split_kwargs(rest)
+        if harvest is not None and not isinstance(harvest, HarvestConfig):
+            raise ValueError(
+                f"harvest={harvest!r} is invalid; give a HarvestConfig or its fields as keywords"
+            )
+        if harvest is not None and split != HarvestConfig():
+            raise ValueError("give either harvest=HarvestConfig(...) or its fields as keywords, not both")
+        return {"harvest": harvest if harvest is not None else split}, rest
+
+    @classmethod
+    def check_config(cls, config: EnvConfig) -> None:
+        """Only `control="ee_delta"`, no wind (detachable tufts have no sway)."""
+        if config.control != "ee_delta":
+            raise ValueError(f"SafflowerHarvest-v0 supports control='ee_delta' only, got {config.control!r}")
+        if config.wind:
+            raise ValueError("SafflowerHarvest-v0 does not support wind=True (detachable tufts have no sway)")
+
+    @property
+    def needs_after_physics(self) -> bool:
+        """The cut and the re-targeting run after every step's physics."""
+        return True
 
     def _reset_counters(self) -> None:
         self.attached: set[int] = set()
@@ -218,19 +293,32 @@ class HarvestTask(ReachTask):
         self.cuts = self.false_cuts = self.empty_cuts = 0
         self.pending = -1
         self.done = False
+        self.awaiting = False
         self.n_harvestable = 0
+        self.steps = 0
+        self._cut_prev = self._cut_now = False
+        self._terms = dict.fromkeys(CUT_TERMS, 0.0)
+        self._outcome: CutOutcome | None = None
 
     def initialize_episode(
-        self, env: Any, entry: BankEntry, wanted: ReachableHead | None, timing: dict[str, float]
-    ) -> None:
+        self, entry: BankEntry, wanted: ReachableHead | None, rng: np.random.Generator,
+        timing: dict[str, float],
+    ) -> None:  # fmt: skip
         """Every head back on the plant, the counters cleared, then the first target (as the reach task)."""
         entry.scene.restore_tufts()
         self._reset_counters()
         self.attached = {h.head for h in entry.true_heads}
         self.n_harvestable = sum(h.harvestable for h in entry.true_heads)
-        super().initialize_episode(env, entry, wanted, timing)
+        super().initialize_episode(entry, wanted, rng, timing)
         if self.last_perception is not None:
             self._remember(self.last_perception)
+
+    def reset_info(self, dist: float, true_dist: float) -> dict[str, Any]:
+        """The reach task's reset info with the cut terms (0) and the harvest metrics."""
+        info = super().reset_info(dist, true_dist)
+        info["cut"] = None
+        info["reward_terms"].update(dict.fromkeys(CUT_TERMS, 0.0))
+        return self.harvest_info(info, 0.0)
 
     def _remember_decayed(self, seen: Any) -> None:
         """The robot's memory of the picks it perceived as decayed (a later view may miss what an earlier
@@ -243,8 +331,25 @@ class HarvestTask(ReachTask):
                 self.decayed.append(np.asarray(pick.point, dtype=np.float64).copy())
 
     # ------------------------------------------------------------------ the step
-    def harvest_step(
-        self, env: Any, entry: BankEntry, cut: bool, tcp: np.ndarray, tcp_mat: np.ndarray
+    def apply_action(self, action: list[float]) -> None:
+        """The cutter command: the blades close (one cut) on a step where it rises above `CUT_THRESHOLD`."""
+        closing = action[0] > CUT_THRESHOLD
+        self._cut_now = closing and not self._cut_prev
+        self._cut_prev = closing
+
+    def after_physics(self, entry: BankEntry, rng: np.random.Generator) -> bool:
+        """The step's cut (at the TCP pose after the physics), then the next target once the settle time
+        after a cut at the target has passed; True when the target changed."""
+        self.steps += 1
+        d = entry.data
+        tcp = d.site_xpos[entry.tcp_site].copy()
+        tcp_mat = d.site_xmat[entry.tcp_site].reshape(3, 3).copy()
+        before = self.target
+        self._terms, self._outcome = self._cut_and_retarget(entry, self._cut_now, tcp, tcp_mat, rng)
+        return self.target is not before
+
+    def _cut_and_retarget(
+        self, entry: BankEntry, cut: bool, tcp: np.ndarray, tcp_mat: np.ndarray, rng: np.random.Generator
     ) -> tuple[dict[str, float], CutOutcome | None]:
         """Cut (when `cut`), count, and re-target once the settle time after a cut has passed.
 
@@ -259,10 +364,9 @@ class HarvestTask(ReachTask):
         terms = dict.fromkeys(CUT_TERMS, 0.0)
         outcome = None
         if cut and not self.done:
-            flange = entry.model.body(env.robot.scoped(env.robot.flange_body)).id
-            outcome = evaluate_cut(
-                entry, entry.data, tcp, tcp_mat, env.robot.cutter, h, self.attached, flange
-            )
+            robot = self.robot
+            flange = entry.model.body(robot.scoped(robot.flange_body)).id
+            outcome = evaluate_cut(entry, entry.data, tcp, tcp_mat, robot.cutter, h, self.attached, flange)
             at_target = float(np.linalg.norm(tcp - self.target)) <= h.tried_radius_m
             self._apply_cut(entry, outcome, at_target)
             terms["harvest"] = h.harvest_bonus * len(outcome.harvested)
@@ -272,16 +376,37 @@ class HarvestTask(ReachTask):
             # Perception re-runs after a cut at the target (what the robot knows); only the oracle may also
             # re-target because the truth says its head came off elsewhere.
             oracle_lost = self.config.target_source == "oracle" and self.cand.head not in self.attached
+            if at_target:
+                self.awaiting = True
             if at_target or oracle_lost:
                 self.pending = h.settle_steps
         if self.pending == 0:
-            self._next_target(env, entry)
+            self._next_target(entry, rng)
         if self.pending >= 0:
             self.pending -= 1
         if self.done:
             missed = sum(heads.harvestable for heads in entry.true_heads if heads.head in self.attached)
             terms["missed"] = -h.missed_head_penalty * missed
         return terms, outcome
+
+    def fill_state(self, out: np.ndarray, tcp: np.ndarray, tcp_mat: np.ndarray) -> None:
+        """`HARVEST_STATE_TERMS`: the target (in action steps) and its axis in the TCP frame, `awaiting`."""
+        rot = tcp_mat.reshape(3, 3)  # world columns of the tool axes: R_tcp^T v is v in the TCP frame
+        out[0:3] = (rot.T @ (self.target - tcp)) * self._per_step
+        out[3:6] = rot.T @ self.axis
+        out[6] = 1.0 if self.awaiting else 0.0
+
+    def evaluate(
+        self, dist: float, true_dist: float, contacts: dict[str, int], unstable: bool
+    ) -> tuple[float, bool, dict[str, Any]]:
+        """(reward, terminated, info): the reach terms to the current target plus the step's cut terms, the
+        harvest metrics; terminated when no target is left."""
+        reward, _, info = super().evaluate(dist, true_dist, contacts, unstable)
+        terms = self._terms
+        info["reward_terms"].update(terms)
+        reward = float(reward + sum(terms[k] for k in CUT_TERMS))
+        info["cut"] = None if self._outcome is None else _outcome_dict(self._outcome)
+        return reward, bool(self.done), self.harvest_info(info, self.steps * self._dt)
 
     def _apply_cut(self, entry: BankEntry, outcome: CutOutcome, at_target: bool) -> None:
         self.cuts += 1
@@ -295,11 +420,11 @@ class HarvestTask(ReachTask):
         self.harvested.extend(outcome.harvested)
         self.damaged.update(outcome.damaged)
 
-    def _next_target(self, env: Any, entry: BankEntry) -> None:
+    def _next_target(self, entry: BankEntry, rng: np.random.Generator) -> None:
         """The next target: perception on the current frames (or the oracle's next head); done when none."""
-        rng = env.np_random
+        self.awaiting = False
         if self.config.target_source == "perception":
-            chosen = self._perceive_now(env, entry)
+            chosen = self._perceive_now(entry, rng)
             if chosen is not None:
                 self._set_perceived(chosen)
                 return
@@ -321,15 +446,14 @@ class HarvestTask(ReachTask):
         r = self.harvest.tried_radius_m
         return any(float(np.linalg.norm(np.asarray(point) - t)) <= r for t in memory)
 
-    def _perceive_now(self, env: Any, entry: BankEntry) -> PerceivedTarget | None:
+    def _perceive_now(self, entry: BankEntry, rng: np.random.Generator) -> PerceivedTarget | None:
         """Sense the current scene, perceive, and choose a pick the robot has neither cut at nor seen as
         decayed: among this perception's picks first, else among those remembered from earlier
         perceptions of the episode (a small tuft may drop below the rule's point count in one view)."""
-        rng = env.np_random
-        cloud = env.sensors.sense(entry, rng, reuse=False)
+        cloud = self.sensors.sense(entry, rng, reuse=False)
         seen = None
         if len(cloud.points) >= MIN_CLOUD_POINTS:
-            seen = env.sensors.perceive(entry, cloud, rng, stage_reference=self.brightest)
+            seen = self.sensors.perceive(entry, cloud, rng, stage_reference=self.brightest)
             self.last_perception = seen
             self._remember(seen)
         fresh = [] if seen is None else [(p, st) for p, st in zip(seen.picks, seen.stages) if p.ok]
@@ -429,3 +553,16 @@ def _cut_sum(info: Any, shape: tuple[int, ...]) -> Any:
         for i in np.asarray(info, dtype=object).ravel()
     ]
     return np.array(rows, dtype=np.float64).reshape(shape)
+
+
+def _outcome_dict(outcome: CutOutcome) -> dict[str, Any]:
+    """A `CutOutcome` as the step info's `cut` dict."""
+    return {
+        "harvested": list(outcome.harvested),
+        "cut_non_harvestable": list(outcome.cut_non_harvestable),
+        "damaged": list(outcome.damaged),
+        "stem": outcome.stem,
+        "leaf": outcome.leaf,
+        "false_cut": outcome.false_cut,
+        "empty": outcome.empty,
+    }

@@ -11,11 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from safflower_env.bank import BankEntry, ReachableHead, plant_config
+from safflower_env.env_config import EnvConfig
 from safflower_env.sensing import MIN_CLOUD_POINTS
-from safflower_env.tasks.base import Task
+from safflower_env.tasks.base import Task, TaskContext
 from safflower_env.tasks.perception_target import PerceivedTarget, choose_target
 
 __all__ = ["ORGANS", "TERM_ORDER", "ReachReward", "ReachTask", "goal_distance"]
@@ -72,7 +74,7 @@ class ReachReward:
         object.__setattr__(self, "_consts", consts)
 
     @classmethod
-    def from_config(cls, cfg: Any) -> ReachReward:
+    def from_config(cls, cfg: EnvConfig) -> ReachReward:
         """The reward of an `EnvConfig`."""
         return cls(
             dense=cfg.reward_type == "dense",
@@ -145,25 +147,28 @@ def _contact_flags(info: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.nd
 class ReachTask(Task):
     """Reach one harvestable head's picking point (SafflowerPick-v0); see the env docstring.
 
-    Episode state (after `initialize_episode`): `target` (3,) and `axis` (3,) of the target, `true_point`
-    (3,) of the scored head, `target_offset` (target - true point), `cand` (the scored `ReachableHead`),
-    `hold_quat` (4,) the TCP orientation held this episode, `episode_info` (the per-episode info keys),
-    `last_perception` (the last perception reset's `perception.pipeline.Perception`, else None).
+    Episode state (after `initialize_episode`), beyond `Task`'s: `target_offset` (target - true point),
+    `episode_info` (the per-episode info keys).
     """
 
     name = "reach"
 
-    def __init__(self, config: Any, robot: Any) -> None:
-        super().__init__(config, robot)
-        self.reward_fn = ReachReward.from_config(config)
-        self.target = np.zeros(3)
-        self.axis = np.array([0.0, 0.0, 1.0])
-        self.true_point = np.zeros(3)
+    def __init__(self, context: TaskContext) -> None:
+        super().__init__(context)
+        self.reward_fn = ReachReward.from_config(self.config)
+        self._stop_on_success = self.config.terminate_on_success
         self.target_offset = np.zeros(3)
-        self.cand: ReachableHead | None = None
-        self.hold_quat = np.array([1.0, 0.0, 0.0, 0.0])
         self.episode_info: dict[str, Any] = {}
-        self.last_perception: Any = None
+
+    @property
+    def needs_after_physics(self) -> bool:
+        """With wind the target follows its head after every step's physics."""
+        return self.config.wind
+
+    def after_physics(self, entry: BankEntry, rng: np.random.Generator) -> bool:
+        """The target follows its swaying head (wind); the target changed."""
+        self.follow_head(entry.data)
+        return True
 
     @staticmethod
     def requested_head(entry: BankEntry, head: int | None) -> ReachableHead | None:
@@ -179,15 +184,15 @@ class ReachTask(Task):
         return entry.candidates[valid.index(head)]
 
     def initialize_episode(
-        self, env: Any, entry: BankEntry, wanted: ReachableHead | None, timing: dict[str, float]
-    ) -> None:
-        """The target: perception first (its draws from `np_random` do not depend on how many true heads
-        are reachable), else the oracle's draw among the reachable heads (also the perception fallback)."""
-        rng = env.np_random
+        self, entry: BankEntry, wanted: ReachableHead | None, rng: np.random.Generator,
+        timing: dict[str, float],
+    ) -> None:  # fmt: skip
+        """The target: perception first (its draws from `rng` do not depend on how many true heads are
+        reachable), else the oracle's draw among the reachable heads (also the perception fallback)."""
         source, fallback, reason = "oracle", False, None
         perceived: PerceivedTarget | None = None
         if self.config.target_source == "perception":
-            perceived, reason, ptime = self._perceive(env, entry, wanted)
+            perceived, reason, ptime = self._perceive(entry, wanted, rng)
             timing.update(ptime)
             fallback = perceived is None
         if perceived is not None:
@@ -218,7 +223,7 @@ class ReachTask(Task):
         self.target_offset = self.target - self.true_point
         self.axis = np.asarray(axis, dtype=np.float64) / max(float(np.linalg.norm(axis)), 1e-12)
 
-    def follow_head(self, data: Any) -> None:
+    def follow_head(self, data: mujoco.MjData) -> None:
         """With wind: the target moves with its head (the true point is the head's site, the target keeps
         its offset from it)."""
         sid = self.cand.site_id
@@ -226,7 +231,7 @@ class ReachTask(Task):
         self.set_target(site + self.target_offset, data.site_xmat[sid][2::3], site)
 
     def _perceive(
-        self, env: Any, entry: BankEntry, wanted: ReachableHead | None
+        self, entry: BankEntry, wanted: ReachableHead | None, rng: np.random.Generator
     ) -> tuple[PerceivedTarget | None, str | None, dict[str, float]]:
         """Sensing -> `perception.pipeline.perceive` -> a target chosen without the ground truth.
 
@@ -235,11 +240,10 @@ class ReachTask(Task):
         """
         timing: dict[str, float] = {}
         self.last_perception = None
-        rng = env.np_random
-        cloud = env.sensors.sense(entry, rng, timing, reuse=True)
+        cloud = self.sensors.sense(entry, rng, timing, reuse=True)
         if len(cloud.points) < MIN_CLOUD_POINTS:
             return None, f"the sensor cloud has only {len(cloud.points)} plant points", timing
-        seen = env.sensors.perceive(entry, cloud, rng)
+        seen = self.sensors.perceive(entry, cloud, rng)
         timing.update(seen.seconds)
         self.last_perception = seen
         if seen.reason is not None:
@@ -248,12 +252,18 @@ class ReachTask(Task):
         chosen, reason = choose_target(entry, seen, wanted, rng, plant_config(cfg), cfg.tool_orientation)
         return chosen, reason, timing
 
+    def reset_info(self, dist: float, true_dist: float) -> dict[str, Any]:
+        """The reset's info (no reward terms, no contacts)."""
+        return self.info(dist, true_dist)
+
     def evaluate(
         self, dist: float, true_dist: float, contacts: dict[str, int], unstable: bool
-    ) -> tuple[float, dict[str, Any]]:
-        """(reward, info) of a control step: `ReachReward` on the TCP-target distance and the contacts."""
+    ) -> tuple[float, bool, dict[str, Any]]:
+        """(reward, terminated, info) of a control step: `ReachReward` on the TCP-target distance and the
+        contacts; terminated on success with `terminate_on_success`."""
         reward, terms = self.reward_fn.compute(dist, contacts["filament"], contacts["stem"], contacts["leaf"])
-        return reward, self.info(dist, true_dist, contacts, terms, unstable)
+        info = self.info(dist, true_dist, contacts, terms, unstable)
+        return reward, info["is_success"] and self._stop_on_success, info
 
     def info(
         self, dist: float, true_dist: float, contacts: dict[str, int] | None = None,
