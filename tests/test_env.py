@@ -538,9 +538,7 @@ def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
     env = make(
         obs_mode=obs_mode, cameras="single_wrist", image_width=64, image_height=48, pointcloud_every_k=2
     )
-    caught = _checker_warnings(env)
-    # SB3 only notes that depth images are float32 metres, not uint8 (its CNN takes uint8 images)
-    assert all("sensor0_depth" in w or "wrist_depth" in w for w in caught), caught
+    assert _checker_warnings(env) == []  # depth is a uint8 image too: SB3's CNN takes every image key
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     want = {"state"}
@@ -550,11 +548,11 @@ def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
         want |= {"sensor0_depth", "wrist_depth"}
     assert set(obs) == want
     for key in want - {"state"}:
-        assert obs[key].shape[:2] == (48, 64)
+        assert obs[key].shape[:2] == (48, 64) and obs[key].dtype == np.uint8
     if obs_mode != "depth":
         assert obs["sensor0_rgb"].std() > 5  # a picture, not a blank frame
     if obs_mode != "rgb":
-        depth = obs["sensor0_depth"]
+        depth = env.unwrapped.images.depth_metres("sensor0_depth", obs["sensor0_depth"])
         assert 0.2 < float(np.median(depth[depth > 0])) < 3.0  # metres: the plant and the floor
     # the wrist camera moves with the arm: its image changes when the arm does, at the k-th step
     key = "wrist_rgb" if obs_mode != "depth" else "wrist_depth"
@@ -563,6 +561,98 @@ def test_image_modes_pass_both_checkers_with_per_camera_images(obs_mode):
     obs2, *_ = env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
     assert not np.array_equal(obs2[key], obs[key])
     env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "goal", "pointcloud", "rgb", "depth", "rgbd"])
+@pytest.mark.parametrize("env_id", ["SafflowerPick-v0", "SafflowerHarvest-v0"])
+def test_every_obs_mode_of_both_envs_changes_when_the_arm_moves(env_id, obs_mode):
+    """A few steps of a constant action: the observation moves with the arm, and the k-th step's cloud or
+    images equal a fresh sense / render of the same state (the one step loop refreshes them in both envs)."""
+    kw = dict(target_source="oracle", plant_bank_size=1, obs_mode=obs_mode, pointcloud_every_k=3)
+    kw.update(cameras="single_wrist", image_width=48, image_height=40, pointcloud_points=256)
+    env = gym.make(env_id, **kw)
+    u = env.unwrapped
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    action[:3] = (0.0, 0.6, 0.8)  # the TCP rises and turns aside; the harvest env's cutter stays open
+    if env_id == "SafflowerHarvest-v0":
+        action[3] = -1.0
+    first, _ = env.reset(seed=2)
+    obs = first
+    for _ in range(2):
+        obs, *_ = env.step(action)
+    rng_state = u.np_random.bit_generator.state  # the k-th step draws the cloud sample from it
+    obs, *_ = env.step(action)
+    assert env.observation_space.contains(obs)
+    state0, state1 = u.layout.state(first), u.layout.state(obs)
+    tcp = u.layout.tcp
+    assert np.linalg.norm(state1[tcp] - state0[tcp]) > 0.02  # the arm moved
+    if obs_mode == "goal":
+        assert not np.array_equal(obs["achieved_goal"], first["achieved_goal"])
+    if obs_mode == "pointcloud":
+        assert not np.array_equal(obs["pointcloud"], first["pointcloud"])
+        rng = np.random.default_rng()
+        rng.bit_generator.state = rng_state
+        np.testing.assert_array_equal(obs["pointcloud"], u.sensors.observe_cloud(u._entry, rng))
+    if obs_mode in ("rgb", "depth", "rgbd"):
+        fresh = u.sensors.observe_images(u._entry, u.images)
+        assert set(fresh) == set(obs) - {"state"}
+        for key, image in fresh.items():
+            np.testing.assert_array_equal(obs[key], image)
+            if key.startswith("wrist"):
+                assert not np.array_equal(obs[key], first[key]), key
+    env.close()
+
+
+def test_uint8_depth_is_the_float_depth_to_half_a_step():
+    """`depth_dtype="uint8"` (default) codes the metres of `depth_dtype="float32"` linearly over each
+    camera's range (0 = no depth); decoding gives the metres back within half a step."""
+    from safflower_env.observation import depth_from_uint8, depth_to_uint8
+
+    kw = dict(obs_mode="depth", cameras="single_wrist", image_width=64, image_height=48, plant_bank_size=1)
+    coded, metres = make(**kw), make(depth_dtype="float32", **kw)
+    a, _ = coded.reset(seed=4)
+    b, _ = metres.reset(seed=4)
+    spec = coded.unwrapped.images
+    assert metres.unwrapped.observation_space["wrist_depth"].dtype == np.float32
+    for i, name in enumerate(spec.names):
+        key = f"{name}_depth"
+        far, near = spec.max_range_m[i], spec.min_range_m[i]
+        assert a[key].dtype == np.uint8 and b[key].dtype == np.float32
+        assert ((a[key] == 0) == (b[key] == 0)).all() and (b[key] > 0).any()
+        back = spec.depth_metres(key, a[key])
+        assert np.abs(back - b[key]).max() <= 0.5 * (far - near) / 254 + 1e-6
+        np.testing.assert_array_equal(depth_to_uint8(b[key], near, far), a[key])
+    edges = depth_to_uint8(np.array([0.0, 0.1, 3.0, 1.55]), 0.1, 3.0)
+    assert edges.tolist() == [0, 1, 255, 128]
+    np.testing.assert_allclose(depth_from_uint8(edges, 0.1, 3.0), [0.0, 0.1, 3.0, 1.55], atol=0.006)
+    with pytest.raises(ValueError, match="depth_dtype='uint16' is invalid; valid values: 'uint8', 'float32'"):
+        EnvConfig(depth_dtype="uint16")
+    coded.close()
+    metres.close()
+
+
+def test_sb3_cnn_policy_trains_on_rgbd_images():
+    """SB3's `MultiInputPolicy` puts its NatureCNN on every image key of `obs_mode="rgbd"` (depth too) and
+    PPO trains a few hundred steps."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.torch_layers import NatureCNN
+
+    env = make(obs_mode="rgbd", image_width=64, image_height=64, plant_bank_size=1, pointcloud_every_k=1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        model = PPO("MultiInputPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
+        extractors = model.policy.features_extractor.extractors
+        cnn = {k for k, m in extractors.items() if isinstance(m, NatureCNN)}
+        assert cnn == {"sensor0_rgb", "sensor0_depth"}
+        model.learn(total_timesteps=256)
+        assert model.num_timesteps >= 256
+        action, _ = model.predict(env.reset(seed=1)[0], deterministic=True)
+        assert action.shape == (3,)
+    finally:
+        torch.set_num_threads(threads)
+        env.close()
 
 
 def test_perception_with_ground_truth_labels_targets_a_real_head():
@@ -1019,19 +1109,42 @@ def test_a_reused_env_reseeded_repeats_a_fresh_envs_episode(obs_mode, source):
     fresh.close()
 
 
-def test_a_failed_reset_leaves_the_previous_episode_intact():
-    env, twin = make(), make()
+@pytest.mark.parametrize("env_id", ["SafflowerPick-v0", "SafflowerHarvest-v0"])
+def test_a_failed_reset_leaves_the_previous_episode_intact(env_id):
+    """Bad reset options raise before anything changes: the old episode goes on untouched (the next step
+    equals a twin's that never saw the bad reset), also for the harvest task's plant state."""
+    env, twin = gym.make(env_id, **FAST), gym.make(env_id, **FAST)
     for e in (env, twin):
         e.reset(seed=3, options={"bank_index": 0})
     for bad in ({"bank_index": 1, "head": 999}, {"bank_index": 1.7}, {"bank_index": True}, {"head": "2"}):
         with pytest.raises(ValueError, match="valid heads|give an integer"):
             env.reset(seed=9, options=bad)
-    action = np.array([0.3, -0.2, 0.1], dtype=np.float32)
-    _assert_bit_identical(env.step(action), twin.step(action))  # same scene, same controls, same RNG
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    action[:3] = (0.3, -0.2, 0.1)
+    for _ in range(3):
+        _assert_bit_identical(env.step(action), twin.step(action))  # same scene, controls and RNG
+    assert env.unwrapped._entry.index == 0
     _, info = env.reset(options={"bank_index": np.int64(1)})
     assert info["bank_index"] == 1
     env.close()
     twin.close()
+
+
+@pytest.mark.parametrize("env_id", ["SafflowerPick-v0", "SafflowerHarvest-v0"])
+def test_a_failed_first_reset_does_not_break_the_next_good_one(env_id):
+    """A made env's first reset fails: the next good reset and its steps work (Gymnasium's passive checker,
+    which breaks on that path, is off in the registrations), and step before any good reset refuses."""
+    env = gym.make(env_id, **FAST)
+    assert "PassiveEnvChecker" not in str(env)
+    with pytest.raises(ValueError, match="valid heads"):
+        env.reset(seed=0, options={"bank_index": 1, "head": 999})
+    with pytest.raises(RuntimeError, match="no episode is running"):
+        env.unwrapped.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    env.reset(seed=0)
+    for _ in range(2):
+        obs, reward, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert np.isfinite(reward) and env.observation_space.contains(obs)
+    env.close()
 
 
 def test_a_reset_failing_midway_makes_step_refuse_until_the_next_good_reset(monkeypatch):

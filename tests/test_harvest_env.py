@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import ast
+import pickle
+from pathlib import Path
+
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
 
-import safflower_env  # noqa: F401
+import safflower_env.tasks
 from agents.demo import harvest_episode, harvest_summary
 from agents.scripted import ScriptedHarvester
 from safflower_env.bank import plant_config
+from safflower_env.env import SafflowerPickEnv
 from safflower_env.env_config import EnvConfig, make_plant
+from safflower_env.observation import ObsLayout
 from safflower_env.scene import SceneConfig, build_scene
+from safflower_env.tasks import TASKS
 from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, evaluate_cut
 
 
@@ -217,3 +224,95 @@ def test_curriculum_wrapper_keeps_the_cut_terms():
         assert seen_cut
     finally:
         env.close()
+
+
+# ----------------------------------------------------------------------------- one loop, tasks as hooks
+def test_harvest_is_a_registration_of_the_one_env_class():
+    from safflower_env.harvest_env import SafflowerHarvestEnv
+
+    spec, reach = gym.spec("SafflowerHarvest-v0"), gym.spec("SafflowerPick-v0")
+    assert spec.entry_point == reach.entry_point and spec.kwargs == {"task": "harvest"}
+    env = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=1, settle_steps=5)
+    u = env.unwrapped
+    assert type(u) is SafflowerPickEnv and type(u.task) is TASKS["harvest"]
+    assert u.task.harvest == HarvestConfig(settle_steps=5) and u.config.cameras == "single_wrist"
+    assert u.action_space.shape == (4,) and u.observation_space.shape == (35,)
+    for name in ("step", "reset"):  # the alias has no loop of its own
+        assert getattr(SafflowerHarvestEnv, name) is getattr(SafflowerPickEnv, name)
+    cfg = HarvestConfig(settle_steps=7)
+    other = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=1, harvest=cfg)
+    assert other.unwrapped.task.harvest is cfg
+    clone = pickle.loads(pickle.dumps(u))  # EzPickle replays the keyword arguments once
+    assert type(clone.task) is TASKS["harvest"] and clone.task.harvest == u.task.harvest
+    a, _ = env.reset(seed=4)
+    b, _ = clone.reset(seed=4)
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="task='prune' is invalid; valid values: 'reach', 'harvest'"):
+        gym.make("SafflowerPick-v0", task="prune")
+    with pytest.raises(ValueError, match="unknown SafflowerPick argument.*settle_steps"):
+        gym.make("SafflowerPick-v0", settle_steps=5)
+    with pytest.raises(ValueError, match="give a HarvestConfig"):
+        gym.make("SafflowerHarvest-v0", harvest={"settle_steps": 5})
+    for e in (env, other, clone):
+        e.close()
+
+
+_TYPED = {"config", "robot", "sensors", "rng", "entry", "context", "data"}
+
+
+def test_tasks_never_take_the_env_and_type_what_they_get():
+    """Nothing in `safflower_env/tasks/` takes the env; the context and per-call arguments are typed."""
+    folder = Path(safflower_env.tasks.__file__).parent
+    files = sorted(folder.glob("*.py"))
+    assert len(files) >= 4
+    for path in files:
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for arg in [*node.args.posonlyargs, *node.args.args, *node.args.kwonlyargs]:
+                assert arg.arg != "env", f"{path.name}: {node.name} takes the env"
+                if arg.arg in _TYPED:
+                    hint = "" if arg.annotation is None else ast.unparse(arg.annotation)
+                    assert hint not in ("", "Any"), f"{path.name}: {node.name}({arg.arg}: {hint or '?'})"
+
+
+def test_cutter_state_terms_are_the_target_and_axis_in_the_tcp_frame():
+    """The 7 harvest entries after the 28 reach entries: target in the TCP frame in action steps, the axis in
+    the TCP frame, and `awaiting` from a cut at the target until the next target is set."""
+    env = gym.make("SafflowerHarvest-v0", target_source="oracle", plant_bank_size=1, settle_steps=4)
+    u = env.unwrapped
+    lay = u.layout
+    assert lay.reach_size == 28 and lay.size == 35
+    assert (lay.term("target_in_tcp"), lay.term("axis_in_tcp"), lay.term("awaiting")) == (
+        slice(28, 31), slice(31, 34), slice(34, 35),
+    )  # fmt: skip
+    hi = u.observation_space.high
+    assert hi[:28].tolist() == ObsLayout().bounds().tolist()  # the reach entries' bounds
+    assert hi[28:].tolist() == [10.0] * 3 + [1.0] * 4
+    harvester = ScriptedHarvester.from_env(env)
+    obs, info = env.reset(seed=3)
+    harvester.reset(obs, info)
+    step = u.config.max_ee_step_m
+    seen_awaiting, cleared, prev = 0, 0, obs
+    for _ in range(200):
+        entry = u._entry
+        rot = entry.data.site_xmat[entry.tcp_site].reshape(3, 3)
+        tcp = entry.data.site_xpos[entry.tcp_site]
+        want = np.clip(rot.T @ (u.task.target - tcp) / step, -10, 10)
+        np.testing.assert_allclose(obs[28:31], want, atol=1e-12)
+        np.testing.assert_allclose(obs[31:34], rot.T @ obs[22:25], atol=1e-12)
+        assert abs(np.linalg.norm(obs[31:34]) - 1.0) < 1e-9 and obs[34] in (0.0, 1.0)
+        target_moved = not np.array_equal(obs[19:22], prev[19:22])
+        if prev[34] == 1.0 and obs[34] == 0.0:
+            assert target_moved or info["harvest_done"]  # cleared when the next target is set
+            cleared += 1
+        if obs[34] == 1.0 and prev[34] == 0.0:
+            assert info["cut"] is not None  # set by the step's cut at the target
+            seen_awaiting += 1
+        prev = obs
+        obs, reward, term, trunc, info = env.step(harvester(obs, info))
+        if term or trunc:
+            break
+    assert seen_awaiting >= 1 and cleared >= 1
+    env.close()

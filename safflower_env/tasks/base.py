@@ -20,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from safflower_env.env_config import EnvConfig
 from safflower_env.observation import StateTerm
 from safflower_env.robot import RobotDescription
 from safflower_env.sensing import EnvSensors
+
+if TYPE_CHECKING:  # annotations only: perception is imported where it runs (the env's sensors)
+    from perception.pipeline import Perception
 
 __all__ = ["Task", "TaskContext"]
 
@@ -82,7 +85,7 @@ class Task:
         self.true_point = np.zeros(3)
         self.cand: ReachableHead | None = None
         self.hold_quat = np.array([1.0, 0.0, 0.0, 0.0])
-        self.last_perception: Any = None  # a `perception.pipeline.Perception` (not imported here)
+        self.last_perception: Perception | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod

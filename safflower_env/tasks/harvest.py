@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
@@ -28,6 +28,9 @@ from safflower_env.sensing import MIN_CLOUD_POINTS
 from safflower_env.tasks.base import TaskContext
 from safflower_env.tasks.perception_target import PerceivedTarget, choose_target
 from safflower_env.tasks.reach import ReachReward, ReachTask, goal_distance
+
+if TYPE_CHECKING:  # annotations only: perception is imported where it runs (the env's sensors)
+    from perception.pipeline import Perception
 
 __all__ = [
     "CUT_TERMS",
@@ -154,7 +157,7 @@ _VISUAL_GROUP = np.array([0, 0, 1, 0, 0, 0], dtype=np.uint8)  # the plants' deta
 
 def evaluate_cut(
     entry: BankEntry,
-    data: Any,
+    data: mujoco.MjData,
     tcp: np.ndarray,
     tcp_mat: np.ndarray,
     cutter: CutterDescription,
@@ -203,7 +206,12 @@ def evaluate_cut(
 
 
 def _swept_geoms(
-    entry: BankEntry, data: Any, tcp: np.ndarray, tcp_mat: np.ndarray, cutter: CutterDescription, flange: int
+    entry: BankEntry,
+    data: mujoco.MjData,
+    tcp: np.ndarray,
+    tcp_mat: np.ndarray,
+    cutter: CutterDescription,
+    flange: int,
 ) -> set[int]:
     """Plant geoms the closing blades meet: rays across the jaw from both blades' inner faces."""
     half = cutter.jaw_half_m
@@ -320,7 +328,7 @@ class HarvestTask(ReachTask):
         info["reward_terms"].update(dict.fromkeys(CUT_TERMS, 0.0))
         return self.harvest_info(info, 0.0)
 
-    def _remember_decayed(self, seen: Any) -> None:
+    def _remember_decayed(self, seen: Perception | None) -> None:
         """The robot's memory of the picks it perceived as decayed (a later view may miss what an earlier
         one flagged); later perceptions also compare tufts with the brightest tuft seen this episode
         (`brightest`), so that a decayed head is still flagged once the bright ones are harvested."""
@@ -475,7 +483,7 @@ class HarvestTask(ReachTask):
                 return chosen
         return None
 
-    def _remember(self, seen: Any) -> None:
+    def _remember(self, seen: Perception) -> None:
         """Add a perception to the robot's memory: its decayed picks, and its usable picks (a fresher pick
         replaces a remembered one within `tried_radius_m`)."""
         self._remember_decayed(seen)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from safflower_env.bank import REACH_ITERS, BankEntry, ReachableHead
+from safflower_env.bank import REACH_ITERS, BankEntry, ReachableHead, TrueHead
 from safflower_env.control import blade_aligned_quat
 
 __all__ = ["MATCH_RADIUS_M", "MIN_PICK_CONFIDENCE", "PerceivedTarget", "choose_target", "score"]
@@ -121,7 +121,9 @@ def reach_perceived(
     return None
 
 
-def score(entry: Any, point: np.ndarray, wanted: ReachableHead | None) -> tuple[Any, bool, bool]:
+def score(
+    entry: BankEntry, point: np.ndarray, wanted: ReachableHead | None
+) -> tuple[ReachableHead | TrueHead, bool, bool]:
     """Ground truth, for scoring only: (the head a perceived target is scored against: the requested head,
     else the harvestable head of the target plant whose true picking point is nearest; whether the target is
     a false pick: no harvestable head's true picking point within `MATCH_RADIUS_M`; whether it is instead
