@@ -1,10 +1,12 @@
-"""`SafflowerPick-v0`: reach a safflower head's picking point with a UR5e-class arm and a cutter.
+"""`SafflowerPick-v0` and `SafflowerHarvest-v0`: reach a safflower head's picking point with a UR5e-class arm
+and a cutter, or harvest every head of the plant.
 
-The env is a thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
+The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
 (`safflower_env.bank`), the sensors (`safflower_env.sensing`, `safflower_env.observation`) and the task
-(`safflower_env.tasks.reach.ReachTask`: target, reward, success, info). The only module of SafflowerPick that
-defines a Gymnasium environment. See `SafflowerPickEnv`.
+(`safflower_env.tasks`: `ReachTask` or `HarvestTask`, hooks the loop calls; chosen by `task=`, the
+`TASKS` registry). The only module of SafflowerPick that defines a Gymnasium environment. See
+`SafflowerPickEnv`.
 """
 
 from __future__ import annotations
@@ -94,7 +96,9 @@ def _resolve_config(render_mode: str | None, config: EnvConfig | None, kwargs: d
 
 
 class SafflowerPickEnv(gym.Env, EzPickle):
-    r"""Reach the picking point of a safflower flower head with a 6-DoF arm and a cutter.
+    r"""Reach the picking point of a safflower flower head with a 6-DoF arm and a cutter (`task="reach"`,
+    `SafflowerPick-v0`), or harvest every head of the plant (`task="harvest"`, `SafflowerHarvest-v0`, see
+    "Harvest task" below).
 
     ## Description
     A procedural safflower plant (`safflower_env.plant`) stands in a pot (or in a field row) in front of a
@@ -121,6 +125,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     | 1   | TCP translation along y  | -1  | 1   | `max_ee_step_m` m |
     | 2   | TCP translation along z  | -1  | 1   | `max_ee_step_m` m |
 
+    `SafflowerHarvest-v0`: `Box(-1, 1, (4,), float32)`, the TCP translation and (Num 3) the cutter command:
+    the blades close (one cut) on a step where it rises above `CUT_THRESHOLD` (0) (only `ee_delta`).
+
     `control="joint_delta"`: `Box(-1, 1, (6,), float32)`, increments of the joint targets of
     `arm/shoulder_pan`, `arm/shoulder_lift`, `arm/elbow`, `arm/wrist_1`, `arm/wrist_2`, `arm/wrist_3`,
     scaled to `max_joint_step_rad` per step.
@@ -143,16 +150,31 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     | 22-24 | target approach axis, unit (ball -> filaments) | oracle or perception   | 1     | -     |
     | 25-27 | TCP position - target picking point            |                        | 10    | m     |
 
+    `SafflowerHarvest-v0`'s state has 35 entries: the 28 above (the current target's) and its cutter terms
+    (`safflower_env.tasks.harvest.HARVEST_STATE_TERMS`, `ObsLayout.term(name)`):
+
+    | Num   | Observation                                          | Name            | Bound | Unit          |
+    |-------|------------------------------------------------------|-----------------|-------|---------------|
+    | 28-30 | target in the TCP frame, `R_tcp^T (target - tcp)`    | `target_in_tcp` | 10    | max_ee_step_m |
+    | 31-33 | target axis (unit) in the TCP frame, `R_tcp^T axis`  | `axis_in_tcp`   | 1     | -             |
+    | 34    | 1 from a cut at the target (within `tried_radius_m`) | `awaiting`      | 1     | -             |
+    |       | until the next target is set, else 0                 |                 |       |               |
+
     `obs_mode="goal"`: `Dict(observation=Box(28,), achieved_goal=Box(3,) (TCP), desired_goal=Box(3,)
-    (target))`, the Gymnasium-Robotics goal-env layout (for HER), with a vectorised `compute_reward`.
+    (target))`, the Gymnasium-Robotics goal-env layout (for HER), with a vectorised `compute_reward`
+    (`observation` and the dict modes' `state` are the task's state vector: 35 entries for the harvest).
     `obs_mode="pointcloud"`: `Dict(state=Box(28,), pointcloud=Box((N, 6), float32))`: the state plus a
     fixed-size world-frame cloud of the target plant from the sensor cameras (x, y, z metres, r, g, b in
     0..1), N = `pointcloud_points`, re-rendered every `pointcloud_every_k` steps (drawn with replacement when
     fewer points are visible, all zeros when none are).
     `obs_mode="rgb"` / `"depth"` / `"rgbd"`: `Dict(state=Box(28,), <camera>_rgb=Box((H, W, 3), uint8),
-    <camera>_depth=Box((H, W, 1), float32 metres, 0 outside the camera's range))` per sensor camera
-    (`sensor0`, ..., `wrist`), H x W = `image_height` x `image_width`, re-rendered every
-    `pointcloud_every_k` steps (`safflower_env.observation.ImageSpec`).
+    <camera>_depth=Box((H, W, 1), uint8))` per sensor camera (`sensor0`, ..., `wrist`), H x W =
+    `image_height` x `image_width`, re-rendered every `pointcloud_every_k` steps
+    (`safflower_env.observation.ImageSpec`). Depth is an image SB3's CNN takes: 0 where there is no depth
+    (outside the camera's range), else 1..255 linear over the camera's range [`min_range_m`, `max_range_m`]
+    (`safflower_env.observation.depth_to_uint8`; 11.4 mm steps for the default 0.1-3 m camera, 1.7 mm for
+    the 0.07-0.5 m wrist camera; `env.unwrapped.images.depth_metres(key, image)` decodes);
+    `depth_dtype="float32"` gives float32 metres instead (0 outside the range).
 
     ## Rewards
     `reward_type="dense"`: `distance + filament + stem + leaf + success` where `distance =
@@ -189,6 +211,29 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     pick, the documented fallback applies: the oracle target, with `info["perception_fallback"] = True`
     and the reason in `info["perception_reason"]`.
 
+    ## Harvest task (`task="harvest"`, `SafflowerHarvest-v0`)
+    The same loop with `safflower_env.tasks.harvest.HarvestTask`: each head's filament tuft is a body of its
+    own, welded to the head until a cut releases it (it then falls under gravity; the plant loses it). A cut
+    takes a head off only with its neck (the picking point) between the blades (inside the 20 mm jaw, within
+    `neck_band_m` of the blades' mid-plane, along the blade length) and the blades across the head axis
+    (within `max_axis_angle_deg`); whatever else the closing blades meet is cut too: another head's florets
+    or fruit ball (a damaged head), a stem or peduncle, a leaf (false cuts) (`evaluate_cut`). `settle_steps`
+    after a cut at the target the task re-runs perception on the current sensor frames (the arm where it
+    is, the cut tuft gone or falling) and chooses the next target without the ground truth (as at reset,
+    skipping picks within `tried_radius_m` of a point already cut at); with `target_source="oracle"` the
+    next reachable harvestable head still on the plant. The episode terminates when no target is left.
+    Rewards: the reach distance and contact terms to the current target (no success bonus), plus per cut
+    `harvest` (+`harvest_bonus` per harvestable head taken off), `damage` (-`damage_penalty` per head hit
+    but not taken off), `false_cut` (-`false_cut_penalty` for a cut through a stem, a leaf or a
+    non-harvestable head), `empty_cut` (-`empty_cut_penalty`), and at termination `missed`
+    (-`missed_head_penalty` per harvestable head left), all in `info["reward_terms"]`; `compute_reward`
+    (goal mode) reproduces the step reward from the goals and the info. Info beyond the reach keys (ground
+    truth, scoring only): `heads_harvested`, `harvestable_heads`, `harvested_fraction`, `damaged_heads`,
+    `cuts`, `false_cuts`, `empty_cuts`, `sim_time_s`, `time_per_head_s` (simulated seconds per harvested
+    head, None before the first), `harvest_done`, `cut` (the step's `CutOutcome` as a dict, None without a
+    cut); `is_success`: every harvestable head harvested. Sensor rig: `cameras` defaults to
+    `DEFAULT_CAMERAS` ("single_wrist"). `wind=True` and `control="joint_delta"` are not supported.
+
     ## Episode End
     Terminated on success (d <= `tolerance`) when `terminate_on_success` (default True). Truncated after 100
     steps (the registration's `max_episode_steps`, 5 s at 20 Hz), or at once when the physics becomes
@@ -211,15 +256,25 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     ## Arguments
     Every field of `safflower_env.env_config.EnvConfig` is a keyword argument, e.g.
     `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", target_source="oracle")`; unknown or
-    invalid values raise `ValueError` listing the valid ones. The physics timestep is
-    `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped spring hinges
-    swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
+    invalid values raise `ValueError` listing the valid ones. `task` names the task in
+    `safflower_env.tasks.TASKS` ("reach", default; "harvest", which `SafflowerHarvest-v0` registers); the
+    harvest task also takes the `safflower_env.tasks.harvest.HarvestConfig` fields
+    (`gym.make("SafflowerHarvest-v0", settle_steps=5)`) or `harvest=HarvestConfig(...)`. The physics
+    timestep is `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped
+    spring hinges swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
     `render_mode="human"` is declared only where a display exists. `env.unwrapped.last_perception` holds
     the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
     same perception on a bank scene without touching the episode (the demo's figure). The parts of the
     loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription`), `.task` (the
-    `safflower_env.tasks.reach.ReachTask`: target, `ReachReward`, success, info), `.sensors`
-    (`safflower_env.sensing.EnvSensors`), `.layout` (the state's `safflower_env.observation.ObsLayout`).
+    `safflower_env.tasks` task: target, its part of the action, after-physics hooks, reward, termination,
+    info), `.sensors` (`safflower_env.sensing.EnvSensors`), `.layout` (the state's
+    `safflower_env.observation.ObsLayout`, with the task's entries).
+
+    Bad reset options (an unknown `head` or `bank_index`, a wrong type) raise `ValueError` before anything
+    changes: the current episode goes on untouched. A reset that fails later (a sensor or perception
+    error) leaves no episode: `step()` refuses with a `RuntimeError` until the next good reset. The
+    registrations turn Gymnasium's passive env checker off (it breaks on a failed first reset, upstream);
+    see `safflower_env.registration`.
 
     ## Version History
     * v0: initial version. Perception targets are chosen without the ground truth (they were kept only
@@ -227,7 +282,13 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       and the env passes every camera centre of a fused cloud to the picking rule (it passed none with
       more than one camera). Oracle observations, rewards and episodes are unchanged (pinned by
       `tests/test_env_pinned.py`). The opt-in `plant_contact="sensed"` (the plant yields freely; its
-      contacts are found once per step) came later; the default, "compliant", is unchanged.
+      contacts are found once per step) came later; the default, "compliant", is unchanged. Later still,
+      without changing `SafflowerPick-v0`'s state, rewards or episodes: the depth images of the "depth"
+      and "rgbd" modes became uint8 codes over each camera's range (float32 metres before; now
+      `depth_dtype="float32"`); `SafflowerHarvest-v0` became `task="harvest"` of the one loop (its image
+      observations now refresh every `pointcloud_every_k` steps; they stayed the reset images before), its
+      state gained the 7 cutter entries (28 -> 35; episodes otherwise identical); the registrations turned
+      the passive env checker off.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
