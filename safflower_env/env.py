@@ -1,10 +1,12 @@
-"""`SafflowerPick-v0`: reach a safflower head's picking point with a UR5e-class arm and a cutter.
+"""`SafflowerPick-v0` and `SafflowerHarvest-v0`: reach a safflower head's picking point with a UR5e-class arm
+and a cutter, or harvest every head of the plant.
 
-The env is a thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
+The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
 (`safflower_env.bank`), the sensors (`safflower_env.sensing`, `safflower_env.observation`) and the task
-(`safflower_env.tasks.reach.ReachTask`: target, reward, success, info). The only module of SafflowerPick that
-defines a Gymnasium environment. See `SafflowerPickEnv`.
+(`safflower_env.tasks`: `ReachTask` or `HarvestTask`, hooks the loop calls; chosen by `task=`, the
+`TASKS` registry). The only module of SafflowerPick that defines a Gymnasium environment. See
+`SafflowerPickEnv`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
     TARGET_PLANT,
@@ -37,8 +40,9 @@ from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, obser
 from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
+from safflower_env.tasks import TASKS, Task, TaskContext
 from safflower_env.tasks.perception_target import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE
-from safflower_env.tasks.reach import NO_CONTACTS, ReachTask, goal_distance
+from safflower_env.tasks.reach import NO_CONTACTS, goal_distance
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +61,12 @@ def _check_index(name: str, value: Any) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{name}={value!r} is invalid; give an integer")
     return int(value)
+
+
+def task_class(task: str) -> type[Task]:
+    """The task class registered as `task` in `safflower_env.tasks.TASKS` (ValueError listing the valid)."""
+    check_choice("", "task", task, tuple(TASKS))
+    return TASKS[task]
 
 
 def _resolve_config(render_mode: str | None, config: EnvConfig | None, kwargs: dict[str, Any]) -> EnvConfig:
@@ -86,7 +96,9 @@ def _resolve_config(render_mode: str | None, config: EnvConfig | None, kwargs: d
 
 
 class SafflowerPickEnv(gym.Env, EzPickle):
-    r"""Reach the picking point of a safflower flower head with a 6-DoF arm and a cutter.
+    r"""Reach the picking point of a safflower flower head with a 6-DoF arm and a cutter (`task="reach"`,
+    `SafflowerPick-v0`), or harvest every head of the plant (`task="harvest"`, `SafflowerHarvest-v0`, see
+    "Harvest task" below).
 
     ## Description
     A procedural safflower plant (`safflower_env.plant`) stands in a pot (or in a field row) in front of a
@@ -113,6 +125,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     | 1   | TCP translation along y  | -1  | 1   | `max_ee_step_m` m |
     | 2   | TCP translation along z  | -1  | 1   | `max_ee_step_m` m |
 
+    `SafflowerHarvest-v0`: `Box(-1, 1, (4,), float32)`, the TCP translation and (Num 3) the cutter command:
+    one cut on every step where it is above `CUT_THRESHOLD` (0) (`HarvestConfig.cut_trigger="level"`;
+    `"rising"`: only where it rises above it) (only `ee_delta`).
+
     `control="joint_delta"`: `Box(-1, 1, (6,), float32)`, increments of the joint targets of
     `arm/shoulder_pan`, `arm/shoulder_lift`, `arm/elbow`, `arm/wrist_1`, `arm/wrist_2`, `arm/wrist_3`,
     scaled to `max_joint_step_rad` per step.
@@ -135,16 +151,32 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     | 22-24 | target approach axis, unit (ball -> filaments) | oracle or perception   | 1     | -     |
     | 25-27 | TCP position - target picking point            |                        | 10    | m     |
 
+    `SafflowerHarvest-v0`'s state has 36 entries: the 28 above (the current target's) and its cutter terms
+    (`safflower_env.tasks.harvest.HARVEST_STATE_TERMS`, `ObsLayout.term(name)`):
+
+    | Num   | Observation                                          | Name            | Bound | Unit          |
+    |-------|------------------------------------------------------|-----------------|-------|---------------|
+    | 28-30 | target in the TCP frame, `R_tcp^T (target - tcp)`    | `target_in_tcp` | 10    | max_ee_step_m |
+    | 31-33 | target axis (unit) in the TCP frame, `R_tcp^T axis`  | `axis_in_tcp`   | 1     | -             |
+    | 34    | 1 from a cut at the target (within `tried_radius_m`) | `awaiting`      | 1     | -             |
+    |       | until the next target is set, else 0                 |                 |       |               |
+    | 35    | 1 when the last cutter command was above 0           | `closed`        | 1     | -             |
+
     `obs_mode="goal"`: `Dict(observation=Box(28,), achieved_goal=Box(3,) (TCP), desired_goal=Box(3,)
-    (target))`, the Gymnasium-Robotics goal-env layout (for HER), with a vectorised `compute_reward`.
+    (target))`, the Gymnasium-Robotics goal-env layout (for HER), with a vectorised `compute_reward`
+    (`observation` and the dict modes' `state` are the task's state vector: 36 entries for the harvest).
     `obs_mode="pointcloud"`: `Dict(state=Box(28,), pointcloud=Box((N, 6), float32))`: the state plus a
     fixed-size world-frame cloud of the target plant from the sensor cameras (x, y, z metres, r, g, b in
     0..1), N = `pointcloud_points`, re-rendered every `pointcloud_every_k` steps (drawn with replacement when
     fewer points are visible, all zeros when none are).
     `obs_mode="rgb"` / `"depth"` / `"rgbd"`: `Dict(state=Box(28,), <camera>_rgb=Box((H, W, 3), uint8),
-    <camera>_depth=Box((H, W, 1), float32 metres, 0 outside the camera's range))` per sensor camera
-    (`sensor0`, ..., `wrist`), H x W = `image_height` x `image_width`, re-rendered every
-    `pointcloud_every_k` steps (`safflower_env.observation.ImageSpec`).
+    <camera>_depth=Box((H, W, 1), uint8))` per sensor camera (`sensor0`, ..., `wrist`), H x W =
+    `image_height` x `image_width`, re-rendered every `pointcloud_every_k` steps
+    (`safflower_env.observation.ImageSpec`). Depth is an image SB3's CNN takes: 0 where there is no depth
+    (outside the camera's range), else 1..255 linear over the camera's range [`min_range_m`, `max_range_m`]
+    (`safflower_env.observation.depth_to_uint8`; 11.4 mm steps for the default 0.1-3 m camera, 1.7 mm for
+    the 0.07-0.5 m wrist camera; `env.unwrapped.images.depth_metres(key, image)` decodes);
+    `depth_dtype="float32"` gives float32 metres instead (0 outside the range).
 
     ## Rewards
     `reward_type="dense"`: `distance + filament + stem + leaf + success` where `distance =
@@ -181,6 +213,31 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     pick, the documented fallback applies: the oracle target, with `info["perception_fallback"] = True`
     and the reason in `info["perception_reason"]`.
 
+    ## Harvest task (`task="harvest"`, `SafflowerHarvest-v0`)
+    The same loop with `safflower_env.tasks.harvest.HarvestTask`: each head's filament tuft is a body of its
+    own, welded to the head until a cut releases it (it then falls under gravity; the plant loses it). A cut
+    takes a head off only with its neck (the picking point) between the blades (inside the 20 mm jaw, within
+    `neck_band_m` of the blades' mid-plane, along the blade length) and the blades across the head axis
+    (within `max_axis_angle_deg`); whatever else the closing blades meet is cut too: another head's florets
+    or fruit ball (a damaged head), a stem or peduncle, a leaf (false cuts) (`evaluate_cut`). `settle_steps`
+    after a cut at the target the task re-runs perception on the current sensor frames (the arm where it
+    is, the cut tuft gone or falling) and chooses the next target without the ground truth (as at reset,
+    skipping picks within `tried_radius_m` of a point already cut at); with `target_source="oracle"` the
+    next reachable harvestable head still on the plant. The episode terminates when no target is left.
+    Rewards: the reach contact terms, a `distance` term that is potential-based shaping to the current
+    target (`shaping_gamma * phi(s') - phi(s)`, `phi = -shaping_weight * d`, 0 once done; with
+    `shaping_weight=0` the reach penalty `-distance_weight * d`), no success bonus, plus per cut
+    `harvest` (+`harvest_bonus` per harvestable head taken off), `damage` (-`damage_penalty` per head hit
+    but not taken off), `false_cut` (-`false_cut_penalty` for a cut through a stem, a leaf or a
+    non-harvestable head), `empty_cut` (-`empty_cut_penalty`), and at termination `missed`
+    (-`missed_head_penalty` per harvestable head left), all in `info["reward_terms"]`; `compute_reward`
+    (goal mode) reproduces the step reward from the goals and the info. Info beyond the reach keys (ground
+    truth, scoring only): `heads_harvested`, `harvestable_heads`, `harvested_fraction`, `damaged_heads`,
+    `cuts`, `false_cuts`, `empty_cuts`, `sim_time_s`, `time_per_head_s` (simulated seconds per harvested
+    head, None before the first), `harvest_done`, `cut` (the step's `CutOutcome` as a dict, None without a
+    cut); `is_success`: every harvestable head harvested. Sensor rig: `cameras` defaults to
+    `DEFAULT_CAMERAS` ("single_wrist"). `wind=True` and `control="joint_delta"` are not supported.
+
     ## Episode End
     Terminated on success (d <= `tolerance`) when `terminate_on_success` (default True). Truncated after 100
     steps (the registration's `max_episode_steps`, 5 s at 20 Hz), or at once when the physics becomes
@@ -203,15 +260,25 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     ## Arguments
     Every field of `safflower_env.env_config.EnvConfig` is a keyword argument, e.g.
     `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse", target_source="oracle")`; unknown or
-    invalid values raise `ValueError` listing the valid ones. The physics timestep is
-    `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped spring hinges
-    swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
+    invalid values raise `ValueError` listing the valid ones. `task` names the task in
+    `safflower_env.tasks.TASKS` ("reach", default; "harvest", which `SafflowerHarvest-v0` registers); the
+    harvest task also takes the `safflower_env.tasks.harvest.HarvestConfig` fields
+    (`gym.make("SafflowerHarvest-v0", settle_steps=5)`) or `harvest=HarvestConfig(...)`. The physics
+    timestep is `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped
+    spring hinges swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
     `render_mode="human"` is declared only where a display exists. `env.unwrapped.last_perception` holds
     the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
     same perception on a bank scene without touching the episode (the demo's figure). The parts of the
     loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription`), `.task` (the
-    `safflower_env.tasks.reach.ReachTask`: target, `ReachReward`, success, info), `.sensors`
-    (`safflower_env.sensing.EnvSensors`), `.layout` (the state's `safflower_env.observation.ObsLayout`).
+    `safflower_env.tasks` task: target, its part of the action, after-physics hooks, reward, termination,
+    info), `.sensors` (`safflower_env.sensing.EnvSensors`), `.layout` (the state's
+    `safflower_env.observation.ObsLayout`, with the task's entries).
+
+    Bad reset options (an unknown `head` or `bank_index`, a wrong type) raise `ValueError` before anything
+    changes: the current episode goes on untouched. A reset that fails later (a sensor or perception
+    error) leaves no episode: `step()` refuses with a `RuntimeError` until the next good reset. The
+    registrations turn Gymnasium's passive env checker off (it breaks on a failed first reset, upstream);
+    see `safflower_env.registration`.
 
     ## Version History
     * v0: initial version. Perception targets are chosen without the ground truth (they were kept only
@@ -219,17 +286,32 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       and the env passes every camera centre of a fused cloud to the picking rule (it passed none with
       more than one camera). Oracle observations, rewards and episodes are unchanged (pinned by
       `tests/test_env_pinned.py`). The opt-in `plant_contact="sensed"` (the plant yields freely; its
-      contacts are found once per step) came later; the default, "compliant", is unchanged.
+      contacts are found once per step) came later; the default, "compliant", is unchanged. Later still,
+      without changing `SafflowerPick-v0`'s state, rewards or episodes: the depth images of the "depth"
+      and "rgbd" modes became uint8 codes over each camera's range (float32 metres before; now
+      `depth_dtype="float32"`); `SafflowerHarvest-v0` became `task="harvest"` of the one loop (its image
+      observations now refresh every `pointcloud_every_k` steps; they stayed the reset images before), its
+      state gained the 8 cutter entries (28 -> 36), and its reward and cut were made learnable (the
+      distance term became potential-based shaping, a head 10 instead of 1, the other cut terms scaled
+      with it, the cut level-triggered: `HarvestConfig(shaping_weight=0, harvest_bonus=1,
+      damage_penalty=0.5, false_cut_penalty=0.5, missed_head_penalty=0.5, cut_trigger="rising")` gives the
+      earlier reward and cut; the scripted harvester's episodes are unchanged); the registrations turned
+      the passive env checker off.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
-    _scene_overrides: dict[str, Any] = {}  # `SceneConfig` fields a task needs (`SafflowerHarvestEnv`)
 
     def __init__(
-        self, render_mode: str | None = None, config: EnvConfig | None = None, **kwargs: Any
-    ) -> None:
-        EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
+        self, render_mode: str | None = None, config: EnvConfig | None = None, task: str = "reach",
+        **kwargs: Any,
+    ) -> None:  # fmt: skip
+        EzPickle.__init__(self, render_mode=render_mode, config=config, task=task, **kwargs)
+        task_cls = task_class(task)
+        task_kwargs, kwargs = task_cls.split_kwargs(kwargs)
+        if config is None and task_cls.default_cameras is not None:
+            kwargs.setdefault("cameras", task_cls.default_cameras)
         cfg = _resolve_config(render_mode, config, kwargs)
+        task_cls.check_config(cfg)
         self.config = cfg
         self.render_mode = cfg.render_mode
         modes = list(type(self).metadata["render_modes"])
@@ -246,18 +328,22 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
         self.robot = UR5E_CUTTER
         """The arm's `RobotDescription` (scene, controller and scripted policy read it)."""
-        self.task = ReachTask(cfg, self.robot)
-        """The task: target, reward, success and info (`safflower_env.tasks.reach.ReachTask`)."""
-        self.sensors = EnvSensors(cfg)
+        self.sensors = EnvSensors(cfg, keep_renderers=task_cls.keep_renderers)
         """Sensor cameras, depth noise and perception (`safflower_env.sensing.EnvSensors`)."""
+        self.task = task_cls(TaskContext(cfg, self.robot, self.sensors), **task_kwargs)
+        """The task (`safflower_env.tasks`: `ReachTask` or `HarvestTask`): target, its part of the action,
+        after-physics hooks, reward, termination and info."""
         self.n_arm = self.robot.n_joints
-        self.layout = ObsLayout(self.n_arm)
-        """The state-vector layout (`safflower_env.observation.ObsLayout`)."""
+        self.layout = ObsLayout(self.n_arm, task_cls.state_terms)
+        """The state-vector layout (`safflower_env.observation.ObsLayout`, with the task's entries)."""
         self.state_dim = self.layout.size
-        n_act = 3 if cfg.control == "ee_delta" else self.n_arm
+        n_ctrl = 3 if cfg.control == "ee_delta" else self.n_arm
+        n_act = n_ctrl + task_cls.extra_action_dims
         self.action_space = _BoundedBox(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.images = (
-            ImageSpec.from_config(cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height)
+            ImageSpec.from_config(
+                cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height, cfg.depth_dtype
+            )
             if cfg.obs_mode in IMAGE_OBS_MODES
             else None
         )
@@ -265,21 +351,29 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self.observation_space = observation_space(
             cfg.obs_mode, self.layout, cfg.pointcloud_points, self.images
         )
-        self._init_runtime(cfg, n_act)
+        self._scene_overrides = dict(task_cls.scene_overrides)
+        self._init_runtime(cfg, n_ctrl, n_act)
 
-    def _init_runtime(self, cfg: EnvConfig, n_act: int) -> None:
-        """Per-step constants of the (frozen) config, bound once so that `step` does no attribute chains, and
-        the state of the loop between steps."""
+    def _init_runtime(self, cfg: EnvConfig, n_ctrl: int, n_act: int) -> None:
+        """Per-step constants of the (frozen) config and the task, bound once so that `step` does no
+        attribute chains, and the state of the loop between steps."""
+        task = self.task
         self._ee = cfg.control == "ee_delta"
         self._wind_on = cfg.wind
         self._pc = cfg.obs_mode == "pointcloud"
         self._img = cfg.obs_mode in IMAGE_OBS_MODES
+        self._every_k = cfg.pointcloud_every_k
         self._obs_state = cfg.obs_mode == "state"
         self._ee_step = cfg.max_ee_step_m
-        self._stop_on_success = cfg.terminate_on_success
         self._act_shape = (n_act,)
+        names = ("TCP translation x, y, z",) if self._ee else ("joint target increments",)
+        self._act_doc = f" ({', '.join(names + type(task).action_names)})"
+        self._n_ctrl = n_ctrl
+        self._n_task_act = n_act - n_ctrl
+        self._task_action = task.apply_action
+        self._after_physics = task.after_physics if task.needs_after_physics else None
         self._tcp_slice = self.layout.tcp
-        self._observer = StateObserver(self.layout)
+        self._observer = StateObserver(self.layout, task.fill_state if self.layout.extra else None)
         self._build_stats = BuildStats()
         self._bank: dict[int, BankEntry] = {}
         self._entry: BankEntry | None = None
@@ -419,7 +513,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """Reset the robot in `entry`, let the task choose the target, make the episode current."""
         q_cmd, p_des = self._reset_robot(entry)
         task = self.task
-        task.initialize_episode(self, entry, wanted, timing)
+        task.initialize_episode(entry, wanted, self.np_random, timing)
         self._hold_quat = task.hold_quat
         self._q_cmd, self._p_des = q_cmd, p_des
         self._steps = 0
@@ -439,7 +533,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._entry = None
             raise
         state, dist, true_dist = self._observer.read()
-        info = task.info(dist, true_dist)
+        info = task.reset_info(dist, true_dist)
         info["reset_time_s"] = timing
         if self.render_mode == "human":
             self.render()
@@ -493,7 +587,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ step
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """One control step: controller -> physics (`frame_skip` steps) -> sensors -> task.
+        """One control step: controller (and the task's part of the action) -> physics (`frame_skip` steps)
+        -> the task's after-physics hook -> sensors -> the task's reward, termination and info.
 
         NaN/inf actions raise ValueError."""
         entry = self._entry
@@ -511,28 +606,30 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             unstable = self._recover(entry)
         if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
             entry.scene.sense_contacts(entry.data)
-        # Sensors: the target follows its swaying head; the point-cloud observation every k steps.
-        if self._wind_on:
+        # The task after the physics (a cut, re-perception, a target that follows its swaying head).
+        after = self._after_physics
+        if after is not None and after(entry, self.np_random):
             task = self.task
-            task.follow_head(entry.data)
+            self._hold_quat = task.hold_quat
             self._observer.retarget(task.target, task.axis, task.true_point)
-        if self._pc and self._steps % self.config.pointcloud_every_k == 0:
+        # Sensors: the point-cloud or image observation every k steps.
+        if self._pc and self._steps % self._every_k == 0:
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
-        elif self._img and self._steps % self.config.pointcloud_every_k == 0:
+        elif self._img and self._steps % self._every_k == 0:
             self._frames = self.sensors.observe_images(entry, self.images)
         contacts = self._contacts(entry) if entry.data.ncon else NO_CONTACTS.copy()
-        # Task: reward, success and info from the observed distances and the contacts.
+        # Task: the whole reward, termination and info from the observed distances and the contacts.
         state, dist, true_dist = self._observer.read()
-        reward, info = self.task.evaluate(dist, true_dist, contacts, unstable)
+        reward, terminated, info = self.task.evaluate(dist, true_dist, contacts, unstable)
         if self.render_mode == "human":
             self.render()
-        terminated = info["is_success"] and self._stop_on_success
         if self._obs_state:
             return state, reward, terminated, unstable, info
         return self._wrap_obs(state), reward, terminated, unstable, info
 
     def _control(self, entry: BankEntry, action: Any) -> None:
-        """Validate and clip the action, run the controller, write the servo targets."""
+        """Validate and clip the action, hand the task its part, run the controller, write the servo
+        targets."""
         if type(action) is np.ndarray and action.dtype.kind == "f":
             a = action  # float32/float64 arrays: the Python floats below are the exact float64 values
         else:
@@ -540,12 +637,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 raise ValueError(f"action {action!r} is complex; give real numbers in [-1, 1]")
             a = np.asarray(action, dtype=np.float64)
         if a.shape != self._act_shape:
-            raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}")
+            raise ValueError(f"action has shape {a.shape}; expected {self._act_shape}{self._act_doc}")
         vals = a.tolist()
         if not math.isfinite(sum(vals)) and not all(map(math.isfinite, vals)):
             raise ValueError(f"action contains NaN or inf: {vals}; the policy output is invalid")
         if min(vals) < -1.0 or max(vals) > 1.0:
             vals = [-1.0 if v < -1.0 else (1.0 if v > 1.0 else v) for v in vals]
+        if self._n_task_act:
+            n = self._n_ctrl
+            self._task_action(vals[n:])
+            vals = vals[:n]
         if self._ee:
             # The same float64 operations as `a * step_m + p_des` elementwise, on Python floats.
             s = self._ee_step

@@ -13,7 +13,7 @@ import pytest
 import safflower_env  # noqa: F401  (registers the envs)
 from agents.evaluate import EpisodeResult, harvest_metrics
 from agents.scripted import ScriptedHarvester, quat_to_mat
-from safflower_env.tasks.harvest import CUT_TERMS, CUTTER_OBS_BOUNDS, HarvestConfig
+from safflower_env.tasks.harvest import CUT_TERMS, HARVEST_STATE_TERMS, HarvestConfig
 from safflower_env.tasks.reach import TERM_ORDER
 
 N_STATE = 28
@@ -100,7 +100,7 @@ def test_harvesting_pays_more_than_standing_still():
 def test_cutter_observation_is_the_target_in_the_tool_frame_and_the_cutter_state():
     env = _env()
     try:
-        assert env.observation_space.shape == (N_STATE + len(CUTTER_OBS_BOUNDS),)
+        assert env.observation_space.shape == (N_STATE + sum(t.size for t in HARVEST_STATE_TERMS),)
         step_m = env.unwrapped.config.max_ee_step_m
         _, rows = _scripted_episode(env, seed=7, max_steps=200)
         saw_await = saw_closed = False
