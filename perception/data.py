@@ -374,14 +374,16 @@ def thin_cloud(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig)
 
 CLOUD_SUFFIXES = (".npz", ".ply", ".txt")
 """Labelled cloud files a dataset split may hold: the dataset's npz, or a user's labelled PLY (a vertex
-property `label`, read with Open3D) or text (`x y z r g b label` rows, rgb 0..1 or 0..255)."""
+property `label`) or text (`x y z r g b label` rows, or columns named by a header line), all read by
+`perception.cloud_io.read_cloud_file`."""
 
 
 def load_labelled_cloud(
     path: str | Path, classes: tuple[str, ...] = CLASS_NAMES
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Read one labelled cloud file (checked by `perception.validate`: readable, metric, finite, labels ids
-    of the class map `classes`): a dataset `.npz`, a labelled `.ply` or a `.txt` (see `CLOUD_SUFFIXES`).
+    """Read one labelled cloud file (`perception.cloud_io.read_cloud_file`, then checked by
+    `perception.validate`: metric, finite, labels ids of the class map `classes`): a dataset `.npz`, a
+    labelled `.ply` or a `.txt` (see `CLOUD_SUFFIXES`).
 
     Returns:
         ``(points (M, 6) float32, labels (M,) int64)``.
@@ -390,59 +392,27 @@ def load_labelled_cloud(
         ValueError: unreadable file, missing keys or columns, wrong shapes, units or labels outside
             0..len(classes)-1.
     """
-    from perception.validate import check_labels, check_points, read_npz
+    import warnings
 
-    suffix = Path(path).suffix.lower()
-    if suffix == ".ply":
-        points, labels = _read_labelled_ply(Path(path))
-    elif suffix == ".txt":
-        points, labels = _read_labelled_txt(Path(path))
-    else:
-        data = read_npz(path)
-        if "points" not in data or "labels" not in data:
+    from perception.cloud_io import read_cloud_file
+    from perception.validate import check_labels, check_points
+
+    cloud = read_cloud_file(path)
+    if cloud.labels is None:
+        if Path(path).suffix.lower() == ".npz":
             raise ValueError(f"{path}: dataset file needs 'points' and 'labels' arrays; {DATASET_HINT}")
-        points, labels = data["points"], data["labels"]
-    points = check_points(points, f"{path}: points").astype(np.float32, copy=False)
-    return points, check_labels(labels, len(points), f"{path}: labels", classes=classes)
-
-
-def _rgb01(rgb: np.ndarray) -> np.ndarray:
-    """Colours as 0..1: values above 1 are taken as 0..255."""
-    rgb = np.asarray(rgb, dtype=np.float64)
-    return rgb / 255.0 if rgb.size and float(rgb.max()) > 1.0 else rgb
-
-
-def _read_labelled_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    import open3d as o3d
-
-    if not path.is_file():
-        raise FileNotFoundError(2, "No such file", str(path))
-    pcd = o3d.t.io.read_point_cloud(str(path))
-    keys = set(pcd.point)
-    if "positions" not in keys or len(pcd.point["positions"]) == 0:
-        raise ValueError(f"{path}: PLY holds no points")
-    label_key = next((k for k in ("label", "labels", "class", "scalar_label") if k in keys), None)
-    if label_key is None:
-        raise ValueError(f"{path}: PLY has no vertex property 'label' (found {sorted(keys)})")
-    xyz = pcd.point["positions"].numpy().astype(np.float64)
-    rgb = _rgb01(pcd.point["colors"].numpy()) if "colors" in keys else np.full((len(xyz), 3), 0.5)
-    labels = pcd.point[label_key].numpy().reshape(-1)
-    return np.concatenate([xyz, rgb], axis=1), labels
-
-
-def _read_labelled_txt(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    if not path.is_file():
-        raise FileNotFoundError(2, "No such file", str(path))
-    try:
-        rows = np.loadtxt(path, ndmin=2, comments="#")
-    except ValueError as err:
-        raise ValueError(f"{path}: not a numeric 'x y z r g b label' table ({err})") from None
-    if rows.shape[1] != 7:
-        raise ValueError(f"{path}: expected 7 columns 'x y z r g b label', found {rows.shape[1]}")
-    labels = rows[:, 6]
-    if not np.all(labels == np.round(labels)):
-        raise ValueError(f"{path}: the label column holds non-integer values")
-    return np.concatenate([rows[:, :3], _rgb01(rows[:, 3:6])], axis=1), labels.astype(np.int64)
+        what = (
+            "a vertex property 'label'"
+            if Path(path).suffix.lower() == ".ply"
+            else "7 columns 'x y z r g b label'"
+        )
+        raise ValueError(
+            f"{path}: no labels; a labelled cloud needs {what} (or a header line naming a label column)"
+        )
+    for note in cloud.notes:
+        warnings.warn(note, stacklevel=2)
+    points = check_points(cloud.points(), f"{path}: points").astype(np.float32)
+    return points, check_labels(cloud.labels, len(points), f"{path}: labels", classes=classes)
 
 
 Sampling = Literal["fps", "random"]

@@ -6,6 +6,8 @@ camera-to-world in the OpenCV convention (x right, y down, z forward). Pure nump
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 __all__ = ["UP_AXES", "estimate_camera_centre", "lattice_score", "look_at", "rotate_points", "up_rotation"]
@@ -100,6 +102,7 @@ def estimate_camera_centre(
     max_score: float = 0.03,
     seed: int = 0,
     max_evals: int = 150,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[np.ndarray | None, float]:
     """The camera centre of a single-view depth cloud from its pixel lattice (`lattice_score`), or None.
 
@@ -117,6 +120,9 @@ def estimate_camera_centre(
     --starts 3 --max-evals 100`: 34 of 40 found, 2.0 s; 100 / 4 / 120: 37 of 40, 2.8 s), so it keeps its
     size.
 
+    `progress(done, total)` is called as the search goes (the candidates, then each refinement), for a
+    progress bar.
+
     Returns:
         (centre (3,) or None, its score).
     """
@@ -129,14 +135,24 @@ def estimate_camera_centre(
     if origin <= min(max_score, 0.01):  # a camera-frame export (depth-camera SDKs write them): camera at 0
         return np.zeros(3), origin
     mid = pts.mean(axis=0)
-    cands = [mid + r * v for r in distances_m for v in _sphere_directions(directions)]
-    scores = np.array([lattice_score(pts, c) for c in cands])
+    steps = len(distances_m) + starts
+    cands: list[np.ndarray] = []
+    found: list[float] = []
+    for k, r in enumerate(distances_m):
+        sphere = [mid + r * v for v in _sphere_directions(directions)]
+        cands += sphere
+        found += [lattice_score(pts, c) for c in sphere]
+        if progress is not None:
+            progress(k + 1, steps)
+    scores = np.array(found)
     best: tuple[float, np.ndarray] = (float("inf"), mid)
-    for i in np.argsort(scores, kind="stable")[:starts]:
+    for k, i in enumerate(np.argsort(scores, kind="stable")[:starts]):
         simplex = cands[i] + np.vstack([np.zeros(3), 0.08 * np.eye(3)])
         options = {"xatol": 1e-3, "fatol": 1e-4, "maxfev": max_evals, "initial_simplex": simplex}
         res = minimize(lambda c: lattice_score(pts, c), cands[i], method="Nelder-Mead", options=options)
         if res.fun < best[0]:
             best = (float(res.fun), np.asarray(res.x, dtype=np.float64))
+        if progress is not None:
+            progress(len(distances_m) + k + 1, steps)
     score, centre = best
     return (centre if score <= max_score else None), score

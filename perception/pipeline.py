@@ -25,8 +25,8 @@ z-up frame for perception and every output is turned back: labelled PLY and pick
 from __future__ import annotations
 
 import argparse
-import io
 import json
+import re
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from perception.cloud_io import CloudFile, read_cloud_file
 from perception.frames import UP_AXES, estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.picking import OBB, VARIANTS, PickingConfig, PickResult, find_picking_points
@@ -86,6 +87,8 @@ class Perception:
         model_labels: (K,) int64 the network's own class ids, when its class map (`model_classes`) is not
             the four organs (`labels` then holds the organs by name, other classes -1); else None.
         model_classes: that class map (names of ids 0..C-1), else None.
+        status: (M,) uint8 per input row, what preprocessing did with it (an index into
+            `perception.preprocess.POINT_STATUS`: kept, outlier, ground, not_sampled); None after a failure.
     """
 
     points: np.ndarray
@@ -99,6 +102,7 @@ class Perception:
     brightest_tuft: float | None = None
     model_labels: np.ndarray | None = None
     model_classes: tuple[str, ...] | None = None
+    status: np.ndarray | None = None
 
     @property
     def usable(self) -> list[PickResult]:
@@ -218,6 +222,7 @@ def perceive(
         brightest_tuft=brightest,
         model_labels=model_labels,
         model_classes=model_classes,
+        status=pre.status,
     )
 
 
@@ -289,86 +294,86 @@ def perceive_oriented(
     return rotate_perception(seen, rot.T), up, scores
 
 
-def read_cloud(path: str | Path, units: str = "auto") -> tuple[np.ndarray, np.ndarray | None, str]:
-    """A user's cloud as ((M, 6) xyz metres + rgb, camera centre (3,) or None, a note on its units).
+FAR_FROM_ORIGIN_M = 100.0
+"""A cloud with a coordinate further than this from its file's origin (metres; georeferenced, e.g. UTM) is
+centred in float64 before perception's float32 cast (float32 keeps ~8 µm at 100 m, 0.25 m at 4000 km);
+`UserCloud.origin` holds the shift and every output is given back in the file's frame."""
 
-    PCD files are read with Open3D (its VIEWPOINT is the camera centre when not the origin); PLY and text
-    files with `safflower_env.plant.load_cloud` (which also reads `label` columns). `units`: "auto" (extent >
-    20 m means millimetres), "m" or "mm".
+
+@dataclass(frozen=True)
+class UserCloud:
+    """A user's cloud file ready for perception (`read_cloud`).
+
+    Attributes:
+        points: (M, 6) float32, xyz metres relative to `origin` + rgb 0..1 (grey 0.5 for a colourless file).
+        origin: (3,) float64 metres, where the points' zero lies in the file's frame (zeros unless the cloud
+            lies further than `FAR_FROM_ORIGIN_M` from the file's origin).
+        units: the file's units, "m" or "mm".
+        viewpoint: (C, 3) float64 camera centres, metres in the points' frame (minus `origin`), or None.
+        colourless: the file has no colours.
+        file: the file as read (`perception.cloud_io.CloudFile`: xyz in the file's units and frame).
+        notes: what a user should know about the read (units guessed, colour range), one line each.
     """
-    import open3d as o3d
 
+    points: np.ndarray
+    origin: np.ndarray
+    units: str
+    viewpoint: np.ndarray | None
+    colourless: bool
+    file: CloudFile
+    notes: tuple[str, ...] = ()
+
+    @property
+    def per_metre(self) -> float:
+        """The file's units per metre (1000 for millimetres)."""
+        return 1000.0 if self.units == "mm" else 1.0
+
+    def to_file(self, xyz: np.ndarray) -> np.ndarray:
+        """(..., 3) metres in the points' frame -> float64 in the file's frame and units."""
+        return (np.asarray(xyz, dtype=np.float64) + self.origin) * self.per_metre
+
+    def from_file(self, xyz: np.ndarray) -> np.ndarray:
+        """(..., 3) in the file's frame and units -> float64 metres in the points' frame."""
+        return np.asarray(xyz, dtype=np.float64) / self.per_metre - self.origin
+
+
+def read_cloud(path: str | Path, units: str = "auto") -> UserCloud:
+    """A user's cloud file (any format of `perception.cloud_io.read_cloud_file`, the one reader) as a
+    `UserCloud`: metres, centred in float64 when far from the origin (`FAR_FROM_ORIGIN_M`).
+
+    Args:
+        path: the file.
+        units: "auto" (a cloud spanning more than 20 m is taken as millimetres, with a note), "m" or "mm".
+
+    Raises:
+        ValueError: an unreadable or invalid file, or `units` not one of auto, m, mm.
+    """
     if units not in ("auto", "m", "mm"):
         raise ValueError(f"--units must be auto, m or mm, got {units!r}")
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such cloud file: {p}")
-    viewpoint = None
-    if p.suffix.lower() == ".pcd":
-        cloud = o3d.t.io.read_point_cloud(str(p))
-        if "positions" not in cloud.point or len(cloud.point.positions) == 0:
-            raise ValueError(f"{p}: PCD holds no points")
-        xyz = cloud.point.positions.numpy().astype(np.float64)
-        rgb = (
-            cloud.point.colors.numpy().astype(np.float64)
-            if "colors" in cloud.point
-            else np.full_like(xyz, 0.5)
-        )
-        rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
-        viewpoint = _pcd_viewpoint(p)
-    else:
-        raw = _read_raw(p)
-        xyz, rgb = raw[:, :3].astype(np.float64), raw[:, 3:6].astype(np.float64)
-    extent = float(np.ptp(xyz, axis=0).max()) if len(xyz) else 0.0
-    scale, note = 1.0, "metres"
+    cloud = read_cloud_file(path)
+    notes = list(cloud.notes)
+    extent = float(np.ptp(cloud.xyz, axis=0).max())
+    found = "m"
     if units == "mm" or (units == "auto" and extent > MAX_EXTENT_M):
-        scale, note = 0.001, f"millimetres (extent {extent:g}; converted to metres)"
-    points = np.column_stack([xyz * scale, np.clip(rgb, 0.0, 1.0)]).astype(np.float32)
-    check_points(points, str(p))
-    if viewpoint is not None:
-        viewpoint = viewpoint * scale
-    return points, viewpoint, note
-
-
-def _read_raw(p: Path) -> np.ndarray:
-    """PLY / text rows (M, 6) as written, before any unit check (load_cloud refuses millimetres)."""
-    import open3d as o3d
-
-    if p.suffix.lower() == ".ply":
-        cloud = o3d.t.io.read_point_cloud(str(p))
-        if "positions" not in cloud.point or len(cloud.point.positions) == 0:
-            raise ValueError(f"{p}: PLY holds no points")
-        xyz = cloud.point.positions.numpy()
-        rgb = cloud.point.colors.numpy() if "colors" in cloud.point else np.full_like(xyz, 0.5)
-        rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
-        return np.column_stack([xyz, rgb])
-    text = p.read_text(errors="replace").replace(",", " ")
-    try:
-        rows = np.loadtxt(io.StringIO(text), comments=("#", "//"), ndmin=2)
-    except ValueError as exc:
-        raise ValueError(f"{p}: not a table of numbers ({exc})") from None
-    if rows.shape[1] < 3:
-        raise ValueError(f"{p}: need x y z [r g b ...] columns, got {rows.shape[1]}")
-    rgb = rows[:, 3:6] if rows.shape[1] >= 6 else np.full((len(rows), 3), 0.5)
-    rgb = rgb / 255.0 if rgb.max(initial=0) > 1.0 else rgb
-    return np.column_stack([rows[:, :3], rgb])
-
-
-def _pcd_viewpoint(p: Path) -> np.ndarray | None:
-    """Translation of a PCD header's VIEWPOINT (None when absent or at the origin)."""
-    with open(p, "rb") as f:
-        for raw in f:
-            line = raw.decode("ascii", errors="replace").strip()
-            if line.upper().startswith("VIEWPOINT"):
-                vals = np.array([float(v) for v in line.split()[1:4]])
-                return vals if np.abs(vals).max() > 0 else None
-            if line.upper().startswith("DATA"):
-                break
-    return None
+        found = "mm"
+        if units == "auto":
+            notes.append(
+                f"{cloud.path} looks like millimetres (extent {extent:g}): read as millimetres, and every "
+                "output is in millimetres; pass --units m to keep it as metres"
+            )
+    xyz = cloud.xyz * (0.001 if found == "mm" else 1.0)
+    origin = np.zeros(3)
+    if np.abs(xyz).max() > FAR_FROM_ORIGIN_M:
+        origin = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2)
+    points = np.column_stack([xyz - origin, cloud.points()[:, 3:6]]).astype(np.float32)
+    check_points(points, str(cloud.path))
+    view = cloud.viewpoint
+    view = None if view is None else view * (0.001 if found == "mm" else 1.0) - origin
+    return UserCloud(points, origin, found, view, cloud.rgb is None, cloud, tuple(notes))
 
 
 def pick_record(p: PickResult) -> dict:
-    """JSON-ready dict of one pick (metres)."""
+    """JSON-ready dict of one pick (in the units and frame of its coordinates: see `file_frame_pick`)."""
     rec = {
         "ok": bool(p.ok),
         "point": [float(v) for v in p.point],
@@ -387,36 +392,106 @@ def pick_record(p: PickResult) -> dict:
     return rec
 
 
-def write_outputs(out: Path, result: Perception, meta: dict) -> None:
-    """labelled.ply (x y z red green blue label; `class` too for a model with its own class map: its ids),
-    picks.json and segmentation.png into `out`."""
+def file_frame_pick(pick: PickResult, cloud: UserCloud) -> PickResult:
+    """`pick` (metres, the perceived cloud's frame) in the file's frame and units (`UserCloud.to_file`;
+    float64, so a georeferenced cloud's picks keep their precision)."""
+    obb = pick.obb
+    if obb is not None:
+        obb = OBB(center=cloud.to_file(obb.center), axes=obb.axes, extents=obb.extents * cloud.per_metre)
+    f = cloud.to_file
+    return replace(
+        pick, point=f(pick.point), obb=obb, filament_centroid=f(pick.filament_centroid),
+        fruit_ball_centroid=f(pick.fruit_ball_centroid), ball_center=f(pick.ball_center),
+    )  # fmt: skip
+
+
+def label_every_point(points: np.ndarray, result: Perception) -> tuple[np.ndarray, np.ndarray | None]:
+    """Labels for every row of the cloud `result` was perceived on: its own for the kept rows, the nearest
+    kept point's for the rows preprocessing dropped (outliers, ground, beyond the cap).
+
+    Args:
+        points: (M, >=3) the cloud given to `perceive` (same frame as `result.points`).
+
+    Returns:
+        ((M,) int64 organ labels, (M,) int64 model class ids or None: see `Perception.model_labels`).
+    """
+    from scipy.spatial import cKDTree
+
+    m = len(points)
+    dropped = np.ones(m, dtype=bool)
+    dropped[result.kept_index] = False
+    rows = np.flatnonzero(dropped)
+    nearest = np.empty(m, dtype=np.int64)
+    nearest[result.kept_index] = np.arange(len(result.kept_index))
+    if len(rows):
+        tree = cKDTree(np.asarray(result.points[:, :3], dtype=np.float64))
+        nearest[rows] = tree.query(np.asarray(points[rows, :3], dtype=np.float64), k=1)[1]
+    labels = result.labels[nearest]
+    model = None if result.model_labels is None else result.model_labels[nearest]
+    return labels, model
+
+
+def write_outputs(
+    out: Path, result: Perception, meta: dict, cloud: UserCloud | None = None
+) -> dict[str, int]:
+    """labelled.ply, picks.json and segmentation.png into `out`.
+
+    With `cloud` (the `UserCloud` perceived), labelled.ply holds every row of the file in its order, its
+    coordinates as read (file frame and units; double precision for a georeferenced cloud) and properties
+    red green blue label status (`perception.preprocess.POINT_STATUS`: 0 kept, 1 outlier, 2 ground,
+    3 not_sampled; the dropped rows labelled from their nearest kept point) [class: a model's own ids];
+    picks.json's coordinates are in the file's frame and units. Without it, the perceived cloud as it is.
+
+    Returns:
+        point counts: "points" (rows written), "perceived" (kept rows), and per `POINT_STATUS` name.
+    """
     import open3d as o3d
 
+    from perception.preprocess import POINT_STATUS
+
     out.mkdir(parents=True, exist_ok=True)
-    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(result.points[:, :3].astype(np.float32)))
-    cloud.point.colors = o3d.core.Tensor((result.points[:, 3:6] * 255 + 0.5).astype(np.uint8))
-    cloud.point.label = o3d.core.Tensor(result.labels.astype(np.int32)[:, None])
+    if cloud is not None:
+        xyz = cloud.file.xyz
+        if not np.any(cloud.origin):
+            xyz = xyz.astype(np.float32)
+        rgb = cloud.points[:, 3:6]
+        labels, model_labels = label_every_point(cloud.points, result)
+        status = result.status if result.status is not None else np.zeros(len(xyz), np.uint8)
+        picks = [file_frame_pick(p, cloud) for p in result.picks]
+    else:
+        xyz, rgb = result.points[:, :3].astype(np.float32), result.points[:, 3:6]
+        labels, model_labels, status, picks = result.labels, result.model_labels, None, result.picks
+    ply = o3d.t.geometry.PointCloud(o3d.core.Tensor(np.ascontiguousarray(xyz)))
+    ply.point.colors = o3d.core.Tensor((np.asarray(rgb) * 255 + 0.5).astype(np.uint8))
+    ply.point.label = o3d.core.Tensor(labels.astype(np.int32)[:, None])
+    if status is not None:
+        ply.point.status = o3d.core.Tensor(status.astype(np.uint8)[:, None])
     extra = {}
-    if result.model_labels is not None and result.model_classes is not None:
-        cloud.point["class"] = o3d.core.Tensor(result.model_labels.astype(np.int32)[:, None])
-        per = np.bincount(result.model_labels, minlength=len(result.model_classes))
+    if model_labels is not None and result.model_classes is not None:
+        ply.point["class"] = o3d.core.Tensor(model_labels.astype(np.int32)[:, None])
+        per = np.bincount(model_labels, minlength=len(result.model_classes))
         extra = {
             "model_classes": list(result.model_classes),
             "points_per_model_class": dict(zip(result.model_classes, per.tolist())),
         }
-    o3d.t.io.write_point_cloud(str(out / "labelled.ply"), cloud)
-    organs = result.labels[result.labels >= 0]  # -1: a class of the model's own map that is no organ
-    counts = np.bincount(organs, minlength=len(CLASS_NAMES))[: len(CLASS_NAMES)]
+    o3d.t.io.write_point_cloud(str(out / "labelled.ply"), ply)
+    counts = {"points": len(labels), "perceived": len(result.kept_index)}
+    if status is not None:
+        counts.update(zip(POINT_STATUS, np.bincount(status, minlength=len(POINT_STATUS)).tolist()))
+    organs = labels[labels >= 0]  # -1: a class of the model's own map that is no organ
+    per_class = np.bincount(organs, minlength=len(CLASS_NAMES))[: len(CLASS_NAMES)]
     summary = {
         **meta,
         "classes": list(CLASS_NAMES),
-        "points_per_class": dict(zip(CLASS_NAMES, counts.tolist())),
+        "points_per_class": dict(zip(CLASS_NAMES, per_class.tolist())),
+        "point_counts": counts,
         **extra,
-        "picks": [pick_record(p) for p in result.picks],
+        "picks": [pick_record(p) for p in picks],
         "seconds": {k: round(v, 4) for k, v in result.seconds.items()},
     }
     (out / "picks.json").write_text(json.dumps(summary, indent=2) + "\n")
     _picture(out / "segmentation.png", result)
+    return counts
 
 
 def _picture(path: Path, result: Perception) -> None:
@@ -450,7 +525,7 @@ def _picture(path: Path, result: Perception) -> None:
 
 
 def parse_camera(text: str, scale: float = 1.0) -> np.ndarray:
-    """The (3,) camera centre of a `--camera X,Y,Z` option, times `scale` (0.001 for a millimetre cloud)."""
+    """The (3,) camera centre of a `--camera X,Y,Z` option, times `scale`."""
     try:
         cam = np.array([float(v) for v in str(text).split(",")])
     except ValueError:
@@ -461,33 +536,59 @@ def parse_camera(text: str, scale: float = 1.0) -> np.ndarray:
 
 
 def read_user_cloud(
-    path: str | Path, units: str, camera: str | None, command: str
-) -> tuple[np.ndarray, np.ndarray | None, str]:
-    """`read_cloud` for a CLI command: warns on stderr when the file looks like millimetres; a
-    `--camera X,Y,Z` (in the file's units) replaces its view point, `--camera none` drops it; without
-    either, and without a PCD VIEWPOINT, the camera centre of a single-view cloud is estimated from its
-    pixel lattice (`perception.frames.estimate_camera_centre`, a note on stderr). Returns (points, view
-    point, units)."""
-    points, viewpoint, found = read_cloud(path, units)
-    if found != "metres":
+    path: str | Path, units: str, camera: str | None, command: str, progress: bool = True
+) -> UserCloud:
+    """`read_cloud` for a CLI command: its notes (units guessed, colour range, a centred far cloud) as
+    warnings on stderr; a `--camera X,Y,Z` (in the file's frame and units) replaces its view points,
+    `--camera none` drops them; without either, and without view points in the file (PCD VIEWPOINT, dataset
+    npz), the camera centre of a single-view cloud is estimated from its pixel lattice
+    (`perception.frames.estimate_camera_centre`; a progress bar on stderr unless not `progress`)."""
+    cloud = read_cloud(path, units)
+    for note in cloud.notes:
+        print(f"safflower {command}: warning: {note}", file=sys.stderr)
+    if np.any(cloud.origin):
+        at = ",".join(f"{v:g}" for v in cloud.to_file(np.zeros(3)))
         print(
-            f"safflower {command}: warning: {path} looks like {found}; pass --units m to keep it",
+            f"safflower {command}: the cloud lies far from its file's origin: perceived relative to {at} "
+            f"({cloud.units}, in float64); every output is in the file's frame",
             file=sys.stderr,
         )
     if camera is not None and camera.strip().lower() == "none":
-        return points, None, found
+        return replace(cloud, viewpoint=None)
     if camera is not None:
-        viewpoint = parse_camera(camera, 0.001 if found != "metres" else 1.0)
-    elif viewpoint is None:
-        viewpoint, _ = estimate_camera_centre(points[:, :3])
-        if viewpoint is not None:
-            at = ",".join(f"{v:.3f}" for v in viewpoint)
-            print(
-                f"safflower {command}: the camera centre, estimated from the cloud's pixel lattice, is {at} "
-                "(metres; --camera X,Y,Z or --camera none to override)",
-                file=sys.stderr,
-            )
-    return points, viewpoint, found
+        return replace(cloud, viewpoint=cloud.from_file(parse_camera(camera))[None])
+    if cloud.viewpoint is not None:
+        return cloud
+    from tqdm import tqdm
+
+    desc = f"safflower {command}: camera centre search (--camera X,Y,Z or --camera none skips it)"
+    with tqdm(total=1, desc=desc, file=sys.stderr, disable=not progress, leave=False) as bar:
+
+        def step(done: int, total: int) -> None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+        view, _ = estimate_camera_centre(cloud.points[:, :3], progress=step)
+    if view is not None:
+        at = ",".join(f"{v:.4g}" for v in cloud.to_file(view))
+        print(
+            f"safflower {command}: the camera centre, estimated from the cloud's pixel lattice, is {at} "
+            f"({cloud.units}; --camera X,Y,Z or --camera none to override)",
+            file=sys.stderr,
+        )
+        view = np.asarray(view, dtype=np.float64)[None]
+    return replace(cloud, viewpoint=view)
+
+
+NEGATIVE_CAMERA = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?[\d.eE+-]+(,[-+]?[\d.eE+-]+){2}$")
+"""What argparse takes for a value rather than an option: its negative numbers, and `X,Y,Z` triples that start
+with a minus (`--camera -0.6,0,0.5`)."""
+
+
+def accept_negative_camera(parser: argparse.ArgumentParser) -> None:
+    """Let `--camera -0.6,0,0.5` parse (argparse would take the value for an option; `--camera=-0.6,...`
+    works either way)."""
+    parser._negative_number_matcher = NEGATIVE_CAMERA  # argparse's own hook for values that start with '-'
 
 
 def add_segmenter_arguments(parser: argparse.ArgumentParser) -> None:
@@ -532,41 +633,76 @@ def add_user_cloud_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def user_preprocess_config(args: argparse.Namespace) -> PreprocessConfig:
-    """`perceive`'s preprocessing for a user's cloud: its default, with `--remove-ground`."""
-    return PreprocessConfig(sampling="random", remove_ground=bool(args.remove_ground))
-
-
 def check_votes(args: argparse.Namespace) -> None:
     """Refuse a `--votes` below 1 (one line naming the flag)."""
     if args.votes < 1:
         raise ValueError(f"--votes must be >= 1, got {args.votes}")
 
 
-def segmenter_from_args(args: argparse.Namespace) -> Segmenter:
-    """The `Segmenter` of `--weights` with the options of `add_segmenter_arguments`."""
+def segmenter_from_args(args: argparse.Namespace, colourless: bool = False) -> Segmenter:
+    """The `Segmenter` of `--weights` (`auto`: the shipped model that fits a cloud with or without colours,
+    `perception.segment.auto_weights`) with the options of `add_segmenter_arguments`."""
     check_votes(args)
-    from perception.segment import Segmenter
+    from perception.segment import Segmenter, auto_weights
 
     return Segmenter.from_weights(
-        args.weights, density_matching=not args.no_density_matching, votes=args.votes
+        auto_weights(args.weights, colourless),
+        density_matching=not args.no_density_matching,
+        votes=args.votes,
     )
+
+
+WEIGHTS_HELP = (
+    "weights: a checkpoint file (RUN/best.pt) or shipped weights by name (pointsafnet, pointsafnet_xyz, "
+    "pointnet, pointnet2, pointnet2_msg, pointnet2_xyz)"
+)
+"""The help of every command's `--weights` (`add_weights_argument`)."""
+
+
+def add_weights_argument(parser: argparse.ArgumentParser, auto: bool = True) -> None:
+    """`--weights` of the commands that segment one user cloud (`segment`, `view`): a checkpoint or shipped
+    weights by name; with `auto` the default picks pointsafnet, or pointsafnet_xyz for a colourless cloud."""
+    parser.add_argument(
+        "--weights",
+        default="auto" if auto else "pointsafnet",
+        help=WEIGHTS_HELP + ("; default auto: pointsafnet, or pointsafnet_xyz for a cloud without colours"
+                             if auto else "; default pointsafnet"),
+    )  # fmt: skip
+
+
+def add_max_points_argument(parser: argparse.ArgumentParser) -> None:
+    """`--max-points` of the commands that perceive a user's cloud."""
+    parser.add_argument(
+        "--max-points", type=int, default=PreprocessConfig().max_points,
+        help="perceive at most this many points, a random subset (default "
+        f"{PreprocessConfig().max_points}; 0: all): every other point is labelled from its nearest perceived "
+        "point",
+    )  # fmt: skip
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower segment`."""
     parser.add_argument(
-        "cloud", type=Path, help="point cloud file: .ply, .pcd, .xyz, .txt (x y z [r g b ...])"
+        "cloud",
+        type=Path,
+        help="point cloud file: .ply, .pcd, .xyz, .txt, .csv, .pts (x y z [r g b ...]), .npz",
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--weights", default="pointsafnet", help="weights file or shipped model name")
+    add_weights_argument(parser)
     parser.add_argument(
         "--camera",
         help="camera centre X,Y,Z in the cloud's frame and units (single-view clouds); default: the file's "
-        "(PCD VIEWPOINT) or one estimated from a single depth view's pixel lattice; none: no camera",
+        "(PCD VIEWPOINT, dataset npz camera poses) or one estimated from a single depth view's pixel "
+        "lattice; none: no camera",
     )
-    parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
+    accept_negative_camera(parser)
+    parser.add_argument(
+        "--units", choices=("auto", "m", "mm"), default="auto",
+        help="units of the file (default auto: a cloud spanning more than 20 units is millimetres, with a "
+        "warning); every output is in the file's units and frame",
+    )  # fmt: skip
     add_user_cloud_arguments(parser)
+    add_max_points_argument(parser)
     parser.add_argument(
         "--variant", choices=VARIANTS, default="corrected", help="picking rule (default corrected)"
     )
@@ -575,32 +711,66 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_segmenter_arguments(parser)
 
 
+def user_preprocess_config(args: argparse.Namespace) -> PreprocessConfig:
+    """`perceive`'s preprocessing for a user's cloud: its default, with `--remove-ground` and
+    `--max-points` (0: no cap)."""
+    cap = getattr(args, "max_points", PreprocessConfig().max_points)
+    if cap is not None and cap < 0:
+        raise ValueError(f"--max-points must be >= 0 (0: all points), got {cap}")
+    return PreprocessConfig(sampling="random", remove_ground=bool(args.remove_ground), max_points=cap or None)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run `safflower segment`; prints the picks as JSON lines on stdout."""
+    """Run `safflower segment`; prints one JSON object on stdout (the picks, in the file's units)."""
+    from perception.segment import auto_weights
     from perception.validate import check_out_dir
 
     out = check_out_dir(args.out, args.force, OUTPUTS)
-    points, viewpoint, units = read_user_cloud(args.cloud, args.units, args.camera, "segment")
-    if viewpoint is None and args.variant == "corrected":
+    pre = user_preprocess_config(args)
+    check_votes(args)
+    cloud = read_user_cloud(args.cloud, args.units, args.camera, "segment", not args.no_progress)
+    weights = auto_weights(args.weights, cloud.colourless)
+    if cloud.colourless:
+        advice = (
+            "" if weights == "pointsafnet_xyz" else "; --weights pointsafnet_xyz is the shipped xyz model"
+        )
+        print(
+            f"safflower segment: {args.cloud} has no colours: segmenting with {weights}{advice}",
+            file=sys.stderr,
+        )
+    if pre.max_points is not None and len(cloud.points) > pre.max_points:
+        print(
+            f"safflower segment: {len(cloud.points)} points, more than --max-points {pre.max_points}: "
+            f"perceiving a random {pre.max_points}, every other point labelled from its nearest perceived "
+            "point (--max-points 0: all)",
+            file=sys.stderr,
+        )
+    if cloud.viewpoint is None and args.variant == "corrected":
         print(
             "safflower segment: warning: no camera centre (--camera X,Y,Z, a PCD VIEWPOINT, or a single "
             "depth view to estimate it from): the corrected rule cannot remove the single-view bias (errors "
             "grow by ~5 mm on single-view clouds)",
             file=sys.stderr,
         )
-    segmenter = segmenter_from_args(args)
+    segmenter = segmenter_from_args(args, cloud.colourless)
     result, up, scores = perceive_oriented(
-        points, segmenter, args.up, view_points=viewpoint, variant=args.variant, seed=args.seed,
-        preprocess_config=user_preprocess_config(args),
+        cloud.points, segmenter, args.up, view_points=cloud.viewpoint, variant=args.variant, seed=args.seed,
+        preprocess_config=pre,
     )  # fmt: skip
     if result.failure:
         raise ValueError(f"{args.cloud}: {result.failure}")
-    camera = None if viewpoint is None else [float(v) for v in viewpoint]
-    meta = {"cloud": str(args.cloud), "units": units, "up": up, "remove_ground": bool(args.remove_ground),
-            "weights": str(args.weights), "variant": args.variant, "camera": camera}  # fmt: skip
+    camera = None
+    if cloud.viewpoint is not None:
+        cams = cloud.to_file(cloud.viewpoint).tolist()
+        camera = cams[0] if len(cams) == 1 else cams
+    meta = {"cloud": str(args.cloud), "units": cloud.units, "up": up,
+            "remove_ground": bool(args.remove_ground), "weights": str(weights), "variant": args.variant,
+            "camera": camera, "max_points": pre.max_points}  # fmt: skip
+    if np.any(cloud.origin):
+        meta["perceived_relative_to"] = cloud.to_file(np.zeros(3)).tolist()
     if scores is not None:
         meta["up_confidence"] = {k: round(v, 4) for k, v in scores.items()}
-    write_outputs(out, result, meta)
-    print(json.dumps({"out": str(out), "points": len(result.points),
-                      "picks": [pick_record(p) for p in result.picks if p.ok]}))  # fmt: skip
+    counts = write_outputs(out, result, meta, cloud)
+    picks = [pick_record(file_frame_pick(p, cloud)) for p in result.picks if p.ok]
+    print(json.dumps({"out": str(out), "units": cloud.units, **counts, "picks": picks}))
     return 0

@@ -26,7 +26,19 @@ from scipy.spatial import cKDTree
 
 from perception.validate import check_flag, check_labels, check_number, check_points
 
-__all__ = ["PreprocessConfig", "Preprocessed", "ground_plane_mask", "preprocess", "radius_outlier_mask"]
+__all__ = [
+    "POINT_STATUS",
+    "PreprocessConfig",
+    "Preprocessed",
+    "ground_plane_mask",
+    "preprocess",
+    "radius_outlier_mask",
+]
+
+POINT_STATUS: tuple[str, ...] = ("kept", "outlier", "ground", "not_sampled")
+"""What preprocessing did with each input row (`Preprocessed.status` holds the index): kept (in the cleaned
+cloud), dropped by the radius outlier filter, dropped as ground (`remove_ground`), or left out by the random
+down-sampling (`downsample_fraction`, `max_points`)."""
 
 Sampling = Literal["fps", "random"]
 
@@ -111,12 +123,14 @@ class Preprocessed:
         index: (N,) int64 row of each output point in the input cloud (may repeat, see `preprocess`).
         kept_index: (K,) int64 sorted rows of the input that survived down-sampling and outlier removal
             (the dense cleaned cloud).
+        status: (M,) uint8 per input row, an index into `POINT_STATUS` (0: kept); None when not recorded.
     """
 
     points: np.ndarray
     labels: np.ndarray | None
     index: np.ndarray
     kept_index: np.ndarray
+    status: np.ndarray | None = None
 
 
 def _validate(points: np.ndarray, labels: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -252,16 +266,20 @@ def preprocess(
         keep = min(keep, cfg.max_points)
     down = np.arange(m, dtype=np.int64) if keep == m else np.sort(rng.choice(m, size=keep, replace=False))
 
+    status = np.full(m, POINT_STATUS.index("not_sampled"), dtype=np.uint8)
     if cfg.remove_ground:
         # RANSAC seeded by the cloud alone (seed 0), not from `rng`: a cloud without ground then keeps
         # every point and the same network sample as with the option off.
         ground_keep, _ = ground_plane_mask(
             arr[down, :3], cfg.ground_distance_m, cfg.ground_min_fraction, cfg.ground_max_tilt_deg
         )
+        status[down[~ground_keep]] = POINT_STATUS.index("ground")
         down = down[ground_keep]
     xyz = arr[down, :3]
     mask = radius_outlier_mask(xyz, cfg.radius_m, cfg.min_neighbors)
     kept_index = down[mask]
+    status[down[~mask]] = POINT_STATUS.index("outlier")
+    status[kept_index] = POINT_STATUS.index("kept")
     if kept_index.size == 0:
         raise ValueError(
             f"radius outlier removal kept none of {down.size} points (radius_m={cfg.radius_m}, "
@@ -275,4 +293,5 @@ def preprocess(
         labels=None if labels is None else labels[index],
         index=index,
         kept_index=kept_index,
+        status=status,
     )

@@ -34,25 +34,48 @@ def shipped_weights_path(name: str) -> Path:
     return Path(str(importlib.resources.files("assets").joinpath("weights", f"{name}.pt")))
 
 
+def shipped_weight_names() -> tuple[str, ...]:
+    """Names of the shipped weights (``assets/weights/<name>.pt``)."""
+    folder = Path(str(importlib.resources.files("assets").joinpath("weights")))
+    return tuple(sorted(p.stem for p in folder.glob("*.pt")))
+
+
+AUTO_WEIGHTS = "auto"
+"""`--weights auto`: the shipped ``pointsafnet`` for a cloud with colours, ``pointsafnet_xyz`` without."""
+
+XYZ_WEIGHTS = "pointsafnet_xyz"
+"""The shipped model that takes xyz only (`--weights auto` on a colourless cloud)."""
+
+
+def auto_weights(weights: str | Path, colourless: bool) -> str | Path:
+    """`weights`, or for ``"auto"`` the shipped model that fits the cloud (`AUTO_WEIGHTS`)."""
+    if str(weights) != AUTO_WEIGHTS:
+        return weights
+    return XYZ_WEIGHTS if colourless else "pointsafnet"
+
+
 def resolve_weights(path_or_name: str | Path) -> Path:
-    """A checkpoint path, or a model name (``"pointsafnet"``, ...) meaning its shipped weights.
+    """A checkpoint path, or the name of shipped weights (``"pointsafnet"``, ``"pointsafnet_xyz"``, ...:
+    `shipped_weight_names`; a model name of ``MODEL_NAMES`` whose weights are not shipped says how to train
+    them).
 
     Raises:
-        FileNotFoundError: neither an existing file nor a shipped model (the message says how to train one).
+        FileNotFoundError: neither an existing file nor shipped weights (the message says how to train one).
     """
     p = Path(path_or_name)
     if p.is_file():
         return p
-    if str(path_or_name) in MODEL_NAMES:
-        shipped = shipped_weights_path(str(path_or_name))
-        if shipped.is_file():
-            return shipped
+    name = str(path_or_name)
+    if name in shipped_weight_names():
+        return shipped_weights_path(name)
+    if name in MODEL_NAMES:
+        shipped = shipped_weights_path(name)
         raise FileNotFoundError(
-            f"shipped weights {shipped} are missing; " + TRAIN_HINT.format(model=path_or_name)
+            f"shipped weights {shipped} are missing; " + TRAIN_HINT.format(model=name)
             + f" and copy RUN/best.pt to {shipped}"
         )  # fmt: skip
     raise FileNotFoundError(
-        f"no weights file {p} (and not a model name: {', '.join(MODEL_NAMES)}); "
+        f"no weights file {p} (and not shipped weights: {', '.join(shipped_weight_names())}); "
         + TRAIN_HINT.format(model="pointsafnet")
     )
 

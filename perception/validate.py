@@ -114,6 +114,20 @@ def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz
         )
 
 
+def check_finite_rows(arr: np.ndarray, source: str = "points", in_file: bool = False) -> None:
+    """Refuse an (M, C) array with NaN or inf rows; the message counts them and names the first (row i of
+    an array; data row i + 1 of a file with `in_file`)."""
+    bad = ~np.isfinite(np.asarray(arr)).all(axis=1)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        where, fix = (
+            (f"data row {first + 1}", "fix or drop those rows in the file")
+            if in_file
+            else (f"row {first}", "drop them first, e.g. points[np.isfinite(points).all(axis=1)]")
+        )
+        raise ValueError(f"{source} has {int(bad.sum())} rows with NaN or inf (first: {where}); {fix}")
+
+
 def check_points(points: np.ndarray, source: str = "points", widths: tuple[int, ...] = (6,)) -> np.ndarray:
     """Validate a non-empty, finite, metric (M, C) cloud; C in ``widths``, columns 3..5 rgb in 0..1.
 
@@ -131,12 +145,7 @@ def check_points(points: np.ndarray, source: str = "points", widths: tuple[int, 
         raise ValueError(f"{source} is empty (0 rows); check the crop box or the capture")
     if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.number):
         raise ValueError(f"{source} must be numeric, got dtype {arr.dtype}")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
-        raise ValueError(
-            f"{source} has {int(bad.sum())} rows with NaN or inf (first: row {np.flatnonzero(bad)[0]}); "
-            "drop them first, e.g. points[np.isfinite(points).all(axis=1)]"
-        )
+    check_finite_rows(arr, source)
     if arr.shape[1] >= 6:
         rgb = arr[:, 3:6]
         if rgb.min() < -1e-6 or rgb.max() > 1.0 + 1e-6:

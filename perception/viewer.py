@@ -30,7 +30,12 @@ import numpy as np
 
 from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, label_colors
-from perception.pipeline import add_segmenter_arguments, add_user_cloud_arguments
+from perception.pipeline import (
+    accept_negative_camera,
+    add_segmenter_arguments,
+    add_user_cloud_arguments,
+    add_weights_argument,
+)
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -41,46 +46,37 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
 @dataclass(frozen=True)
 class ViewInput:
     """What the viewer shows: (M, 6) points (metres + rgb), true labels (M,) or None, (C, 3) view points or
-    None, (C, 3, 3) camera-to-world rotations or None (unknown orientation: frusta look at the cloud)."""
+    None, (C, 3, 3) camera-to-world rotations or None (unknown orientation: frusta look at the cloud), and
+    whether the file had no colours."""
 
     points: np.ndarray
     labels: np.ndarray | None
     view_points: np.ndarray | None
     rotations: np.ndarray | None = None
+    colourless: bool = False
 
 
 def load_view_input(path: Path, units: str = "auto", camera: str | None = None) -> ViewInput:
     """Read a cloud file (see the module docstring); `camera` "X,Y,Z" overrides the file's view point,
     "none" drops it (`perception.pipeline.read_user_cloud` estimates one for a cloud file without)."""
-    from perception.pipeline import parse_camera, read_user_cloud
-    from perception.validate import check_labels, check_points
+    from perception.pipeline import read_user_cloud
+    from perception.validate import check_labels, read_npz
 
     path = Path(path)
-    if path.suffix.lower() == ".npz":
-        with np.load(path) as d:
-            if "points" not in d:
-                raise ValueError(
-                    f"{path}: an .npz cloud needs a 'points' array (safflower dataset writes one)"
-                )
-            points = check_points(d["points"], f"{path}: points")
-            labels = check_labels(d["labels"], len(points), f"{path}: labels") if "labels" in d else None
-            poses = np.asarray(d["camera_poses"], float).reshape(-1, 4, 4) if "camera_poses" in d else None
-        views = None if poses is None else poses[:, :3, 3]
-        rotations = None if poses is None else poses[:, :3, :3]
-        if camera is not None and camera.strip().lower() == "none":
-            views, rotations = None, None
-        elif camera is not None:
-            views, rotations = parse_camera(camera, 1.0)[None], None
-        return ViewInput(points, labels, views, rotations)
-    points, viewpoint, _ = read_user_cloud(path, units, camera, "view")
-    return ViewInput(points, None, None if viewpoint is None else np.asarray(viewpoint)[None])
+    cloud = read_user_cloud(path, units, camera, "view")
+    labels = cloud.file.labels
+    labels = None if labels is None else check_labels(labels, len(cloud.points), f"{path}: labels")
+    rotations = None
+    if path.suffix.lower() == ".npz" and camera is None and cloud.viewpoint is not None:
+        rotations = np.asarray(read_npz(path)["camera_poses"], float).reshape(-1, 4, 4)[:, :3, :3]
+    return ViewInput(cloud.points, labels, cloud.viewpoint, rotations, cloud.file.rgb is None)
 
 
 def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
     """`view` with its points, view points and camera rotations turned by `rot` (3, 3)."""
     views = None if view.view_points is None else view.view_points @ rot.T
     rotations = None if view.rotations is None else rot @ view.rotations
-    return ViewInput(rotate_points(view.points, rot), view.labels, views, rotations)
+    return ViewInput(rotate_points(view.points, rot), view.labels, views, rotations, view.colourless)
 
 
 def _quat_wxyz(rows: np.ndarray) -> np.ndarray:
@@ -182,7 +178,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "cloud", type=Path, help="cloud file: .npz (safflower dataset), .ply, .pcd, .xyz, .txt"
     )
-    parser.add_argument("--weights", default="pointsafnet", help="weights file or shipped model name")
+    add_weights_argument(parser)
     parser.add_argument(
         "--labels", choices=("predicted", "true"), default="predicted",
         help="organs from the network (default) or the file's true labels (labelled .npz / PLY)",
@@ -192,6 +188,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="camera centre X,Y,Z in the cloud's frame and units; default: the file's, or one estimated from "
         "a single depth view's pixel lattice; none: no camera",
     )
+    accept_negative_camera(parser)
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
     add_user_cloud_arguments(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
@@ -217,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
     view = load_view_input(args.cloud, args.units, args.camera)
     up = args.up
     if up == "auto":
-        up, _ = choose_up(view.points, segmenter_from_args(args), args.seed)
+        up, _ = choose_up(view.points, segmenter_from_args(args, view.colourless), args.seed)
     if up != "z":  # shown in the z-up frame the network works in
         view = turned_view(view, up_rotation(up))
     rng = np.random.default_rng(args.seed)
@@ -229,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
             view.points, labels=view.labels, view_points=view.view_points, rng=rng, preprocess_config=pre
         )
     else:
-        segmenter = segmenter_from_args(args)
+        segmenter = segmenter_from_args(args, view.colourless)
         seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng, preprocess_config=pre)
     if seen.failure:
         raise ValueError(f"{args.cloud}: {seen.failure}")

@@ -48,16 +48,17 @@ def test_perceive_with_true_labels_is_preprocess_then_the_rule(cloud):
 def test_read_cloud_formats_units_and_viewpoint(tmp_path, cloud):
     points, _ = cloud
     _write_pcd(tmp_path / "c.pcd", points, viewpoint=(0.5, -0.2, 0.9))
-    pts, view, units = read_cloud(tmp_path / "c.pcd")
-    np.testing.assert_allclose(pts[:, :3], points[:, :3], atol=1e-6)
-    np.testing.assert_allclose(view, [0.5, -0.2, 0.9])
-    assert units == "metres"
+    c = read_cloud(tmp_path / "c.pcd")
+    np.testing.assert_allclose(c.points[:, :3], points[:, :3], atol=1e-6)
+    np.testing.assert_allclose(c.viewpoint, [[0.5, -0.2, 0.9]])
+    assert c.units == "m" and not c.notes and not np.any(c.origin)
     mm = np.column_stack([points[:, :3] * 1000, points[:, 3:6] * 255])
     np.savetxt(tmp_path / "c_mm.txt", mm, fmt="%.3f")
-    pts, view, units = read_cloud(tmp_path / "c_mm.txt")
-    assert view is None and units.startswith("millimetres")
-    np.testing.assert_allclose(pts[:, :3], points[:, :3], atol=2e-6)
-    np.testing.assert_allclose(pts[:, 3:6], points[:, 3:6], atol=2e-3)
+    c = read_cloud(tmp_path / "c_mm.txt")
+    assert c.viewpoint is None and c.units == "mm" and "millimetres" in c.notes[0]
+    np.testing.assert_allclose(c.points[:, :3], points[:, :3], atol=2e-6)
+    np.testing.assert_allclose(c.points[:, 3:6], points[:, 3:6], atol=2e-3)
+    np.testing.assert_allclose(c.to_file(c.points[:, :3]), c.file.xyz, atol=2e-3)
     with pytest.raises(ValueError, match="millimetres"):
         read_cloud(tmp_path / "c_mm.txt", units="m")
 
@@ -227,6 +228,7 @@ def test_segment_remove_ground_drops_the_floor_of_a_scan(tmp_path, cloud, capsys
         assert main(["segment", str(tmp_path / "scan.ply"), "--out", str(out), "--votes", "1", *flag]) == 0
         summary = json.loads((out / "picks.json").read_text())
         assert summary["remove_ground"] is bool(flag)
-        counts[bool(flag)] = sum(summary["points_per_class"].values())
+        assert sum(summary["points_per_class"].values()) == len(points) + n  # every point labelled
+        counts[bool(flag)] = summary["point_counts"]["perceived"]
     assert counts[False] - counts[True] > 2000 and 0.9 * len(points) <= counts[True] <= len(points) + 30
     capsys.readouterr()

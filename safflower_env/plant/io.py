@@ -11,10 +11,10 @@ Export layout of `export_plant(plant, dir)`:
 `load_plant(dir)` reads the four organ PLYs and plant.json back into an identical `Plant` (generated plants
 keep their vertices and faces grouped by organ, so concatenating the organ files restores the arrays exactly).
 
-`load_cloud(path)` reads user clouds: PLY (ascii or binary, any scalar vertex properties; `label`/`class`/
-`scalar_label` and `instance` are optional) and text rows `x y z r g b [label]` separated by spaces or commas.
-Colours 0..255 or 0..1 are both accepted: if every colour value is <= 1 the cloud is taken as 0..1, otherwise
-as 0..255 (values above 255 are an error). Points come back as (M, 6) float32 with rgb in 0..1.
+`load_cloud(path)` reads user clouds (PLY, PCD, text rows `x y z [r g b [label]]` or named by a header
+line, dataset npz) with `perception.cloud_io.read_cloud_file`, the one reader of every command: a truncated
+or ragged file, a NaN / inf row is refused, never padded; the colour range (0..1 or 0..255) is decided per
+file from all its values. Points come back as (M, 6) float32 metres (millimetres refused) with rgb in 0..1.
 """
 
 from __future__ import annotations
@@ -27,15 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.cloud_io import LABEL_NAMES, colour_scale, int_column, read_cloud_file, read_ply
 from perception.validate import check_points
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
 from safflower_env.plant.types import Collider, Head, Plant
 
 PathLike = str | os.PathLike
 
-_COLOR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
-_LABEL_NAMES = ("label", "class", "scalar_label", "semantic", "scalar_class")
-_INSTANCE_NAMES = ("instance", "scalar_instance", "instance_id")
 EXPORT_FILES: tuple[str, ...] = (
     *(f"{n}.ply" for n in CLASS_NAMES),
     "plant.json",
@@ -108,42 +106,8 @@ def _write_ply(path: Path, vertex: dict[str, np.ndarray], faces: np.ndarray | No
 
 
 def _read_ply(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Parse a PLY file (`plyfile`: ascii or binary) into {element: {property: array}}; list properties
-    come back as (N, k) arrays when every row holds k values, else as object arrays of rows.
-
-    Raises ValueError naming the file for anything malformed (bad magic, header, truncated body).
-    """
-    from plyfile import PlyData, PlyListProperty
-
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    if not head.startswith(b"ply"):
-        raise ValueError(f"{path}: not a PLY file (it does not start with 'ply')")
-    if b"end_header" not in head:
-        raise ValueError(f"{path}: corrupt PLY header (no 'end_header' line)")
-    try:
-        # faces are nearly always triangles: read them at numpy speed, and row by row when they are not
-        try:
-            ply = PlyData.read(str(path), known_list_len={"face": {"vertex_indices": 3}})
-        except Exception:
-            ply = PlyData.read(str(path))
-    except Exception as exc:  # plyfile raises its parse errors, ValueError and struct/EOF errors
-        what = "PLY ends early" if "end-of-file" in str(exc) else "corrupt or unsupported PLY file"
-        raise ValueError(f"{path}: {what} ({type(exc).__name__}: {exc})") from None
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for el in ply.elements:
-        cols = {}
-        for prop in el.properties:
-            col = el.data[prop.name]
-            if isinstance(prop, PlyListProperty) and col.dtype == object:
-                lens = {len(v) for v in col}
-                if len(lens) <= 1:
-                    col = np.asarray(list(col), dtype=prop.val_dtype).reshape(len(col), -1)
-            if col.dtype != object and not col.dtype.isnative:
-                col = col.astype(col.dtype.newbyteorder("="))  # native byte order, as numpy computes in
-            cols[prop.name] = np.asarray(col)
-        out[el.name] = cols
-    return out
+    """Parse a PLY file into {element: {property: array}} (`perception.cloud_io.read_ply`, exact)."""
+    return read_ply(path)
 
 
 def _triangulate(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -399,93 +363,32 @@ def _check_file(path: PathLike) -> Path:
     return p
 
 
-def _rgb01(rgb: np.ndarray, path: Path) -> np.ndarray:
-    rgb = rgb.astype(np.float64)
-    if not np.all(np.isfinite(rgb)) or rgb.min(initial=0) < 0:
-        raise ValueError(f"{path}: colours must be finite and non-negative")
-    mx = rgb.max(initial=0)
-    if mx <= 1.0:
-        return rgb
-    if mx > 255:
-        raise ValueError(f"{path}: colour value {mx} above 255 (expected 0..255 or 0..1)")
-    return rgb / 255.0
-
-
-def _int_column(values: np.ndarray, path: Path, what: str) -> np.ndarray:
-    v = np.asarray(values, dtype=np.float64)
-    if not np.all(np.isfinite(v)) or not np.all(v == np.round(v)):
-        raise ValueError(f"{path}: {what} column must hold integers")
-    return v.astype(np.int64)
-
-
 def load_cloud(path: PathLike) -> LoadedCloud:
-    """Read a point cloud from PLY or text (`.txt`, `.xyz`, `.csv`, `.pts`); see the module docstring.
+    """Read a point cloud (PLY, PCD, text `.txt` / `.xyz` / `.csv` / `.pts`, dataset `.npz`) with the one
+    reader every command uses (`perception.cloud_io.read_cloud_file`); see the module docstring.
+
+    A colourless file gets grey (a warning says so), as do the notes of the read (an ambiguous colour range).
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: empty, corrupt, wrongly shaped, non-finite or millimetre file (the message names the file
-            and the problem; see `perception.validate`).
+        ValueError: empty, corrupt, truncated, wrongly shaped, non-finite or millimetre file (the message
+            names the file and the problem; see `perception.validate`).
     """
-    p = _check_file(path)
-    suffix = p.suffix.lower()
-    if suffix == ".ply":
-        ply = _read_ply(p)
-        vx = ply.get("vertex")
-        if vx is None:
-            raise ValueError(f"{p}: PLY has no 'vertex' element")
-        if not all(k in vx for k in ("x", "y", "z")):
-            raise ValueError(f"{p}: PLY vertices need x, y, z properties, found {sorted(vx)}")
-        n = len(vx["x"])
-        if n == 0:
-            raise ValueError(f"{p}: PLY holds no points")
-        xyz = np.stack([vx["x"], vx["y"], vx["z"]], 1).astype(np.float64)
-        cnames = next((c for c in _COLOR_NAMES if all(k in vx for k in c)), None)
-        if cnames is None:
-            warnings.warn(f"{p}: no colour properties; using grey", stacklevel=2)
-            rgb = np.full((n, 3), 0.5)
-        else:
-            rgb = np.stack([vx[c] for c in cnames], 1)
-            rgb = rgb / 255.0 if rgb.dtype == np.uint8 else _rgb01(rgb, p)
-        lname = next((k for k in _LABEL_NAMES if k in vx), None)
-        iname = next((k for k in _INSTANCE_NAMES if k in vx), None)
-        labels = _int_column(vx[lname], p, lname) if lname else None
-        inst = _int_column(vx[iname], p, iname) if iname else None
-    elif suffix in (".txt", ".xyz", ".csv", ".pts"):
-        text = p.read_text(errors="replace").replace(",", " ")
-        rows = [
-            ln.split() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith(("#", "//"))
-        ]
-        if not rows:
-            raise ValueError(f"{p}: no data rows")
-        widths = {len(r) for r in rows}
-        if len(widths) != 1:
-            bad = next(i for i, r in enumerate(rows) if len(r) != len(rows[0]))
-            raise ValueError(
-                f"{p}: rows have different column counts ({sorted(widths)}; first mismatch at data row "
-                f"{bad + 1}); expected 'x y z r g b [label]'"
-            )
-        k = widths.pop()
-        if k not in (6, 7):
-            raise ValueError(
-                f"{p}: {k} columns per row; expected 6 ('x y z r g b') or 7 ('x y z r g b label')"
-            )
-        try:
-            arr = np.array(rows, dtype=np.float64)
-        except ValueError:
-            raise ValueError(f"{p}: non-numeric value in the rows (expected 'x y z r g b [label]')") from None
-        xyz, rgb = arr[:, :3], _rgb01(arr[:, 3:6], p)
-        labels = _int_column(arr[:, 6], p, "label") if k == 7 else None
-        inst = None
-    else:
-        raise ValueError(f"{p}: unsupported cloud format {suffix!r} (use .ply, .txt, .xyz, .csv or .pts)")
-    points = check_points(np.concatenate([xyz, rgb], 1), str(p)).astype(np.float32)
+    cloud = read_cloud_file(path)
+    p = cloud.path
+    for note in cloud.notes:
+        warnings.warn(note, stacklevel=2)
+    if cloud.rgb is None:
+        warnings.warn(f"{p}: no colour properties; using grey", stacklevel=2)
+    points = check_points(cloud.points(), str(p)).astype(np.float32)
+    labels = cloud.labels
     if labels is not None and (labels.min() < -1 or labels.max() >= 255):
         raise ValueError(f"{p}: label values {labels.min()}..{labels.max()} out of range")
     if labels is not None and labels.max() >= NUM_CLASSES:
         warnings.warn(
             f"{p}: labels above {NUM_CLASSES - 1} (not this project's classes {CLASS_NAMES})", stacklevel=2
         )
-    return LoadedCloud(points=points, labels=labels, instance=inst, path=p)
+    return LoadedCloud(points=points, labels=labels, instance=cloud.instance, path=p)
 
 
 def load_mesh(path: PathLike) -> LoadedMesh:
@@ -515,15 +418,15 @@ def load_mesh(path: PathLike) -> LoadedMesh:
             faces, src = _triangulate(fx[iname])
         except ValueError as exc:
             raise ValueError(f"{p}: {exc}") from None
-        lname = next((k for k in _LABEL_NAMES if k in fx), None)
-        labels = _int_column(fx[lname], p, lname)[src] if lname else None
+        lname = next((k for k in LABEL_NAMES if k in fx), None)
+        labels = int_column(fx[lname], p, lname)[src] if lname else None
         colors = None
         if all(k in vx for k in ("red", "green", "blue")):
             rgb = np.stack([vx["red"], vx["green"], vx["blue"]], 1)
             colors = (
                 rgb.astype(np.uint8)
                 if rgb.dtype == np.uint8
-                else np.rint(_rgb01(rgb, p) * 255).astype(np.uint8)
+                else np.rint(colour_scale(rgb, str(p))[0] * 255).astype(np.uint8)
             )
     elif suffix in (".obj", ".stl"):
         import trimesh
