@@ -129,6 +129,15 @@ def list_split(data: Path | str, split: str) -> list[Path]:
         raise FileNotFoundError(f"no split folder {folder} (make one with `safflower dataset --out {data}`)")
     files = sorted(folder.glob("*.npz"))
     if not files:
+        from perception.cloud_io import CLOUD_FILE_SUFFIXES
+
+        others = [f for f in folder.iterdir() if f.suffix.lower() in CLOUD_FILE_SUFFIXES]
+        if others:
+            raise ValueError(
+                f"{folder} holds {len(others)} cloud files but no .npz: eval-picking scores against the "
+                "per-head picking points that only `safflower dataset` npz files hold (score these clouds' "
+                "labels with eval-seg, or segment one with `safflower segment`)"
+            )
         raise FileNotFoundError(f"no .npz clouds in {folder}")
     return files
 

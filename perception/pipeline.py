@@ -8,10 +8,14 @@ pipeline: the env (`SafflowerPickEnv`, perception targets), `safflower eval-pick
 the demo all call it, so the end-to-end picking figures measure exactly the env's path. Pass the centres of
 ALL cameras of a fused cloud as `view_points` ((C, 3)); one camera's centre as (3,) or (1, 3).
 
-`safflower segment CLOUD --out DIR` does the same for a user's file (PLY, PCD, XYZ/TXT through Open3D or
-`safflower_env.plant.load_cloud`) and writes a labelled PLY (opens in CloudCompare / MeshLab), the picking
-points with their axes and fruit-ball boxes as JSON, and a picture. Units: `--units auto` takes a cloud
-spanning more than 20 m for millimetres (with a warning on stderr); `--units mm` / `m` say so explicitly.
+`safflower segment CLOUD --out DIR` does the same for a user's file (any format of `perception.cloud_io`,
+the one reader: PLY, PCD, text, dataset npz; `read_cloud`) and writes a labelled PLY of every input row
+(opens in CloudCompare / MeshLab; `status` says which rows preprocessing dropped, those labelled from their
+nearest kept point), the picking points with their axes and fruit-ball boxes as JSON, and a picture. Units:
+`--units auto` takes a cloud spanning more than 20 m for millimetres (with a warning on stderr); `--units mm`
+/ `m` say so explicitly; every output is in the file's units and frame (a georeferenced cloud is centred in
+float64 for perception, `FAR_FROM_ORIGIN_M`, and given back). `--weights auto` takes the shipped xyz model
+for a colourless cloud.
 The camera centre of a single-view cloud (`--camera X,Y,Z`, or a PCD's VIEWPOINT) lets the corrected rule
 remove the view bias; without either it is estimated from a single depth view's pixel lattice
 (`perception.frames.estimate_camera_centre`), and a cloud with none (fused, photogrammetry) falls back to the

@@ -292,3 +292,14 @@ def test_camera_search_reports_progress(cloud):
         cloud[0][:400, :3], directions=20, starts=2, max_evals=10, progress=lambda d, t: calls.append((d, t))
     )
     assert calls and [d for d, _ in calls] == list(range(1, len(calls) + 1)) and calls[-1][0] == calls[-1][1]
+
+
+def test_eval_picking_on_user_clouds_says_what_it_needs(tmp_path, cloud, capsys):
+    points, labels = cloud
+    (tmp_path / "d" / "test").mkdir(parents=True)
+    _ascii_ply(tmp_path / "d" / "test" / "a.ply", _rows(points[:50], labels[:50]), 50, label=True)
+    rc = main(
+        ["eval-picking", "--data", str(tmp_path / "d"), "--gt-labels", "--json", str(tmp_path / "j.json")]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and "only `safflower dataset` npz" in err and len(err.strip().splitlines()) == 1
