@@ -15,7 +15,7 @@ Formats (by suffix):
             `x y z`, `x y z r g b` or `x y z r g b label`, or any columns named by a one-line header
             (`x y z r g b`, `X,Y,Z,Red,Green,Blue,label`, ...; unknown names are ignored). A `.pts` file may
             start with its point count. Rows of another width or with a non-number are refused, counted.
-    .npz    a `safflower dataset` file: `points` (M, 3) or (M, 6), `labels` optional.
+    .npz    a `safflower dataset` file: `points` (M, 6), `labels` and `camera_poses` optional.
 
 Rows with NaN or inf are refused (the message counts them and names the first). Colours: the range is
 decided per file from all its colour values (`colour_scale`): integer properties by their type (uchar 0..255,
@@ -486,14 +486,15 @@ def _from_npz(p: Path) -> CloudFile:
     if "points" not in data:
         raise ValueError(f"{p}: an .npz cloud needs a 'points' array (safflower dataset writes one)")
     pts = np.asarray(data["points"])
-    if pts.ndim != 2 or pts.shape[1] not in (3, 6) or not np.issubdtype(pts.dtype, np.number):
-        raise ValueError(f"{p}: 'points' must be an (M, 3) or (M, 6) numeric array, got {pts.shape}")
+    if pts.ndim != 2 or pts.shape[1] != 6 or not np.issubdtype(pts.dtype, np.number):
+        raise ValueError(
+            f"{p}: points must be an (M, 6) array of xyz (metres) + rgb (0..1), as `safflower dataset` "
+            f"writes, got shape {pts.shape}"
+        )
     pts = pts.astype(np.float64)
-    rgb, notes = None, ()
-    if pts.shape[1] == 6:
-        check_finite_rows(pts, str(p), in_file=True)
-        rgb, note = colour_scale(pts[:, 3:6], str(p))
-        notes = (note,) if note else ()
+    check_finite_rows(pts, str(p), in_file=True)
+    rgb, note = colour_scale(pts[:, 3:6], str(p))
+    notes = (note,) if note else ()
     labels = None
     if "labels" in data:
         lab = np.asarray(data["labels"])

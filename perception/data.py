@@ -372,10 +372,10 @@ def thin_cloud(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig)
     return keep
 
 
-CLOUD_SUFFIXES = (".npz", ".ply", ".txt")
-"""Labelled cloud files a dataset split may hold: the dataset's npz, or a user's labelled PLY (a vertex
-property `label`) or text (`x y z r g b label` rows, or columns named by a header line), all read by
-`perception.cloud_io.read_cloud_file`."""
+CLOUD_SUFFIXES = (".npz", ".ply", ".txt", ".pcd", ".xyz", ".csv", ".pts")
+"""Labelled cloud files a dataset split may hold: the dataset's npz, or a user's labelled PLY / PCD (a
+property `label`) or text (`x y z r g b label` rows, or columns named by a header line): every format of
+`perception.cloud_io.read_cloud_file`, the reader of `safflower segment` too."""
 
 
 def load_labelled_cloud(
@@ -383,7 +383,7 @@ def load_labelled_cloud(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read one labelled cloud file (`perception.cloud_io.read_cloud_file`, then checked by
     `perception.validate`: metric, finite, labels ids of the class map `classes`): a dataset `.npz`, a
-    labelled `.ply` or a `.txt` (see `CLOUD_SUFFIXES`).
+    labelled `.ply`, `.pcd` or text file (see `CLOUD_SUFFIXES`).
 
     Returns:
         ``(points (M, 6) float32, labels (M,) int64)``.
@@ -401,11 +401,8 @@ def load_labelled_cloud(
     if cloud.labels is None:
         if Path(path).suffix.lower() == ".npz":
             raise ValueError(f"{path}: dataset file needs 'points' and 'labels' arrays; {DATASET_HINT}")
-        what = (
-            "a vertex property 'label'"
-            if Path(path).suffix.lower() == ".ply"
-            else "7 columns 'x y z r g b label'"
-        )
+        text = Path(path).suffix.lower() not in (".ply", ".pcd")
+        what = "7 columns 'x y z r g b label'" if text else "a vertex property 'label'"
         raise ValueError(
             f"{path}: no labels; a labelled cloud needs {what} (or a header line naming a label column)"
         )

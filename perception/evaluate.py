@@ -30,7 +30,7 @@ from perception.data import CloudDataset, matching_spacing, normalize_points, se
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
 from perception.models import load_checkpoint
-from perception.pipeline import add_dataset_up_argument, add_segmenter_arguments, check_votes
+from perception.pipeline import WEIGHTS_HELP, add_dataset_up_argument, add_segmenter_arguments, check_votes
 from perception.segment import Segmenter, resolve_weights
 from perception.validate import check_split
 
@@ -196,7 +196,7 @@ def markdown_table(results: list[dict]) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``safflower eval-seg``."""
-    parser.add_argument("--weights", nargs="+", required=True, help="checkpoint files (RUN/best.pt) or names")
+    parser.add_argument("--weights", nargs="+", required=True, help="one or several: " + WEIGHTS_HELP)
     parser.add_argument("--data", required=True, help="dataset folder with train/ val/ test/")
     parser.add_argument("--split", default="test", help="split to evaluate (default: test)")
     parser.add_argument("--json", required=True, help="output JSON file")

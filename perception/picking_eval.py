@@ -43,6 +43,7 @@ from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
 from perception.pipeline import (
+    WEIGHTS_HELP,
     add_dataset_up_argument,
     add_segmenter_arguments,
     perceive,
@@ -555,7 +556,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="dataset folder (with train/val/test)")
     parser.add_argument("--split", default="test", choices=SPLITS, help="split to evaluate (default test)")
     src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--weights", help="segmentation weights for perception.segment.Segmenter (end to end)")
+    src.add_argument("--weights", help="segmentation weights, end to end: " + WEIGHTS_HELP)
     src.add_argument("--gt-labels", action="store_true", help="use the files' ground-truth labels")
     parser.add_argument("--json", type=Path, required=True, help="where to write the JSON summary")
     parser.add_argument(

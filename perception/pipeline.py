@@ -554,7 +554,7 @@ def read_user_cloud(
         at = ",".join(f"{v:g}" for v in cloud.to_file(np.zeros(3)))
         print(
             f"safflower {command}: the cloud lies far from its file's origin: perceived relative to {at} "
-            f"({cloud.units}, in float64); every output is in the file's frame",
+            f"({cloud.units}), centred in float64; every output is in the file's frame",
             file=sys.stderr,
         )
     if camera is not None and camera.strip().lower() == "none":
@@ -647,18 +647,23 @@ def segmenter_from_args(args: argparse.Namespace, colourless: bool = False) -> S
     """The `Segmenter` of `--weights` (`auto`: the shipped model that fits a cloud with or without colours,
     `perception.segment.auto_weights`) with the options of `add_segmenter_arguments`."""
     check_votes(args)
-    from perception.segment import Segmenter, auto_weights
+    from perception.segment import Segmenter
 
+    weights = args.weights
+    if str(weights) == "auto":
+        from perception.segment import auto_weights
+
+        weights = auto_weights(weights, colourless)
     return Segmenter.from_weights(
-        auto_weights(args.weights, colourless),
+        weights,
         density_matching=not args.no_density_matching,
         votes=args.votes,
     )
 
 
 WEIGHTS_HELP = (
-    "weights: a checkpoint file (RUN/best.pt) or shipped weights by name (pointsafnet, pointsafnet_xyz, "
-    "pointnet, pointnet2, pointnet2_msg, pointnet2_xyz)"
+    "a checkpoint file (RUN/best.pt) or shipped weights by name (those in assets/weights: pointsafnet, "
+    "pointsafnet_xyz, pointnet2, ...)"
 )
 """The help of every command's `--weights` (`add_weights_argument`)."""
 
