@@ -65,7 +65,13 @@ def load_view_input(path: Path, units: str = "auto", camera: str | None = None) 
     path = Path(path)
     cloud = read_user_cloud(path, units, camera, "view")
     labels = cloud.file.labels
-    labels = None if labels is None else check_labels(labels, len(cloud.points), f"{path}: labels")
+    if labels is not None:
+        try:
+            labels = check_labels(labels, len(cloud.points), f"{path}: labels")
+        except ValueError:
+            if path.suffix.lower() == ".npz":
+                raise
+            labels = None  # a user's file with labels of another class map: no true labels to show
     rotations = None
     if path.suffix.lower() == ".npz" and camera is None and cloud.viewpoint is not None:
         rotations = np.asarray(read_npz(path)["camera_poses"], float).reshape(-1, 4, 4)[:, :3, :3]

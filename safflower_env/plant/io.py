@@ -105,11 +105,6 @@ def _write_ply(path: Path, vertex: dict[str, np.ndarray], faces: np.ndarray | No
     PlyData(elements, byte_order="<", comments=["SafflowerPick plant export"]).write(str(path))
 
 
-def _read_ply(path: Path) -> dict[str, dict[str, np.ndarray]]:
-    """Parse a PLY file into {element: {property: array}} (`perception.cloud_io.read_ply`, exact)."""
-    return read_ply(path)
-
-
 def _triangulate(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate (F, k) or ragged object faces; returns (T, 3) and the source face of each triangle."""
     if faces.dtype != object:
@@ -280,7 +275,7 @@ def load_plant(directory: PathLike) -> Plant:
         p = d / f"{name}.ply"
         if not p.is_file():
             raise FileNotFoundError(f"organ mesh not found: {p}")
-        ply = _read_ply(p)
+        ply = read_ply(p)
         if "vertex" not in ply or "face" not in ply:
             raise ValueError(f"{p}: needs 'vertex' and 'face' elements")
         vx = ply["vertex"]
@@ -367,7 +362,8 @@ def load_cloud(path: PathLike) -> LoadedCloud:
     """Read a point cloud (PLY, PCD, text `.txt` / `.xyz` / `.csv` / `.pts`, dataset `.npz`) with the one
     reader every command uses (`perception.cloud_io.read_cloud_file`); see the module docstring.
 
-    A colourless file gets grey (a warning says so), as do the notes of the read (an ambiguous colour range).
+    A colourless file gets grey (a warning says so); the read's notes (an ambiguous colour range) are warned
+    too.
 
     Raises:
         FileNotFoundError: no such file.
@@ -404,7 +400,7 @@ def load_mesh(path: PathLike) -> LoadedMesh:
     p = _check_file(path)
     suffix = p.suffix.lower()
     if suffix == ".ply":
-        ply = _read_ply(p)
+        ply = read_ply(p)
         vx, fx = ply.get("vertex"), ply.get("face")
         if vx is None or not all(k in vx for k in ("x", "y", "z")):
             raise ValueError(f"{p}: PLY needs a vertex element with x, y, z")
