@@ -43,6 +43,7 @@ from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
 from perception.pipeline import (
+    WEIGHTS_HELP,
     add_dataset_up_argument,
     add_segmenter_arguments,
     perceive,
@@ -129,6 +130,15 @@ def list_split(data: Path | str, split: str) -> list[Path]:
         raise FileNotFoundError(f"no split folder {folder} (make one with `safflower dataset --out {data}`)")
     files = sorted(folder.glob("*.npz"))
     if not files:
+        from perception.cloud_io import CLOUD_FILE_SUFFIXES
+
+        others = [f for f in folder.iterdir() if f.suffix.lower() in CLOUD_FILE_SUFFIXES]
+        if others:
+            raise ValueError(
+                f"{folder} holds {len(others)} cloud files but no .npz: eval-picking scores against the "
+                "per-head picking points that only `safflower dataset` npz files hold (score these clouds' "
+                "labels with eval-seg, or segment one with `safflower segment`)"
+            )
         raise FileNotFoundError(f"no .npz clouds in {folder}")
     return files
 
@@ -546,7 +556,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="dataset folder (with train/val/test)")
     parser.add_argument("--split", default="test", choices=SPLITS, help="split to evaluate (default test)")
     src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--weights", help="segmentation weights for perception.segment.Segmenter (end to end)")
+    src.add_argument("--weights", help="segmentation weights, end to end: " + WEIGHTS_HELP)
     src.add_argument("--gt-labels", action="store_true", help="use the files' ground-truth labels")
     parser.add_argument("--json", type=Path, required=True, help="where to write the JSON summary")
     parser.add_argument(
