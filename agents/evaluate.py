@@ -18,10 +18,11 @@ import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from perception.cli_common import print_report, write_json
 
 __all__ = [
     "CONTACT_ORGANS",
@@ -197,32 +198,6 @@ def summarize(results: list[EpisodeResult], wall_s: float | None = None) -> dict
     return summary
 
 
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def write_json(data: dict[str, Any], path: str | Path) -> Path:
-    """Write `data` as indented JSON (NaN written as null), creating parent folders; returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def clean(x: Any) -> Any:
-        if isinstance(x, float) and not math.isfinite(x):
-            return None
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        return x
-
-    path.write_text(json.dumps(clean(data), indent=2, default=_json_default) + "\n")
-    return path
-
-
 # ----------------------------------------------------------------------------------------------- CLI
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower eval-agent`."""
@@ -235,7 +210,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override the run's target source (default: as trained)",
     )
     parser.add_argument("--seed", type=int, default=10_000, help="first reset seed (episode i uses seed+i)")
-    parser.add_argument("--json", default=None, help="write the metrics here (default: print only)")
+    parser.add_argument(
+        "--json", default=None, help="also write every metric and episode here (default: the report only)"
+    )
+    parser.add_argument("--force", action="store_true", help="replace an existing --json file")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     parser.add_argument(
         "--env-kwargs", default=None, help="JSON dict of extra env kwargs, e.g. '{\"wind\": true}'"
@@ -247,9 +225,12 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from agents.train import load_model, make_single_env
+    from perception.validate import check_output
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.json:
+        check_output(args.json, args.force, what="--json", inputs=(args.model,))
     model, run_config = load_model(args.model)
     env_kwargs = dict(run_config.get("env_kwargs", {}))
     if args.env_kwargs:
@@ -274,8 +255,7 @@ def run(args: argparse.Namespace) -> int:
     summary["env_kwargs"] = env_kwargs
     brief = {k: summary[k] for k in ("episodes", "success_once", "success_at_end", "harvest_success")}
     brief.update({k: summary[k] for k in ("return", "episode_len", "contact_episode_rate")})
-    print(json.dumps(brief, indent=2, default=_json_default))
     if args.json:
-        path = write_json(summary, args.json)
-        print(f"wrote {path}")
+        brief["json"] = str(write_json(summary, args.json))
+    print_report(brief)
     return 0

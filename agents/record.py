@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from perception.cli_common import print_report
+
 __all__ = ["DATASET_IDS", "load", "record", "replay_episode"]
 
 DATASET_IDS = {"reach": "safflower/pick-scripted-v0", "harvest": "safflower/harvest-scripted-v0"}
@@ -68,6 +70,7 @@ def record(
 
     import safflower_env  # noqa: F401  (registers the envs)
     from agents.scripted import ScriptedHarvester, ScriptedPicker
+    from perception.validate import check_output
 
     if task not in DATASET_IDS:
         raise ValueError(f"unknown task {task!r}; valid: {sorted(DATASET_IDS)}")
@@ -76,8 +79,7 @@ def record(
     dataset_id = DATASET_IDS[task]
     folder = Path(out) / dataset_id
     if folder.exists():
-        if not force:
-            raise ValueError(f"{folder} exists; pass --force to replace it")
+        check_output(folder, force, what="the dataset", folder=True)
         shutil.rmtree(folder)
     from minari.data_collector import EpisodeBuffer
 
@@ -173,5 +175,5 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     ds = load(args.out, args.task)
-    print(json.dumps({"dataset": str(folder), "episodes": ds.total_episodes, "steps": ds.total_steps}))
+    print_report({"dataset": str(folder), "episodes": ds.total_episodes, "steps": ds.total_steps})
     return 0

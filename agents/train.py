@@ -36,7 +36,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perception.validate import check_choice, check_flag, check_number
+from perception.cli_common import print_report
+from perception.validate import check_choice, check_flag, check_number, check_output
 from safflower_env.env_config import OBS_MODES
 from safflower_env.registration import ENV_ID, MAX_EPISODE_STEPS
 from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
@@ -58,6 +59,13 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
+RUN_FILES: tuple[str, ...] = (
+    "config.json", "model.zip", "best_model.zip", "evaluations.npz", "learning_curve.png", "summary.json",
+    "progress.csv", "rllib_policy.pt",
+)  # fmt: skip
+"""Files a train-agent run writes in its folder (SB3 or RLlib; removed by --force)."""
+RUN_DIRS: tuple[str, ...] = ("checkpoints", "logs", "monitor", "rllib_checkpoint")
+"""Folders a train-agent run writes in its folder (removed by --force)."""
 
 
 @dataclass(frozen=True)
@@ -681,6 +689,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="run folder")
     parser.add_argument("--seed", type=int, default=d.seed)
     parser.add_argument("--resume", action="store_true", help="continue from the run's latest checkpoint")
+    parser.add_argument(
+        "--force", action="store_true", help="replace the run of a non-empty --out (its files and folders)"
+    )
     parser.add_argument("--obs-mode", choices=OBS_MODES, default=d.obs_mode)
     parser.add_argument("--target-source", choices=("oracle", "perception"), default=d.target_source)
     parser.add_argument(
@@ -756,8 +767,6 @@ def _run_rllib(args: argparse.Namespace, cfg: TrainConfig) -> int:
     if args.env_runners < 0:
         raise ValueError(f"--env-runners must be >= 0, got {args.env_runners}")
     out = Path(args.out)
-    if (out / "config.json").exists():
-        raise ValueError(f"{out} holds a run already; give another --out")
     bar = tqdm(total=cfg.steps, desc="train-agent rllib", unit="step", disable=args.no_progress)
 
     def progress(done: int, total: int) -> None:
@@ -767,8 +776,23 @@ def _run_rllib(args: argparse.Namespace, cfg: TrainConfig) -> int:
         summary = train_rllib(cfg, out, args.env_runners, cfg.n_envs, args.ray_address, progress)
     finally:
         bar.close()
-    print(json.dumps(summary, indent=2))
+    print_report(summary)
     return 0
+
+
+def _check_run_dir(args: argparse.Namespace) -> None:
+    """Refuse a non-empty --out unless --resume (continue it) or --force (replace the run: its files and
+    folders are removed first, so no stale checkpoint is resumed later)."""
+    import shutil
+
+    if args.resume and args.force:
+        raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
+    if args.resume:
+        return
+    out = check_output(args.out, args.force, what="--out", folder=True, outputs=RUN_FILES)
+    for name in RUN_DIRS:
+        if args.force and (out / name).is_dir():
+            shutil.rmtree(out / name)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -803,6 +827,7 @@ def run(args: argparse.Namespace) -> int:
         her_tolerance_start_m=args.her_tolerance_start or None,
         her_anneal_fraction=args.her_anneal_fraction,
     )
+    _check_run_dir(args)
     if args.backend == "rllib":
         return _run_rllib(args, cfg)
     start = 0
@@ -811,6 +836,7 @@ def run(args: argparse.Namespace) -> int:
         start = latest[1] if latest else 0
     cbs = [] if args.no_progress else [_progress_callback(cfg.steps, start)]
     summary = train(cfg, args.out, resume=args.resume, callbacks=cbs)
-    print(json.dumps({k: v for k, v in summary.items() if not k.startswith("eval_")}, indent=2))
-    print(f"wrote {Path(args.out) / 'model.zip'} and {Path(args.out) / 'learning_curve.png'}")
+    report = {k: v for k, v in summary.items() if not k.startswith("eval_")}
+    report.update(model=str(Path(args.out) / "model.zip"), curve=str(Path(args.out) / "learning_curve.png"))
+    print_report(report)
     return 0

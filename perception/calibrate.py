@@ -17,10 +17,12 @@ from pathlib import Path
 
 import torch
 
+from perception.cli_common import add_split_argument, print_report
 from perception.data import SPACING_KEY, CloudDataset, reference_spacing
 from perception.labels import CLASS_NAMES
 from perception.models import load_checkpoint_payload
 from perception.segment import resolve_weights
+from perception.validate import check_output
 
 
 def calibrate(weights: str | Path, data: str | Path, split: str = "train", out: str | Path | None = None,
@@ -32,14 +34,14 @@ def calibrate(weights: str | Path, data: str | Path, split: str = "train", out: 
         (the file written, the spacing in metres).
 
     Raises:
-        FileExistsError: the target exists (in place or `out`) and `force` is not set.
+        FileExistsError: the target exists (in place or `out`) and `force` is not set
+            (`perception.validate.OutputExistsError`).
         FileNotFoundError / ValueError: no such checkpoint or split, or an unreadable one.
     """
     src = resolve_weights(weights)
     dst = Path(out) if out is not None else src
-    if dst.exists() and not force:
-        what = "overwrite the checkpoint in place" if dst == src else f"replace {dst}"
-        raise FileExistsError(f"calibrate would {what}; pass --force, or --out NEW.pt")
+    # in place (no `out`) is this command's documented use: the weights are kept, one meta key is added
+    check_output(dst, force, what="--out" if out is not None else "calibrate in place: the checkpoint")
     payload = load_checkpoint_payload(src)
     meta = dict(payload.get("meta", {}))
     dataset = CloudDataset(
@@ -62,12 +64,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``safflower calibrate``."""
     parser.add_argument("weights", help="checkpoint file (RUN/best.pt) or shipped model name")
     parser.add_argument("--data", required=True, help="the dataset folder the model was trained on")
-    parser.add_argument("--split", default="train", help="split to measure (default: train)")
+    add_split_argument(parser, "train", "split to measure")
     parser.add_argument("--out", default=None, help="write here (default: the checkpoint, with --force)")
     parser.add_argument("--force", action="store_true", help="replace an existing output file")
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``safflower calibrate``; reports the file written and the spacing (metres) as JSON."""
     dst, spacing = calibrate(args.weights, args.data, args.split, args.out, args.force)
-    print(f"wrote {dst}: {SPACING_KEY} = {spacing * 1e3:.3f} mm")
+    print_report({"wrote": str(dst), SPACING_KEY: spacing})
     return 0

@@ -12,7 +12,12 @@ the IoUs of one confusion matrix summed over the split), ``miou_per_cloud``, ``n
 of each cloud, as ``safflower segment`` labels it; default the network's points), ``votes``,
 ``density_matching``, ``density_matched_clouds`` (how many got more points), ``reference_spacing_m``,
 ``seed``, ``confusion``); fractions in 0..1. With several ``--weights`` the JSON file holds a list of such
-objects, in the order given.
+objects, in the order given. Beside it, ``<stem>_confusion.png`` (one per weights file with several:
+``<stem>_<model>_<k>_confusion.png``) draws each row-normalised confusion matrix. ``--save-predictions PDIR``
+writes one ``.npz`` per cloud (``points``, ``labels``, ``pred``) into PDIR, never into the dataset it reads.
+No output replaces an existing file without ``--force``, nor an input (`perception.validate.check_output`).
+Stdout: one JSON object (``json``, ``confusion_png``, ``predictions`` and per model the headline metrics;
+``markdown`` with ``--markdown``, which also prints the table on stderr).
 """
 
 from __future__ import annotations
@@ -20,19 +25,21 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from perception.cli_common import add_device_argument, add_split_argument, note, print_report
 from perception.data import CloudDataset, matching_spacing, normalize_points, select_channels
 from perception.labels import CLASS_NAMES
 from perception.metrics import confusion_matrix, summarize
-from perception.models import load_checkpoint
+from perception.models import load_checkpoint, load_checkpoint_payload
 from perception.pipeline import add_dataset_up_argument, add_segmenter_arguments, check_votes
 from perception.segment import Segmenter, resolve_weights
-from perception.validate import check_split
+from perception.validate import check_output, check_split
 
 log = logging.getLogger(__name__)
 
@@ -198,12 +205,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``safflower eval-seg``."""
     parser.add_argument("--weights", nargs="+", required=True, help="checkpoint files (RUN/best.pt) or names")
     parser.add_argument("--data", required=True, help="dataset folder with train/ val/ test/")
-    parser.add_argument("--split", default="test", help="split to evaluate (default: test)")
-    parser.add_argument("--json", required=True, help="output JSON file")
+    add_split_argument(parser, "test", "split to evaluate")
+    parser.add_argument(
+        "--json", required=True, help="output JSON file (and beside it STEM_confusion.png per model)"
+    )
     parser.add_argument(
         "--save-predictions",
         metavar="PDIR",
-        help="write one .npz per cloud: points (N, 6) in metres, labels, pred",
+        help="one .npz per cloud into PDIR (outside the dataset): points (N, 6) in metres, labels, pred",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="replace existing outputs (--json, its PNGs, a non-empty PDIR)"
     )
     parser.add_argument("--markdown", action="store_true", help="print a Table-3-style markdown table")
     parser.add_argument("--num-points", type=int, default=None, help="points per cloud (default: as trained)")
@@ -217,7 +229,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_dataset_up_argument(parser)
     add_segmenter_arguments(parser)
-    parser.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    add_device_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -228,12 +240,25 @@ def run(args: argparse.Namespace) -> int:
     if args.num_points is not None and args.num_points < 1:
         raise ValueError(f"--num-points must be >= 1, got {args.num_points}")
     device = resolve_device(args.device)
-    check_split(Path(args.data) / args.split)
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    split_dir = Path(args.data) / args.split
+    weights = [resolve_weights(w) for w in args.weights]
+    inputs = (split_dir, *weights)
+    out = check_output(args.json, args.force, what="--json", inputs=inputs)
+    if len(weights) == 1:
+        tags = [""]
+    else:  # the model names, read before any work: every output is checked first
+        tags = [f"_{load_checkpoint_payload(w, 'cpu')['name']}_{k}" for k, w in enumerate(weights, 1)]
+    pngs = [
+        check_output(out.with_name(f"{out.stem}{t}_confusion.png"), args.force, what="its PNG", inputs=inputs)
+        for t in tags
+    ]
+    if args.save_predictions is not None:  # never into the dataset it reads, with or without --force
+        check_output(
+            args.save_predictions, args.force, what="--save-predictions", folder=True, inputs=(args.data,)
+        )
+    check_split(split_dir)
     results = []
-    for w in args.weights:
-        path = resolve_weights(w)
+    for path in weights:
         model, meta = load_checkpoint(path, map_location=device)
         n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
         classes = tuple(meta.get("classes", CLASS_NAMES))
@@ -275,25 +300,34 @@ def run(args: argparse.Namespace) -> int:
             "confusion": metrics["confusion"],
         }
         results.append(result)
-        tag = "" if len(args.weights) == 1 else f"_{meta['name']}_{len(results)}"
         save_confusion_png(
             np.array(metrics["confusion"]),
-            out.with_name(f"{out.stem}{tag}_confusion.png"),
+            pngs[len(results) - 1],
             title=f"{meta['name']} ({meta['profile']}) on {args.split}",
             class_names=classes,
         )
         if keep:
-            pdir = Path(args.save_predictions) / (meta["name"] if len(args.weights) > 1 else "")
+            pdir = Path(args.save_predictions) / (meta["name"] if len(weights) > 1 else "")
             pdir.mkdir(parents=True, exist_ok=True)
             for f, (x, y, p) in zip(dataset.files, preds):
                 np.savez(pdir / f.name, points=x, labels=y, pred=p.astype(np.int64))
         if not args.markdown:
             ious = ", ".join(f"{c} {v:.3f}" for c, v in result["iou"].items() if v is not None)
-            print(f"{meta['name']} ({meta['profile']}) {args.split}: n={result['n_clouds']} "
-                  f"acc {result['accuracy']:.4f} mIoU {result['miou']:.4f} "
-                  f"mIoU/cloud {result['miou_per_cloud']:.4f} [{ious}]")  # fmt: skip
+            note("eval-seg", f"{meta['name']} ({meta['profile']}) {args.split}: n={result['n_clouds']} "
+                 f"acc {result['accuracy']:.4f} mIoU {result['miou']:.4f} "
+                 f"mIoU/cloud {result['miou_per_cloud']:.4f} [{ious}]")  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+    keys = ("model", "weights", "accuracy", "miou", "miou_per_cloud", "n_clouds")
+    report = {
+        "json": str(out),
+        "confusion_png": [str(p) for p in pngs],
+        "split": args.split,
+        "predictions": args.save_predictions,
+        "results": [{k: r[k] for k in keys} for r in results],
+    }
     if args.markdown:
-        print(markdown_table(results))
-    print(f"wrote {out}")
+        report["markdown"] = markdown_table(results)
+        print(report["markdown"], file=sys.stderr)
+    print_report(report)
     return 0

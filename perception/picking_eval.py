@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from perception.cli_common import SPLITS, add_split_argument, print_report
 from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import VARIANTS, PickingConfig, PickResult
@@ -48,7 +50,7 @@ from perception.pipeline import (
     perceive,
     segmenter_from_args,
 )
-from perception.validate import check_labels, check_points, read_npz
+from perception.validate import check_labels, check_output, check_points, read_npz
 
 __all__ = [
     "CloudRecord",
@@ -66,7 +68,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 THRESHOLDS_MM: tuple[float, ...] = (3.0, 5.0, 10.0)
-SPLITS: tuple[str, ...] = ("train", "val", "test")
 REQUIRED_KEYS: tuple[str, ...] = ("points", "instance", "picking_points", "stages", "harvestable", "head_ids")
 
 LabelFn = Callable[[np.ndarray], np.ndarray]
@@ -544,14 +545,15 @@ def _draw_png(path: Path, records: Sequence[CloudRecord], n_clouds: int = 3) -> 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `safflower eval-picking`."""
     parser.add_argument("--data", type=Path, required=True, help="dataset folder (with train/val/test)")
-    parser.add_argument("--split", default="test", choices=SPLITS, help="split to evaluate (default test)")
+    add_split_argument(parser, "test", "split to evaluate")
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--weights", help="segmentation weights for perception.segment.Segmenter (end to end)")
     src.add_argument("--gt-labels", action="store_true", help="use the files' ground-truth labels")
     parser.add_argument("--json", type=Path, required=True, help="where to write the JSON summary")
     parser.add_argument(
-        "--save-predictions", type=Path, metavar="PDIR", help="one .npz of predictions per cloud"
-    )
+        "--save-predictions", type=Path, metavar="PDIR",
+        help="one .npz of predictions per cloud, in PDIR (outside the dataset)",
+    )  # fmt: skip
     parser.add_argument("--tolerance-mm", type=float, default=5.0, help="success radius, mm (default 5)")
     parser.add_argument("--gate-mm", type=float, default=20.0, help="matching gate, mm (default 20)")
     parser.add_argument(
@@ -563,6 +565,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
+    parser.add_argument(
+        "--force", action="store_true", help="replace existing outputs (--json, --png, a non-empty PDIR)"
+    )
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the preprocessing and the segmenter's point sampling"
     )
@@ -600,6 +605,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--gate-mm must be >= --tolerance-mm ({args.tolerance_mm}), got {args.gate_mm}")
     if args.min_visible_points < 1:
         raise ValueError(f"--min-visible-points must be >= 1, got {args.min_visible_points}")
+    split_dir = args.data / args.split
+    inputs = (split_dir,) if args.gt_labels else (split_dir, args.weights)
+    check_output(args.json, args.force, what="--json", inputs=inputs)
+    if args.png is not None:
+        check_output(args.png, args.force, what="--png", inputs=inputs)
+    if args.save_predictions is not None:  # never into the dataset it reads, with or without --force
+        check_output(args.save_predictions, args.force, what="--save-predictions", folder=True,
+                     inputs=(args.data,))  # fmt: skip
     files = list_split(args.data, args.split)
     if args.max_clouds is not None:
         if args.max_clouds < 1:
@@ -647,6 +660,10 @@ def run(args: argparse.Namespace) -> int:
     if args.png is not None:
         _draw_png(args.png, records)
     _print_table(summary)
+    keys = ("n_clouds", "n_gt", "n_pred", "false_picks", "success_rate", "success_rate_at", "median_error_mm")
+    report = {"json": str(args.json), "png": args.png, "predictions": args.save_predictions}
+    report.update(split=args.split, labels=summary["labels"], **{k: summary[k] for k in keys})
+    print_report(report)
     return 0
 
 
@@ -657,14 +674,17 @@ def _fmt(x: float | None, pct: bool = False) -> str:
 
 
 def _print_table(s: dict) -> None:
+    """The summary as a short table on stderr (stdout holds the JSON report)."""
     print(
         f"eval-picking: {s['n_clouds']} clouds ({s['split']}), labels: {s['labels']}, "
         f"variant {s['variant']}, "
         f"{s['n_gt']} harvestable visible heads ({s['not_visible']} not visible), {s['n_pred']} picks, "
-        f"{s['false_picks']} false, {s['picks_on_non_harvestable']} on non-harvestable heads"
+        f"{s['false_picks']} false, {s['picks_on_non_harvestable']} on non-harvestable heads",
+        file=sys.stderr,
     )
     print(
-        f"{'heads':<14}{'n':>5}{'@3mm':>8}{'@5mm':>8}{'@10mm':>8}{'|x|':>7}{'|y|':>7}{'|z|':>7}{'med':>7}{'p90':>7}"
+        f"{'heads':<14}{'n':>5}{'@3mm':>8}{'@5mm':>8}{'@10mm':>8}{'|x|':>7}{'|y|':>7}{'|z|':>7}{'med':>7}{'p90':>7}",
+        file=sys.stderr,
     )
     rows = [("harvestable", s)] + list(s["per_stage"].items())
     for name, st in rows:
@@ -672,5 +692,6 @@ def _print_table(s: dict) -> None:
         print(
             f"{name:<14}{st['n_gt']:>5}{_fmt(at['3mm'], True):>8}{_fmt(at['5mm'], True):>8}"
             f"{_fmt(at['10mm'], True):>8}{_fmt(mae['x']):>7}{_fmt(mae['y']):>7}{_fmt(mae['z']):>7}"
-            f"{_fmt(st['median_error_mm']):>7}{_fmt(st['p90_error_mm']):>7}"
+            f"{_fmt(st['median_error_mm']):>7}{_fmt(st['p90_error_mm']):>7}",
+            file=sys.stderr,
         )

@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from perception.labels import FILAMENT, STAGES
 from perception.picking import PickResult
+from perception.validate import check_output
 
 STAGE_FEATURES = ("value", "relative", "saturation", "offset_mm")
 """Tuft features of the stage model, in this order."""
@@ -305,9 +306,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--limit", type=int, default=None, help="use the first N training clouds only")
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
     args = parser.parse_args(argv)
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        print(f"error: {out} exists (pass --force to replace it)", file=sys.stderr)
+    try:
+        out = check_output(args.out, args.force, what="--out")
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     try:

@@ -206,26 +206,76 @@ def read_npz(path: str | Path) -> dict[str, np.ndarray]:
         raise ValueError(f"{path}: unreadable .npz ({why}); regenerate it with `safflower dataset`") from None
 
 
-def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), what: str = "--out") -> Path:
-    """Refuse an output folder that is a file, or non-empty without ``force``; with it, remove ``outputs``.
+class OutputExistsError(FileExistsError, ValueError):
+    """An output that exists already (or a non-empty output folder) and no ``--force``: both a
+    ``FileExistsError`` and a ``ValueError`` (the one-line user error of every command)."""
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """`path` is `folder` or lies somewhere under it (both resolved; links followed)."""
+    p, f = path.resolve(), folder.resolve()
+    return p == f or f in p.parents
+
+
+def check_output(
+    path: str | Path,
+    force: bool,
+    *,
+    what: str,
+    folder: bool = False,
+    outputs: tuple[str, ...] = (),
+    inputs: tuple[str | Path, ...] = (),
+) -> Path:
+    """The one "refuse to overwrite" check of every command's outputs (files and folders).
+
+    A command's output never replaces an input (refused even with ``force``: no flag destroys what the
+    command reads) nor an existing file (refused unless ``force``).
 
     Args:
-        path: the output folder (it need not exist).
-        force: replace an earlier run's outputs.
-        outputs: names of the files the command writes there (removed with ``force``, so none goes stale).
-        what: the option to name in the message.
+        path: the output file, or with ``folder`` the output folder (it need not exist).
+        force: replace an earlier run's outputs (the user's ``--force``).
+        what: the option to name in the message (``"--json"``, ``"--out"``, ...).
+        folder: `path` is a folder: refused when it is a file, or non-empty without ``force``; with
+            ``force`` the files named ``outputs`` are removed from it (so none goes stale).
+        outputs: with ``folder``, the names of the files the command writes there.
+        inputs: files and folders the command reads; `path` may be none of them nor lie inside a folder of
+            them, and a file `path` may not be one of the files in such a folder either.
+
+    Returns:
+        `path` as a ``Path``.
+
+    Raises:
+        OutputExistsError: the output exists (a non-empty folder) and not ``force``.
+        ValueError: it would replace an input, or it is a file where a folder is asked (or the reverse);
+            every message is one line naming `what`, the path and the fix.
     """
     p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ValueError(f"{what} {p} is a file, not a folder; choose a folder path")
-    if p.is_dir() and any(p.iterdir()):
-        if not force:
-            raise ValueError(
-                f"{what} {p} is not empty; pass --force to replace its outputs, or choose a new folder"
-            )
-        for name in outputs:
-            (p / name).unlink(missing_ok=True)
+    for src in map(Path, inputs):
+        if src.exists() and (_inside(p, src) if src.is_dir() else p.resolve() == src.resolve()):
+            kind = "the input folder" if src.is_dir() and p.resolve() != src.resolve() else "the input"
+            raise ValueError(f"{what} {p} would write into {kind} {src}; choose a path outside it")
+    if folder:
+        if p.exists() and not p.is_dir():
+            raise ValueError(f"{what} {p} is a file, not a folder; choose a folder path")
+        if p.is_dir() and any(p.iterdir()):
+            if not force:
+                raise OutputExistsError(
+                    f"{what} {p} is not empty; pass --force to replace its outputs, or choose a new folder"
+                )
+            for name in outputs:
+                (p / name).unlink(missing_ok=True)
+        return p
+    if p.is_dir():
+        raise ValueError(f"{what} {p} is a folder, not a file; give a file path")
+    if p.exists() and not force:
+        raise OutputExistsError(f"{what} {p} exists; pass --force to replace it, or choose a new path")
     return p
+
+
+def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), what: str = "--out") -> Path:
+    """`check_output` for an output folder: refuse one that is a file, or non-empty without ``force``; with
+    it, remove ``outputs`` (the names of the files the command writes there)."""
+    return check_output(path, force, what=what, folder=True, outputs=outputs)
 
 
 def check_split(folder: str | Path) -> int:
