@@ -24,6 +24,7 @@ import torch
 
 from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, NO_INSTANCE, STAGE_CODES, parse_classes
+from perception.validate import check_complete
 
 NORM_SCALE_M = 0.5
 """Metres per normalised coordinate unit."""
@@ -603,6 +604,7 @@ class CloudDataset:
         self.clean = clean
         self.classes = parse_classes(classes)
         folder = self.root / split
+        check_complete(self.root)
         self.files = sorted(f for f in folder.glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
         if not self.files:
             raise FileNotFoundError(

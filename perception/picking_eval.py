@@ -50,7 +50,7 @@ from perception.pipeline import (
     perceive,
     segmenter_from_args,
 )
-from perception.validate import check_labels, check_output, check_points, read_npz
+from perception.validate import check_complete, check_labels, check_output, check_points, read_npz
 
 __all__ = [
     "CloudRecord",
@@ -126,6 +126,7 @@ def list_split(data: Path | str, split: str) -> list[Path]:
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
     folder = Path(data) / split
+    check_complete(data)
     if not folder.is_dir():
         raise FileNotFoundError(f"no split folder {folder} (make one with `safflower dataset --out {data}`)")
     files = sorted(folder.glob("*.npz"))

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from perception.cli_common import add_device_argument, print_report
 from perception.data import (
     AUGMENT_PRESETS,
     CHANNELS,
@@ -61,6 +62,27 @@ CSV_FIELDS = (
     "epoch", "lr", "train_loss", "train_accuracy", "val_loss", "val_accuracy", "val_miou",
     "val_miou_per_cloud", "epoch_s", "elapsed_s",
 )  # fmt: skip
+
+
+RESUME_FREE: tuple[str, ...] = ("epochs", "max_minutes", "threads", "device", "resume", "out", "data", "init")
+"""`TrainConfig` fields a `--resume` may change (how long and where it runs); every other setting is the
+run's own, read from its ``last.pt``, and a different value is refused."""
+
+LR_FLOOR = 0.01
+"""The cosine schedule decays the learning rate to this fraction of ``lr``."""
+
+
+def planned_lr(epoch: int, plan: dict, floor_lr: float) -> float:
+    """The learning rate of `epoch` (1-based) under a cosine plan, decaying to `floor_lr`.
+
+    A plan ``{"start_epoch": s, "epochs": E, "lr": a}`` runs a half cosine from `a` (at epoch s + 1) to
+    `floor_lr` (after epoch E). A run's first plan is (0, epochs, lr): torch's ``CosineAnnealingLR`` in
+    closed form. A ``--resume`` with more (or fewer) ``--epochs`` starts a new plan at the last epoch
+    trained, from the rate the old plan gives the next epoch: the rate never goes back up.
+    """
+    s, e, a = int(plan["start_epoch"]), int(plan["epochs"]), float(plan["lr"])
+    t = min(max(epoch - 1 - s, 0), e - s)
+    return floor_lr + (a - floor_lr) * (1.0 + math.cos(math.pi * t / (e - s))) / 2.0
 
 
 @dataclass(frozen=True)
@@ -286,7 +308,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
 
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs, eta_min=cfg.lr * 0.01)
+    plan = {"start_epoch": 0, "epochs": cfg.epochs, "lr": cfg.lr}
     weights = _class_weights(train_set, cfg.class_weighting)
     loss_fn = nn.CrossEntropyLoss(weight=None if weights is None else weights.to(device))
     rng = np.random.default_rng(cfg.seed)
@@ -307,10 +329,19 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
         if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
             raise ValueError(f"--resume: {last} was trained with another class map than --classes")
+        _check_resumed_settings(cfg, state.get("meta", {}).get("config") or {}, last)
         model.load_state_dict(state["state_dict"])
         ts = state["train_state"]
         opt.load_state_dict(ts["optimizer"])
-        sched.load_state_dict(ts["scheduler"])
+        plan = ts.get("lr_plan") or {"start_epoch": 0, "epochs": ts["scheduler"]["T_max"], "lr": cfg.lr}
+        if ts["epoch"] >= cfg.epochs:
+            raise ValueError(
+                f"--resume: {last} has trained {ts['epoch']} epochs already; give --epochs above that"
+            )
+        if plan["epochs"] != cfg.epochs:  # more (or fewer) epochs: decay on from where the run stands
+            floor = cfg.lr * LR_FLOOR
+            plan = {"start_epoch": ts["epoch"], "epochs": cfg.epochs,
+                    "lr": planned_lr(ts["epoch"] + 1, plan, floor)}  # fmt: skip
         rng.bit_generator.state = ts["rng"]
         torch.set_rng_state(ts["torch_rng"])
         rows = ts["rows"]
@@ -334,6 +365,8 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     stopped_early = False
     for epoch in range(start_epoch, cfg.epochs + 1):
         t_ep = time.perf_counter()
+        for group in opt.param_groups:
+            group["lr"] = planned_lr(epoch, plan, cfg.lr * LR_FLOOR)
         model.train()
         losses, correct, seen = [], 0, 0
         if world > 1:  # each rank its share of one shared permutation, its own sampling draws
@@ -363,7 +396,6 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
                 stopped_early = True
                 break
         lr = opt.param_groups[0]["lr"]
-        sched.step()
         if rank != 0:  # rank 0 validates and writes the run's files; the others wait for its decision
             if _from_rank0(False):
                 break
@@ -390,7 +422,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             best_miou, best_epoch = val["miou"], epoch
             save_checkpoint(out / "best.pt", model, meta)
         train_state = {
-            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "rng": rng.bit_generator.state,
+            "optimizer": opt.state_dict(), "lr_plan": plan, "rng": rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
             "best_epoch": best_epoch, "wall_s": elapsed,
         }  # fmt: skip
@@ -432,6 +464,19 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     }
     (out / "run.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _check_resumed_settings(cfg: TrainConfig, recorded: dict, last: Path) -> None:
+    """Refuse a `--resume` whose settings differ from the run's own (`recorded`: its last.pt's config),
+    except those of ``RESUME_FREE``; one line naming each difference."""
+    new = _jsonable(cfg)
+    changed = [k for k in new if k not in RESUME_FREE and k in recorded and recorded[k] != new[k]]
+    if changed:
+        diff = ", ".join(f"{k} {new[k]!r} (the run's {recorded[k]!r})" for k in changed)
+        raise ValueError(
+            f"--resume continues {last} with its own settings; given otherwise: {diff}; leave them out, or "
+            f"start a new run from it with --init {last}"
+        )
 
 
 def _ddp_record(model: nn.Module, world: int) -> dict:
@@ -481,15 +526,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", required=True, choices=MODEL_NAMES)
     parser.add_argument("--data", required=True, help="dataset folder with train/ and val/")
     parser.add_argument("--out", required=True, help="run folder (best.pt, last.pt, metrics.csv, curves.png)")
-    parser.add_argument("--profile", default="cpu", choices=PROFILES)
-    parser.add_argument("--epochs", type=int, default=30)
-    parser.add_argument("--batch-size", type=int, default=8)
-    parser.add_argument("--num-points", type=int, default=1024)
-    parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--weight-decay", type=float, default=1e-4)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    # Settings default to None: on --resume the ones left out are the run's own (TrainConfig's defaults
+    # otherwise); the defaults shown are TrainConfig's.
+    d = TrainConfig(model="pointnet", data="", out="")
+    parser.add_argument("--profile", default=None, choices=PROFILES, help=f"layer sizes ({d.profile})")
+    parser.add_argument("--epochs", type=int, default=None, help=f"epochs in all (default {d.epochs})")
+    parser.add_argument("--batch-size", type=int, default=None, help=f"clouds per step ({d.batch_size})")
+    parser.add_argument(
+        "--num-points", type=int, default=None, help=f"points per cloud (default {d.num_points})"
+    )
+    parser.add_argument("--lr", type=float, default=None, help=f"Adam learning rate (default {d.lr:g})")
+    parser.add_argument("--weight-decay", type=float, default=None, help=f"default {d.weight_decay:g}")
+    parser.add_argument("--seed", type=int, default=None, help=f"default {d.seed}")
+    add_device_argument(parser)
+    parser.add_argument(
+        "--resume", action="store_true",
+        help="continue from OUT/last.pt with the run's own settings (only --epochs, --max-minutes, --threads "
+        "and --device may change; more --epochs decay the rate on from where the run stands)",
+    )  # fmt: skip
     parser.add_argument(
         "--init",
         default=None,
@@ -497,20 +551,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--force", action="store_true", help="replace the run files of a non-empty --out")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
-    parser.add_argument("--sampling", default="fps", choices=("fps", "random"), help="N-point sampling")
-    parser.add_argument("--class-weighting", default="none", choices=("none", "inv_sqrt"))
+    parser.add_argument("--sampling", default=None, choices=("fps", "random"), help="N-point sampling (fps)")
+    parser.add_argument("--class-weighting", default=None, choices=("none", "inv_sqrt"), help="default none")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
     parser.add_argument(
-        "--augment", default="transfer", choices=tuple(AUGMENT_PRESETS),
+        "--augment", default=None, choices=tuple(AUGMENT_PRESETS),
         help="augmentation: transfer (wide colour, thinning, crops, occluders) or basic (the original)",
     )  # fmt: skip
     parser.add_argument(
-        "--channels", default="xyzrgb", choices=tuple(CHANNELS), help="network input: xyz+rgb or xyz only"
+        "--channels", default=None, choices=tuple(CHANNELS), help="network input: xyzrgb (default) or xyz"
     )
     parser.add_argument(
-        "--classes", default=",".join(CLASS_NAMES), metavar="NAMES",
-        help="class map of the data's labels, ids 0..K-1 in order (default: %(default)s); with --init the "
-        "classifier rows of the classes the weights know are kept (matched by name)",
+        "--classes", default=None, metavar="NAMES",
+        help=f"class map of the data's labels, ids 0..K-1 in order (default: {','.join(CLASS_NAMES)}); with "
+        "--init the classifier rows of the classes the weights know are kept (matched by name)",
     )  # fmt: skip
     parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
     parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
@@ -547,11 +601,7 @@ def _ddp_worker(cfg: TrainConfig) -> NoReturn:
     try:
         summary = train(cfg)
         if dist.get_rank() == 0:
-            print(
-                f"{cfg.model} ({cfg.profile}), DDP x{dist.get_world_size()}: {summary['epochs_run']} epochs "
-                f"in {summary['wall_time_s'] / 60:.1f} min, best val mIoU {summary['best_val_miou']:.4f} "
-                f"-> {Path(cfg.out) / 'best.pt'}"
-            )
+            print_report({**_report(summary, cfg), "ddp_world_size": dist.get_world_size()})
         dist.barrier()  # every rank done before the group goes
     finally:
         dist.destroy_process_group()
@@ -562,10 +612,25 @@ def _ddp_worker(cfg: TrainConfig) -> NoReturn:
     os._exit(0)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Train with a tqdm progress bar; print the wall time and the best validation mIoU."""
-    from tqdm import tqdm
+SETTINGS: tuple[str, ...] = (
+    "profile", "epochs", "batch_size", "num_points", "lr", "weight_decay", "seed", "sampling",
+    "class_weighting", "augment", "channels",
+)  # fmt: skip
+"""The `safflower train` options that are the run's settings (on --resume: the run's own when left out)."""
 
+
+def _recorded_config(out: Path) -> dict:
+    """The settings an earlier run in `out` recorded in its last.pt ({} when there is none)."""
+    last = out / "last.pt"
+    if not last.is_file():
+        return {}
+    return dict(load_checkpoint_payload(last, "cpu").get("meta", {}).get("config") or {})
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The `TrainConfig` of a `safflower train` command line; with --resume the settings left out are the
+    run's own (from OUT/last.pt), so that only those given are compared with the run's."""
+    given: dict = {k: getattr(args, k) for k in SETTINGS if getattr(args, k) is not None}
     ablation: dict = {}
     for key in ("dsc_layers", "star_layers", "caa_layers"):
         if getattr(args, key) is not None:
@@ -574,19 +639,32 @@ def run(args: argparse.Namespace) -> int:
         ablation["literal_blocks"] = True
     if ablation and args.model == "pointnet":
         raise ValueError("ablation options apply to the PointNet++ family, not pointnet")
-    cfg = TrainConfig(
-        model=args.model, data=args.data, out=args.out, profile=args.profile, epochs=args.epochs,
-        batch_size=args.batch_size, num_points=args.num_points, lr=args.lr, weight_decay=args.weight_decay,
-        seed=args.seed, device=args.device, resume=args.resume, init=args.init, max_minutes=args.max_minutes,
-        sampling=args.sampling, class_weighting=args.class_weighting, threads=args.threads,
-        augment=args.augment, channels=args.channels, ablation=ablation, classes=parse_classes(args.classes),
+    if ablation:
+        given["ablation"] = ablation
+    if args.classes is not None:
+        given["classes"] = parse_classes(args.classes)
+    if args.resume:
+        recorded = _recorded_config(Path(args.out))
+        for key in (*SETTINGS, "ablation", "classes"):
+            if key not in given and key in recorded:
+                given[key] = tuple(recorded[key]) if key == "classes" else recorded[key]
+    return TrainConfig(
+        model=args.model, data=args.data, out=args.out, device=args.device, resume=args.resume,
+        init=args.init, max_minutes=args.max_minutes, threads=args.threads, **given,
     )  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    """Train with a tqdm progress bar (stderr); report the wall time and the best validation mIoU as JSON."""
+    from tqdm import tqdm
+
     if args.resume and args.force:
         raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
     if args.ddp < 1:
         raise ValueError(f"--ddp must be >= 1 processes, got {args.ddp}")
     if args.ddp > 1 and args.resume:
         raise ValueError("--resume is not supported with --ddp; resume in one process")
+    cfg = config_from_args(args)
     if args.ddp > 1 and "RANK" not in os.environ:  # the launcher: torchrun starts the N workers
         if not args.resume:
             check_out_dir(cfg.out, args.force, RUN_FILES)
@@ -615,9 +693,14 @@ def run(args: argparse.Namespace) -> int:
         summary = train(cfg, progress)
     finally:
         bar.close()  # before any error line
-    minutes = summary["wall_time_s"] / 60
-    print(
-        f"{cfg.model} ({cfg.profile}): {summary['epochs_run']} epochs in {minutes:.1f} min (wall), best val "
-        f"mIoU {summary['best_val_miou']:.4f} at epoch {summary['best_epoch']} -> {Path(cfg.out) / 'best.pt'}"
-    )
+    print_report(_report(summary, cfg))
     return 0
+
+
+def _report(summary: dict, cfg: TrainConfig) -> dict:
+    """`safflower train`'s JSON report of a finished run (`summary`: its run.json)."""
+    keys = ("model", "profile", "epochs_run", "best_epoch", "best_val_miou", "wall_time_s")
+    report = {k: summary[k] for k in keys}
+    out = Path(cfg.out)
+    report.update(best=str(out / "best.pt"), last=str(out / "last.pt"), run_json=str(out / "run.json"))
+    return report

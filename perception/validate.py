@@ -278,6 +278,21 @@ def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), 
     return check_output(path, force, what=what, folder=True, outputs=outputs)
 
 
+INCOMPLETE_MARKER = "INCOMPLETE"
+"""File `safflower dataset` keeps in a dataset folder while it writes it (removed once `meta.json` is
+written): a dataset holding it was interrupted, and every reader refuses it (`check_complete`)."""
+
+
+def check_complete(root: str | Path) -> None:
+    """Refuse a dataset folder that an interrupted `safflower dataset` left half written (it holds
+    ``INCOMPLETE_MARKER``): its splits are partial and its ``meta.json`` missing or stale."""
+    if (Path(root) / INCOMPLETE_MARKER).is_file():
+        raise ValueError(
+            f"{root} is an incomplete dataset: `safflower dataset` was interrupted while writing it (its "
+            f"{INCOMPLETE_MARKER} file is there); rerun that command with --force (a --ray run resumes)"
+        )
+
+
 def check_split(folder: str | Path) -> int:
     """Validate every labelled cloud of a dataset split folder (``.npz``, or a user's labelled ``.ply`` /
     ``.txt``: readable, metric points, class-id labels; `perception.data.load_labelled_cloud`).
@@ -287,6 +302,7 @@ def check_split(folder: str | Path) -> int:
     """
     from perception.data import CLOUD_SUFFIXES, load_labelled_cloud
 
+    check_complete(Path(folder).parent)
     files = sorted(f for f in Path(folder).glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
     for f in files:
         load_labelled_cloud(f)

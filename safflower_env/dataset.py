@@ -39,8 +39,16 @@ from typing import Any
 
 import numpy as np
 
+from perception.cli_common import SPLITS, print_report
 from perception.frames import look_at
-from perception.validate import check_choice, check_flag, check_number, check_pair
+from perception.validate import (
+    INCOMPLETE_MARKER,
+    check_choice,
+    check_flag,
+    check_number,
+    check_output,
+    check_pair,
+)
 from safflower_env._headless import configure_headless_gl
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
 
@@ -63,7 +71,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-SPLITS: tuple[str, ...] = ("train", "val", "test")
 SPLIT_CHOICES: tuple[str, ...] = ("all", *SPLITS)
 _SPLIT_SALT = {"train": 1, "val": 2, "test": 3, "all": 4}
 """Seed salt per requested split: the plants of `--split train` and `--split test` never coincide."""
@@ -147,6 +154,11 @@ class DatasetConfig:
         check_number("DatasetConfig", "cameras", self.cameras, 1, 8, integer=True)
         check_choice("DatasetConfig", "noise", self.noise, ("off", "realistic"))
         check_choice("DatasetConfig", "split", self.split, SPLIT_CHOICES)
+        if self.split == "all" and self.plants < 3:  # assign_splits gives each split >= 1 plant from 3 on
+            raise ValueError(
+                f"DatasetConfig.plants={self.plants} with split='all' leaves the val and test splits empty; "
+                "give at least 3 plants (or one split, e.g. --split train)"
+            )
         from safflower_env.plant.appearance import APPEARANCES
         from safflower_env.plant.config import PRESET_CHOICES
         from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
@@ -596,6 +608,11 @@ def generate_dataset(
     else:
         split_of = [cfg.split] * cfg.plants
     done_shards = _finished_shards(out, cfg) if ray_address is not None else {}
+    marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
+    marker.write_text(
+        "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
+        "until the run completes (rerun it with --force; a --ray run resumes)\n"
+    )
     for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
         if not done_shards:  # a resumed Ray run keeps its finished shards' files
             _clear_split_dir(out / name)
@@ -660,6 +677,7 @@ def generate_dataset(
     )
     _write_meta(out, cfg, noise.to_dict(), summary, plant_seeds, n_clouds / max(capture_seconds, 1e-9))
     shutil.rmtree(out / SHARD_DIR, ignore_errors=True)  # complete: nothing to resume
+    marker.unlink(missing_ok=True)
     log.info(
         "wrote %d clouds to %s in %.1f s (%.2f clouds/s)", n_clouds, out, seconds, summary.clouds_per_second
     )
@@ -758,7 +776,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run `safflower dataset`; prints a one-line summary per split."""
+    """Run `safflower dataset`; reports each split's clouds and class points as one JSON object."""
     cfg = DatasetConfig(
         plants=args.plants,
         seed=args.seed,
@@ -778,18 +796,23 @@ def run(args: argparse.Namespace) -> int:
         distance_range_m=tuple(args.distance),
     )
     resuming = args.ray is not None and bool(_finished_shards(args.out, cfg))
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} is a file, not a folder; choose a folder path")
     for split in SPLITS if cfg.split == "all" else (cfg.split,):  # the split folders generate_dataset clears
         folder = args.out / split
-        if folder.is_dir() and any(folder.iterdir()) and not args.force and not resuming:
-            raise ValueError(f"{folder} already holds files; pass --force to replace its clouds")
+        if folder.is_dir() and any(folder.iterdir()) and not resuming:
+            check_output(folder, args.force, what="split folder", folder=True)
     summary = generate_dataset(
         args.out, cfg, progress=not args.no_progress, workers=args.workers, ray_address=args.ray
     )
-    for split, paths in summary.files.items():
-        counts = ", ".join(f"{c} {n}" for c, n in zip(CLASS_NAMES, summary.class_points[split]))
-        print(f"{split}: {len(paths)} clouds in {args.out / split} (points: {counts})")
-    print(
-        f"{sum(len(v) for v in summary.files.values())} clouds in {summary.seconds:.1f} s "
-        f"({summary.clouds_per_second:.2f} clouds/s); meta: {args.out / 'meta.json'}"
-    )
+    splits = {
+        split: {"clouds": len(paths), "folder": str(args.out / split),
+                "class_points": dict(zip(CLASS_NAMES, summary.class_points[split]))}
+        for split, paths in summary.files.items()
+    }  # fmt: skip
+    print_report({
+        "out": str(args.out), "meta": str(args.out / "meta.json"), "splits": splits,
+        "clouds": sum(len(v) for v in summary.files.values()), "seconds": round(summary.seconds, 3),
+        "clouds_per_second": round(summary.clouds_per_second, 3),
+    })  # fmt: skip
     return 0
