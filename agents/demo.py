@@ -2,9 +2,10 @@
 
 Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--out` (default `demo_out`):
 
-* `demo.mp4` — the human render camera (`render_cam`) at 320x240, 20 fps, with the target picking point
-  (red ring) and the ground-truth picking point (green cross) projected onto every frame, a zoomed inset
-  around the picking point and a status line; `demo_frame.png` — the frame of episode 0's cut (README still);
+* `demo.mp4` — the human render camera (`render_cam`) at 640x480 (`--size WxH`), 20 fps, with the target
+  picking point (red ring) and the ground-truth picking point (green cross) projected onto every frame, a
+  zoomed inset around the picking point and a status line; `demo_frame.png` — the frame of episode 0's cut
+  (README still);
 * `perception.png` — the first episode's sensed cloud coloured by organ (predicted by PointSafNet when the
   shipped weights exist, else the ground-truth labels, said in the title), with the picking points and the
   fruit-ball OBBs, and the true picking points: the env's own perception path
@@ -12,6 +13,10 @@ Runs `ScriptedPicker` on SafflowerPick-v0 for a few episodes and writes, in `--o
   camera centres), whatever the target source;
 * `summary.json` (or `--json PATH`) — episodes, success_rate, harvest_success_rate, mean_true_error_mm,
   contacts (filament, stem, leaf per episode), mean_steps, wall_s and the per-episode details.
+
+`--task harvest` writes `harvest.mp4` and `harvest_summary.json` (or `--json PATH`) instead. A non-empty
+`--out` or an existing `--json` file is refused unless `--force`. Stdout: one JSON object (the headline
+figures and the files written).
 """
 
 from __future__ import annotations
@@ -25,7 +30,20 @@ from typing import Any
 
 import numpy as np
 
+from perception.cli_common import note, print_report, write_json
+from perception.validate import check_output
+
 __all__ = ["add_arguments", "run", "project_points", "draw_markers", "plot_perception", "sensed_perception"]
+
+DEFAULT_SIZE: tuple[int, int] = (640, 480)
+"""Default video and frame size (width, height), pixels."""
+MAX_FPS = 240
+"""Highest accepted `--fps`."""
+OUTPUTS: dict[str, tuple[str, ...]] = {
+    "reach": ("demo.mp4", "demo_frame.png", "perception.png", "summary.json"),
+    "harvest": ("harvest.mp4", "harvest_summary.json"),
+}
+"""Files each `--task` writes in `--out` (removed first by `--force`)."""
 
 ORGAN_COLOURS = np.array([[0.95, 0.55, 0.1], [0.25, 0.55, 0.15], [0.1, 0.35, 0.1], [0.55, 0.45, 0.3]])
 """Plot colours of filament, fruit_ball, leaf, stem (the `safflower_env.labels` order)."""
@@ -65,12 +83,14 @@ def draw_markers(
 
     Red ring: the target picking point; green cross: the true picking point; a caption bar; and, when
     `zoom` > 1 and the true point is in view, an inset (bottom right, a third of the frame) magnifying the
-    region around the true point by `zoom` (the markers are drawn at both scales).
+    region around the true point by `zoom` (the markers are drawn at both scales). Text, markers and lines
+    scale with the frame height (the caption is 1/30 of it, at least 10 px: legible at any `--size`).
     """
-    from PIL import Image, ImageDraw
+    from PIL import Image, ImageDraw, ImageFont
 
     h, w = frame.shape[:2]
     img = Image.fromarray(np.ascontiguousarray(frame))
+    line = max(1, h // 240)  # marker line width, px
 
     def mark(im: Image.Image, scale: float, origin: tuple[float, float]) -> None:
         draw = ImageDraw.Draw(im)
@@ -80,10 +100,12 @@ def draw_markers(
                 continue
             u, v = (float(px[0]) - origin[0]) * scale, (float(px[1]) - origin[1]) * scale
             if kind == "ring":
-                draw.ellipse([u - r - 1, v - r - 1, u + r + 1, v + r + 1], outline=(255, 30, 30), width=2)
+                draw.ellipse(
+                    [u - r - 1, v - r - 1, u + r + 1, v + r + 1], outline=(255, 30, 30), width=2 * line
+                )
             else:
-                draw.line([u - r, v, u + r, v], fill=(40, 255, 40), width=1)
-                draw.line([u, v - r, u, v + r], fill=(40, 255, 40), width=1)
+                draw.line([u - r, v, u + r, v], fill=(40, 255, 40), width=line)
+                draw.line([u, v - r, u, v + r], fill=(40, 255, 40), width=line)
 
     centre = true_px if true_px is not None and np.isfinite(true_px).all() else None
     if zoom > 1.0 and centre is not None and 0 <= centre[0] < w and 0 <= centre[1] < h:
@@ -101,9 +123,11 @@ def draw_markers(
     else:
         mark(img, 1.0, (0.0, 0.0))
     if text:
+        size = max(10, h // 30)  # caption text height, px
+        font = ImageFont.load_default(size=size)
         draw = ImageDraw.Draw(img)
-        draw.rectangle([0, 0, w, 12], fill=(0, 0, 0))
-        draw.text((2, 0), text, fill=(255, 255, 255))
+        draw.rectangle([0, 0, w, round(1.3 * size)], fill=(0, 0, 0))
+        draw.text((max(2, size // 4), round(0.1 * size)), text, fill=(255, 255, 255), font=font)
     return np.asarray(img)
 
 
@@ -226,10 +250,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="target picking points (default: perception when the shipped weights exist, else oracle)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first reset seed (episode i uses seed+i)")
-    parser.add_argument("--json", default=None, help="summary path (default OUT/summary.json)")
-    parser.add_argument("--width", type=int, default=320, help="video width, pixels (default 320)")
-    parser.add_argument("--height", type=int, default=240, help="video height, pixels (default 240)")
-    parser.add_argument("--fps", type=int, default=20, help="video frame rate (default 20)")
+    parser.add_argument(
+        "--json", default=None,
+        help="summary path (default OUT/summary.json; OUT/harvest_summary.json with --task harvest)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--size", default=f"{DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}", metavar="WxH",
+        help=f"video and frame size, pixels (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]}; sides 16..4096)",
+    )  # fmt: skip
+    parser.add_argument("--fps", type=int, default=20, help=f"video frame rate, 1..{MAX_FPS} (default 20)")
+    parser.add_argument("--force", action="store_true", help="replace the outputs of a non-empty --out")
     parser.add_argument(
         "--weights",
         default=None,
@@ -268,7 +298,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("reach", "harvest"),
         default="reach",
         help="'reach' (SafflowerPick-v0, the scripted picker, default) or 'harvest' (SafflowerHarvest-v0: "
-        "the scripted harvester cuts every head of each plant)",
+        "the scripted harvester cuts every head of each plant; writes OUT/harvest.mp4 and "
+        "OUT/harvest_summary.json)",
     )
 
 
@@ -289,9 +320,30 @@ def make_env(env_id: str, args: argparse.Namespace, source: str) -> Any:
         target_source=source,
         tool_orientation=args.tool_orientation,
         render_mode=None if args.no_video else "rgb_array",
-        render_width=args.width,
-        render_height=args.height,
+        render_width=args.size[0],
+        render_height=args.size[1],
     )
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """(width, height) of a `--size WxH` option, each in 16..4096 pixels."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        w = h = -1
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise ValueError(f"--size must be WxH with each side in 16..4096 pixels, e.g. 640x480; got {text!r}")
+    return w, h
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad `safflower demo` values before any work (one line each); `args.size` becomes (W, H)."""
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if isinstance(args.size, str):
+        args.size = parse_size(args.size)
+    if not 1 <= args.fps <= MAX_FPS:
+        raise ValueError(f"--fps must be a frame rate in 1..{MAX_FPS}, got {args.fps}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -300,28 +352,26 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     import safflower_env  # noqa: F401  (registers the env, selects EGL when headless)
-    from agents.evaluate import run_episode, summarize, write_json
+    from agents.evaluate import run_episode, summarize
     from agents.scripted import ScriptedPicker
     from safflower_env.env import shipped_weights_path
     from safflower_env.scene import names
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    if not (16 <= args.width <= 4096 and 16 <= args.height <= 4096):
-        raise ValueError(f"--width/--height must be in [16, 4096], got {args.width}x{args.height}")
+    check_args(args)
+    task = getattr(args, "task", "reach")
+    out = check_output(args.out, args.force, what="--out", folder=True, outputs=OUTPUTS[task])
+    json_path = Path(args.json) if args.json else out / OUTPUTS[task][-1]
+    check_output(json_path, args.force, what="--json")
     source = args.target_source
     if source is None and args.weights is not None:
         source = "perception"
     if source is None:
         source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
         if source == "oracle":
-            print(
-                "note: no shipped PointSafNet weights (assets/weights/pointsafnet.pt): using oracle targets"
-            )
-    out = Path(args.out)
+            note("demo", "no shipped PointSafNet weights (assets/weights/pointsafnet.pt): oracle targets")
     out.mkdir(parents=True, exist_ok=True)
-    if getattr(args, "task", "reach") == "harvest":
-        return run_harvest(args, source, out)
+    if task == "harvest":
+        return run_harvest(args, source, out, json_path)
     t0 = time.perf_counter()
     env = make_env("SafflowerPick-v0", args, source)
     picker = ScriptedPicker.from_env(env)
@@ -406,15 +456,13 @@ def run(args: argparse.Namespace) -> int:
         "perception_png": perception_meta,
         "per_episode": full["per_episode"],
     }
-    json_path = write_json(summary, args.json or out / "summary.json")
-    brief = {
+    write_json(summary, json_path)
+    report = {
         k: summary[k] for k in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm")
     }
-    print(f"demo: {brief}")
-    if writer is not None:
-        print(f"wrote {out / 'demo.mp4'} and {out / 'demo_frame.png'}")
-    print(f"wrote {out / 'perception.png'}")
-    print(f"wrote {json_path}")
+    wrote = [out / "demo.mp4", out / "demo_frame.png"] if writer is not None else []
+    report["wrote"] = [str(p) for p in (*wrote, out / "perception.png", json_path) if p.is_file()]
+    print_report(report)
     return 0
 
 
@@ -462,12 +510,11 @@ def harvest_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
+def run_harvest(args: argparse.Namespace, source: str, out: Path, json_path: Path) -> int:
     """`safflower demo --task harvest`: the scripted harvester on `SafflowerHarvest-v0`, headless."""
     import imageio.v2 as imageio
     from tqdm import tqdm
 
-    from agents.evaluate import write_json
     from agents.scripted import ScriptedHarvester
 
     t0 = time.perf_counter()
@@ -507,10 +554,9 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path) -> int:
         "wall_s": round(time.perf_counter() - t0, 2),
         "per_episode": rows,
     }
-    json_path = write_json(summary, args.json or out / "harvest_summary.json")
+    write_json(summary, json_path)
     keys = ("episodes", "harvest_rate", "false_cut_episode_rate", "damaged_rate", "sim_time_per_head_s")
-    print(f"harvest demo: { {k: summary[k] for k in keys} }")
-    if writer is not None:
-        print(f"wrote {out / 'harvest.mp4'}")
-    print(f"wrote {json_path}")
+    report = {k: summary[k] for k in keys}
+    report["wrote"] = [str(p) for p in (out / "harvest.mp4", json_path) if p.is_file()]
+    print_report(report)
     return 0

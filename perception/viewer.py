@@ -28,9 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.cli_common import note, print_report
 from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, label_colors
 from perception.pipeline import add_segmenter_arguments, add_user_cloud_arguments
+from perception.validate import check_output
 
 SCREENSHOT_SIZE = (1280, 800)
 """Pixels (width, height) of `--screenshot` pictures."""
@@ -195,7 +197,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", choices=("auto", "m", "mm"), default="auto", help="units of the file")
     add_user_cloud_arguments(parser)
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
-    parser.add_argument("--port", type=int, default=8080)
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=8080,
+        help="port (default 8080; a busy one: the next free one, said on stderr)",
+    )
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
     parser.add_argument("--force", action="store_true", help="replace an existing --screenshot file")
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
@@ -209,8 +216,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.pipeline import choose_up, perceive, segmenter_from_args, user_preprocess_config
 
     if args.screenshot is not None:
-        if args.screenshot.exists() and not args.force:
-            raise ValueError(f"{args.screenshot} exists; pass --force to replace it")
+        check_output(args.screenshot, args.force, what="--screenshot", inputs=(args.cloud,))
         chromium_executable()  # fail before the work when there is no browser
     if not 0 < args.port < 65536:
         raise ValueError(f"--port must be in 1..65535, got {args.port}")
@@ -238,15 +244,18 @@ def run(args: argparse.Namespace) -> int:
         server.gui.configure_theme(show_share_button=False)
         server.gui.main_panel.dock_right()
         build_scene(server, view, seen, show_truth=args.labels == "true")
-        url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '') else args.host}:{server.get_port()}/"
+        port = server.get_port()
+        if port != args.port:
+            note("view", f"port {args.port} is busy: serving on port {port} instead")
+        url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '') else args.host}:{port}/"
         picks = sum(p.ok for p in seen.picks)
+        report = {"points": len(seen.points), "picks": picks}
         if args.screenshot is not None:
             screenshot(url, args.screenshot)
-            print(f'{{"screenshot": "{args.screenshot}", "points": {len(seen.points)}, "picks": {picks}}}')
+            print_report({"screenshot": str(args.screenshot), **report})
             return 0
-        print(
-            f"safflower view: {len(seen.points)} points, {picks} picks at {url} (Ctrl-C to stop)", flush=True
-        )
+        print_report({"url": url, "port": port, **report})
+        note("view", f"{len(seen.points)} points, {picks} picks at {url} (Ctrl-C to stop)")
         while True:
             time.sleep(1.0)
     finally:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
+from perception.cli_common import print_report
 from perception.validate import MAX_POINTS, check_out_dir
 from safflower_env.labels import STAGES
 
@@ -19,9 +19,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--stage", choices=STAGES, default=None, help="give every head this stage (default: mixed)"
     )
+    from safflower_env.plant.config import PRESET_CHOICES
+
     parser.add_argument(
-        "--preset", choices=("potted", "field"), default="potted", help="plant preset (default potted)"
-    )
+        "--preset", choices=PRESET_CHOICES, default="potted",
+        help="plant variety, as `safflower dataset --preset` (default potted; randomised: a cultivar drawn "
+        "from the seed; mixed: a training variety or cultivar drawn from the seed)",
+    )  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="output folder (created if needed)")
     parser.add_argument(
         "--points", type=int, default=20000, help=f"points in the labelled surface sample (1..{MAX_POINTS:,})"
@@ -32,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate, export and preview one plant; prints what it wrote. Returns the exit status."""
-    from safflower_env.plant.config import PRESETS
+    from safflower_env.plant.config import preset_config
     from safflower_env.plant.generator import generate_plant
     from safflower_env.plant.io import EXPORT_FILES, export_plant
 
@@ -41,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= args.points <= MAX_POINTS:
         raise ValueError(f"--points must be in 1..{MAX_POINTS:,}, got {args.points:,}")
     check_out_dir(args.out, args.force, (*EXPORT_FILES, "preview.png"))
-    config = PRESETS[args.preset]
+    config = preset_config(args.preset, args.seed)
     if args.stage is not None:
         config = dataclasses.replace(config, stage=args.stage)
     plant = generate_plant(config, args.seed)
@@ -59,5 +63,5 @@ def run(args: argparse.Namespace) -> int:
         "colliders": len(plant.colliders),
         "wrote": {kind: str(path) for kind, path in written.items()},
     }
-    print(json.dumps(summary))  # one JSON object on stdout, as every reporting command
+    print_report(summary)  # one JSON object on stdout, as every command
     return 0
