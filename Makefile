@@ -49,7 +49,7 @@ $(STAMP): pyproject.toml
 setup: syslibs $(STAMP)
 
 demo: setup
-	$(VENV)/bin/safflower demo
+	$(VENV)/bin/safflower demo --force  # demo_out is make demo's own folder: a rerun replaces it
 
 test: setup
 	$(PY) -m pytest -q -m "not slow" --timeout=900
@@ -184,57 +184,57 @@ results: results-eval results-bench
 # then the benchmarks (run them on a quiet machine: they time).
 results-eval: setup data
 	mkdir -p $(R)
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --json $(R)/segmentation_val_matched.json
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --no-density-matching --json $(R)/segmentation_val_fixed.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --json $(R)/segmentation_val_matched.json --force
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/seg_train --split val --no-density-matching --json $(R)/segmentation_val_fixed.json --force
 	$(PY) bench/voting.py --data data/seg_train --split val > $(R)/voting_val.json
-	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/picking_val_one_vote.json
-	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_val.json
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --markdown
+	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/picking_val_one_vote.json --force
+	$(SAFFLOWER) eval-picking --data data/seg_train --split val --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_val.json --force
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_realistic --split test --json $(R)/segmentation.json --force --markdown
 	for s in heldout_realistic shifted_realistic heldout_dense; do \
-	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/$$s --split test --per-point --json $(R)/per_point_$$s.json || exit 1; \
+	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/$$s --split test --per-point --json $(R)/per_point_$$s.json --force || exit 1; \
 	done
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --markdown
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json
-	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json
-	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_realistic --split test --json $(R)/segmentation_shifted.json --force --markdown
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_primitives --split test --json $(R)/segmentation_primitives.json --force
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_overcast --split test --json $(R)/segmentation_overcast.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_overcast --gt-labels --variant corrected --json $(R)/picking_overcast_gt_corrected.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_overcast_e2e_corrected.json --force
 	$(PY) bench/up_axis.py > $(R)/up_axis.json
 	$(PY) bench/ground_scan.py > $(R)/ground_scan.json
-	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --no-view-point --json $(R)/picking_e2e_no_view_point.json
-	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json
-	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json
-	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json
+	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --no-view-point --json $(R)/picking_e2e_no_view_point.json --force
+	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json --force
 	# end to end on the other generator (primitives), the other sensing path (ray-cast) and dense captures
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_raycast --split test --json $(R)/segmentation_raycast.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_raycast --split test --json $(R)/segmentation_raycast.json --force
 	for s in shifted_primitives:primitives shifted_raycast:raycast heldout_dense:dense; do \
-	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --gt-labels --variant corrected --json $(R)/picking_$${s##*:}_gt_corrected.json && \
-	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_$${s##*:}_e2e_corrected.json || exit 1; \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --gt-labels --variant corrected --json $(R)/picking_$${s##*:}_gt_corrected.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_$${s##*:}_e2e_corrected.json --force || exit 1; \
 	done
 	for f in $(SHIFT_FACTORS); do \
-	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/factor_$$f --split test --json $(R)/factor_$$f.json || exit 1; \
+	  $(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/factor_$$f --split test --json $(R)/factor_$$f.json --force || exit 1; \
 	done
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json
-	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json
-	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json
-	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_shifted_e2e_corrected.json
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_dense --split test --json $(R)/segmentation_dense.json --force
+	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/heldout_surface --split test --json $(R)/segmentation_surface.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --gt-labels --variant corrected --json $(R)/picking_shifted_gt_corrected.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --json $(R)/picking_shifted_e2e_corrected.json --force
 	# the same three PointSafNet figures of the shifted set with one vote (what voting changes there; chosen on val)
-	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --json $(R)/one_vote_shifted.json
-	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --per-point --json $(R)/one_vote_per_point_shifted.json
-	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/one_vote_picking_shifted_e2e.json
+	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --json $(R)/one_vote_shifted.json --force
+	$(SAFFLOWER) eval-seg --weights assets/weights/pointsafnet.pt --data data/shifted_realistic --split test --votes 1 --per-point --json $(R)/one_vote_per_point_shifted.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --votes 1 --json $(R)/one_vote_picking_shifted_e2e.json --force
 	for v in paper corrected; do \
-	  $(SAFFLOWER) eval-picking --data data/heldout_off --gt-labels --variant $$v --json $(R)/picking_gt_off_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_e2e_realistic_$$v.json --png $(R)/picking_e2e_$$v.png && \
-	  $(SAFFLOWER) eval-picking --data data/heldout7001_off --gt-labels --variant $$v --json $(R)/picking7001_gt_off_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --gt-labels --variant $$v --json $(R)/picking7001_gt_realistic_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking7001_e2e_realistic_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_off --gt-labels --variant $$v --json $(R)/picking_fused3_gt_off_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --gt-labels --variant $$v --json $(R)/picking_fused3_gt_realistic_$$v.json && \
-	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_fused3_e2e_realistic_$$v.json || exit 1; \
+	  $(SAFFLOWER) eval-picking --data data/heldout_off --gt-labels --variant $$v --json $(R)/picking_gt_off_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --gt-labels --variant $$v --json $(R)/picking_gt_realistic_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_e2e_realistic_$$v.json --force --png $(R)/picking_e2e_$$v.png && \
+	  $(SAFFLOWER) eval-picking --data data/heldout7001_off --gt-labels --variant $$v --json $(R)/picking7001_gt_off_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --gt-labels --variant $$v --json $(R)/picking7001_gt_realistic_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout7001_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking7001_e2e_realistic_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_off --gt-labels --variant $$v --json $(R)/picking_fused3_gt_off_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --gt-labels --variant $$v --json $(R)/picking_fused3_gt_realistic_$$v.json --force && \
+	  $(SAFFLOWER) eval-picking --data data/heldout_fused3_realistic --weights assets/weights/pointsafnet.pt --variant $$v --json $(R)/picking_fused3_e2e_realistic_$$v.json --force || exit 1; \
 	done
 	for t in oracle perception; do \
-	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json || exit 1; \
-	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --tool-orientation home --out runs/scripted_home_$$t --json $(R)/scripted_home_$$t.json || exit 1; \
+	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --out runs/scripted_$$t --json $(R)/scripted_$$t.json --force || exit 1; \
+	  $(SAFFLOWER) demo --episodes 100 --target-source $$t --no-video --tool-orientation home --out runs/scripted_home_$$t --json $(R)/scripted_home_$$t.json --force || exit 1; \
 	done
 	for t in perception oracle; do for b in 1 2; do \
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --cameras single --no-video \
@@ -260,17 +260,17 @@ results-bench: setup
 # The SAC + HER recipe (about 15 min for 50k steps on this machine) and its 100-episode evaluations.
 agent: setup
 	mkdir -p $(R)/sac_her
-	$(SAFFLOWER) train-agent --out runs/sac_her --seed 0
+	$(SAFFLOWER) train-agent --out runs/sac_her --seed 0 --force
 	cp runs/sac_her/summary.json $(R)/sac_her/summary_seed0.json
 	cp runs/sac_her/config.json $(R)/sac_her/config_seed0.json
 	cp runs/sac_her/learning_curve.png $(R)/sac_her/learning_curve_seed0.png
-	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json
-	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json
+	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json --force
+	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json --force
 
 # The second seed of the README's SAC table (training only).
 agent-seed1: setup
 	mkdir -p $(R)/sac_her
-	$(SAFFLOWER) train-agent --out runs/sac_her_seed1 --seed 1
+	$(SAFFLOWER) train-agent --out runs/sac_her_seed1 --seed 1 --force
 	cp runs/sac_her_seed1/summary.json $(R)/sac_her/summary_seed1.json
 	cp runs/sac_her_seed1/config.json $(R)/sac_her/config_seed1.json
 
