@@ -14,7 +14,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -50,9 +50,9 @@ def write_json(data: Any, path: str | Path) -> Path:
     return path
 
 
-def print_report(report: dict[str, Any]) -> None:
-    """Print a command's one JSON object on stdout (one line), flushed."""
-    print(json.dumps(jsonable(report)), flush=True)
+def print_report(report: dict[str, Any], stream: TextIO | None = None) -> None:
+    """Print a command's one JSON object on stdout (or `stream`), one line, flushed."""
+    print(json.dumps(jsonable(report)), file=stream or sys.stdout, flush=True)
 
 
 def note(command: str, text: str) -> None:

@@ -252,7 +252,7 @@ def check_output(
     p = Path(path)
     for src in map(Path, inputs):
         if src.exists() and (_inside(p, src) if src.is_dir() else p.resolve() == src.resolve()):
-            kind = "the input folder" if src.is_dir() and p.resolve() != src.resolve() else "the input"
+            kind = "the input folder" if src.is_dir() else "the input"
             raise ValueError(f"{what} {p} would write into {kind} {src}; choose a path outside it")
     if folder:
         if p.exists() and not p.is_dir():

@@ -20,8 +20,10 @@ that way.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shutil
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,7 +203,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--port",
         type=int,
         default=8080,
-        help="port (default 8080; a busy one: the next free one, said on stderr)",
+        help="port (default 8080; 0: any free one; a busy one: the next free one, said on stderr)",
     )
     parser.add_argument("--screenshot", type=Path, default=None, help="write a PNG of the page and exit")
     parser.add_argument("--force", action="store_true", help="replace an existing --screenshot file")
@@ -218,8 +220,8 @@ def run(args: argparse.Namespace) -> int:
     if args.screenshot is not None:
         check_output(args.screenshot, args.force, what="--screenshot", inputs=(args.cloud,))
         chromium_executable()  # fail before the work when there is no browser
-    if not 0 < args.port < 65536:
-        raise ValueError(f"--port must be in 1..65535, got {args.port}")
+    if not 0 <= args.port < 65536:
+        raise ValueError(f"--port must be in 0..65535 (0: any free port), got {args.port}")
     view = load_view_input(args.cloud, args.units, args.camera)
     up = args.up
     if up == "auto":
@@ -239,24 +241,26 @@ def run(args: argparse.Namespace) -> int:
         seen = perceive(view.points, segmenter, view_points=view.view_points, rng=rng, preprocess_config=pre)
     if seen.failure:
         raise ValueError(f"{args.cloud}: {seen.failure}")
-    server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
-    try:
-        server.gui.configure_theme(show_share_button=False)
-        server.gui.main_panel.dock_right()
-        build_scene(server, view, seen, show_truth=args.labels == "true")
-        port = server.get_port()
-        if port != args.port:
-            note("view", f"port {args.port} is busy: serving on port {port} instead")
-        url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '') else args.host}:{port}/"
-        picks = sum(p.ok for p in seen.picks)
-        report = {"points": len(seen.points), "picks": picks}
-        if args.screenshot is not None:
-            screenshot(url, args.screenshot)
-            print_report({"screenshot": str(args.screenshot), **report})
-            return 0
-        print_report({"url": url, "port": port, **report})
-        note("view", f"{len(seen.points)} points, {picks} picks at {url} (Ctrl-C to stop)")
-        while True:
-            time.sleep(1.0)
-    finally:
-        server.stop()
+    stdout = sys.stdout  # the report's; viser's own messages (its banner, "Server stopped") go to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
+        try:
+            server.gui.configure_theme(show_share_button=False)
+            server.gui.main_panel.dock_right()
+            build_scene(server, view, seen, show_truth=args.labels == "true")
+            port = server.get_port()
+            if args.port and port != args.port:
+                note("view", f"port {args.port} is busy: serving on port {port} instead")
+            url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '') else args.host}:{port}/"
+            picks = sum(p.ok for p in seen.picks)
+            report = {"points": len(seen.points), "picks": picks}
+            if args.screenshot is not None:
+                screenshot(url, args.screenshot)
+                print_report({"screenshot": str(args.screenshot), **report}, stdout)
+                return 0
+            print_report({"url": url, "port": port, **report}, stdout)
+            note("view", f"{len(seen.points)} points, {picks} picks at {url} (Ctrl-C to stop)")
+            while True:
+                time.sleep(1.0)
+        finally:
+            server.stop()
