@@ -33,13 +33,16 @@ def weights(tmp_path_factory) -> Path:
     return path
 
 
+AGENT_ARGS = ["--steps", "20", "--learning-starts", "10", "--eval-freq", "0", "--checkpoint-freq", "0"]
+AGENT_ARGS += ["--batch-size", "8", "--no-her", "--obs-mode", "state", "--no-progress"]
+AGENT_ARGS += ["--env-kwargs", json.dumps({"plant_bank_size": 1})]
+
+
 @pytest.fixture(scope="module")
 def agent_run(tmp_path_factory) -> Path:
     """A tiny train-agent run (20 steps; the report's own test checks its stdout)."""
     run = tmp_path_factory.mktemp("agent") / "run"
-    argv = ["train-agent", "--out", str(run), "--steps", "20", "--learning-starts", "10", "--eval-freq", "0"]
-    argv += ["--checkpoint-freq", "0", "--batch-size", "8", "--no-progress"]
-    argv += ["--env-kwargs", json.dumps({"plant_bank_size": 1})]
+    argv = ["train-agent", "--out", str(run), *AGENT_ARGS]
     assert main(argv) == 0
     return run
 
@@ -125,6 +128,7 @@ def test_the_cases_cover_every_subcommand():
 def test_every_subcommand_prints_one_json_object(command, data_dir, weights, tmp_path, capsys, monkeypatch,
                                                  request):  # fmt: skip
     agent = request.getfixturevalue("agent_run") if command == "eval-agent" else None
+    capsys.readouterr()  # the fixture's own report
     argv = [command, *CASES[command](tmp_path, data_dir, weights, agent), "--no-progress"]
     rc = 0
     if command == "view":  # serves until Ctrl-C: the first wait is one
@@ -141,9 +145,8 @@ def test_every_subcommand_prints_one_json_object(command, data_dir, weights, tmp
 
 def test_train_agent_prints_one_json_object(agent_run, tmp_path, capsys):
     assert (agent_run / "model.zip").is_file()
-    argv = ["train-agent", "--out", tmp_path / "a", "--steps", "20", "--learning-starts", "10", "--eval-freq",
-            "0", "--checkpoint-freq", "0", "--batch-size", "8", "--no-progress", "--env-kwargs",
-            json.dumps({"plant_bank_size": 1})]  # fmt: skip
+    capsys.readouterr()
+    argv = ["train-agent", "--out", tmp_path / "a", *AGENT_ARGS]
     report = _report(capsys, argv)
     assert report["steps"] == 20 and Path(report["model"]).is_file()
     # a non-empty run folder is replaced only with --force (its checkpoints too: none is resumed stale)
