@@ -434,7 +434,7 @@ def test_demo_one_episode_writes_all_files(tmp_path):
     reader = imageio.get_reader(out / "demo.mp4")
     frame = reader.get_data(0)
     reader.close()
-    assert frame.shape == (240, 320, 3)
+    assert frame.shape == (480, 640, 3)  # the default --size
 
 
 def test_project_points_matches_the_renderer_camera():

@@ -199,8 +199,8 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
     argv = ["dataset", "--out", str(tmp_path), "--plants", "1", "--split", "test", "--noise", "off"]
     assert main([*argv, "--no-progress", "--txt"]) == 0
-    out = capsys.readouterr().out
-    assert "test: 1 clouds" in out and (tmp_path / "test" / "00000.npz").exists()
+    report = json.loads(capsys.readouterr().out)  # one JSON object on stdout
+    assert report["splits"]["test"]["clouds"] == 1 and (tmp_path / "test" / "00000.npz").exists()
     assert (tmp_path / "test" / "00000.txt").exists() and (tmp_path / "meta.json").exists()
     assert main(["dataset", "--out", str(tmp_path), "--plants", "0", "--no-progress"]) == 2
     assert "plants" in capsys.readouterr().err

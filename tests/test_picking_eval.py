@@ -91,9 +91,10 @@ def dataset(tmp_path_factory) -> Path:
 
 def run_cli(*argv: str) -> int:
     """`safflower eval-picking` with the paper's rule unless a variant is given (the synthetic heads' known
-    offsets are built for it; the command's own default is the corrected rule, as in the env)."""
+    offsets are built for it; the command's own default is the corrected rule, as in the env). The tests
+    rerun into their own JSON files: --force."""
     args = [str(a) for a in argv]
-    return main(["eval-picking", *args, *([] if "--variant" in args else ["--variant", "paper"])])
+    return main(["eval-picking", *args, *([] if "--variant" in args else ["--variant", "paper"]), "--force"])
 
 
 def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
@@ -149,8 +150,9 @@ def test_eval_cli_on_synthetic_dataset(dataset: Path, tmp_path: Path, capsys):
         assert z["picking_points"].shape == (3, 3) and z["labels"].dtype == np.int64
         assert z["obb_axes"].shape[1:] == (3, 3) and set(z["matched_head_row"]) == {0, 1, 2}
     assert png.stat().st_size > 10_000
-    printed = capsys.readouterr().out
-    assert "harvestable" in printed and "100.0%" in printed
+    printed = capsys.readouterr()
+    assert "harvestable" in printed.err and "100.0%" in printed.err  # the table: stderr
+    assert json.loads(printed.out)["json"] == str(out)  # stdout: the one JSON report
 
 
 def test_eval_metrics_follow_a_known_offset(tmp_path: Path):

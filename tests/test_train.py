@@ -95,15 +95,17 @@ def test_train_resume_eval_cli(data_dir, tmp_path, capsys):
     saved = np.load(tmp_path / "pred" / "00008.npz")
     assert saved["points"].shape == (256, 6) and saved["pred"].shape == saved["labels"].shape == (256,)
     assert saved["points"][:, 2].mean() > 0.1  # world metres (plants stand on z = 0), not normalised
-    assert main(eval_args) == 0
+    assert main(eval_args) == 2  # its outputs exist: replaced only with --force
+    assert main([*eval_args, "--force"]) == 0
     assert json.loads(out.read_text()) == res  # deterministic
 
     capsys.readouterr()
     two = ["eval-seg", "--weights", str(run / "best.pt"), str(run / "last.pt"), "--data", str(data_dir),
            "--json", str(tmp_path / "both.json"), "--markdown"]  # fmt: skip
     assert main(two) == 0
-    table = capsys.readouterr().out
-    assert "| Model |" in table and table.count("| pointnet2 |") == 2
+    printed = capsys.readouterr()
+    table = json.loads(printed.out)["markdown"]  # stdout: the one JSON report; the table also on stderr
+    assert "| Model |" in table and table.count("| pointnet2 |") == 2 and table in printed.err
     assert len(json.loads((tmp_path / "both.json").read_text())) == 2
 
     seg = Segmenter.from_weights(run / "best.pt")
