@@ -579,7 +579,7 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower segment`; prints the picks as JSON lines on stdout."""
     from perception.validate import check_out_dir
 
-    out = check_out_dir(args.out, args.force, OUTPUTS)
+    out = check_out_dir(args.out, args.force, OUTPUTS, inputs=(args.cloud,))
     points, viewpoint, units = read_user_cloud(args.cloud, args.units, args.camera, "segment")
     if viewpoint is None and args.variant == "corrected":
         print(

@@ -229,15 +229,20 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
 
 
+def _init_path(init: str) -> Path:
+    """The checkpoint file of `--init` (a path or a shipped model name)."""
+    from perception.segment import resolve_weights
+
+    return resolve_weights(init)
+
+
 def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None:
     """Load the `--init` weights into a freshly built model (ValueError when they are another model's).
 
     The classifier's rows follow the class names: a class of `cfg.classes` the init weights know takes
     their row (also in another order); a new class keeps its fresh initialisation.
     """
-    from perception.segment import resolve_weights
-
-    path = resolve_weights(cfg.init)
+    path = _init_path(cfg.init)
     state = load_checkpoint_payload(path, device)
     if state["name"] != cfg.model or state["profile"] != cfg.profile:
         raise ValueError(f"--init: {path} holds a {state['name']} ({state['profile']}), not a {cfg.model}")
@@ -665,14 +670,15 @@ def run(args: argparse.Namespace) -> int:
     if args.ddp > 1 and args.resume:
         raise ValueError("--resume is not supported with --ddp; resume in one process")
     cfg = config_from_args(args)
+    inputs = (cfg.data, *([] if cfg.init is None else [_init_path(cfg.init)]))  # never replaced by --out
     if args.ddp > 1 and "RANK" not in os.environ:  # the launcher: torchrun starts the N workers
         if not args.resume:
-            check_out_dir(cfg.out, args.force, RUN_FILES)
+            check_out_dir(cfg.out, args.force, RUN_FILES, inputs=inputs)
         return _launch_ddp(args.ddp, getattr(args, "argv", None))
     if "RANK" in os.environ:
         return _ddp_worker(cfg)
     if not args.resume:
-        check_out_dir(cfg.out, args.force, RUN_FILES)
+        check_out_dir(cfg.out, args.force, RUN_FILES, inputs=inputs)
     n_train = check_split(Path(cfg.data) / "train")
     _check_train_size(n_train, cfg.data)
     check_split(Path(cfg.data) / "val")

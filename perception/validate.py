@@ -239,7 +239,7 @@ def check_output(
             ``force`` the files named ``outputs`` are removed from it (so none goes stale).
         outputs: with ``folder``, the names of the files the command writes there.
         inputs: files and folders the command reads; `path` may be none of them nor lie inside a folder of
-            them, and a file `path` may not be one of the files in such a folder either.
+            them, and with ``folder`` none of its ``outputs`` may be an input file.
 
     Returns:
         `path` as a ``Path``.
@@ -254,6 +254,8 @@ def check_output(
         if src.exists() and (_inside(p, src) if src.is_dir() else p.resolve() == src.resolve()):
             kind = "the input folder" if src.is_dir() else "the input"
             raise ValueError(f"{what} {p} would write into {kind} {src}; choose a path outside it")
+        if folder and src.is_file() and any((p / name).resolve() == src.resolve() for name in outputs):
+            raise ValueError(f"{what} {p} would replace its input {src}; choose another folder")
     if folder:
         if p.exists() and not p.is_dir():
             raise ValueError(f"{what} {p} is a file, not a folder; choose a folder path")
@@ -272,10 +274,16 @@ def check_output(
     return p
 
 
-def check_out_dir(path: str | Path, force: bool, outputs: tuple[str, ...] = (), what: str = "--out") -> Path:
+def check_out_dir(
+    path: str | Path,
+    force: bool,
+    outputs: tuple[str, ...] = (),
+    what: str = "--out",
+    inputs: tuple[str | Path, ...] = (),
+) -> Path:
     """`check_output` for an output folder: refuse one that is a file, or non-empty without ``force``; with
-    it, remove ``outputs`` (the names of the files the command writes there)."""
-    return check_output(path, force, what=what, folder=True, outputs=outputs)
+    it, remove ``outputs`` (the names of the files the command writes there); never an input's place."""
+    return check_output(path, force, what=what, folder=True, outputs=outputs, inputs=inputs)
 
 
 INCOMPLETE_MARKER = "INCOMPLETE"

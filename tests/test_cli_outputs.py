@@ -222,6 +222,24 @@ def test_json_and_confusion_png_refuse_existing_files_without_force(data_dir, we
     assert victim.read_text() == "keep"
 
 
+def test_a_forced_output_folder_never_removes_an_input(data_dir, weights, tmp_path, capsys):
+    """--force removes a command's old outputs first: never the file the command is about to read."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.pt").write_bytes(weights.read_bytes())
+    argv = ["train", "--model", "pointnet", "--data", data_dir, "--out", run, "--init", run / "best.pt"]
+    _fails(capsys, [*argv, "--force"], "would replace its input")
+    into_data = ["--out", data_dir / "train", "--force"]
+    _fails(capsys, ["train", "--model", "pointnet", "--data", data_dir, *into_data], "input folder")
+    seg = tmp_path / "seg"
+    seg.mkdir()
+    cloud = _cloud_txt(data_dir, seg / "c.txt").rename(seg / "labelled.ply")
+    _fails(
+        capsys, ["segment", cloud, "--out", seg, "--weights", weights, "--force"], "would replace its input"
+    )
+    assert (run / "best.pt").read_bytes() == weights.read_bytes() and cloud.is_file()
+
+
 def test_demo_refuses_a_non_empty_out_without_force(tmp_path, capsys):
     (tmp_path / "summary.json").write_text("keep")
     _fails(capsys, ["demo", "--out", tmp_path, "--episodes", "1"], "--force")
