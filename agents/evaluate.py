@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -229,8 +230,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.json:
-        check_output(args.json, args.force, what="--json", inputs=(args.model,))
+    if args.json:  # never onto the model it reads (a zip, or the files of a run folder)
+        model_path = Path(args.model)
+        inputs = tuple(model_path.iterdir()) if model_path.is_dir() else (model_path,)
+        check_output(args.json, args.force, what="--json", inputs=inputs)
     model, run_config = load_model(args.model)
     env_kwargs = dict(run_config.get("env_kwargs", {}))
     if args.env_kwargs:
