@@ -734,7 +734,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.segment import auto_weights
     from perception.validate import check_out_dir
 
-    out = check_out_dir(args.out, args.force, OUTPUTS)
+    out = check_out_dir(args.out, args.force, OUTPUTS, inputs=(args.cloud,))
     pre = user_preprocess_config(args)
     check_votes(args)
     cloud = read_user_cloud(args.cloud, args.units, args.camera, "segment", not args.no_progress)
