@@ -119,6 +119,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from perception.labels import FILAMENT, FRUIT_BALL
+from perception.pick_model import head_features, load_pick_model
 from perception.validate import check_choice, check_extent, check_flag, check_number
 
 __all__ = [
@@ -129,6 +130,7 @@ __all__ = [
     "dbscan",
     "find_picking_points",
     "fit_sphere",
+    "head_point_sets",
     "oriented_bounding_box",
     "pick_head",
     "surface_noise_ratio",
@@ -256,6 +258,13 @@ class PickingConfig:
             camera (only the camera side of the neck is seen), metres (0..0.01; 2.6 mm measured).
         neck_contact_gate_m: the contact replaces the rule's point only when the two are farther apart than
             this, metres (0..0.05; where they agree the rule's point is the more precise one).
+        pick_model: corrected rule, single-view cloud with a camera centre, not clean: the learned per-head
+            correction of the point, the axis and the confidence (module docstring, point 10;
+            `perception.pick_model`): "shipped" (`assets/weights/pick_model.json`), the path of a model
+            JSON (`python -m perception.fit_pick_model`), or None for the geometric rule alone.
+        pick_model_max_shift_m: the learned correction moves the point at most this far, metres (0..0.05).
+        pick_model_error_scale_mm: the confidence is multiplied by 0.5 + 0.5·exp(-e / this), e the model's
+            expected error of the pick in mm (0.1..100).
     """
 
     cluster_eps_m: float = 0.006
@@ -300,6 +309,9 @@ class PickingConfig:
     neck_contact_band_m: float = 0.001
     neck_contact_view_bias_m: float = 0.0026
     neck_contact_gate_m: float = 0.004
+    pick_model: str | None = "shipped"
+    pick_model_max_shift_m: float = 0.015
+    pick_model_error_scale_mm: float = 5.0
 
     def __post_init__(self) -> None:
         check_number("PickingConfig", "cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -362,6 +374,13 @@ class PickingConfig:
         check_number("PickingConfig", "neck_contact_band_m", self.neck_contact_band_m, 0.0, 0.01)
         check_number("PickingConfig", "neck_contact_view_bias_m", self.neck_contact_view_bias_m, 0.0, 0.01)
         check_number("PickingConfig", "neck_contact_gate_m", self.neck_contact_gate_m, 0.0, 0.05)
+        if self.pick_model is not None and not (isinstance(self.pick_model, str) and self.pick_model):
+            raise ValueError(
+                f"PickingConfig.pick_model={self.pick_model!r} is invalid; valid values: 'shipped', the path "
+                "of a model JSON, None"
+            )
+        check_number("PickingConfig", "pick_model_max_shift_m", self.pick_model_max_shift_m, 0.0, 0.05)
+        check_number("PickingConfig", "pick_model_error_scale_mm", self.pick_model_error_scale_mm, 0.1, 100.0)
         check_choice("PickingConfig", "variant", self.variant, VARIANTS)
         size = self.expected_ball_size_m
         if (
@@ -420,6 +439,8 @@ class PickResult:
         variant: "paper" or "corrected", the rule that produced `point`.
         ball_center: (3,) float64 metres, the ball centre the point was built from (P2 for the paper rule and
             for the corrected rule without a view point; P2 moved away from the camera with one).
+        expected_error_mm: the learned model's expected distance of `point` from the true picking point, mm
+            (`PickingConfig.pick_model`), or None where the model did not apply.
     """
 
     ok: bool
@@ -434,6 +455,7 @@ class PickResult:
     fruit_ball_centroid: np.ndarray = field(default_factory=lambda: np.zeros(3))
     variant: str = "paper"
     ball_center: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    expected_error_mm: float | None = None
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -761,14 +783,24 @@ def pick_head(
 
     fit_ok = True
     center = p2
+    expected = None
+    clean = bool(cfg.clean_cloud if clean is None else clean)
     if cfg.variant == "paper":
         point = p2 + 0.5 * obb.min_edge * e_hat
     else:
         point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
-        if (cfg.clean_cloud if clean is None else clean) and cfg.neck_contact_max_gap_m is not None:
+        if clean and cfg.neck_contact_max_gap_m is not None:
             point = _neck_contact(fil, ball, point, view_point, cfg)
+        if cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1:
+            feats = head_features(fil, ball, point, e_hat, center, view_point)
+            if feats is not None:
+                model = load_pick_model(cfg.pick_model)
+                point, e_hat, expected = model.correct(*feats, point, cfg.pick_model_max_shift_m)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
+    confidence = _confidence(n_f, n_b, obb, cfg, fit_ok)
+    if expected is not None:
+        confidence *= 0.5 + 0.5 * math.exp(-expected / cfg.pick_model_error_scale_mm)
     return PickResult(
         ok=True,
         point=point,
@@ -776,12 +808,13 @@ def pick_head(
         obb=obb,
         n_filament=n_f,
         n_fruit_ball=n_b,
-        confidence=_confidence(n_f, n_b, obb, cfg, fit_ok),
+        confidence=confidence,
         reason=None,
         filament_centroid=p1,
         fruit_ball_centroid=p2,
         variant=cfg.variant,
         ball_center=center,
+        expected_error_mm=expected,
     )
 
 
@@ -1344,6 +1377,26 @@ def _split_merged_balls(
     return owner, ball_lab
 
 
+def _separate(
+    fil: np.ndarray, ball: np.ndarray, cfg: PickingConfig, clean: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Head separation: (filament clusters (Nf,), ball id per filament point (Nf,), ball clusters (Nb,)) of
+    (Nf, 3) filament and (Nb, 3) fruit-ball points (module docstring, points 4 and 6); -1: none."""
+    fil_lab = _cluster(fil, cfg)
+    ball_eps = _cluster_eps(ball, cfg)
+    ball_lab = _cluster(ball, cfg, ball_eps)
+    owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
+    ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
+    if cfg.variant == "corrected":
+        owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
+        if cfg.join_ball_pieces:
+            owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
+            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean, ball_eps)
+        if cfg.split_merged_balls:
+            owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
+    return fil_lab, owner, ball_lab
+
+
 def find_picking_points(
     points: np.ndarray,
     labels: np.ndarray,
@@ -1396,18 +1449,7 @@ def find_picking_points(
         clean = cfg.clean_cloud
         if clean is None:
             clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
-    fil_lab = _cluster(fil, cfg)
-    ball_eps = _cluster_eps(ball, cfg)
-    ball_lab = _cluster(ball, cfg, ball_eps)
-    owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
-    ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)
-    if cfg.variant == "corrected":
-        owner, ball_lab = _absorb_small_balls(fil_lab, owner, ball, ball_lab, cfg)
-        if cfg.join_ball_pieces:
-            owner, ball_lab = _join_ball_pieces(fil, fil_lab, owner, ball, ball_lab, cfg)
-            owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean, ball_eps)
-        if cfg.split_merged_balls:
-            owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
+    fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean)
 
     results: list[PickResult] = []
     for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):
@@ -1428,6 +1470,32 @@ def find_picking_points(
         return nothing("too_few_points", zero, len(fil), len(ball))
     results.sort(key=lambda r: (not r.ok, -r.confidence))
     return results
+
+
+def head_point_sets(
+    points: np.ndarray, labels: np.ndarray, cfg: PickingConfig | None = None
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], bool]:
+    """The (filament (Nf, 3), fruit-ball (Nb, 3)) points, metres, of every fruit-ball cluster that
+    `find_picking_points` runs the rule on (same separation, same order), and whether the cloud counts as
+    clean; for fitting models of single heads (`perception.fit_pick_model`).
+
+    Args:
+        points: (M, 3) or (M, 6) float, xyz metres first; labels: (M,) integer class ids.
+        cfg: configuration; default `PickingConfig()`.
+    """
+    cfg = PickingConfig() if cfg is None else cfg
+    xyz, lab = _validate(points, labels)
+    fil, ball = xyz[lab == FILAMENT], xyz[lab == FRUIT_BALL]
+    if len(fil) == 0 or len(ball) == 0:
+        return [], False
+    clean = False
+    if cfg.variant == "corrected":
+        clean = cfg.clean_cloud
+        if clean is None:
+            clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
+    _, owner, ball_lab = _separate(fil, ball, cfg, bool(clean))
+    n = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
+    return [(fil[owner == b], ball[ball_lab == b]) for b in range(n)], bool(clean)
 
 
 def _with_reason(res: PickResult, reason: str) -> PickResult:

@@ -1,0 +1,216 @@
+"""A learned per-head correction of the corrected picking rule: the neck point, the head axis and the pick's
+expected error from the head's own points, in a frame of the head (numpy only).
+
+The corrected rule (`perception.picking`) misses on heads it was not shaped on: tilted heads seen from the
+side or from below their equator, big heads with long bracts, heads whose tuft hides one side of the ball
+(random-cultivar development set, seed 41000, true labels: 91.0 % within 5 mm, heads tilted 30-60 degrees
+82.6 %). Its misses are lopsided ball centres more than wrong axes: with the TRUE axis put into the rule
+only 77 % of the same heads are within 5 mm, because the rule's axis partly makes up for the centre error.
+
+So a linear model corrects the rule's output from what the head's points look like around it. Every
+quantity is expressed in the head frame `head_frame` (z: the rule's axis ê, x: the direction to the camera
+across ê, y = z × x; millimetres, origin the rule's point), so the model never sees the head's pose in the
+world (tilt, azimuth, the camera's height) and cannot learn one pose: only the shape of the visible points
+relative to the rule's estimate and the view. `head_features` gives `N_FEATURES` numbers; the model
+(`PickModel`, ridge regression on standardised features, fitted by `perception.fit_pick_model`) predicts
+
+- the offset of the true picking point from the rule's point (3, mm, head frame),
+- the true head axis's x and y components in the head frame (2),
+- log(residual error + 0.5 mm) of the corrected point (1): the pick's expected error, which the rule's
+  confidence then carries (misses concentrate in the least confident picks).
+
+The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
+fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
+refinements hold 99 % there) and clips its shift to `PickingConfig.pick_model_max_shift_m`.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "BASE_FEATURES",
+    "N_FEATURES",
+    "N_OUTPUTS",
+    "PickModel",
+    "head_features",
+    "head_frame",
+    "load_pick_model",
+    "shipped_pick_model_path",
+]
+
+QUANTILES: tuple[float, ...] = (0.1, 0.5, 0.9)
+"""Quantiles of the organ points per frame axis in the features."""
+ORGAN_STATS = 3 + 3 + 3 * len(QUANTILES) + 1
+"""Per organ: mean (3), standard deviation (3), quantiles per axis (9), log point count (1)."""
+BASE_FEATURES = 1 + 3 + 2 * ORGAN_STATS
+"""c = d·ê, the rule's ball centre (3), filament stats, fruit-ball stats (all mm, head frame)."""
+N_FEATURES = BASE_FEATURES + (BASE_FEATURES - 1)
+"""The base features and each of them but c times c (the view's effect on every one)."""
+N_OUTPUTS = 6
+"""Point offset (3, mm), true axis x and y in the head frame (2, times `AXIS_SCALE`), log error (1)."""
+AXIS_SCALE = 10.0
+"""The axis components are regressed times this (to weigh like millimetres)."""
+ERROR_FLOOR_MM = 0.5
+"""The error output is log(error mm + this)."""
+MAX_AXIS_TILT = 0.9
+"""The corrected axis's component across the rule's axis is clipped to this (sin 64 degrees)."""
+
+
+def head_frame(axis: np.ndarray, view_dir: np.ndarray) -> np.ndarray:
+    """(3, 3) rows x, y, z of a head's frame: z the unit `axis` (3,), x the unit `view_dir` (3, towards the
+    camera) with its component along z removed (any perpendicular when the two are parallel), y = z × x."""
+    z = np.asarray(axis, dtype=np.float64)
+    d = np.asarray(view_dir, dtype=np.float64)
+    x = d - (d @ z) * z
+    n = float(np.linalg.norm(x))
+    if n < 1e-6:
+        helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = helper - (helper @ z) * z
+        n = float(np.linalg.norm(x))
+    x = x / n
+    return np.stack([x, np.cross(z, x), z])
+
+
+def _organ_stats(p: np.ndarray) -> np.ndarray:
+    """(ORGAN_STATS,) statistics of (N, 3) points in mm (zeros for N = 0)."""
+    if len(p) == 0:
+        return np.zeros(ORGAN_STATS)
+    return np.concatenate(
+        [p.mean(axis=0), p.std(axis=0), np.quantile(p, QUANTILES, axis=0).ravel(), [np.log(len(p))]]
+    )
+
+
+def head_features(
+    filament: np.ndarray,
+    fruit_ball: np.ndarray,
+    point: np.ndarray,
+    axis: np.ndarray,
+    ball_center: np.ndarray,
+    view_point: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The model's features of one head and its frame.
+
+    Args:
+        filament: (Nf, 3) metres, the head's filament points; fruit_ball: (Nb, 3) metres, its ball points.
+        point: (3,) the rule's picking point, metres; axis: (3,) its unit axis ê; ball_center: (3,) the ball
+            centre it used, metres.
+        view_point: (3,) the camera centre, metres.
+
+    Returns:
+        ((N_FEATURES,) float64, frame (3, 3) of `head_frame`), or None when the camera sits on the point.
+    """
+    p = np.asarray(point, dtype=np.float64)
+    to_cam = np.asarray(view_point, dtype=np.float64) - p
+    dist = float(np.linalg.norm(to_cam))
+    if not dist > 1e-9:
+        return None
+    d = to_cam / dist
+    frame = head_frame(axis, d)
+    fil = (np.asarray(filament, dtype=np.float64).reshape(-1, 3) - p) @ frame.T * 1000.0
+    ball = (np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3) - p) @ frame.T * 1000.0
+    centre = (np.asarray(ball_center, dtype=np.float64) - p) @ frame.T * 1000.0
+    c = float(d @ frame[2])
+    base = np.concatenate([[c], centre, _organ_stats(fil), _organ_stats(ball)])
+    return np.concatenate([base, c * base[1:]]), frame
+
+
+@dataclass(frozen=True)
+class PickModel:
+    """Ridge model of the rule's residuals: ``out = ((x - mean) / scale) @ weights + bias``.
+
+    Attributes:
+        mean, scale: (N_FEATURES,) feature standardisation.
+        weights: (N_FEATURES, N_OUTPUTS) as nested tuples; bias: (N_OUTPUTS,).
+    """
+
+    mean: tuple[float, ...]
+    scale: tuple[float, ...]
+    weights: tuple[tuple[float, ...], ...]
+    bias: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.weights, dtype=np.float64)
+        ok = (
+            len(self.mean) == len(self.scale) == N_FEATURES
+            and w.shape == (N_FEATURES, N_OUTPUTS)
+            and len(self.bias) == N_OUTPUTS
+            and np.all(np.isfinite(np.concatenate([self.mean, self.scale, w.ravel(), self.bias])))
+            and min(self.scale) > 0
+        )
+        if not ok:
+            raise ValueError(
+                f"PickModel needs {N_FEATURES} finite means and positive scales, ({N_FEATURES}, {N_OUTPUTS}) "
+                f"finite weights and {N_OUTPUTS} biases (features of perception.pick_model.head_features)"
+            )
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_mean", np.asarray(self.mean, dtype=np.float64))
+        object.__setattr__(self, "_scale", np.asarray(self.scale, dtype=np.float64))
+        object.__setattr__(self, "_bias", np.asarray(self.bias, dtype=np.float64))
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """(..., N_OUTPUTS) outputs of (..., N_FEATURES) feature rows."""
+        return ((np.asarray(x, dtype=np.float64) - self._mean) / self._scale) @ self._w + self._bias
+
+    def correct(
+        self, features: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """The corrected point (3,) metres, axis (3,) unit and expected error (mm) of one head.
+
+        Args:
+            features: (N_FEATURES,) and frame: (3, 3), from `head_features`; point: (3,) the rule's point.
+            max_shift_m: the point moves at most this far, metres.
+        """
+        out = self.predict(features)
+        shift = out[:3] / 1000.0
+        n = float(np.linalg.norm(shift))
+        if n > max_shift_m:
+            shift *= max_shift_m / n
+        across = out[3:5] / AXIS_SCALE
+        m = float(np.linalg.norm(across))
+        if m > MAX_AXIS_TILT:
+            across *= MAX_AXIS_TILT / m
+        local = np.array([across[0], across[1], np.sqrt(max(0.0, 1.0 - float(across @ across)))])
+        axis = local @ frame
+        error_mm = max(0.0, float(np.exp(out[5])) - ERROR_FLOOR_MM)
+        return np.asarray(point, dtype=np.float64) + shift @ frame, axis / np.linalg.norm(axis), error_mm
+
+    def to_json(self) -> dict:
+        return {k: [list(r) for r in v] if k == "weights" else list(v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_json(cls, d: dict) -> PickModel:
+        try:
+            return cls(
+                mean=tuple(float(v) for v in d["mean"]),
+                scale=tuple(float(v) for v in d["scale"]),
+                weights=tuple(tuple(float(v) for v in row) for row in d["weights"]),
+                bias=tuple(float(v) for v in d["bias"]),
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"not a pick model (needs mean, scale, weights, bias): {err}") from err
+
+
+def shipped_pick_model_path() -> Path:
+    """`assets/weights/pick_model.json`, the model `PickingConfig(pick_model="shipped")` loads."""
+    return Path(str(importlib.resources.files("assets").joinpath("weights", "pick_model.json")))
+
+
+@functools.lru_cache(maxsize=4)
+def load_pick_model(path: str = "shipped") -> PickModel:
+    """The model in a JSON written by ``python -m perception.fit_pick_model --out PATH`` ("shipped": the
+    shipped one); FileNotFoundError with the command that makes it, ValueError for another file."""
+    file = shipped_pick_model_path() if path == "shipped" else Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(
+            f"{file} is missing; fit it with: make pick-model (python -m perception.fit_pick_model)"
+        )
+    with open(file) as f:
+        d = json.load(f)
+    return PickModel.from_json(d.get("model", d))

@@ -1,0 +1,158 @@
+"""Tests of perception.pick_model (the learned per-head correction) and perception.fit_pick_model."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from perception.fit_pick_model import fit_pick_model
+from perception.fit_pick_model import main as fit_main
+from perception.pick_model import (
+    N_FEATURES,
+    N_OUTPUTS,
+    PickModel,
+    head_features,
+    head_frame,
+    load_pick_model,
+    shipped_pick_model_path,
+)
+from perception.picking import PickingConfig, head_point_sets, pick_head
+from tests.test_picking import front_view, synthetic_head
+
+CORRECTED = PickingConfig(variant="corrected")
+
+
+def _head(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    fil = rng.normal([0.0, 0.0, 0.02], [0.008, 0.008, 0.006], size=(80, 3))
+    ball = rng.normal([0.0, 0.0, 0.0], 0.009, size=(120, 3))
+    return fil, ball, np.array([0.4, -0.1, 0.15])
+
+
+def test_head_frame_is_orthonormal_with_the_camera_in_its_xz_plane():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        axis, view = rng.normal(size=3), rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        view /= np.linalg.norm(view)
+        f = head_frame(axis, view)
+        np.testing.assert_allclose(f @ f.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(f) == pytest.approx(1.0)
+        np.testing.assert_allclose(f[2], axis)
+        assert abs(f[1] @ view) < 1e-12 and f[0] @ view >= 0.0
+    f = head_frame(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0]))  # camera on the axis
+    np.testing.assert_allclose(f @ f.T, np.eye(3), atol=1e-12)
+
+
+def test_features_do_not_see_the_pose_of_the_head():
+    """Turning and moving the head, its rule estimate and the camera together leaves the features alone."""
+    rng = np.random.default_rng(1)
+    fil, ball, cam = _head(rng)
+    point, axis, centre = np.array([0.0, 0.0, 0.011]), np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    x0, _ = head_features(fil, ball, point, axis, centre, cam)
+    assert x0.shape == (N_FEATURES,) and np.isfinite(x0).all()
+    for k in range(5):
+        rot = Rotation.random(random_state=k)
+        t = rng.normal(size=3)
+        moved = [rot.apply(v) + t for v in (fil, ball, point)]
+        x1, frame = head_features(*moved, rot.apply(axis), rot.apply(centre) + t, rot.apply(cam) + t)
+        np.testing.assert_allclose(x1, x0, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(frame[2], rot.apply(axis), atol=1e-12)
+    assert head_features(fil, ball, point, axis, centre, point) is None  # camera on the point
+
+
+def _random_model(rng: np.random.Generator, scale: float = 0.0) -> PickModel:
+    return PickModel(
+        mean=tuple(np.zeros(N_FEATURES)),
+        scale=tuple(np.ones(N_FEATURES)),
+        weights=tuple(tuple(r) for r in (scale * rng.normal(size=(N_FEATURES, N_OUTPUTS))).tolist()),
+        bias=(0.0,) * N_OUTPUTS,
+    )
+
+
+def test_model_json_round_trip_and_validation(tmp_path):
+    rng = np.random.default_rng(2)
+    model = _random_model(rng, 0.1)
+    again = PickModel.from_json(json.loads(json.dumps(model.to_json())))
+    x = rng.normal(size=(4, N_FEATURES))
+    np.testing.assert_array_equal(again.predict(x), model.predict(x))
+    with pytest.raises(ValueError, match="PickModel needs"):
+        PickModel(mean=(0.0,), scale=(1.0,), weights=((0.0,),), bias=(0.0,))
+    with pytest.raises(ValueError, match="not a pick model"):
+        PickModel.from_json({"mean": []})
+    with pytest.raises(FileNotFoundError, match="fit_pick_model"):
+        load_pick_model(str(tmp_path / "missing.json"))
+
+
+def test_correction_is_bounded_and_the_axis_unit():
+    rng = np.random.default_rng(3)
+    big = PickModel(
+        mean=(0.0,) * N_FEATURES,
+        scale=(1.0,) * N_FEATURES,
+        weights=((0.0,) * N_OUTPUTS,) * N_FEATURES,
+        bias=(40.0, 0.0, 0.0, 30.0, 0.0, np.log(8.5)),  # 40 mm across, an axis of 90+ degrees, 8 mm error
+    )
+    fil, ball, cam = _head(rng)
+    point, axis = np.array([0.0, 0.0, 0.011]), np.array([0.0, 0.0, 1.0])
+    feats = head_features(fil, ball, point, axis, np.zeros(3), cam)
+    new, new_axis, err = big.correct(*feats, point, 0.015)
+    assert np.linalg.norm(new - point) == pytest.approx(0.015)
+    assert np.linalg.norm(new_axis) == pytest.approx(1.0) and new_axis @ axis > 0.4
+    assert err == pytest.approx(8.0)
+
+
+def test_shipped_model_applies_only_to_noisy_single_view_corrected_picks():
+    assert shipped_pick_model_path().is_file()
+    rng = np.random.default_rng(4)
+    pts, labels, junction, axis = synthetic_head(rng, rot=Rotation.from_euler("x", 40, degrees=True))
+    cam = np.array([0.5, 0.0, 0.05])  # front_view: a camera on +x
+    seen, lab = front_view(pts, labels)
+    fil, ball = seen[lab == 0], seen[lab == 1]
+    plain = dataclasses.replace(CORRECTED, pick_model=None)
+    with_model = pick_head(fil, ball, CORRECTED, cam)
+    without = pick_head(fil, ball, plain, cam)
+    assert with_model.expected_error_mm is not None and with_model.expected_error_mm >= 0.0
+    assert without.expected_error_mm is None
+    assert 0.0 < np.linalg.norm(with_model.point - without.point) <= CORRECTED.pick_model_max_shift_m + 1e-12
+    assert with_model.confidence <= without.confidence  # scaled by 0.5 + 0.5 exp(-e / scale) <= 1
+    assert with_model.confidence >= 0.5 * without.confidence
+    for other in (
+        pick_head(fil, ball, CORRECTED, None),  # no camera
+        pick_head(fil, ball, CORRECTED, np.stack([cam, -cam])),  # fused cloud
+        pick_head(fil, ball, CORRECTED, cam, clean=True),  # clean cloud: the rule's own refinements
+        pick_head(fil, ball, PickingConfig(), cam),  # the paper's rule
+    ):
+        assert other.expected_error_mm is None
+    with pytest.raises(ValueError, match="pick_model"):
+        PickingConfig(pick_model="")
+
+
+def test_head_point_sets_are_the_heads_the_rule_picks():
+    rng = np.random.default_rng(5)
+    parts = [synthetic_head(rng, centre=(0.07 * i, 0.0, 0.0), n=300) for i in range(3)]
+    pts = np.vstack([p[0] for p in parts])
+    labels = np.concatenate([p[1] for p in parts])
+    heads, clean = head_point_sets(pts, labels, CORRECTED)
+    assert len(heads) == 3 and clean
+    assert sum(len(f) + len(b) for f, b in heads) == len(pts)
+    assert sorted(round(float(b[:, 0].mean()), 2) for _, b in heads) == [0.0, 0.07, 0.14]
+
+
+def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monkeypatch):
+    rng = np.random.default_rng(6)
+    x = rng.normal(size=(400, N_FEATURES))
+    w = rng.normal(size=(N_FEATURES, 5)) * 0.3
+    y = x @ w + np.array([1.0, -2.0, 0.5, 0.0, 0.0])
+    model = fit_pick_model(x, y, ridge=1e-6)
+    np.testing.assert_allclose(model.predict(x)[:, :5], y, atol=1e-4)
+    with pytest.raises(ValueError, match="at least"):
+        fit_pick_model(x[:10], y[:10])
+    out = tmp_path / "m.json"
+    out.write_text("{}")
+    assert fit_main(["--data", str(tmp_path), "--out", str(out)]) == 2  # exists, no --force
+    assert out.read_text() == "{}"
+    assert fit_main(["--data", str(tmp_path / "none"), "--out", str(out), "--force"]) == 2  # no such data
+    assert out.read_text() == "{}"
