@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model data agent agent-seed1 clean gallery calibrate-weights
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model pick-model data agent agent-seed1 clean gallery calibrate-weights
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -136,6 +136,13 @@ weights: $(addprefix weights-,$(MODELS)) weights-xyz weights-pointsafnet-xyz sta
 # The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
 stage-model: setup data/seg_train/meta.json
 	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
+# The learned per-head picking correction (perception.pick_model): ridge on the rule's residuals, fitted on two
+# training sets of its own (random cultivars, the potted plants), no test seed.
+PICK_TRAIN_R := --noise realistic --split train --preset randomised --appearance randomised --lighting randomised --response randomised
+pick-model: setup
+	test -f data/pick_train_cultivars/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars --plants 400 --seed 44000 $(PICK_TRAIN_R)
+	test -f data/pick_train_potted/meta.json || $(SAFFLOWER) dataset --out data/pick_train_potted --plants 200 --seed 45000 --noise realistic --split train
+	$(PY) -m perception.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out assets/weights/pick_model.json --force
 # PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
 # 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
 # against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch).

@@ -263,8 +263,12 @@ class PickingConfig:
             `perception.pick_model`): "shipped" (`assets/weights/pick_model.json`), the path of a model
             JSON (`python -m perception.fit_pick_model`), or None for the geometric rule alone.
         pick_model_max_shift_m: the learned correction moves the point at most this far, metres (0..0.05).
-        pick_model_error_scale_mm: the confidence is multiplied by 0.5 + 0.5·exp(-e / this), e the model's
-            expected error of the pick in mm (0.1..100).
+        pick_model_error_scale_mm: with the model, the confidence is c^p·(0.5 + 0.5·exp(-e / this)), c the
+            geometric confidence, p `pick_model_confidence_power`, e the model's expected error of the pick
+            in mm (0.1..100). At least 0.5·c^p, so >= 0.35 wherever c >= 0.25 (p = 0.25); on the
+            development sets (seeds 42000 and 30000, true labels) the least confident 10 % of the picks hold
+            26 of 41 misses (c alone: 19).
+        pick_model_confidence_power: p above (0..1; 1 = c as it is, smaller lets the expected error rank).
     """
 
     cluster_eps_m: float = 0.006
@@ -311,7 +315,8 @@ class PickingConfig:
     neck_contact_gate_m: float = 0.004
     pick_model: str | None = "shipped"
     pick_model_max_shift_m: float = 0.015
-    pick_model_error_scale_mm: float = 5.0
+    pick_model_error_scale_mm: float = 2.0
+    pick_model_confidence_power: float = 0.25
 
     def __post_init__(self) -> None:
         check_number("PickingConfig", "cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -800,7 +805,9 @@ def pick_head(
         return fail("degenerate_obb", p2)
     confidence = _confidence(n_f, n_b, obb, cfg, fit_ok)
     if expected is not None:
-        confidence *= 0.5 + 0.5 * math.exp(-expected / cfg.pick_model_error_scale_mm)
+        confidence = confidence**cfg.pick_model_confidence_power * (
+            0.5 + 0.5 * math.exp(-expected / cfg.pick_model_error_scale_mm)
+        )
     return PickResult(
         ok=True,
         point=point,

@@ -20,6 +20,10 @@ Definitions (also written into the JSON under "definitions"):
   such picks are counted in `picks_on_non_harvestable` (a stage classifier would have to reject them).
   Picks on heads below the visibility threshold are counted in `picks_on_barely_visible`.
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
+- confidence_calibration: the usable picks that are false picks or matched to a visible harvestable head
+  (picks on other heads left out), a miss when a false pick or farther than `--tolerance-mm` from its head;
+  sorted by `PickResult.confidence`, the share of all misses among the least confident 10 % of them (ties
+  broken by the order of the picks), and the miss rate per confidence decile (least confident first).
 - view point: the centres of the cameras of a cloud (`camera_poses` (C, 4, 4): one camera, or C fused) are
   passed to the rule (`--no-view-point` turns it off); only the corrected variant uses them.
 - preprocessing: the radius outlier filter runs before labelling and picking, as in the env; the rule and
@@ -438,7 +442,33 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
         st["not_visible"] = int(sum(int((~r.visible & (r.stages == code)).sum()) for r in records))
         per_stage[stage] = st
     summary["per_stage"] = per_stage
+    summary["confidence_calibration"] = _calibration(records, tolerance_mm)
     return summary
+
+
+def _calibration(records: Sequence[CloudRecord], tolerance_mm: float) -> dict:
+    """How the misses spread over the picks' confidence (module docstring, confidence_calibration)."""
+    conf, miss = [], []
+    for r in records:
+        for i, pick in enumerate(r.usable):
+            k = int(r.pred_match[i]) if i < len(r.pred_match) else -1
+            if k >= 0 and not (r.visible[k] and r.harvestable[k]):
+                continue
+            conf.append(float(pick.confidence))
+            miss.append(k < 0 or not float(np.linalg.norm(r.error[k])) * 1000.0 <= tolerance_mm)
+    c, m = np.asarray(conf), np.asarray(miss, dtype=bool)
+    order = np.argsort(c, kind="stable")
+    n_low = int(np.ceil(0.1 * len(c)))
+    low = int(m[order[:n_low]].sum())
+    deciles = [round(float(part.mean()), 4) for part in np.array_split(m[order], 10) if len(part)]
+    return {
+        "n_picks": int(len(c)),
+        "n_misses": int(m.sum()),
+        "least_confident_10pct_picks": n_low,
+        "misses_in_least_confident_10pct": low,
+        "share_of_misses_in_least_confident_10pct": round(low / int(m.sum()), 4) if m.any() else None,
+        "miss_rate_by_confidence_decile": deciles,
+    }
 
 
 # ---------------------------------------------------------------------------------------------- output
@@ -673,4 +703,10 @@ def _print_table(s: dict) -> None:
             f"{name:<14}{st['n_gt']:>5}{_fmt(at['3mm'], True):>8}{_fmt(at['5mm'], True):>8}"
             f"{_fmt(at['10mm'], True):>8}{_fmt(mae['x']):>7}{_fmt(mae['y']):>7}{_fmt(mae['z']):>7}"
             f"{_fmt(st['median_error_mm']):>7}{_fmt(st['p90_error_mm']):>7}"
+        )
+    cal = s.get("confidence_calibration")
+    if cal and cal["n_misses"]:
+        print(
+            f"confidence: {cal['misses_in_least_confident_10pct']} of {cal['n_misses']} misses in the least "
+            f"confident {cal['least_confident_10pct_picks']} of {cal['n_picks']} picks"
         )

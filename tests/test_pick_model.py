@@ -117,8 +117,11 @@ def test_shipped_model_applies_only_to_noisy_single_view_corrected_picks():
     assert with_model.expected_error_mm is not None and with_model.expected_error_mm >= 0.0
     assert without.expected_error_mm is None
     assert 0.0 < np.linalg.norm(with_model.point - without.point) <= CORRECTED.pick_model_max_shift_m + 1e-12
-    assert with_model.confidence <= without.confidence  # scaled by 0.5 + 0.5 exp(-e / scale) <= 1
-    assert with_model.confidence >= 0.5 * without.confidence
+    c, e = without.confidence, with_model.expected_error_mm
+    cfg = CORRECTED
+    factor = 0.5 + 0.5 * np.exp(-e / cfg.pick_model_error_scale_mm)
+    assert with_model.confidence == pytest.approx(c**cfg.pick_model_confidence_power * factor)
+    assert 0.5 * c <= with_model.confidence <= 1.0
     for other in (
         pick_head(fil, ball, CORRECTED, None),  # no camera
         pick_head(fil, ball, CORRECTED, np.stack([cam, -cam])),  # fused cloud
