@@ -102,6 +102,24 @@ issue 5) and two head-separation failures:
    Within 5 mm on the 23 noise-off dev sets: 3350 -> 3353 with (a), 3355 with (a) and (b) (a 3 mm gate:
    3355 but 18 fewer heads within 3 mm; 5 mm: 3353); realistic dev sets unchanged (658/680 true labels,
    648/680 end to end), as every realistic cloud is judged noisy.
+10. A learned per-head correction (`pick_model`, `perception.pick_model`): on random cultivars the rule
+   misses tilted heads seen from the side or from below, big heads with long bracts and heads whose
+   tuft hides one side of the ball (dev set seed 41000, true labels: 90.97 % within 5 mm, tilted 30-60
+   degrees 81.25 %; with the TRUE axis put into the rule only 77 % of the heads: the lopsided ball
+   centre, not the axis, is the cause). Geometric head models were tried first and lost: the axis as
+   the normal of the widest margin between the filament and fruit-ball points (72.9 % on the same heads,
+   true instances, against 90.6 %), and its average with the neck axis (86.2 %). A ridge regression on
+   71 features of the head's points in the head frame (the rule's axis and the view direction: no pose
+   of the head in the world) predicts the true point's offset from the rule's, the true axis and the
+   expected error; trained on two training sets of its own (`make pick-model`; seeds 44000 random
+   cultivars and 45000 potted plants, 2150 heads), chosen on development sets only. Within 5 mm, true
+   labels, without -> with the model (`bench/pick_model_dev.py`): seed 41000 90.97 -> 94.05 % (tilted
+   30-60 degrees 81.25 -> 86.11 %), seed 42000 89.89 -> 92.69 %, in-domain seed 30000 95.77 -> 98.94 %,
+   shifted-like seed 43000 79.69 -> 85.94 %, overcast-like seed 43500 85.71 -> 82.86 % (35 heads: one
+   head less); noise-off and fused clouds keep the rule (the model does not apply). A 2-layer MLP on the
+   same features was no better (94.3 / 93.6 / 97.5 % on the first three, true instances), nor Huber
+   weights, nor adding training sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m).
+   The expected error sets the confidence (`pick_model_error_scale_mm`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """

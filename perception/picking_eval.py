@@ -37,7 +37,7 @@ import argparse
 import json
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -590,6 +590,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="corrected",
         help="picking rule (default corrected, as the env)",
     )
+    parser.add_argument(
+        "--no-pick-model",
+        action="store_true",
+        help="the geometric rule alone, without the learned per-head correction (PickingConfig.pick_model)",
+    )
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
@@ -637,6 +642,8 @@ def run(args: argparse.Namespace) -> int:
         files = files[: args.max_clouds]
     segmenter = None if args.gt_labels else _segmenter(args)
     cfg = PickingConfig(variant=args.variant)
+    if args.no_pick_model:
+        cfg = replace(cfg, pick_model=None)
     records = evaluate_clouds(
         files,
         cfg,
@@ -659,6 +666,7 @@ def run(args: argparse.Namespace) -> int:
         "votes": None if args.gt_labels else args.votes,
         "density_matching": None if args.gt_labels else not args.no_density_matching,
         "variant": args.variant,
+        "pick_model": cfg.pick_model,
         "view_points": "estimated from each cloud"
         if args.estimate_view_point
         else ("none" if args.no_view_point else "the files' camera poses"),

@@ -1,0 +1,94 @@
+"""The learned per-head picking correction (`perception.pick_model`) on development sets; prints JSON.
+
+Per dataset: the corrected rule with and without the model (`PickingConfig.pick_model`), through
+`perception.picking_eval.evaluate_clouds` (the env's perception call), true labels or a segmenter: heads
+within 3 / 5 mm, the same over heads tilted 30-60 degrees from vertical (the true axis), the median head-axis
+error (degrees, matched heads), false picks, and the confidence calibration of `summarise`. Development
+seeds only, never a test set; the sets (`D="safflower dataset --split test --noise"`, `R="--preset randomised
+--appearance randomised --lighting randomised --response randomised"`):
+
+    $D realistic --out data/dev_cultivars --plants 120 --seed 41000 $R
+    $D realistic --out data/dev_cultivars2 --plants 120 --seed 42000 $R
+    $D realistic --out data/dev_real --plants 80 --seed 30000
+    $D off --out data/dev_off --plants 80 --seed 8000
+    $D realistic --out data/dev_fused --plants 40 --seed 30500 --cameras 3
+    $D realistic --out data/dev_shifted --plants 40 --seed 43000 --preset tall_spineless --appearance glaucous
+      --lighting low_sun --response shifted --width 848 --height 480 --hfov 70 --distance 0.6 1.2
+    $D realistic --out data/dev_overcast --plants 40 --seed 43500 --preset randomised --appearance glaucous
+      --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
+
+    .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run from a checkout
+
+import numpy as np  # noqa: E402
+
+from perception.picking import PickingConfig  # noqa: E402
+from perception.picking_eval import CloudRecord, evaluate_clouds, list_split, summarise  # noqa: E402
+
+
+def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> dict[str, object]:
+    """Heads within 5 mm among the visible harvestable heads tilted lo..hi degrees; median axis error."""
+    n = hits = 0
+    axis_err = []
+    for r in records:
+        usable = r.usable
+        for k in np.flatnonzero(r.visible & r.harvestable):
+            true = r.gt_axes[k] / max(float(np.linalg.norm(r.gt_axes[k])), 1e-12)
+            if r.match[k] >= 0:
+                cos = float(np.clip(np.asarray(usable[r.match[k]].axis) @ true, -1.0, 1.0))
+                axis_err.append(float(np.degrees(np.arccos(cos))))
+            tilt = float(np.degrees(np.arccos(np.clip(true[2], -1.0, 1.0))))
+            if lo <= tilt <= hi:
+                n += 1
+                hits += bool(r.match[k] >= 0 and np.linalg.norm(r.error[k]) * 1000.0 <= 5.0)
+    return {
+        "tilted_30_60_heads": n,
+        "tilted_30_60_within_5mm": round(hits / n, 4) if n else None,
+        "median_axis_error_deg": round(float(np.median(axis_err)), 2) if axis_err else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("data", nargs="+", help="dataset folders (test split)")
+    parser.add_argument("--weights", default=None, help="segmentation weights (end to end); default true labels")
+    args = parser.parse_args(argv)
+    segmenter = None
+    if args.weights is not None:
+        from perception.segment import Segmenter
+
+        segmenter = Segmenter.from_weights(args.weights)
+    out: dict[str, object] = {"labels": args.weights or "ground truth"}
+    for data in args.data:
+        files = list_split(data, "test")
+        row = {}
+        for name, model in (("rule", None), ("rule_and_model", "shipped")):
+            cfg = replace(PickingConfig(variant="corrected"), pick_model=model)
+            records = evaluate_clouds(files, cfg, segmenter=segmenter)
+            s = summarise(records)
+            row[name] = {
+                "heads": s["n_gt"],
+                "within_3mm": s["success_rate_at"]["3mm"],
+                "within_5mm": s["success_rate_at"]["5mm"],
+                **_tilted(records),
+                "false_picks": s["false_picks"],
+                "n_pred": s["n_pred"],
+                "confidence_calibration": s["confidence_calibration"],
+            }
+        out[data] = row
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
