@@ -61,7 +61,9 @@ def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> d
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("data", nargs="+", help="dataset folders (test split)")
-    parser.add_argument("--weights", default=None, help="segmentation weights (end to end); default true labels")
+    parser.add_argument(
+        "--weights", default=None, help="segmentation weights (end to end); default: true labels"
+    )
     args = parser.parse_args(argv)
     segmenter = None
     if args.weights is not None:
