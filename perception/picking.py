@@ -404,6 +404,9 @@ class PickingConfig:
             )
         check_number("PickingConfig", "pick_model_max_shift_m", self.pick_model_max_shift_m, 0.0, 0.05)
         check_number("PickingConfig", "pick_model_error_scale_mm", self.pick_model_error_scale_mm, 0.1, 100.0)
+        check_number(
+            "PickingConfig", "pick_model_confidence_power", self.pick_model_confidence_power, 0.0, 1.0
+        )
         check_choice("PickingConfig", "variant", self.variant, VARIANTS)
         size = self.expected_ball_size_m
         if (
@@ -1402,6 +1405,15 @@ def _split_merged_balls(
     return owner, ball_lab
 
 
+def _is_clean(xyz: np.ndarray, cfg: PickingConfig) -> bool:
+    """Whether the corrected rule treats the (M, 3) cloud as noise-free (module docstring, point 9)."""
+    if cfg.variant != "corrected":
+        return False
+    if cfg.clean_cloud is not None:
+        return bool(cfg.clean_cloud)
+    return bool(surface_noise_ratio(xyz) <= cfg.clean_noise_ratio)
+
+
 def _separate(
     fil: np.ndarray, ball: np.ndarray, cfg: PickingConfig, clean: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1469,11 +1481,7 @@ def find_picking_points(
     if len(ball) == 0 and len(fil) < cfg.min_filament_points:
         return nothing("no_fruit_ball", fil.mean(axis=0), len(fil), 0)
 
-    clean = False  # noise-free cloud (corrected rule, module docstring point 9)
-    if cfg.variant == "corrected":
-        clean = cfg.clean_cloud
-        if clean is None:
-            clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
+    clean = _is_clean(xyz, cfg)
     fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean)
 
     results: list[PickResult] = []
@@ -1513,14 +1521,10 @@ def head_point_sets(
     fil, ball = xyz[lab == FILAMENT], xyz[lab == FRUIT_BALL]
     if len(fil) == 0 or len(ball) == 0:
         return [], False
-    clean = False
-    if cfg.variant == "corrected":
-        clean = cfg.clean_cloud
-        if clean is None:
-            clean = surface_noise_ratio(xyz) <= cfg.clean_noise_ratio
-    _, owner, ball_lab = _separate(fil, ball, cfg, bool(clean))
+    clean = _is_clean(xyz, cfg)
+    _, owner, ball_lab = _separate(fil, ball, cfg, clean)
     n = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
-    return [(fil[owner == b], ball[ball_lab == b]) for b in range(n)], bool(clean)
+    return [(fil[owner == b], ball[ball_lab == b]) for b in range(n)], clean
 
 
 def _with_reason(res: PickResult, reason: str) -> PickResult:

@@ -129,8 +129,9 @@ def test_shipped_model_applies_only_to_noisy_single_view_corrected_picks():
         pick_head(fil, ball, PickingConfig(), cam),  # the paper's rule
     ):
         assert other.expected_error_mm is None
-    with pytest.raises(ValueError, match="pick_model"):
-        PickingConfig(pick_model="")
+    for bad in ({"pick_model": ""}, {"pick_model": 3}, {"pick_model_confidence_power": 2.0}):
+        with pytest.raises(ValueError, match="PickingConfig.pick_model"):
+            PickingConfig(**bad)
 
 
 def test_head_point_sets_are_the_heads_the_rule_picks():
