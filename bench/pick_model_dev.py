@@ -18,6 +18,7 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
 
     .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
+    .venv/bin/python bench/pick_model_dev.py data/dev_real --timing
 """
 
 from __future__ import annotations
@@ -58,13 +59,43 @@ def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> d
     }
 
 
+def timing(data: str, repeats: int = 5, limit: int = 30) -> dict[str, object]:
+    """`perceive` (true labels, the camera centre) per cloud with and without the model, interleaved: the
+    median over the first `limit` clouds of each variant's fastest of `repeats` calls, ms (the fastest call
+    is the least disturbed by other load on a shared machine)."""
+    import time
+
+    from perception.pipeline import perceive
+    from perception.validate import read_npz
+
+    cfgs = {m: replace(PickingConfig(variant="corrected"), pick_model=m) for m in (None, "shipped")}
+    best: dict[object, list[float]] = {m: [] for m in cfgs}
+    for path in list_split(data, "test")[:limit]:
+        d = read_npz(path)
+        views = np.asarray(d["camera_poses"], dtype=np.float64)[:, :3, 3]
+        runs: dict[object, list[float]] = {m: [] for m in cfgs}
+        for _ in range(repeats):
+            for m, cfg in cfgs.items():
+                t0 = time.perf_counter()
+                perceive(d["points"], labels=d["labels"], view_points=views, picking_config=cfg)
+                runs[m].append(time.perf_counter() - t0)
+        for m in cfgs:
+            best[m].append(min(runs[m]))
+    rule, model = (float(np.median(best[m])) * 1e3 for m in cfgs)
+    return {"perceive_ms_rule": round(rule, 2), "perceive_ms_rule_and_model": round(model, 2), "clouds": limit}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("data", nargs="+", help="dataset folders (test split)")
     parser.add_argument(
         "--weights", default=None, help="segmentation weights (end to end); default: true labels"
     )
+    parser.add_argument("--timing", action="store_true", help="only time perceive() with and without the model")
     args = parser.parse_args(argv)
+    if args.timing:
+        print(json.dumps({d: timing(d) for d in args.data}, indent=1))
+        return 0
     segmenter = None
     if args.weights is not None:
         from perception.segment import Segmenter
