@@ -82,7 +82,7 @@ def timing(data: str, repeats: int = 5, limit: int = 30) -> dict[str, object]:
         for m in cfgs:
             best[m].append(min(runs[m]))
     rule, model = (float(np.median(best[m])) * 1e3 for m in cfgs)
-    return {"perceive_ms_rule": round(rule, 2), "perceive_ms_rule_and_model": round(model, 2), "clouds": limit}
+    return {"perceive_ms_rule": round(rule, 2), "perceive_ms_with_model": round(model, 2), "clouds": limit}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--weights", default=None, help="segmentation weights (end to end); default: true labels"
     )
-    parser.add_argument("--timing", action="store_true", help="only time perceive() with and without the model")
+    parser.add_argument("--timing", action="store_true", help="time perceive() with and without the model")
     args = parser.parse_args(argv)
     if args.timing:
         print(json.dumps({d: timing(d) for d in args.data}, indent=1))
