@@ -283,9 +283,9 @@ class PickingConfig:
         pick_model_max_shift_m: the learned correction moves the point at most this far, metres (0..0.05).
         pick_model_error_scale_mm: with the model, the confidence is c^p·(0.5 + 0.5·exp(-e / this)), c the
             geometric confidence, p `pick_model_confidence_power`, e the model's expected error of the pick
-            in mm (0.1..100). At least 0.5·c^p, so >= 0.35 wherever c >= 0.25 (p = 0.25); on the
-            development sets (seeds 42000 and 30000, true labels) the least confident 10 % of the picks hold
-            26 of 41 misses (c alone: 19).
+            in mm (0.1..100). At least 0.5·c^p, so >= 0.35 wherever c >= 0.25 (p = 0.25); the least
+            confident 10 % of the picks hold 16 of 32 misses on dev seed 41000 and 19 of 39 on seed 42000
+            (true labels; c alone: 5 of 47, 12 of 52; `bench/pick_model_dev.py`).
         pick_model_confidence_power: p above (0..1; 1 = c as it is, smaller lets the expected error rank).
     """
 
