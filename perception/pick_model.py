@@ -29,6 +29,7 @@ from __future__ import annotations
 import functools
 import importlib.resources
 import json
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -80,11 +81,18 @@ def head_frame(axis: np.ndarray, view_dir: np.ndarray) -> np.ndarray:
 
 def _organ_stats(p: np.ndarray) -> np.ndarray:
     """(ORGAN_STATS,) statistics of (N, 3) points in mm (zeros for N = 0)."""
-    if len(p) == 0:
+    n = len(p)
+    if n == 0:
         return np.zeros(ORGAN_STATS)
-    return np.concatenate(
-        [p.mean(axis=0), p.std(axis=0), np.quantile(p, QUANTILES, axis=0).ravel(), [np.log(len(p))]]
-    )
+    mean = p.sum(axis=0) / n
+    std = np.sqrt(((p - mean) ** 2).sum(axis=0) / n)
+    s = np.sort(p, axis=0)
+    pos = (n - 1) * np.asarray(QUANTILES)  # np.quantile's default ("linear") interpolation, per axis
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, n - 1)
+    frac = (pos - lo)[:, None]
+    quant = s[lo] + (s[hi] - s[lo]) * frac
+    return np.concatenate([mean, std, quant.ravel(), [math.log(n)]])
 
 
 def head_features(
