@@ -3,9 +3,10 @@ expected error from the head's own points, in a frame of the head (numpy only).
 
 The corrected rule (`perception.picking`) misses on heads it was not shaped on: tilted heads seen from the
 side or from below their equator, big heads with long bracts, heads whose tuft hides one side of the ball
-(random-cultivar development set, seed 41000, true labels: 91.0 % within 5 mm, heads tilted 30-60 degrees
-82.6 %). Its misses are lopsided ball centres more than wrong axes: with the TRUE axis put into the rule
-only 77 % of the same heads are within 5 mm, because the rule's axis partly makes up for the centre error.
+(random-cultivar development set, seed 41000, true labels: 90.97 % within 5 mm, heads tilted 30-60 degrees
+81.25 %). Its misses are lopsided ball centres more than wrong axes: with the TRUE axis put into the rule
+only 77 % of the same heads (true instances) are within 5 mm, because the rule's axis partly makes up for
+the centre error.
 
 So a linear model corrects the rule's output from what the head's points look like around it. Every
 quantity is expressed in the head frame `head_frame` (z: the rule's axis ê, x: the direction to the camera
