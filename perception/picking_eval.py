@@ -20,6 +20,10 @@ Definitions (also written into the JSON under "definitions"):
   such picks are counted in `picks_on_non_harvestable` (a stage classifier would have to reject them).
   Picks on heads below the visibility threshold are counted in `picks_on_barely_visible`.
 - per_stage: the same statistics over the visible heads of each stage, harvestable or not.
+- confidence_calibration: the usable picks that are false picks or matched to a visible harvestable head
+  (picks on other heads left out), a miss when a false pick or farther than `--tolerance-mm` from its head;
+  sorted by `PickResult.confidence`, the share of all misses among the least confident 10 % of them (ties
+  broken by the order of the picks), and the miss rate per confidence decile (least confident first).
 - view point: the centres of the cameras of a cloud (`camera_poses` (C, 4, 4): one camera, or C fused) are
   passed to the rule (`--no-view-point` turns it off); only the corrected variant uses them.
 - preprocessing: the radius outlier filter runs before labelling and picking, as in the env; the rule and
@@ -34,7 +38,7 @@ import json
 import logging
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -450,7 +454,33 @@ def summarise(records: Sequence[CloudRecord], tolerance_mm: float = 5.0) -> dict
         st["not_visible"] = int(sum(int((~r.visible & (r.stages == code)).sum()) for r in records))
         per_stage[stage] = st
     summary["per_stage"] = per_stage
+    summary["confidence_calibration"] = _calibration(records, tolerance_mm)
     return summary
+
+
+def _calibration(records: Sequence[CloudRecord], tolerance_mm: float) -> dict:
+    """How the misses spread over the picks' confidence (module docstring, confidence_calibration)."""
+    conf, miss = [], []
+    for r in records:
+        for i, pick in enumerate(r.usable):
+            k = int(r.pred_match[i]) if i < len(r.pred_match) else -1
+            if k >= 0 and not (r.visible[k] and r.harvestable[k]):
+                continue
+            conf.append(float(pick.confidence))
+            miss.append(k < 0 or not float(np.linalg.norm(r.error[k])) * 1000.0 <= tolerance_mm)
+    c, m = np.asarray(conf), np.asarray(miss, dtype=bool)
+    order = np.argsort(c, kind="stable")
+    n_low = int(np.ceil(0.1 * len(c)))
+    low = int(m[order[:n_low]].sum())
+    deciles = [round(float(part.mean()), 4) for part in np.array_split(m[order], 10) if len(part)]
+    return {
+        "n_picks": int(len(c)),
+        "n_misses": int(m.sum()),
+        "least_confident_10pct_picks": n_low,
+        "misses_in_least_confident_10pct": low,
+        "share_of_misses_in_least_confident_10pct": round(low / int(m.sum()), 4) if m.any() else None,
+        "miss_rate_by_confidence_decile": deciles,
+    }
 
 
 # ---------------------------------------------------------------------------------------------- output
@@ -573,6 +603,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="corrected",
         help="picking rule (default corrected, as the env)",
     )
+    parser.add_argument(
+        "--no-pick-model",
+        action="store_true",
+        help="the geometric rule alone, without the learned per-head correction (PickingConfig.pick_model)",
+    )
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
@@ -631,6 +666,8 @@ def run(args: argparse.Namespace) -> int:
         files = files[: args.max_clouds]
     segmenter = None if args.gt_labels else _segmenter(args)
     cfg = PickingConfig(variant=args.variant)
+    if args.no_pick_model:
+        cfg = replace(cfg, pick_model=None)
     records = evaluate_clouds(
         files,
         cfg,
@@ -653,6 +690,7 @@ def run(args: argparse.Namespace) -> int:
         "votes": None if args.gt_labels else args.votes,
         "density_matching": None if args.gt_labels else not args.no_density_matching,
         "variant": args.variant,
+        "pick_model": cfg.pick_model,
         "view_points": "estimated from each cloud"
         if args.estimate_view_point
         else ("none" if args.no_view_point else "the files' camera poses"),
@@ -705,4 +743,10 @@ def _print_table(s: dict) -> None:
             f"{_fmt(at['10mm'], True):>8}{_fmt(mae['x']):>7}{_fmt(mae['y']):>7}{_fmt(mae['z']):>7}"
             f"{_fmt(st['median_error_mm']):>7}{_fmt(st['p90_error_mm']):>7}",
             file=sys.stderr,
+        )
+    cal = s.get("confidence_calibration")
+    if cal and cal["n_misses"]:
+        print(
+            f"confidence: {cal['misses_in_least_confident_10pct']} of {cal['n_misses']} misses in the least "
+            f"confident {cal['least_confident_10pct_picks']} of {cal['n_picks']} picks"
         )
