@@ -748,5 +748,6 @@ def _print_table(s: dict) -> None:
     if cal and cal["n_misses"]:
         print(
             f"confidence: {cal['misses_in_least_confident_10pct']} of {cal['n_misses']} misses in the least "
-            f"confident {cal['least_confident_10pct_picks']} of {cal['n_picks']} picks"
+            f"confident {cal['least_confident_10pct_picks']} of {cal['n_picks']} picks",
+            file=sys.stderr,
         )
