@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model pick-model data agent agent-seed1 agent-harvest clean gallery calibrate-weights
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model pick-model data agent agent-seed1 agent-harvest ship-agents clean gallery calibrate-weights
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -293,6 +293,12 @@ agent-harvest-%: setup
 	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source oracle --bank-seed 1000 --json $(R)/harvest_rl/$*/eval_heldout_oracle.json --no-progress --force > /dev/null
 	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/$*/eval_heldout_perception.json --no-progress --force > /dev/null
 	$(SAFFLOWER) eval-agent --model runs/harvest_$* --episodes 50 --target-source oracle --bank-seed 0 --json $(R)/harvest_rl/$*/eval_train_oracle.json --no-progress --force > /dev/null
+
+# The shipped policies (assets/agents/): the harvest recipe's and the reach recipe's run folders, without
+# their optimiser state (`safflower eval-agent --model assets/agents/<run> --bank-seed B`).
+ship-agents: setup
+	$(PY) bench/ship_agent.py runs/harvest_ppo_demos harvest_ppo_demos --force
+	$(PY) bench/ship_agent.py runs/sac_her reach_sac_her --force
 
 # The second seed of the README's SAC table (training only).
 agent-seed1: setup
