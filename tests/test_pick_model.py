@@ -160,3 +160,34 @@ def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monke
     assert out.read_text() == "{}"
     assert fit_main(["--data", str(tmp_path / "none"), "--out", str(out), "--force"]) == 2  # no such data
     assert out.read_text() == "{}"
+
+
+def test_confidence_calibration_counts_misses_among_the_least_confident():
+    from perception.picking import PickResult
+    from perception.picking_eval import CloudRecord, summarise
+
+    n = 20
+    conf = np.linspace(0.3, 1.0, n)
+    err_mm = np.where(np.arange(n) < 2, 8.0, 1.0)  # the two least confident picks miss
+    err_mm[10] = 7.0  # and one confident one
+    picks = [PickResult(True, np.zeros(3), np.array([0, 0, 1.0]), None, 30, 30, float(c), None) for c in conf]
+    picks.append(PickResult(True, np.ones(3), np.array([0, 0, 1.0]), None, 30, 30, 0.29, None))  # false pick
+    rec = CloudRecord(
+        name="x",
+        points=np.zeros((0, 6), np.float32),
+        labels=np.zeros(0, np.int64),
+        results=picks,
+        gt_points=np.zeros((n, 3)),
+        gt_axes=np.tile([0.0, 0.0, 1.0], (n, 1)),
+        stages=np.zeros(n, np.int64),
+        harvestable=np.ones(n, bool),
+        visible=np.ones(n, bool),
+        match=np.arange(n),
+        error=np.c_[err_mm / 1000.0, np.zeros((n, 2))],
+        pred_match=np.r_[np.arange(n), -1],
+    )
+    cal = summarise([rec])["confidence_calibration"]
+    assert cal["n_picks"] == 21 and cal["n_misses"] == 4
+    assert cal["least_confident_10pct_picks"] == 3 and cal["misses_in_least_confident_10pct"] == 3
+    assert cal["share_of_misses_in_least_confident_10pct"] == 0.75
+    assert len(cal["miss_rate_by_confidence_decile"]) == 10
