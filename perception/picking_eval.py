@@ -604,9 +604,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="picking rule (default corrected, as the env)",
     )
     parser.add_argument(
-        "--no-pick-model",
+        "--pick-model",
         action="store_true",
-        help="the geometric rule alone, without the learned per-head correction (PickingConfig.pick_model)",
+        help="add the shipped learned per-head correction to the rule (PickingConfig.pick_model='shipped')",
     )
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
@@ -666,8 +666,8 @@ def run(args: argparse.Namespace) -> int:
         files = files[: args.max_clouds]
     segmenter = None if args.gt_labels else _segmenter(args)
     cfg = PickingConfig(variant=args.variant)
-    if args.no_pick_model:
-        cfg = replace(cfg, pick_model=None)
+    if args.pick_model:
+        cfg = replace(cfg, pick_model="shipped")
     records = evaluate_clouds(
         files,
         cfg,

@@ -23,7 +23,7 @@ from perception.pick_model import (
 from perception.picking import PickingConfig, head_point_sets, pick_head
 from tests.test_picking import front_view, synthetic_head
 
-CORRECTED = PickingConfig(variant="corrected")
+CORRECTED = PickingConfig(variant="corrected", pick_model="shipped")
 
 
 def _head(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
