@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from perception.cli_common import print_report, write_json
+from safflower_env.env_config import MAX_PLANT_BANK
 from safflower_env.registration import TASK_ENV_IDS
 
 __all__ = [
@@ -270,7 +271,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--plants", type=int, default=None,
-        help="bank scenes to evaluate on; episode i on scene i mod PLANTS (default --episodes)",
+        help="bank scenes to evaluate on; episode i on scene i mod PLANTS (default --episodes, at most 256)",
     )  # fmt: skip
 
 
@@ -289,7 +290,7 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.json, args.force, what="--json", inputs=inputs)
     model, run_config = load_model(args.model)
     env_kwargs = dict(run_config.get("env_kwargs", {}))
-    plants = args.episodes if args.plants is None else args.plants
+    plants = min(args.episodes, MAX_PLANT_BANK) if args.plants is None else args.plants
     if plants < 1:
         raise ValueError(f"--plants must be >= 1, got {plants}")
     env_kwargs.update(bank_seed=TEST_BANK_SEED, plant_bank_size=plants)
