@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from perception.validate import check_number
+from perception.validate import check_choice, check_number
 from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
 from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
@@ -137,9 +137,7 @@ class HarvestConfig:
             "shaping_weight": (0.0, 1000.0, False),
             "shaping_gamma": (0.0, 1.0, True),
         }
-        if self.cut_trigger not in ("level", "rising"):
-            valid = "valid: 'level', 'rising'"
-            raise ValueError(f"HarvestConfig.cut_trigger={self.cut_trigger!r} is invalid; {valid}")
+        check_choice("HarvestConfig", "cut_trigger", self.cut_trigger, ("level", "rising"))
         for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
             check_number("HarvestConfig", name, getattr(self, name), lo, hi, integer=integer, lo_open=lo_open)
