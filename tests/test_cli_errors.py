@@ -14,20 +14,6 @@ from perception.models import build_model, save_checkpoint
 from safflower_env.cli import main
 
 
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory) -> Path:
-    return write_synthetic_dataset(
-        tmp_path_factory.mktemp("d"), {"train": 3, "val": 2, "test": 2}, num_points=600
-    )
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("w") / "pointnet.pt"
-    save_checkpoint(path, build_model("pointnet"), {"num_points": 64})
-    return path
-
-
 def _fails(capsys, argv: list, rc: int = 2, match: str = "") -> str:
     """Run the CLI, expect exit `rc` and a one-line error containing `match`; returns that line."""
     assert main([str(a) for a in argv]) == rc

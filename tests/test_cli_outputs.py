@@ -14,24 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from perception.data import write_synthetic_dataset
-from perception.models import build_model, save_checkpoint
 from safflower_env.cli import COMMANDS, build_parser, main
-
-
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory) -> Path:
-    return write_synthetic_dataset(
-        tmp_path_factory.mktemp("d"), {"train": 3, "val": 2, "test": 2}, num_points=600
-    )
-
-
-@pytest.fixture(scope="module")
-def weights(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("w") / "pointnet.pt"
-    save_checkpoint(path, build_model("pointnet"), {"num_points": 64})
-    return path
-
 
 AGENT_ARGS = ["--steps", "20", "--learning-starts", "10", "--eval-freq", "0", "--checkpoint-freq", "0"]
 AGENT_ARGS += ["--batch-size", "8", "--no-her", "--obs-mode", "state", "--no-progress"]
