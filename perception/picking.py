@@ -128,7 +128,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -136,9 +136,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from perception.geometry import fit_sphere
+from perception.geometry import median as _median
+from perception.geometry import quantile as _quantile
+from perception.geometry import unit as _unit
 from perception.labels import FILAMENT, FRUIT_BALL
 from perception.pick_model import head_features, load_pick_model
 from perception.validate import check_choice, check_extent, check_flag, check_number
+from perception.view_free import estimate_view_direction, far_view_point
 
 __all__ = [
     "OBB",
@@ -288,6 +293,10 @@ class PickingConfig:
             confident 10 % of the picks hold 16 of 32 misses on dev seed 41000 and 19 of 39 on seed 42000
             (true labels; c alone: 5 of 47, 12 of 52; `bench/pick_model_dev.py`).
         pick_model_confidence_power: p above (0..1; 1 = c as it is, smaller lets the expected error rank).
+        view_free: corrected rule, no view point given: estimate the direction towards the camera from the
+            heads' fruit-ball caps (`perception.view_free`) and correct as for a camera far along it; each
+            such pick says so (`PickResult.view`) and its confidence is scaled by the heads' agreement. The
+            estimate is refused (no view correction) on clouds that show the balls from all sides.
     """
 
     cluster_eps_m: float = 0.006
@@ -336,6 +345,7 @@ class PickingConfig:
     pick_model_max_shift_m: float = 0.015
     pick_model_error_scale_mm: float = 2.0
     pick_model_confidence_power: float = 0.25
+    view_free: bool = True
 
     def __post_init__(self) -> None:
         check_number("PickingConfig", "cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
@@ -367,6 +377,7 @@ class PickingConfig:
         if self.view_ball_radius_m is not None:
             check_number("PickingConfig", "view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
         check_flag("PickingConfig", "ball_fit", self.ball_fit)
+        check_flag("PickingConfig", "view_free", self.view_free)
         check_number("PickingConfig", "ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
         check_number("PickingConfig", "ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
         check_number("PickingConfig", "ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
@@ -468,6 +479,8 @@ class PickResult:
             for the corrected rule without a view point; P2 moved away from the camera with one).
         expected_error_mm: the learned model's expected distance of `point` from the true picking point, mm
             (`PickingConfig.pick_model`), or None where the model did not apply.
+        view: where the rule's view direction came from: "camera" (a view point was given), "estimated"
+            (from the heads' fruit-ball caps, `PickingConfig.view_free`) or "none" (no view correction).
     """
 
     ok: bool
@@ -483,6 +496,7 @@ class PickResult:
     variant: str = "paper"
     ball_center: np.ndarray = field(default_factory=lambda: np.zeros(3))
     expected_error_mm: float | None = None
+    view: str = "none"
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -530,83 +544,6 @@ def oriented_bounding_box(points: np.ndarray, center: np.ndarray | None = None) 
         lo[2], hi[2] = -hi[2], -lo[2]
     box_center = origin + (0.5 * (lo + hi)) @ axes
     return OBB(center=box_center, axes=axes, extents=extents)
-
-
-def fit_sphere(
-    points: np.ndarray,
-    center: np.ndarray,
-    radius: float,
-    radius_weight: float = 1.0,
-    huber_m: float = 0.002,
-    iterations: int = 10,
-) -> tuple[np.ndarray, float, float]:
-    """Robust sphere fit: Gauss-Newton on the radial residuals |x - c| - r with Huber weights (IRLS).
-
-    The radius is pulled towards its start value by a quadratic prior of weight `radius_weight` per point,
-    so a cap (one camera's view of a ball) still gives a stable centre.
-
-    Args:
-        points: (N, 3) float metres, N >= 4, finite.
-        center: (3,) start centre, metres.
-        radius: start and prior radius, metres (> 0).
-        radius_weight: prior strength relative to one unit-weight residual, per point (>= 0).
-        huber_m: Huber threshold, metres (> 0): residuals beyond it get weight huber_m / |residual|.
-        iterations: most Gauss-Newton steps.
-
-    Returns:
-        (centre (3,) float64 metres, radius metres, median absolute residual metres); NaN-free when the
-        input is (a non-finite solve returns the start centre and radius with an infinite residual).
-    """
-    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    c0 = np.asarray(center, dtype=np.float64)
-    c, r = c0.copy(), float(radius)
-    prior = radius_weight * len(x)
-    ridge = 1e-12 * np.eye(4)
-    jac = np.full((len(x), 4), -1.0)  # d res / d (c, r); the radius column stays -1
-    for _ in range(iterations):
-        d = x - c
-        n = np.maximum(np.sqrt((d * d).sum(axis=1)), 1e-12)  # np.linalg.norm(d, axis=1), bit for bit
-        res = n - r
-        w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
-        np.divide(d, -n[:, None], out=jac[:, :3])
-        jw = jac * w[:, None]
-        lhs = jac.T @ jw
-        rhs = -(jw.T @ res)
-        lhs[3, 3] += prior
-        rhs[3] -= prior * (r - radius)
-        try:
-            step = np.linalg.solve(lhs + ridge, rhs)
-        except np.linalg.LinAlgError:
-            break
-        if not np.isfinite(step).all():
-            break
-        c, r = c + step[:3], r + float(step[3])
-        if math.sqrt(step @ step) < 1e-7:  # |step|, as np.linalg.norm computes it
-            break
-    if not (np.all(np.isfinite(c)) and np.isfinite(r)):
-        return c0, float(radius), float("inf")
-    resid = _median(np.abs(np.linalg.norm(x - c, axis=1) - r))
-    return c, r, resid
-
-
-def _quantile(values: np.ndarray, q: float) -> float:
-    """`np.quantile(values, q)` of 1-D finite `values` (N >= 1), bit for bit (numpy's default "linear"
-    method), without np.quantile's per-call overhead (~20x a sort of a few hundred points)."""
-    s = np.sort(values)
-    pos = (len(s) - 1) * q
-    if pos >= len(s) - 1:
-        return float(s[-1])
-    lo = math.floor(pos)
-    a, b, g = float(s[lo]), float(s[lo + 1]), pos - lo
-    diff = b - a
-    return b - diff * (1 - g) if g >= 0.5 else a + diff * g  # numpy's _lerp
-
-
-def _median(values: np.ndarray) -> float:
-    """`np.median(values)` of 1-D finite `values` (N >= 1), bit for bit, without its per-call overhead."""
-    s = np.sort(values)
-    h = len(s) // 2
-    return float(s[h]) if len(s) % 2 else (float(s[h - 1]) + float(s[h])) / 2.0
 
 
 def _frame_from_axis(axis: np.ndarray) -> np.ndarray:
@@ -715,13 +652,6 @@ def _cluster(points: np.ndarray, cfg: PickingConfig, eps: float | None = None) -
 
 # ----------------------------------------------------------------------------------------------------------
 # The rule for one head
-
-
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = float(np.linalg.norm(v))
-    if not np.isfinite(n) or n < 1e-9:
-        return None
-    return v / n
 
 
 def _confidence(n_fil: int, n_ball: int, obb: OBB, cfg: PickingConfig, fit_ok: bool) -> float:
@@ -844,6 +774,7 @@ def pick_head(
         variant=cfg.variant,
         ball_center=center,
         expected_error_mm=expected,
+        view="none" if view_point is None or cfg.variant == "paper" else "camera",
     )
 
 
@@ -1484,10 +1415,17 @@ def find_picking_points(
 
     clean = _is_clean(xyz, cfg)
     fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean)
+    n_balls = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
+    view, agreement = ("none" if view_point is None else "camera"), 1.0
+    if view_point is None and cfg.variant == "corrected" and cfg.view_free:
+        estimate = estimate_view_direction([ball[ball_lab == b] for b in range(n_balls)])
+        if estimate is not None:
+            view_point, view, agreement = far_view_point(xyz, estimate), "estimated", estimate.agreement
 
     results: list[PickResult] = []
-    for b in range(int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0):
+    for b in range(n_balls):
         res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point, clean=clean)
+        res = replace(res, view=view, confidence=res.confidence * agreement)
         if res.reason == "unpaired" and len(fil) == 0:
             res = _with_reason(res, "no_filament")
         results.append(res)
@@ -1529,6 +1467,4 @@ def head_point_sets(
 
 
 def _with_reason(res: PickResult, reason: str) -> PickResult:
-    from dataclasses import replace
-
     return replace(res, reason=reason)

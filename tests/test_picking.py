@@ -141,15 +141,18 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
     pts, labels, truth, _ = synthetic_head(rng, n=20000)
     pts, labels = front_view(pts, labels)
     (paper,) = find_picking_points(pts, labels)
-    (blind,) = find_picking_points(pts, labels, CORRECTED)
+    (blind,) = find_picking_points(pts, labels, dataclasses.replace(CORRECTED, view_free=False))
     (corr,) = find_picking_points(pts, labels, CORRECTED, view_point=np.array([0.5, 0.0, 0.0]))
+    (free,) = find_picking_points(pts, labels, CORRECTED)  # no camera: the view estimated from the ball cap
     err = {
         k: float(np.linalg.norm(r.point - truth))
-        for k, r in (("paper", paper), ("blind", blind), ("corr", corr))
+        for k, r in (("paper", paper), ("blind", blind), ("corr", corr), ("free", free))
     }
     assert paper.fruit_ball_centroid[0] > 0.006  # about 2R/3 towards the camera
     assert err["paper"] > 0.005 and err["blind"] > 0.004  # the bias is not a matter of the height rule
     assert err["corr"] < 0.0035 and err["corr"] < err["paper"] / 3, err  # factor fitted on renders
+    assert (blind.view, corr.view, free.view) == ("none", "camera", "estimated")
+    assert err["free"] < 0.0035 and err["free"] < err["blind"] / 3, err
     assert abs(corr.ball_center[0]) < 0.002 and corr.axis[2] > 0.98
     # the per-head radius estimate (instead of the fixed typical radius) works as well on a clean ball
     est_cfg = PickingConfig(variant="corrected", view_ball_radius_m=None)
@@ -170,7 +173,7 @@ def test_fused_two_camera_bias_and_its_correction():
     fused = np.vstack([a_pts, turn.inv().apply(b_pts)])
     fused_lab = np.r_[a_lab, b_lab]
     cams = np.array([[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]])
-    (blind,) = find_picking_points(fused, fused_lab, CORRECTED)
+    (blind,) = find_picking_points(fused, fused_lab, dataclasses.replace(CORRECTED, view_free=False))
     (corr,) = find_picking_points(fused, fused_lab, CORRECTED, view_point=cams)
     assert blind.fruit_ball_centroid[0] > 0.003 and blind.fruit_ball_centroid[1] > 0.003  # R/3 each way
     err_blind, err_corr = np.linalg.norm(blind.point - truth), np.linalg.norm(corr.point - truth)
@@ -788,3 +791,39 @@ def test_rule_on_generated_plants_with_full_coverage():
     assert len(paper) >= 30
     assert np.mean(corrected <= 0.005) >= 0.99 and np.median(corrected) < 0.0015
     assert np.mean(paper <= 0.005) >= 0.9 and np.median(paper) < 0.002
+
+
+def _cap(
+    rng: np.random.Generator, centre: np.ndarray, radius: float, toward: np.ndarray, n: int
+) -> np.ndarray:
+    """`n` points of the half of a sphere that faces `toward`, uniform per projected area (one depth view)."""
+    toward = toward / np.linalg.norm(toward)
+    u = np.cross(toward, [0.0, 0.0, 1.0] if abs(toward[2]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(toward, u)
+    r, phi = radius * np.sqrt(rng.random(n)), rng.uniform(0, 2 * np.pi, n)
+    depth = np.sqrt(radius**2 - r**2)
+    return centre + np.outer(r * np.cos(phi), u) + np.outer(r * np.sin(phi), v) + np.outer(depth, toward)
+
+
+def test_view_direction_from_ball_caps_and_refused_all_round():
+    """Heads seen from one side give the camera's direction; balls seen all round give no estimate."""
+    from perception.view_free import estimate_view_direction
+
+    rng = np.random.default_rng(5)
+    toward = np.array([0.6, -0.3, 0.4])
+    toward /= np.linalg.norm(toward)
+    centres = [np.array([0.0, 0.0, 0.5]), np.array([0.1, 0.05, 0.45]), np.array([-0.08, 0.1, 0.55])]
+    caps = [_cap(rng, c, 0.011, toward, 120) + rng.normal(0, 3e-4, (120, 3)) for c in centres]
+    est = estimate_view_direction(caps)
+    assert est is not None and est.heads == 3 and est.agreement > 0.9
+    assert np.degrees(np.arccos(est.direction @ toward)) < 8.0
+    assert 0.4 < est.offset_ratio < 0.9  # 2/3 for an ideal half sphere
+    # one head flipped by a bad fit counts little against two good ones
+    caps[2] = _cap(rng, centres[2], 0.011, -toward, 60)
+    est = estimate_view_direction(caps)
+    assert est is not None and np.degrees(np.arccos(est.direction @ toward)) < 10.0
+    # whole spheres (a cloud seen from all sides): the centroids sit at the centres
+    spheres = [np.vstack([_cap(rng, c, 0.011, s * toward, 150) for s in (1, -1)]) for c in centres]
+    assert estimate_view_direction(spheres) is None
+    assert estimate_view_direction([caps[0][:10]]) is None  # too few points to vote
