@@ -30,7 +30,10 @@ issue 5) and two head-separation failures:
    point 3, and the hidden-top correction, point 5, are single-view only). Fused three-camera dev sets
    (seeds 8000-12000, noise off, 838 heads): within 5 mm 830 -> 837 of 838, median error 2.28 -> 0.69 mm;
    realistic noise (seeds 30000-32000, 530 heads): 501 -> 520 with true labels, 433 -> 467 end to end.
-   Without `view_point` (e.g. photogrammetry clouds of unknown cameras) no view correction is applied.
+   Without `view_point` the direction towards the camera is estimated from the heads' fruit-ball caps
+   (`perception.view_free`, `view_free`): in-domain end to end 30.89 -> 93.50 % of heads within 5 mm
+   (96.75 % with the camera); a cloud whose balls are seen from all sides gets no estimate and no view
+   correction.
 3. The view shift assumes the whole camera-facing half of the ball is seen. On bloom heads the drooping
    florets (or a leaf, another head) often hide one SIDE of the ball, so its visible points and their
    centroid are lopsided across the view (tuning clouds, seeds 8000/9000: 5-8 mm sideways on every bloom
