@@ -22,7 +22,10 @@ from safflower_env.robot import RobotDescription
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BAD_WARNINGS", "BankEntry", "ReachableHead", "TrueHead", "build_entry", "plant_config"]
+__all__ = [
+    "BAD_WARNINGS", "BankEntry", "ReachableHead", "TrueHead", "build_entry", "perception_cache_rng",
+    "plant_config",
+]  # fmt: skip
 
 TARGET_PLANT = 0
 """Index of the target plant in a scene (the middle one of a row)."""
@@ -104,7 +107,9 @@ class BankEntry:
             its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
             swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
-            views: the live MuJoCo views of the step loop (`live_views`).
+            views: the live MuJoCo views of the step loop (`live_views`); perceptions: with
+            `perception_cache`, slot -> (its `Perception` or None, the reason when it gives no target),
+            filled lazily by the reach task.
     """
 
     index: int
@@ -134,6 +139,7 @@ class BankEntry:
     static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
+    perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
@@ -253,6 +259,17 @@ def build_entry(
         f"for bank entry {index} ({last_reason}); check the plant ({_describe_plant(cfg.plant)}) "
         f"and the scene ({cfg.scene!r})"
     )
+
+
+PERCEPTION_CACHE_STREAM = 1000
+"""Third seed word of a cached perception's draws: `(bank_seed, index, PERCEPTION_CACHE_STREAM, slot)`."""
+
+
+def perception_cache_rng(bank_seed: int, index: int, slot: int) -> np.random.Generator:
+    """The generator of cached perception `slot` of bank entry `index` (`EnvConfig.perception_cache`): its
+    depth noise and perception draws, from the bank seed, the entry and the slot alone (four seed words, so
+    no stream of the bank's three-word seeds repeats it)."""
+    return np.random.default_rng([bank_seed, index, PERCEPTION_CACHE_STREAM, slot])
 
 
 LIGHTING_STREAM = 7

@@ -41,6 +41,8 @@ MAX_PLANT_BANK = 256
 MAX_RENDER_SIZE = 4096
 """Largest `render()` image side, pixels (the env sizes each scene's offscreen buffer to fit)."""
 MAX_TORCH_THREADS = 256
+MAX_PERCEPTION_CACHE = 256
+"""Most cached perceptions per bank scene (`EnvConfig.perception_cache`)."""
 PLANT_MESH_SUFFIXES: tuple[str, ...] = (".ply", ".obj", ".stl")
 """Mesh files `plant=` loads with `safflower_env.scene.plant_from_mesh` (a folder works too)."""
 _CLOUD_SUFFIXES = (".txt", ".pcd", ".xyz", ".npz", ".npy", ".las", ".laz")
@@ -73,6 +75,16 @@ class EnvConfig:
             probabilities summed (`perception.segment.Segmenter`, votes). Default 1: one network pass, about
             half of a perception reset (`bench/env_step.py`); the offline commands vote over
             `perception.pipeline.DEFAULT_VOTES`.
+        perception_cache: K, perceptions kept per bank scene for the reset's perception target, in
+            [0, 256]. 0 (default): fresh sensing every reset (new depth noise, a new network input: a new
+            perception error every episode). K > 0: each bank scene's K perceptions (sensing, depth noise,
+            preprocessing, network, picking rule), each from its own noise draw, seeded by (`bank_seed`,
+            scene, slot) alone, are computed lazily, once (on the first reset that draws the slot), and
+            every reset draws a slot with the episode's generator: a perception reset then costs about what
+            an oracle one does (`bench/env_step.py`), at a price: a plant shows K distinct perception
+            errors over training instead of a fresh one per episode (a policy could learn them). The same
+            seed gives the same slot and target on a fresh or a used env. Only for
+            `target_source="perception"` (the harvest task's re-perception after a cut stays fresh).
         picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
             single-view bias removed, using the sensor camera's position; see `perception.picking`) or
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
@@ -174,6 +186,7 @@ class EnvConfig:
     target_source: str | None = None
     weights: str | None = None
     perception_votes: int = 1
+    perception_cache: int = 0
     picking_variant: str = "corrected"
     control: str = "ee_delta"
     tool_orientation: str = "head"
@@ -229,6 +242,12 @@ class EnvConfig:
                 "'ground_truth'"
             )
         check_number("", "perception_votes", self.perception_votes, 1, 64, integer=True)
+        check_number("", "perception_cache", self.perception_cache, 0, MAX_PERCEPTION_CACHE, integer=True)
+        if self.perception_cache and self.target_source == "oracle":
+            raise ValueError(
+                f"perception_cache={self.perception_cache} caches perception targets; it needs "
+                "target_source='perception' (got 'oracle'); give perception_cache=0 for oracle targets"
+            )
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
         check_choice("", "control", self.control, CONTROLS)
         check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)

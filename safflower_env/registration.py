@@ -1,7 +1,18 @@
-"""Gymnasium registration of SafflowerPick environments (one `register` per version).
+"""Gymnasium registration of SafflowerPick environments (one `register` per id and version).
 
-Both ids are the one env class, `safflower_env.env:SafflowerPickEnv`; a task is a registration keyword
-(`task="harvest"`, resolved through `safflower_env.tasks.TASKS`), as Gymnasium-Robotics' Fetch variants are.
+Every id is the one env class, `safflower_env.env:SafflowerPickEnv`; a task is a registration keyword
+(`task="harvest"`, resolved through `safflower_env.tasks.TASKS`), as Gymnasium-Robotics' Fetch variants are,
+and a version is a set of default keyword arguments (`VERSION_DEFAULTS`): v1 differs from v0 in its
+defaults only (an argument given to `gym.make` still wins).
+
+- v0 (`SafflowerPick-v0`, `SafflowerHarvest-v0`): `EnvConfig`'s defaults; its episodes are pinned
+  (`tests/test_env_pinned.py`).
+- v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`): `plant_contact="sensed"` (the plant yields freely; the
+  arm-plant contacts are found once per control step for the reward and `info["contacts"]` and never
+  enter the physics): the faster step under motion (`bench/env_step.py`), within the tolerances of v0
+  that `tests/test_env_versions.py` states (contact counts per organ, damage, the scripted agents'
+  results). The plant's colliders are those of v0 (see `VERSION_DEFAULTS`).
+
 Gymnasium's passive env checker is off (`disable_env_checker=True`): the env passes the full
 `gymnasium.utils.env_checker.check_env` in its tests, and the passive wrapper breaks after a failed first
 reset (its first step then fails inside the checker with "cannot unpack non-iterable NoneType", upstream,
@@ -10,6 +21,9 @@ such an env must be made again.
 """
 
 from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Any
 
 import gymnasium as gym
 
@@ -21,26 +35,52 @@ HARVEST_MAX_EPISODE_STEPS = 600
 """600 control steps at 20 Hz = 30 s of simulated time for one plant (the bank's plants have 2-6
 harvestable heads; the scripted harvester takes about 2.4 s per head)."""
 TASK_ENV_IDS = {"reach": ENV_ID, "harvest": HARVEST_ENV_ID}
-"""The env id of each task name (`safflower_env.tasks.TASKS`)."""
+"""The v0 env id of each task name (`safflower_env.tasks.TASKS`); `ENV_IDS[version]` for another version."""
+ENV_ID_V1 = "SafflowerPick-v1"
+HARVEST_ENV_ID_V1 = "SafflowerHarvest-v1"
+ENV_IDS: dict[str, dict[str, str]] = {
+    "v0": TASK_ENV_IDS,
+    "v1": {"reach": ENV_ID_V1, "harvest": HARVEST_ENV_ID_V1},
+}
+"""The env id of each version and task name: `ENV_IDS["v1"]["harvest"] == "SafflowerHarvest-v1"`."""
+LATEST_VERSION = "v1"
+VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingProxyType(
+    {
+        "v0": MappingProxyType({}),
+        # Cheaper plant colliders (spheres / capsules for the ellipsoids, the midphase) were measured and
+        # not taken: in the sensed model the one collision pass a step is ~9 us of a ~65 us step, and every
+        # ellipsoid made a sphere (another task geometry) saved under 3 us of it (bench/env_step.py notes).
+        "v1": MappingProxyType({"plant_contact": "sensed"}),
+    }
+)
+"""The default keyword arguments of each version (on top of `EnvConfig`'s defaults)."""
 MAX_STEPS = {"reach": MAX_EPISODE_STEPS, "harvest": HARVEST_MAX_EPISODE_STEPS}
-"""The registered time limit of each task's env, control steps."""
+"""The registered time limit of each task's env, control steps (the same in every version)."""
 ENTRY_POINT = "safflower_env.env:SafflowerPickEnv"
 
 
+def env_id(task: str = "reach", version: str = "v0") -> str:
+    """The registered id of `task` ("reach", "harvest") in `version` ("v0", "v1"); ValueError otherwise."""
+    if version not in ENV_IDS:
+        raise ValueError(f"version={version!r} is invalid; valid versions: {', '.join(ENV_IDS)}")
+    if task not in ENV_IDS[version]:
+        raise ValueError(f"task={task!r} is invalid; valid tasks: {', '.join(ENV_IDS[version])}")
+    return ENV_IDS[version][task]
+
+
 def register_envs() -> None:
-    """Register `SafflowerPick-v0` and `SafflowerHarvest-v0` once (idempotent)."""
-    if ENV_ID not in gym.registry:
-        gym.register(
-            id=ENV_ID,
-            entry_point=ENTRY_POINT,
-            max_episode_steps=MAX_EPISODE_STEPS,
-            disable_env_checker=True,
-        )
-    if HARVEST_ENV_ID not in gym.registry:
-        gym.register(
-            id=HARVEST_ENV_ID,
-            entry_point=ENTRY_POINT,
-            max_episode_steps=HARVEST_MAX_EPISODE_STEPS,
-            disable_env_checker=True,
-            kwargs={"task": "harvest"},
-        )
+    """Register every version's `SafflowerPick` and `SafflowerHarvest` ids once (idempotent)."""
+    for version, ids in ENV_IDS.items():
+        for task, id_ in ids.items():
+            if id_ in gym.registry:
+                continue
+            kwargs = dict(VERSION_DEFAULTS[version])
+            if task != "reach":
+                kwargs["task"] = task
+            gym.register(
+                id=id_,
+                entry_point=ENTRY_POINT,
+                max_episode_steps=MAX_STEPS[task],
+                disable_env_checker=True,
+                kwargs=kwargs,
+            )

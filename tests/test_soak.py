@@ -59,7 +59,8 @@ def no_warnings():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         yield
-    assert [str(w.message) for w in caught] == []
+    # Gymnasium's own note on making a v0 id while a v1 is registered is not a warning of the env's.
+    assert [str(w.message) for w in caught if "is out of date" not in str(w.message)] == []
 
 
 def test_state_mode_steps(no_warnings):

@@ -10,6 +10,7 @@ only the arm. Plant meshes are visual only (contype = conaffinity = 0).
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import time
@@ -656,14 +657,20 @@ def _with_body_masks(
 class SensingMasks:
     """The collision masks of a `plant_contact="sensed"` scene: the physics' (every compiled pair but
     arm-plant) and the sensing pass's (the compiled ones: every pair), each (geom contype, geom
-    conaffinity, body contype, body conaffinity) as int32 arrays."""
+    conaffinity, body contype, body conaffinity) as int32 arrays, and `model`: a copy of the compiled model
+    under the sensing masks (made by `install`), on which the sensing pass collides the scene's data, so
+    that no step rewrites the physics' masks (two mask swaps cost about a third of the pass in Python).
+    The copy holds the model as compiled: later edits of the scene model's collision geometry or options
+    do not reach the sensing pass."""
 
     physics: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     sensing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    model: mujoco.MjModel | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def install(cls, model: mujoco.MjModel) -> SensingMasks:
-        """Derive both mask sets from a compiled model and leave the model with the physics' ones."""
+        """Derive both mask sets from a compiled model, keep a copy of it under the sensing masks and leave
+        the model with the physics' ones."""
         c_type, c_aff = model.geom_contype.copy(), model.geom_conaffinity.copy()
         plant, arm = (c_type & PLANT_BIT) != 0, (c_type & ARM_BIT) != 0
         # Physics: every compiled pair but arm-plant; a plant collider nothing else meets (all but falling
@@ -672,7 +679,10 @@ class SensingMasks:
         p_aff[plant] &= ~ARM_BIT
         p_aff[arm] &= ~PLANT_BIT
         p_type[plant & (p_aff == 0)] = 0
-        masks = cls(_with_body_masks(model, p_type, p_aff), _with_body_masks(model, c_type, c_aff))
+        sensing = _with_body_masks(model, c_type, c_aff)
+        sensing_model = copy.copy(model)  # a deep copy (MuJoCo's mj_copyModel)
+        cls.apply(sensing_model, sensing)
+        masks = cls(_with_body_masks(model, p_type, p_aff), sensing, sensing_model)
         masks.apply(model, masks.physics)
         return masks
 
@@ -682,7 +692,11 @@ class SensingMasks:
         model.geom_contype[:], model.geom_conaffinity[:], model.body_contype[:], model.body_conaffinity[:] = m
 
     def collide(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """`mj_collision` under the sensing masks (the physics' ones restored after, also on error)."""
+        """`mj_collision` of `data` under the sensing masks: on the sensing copy (`self.model`), else on
+        `model` with the masks swapped in and the physics' ones restored after (also on error)."""
+        if self.model is not None:
+            mujoco.mj_collision(self.model, data)
+            return
         self.apply(model, self.sensing)
         try:
             mujoco.mj_collision(model, data)

@@ -8,13 +8,14 @@ builder of reset and step infos).
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from safflower_env.bank import BankEntry, ReachableHead, plant_config
+from safflower_env.bank import BankEntry, ReachableHead, perception_cache_rng, plant_config
 from safflower_env.env_config import EnvConfig
 from safflower_env.sensing import MIN_CLOUD_POINTS
 from safflower_env.tasks.base import Task, TaskContext
@@ -148,7 +149,7 @@ class ReachTask(Task):
     """Reach one harvestable head's picking point (SafflowerPick-v0); see the env docstring.
 
     Episode state (after `initialize_episode`), beyond `Task`'s: `target_offset` (target - true point),
-    `episode_info` (the per-episode info keys).
+    `episode_info` (the per-episode info keys), `perception_draw` (the `perception_cache` slot, else None).
     """
 
     name = "reach"
@@ -159,6 +160,8 @@ class ReachTask(Task):
         self._stop_on_success = self.config.terminate_on_success
         self.target_offset = np.zeros(3)
         self.episode_info: dict[str, Any] = {}
+        self.perception_draw: int | None = None
+        """With `perception_cache`: the cached perception slot of the episode's reset, else None."""
 
     @property
     def needs_after_physics(self) -> bool:
@@ -235,22 +238,47 @@ class ReachTask(Task):
     ) -> tuple[PerceivedTarget | None, str | None, dict[str, float]]:
         """Sensing -> `perception.pipeline.perceive` -> a target chosen without the ground truth.
 
+        With `perception_cache=K` the perception is cached slot `perception_draw` (drawn from `rng`) of the
+        entry's K, computed on its first draw from its own generator (`perception_cache_rng`); the target
+        is then chosen among its picks with `rng`, as for a fresh perception.
+
         Returns:
             (the chosen target or None, the reason when None, seconds per stage).
         """
         timing: dict[str, float] = {}
         self.last_perception = None
-        cloud = self.sensors.sense(entry, rng, timing, reuse=True)
-        if len(cloud.points) < MIN_CLOUD_POINTS:
-            return None, f"the sensor cloud has only {len(cloud.points)} plant points", timing
-        seen = self.sensors.perceive(entry, cloud, rng)
-        timing.update(seen.seconds)
+        slots = self.config.perception_cache
+        if slots:
+            t = time.perf_counter()
+            slot = self.perception_draw = int(rng.integers(slots))
+            cached = entry.perceptions.get(slot)
+            if cached is None:
+                slot_rng = perception_cache_rng(self.config.bank_seed, entry.index, slot)
+                cached = entry.perceptions[slot] = self._sense_and_perceive(entry, slot_rng, timing)
+            else:
+                timing["perception_cache"] = time.perf_counter() - t
+            seen, reason = cached
+        else:
+            self.perception_draw = None
+            seen, reason = self._sense_and_perceive(entry, rng, timing)
         self.last_perception = seen
-        if seen.reason is not None:
-            return None, seen.reason, timing
+        if reason is not None:
+            return None, reason, timing
         cfg = self.config
         chosen, reason = choose_target(entry, seen, wanted, rng, plant_config(cfg), cfg.tool_orientation)
         return chosen, reason, timing
+
+    def _sense_and_perceive(
+        self, entry: BankEntry, rng: np.random.Generator, timing: dict[str, float]
+    ) -> tuple[Any, str | None]:
+        """(the `Perception` of `entry` at rest, sensed and perceived with `rng`, or None when the cloud is
+        too small; the reason when it gives no target), stage seconds into `timing`."""
+        cloud = self.sensors.sense(entry, rng, timing, reuse=True)
+        if len(cloud.points) < MIN_CLOUD_POINTS:
+            return None, f"the sensor cloud has only {len(cloud.points)} plant points"
+        seen = self.sensors.perceive(entry, cloud, rng)
+        timing.update(seen.seconds)
+        return seen, seen.reason
 
     def reset_info(self, dist: float, true_dist: float) -> dict[str, Any]:
         """The reset's info (no reward terms, no contacts)."""

@@ -1,0 +1,144 @@
+"""SafflowerPick-v1 / SafflowerHarvest-v1 against v0: the registrations, and the stated tolerances between
+the versions' defaults on what the reward and info report (contacts per organ, damage, the scripted agents'
+results) on a few plants.
+
+Tolerances (v1 = v0 with `plant_contact="sensed"`, `safflower_env.registration.VERSION_DEFAULTS`), per
+scripted-picker episode on the same seed: the same success, episode length within 2 steps, the steps with an
+arm contact per organ within 2 (and at most 20 % of v0's), the contact points per organ summed over the
+episode within 25 % + 3, the same filament-damage outcome (whether any filament was touched, the target's own
+florets included), the final TCP-target distance within 1.5 mm. Per scripted-harvester episode: the same heads
+cut in the same order, damaged heads within 1, the same false and empty cuts. Measured when v1 was made
+(12 reach episodes on 4 plants): every episode identical in success, length and contact steps per organ;
+final distances within 0.7 mm.
+"""
+
+from __future__ import annotations
+
+import safflower_env  # noqa: F401  (first: registers the envs and selects headless EGL before mujoco loads)
+
+# isort: split
+import gymnasium as gym
+import pytest
+
+from agents.demo import harvest_episode
+from agents.scripted import ScriptedHarvester, ScriptedPicker
+from safflower_env.registration import (
+    ENV_IDS,
+    LATEST_VERSION,
+    MAX_STEPS,
+    TASK_ENV_IDS,
+    VERSION_DEFAULTS,
+    env_id,
+)
+from safflower_env.tasks.reach import ORGANS
+
+REACH_SEEDS = tuple(range(8))
+HARVEST_SEEDS = (0, 1, 2)
+
+
+def test_every_version_is_registered_with_its_defaults_and_time_limit():
+    assert TASK_ENV_IDS == ENV_IDS["v0"] == {"reach": "SafflowerPick-v0", "harvest": "SafflowerHarvest-v0"}
+    assert ENV_IDS["v1"] == {"reach": "SafflowerPick-v1", "harvest": "SafflowerHarvest-v1"}
+    assert LATEST_VERSION in ENV_IDS
+    for version, ids in ENV_IDS.items():
+        for task, id_ in ids.items():
+            spec = gym.spec(id_)
+            assert env_id(task, version) == id_
+            assert spec.max_episode_steps == MAX_STEPS[task]
+            want = dict(VERSION_DEFAULTS[version], **({} if task == "reach" else {"task": task}))
+            assert spec.kwargs == want
+    assert dict(VERSION_DEFAULTS["v0"]) == {}
+    for bad, match in ((("reach", "v2"), "version"), (("pick", "v1"), "task")):
+        with pytest.raises(ValueError, match=match):
+            env_id(*bad)
+
+
+def test_v1_defaults_apply_and_arguments_still_win():
+    v0 = gym.make("SafflowerPick-v0", target_source="oracle", plant_bank_size=1)
+    v1 = gym.make("SafflowerPick-v1", target_source="oracle", plant_bank_size=1)
+    mine = gym.make("SafflowerPick-v1", target_source="oracle", plant_bank_size=1, plant_contact="compliant")
+    try:
+        assert v0.unwrapped.config.plant_contact == "compliant"  # v0's defaults are EnvConfig's, unchanged
+        assert v1.unwrapped.config.plant_contact == "sensed"
+        assert mine.unwrapped.config == v0.unwrapped.config
+        harvest = gym.make("SafflowerHarvest-v1", target_source="oracle", plant_bank_size=1)
+        assert harvest.unwrapped.task.name == "harvest" and harvest.unwrapped.config.plant_contact == "sensed"
+        harvest.close()
+    finally:
+        for env in (v0, v1, mine):
+            env.close()
+
+
+def _reach_episode(env, picker, seed: int) -> dict:
+    obs, info = env.reset(seed=seed)
+    picker.reset(obs, info)
+    steps = dict.fromkeys(ORGANS, 0)
+    points = dict.fromkeys(ORGANS, 0)
+    n, done = 0, False
+    while not done:
+        obs, _, term, trunc, info = env.step(picker(obs))
+        n += 1
+        for k, v in info["contacts"].items():
+            steps[k] += v > 0
+            points[k] += v
+        done = term or trunc
+    return {
+        "success": bool(info["is_success"]),
+        "length": n,
+        "steps": steps,
+        "points": points,
+        "damage": points["filament"] > 0,
+        "distance": info["distance"],
+        "bank_index": info["bank_index"],
+        "head": info["head"],
+    }
+
+
+@pytest.fixture(scope="module")
+def reach_rows():
+    rows = {}
+    for version in ("v0", "v1"):
+        env = gym.make(env_id("reach", version), target_source="oracle", plant_bank_size=4)
+        picker = ScriptedPicker.from_env(env)
+        rows[version] = [_reach_episode(env, picker, s) for s in REACH_SEEDS]
+        env.close()
+    return rows
+
+
+def test_scripted_reach_episodes_agree_within_the_stated_tolerances(reach_rows):
+    a_rows, b_rows = reach_rows["v0"], reach_rows["v1"]
+    assert len({(r["bank_index"], r["head"]) for r in a_rows}) >= 4  # a few plants and heads
+    assert sum(r["success"] for r in a_rows) >= len(a_rows) - 1  # the scripted picker works on v0 ...
+    assert any(sum(r["steps"].values()) for r in a_rows)  # ... and touches the plant
+    for a, b in zip(a_rows, b_rows):
+        assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
+        assert b["success"] == a["success"]
+        assert abs(b["length"] - a["length"]) <= 2
+        for organ in ORGANS:
+            sa, sb = a["steps"][organ], b["steps"][organ]
+            assert abs(sb - sa) <= max(2, 0.2 * sa), (organ, a, b)
+            pa, pb = a["points"][organ], b["points"][organ]
+            assert abs(pb - pa) <= 0.25 * pa + 3, (organ, a, b)
+        assert b["damage"] == a["damage"]
+        assert abs(b["distance"] - a["distance"]) <= 1.5e-3
+
+
+@pytest.fixture(scope="module")
+def harvest_rows():
+    rows = {}
+    for version in ("v0", "v1"):
+        env = gym.make(env_id("harvest", version), target_source="oracle", plant_bank_size=2)
+        rows[version] = [harvest_episode(env, ScriptedHarvester.from_env(env), seed=s) for s in HARVEST_SEEDS]
+        env.close()
+    return rows
+
+
+def test_scripted_harvest_cuts_the_same_heads_in_both_versions(harvest_rows):
+    a_rows, b_rows = harvest_rows["v0"], harvest_rows["v1"]
+    assert sum(r["heads_harvested"] for r in a_rows) >= len(a_rows)
+    for a, b in zip(a_rows, b_rows):
+        assert b["bank_index"] == a["bank_index"]
+        assert b["heads_harvested"] == a["heads_harvested"]
+        assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
+        assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
+        assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
