@@ -26,7 +26,6 @@ from gymnasium.utils import EzPickle
 from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
-    TARGET_PLANT,
     BankEntry,
     BuildStats,
     ReachableHead,
@@ -388,6 +387,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._frames: dict[str, np.ndarray] = {}
         self._steps = 0
         self._wind_force = np.zeros((0, 3))
+        self._sense: Any = None
+        """`plant_contact="sensed"`: the bound entry's sensing pass (`SensingMasks.collide`), else None."""
 
     # The episode's target, held by the task (read-only views for tests, benches and tools).
     @property
@@ -556,6 +557,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def _bind_observer(self, entry: BankEntry) -> None:
         """Point the step loop at `entry`'s live views and the task's current target."""
         _, qpos, qvel, tcp, tcp_mat, self._ctrl_v, self._bad_warn_v = entry.live_views()
+        masks = entry.scene.sensing_masks
+        self._sense = None if masks is None else masks.collide
         task = self.task
         self._observer.bind(qpos, qvel, tcp, tcp_mat, task.target, task.axis, task.true_point)
 
@@ -598,14 +601,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         # Physics: wind, `frame_skip` steps, the instability check (truncates, never raises).
         if self._wind_on:
             self._apply_wind(entry)
-        mujoco.mj_step(entry.model, entry.data, entry.frame_skip)
+        m, d = entry.model, entry.data
+        mujoco.mj_step(m, d, entry.frame_skip)
         self._steps += 1
         unstable = False
         bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
         if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
-        if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
-            entry.scene.sense_contacts(entry.data)
+        sense = self._sense  # plant_contact="sensed": the arm-plant contacts, once (`Scene.sense_contacts`)
+        if sense is not None:
+            sense(m, d)
         # The task after the physics (a cut, re-perception, a target that follows its swaying head).
         after = self._after_physics
         if after is not None and after(entry, self.np_random):
@@ -617,7 +622,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
         elif self._img and self._steps % self._every_k == 0:
             self._frames = self.sensors.observe_images(entry, self.images)
-        contacts = self._contacts(entry) if entry.data.ncon else NO_CONTACTS.copy()
+        contacts = self._contacts(entry) if d.ncon else NO_CONTACTS.copy()
         # Task: the whole reward, termination and info from the observed distances and the contacts.
         state, dist, true_dist = self._observer.read()
         reward, terminated, info = self.task.evaluate(dist, true_dist, contacts, unstable)
@@ -679,21 +684,19 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         entry.data.xfrc_applied[entry.wind_bodies, :3] = self._wind_force
 
     def _contacts(self, entry: BankEntry) -> dict[str, int]:
-        """Arm contacts per plant organ at the end of the step (counts of contact points)."""
+        """Arm contacts per plant organ at the end of the step (counts of contact points); `target_filament`:
+        those on the target head's own florets (the rest of the filament ones brush neighbouring heads)."""
         d = entry.data
-        geom = d.contact.geom[: d.ncon]
-        pair = geom[:, 0] * entry.model.ngeom + geom[:, 1]
-        organ = entry.contact_organ[pair]
-        counts = np.bincount(organ, minlength=5).tolist()
-        target_fil = 0
-        if counts[FILAMENT + 1]:  # which of them touch the target head's own florets (the rest: neighbours)
-            g = geom[organ == FILAMENT + 1]
-            plant_g = np.where(entry.arm_geom[g[:, 0]], g[:, 1], g[:, 0])
-            sc = entry.scene
-            own = (sc.geom_head[plant_g] == self.task.cand.head) & (sc.geom_plant[plant_g] == TARGET_PLANT)
-            target_fil = int(np.count_nonzero(own))
+        organ_of, ngeom, arm, target_head = entry.contact_tables()
+        counts = [0, 0, 0, 0, 0]  # 1 + organ class (0: not an arm-plant pair)
+        target_fil, head, fil = 0, self.task.cand.head, FILAMENT + 1
+        for g1, g2 in d.contact.geom[: d.ncon].tolist():
+            organ = organ_of[g1 * ngeom + g2]
+            counts[organ] += 1
+            if organ == fil and target_head[g2 if arm[g1] else g1] == head:
+                target_fil += 1
         return {
-            "filament": counts[FILAMENT + 1],
+            "filament": counts[fil],
             "fruit_ball": counts[FRUIT_BALL + 1],
             "stem": counts[STEM + 1],
             "leaf": counts[LEAF + 1],
