@@ -1,6 +1,7 @@
-"""Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5 (random actions, presampled
-actions, and the scripted picker's recorded motion replayed), the raw physics limit, the
-reset time per stage (oracle and perception), head reachability, and random / straight-line baselines.
+"""Benchmark SafflowerPick-v0 and -v1: step and init rates next to Gymnasium's Pusher-v5 (random actions,
+presampled actions, and the scripted picker's recorded motion replayed), the raw physics limit, whole
+episodes with their resets (perception targets fresh and cached, oracle targets; v0 and v1), the reset time
+per stage (oracle and perception), head reachability, and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
 
@@ -34,8 +35,10 @@ import mujoco
 from gymnasium.utils.performance import benchmark_init, benchmark_step
 
 from safflower_env.env import shipped_weights_path
+from safflower_env.registration import ENV_ID, ENV_ID_V1, env_id
 
-ENV_ID = "SafflowerPick-v0"
+CACHE_SLOTS = 4
+"""`perception_cache` of the cached-perception episode rows."""
 
 
 def _stats(values: list[float], scale: float = 1e3) -> dict[str, float]:
@@ -229,7 +232,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     joint = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, control="joint_delta")
     joint.reset(seed=0)
     joint.unwrapped.warm_bank()
-    sensed = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, plant_contact="sensed")
+    sensed = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank)  # plant_contact="sensed"
     sensed.reset(seed=0)
     sensed.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
@@ -310,9 +313,10 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "midphase on: another physics, an estimate of what cheaper colliders could win",
         },
         "plant_contact_sensed": {
-            "what": "SafflowerPick-v0 with plant_contact='sensed' (the plant yields freely: arm-plant pairs "
-            "never enter the physics and are found once per control step), presampled actions and its own "
-            "recorded scripted-picker episodes, against the same Pusher-v5 runs",
+            "what": "SafflowerPick-v1 (v0 with plant_contact='sensed' by default: the plant yields freely, "
+            "arm-plant pairs never enter the physics and are found once per control step), presampled "
+            "actions and its own recorded scripted-picker episodes, against the same Pusher-v5 runs",
+            "env": ENV_ID_V1,
             "presampled_steps_per_s": round(med["sensed_pre"], 1),
             "presampled_ratio_vs_pusher": ratio("sensed_pre", "pusher_pre"),
             "scripted_replay_steps_per_s": round(med["sensed_policy"], 1),
@@ -330,6 +334,95 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         "acceptance": {
             "vs_pusher_ge_1.0": ratio("saff", "pusher") >= 1.0,
             "vs_raw_ge_0.5": ratio("saff", "raw") >= 0.5,
+            "v1_scripted_replay_ge_0.9": ratio("sensed_policy", "pusher_policy") >= 0.9,
+            "v1_presampled_ge_1.0": ratio("sensed_pre", "pusher_pre") >= 1.0,
+        },
+    }
+
+
+def episode_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float) -> float:
+    """Steps per second of whole episodes, reset included: `env.reset(seed)` then the recorded actions, timed
+    together, over `episodes` (at least once) until `duration` seconds of them have run."""
+    steps, busy = 0, 0.0
+    while True:
+        for seed, actions in episodes:
+            t0 = time.perf_counter()
+            env.reset(seed=seed)
+            for a in actions:
+                env.step(a)
+            busy += time.perf_counter() - t0
+            steps += len(actions)
+        if busy >= duration:
+            return steps / busy
+
+
+def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) -> dict[str, object]:
+    """Whole `SafflowerPick` episodes, reset included, for v0 and v1 with perception targets (fresh sensing
+    every reset), perception targets from `perception_cache=CACHE_SLOTS` and oracle targets: the scripted
+    picker's actions on each env recorded (its own targets), then replayed from the same seeds, interleaved
+    with Pusher-v5's 100-step episodes of presampled random actions (reset included) for `rounds` x 2 runs of
+    `duration / 2` s; ratios are medians of the per-run ratios. Every bank scene is built (and, for the
+    cached rows, every slot the seeds draw computed) before timing: the steady state of a training run."""
+    perception = {"target_source": "perception", "weights": weights}
+    targets = {
+        "perception": perception,
+        "perception_cached": {**perception, "perception_cache": CACHE_SLOTS},
+        "oracle": {"target_source": "oracle"},
+    }
+    envs, eps = {}, {}
+    for version in ("v0", "v1"):
+        for name, kw in targets.items():
+            key = f"{version}_{name}"
+            env = gym.make(env_id("reach", version), plant_bank_size=bank, **kw)
+            env.reset(seed=0)
+            env.unwrapped.warm_bank()
+            eps[key] = record_scripted(env, 12)
+            episode_rate(env, eps[key], 0.0)  # one pass: renderers, network and cached slots ready
+            envs[key] = env
+    pusher = gym.make("Pusher-v5")
+    pusher.reset(seed=0)
+    pusher_eps = pusher_episodes(pusher, 8)
+    chunk = duration / 2
+    runs: dict[str, list[float]] = {k: [] for k in [*envs, "pusher"]}
+    for _ in range(2 * rounds):
+        runs["pusher"].append(episode_rate(pusher, pusher_eps, chunk))
+        for key, env in envs.items():
+            runs[key].append(episode_rate(env, eps[key], chunk))
+    fallbacks = {}
+    for key, env in envs.items():
+        fallbacks[key] = sum(
+            bool(env.reset(seed=seed)[1]["perception_fallback"]) for seed, _ in eps[key]
+        )  # fmt: skip
+        env.close()
+    pusher.close()
+
+    def ratio(a: str, b: str = "pusher") -> float:
+        return round(statistics.median(x / y for x, y in zip(runs[a], runs[b])), 3)
+
+    rows: dict[str, object] = {}
+    for key in envs:
+        rows[key] = {
+            "steps_per_s": round(statistics.median(runs[key]), 1),
+            "ratio_vs_pusher": ratio(key),
+            "mean_episode_steps": round(float(np.mean([len(a) for _, a in eps[key]])), 1),
+            "perception_fallbacks": fallbacks[key],
+        }
+        if key.endswith("_cached"):
+            rows[key]["vs_oracle"] = ratio(key, key.replace("perception_cached", "oracle"))
+    return {
+        "what": "whole SafflowerPick episodes, reset included (the scripted picker's actions recorded on "
+        "each env, then replayed from the same 12 seeds), against Pusher-v5's 100-step episodes of "
+        "presampled random actions, reset included, in the same runs; perception: fresh sensing every reset; "
+        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets",
+        "pusher_v5_steps_per_s": round(statistics.median(runs["pusher"]), 1),
+        **rows,
+        "runs": 2 * rounds,
+        "run_s": chunk,
+        "bank": bank,
+        "acceptance": {
+            "v1_perception_ge_0.1": ratio("v1_perception") >= 0.1,
+            "v1_cached_ge_0.8_oracle": ratio("v1_perception_cached", "v1_oracle") >= 0.8,
+            "v1_oracle_ge_0.9": ratio("v1_oracle") >= 0.9,
         },
     }
 
@@ -520,6 +613,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             res["weights"] = "ground_truth labels (sensing + picking rule error only)"
             result["reset_perception_gt_labels_noise_realistic"] = res
+            result["episodes"] = episode_rates(args.bank, args.duration, args.rounds, weights)
+            result["episodes"]["weights"] = note
     result["reachability"] = reachability(args.reach_plants)
     result["baselines"] = baselines(args.episodes, args.bank)
     return _emit(result, t0, args.json)

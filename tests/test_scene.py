@@ -257,7 +257,7 @@ def test_sensed_plant_contacts_are_found_but_never_simulated(plant):
     assert not _arm_plant_pairs(sensed)  # the physics never tests them ...
     sensed.sense_contacts()
     assert _arm_plant_pairs(sensed) == want  # ... the sensing pass finds the same pairs
-    assert sensed.arm_contacts() == compliant.arm_contacts()
+    assert sorted(sensed.arm_contacts()) == sorted(compliant.arm_contacts())  # the order may differ
     # The physics' masks are back after the pass (the next step skips the plant again).
     np.testing.assert_array_equal(sensed.model.geom_contype, masks[0])
     np.testing.assert_array_equal(sensed.model.geom_conaffinity, masks[1])

@@ -658,10 +658,11 @@ class SensingMasks:
     """The collision masks of a `plant_contact="sensed"` scene: the physics' (every compiled pair but
     arm-plant) and the sensing pass's (the compiled ones: every pair), each (geom contype, geom
     conaffinity, body contype, body conaffinity) as int32 arrays, and `model`: a copy of the compiled model
-    under the sensing masks (made by `install`), on which the sensing pass collides the scene's data, so
-    that no step rewrites the physics' masks (two mask swaps cost about a third of the pass in Python).
-    The copy holds the model as compiled: later edits of the scene model's collision geometry or options
-    do not reach the sensing pass."""
+    under the sensing masks and with the midphase on (made by `install`), on which the sensing pass collides
+    the scene's data, so that no step rewrites the physics' masks (two mask swaps cost about a third of the
+    pass in Python). The copy holds the model as compiled: later edits of the scene model's collision
+    geometry or options do not reach the sensing pass. The pass finds the contacts the compliant physics
+    finds at the same pose, in another order (`data.contact`)."""
 
     physics: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     sensing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -682,6 +683,9 @@ class SensingMasks:
         sensing = _with_body_masks(model, c_type, c_aff)
         sensing_model = copy.copy(model)  # a deep copy (MuJoCo's mj_copyModel)
         cls.apply(sensing_model, sensing)
+        # The midphase prunes geom pairs before the same narrow-phase tests: the same contacts in another
+        # order (counts per organ unchanged), ~15 % of the pass (the physics' flags stay as recorded).
+        sensing_model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
         masks = cls(_with_body_masks(model, p_type, p_aff), sensing, sensing_model)
         masks.apply(model, masks.physics)
         return masks
