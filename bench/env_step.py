@@ -22,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -184,6 +185,59 @@ def analytic_colliders_rate(
             m.opt.disableflags, m.geom_type[:], m.geom_size[:], m.geom_rbound[:] = f, t, size, rb
 
 
+def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], repeats: int = 5) -> dict:
+    """The `plant_contact="sensed"` collision pass (`Scene.sense_contacts`) at the poses of `episodes`, in
+    microseconds (min over `repeats` sweeps of the mean): as built, and on a copy of each sensing model with
+    every ellipsoid made a sphere of its largest radius (another plant geometry: what cheaper colliders could
+    win), with the contact points each finds."""
+    import copy
+
+    u = env.unwrapped
+    poses = []
+    for seed, actions in episodes:
+        env.reset(seed=seed)
+        for a in actions:
+            env.step(a)
+            poses.append((u._entry, u._entry.data.qpos.copy()))
+    spheres = {}
+    ell, sph = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_SPHERE)
+    for entry, _ in poses:
+        if id(entry) not in spheres:
+            m = copy.copy(entry.scene.sensing_masks.model)
+            sel = m.geom_type == ell
+            m.geom_size[sel, 0] = m.geom_size[sel].max(axis=1)
+            m.geom_type[sel] = sph
+            spheres[id(entry)] = m
+
+    def sweep(model_of: Any) -> tuple[float, int]:
+        busy, points = 0.0, 0
+        for entry, q in poses:
+            d = entry.data
+            d.qpos[:] = q
+            mujoco.mj_kinematics(entry.model, d)
+            m = model_of(entry)
+            t0 = time.perf_counter()
+            mujoco.mj_collision(m, d)
+            busy += time.perf_counter() - t0
+            points += d.ncon
+        return busy / len(poses) * 1e6, points
+
+    best = {"as_built": (float("inf"), 0), "ellipsoids_as_spheres": (float("inf"), 0)}
+    for _ in range(repeats):
+        for key, model_of in (
+            ("as_built", lambda e: e.scene.sensing_masks.model),
+            ("ellipsoids_as_spheres", lambda e: spheres[id(e)]),
+        ):
+            us, n = sweep(model_of)
+            if us < best[key][0]:
+                best[key] = (us, n)
+    return {
+        "poses": len(poses),
+        **{f"{k}_us": round(v[0], 2) for k, v in best.items()},
+        **{f"{k}_contact_points": v[1] for k, v in best.items()},
+    }
+
+
 def pusher_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
     """Pusher-v5's comparison for `replay_rate`: full 100-step episodes of presampled random actions."""
     env.action_space.seed(seed)
@@ -267,6 +321,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["sensed_pre"].append(presampled_rate(sensed, chunk, r))
         runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
     calls = per_call_us(saff, pusher)
+    sensing = sensing_pass_us(sensed, scripted_sensed)
     for env in (saff, joint, sensed, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
@@ -322,6 +377,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "scripted_replay_steps_per_s": round(med["sensed_policy"], 1),
             "scripted_replay_ratio_vs_pusher": ratio("sensed_policy", "pusher_policy"),
             "scripted_replay_vs_compliant": ratio("sensed_policy", "saff_policy"),
+            "sensing_pass": sensing,
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),
@@ -416,6 +472,7 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets",
         "pusher_v5_steps_per_s": round(statistics.median(runs["pusher"]), 1),
         **rows,
+        "cache_slots": CACHE_SLOTS,
         "runs": 2 * rounds,
         "run_s": chunk,
         "bank": bank,

@@ -532,13 +532,20 @@ def benches() -> str | None:
                 )
             sen = s.get("plant_contact_sensed")
             if sen:
+                what = (
+                    '`SafflowerPick-v1` (`plant_contact="sensed"` by default: the plant yields freely, its '
+                    "contacts found once per step)"
+                    if sen.get("env") == "SafflowerPick-v1"
+                    else '`plant_contact="sensed"` (opt-in: the plant yields freely, its contacts found once '
+                    "per step)"
+                )
                 lines.append(
-                    '| `plant_contact="sensed"` (opt-in: the plant yields freely, its contacts found once '
-                    "per step), the scripted picker's own motion replayed | "
+                    f"| {what}, the scripted picker's own motion replayed | "
                     f"{sen['scripted_replay_steps_per_s']:,.0f} steps/s = "
-                    f"{sen['scripted_replay_ratio_vs_pusher']:.2f}× Pusher-v5, "
-                    f"**{sen['scripted_replay_vs_compliant']:.2f}×** the default; presampled actions "
-                    f"{sen['presampled_ratio_vs_pusher']:.2f}× Pusher-v5 |"
+                    f"**{sen['scripted_replay_ratio_vs_pusher']:.2f}×** Pusher-v5, "
+                    f"{sen['scripted_replay_vs_compliant']:.2f}× v0; presampled actions "
+                    f"{sen['presampled_steps_per_s']:,.0f} steps/s = "
+                    f"**{sen['presampled_ratio_vs_pusher']:.2f}×** Pusher-v5 |"
                 )
             if "no_plant_collision_steps_per_s" in pol:
                 lines.append(
@@ -554,6 +561,31 @@ def benches() -> str | None:
                     f"{pol['analytic_colliders_steps_per_s']:,.0f} steps/s = "
                     f"{pol['analytic_colliders_ratio_vs_pusher']:.2f}× Pusher-v5 |"
                 )
+        eps = env.get("episodes")
+        if eps:
+            names = {
+                "perception": "perception targets, fresh sensing every reset",
+                "perception_cached": f"perception targets, `perception_cache={eps.get('cache_slots', 4)}`",
+                "oracle": "oracle targets",
+            }
+            for version in ("v0", "v1"):
+                parts = []
+                for key, label in names.items():
+                    row = eps.get(f"{version}_{key}")
+                    if row:
+                        extra = f", {row['vs_oracle']:.2f}× oracle" if "vs_oracle" in row else ""
+                        parts.append(
+                            f"{label} {row['steps_per_s']:,.0f} steps/s = "
+                            f"**{row['ratio_vs_pusher']:.2f}×**{extra}"
+                        )
+                if parts:
+                    lines.append(
+                        f"| SafflowerPick-{version} whole episodes, reset included (the scripted picker's "
+                        f"~{eps[f'{version}_oracle']['mean_episode_steps']:.0f}-step episodes replayed) vs "
+                        f"Pusher-v5's 100-step episodes ({eps['pusher_v5_steps_per_s']:,.0f} steps/s) | "
+                        + "; ".join(parts)
+                        + " |"
+                    )
         pc = env.get("pointcloud")
         if pc:
             lines.append(

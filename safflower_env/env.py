@@ -1,5 +1,6 @@
-"""`SafflowerPick-v0` and `SafflowerHarvest-v0`: reach a safflower head's picking point with a UR5e-class arm
-and a cutter, or harvest every head of the plant.
+"""`SafflowerPick-v0/-v1` and `SafflowerHarvest-v0/-v1`: reach a safflower head's picking point with a
+UR5e-class arm and a cutter, or harvest every head of the plant (v1: the v0 env with the faster contact
+model by default, `safflower_env.registration`).
 
 The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
@@ -265,7 +266,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     (`gym.make("SafflowerHarvest-v0", settle_steps=5)`) or `harvest=HarvestConfig(...)`. The physics
     timestep is `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped
     spring hinges swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
-    `render_mode="human"` is declared only where a display exists. `env.unwrapped.last_perception` holds
+    `render_mode="human"` is declared only where a display exists. `perception_cache=K` keeps K perceptions
+    per bank scene for the reset's perception target (each from its own noise draw, computed once, a slot
+    drawn by `np_random` every reset; `env.unwrapped.task.perception_draw` is the episode's slot): resets at
+    about the oracle's cost for K distinct perception errors per plant instead of a fresh one per episode
+    (`EnvConfig.perception_cache`). `env.unwrapped.last_perception` holds
     the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
     same perception on a bank scene without touching the episode (the demo's figure). The parts of the
     loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription`), `.task` (the
@@ -280,6 +285,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     see `safflower_env.registration`.
 
     ## Version History
+    * v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`; `safflower_env.registration.VERSION_DEFAULTS`): v0
+      with `plant_contact="sensed"` by default (the plant yields freely; its contacts with the arm are found
+      once per control step for the reward, `info["contacts"]` and the cut, and never enter the physics):
+      the faster step while the arm works in the plant (`bench/env_step.py`), within the tolerances of v0
+      stated and tested in `tests/test_env_versions.py` (contact counts per organ, damage, the scripted
+      picker's and harvester's results). Everything else, the arguments included, is v0's.
     * v0: initial version. Perception targets are chosen without the ground truth (they were kept only
       within 3 cm of a true head's picking point before; the `false_pick` info keys came with the change),
       and the env passes every camera centre of a fused cloud to the picking rule (it passed none with

@@ -1,4 +1,4 @@
-"""Configuration of `SafflowerPick-v0`: one frozen, validated dataclass behind the env's keyword arguments.
+"""Configuration of `SafflowerPick`: one frozen, validated dataclass behind the env's keyword arguments.
 
 `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse")` builds an `EnvConfig` from the keyword
 arguments; unknown keys and invalid values raise `ValueError` naming the field and what is allowed.
@@ -57,7 +57,8 @@ def _as_python_scalar(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`).
+    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`; v1 changes
+    some, `safflower_env.registration.VERSION_DEFAULTS`).
 
     Attributes:
         obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
