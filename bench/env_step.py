@@ -185,12 +185,15 @@ def analytic_colliders_rate(
             m.opt.disableflags, m.geom_type[:], m.geom_size[:], m.geom_rbound[:] = f, t, size, rb
 
 
-def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], repeats: int = 5) -> dict:
+def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], repeats: int = 7) -> dict:
     """The `plant_contact="sensed"` collision pass (`Scene.sense_contacts`) at the poses of `episodes`, in
-    microseconds (min over `repeats` sweeps of the mean): as built, and on a copy of each sensing model with
-    every ellipsoid made a sphere of its largest radius (another plant geometry: what cheaper colliders could
-    win), with the contact points each finds."""
+    microseconds (min over `repeats` interleaved sweeps of the mean): as built, and on copies of each sensing
+    model with cheaper plant colliders (another plant geometry: what they could win): the fruit balls'
+    near-spherical ellipsoids made spheres of the same volume, and every ellipsoid (tufts and leaves too)
+    made a sphere of its largest radius; with the contact points and contact steps per organ each finds."""
     import copy
+
+    from safflower_env.labels import CLASS_NAMES, FRUIT_BALL
 
     u = env.unwrapped
     poses = []
@@ -199,42 +202,50 @@ def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], 
         for a in actions:
             env.step(a)
             poses.append((u._entry, u._entry.data.qpos.copy()))
-    spheres = {}
     ell, sph = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_SPHERE)
-    for entry, _ in poses:
-        if id(entry) not in spheres:
-            m = copy.copy(entry.scene.sensing_masks.model)
-            sel = m.geom_type == ell
+    entries = {id(e): e for e, _ in poses}
+
+    def spheres(entry: Any, fruit_only: bool) -> mujoco.MjModel:
+        m = copy.copy(entry.scene.sensing_masks.model)
+        sel = m.geom_type == ell
+        if fruit_only:
+            sel &= entry.scene.geom_organ == FRUIT_BALL
+            m.geom_size[sel, 0] = np.cbrt(m.geom_size[sel].prod(axis=1))
+        else:
             m.geom_size[sel, 0] = m.geom_size[sel].max(axis=1)
-            m.geom_type[sel] = sph
-            spheres[id(entry)] = m
+        m.geom_type[sel] = sph
+        return m
 
-    def sweep(model_of: Any) -> tuple[float, int]:
-        busy, points = 0.0, 0
-        for entry, q in poses:
-            d = entry.data
-            d.qpos[:] = q
-            mujoco.mj_kinematics(entry.model, d)
-            m = model_of(entry)
-            t0 = time.perf_counter()
-            mujoco.mj_collision(m, d)
-            busy += time.perf_counter() - t0
-            points += d.ncon
-        return busy / len(poses) * 1e6, points
-
-    best = {"as_built": (float("inf"), 0), "ellipsoids_as_spheres": (float("inf"), 0)}
+    models = {
+        "as_built": {k: e.scene.sensing_masks.model for k, e in entries.items()},
+        "fruit_balls_as_spheres": {k: spheres(e, True) for k, e in entries.items()},
+        "ellipsoids_as_spheres": {k: spheres(e, False) for k, e in entries.items()},
+    }
+    best = dict.fromkeys(models, float("inf"))
+    found: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for _ in range(repeats):
-        for key, model_of in (
-            ("as_built", lambda e: e.scene.sensing_masks.model),
-            ("ellipsoids_as_spheres", lambda e: spheres[id(e)]),
-        ):
-            us, n = sweep(model_of)
-            if us < best[key][0]:
-                best[key] = (us, n)
+        for key, model_of in models.items():
+            busy, points, steps = 0.0, np.zeros(5, np.int64), np.zeros(5, np.int64)
+            for entry, q in poses:
+                d = entry.data
+                d.qpos[:] = q
+                mujoco.mj_kinematics(entry.model, d)
+                m = model_of[id(entry)]
+                t0 = time.perf_counter()
+                mujoco.mj_collision(m, d)
+                busy += time.perf_counter() - t0
+                organ_of, ngeom, _, _ = entry.contact_tables()
+                per = np.bincount([organ_of[a * ngeom + b] for a, b in d.contact.geom[: d.ncon].tolist()],
+                                  minlength=5)  # fmt: skip
+                points, steps = points + per, steps + (per > 0)
+            best[key] = min(best[key], busy / len(poses) * 1e6)
+            found[key] = (points, steps)
+    organs = [CLASS_NAMES[i] for i in range(4)]
     return {
         "poses": len(poses),
-        **{f"{k}_us": round(v[0], 2) for k, v in best.items()},
-        **{f"{k}_contact_points": v[1] for k, v in best.items()},
+        **{f"{k}_us": round(v, 2) for k, v in best.items()},
+        **{f"{k}_contact_points": dict(zip(organs, found[k][0][1:].tolist())) for k in models},
+        **{f"{k}_contact_steps": dict(zip(organs, found[k][1][1:].tolist())) for k in models},
     }
 
 

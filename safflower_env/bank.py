@@ -211,6 +211,7 @@ def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
         "timestep_s": timestep_s,
         "rig": sensor_rig(cfg),
         "plant_contact": cfg.plant_contact,
+        "fruit_ball_collider": cfg.fruit_ball_collider,
     }
     return SceneConfig(**{**base, **overrides})
 

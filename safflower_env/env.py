@@ -287,8 +287,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     ## Version History
     * v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`; `safflower_env.registration.VERSION_DEFAULTS`): v0
       with `plant_contact="sensed"` by default (the plant yields freely; its contacts with the arm are found
-      once per control step for the reward, `info["contacts"]` and the cut, and never enter the physics):
-      the faster step while the arm works in the plant (`bench/env_step.py`), within the tolerances of v0
+      once per control step for the reward and `info["contacts"]`, and never enter the physics) and
+      `fruit_ball_collider="sphere"` (the fruit balls' colliders spheres of their ellipsoids' volume): the
+      faster step while the arm works in the plant (`bench/env_step.py`), within the tolerances of v0
       stated and tested in `tests/test_env_versions.py` (contact counts per organ, damage, the scripted
       picker's and harvester's results). Everything else, the arguments included, is v0's.
     * v0: initial version. Perception targets are chosen without the ground truth (they were kept only

@@ -124,6 +124,9 @@ class EnvConfig:
             `info["contacts"]`, and never enter the physics; faster while the arm works in the plant,
             `bench/env_step.py`; the "physical" reachability check then meets no plant forces either) or
             "rigid" (solid plant colliders).
+        fruit_ball_collider: the fruit balls' colliders (`safflower_env.scene.SceneConfig`): "ellipsoid"
+            (default: the plant's near-spherical ellipsoids) or "sphere" (each the sphere of the same
+            volume: closed-form collisions with the arm, a cheaper contact pass; `SafflowerPick-v1`).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
         render_width: width of `render()` images, pixels, in [16, 4096] (each scene's offscreen buffer is
             sized to fit).
@@ -199,6 +202,7 @@ class EnvConfig:
     scene: str = "potted"
     wind: bool = False
     plant_contact: str = "compliant"
+    fruit_ball_collider: str = "ellipsoid"
     render_mode: str | None = None
     render_width: int = 480
     render_height: int = 480
@@ -274,6 +278,9 @@ class EnvConfig:
         from safflower_env.scene.builder import PLANT_CONTACT_MODELS
 
         check_choice("", "plant_contact", self.plant_contact, tuple(PLANT_CONTACT_MODELS))
+        from safflower_env.scene.builder import FRUIT_BALL_COLLIDERS
+
+        check_choice("", "fruit_ball_collider", self.fruit_ball_collider, FRUIT_BALL_COLLIDERS)
         if self.render_mode is not None:
             check_choice("", "render_mode", self.render_mode, RENDER_MODES)
         check_number("", "render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)

@@ -9,9 +9,10 @@ defaults only (an argument given to `gym.make` still wins).
   (`tests/test_env_pinned.py`).
 - v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`): `plant_contact="sensed"` (the plant yields freely; the
   arm-plant contacts are found once per control step for the reward and `info["contacts"]` and never
-  enter the physics): the faster step under motion (`bench/env_step.py`), within the tolerances of v0
-  that `tests/test_env_versions.py` states (contact counts per organ, damage, the scripted agents'
-  results). The plant's colliders are those of v0 (see `VERSION_DEFAULTS`).
+  enter the physics) and `fruit_ball_collider="sphere"` (the fruit balls' near-spherical ellipsoids as
+  spheres of the same volume): the faster step under motion (`bench/env_step.py`), within the tolerances
+  of v0 that `tests/test_env_versions.py` states (contact counts per organ, damage, the scripted agents'
+  results).
 
 Gymnasium's passive env checker is off (`disable_env_checker=True`): the env passes the full
 `gymnasium.utils.env_checker.check_env` in its tests, and the passive wrapper breaks after a failed first
@@ -47,10 +48,10 @@ LATEST_VERSION = "v1"
 VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingProxyType(
     {
         "v0": MappingProxyType({}),
-        # Cheaper plant colliders (spheres / capsules for the ellipsoids, the midphase) were measured and
-        # not taken: in the sensed model the one collision pass a step is ~9 us of a ~65 us step, and every
-        # ellipsoid made a sphere (another task geometry) saved under 3 us of it (bench/env_step.py notes).
-        "v1": MappingProxyType({"plant_contact": "sensed"}),
+        # The fruit balls' near-spherical ellipsoids as spheres of the same volume: a cheaper contact pass
+        # (bench/env_step.py, `sensing_pass`) with the same contacts within the tested tolerances. The
+        # tufts' and leaves' flat ellipsoids stay: as spheres they would change what the reward counts.
+        "v1": MappingProxyType({"plant_contact": "sensed", "fruit_ball_collider": "sphere"}),
     }
 )
 """The default keyword arguments of each version (on top of `EnvConfig`'s defaults)."""

@@ -2,7 +2,8 @@
 the versions' defaults on what the reward and info report (contacts per organ, damage, the scripted agents'
 results) on a few plants.
 
-Tolerances (v1 = v0 with `plant_contact="sensed"`, `safflower_env.registration.VERSION_DEFAULTS`), per
+Tolerances (v1 = v0 with `plant_contact="sensed"` and `fruit_ball_collider="sphere"`,
+`safflower_env.registration.VERSION_DEFAULTS`), per
 scripted-picker episode on the same seed: the same success, episode length within 2 steps, the steps with an
 arm contact per organ within 2 (and at most 20 % of v0's), the contact points per organ summed over the
 episode within 25 % + 3, the same filament-damage outcome (whether any filament was touched, the target's own
@@ -22,6 +23,7 @@ import pytest
 
 from agents.demo import harvest_episode
 from agents.scripted import ScriptedHarvester, ScriptedPicker
+from safflower_env.env_config import EnvConfig
 from safflower_env.registration import (
     ENV_IDS,
     LATEST_VERSION,
@@ -51,6 +53,8 @@ def test_every_version_is_registered_with_its_defaults_and_time_limit():
     for bad, match in ((("reach", "v2"), "version"), (("pick", "v1"), "task")):
         with pytest.raises(ValueError, match=match):
             env_id(*bad)
+    with pytest.raises(ValueError, match="fruit_ball_collider"):
+        EnvConfig(fruit_ball_collider="box")
 
 
 def test_v1_defaults_apply_and_arguments_still_win():
@@ -60,7 +64,10 @@ def test_v1_defaults_apply_and_arguments_still_win():
     try:
         assert v0.unwrapped.config.plant_contact == "compliant"  # v0's defaults are EnvConfig's, unchanged
         assert v1.unwrapped.config.plant_contact == "sensed"
-        assert mine.unwrapped.config == v0.unwrapped.config
+        assert v1.unwrapped.config.fruit_ball_collider == "sphere"
+        assert v0.unwrapped.config.fruit_ball_collider == "ellipsoid"
+        assert mine.unwrapped.config.plant_contact == "compliant"
+        assert mine.unwrapped.config.replace(fruit_ball_collider="ellipsoid") == v0.unwrapped.config
         harvest = gym.make("SafflowerHarvest-v1", target_source="oracle", plant_bank_size=1)
         assert harvest.unwrapped.task.name == "harvest" and harvest.unwrapped.config.plant_contact == "sensed"
         harvest.close()

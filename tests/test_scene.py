@@ -489,3 +489,23 @@ def test_the_robot_description_matches_its_mjcf():
     assert abs(right.pos[0] - left.pos[0]) == pytest.approx(robot.cutter.blade_gap_m)
     assert 2 * left.size[1] == pytest.approx(robot.cutter.blade_width_m)
     assert left.pos[2] + left.size[2] - tcp.pos[2] == pytest.approx(robot.cutter.blade_reach_m)
+
+
+def test_fruit_ball_spheres_keep_each_ball_volume_and_change_nothing_else(plant, scene):
+    """SceneConfig(fruit_ball_collider="sphere") (SafflowerPick-v1): every fruit-ball ellipsoid becomes the
+    sphere of the same volume at the same place; every other geom is as built."""
+    import mujoco
+
+    spheres = build_scene(plant, SceneConfig(fruit_ball_collider="sphere"))
+    a, b = scene.model, spheres.model
+    assert a.ngeom == b.ngeom
+    ell, sph = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_SPHERE)
+    balls = (scene.geom_organ == FRUIT_BALL) & scene.geom_is_collider & (a.geom_type == ell)
+    assert balls.any()
+    np.testing.assert_array_equal(b.geom_type[balls], sph)
+    np.testing.assert_allclose(b.geom_size[balls, 0] ** 3, a.geom_size[balls].prod(axis=1), rtol=1e-12)
+    np.testing.assert_array_equal(b.geom_pos, a.geom_pos)
+    np.testing.assert_array_equal(b.geom_type[~balls], a.geom_type[~balls])
+    np.testing.assert_array_equal(b.geom_size[~balls], a.geom_size[~balls])
+    with pytest.raises(ValueError, match="fruit_ball_collider"):
+        SceneConfig(fruit_ball_collider="box")

@@ -52,6 +52,9 @@ PLANT_CONTACT_MODELS: dict[str, dict] = {
     "sensed": {},
 }
 
+FRUIT_BALL_COLLIDERS: tuple[str, ...] = ("ellipsoid", "sphere")
+"""`SceneConfig.fruit_ball_collider` values."""
+
 _GEOM_TYPES = {
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
@@ -96,6 +99,10 @@ class SceneConfig:
             colliders) on a free joint, welded to the head and gravity-compensated until a cut releases it
             (`Scene.release_tuft`; the harvest task). Not with `wind_joints`.
         tuft_mass_kg: mass of a detachable tuft, kg (0.0005-0.05).
+        fruit_ball_collider: the fruit balls' colliders: "ellipsoid" (default, as the plant gives them) or
+            "sphere" (each near-spherical ellipsoid made the sphere of the same volume: MuJoCo collides a
+            sphere with the arm's capsules and boxes in closed form, an ellipsoid through its general convex
+            path; `FRUIT_BALL_COLLIDERS`).
     """
 
     layout: Layout = "potted"
@@ -122,11 +129,13 @@ class SceneConfig:
     plant_contact: str = "compliant"
     detachable_tufts: bool = False
     tuft_mass_kg: float = 0.01
+    fruit_ball_collider: str = "ellipsoid"
 
     def __post_init__(self) -> None:
         if self.detachable_tufts and self.wind_joints:
             raise ValueError("SceneConfig: detachable_tufts and wind_joints cannot be combined (yet)")
         check_number("SceneConfig", "tuft_mass_kg", self.tuft_mass_kg, 0.0005, 0.05)
+        check_choice("SceneConfig", "fruit_ball_collider", self.fruit_ball_collider, FRUIT_BALL_COLLIDERS)
         check_choice("SceneConfig", "plant_contact", self.plant_contact, sorted(PLANT_CONTACT_MODELS))
         check_choice("SceneConfig", "layout", self.layout, ("potted", "row"))
         check_number("SceneConfig", "pot_radius_m", self.pot_radius_m, 0.03, 0.5)
@@ -559,12 +568,15 @@ def _add_plant(
         gname = names.collider_geom(index, col.organ, ci, col.head if on_head else -1)
         # A detachable tuft's colliders also meet the pot and the floor (where a cut tuft lands).
         falls = col.organ == FILAMENT and col.head in tuft_bodies
+        kind, size = col.kind, np.asarray(col.size, dtype=np.float64)
+        if kind == "ellipsoid" and col.organ == FRUIT_BALL and config.fruit_ball_collider == "sphere":
+            kind, size = "sphere", np.array([np.cbrt(np.prod(size)), 0.0, 0.0])  # the same volume
         parent.add_geom(
             name=gname,
-            type=_GEOM_TYPES[col.kind],
+            type=_GEOM_TYPES[kind],
             pos=(np.asarray(col.pos) - origin).tolist(),
             quat=np.asarray(col.quat, dtype=np.float64).tolist(),
-            size=np.asarray(col.size, dtype=np.float64).tolist(),
+            size=size.tolist(),
             contype=PLANT_BIT,
             conaffinity=ARM_BIT | (ENV_BIT if falls else 0),
             group=3,
