@@ -187,10 +187,11 @@ def analytic_colliders_rate(
 
 def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], repeats: int = 7) -> dict:
     """The `plant_contact="sensed"` collision pass (`Scene.sense_contacts`) at the poses of `episodes`, in
-    microseconds (min over `repeats` interleaved sweeps of the mean): as built, and on copies of each sensing
-    model with cheaper plant colliders (another plant geometry: what they could win): the fruit balls'
-    near-spherical ellipsoids made spheres of the same volume, and every ellipsoid (tufts and leaves too)
-    made a sphere of its largest radius; with the contact points and contact steps per organ each finds."""
+    microseconds (min over `repeats` interleaved sweeps of the mean): as `env` builds it (the bench passes
+    v1 with v0's fruit-ball ellipsoids), and on copies of each sensing model with cheaper plant colliders:
+    the fruit balls' near-spherical ellipsoids made spheres of the same volume (v1's colliders), and every
+    ellipsoid (tufts and leaves too) made a sphere of its largest radius (another plant geometry, not
+    taken); with the contact points and contact steps per organ each finds."""
     import copy
 
     from safflower_env.labels import CLASS_NAMES, FRUIT_BALL
@@ -332,7 +333,12 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["sensed_pre"].append(presampled_rate(sensed, chunk, r))
         runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
     calls = per_call_us(saff, pusher)
-    sensing = sensing_pass_us(sensed, scripted_sensed)
+    # v1's sensing pass with v0's fruit-ball ellipsoids (the same motion: the sensed plant exerts no force).
+    ellipsoids = gym.make(
+        ENV_ID_V1, target_source="oracle", plant_bank_size=bank, fruit_ball_collider="ellipsoid"
+    )
+    sensing = sensing_pass_us(ellipsoids, scripted_sensed)
+    ellipsoids.close()
     for env in (saff, joint, sensed, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
