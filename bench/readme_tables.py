@@ -533,8 +533,8 @@ def benches() -> str | None:
             sen = s.get("plant_contact_sensed")
             if sen:
                 what = (
-                    '`SafflowerPick-v1` (`plant_contact="sensed"` by default: the plant yields freely, its '
-                    "contacts found once per step)"
+                    '`SafflowerPick-v1` (by default `plant_contact="sensed"`: the plant yields freely, its '
+                    'contacts found once per step; `fruit_ball_collider="sphere"`)'
                     if sen.get("env") == "SafflowerPick-v1"
                     else '`plant_contact="sensed"` (opt-in: the plant yields freely, its contacts found once '
                     "per step)"
