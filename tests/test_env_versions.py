@@ -9,8 +9,8 @@ arm contact per organ within 2 (and at most 20 % of v0's), the contact points pe
 episode within 25 % + 3, the same filament-damage outcome (whether any filament was touched, the target's own
 florets included), the final TCP-target distance within 1.5 mm. Per scripted-harvester episode: the same heads
 cut in the same order, damaged heads within 1, the same false and empty cuts. Measured when v1 was made
-(12 reach episodes on 4 plants): every episode identical in success, length and contact steps per organ;
-final distances within 0.7 mm.
+(12 reach episodes on 4 plants): every episode identical in success and length, and in contact steps per
+organ but for the fruit balls in two episodes (10 and 9 steps against 8); final distances within 0.7 mm.
 """
 
 from __future__ import annotations
