@@ -1,6 +1,7 @@
-"""Benchmark SafflowerPick-v0: step and init rates next to Gymnasium's Pusher-v5 (random actions, presampled
-actions, and the scripted picker's recorded motion replayed), the raw physics limit, the
-reset time per stage (oracle and perception), head reachability, and random / straight-line baselines.
+"""Benchmark SafflowerPick-v0 and -v1: step and init rates next to Gymnasium's Pusher-v5 (random actions,
+presampled actions, and the scripted picker's recorded motion replayed), the raw physics limit, whole
+episodes with their resets (perception targets fresh and cached, oracle targets; v0 and v1), the reset time
+per stage (oracle and perception), head reachability, and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
 
@@ -21,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,8 +36,10 @@ import mujoco
 from gymnasium.utils.performance import benchmark_init, benchmark_step
 
 from safflower_env.env import shipped_weights_path
+from safflower_env.registration import ENV_ID, ENV_ID_V1, env_id
 
-ENV_ID = "SafflowerPick-v0"
+CACHE_SLOTS = 4
+"""`perception_cache` of the cached-perception episode rows."""
 
 
 def _stats(values: list[float], scale: float = 1e3) -> dict[str, float]:
@@ -181,6 +185,71 @@ def analytic_colliders_rate(
             m.opt.disableflags, m.geom_type[:], m.geom_size[:], m.geom_rbound[:] = f, t, size, rb
 
 
+def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], repeats: int = 7) -> dict:
+    """The `plant_contact="sensed"` collision pass (`Scene.sense_contacts`) at the poses of `episodes`, in
+    microseconds (min over `repeats` interleaved sweeps of the mean): as `env` builds it (the bench passes
+    v1 with v0's fruit-ball ellipsoids), and on copies of each sensing model with cheaper plant colliders:
+    the fruit balls' near-spherical ellipsoids made spheres of the same volume (v1's colliders), and every
+    ellipsoid (tufts and leaves too) made a sphere of its largest radius (another plant geometry, not
+    taken); with the contact points and contact steps per organ each finds."""
+    import copy
+
+    from safflower_env.labels import CLASS_NAMES, FRUIT_BALL
+
+    u = env.unwrapped
+    poses = []
+    for seed, actions in episodes:
+        env.reset(seed=seed)
+        for a in actions:
+            env.step(a)
+            poses.append((u._entry, u._entry.data.qpos.copy()))
+    ell, sph = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), int(mujoco.mjtGeom.mjGEOM_SPHERE)
+    entries = {id(e): e for e, _ in poses}
+
+    def spheres(entry: Any, fruit_only: bool) -> mujoco.MjModel:
+        m = copy.copy(entry.scene.sensing_masks.model)
+        sel = m.geom_type == ell
+        if fruit_only:
+            sel &= entry.scene.geom_organ == FRUIT_BALL
+            m.geom_size[sel, 0] = np.cbrt(m.geom_size[sel].prod(axis=1))
+        else:
+            m.geom_size[sel, 0] = m.geom_size[sel].max(axis=1)
+        m.geom_type[sel] = sph
+        return m
+
+    models = {
+        "as_built": {k: e.scene.sensing_masks.model for k, e in entries.items()},
+        "fruit_balls_as_spheres": {k: spheres(e, True) for k, e in entries.items()},
+        "ellipsoids_as_spheres": {k: spheres(e, False) for k, e in entries.items()},
+    }
+    best = dict.fromkeys(models, float("inf"))
+    found: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for _ in range(repeats):
+        for key, model_of in models.items():
+            busy, points, steps = 0.0, np.zeros(5, np.int64), np.zeros(5, np.int64)
+            for entry, q in poses:
+                d = entry.data
+                d.qpos[:] = q
+                mujoco.mj_kinematics(entry.model, d)
+                m = model_of[id(entry)]
+                t0 = time.perf_counter()
+                mujoco.mj_collision(m, d)
+                busy += time.perf_counter() - t0
+                organ_of, ngeom, _, _ = entry.contact_tables()
+                per = np.bincount([organ_of[a * ngeom + b] for a, b in d.contact.geom[: d.ncon].tolist()],
+                                  minlength=5)  # fmt: skip
+                points, steps = points + per, steps + (per > 0)
+            best[key] = min(best[key], busy / len(poses) * 1e6)
+            found[key] = (points, steps)
+    organs = [CLASS_NAMES[i] for i in range(4)]
+    return {
+        "poses": len(poses),
+        **{f"{k}_us": round(v, 2) for k, v in best.items()},
+        **{f"{k}_contact_points": dict(zip(organs, found[k][0][1:].tolist())) for k in models},
+        **{f"{k}_contact_steps": dict(zip(organs, found[k][1][1:].tolist())) for k in models},
+    }
+
+
 def pusher_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[tuple[int, list[np.ndarray]]]:
     """Pusher-v5's comparison for `replay_rate`: full 100-step episodes of presampled random actions."""
     env.action_space.seed(seed)
@@ -229,7 +298,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     joint = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, control="joint_delta")
     joint.reset(seed=0)
     joint.unwrapped.warm_bank()
-    sensed = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank, plant_contact="sensed")
+    sensed = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank)  # plant_contact="sensed"
     sensed.reset(seed=0)
     sensed.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
@@ -264,6 +333,12 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["sensed_pre"].append(presampled_rate(sensed, chunk, r))
         runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
     calls = per_call_us(saff, pusher)
+    # v1's sensing pass with v0's fruit-ball ellipsoids (the same motion: the sensed plant exerts no force).
+    ellipsoids = gym.make(
+        ENV_ID_V1, target_source="oracle", plant_bank_size=bank, fruit_ball_collider="ellipsoid"
+    )
+    sensing = sensing_pass_us(ellipsoids, scripted_sensed)
+    ellipsoids.close()
     for env in (saff, joint, sensed, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
@@ -310,14 +385,16 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "midphase on: another physics, an estimate of what cheaper colliders could win",
         },
         "plant_contact_sensed": {
-            "what": "SafflowerPick-v0 with plant_contact='sensed' (the plant yields freely: arm-plant pairs "
-            "never enter the physics and are found once per control step), presampled actions and its own "
-            "recorded scripted-picker episodes, against the same Pusher-v5 runs",
+            "what": "SafflowerPick-v1 (v0 with plant_contact='sensed' by default: the plant yields freely, "
+            "arm-plant pairs never enter the physics and are found once per control step), presampled "
+            "actions and its own recorded scripted-picker episodes, against the same Pusher-v5 runs",
+            "env": ENV_ID_V1,
             "presampled_steps_per_s": round(med["sensed_pre"], 1),
             "presampled_ratio_vs_pusher": ratio("sensed_pre", "pusher_pre"),
             "scripted_replay_steps_per_s": round(med["sensed_policy"], 1),
             "scripted_replay_ratio_vs_pusher": ratio("sensed_policy", "pusher_policy"),
             "scripted_replay_vs_compliant": ratio("sensed_policy", "saff_policy"),
+            "sensing_pass": sensing,
         },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),
@@ -330,6 +407,96 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         "acceptance": {
             "vs_pusher_ge_1.0": ratio("saff", "pusher") >= 1.0,
             "vs_raw_ge_0.5": ratio("saff", "raw") >= 0.5,
+            "v1_scripted_replay_ge_0.9": ratio("sensed_policy", "pusher_policy") >= 0.9,
+            "v1_presampled_ge_1.0": ratio("sensed_pre", "pusher_pre") >= 1.0,
+        },
+    }
+
+
+def episode_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], duration: float) -> float:
+    """Steps per second of whole episodes, reset included: `env.reset(seed)` then the recorded actions, timed
+    together, over `episodes` (at least once) until `duration` seconds of them have run."""
+    steps, busy = 0, 0.0
+    while True:
+        for seed, actions in episodes:
+            t0 = time.perf_counter()
+            env.reset(seed=seed)
+            for a in actions:
+                env.step(a)
+            busy += time.perf_counter() - t0
+            steps += len(actions)
+        if busy >= duration:
+            return steps / busy
+
+
+def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) -> dict[str, object]:
+    """Whole `SafflowerPick` episodes, reset included, for v0 and v1 with perception targets (fresh sensing
+    every reset), perception targets from `perception_cache=CACHE_SLOTS` and oracle targets: the scripted
+    picker's actions on each env recorded (its own targets), then replayed from the same seeds, interleaved
+    with Pusher-v5's 100-step episodes of presampled random actions (reset included) for `rounds` x 2 runs of
+    `duration / 2` s; ratios are medians of the per-run ratios. Every bank scene is built (and, for the
+    cached rows, every slot the seeds draw computed) before timing: the steady state of a training run."""
+    perception = {"target_source": "perception", "weights": weights}
+    targets = {
+        "perception": perception,
+        "perception_cached": {**perception, "perception_cache": CACHE_SLOTS},
+        "oracle": {"target_source": "oracle"},
+    }
+    envs, eps = {}, {}
+    for version in ("v0", "v1"):
+        for name, kw in targets.items():
+            key = f"{version}_{name}"
+            env = gym.make(env_id("reach", version), plant_bank_size=bank, **kw)
+            env.reset(seed=0)
+            env.unwrapped.warm_bank()
+            eps[key] = record_scripted(env, 12)
+            episode_rate(env, eps[key], 0.0)  # one pass: renderers, network and cached slots ready
+            envs[key] = env
+    pusher = gym.make("Pusher-v5")
+    pusher.reset(seed=0)
+    pusher_eps = pusher_episodes(pusher, 8)
+    chunk = duration / 2
+    runs: dict[str, list[float]] = {k: [] for k in [*envs, "pusher"]}
+    for _ in range(2 * rounds):
+        runs["pusher"].append(episode_rate(pusher, pusher_eps, chunk))
+        for key, env in envs.items():
+            runs[key].append(episode_rate(env, eps[key], chunk))
+    fallbacks = {}
+    for key, env in envs.items():
+        fallbacks[key] = sum(
+            bool(env.reset(seed=seed)[1]["perception_fallback"]) for seed, _ in eps[key]
+        )  # fmt: skip
+        env.close()
+    pusher.close()
+
+    def ratio(a: str, b: str = "pusher") -> float:
+        return round(statistics.median(x / y for x, y in zip(runs[a], runs[b])), 3)
+
+    rows: dict[str, object] = {}
+    for key in envs:
+        rows[key] = {
+            "steps_per_s": round(statistics.median(runs[key]), 1),
+            "ratio_vs_pusher": ratio(key),
+            "mean_episode_steps": round(float(np.mean([len(a) for _, a in eps[key]])), 1),
+            "perception_fallbacks": fallbacks[key],
+        }
+        if key.endswith("_cached"):
+            rows[key]["vs_oracle"] = ratio(key, key.replace("perception_cached", "oracle"))
+    return {
+        "what": "whole SafflowerPick episodes, reset included (the scripted picker's actions recorded on "
+        "each env, then replayed from the same 12 seeds), against Pusher-v5's 100-step episodes of "
+        "presampled random actions, reset included, in the same runs; perception: fresh sensing every reset; "
+        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets",
+        "pusher_v5_steps_per_s": round(statistics.median(runs["pusher"]), 1),
+        **rows,
+        "cache_slots": CACHE_SLOTS,
+        "runs": 2 * rounds,
+        "run_s": chunk,
+        "bank": bank,
+        "acceptance": {
+            "v1_perception_ge_0.1": ratio("v1_perception") >= 0.1,
+            "v1_cached_ge_0.8_oracle": ratio("v1_perception_cached", "v1_oracle") >= 0.8,
+            "v1_oracle_ge_0.9": ratio("v1_oracle") >= 0.9,
         },
     }
 
@@ -520,6 +687,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             res["weights"] = "ground_truth labels (sensing + picking rule error only)"
             result["reset_perception_gt_labels_noise_realistic"] = res
+            result["episodes"] = episode_rates(args.bank, args.duration, args.rounds, weights)
+            result["episodes"]["weights"] = note
     result["reachability"] = reachability(args.reach_plants)
     result["baselines"] = baselines(args.episodes, args.bank)
     return _emit(result, t0, args.json)

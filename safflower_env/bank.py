@@ -22,7 +22,10 @@ from safflower_env.robot import RobotDescription
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["BAD_WARNINGS", "BankEntry", "ReachableHead", "TrueHead", "build_entry", "plant_config"]
+__all__ = [
+    "BAD_WARNINGS", "BankEntry", "ReachableHead", "TrueHead", "build_entry", "perception_cache_rng",
+    "plant_config",
+]  # fmt: skip
 
 TARGET_PLANT = 0
 """Index of the target plant in a scene (the middle one of a row)."""
@@ -104,7 +107,9 @@ class BankEntry:
             its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
             swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
-            views: the live MuJoCo views of the step loop (`live_views`).
+            views: the live MuJoCo views of the step loop (`live_views`); perceptions: with
+            `perception_cache`, slot -> (its `Perception` or None, the reason when it gives no target),
+            filled lazily by the reach task.
     """
 
     index: int
@@ -134,6 +139,21 @@ class BankEntry:
     static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
+    perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)
+    tables: tuple[Any, ...] | None = None
+
+    def contact_tables(self) -> tuple[list[int], int, list[bool], list[int]]:
+        """(`contact_organ`, ngeom, `arm_geom`, target head of every geom: its head id on the target plant,
+        else -2) as Python lists, made once per entry: the step counts its few contacts with list lookups
+        (a third of the numpy path's time for a handful of contacts)."""
+        if self.tables is None:
+            sc = self.scene
+            target_head = np.where(sc.geom_plant == TARGET_PLANT, sc.geom_head, -2)
+            self.tables = (
+                self.contact_organ.tolist(), int(self.model.ngeom), self.arm_geom.tolist(),
+                target_head.tolist(),
+            )  # fmt: skip
+        return self.tables
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
@@ -191,6 +211,7 @@ def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
         "timestep_s": timestep_s,
         "rig": sensor_rig(cfg),
         "plant_contact": cfg.plant_contact,
+        "fruit_ball_collider": cfg.fruit_ball_collider,
     }
     return SceneConfig(**{**base, **overrides})
 
@@ -253,6 +274,17 @@ def build_entry(
         f"for bank entry {index} ({last_reason}); check the plant ({_describe_plant(cfg.plant)}) "
         f"and the scene ({cfg.scene!r})"
     )
+
+
+PERCEPTION_CACHE_STREAM = 1000
+"""Third seed word of a cached perception's draws: `(bank_seed, index, PERCEPTION_CACHE_STREAM, slot)`."""
+
+
+def perception_cache_rng(bank_seed: int, index: int, slot: int) -> np.random.Generator:
+    """The generator of cached perception `slot` of bank entry `index` (`EnvConfig.perception_cache`): its
+    depth noise and perception draws, from the bank seed, the entry and the slot alone (four seed words, so
+    no stream of the bank's three-word seeds repeats it)."""
+    return np.random.default_rng([bank_seed, index, PERCEPTION_CACHE_STREAM, slot])
 
 
 LIGHTING_STREAM = 7

@@ -1,5 +1,6 @@
-"""`SafflowerPick-v0` and `SafflowerHarvest-v0`: reach a safflower head's picking point with a UR5e-class arm
-and a cutter, or harvest every head of the plant.
+"""`SafflowerPick-v0/-v1` and `SafflowerHarvest-v0/-v1`: reach a safflower head's picking point with a
+UR5e-class arm and a cutter, or harvest every head of the plant (v1: the v0 env with the faster contact
+model by default, `safflower_env.registration`).
 
 The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
@@ -26,7 +27,6 @@ from gymnasium.utils import EzPickle
 from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
-    TARGET_PLANT,
     BankEntry,
     BuildStats,
     ReachableHead,
@@ -266,7 +266,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     (`gym.make("SafflowerHarvest-v0", settle_steps=5)`) or `harvest=HarvestConfig(...)`. The physics
     timestep is `1 / (control_hz * frame_skip)` (0.01 s by default). `wind=True` puts each head on damped
     spring hinges swayed by an Ornstein-Uhlenbeck force drawn from `np_random`; the target follows its head.
-    `render_mode="human"` is declared only where a display exists. `env.unwrapped.last_perception` holds
+    `render_mode="human"` is declared only where a display exists. `perception_cache=K` keeps K perceptions
+    per bank scene for the reset's perception target (each from its own noise draw, computed once, a slot
+    drawn by `np_random` every reset; `env.unwrapped.task.perception_draw` is the episode's slot): resets at
+    about the oracle's cost for K distinct perception errors per plant instead of a fresh one per episode
+    (`EnvConfig.perception_cache`). `env.unwrapped.last_perception` holds
     the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
     same perception on a bank scene without touching the episode (the demo's figure). The parts of the
     loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription`), `.task` (the
@@ -281,6 +285,13 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     see `safflower_env.registration`.
 
     ## Version History
+    * v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`; `safflower_env.registration.VERSION_DEFAULTS`): v0
+      with `plant_contact="sensed"` by default (the plant yields freely; its contacts with the arm are found
+      once per control step for the reward and `info["contacts"]`, and never enter the physics) and
+      `fruit_ball_collider="sphere"` (the fruit balls' colliders spheres of their ellipsoids' volume): the
+      faster step while the arm works in the plant (`bench/env_step.py`), within the tolerances of v0
+      stated and tested in `tests/test_env_versions.py` (contact counts per organ, damage, the scripted
+      picker's and harvester's results). Everything else, the arguments included, is v0's.
     * v0: initial version. Perception targets are chosen without the ground truth (they were kept only
       within 3 cm of a true head's picking point before; the `false_pick` info keys came with the change),
       and the env passes every camera centre of a fused cloud to the picking rule (it passed none with
@@ -388,6 +399,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._frames: dict[str, np.ndarray] = {}
         self._steps = 0
         self._wind_force = np.zeros((0, 3))
+        self._sense: Any = None
+        """`plant_contact="sensed"`: the bound entry's sensing pass (`SensingMasks.collide`), else None."""
 
     # The episode's target, held by the task (read-only views for tests, benches and tools).
     @property
@@ -556,6 +569,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def _bind_observer(self, entry: BankEntry) -> None:
         """Point the step loop at `entry`'s live views and the task's current target."""
         _, qpos, qvel, tcp, tcp_mat, self._ctrl_v, self._bad_warn_v = entry.live_views()
+        masks = entry.scene.sensing_masks
+        self._sense = None if masks is None else masks.collide
         task = self.task
         self._observer.bind(qpos, qvel, tcp, tcp_mat, task.target, task.axis, task.true_point)
 
@@ -598,14 +613,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         # Physics: wind, `frame_skip` steps, the instability check (truncates, never raises).
         if self._wind_on:
             self._apply_wind(entry)
-        mujoco.mj_step(entry.model, entry.data, entry.frame_skip)
+        m, d = entry.model, entry.data
+        mujoco.mj_step(m, d, entry.frame_skip)
         self._steps += 1
         unstable = False
         bad = self._bad_warn_v  # live view of MuJoCo's bad qpos/qvel/qacc warning counters
         if bad[0] or bad[1] or bad[2]:
             unstable = self._recover(entry)
-        if entry.scene.sensing_masks is not None:  # plant_contact="sensed": the arm-plant contacts, once
-            entry.scene.sense_contacts(entry.data)
+        sense = self._sense  # plant_contact="sensed": the arm-plant contacts, once (`Scene.sense_contacts`)
+        if sense is not None:
+            sense(m, d)
         # The task after the physics (a cut, re-perception, a target that follows its swaying head).
         after = self._after_physics
         if after is not None and after(entry, self.np_random):
@@ -617,7 +634,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._cloud = self.sensors.observe_cloud(entry, self.np_random)
         elif self._img and self._steps % self._every_k == 0:
             self._frames = self.sensors.observe_images(entry, self.images)
-        contacts = self._contacts(entry) if entry.data.ncon else NO_CONTACTS.copy()
+        contacts = self._contacts(entry) if d.ncon else NO_CONTACTS.copy()
         # Task: the whole reward, termination and info from the observed distances and the contacts.
         state, dist, true_dist = self._observer.read()
         reward, terminated, info = self.task.evaluate(dist, true_dist, contacts, unstable)
@@ -679,21 +696,19 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         entry.data.xfrc_applied[entry.wind_bodies, :3] = self._wind_force
 
     def _contacts(self, entry: BankEntry) -> dict[str, int]:
-        """Arm contacts per plant organ at the end of the step (counts of contact points)."""
+        """Arm contacts per plant organ at the end of the step (counts of contact points); `target_filament`:
+        those on the target head's own florets (the rest of the filament ones brush neighbouring heads)."""
         d = entry.data
-        geom = d.contact.geom[: d.ncon]
-        pair = geom[:, 0] * entry.model.ngeom + geom[:, 1]
-        organ = entry.contact_organ[pair]
-        counts = np.bincount(organ, minlength=5).tolist()
-        target_fil = 0
-        if counts[FILAMENT + 1]:  # which of them touch the target head's own florets (the rest: neighbours)
-            g = geom[organ == FILAMENT + 1]
-            plant_g = np.where(entry.arm_geom[g[:, 0]], g[:, 1], g[:, 0])
-            sc = entry.scene
-            own = (sc.geom_head[plant_g] == self.task.cand.head) & (sc.geom_plant[plant_g] == TARGET_PLANT)
-            target_fil = int(np.count_nonzero(own))
+        organ_of, ngeom, arm, target_head = entry.contact_tables()
+        counts = [0, 0, 0, 0, 0]  # 1 + organ class (0: not an arm-plant pair)
+        target_fil, head, fil = 0, self.task.cand.head, FILAMENT + 1
+        for g1, g2 in d.contact.geom[: d.ncon].tolist():
+            organ = organ_of[g1 * ngeom + g2]
+            counts[organ] += 1
+            if organ == fil and target_head[g2 if arm[g1] else g1] == head:
+                target_fil += 1
         return {
-            "filament": counts[FILAMENT + 1],
+            "filament": counts[fil],
             "fruit_ball": counts[FRUIT_BALL + 1],
             "stem": counts[STEM + 1],
             "leaf": counts[LEAF + 1],

@@ -1,4 +1,4 @@
-"""Configuration of `SafflowerPick-v0`: one frozen, validated dataclass behind the env's keyword arguments.
+"""Configuration of `SafflowerPick`: one frozen, validated dataclass behind the env's keyword arguments.
 
 `gym.make("SafflowerPick-v0", obs_mode="goal", reward_type="sparse")` builds an `EnvConfig` from the keyword
 arguments; unknown keys and invalid values raise `ValueError` naming the field and what is allowed.
@@ -41,6 +41,8 @@ MAX_PLANT_BANK = 256
 MAX_RENDER_SIZE = 4096
 """Largest `render()` image side, pixels (the env sizes each scene's offscreen buffer to fit)."""
 MAX_TORCH_THREADS = 256
+MAX_PERCEPTION_CACHE = 256
+"""Most cached perceptions per bank scene (`EnvConfig.perception_cache`)."""
 PLANT_MESH_SUFFIXES: tuple[str, ...] = (".ply", ".obj", ".stl")
 """Mesh files `plant=` loads with `safflower_env.scene.plant_from_mesh` (a folder works too)."""
 _CLOUD_SUFFIXES = (".txt", ".pcd", ".xyz", ".npz", ".npy", ".las", ".laz")
@@ -55,7 +57,8 @@ def _as_python_scalar(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`).
+    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`; v1 changes
+    some, `safflower_env.registration.VERSION_DEFAULTS`).
 
     Attributes:
         obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
@@ -73,6 +76,16 @@ class EnvConfig:
             probabilities summed (`perception.segment.Segmenter`, votes). Default 1: one network pass, about
             half of a perception reset (`bench/env_step.py`); the offline commands vote over
             `perception.pipeline.DEFAULT_VOTES`.
+        perception_cache: K, perceptions kept per bank scene for the reset's perception target, in
+            [0, 256]. 0 (default): fresh sensing every reset (new depth noise, a new network input: a new
+            perception error every episode). K > 0: each bank scene's K perceptions (sensing, depth noise,
+            preprocessing, network, picking rule), each from its own noise draw, seeded by (`bank_seed`,
+            scene, slot) alone, are computed lazily, once (on the first reset that draws the slot), and
+            every reset draws a slot with the episode's generator: a perception reset then costs about what
+            an oracle one does (`bench/env_step.py`), at a price: a plant shows K distinct perception
+            errors over training instead of a fresh one per episode (a policy could learn them). The same
+            seed gives the same slot and target on a fresh or a used env. Only for
+            `target_source="perception"` (the harvest task's re-perception after a cut stays fresh).
         picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
             single-view bias removed, using the sensor camera's position; see `perception.picking`) or
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
@@ -111,6 +124,9 @@ class EnvConfig:
             `info["contacts"]`, and never enter the physics; faster while the arm works in the plant,
             `bench/env_step.py`; the "physical" reachability check then meets no plant forces either) or
             "rigid" (solid plant colliders).
+        fruit_ball_collider: the fruit balls' colliders (`safflower_env.scene.SceneConfig`): "ellipsoid"
+            (default: the plant's near-spherical ellipsoids) or "sphere" (each the sphere of the same
+            volume: closed-form collisions with the arm, a cheaper contact pass; `SafflowerPick-v1`).
         render_mode: None, "rgb_array", "depth_array" (metres) or "human" (needs a display).
         render_width: width of `render()` images, pixels, in [16, 4096] (each scene's offscreen buffer is
             sized to fit).
@@ -174,6 +190,7 @@ class EnvConfig:
     target_source: str | None = None
     weights: str | None = None
     perception_votes: int = 1
+    perception_cache: int = 0
     picking_variant: str = "corrected"
     control: str = "ee_delta"
     tool_orientation: str = "head"
@@ -185,6 +202,7 @@ class EnvConfig:
     scene: str = "potted"
     wind: bool = False
     plant_contact: str = "compliant"
+    fruit_ball_collider: str = "ellipsoid"
     render_mode: str | None = None
     render_width: int = 480
     render_height: int = 480
@@ -229,6 +247,12 @@ class EnvConfig:
                 "'ground_truth'"
             )
         check_number("", "perception_votes", self.perception_votes, 1, 64, integer=True)
+        check_number("", "perception_cache", self.perception_cache, 0, MAX_PERCEPTION_CACHE, integer=True)
+        if self.perception_cache and self.target_source == "oracle":
+            raise ValueError(
+                f"perception_cache={self.perception_cache} caches perception targets; it needs "
+                "target_source='perception' (got 'oracle'); give perception_cache=0 for oracle targets"
+            )
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
         check_choice("", "control", self.control, CONTROLS)
         check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
@@ -254,6 +278,9 @@ class EnvConfig:
         from safflower_env.scene.builder import PLANT_CONTACT_MODELS
 
         check_choice("", "plant_contact", self.plant_contact, tuple(PLANT_CONTACT_MODELS))
+        from safflower_env.scene.builder import FRUIT_BALL_COLLIDERS
+
+        check_choice("", "fruit_ball_collider", self.fruit_ball_collider, FRUIT_BALL_COLLIDERS)
         if self.render_mode is not None:
             check_choice("", "render_mode", self.render_mode, RENDER_MODES)
         check_number("", "render_width", self.render_width, 16, MAX_RENDER_SIZE, integer=True)

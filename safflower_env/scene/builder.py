@@ -10,6 +10,7 @@ only the arm. Plant meshes are visual only (contype = conaffinity = 0).
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import time
@@ -50,6 +51,9 @@ PLANT_CONTACT_MODELS: dict[str, dict] = {
     "rigid": {},
     "sensed": {},
 }
+
+FRUIT_BALL_COLLIDERS: tuple[str, ...] = ("ellipsoid", "sphere")
+"""`SceneConfig.fruit_ball_collider` values."""
 
 _GEOM_TYPES = {
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -95,6 +99,10 @@ class SceneConfig:
             colliders) on a free joint, welded to the head and gravity-compensated until a cut releases it
             (`Scene.release_tuft`; the harvest task). Not with `wind_joints`.
         tuft_mass_kg: mass of a detachable tuft, kg (0.0005-0.05).
+        fruit_ball_collider: the fruit balls' colliders: "ellipsoid" (default, as the plant gives them) or
+            "sphere" (each near-spherical ellipsoid made the sphere of the same volume: MuJoCo collides a
+            sphere with the arm's capsules and boxes in closed form, an ellipsoid through its general convex
+            path; `FRUIT_BALL_COLLIDERS`).
     """
 
     layout: Layout = "potted"
@@ -121,11 +129,13 @@ class SceneConfig:
     plant_contact: str = "compliant"
     detachable_tufts: bool = False
     tuft_mass_kg: float = 0.01
+    fruit_ball_collider: str = "ellipsoid"
 
     def __post_init__(self) -> None:
         if self.detachable_tufts and self.wind_joints:
             raise ValueError("SceneConfig: detachable_tufts and wind_joints cannot be combined (yet)")
         check_number("SceneConfig", "tuft_mass_kg", self.tuft_mass_kg, 0.0005, 0.05)
+        check_choice("SceneConfig", "fruit_ball_collider", self.fruit_ball_collider, FRUIT_BALL_COLLIDERS)
         check_choice("SceneConfig", "plant_contact", self.plant_contact, sorted(PLANT_CONTACT_MODELS))
         check_choice("SceneConfig", "layout", self.layout, ("potted", "row"))
         check_number("SceneConfig", "pot_radius_m", self.pot_radius_m, 0.03, 0.5)
@@ -558,12 +568,15 @@ def _add_plant(
         gname = names.collider_geom(index, col.organ, ci, col.head if on_head else -1)
         # A detachable tuft's colliders also meet the pot and the floor (where a cut tuft lands).
         falls = col.organ == FILAMENT and col.head in tuft_bodies
+        kind, size = col.kind, np.asarray(col.size, dtype=np.float64)
+        if kind == "ellipsoid" and col.organ == FRUIT_BALL and config.fruit_ball_collider == "sphere":
+            kind, size = "sphere", np.array([np.cbrt(np.prod(size)), 0.0, 0.0])  # the same volume
         parent.add_geom(
             name=gname,
-            type=_GEOM_TYPES[col.kind],
+            type=_GEOM_TYPES[kind],
             pos=(np.asarray(col.pos) - origin).tolist(),
             quat=np.asarray(col.quat, dtype=np.float64).tolist(),
-            size=np.asarray(col.size, dtype=np.float64).tolist(),
+            size=size.tolist(),
             contype=PLANT_BIT,
             conaffinity=ARM_BIT | (ENV_BIT if falls else 0),
             group=3,
@@ -656,14 +669,21 @@ def _with_body_masks(
 class SensingMasks:
     """The collision masks of a `plant_contact="sensed"` scene: the physics' (every compiled pair but
     arm-plant) and the sensing pass's (the compiled ones: every pair), each (geom contype, geom
-    conaffinity, body contype, body conaffinity) as int32 arrays."""
+    conaffinity, body contype, body conaffinity) as int32 arrays, and `model`: a copy of the compiled model
+    under the sensing masks and with the midphase on (made by `install`), on which the sensing pass collides
+    the scene's data, so that no step rewrites the physics' masks (two mask swaps cost about a third of the
+    pass in Python). The copy holds the model as compiled: later edits of the scene model's collision
+    geometry or options do not reach the sensing pass. The pass finds the contacts the compliant physics
+    finds at the same pose, in another order (`data.contact`)."""
 
     physics: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     sensing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    model: mujoco.MjModel | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def install(cls, model: mujoco.MjModel) -> SensingMasks:
-        """Derive both mask sets from a compiled model and leave the model with the physics' ones."""
+        """Derive both mask sets from a compiled model, keep a copy of it under the sensing masks and leave
+        the model with the physics' ones."""
         c_type, c_aff = model.geom_contype.copy(), model.geom_conaffinity.copy()
         plant, arm = (c_type & PLANT_BIT) != 0, (c_type & ARM_BIT) != 0
         # Physics: every compiled pair but arm-plant; a plant collider nothing else meets (all but falling
@@ -672,7 +692,13 @@ class SensingMasks:
         p_aff[plant] &= ~ARM_BIT
         p_aff[arm] &= ~PLANT_BIT
         p_type[plant & (p_aff == 0)] = 0
-        masks = cls(_with_body_masks(model, p_type, p_aff), _with_body_masks(model, c_type, c_aff))
+        sensing = _with_body_masks(model, c_type, c_aff)
+        sensing_model = copy.copy(model)  # a deep copy (MuJoCo's mj_copyModel)
+        cls.apply(sensing_model, sensing)
+        # The midphase prunes geom pairs before the same narrow-phase tests: the same contacts in another
+        # order (counts per organ unchanged), ~15 % of the pass (the physics' flags stay as recorded).
+        sensing_model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+        masks = cls(_with_body_masks(model, p_type, p_aff), sensing, sensing_model)
         masks.apply(model, masks.physics)
         return masks
 
@@ -682,7 +708,11 @@ class SensingMasks:
         model.geom_contype[:], model.geom_conaffinity[:], model.body_contype[:], model.body_conaffinity[:] = m
 
     def collide(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """`mj_collision` under the sensing masks (the physics' ones restored after, also on error)."""
+        """`mj_collision` of `data` under the sensing masks: on the sensing copy (`self.model`), else on
+        `model` with the masks swapped in and the physics' ones restored after (also on error)."""
+        if self.model is not None:
+            mujoco.mj_collision(self.model, data)
+            return
         self.apply(model, self.sensing)
         try:
             mujoco.mj_collision(model, data)
