@@ -135,14 +135,14 @@ data/shifted_raycast/meta.json:
 weights: $(addprefix weights-,$(MODELS)) weights-xyz weights-pointsafnet-xyz stage-model
 # The decayed-tuft stage model (perception.stage): logistic weights on the training split, threshold on val.
 stage-model: setup data/seg_train/meta.json
-	$(PY) -m perception.stage --data data/seg_train --out assets/weights/stage.json --force
+	$(PY) -m safflower_cli.stage --data data/seg_train --out assets/weights/stage.json --force
 # The learned per-head picking correction (perception.pick_model): ridge on the rule's residuals, fitted on two
 # training sets of its own (random cultivars, the potted plants), no test seed.
 PICK_TRAIN_R := --noise realistic --split train --preset randomised --appearance randomised --lighting randomised --response randomised
 pick-model: setup
 	test -f data/pick_train_cultivars/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars --plants 400 --seed 44000 $(PICK_TRAIN_R)
 	test -f data/pick_train_potted/meta.json || $(SAFFLOWER) dataset --out data/pick_train_potted --plants 200 --seed 45000 --noise realistic --split train
-	$(PY) -m perception.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out assets/weights/pick_model.json --force
+	$(PY) -m safflower_cli.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out assets/weights/pick_model.json --force
 # PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
 # 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
 # against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch).

@@ -1,4 +1,4 @@
-"""`safflower record`: scripted episodes as a Minari dataset (observations, actions, rewards, terminations).
+"""Scripted episodes as a Minari dataset (`safflower record`) (observations, actions, rewards, terminations).
 
 The scripted picker (`--task reach`, SafflowerPick-v0) or the scripted harvester (`--task harvest`,
 SafflowerHarvest-v0) runs; its episodes go to `minari.create_dataset_from_buffers` (Minari's
@@ -15,7 +15,6 @@ The dataset is written under `--out` (Minari's `MINARI_DATASETS_PATH` layout: `O
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
@@ -29,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from perception.cli_common import print_report
 from safflower_env.registration import TASK_ENV_IDS
 
 __all__ = ["DATASET_IDS", "load", "record", "replay_episode"]
@@ -147,33 +145,3 @@ def replay_episode(dataset: Any, episode: Any, seed: int) -> float:
     finally:
         env.close()
     return worst
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `safflower record`."""
-    parser.add_argument(
-        "--task", choices=sorted(DATASET_IDS), default="reach", help="reach (default) or harvest"
-    )
-    parser.add_argument("--episodes", type=int, default=10, help="episodes to record (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="episode i is reset with seed + i (default 0)")
-    parser.add_argument(
-        "--target-source", choices=("oracle", "perception"), default="oracle", help="targets (default oracle)"
-    )
-    parser.add_argument("--out", default="datasets", help="dataset root (MINARI_DATASETS_PATH layout)")
-    parser.add_argument("--force", action="store_true", help="replace an existing dataset")
-
-
-def run(args: argparse.Namespace) -> int:
-    """`safflower record`: write the dataset, then load it back and report its size."""
-    folder = record(
-        args.out,
-        args.task,
-        args.episodes,
-        args.seed,
-        args.target_source,
-        args.force,
-        progress=not args.no_progress,
-    )
-    ds = load(args.out, args.task)
-    print_report({"dataset": str(folder), "episodes": ds.total_episodes, "steps": ds.total_steps})
-    return 0

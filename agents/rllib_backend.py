@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.train_config import TrainConfig
+
 ENV_NAME = "SafflowerPick-v0"
 """The name the env is registered under in Ray's registry (the Gymnasium id)."""
 RLLIB_ALGOS = ("ppo", "sac")
@@ -193,8 +195,6 @@ class RLlibPolicy:
     def __init__(self, run_dir: str | Path, config: dict[str, Any], env: Any = None) -> None:
         _require_rllib()
         import torch
-
-        from agents.train import TrainConfig
 
         cfg = TrainConfig.from_json(config)
         own = env is None

@@ -1,4 +1,4 @@
-"""SB3 training on SafflowerPick-v0 and the `safflower train-agent` CLI.
+"""SB3 training on SafflowerPick-v0 (`safflower train-agent`).
 
 Default recipe (`safflower train-agent --out RUN`): SAC with hindsight experience replay (HER, `future`
 strategy, 4 sampled goals) on `obs_mode="goal"` with the sparse reward and oracle targets, 50 000 env steps,
@@ -22,24 +22,21 @@ A run folder holds::
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import importlib.util
 import json
 import logging
 import re
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perception.cli_common import print_report
-from perception.validate import check_choice, check_flag, check_number, check_output
-from safflower_env.env_config import OBS_MODES
-from safflower_env.registration import MAX_STEPS, TASK_ENV_IDS
+from agents.rllib_backend import RLlibPolicy
+from agents.train_config import ALGOS, TrainConfig
+from safflower_env.registration import TASK_ENV_IDS
 from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
 
 __all__ = [
@@ -52,16 +49,10 @@ __all__ = [
     "load_model",
     "make_single_env",
     "plot_learning_curve",
-    "add_arguments",
-    "run",
 ]
 
 logger = logging.getLogger(__name__)
 
-ALGOS: tuple[str, ...] = ("sac", "ppo", "td3")
-TRAIN_BANK_SIZE = 64
-"""Plants in the training envs' scene bank unless `env_kwargs` sets `plant_bank_size` (the env's own default
-is 8: a policy trained on 8 plants has learned 8 plants)."""
 VALIDATION_BANK_SEED = 1
 """Bank seed of the evaluation env that picks `best_model.zip` during training (never the training bank, nor
 a bank seed that results are reported on: the README's held-out figures use bank seeds >= 1000)."""
@@ -72,218 +63,6 @@ RUN_FILES: tuple[str, ...] = (
 """Files a train-agent run writes in its folder (SB3 or RLlib; removed by --force)."""
 RUN_DIRS: tuple[str, ...] = ("checkpoints", "logs", "monitor", "rllib_checkpoint")
 """Folders a train-agent run writes in its folder (removed by --force)."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Configuration of one training run.
-
-    Attributes:
-        task: "reach" (SafflowerPick-v0) or "harvest" (SafflowerHarvest-v0).
-        algo: "sac", "ppo" or "td3".
-        her: use HER (SAC/TD3 on `obs_mode="goal"` only); None picks it for SAC/TD3 with goal observations.
-        steps: total env steps (over all envs).
-        n_envs: parallel envs (SubprocVecEnv when > 1, else DummyVecEnv).
-        seed: seed of the model and of env resets (env k of the vector uses seed + k).
-        obs_mode: env observation mode.
-        target_source: "oracle" or "perception".
-        reward_type: "dense" or "sparse"; None picks sparse with HER, dense otherwise.
-        env_kwargs: extra env kwargs (JSON-serialisable); `plant_bank_size` defaults to `TRAIN_BANK_SIZE`
-            and `bank_seed` to 0 for the training envs; the evaluation env uses `VALIDATION_BANK_SEED`.
-        eval_freq: env steps between evaluations (0 disables the EvalCallback).
-        eval_episodes: episodes per evaluation.
-        checkpoint_freq: env steps between checkpoints (0 disables them).
-        learning_rate: optimiser step size.
-        gamma: discount factor.
-        batch_size: minibatch size.
-        buffer_size: replay-buffer capacity (SAC/TD3); None = min(steps, 1e6), capped at 5000 for point clouds
-            (each transition stores two (N, 6) float32 clouds: ~50 kB at N = 1024). A resumed run keeps the
-            capacity of its first part (the buffer is a ring: the oldest transitions are overwritten).
-        learning_starts: env steps of random actions before SAC/TD3 updates.
-        net_arch: hidden widths of the policy and value networks.
-        torch_threads: torch intra-op threads (keep small on shared CPUs).
-        her_tolerance_start_m: HER success-radius curriculum (sparse reward only;
-            `safflower_env.wrappers.SuccessRadiusCurriculum` around each training env): the training reward
-            counts a goal as reached within this radius, metres, shrinking geometrically to the env's
-            `tolerance` over the first `her_anneal_fraction` of the steps; None = always the env's
-            tolerance. Success (`is_success`), termination, the logged returns and the evaluations always use
-            the env's own tolerance. In (env tolerance, 0.5].
-        her_anneal_fraction: fraction of `steps` over which the HER radius shrinks, in (0, 1].
-        tau: Polyak coefficient of the target critics (SAC/TD3), in (0, 1].
-        ent_coef: SAC's entropy coefficient: "auto", "auto_<initial value>" or a number as a string.
-        demo_episodes: SAC only, `obs_mode="state"`, one env, no HER: episodes of the task's scripted
-            policy (`agents.scripted.ScriptedHarvester` / `ScriptedPicker`, oracle targets, reset seeds
-            `DEMO_SEED + i` on the training bank) that start the run (`bootstrap_from_demonstrations`:
-            replay buffer, behaviour cloning, critic warm-up; then `agents.demos.DemoSAC`); their env steps
-            count towards `steps`. 0: no demonstrations.
-        bc_iterations: behaviour-cloning batches before RL (with demonstrations).
-        critic_warmup: critic updates on the demonstrations before RL (with demonstrations).
-        bc_weight: weight of `DemoSAC`'s Q-filtered cloning step after each SAC update (0: plain SAC after
-            the cloned start).
-        n_steps: PPO's rollout length per env; None = max(64, 1024 // n_envs).
-        n_epochs: PPO's epochs per rollout.
-        clip_range: PPO's clip range, (0, 1].
-    """
-
-    task: str = "reach"
-    algo: str = "sac"
-    her: bool | None = None
-    steps: int = 50_000
-    n_envs: int = 1
-    seed: int = 0
-    obs_mode: str = "goal"
-    target_source: str = "oracle"
-    reward_type: str | None = None
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    eval_freq: int = 2_000
-    eval_episodes: int = 10
-    checkpoint_freq: int = 5_000
-    learning_rate: float = 1e-3
-    gamma: float = 0.95
-    batch_size: int = 256
-    buffer_size: int | None = None
-    learning_starts: int = 1_000
-    net_arch: tuple[int, ...] = (128, 128)
-    torch_threads: int = 1
-    her_tolerance_start_m: float | None = 0.05
-    her_anneal_fraction: float = 0.5
-    tau: float = 0.05
-    ent_coef: str = "auto"
-    demo_episodes: int = 0
-    bc_iterations: int = 8_000
-    critic_warmup: int = 2_000
-    bc_weight: float = 1.0
-    n_steps: int | None = None
-    n_epochs: int = 10
-    clip_range: float = 0.2
-
-    def __post_init__(self) -> None:
-        def bad(name: str, allowed: str) -> ValueError:
-            return ValueError(f"TrainConfig.{name}={getattr(self, name)!r} is invalid; {allowed}")
-
-        o = "TrainConfig"
-        check_choice(o, "task", self.task, tuple(TASK_ENV_IDS))
-        check_choice(o, "algo", self.algo, ALGOS)
-        check_choice(o, "obs_mode", self.obs_mode, OBS_MODES)
-        check_choice(o, "target_source", self.target_source, ("oracle", "perception"))
-        if self.reward_type is not None:
-            check_choice(o, "reward_type", self.reward_type, ("dense", "sparse"))
-        if self.her is not None:
-            check_flag(o, "her", self.her)
-        if self.her and (self.algo == "ppo" or self.obs_mode != "goal"):
-            raise bad("her", "True only with algo sac/td3 and obs_mode='goal'")
-        for name, low in (("steps", 1), ("n_envs", 1), ("eval_episodes", 1), ("batch_size", 1)):
-            check_number(o, name, getattr(self, name), low, 10**12, integer=True)
-        for name in ("eval_freq", "checkpoint_freq", "learning_starts"):
-            check_number(o, name, getattr(self, name), 0, 10**12, integer=True)
-        check_number(o, "gamma", self.gamma, 0.0, 1.0, lo_open=True)
-        check_number(o, "learning_rate", self.learning_rate, 0.0, 10.0, lo_open=True)
-        if self.buffer_size is not None:
-            check_number(o, "buffer_size", self.buffer_size, 1, 10**12, integer=True)
-        if not self.net_arch or any(int(w) < 1 for w in self.net_arch):
-            raise bad("net_arch", "it must be a non-empty tuple of positive widths")
-        check_number(o, "torch_threads", self.torch_threads, 1, 1024, integer=True)
-        max_steps = MAX_STEPS[self.task]
-        if self.use_her and self.learning_starts <= max_steps * self.n_envs:
-            # HER samples goals from finished episodes: every env must have ended one before the first update
-            raise bad(
-                "learning_starts",
-                f"it must be > max_episode_steps * n_envs = {max_steps * self.n_envs} with HER",
-            )
-        check_number(o, "tau", self.tau, 0.0, 1.0, lo_open=True)
-        _check_ent_coef(self.ent_coef)
-        for name in ("demo_episodes", "bc_iterations", "critic_warmup"):
-            check_number(o, name, getattr(self, name), 0, 10**9, integer=True)
-        check_number(o, "bc_weight", self.bc_weight, 0.0, 1000.0)
-        one_env = self.algo == "ppo" or self.n_envs == 1  # SAC's demonstrations go into a one-env buffer
-        usable = self.algo != "td3" and not self.use_her and one_env and self.obs_mode == "state"
-        if self.demo_episodes and not usable:
-            raise bad("demo_episodes", "they need algo ppo or sac (n_envs=1), obs_mode state and no HER")
-        check_number(o, "clip_range", self.clip_range, 0.0, 1.0, lo_open=True)
-        check_number(o, "n_epochs", self.n_epochs, 1, 1000, integer=True)
-        if self.n_steps is not None:
-            check_number(o, "n_steps", self.n_steps, 2, 10**7, integer=True)
-        if self.curriculum_active:
-            start = float(self.her_tolerance_start_m)  # type: ignore[arg-type]
-            check_number(o, "her_tolerance_start_m", start, self.env_tolerance, 0.5, lo_open=True)
-        check_number(o, "her_anneal_fraction", self.her_anneal_fraction, 0.0, 1.0, lo_open=True)
-        for key in ("obs_mode", "target_source", "reward_type"):
-            if key in self.env_kwargs:
-                raise ValueError(f"TrainConfig.env_kwargs must not set {key!r}; use the TrainConfig field")
-
-    @property
-    def use_her(self) -> bool:
-        """Whether HER is used (resolves `her=None`)."""
-        if self.her is None:
-            return self.algo != "ppo" and self.obs_mode == "goal"
-        return bool(self.her)
-
-    @property
-    def env_tolerance(self) -> float:
-        """The env's success radius, metres (`env_kwargs["tolerance"]` or the env default)."""
-        from safflower_env.env_config import EnvConfig
-
-        return float(self.env_kwargs.get("tolerance", EnvConfig().tolerance))
-
-    @property
-    def curriculum_active(self) -> bool:
-        """Whether the HER success-radius curriculum runs (HER, sparse reward, a start radius given)."""
-        return (
-            self.use_her and self.resolved_reward_type == "sparse" and self.her_tolerance_start_m is not None
-        )
-
-    @property
-    def resolved_reward_type(self) -> str:
-        """The reward type actually used (resolves `reward_type=None`)."""
-        return self.reward_type or ("sparse" if self.use_her else "dense")
-
-    @property
-    def env_id(self) -> str:
-        """The Gymnasium id of the task's env."""
-        return TASK_ENV_IDS[self.task]
-
-    def full_env_kwargs(self) -> dict[str, Any]:
-        """All env kwargs of the run's training envs."""
-        kw = {"plant_bank_size": TRAIN_BANK_SIZE, **self.env_kwargs}
-        kw.update(
-            obs_mode=self.obs_mode, target_source=self.target_source, reward_type=self.resolved_reward_type
-        )
-        return kw
-
-    def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["net_arch"] = list(self.net_arch)
-        d["her"] = self.use_her
-        d["reward_type"] = self.resolved_reward_type
-        d["env_kwargs"] = self.full_env_kwargs()
-        d["env_id"] = self.env_id
-        return d
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TrainConfig:
-        d = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
-        if "task" not in data:  # a run of an earlier release: it trained on the env's own 8-plant bank
-            d.setdefault("env_kwargs", {})
-            d["env_kwargs"] = {"plant_bank_size": 8, **d["env_kwargs"]}
-        env_kwargs = dict(d.get("env_kwargs", {}))
-        for key in ("obs_mode", "target_source", "reward_type"):
-            if key in env_kwargs:
-                d[key] = env_kwargs.pop(key)
-        d["env_kwargs"] = env_kwargs
-        d["net_arch"] = tuple(d.get("net_arch", cls.net_arch))
-        return cls(**d)
-
-
-def _check_ent_coef(value: str) -> None:
-    """SB3's entropy-coefficient forms: "auto", "auto_<float > 0>", or a float >= 0 (as a string)."""
-    text = str(value)
-    try:
-        number = float(text[5:]) if text.startswith("auto_") else (None if text == "auto" else float(text))
-    except ValueError:
-        number = -1.0
-    bad = number is not None and (not np.isfinite(number) or number < 0)
-    if bad or (text.startswith("auto_") and not number):
-        raise ValueError(f"TrainConfig.ent_coef={value!r} is invalid; give auto, auto_0.1 or a number >= 0")
 
 
 # ------------------------------------------------------------------------------------------ envs
@@ -474,7 +253,7 @@ def _build_model(cfg: TrainConfig, env: Any) -> Any:
 _CKPT_RE = re.compile(r"rl_model_(\d+)_steps\.zip$")
 
 
-def _latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
     found = []
     for p in (run_dir / "checkpoints").glob("rl_model_*_steps.zip"):
         m = _CKPT_RE.search(p.name)
@@ -492,7 +271,7 @@ def _resolve_model_path(path: Path) -> Path:
         for name in ("model.zip", "best_model.zip"):
             if (path / name).is_file():
                 return path / name
-        latest = _latest_checkpoint(path)
+        latest = latest_checkpoint(path)
         if latest is None:
             raise FileNotFoundError(f"no model.zip, best_model.zip or checkpoint in {path}")
         return latest[0]
@@ -550,8 +329,6 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
     if run_dir.is_dir() and (run_dir / "config.json").is_file():
         config = json.loads((run_dir / "config.json").read_text())
         if config.get("backend") == "rllib":  # an RLlib run: its policy from plain-tensor weights
-            from agents.rllib_backend import RLlibPolicy
-
             return RLlibPolicy(run_dir, config, env), config
     path = _resolve_model_path(Path(path))
     cands = [path.parent / "config.json", path.parent.parent / "config.json"]
@@ -677,12 +454,12 @@ def train(
         mismatch = [k for k in new_json if k not in free and old_json.get(k) != new_json[k]]
         if mismatch:
             raise ValueError(f"--resume: options differ from the run's config.json: {', '.join(mismatch)}")
-        latest = _latest_checkpoint(run_dir)
+        latest = latest_checkpoint(run_dir)
         if latest is None:
             raise FileNotFoundError(f"--resume: no checkpoint in {run_dir / 'checkpoints'}")
     config_path.write_text(json.dumps(cfg.to_json(), indent=2) + "\n")
 
-    curriculum = curriculum_kwargs(cfg, _latest_checkpoint(run_dir)[1] if resume else 0)
+    curriculum = curriculum_kwargs(cfg, latest_checkpoint(run_dir)[1] if resume else 0)
     env = _make_vec_env(cfg, cfg.n_envs, cfg.seed, run_dir / "monitor", append=resume, curriculum=curriculum)
     eval_env = None
     if cfg.eval_freq:
@@ -821,199 +598,3 @@ def _run_summary(
                 first = [int(t) for t, r in zip(data["timesteps"], rates) if r >= 0.9]
                 summary["first_step_eval_success_ge_0.9"] = first[0] if first else None
     return summary
-
-
-# ------------------------------------------------------------------------------------------ CLI
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `safflower train-agent`."""
-    d = TrainConfig()
-    parser.add_argument(
-        "--task", choices=tuple(TASK_ENV_IDS), default=d.task,
-        help="reach (SafflowerPick-v0, default) or harvest (SafflowerHarvest-v0)",
-    )  # fmt: skip
-    parser.add_argument("--algo", choices=ALGOS, default=d.algo, help="RL algorithm (default sac)")
-    parser.add_argument(
-        "--her",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="hindsight experience replay (default: on for sac/td3 with --obs-mode goal)",
-    )
-    parser.add_argument("--steps", type=int, default=d.steps, help=f"total env steps (default {d.steps})")
-    parser.add_argument("--n-envs", type=int, default=d.n_envs, help="parallel envs (SubprocVecEnv if > 1)")
-    parser.add_argument("--out", required=True, help="run folder")
-    parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--resume", action="store_true", help="continue from the run's latest checkpoint")
-    parser.add_argument(
-        "--force", action="store_true", help="replace the run of a non-empty --out (its files and folders)"
-    )
-    parser.add_argument("--obs-mode", choices=OBS_MODES, default=d.obs_mode)
-    parser.add_argument("--target-source", choices=("oracle", "perception"), default=d.target_source)
-    parser.add_argument(
-        "--reward-type",
-        choices=("dense", "sparse"),
-        default=None,
-        help="default: sparse with HER, else dense",
-    )
-    parser.add_argument("--env-kwargs", default=None, help="JSON dict of extra SafflowerPick-v0 kwargs")
-    parser.add_argument("--eval-freq", type=int, default=d.eval_freq, help="env steps between evaluations")
-    parser.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
-    parser.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
-    parser.add_argument("--learning-rate", type=float, default=d.learning_rate)
-    parser.add_argument("--gamma", type=float, default=d.gamma)
-    parser.add_argument("--batch-size", type=int, default=d.batch_size)
-    parser.add_argument("--buffer-size", type=int, default=None)
-    parser.add_argument("--learning-starts", type=int, default=d.learning_starts)
-    parser.add_argument(
-        "--net-arch", default=",".join(map(str, d.net_arch)), help="hidden widths, e.g. 128,128"
-    )
-    parser.add_argument("--threads", type=int, default=d.torch_threads, help="torch threads (default 1)")
-    parser.add_argument(
-        "--her-tolerance-start",
-        type=float,
-        default=d.her_tolerance_start_m,
-        help="HER success-radius curriculum start, metres (sparse reward; default %(default)s; 0 disables)",
-    )
-    parser.add_argument("--her-anneal-fraction", type=float, default=d.her_anneal_fraction)
-    parser.add_argument("--tau", type=float, default=d.tau, help="target-critic Polyak coefficient")
-    parser.add_argument("--ent-coef", default=d.ent_coef, help="SAC entropy coefficient")
-    parser.add_argument(
-        "--demo-episodes", type=int, default=d.demo_episodes,
-        help="scripted-policy episodes that start the run: replay buffer, behaviour cloning, critic warm-up, "
-        "then SAC with Q-filtered cloning (sac, --obs-mode state; they count towards --steps)",
-    )  # fmt: skip
-    parser.add_argument("--bc-iterations", type=int, default=d.bc_iterations)
-    parser.add_argument("--critic-warmup", type=int, default=d.critic_warmup)
-    parser.add_argument("--bc-weight", type=float, default=d.bc_weight)
-    parser.add_argument("--n-steps", type=int, default=None, help="PPO rollout steps per env")
-    parser.add_argument("--n-epochs", type=int, default=d.n_epochs, help="PPO epochs per rollout")
-    parser.add_argument("--clip-range", type=float, default=d.clip_range, help="PPO clip range")
-    parser.add_argument(
-        "--backend", choices=("sb3", "rllib"), default="sb3",
-        help="stable-baselines3 (default) or RLlib (ppo / sac, --obs-mode state; its env runners on Ray)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--env-runners",
-        type=int,
-        default=1,
-        help="RLlib env-runner actors (0: sample in the driver); --n-envs is then the envs per runner",
-    )
-    parser.add_argument(
-        "--ray-address", default=None, metavar="ADDRESS",
-        help="RLlib on a Ray cluster (auto, HOST:PORT); default a local Ray on this machine",
-    )  # fmt: skip
-
-
-def _progress_callback(total: int, start: int) -> Any:
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
-
-    class _Tqdm(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, initial=start, desc="train-agent", unit="step", smoothing=0.05)
-
-        def _on_step(self) -> bool:
-            self.bar.update(min(total, self.num_timesteps) - self.bar.n)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.n = min(total, self.num_timesteps)
-            self.bar.close()
-
-    return _Tqdm()
-
-
-def _run_rllib(args: argparse.Namespace, cfg: TrainConfig) -> int:
-    """`safflower train-agent --backend rllib`: RLlib's PPO / SAC with a progress bar; prints the summary."""
-    from tqdm import tqdm
-
-    from agents.rllib_backend import check_config, train_rllib
-
-    check_config(cfg)
-    if args.resume:
-        raise ValueError("--resume is for SB3 runs; an RLlib run restores from OUT/rllib_checkpoint")
-    if args.env_runners < 0:
-        raise ValueError(f"--env-runners must be >= 0, got {args.env_runners}")
-    out = Path(args.out)
-    bar = tqdm(total=cfg.steps, desc="train-agent rllib", unit="step", disable=args.no_progress)
-
-    def progress(done: int, total: int) -> None:
-        bar.update(min(done, total) - bar.n)
-
-    try:
-        summary = train_rllib(cfg, out, args.env_runners, cfg.n_envs, args.ray_address, progress)
-    finally:
-        bar.close()
-    print_report(summary)
-    return 0
-
-
-def _check_run_dir(args: argparse.Namespace) -> None:
-    """Refuse a non-empty --out unless --resume (continue it) or --force (replace the run: its files and
-    folders are removed first, so no stale checkpoint is resumed later)."""
-    import shutil
-
-    if args.resume and args.force:
-        raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
-    if args.resume:
-        return
-    out = check_output(args.out, args.force, what="--out", folder=True, outputs=RUN_FILES)
-    for name in RUN_DIRS:
-        if args.force and (out / name).is_dir():
-            shutil.rmtree(out / name)
-
-
-def run(args: argparse.Namespace) -> int:
-    """`safflower train-agent`: train, then print where the run folder and curve are."""
-    try:
-        net_arch = tuple(int(w) for w in str(args.net_arch).split(",") if w.strip())
-    except ValueError:
-        raise ValueError(f"--net-arch must be comma-separated integers, got {args.net_arch!r}") from None
-    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
-    if not isinstance(env_kwargs, dict):
-        raise ValueError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
-    cfg = TrainConfig(
-        task=args.task,
-        algo=args.algo,
-        her=args.her,
-        steps=args.steps,
-        n_envs=args.n_envs,
-        seed=args.seed,
-        obs_mode=args.obs_mode,
-        target_source=args.target_source,
-        reward_type=args.reward_type,
-        env_kwargs=env_kwargs,
-        eval_freq=args.eval_freq,
-        eval_episodes=args.eval_episodes,
-        checkpoint_freq=args.checkpoint_freq,
-        learning_rate=args.learning_rate,
-        gamma=args.gamma,
-        batch_size=args.batch_size,
-        buffer_size=args.buffer_size,
-        learning_starts=args.learning_starts,
-        net_arch=net_arch,
-        torch_threads=args.threads,
-        her_tolerance_start_m=args.her_tolerance_start or None,
-        her_anneal_fraction=args.her_anneal_fraction,
-        tau=args.tau,
-        ent_coef=args.ent_coef,
-        demo_episodes=args.demo_episodes,
-        bc_iterations=args.bc_iterations,
-        critic_warmup=args.critic_warmup,
-        bc_weight=args.bc_weight,
-        n_steps=args.n_steps,
-        n_epochs=args.n_epochs,
-        clip_range=args.clip_range,
-    )
-    _check_run_dir(args)
-    if args.backend == "rllib":
-        return _run_rllib(args, cfg)
-    start = 0
-    if args.resume:
-        latest = _latest_checkpoint(Path(args.out))
-        start = latest[1] if latest else 0
-    cbs = [] if args.no_progress else [_progress_callback(cfg.steps, start)]
-    summary = train(cfg, args.out, resume=args.resume, callbacks=cbs)
-    report = {k: v for k, v in summary.items() if not k.startswith("eval_")}
-    report.update(model=str(Path(args.out) / "model.zip"), curve=str(Path(args.out) / "learning_curve.png"))
-    print_report(report)
-    return 0

@@ -12,12 +12,10 @@ more points (``perception.data.density_matched_sample``). The weights are not ch
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import torch
 
-from perception.cli_common import add_split_argument, print_report
 from perception.data import SPACING_KEY, CloudDataset, reference_spacing
 from perception.labels import CLASS_NAMES
 from perception.models import load_checkpoint_payload
@@ -58,19 +56,3 @@ def calibrate(weights: str | Path, data: str | Path, split: str = "train", out: 
     torch.save(payload, tmp)
     tmp.replace(dst)  # atomic: a failed run leaves the old file
     return dst, spacing
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``safflower calibrate``."""
-    parser.add_argument("weights", help="checkpoint file (RUN/best.pt) or shipped model name")
-    parser.add_argument("--data", required=True, help="the dataset folder the model was trained on")
-    add_split_argument(parser, "train", "split to measure")
-    parser.add_argument("--out", default=None, help="write here (default: the checkpoint, with --force)")
-    parser.add_argument("--force", action="store_true", help="replace an existing output file")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``safflower calibrate``; reports the file written and the spacing (metres) as JSON."""
-    dst, spacing = calibrate(args.weights, args.data, args.split, args.out, args.force)
-    print_report({"wrote": str(dst), SPACING_KEY: spacing})
-    return 0

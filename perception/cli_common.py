@@ -9,7 +9,6 @@ without `--force`).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -20,8 +19,6 @@ import numpy as np
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
 """The split folders of a dataset (`safflower dataset` writes them; every command reading one takes them)."""
-
-DEVICE_HELP = "torch device: auto (CUDA when present, else CPU), cpu, cuda or cuda:N (default auto)"
 
 
 def jsonable(obj: Any) -> Any:
@@ -58,15 +55,3 @@ def print_report(report: dict[str, Any], stream: TextIO | None = None) -> None:
 def note(command: str, text: str) -> None:
     """A message of `safflower COMMAND` for the user, on stderr (stdout holds only the JSON report)."""
     print(f"safflower {command}: {text}", file=sys.stderr, flush=True)
-
-
-def add_split_argument(parser: argparse.ArgumentParser, default: str, what: str = "split to read") -> None:
-    """`--split`, one of `SPLITS`, for every command that reads one split of a dataset."""
-    parser.add_argument(
-        "--split", default=default, choices=SPLITS, help=f"{what}: train, val or test (default {default})"
-    )
-
-
-def add_device_argument(parser: argparse.ArgumentParser) -> None:
-    """`--device` (`perception.evaluate.resolve_device`), for every command that runs torch models."""
-    parser.add_argument("--device", default="auto", help=DEVICE_HELP)

@@ -14,6 +14,7 @@ used because it would shrink the small organs (heads, stems) of tall plants rela
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -22,9 +23,11 @@ from typing import Literal
 import numpy as np
 import torch
 
+from perception.cloud_io import read_cloud_file
 from perception.frames import look_at, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, NO_INSTANCE, STAGE_CODES, parse_classes
-from perception.validate import check_complete
+from perception.preprocess import PreprocessConfig, preprocess
+from perception.validate import check_complete, check_labels, check_points
 
 NORM_SCALE_M = 0.5
 """Metres per normalised coordinate unit."""
@@ -393,11 +396,6 @@ def load_labelled_cloud(
         ValueError: unreadable file, missing keys or columns, wrong shapes, units or labels outside
             0..len(classes)-1.
     """
-    import warnings
-
-    from perception.cloud_io import read_cloud_file
-    from perception.validate import check_labels, check_points
-
     cloud = read_cloud_file(path)
     if cloud.labels is None:
         if Path(path).suffix.lower() == ".npz":
@@ -433,8 +431,6 @@ def network_sample(
     Returns:
         (N,) int64 row indices into ``points``.
     """
-    from perception.preprocess import PreprocessConfig, preprocess
-
     cfg = PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
     return preprocess(points, cfg, rng).index
 
@@ -524,8 +520,6 @@ def reference_spacing(dataset: CloudDataset, seed: int = 0, max_clouds: int = 40
 
 def clean_index(points: np.ndarray) -> np.ndarray:
     """Rows that survive ``perception.preprocess``'s default radius outlier removal (sorted int64)."""
-    from perception.preprocess import PreprocessConfig, preprocess
-
     cfg = PreprocessConfig(max_points=None, num_points=1)
     return preprocess(points, cfg, np.random.default_rng(0)).kept_index
 
@@ -842,3 +836,17 @@ def write_synthetic_dataset(
     }
     (root / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     return root
+
+
+def check_split(folder: str | Path) -> int:
+    """Validate every labelled cloud of a dataset split folder (``.npz``, or a user's labelled ``.ply`` /
+    ``.txt``: readable, metric points, class-id labels; `perception.data.load_labelled_cloud`).
+
+    Returns:
+        the number of clouds.
+    """
+    check_complete(Path(folder).parent)
+    files = sorted(f for f in Path(folder).glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
+    for f in files:
+        load_labelled_cloud(f)
+    return len(files)

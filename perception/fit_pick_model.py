@@ -1,6 +1,6 @@
 """Fit the learned per-head correction of the picking rule (`perception.pick_model`).
 
-``python -m perception.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out
+``python -m safflower_cli.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out
 assets/weights/pick_model.json`` (`make pick-model`, which also makes the two training sets): for every
 single-view cloud of the `train` splits, the pipeline's outlier filter and true labels
 (`perception.picking_eval.evaluate_clouds`), then each head as the rule separates it through the corrected
@@ -13,10 +13,6 @@ chosen on development sets (seeds 41000, 42000, 30000, 43000, 43500, 8000), neve
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +22,7 @@ from perception.picking import PickingConfig, head_point_sets, pick_head
 from perception.picking_eval import evaluate_clouds, list_split, match_points
 from perception.validate import read_npz
 
-__all__ = ["RIDGE", "collect", "fit_pick_model", "main"]
+__all__ = ["RIDGE", "collect", "fit_pick_model", "rates"]
 
 MATCH_GATE_M = 0.02
 """A pick is matched to a true head within this distance (the evaluation's gate)."""
@@ -97,49 +93,8 @@ def fit_pick_model(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE) -> PickMo
     )
 
 
-def _rates(model: PickModel | None, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+def rates(model: PickModel | None, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     """Fractions of heads within 3 and 5 mm before (model None) or after the model's offset."""
     off = y[:, :3] if model is None else y[:, :3] - model.predict(x)[:, :3]
     err = np.linalg.norm(off, axis=1)
     return {f"within_{t}mm": round(float((err <= t).mean()), 4) for t in (3, 5)}
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Fit the learned per-head picking correction.")
-    parser.add_argument("--data", nargs="+", required=True, help="datasets with a train/ split")
-    parser.add_argument("--out", required=True, help="model JSON to write")
-    parser.add_argument("--limit", type=int, default=None, help="use the first N clouds of each set only")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out")
-    args = parser.parse_args(argv)
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        print(f"error: {out} exists (pass --force to replace it)", file=sys.stderr)
-        return 2
-    t0 = time.perf_counter()
-    try:
-        parts = [collect(d, "train", args.limit) for d in args.data]
-        x = np.concatenate([p[0] for p in parts])
-        y = np.concatenate([p[1] for p in parts])
-        model = fit_pick_model(x, y)
-    except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    report = {
-        "model": model.to_json(),
-        "data": args.data,
-        "heads": len(x),
-        "ridge": RIDGE,
-        "train_rule": _rates(None, x, y),
-        "train_corrected": _rates(model, x, y),
-        "seconds": round(time.perf_counter() - t0, 1),
-        "command": "python -m perception.fit_pick_model "
-        + " ".join(argv if argv is not None else sys.argv[1:]),
-    }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=1) + "\n")
-    print(json.dumps({k: report[k] for k in ("heads", "train_rule", "train_corrected", "seconds")}))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

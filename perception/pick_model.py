@@ -213,12 +213,12 @@ def shipped_pick_model_path() -> Path:
 
 @functools.lru_cache(maxsize=4)
 def load_pick_model(path: str = "shipped") -> PickModel:
-    """The model in a JSON written by ``python -m perception.fit_pick_model --out PATH`` ("shipped": the
+    """The model in a JSON written by ``python -m safflower_cli.fit_pick_model --out PATH`` ("shipped": the
     shipped one); FileNotFoundError with the command that makes it, ValueError for another file."""
     file = shipped_pick_model_path() if path == "shipped" else Path(path)
     if not file.is_file():
         raise FileNotFoundError(
-            f"{file} is missing; fit it with: make pick-model (python -m perception.fit_pick_model)"
+            f"{file} is missing; fit it with: make pick-model (python -m safflower_cli.fit_pick_model)"
         )
     with open(file) as f:
         d = json.load(f)

@@ -279,7 +279,7 @@ class PickingConfig:
         pick_model: corrected rule, single-view cloud with a camera centre, not clean: the learned per-head
             correction of the point, the axis and the confidence (module docstring, point 10;
             `perception.pick_model`): "shipped" (`assets/weights/pick_model.json`), the path of a model
-            JSON (`python -m perception.fit_pick_model`), or None (default: the geometric rule alone; off
+            JSON (`python -m safflower_cli.fit_pick_model`), or None (default: the geometric rule alone; off
             until its held-out figures are measured).
         pick_model_max_shift_m: the learned correction moves the point at most this far, metres (0..0.05).
         pick_model_error_scale_mm: with the model, the confidence is c^p·(0.5 + 0.5·exp(-e / this)), c the

@@ -12,8 +12,8 @@ Decayed florets are dark brown, duller than blooming ones, and collapsed onto th
 - ``offset_mm``: how far the filament centroid sits beyond the fruit-ball centre along the head axis, mm.
 
 A logistic model on the standardised features (`StageModel`) flags a tuft as decayed when its score
-exceeds a threshold. The shipped model (`assets/weights/stage.json`) is fitted by
-``python -m perception.stage --data data/seg_train --out assets/weights/stage.json`` (`make stage-model`):
+exceeds a threshold. The shipped model (`assets/weights/stage.json`) is fitted (`perception.stage_fit`) by
+``python -m safflower_cli.stage --data data/seg_train --out assets/weights/stage.json`` (`make stage-model`):
 weights on the training split, the threshold on the validation split (the most decayed tufts flagged with
 at most 2 % of the other tufts flagged, the rule fixed before looking), true labels and the pipeline's
 preprocessing and corrected rule. A pick without a tuft of `STAGE_MIN_POINTS` filament points or without
@@ -22,23 +22,17 @@ fruit-ball points, a cloud without colour, and a cloud with one tuft and no refe
 
 from __future__ import annotations
 
-import argparse
 import functools
-import glob
 import importlib.resources
 import json
-import os
-import sys
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from perception.labels import FILAMENT, STAGES
+from perception.labels import FILAMENT
 from perception.picking import PickResult
-from perception.validate import check_output
 
 STAGE_FEATURES = ("value", "relative", "saturation", "offset_mm")
 """Tuft features of the stage model, in this order."""
@@ -173,7 +167,7 @@ class StageModel:
 
     @classmethod
     def load(cls, path: str | Path) -> StageModel:
-        """Read a model written by ``python -m perception.stage --out PATH``."""
+        """Read a model written by ``python -m safflower_cli.stage --out PATH``."""
         with open(path) as f:
             d = json.load(f)
         return cls.from_json(d.get("model", d))
@@ -189,7 +183,8 @@ def shipped_stage_model() -> StageModel:
     path = shipped_stage_path()
     if not path.is_file():
         raise FileNotFoundError(
-            f"{path} is missing; fit it with: python -m perception.stage --data data/seg_train --out {path}"
+            f"{path} is missing; fit it with: python -m safflower_cli.stage --data data/seg_train "
+            f"--out {path}"
         )
     return StageModel.load(path)
 
@@ -223,117 +218,3 @@ def estimate_stages(
         if flag:
             out[i] = "decayed"
     return out
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Fitting (`python -m perception.stage`)
-
-
-def collect(data: str, split: str, limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Feature rows (N, 4) and decayed flags (N,) of the matched usable picks of a dataset split.
-
-    True labels, the pipeline's preprocessing and corrected rule with all camera centres; each usable pick
-    with features is matched to the head whose true picking point is nearest (within `MATCH_M`).
-    """
-    from perception.pipeline import perceive
-
-    xs, ys = [], []
-    files = sorted(glob.glob(os.path.join(data, split, "*.npz")))[:limit]
-    if not files:
-        raise FileNotFoundError(f"no .npz clouds in {os.path.join(data, split)}")
-    for path in files:
-        d = np.load(path)
-        views = np.asarray(d["camera_poses"], dtype=np.float64)[:, :3, 3]
-        seen = perceive(d["points"], labels=d["labels"], view_points=views, estimate_stage=False)
-        truth = np.asarray(d["picking_points"], dtype=np.float64).reshape(-1, 3)
-        feats = tuft_features(seen.points, seen.labels, seen.picks)
-        for i, x in feats.items():
-            if not seen.picks[i].ok or len(truth) == 0:
-                continue
-            dist = np.linalg.norm(truth - np.asarray(seen.picks[i].point), axis=1)
-            k = int(np.argmin(dist))
-            if dist[k] <= MATCH_M:
-                xs.append(x)
-                ys.append(STAGES[int(d["stages"][k])] == "decayed")
-    return np.asarray(xs, np.float64).reshape(-1, len(STAGE_FEATURES)), np.asarray(ys, bool)
-
-
-def fit_stage_model(
-    x_train: np.ndarray, y_train: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, l2: float = 1e-3
-) -> StageModel:
-    """Weights by L2-regularised logistic regression on the training rows (torch L-BFGS); the threshold the
-    lowest score that flags at most `MAX_FALSE_FLAG` of the validation split's non-decayed rows."""
-    import torch
-
-    if y_train.all() or not y_train.any() or y_val.all():
-        raise ValueError("fitting needs decayed and other tufts in the training split and others in val")
-    mean, scale = x_train.mean(axis=0), x_train.std(axis=0) + 1e-9
-    a = torch.tensor((x_train - mean) / scale)
-    t = torch.tensor(y_train, dtype=torch.float64)
-    w = torch.zeros(a.shape[1], dtype=torch.float64, requires_grad=True)
-    b = torch.zeros(1, dtype=torch.float64, requires_grad=True)
-    opt = torch.optim.LBFGS([w, b], max_iter=500, line_search_fn="strong_wolfe")
-
-    def closure() -> torch.Tensor:
-        opt.zero_grad()
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(a @ w + b, t) + l2 * (w * w).sum()
-        loss.backward()
-        return loss
-
-    opt.step(closure)
-    untuned = StageModel(tuple(mean), tuple(scale), tuple(w.detach().tolist()), float(b.item()), 0.0)
-    others = np.sort(untuned.score(x_val[~y_val]))
-    allowed = int(np.floor(MAX_FALSE_FLAG * len(others)))  # flag at most this many others
-    threshold = float(others[len(others) - allowed - 1])  # scores strictly above it are flagged
-    return StageModel(untuned.mean, untuned.scale, untuned.weights, untuned.bias, threshold)
-
-
-def rates(model: StageModel, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
-    """Fractions of decayed and of other rows flagged."""
-    flag = model.decayed(x) if len(x) else np.zeros(0, bool)
-    return {
-        "decayed_flagged": float(flag[y].mean()) if y.any() else float("nan"),
-        "others_flagged": float(flag[~y].mean()) if (~y).any() else float("nan"),
-        "decayed": int(y.sum()),
-        "others": int((~y).sum()),
-    }
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Fit the decayed-tuft stage model (perception.stage).")
-    parser.add_argument("--data", default="data/seg_train", help="dataset with train/ and val/ splits")
-    parser.add_argument("--out", required=True, help="model JSON to write")
-    parser.add_argument("--limit", type=int, default=None, help="use the first N training clouds only")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out")
-    args = parser.parse_args(argv)
-    try:
-        out = check_output(args.out, args.force, what="--out")
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    t0 = time.perf_counter()
-    try:
-        x_tr, y_tr = collect(args.data, "train", args.limit)
-        x_va, y_va = collect(args.data, "val")
-        model = fit_stage_model(x_tr, y_tr, x_va, y_va)
-    except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    report = {
-        "model": model.to_json(),
-        "data": args.data,
-        "train_clouds_limit": args.limit,
-        "rule": f"threshold: most decayed flagged with <= {MAX_FALSE_FLAG} of the other val tufts flagged",
-        "train": rates(model, x_tr, y_tr),
-        "val": rates(model, x_va, y_va),
-        "seconds": round(time.perf_counter() - t0, 1),
-        "command": "python -m perception.stage " + " ".join(argv if argv is not None else sys.argv[1:]),
-    }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=1) + "\n")
-    print(json.dumps({k: report[k] for k in ("train", "val", "seconds")}))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -308,19 +308,3 @@ def check_complete(root: str | Path) -> None:
             f"{root} is an incomplete dataset: `safflower dataset` was interrupted while writing it (its "
             f"{INCOMPLETE_MARKER} file is there); rerun that command with --force (a --ray run resumes)"
         )
-
-
-def check_split(folder: str | Path) -> int:
-    """Validate every labelled cloud of a dataset split folder (``.npz``, or a user's labelled ``.ply`` /
-    ``.txt``: readable, metric points, class-id labels; `perception.data.load_labelled_cloud`).
-
-    Returns:
-        the number of clouds.
-    """
-    from perception.data import CLOUD_SUFFIXES, load_labelled_cloud
-
-    check_complete(Path(folder).parent)
-    files = sorted(f for f in Path(folder).glob("*") if f.suffix.lower() in CLOUD_SUFFIXES)
-    for f in files:
-        load_labelled_cloud(f)
-    return len(files)

@@ -1,4 +1,4 @@
-"""`safflower dataset`: labelled point clouds of procedural plants for segmentation training.
+"""Labelled point clouds of procedural plants for segmentation training.
 
 For each plant (its seed derived from the dataset seed, the split and the plant index, so two splits never
 share a plant) the generator builds the MuJoCo scene once, then renders `views` randomised views (camera
@@ -24,7 +24,6 @@ all views of a plant go to the same split.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
@@ -39,14 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from perception.cli_common import SPLITS, print_report
+from perception.cli_common import SPLITS
 from perception.frames import look_at
 from perception.validate import (
     INCOMPLETE_MARKER,
     check_choice,
     check_flag,
     check_number,
-    check_output,
     check_pair,
 )
 from safflower_env._headless import configure_headless_gl
@@ -59,13 +57,11 @@ __all__ = [
     "SPLITS",
     "DatasetConfig",
     "DatasetSummary",
-    "add_arguments",
     "assign_splits",
     "capture_view",
     "generate_dataset",
     "look_at",
     "plant_seed",
-    "run",
     "sample_view_cameras",
 ]
 
@@ -502,7 +498,7 @@ def _render_shard(jobs: list[_PlantJob], record: Path) -> list[tuple[list[Path],
     return rows
 
 
-def _finished_shards(out: Path, cfg: DatasetConfig) -> dict[tuple[int, ...], list]:
+def finished_shards(out: Path, cfg: DatasetConfig) -> dict[tuple[int, ...], list]:
     """Records of the shards an earlier Ray run of the same config finished (plant indices -> rows)."""
     done: dict[tuple[int, ...], list] = {}
     for record in sorted((out / SHARD_DIR).glob("*.json")):
@@ -607,7 +603,7 @@ def generate_dataset(
         split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
     else:
         split_of = [cfg.split] * cfg.plants
-    done_shards = _finished_shards(out, cfg) if ray_address is not None else {}
+    done_shards = finished_shards(out, cfg) if ray_address is not None else {}
     marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
     marker.write_text(
         "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
@@ -732,87 +728,3 @@ def _write_meta(
         }
     )
     meta_path.write_text(json.dumps(meta, indent=2) + "\n")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `safflower dataset`."""
-    d = DatasetConfig()
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
-    parser.add_argument("--plants", type=int, default=d.plants, help=f"number of plants (default {d.plants})")
-    parser.add_argument("--seed", type=int, default=d.seed, help="dataset seed (default 0)")
-    parser.add_argument("--views", type=int, default=d.views, help="views (clouds) per plant (default 1)")
-    parser.add_argument("--cameras", type=int, default=d.cameras, help="cameras fused per view (default 1)")
-    parser.add_argument("--noise", choices=("realistic", "off"), default=d.noise, help="depth noise model")
-    parser.add_argument("--split", choices=SPLIT_CHOICES, default=d.split, help="all = 8:1:1 train/val/test")
-    from safflower_env.plant.appearance import APPEARANCES
-    from safflower_env.plant.config import PRESET_CHOICES
-    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
-
-    parser.add_argument("--preset", choices=PRESET_CHOICES, default=d.preset,
-                        help="plant variety (mixed: a training variety per plant)")  # fmt: skip
-    parser.add_argument(
-        "--appearance", choices=tuple(APPEARANCES), default=d.appearance, help="plant colours"
-    )
-    parser.add_argument("--lighting", choices=tuple(LIGHTINGS), default=d.lighting, help="lights per view")
-    parser.add_argument(
-        "--response", choices=tuple(RESPONSES), default=d.response, help="camera colour response"
-    )
-    parser.add_argument("--capture", choices=CAPTURES, default=d.capture, help="capture kind per view")
-    parser.add_argument("--hfov", type=float, default=d.hfov_deg, help="camera horizontal FOV, degrees")
-    parser.add_argument("--distance", type=float, nargs=2, default=d.distance_range_m, metavar=("MIN", "MAX"),
-                        help="camera distance range, metres (default 0.5 1.0)")  # fmt: skip
-    parser.add_argument("--width", type=int, default=d.width, help="sensor image width, px (default 640)")
-    parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
-    parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
-    parser.add_argument(
-        "--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-        help="render on Ray: a local Ray with --workers CPUs, or ADDRESS (auto, HOST:PORT) of a cluster "
-        "whose nodes share --out; same files, and an interrupted run resumes its finished shards",
-    )  # fmt: skip
-    parser.add_argument(
-        "--force", action="store_true", help="replace the clouds of split folders holding files"
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run `safflower dataset`; reports each split's clouds and class points as one JSON object."""
-    cfg = DatasetConfig(
-        plants=args.plants,
-        seed=args.seed,
-        views=args.views,
-        cameras=args.cameras,
-        noise=args.noise,
-        split=args.split,
-        preset=args.preset,
-        txt=args.txt,
-        width=args.width,
-        height=args.height,
-        appearance=args.appearance,
-        lighting=args.lighting,
-        response=args.response,
-        capture=args.capture,
-        hfov_deg=args.hfov,
-        distance_range_m=tuple(args.distance),
-    )
-    resuming = args.ray is not None and bool(_finished_shards(args.out, cfg))
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out} is a file, not a folder; choose a folder path")
-    for split in SPLITS if cfg.split == "all" else (cfg.split,):  # the split folders generate_dataset clears
-        folder = args.out / split
-        if folder.is_dir() and any(folder.iterdir()) and not resuming:
-            check_output(folder, args.force, what="split folder", folder=True)
-    summary = generate_dataset(
-        args.out, cfg, progress=not args.no_progress, workers=args.workers, ray_address=args.ray
-    )
-    splits = {
-        split: {"clouds": len(paths), "folder": str(args.out / split),
-                "class_points": dict(zip(CLASS_NAMES, summary.class_points[split]))}
-        for split, paths in summary.files.items()
-    }  # fmt: skip
-    print_report({
-        "out": str(args.out), "meta": str(args.out / "meta.json"), "splits": splits,
-        "clouds": sum(len(v) for v in summary.files.values()), "seconds": round(summary.seconds, 3),
-        "clouds_per_second": round(summary.clouds_per_second, 3),
-    })  # fmt: skip
-    return 0

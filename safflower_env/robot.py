@@ -15,7 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["UR5E_CUTTER", "CutterDescription", "RobotDescription"]
+from safflower_env.assets import asset_path
+
+__all__ = ["UR5E_CUTTER", "CutterDescription", "RobotDescription", "arm_scene_xml_path", "arm_xml_path"]
 
 
 @dataclass(frozen=True)
@@ -124,16 +126,22 @@ class RobotDescription:
 
     def mjcf_path(self) -> Path:
         """Filesystem path of the robot's MJCF (FileNotFoundError naming package and file if missing)."""
-        from safflower_env.assets import asset_path
-
         return asset_path(self.package, self.mjcf)
 
     def scene_mjcf_path(self) -> Path:
         """Filesystem path of the robot's stand-alone scene MJCF."""
-        from safflower_env.assets import asset_path
-
         return asset_path(self.package, self.scene_mjcf)
 
 
 UR5E_CUTTER = RobotDescription()
 """The UR5e-class arm with the opposed-blade cutter (`assets/arms/ur5e_cutter`), the arm of every scene."""
+
+
+def arm_xml_path() -> Path:
+    """Path of the arm MJCF `assets/arms/ur5e_cutter/ur5e_cutter.xml` (`UR5E_CUTTER.mjcf_path()`)."""
+    return UR5E_CUTTER.mjcf_path()
+
+
+def arm_scene_xml_path() -> Path:
+    """Path of the stand-alone arm scene `assets/arms/ur5e_cutter/scene.xml` (floor, light, arm)."""
+    return UR5E_CUTTER.scene_mjcf_path()

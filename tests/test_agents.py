@@ -17,7 +17,7 @@ import safflower_env  # noqa: F401  (registers SafflowerPick-v0)
 from agents.evaluate import EpisodeResult, run_episode, summarize
 from agents.extractors import PointCloudExtractor, split_point_keys
 from agents.scripted import ObsLayout, PickerConfig, ScriptedPicker, approach_direction, quat_to_mat
-from safflower_env.cli import add_common_arguments
+from safflower_cli import add_common_arguments
 
 ORACLE = {"target_source": "oracle", "plant_bank_size": 4}
 
@@ -291,7 +291,9 @@ def test_pointcloud_extractor_inside_ppo_on_the_env():
 
 # ----------------------------------------------------------------------------------------------- train/eval
 def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
-    from agents import evaluate, train
+    from agents.train import load_model, make_single_env
+    from safflower_cli import eval_agent as evaluate
+    from safflower_cli import train_agent as train
 
     run_dir = tmp_path / "run"
     argv = ["--steps", "300", "--out", str(run_dir), "--learning-starts", "120", "--eval-freq", "150"]
@@ -304,9 +306,9 @@ def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
     cfg = json.loads((run_dir / "config.json").read_text())
     assert cfg["algo"] == "sac" and cfg["her"] is True and cfg["env_kwargs"]["obs_mode"] == "goal"
 
-    model, _ = train.load_model(run_dir)
+    model, _ = load_model(run_dir)
     assert model.num_timesteps == 300
-    env = train.make_single_env(cfg["env_kwargs"])
+    env = make_single_env(cfg["env_kwargs"])
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))
@@ -314,7 +316,7 @@ def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
 
     # resume continues the same run to a larger step count
     assert train.run(_parse(train, [*argv[:1], "400", *argv[2:], "--resume"])) == 0
-    model, _ = train.load_model(run_dir)
+    model, _ = load_model(run_dir)
     assert model.num_timesteps == 400
     evals = np.load(run_dir / "evaluations.npz")
     assert list(evals["timesteps"]) == [150, 300]
@@ -406,7 +408,7 @@ def test_her_tolerance_curriculum_schedule_and_wrapper():
 
 
 def test_resume_without_a_run_fails_clearly(tmp_path):
-    from agents import train
+    from safflower_cli import train_agent as train
 
     args = _parse(train, ["--steps", "10", "--out", str(tmp_path / "none"), "--resume", "--no-progress"])
     with pytest.raises(FileNotFoundError, match="config.json"):
@@ -415,7 +417,7 @@ def test_resume_without_a_run_fails_clearly(tmp_path):
 
 # ----------------------------------------------------------------------------------------------- demo
 def test_demo_one_episode_writes_all_files(tmp_path):
-    from agents import demo
+    from safflower_cli import demo
 
     out = tmp_path / "demo"
     args = _parse(demo, ["--episodes", "1", "--out", str(out), "--target-source", "oracle"])
@@ -458,7 +460,7 @@ def test_project_points_matches_the_renderer_camera():
 
 def test_demo_with_perception_targets_uses_the_envs_perception(tmp_path):
     """`--weights ground_truth` runs the env's perception path (true labels); the PNG shows its cloud."""
-    from agents import demo
+    from safflower_cli import demo
 
     out = tmp_path / "demo"
     args = _parse(demo, ["--episodes", "1", "--out", str(out), "--weights", "ground_truth", "--no-video"])

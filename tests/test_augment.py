@@ -24,7 +24,7 @@ from perception.data import (
 )
 from perception.models import build_model, load_checkpoint
 from perception.segment import Segmenter
-from safflower_env.cli import main
+from safflower_cli import main
 
 OFF = replace(
     AUGMENT_PRESETS["basic"], rotate_z=False, scale_range=(1.0, 1.0), jitter_sigma=0.0, brightness=0.0

@@ -11,7 +11,7 @@ import torch
 
 from perception.data import write_synthetic_dataset
 from perception.models import build_model, save_checkpoint
-from safflower_env.cli import main
+from safflower_cli import main
 
 
 def _fails(capsys, argv: list, rc: int = 2, match: str = "") -> str:
@@ -81,7 +81,7 @@ def test_checkpoints_of_other_models_and_corrupt_files(data_dir, tmp_path, capsy
 
 
 def test_ctrl_c_exits_130_with_one_line(monkeypatch, capsys, tmp_path):
-    import safflower_env.plant.cli as plant_cli
+    import safflower_cli.plant as plant_cli
 
     def interrupted(args):
         raise KeyboardInterrupt

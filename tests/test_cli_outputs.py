@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from safflower_env.cli import COMMANDS, build_parser, main
+from safflower_cli import COMMANDS, build_parser, main
 
 AGENT_ARGS = ["--steps", "20", "--learning-starts", "10", "--eval-freq", "0", "--checkpoint-freq", "0"]
 AGENT_ARGS += ["--batch-size", "8", "--no-her", "--obs-mode", "state", "--no-progress"]
@@ -115,7 +115,7 @@ def test_every_subcommand_prints_one_json_object(command, data_dir, weights, tmp
     argv = [command, *CASES[command](tmp_path, data_dir, weights, agent), "--no-progress"]
     rc = 0
     if command == "view":  # serves until Ctrl-C: the first wait is one
-        import perception.viewer as viewer
+        import safflower_cli.view as viewer
 
         def interrupt(seconds: float) -> None:
             raise KeyboardInterrupt
@@ -143,7 +143,7 @@ def test_train_agent_prints_one_json_object(agent_run, tmp_path, capsys):
 def test_view_says_on_stderr_when_it_changes_port(data_dir, capsys, monkeypatch):
     import socket
 
-    import perception.viewer as viewer
+    import safflower_cli.view as viewer
 
     def interrupt(seconds: float) -> None:
         raise KeyboardInterrupt
@@ -233,21 +233,16 @@ def test_one_refuse_to_overwrite_helper(tmp_path):
     """Every command's check is `perception.validate.check_output` (folders through `check_out_dir`)."""
     import inspect
 
-    import agents.demo
-    import agents.evaluate
     import agents.record
-    import agents.train
     import perception.calibrate
-    import perception.evaluate
-    import perception.picking_eval
-    import perception.stage
-    import perception.viewer
-    import safflower_env.dataset
+    import safflower_cli.stage
     from perception.validate import OutputExistsError, check_output
+    from safflower_cli import command_module
 
-    for module in (agents.demo, agents.evaluate, agents.record, agents.train, perception.calibrate,
-                   perception.evaluate, perception.picking_eval, perception.stage, perception.viewer,
-                   safflower_env.dataset):  # fmt: skip
+    commands = ("dataset", "demo", "eval-agent", "eval-picking", "eval-seg", "train-agent", "view")
+    # `record`'s and `calibrate`'s checks are in the library functions that write (`agents.record.record`,
+    # `perception.calibrate.calibrate`)
+    for module in (*map(command_module, commands), agents.record, perception.calibrate, safflower_cli.stage):
         assert "check_output(" in inspect.getsource(module), module.__name__
     f = tmp_path / "f.json"
     assert check_output(f, False, what="--json") == f

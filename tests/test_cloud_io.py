@@ -12,8 +12,8 @@ import pytest
 
 from perception.cloud_io import colour_scale, read_cloud_file
 from perception.data import load_labelled_cloud, synthetic_cloud
-from perception.pipeline import read_cloud
-from safflower_env.cli import build_parser, main
+from perception.user_cloud import read_cloud
+from safflower_cli import build_parser, main
 from safflower_env.plant.io import load_cloud
 
 FAST = ["--votes", "1", "--seed", "0"]

@@ -195,7 +195,7 @@ def test_rendered_depth_error_grows_with_distance_as_modelled() -> None:
 
 
 def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from safflower_env.cli import main
+    from safflower_cli import main
 
     argv = ["dataset", "--out", str(tmp_path), "--plants", "1", "--split", "test", "--noise", "off"]
     assert main([*argv, "--no-progress", "--txt"]) == 0

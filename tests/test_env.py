@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from safflower_env.assets import arm_scene_xml_path
 from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
 from safflower_env.env_config import EnvConfig
+from safflower_env.robot import arm_scene_xml_path
 
 ARM_JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
 FAST = dict(target_source="oracle", plant_bank_size=2)

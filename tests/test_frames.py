@@ -11,7 +11,7 @@ import pytest
 
 from perception.data import single_view, synthetic_plant
 from perception.frames import estimate_camera_centre, lattice_score
-from safflower_env.cli import main
+from safflower_cli import main
 
 SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "raycast_source.py"
 

@@ -172,7 +172,9 @@ def test_demonstration_config_is_validated():
 def test_train_agent_harvest_with_demonstrations_then_eval_on_held_out_plants(tmp_path):
     """The harvest recipe end to end on a tiny budget: the demonstrations fill the buffer and count towards
     the steps, the cloned actor is saved with the run, eval-agent scores plants of another bank seed."""
-    from agents import evaluate, train
+    from agents.train import load_model
+    from safflower_cli import eval_agent as evaluate
+    from safflower_cli import train_agent as train
 
     run_dir = tmp_path / "run"
     argv = ["--task", "harvest", "--obs-mode", "state", "--demo-episodes", "1", "--bc-iterations", "50"]
@@ -187,7 +189,7 @@ def test_train_agent_harvest_with_demonstrations_then_eval_on_held_out_plants(tm
     assert summary["demo_steps"] == demos["demo_steps"] and demos["demo_scores"]["harvest_rate"] > 0
     config = json.loads((run_dir / "config.json").read_text())
     assert config["env_id"] == "SafflowerHarvest-v0" and config["task"] == "harvest"
-    model, _ = train.load_model(run_dir)
+    model, _ = load_model(run_dir)
     assert model.num_timesteps == 400
 
     out = tmp_path / "eval.json"

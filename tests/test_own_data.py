@@ -13,7 +13,7 @@ from perception.data import load_labelled_cloud
 from perception.models import build_model, load_checkpoint_payload
 from perception.segment import resolve_weights
 from perception.train import TrainConfig, _load_init, train
-from safflower_env.cli import main
+from safflower_cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

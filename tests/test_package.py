@@ -43,10 +43,10 @@ def test_import_registers_env():
 
 
 def test_cli_lists_all_subcommands():
-    from safflower_env.cli import COMMANDS
+    from safflower_cli import COMMANDS
 
     out = subprocess.run(
-        [sys.executable, "-m", "safflower_env.cli", "--help"], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "safflower_cli", "--help"], capture_output=True, text=True, check=True
     ).stdout
     for name in COMMANDS:
         assert name in out
@@ -54,25 +54,24 @@ def test_cli_lists_all_subcommands():
 
 def test_cli_unknown_subcommand_fails_cleanly():
     res = subprocess.run(
-        [sys.executable, "-m", "safflower_env.cli", "no-such-cmd"], capture_output=True, text=True
+        [sys.executable, "-m", "safflower_cli", "no-such-cmd"], capture_output=True, text=True
     )
     assert res.returncode == 2
     assert "invalid choice" in res.stderr
 
 
 def test_every_cli_module_defines_the_subcommand_protocol():
-    import importlib
-
-    from safflower_env.cli import COMMANDS
+    from safflower_cli import COMMANDS, command_module
 
     missing = []
-    for name, (module_name, _) in COMMANDS.items():
+    for name in COMMANDS:
         try:
-            module = importlib.import_module(module_name)
+            module = command_module(name)
         except ModuleNotFoundError as exc:
             missing.append(f"{name}: {exc}")
             continue
         assert callable(module.add_arguments) and callable(module.run), name
+        assert module.__name__.startswith("safflower_cli."), name  # commands live in the command package
     assert not missing, missing
 
 

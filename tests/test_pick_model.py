@@ -1,4 +1,5 @@
-"""Tests of perception.pick_model (the learned per-head correction) and perception.fit_pick_model."""
+"""Tests of perception.pick_model (the learned per-head correction), perception.fit_pick_model and its
+command (`python -m safflower_cli.fit_pick_model`)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from perception.fit_pick_model import fit_pick_model
-from perception.fit_pick_model import main as fit_main
 from perception.pick_model import (
     N_FEATURES,
     N_OUTPUTS,
@@ -21,6 +21,7 @@ from perception.pick_model import (
     shipped_pick_model_path,
 )
 from perception.picking import PickingConfig, head_point_sets, pick_head
+from safflower_cli.fit_pick_model import main as fit_main
 from tests.test_picking import front_view, synthetic_head
 
 CORRECTED = PickingConfig(variant="corrected", pick_model="shipped")

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from perception.picking_eval import match_points, visible_heads
 from perception.pipeline import DEFAULT_VOTES
-from safflower_env.cli import main
+from safflower_cli import main
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM, stage_code
 
 SEMI = np.array([0.0127, 0.0127, 0.0106])  # fruit ball semi-axes, metres (wider than tall)
@@ -106,7 +106,7 @@ def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
 def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path, tmp_path: Path, monkeypatch):
     import tqdm
 
-    from safflower_env.cli import COMMANDS, build_parser
+    from safflower_cli import COMMANDS, build_parser
 
     for name in COMMANDS:
         assert "--no-progress" in build_parser(name)._subparsers._group_actions[0].choices[name].format_help()

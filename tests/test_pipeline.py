@@ -11,9 +11,10 @@ import pytest
 
 from perception.data import synthetic_cloud
 from perception.picking import PickingConfig, find_picking_points
-from perception.pipeline import perceive, read_cloud
+from perception.pipeline import perceive
 from perception.preprocess import PreprocessConfig, preprocess
-from safflower_env.cli import main
+from perception.user_cloud import read_cloud
+from safflower_cli import main
 
 
 @pytest.fixture(scope="module")

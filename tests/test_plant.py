@@ -303,7 +303,7 @@ def test_config_dict_round_trip_and_bad_inputs():
 
 def test_export_load_round_trip_exact(tmp_path, potted):
     p = potted[4]
-    written = p.export(tmp_path)
+    written = export_plant(p, tmp_path)
     assert {"filament", "fruit_ball", "leaf", "stem", "json", "labelled_ply", "txt"} <= set(written)
     q = load_plant(tmp_path)
     for name in ARRAYS:
@@ -472,7 +472,7 @@ def test_bad_files_raise_clear_errors(tmp_path):
 
 
 def test_cli_dispatcher_and_errors(tmp_path, capsys):
-    from safflower_env.cli import main
+    from safflower_cli import main
 
     assert main(["plant", "--seed", "2", "--preset", "field", "--out", str(tmp_path), "--no-preview"]) == 0
     assert "plant.json" in capsys.readouterr().out
@@ -482,7 +482,7 @@ def test_cli_dispatcher_and_errors(tmp_path, capsys):
 
 
 def test_cli_writes_export_and_preview(tmp_path, capsys):
-    from safflower_env.plant import cli
+    from safflower_cli import plant as cli
 
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)

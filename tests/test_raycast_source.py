@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.labels import FILAMENT, FRUIT_BALL
-from safflower_env.cli import main
+from safflower_cli import main
 
 SCRIPT = Path(__file__).resolve().parents[1] / "bench" / "raycast_source.py"
 

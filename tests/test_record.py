@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from agents.record import load, record, replay_episode
-from safflower_env.cli import main
+from safflower_cli import main
 
 
 def test_recorded_dataset_loads_and_replays(tmp_path):

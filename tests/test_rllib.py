@@ -8,7 +8,7 @@ import json
 import pytest
 
 from agents.evaluate import summarize
-from safflower_env.cli import main
+from safflower_cli import main
 
 pytestmark = pytest.mark.slow
 

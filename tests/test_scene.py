@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from plant_fixtures import make_test_plant
 
-from safflower_env.assets import arm_scene_xml_path, arm_xml_path
 from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.robot import arm_scene_xml_path, arm_xml_path
 from safflower_env.scene import SceneConfig, build_scene, names
 from safflower_env.sensors import SensorRigConfig
 

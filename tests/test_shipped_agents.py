@@ -19,7 +19,7 @@ CASES = [
 
 @pytest.mark.parametrize(("run", "recorded"), CASES)
 def test_shipped_policy_replays_its_first_recorded_episode(run, recorded, tmp_path, capsys):
-    from agents import evaluate
+    from safflower_cli import eval_agent as evaluate
 
     reference = json.loads((ROOT / "docs" / "results" / recorded).read_text())
     first = reference["per_episode"][0]

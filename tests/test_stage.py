@@ -8,14 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from perception.stage import (
-    MAX_FALSE_FLAG,
-    STAGE_FEATURES,
-    StageModel,
-    fit_stage_model,
-    main,
-    shipped_stage_model,
-)
+from perception.stage import MAX_FALSE_FLAG, STAGE_FEATURES, StageModel, shipped_stage_model
+from perception.stage_fit import fit_stage_model
+from safflower_cli.stage import main
 
 
 def _rows(rng: np.random.Generator, n: int, decayed: bool) -> np.ndarray:
@@ -68,7 +63,10 @@ def test_the_shipped_model_is_the_fitting_command_output_and_reads_the_documente
     assert value < 0 and relative < 0 and offset < 0
     path = Path(__file__).resolve().parents[1] / "assets" / "weights" / "stage.json"
     report = json.loads(path.read_text())
-    assert report["command"].startswith("python -m perception.stage")
+    # the command that fitted it (`python -m safflower_cli.stage` since issue 31; the shipped file predates
+    # the move and names the module the fitting then lived in)
+    assert report["command"].split()[:3] in (["python", "-m", "safflower_cli.stage"],
+                                             ["python", "-m", "perception.stage"])  # fmt: skip
     assert report["val"]["others_flagged"] <= MAX_FALSE_FLAG
 
 

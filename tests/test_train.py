@@ -19,7 +19,7 @@ from perception.data import (
 )
 from perception.models import build_model, load_checkpoint_payload
 from perception.segment import Segmenter, resolve_weights, shipped_weights_path
-from safflower_env.cli import main
+from safflower_cli import main
 
 EVAL_KEYS = {"accuracy", "iou", "miou", "miou_per_cloud", "n_clouds", "model", "profile", "params"}
 

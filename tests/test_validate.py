@@ -10,7 +10,7 @@ import pytest
 
 from perception.data import synthetic_cloud
 from perception.validate import MAX_EXTENT_M, check_extent, check_labels, check_mesh, check_points, read_npz
-from safflower_env.cli import main
+from safflower_cli import main
 
 MM = "millimetres"
 

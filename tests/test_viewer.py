@@ -12,7 +12,7 @@ import pytest
 from perception.data import synthetic_cloud
 from perception.labels import CLASS_COLORS, FILAMENT, FRUIT_BALL
 from perception.viewer import _quat_wxyz, load_view_input
-from safflower_env.cli import main
+from safflower_cli import main
 
 
 def _free_port() -> int:

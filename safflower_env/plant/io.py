@@ -30,6 +30,7 @@ import numpy as np
 from perception.cloud_io import LABEL_NAMES, colour_scale, int_column, read_cloud_file, read_ply
 from perception.validate import check_points
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES
+from safflower_env.plant.config import PlantConfig
 from safflower_env.plant.types import Collider, Head, Plant
 
 PathLike = str | os.PathLike
@@ -323,8 +324,6 @@ def load_plant(directory: PathLike) -> Plant:
     ]  # fmt: skip
     config = None
     if meta.get("config"):
-        from safflower_env.plant.config import PlantConfig
-
         try:
             config = PlantConfig.from_dict(meta["config"])
         except (TypeError, ValueError) as exc:

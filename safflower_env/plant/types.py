@@ -5,9 +5,7 @@ Pure numpy. Coordinates are metres in the plant frame: origin at the stem base o
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -125,9 +123,3 @@ class Plant:
         faces = self.faces[mask]
         used, inverse = np.unique(faces.ravel(), return_inverse=True)
         return self.vertices[used], inverse.reshape(-1, 3).astype(np.int32)
-
-    def export(self, directory: str | os.PathLike) -> dict[str, Path]:
-        """Write the plant's files into `directory`; see `safflower_env.plant.io.export_plant`."""
-        from safflower_env.plant.io import export_plant
-
-        return export_plant(self, directory)

@@ -9,6 +9,10 @@ from pathlib import Path
 from perception.cli_common import print_report
 from perception.validate import MAX_POINTS, check_out_dir
 from safflower_env.labels import STAGES
+from safflower_env.plant.config import PRESET_CHOICES, preset_config
+from safflower_env.plant.generator import generate_plant
+from safflower_env.plant.io import EXPORT_FILES, export_plant
+from safflower_env.plant.preview import render_preview
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,8 +23,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--stage", choices=STAGES, default=None, help="give every head this stage (default: mixed)"
     )
-    from safflower_env.plant.config import PRESET_CHOICES
-
     parser.add_argument(
         "--preset", choices=PRESET_CHOICES, default="potted",
         help="plant variety, as `safflower dataset --preset` (default potted; randomised: a cultivar drawn "
@@ -36,10 +38,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate, export and preview one plant; prints what it wrote. Returns the exit status."""
-    from safflower_env.plant.config import preset_config
-    from safflower_env.plant.generator import generate_plant
-    from safflower_env.plant.io import EXPORT_FILES, export_plant
-
     if args.seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     if not 1 <= args.points <= MAX_POINTS:
@@ -51,8 +49,6 @@ def run(args: argparse.Namespace) -> int:
     plant = generate_plant(config, args.seed)
     written = export_plant(plant, args.out, n_points=args.points)
     if not args.no_preview:
-        from safflower_env.plant.preview import render_preview
-
         written["preview"] = render_preview(plant, Path(args.out) / "preview.png")
     summary = {
         "seed": plant.seed,
