@@ -27,6 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from safflower_env.env import shipped_weights_path
+from safflower_env.scene import names
+
 __all__ = [
     "harvest_episode",
     "harvest_summary",
@@ -87,7 +90,7 @@ def draw_markers(
     region around the true point by `zoom` (the markers are drawn at both scales). Text, markers and lines
     scale with the frame height (the caption is 1/30 of it, at least 10 px: legible at any `--size`).
     """
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw, ImageFont  # heavy: pictures only
 
     h, w = frame.shape[:2]
     img = Image.fromarray(np.ascontiguousarray(frame))
@@ -134,9 +137,7 @@ def draw_markers(
 
 def true_point(env: Any, info: dict[str, Any]) -> np.ndarray | None:
     """Ground-truth picking point of the episode's head, read from its site (for display only)."""
-    import mujoco
-
-    from safflower_env.scene import names
+    import mujoco  # heavy: the simulator only on this path
 
     entry = env.unwrapped.bank_entry(int(info["bank_index"]))
     sid = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(0, int(info["head"])))
@@ -155,7 +156,6 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
     Returns:
         dict with `points` (M, 6), `labels` (M,), `picks` (list of `PickResult`) and `source` (str).
     """
-    from safflower_env.env import shipped_weights_path
 
     base = env.unwrapped
     weights = getattr(getattr(base, "config", None), "weights", None)
@@ -186,13 +186,11 @@ def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.G
     Returns:
         A small dict: label source, number of points, picks found (ok), heads in the plant.
     """
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import mujoco
-
-    from safflower_env.scene import names
+    import matplotlib.pyplot as plt  # heavy: figures only
+    import mujoco  # heavy: the simulator only on this path
 
     sensed = sensed_perception(env, info, rng)
     pts, labels, picks = np.asarray(sensed["points"]), np.asarray(sensed["labels"]), sensed["picks"]

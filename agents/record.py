@@ -26,8 +26,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from tqdm import tqdm
 
+import safflower_env  # noqa: F401  (registers the envs)
+from agents.scripted import ScriptedHarvester, ScriptedPicker
+from perception.validate import check_output
 from safflower_env.registration import TASK_ENV_IDS
 
 __all__ = ["DATASET_IDS", "load", "record", "replay_episode"]
@@ -63,12 +68,7 @@ def record(
     Raises:
         ValueError: for a bad task or episode count, or an existing dataset without `force`.
     """
-    import gymnasium as gym
-    import minari
-
-    import safflower_env  # noqa: F401  (registers the envs)
-    from agents.scripted import ScriptedHarvester, ScriptedPicker
-    from perception.validate import check_output
+    import minari  # optional: Minari datasets only
 
     if task not in DATASET_IDS:
         raise ValueError(f"unknown task {task!r}; valid: {sorted(DATASET_IDS)}")
@@ -79,15 +79,13 @@ def record(
     if folder.exists():
         check_output(folder, force, what="the dataset", folder=True)
         shutil.rmtree(folder)
-    from minari.data_collector import EpisodeBuffer
+    from minari.data_collector import EpisodeBuffer  # optional: Minari datasets only
 
     env = gym.make(env_id, target_source=target_source)
     policy = (ScriptedHarvester if task == "harvest" else ScriptedPicker).from_env(env)
     buffers, seeds = [], []
     indices: Any = range(episodes)
     if progress:
-        from tqdm import tqdm
-
         indices = tqdm(indices, desc="record", unit="ep", delay=1.0)
     for i in indices:
         obs, info = env.reset(seed=seed + i)
@@ -126,7 +124,7 @@ def record(
 
 def load(out: str | Path, task: str = "reach") -> Any:
     """The `minari.MinariDataset` recorded under `out`."""
-    import minari
+    import minari  # optional: Minari datasets only
 
     with datasets_path(out):
         return minari.load_dataset(DATASET_IDS[task])

@@ -23,8 +23,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+import safflower_env  # noqa: F401  (registers the env in this worker process)
 from agents.train_config import TrainConfig
 
 ENV_NAME = "SafflowerPick-v0"
@@ -38,9 +40,6 @@ def make_env(env_config: dict[str, Any]) -> Any:
     """The env creator every env runner calls: `gym.make("SafflowerPick-v0", **env_config)`, its action
     space shown as a plain `gymnasium.spaces.Box` (RLlib's SAC checks the exact type; the env's own
     `BoundedBox` only samples faster)."""
-    import gymnasium as gym
-
-    import safflower_env  # noqa: F401  (registers the env in this worker process)
 
     env = gym.make(ENV_NAME, **dict(env_config))
     space = env.action_space
@@ -70,8 +69,8 @@ def check_config(cfg: Any) -> None:
 
 def algo_config(cfg: Any, env_runners: int, envs_per_runner: int) -> Any:
     """The RLlib `AlgorithmConfig` of a run (PPO or SAC, torch, the run's network widths and seed)."""
-    from ray.rllib.algorithms.ppo import PPOConfig
-    from ray.rllib.algorithms.sac import SACConfig
+    from ray.rllib.algorithms.ppo import PPOConfig  # optional: Ray scale-out only
+    from ray.rllib.algorithms.sac import SACConfig  # optional: Ray scale-out only
 
     base = PPOConfig() if cfg.algo == "ppo" else SACConfig()
     conf = (
@@ -121,9 +120,9 @@ def train_rllib(
     """
     _require_rllib()
     check_config(cfg)
-    import ray
-    import torch
-    from ray.tune.registry import register_env
+    import ray  # optional: Ray scale-out only
+    import torch  # heavy: torch only on this path
+    from ray.tune.registry import register_env  # optional: Ray scale-out only
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -194,7 +193,7 @@ class RLlibPolicy:
 
     def __init__(self, run_dir: str | Path, config: dict[str, Any], env: Any = None) -> None:
         _require_rllib()
-        import torch
+        import torch  # heavy: torch only on this path
 
         cfg = TrainConfig.from_json(config)
         own = env is None
@@ -216,7 +215,7 @@ class RLlibPolicy:
 
     def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
         """(action (3,) float32 in [-1, 1], None) for one observation."""
-        import torch
+        import torch  # heavy: torch only on this path
 
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32)[None])
         with torch.no_grad():

@@ -24,17 +24,30 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import io
 import json
 import logging
 import re
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from gymnasium import spaces
+from stable_baselines3 import PPO, SAC, TD3, HerReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+import safflower_env  # noqa: F401  (registers the envs)
+from agents.demos import DemoSAC, behaviour_clone, collect_demonstrations, warm_critic
+from agents.extractors import PointCloudExtractor
 from agents.rllib_backend import RLlibPolicy
+from agents.scripted import ScriptedHarvester, ScriptedPicker
 from agents.train_config import ALGOS, TrainConfig
 from safflower_env.registration import TASK_ENV_IDS
 from safflower_env.wrappers import SuccessRadiusCurriculum, curriculum_radius
@@ -68,9 +81,6 @@ RUN_DIRS: tuple[str, ...] = ("checkpoints", "logs", "monitor", "rllib_checkpoint
 # ------------------------------------------------------------------------------------------ envs
 def _make_env(env_id: str = TASK_ENV_IDS["reach"], **env_kwargs: Any) -> Any:
     """Env factory run inside SubprocVecEnv workers (imports the package so the ids are registered)."""
-    import gymnasium as gym
-
-    import safflower_env  # noqa: F401  (registers the envs)
 
     return gym.make(env_id, **env_kwargs)
 
@@ -111,8 +121,6 @@ def _make_vec_env(
     curriculum: dict[str, Any] | None = None,
     env_kwargs: dict[str, Any] | None = None,
 ) -> Any:
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     return make_vec_env(
         _make_env,
@@ -158,8 +166,6 @@ def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any
     Returns:
         What was done, JSON-ready (`demo_steps`, the scripted policy's own scores, the last losses).
     """
-    from agents.demos import behaviour_clone, collect_demonstrations, warm_critic
-    from agents.scripted import ScriptedHarvester, ScriptedPicker
 
     env = make_single_env({**cfg.full_env_kwargs(), "target_source": "oracle"}, cfg.env_id)
     harvest = cfg.task == "harvest"
@@ -191,18 +197,12 @@ def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any
 
 # ------------------------------------------------------------------------------------------ models
 def _algo_class(name: str) -> Any:
-    from stable_baselines3 import PPO, SAC, TD3
 
     return {"sac": SAC, "ppo": PPO, "td3": TD3}[name]
 
 
 def _build_model(cfg: TrainConfig, env: Any) -> Any:
     """A fresh SB3 model for `cfg` on the vectorised training env (HER, action noise, extractor)."""
-    from gymnasium import spaces
-    from stable_baselines3 import HerReplayBuffer
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    from agents.extractors import PointCloudExtractor
 
     obs_space = env.observation_space
     policy = "MultiInputPolicy" if isinstance(obs_space, spaces.Dict) else "MlpPolicy"
@@ -244,8 +244,6 @@ def _build_model(cfg: TrainConfig, env: Any) -> Any:
         return _algo_class(cfg.algo)(**off, **common)
     ent = cfg.ent_coef if cfg.ent_coef.startswith("auto") else float(cfg.ent_coef)
     if cfg.demo_episodes:
-        from agents.demos import DemoSAC
-
         return DemoSAC(bc_weight=cfg.bc_weight, ent_coef=ent, **off, **common)
     return _algo_class(cfg.algo)(ent_coef=ent, **off, **common)
 
@@ -285,10 +283,8 @@ def _read_policy_weights(path: Path) -> tuple[dict[str, Any], int]:
 
     Nothing in the zip is unpickled: the cloudpickled entries of its `data` JSON are never decoded.
     """
-    import io
-    import zipfile
 
-    import torch
+    import torch  # heavy: torch only on this path
 
     try:
         with zipfile.ZipFile(path) as zf:
@@ -358,7 +354,7 @@ def load_model(path: str | Path, env: Any = None) -> tuple[Any, dict[str, Any]]:
 
 # ------------------------------------------------------------------------------------------ curves
 def _read_progress(run_dir: Path) -> Any:
-    import pandas as pd
+    import pandas as pd  # heavy: pandas only on this path
 
     frames = []
     for csv in sorted((run_dir / "logs").glob("part*/progress.csv")):
@@ -378,10 +374,10 @@ def plot_learning_curve(run_dir: str | Path) -> Path:
     Returns:
         The path of `run_dir/learning_curve.png`.
     """
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: figures only
 
     run_dir = Path(run_dir)
     fig, (ax_s, ax_r) = plt.subplots(1, 2, figsize=(9, 3.4))
@@ -436,9 +432,7 @@ def train(
         FileNotFoundError: on resume without a checkpoint.
         ValueError: on resume with a different configuration.
     """
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.logger import configure
+    import torch  # heavy: torch only on this path
 
     torch.set_num_threads(cfg.torch_threads)
     run_dir = Path(out_dir)

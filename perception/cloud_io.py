@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from plyfile import PlyData, PlyListProperty
 
 from perception.validate import check_finite_rows, read_npz
 
@@ -185,7 +186,6 @@ def read_ply(path: Path) -> dict[str, dict[str, np.ndarray]]:
     Raises:
         ValueError: naming the file, for anything malformed (bad magic, header, truncated body, short row).
     """
-    from plyfile import PlyData, PlyListProperty
 
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
@@ -348,7 +348,7 @@ def _check_pcd_body(p: Path, header: dict[str, list[str]], body_at: int) -> int:
 
 
 def _from_pcd(p: Path) -> CloudFile:
-    import open3d as o3d
+    import open3d as o3d  # heavy: Open3D only on this path
 
     header, body_at = _pcd_header(p)
     n = _check_pcd_body(p, header, body_at)

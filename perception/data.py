@@ -22,6 +22,7 @@ from typing import Literal
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from perception.cloud_io import read_cloud_file
 from perception.frames import look_at, rotate_points, up_rotation
@@ -443,7 +444,6 @@ MAX_DENSITY_FACTOR = 4.0
 
 def sample_spacing(xyz: np.ndarray) -> float:
     """Median nearest-neighbour distance (metres) of (K, 3) points, K >= 2: how dense a network sample is."""
-    from scipy.spatial import cKDTree
 
     dist, _ = cKDTree(xyz).query(xyz, k=2)
     return float(np.median(dist[:, 1]))
@@ -767,7 +767,7 @@ def single_view(
         their rows in the input (K,) int64 and the camera pose (4, 4) float64 (camera to world, looking at
         the cloud's bounding-box centre).
     """
-    import open3d as o3d
+    import open3d as o3d  # heavy: Open3D only on this path
 
     xyz = points[:, :3].astype(np.float64)
     centre = 0.5 * (xyz.min(axis=0) + xyz.max(axis=0))

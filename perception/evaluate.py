@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+from tqdm import tqdm
 
 from perception.data import CloudDataset, normalize_points, select_channels
 from perception.labels import CLASS_NAMES
@@ -78,8 +79,6 @@ def evaluate_model(
     cms, kept, losses = [], [], []
     starts = range(0, len(dataset), batch_size)
     if progress is not None:
-        from tqdm import tqdm
-
         starts = tqdm(starts, desc=progress, unit="batch", mininterval=1.0, delay=1.0)
     n_out = len(class_names)  # the model's outputs, as its logits say
     matched = 0  # clouds given more than N points
@@ -135,8 +134,6 @@ def evaluate_segmenter(
     matched = 0  # clouds given more than N points
     items = range(len(dataset))
     if progress is not None:
-        from tqdm import tqdm
-
         items = tqdm(items, desc=progress, unit="cloud", mininterval=1.0, delay=1.0)
     for i in items:
         points, labels = dataset.cloud(i)
@@ -157,10 +154,10 @@ def save_confusion_png(
     cm: np.ndarray, path: str | Path, title: str = "", class_names: tuple[str, ...] = CLASS_NAMES
 ) -> None:
     """Row-normalised confusion matrix heat map (rows: true class) with counts."""
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: figures only
 
     cm = np.asarray(cm, dtype=np.float64)
     norm = cm / np.maximum(cm.sum(1, keepdims=True), 1)

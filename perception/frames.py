@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 __all__ = ["UP_AXES", "estimate_camera_centre", "lattice_score", "look_at", "rotate_points", "up_rotation"]
 
@@ -29,7 +31,6 @@ def up_rotation(up: str) -> np.ndarray:
         return np.eye(3)
     if up == "-z":
         return np.diag([1.0, -1.0, -1.0])  # a half turn about x
-    from scipy.spatial.transform import Rotation
 
     rot, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [UP_AXES[up]])
     return np.round(rot.as_matrix())  # a signed permutation: exact, so a turned cloud keeps its bits
@@ -71,7 +72,6 @@ def lattice_score(xyz: np.ndarray, centre: np.ndarray) -> float:
         xyz: (M, 3) points, metres (M >= 3).
         centre: (3,) candidate camera centre, same frame.
     """
-    from scipy.spatial import cKDTree
 
     rel = np.asarray(xyz, dtype=np.float64) - np.asarray(centre, dtype=np.float64)
     fwd = rel.mean(axis=0)
@@ -126,7 +126,7 @@ def estimate_camera_centre(
     Returns:
         (centre (3,) or None, its score).
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # heavy (0.6 s to import): only the camera-centre search
 
     pts = np.asarray(xyz, dtype=np.float64)
     if len(pts) > max_points:

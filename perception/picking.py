@@ -128,7 +128,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -1529,6 +1529,5 @@ def head_point_sets(
 
 
 def _with_reason(res: PickResult, reason: str) -> PickResult:
-    from dataclasses import replace
 
     return replace(res, reason=reason)

@@ -40,8 +40,10 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from tqdm import tqdm
 
 from perception.cli_common import SPLITS
+from perception.cloud_io import CLOUD_FILE_SUFFIXES
 from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import PickingConfig, PickResult
@@ -130,8 +132,6 @@ def list_split(data: Path | str, split: str) -> list[Path]:
         raise FileNotFoundError(f"no split folder {folder} (make one with `safflower dataset --out {data}`)")
     files = sorted(folder.glob("*.npz"))
     if not files:
-        from perception.cloud_io import CLOUD_FILE_SUFFIXES
-
         others = [f for f in folder.iterdir() if f.suffix.lower() in CLOUD_FILE_SUFFIXES]
         if others:
             raise ValueError(
@@ -279,8 +279,6 @@ def evaluate_clouds(
     records = []
     rot = None if up == "z" else up_rotation(up)
     if progress:
-        from tqdm import tqdm
-
         files = tqdm(files, desc="eval-picking", unit="cloud", mininterval=1.0, delay=1.0)
     for i, path in enumerate(files):
         data = _load(path, rot)
@@ -512,11 +510,11 @@ _EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count(
 
 
 def draw_png(path: Path, records: Sequence[CloudRecord], n_clouds: int = 3) -> None:
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
+    import matplotlib.pyplot as plt  # heavy: figures only
+    from matplotlib.lines import Line2D  # heavy: figures only
 
     chosen = [r for r in records if (r.visible & r.harvestable).any()][:n_clouds] or list(records[:n_clouds])
     fig = plt.figure(figsize=(10, 4.6 * len(chosen)))

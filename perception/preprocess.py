@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Literal
 
+import fpsample
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -188,7 +189,7 @@ def ground_plane_mask(
     Returns:
         ((M,) bool keep mask, whether a ground plane was found).
     """
-    import open3d as o3d
+    import open3d as o3d  # heavy: Open3D only on this path
 
     pts = np.asarray(xyz, dtype=np.float64)
     keep = np.ones(len(pts), dtype=bool)
@@ -224,7 +225,6 @@ def _sample(xyz: np.ndarray, n: int, method: Sampling, rng: np.random.Generator)
         return rng.choice(k, size=n, replace=False).astype(np.int64)
     if n == k:
         return rng.permutation(k).astype(np.int64)
-    import fpsample
 
     start = int(rng.integers(0, k))
     height = 3 if k < 4096 else 5 if k < 65536 else 7  # KD-tree height; fpsample recommends 3 / 5-7 / 9

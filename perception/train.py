@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
 from perception.data import (
     AUGMENT_PRESETS,
@@ -47,6 +49,7 @@ from perception.models import (
     model_kwargs,
     save_checkpoint,
 )
+from perception.segment import resolve_weights
 from perception.validate import check_choice, check_number
 
 log = logging.getLogger(__name__)
@@ -168,10 +171,10 @@ def _class_weights(dataset: CloudDataset, mode: str) -> torch.Tensor | None:
 
 
 def _save_curves(rows: list[dict], path: Path) -> None:
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: figures only
 
     ep = [r["epoch"] for r in rows]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
@@ -227,7 +230,6 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
 
 def init_path(init: str) -> Path:
     """The checkpoint file of `--init` (a path or a shipped model name)."""
-    from perception.segment import resolve_weights
 
     return resolve_weights(init)
 
@@ -267,7 +269,6 @@ def check_train_size(n_train: int, data: str) -> None:
 
 def _world() -> tuple[int, int]:
     """(rank, world size) of this process: (0, 1) unless torch.distributed is initialised (`--ddp`)."""
-    import torch.distributed as dist
 
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
@@ -283,7 +284,6 @@ def _rank_order(n: int, seed: int, epoch: int, rank: int, world: int) -> np.ndar
 
 def _any_rank(flag: bool) -> bool:
     """True on every rank when `flag` is true on any (the ranks stop at the same step)."""
-    import torch.distributed as dist
 
     t = _control([1.0 if flag else 0.0])
     dist.all_reduce(t, op=dist.ReduceOp.MAX)
@@ -292,7 +292,6 @@ def _any_rank(flag: bool) -> bool:
 
 def _from_rank0(flag: bool) -> bool:
     """Rank 0's `flag` on every rank (rank 0 decides when the run stops)."""
-    import torch.distributed as dist
 
     t = _control([1.0 if flag else 0.0])
     dist.broadcast(t, src=0)
@@ -305,8 +304,6 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         raise ValueError("--resume is not supported with --ddp; resume in one process")
     net = model
     if world > 1:
-        from torch.nn.parallel import DistributedDataParallel
-
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     plan = {"start_epoch": 0, "epochs": cfg.epochs, "lr": cfg.lr}
@@ -484,8 +481,6 @@ def _ddp_record(model: nn.Module, world: int) -> dict:
     """With DDP: the world size, the backend and every rank's parameter checksum (DDP keeps them equal)."""
     if world == 1:
         return {}
-    import torch.distributed as dist
-
     mine = _control([float(sum(p.detach().double().abs().sum() for p in model.parameters()))])
     sums = [torch.zeros_like(mine) for _ in range(world)]
     dist.all_gather(sums, mine)
@@ -495,7 +490,6 @@ def _ddp_record(model: nn.Module, world: int) -> dict:
 
 def _control(values: list[float]) -> torch.Tensor:
     """A small float64 tensor for a collective call, on the device the backend needs (CUDA for nccl)."""
-    import torch.distributed as dist
 
     device = torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else "cpu"
     return torch.tensor(values, dtype=torch.float64, device=device)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from perception.frames import look_at, rotate_points
 from perception.labels import CLASS_NAMES, label_colors
@@ -78,7 +79,6 @@ def turned_view(view: ViewInput, rot: np.ndarray) -> ViewInput:
 
 def _quat_wxyz(rows: np.ndarray) -> np.ndarray:
     """Quaternion (w, x, y, z) of the rotation whose columns are the given unit axes (rows of `rows`)."""
-    from scipy.spatial.transform import Rotation
 
     mat = np.asarray(rows, float).T.copy()
     if np.linalg.det(mat) < 0:
@@ -89,7 +89,6 @@ def _quat_wxyz(rows: np.ndarray) -> np.ndarray:
 
 def build_scene(server: object, view: ViewInput, seen: object, show_truth: bool) -> None:
     """Add the cloud, picks, axes, boxes and cameras of one perception to a `viser.ViserServer`."""
-    from scipy.spatial.transform import Rotation
 
     pts = np.asarray(seen.points, dtype=np.float32)  # type: ignore[attr-defined]
     labels = np.asarray(seen.labels, dtype=np.int64)  # type: ignore[attr-defined]

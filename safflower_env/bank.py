@@ -19,6 +19,9 @@ import numpy as np
 from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
 from safflower_env.env_config import EnvConfig, make_plant, plant_source
 from safflower_env.robot import RobotDescription
+from safflower_env.scene import SceneConfig, build_scene
+from safflower_env.sensors import SensorRigConfig, ring_cameras
+from safflower_env.sensors.photometric import LIGHTINGS, randomize_lights
 
 logger = logging.getLogger(__name__)
 
@@ -170,7 +173,6 @@ def plant_config(cfg: EnvConfig) -> Any:
 
 def sensor_rig(cfg: EnvConfig) -> Any:
     """The `SensorRigConfig` of the env config's `cameras`."""
-    from safflower_env.sensors import SensorRigConfig, ring_cameras
 
     cams = cfg.cameras
     if isinstance(cams, SensorRigConfig):
@@ -183,7 +185,6 @@ def sensor_rig(cfg: EnvConfig) -> Any:
 
 
 def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
-    from safflower_env.scene import SceneConfig
 
     base = {
         "layout": cfg.scene,
@@ -218,7 +219,6 @@ def build_entry(
     Raises:
         RuntimeError: when `MAX_BUILD_ATTEMPTS` plants have no harvestable, reachable head.
     """
-    from safflower_env.scene import build_scene
 
     scene_cfg = _scene_config(cfg, timestep_s, **(scene_overrides or {}))
     timings: dict[str, float] = {"plant": 0.0, "scene": 0.0, "reachability": 0.0}
@@ -263,7 +263,6 @@ def _draw_lights(cfg: EnvConfig, model: mujoco.MjModel, index: int) -> None:
     """The entry's lights from `cfg.lighting` (`safflower_env.sensors.photometric.LIGHTINGS`), drawn once
     per entry from `(bank_seed, index, LIGHTING_STREAM)`: each plant of the bank has its own sun, fill,
     ambient and headlight, the same on every env with this bank seed (no draw for "fixed")."""
-    from safflower_env.sensors.photometric import LIGHTINGS, randomize_lights
 
     lights = LIGHTINGS[cfg.lighting]
     if lights is not None:

@@ -27,16 +27,19 @@ from __future__ import annotations
 import json
 import logging
 import math
+import multiprocessing
 import os
 import re
 import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from perception.cli_common import SPLITS
 from perception.frames import look_at
@@ -49,6 +52,14 @@ from perception.validate import (
 )
 from safflower_env._headless import configure_headless_gl
 from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
+from safflower_env.plant import generate_plant, sample_surface
+from safflower_env.plant.appearance import APPEARANCES
+from safflower_env.plant.config import PRESET_CHOICES, preset_config
+from safflower_env.sensors.camera import RendererCache
+from safflower_env.sensors.capture import CapturedCloud, PlantCapture
+from safflower_env.sensors.noise import noise_config
+from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
+from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES, apply_response, sample_response
 
 configure_headless_gl()  # before anything imports mujoco (idempotent; the CLI may bypass the package init)
 
@@ -155,9 +166,6 @@ class DatasetConfig:
                 f"DatasetConfig.plants={self.plants} with split='all' leaves the val and test splits empty; "
                 "give at least 3 plants (or one split, e.g. --split train)"
             )
-        from safflower_env.plant.appearance import APPEARANCES
-        from safflower_env.plant.config import PRESET_CHOICES
-        from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
 
         check_choice("DatasetConfig", "preset", self.preset, PRESET_CHOICES)
         check_choice("DatasetConfig", "appearance", self.appearance, tuple(APPEARANCES))
@@ -332,17 +340,12 @@ class _PlantJob:
 
 def plant_config(cfg: DatasetConfig, seed: int) -> Any:
     """The `PlantConfig` of the dataset plant with generator seed `seed` (preset and appearance applied)."""
-    from dataclasses import replace
-
-    from safflower_env.plant.appearance import APPEARANCES
-    from safflower_env.plant.config import preset_config
 
     return replace(preset_config(cfg.preset, seed), appearance=APPEARANCES[cfg.appearance])
 
 
 def _fuse(clouds: list[Any]) -> Any:
     """One `CapturedCloud` from several (points concatenated, camera indices renumbered)."""
-    from safflower_env.sensors.capture import CapturedCloud
 
     offsets = np.cumsum([0] + [len(c.camera_poses) for c in clouds[:-1]])
     return CapturedCloud(
@@ -358,9 +361,6 @@ def capture_view(
     capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any
 ) -> Any:
     """One cloud of capture `kind` ("single", "fused", "dense" or "surface") of the plant of `capture`."""
-    from safflower_env.sensors.capture import CapturedCloud
-    from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
-    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES, apply_response, sample_response
 
     lighting, response = LIGHTINGS[cfg.lighting], RESPONSES[cfg.response]
     if kind == "single":
@@ -370,8 +370,6 @@ def capture_view(
         poses = np.stack([look_at(p, target) for p in positions])
         return capture.capture(poses, noise, rng, lighting=lighting, response=response)
     if kind == "surface":
-        from safflower_env.plant import sample_surface
-
         pts, labels, inst = sample_surface(capture.scene.plants[0], int(rng.integers(15_000, 60_000)), rng)
         pts[:, :3] += np.asarray(capture.scene.plant_positions[0], np.float32)
         pts[:, :3] += rng.normal(0.0, rng.uniform(0.0005, 0.0015), (len(pts), 3)).astype(np.float32)
@@ -407,17 +405,12 @@ def _process_renderers() -> Any:
     plant's render context is freed after it (`PlantCapture.close`). A fork closes it first
     (`safflower_env._headless`); it re-creates its context on next use."""
     if not _RENDERERS:
-        from safflower_env.sensors.camera import RendererCache
-
         _RENDERERS.append(RendererCache(max_size=2))
     return _RENDERERS[0]
 
 
 def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.ndarray, float]:
     """Capture and write one plant's views; returns (paths, class point counts, capture seconds)."""
-    from safflower_env.plant import generate_plant
-    from safflower_env.sensors.capture import PlantCapture
-    from safflower_env.sensors.noise import noise_config
 
     cfg = job.cfg
     plant = generate_plant(plant_config(cfg, job.seed), job.seed) if plant is None else plant
@@ -525,7 +518,7 @@ def ray_shards(
 ) -> Iterator[tuple[list[Path], np.ndarray, float]]:
     """Each plant's (paths, class counts, seconds), in plant order, rendered by Ray tasks of `shard_plants`
     plants (one CPU each); shards in `done` are not rendered again. A Ray started here is shut down after."""
-    import ray
+    import ray  # optional: Ray scale-out only
 
     if isinstance(shard_plants, bool) or not isinstance(shard_plants, int) or shard_plants < 1:
         raise ValueError(f"shard_plants must be an integer >= 1, got {shard_plants!r}")
@@ -577,8 +570,6 @@ def generate_dataset(
     Returns:
         `DatasetSummary` of the files written; `out/meta.json` describes them.
     """
-    from safflower_env.plant import generate_plant
-    from safflower_env.sensors.noise import noise_config
 
     cfg = DatasetConfig() if config is None else config
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
@@ -630,9 +621,6 @@ def generate_dataset(
         results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
         pool = None
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
         pool = ProcessPoolExecutor(
             max_workers=workers,
@@ -642,8 +630,6 @@ def generate_dataset(
         )
         results = pool.map(_render_plant_worker, jobs)
     if progress is True:
-        from tqdm import tqdm
-
         results = tqdm(results, total=len(jobs), desc="plants", unit="plant")
     elif callable(progress):
         results = progress(results)

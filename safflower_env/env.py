@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from perception.pipeline import Perception
 from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
@@ -40,6 +41,7 @@ from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, obser
 from safflower_env.robot import UR5E_CUTTER
 from safflower_env.scene import names
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
+from safflower_env.sensors import RendererCache
 from safflower_env.tasks import TASKS, Task, TaskContext
 from safflower_env.tasks.perception_target import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE
 from safflower_env.tasks.reach import NO_CONTACTS, goal_distance
@@ -574,7 +576,6 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         Returns:
             A `perception.pipeline.Perception` (its `failure` set when the cloud is too small).
         """
-        from perception.pipeline import Perception
 
         entry = self.bank_entry(bank_index)
         rng = np.random.default_rng(0) if rng is None else rng
@@ -760,8 +761,6 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             return None
         cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
         if self._render_cache is None:
-            from safflower_env.sensors import RendererCache
-
             self._render_cache = RendererCache(max_size=1, sensor=False)
         renderer = self._render_cache.get(entry.model, self.config.render_width, self.config.render_height)
         depth = self.render_mode == "depth_array"
@@ -776,7 +775,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._viewer.close()  # a new bank scene: the viewer shows one model
             self._viewer = None
         if self._viewer is None:
-            from mujoco import viewer as mj_viewer
+            from mujoco import viewer as mj_viewer  # heavy: the simulator only on this path
 
             self._viewer = mj_viewer.launch_passive(entry.model, entry.data)
             self._viewer_model = entry.model

@@ -16,6 +16,13 @@ from typing import Any
 import numpy as np
 
 from perception.validate import check_choice, check_flag, check_number
+from safflower_env.plant import PRESETS, generate_plant
+from safflower_env.plant.io import load_plant
+from safflower_env.plant.types import Plant
+from safflower_env.scene.builder import PLANT_CONTACT_MODELS
+from safflower_env.scene.user_plant import plant_from_mesh
+from safflower_env.sensors.config import SensorRigConfig
+from safflower_env.sensors.photometric import LIGHTINGS
 
 OBS_MODES: tuple[str, ...] = ("state", "goal", "pointcloud", "rgb", "depth", "rgbd")
 IMAGE_OBS_MODES: tuple[str, ...] = ("rgb", "depth", "rgbd")
@@ -235,7 +242,6 @@ class EnvConfig:
         check_choice("", "reward_type", self.reward_type, REWARD_TYPES)
         check_number("", "tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
         check_choice("", "noise", self.noise, NOISE_MODES)
-        from safflower_env.sensors.config import SensorRigConfig
 
         if isinstance(self.cameras, SensorRigConfig):
             pass  # validated on construction
@@ -251,7 +257,6 @@ class EnvConfig:
         plant_source(self.plant)  # validates (and loads a path once; cached per file version)
         check_choice("", "scene", self.scene, SCENE_LAYOUTS)
         check_flag("", "wind", self.wind)
-        from safflower_env.scene.builder import PLANT_CONTACT_MODELS
 
         check_choice("", "plant_contact", self.plant_contact, tuple(PLANT_CONTACT_MODELS))
         if self.render_mode is not None:
@@ -268,7 +273,6 @@ class EnvConfig:
         check_choice("", "depth_dtype", self.depth_dtype, DEPTH_DTYPES)
         check_flag("", "terminate_on_success", self.terminate_on_success)
         check_flag("", "pointcloud_reuse_static", self.pointcloud_reuse_static)
-        from safflower_env.sensors.photometric import LIGHTINGS
 
         check_choice("", "lighting", self.lighting, tuple(LIGHTINGS))
         check_number("", "control_hz", self.control_hz, 0.0, 1000.0, lo_open=True)
@@ -358,8 +362,6 @@ def _load_plant_path(plant: str | os.PathLike) -> Any:
     key = (str(path.resolve()), _file_versions(path))
     if key in _plant_cache:
         return _plant_cache[key]
-    from safflower_env.plant.io import load_plant
-    from safflower_env.scene.user_plant import plant_from_mesh
 
     try:
         loaded = load_plant(path) if (path / "plant.json").is_file() else plant_from_mesh(path)
@@ -386,8 +388,6 @@ def plant_source(plant: Any) -> Any:
             file, a point-cloud file, a plant without a harvestable head, another type).
     """
     if isinstance(plant, str) and plant in PLANT_PRESET_NAMES:
-        from safflower_env.plant import PRESETS
-
         return PRESETS[plant]
     if type(plant).__name__ == "PlantConfig":
         return plant
@@ -395,7 +395,6 @@ def plant_source(plant: Any) -> Any:
         raise _plant_error(plant, f"valid preset names: {', '.join(repr(p) for p in PLANT_PRESET_NAMES)}")
     if isinstance(plant, (str, os.PathLike)):
         return _load_plant_path(plant)
-    from safflower_env.plant.types import Plant
 
     if isinstance(plant, Plant):
         return _check_fixed_plant(plant, plant)
@@ -409,10 +408,8 @@ def plant_source(plant: Any) -> Any:
 
 def make_plant(source: Any, rng: np.random.Generator) -> Any:
     """A `Plant` of a `plant_source` result: the fixed `Plant` itself, else one generated with `rng`."""
-    from safflower_env.plant.types import Plant
 
     if isinstance(source, Plant):
         return source
-    from safflower_env.plant import generate_plant
 
     return generate_plant(source, rng)

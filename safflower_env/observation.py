@@ -15,10 +15,12 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from gymnasium import spaces
 
 from safflower_env.control import clip_array
 from safflower_env.env_config import DEPTH_DTYPES
 from safflower_env.robot import UR5E_CUTTER
+from safflower_env.scene.names import sensor_camera
 
 __all__ = [
     "JOINT_BOUND_RAD",
@@ -242,7 +244,6 @@ class ImageSpec:
         cls, obs_mode: str, rig: Any, width: int, height: int, depth_dtype: str = "uint8"
     ) -> ImageSpec:
         """The spec of an image `obs_mode` ("rgb", "depth", "rgbd") for a `SensorRigConfig`."""
-        from safflower_env.scene.names import sensor_camera
 
         names = tuple(sensor_camera(i) for i in range(len(rig.cameras)))  # the MJCF camera names
         names += ("wrist",) if rig.wrist_camera is not None else ()
@@ -268,7 +269,6 @@ class ImageSpec:
 
     def spaces(self) -> dict[str, Any]:
         """Observation key -> gymnasium Box."""
-        from gymnasium import spaces
 
         out: dict[str, Any] = {}
         shape = (self.height, self.width)
@@ -288,7 +288,6 @@ def observation_space(
     """The observation space of `obs_mode` for a state `layout`: `state`, `goal`, `pointcloud`, or an
     image mode (`rgb`, `depth`, `rgbd`: the state plus `images`' per-camera keys, flat so that SB3's
     `MultiInputPolicy` takes it)."""
-    from gymnasium import spaces
 
     hi = layout.bounds()
     state_space = spaces.Box(-hi, hi, dtype=np.float64)

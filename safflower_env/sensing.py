@@ -17,10 +17,15 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from perception.pipeline import perceive
 from safflower_env import _headless
 from safflower_env.bank import TARGET_PLANT, BankEntry
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.observation import ImageSpec
+from safflower_env.sensors import RendererCache, frames_to_cloud, render_frames, render_images
+from safflower_env.sensors.camera import moving_geoms, render_moving_frames, static_sensing
+from safflower_env.sensors.capture import plant_crop_box
+from safflower_env.sensors.noise import noise_config
 
 __all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "shipped_weights_path"]
 
@@ -88,9 +93,6 @@ class EnvSensors:
         `pointcloud_reuse_static`, from the static scene's frames (`static_frames`) and one depth pass of
         the moving geoms per fixed camera; else (or for a moving camera) by a full render.
         """
-        from safflower_env.sensors import frames_to_cloud, render_frames
-        from safflower_env.sensors.capture import plant_crop_box
-        from safflower_env.sensors.noise import noise_config
 
         t = time.perf_counter()
         if entry.crop is None:
@@ -99,8 +101,6 @@ class EnvSensors:
         if reuse:
             frames = self.rest_frames(entry)
         elif self.config.pointcloud_reuse_static and self.static_frames(entry) is not None:
-            from safflower_env.sensors.camera import render_moving_frames
-
             static, still = entry.static_frames
             frames, occluders = render_moving_frames(entry.scene, still, self.cache(), entry.data, static)
         else:
@@ -120,9 +120,6 @@ class EnvSensors:
         moving geoms), rendered once per entry (`safflower_env.sensors.camera.static_sensing`); None when
         no camera qualifies (moving plant parts or lights, only moving cameras)."""
         if entry.static_frames is None:
-            from safflower_env.sensors import render_frames
-            from safflower_env.sensors.camera import moving_geoms, static_sensing
-
             static = static_sensing(entry.scene)
             if static is None or not static.any():
                 entry.static_frames = False
@@ -137,8 +134,6 @@ class EnvSensors:
         """The sensor renderers: at most `SENSOR_RENDERERS` (~20 MiB each), least recently used closed
         first."""
         if self.renderers is None:
-            from safflower_env.sensors import RendererCache
-
             self.renderers = RendererCache(max_size=min(self.config.plant_bank_size, SENSOR_RENDERERS))
         return self.renderers
 
@@ -150,8 +145,6 @@ class EnvSensors:
         render nothing else (no point-cloud observations) then close their sensor renderer.
         """
         if entry.frames is None:
-            from safflower_env.sensors import render_frames
-
             entry.frames = render_frames(entry.scene, None, self.cache(), data=self._rest_data(entry))
             if not self.keep_renderers:
                 self.renderers.close()
@@ -181,7 +174,6 @@ class EnvSensors:
     def observe_images(self, entry: BankEntry, spec: ImageSpec) -> dict[str, np.ndarray]:
         """The image observation (`ImageSpec` keys -> arrays, depth encoded as `spec.depth_dtype` says) of
         the current state of `entry`."""
-        from safflower_env.sensors import render_images
 
         shots = render_images(
             entry.scene,
@@ -206,9 +198,9 @@ class EnvSensors:
         if weights == "ground_truth":
             return None
         if self._segmenter is None:
-            from perception.segment import Segmenter
-
             votes = self.config.perception_votes
+            from perception.segment import Segmenter  # heavy: torch, only when a network segments
+
             self._segmenter = Segmenter.from_weights(weights or shipped_weights_path(), votes=votes)
         return self._segmenter
 
@@ -222,7 +214,6 @@ class EnvSensors:
     ) -> Any:
         """`perception.pipeline.perceive` on a sensed cloud: the one perception call of the project
         (`stage_reference`: the brightest tuft of an earlier perception of the plant, see `perceive`)."""
-        from perception.pipeline import perceive
 
         segmenter = None if true_labels else self.segmenter()
         # All camera centres (one camera or a fused rig): the corrected rule removes the view bias.

@@ -104,8 +104,7 @@ def test_default_rule_is_the_corrected_one(dataset: Path, tmp_path: Path):
 
 
 def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path, tmp_path: Path, monkeypatch):
-    import tqdm
-
+    import perception.picking_eval
     from safflower_cli import COMMANDS, build_parser
 
     for name in COMMANDS:
@@ -116,7 +115,7 @@ def test_every_command_takes_no_progress_and_it_silences_the_bars(dataset: Path,
         bars.append(kwargs.get("desc", ""))
         return iterable
 
-    monkeypatch.setattr(tqdm, "tqdm", fake_tqdm)
+    monkeypatch.setattr(perception.picking_eval, "tqdm", fake_tqdm)
     out = tmp_path / "p.json"
     assert run_cli("--data", dataset, "--gt-labels", "--json", out) == 0
     assert bars == ["eval-picking"]

@@ -34,9 +34,11 @@ LAZY_DEPENDENCIES = frozenset(
         "open3d",  # heavy; cloud files and preprocessing only
         "pandas",  # SB3's progress.csv only
         "PIL",  # pictures only
+        "trimesh",  # heavy: a user's OBJ / STL mesh only
+        "scipy.optimize",  # heavy (0.6 s to import): the camera-centre search only
     }
 )
-"""Top-level modules a function may import lazily (each such import carries a comment)."""
+"""Modules (and their submodules) a function may import lazily (each such import carries a comment)."""
 LAZY_PROJECT_MODULES = frozenset({"perception.segment"})
 """Project modules a function may import lazily: the front of a heavy dependency (torch) that a command
 needs only on some paths (`eval-picking --gt-labels` runs without it)."""
@@ -201,3 +203,25 @@ def test_argparse_and_command_dispatch_live_only_in_the_command_package():
             ):
                 found.append(f"{name}:{node.lineno} dispatches through {ast.unparse(node.func)}")
     assert found == []
+
+
+def test_function_local_imports_only_of_optional_heavy_dependencies_with_a_comment():
+    bad = []
+    for name in modules():
+        lines = modules()[name].read_text().splitlines()
+        for node, names, in_function in imports(name):
+            if not in_function:
+                continue
+            top = names[0].split(".")[0]
+            if name == LAZY_COMMAND_TABLE and top == COMMAND_PACKAGE:
+                ok = True
+            else:
+                ok = any(names[0] == d or names[0].startswith(d + ".") for d in LAZY_DEPENDENCIES)
+                ok = ok or names[0] in LAZY_PROJECT_MODULES
+            own = lines[node.lineno - 1 : node.end_lineno or node.lineno]
+            above = lines[node.lineno - 2].strip() if node.lineno > 1 else ""
+            commented = any("#" in line for line in own) or above.startswith("#")
+            if not (ok and commented):
+                why = "not an optional heavy dependency" if not ok else "no comment saying why"
+                bad.append(f"{modules()[name].relative_to(ROOT)}:{node.lineno} {names[0]}: {why}")
+    assert bad == []

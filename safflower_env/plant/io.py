@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from plyfile import PlyData, PlyElement
 
 from perception.cloud_io import LABEL_NAMES, colour_scale, int_column, read_cloud_file, read_ply
 from perception.validate import check_points
@@ -89,7 +90,6 @@ def _write_ply(path: Path, vertex: dict[str, np.ndarray], faces: np.ndarray | No
                face_props: dict[str, np.ndarray] | None = None) -> None:  # fmt: skip
     """Binary little-endian PLY (`plyfile`) with the given vertex properties (name -> (N,) array) and
     triangle faces (`vertex_indices`, uchar count and int indices) with per-face properties."""
-    from plyfile import PlyData, PlyElement
 
     def table(n: int, columns: dict[str, np.ndarray], first: list[tuple] = ()) -> np.ndarray:
         arr = np.empty(n, [*first, *((k, v.dtype.newbyteorder("<")) for k, v in columns.items())])
@@ -424,7 +424,7 @@ def load_mesh(path: PathLike) -> LoadedMesh:
                 else np.rint(colour_scale(rgb, str(p))[0] * 255).astype(np.uint8)
             )
     elif suffix in (".obj", ".stl"):
-        import trimesh
+        import trimesh  # heavy: only for OBJ / STL meshes
 
         try:
             loaded = trimesh.load(p, process=False, force=None)

@@ -18,7 +18,7 @@ from safflower_env.plant.types import Plant
 def _draw(
     ax, plant: Plant, azim_deg: float, elev_deg: float, mask: np.ndarray | None = None, title: str = ""
 ):
-    from matplotlib.collections import PolyCollection
+    from matplotlib.collections import PolyCollection  # heavy: figures only
 
     faces = plant.faces if mask is None else plant.faces[mask]
     v = plant.vertices.astype(np.float64)
@@ -64,10 +64,10 @@ def render_preview(plant: Plant, path: str | os.PathLike, head: int | None = Non
     Returns:
         The written path.
     """
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: figures only
 
     path = Path(path)
     fig, axes = plt.subplots(1, 3, figsize=(12, 5.2), gridspec_kw={"width_ratios": [1, 1, 0.9]})

@@ -37,6 +37,7 @@ from safflower_env.labels import (
     STEM,
 )
 from safflower_env.plant.geometry import shortest_quat_z_to
+from safflower_env.plant.io import load_cloud, load_mesh
 from safflower_env.plant.types import Collider, Head, Plant
 
 PathLike = str | os.PathLike
@@ -50,7 +51,7 @@ _MESH_SUFFIXES = (".ply", ".obj", ".stl")
 
 def _quat_from_frame(r: np.ndarray) -> np.ndarray:
     """(w, x, y, z) of a right-handed rotation matrix whose columns are the local axes."""
-    import mujoco
+    import mujoco  # heavy: the simulator only on this path
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(r, dtype=np.float64).reshape(-1))
@@ -410,7 +411,6 @@ def _load_one(
     path: Path,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """vertices, faces, face labels (or None), face instances (or None), vertex colours (or None)."""
-    from safflower_env.plant.io import load_cloud, load_mesh
 
     if path.suffix.lower() == ".obj":
         v, f, lab, inst = _load_obj(path)

@@ -18,7 +18,11 @@ configure_headless_gl()  # idempotent; also covers imports that bypass safflower
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from safflower_env.labels import stage_code  # noqa: E402
 from safflower_env.plant.types import Plant  # noqa: E402
+from safflower_env.scene import SceneConfig, build_scene  # noqa: E402
+from safflower_env.sensors.camera import RendererCache, render_frames  # noqa: E402
+from safflower_env.sensors.cloud import frames_to_cloud  # noqa: E402
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig  # noqa: E402
 from safflower_env.sensors.noise import DepthNoiseConfig  # noqa: E402
 from safflower_env.sensors.photometric import (  # noqa: E402
@@ -78,8 +82,6 @@ def capture_cloud(
     Returns:
         `CapturedCloud` with plant-only points from all cameras.
     """
-    from safflower_env.sensors.camera import render_frames
-    from safflower_env.sensors.cloud import frames_to_cloud
 
     rig = scene.config.rig if rig is None else rig  # type: ignore[attr-defined]
     frames = render_frames(scene, rig, renderer_cache)
@@ -142,10 +144,6 @@ class PlantCapture:
         scene_config: object | None = None,
         renderer_cache: object | None = None,
     ) -> None:
-        from dataclasses import replace
-
-        from safflower_env.scene import SceneConfig, build_scene
-        from safflower_env.sensors.camera import RendererCache
 
         cam = CameraConfig(width=width, height=height, hfov_deg=hfov_deg)
         self.rig = SensorRigConfig(cameras=tuple(cam for _ in range(cameras)))
@@ -165,7 +163,6 @@ class PlantCapture:
         """Ground truth of plant 0's heads in the world frame (dataset keys)."""
         heads = self.scene.plants[0].heads
         offset = np.asarray(self.scene.plant_positions[0], dtype=np.float64)
-        from safflower_env.labels import stage_code
 
         return {
             "picking_points": np.array(
@@ -191,7 +188,6 @@ class PlantCapture:
 
     def render(self, poses: np.ndarray) -> list:
         """Labelled RGB-D frames (`safflower_env.sensors.camera.Frame`) from the cameras at `poses`."""
-        from safflower_env.sensors.camera import render_frames
 
         self.move_cameras(poses)
         return render_frames(self.scene, self.rig, self._cache)

@@ -17,6 +17,7 @@ import numpy as np
 
 from safflower_env.labels import BACKGROUND
 from safflower_env.sensors.camera import Frame
+from safflower_env.sensors.noise import apply_depth_noise, clean_depth_terms
 
 
 @dataclass(frozen=True)
@@ -118,8 +119,6 @@ def frames_to_cloud(
     Returns:
         `LabelledCloud` with points from all frames in frame order; background pixels are never included.
     """
-    if noise is not None:
-        from safflower_env.sensors.noise import apply_depth_noise, clean_depth_terms
     if occluders is not None and len(occluders) != len(frames):
         raise ValueError(f"frames_to_cloud: {len(occluders)} occluders for {len(frames)} frames")
     lo_hi = _crop_bounds(crop_box) if crop_box is not None else None
