@@ -17,6 +17,7 @@ the head id); bracts are class `fruit_ball` (the paper's annotation).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -490,8 +491,61 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
     j = cfg.color_jitter
     plant_tint = 1.0 + rng.uniform(-j, j, 3) * np.array([0.6, 1.0, 0.6])
     green_tint = plant_tint * (1.0 + rng.uniform(-j, j))
+    # the steps draw from `rng` in this order (the plant of a seed depends on it)
+    stem = _grow_stem(cfg, rng, pal, green_tint, mb, colliders)
+    ends, leaf_attach, leaf_az = _grow_branches(cfg, rng, stem, mb, colliders)
+    accepted = _place_heads(cfg, rng, ends)
+    stages = _assign_stages(cfg, rng, accepted)
+    heads = _grow_heads(cfg, rng, accepted, stages, pal, plant_tint, green_tint, mb, colliders)
+    _grow_leaves(cfg, rng, stem, leaf_attach, leaf_az, pal, green_tint, mb, colliders)
 
-    # --- main stem: tapered, gently bent tube
+    vertices, faces, face_label, face_instance, vertex_colors, face_part = mb.build()
+    return Plant(
+        seed=seed,
+        height_m=float(stem.height),
+        vertices=vertices,
+        faces=faces,
+        face_label=face_label,
+        face_instance=face_instance,
+        vertex_colors=vertex_colors,
+        heads=heads,
+        colliders=colliders,
+        config=cfg,
+        face_part=face_part,
+    )
+
+
+@dataclass(frozen=True)
+class _Stem:
+    """The main stem: `height` metres, centreline `points` (n, 3) at heights `z` (n,), radii `radius` (n,)."""
+
+    height: float
+    z: np.ndarray
+    points: np.ndarray
+    radius: np.ndarray
+    pal: Palette
+    green_tint: np.ndarray
+
+    def color(self, zz: np.ndarray) -> np.ndarray:
+        """Vertex colours of stem tissue at heights `zz` (metres)."""
+        return self.pal.mottled(self.pal.stem_color(zz / self.height) * self.green_tint)
+
+    def at(self, zz: float) -> tuple[np.ndarray, float]:
+        """The centreline point (3,) and the radius at height `zz` (metres)."""
+        z, stem = self.z, self.points
+        p = np.array([np.interp(zz, z, stem[:, 0]), np.interp(zz, z, stem[:, 1]), zz])
+        return p, float(np.interp(zz, z, self.radius))
+
+
+def _grow_stem(
+    cfg: PlantConfig,
+    rng: np.random.Generator,
+    pal: Palette,
+    green_tint: np.ndarray,
+    mb: _MeshBuilder,
+    colliders: list[Collider],
+) -> _Stem:
+    """The main stem: a tapered, gently bent tube (mesh and 5 capsules)."""
     height = _u(rng, cfg.height_m)
     n_stem = 14
     z = np.linspace(0.0, height, n_stem)
@@ -503,23 +557,26 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
     r_base = _u(rng, cfg.stem_base_diameter_m) / 2
     stem_r = r_base * (1.0 - (1.0 - cfg.stem_top_fraction) * z / height)
     sv, sf = tubes(stem[None], stem_r[None], cfg.stem_sides)
-    green = pal.stem_green
-
-    def stem_color(zz: np.ndarray) -> np.ndarray:
-        return pal.mottled(pal.stem_color(zz / height) * green_tint)
-
-    mb.add(sv, sf, STEM, "main_stem", stem_color(sv[:, 2]))
+    out = _Stem(height, z, stem, stem_r, pal, green_tint)
+    mb.add(sv, sf, STEM, "main_stem", out.color(sv[:, 2]))
     idx = np.linspace(0, n_stem - 1, 6).round().astype(int)  # 5 capsules follow the bent stem
     for a, b in zip(idx[:-1], idx[1:]):
         colliders.append(_capsule(stem[a], stem[b], float(stem_r[a : b + 1].mean())))
+    return out
 
-    def stem_at(zz: float) -> tuple[np.ndarray, float]:
-        p = np.array([np.interp(zz, z, stem[:, 0]), np.interp(zz, z, stem[:, 1]), zz])
-        return p, float(np.interp(zz, z, stem_r))
 
-    # --- branches: (tip point, tip tangent, order, azimuth); order 0 = terminal, 1 primary, 2 secondary
+def _grow_branches(
+    cfg: PlantConfig, rng: np.random.Generator, stem: _Stem, mb: _MeshBuilder, colliders: list[Collider]
+) -> tuple[list[tuple[np.ndarray, np.ndarray, int, float]], list[np.ndarray], list[float]]:
+    """Primary branches (each optionally with one secondary): mesh and capsules.
+
+    Returns:
+        the branch ends (tip point, tip tangent, order, azimuth; order 0 = the terminal stem end, 1 primary,
+        2 secondary), and the branch leaves' attachment points and azimuths.
+    """
+    height, points, stem_at, stem_color = stem.height, stem.points, stem.at, stem.color
     ends: list[tuple[np.ndarray, np.ndarray, int, float]] = [
-        (stem[-1], normalize(stem[-1] - stem[-3]), 0, 0.0)
+        (points[-1], normalize(points[-1] - points[-3]), 0, 0.0)
     ]
     leaf_attach: list[np.ndarray] = []
     leaf_az: list[float] = []
@@ -572,8 +629,15 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
             mb.add(bv, bf, STEM, "branch", stem_color(bv[:, 2]) * 1.02)
             colliders.append(_capsule(path2[0], path2[-1], float(br2.mean())))
             ends.append((path2[-1], normalize(path2[-1] - path2[-2]), 2, phi2))
+    return ends, leaf_attach, leaf_az
 
-    # --- head placement: peduncle directions, separation test
+
+def _place_heads(
+    cfg: PlantConfig, rng: np.random.Generator, ends: list[tuple[np.ndarray, np.ndarray, int, float]]
+) -> list[dict]:
+    """Peduncle directions and head sizes at every branch end; a head closer than `min_head_separation_m`
+    to an accepted one, or beyond `max_heads`, is dropped (its draws still made)."""
+    hc = cfg.head
     accepted: list[dict] = []
     for tip, tangent, order, _phi in ends:
         k = 1 if order == 0 else _ui(rng, cfg.heads_per_branch)
@@ -621,8 +685,12 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
                     "plen": plen,
                 }  # fmt: skip
             )
+    return accepted
 
-    # --- stages: terminal head oldest, then primary, then secondary branch heads
+
+def _assign_stages(cfg: PlantConfig, rng: np.random.Generator, accepted: list[dict]) -> list[str]:
+    """Each head's stage: `cfg.stage`, or drawn by `stage_weights` with the terminal head oldest, then the
+    primary, then the secondary branch heads."""
     n_heads = len(accepted)
     if cfg.stage is not None:
         stages = [cfg.stage] * n_heads
@@ -633,7 +701,22 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
         stages = [""] * n_heads
         for c, hi in zip(codes, rank):
             stages[hi] = STAGES[int(c)]
+    return stages
 
+
+def _grow_heads(
+    cfg: PlantConfig,
+    rng: np.random.Generator,
+    accepted: list[dict],
+    stages: list[str],
+    pal: Palette,
+    plant_tint: np.ndarray,
+    green_tint: np.ndarray,
+    mb: _MeshBuilder,
+    colliders: list[Collider],
+) -> list[Head]:
+    """Peduncle, fruit ball, bracts and florets of every accepted head (`_build_head`)."""
+    hc, j, green = cfg.head, cfg.color_jitter, pal.stem_green
     heads: list[Head] = []
     for hid, (a, stage) in enumerate(zip(accepted, stages)):
         shape = hc.stage_shape(stage)
@@ -661,8 +744,23 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
         )
         heads.append(head)
         colliders.extend(hcol)
+    return heads
 
-    # --- leaves on the main stem (spiral phyllotaxis) and on the branches
+
+def _grow_leaves(
+    cfg: PlantConfig,
+    rng: np.random.Generator,
+    stem: _Stem,
+    leaf_attach: list[np.ndarray],
+    leaf_az: list[float],
+    pal: Palette,
+    green_tint: np.ndarray,
+    mb: _MeshBuilder,
+    colliders: list[Collider],
+) -> None:
+    """Leaves on the main stem (spiral phyllotaxis) and at the branch leaves' attachments
+    (`_build_leaves`)."""
+    height, stem_at = stem.height, stem.at
     n_stem_leaves = _ui(rng, cfg.leaf.stem_leaves)
     if n_stem_leaves:
         zl = (
@@ -678,18 +776,3 @@ def generate_plant(config: PlantConfig | None = None, rng: None | int | np.rando
         colliders.extend(
             _build_leaves(mb, att, np.asarray(leaf_az), att[:, 2] / height, cfg, green_tint, rng, pal)
         )
-
-    vertices, faces, face_label, face_instance, vertex_colors, face_part = mb.build()
-    return Plant(
-        seed=seed,
-        height_m=float(height),
-        vertices=vertices,
-        faces=faces,
-        face_label=face_label,
-        face_instance=face_instance,
-        vertex_colors=vertex_colors,
-        heads=heads,
-        colliders=colliders,
-        config=cfg,
-        face_part=face_part,
-    )
