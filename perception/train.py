@@ -299,6 +299,7 @@ def _from_rank0(flag: bool) -> bool:
 
 
 def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict:
+    """The epochs of `train` (from `out/last.pt` with `cfg.resume`); returns the run's summary (run.json)."""
     rank, world = _world()
     if world > 1 and cfg.resume:
         raise ValueError("--resume is not supported with --ddp; resume in one process")
@@ -313,42 +314,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     rows: list[dict] = []
     start_epoch, best_miou, best_epoch, prior_s = 1, -1.0, 0, 0.0
     if cfg.resume:
-        last = out / "last.pt"
-        if not last.is_file():
-            raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
-        state = load_checkpoint_payload(last, device)
-        if "train_state" not in state:
-            raise ValueError(f"--resume: {last} holds no training state; start a run without --resume")
-        if state["name"] != cfg.model or state["profile"] != cfg.profile:
-            raise ValueError(
-                f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
-            )
-        if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
-            raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
-        if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
-            raise ValueError(f"--resume: {last} was trained with another class map than --classes")
-        _check_resumed_settings(cfg, state.get("meta", {}).get("config") or {}, last)
-        model.load_state_dict(state["state_dict"])
-        ts = state["train_state"]
-        opt.load_state_dict(ts["optimizer"])
-        plan = ts.get("lr_plan") or {"start_epoch": 0, "epochs": ts["scheduler"]["T_max"], "lr": cfg.lr}
-        if ts["epoch"] >= cfg.epochs:
-            raise ValueError(
-                f"--resume: {last} has trained {ts['epoch']} epochs already; give --epochs above that"
-            )
-        if plan["epochs"] != cfg.epochs:  # more (or fewer) epochs: decay on from where the run stands
-            floor = cfg.lr * LR_FLOOR
-            plan = {"start_epoch": ts["epoch"], "epochs": cfg.epochs,
-                    "lr": planned_lr(ts["epoch"] + 1, plan, floor)}  # fmt: skip
-        rng.bit_generator.state = ts["rng"]
-        torch.set_rng_state(ts["torch_rng"])
-        rows = ts["rows"]
-        start_epoch, best_miou, best_epoch, prior_s = (
-            ts["epoch"] + 1,
-            ts["best_miou"],
-            ts["best_epoch"],
-            ts["wall_s"],
-        )
+        plan, rows, start_epoch, best_miou, best_epoch, prior_s = _resume(cfg, model, opt, rng, out, device)
     deadline = None if cfg.max_minutes is None else t_start + 60.0 * cfg.max_minutes - prior_s
     meta_base = {
         "num_points": cfg.num_points,
@@ -366,67 +332,25 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         for group in opt.param_groups:
             group["lr"] = planned_lr(epoch, plan, cfg.lr * LR_FLOOR)
         model.train()
-        losses, correct, seen = [], 0, 0
         if world > 1:  # each rank its share of one shared permutation, its own sampling draws
             order = _rank_order(len(train_set), cfg.seed, epoch, rank, world)
             draws = np.random.default_rng([cfg.seed, epoch, rank])
             batches = train_set.batches(cfg.batch_size, draws, order=order)
         else:
             batches = train_set.batches(cfg.batch_size, rng)
-        for step, (x, y) in enumerate(batches, start=1):
-            x, y = select_channels(x, model).to(device), y.to(device)
-            if x.shape[0] < 2:  # BatchNorm needs more than one value per channel (same on every rank)
-                continue
-            logits = net(x)
-            loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            losses.append(loss.item())
-            correct += int((logits.argmax(-1) == y).sum())
-            seen += y.numel()
-            if progress is not None:
-                progress(epoch, step, {"loss": losses[-1]})
-            late = deadline is not None and time.perf_counter() > deadline
-            if world > 1 and deadline is not None:  # the ranks agree on the step they stop at
-                late = _any_rank(late)
-            if late:
-                stopped_early = True
-                break
+        losses, correct, seen, late = _train_epoch(
+            net, model, opt, loss_fn, batches, device, epoch, world, deadline, progress
+        )
+        stopped_early = stopped_early or late
         lr = opt.param_groups[0]["lr"]
         if rank != 0:  # rank 0 validates and writes the run's files; the others wait for its decision
             if _from_rank0(False):
                 break
             continue
-        val, _ = evaluate_model(
-            model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size, class_names=cfg.classes
-        )
-        elapsed = prior_s + time.perf_counter() - t_start
-        row = {
-            "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
-            "train_accuracy": correct / max(seen, 1), "val_loss": val["loss"],
-            "val_accuracy": val["accuracy"],
-            "val_miou": val["miou"], "val_miou_per_cloud": val["miou_per_cloud"],
-            "epoch_s": time.perf_counter() - t_ep, "elapsed_s": elapsed,
-        }  # fmt: skip
-        rows.append(row)
-        log.info("epoch %d: train loss %.4f val mIoU %.4f", epoch, row["train_loss"], row["val_miou"])
-        meta = {
-            **meta_base,
-            "epoch": epoch,
-            "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
-        }
-        if losses and val["miou"] > best_miou:  # never save an epoch that trained no batch as best
-            best_miou, best_epoch = val["miou"], epoch
-            save_checkpoint(out / "best.pt", model, meta)
-        train_state = {
-            "optimizer": opt.state_dict(), "lr_plan": plan, "rng": rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
-            "best_epoch": best_epoch, "wall_s": elapsed,
-        }  # fmt: skip
-        save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
-        _write_csv(rows, out / "metrics.csv")
-        _save_curves(rows, out / "curves.png")
+        best_miou, best_epoch = _record_epoch(
+            cfg, model, opt, val_set, device, out, epoch, lr, losses, correct, seen, rows, rng, plan,
+            meta_base, best_miou, best_epoch, prior_s, t_start, t_ep,
+        )  # fmt: skip
         stop = stopped_early or (deadline is not None and time.perf_counter() > deadline)
         if world > 1:
             _from_rank0(stop)
@@ -437,7 +361,123 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     ddp = _ddp_record(model, world)
     if rank != 0:
         return {"rank": rank, **ddp}
-    summary = {
+    summary = _summary(
+        cfg, model, rows, stopped_early, best_epoch, best_miou, wall, train_set, val_set, device, ddp
+    )
+    (out / "run.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _record_epoch(
+    cfg, model, opt, val_set, device, out, epoch, lr, losses, correct, seen, rows, rng, plan, meta_base,
+    best_miou, best_epoch, prior_s, t_start, t_ep,
+) -> tuple[float, int]:  # fmt: skip
+    """Rank 0 after an epoch: validate, append its metric row to `rows`, write best.pt (a better val mIoU),
+    last.pt (with the training state), metrics.csv and curves.png. Returns (best val mIoU, best epoch)."""
+    val, _ = evaluate_model(
+        model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size, class_names=cfg.classes
+    )
+    elapsed = prior_s + time.perf_counter() - t_start
+    row = {
+        "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
+        "train_accuracy": correct / max(seen, 1), "val_loss": val["loss"],
+        "val_accuracy": val["accuracy"],
+        "val_miou": val["miou"], "val_miou_per_cloud": val["miou_per_cloud"],
+        "epoch_s": time.perf_counter() - t_ep, "elapsed_s": elapsed,
+    }  # fmt: skip
+    rows.append(row)
+    log.info("epoch %d: train loss %.4f val mIoU %.4f", epoch, row["train_loss"], row["val_miou"])
+    meta = {
+        **meta_base,
+        "epoch": epoch,
+        "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
+    }
+    if losses and val["miou"] > best_miou:  # never save an epoch that trained no batch as best
+        best_miou, best_epoch = val["miou"], epoch
+        save_checkpoint(out / "best.pt", model, meta)
+    train_state = {
+        "optimizer": opt.state_dict(), "lr_plan": plan, "rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
+        "best_epoch": best_epoch, "wall_s": elapsed,
+    }  # fmt: skip
+    save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
+    _write_csv(rows, out / "metrics.csv")
+    _save_curves(rows, out / "curves.png")
+    return best_miou, best_epoch
+
+
+def _resume(cfg, model, opt, rng, out, device) -> tuple[dict, list[dict], int, float, int, float]:
+    """Load `out/last.pt` into `model`, `opt` and `rng` (its settings checked against `cfg`).
+
+    Returns:
+        (learning-rate plan, metric rows, first epoch to run, best val mIoU, best epoch, wall seconds so far).
+    """
+    last = out / "last.pt"
+    if not last.is_file():
+        raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
+    state = load_checkpoint_payload(last, device)
+    if "train_state" not in state:
+        raise ValueError(f"--resume: {last} holds no training state; start a run without --resume")
+    if state["name"] != cfg.model or state["profile"] != cfg.profile:
+        raise ValueError(
+            f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
+        )
+    if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
+        raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
+    if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
+        raise ValueError(f"--resume: {last} was trained with another class map than --classes")
+    _check_resumed_settings(cfg, state.get("meta", {}).get("config") or {}, last)
+    model.load_state_dict(state["state_dict"])
+    ts = state["train_state"]
+    opt.load_state_dict(ts["optimizer"])
+    plan = ts.get("lr_plan") or {"start_epoch": 0, "epochs": ts["scheduler"]["T_max"], "lr": cfg.lr}
+    if ts["epoch"] >= cfg.epochs:
+        raise ValueError(
+            f"--resume: {last} has trained {ts['epoch']} epochs already; give --epochs above that"
+        )
+    if plan["epochs"] != cfg.epochs:  # more (or fewer) epochs: decay on from where the run stands
+        floor = cfg.lr * LR_FLOOR
+        plan = {"start_epoch": ts["epoch"], "epochs": cfg.epochs,
+                "lr": planned_lr(ts["epoch"] + 1, plan, floor)}  # fmt: skip
+    rng.bit_generator.state = ts["rng"]
+    torch.set_rng_state(ts["torch_rng"])
+    return plan, ts["rows"], ts["epoch"] + 1, ts["best_miou"], ts["best_epoch"], ts["wall_s"]
+
+
+def _train_epoch(net, model, opt, loss_fn, batches, device, epoch, world, deadline, progress):
+    """One epoch's optimiser steps over `batches`; stops at the step past `deadline` (wall clock).
+
+    Returns:
+        (per-step losses, correctly labelled points, points seen, whether the deadline stopped it).
+    """
+    losses, correct, seen = [], 0, 0
+    for step, (x, y) in enumerate(batches, start=1):
+        x, y = select_channels(x, model).to(device), y.to(device)
+        if x.shape[0] < 2:  # BatchNorm needs more than one value per channel (same on every rank)
+            continue
+        logits = net(x)
+        loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+        correct += int((logits.argmax(-1) == y).sum())
+        seen += y.numel()
+        if progress is not None:
+            progress(epoch, step, {"loss": losses[-1]})
+        late = deadline is not None and time.perf_counter() > deadline
+        if world > 1 and deadline is not None:  # the ranks agree on the step they stop at
+            late = _any_rank(late)
+        if late:
+            return losses, correct, seen, True
+    return losses, correct, seen, False
+
+
+def _summary(
+    cfg, model, rows, stopped_early, best_epoch, best_miou, wall, train_set, val_set, device, ddp
+) -> dict:
+    """The run's summary (run.json); `ddp` the process group's record (`_ddp_record`)."""
+    return {
         "model": cfg.model,
         "profile": cfg.profile,
         "params": count_parameters(model),
@@ -460,8 +500,6 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             "torch_threads": torch.get_num_threads(),
         },  # fmt: skip
     }
-    (out / "run.json").write_text(json.dumps(summary, indent=2))
-    return summary
 
 
 def _check_resumed_settings(cfg: TrainConfig, recorded: dict, last: Path) -> None:
