@@ -47,9 +47,7 @@ from perception.cloud_io import CLOUD_FILE_SUFFIXES
 from perception.frames import estimate_camera_centre, rotate_points, up_rotation
 from perception.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, STAGES
 from perception.picking import PickingConfig, PickResult
-from perception.pipeline import (
-    perceive,
-)
+from perception.pipeline import Perception, perceive
 from perception.validate import check_complete, check_labels, check_points, read_npz
 
 __all__ = [
@@ -285,11 +283,7 @@ def evaluate_clouds(
         points = np.asarray(data["points"], dtype=np.float32)
         if segmenter is None and "labels" not in data:
             raise ValueError(f"{path}: no 'labels' array for --gt-labels")
-        poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
-        views = poses[:, :3, 3] if use_view_point and len(poses) >= 1 else None
-        if estimate_view_point:
-            centre, _ = estimate_camera_centre(points[:, :3])
-            views = None if centre is None else centre[None]
+        views = _view_points(data, points, use_view_point, estimate_view_point)
         seen = perceive(
             points,
             segmenter,
@@ -300,53 +294,74 @@ def evaluate_clouds(
         )
         if seen.failure:
             logger.warning("%s: %s", path.name, seen.failure)
-        results = seen.picks
-        full = np.full(len(points), -1, np.int64)  # labels per input row, -1 where the filter removed it
-        full[seen.kept_index] = seen.labels
-        gt_labels = np.asarray(data["labels"], dtype=np.int64) if "labels" in data else full
-        gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
-        k = len(gt)
-        axes = (
-            np.asarray(data["axes"], dtype=np.float64).reshape(-1, 3) if "axes" in data else np.zeros((k, 3))
-        )
-        visible, n_f, n_b = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
-        usable = seen.usable
-        pred = np.array([r.point for r in usable]).reshape(-1, 3)
-        vis_rows = np.flatnonzero(n_f + n_b > 0)  # matched against every head seen at all
-        gm, pm = match_points(pred, gt[vis_rows], gate_mm / 1000.0)
-        match = np.full(k, -1, np.int64)
-        match[vis_rows] = gm
-        present = np.zeros(k, bool)
-        present[vis_rows] = True
-        pred_match = np.full(len(pm), -1, np.int64)
-        pred_match[pm >= 0] = vis_rows[pm[pm >= 0]]
-        error = np.full((k, 3), np.nan)
-        hit = match >= 0
-        error[hit] = pred[match[hit]] - gt[hit]
-        records.append(
-            CloudRecord(
-                name=path.stem,
-                points=seen.points,
-                labels=seen.labels,
-                results=results,
-                gt_points=gt,
-                gt_axes=axes,
-                stages=np.asarray(data["stages"], dtype=np.int64).reshape(-1),
-                harvestable=np.asarray(data["harvestable"], dtype=bool).reshape(-1),
-                visible=visible,
-                match=match,
-                error=error,
-                pred_match=np.asarray(pred_match, dtype=np.int64),
-                view_point_used=views is not None,
-                present=present,
-                kept_index=seen.kept_index,
-                n_input=len(points),
-            )
-        )
-        logger.debug(
-            "%s: %d heads, %d visible, %d usable picks", path.name, k, int(visible.sum()), len(usable)
-        )
+        records.append(_record(path, data, points, seen, views, gate_mm, min_visible_points))
     return records
+
+
+def _view_points(
+    data: dict[str, np.ndarray], points: np.ndarray, use_view_point: bool, estimate_view_point: bool
+) -> np.ndarray | None:
+    """The camera centres (C, 3) given to the rule: the file's (`camera_poses`), one estimated from the
+    cloud's pixel lattice, or None."""
+    poses = np.asarray(data.get("camera_poses", np.zeros((0, 4, 4))), dtype=np.float64).reshape(-1, 4, 4)
+    views = poses[:, :3, 3] if use_view_point and len(poses) >= 1 else None
+    if estimate_view_point:
+        centre, _ = estimate_camera_centre(points[:, :3])
+        views = None if centre is None else centre[None]
+    return views
+
+
+def _record(
+    path: Path,
+    data: dict[str, np.ndarray],
+    points: np.ndarray,
+    seen: Perception,
+    views: np.ndarray | None,
+    gate_mm: float,
+    min_visible_points: int,
+) -> CloudRecord:
+    """One perceived cloud matched to its heads' true picking points (`match_points`, within `gate_mm`)."""
+    results = seen.picks
+    full = np.full(len(points), -1, np.int64)  # labels per input row, -1 where the filter removed it
+    full[seen.kept_index] = seen.labels
+    gt_labels = np.asarray(data["labels"], dtype=np.int64) if "labels" in data else full
+    gt = np.asarray(data["picking_points"], dtype=np.float64).reshape(-1, 3)
+    k = len(gt)
+    axes = np.asarray(data["axes"], dtype=np.float64).reshape(-1, 3) if "axes" in data else np.zeros((k, 3))
+    visible, n_f, n_b = visible_heads(gt_labels, data["instance"], data["head_ids"], min_visible_points)
+    usable = seen.usable
+    pred = np.array([r.point for r in usable]).reshape(-1, 3)
+    vis_rows = np.flatnonzero(n_f + n_b > 0)  # matched against every head seen at all
+    gm, pm = match_points(pred, gt[vis_rows], gate_mm / 1000.0)
+    match = np.full(k, -1, np.int64)
+    match[vis_rows] = gm
+    present = np.zeros(k, bool)
+    present[vis_rows] = True
+    pred_match = np.full(len(pm), -1, np.int64)
+    pred_match[pm >= 0] = vis_rows[pm[pm >= 0]]
+    error = np.full((k, 3), np.nan)
+    hit = match >= 0
+    error[hit] = pred[match[hit]] - gt[hit]
+    record = CloudRecord(
+        name=path.stem,
+        points=seen.points,
+        labels=seen.labels,
+        results=results,
+        gt_points=gt,
+        gt_axes=axes,
+        stages=np.asarray(data["stages"], dtype=np.int64).reshape(-1),
+        harvestable=np.asarray(data["harvestable"], dtype=bool).reshape(-1),
+        visible=visible,
+        match=match,
+        error=error,
+        pred_match=np.asarray(pred_match, dtype=np.int64),
+        view_point_used=views is not None,
+        present=present,
+        kept_index=seen.kept_index,
+        n_input=len(points),
+    )
+    logger.debug("%s: %d heads, %d visible, %d usable picks", path.name, k, int(visible.sum()), len(usable))
+    return record
 
 
 def _none_if_nan(x: float) -> float | None:

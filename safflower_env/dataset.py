@@ -580,55 +580,11 @@ def generate_dataset(
     noise = noise_config(cfg.noise)
     seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
 
-    # Split assignment (needs each plant's stage mix: a first generation pass for split="all"; in-process,
-    # the first _KEEP_PLANTS plants are kept for rendering, the others are regenerated from their seed).
-    first_pass: dict[int, Any] = {}
-    if cfg.split == "all":
-        strata = np.empty(cfg.plants, dtype=np.int64)
-        for i, s in enumerate(seeds):
-            plant = generate_plant(plant_config(cfg, s), s)
-            strata[i] = dominant_stage(h.stage for h in plant.heads)
-            if i < _KEEP_PLANTS and workers == 1:
-                first_pass[i] = plant
-        split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
-        split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
-    else:
-        split_of = [cfg.split] * cfg.plants
+    split_of, first_pass = _assign_plant_splits(cfg, seeds, workers)
     done_shards = finished_shards(out, cfg) if ray_address is not None else {}
-    marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
-    marker.write_text(
-        "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
-        "until the run completes (rerun it with --force; a --ray run resumes)\n"
-    )
-    for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
-        if not done_shards:  # a resumed Ray run keeps its finished shards' files
-            _clear_split_dir(out / name)
-    for name in sorted(set(split_of)):
-        (out / name).mkdir(parents=True, exist_ok=True)
-
-    rank = {name: 0 for name in SPLITS}
-    jobs = []
-    for i in range(cfg.plants):
-        jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
-        rank[split_of[i]] += 1
-
-    if ray_address is not None:
-        results: Iterable[tuple[list[Path], np.ndarray, float]] = ray_shards(
-            jobs, ray_address, workers, shard_plants, done_shards
-        )
-        pool = None
-    elif workers == 1:
-        results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
-        pool = None
-    else:
-        # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
-        pool = ProcessPoolExecutor(
-            max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_share_render_threads,
-            initargs=((os.cpu_count() or workers) // workers,),
-        )
-        results = pool.map(_render_plant_worker, jobs)
+    marker = _start_output(out, cfg, split_of, done_shards)
+    jobs = _plant_jobs(cfg, seeds, split_of, out)
+    results, pool = _render_jobs(jobs, ray_address, workers, shard_plants, done_shards, first_pass)
     if progress is True:
         results = tqdm(results, total=len(jobs), desc="plants", unit="plant")
     elif callable(progress):
@@ -664,6 +620,83 @@ def generate_dataset(
         "wrote %d clouds to %s in %.1f s (%.2f clouds/s)", n_clouds, out, seconds, summary.clouds_per_second
     )
     return summary
+
+
+def _assign_plant_splits(
+    cfg: DatasetConfig, seeds: list[int], workers: int
+) -> tuple[list[str], dict[int, Any]]:
+    """Each plant's split (stratified by its dominant head stage for split="all": a first generation pass;
+    in-process, the first `_KEEP_PLANTS` plants are kept for rendering, the others regenerated from their
+    seed). Returns (split per plant, kept plants by index)."""
+    first_pass: dict[int, Any] = {}
+    if cfg.split == "all":
+        strata = np.empty(cfg.plants, dtype=np.int64)
+        for i, s in enumerate(seeds):
+            plant = generate_plant(plant_config(cfg, s), s)
+            strata[i] = dominant_stage(h.stage for h in plant.heads)
+            if i < _KEEP_PLANTS and workers == 1:
+                first_pass[i] = plant
+        split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
+        split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
+    else:
+        split_of = [cfg.split] * cfg.plants
+    return split_of, first_pass
+
+
+def _start_output(out: Path, cfg: DatasetConfig, split_of: list[str], done_shards: dict) -> Path:
+    """Mark `out` incomplete (returns the marker), clear the split folders it rewrites (not those of a
+    resumed Ray run) and create the ones it writes."""
+    marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
+    marker.write_text(
+        "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
+        "until the run completes (rerun it with --force; a --ray run resumes)\n"
+    )
+    for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
+        if not done_shards:  # a resumed Ray run keeps its finished shards' files
+            _clear_split_dir(out / name)
+    for name in sorted(set(split_of)):
+        (out / name).mkdir(parents=True, exist_ok=True)
+    return marker
+
+
+def _plant_jobs(cfg: DatasetConfig, seeds: list[int], split_of: list[str], out: Path) -> list[_PlantJob]:
+    """One job per plant; its clouds numbered on from the earlier plants' of its split."""
+    rank = {name: 0 for name in SPLITS}
+    jobs = []
+    for i in range(cfg.plants):
+        jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
+        rank[split_of[i]] += 1
+    return jobs
+
+
+def _render_jobs(
+    jobs: list[_PlantJob],
+    ray_address: str | None,
+    workers: int,
+    shard_plants: int,
+    done_shards: dict,
+    first_pass: dict[int, Any],
+) -> tuple[Iterable[tuple[list[Path], np.ndarray, float]], ProcessPoolExecutor | None]:
+    """The jobs' results (files, class point counts, capture seconds) in job order, rendered on Ray, in this
+    process or in `workers` spawned processes; and the process pool to shut down (None without one)."""
+    if ray_address is not None:
+        results: Iterable[tuple[list[Path], np.ndarray, float]] = ray_shards(
+            jobs, ray_address, workers, shard_plants, done_shards
+        )
+        pool = None
+    elif workers == 1:
+        results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
+        pool = None
+    else:
+        # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_share_render_threads,
+            initargs=((os.cpu_count() or workers) // workers,),
+        )
+        results = pool.map(_render_plant_worker, jobs)
+    return results, pool
 
 
 def _write_meta(
