@@ -2,7 +2,7 @@
 
 Adam + cross-entropy, augmentation (``--augment``: ``transfer``, the default, changes colour widely and thins,
 crops and occludes the clouds so the network leans on shape and place; ``basic`` is the original rotation,
-scale, jitter and brightness; see ``perception.data.AUGMENT_PRESETS``), xyz+rgb or xyz-only input
+scale, jitter and brightness; see ``perception.augment.AUGMENT_PRESETS``), xyz+rgb or xyz-only input
 (``--channels``), N points resampled per cloud every epoch, cosine learning-rate decay, checkpoint selection
 on the *validation* mIoU (never test).
 The run folder gets ``best.pt`` (best val mIoU), ``last.pt`` (with optimiser state, for ``--resume``),
@@ -29,8 +29,8 @@ import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 
+from perception.augment import AUGMENT_PRESETS
 from perception.data import (
-    AUGMENT_PRESETS,
     CHANNELS,
     NORM_SCALE_M,
     SPACING_KEY,
@@ -108,7 +108,7 @@ class TrainConfig:
             ``"random"`` (as the paper).
         class_weighting: ``"none"`` or ``"inv_sqrt"`` (cross-entropy weights ~ 1/sqrt(class frequency)).
         threads: torch CPU threads (0: leave torch's default).
-        augment: training augmentation preset, a key of ``perception.data.AUGMENT_PRESETS`` (``"transfer"``
+        augment: training augmentation preset, a key of ``perception.augment.AUGMENT_PRESETS`` (``"transfer"``
             or ``"basic"``).
         channels: network input, ``"xyzrgb"`` (in_channels 6) or ``"xyz"`` (3: colour ignored).
         ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).

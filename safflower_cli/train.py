@@ -15,8 +15,9 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from perception.augment import AUGMENT_PRESETS
 from perception.cli_common import print_report
-from perception.data import AUGMENT_PRESETS, CHANNELS, check_split
+from perception.data import CHANNELS, check_split
 from perception.evaluate import resolve_device
 from perception.labels import CLASS_NAMES, parse_classes
 from perception.models import MODEL_NAMES, PROFILES, load_checkpoint_payload

@@ -9,17 +9,13 @@ import numpy as np
 import pytest
 import torch
 
+from perception.augment import AUGMENT_PRESETS, AugmentConfig, augment, hue_rotate, thin_cloud
 from perception.data import (
-    AUGMENT_PRESETS,
-    AugmentConfig,
     CloudDataset,
-    augment,
-    hue_rotate,
     network_sample,
     normalize_points,
     select_channels,
     synthetic_cloud,
-    thin_cloud,
     write_synthetic_dataset,
 )
 from perception.models import build_model, load_checkpoint

@@ -157,7 +157,7 @@ def test_shipped_pointsafnet_weights_reach_miou(tmp_path):
 
 
 def test_augmentation_rotates_about_z_and_is_seeded():
-    from perception.data import AugmentConfig, augment
+    from perception.augment import AugmentConfig, augment
 
     x = normalize_points(synthetic_cloud(np.random.default_rng(0), 500)[0])
     cfg = AugmentConfig(scale_range=(1.0, 1.0), jitter_sigma=0.0, brightness=0.0)

@@ -258,63 +258,23 @@ def load_plant(directory: PathLike) -> Plant:
         ValueError: a file is corrupt or inconsistent.
     """
     d = Path(directory)
-    if not d.is_dir():
-        raise FileNotFoundError(f"plant folder not found: {d}")
-    jp = d / "plant.json"
-    if not jp.is_file():
-        raise FileNotFoundError(f"plant.json not found in {d} (write it with export_plant)")
-    try:
-        meta = json.loads(jp.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{jp}: corrupt JSON ({exc})") from None
-    for key in ("seed", "height_m", "heads"):
-        if key not in meta:
-            raise ValueError(f"{jp}: missing key {key!r}")
+    jp, meta = _read_plant_json(d)
     vs, fs, labels, insts, parts, cols = [], [], [], [], [], []
     offset = 0
     for label, name in enumerate(CLASS_NAMES):
-        p = d / f"{name}.ply"
-        if not p.is_file():
-            raise FileNotFoundError(f"organ mesh not found: {p}")
-        ply = read_ply(p)
-        if "vertex" not in ply or "face" not in ply:
-            raise ValueError(f"{p}: needs 'vertex' and 'face' elements")
-        vx = ply["vertex"]
-        fx = ply["face"]
-        try:
-            verts = np.stack([vx["x"], vx["y"], vx["z"]], 1).astype(np.float32)
-            colors = np.stack([vx["red"], vx["green"], vx["blue"]], 1).astype(np.uint8)
-            faces = np.asarray(fx["vertex_indices"]).astype(np.int32).reshape(-1, 3)
-        except (KeyError, ValueError) as exc:
-            raise ValueError(f"{p}: missing or malformed property ({exc})") from None
-        if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):
-            raise ValueError(f"{p}: face index out of range (0..{len(verts) - 1})")
+        verts, colors, faces, inst, part = _read_organ_ply(d / f"{name}.ply")
         vs.append(verts)
         cols.append(colors)
         fs.append(faces + offset)
         labels.append(np.full(len(faces), label, np.int8))
-        insts.append(fx.get("instance", np.full(len(faces), -1)).astype(np.int32))
-        parts.append(fx.get("part", np.full(len(faces), 255)).astype(np.int16))
+        insts.append(inst)
+        parts.append(part)
         offset += len(verts)
     part = np.concatenate(parts)
     heads = []
     for i, h in enumerate(meta["heads"]):
         try:
-            pick = np.asarray(h["picking_point"], dtype=np.float64)
-            axis = np.asarray(h["axis"], dtype=np.float64)
-            centre = h.get("ball_center")
-            if centre is None:
-                centre = pick - axis * float(h["fruit_ball_height_m"]) / 2
-            heads.append(
-                Head(
-                    id=int(h["id"]), stage=str(h["stage"]), harvestable=bool(h["harvestable"]),
-                    picking_point=pick, axis=axis, ball_center=np.asarray(centre, dtype=np.float64),
-                    fruit_ball_diameter_m=float(h["fruit_ball_diameter_m"]),
-                    fruit_ball_height_m=float(h["fruit_ball_height_m"]),
-                    neck_diameter_m=float(h["neck_diameter_m"]), tuft_spread_m=float(h["tuft_spread_m"]),
-                    floret_length_m=float(h["floret_length_m"]),
-                )
-            )  # fmt: skip
+            heads.append(_head_from_json(h))
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{jp}: head {i} is malformed ({exc})") from None
     colliders = [
@@ -344,6 +304,64 @@ def load_plant(directory: PathLike) -> Plant:
 
 
 # ------------------------------------------------------------------------------------------- user files
+
+
+def _read_plant_json(d: Path) -> tuple[Path, dict]:
+    """The path and content of `d`/plant.json (FileNotFoundError, or ValueError when corrupt or a key of
+    seed, height_m, heads is missing)."""
+    if not d.is_dir():
+        raise FileNotFoundError(f"plant folder not found: {d}")
+    jp = d / "plant.json"
+    if not jp.is_file():
+        raise FileNotFoundError(f"plant.json not found in {d} (write it with export_plant)")
+    try:
+        meta = json.loads(jp.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{jp}: corrupt JSON ({exc})") from None
+    for key in ("seed", "height_m", "heads"):
+        if key not in meta:
+            raise ValueError(f"{jp}: missing key {key!r}")
+    return jp, meta
+
+
+def _read_organ_ply(p: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One organ mesh of `export_plant`: vertices (V, 3) float32, colours (V, 3) uint8, faces (F, 3) int32,
+    face instances (F,) int32 (-1: none) and face parts (F,) int16 (255: not recorded)."""
+    if not p.is_file():
+        raise FileNotFoundError(f"organ mesh not found: {p}")
+    ply = read_ply(p)
+    if "vertex" not in ply or "face" not in ply:
+        raise ValueError(f"{p}: needs 'vertex' and 'face' elements")
+    vx = ply["vertex"]
+    fx = ply["face"]
+    try:
+        verts = np.stack([vx["x"], vx["y"], vx["z"]], 1).astype(np.float32)
+        colors = np.stack([vx["red"], vx["green"], vx["blue"]], 1).astype(np.uint8)
+        faces = np.asarray(fx["vertex_indices"]).astype(np.int32).reshape(-1, 3)
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f"{p}: missing or malformed property ({exc})") from None
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):
+        raise ValueError(f"{p}: face index out of range (0..{len(verts) - 1})")
+    inst = fx.get("instance", np.full(len(faces), -1)).astype(np.int32)
+    part = fx.get("part", np.full(len(faces), 255)).astype(np.int16)
+    return verts, colors, faces, inst, part
+
+
+def _head_from_json(h: dict) -> Head:
+    """A `Head` from its plant.json record (KeyError, TypeError or ValueError when malformed)."""
+    pick = np.asarray(h["picking_point"], dtype=np.float64)
+    axis = np.asarray(h["axis"], dtype=np.float64)
+    centre = h.get("ball_center")
+    if centre is None:
+        centre = pick - axis * float(h["fruit_ball_height_m"]) / 2
+    return Head(
+        id=int(h["id"]), stage=str(h["stage"]), harvestable=bool(h["harvestable"]),
+        picking_point=pick, axis=axis, ball_center=np.asarray(centre, dtype=np.float64),
+        fruit_ball_diameter_m=float(h["fruit_ball_diameter_m"]),
+        fruit_ball_height_m=float(h["fruit_ball_height_m"]),
+        neck_diameter_m=float(h["neck_diameter_m"]), tuft_spread_m=float(h["tuft_spread_m"]),
+        floret_length_m=float(h["floret_length_m"]),
+    )  # fmt: skip
 
 
 def _check_file(path: PathLike) -> Path:
