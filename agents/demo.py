@@ -137,7 +137,7 @@ def draw_markers(
 
 def true_point(env: Any, info: dict[str, Any]) -> np.ndarray | None:
     """Ground-truth picking point of the episode's head, read from its site (for display only)."""
-    import mujoco  # heavy: the simulator only on this path
+    import mujoco  # lazy: after safflower_env (imported above) chose the GL backend (MUJOCO_GL)
 
     entry = env.unwrapped.bank_entry(int(info["bank_index"]))
     sid = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_SITE, names.head_site(0, int(info["head"])))
@@ -190,7 +190,7 @@ def plot_perception(env: Any, info: dict[str, Any], path: Path, rng: np.random.G
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # heavy: figures only
-    import mujoco  # heavy: the simulator only on this path
+    import mujoco  # lazy: after safflower_env (imported above) chose the GL backend (MUJOCO_GL)
 
     sensed = sensed_perception(env, info, rng)
     pts, labels, picks = np.asarray(sensed["points"]), np.asarray(sensed["labels"]), sensed["picks"]

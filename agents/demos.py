@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 from stable_baselines3 import SAC
 
 __all__ = ["DemoSAC", "Demonstrations", "behaviour_clone", "collect_demonstrations", "warm_critic"]
@@ -120,7 +122,6 @@ def _deterministic(actor: Any, obs: Any) -> Any:
 
 def _bc_loss(actor: Any, demos: Demonstrations, idx: np.ndarray, mask: Any = None) -> Any:
     """Weighted squared error of the actor's deterministic actions on demonstration rows `idx`."""
-    import torch  # heavy: torch only on this path
 
     obs = torch.as_tensor(demos.obs[idx])
     target = torch.as_tensor(demos.actions[idx])
@@ -152,7 +153,6 @@ def behaviour_clone(
     Returns:
         The loss of the last batch.
     """
-    import torch  # heavy: torch only on this path
 
     ppo = hasattr(model.policy, "action_net")
     actor = model.policy if ppo else model.actor
@@ -190,8 +190,6 @@ def warm_critic(model: SAC, steps: int, batch_size: int = 256) -> float:
     Returns:
         The critic loss of the last batch.
     """
-    import torch  # heavy: torch only on this path
-    import torch.nn.functional as F  # heavy: torch only on this path
 
     loss = float("nan")
     ent = model.log_ent_coef.detach().exp() if model.log_ent_coef is not None else model.ent_coef_tensor
@@ -259,7 +257,6 @@ class DemoSAC(SAC):
         demos = self.demonstrations
         if demos is None or self.bc_weight <= 0:
             return
-        import torch  # heavy: torch only on this path
 
         self.policy.set_training_mode(True)
         n = len(demos.actions)

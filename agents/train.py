@@ -35,6 +35,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO, SAC, TD3, HerReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
@@ -284,8 +285,6 @@ def _read_policy_weights(path: Path) -> tuple[dict[str, Any], int]:
     Nothing in the zip is unpickled: the cloudpickled entries of its `data` JSON are never decoded.
     """
 
-    import torch  # heavy: torch only on this path
-
     try:
         with zipfile.ZipFile(path) as zf:
             raw, data = zf.read("policy.pth"), zf.read("data") if "data" in zf.namelist() else b"{}"
@@ -432,7 +431,6 @@ def train(
         FileNotFoundError: on resume without a checkpoint.
         ValueError: on resume with a different configuration.
     """
-    import torch  # heavy: torch only on this path
 
     torch.set_num_threads(cfg.torch_threads)
     run_dir = Path(out_dir)

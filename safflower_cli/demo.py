@@ -149,6 +149,15 @@ def run(args: argparse.Namespace) -> int:
     out = check_output(args.out, args.force, what="--out", folder=True, outputs=OUTPUTS[task])
     json_path = Path(args.json) if args.json else out / OUTPUTS[task][-1]
     check_output(json_path, args.force, what="--json")
+    source = _target_source(args)
+    out.mkdir(parents=True, exist_ok=True)
+    if task == "harvest":
+        return run_harvest(args, source, out, json_path)
+    return run_reach(args, source, out, json_path)
+
+
+def _target_source(args: argparse.Namespace) -> str:
+    """`--target-source`, else perception with `--weights` or the shipped weights, else oracle (said)."""
     source = args.target_source
     if source is None and args.weights is not None:
         source = "perception"
@@ -156,9 +165,11 @@ def run(args: argparse.Namespace) -> int:
         source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
         if source == "oracle":
             note("demo", "no shipped PointSafNet weights (assets/weights/pointsafnet.pt): oracle targets")
-    out.mkdir(parents=True, exist_ok=True)
-    if task == "harvest":
-        return run_harvest(args, source, out, json_path)
+    return source
+
+
+def run_reach(args: argparse.Namespace, source: str, out: Path, json_path: Path) -> int:
+    """`safflower demo` (the reach task): the scripted picker on `SafflowerPick-v0`, headless."""
     t0 = time.perf_counter()
     env = make_env("SafflowerPick-v0", args, source)
     picker = ScriptedPicker.from_env(env)
@@ -187,28 +198,7 @@ def run(args: argparse.Namespace) -> int:
                         perception_meta.update(plot_perception(env, info, out / "perception.png", rng))
                 if writer is None:
                     return
-                base = env.unwrapped
-                entry = base.bank_entry(int(info["bank_index"]))
-                cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
-                frame = env.render()
-                target = picker.layout.state(obs)[picker.layout.target]
-                pts = np.stack([target, state["true"] if state["true"] is not None else target])
-                px = (
-                    project_points(entry.model, entry.data, cam, pts, frame.shape[1], frame.shape[0])
-                    if cam >= 0
-                    else None
-                )
-                c = info.get("contacts", {})
-                text = (
-                    f"ep {ep} step {state['step']:3d}  d={1000 * info.get('distance', np.nan):5.1f} mm  "
-                    f"fil {c.get('filament', 0)} stem {c.get('stem', 0)} leaf {c.get('leaf', 0)}"
-                )
-                annotated = draw_markers(
-                    frame,
-                    px[0] if px is not None else None,
-                    px[1] if px is not None and state["true"] is not None else None,
-                    text,
-                )
+                annotated = _annotated_frame(env, picker, obs, info, ep, state["step"], state["true"])
                 writer.append_data(annotated)
                 if ep == 0 and not stills.get("cut"):  # README still: episode 0 at its cut (or last) step
                     stills["frame"], stills["cut"] = annotated, bool(info.get("is_success"))
@@ -223,8 +213,56 @@ def run(args: argparse.Namespace) -> int:
                 imageio.imwrite(out / "demo_frame.png", stills["frame"])
         env.close()
     wall = time.perf_counter() - t0
-    full = summarize(results, wall_s=wall)
-    summary = {
+    summary = _reach_summary(summarize(results, wall_s=wall), source, args, picker, wall, perception_meta)
+    write_json(summary, json_path)
+    report = {
+        k: summary[k] for k in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm")
+    }
+    wrote = [out / "demo.mp4", out / "demo_frame.png"] if writer is not None else []
+    report["wrote"] = [str(p) for p in (*wrote, out / "perception.png", json_path) if p.is_file()]
+    print_report(report)
+    return 0
+
+
+def _annotated_frame(
+    env: Any, picker: ScriptedPicker, obs: Any, info: dict[str, Any], ep: int, step: int, true: Any
+) -> np.ndarray:
+    """The render camera's frame with the target (and the true picking point `true`, or None) marked and a
+    status line."""
+    base = env.unwrapped
+    entry = base.bank_entry(int(info["bank_index"]))
+    cam = mujoco.mj_name2id(entry.model, mujoco.mjtObj.mjOBJ_CAMERA, names.RENDER_CAMERA)
+    frame = env.render()
+    target = picker.layout.state(obs)[picker.layout.target]
+    pts = np.stack([target, true if true is not None else target])
+    px = (
+        project_points(entry.model, entry.data, cam, pts, frame.shape[1], frame.shape[0])
+        if cam >= 0
+        else None
+    )
+    c = info.get("contacts", {})
+    text = (
+        f"ep {ep} step {step:3d}  d={1000 * info.get('distance', np.nan):5.1f} mm  "
+        f"fil {c.get('filament', 0)} stem {c.get('stem', 0)} leaf {c.get('leaf', 0)}"
+    )
+    return draw_markers(
+        frame,
+        px[0] if px is not None else None,
+        px[1] if px is not None and true is not None else None,
+        text,
+    )
+
+
+def _reach_summary(
+    full: dict[str, Any],
+    source: str,
+    args: argparse.Namespace,
+    picker: ScriptedPicker,
+    wall: float,
+    perception_meta: dict[str, Any],
+) -> dict[str, Any]:
+    """summary.json of the reach demo from the episodes' metrics (`agents.evaluate.summarize`)."""
+    return {
         "episodes": full["episodes"],
         "target_source": source,
         "tool_orientation": args.tool_orientation,
@@ -241,14 +279,6 @@ def run(args: argparse.Namespace) -> int:
         "perception_png": perception_meta,
         "per_episode": full["per_episode"],
     }
-    write_json(summary, json_path)
-    report = {
-        k: summary[k] for k in ("episodes", "success_rate", "harvest_success_rate", "mean_true_error_mm")
-    }
-    wrote = [out / "demo.mp4", out / "demo_frame.png"] if writer is not None else []
-    report["wrote"] = [str(p) for p in (*wrote, out / "perception.png", json_path) if p.is_file()]
-    print_report(report)
-    return 0
 
 
 def run_harvest(args: argparse.Namespace, source: str, out: Path, json_path: Path) -> int:

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from perception.cli_common import note, print_report
 from perception.data import CloudDataset, check_split, matching_spacing
@@ -91,46 +92,8 @@ def run(args: argparse.Namespace) -> int:
     check_split(split_dir)
     results = []
     for path in weights:
-        model, meta = load_checkpoint(path, map_location=device)
-        n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
-        classes = tuple(meta.get("classes", CLASS_NAMES))
-        dataset = CloudDataset(
-            args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes,
-            up=args.up,
-        )  # fmt: skip
         keep = args.save_predictions is not None
-        spacing = None if args.no_density_matching else matching_spacing(model, meta, n)
-        label = None if args.no_progress else f"eval-seg {meta['name']}"
-        if args.per_point or args.votes > 1:
-            seg = Segmenter(model, meta, n, device, density_matching=spacing is not None, votes=args.votes)
-            metrics, preds = evaluate_segmenter(seg, dataset, args.seed, keep, classes, label, args.per_point)
-        else:
-            metrics, preds = evaluate_model(
-                model, dataset, device, args.seed, args.batch_size, keep_predictions=keep,
-                class_names=classes, progress=label, reference_spacing_m=spacing,
-            )  # fmt: skip
-        result = {
-            "accuracy": metrics["accuracy"],
-            "iou": metrics["iou"],
-            "miou": metrics["miou"],
-            "miou_per_cloud": metrics["miou_per_cloud"],
-            "n_clouds": metrics["n_clouds"],
-            "model": meta["name"],
-            "channels": "xyz" if model.build_info["kwargs"]["in_channels"] == 3 else "xyzrgb",
-            "profile": meta["profile"],
-            "params": meta["params"],
-            "weights": str(path),
-            "split": args.split,
-            "up": args.up,
-            "num_points": n,
-            "scored": "every point" if args.per_point else "network points",
-            "votes": args.votes,
-            "density_matching": spacing is not None,
-            "density_matched_clouds": metrics["density_matched_clouds"],
-            "reference_spacing_m": spacing,
-            "seed": args.seed,
-            "confusion": metrics["confusion"],
-        }
+        result, metrics, meta, classes, dataset, preds = _evaluate_weights(args, path, device, keep)
         results.append(result)
         save_confusion_png(
             np.array(metrics["confusion"]),
@@ -163,3 +126,48 @@ def run(args: argparse.Namespace) -> int:
         print(report["markdown"], file=sys.stderr)
     print_report(report)
     return 0
+
+
+def _evaluate_weights(args: argparse.Namespace, path: Path, device: torch.device, keep: bool) -> tuple:
+    """One checkpoint scored on the split: (its JSON result, the metrics, the checkpoint's meta, its class
+    names, the dataset read, the kept predictions)."""
+    model, meta = load_checkpoint(path, map_location=device)
+    n = int(meta.get("num_points", 1024)) if args.num_points is None else args.num_points
+    classes = tuple(meta.get("classes", CLASS_NAMES))
+    dataset = CloudDataset(
+        args.data, args.split, num_points=n, sampling=meta.get("sampling", "fps"), classes=classes,
+        up=args.up,
+    )  # fmt: skip
+    spacing = None if args.no_density_matching else matching_spacing(model, meta, n)
+    label = None if args.no_progress else f"eval-seg {meta['name']}"
+    if args.per_point or args.votes > 1:
+        seg = Segmenter(model, meta, n, device, density_matching=spacing is not None, votes=args.votes)
+        metrics, preds = evaluate_segmenter(seg, dataset, args.seed, keep, classes, label, args.per_point)
+    else:
+        metrics, preds = evaluate_model(
+            model, dataset, device, args.seed, args.batch_size, keep_predictions=keep,
+            class_names=classes, progress=label, reference_spacing_m=spacing,
+        )  # fmt: skip
+    result = {
+        "accuracy": metrics["accuracy"],
+        "iou": metrics["iou"],
+        "miou": metrics["miou"],
+        "miou_per_cloud": metrics["miou_per_cloud"],
+        "n_clouds": metrics["n_clouds"],
+        "model": meta["name"],
+        "channels": "xyz" if model.build_info["kwargs"]["in_channels"] == 3 else "xyzrgb",
+        "profile": meta["profile"],
+        "params": meta["params"],
+        "weights": str(path),
+        "split": args.split,
+        "up": args.up,
+        "num_points": n,
+        "scored": "every point" if args.per_point else "network points",
+        "votes": args.votes,
+        "density_matching": spacing is not None,
+        "density_matched_clouds": metrics["density_matched_clouds"],
+        "reference_spacing_m": spacing,
+        "seed": args.seed,
+        "confusion": metrics["confusion"],
+    }
+    return result, metrics, meta, classes, dataset, preds

@@ -775,7 +775,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             self._viewer.close()  # a new bank scene: the viewer shows one model
             self._viewer = None
         if self._viewer is None:
-            from mujoco import viewer as mj_viewer  # heavy: the simulator only on this path
+            from mujoco import viewer as mj_viewer  # optional: MuJoCo's GLFW viewer, render_mode 'human' only
 
             self._viewer = mj_viewer.launch_passive(entry.model, entry.data)
             self._viewer_model = entry.model
