@@ -1,4 +1,4 @@
-"""`safflower record`: scripted episodes as a Minari dataset (observations, actions, rewards, terminations).
+"""Scripted episodes as a Minari dataset (`safflower record`) (observations, actions, rewards, terminations).
 
 The scripted picker (`--task reach`, SafflowerPick-v0) or the scripted harvester (`--task harvest`,
 SafflowerHarvest-v0) runs; its episodes go to `minari.create_dataset_from_buffers` (Minari's
@@ -15,7 +15,6 @@ The dataset is written under `--out` (Minari's `MINARI_DATASETS_PATH` layout: `O
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
 import os
@@ -27,9 +26,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from tqdm import tqdm
 
-from perception.cli_common import print_report
+import safflower_env  # noqa: F401  (registers the envs)
+from agents.scripted import ScriptedHarvester, ScriptedPicker
+from perception.validate import check_output
 from safflower_env.registration import TASK_ENV_IDS
 
 __all__ = ["DATASET_IDS", "load", "record", "replay_episode"]
@@ -65,12 +68,7 @@ def record(
     Raises:
         ValueError: for a bad task or episode count, or an existing dataset without `force`.
     """
-    import gymnasium as gym
-    import minari
-
-    import safflower_env  # noqa: F401  (registers the envs)
-    from agents.scripted import ScriptedHarvester, ScriptedPicker
-    from perception.validate import check_output
+    import minari  # optional: Minari datasets only
 
     if task not in DATASET_IDS:
         raise ValueError(f"unknown task {task!r}; valid: {sorted(DATASET_IDS)}")
@@ -81,15 +79,13 @@ def record(
     if folder.exists():
         check_output(folder, force, what="the dataset", folder=True)
         shutil.rmtree(folder)
-    from minari.data_collector import EpisodeBuffer
+    from minari.data_collector import EpisodeBuffer  # optional: Minari datasets only
 
     env = gym.make(env_id, target_source=target_source)
     policy = (ScriptedHarvester if task == "harvest" else ScriptedPicker).from_env(env)
     buffers, seeds = [], []
     indices: Any = range(episodes)
     if progress:
-        from tqdm import tqdm
-
         indices = tqdm(indices, desc="record", unit="ep", delay=1.0)
     for i in indices:
         obs, info = env.reset(seed=seed + i)
@@ -128,7 +124,7 @@ def record(
 
 def load(out: str | Path, task: str = "reach") -> Any:
     """The `minari.MinariDataset` recorded under `out`."""
-    import minari
+    import minari  # optional: Minari datasets only
 
     with datasets_path(out):
         return minari.load_dataset(DATASET_IDS[task])
@@ -147,33 +143,3 @@ def replay_episode(dataset: Any, episode: Any, seed: int) -> float:
     finally:
         env.close()
     return worst
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `safflower record`."""
-    parser.add_argument(
-        "--task", choices=sorted(DATASET_IDS), default="reach", help="reach (default) or harvest"
-    )
-    parser.add_argument("--episodes", type=int, default=10, help="episodes to record (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="episode i is reset with seed + i (default 0)")
-    parser.add_argument(
-        "--target-source", choices=("oracle", "perception"), default="oracle", help="targets (default oracle)"
-    )
-    parser.add_argument("--out", default="datasets", help="dataset root (MINARI_DATASETS_PATH layout)")
-    parser.add_argument("--force", action="store_true", help="replace an existing dataset")
-
-
-def run(args: argparse.Namespace) -> int:
-    """`safflower record`: write the dataset, then load it back and report its size."""
-    folder = record(
-        args.out,
-        args.task,
-        args.episodes,
-        args.seed,
-        args.target_source,
-        args.force,
-        progress=not args.no_progress,
-    )
-    ds = load(args.out, args.task)
-    print_report({"dataset": str(folder), "episodes": ds.total_episodes, "steps": ds.total_steps})
-    return 0

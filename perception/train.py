@@ -2,7 +2,7 @@
 
 Adam + cross-entropy, augmentation (``--augment``: ``transfer``, the default, changes colour widely and thins,
 crops and occludes the clouds so the network leans on shape and place; ``basic`` is the original rotation,
-scale, jitter and brightness; see ``perception.data.AUGMENT_PRESETS``), xyz+rgb or xyz-only input
+scale, jitter and brightness; see ``perception.augment.AUGMENT_PRESETS``), xyz+rgb or xyz-only input
 (``--channels``), N points resampled per cloud every epoch, cosine learning-rate decay, checkpoint selection
 on the *validation* mIoU (never test).
 The run folder gets ``best.pt`` (best val mIoU), ``last.pt`` (with optimiser state, for ``--resume``),
@@ -12,27 +12,25 @@ best epoch, machine).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import logging
 import math
 import os
 import platform
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import NoReturn
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from torch import nn
+from torch.nn.parallel import DistributedDataParallel
 
-from perception.cli_common import add_device_argument, print_report
+from perception.augment import AUGMENT_PRESETS
 from perception.data import (
-    AUGMENT_PRESETS,
     CHANNELS,
     NORM_SCALE_M,
     SPACING_KEY,
@@ -51,7 +49,8 @@ from perception.models import (
     model_kwargs,
     save_checkpoint,
 )
-from perception.validate import check_choice, check_number, check_out_dir, check_split
+from perception.segment import resolve_weights
+from perception.validate import check_choice, check_number
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +108,7 @@ class TrainConfig:
             ``"random"`` (as the paper).
         class_weighting: ``"none"`` or ``"inv_sqrt"`` (cross-entropy weights ~ 1/sqrt(class frequency)).
         threads: torch CPU threads (0: leave torch's default).
-        augment: training augmentation preset, a key of ``perception.data.AUGMENT_PRESETS`` (``"transfer"``
+        augment: training augmentation preset, a key of ``perception.augment.AUGMENT_PRESETS`` (``"transfer"``
             or ``"basic"``).
         channels: network input, ``"xyzrgb"`` (in_channels 6) or ``"xyz"`` (3: colour ignored).
         ablation: extra model options (``dsc_layers``, ``star_layers``, ``caa_layers``, ``literal_blocks``).
@@ -172,10 +171,10 @@ def _class_weights(dataset: CloudDataset, mode: str) -> torch.Tensor | None:
 
 
 def _save_curves(rows: list[dict], path: Path) -> None:
-    import matplotlib
+    import matplotlib  # heavy: figures only
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy: figures only
 
     ep = [r["epoch"] for r in rows]
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
@@ -217,7 +216,7 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
         classes=cfg.classes,
     )
     val_set = CloudDataset(cfg.data, "val", cfg.num_points, sampling=cfg.sampling, classes=cfg.classes)
-    _check_train_size(len(train_set), cfg.data)
+    check_train_size(len(train_set), cfg.data)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         channels = CHANNELS[cfg.channels]
@@ -229,9 +228,8 @@ def train(cfg: TrainConfig, progress: Callable[[int, int, dict], None] | None = 
         return _fit(cfg, model, train_set, val_set, device, out, t_start, progress)
 
 
-def _init_path(init: str) -> Path:
+def init_path(init: str) -> Path:
     """The checkpoint file of `--init` (a path or a shipped model name)."""
-    from perception.segment import resolve_weights
 
     return resolve_weights(init)
 
@@ -242,7 +240,7 @@ def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None
     The classifier's rows follow the class names: a class of `cfg.classes` the init weights know takes
     their row (also in another order); a new class keeps its fresh initialisation.
     """
-    path = _init_path(cfg.init)
+    path = init_path(cfg.init)
     state = load_checkpoint_payload(path, device)
     if state["name"] != cfg.model or state["profile"] != cfg.profile:
         raise ValueError(f"--init: {path} holds a {state['name']} ({state['profile']}), not a {cfg.model}")
@@ -263,7 +261,7 @@ def _load_init(model: nn.Module, cfg: TrainConfig, device: torch.device) -> None
     model.load_state_dict(weights)
 
 
-def _check_train_size(n_train: int, data: str) -> None:
+def check_train_size(n_train: int, data: str) -> None:
     """Refuse a train split of fewer than 2 clouds (every batch would be skipped: nothing trained)."""
     if 0 < n_train < 2:
         raise ValueError(f"the train split of {data} holds {n_train} cloud; training needs >= 2")
@@ -271,7 +269,6 @@ def _check_train_size(n_train: int, data: str) -> None:
 
 def _world() -> tuple[int, int]:
     """(rank, world size) of this process: (0, 1) unless torch.distributed is initialised (`--ddp`)."""
-    import torch.distributed as dist
 
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
@@ -287,7 +284,6 @@ def _rank_order(n: int, seed: int, epoch: int, rank: int, world: int) -> np.ndar
 
 def _any_rank(flag: bool) -> bool:
     """True on every rank when `flag` is true on any (the ranks stop at the same step)."""
-    import torch.distributed as dist
 
     t = _control([1.0 if flag else 0.0])
     dist.all_reduce(t, op=dist.ReduceOp.MAX)
@@ -296,7 +292,6 @@ def _any_rank(flag: bool) -> bool:
 
 def _from_rank0(flag: bool) -> bool:
     """Rank 0's `flag` on every rank (rank 0 decides when the run stops)."""
-    import torch.distributed as dist
 
     t = _control([1.0 if flag else 0.0])
     dist.broadcast(t, src=0)
@@ -304,13 +299,12 @@ def _from_rank0(flag: bool) -> bool:
 
 
 def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict:
+    """The epochs of `train` (from `out/last.pt` with `cfg.resume`); returns the run's summary (run.json)."""
     rank, world = _world()
     if world > 1 and cfg.resume:
         raise ValueError("--resume is not supported with --ddp; resume in one process")
     net = model
     if world > 1:
-        from torch.nn.parallel import DistributedDataParallel
-
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     plan = {"start_epoch": 0, "epochs": cfg.epochs, "lr": cfg.lr}
@@ -320,42 +314,7 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     rows: list[dict] = []
     start_epoch, best_miou, best_epoch, prior_s = 1, -1.0, 0, 0.0
     if cfg.resume:
-        last = out / "last.pt"
-        if not last.is_file():
-            raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
-        state = load_checkpoint_payload(last, device)
-        if "train_state" not in state:
-            raise ValueError(f"--resume: {last} holds no training state; start a run without --resume")
-        if state["name"] != cfg.model or state["profile"] != cfg.profile:
-            raise ValueError(
-                f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
-            )
-        if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
-            raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
-        if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
-            raise ValueError(f"--resume: {last} was trained with another class map than --classes")
-        _check_resumed_settings(cfg, state.get("meta", {}).get("config") or {}, last)
-        model.load_state_dict(state["state_dict"])
-        ts = state["train_state"]
-        opt.load_state_dict(ts["optimizer"])
-        plan = ts.get("lr_plan") or {"start_epoch": 0, "epochs": ts["scheduler"]["T_max"], "lr": cfg.lr}
-        if ts["epoch"] >= cfg.epochs:
-            raise ValueError(
-                f"--resume: {last} has trained {ts['epoch']} epochs already; give --epochs above that"
-            )
-        if plan["epochs"] != cfg.epochs:  # more (or fewer) epochs: decay on from where the run stands
-            floor = cfg.lr * LR_FLOOR
-            plan = {"start_epoch": ts["epoch"], "epochs": cfg.epochs,
-                    "lr": planned_lr(ts["epoch"] + 1, plan, floor)}  # fmt: skip
-        rng.bit_generator.state = ts["rng"]
-        torch.set_rng_state(ts["torch_rng"])
-        rows = ts["rows"]
-        start_epoch, best_miou, best_epoch, prior_s = (
-            ts["epoch"] + 1,
-            ts["best_miou"],
-            ts["best_epoch"],
-            ts["wall_s"],
-        )
+        plan, rows, start_epoch, best_miou, best_epoch, prior_s = _resume(cfg, model, opt, rng, out, device)
     deadline = None if cfg.max_minutes is None else t_start + 60.0 * cfg.max_minutes - prior_s
     meta_base = {
         "num_points": cfg.num_points,
@@ -373,67 +332,25 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
         for group in opt.param_groups:
             group["lr"] = planned_lr(epoch, plan, cfg.lr * LR_FLOOR)
         model.train()
-        losses, correct, seen = [], 0, 0
         if world > 1:  # each rank its share of one shared permutation, its own sampling draws
             order = _rank_order(len(train_set), cfg.seed, epoch, rank, world)
             draws = np.random.default_rng([cfg.seed, epoch, rank])
             batches = train_set.batches(cfg.batch_size, draws, order=order)
         else:
             batches = train_set.batches(cfg.batch_size, rng)
-        for step, (x, y) in enumerate(batches, start=1):
-            x, y = select_channels(x, model).to(device), y.to(device)
-            if x.shape[0] < 2:  # BatchNorm needs more than one value per channel (same on every rank)
-                continue
-            logits = net(x)
-            loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            losses.append(loss.item())
-            correct += int((logits.argmax(-1) == y).sum())
-            seen += y.numel()
-            if progress is not None:
-                progress(epoch, step, {"loss": losses[-1]})
-            late = deadline is not None and time.perf_counter() > deadline
-            if world > 1 and deadline is not None:  # the ranks agree on the step they stop at
-                late = _any_rank(late)
-            if late:
-                stopped_early = True
-                break
+        losses, correct, seen, late = _train_epoch(
+            net, model, opt, loss_fn, batches, device, epoch, world, deadline, progress
+        )
+        stopped_early = stopped_early or late
         lr = opt.param_groups[0]["lr"]
         if rank != 0:  # rank 0 validates and writes the run's files; the others wait for its decision
             if _from_rank0(False):
                 break
             continue
-        val, _ = evaluate_model(
-            model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size, class_names=cfg.classes
-        )
-        elapsed = prior_s + time.perf_counter() - t_start
-        row = {
-            "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
-            "train_accuracy": correct / max(seen, 1), "val_loss": val["loss"],
-            "val_accuracy": val["accuracy"],
-            "val_miou": val["miou"], "val_miou_per_cloud": val["miou_per_cloud"],
-            "epoch_s": time.perf_counter() - t_ep, "elapsed_s": elapsed,
-        }  # fmt: skip
-        rows.append(row)
-        log.info("epoch %d: train loss %.4f val mIoU %.4f", epoch, row["train_loss"], row["val_miou"])
-        meta = {
-            **meta_base,
-            "epoch": epoch,
-            "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
-        }
-        if losses and val["miou"] > best_miou:  # never save an epoch that trained no batch as best
-            best_miou, best_epoch = val["miou"], epoch
-            save_checkpoint(out / "best.pt", model, meta)
-        train_state = {
-            "optimizer": opt.state_dict(), "lr_plan": plan, "rng": rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
-            "best_epoch": best_epoch, "wall_s": elapsed,
-        }  # fmt: skip
-        save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
-        _write_csv(rows, out / "metrics.csv")
-        _save_curves(rows, out / "curves.png")
+        best_miou, best_epoch = _record_epoch(
+            cfg, model, opt, val_set, device, out, epoch, lr, losses, correct, seen, rows, rng, plan,
+            meta_base, best_miou, best_epoch, prior_s, t_start, t_ep,
+        )  # fmt: skip
         stop = stopped_early or (deadline is not None and time.perf_counter() > deadline)
         if world > 1:
             _from_rank0(stop)
@@ -444,7 +361,123 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
     ddp = _ddp_record(model, world)
     if rank != 0:
         return {"rank": rank, **ddp}
-    summary = {
+    summary = _summary(
+        cfg, model, rows, stopped_early, best_epoch, best_miou, wall, train_set, val_set, device, ddp
+    )
+    (out / "run.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _record_epoch(
+    cfg, model, opt, val_set, device, out, epoch, lr, losses, correct, seen, rows, rng, plan, meta_base,
+    best_miou, best_epoch, prior_s, t_start, t_ep,
+) -> tuple[float, int]:  # fmt: skip
+    """Rank 0 after an epoch: validate, append its metric row to `rows`, write best.pt (a better val mIoU),
+    last.pt (with the training state), metrics.csv and curves.png. Returns (best val mIoU, best epoch)."""
+    val, _ = evaluate_model(
+        model, val_set, device, seed=cfg.seed, batch_size=cfg.batch_size, class_names=cfg.classes
+    )
+    elapsed = prior_s + time.perf_counter() - t_start
+    row = {
+        "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)) if losses else float("nan"),
+        "train_accuracy": correct / max(seen, 1), "val_loss": val["loss"],
+        "val_accuracy": val["accuracy"],
+        "val_miou": val["miou"], "val_miou_per_cloud": val["miou_per_cloud"],
+        "epoch_s": time.perf_counter() - t_ep, "elapsed_s": elapsed,
+    }  # fmt: skip
+    rows.append(row)
+    log.info("epoch %d: train loss %.4f val mIoU %.4f", epoch, row["train_loss"], row["val_miou"])
+    meta = {
+        **meta_base,
+        "epoch": epoch,
+        "val": {k: val[k] for k in ("accuracy", "iou", "miou", "miou_per_cloud")},
+    }
+    if losses and val["miou"] > best_miou:  # never save an epoch that trained no batch as best
+        best_miou, best_epoch = val["miou"], epoch
+        save_checkpoint(out / "best.pt", model, meta)
+    train_state = {
+        "optimizer": opt.state_dict(), "lr_plan": plan, "rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(), "rows": rows, "epoch": epoch, "best_miou": best_miou,
+        "best_epoch": best_epoch, "wall_s": elapsed,
+    }  # fmt: skip
+    save_checkpoint(out / "last.pt", model, meta, train_state=train_state)
+    _write_csv(rows, out / "metrics.csv")
+    _save_curves(rows, out / "curves.png")
+    return best_miou, best_epoch
+
+
+def _resume(cfg, model, opt, rng, out, device) -> tuple[dict, list[dict], int, float, int, float]:
+    """Load `out/last.pt` into `model`, `opt` and `rng` (its settings checked against `cfg`).
+
+    Returns:
+        (learning-rate plan, metric rows, first epoch to run, best val mIoU, best epoch, wall seconds so far).
+    """
+    last = out / "last.pt"
+    if not last.is_file():
+        raise FileNotFoundError(f"--resume: no {last}; start a run without --resume first")
+    state = load_checkpoint_payload(last, device)
+    if "train_state" not in state:
+        raise ValueError(f"--resume: {last} holds no training state; start a run without --resume")
+    if state["name"] != cfg.model or state["profile"] != cfg.profile:
+        raise ValueError(
+            f"--resume: {last} holds a {state['name']} ({state['profile']}) run, not {cfg.model}"
+        )
+    if state["kwargs"].get("in_channels", 6) != CHANNELS[cfg.channels]:
+        raise ValueError(f"--resume: {last} was trained with other input channels than {cfg.channels}")
+    if tuple(state.get("meta", {}).get("classes", CLASS_NAMES)) != cfg.classes:
+        raise ValueError(f"--resume: {last} was trained with another class map than --classes")
+    _check_resumed_settings(cfg, state.get("meta", {}).get("config") or {}, last)
+    model.load_state_dict(state["state_dict"])
+    ts = state["train_state"]
+    opt.load_state_dict(ts["optimizer"])
+    plan = ts.get("lr_plan") or {"start_epoch": 0, "epochs": ts["scheduler"]["T_max"], "lr": cfg.lr}
+    if ts["epoch"] >= cfg.epochs:
+        raise ValueError(
+            f"--resume: {last} has trained {ts['epoch']} epochs already; give --epochs above that"
+        )
+    if plan["epochs"] != cfg.epochs:  # more (or fewer) epochs: decay on from where the run stands
+        floor = cfg.lr * LR_FLOOR
+        plan = {"start_epoch": ts["epoch"], "epochs": cfg.epochs,
+                "lr": planned_lr(ts["epoch"] + 1, plan, floor)}  # fmt: skip
+    rng.bit_generator.state = ts["rng"]
+    torch.set_rng_state(ts["torch_rng"])
+    return plan, ts["rows"], ts["epoch"] + 1, ts["best_miou"], ts["best_epoch"], ts["wall_s"]
+
+
+def _train_epoch(net, model, opt, loss_fn, batches, device, epoch, world, deadline, progress):
+    """One epoch's optimiser steps over `batches`; stops at the step past `deadline` (wall clock).
+
+    Returns:
+        (per-step losses, correctly labelled points, points seen, whether the deadline stopped it).
+    """
+    losses, correct, seen = [], 0, 0
+    for step, (x, y) in enumerate(batches, start=1):
+        x, y = select_channels(x, model).to(device), y.to(device)
+        if x.shape[0] < 2:  # BatchNorm needs more than one value per channel (same on every rank)
+            continue
+        logits = net(x)
+        loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+        correct += int((logits.argmax(-1) == y).sum())
+        seen += y.numel()
+        if progress is not None:
+            progress(epoch, step, {"loss": losses[-1]})
+        late = deadline is not None and time.perf_counter() > deadline
+        if world > 1 and deadline is not None:  # the ranks agree on the step they stop at
+            late = _any_rank(late)
+        if late:
+            return losses, correct, seen, True
+    return losses, correct, seen, False
+
+
+def _summary(
+    cfg, model, rows, stopped_early, best_epoch, best_miou, wall, train_set, val_set, device, ddp
+) -> dict:
+    """The run's summary (run.json); `ddp` the process group's record (`_ddp_record`)."""
+    return {
         "model": cfg.model,
         "profile": cfg.profile,
         "params": count_parameters(model),
@@ -467,8 +500,6 @@ def _fit(cfg, model, train_set, val_set, device, out, t_start, progress) -> dict
             "torch_threads": torch.get_num_threads(),
         },  # fmt: skip
     }
-    (out / "run.json").write_text(json.dumps(summary, indent=2))
-    return summary
 
 
 def _check_resumed_settings(cfg: TrainConfig, recorded: dict, last: Path) -> None:
@@ -488,8 +519,6 @@ def _ddp_record(model: nn.Module, world: int) -> dict:
     """With DDP: the world size, the backend and every rank's parameter checksum (DDP keeps them equal)."""
     if world == 1:
         return {}
-    import torch.distributed as dist
-
     mine = _control([float(sum(p.detach().double().abs().sum() for p in model.parameters()))])
     sums = [torch.zeros_like(mine) for _ in range(world)]
     dist.all_gather(sums, mine)
@@ -499,7 +528,6 @@ def _ddp_record(model: nn.Module, world: int) -> dict:
 
 def _control(values: list[float]) -> torch.Tensor:
     """A small float64 tensor for a collective call, on the device the backend needs (CUDA for nccl)."""
-    import torch.distributed as dist
 
     device = torch.device("cuda", torch.cuda.current_device()) if dist.get_backend() == "nccl" else "cpu"
     return torch.tensor(values, dtype=torch.float64, device=device)
@@ -520,193 +548,3 @@ def _write_csv(rows: list[dict], path: Path) -> None:
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-
-
-def _layers(text: str) -> list[int]:
-    return [int(t) for t in text.split(",") if t.strip()] if text else []
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``safflower train``."""
-    parser.add_argument("--model", required=True, choices=MODEL_NAMES)
-    parser.add_argument("--data", required=True, help="dataset folder with train/ and val/")
-    parser.add_argument("--out", required=True, help="run folder (best.pt, last.pt, metrics.csv, curves.png)")
-    # Settings default to None: on --resume the ones left out are the run's own (TrainConfig's defaults
-    # otherwise); the defaults shown are TrainConfig's.
-    d = TrainConfig(model="pointnet", data="", out="")
-    parser.add_argument("--profile", default=None, choices=PROFILES, help=f"layer sizes ({d.profile})")
-    parser.add_argument("--epochs", type=int, default=None, help=f"epochs in all (default {d.epochs})")
-    parser.add_argument("--batch-size", type=int, default=None, help=f"clouds per step ({d.batch_size})")
-    parser.add_argument(
-        "--num-points", type=int, default=None, help=f"points per cloud (default {d.num_points})"
-    )
-    parser.add_argument("--lr", type=float, default=None, help=f"Adam learning rate (default {d.lr:g})")
-    parser.add_argument("--weight-decay", type=float, default=None, help=f"default {d.weight_decay:g}")
-    parser.add_argument("--seed", type=int, default=None, help=f"default {d.seed}")
-    add_device_argument(parser)
-    parser.add_argument(
-        "--resume", action="store_true",
-        help="continue from OUT/last.pt with the run's own settings (only --epochs, --max-minutes, --threads "
-        "and --device may change; more --epochs decay the rate on from where the run stands)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--init",
-        default=None,
-        help="fine-tune: start from these weights (a checkpoint or a shipped name such as pointsafnet)",
-    )
-    parser.add_argument("--force", action="store_true", help="replace the run files of a non-empty --out")
-    parser.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
-    parser.add_argument("--sampling", default=None, choices=("fps", "random"), help="N-point sampling (fps)")
-    parser.add_argument("--class-weighting", default=None, choices=("none", "inv_sqrt"), help="default none")
-    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: default)")
-    parser.add_argument(
-        "--augment", default=None, choices=tuple(AUGMENT_PRESETS),
-        help="augmentation: transfer (wide colour, thinning, crops, occluders) or basic (the original)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--channels", default=None, choices=tuple(CHANNELS), help="network input: xyzrgb (default) or xyz"
-    )
-    parser.add_argument(
-        "--classes", default=None, metavar="NAMES",
-        help=f"class map of the data's labels, ids 0..K-1 in order (default: {','.join(CLASS_NAMES)}); with "
-        "--init the classifier rows of the classes the weights know are kept (matched by name)",
-    )  # fmt: skip
-    parser.add_argument("--dsc-layers", default=None, help="ablation: SA layers with DSC, e.g. 3 or 1,2")
-    parser.add_argument("--star-layers", default=None, help="ablation: SA layers with Star Blocks")
-    parser.add_argument("--caa-layers", default=None, help="ablation: SA layers with CAA")
-    parser.add_argument(
-        "--literal-blocks", action="store_true", help="literal image-style Star/CAA/DSC kernels"
-    )
-    parser.add_argument(
-        "--ddp", type=int, default=1, metavar="N",
-        help="data-parallel training in N processes (torchrun; gloo on CPU, nccl on GPU); --batch-size is "
-        "per process",
-    )  # fmt: skip
-
-
-def _launch_ddp(nproc: int, argv: list[str] | None) -> int:
-    """Run this `safflower train` command in `nproc` processes through torchrun (`torch.distributed.run`)."""
-    import subprocess
-
-    if argv is None:
-        raise ValueError("--ddp needs the command line (run it through the safflower command)")
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc-per-node={nproc}",
-           "-m", "safflower_env.cli", *argv]  # fmt: skip
-    return subprocess.run(cmd, check=False).returncode
-
-
-def _ddp_worker(cfg: TrainConfig) -> NoReturn:
-    """One torchrun worker: join the process group (nccl on CUDA, else gloo), train, leave the process."""
-    import torch.distributed as dist
-
-    device = resolve_device(cfg.device)
-    if device.type == "cuda":
-        torch.cuda.set_device(int(os.environ.get("LOCAL_RANK", 0)))
-    dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
-    try:
-        summary = train(cfg)
-        if dist.get_rank() == 0:
-            print_report({**_report(summary, cfg), "ddp_world_size": dist.get_world_size()})
-        dist.barrier()  # every rank done before the group goes
-    finally:
-        dist.destroy_process_group()
-    # The run's files are written and closed. Leave without the interpreter's teardown: a library thread
-    # still joinable at exit made one worker in ~7 abort (std::terminate) after a complete run.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
-
-
-SETTINGS: tuple[str, ...] = (
-    "profile", "epochs", "batch_size", "num_points", "lr", "weight_decay", "seed", "sampling",
-    "class_weighting", "augment", "channels",
-)  # fmt: skip
-"""The `safflower train` options that are the run's settings (on --resume: the run's own when left out)."""
-
-
-def _recorded_config(out: Path) -> dict:
-    """The settings an earlier run in `out` recorded in its last.pt ({} when there is none)."""
-    last = out / "last.pt"
-    if not last.is_file():
-        return {}
-    return dict(load_checkpoint_payload(last, "cpu").get("meta", {}).get("config") or {})
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """The `TrainConfig` of a `safflower train` command line; with --resume the settings left out are the
-    run's own (from OUT/last.pt), so that only those given are compared with the run's."""
-    given: dict = {k: getattr(args, k) for k in SETTINGS if getattr(args, k) is not None}
-    ablation: dict = {}
-    for key in ("dsc_layers", "star_layers", "caa_layers"):
-        if getattr(args, key) is not None:
-            ablation[key] = _layers(getattr(args, key))
-    if args.literal_blocks:
-        ablation["literal_blocks"] = True
-    if ablation and args.model == "pointnet":
-        raise ValueError("ablation options apply to the PointNet++ family, not pointnet")
-    if ablation:
-        given["ablation"] = ablation
-    if args.classes is not None:
-        given["classes"] = parse_classes(args.classes)
-    if args.resume:
-        recorded = _recorded_config(Path(args.out))
-        for key in (*SETTINGS, "ablation", "classes"):
-            if key not in given and key in recorded:
-                given[key] = tuple(recorded[key]) if key == "classes" else recorded[key]
-    return TrainConfig(
-        model=args.model, data=args.data, out=args.out, device=args.device, resume=args.resume,
-        init=args.init, max_minutes=args.max_minutes, threads=args.threads, **given,
-    )  # fmt: skip
-
-
-def run(args: argparse.Namespace) -> int:
-    """Train with a tqdm progress bar (stderr); report the wall time and the best validation mIoU as JSON."""
-    from tqdm import tqdm
-
-    if args.resume and args.force:
-        raise ValueError("--resume continues the run in --out; --force would replace it: give one of them")
-    if args.ddp < 1:
-        raise ValueError(f"--ddp must be >= 1 processes, got {args.ddp}")
-    if args.ddp > 1 and args.resume:
-        raise ValueError("--resume is not supported with --ddp; resume in one process")
-    cfg = config_from_args(args)
-    inputs = (cfg.data, *([] if cfg.init is None else [_init_path(cfg.init)]))  # never replaced by --out
-    if args.ddp > 1 and "RANK" not in os.environ:  # the launcher: torchrun starts the N workers
-        if not args.resume:
-            check_out_dir(cfg.out, args.force, RUN_FILES, inputs=inputs)
-        return _launch_ddp(args.ddp, getattr(args, "argv", None))
-    if "RANK" in os.environ:
-        return _ddp_worker(cfg)
-    if not args.resume:
-        check_out_dir(cfg.out, args.force, RUN_FILES, inputs=inputs)
-    n_train = check_split(Path(cfg.data) / "train")
-    _check_train_size(n_train, cfg.data)
-    check_split(Path(cfg.data) / "val")
-    steps = math.ceil(n_train / cfg.batch_size)
-    bar = tqdm(
-        total=cfg.epochs * steps,
-        desc=f"{cfg.model} ({cfg.profile})",
-        unit="step",
-        mininterval=2.0,
-        disable=args.no_progress,
-    )
-
-    def progress(epoch: int, step: int, info: dict) -> None:
-        bar.set_postfix(epoch=epoch, loss=f"{info['loss']:.3f}", refresh=False)
-        bar.update((epoch - 1) * steps + step - bar.n)
-
-    try:
-        summary = train(cfg, progress)
-    finally:
-        bar.close()  # before any error line
-    print_report(_report(summary, cfg))
-    return 0
-
-
-def _report(summary: dict, cfg: TrainConfig) -> dict:
-    """`safflower train`'s JSON report of a finished run (`summary`: its run.json)."""
-    keys = ("model", "profile", "epochs_run", "best_epoch", "best_val_miou", "wall_time_s")
-    report = {k: summary[k] for k in keys}
-    out = Path(cfg.out)
-    report.update(best=str(out / "best.pt"), last=str(out / "last.pt"), run_json=str(out / "run.json"))
-    return report

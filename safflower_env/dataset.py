@@ -1,4 +1,4 @@
-"""`safflower dataset`: labelled point clouds of procedural plants for segmentation training.
+"""Labelled point clouds of procedural plants for segmentation training.
 
 For each plant (its seed derived from the dataset seed, the split and the plant index, so two splits never
 share a plant) the generator builds the MuJoCo scene once, then renders `views` randomised views (camera
@@ -24,56 +24,71 @@ all views of a plant go to the same split.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
-import math
+import multiprocessing
 import os
 import re
 import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
-from perception.cli_common import SPLITS, print_report
+from perception.cli_common import SPLITS
 from perception.frames import look_at
 from perception.validate import (
     INCOMPLETE_MARKER,
-    check_choice,
-    check_flag,
-    check_number,
-    check_output,
-    check_pair,
 )
 from safflower_env._headless import configure_headless_gl
-from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES, stage_code
+from safflower_env.dataset_config import (
+    _MIXED_CAPTURE_P,
+    _SPLIT_SALT,
+    CAPTURES,
+    SPLIT_CHOICES,
+    DatasetConfig,
+    _view_rng,
+    assign_splits,
+    dominant_stage,
+    plant_seed,
+    sample_view_cameras,
+)
+from safflower_env.labels import CLASS_NAMES, NUM_CLASSES, STAGES
+from safflower_env.plant import generate_plant, sample_surface
+from safflower_env.plant.appearance import APPEARANCES
+from safflower_env.plant.config import preset_config
+from safflower_env.sensors.camera import RendererCache
+from safflower_env.sensors.capture import CapturedCloud, PlantCapture
+from safflower_env.sensors.noise import noise_config
+from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
+from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES, apply_response, sample_response
 
 configure_headless_gl()  # before anything imports mujoco (idempotent; the CLI may bypass the package init)
 
 __all__ = [
+    "CAPTURES",
     "NPZ_KEYS",
     "SPLITS",
+    "SPLIT_CHOICES",
     "DatasetConfig",
     "DatasetSummary",
-    "add_arguments",
     "assign_splits",
     "capture_view",
+    "dominant_stage",
+    "finished_shards",
     "generate_dataset",
     "look_at",
     "plant_seed",
-    "run",
     "sample_view_cameras",
 ]
 
 log = logging.getLogger(__name__)
 
-SPLIT_CHOICES: tuple[str, ...] = ("all", *SPLITS)
-_SPLIT_SALT = {"train": 1, "val": 2, "test": 3, "all": 4}
-"""Seed salt per requested split: the plants of `--split train` and `--split test` never coincide."""
 NPZ_KEYS: tuple[str, ...] = (
     "points",
     "labels",
@@ -87,108 +102,9 @@ NPZ_KEYS: tuple[str, ...] = (
     "seed",
     "capture",
 )
-CAPTURES: tuple[str, ...] = ("single", "fused", "dense", "surface", "mixed")
-"""Capture kinds: "single" (`cameras` fused RGB-D cameras per view, the default), "fused" (three cameras
-around the plant), "dense" (an all-round photogrammetry-like capture: `dense_views` views fused, noise-free
-depth plus `safflower_env.sensors.photogrammetry` artefacts), "surface" (an area-uniform sample of the whole
-mesh surface, occluded parts included, like `safflower plant --points`), "mixed" (one of them per view)."""
-_MIXED_CAPTURE_P = {"single": 0.55, "fused": 0.15, "dense": 0.1, "surface": 0.2}
 _KEEP_PLANTS = 64
 """Plants of the split pass kept in memory for rendering (~1-2 MB each); later ones are regenerated."""
 _FILE_RE = re.compile(r"^\d{5}\.(npz|txt)$")
-
-
-@dataclass(frozen=True)
-class DatasetConfig:
-    """Everything that defines a dataset (same config -> identical files).
-
-    Attributes:
-        plants: number of plants, >= 1.
-        seed: dataset seed, >= 0.
-        views: views rendered per plant (one cloud each), 1..64.
-        cameras: cameras fused per view, 1..8 (spread evenly in azimuth around the plant, jittered).
-        noise: depth noise preset, "off" or "realistic".
-        split: "all" (8:1:1 train/val/test, stratified by stage mix) or one split that gets every cloud.
-        preset: plant variety, a name of `safflower_env.plant.config.PRESET_CHOICES` ("mixed": a training
-            variety per plant).
-        txt: also write the `x y z r g b label` text export.
-        distance_range_m: camera distance from the look-at point, metres, within [0.15, 3].
-        elevation_range_rad: camera elevation above the horizontal through the look-at point, radians,
-            within [-pi/2, pi/2] (default 5-50 degrees).
-        width, height: sensor image size, pixels (D435-class default 640 x 480).
-        crop_margin_m: margin around the plant's bounding box for the crop box, metres, in [0, 1].
-        split_ratios: train/val/test fractions for split="all" (positive, summing to 1).
-        appearance: plant colour ranges, a name of `safflower_env.plant.appearance.APPEARANCES`.
-        lighting: light randomisation per view, a name of `safflower_env.sensors.photometric.LIGHTINGS`.
-        response: camera colour response per view, a name of `safflower_env.sensors.photometric.RESPONSES`.
-        capture: one of `CAPTURES`; "fused", "dense" and "mixed" need `cameras == 1`.
-        hfov_deg: horizontal field of view of the sensor camera, degrees, in [20, 120].
-        dense_views: views fused by a "dense" capture, 4..48.
-    """
-
-    plants: int = 10
-    seed: int = 0
-    views: int = 1
-    cameras: int = 1
-    noise: str = "realistic"
-    split: str = "all"
-    preset: str = "potted"
-    txt: bool = False
-    distance_range_m: tuple[float, float] = (0.5, 1.0)
-    elevation_range_rad: tuple[float, float] = (math.radians(5.0), math.radians(50.0))
-    width: int = 640
-    height: int = 480
-    crop_margin_m: float = 0.05
-    split_ratios: tuple[float, float, float] = (0.8, 0.1, 0.1)
-    appearance: str = "randomised"
-    lighting: str = "fixed"
-    response: str = "ideal"
-    capture: str = "single"
-    hfov_deg: float = 87.0
-    dense_views: int = 12
-
-    def __post_init__(self) -> None:
-        check_number("DatasetConfig", "plants", self.plants, 1, 10**6, integer=True)
-        check_number("DatasetConfig", "seed", self.seed, 0, 2**63 - 1, integer=True)
-        check_number("DatasetConfig", "views", self.views, 1, 64, integer=True)
-        check_number("DatasetConfig", "cameras", self.cameras, 1, 8, integer=True)
-        check_choice("DatasetConfig", "noise", self.noise, ("off", "realistic"))
-        check_choice("DatasetConfig", "split", self.split, SPLIT_CHOICES)
-        if self.split == "all" and self.plants < 3:  # assign_splits gives each split >= 1 plant from 3 on
-            raise ValueError(
-                f"DatasetConfig.plants={self.plants} with split='all' leaves the val and test splits empty; "
-                "give at least 3 plants (or one split, e.g. --split train)"
-            )
-        from safflower_env.plant.appearance import APPEARANCES
-        from safflower_env.plant.config import PRESET_CHOICES
-        from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
-
-        check_choice("DatasetConfig", "preset", self.preset, PRESET_CHOICES)
-        check_choice("DatasetConfig", "appearance", self.appearance, tuple(APPEARANCES))
-        check_choice("DatasetConfig", "lighting", self.lighting, tuple(LIGHTINGS))
-        check_choice("DatasetConfig", "response", self.response, tuple(RESPONSES))
-        check_choice("DatasetConfig", "capture", self.capture, CAPTURES)
-        if self.capture not in ("single", "surface") and self.cameras != 1:
-            raise ValueError(f"DatasetConfig.capture={self.capture!r} needs cameras=1, got {self.cameras}")
-        check_number("DatasetConfig", "hfov_deg", self.hfov_deg, 20.0, 120.0)
-        check_number("DatasetConfig", "dense_views", self.dense_views, 4, 48, integer=True)
-        check_flag("DatasetConfig", "txt", self.txt)
-        check_pair("DatasetConfig", "distance_range_m", self.distance_range_m, 0.15, 3.0)
-        check_pair(
-            "DatasetConfig", "elevation_range_rad", self.elevation_range_rad, -math.pi / 2, math.pi / 2
-        )
-        check_number("DatasetConfig", "width", self.width, 16, 4096, integer=True)
-        check_number("DatasetConfig", "height", self.height, 16, 4096, integer=True)
-        check_number("DatasetConfig", "crop_margin_m", self.crop_margin_m, 0.0, 1.0)
-        r = tuple(self.split_ratios)
-        if len(r) != 3 or any(not isinstance(x, (int, float)) or x <= 0 for x in r) or abs(sum(r) - 1) > 1e-6:
-            raise ValueError(
-                f"DatasetConfig.split_ratios must be 3 positive fractions summing to 1, got {r!r}"
-            )
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict of the fields."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -208,105 +124,6 @@ class DatasetSummary:
     class_points: dict[str, list[int]]
     seconds: float
     clouds_per_second: float
-
-
-def plant_seed(seed: int, split: str, index: int) -> int:
-    """The 63-bit generator seed of plant `index` of a dataset (`seed`, requested `split`)."""
-    state = np.random.SeedSequence([int(seed), _SPLIT_SALT[split], int(index)]).generate_state(1, np.uint64)
-    return int(state[0] >> np.uint64(1))
-
-
-def _view_rng(seed: int, split: str, index: int) -> np.random.Generator:
-    """Generator for plant `index`'s camera poses and depth noise (independent of its plant seed stream)."""
-    return np.random.default_rng(np.random.SeedSequence([int(seed), _SPLIT_SALT[split], int(index), 7]))
-
-
-def dominant_stage(stages: Iterable[str]) -> int:
-    """Stage code that occurs most often among a plant's heads (ties: the earliest stage; -1 if none)."""
-    codes = [stage_code(s) for s in stages]
-    if not codes:
-        return -1
-    return int(np.argmax(np.bincount(codes, minlength=len(STAGES))))
-
-
-def assign_splits(
-    strata: np.ndarray, ratios: tuple[float, float, float], rng: np.random.Generator
-) -> np.ndarray:
-    """Stratified train/val/test assignment.
-
-    Items are shuffled, ordered by stratum, and val/test positions are spread evenly along that order, so
-    every stratum gets its share of each split (up to rounding) and the global counts follow `ratios`
-    (at least one val and one test item once there are 3 or more items).
-
-    Args:
-        strata: (P,) int stratum of each item (e.g. dominant stage code).
-        ratios: train/val/test fractions.
-        rng: shuffles items within strata.
-
-    Returns:
-        (P,) int64 split code per item: 0 train, 1 val, 2 test.
-    """
-    strata = np.asarray(strata)
-    p = len(strata)
-    n_val = int(round(p * ratios[1]))
-    n_test = int(round(p * ratios[2]))
-    if p >= 3:
-        n_val, n_test = max(n_val, 1), max(n_test, 1)
-    n_val, n_test = min(n_val, p), min(n_test, max(p - n_val, 0))
-    order = np.lexsort((rng.permutation(p), strata))  # by stratum, random within a stratum
-    codes_in_order = np.zeros(p, dtype=np.int64)
-    held = n_val + n_test
-    if held:
-        positions = np.floor((np.arange(held) + 0.5) * p / held).astype(np.int64)  # spread along the order
-        kinds = np.ones(held, dtype=np.int64)
-        if n_test:
-            kinds[np.floor((np.arange(n_test) + 0.5) * held / n_test).astype(np.int64)] = 2
-        codes_in_order[positions] = kinds
-    out = np.empty(p, dtype=np.int64)
-    out[order] = codes_in_order
-    return out
-
-
-def sample_view_cameras(
-    rng: np.random.Generator,
-    target: np.ndarray,
-    cameras: int,
-    distance_range_m: tuple[float, float],
-    elevation_range_rad: tuple[float, float],
-    avoid_azimuth_rad: float | None = math.pi,
-    avoid_half_width_rad: float = math.radians(50.0),
-) -> np.ndarray:
-    """Random camera positions for one view, spread evenly in azimuth around the target.
-
-    The azimuths cover the circle except a sector around `avoid_azimuth_rad` (where the arm stands: a camera
-    there would look through the arm), with a random offset and a small jitter.
-
-    Args:
-        rng: source of randomness.
-        target: (3,) world look-at point, metres.
-        cameras: number of cameras.
-        distance_range_m: distance from the target, metres.
-        elevation_range_rad: elevation above the target's horizontal plane, radians.
-        avoid_azimuth_rad: centre of the excluded sector, radians about +z from +x (None: no sector).
-        avoid_half_width_rad: half-width of the excluded sector, radians.
-
-    Returns:
-        (cameras, 3) float64 world positions, metres.
-    """
-    half = 0.0 if avoid_azimuth_rad is None else avoid_half_width_rad
-    start = (0.0 if avoid_azimuth_rad is None else avoid_azimuth_rad) + half
-    arc = 2 * math.pi - 2 * half
-    step = 1.0 / cameras
-    frac = (rng.uniform(0.0, 1.0) + np.arange(cameras) * step) % 1.0
-    if cameras > 1:
-        frac = np.clip(frac + rng.uniform(-0.15, 0.15, cameras) * step, 0.0, 1.0)
-    azimuth = start + frac * arc
-    elevation = rng.uniform(*elevation_range_rad, cameras)
-    distance = rng.uniform(*distance_range_m, cameras)
-    offset = np.column_stack(
-        [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
-    )
-    return np.asarray(target, float)[None, :] + distance[:, None] * offset
 
 
 def _clear_split_dir(path: Path) -> None:
@@ -336,17 +153,12 @@ class _PlantJob:
 
 def plant_config(cfg: DatasetConfig, seed: int) -> Any:
     """The `PlantConfig` of the dataset plant with generator seed `seed` (preset and appearance applied)."""
-    from dataclasses import replace
-
-    from safflower_env.plant.appearance import APPEARANCES
-    from safflower_env.plant.config import preset_config
 
     return replace(preset_config(cfg.preset, seed), appearance=APPEARANCES[cfg.appearance])
 
 
 def _fuse(clouds: list[Any]) -> Any:
     """One `CapturedCloud` from several (points concatenated, camera indices renumbered)."""
-    from safflower_env.sensors.capture import CapturedCloud
 
     offsets = np.cumsum([0] + [len(c.camera_poses) for c in clouds[:-1]])
     return CapturedCloud(
@@ -362,9 +174,6 @@ def capture_view(
     capture: Any, kind: str, cfg: DatasetConfig, target: np.ndarray, noise: Any, rng: Any
 ) -> Any:
     """One cloud of capture `kind` ("single", "fused", "dense" or "surface") of the plant of `capture`."""
-    from safflower_env.sensors.capture import CapturedCloud
-    from safflower_env.sensors.photogrammetry import photogrammetry_artifacts
-    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES, apply_response, sample_response
 
     lighting, response = LIGHTINGS[cfg.lighting], RESPONSES[cfg.response]
     if kind == "single":
@@ -374,8 +183,6 @@ def capture_view(
         poses = np.stack([look_at(p, target) for p in positions])
         return capture.capture(poses, noise, rng, lighting=lighting, response=response)
     if kind == "surface":
-        from safflower_env.plant import sample_surface
-
         pts, labels, inst = sample_surface(capture.scene.plants[0], int(rng.integers(15_000, 60_000)), rng)
         pts[:, :3] += np.asarray(capture.scene.plant_positions[0], np.float32)
         pts[:, :3] += rng.normal(0.0, rng.uniform(0.0005, 0.0015), (len(pts), 3)).astype(np.float32)
@@ -411,17 +218,12 @@ def _process_renderers() -> Any:
     plant's render context is freed after it (`PlantCapture.close`). A fork closes it first
     (`safflower_env._headless`); it re-creates its context on next use."""
     if not _RENDERERS:
-        from safflower_env.sensors.camera import RendererCache
-
         _RENDERERS.append(RendererCache(max_size=2))
     return _RENDERERS[0]
 
 
 def _render_plant(job: _PlantJob, plant: Any = None) -> tuple[list[Path], np.ndarray, float]:
     """Capture and write one plant's views; returns (paths, class point counts, capture seconds)."""
-    from safflower_env.plant import generate_plant
-    from safflower_env.sensors.capture import PlantCapture
-    from safflower_env.sensors.noise import noise_config
 
     cfg = job.cfg
     plant = generate_plant(plant_config(cfg, job.seed), job.seed) if plant is None else plant
@@ -502,7 +304,7 @@ def _render_shard(jobs: list[_PlantJob], record: Path) -> list[tuple[list[Path],
     return rows
 
 
-def _finished_shards(out: Path, cfg: DatasetConfig) -> dict[tuple[int, ...], list]:
+def finished_shards(out: Path, cfg: DatasetConfig) -> dict[tuple[int, ...], list]:
     """Records of the shards an earlier Ray run of the same config finished (plant indices -> rows)."""
     done: dict[tuple[int, ...], list] = {}
     for record in sorted((out / SHARD_DIR).glob("*.json")):
@@ -529,7 +331,7 @@ def ray_shards(
 ) -> Iterator[tuple[list[Path], np.ndarray, float]]:
     """Each plant's (paths, class counts, seconds), in plant order, rendered by Ray tasks of `shard_plants`
     plants (one CPU each); shards in `done` are not rendered again. A Ray started here is shut down after."""
-    import ray
+    import ray  # optional: Ray scale-out only
 
     if isinstance(shard_plants, bool) or not isinstance(shard_plants, int) or shard_plants < 1:
         raise ValueError(f"shard_plants must be an integer >= 1, got {shard_plants!r}")
@@ -581,8 +383,6 @@ def generate_dataset(
     Returns:
         `DatasetSummary` of the files written; `out/meta.json` describes them.
     """
-    from safflower_env.plant import generate_plant
-    from safflower_env.sensors.noise import noise_config
 
     cfg = DatasetConfig() if config is None else config
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 64:
@@ -593,61 +393,12 @@ def generate_dataset(
     noise = noise_config(cfg.noise)
     seeds = [plant_seed(cfg.seed, cfg.split, i) for i in range(cfg.plants)]
 
-    # Split assignment (needs each plant's stage mix: a first generation pass for split="all"; in-process,
-    # the first _KEEP_PLANTS plants are kept for rendering, the others are regenerated from their seed).
-    first_pass: dict[int, Any] = {}
-    if cfg.split == "all":
-        strata = np.empty(cfg.plants, dtype=np.int64)
-        for i, s in enumerate(seeds):
-            plant = generate_plant(plant_config(cfg, s), s)
-            strata[i] = dominant_stage(h.stage for h in plant.heads)
-            if i < _KEEP_PLANTS and workers == 1:
-                first_pass[i] = plant
-        split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
-        split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
-    else:
-        split_of = [cfg.split] * cfg.plants
-    done_shards = _finished_shards(out, cfg) if ray_address is not None else {}
-    marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
-    marker.write_text(
-        "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
-        "until the run completes (rerun it with --force; a --ray run resumes)\n"
-    )
-    for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
-        if not done_shards:  # a resumed Ray run keeps its finished shards' files
-            _clear_split_dir(out / name)
-    for name in sorted(set(split_of)):
-        (out / name).mkdir(parents=True, exist_ok=True)
-
-    rank = {name: 0 for name in SPLITS}
-    jobs = []
-    for i in range(cfg.plants):
-        jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
-        rank[split_of[i]] += 1
-
-    if ray_address is not None:
-        results: Iterable[tuple[list[Path], np.ndarray, float]] = ray_shards(
-            jobs, ray_address, workers, shard_plants, done_shards
-        )
-        pool = None
-    elif workers == 1:
-        results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
-        pool = None
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
-        pool = ProcessPoolExecutor(
-            max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_share_render_threads,
-            initargs=((os.cpu_count() or workers) // workers,),
-        )
-        results = pool.map(_render_plant_worker, jobs)
+    split_of, first_pass = _assign_plant_splits(cfg, seeds, workers)
+    done_shards = finished_shards(out, cfg) if ray_address is not None else {}
+    marker = _start_output(out, cfg, split_of, done_shards)
+    jobs = _plant_jobs(cfg, seeds, split_of, out)
+    results, pool = _render_jobs(jobs, ray_address, workers, shard_plants, done_shards, first_pass)
     if progress is True:
-        from tqdm import tqdm
-
         results = tqdm(results, total=len(jobs), desc="plants", unit="plant")
     elif callable(progress):
         results = progress(results)
@@ -682,6 +433,83 @@ def generate_dataset(
         "wrote %d clouds to %s in %.1f s (%.2f clouds/s)", n_clouds, out, seconds, summary.clouds_per_second
     )
     return summary
+
+
+def _assign_plant_splits(
+    cfg: DatasetConfig, seeds: list[int], workers: int
+) -> tuple[list[str], dict[int, Any]]:
+    """Each plant's split (stratified by its dominant head stage for split="all": a first generation pass;
+    in-process, the first `_KEEP_PLANTS` plants are kept for rendering, the others regenerated from their
+    seed). Returns (split per plant, kept plants by index)."""
+    first_pass: dict[int, Any] = {}
+    if cfg.split == "all":
+        strata = np.empty(cfg.plants, dtype=np.int64)
+        for i, s in enumerate(seeds):
+            plant = generate_plant(plant_config(cfg, s), s)
+            strata[i] = dominant_stage(h.stage for h in plant.heads)
+            if i < _KEEP_PLANTS and workers == 1:
+                first_pass[i] = plant
+        split_rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _SPLIT_SALT["all"], 99]))
+        split_of = [SPLITS[c] for c in assign_splits(strata, cfg.split_ratios, split_rng)]
+    else:
+        split_of = [cfg.split] * cfg.plants
+    return split_of, first_pass
+
+
+def _start_output(out: Path, cfg: DatasetConfig, split_of: list[str], done_shards: dict) -> Path:
+    """Mark `out` incomplete (returns the marker), clear the split folders it rewrites (not those of a
+    resumed Ray run) and create the ones it writes."""
+    marker = out / INCOMPLETE_MARKER  # until meta.json is written: readers refuse the dataset
+    marker.write_text(
+        "safflower dataset is writing (or was interrupted while writing) this dataset; readers refuse it "
+        "until the run completes (rerun it with --force; a --ray run resumes)\n"
+    )
+    for name in SPLITS if cfg.split == "all" else (cfg.split,):  # "all" replaces the whole dataset
+        if not done_shards:  # a resumed Ray run keeps its finished shards' files
+            _clear_split_dir(out / name)
+    for name in sorted(set(split_of)):
+        (out / name).mkdir(parents=True, exist_ok=True)
+    return marker
+
+
+def _plant_jobs(cfg: DatasetConfig, seeds: list[int], split_of: list[str], out: Path) -> list[_PlantJob]:
+    """One job per plant; its clouds numbered on from the earlier plants' of its split."""
+    rank = {name: 0 for name in SPLITS}
+    jobs = []
+    for i in range(cfg.plants):
+        jobs.append(_PlantJob(cfg, i, seeds[i], split_of[i], rank[split_of[i]] * cfg.views, out))
+        rank[split_of[i]] += 1
+    return jobs
+
+
+def _render_jobs(
+    jobs: list[_PlantJob],
+    ray_address: str | None,
+    workers: int,
+    shard_plants: int,
+    done_shards: dict,
+    first_pass: dict[int, Any],
+) -> tuple[Iterable[tuple[list[Path], np.ndarray, float]], ProcessPoolExecutor | None]:
+    """The jobs' results (files, class point counts, capture seconds) in job order, rendered on Ray, in this
+    process or in `workers` spawned processes; and the process pool to shut down (None without one)."""
+    if ray_address is not None:
+        results: Iterable[tuple[list[Path], np.ndarray, float]] = ray_shards(
+            jobs, ray_address, workers, shard_plants, done_shards
+        )
+        pool = None
+    elif workers == 1:
+        results = (_render_plant(job, first_pass.pop(job.index, None)) for job in jobs)
+        pool = None
+    else:
+        # spawn: every worker opens its own OpenGL (EGL) context; forked GL state is not safe.
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_share_render_threads,
+            initargs=((os.cpu_count() or workers) // workers,),
+        )
+        results = pool.map(_render_plant_worker, jobs)
+    return results, pool
 
 
 def _write_meta(
@@ -732,87 +560,3 @@ def _write_meta(
         }
     )
     meta_path.write_text(json.dumps(meta, indent=2) + "\n")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of `safflower dataset`."""
-    d = DatasetConfig()
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
-    parser.add_argument("--plants", type=int, default=d.plants, help=f"number of plants (default {d.plants})")
-    parser.add_argument("--seed", type=int, default=d.seed, help="dataset seed (default 0)")
-    parser.add_argument("--views", type=int, default=d.views, help="views (clouds) per plant (default 1)")
-    parser.add_argument("--cameras", type=int, default=d.cameras, help="cameras fused per view (default 1)")
-    parser.add_argument("--noise", choices=("realistic", "off"), default=d.noise, help="depth noise model")
-    parser.add_argument("--split", choices=SPLIT_CHOICES, default=d.split, help="all = 8:1:1 train/val/test")
-    from safflower_env.plant.appearance import APPEARANCES
-    from safflower_env.plant.config import PRESET_CHOICES
-    from safflower_env.sensors.photometric import LIGHTINGS, RESPONSES
-
-    parser.add_argument("--preset", choices=PRESET_CHOICES, default=d.preset,
-                        help="plant variety (mixed: a training variety per plant)")  # fmt: skip
-    parser.add_argument(
-        "--appearance", choices=tuple(APPEARANCES), default=d.appearance, help="plant colours"
-    )
-    parser.add_argument("--lighting", choices=tuple(LIGHTINGS), default=d.lighting, help="lights per view")
-    parser.add_argument(
-        "--response", choices=tuple(RESPONSES), default=d.response, help="camera colour response"
-    )
-    parser.add_argument("--capture", choices=CAPTURES, default=d.capture, help="capture kind per view")
-    parser.add_argument("--hfov", type=float, default=d.hfov_deg, help="camera horizontal FOV, degrees")
-    parser.add_argument("--distance", type=float, nargs=2, default=d.distance_range_m, metavar=("MIN", "MAX"),
-                        help="camera distance range, metres (default 0.5 1.0)")  # fmt: skip
-    parser.add_argument("--width", type=int, default=d.width, help="sensor image width, px (default 640)")
-    parser.add_argument("--height", type=int, default=d.height, help="sensor image height, px (default 480)")
-    parser.add_argument("--txt", action="store_true", help="also write `x y z r g b label` text files")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1; same files)")
-    parser.add_argument(
-        "--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-        help="render on Ray: a local Ray with --workers CPUs, or ADDRESS (auto, HOST:PORT) of a cluster "
-        "whose nodes share --out; same files, and an interrupted run resumes its finished shards",
-    )  # fmt: skip
-    parser.add_argument(
-        "--force", action="store_true", help="replace the clouds of split folders holding files"
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run `safflower dataset`; reports each split's clouds and class points as one JSON object."""
-    cfg = DatasetConfig(
-        plants=args.plants,
-        seed=args.seed,
-        views=args.views,
-        cameras=args.cameras,
-        noise=args.noise,
-        split=args.split,
-        preset=args.preset,
-        txt=args.txt,
-        width=args.width,
-        height=args.height,
-        appearance=args.appearance,
-        lighting=args.lighting,
-        response=args.response,
-        capture=args.capture,
-        hfov_deg=args.hfov,
-        distance_range_m=tuple(args.distance),
-    )
-    resuming = args.ray is not None and bool(_finished_shards(args.out, cfg))
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out} is a file, not a folder; choose a folder path")
-    for split in SPLITS if cfg.split == "all" else (cfg.split,):  # the split folders generate_dataset clears
-        folder = args.out / split
-        if folder.is_dir() and any(folder.iterdir()) and not resuming:
-            check_output(folder, args.force, what="split folder", folder=True)
-    summary = generate_dataset(
-        args.out, cfg, progress=not args.no_progress, workers=args.workers, ray_address=args.ray
-    )
-    splits = {
-        split: {"clouds": len(paths), "folder": str(args.out / split),
-                "class_points": dict(zip(CLASS_NAMES, summary.class_points[split]))}
-        for split, paths in summary.files.items()
-    }  # fmt: skip
-    print_report({
-        "out": str(args.out), "meta": str(args.out / "meta.json"), "splits": splits,
-        "clouds": sum(len(v) for v in summary.files.values()), "seconds": round(summary.seconds, 3),
-        "clouds_per_second": round(summary.clouds_per_second, 3),
-    })  # fmt: skip
-    return 0

@@ -9,22 +9,18 @@ import numpy as np
 import pytest
 import torch
 
+from perception.augment import AUGMENT_PRESETS, AugmentConfig, augment, hue_rotate, thin_cloud
 from perception.data import (
-    AUGMENT_PRESETS,
-    AugmentConfig,
     CloudDataset,
-    augment,
-    hue_rotate,
     network_sample,
     normalize_points,
     select_channels,
     synthetic_cloud,
-    thin_cloud,
     write_synthetic_dataset,
 )
 from perception.models import build_model, load_checkpoint
 from perception.segment import Segmenter
-from safflower_env.cli import main
+from safflower_cli import main
 
 OFF = replace(
     AUGMENT_PRESETS["basic"], rotate_z=False, scale_range=(1.0, 1.0), jitter_sigma=0.0, brightness=0.0

@@ -19,7 +19,7 @@ from perception.data import (
 )
 from perception.models import build_model, load_checkpoint_payload
 from perception.segment import Segmenter, resolve_weights, shipped_weights_path
-from safflower_env.cli import main
+from safflower_cli import main
 
 EVAL_KEYS = {"accuracy", "iou", "miou", "miou_per_cloud", "n_clouds", "model", "profile", "params"}
 
@@ -157,7 +157,7 @@ def test_shipped_pointsafnet_weights_reach_miou(tmp_path):
 
 
 def test_augmentation_rotates_about_z_and_is_seeded():
-    from perception.data import AugmentConfig, augment
+    from perception.augment import AugmentConfig, augment
 
     x = normalize_points(synthetic_cloud(np.random.default_rng(0), 500)[0])
     cfg = AugmentConfig(scale_range=(1.0, 1.0), jitter_sigma=0.0, brightness=0.0)
