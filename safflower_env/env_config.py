@@ -19,7 +19,7 @@ from perception.validate import check_choice, check_flag, check_number
 from safflower_env.plant import PRESETS, generate_plant
 from safflower_env.plant.io import load_plant
 from safflower_env.plant.types import Plant
-from safflower_env.scene.builder import PLANT_CONTACT_MODELS
+from safflower_env.scene.builder import FRUIT_BALL_COLLIDERS, PLANT_CONTACT_MODELS
 from safflower_env.scene.user_plant import plant_from_mesh
 from safflower_env.sensors.config import SensorRigConfig
 from safflower_env.sensors.photometric import LIGHTINGS
@@ -283,8 +283,6 @@ class EnvConfig:
         check_flag("", "wind", self.wind)
 
         check_choice("", "plant_contact", self.plant_contact, tuple(PLANT_CONTACT_MODELS))
-        from safflower_env.scene.builder import FRUIT_BALL_COLLIDERS
-
         check_choice("", "fruit_ball_collider", self.fruit_ball_collider, FRUIT_BALL_COLLIDERS)
         if self.render_mode is not None:
             check_choice("", "render_mode", self.render_mode, RENDER_MODES)
