@@ -69,7 +69,14 @@ def _backproject_pixels(
     depth: np.ndarray, K: np.ndarray, cam_to_world: np.ndarray, v: np.ndarray, u: np.ndarray
 ) -> np.ndarray:
     """(N, 3) float64 world points of the pixels (row `v`, column `u`), metres (see `backproject`)."""
-    z = depth[v, u].astype(np.float64)
+    return _backproject_z(depth[v, u], K, cam_to_world, v, u)
+
+
+def _backproject_z(
+    z: np.ndarray, K: np.ndarray, cam_to_world: np.ndarray, v: np.ndarray, u: np.ndarray
+) -> np.ndarray:
+    """(N, 3) float64 world points of the pixels (row `v`, column `u`) at depths `z` (N,), metres."""
+    z = z.astype(np.float64)
     x = (u - K[0, 2]) / K[0, 0] * z
     y = (v - K[1, 2]) / K[1, 1] * z
     cam = np.stack([x, y, z], axis=1)
@@ -126,21 +133,25 @@ def frames_to_cloud(
     plant_key = None if plants is None else tuple(int(p) for p in plants)
     parts: list[tuple[np.ndarray, ...]] = []
     for ci, f in enumerate(frames):
-        depth = f.depth
+        # plant pixels (row-major flat indices) once per frame; then those with a depth, in the same order
+        pixels = f.derived(("plant_pixels", plant_key), functools.partial(_plant_pixels, f, plants))
         if noise is not None:
             intrinsics = {"fy": float(f.K[1, 1]), "cx": float(f.K[0, 2]), "cy": float(f.K[1, 2])}
             terms = None
             if not noise.is_off:  # the draw-free terms once per frame: re-sensed frames only draw anew
                 make = functools.partial(clean_depth_terms, f.depth, f.fx, noise, **intrinsics)
                 terms = f.derived(("depth_noise", noise), make)
-            depth = apply_depth_noise(depth, f.fx, noise, rng, terms=terms, **intrinsics)
-        # plant pixels (row-major flat indices) once per frame; then those with a depth, in the same order
-        pixels = f.derived(("plant_pixels", plant_key), functools.partial(_plant_pixels, f, plants))
+            # the noisy depth of the plant pixels only (the full image's values there, the same draws)
+            z = apply_depth_noise(f.depth, f.fx, noise, rng, terms=terms, pixels=pixels, **intrinsics)
+        else:
+            z = f.depth.reshape(-1)[pixels]
         if occluders is not None and occluders[ci] is not None:
             front = f.depth.reshape(-1)[pixels] < np.asarray(occluders[ci]).reshape(-1)[pixels]
-            pixels = pixels[front]
-        keep = pixels[depth.reshape(-1)[pixels] > 0]
-        xyz = _backproject_pixels(depth, f.K, f.cam_to_world, *np.divmod(keep, depth.shape[1]))
+            pixels, z = pixels[front], z[front]
+        has_depth = z > 0
+        keep = pixels[has_depth]
+        v, u = np.divmod(keep, f.depth.shape[1])
+        xyz = _backproject_z(z[has_depth], f.K, f.cam_to_world, v, u)
         rgb = f.rgb.reshape(-1, 3)[keep].astype(np.float32) / 255.0
         labels = f.label.reshape(-1)[keep].astype(np.int64)
         inst = f.instance.reshape(-1)[keep].astype(np.int64)

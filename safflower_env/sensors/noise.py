@@ -348,6 +348,7 @@ def apply_depth_noise(
     cx: float | None = None,
     cy: float | None = None,
     terms: CleanDepthTerms | None = None,
+    pixels: np.ndarray | None = None,
 ) -> np.ndarray:
     """Apply the stereo depth noise model to a metric depth image.
 
@@ -359,9 +360,12 @@ def apply_depth_noise(
         fy, cx, cy: remaining intrinsics, pixels (default fx and the image centre); used for normals only.
         terms: `clean_depth_terms` of this very depth image, intrinsics and `cfg`, when the caller keeps
             them (the same output, without recomputing them); default computed here.
+        pixels: sorted, unique row-major flat indices: return the noisy depth of these pixels only, (P,)
+            float32, bit for bit the full image's values there, from the same draws (the rng ends in the
+            same state); the arithmetic runs on P pixels instead of H * W (the env's plant pixels).
 
     Returns:
-        (H, W) float32 depth in metres, 0 = invalid. The input is not modified.
+        (H, W) float32 depth in metres, 0 = invalid ((P,) with `pixels`). The input is not modified.
 
     Raises:
         ValueError: a bad depth image or fx, no rng for a noise model that is not off, or `terms` of
@@ -370,6 +374,8 @@ def apply_depth_noise(
     cfg = DepthNoiseConfig.realistic() if cfg is None else cfg
     z = _clean_depth(depth, fx)
     if cfg.is_off:
+        if pixels is not None:
+            z = z.reshape(-1)[pixels]
         return np.where(z > 0, z, np.float32(0.0))  # NaN compares False: non-finite and negative -> 0
     if rng is None:
         raise ValueError("apply_depth_noise needs rng=np.random.Generator for a noise model that is not off")
@@ -377,33 +383,62 @@ def apply_depth_noise(
         terms = clean_depth_terms(z, fx, cfg, fy=fy, cx=cx, cy=cy)
     elif terms.cfg != cfg or terms.shape != z.shape:
         raise ValueError("apply_depth_noise: terms were computed for another noise config or image size")
-    return _noisy_depth(terms, rng)
+    if pixels is None:
+        return _noisy_depth(terms, rng)
+    pixels = np.asarray(pixels, dtype=np.int64).reshape(-1)
+    if pixels.size and (pixels[0] < 0 or pixels[-1] >= z.size or np.any(np.diff(pixels) <= 0)):
+        raise ValueError("apply_depth_noise: pixels must be sorted, unique flat indices into the image")
+    return _noisy_depth(terms, rng, pixels)
 
 
-def _noisy_depth(terms: CleanDepthTerms, rng: np.random.Generator) -> np.ndarray:
+def _in_pixels(flat: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(which of the flat indices `flat` are among the sorted `pixels`, their positions in `pixels`)."""
+    pos = np.searchsorted(pixels, flat)
+    hit = pos < len(pixels)
+    hit[hit] = pixels[pos[hit]] == flat[hit]
+    return hit, pos[hit]
+
+
+def _noisy_depth(
+    terms: CleanDepthTerms, rng: np.random.Generator, pixels: np.ndarray | None = None
+) -> np.ndarray:
     """The random part of the noise model, drawn in a fixed order: thin and grazing dropout, flying-pixel
-    choice, disparity noise, flying-pixel depths."""
+    choice, disparity noise, flying-pixel depths. With `pixels` (sorted flat indices) every draw is the
+    same but the arithmetic runs on those pixels alone: (P,) float32, the full image's values there."""
     cfg = terms.cfg
-    drop = terms.drop.copy()
+
+    def at(img: np.ndarray) -> np.ndarray:  # the image, or its values at `pixels` (a copy either way)
+        return img.copy() if pixels is None else img.reshape(-1)[pixels]
+
+    def into(flat: np.ndarray, values: np.ndarray | bool, out: np.ndarray) -> None:  # out.flat[flat] = values
+        if pixels is None:
+            out.reshape(-1)[flat] = values
+            return
+        hit, pos = _in_pixels(flat, pixels)
+        out[pos] = values if np.ndim(values) == 0 else values[hit]
+
+    drop = at(terms.drop)
     for candidates, prob in ((terms.thin, cfg.thin_dropout_prob), (terms.grazing, cfg.grazing_dropout_prob)):
         if candidates is not None:
-            drop.reshape(-1)[candidates[_keep(candidates, prob, rng)]] = True
+            into(candidates[_keep(candidates, prob, rng)], True, drop)
     flying = None if terms.step is None else _keep(terms.step, cfg.flying_pixel_prob, rng)
 
-    valid = terms.valid.copy()
+    valid = at(terms.valid)
     if cfg.disparity_sigma_px > 0:
-        d = rng.standard_normal(terms.shape, dtype=np.float32)
+        d = rng.standard_normal(terms.shape, dtype=np.float32)  # drawn on the whole image (the stream)
+        if pixels is not None:
+            d = d.reshape(-1)[pixels]
         d *= np.float32(cfg.disparity_sigma_px)
-        d += terms.base
+        d += at(terms.base) if pixels is not None else terms.base
         valid &= d > 0
         np.copyto(d, np.float32(1.0), where=~valid)  # np.where(valid, d, 1) in place
         out = terms.fb / d
     else:
-        out = np.where(valid, terms.base, np.float32(1.0))
+        out = np.where(valid, at(terms.base), np.float32(1.0))
     if flying is not None and flying.any():
         t = rng.random(int(flying.sum()), dtype=np.float32)
         lo, hi = terms.step_lo[flying], terms.step_hi[flying]
-        out.reshape(-1)[terms.step[flying]] = lo + t * (hi - lo)
+        into(terms.step[flying], lo + t * (hi - lo), out)
     if cfg.quantization_m > 0:
         q = np.float32(cfg.quantization_m)
         out /= q
