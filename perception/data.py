@@ -460,6 +460,7 @@ def density_matched_sample(
     rng: np.random.Generator,
     reference_spacing_m: float | None,
     max_factor: float = MAX_DENSITY_FACTOR,
+    min_factor: float = 1.0,
 ) -> tuple[np.ndarray, float]:
     """The network's points, as many as it takes to be as dense as the training clouds' samples were.
 
@@ -478,15 +479,29 @@ def density_matched_sample(
         rng: source of randomness (consumed twice when the sample is redrawn).
         reference_spacing_m: the training samples' median spacing, metres; None: always N points.
         max_factor: most points as a multiple of N (>= 1).
+        min_factor: fewest points as a multiple of N, in (0, 1]: below 1, a sample denser than the training
+            samples is thinned the same way, to N * (spacing / reference)^2 points (at least `min_factor` *
+            N) with that multiple of the centroids; with farthest-point sampling these are the first points
+            of the N-point sample (a prefix of a farthest-point sample is one), so no second pass is drawn.
+            1: never fewer than N (the default).
 
     Returns:
-        ((K,) int64 rows, K >= N unless M < N; the centroid scale K / N, 1.0 when not redrawn).
+        ((K,) int64 rows, K >= N unless M < N or thinned; the centroid scale K / N, 1.0 when not redrawn).
     """
+    if not 0.0 < min_factor <= 1.0:
+        raise ValueError(f"min_factor must be in (0, 1], got {min_factor!r}")
     idx = network_sample(points, num_points, sampling, rng)
     if reference_spacing_m is None or len(points) <= num_points:
         return idx, 1.0
-    factor = min((sample_spacing(points[idx, :3]) / reference_spacing_m) ** 2, max_factor)
+    factor = (sample_spacing(points[idx, :3]) / reference_spacing_m) ** 2
+    factor = min(max(factor, min_factor), max_factor)
     n = min(int(round(num_points * factor)), len(points))
+    if n < num_points:
+        if n > 0.95 * num_points:  # within 5 %: keep the N points
+            return idx, 1.0
+        n = max(n, 1)
+        thin = idx[:n] if sampling == "fps" else network_sample(points, n, sampling, rng)
+        return thin, n / num_points
     if n < 1.05 * num_points:  # within 5 %: not worth a second pass
         return idx, 1.0
     return network_sample(points, n, sampling, rng), n / num_points

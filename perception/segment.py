@@ -14,6 +14,7 @@ neighbourhoods). It runs the network with its BatchNorms folded into the layers 
 
 from __future__ import annotations
 
+import ctypes
 import importlib.resources
 from pathlib import Path
 
@@ -80,6 +81,37 @@ def resolve_weights(path_or_name: str | Path) -> Path:
     )
 
 
+MALLOC_MMAP_THRESHOLD_BYTES = 32 << 20
+MALLOC_TRIM_THRESHOLD_BYTES = 64 << 20
+"""glibc malloc settings `retain_freed_memory` applies: blocks up to 32 MiB come from the heap (not their own
+mmap), and freed heap memory is returned to the system only beyond 64 MiB of free space at its top."""
+_malloc_tuned = False
+
+
+def retain_freed_memory() -> bool:
+    """Let the process keep the memory the network frees for its next pass (glibc `mallopt`; once).
+
+    A forward pass allocates and frees a few MiB of activations per layer. With glibc's defaults the
+    freed top of the heap is given back to the system and every pass page-faults it in again; measured on one
+    CPU thread that is ~25 % of PointSafNet's forward time at N = 1024 (``bench/perception_speed.py``).
+    `Segmenter` calls this: the process then keeps up to `MALLOC_TRIM_THRESHOLD_BYTES` of freed heap.
+    It changes no result. A no-op (False) where the C library is not glibc.
+
+    Returns:
+        Whether the settings are in effect.
+    """
+    global _malloc_tuned
+    if not _malloc_tuned:
+        try:
+            libc = ctypes.CDLL("libc.so.6")
+            m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's mallopt parameter numbers
+            ok = libc.mallopt(m_mmap_threshold, MALLOC_MMAP_THRESHOLD_BYTES) == 1
+            _malloc_tuned = ok and libc.mallopt(m_trim_threshold, MALLOC_TRIM_THRESHOLD_BYTES) == 1
+        except (OSError, AttributeError):
+            return False
+    return _malloc_tuned
+
+
 class Segmenter:
     """A trained segmentation network wrapped for whole clouds.
 
@@ -96,6 +128,9 @@ class Segmenter:
             `num_points` override). False: always N.
         votes: independent samples per cloud whose class probabilities are summed (>= 1; 1: one pass, the
             labels of that sample's argmax).
+        min_density_factor: with density matching, a cloud denser than the training samples is thinned to
+            their density, to at least this multiple of N points (in (0, 1]; 1: never fewer than N;
+            ``perception.data.density_matched_sample``'s `min_factor`).
     """
 
     def __init__(
@@ -106,10 +141,14 @@ class Segmenter:
         device: str | torch.device = "cpu",
         density_matching: bool = True,
         votes: int = 1,
+        min_density_factor: float = 1.0,
     ) -> None:
         if isinstance(votes, bool) or not isinstance(votes, int) or votes < 1:
             raise ValueError(f"votes must be an integer >= 1, got {votes!r}")
+        if not 0.0 < float(min_density_factor) <= 1.0:
+            raise ValueError(f"min_density_factor must be in (0, 1], got {min_density_factor!r}")
         self.votes = votes
+        self.min_density_factor = float(min_density_factor)
         self.meta = dict(meta or {})
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         spacing = matching_spacing(model, self.meta, self.num_points)
@@ -121,6 +160,7 @@ class Segmenter:
         self.model = model.to(self.device).eval()
         # what predict runs: the same network with its BatchNorms folded away (same labels, ~10 % faster)
         self.inference_model = fuse_batchnorm(self.model)
+        retain_freed_memory()
 
     @classmethod
     def from_weights(
@@ -130,10 +170,11 @@ class Segmenter:
         device: str = "cpu",
         density_matching: bool = True,
         votes: int = 1,
+        min_density_factor: float = 1.0,
     ) -> Segmenter:
         """Load a checkpoint file or a shipped model by name (see :func:`resolve_weights`)."""
         model, meta = load_checkpoint(resolve_weights(path_or_name), map_location=device)
-        return cls(model, meta, num_points, device, density_matching, votes)
+        return cls(model, meta, num_points, device, density_matching, votes, min_density_factor)
 
     @property
     def name(self) -> str:
@@ -181,8 +222,9 @@ class Segmenter:
         """One network pass: the sampled rows (K,) of the validated (M, 6) float32 `points` (density
         matched) and their (K, C) logits."""
         idx, scale = density_matched_sample(
-            points, self.num_points, self.sampling, rng, self.reference_spacing_m
-        )
+            points, self.num_points, self.sampling, rng, self.reference_spacing_m,
+            min_factor=self.min_density_factor,
+        )  # fmt: skip
         x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
         return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
 

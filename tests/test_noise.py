@@ -155,3 +155,48 @@ def test_bad_config_and_input() -> None:
         apply_depth_noise(np.zeros((3, 4, 2), np.float32), FX, OFF, None)
     with pytest.raises(ValueError, match="fx"):
         apply_depth_noise(plane(1.0), -1.0, OFF, None)
+
+
+def _scene_depth() -> np.ndarray:
+    """A plane with a nearer bar and a thin post: every term of the realistic model has candidates."""
+    depth = plane(0.9)
+    depth[50:90, 60:260] = 0.5
+    depth[:, 150] = 0.45
+    depth[120:200, 100:103] = 0.4
+    return depth
+
+
+def test_pixels_give_the_full_images_values_there_from_the_same_draws() -> None:
+    depth = _scene_depth()
+    cfg = noise_config("realistic")
+    pixels = np.flatnonzero((depth < 0.6).reshape(-1))  # the near structures, like a plant's pixels
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    full = apply_depth_noise(depth, FX, cfg, rng_a)
+    part = apply_depth_noise(depth, FX, cfg, rng_b, pixels=pixels)
+    assert part.dtype == np.float32 and part.shape == pixels.shape
+    np.testing.assert_array_equal(part, full.reshape(-1)[pixels])
+    assert rng_a.bit_generator.state == rng_b.bit_generator.state  # the same draws, the stream in step
+    with pytest.raises(ValueError, match="sorted"):
+        apply_depth_noise(depth, FX, cfg, np.random.default_rng(3), pixels=pixels[::-1])
+    with pytest.raises(ValueError, match="needs pixels"):
+        apply_depth_noise(depth, FX, cfg, np.random.default_rng(3), draws="pixels")
+
+
+def test_pixel_draws_follow_the_same_model() -> None:
+    """draws="pixels": seeded, another stream than the image's, and the same error and dropout statistics
+    on the pixels it draws for (a 0.5 m bar of 8000 pixels: RMS within 10 %, kept fraction within 0.05)."""
+    depth = _scene_depth()
+    cfg = noise_config("realistic")
+    pixels = np.flatnonzero((depth == np.float32(0.5)).reshape(-1))
+    a = apply_depth_noise(depth, FX, cfg, np.random.default_rng(5), pixels=pixels, draws="pixels")
+    b = apply_depth_noise(depth, FX, cfg, np.random.default_rng(5), pixels=pixels, draws="pixels")
+    full = apply_depth_noise(depth, FX, cfg, np.random.default_rng(5), pixels=pixels)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, full)
+    ok_a, ok_f = a > 0, full > 0
+    assert abs(ok_a.mean() - ok_f.mean()) < 0.05 and ok_a.mean() > 0.5
+
+    def rms(x: np.ndarray) -> float:
+        return float(np.sqrt(np.mean((x.astype(np.float64) - 0.5) ** 2)))
+
+    assert rms(a[ok_a]) == pytest.approx(rms(full[ok_f]), rel=0.1)

@@ -108,6 +108,7 @@ def frames_to_cloud(
     *,
     plants: Sequence[int] | None = None,
     occluders: Sequence[np.ndarray | None] | None = None,
+    noise_draws: str = "image",
 ) -> LabelledCloud:
     """Fuse frames into one labelled plant-only cloud.
 
@@ -121,6 +122,9 @@ def frames_to_cloud(
         occluders: per frame None or an (H, W) depth, metres, of geoms not in the frame (the moving ones,
             `safflower_env.sensors.camera.render_moving_frames`): pixels whose clean depth is not nearer are
             hidden behind them and dropped (after the noise is drawn on the whole frame).
+        noise_draws: "image" (default; the datasets) draws the noise of every pixel of each frame, "pixels"
+            of the kept plant pixels alone (`apply_depth_noise`'s `draws`: the same model, another stream,
+            ~4 ms less per 640 x 480 frame; the env's resets).
 
     Returns:
         `LabelledCloud` with points from all frames in frame order; background pixels are never included.
@@ -142,7 +146,9 @@ def frames_to_cloud(
                 make = functools.partial(clean_depth_terms, f.depth, f.fx, noise, **intrinsics)
                 terms = f.derived(("depth_noise", noise), make)
             # the noisy depth of the plant pixels only (the full image's values there, the same draws)
-            z = apply_depth_noise(f.depth, f.fx, noise, rng, terms=terms, pixels=pixels, **intrinsics)
+            z = apply_depth_noise(
+                f.depth, f.fx, noise, rng, terms=terms, pixels=pixels, draws=noise_draws, **intrinsics
+            )
         else:
             z = f.depth.reshape(-1)[pixels]
         if occluders is not None and occluders[ci] is not None:

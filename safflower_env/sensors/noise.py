@@ -349,6 +349,7 @@ def apply_depth_noise(
     cy: float | None = None,
     terms: CleanDepthTerms | None = None,
     pixels: np.ndarray | None = None,
+    draws: Literal["image", "pixels"] = "image",
 ) -> np.ndarray:
     """Apply the stereo depth noise model to a metric depth image.
 
@@ -363,6 +364,11 @@ def apply_depth_noise(
         pixels: sorted, unique row-major flat indices: return the noisy depth of these pixels only, (P,)
             float32, bit for bit the full image's values there, from the same draws (the rng ends in the
             same state); the arithmetic runs on P pixels instead of H * W (the env's plant pixels).
+        draws: with `pixels`, "image" (default) draws the noise of every pixel as above; "pixels" draws it
+            for those pixels alone, in the same order (dropout and flying-pixel choices of the candidates
+            among them, then their disparity noise, then the flying depths): the same model and
+            distribution per pixel, another stream (not the "image" values), and the draw no longer grows
+            with the image (~4 ms for 640 x 480 against ~0.05 ms for a plant's few thousand pixels).
 
     Returns:
         (H, W) float32 depth in metres, 0 = invalid ((P,) with `pixels`). The input is not modified.
@@ -383,11 +389,17 @@ def apply_depth_noise(
         terms = clean_depth_terms(z, fx, cfg, fy=fy, cx=cx, cy=cy)
     elif terms.cfg != cfg or terms.shape != z.shape:
         raise ValueError("apply_depth_noise: terms were computed for another noise config or image size")
+    if draws not in ("image", "pixels"):
+        raise ValueError(f"apply_depth_noise: draws must be 'image' or 'pixels', got {draws!r}")
     if pixels is None:
+        if draws == "pixels":
+            raise ValueError("apply_depth_noise: draws='pixels' needs pixels")
         return _noisy_depth(terms, rng)
     pixels = np.asarray(pixels, dtype=np.int64).reshape(-1)
     if pixels.size and (pixels[0] < 0 or pixels[-1] >= z.size or np.any(np.diff(pixels) <= 0)):
         raise ValueError("apply_depth_noise: pixels must be sorted, unique flat indices into the image")
+    if draws == "pixels":
+        return _noisy_pixels(terms, rng, pixels)
     return _noisy_depth(terms, rng, pixels)
 
 
@@ -397,6 +409,50 @@ def _in_pixels(flat: np.ndarray, pixels: np.ndarray) -> tuple[np.ndarray, np.nda
     hit = pos < len(pixels)
     hit[hit] = pixels[pos[hit]] == flat[hit]
     return hit, pos[hit]
+
+
+def _noisy_pixels(terms: CleanDepthTerms, rng: np.random.Generator, pixels: np.ndarray) -> np.ndarray:
+    """`_noisy_depth` drawn for the sorted flat `pixels` alone (P,), in the same order of draws."""
+    cfg = terms.cfg
+    drop = terms.drop.reshape(-1)[pixels]
+    for candidates, prob in ((terms.thin, cfg.thin_dropout_prob), (terms.grazing, cfg.grazing_dropout_prob)):
+        if candidates is not None:
+            _, pos = _in_pixels(candidates, pixels)
+            drop[pos[_keep(pos, prob, rng)]] = True
+    step_hit = step_pos = flying = None
+    if terms.step is not None:
+        step_hit, step_pos = _in_pixels(terms.step, pixels)
+        flying = _keep(step_pos, cfg.flying_pixel_prob, rng)
+    valid = terms.valid.reshape(-1)[pixels]
+    base = terms.base.reshape(-1)[pixels]
+    if cfg.disparity_sigma_px > 0:
+        d = rng.standard_normal(len(pixels), dtype=np.float32)
+        d *= np.float32(cfg.disparity_sigma_px)
+        d += base
+        valid &= d > 0
+        np.copyto(d, np.float32(1.0), where=~valid)
+        out = terms.fb / d
+    else:
+        out = np.where(valid, base, np.float32(1.0))
+    if flying is not None and flying.any():
+        t = rng.random(int(flying.sum()), dtype=np.float32)
+        lo, hi = terms.step_lo[step_hit][flying], terms.step_hi[step_hit][flying]
+        out[step_pos[flying]] = lo + t * (hi - lo)
+    return _finish(out, valid, drop, cfg)
+
+
+def _finish(out: np.ndarray, valid: np.ndarray, drop: np.ndarray, cfg: DepthNoiseConfig) -> np.ndarray:
+    """Quantisation, then 0 for dropped, invalid and out-of-range pixels (in place on `out`, `valid`)."""
+    if cfg.quantization_m > 0:
+        q = np.float32(cfg.quantization_m)
+        out /= q
+        np.round(out, out=out)
+        out *= q
+    valid &= ~drop
+    valid &= out >= cfg.min_range_m
+    valid &= out <= cfg.max_range_m
+    out *= valid
+    return out.astype(np.float32, copy=False)
 
 
 def _noisy_depth(
@@ -439,13 +495,4 @@ def _noisy_depth(
         t = rng.random(int(flying.sum()), dtype=np.float32)
         lo, hi = terms.step_lo[flying], terms.step_hi[flying]
         into(terms.step[flying], lo + t * (hi - lo), out)
-    if cfg.quantization_m > 0:
-        q = np.float32(cfg.quantization_m)
-        out /= q
-        np.round(out, out=out)
-        out *= q
-    valid &= ~drop
-    valid &= out >= cfg.min_range_m
-    valid &= out <= cfg.max_range_m
-    out *= valid
-    return out.astype(np.float32, copy=False)
+    return _finish(out, valid, drop, cfg)
