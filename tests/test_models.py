@@ -71,6 +71,36 @@ def test_fused_batchnorm_gives_the_eval_output(name, ablation):
     assert len(left) == literal_star
 
 
+def test_folded_depthwise_steps_give_the_eval_output():
+    """The folded DSC layers and Star Blocks (`FoldedDepthwiseLinear`, `FoldedStarBlock`) compute what the
+    blocks they replace compute, with trained-looking (non-identity) depthwise weights and norms."""
+    from perception.models.blocks import FoldedDepthwiseLinear, FoldedStarBlock, NeighbourhoodDepthwise
+
+    torch.manual_seed(0)
+    model = build_model("pointsafnet")
+    with torch.no_grad():
+        for i in range(2):
+            model.train()(_x(4, 256, seed=20 + i))
+        for m in model.modules():
+            if isinstance(m, NeighbourhoodDepthwise):
+                m.self_weight.uniform_(0.5, 1.5)
+                m.context_weight.uniform_(-0.5, 0.5)
+                m.bias.uniform_(-0.2, 0.2)
+            elif isinstance(m, torch.nn.BatchNorm1d):
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.3, 0.3)
+    model.eval()
+    fused = fuse_batchnorm(model)
+    kinds = [type(m) for m in fused.modules()]
+    assert FoldedStarBlock in kinds and FoldedDepthwiseLinear in kinds
+    assert StarBlock not in kinds and DepthwiseSeparable not in kinds
+    x = _x(2, 256, seed=3)
+    with torch.no_grad():
+        ref, out = model(x), fused(x)
+    torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
+    assert (out.argmax(-1) == ref.argmax(-1)).float().mean() > 0.999
+
+
 def test_paper_profile_is_larger_and_runs():
     for name in MODEL_NAMES:
         assert count_parameters(build_model(name, profile="paper")) > count_parameters(build_model(name))

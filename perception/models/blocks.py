@@ -230,17 +230,115 @@ def _fold_into_linear(linear: nn.Linear, bn: nn.BatchNorm1d) -> nn.Linear:
     return fused.to(linear.weight.device)
 
 
+class FoldedDepthwiseLinear(nn.Module):
+    """Inference form of an order-safe :class:`DepthwiseSeparable` with its norm folded.
+
+    ``W (a * x + b * mean_K(x) + c) + beta`` is
+    ``x @ (W diag a)^T + (mean_K(x) @ (W diag b)^T + W c + beta)``:
+    the depthwise step moves into the pointwise matrix and the neighbourhood term is computed once per
+    centroid (S rows) instead of per neighbour (S * K rows), without the depthwise step's (B, S, K, C_in)
+    temporaries.
+    """
+
+    def __init__(self, dw: NeighbourhoodDepthwise, linear: nn.Linear, relu: bool) -> None:
+        super().__init__()
+        w = linear.weight.data
+        beta = linear.bias.data if linear.bias is not None else torch.zeros(w.shape[0])
+        self.main = nn.Parameter(w * dw.self_weight.data[None, :], requires_grad=False)
+        self.context = nn.Parameter(w * dw.context_weight.data[None, :], requires_grad=False)
+        self.bias = nn.Parameter(w @ dw.bias.data + beta, requires_grad=False)
+        self.relu = relu
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C_in) -> (B, S, K, C_out)."""
+        y = F.linear(x, self.main)
+        y += F.linear(x.mean(dim=2, keepdim=True), self.context, self.bias)
+        return F.relu(y, inplace=True) if self.relu else y
+
+
+class FoldedStarBlock(nn.Module):
+    """Inference form of an order-safe :class:`StarBlock` with its norms folded (the same function).
+
+    Both depthwise steps move into the matrices beside them, as in :class:`FoldedDepthwiseLinear`: ``dw1``
+    into the two halves of ``expand``, ``dw2`` into ``project`` (its neighbourhood mean taken of the star
+    product, ``mean_K(P g + p) = P mean_K(g) + p``); ReLU6 and the star product run in place.
+    """
+
+    def __init__(self, block: StarBlock) -> None:
+        super().__init__()
+        dw1, dw2, e, p = block.dw1, block.dw2, block.expand, block.project
+        half = e.out_features // 2
+        a1, b1, c1 = dw1.self_weight.data, dw1.context_weight.data, dw1.bias.data
+        ew, eb = e.weight.data, e.bias.data
+        pw = p.weight.data
+        pb = p.bias.data if p.bias is not None else torch.zeros(pw.shape[0])
+        a2, b2, c2 = dw2.self_weight.data, dw2.context_weight.data, dw2.bias.data
+
+        def param(t: torch.Tensor) -> nn.Parameter:
+            return nn.Parameter(t.contiguous(), requires_grad=False)
+
+        self.main1, self.main2 = param(ew[:half] * a1), param(ew[half:] * a1)
+        self.context1, self.context2 = param(ew[:half] * b1), param(ew[half:] * b1)
+        bias = ew @ c1 + eb
+        self.bias1, self.bias2 = param(bias[:half]), param(bias[half:])
+        self.project_main = param(pw * a2[:, None])
+        self.project_context = param(pw * b2[:, None])
+        self.project_bias = param((a2 + b2) * pb + c2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (B, S, K, C) -> (B, S, K, C)."""
+        m = x.mean(dim=2, keepdim=True)
+        f1 = F.linear(x, self.main1)
+        f1 += F.linear(m, self.context1, self.bias1)
+        f2 = F.linear(x, self.main2)
+        f2 += F.linear(m, self.context2, self.bias2)
+        g = f1.clamp_(0.0, 6.0).mul_(f2)  # ReLU6(f1) * f2
+        out = F.linear(g, self.project_main)
+        out += F.linear(g.mean(dim=2, keepdim=True), self.project_context, self.project_bias)
+        return out.add_(x)
+
+
 @torch.no_grad()
 def fuse_batchnorm(model: nn.Module) -> nn.Module:
     """An inference copy of `model` with every BatchNorm folded into the layer before it (eval mode).
 
     Folded: the Linear of each :class:`LinearBNReLU` (DSC pointwise layers included), and both norms of an
     order-safe :class:`StarBlock` (``bn1`` into its neighbourhood depthwise step, ``bn2`` into ``project``);
-    a literal Star Block's ``bn1`` (after a convolution) stays. The copy gives the original's eval-mode
-    output up to float rounding (~1e-6 on the logits) and is ~10 % faster on one CPU thread; it cannot be
-    trained (its norms are gone). `model` itself is not changed.
+    a literal Star Block's ``bn1`` (after a convolution) stays. Then each order-safe DSC layer and Star
+    Block becomes its folded form (:class:`FoldedDepthwiseLinear`, :class:`FoldedStarBlock`: the depthwise
+    steps folded into the matrices). The copy gives the original's eval-mode output up to float rounding
+    (~1e-6 on the logits) and is faster on one CPU thread; it cannot be trained (its norms are gone).
+    `model` itself is not changed.
     """
     fused = copy.deepcopy(model).eval()
+    _fold_norms(fused)
+    _fold_depthwise(fused)
+    return fused
+
+
+def _fold_depthwise(model: nn.Module) -> None:
+    """Replace (in place) each order-safe DSC layer and Star Block with folded norms by its folded form."""
+    for parent in list(model.modules()):
+        for name, child in list(parent.named_children()):
+            if (
+                isinstance(child, DepthwiseSeparable)
+                and isinstance(child.depthwise, NeighbourhoodDepthwise)
+                and isinstance(child.pointwise.bn, nn.Identity)
+            ):
+                folded = FoldedDepthwiseLinear(child.depthwise, child.pointwise.linear, child.pointwise.relu)
+                setattr(parent, name, folded)
+            elif (
+                isinstance(child, StarBlock)
+                and isinstance(child.dw1, NeighbourhoodDepthwise)
+                and isinstance(child.dw2, NeighbourhoodDepthwise)
+                and isinstance(child.bn1, nn.Identity)
+                and isinstance(child.bn2, nn.Identity)
+            ):
+                setattr(parent, name, FoldedStarBlock(child))
+
+
+def _fold_norms(fused: nn.Module) -> None:
+    """Fold every BatchNorm of `fused` (in place) into the layer before it (see `fuse_batchnorm`)."""
     for mod in fused.modules():
         if isinstance(mod, LinearBNReLU) and isinstance(mod.bn, nn.BatchNorm1d):
             mod.linear, mod.bn = _fold_into_linear(mod.linear, mod.bn), nn.Identity()
@@ -253,4 +351,3 @@ def fuse_batchnorm(model: nn.Module) -> nn.Module:
                 mod.dw1.context_weight.data = mod.dw1.context_weight.data * scale
                 mod.dw1.bias.data = mod.dw1.bias.data * scale + shift
                 mod.bn1 = nn.Identity()
-    return fused
