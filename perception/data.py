@@ -433,10 +433,13 @@ def network_sample(
     Returns:
         (N,) int64 row indices into ``points``.
     """
-    from perception.preprocess import PreprocessConfig, preprocess
+    from perception.preprocess import PreprocessConfig, _sample
+    from perception.validate import check_points
 
+    # `preprocess` with no outlier filter and no down-sampling is its step 3 alone, on the validated points
     cfg = PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
-    return preprocess(points, cfg, rng).index
+    xyz = check_points(points, "points")[:, :3]
+    return _sample(xyz, cfg.num_points, cfg.sampling, rng)
 
 
 SPACING_KEY = "sample_spacing_m"

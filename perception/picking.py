@@ -1406,13 +1406,20 @@ def _split_merged_balls(
     return owner, ball_lab
 
 
+CLEAN_PROBES = 250
+"""Points `_is_clean` probes for `surface_noise_ratio` (a quarter of its default 1000, a quarter of the k-NN
+queries): on the 80 dev clouds of `data/dev_val_realistic` and `data/dev_val_off` (seed 1000, split val)
+the ratio moves by at most 0.058 (realistic 0.518-0.659, noise-free 0.085-0.284 against the 0.42
+threshold), and every cloud keeps its verdict."""
+
+
 def _is_clean(xyz: np.ndarray, cfg: PickingConfig) -> bool:
     """Whether the corrected rule treats the (M, 3) cloud as noise-free (module docstring, point 9)."""
     if cfg.variant != "corrected":
         return False
     if cfg.clean_cloud is not None:
         return bool(cfg.clean_cloud)
-    return bool(surface_noise_ratio(xyz) <= cfg.clean_noise_ratio)
+    return bool(surface_noise_ratio(xyz, max_probe=CLEAN_PROBES) <= cfg.clean_noise_ratio)
 
 
 def _separate(

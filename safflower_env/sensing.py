@@ -108,9 +108,8 @@ class EnvSensors:
         t1 = time.perf_counter()
         noise = noise_config(self.config.noise)
         cloud = frames_to_cloud(
-            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng, occluders=occluders,
-            noise_draws="pixels",  # the noise of the plant pixels only: the same model, ~4 ms less a frame
-        )  # fmt: skip
+            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng, occluders=occluders
+        )
         if timing is not None:
             timing["render"] = t1 - t
             timing["cloud"] = time.perf_counter() - t1
