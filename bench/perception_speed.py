@@ -5,7 +5,9 @@ Per model (cpu profile unless ``--profile paper``) and per grouping backend, in 
 - ``train_clouds_per_s`` (median step) / ``_best`` (fastest step): training throughput (forward + backward +
   Adam step, batch 8 x 1024);
 plus ``speedup_fast_vs_torch`` / ``speedup_fast_vs_reference`` (inference), and the whole-cloud
-``Segmenter.predict`` latency for M = 1024 and 20 000 points (PointSafNet: sampling + network + propagation).
+``Segmenter.predict`` latency for M = 1024 and 20 000 points (PointSafNet: sampling + network + propagation),
+and PointSafNet's forward pass as the eval network, with its norms folded, and as `Segmenter` runs it
+(``inference_forms``).
 Backends run round-robin within each round so that load from other processes affects them alike; on a shared
 machine the ``min`` figures are the better estimate of the uncontended cost.
 
@@ -113,6 +115,31 @@ def bench_segmenter(repeats: int, rng: np.random.Generator) -> dict:
             "p"
         ]
         out[f"predict_ms_m{m}"] = {"median": 1000 * statistics.median(t), "min": 1000 * min(t)}
+    out["inference_forms"] = bench_inference_forms(seg, repeats, rng)
+    return out
+
+
+def bench_inference_forms(seg: Segmenter, repeats: int, rng: np.random.Generator) -> dict:
+    """PointSafNet's forward pass (B=1, 1024 points, inference mode) in its three forms, interleaved: the
+    eval-mode network, its BatchNorms folded only, and what `Segmenter` runs (`fuse_batchnorm`: the norms and
+    the depthwise steps folded); ms, and the speed-ups over the eval network."""
+    import copy
+
+    from perception.models.blocks import _fold_norms
+
+    norms_only = copy.deepcopy(seg.model).eval()
+    _fold_norms(norms_only)
+    x, _ = _batch(rng, 1, 1024)
+    forms = {"eval": seg.model, "norms_folded": norms_only, "inference_model": seg.inference_model}
+
+    def run(model: torch.nn.Module) -> None:
+        with torch.inference_mode():
+            model(x)
+
+    t = _interleaved({k: (lambda m=m: run(m)) for k, m in forms.items()}, 3 * repeats, warmup=3)
+    out: dict = {k: {"median": 1000 * statistics.median(v), "min": 1000 * min(v)} for k, v in t.items()}
+    for k in ("norms_folded", "inference_model"):
+        out[f"speedup_{k}_vs_eval"] = {s: out["eval"][s] / out[k][s] for s in ("median", "min")}
     return out
 
 

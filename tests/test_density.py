@@ -51,6 +51,34 @@ def test_a_sparse_cloud_gets_more_points_and_a_dense_one_keeps_n():
     assert len(idx) == 512 and scale == 1.0
 
 
+def test_min_factor_thins_a_dense_cloud_to_a_prefix_of_its_farthest_point_sample():
+    small, large = _surface(8000, 0.3), _surface(8000, 1.2)
+    ref = sample_spacing(large[network_sample(large, 512, "fps", np.random.default_rng(0)), :3])
+    full = network_sample(small, 512, "fps", np.random.default_rng(0))
+    idx, scale = density_matched_sample(small, 512, "fps", np.random.default_rng(0), ref)
+    assert scale == 1.0 and np.array_equal(idx, full)  # the default never thins
+    idx, scale = density_matched_sample(small, 512, "fps", np.random.default_rng(0), ref, min_factor=0.5)
+    assert scale == 0.5 and np.array_equal(idx, full[:256])  # 1/16 of the area wants 1/16: capped at 0.5
+    idx, scale = density_matched_sample(small, 512, "fps", np.random.default_rng(0), ref, min_factor=0.01)
+    assert 0.04 < scale < 0.09 and np.array_equal(idx, full[: len(idx)])
+    idx, scale = density_matched_sample(small, 512, "random", np.random.default_rng(0), ref, min_factor=0.5)
+    assert scale == 0.5 and len(idx) == 256 and len(np.unique(idx)) == 256
+    with pytest.raises(ValueError, match="min_factor"):
+        density_matched_sample(small, 512, "fps", np.random.default_rng(0), ref, min_factor=0.0)
+
+
+def test_network_sample_is_the_sampling_step_of_preprocess():
+    from perception.preprocess import PreprocessConfig, preprocess
+
+    cloud = _surface(3000, 0.4)
+    for n, how in ((1024, "fps"), (1024, "random"), (3000, "fps"), (5000, "fps"), (200, "random")):
+        cfg = PreprocessConfig(min_neighbors=0, max_points=None, num_points=n, sampling=how)
+        want = preprocess(cloud, cfg, np.random.default_rng(4)).index
+        np.testing.assert_array_equal(network_sample(cloud, n, how, np.random.default_rng(4)), want)
+    with pytest.raises(ValueError):
+        network_sample(np.full((10, 6), np.nan, np.float32), 4, "fps", np.random.default_rng(0))
+
+
 def test_centroids_follow_the_scale():
     torch.manual_seed(0)
     model = build_model("pointsafnet").eval()

@@ -178,6 +178,23 @@ def test_noise_is_applied_before_backprojection_and_seeded(two_view):
     assert BACKGROUND not in a.labels
 
 
+def test_plant_pixel_noise_draws_are_seeded_and_keep_the_image_draws_statistics(two_view):
+    """noise_draws="pixels" (the noise of the plant pixels only): seeded, another stream, and about the
+    same share of plant pixels kept and the same depth error as the image-wide draws."""
+    noise_mod = pytest.importorskip("safflower_env.sensors.noise")
+    scene, frames = two_view
+    cfg = noise_mod.DepthNoiseConfig.realistic()
+    a = frames_to_cloud(frames, noise=cfg, rng=np.random.default_rng(5), noise_draws="pixels")
+    b = frames_to_cloud(frames, noise=cfg, rng=np.random.default_rng(5), noise_draws="pixels")
+    image = frames_to_cloud(frames, noise=cfg, rng=np.random.default_rng(5))
+    clean = frames_to_cloud(frames)
+    np.testing.assert_array_equal(a.points, b.points)
+    assert not np.array_equal(a.points, image.points) and BACKGROUND not in a.labels
+    assert abs(len(a) - len(image)) <= 0.05 * len(clean)
+    with pytest.raises(ValueError, match="draws"):
+        frames_to_cloud(frames, noise=cfg, rng=np.random.default_rng(5), noise_draws="plant")
+
+
 def test_noise_error_grows_with_distance(cache):
     noise_mod = pytest.importorskip("safflower_env.sensors.noise")
     cfg = dataclasses.replace(noise_mod.DepthNoiseConfig.realistic(), quantization_m=0.0)
