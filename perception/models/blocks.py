@@ -243,7 +243,7 @@ class FoldedDepthwiseLinear(nn.Module):
     def __init__(self, dw: NeighbourhoodDepthwise, linear: nn.Linear, relu: bool) -> None:
         super().__init__()
         w = linear.weight.data
-        beta = linear.bias.data if linear.bias is not None else torch.zeros(w.shape[0])
+        beta = linear.bias.data if linear.bias is not None else w.new_zeros(w.shape[0])
         self.main = nn.Parameter(w * dw.self_weight.data[None, :], requires_grad=False)
         self.context = nn.Parameter(w * dw.context_weight.data[None, :], requires_grad=False)
         self.bias = nn.Parameter(w @ dw.bias.data + beta, requires_grad=False)
@@ -271,7 +271,7 @@ class FoldedStarBlock(nn.Module):
         a1, b1, c1 = dw1.self_weight.data, dw1.context_weight.data, dw1.bias.data
         ew, eb = e.weight.data, e.bias.data
         pw = p.weight.data
-        pb = p.bias.data if p.bias is not None else torch.zeros(pw.shape[0])
+        pb = p.bias.data if p.bias is not None else pw.new_zeros(pw.shape[0])
         a2, b2, c2 = dw2.self_weight.data, dw2.context_weight.data, dw2.bias.data
 
         def param(t: torch.Tensor) -> nn.Parameter:
