@@ -14,7 +14,6 @@ neighbourhoods). It runs the network with its BatchNorms folded into the layers 
 
 from __future__ import annotations
 
-import ctypes
 import importlib.resources
 from pathlib import Path
 
@@ -81,37 +80,6 @@ def resolve_weights(path_or_name: str | Path) -> Path:
     )
 
 
-MALLOC_MMAP_THRESHOLD_BYTES = 32 << 20
-MALLOC_TRIM_THRESHOLD_BYTES = 64 << 20
-"""glibc malloc settings `retain_freed_memory` applies: blocks up to 32 MiB come from the heap (not their own
-mmap), and freed heap memory is returned to the system only beyond 64 MiB of free space at its top."""
-_malloc_tuned = False
-
-
-def retain_freed_memory() -> bool:
-    """Let the process keep the memory the network frees for its next pass (glibc `mallopt`; once).
-
-    A forward pass allocates and frees a few MiB of activations per layer. With glibc's defaults the
-    freed top of the heap is given back to the system and every pass page-faults it in again; measured on one
-    CPU thread that is ~25 % of PointSafNet's forward time at N = 1024 (``bench/perception_speed.py``).
-    `Segmenter` calls this: the process then keeps up to `MALLOC_TRIM_THRESHOLD_BYTES` of freed heap.
-    It changes no result. A no-op (False) where the C library is not glibc.
-
-    Returns:
-        Whether the settings are in effect.
-    """
-    global _malloc_tuned
-    if not _malloc_tuned:
-        try:
-            libc = ctypes.CDLL("libc.so.6")
-            m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's mallopt parameter numbers
-            ok = libc.mallopt(m_mmap_threshold, MALLOC_MMAP_THRESHOLD_BYTES) == 1
-            _malloc_tuned = ok and libc.mallopt(m_trim_threshold, MALLOC_TRIM_THRESHOLD_BYTES) == 1
-        except (OSError, AttributeError):
-            return False
-    return _malloc_tuned
-
-
 class Segmenter:
     """A trained segmentation network wrapped for whole clouds.
 
@@ -158,9 +126,8 @@ class Segmenter:
         self.sampling = str(self.meta.get("sampling", "fps"))
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
-        # what predict runs: the same network with its BatchNorms folded away (same labels, ~10 % faster)
+        # what predict runs: the same network with its norms and depthwise steps folded (the same labels)
         self.inference_model = fuse_batchnorm(self.model)
-        retain_freed_memory()
 
     @classmethod
     def from_weights(
