@@ -96,6 +96,9 @@ class Segmenter:
             `num_points` override). False: always N.
         votes: independent samples per cloud whose class probabilities are summed (>= 1; 1: one pass, the
             labels of that sample's argmax).
+        min_density_factor: with density matching, a cloud denser than the training samples is thinned to
+            their density, to at least this multiple of N points (in (0, 1]; 1: never fewer than N;
+            ``perception.data.density_matched_sample``'s `min_factor`).
     """
 
     def __init__(
@@ -106,10 +109,14 @@ class Segmenter:
         device: str | torch.device = "cpu",
         density_matching: bool = True,
         votes: int = 1,
+        min_density_factor: float = 1.0,
     ) -> None:
         if isinstance(votes, bool) or not isinstance(votes, int) or votes < 1:
             raise ValueError(f"votes must be an integer >= 1, got {votes!r}")
+        if not 0.0 < float(min_density_factor) <= 1.0:
+            raise ValueError(f"min_density_factor must be in (0, 1], got {min_density_factor!r}")
         self.votes = votes
+        self.min_density_factor = float(min_density_factor)
         self.meta = dict(meta or {})
         self.num_points = int(self.meta.get("num_points", 1024) if num_points is None else num_points)
         spacing = matching_spacing(model, self.meta, self.num_points)
@@ -119,7 +126,7 @@ class Segmenter:
         self.sampling = str(self.meta.get("sampling", "fps"))
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
-        # what predict runs: the same network with its BatchNorms folded away (same labels, ~10 % faster)
+        # what predict runs: the same network with its norms and depthwise steps folded (the same labels)
         self.inference_model = fuse_batchnorm(self.model)
 
     @classmethod
@@ -130,10 +137,11 @@ class Segmenter:
         device: str = "cpu",
         density_matching: bool = True,
         votes: int = 1,
+        min_density_factor: float = 1.0,
     ) -> Segmenter:
         """Load a checkpoint file or a shipped model by name (see :func:`resolve_weights`)."""
         model, meta = load_checkpoint(resolve_weights(path_or_name), map_location=device)
-        return cls(model, meta, num_points, device, density_matching, votes)
+        return cls(model, meta, num_points, device, density_matching, votes, min_density_factor)
 
     @property
     def name(self) -> str:
@@ -181,8 +189,9 @@ class Segmenter:
         """One network pass: the sampled rows (K,) of the validated (M, 6) float32 `points` (density
         matched) and their (K, C) logits."""
         idx, scale = density_matched_sample(
-            points, self.num_points, self.sampling, rng, self.reference_spacing_m
-        )
+            points, self.num_points, self.sampling, rng, self.reference_spacing_m,
+            min_factor=self.min_density_factor,
+        )  # fmt: skip
         x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
         return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
 
