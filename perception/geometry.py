@@ -4,10 +4,29 @@ median / quantile of small arrays, a robust sphere fit."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-__all__ = ["fit_sphere", "median", "quantile", "unit"]
+__all__ = [
+    "OBB",
+    "UP",
+    "dbscan",
+    "fit_sphere",
+    "frame_from_axis",
+    "median",
+    "oriented_bounding_box",
+    "quantile",
+    "surface_noise_ratio",
+    "two_smallest_eigvals",
+    "unit",
+]
+
+UP = np.array([0.0, 0.0, 1.0])
+"""+z, the up axis (heads point up when nothing says otherwise)."""
 
 
 def unit(v: np.ndarray) -> np.ndarray | None:
@@ -93,3 +112,160 @@ def fit_sphere(
         return c0, float(radius), float("inf")
     resid = median(np.abs(np.linalg.norm(x - c, axis=1) - r))
     return c, r, resid
+
+
+@dataclass(frozen=True)
+class OBB:
+    """An oriented bounding box.
+
+    Attributes:
+        center: (3,) float64 metres, the box centre.
+        axes: (3, 3) float64, rows are the unit box axes, longest extent first (PCA major, medium, minor).
+        extents: (3,) float64 metres, full edge lengths along `axes`, descending.
+    """
+
+    center: np.ndarray
+    axes: np.ndarray
+    extents: np.ndarray
+
+    @property
+    def min_edge(self) -> float:
+        """L_min, the shortest edge, metres."""
+        return float(self.extents[-1])
+
+    def corners(self) -> np.ndarray:
+        """(8, 3) float64 corner positions, metres (bit i of the corner index = sign along axis i)."""
+        signs = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=np.float64) * 2.0 - 1.0
+        return self.center + (signs * (0.5 * self.extents)) @ self.axes
+
+
+def oriented_bounding_box(points: np.ndarray, center: np.ndarray | None = None) -> OBB:
+    """The paper's OBB: convex hull of `points`, PCA of the hull vertices, extents along the PCA axes.
+
+    Falls back to PCA of all points when the hull cannot be built (fewer than 4 points, coplanar or
+    collinear points); then the box has (near-)zero edges, which the caller treats as degenerate.
+
+    Args:
+        points: (N, 3) float metres, N >= 1, finite.
+        center: (3,) origin of the PCA (the paper takes the point centroid); default the point centroid.
+
+    Returns:
+        The box; `axes` rows sorted by decreasing extent.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        raise ValueError("oriented_bounding_box needs at least one point")
+    origin = pts.mean(axis=0) if center is None else np.asarray(center, dtype=np.float64)
+    verts = pts
+    if len(pts) >= 4:
+        try:
+            verts = pts[ConvexHull(pts).vertices]
+        except (QhullError, ValueError):
+            verts = pts  # coplanar / collinear: PCA on all points
+    rel = verts - origin
+    if len(verts) >= 2:
+        cov = rel.T @ rel / len(verts)
+        _, vecs = np.linalg.eigh(cov)
+        axes = vecs.T[::-1].copy()  # rows, descending variance
+    else:
+        axes = np.eye(3)
+    proj = rel @ axes.T  # (n, 3)
+    lo, hi = proj.min(axis=0), proj.max(axis=0)
+    extents = hi - lo
+    order = np.argsort(-extents, kind="stable")
+    axes, lo, hi, extents = axes[order], lo[order], hi[order], extents[order]
+    # right-handed frame (sign of an eigenvector is arbitrary)
+    if np.linalg.det(axes) < 0:
+        axes[2] = -axes[2]
+        lo[2], hi[2] = -hi[2], -lo[2]
+    box_center = origin + (0.5 * (lo + hi)) @ axes
+    return OBB(center=box_center, axes=axes, extents=extents)
+
+
+def frame_from_axis(axis: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose rows are an orthonormal frame with the third row equal to `axis` (unit)."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z])
+
+
+def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray | None = None) -> np.ndarray:
+    """DBSCAN clustering on a scipy k-d tree.
+
+    Args:
+        points: (N, 3) float metres.
+        eps: neighbourhood radius, metres.
+        min_points: a point is a core point when the (weighted) count of points within eps, itself
+            included, reaches this.
+        weights: (N,) positive counts per point (for voxel representatives); default all ones.
+
+    Returns:
+        (N,) int64 cluster ids 0..K-1 in order of decreasing size, -1 for noise.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(pts)
+    labels = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    tree = cKDTree(pts)
+    pairs = tree.query_pairs(eps, output_type="ndarray")
+    i, j = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    counts = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
+    core = counts >= min_points
+    both = core[i] & core[j]
+    graph = coo_matrix((np.ones(int(both.sum())), (i[both], j[both])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    labels[core] = comp[core]
+    # border points: non-core points within eps of a core point take that point's cluster
+    for a, b in ((i, j), (j, i)):
+        sel = core[a] & ~core[b] & (labels[b] < 0)
+        labels[b[sel]] = labels[a[sel]]
+    # renumber by decreasing weighted size
+    valid = labels >= 0
+    if not valid.any():
+        return labels
+    uniq, inv = np.unique(labels[valid], return_inverse=True)
+    sizes = np.bincount(inv, weights=w[valid])
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[np.argsort(-sizes, kind="stable")] = np.arange(len(uniq))
+    labels[valid] = rank[inv]
+    return labels
+
+
+def surface_noise_ratio(points: np.ndarray, k: int = 10, max_probe: int = 1000) -> float:
+    """How noisy a cloud's surfaces look, scale-free: the median over points of sqrt(λ_min / λ_mid) of the
+    covariance of each point's `k` nearest neighbours (local thickness / local width), over at most
+    `max_probe` evenly strided points. 0.07-0.31 on our noise-free rendered clouds, 0.52-0.65 with the
+    realistic depth-noise model (1120 dev clouds); 1.0 (noisy) for fewer than `k` points."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) < k:
+        return 1.0
+    probe = pts if len(pts) <= max_probe else pts[:: int(np.ceil(len(pts) / max_probe))]
+    _, idx = cKDTree(pts).query(probe, k=k)
+    nbrs = pts[idx]
+    nb = nbrs - nbrs.mean(axis=1, keepdims=True)
+    low, mid = two_smallest_eigvals(np.matmul(nb.transpose(0, 2, 1), nb) / k)
+    ratio = np.sqrt(np.maximum(low, 0.0) / np.maximum(mid, 1e-30))
+    return median(ratio)
+
+
+def two_smallest_eigvals(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest and middle eigenvalues of (P, 3, 3) symmetric matrices, in closed form (the trigonometric
+    solution of the characteristic cubic; ~6x faster than `np.linalg.eigvalsh` on a thousand 3x3 matrices).
+    Equal to eigvalsh within ~1e-14 of the largest eigenvalue, ~1e-8 of it near a repeated root."""
+    q = (a[:, 0, 0] + a[:, 1, 1] + a[:, 2, 2]) / 3.0
+    off = a[:, 0, 1] ** 2 + a[:, 0, 2] ** 2 + a[:, 1, 2] ** 2
+    d0, d1, d2 = a[:, 0, 0] - q, a[:, 1, 1] - q, a[:, 2, 2] - q
+    p = np.sqrt((d0**2 + d1**2 + d2**2 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    # det((A - qI) / p) / 2, the cosine of three times the angle of the largest root
+    det = d0 * (d1 * d2 - a[:, 1, 2] ** 2) - a[:, 0, 1] * (a[:, 0, 1] * d2 - a[:, 1, 2] * a[:, 0, 2])
+    det += a[:, 0, 2] * (a[:, 0, 1] * a[:, 1, 2] - d1 * a[:, 0, 2])
+    phi = np.arccos(np.clip(det / (2.0 * safe**3), -1.0, 1.0)) / 3.0
+    high = q + 2.0 * p * np.cos(phi)
+    low = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return low, 3.0 * q - high - low

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from perception.geometry import two_smallest_eigvals
 from perception.picking import (
     REASONS,
     PickingConfig,
     PickResult,
-    _two_smallest_eigvals,
     dbscan,
     find_picking_points,
     fit_sphere,
@@ -251,7 +251,9 @@ def test_tuft_base_from_the_florets_around_a_hidden_neck():
 
 
 def test_fast_helpers_equal_numpy_bit_for_bit():
-    from perception.picking import _median, _quantile, _voxel_index
+    from perception.geometry import median as _median
+    from perception.geometry import quantile as _quantile
+    from perception.heads import _voxel_index
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 10, 11, 400, 1001):
@@ -286,7 +288,7 @@ def test_closed_form_eigenvalues_match_numpy():
     pts -= pts.mean(axis=1, keepdims=True)
     cov = np.matmul(pts.transpose(0, 2, 1), pts) / 10
     cov = np.concatenate([cov, [np.eye(3), np.diag([2.0, 2.0, 1.0]), np.diag([1.0, 3.0, 3.0])]])
-    low, mid = _two_smallest_eigvals(cov)
+    low, mid = two_smallest_eigvals(cov)
     ref = np.linalg.eigvalsh(cov)
     top = ref[:, 2]
     np.testing.assert_array_less(np.abs(low - ref[:, 0]), 1e-12 * top + 1e-300)
