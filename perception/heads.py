@@ -5,6 +5,7 @@ docstring, points 4 and 6), and the noise-free check (point 9)."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -270,6 +271,35 @@ def _join_ball_pieces(
     return owner, ball_lab
 
 
+def _label_noise_pieces(
+    ball: np.ndarray, ball_lab: np.ndarray, first: int, cfg: PickingConfig, eps: float | None
+) -> None:
+    """Give the DBSCAN-noise ball points (label -1) piece ids `first`, `first + 1`, ... in place: the pieces
+    connected at the clustering radius (`eps`, or `_cluster_eps(ball, cfg)` when None)."""
+    noise = np.flatnonzero(ball_lab < 0)
+    if not len(noise):
+        return
+    eps = _cluster_eps(ball, cfg) if eps is None else eps
+    pairs = cKDTree(ball[noise]).query_pairs(eps, output_type="ndarray")
+    graph = coo_matrix(
+        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
+        shape=(len(noise), len(noise)),
+    )
+    _, comp = connected_components(graph, directed=False)
+    ball_lab[noise] = first + comp
+
+
+def _nearest_pair(ids: list[int], gap: Callable[[int, int], float]) -> tuple[int, int] | None:
+    """The pair of `ids` with the smallest finite `gap(b, c)` (the first in order on ties), or None."""
+    best, pair = np.inf, None
+    for i, b in enumerate(ids):
+        for c in ids[i + 1 :]:
+            g = gap(b, c)
+            if g < best:
+                best, pair = g, (b, c)
+    return pair
+
+
 def _join_by_size(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -305,17 +335,8 @@ def _join_by_size(
     owner, ball_lab = owner.copy(), ball_lab.copy()
     if len(ball) == 0:
         return owner, ball_lab
-    noise = np.flatnonzero(ball_lab < 0)
     first_piece = int(ball_lab.max()) + 1
-    if len(noise):
-        eps = _cluster_eps(ball, cfg) if eps is None else eps
-        pairs = cKDTree(ball[noise]).query_pairs(eps, output_type="ndarray")
-        graph = coo_matrix(
-            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
-            shape=(len(noise), len(noise)),
-        )
-        _, comp = connected_components(graph, directed=False)
-        ball_lab[noise] = first_piece + comp
+    _label_noise_pieces(ball, ball_lab, first_piece, cfg, eps)
     sizes = dict(zip(*[x.tolist() for x in np.unique(ball_lab, return_counts=True)]))
     min_pts = cfg.clean_join_min_points if clean else cfg.min_fruit_ball_points
     ids = [b for b in sizes if sizes[b] >= min_pts]
@@ -351,12 +372,7 @@ def _join_by_size(
         return cache[key]
 
     while len(ids) > 1:
-        best, pair = np.inf, None
-        for i, b in enumerate(ids):
-            for c in ids[i + 1 :]:
-                gap = joinable_gap(b, c)
-                if gap < best:
-                    best, pair = gap, (b, c)
+        pair = _nearest_pair(ids, joinable_gap)
         if pair is None:
             break
         b, c = pair

@@ -243,36 +243,12 @@ def pick_head(
             ball_center=p2,
         )
 
-    if n_f == 0 and n_b == 0:
-        return fail("no_head_points", np.zeros(3))
-    if n_b == 0:
-        return fail("unpaired", p1)
-    if n_f == 0:
-        return fail("unpaired", p2)
-    if n_f < cfg.min_filament_points or n_b < cfg.min_fruit_ball_points:
-        return fail("too_few_points", p2)
-    e_hat = _unit(p1 - p2)
-    if e_hat is None:
-        return fail("degenerate_axis", p2)
+    bad = _degenerate(n_f, n_b, p1, p2, obb, cfg)
+    if bad is not None:
+        return fail(*bad)
     assert obb is not None
-    if not obb.min_edge >= cfg.min_obb_extent_m:
-        return fail("degenerate_obb", p2, e_hat)
-
-    fit_ok = True
-    center = p2
-    expected = None
     clean = bool(cfg.clean_cloud if clean is None else clean)
-    if cfg.variant == "paper":
-        point = p2 + 0.5 * obb.min_edge * e_hat
-    else:
-        point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
-        if clean and cfg.neck_contact_max_gap_m is not None:
-            point = _neck_contact(fil, ball, point, view_point, cfg)
-        if cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1:
-            feats = head_features(fil, ball, point, e_hat, center, view_point)
-            if feats is not None:
-                model = load_pick_model(cfg.pick_model)
-                point, e_hat, expected = model.correct(*feats, point, cfg.pick_model_max_shift_m)
+    point, center, e_hat, fit_ok, expected = _rule_point(p1, p2, fil, ball, obb, cfg, view_point, clean)
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
     confidence = _confidence(n_f, n_b, obb, cfg, fit_ok)
@@ -296,6 +272,55 @@ def pick_head(
         expected_error_mm=expected,
         view="none" if view_point is None or cfg.variant == "paper" else "camera",
     )
+
+
+def _degenerate(
+    n_f: int, n_b: int, p1: np.ndarray, p2: np.ndarray, obb: OBB | None, cfg: PickingConfig
+) -> tuple[str, np.ndarray, np.ndarray] | None:
+    """Why a head of `n_f` filament and `n_b` ball points (centroids p1, p2) gets no usable point: (reason,
+    the best-guess point (3,), the axis (3,)); None when the rule applies."""
+    if n_f == 0 and n_b == 0:
+        return "no_head_points", np.zeros(3), _UP
+    if n_b == 0:
+        return "unpaired", p1, _UP
+    if n_f == 0:
+        return "unpaired", p2, _UP
+    if n_f < cfg.min_filament_points or n_b < cfg.min_fruit_ball_points:
+        return "too_few_points", p2, _UP
+    e_hat = _unit(p1 - p2)
+    if e_hat is None:
+        return "degenerate_axis", p2, _UP
+    if obb is None or not obb.min_edge >= cfg.min_obb_extent_m:
+        return "degenerate_obb", p2, e_hat
+    return None
+
+
+def _rule_point(
+    p1: np.ndarray,
+    p2: np.ndarray,
+    fil: np.ndarray,
+    ball: np.ndarray,
+    obb: OBB,
+    cfg: PickingConfig,
+    view_point: np.ndarray | None,
+    clean: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, float | None]:
+    """The rule on a usable head: (point (3,), ball centre (3,), axis (3,), tuft base found, the learned
+    model's expected error in mm or None)."""
+    e_hat = _unit(p1 - p2)
+    assert e_hat is not None  # `_degenerate` returned None
+    if cfg.variant == "paper":
+        return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, True, None
+    point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
+    if clean and cfg.neck_contact_max_gap_m is not None:
+        point = _neck_contact(fil, ball, point, view_point, cfg)
+    expected = None
+    if cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1:
+        feats = head_features(fil, ball, point, e_hat, center, view_point)
+        if feats is not None:
+            model = load_pick_model(cfg.pick_model)
+            point, e_hat, expected = model.correct(*feats, point, cfg.pick_model_max_shift_m)
+    return point, center, e_hat, fit_ok, expected
 
 
 def _corrected_point(

@@ -32,6 +32,58 @@ REASONS: dict[str, str] = {
 """Every value `PickResult.reason` can take (besides None for a usable point), with its meaning."""
 
 
+_RANGES: dict[str, tuple[float, float, bool]] = {
+    "cluster_eps_m": (0.0005, 0.1, False),
+    "eps_spacing_factor": (1.0, 20.0, False),
+    "cluster_min_points": (1, 1000, True),
+    "max_pair_gap_m": (0.0, 0.2, False),
+    "merge_gap_m": (0.0, 0.1, False),
+    "min_filament_points": (1, 100_000, True),
+    "min_fruit_ball_points": (4, 100_000, True),
+    "min_obb_extent_m": (0.0, 0.05, False),
+    "top_quantile": (0.5, 1.0, False),
+    "base_quantile": (0.0, 0.5, False),
+    "base_radius_m": (0.001, 0.05, False),
+    "min_base_points": (1, 10_000, True),
+    "view_bias_ball": (0.0, 2.0, False),
+    "view_bias_tuft": (0.0, 2.0, False),
+    "view_ball_radius_m": (0.003, 0.05, False),
+    "ball_fit_huber_m": (0.0002, 0.01, False),
+    "ball_fit_radius_weight": (0.0, 100.0, False),
+    "ball_fit_max_residual_m": (0.0001, 0.01, False),
+    "ball_fit_max_shift_m": (0.001, 0.05, False),
+    "min_ball_fit_points": (4, 10_000, True),
+    "min_head_separation_m": (0.005, 0.1, False),
+    "min_ball_separation_m": (0.005, 0.1, False),
+    "hidden_top_max_s": (0.0, 1.0, False),
+    "junction_clip_m": (0.0, 0.05, False),
+    "max_head_extent_m": (0.02, 0.2, False),
+    "axis_neck_radius_m": (0.005, 0.1, False),
+    "axis_neck_min_points": (1, 100_000, True),
+    "axis_neck_view_bias": (0.0, 2.0, False),
+    "clean_noise_ratio": (0.01, 1.0, False),
+    "clean_join_min_points": (1, 100_000, True),
+    "neck_contact_max_gap_m": (0.0005, 0.02, False),
+    "neck_contact_band_m": (0.0, 0.01, False),
+    "neck_contact_view_bias_m": (0.0, 0.01, False),
+    "neck_contact_gate_m": (0.0, 0.05, False),
+    "pick_model_max_shift_m": (0.0, 0.05, False),
+    "pick_model_error_scale_mm": (0.1, 100.0, False),
+    "pick_model_confidence_power": (0.0, 1.0, False),
+}
+"""`PickingConfig`'s numeric fields: (least, most, integer only); the ranges its docstring gives."""
+_OPTIONAL = frozenset({"view_ball_radius_m", "axis_neck_radius_m", "neck_contact_max_gap_m"})
+"""Numeric fields that may be None (off / estimated)."""
+_FLAGS: tuple[str, ...] = (
+    "ball_fit",
+    "view_free",
+    "split_merged_balls",
+    "join_ball_pieces",
+    "hidden_top_correction",
+)
+"""`PickingConfig`'s boolean fields."""
+
+
 @dataclass(frozen=True)
 class PickingConfig:
     """Configuration of `find_picking_points`.
@@ -201,77 +253,21 @@ class PickingConfig:
     view_free: bool = True
 
     def __post_init__(self) -> None:
-        check_number("PickingConfig", "cluster_eps_m", self.cluster_eps_m, 0.0005, 0.1)
-        check_number("PickingConfig", "eps_spacing_factor", self.eps_spacing_factor, 1.0, 20.0)
-        check_number("PickingConfig", "cluster_min_points", self.cluster_min_points, 1, 1000, integer=True)
-        check_number("PickingConfig", "max_pair_gap_m", self.max_pair_gap_m, 0.0, 0.2)
-        check_number("PickingConfig", "merge_gap_m", self.merge_gap_m, 0.0, 0.1)
-        check_number(
-            "PickingConfig", "min_filament_points", self.min_filament_points, 1, 100_000, integer=True
-        )
-        check_number(
-            "PickingConfig", "min_fruit_ball_points", self.min_fruit_ball_points, 4, 100_000, integer=True
-        )
-        check_number("PickingConfig", "min_obb_extent_m", self.min_obb_extent_m, 0.0, 0.05)
-        check_number("PickingConfig", "top_quantile", self.top_quantile, 0.5, 1.0)
-        check_number("PickingConfig", "base_quantile", self.base_quantile, 0.0, 0.5)
-        check_number("PickingConfig", "base_radius_m", self.base_radius_m, 0.001, 0.05)
-        check_number("PickingConfig", "min_base_points", self.min_base_points, 1, 10_000, integer=True)
+        for name, (lo, hi, integer) in _RANGES.items():
+            value = getattr(self, name)
+            if value is not None or name not in _OPTIONAL:
+                check_number("PickingConfig", name, value, lo, hi, integer=integer)
         if self.base_fallback_radius_m is not None:
-            check_number(
-                "PickingConfig",
-                "base_fallback_radius_m",
-                self.base_fallback_radius_m,
-                self.base_radius_m,
-                0.05,
-            )
-        check_number("PickingConfig", "view_bias_ball", self.view_bias_ball, 0.0, 2.0)
-        check_number("PickingConfig", "view_bias_tuft", self.view_bias_tuft, 0.0, 2.0)
-        if self.view_ball_radius_m is not None:
-            check_number("PickingConfig", "view_ball_radius_m", self.view_ball_radius_m, 0.003, 0.05)
-        check_flag("PickingConfig", "ball_fit", self.ball_fit)
-        check_flag("PickingConfig", "view_free", self.view_free)
-        check_number("PickingConfig", "ball_fit_huber_m", self.ball_fit_huber_m, 0.0002, 0.01)
-        check_number("PickingConfig", "ball_fit_radius_weight", self.ball_fit_radius_weight, 0.0, 100.0)
-        check_number("PickingConfig", "ball_fit_max_residual_m", self.ball_fit_max_residual_m, 0.0001, 0.01)
-        check_number("PickingConfig", "ball_fit_max_shift_m", self.ball_fit_max_shift_m, 0.001, 0.05)
-        check_number(
-            "PickingConfig", "min_ball_fit_points", self.min_ball_fit_points, 4, 10_000, integer=True
-        )
-        check_flag("PickingConfig", "split_merged_balls", self.split_merged_balls)
-        check_number("PickingConfig", "min_head_separation_m", self.min_head_separation_m, 0.005, 0.1)
-        check_number("PickingConfig", "min_ball_separation_m", self.min_ball_separation_m, 0.005, 0.1)
-        check_flag("PickingConfig", "join_ball_pieces", self.join_ball_pieces)
-        check_flag("PickingConfig", "hidden_top_correction", self.hidden_top_correction)
-        check_number("PickingConfig", "hidden_top_max_s", self.hidden_top_max_s, 0.0, 1.0)
-        check_number("PickingConfig", "junction_clip_m", self.junction_clip_m, 0.0, 0.05)
-        check_number("PickingConfig", "max_head_extent_m", self.max_head_extent_m, 0.02, 0.2)
-        if self.axis_neck_radius_m is not None:
-            check_number("PickingConfig", "axis_neck_radius_m", self.axis_neck_radius_m, 0.005, 0.1)
-        check_number(
-            "PickingConfig", "axis_neck_min_points", self.axis_neck_min_points, 1, 100_000, integer=True
-        )
-        check_number("PickingConfig", "axis_neck_view_bias", self.axis_neck_view_bias, 0.0, 2.0)
+            lo = self.base_radius_m
+            check_number("PickingConfig", "base_fallback_radius_m", self.base_fallback_radius_m, lo, 0.05)
+        for name in _FLAGS:
+            check_flag("PickingConfig", name, getattr(self, name))
         check_flag("PickingConfig", "clean_cloud", self.clean_cloud, allow_none=True)
-        check_number("PickingConfig", "clean_noise_ratio", self.clean_noise_ratio, 0.01, 1.0)
-        check_number(
-            "PickingConfig", "clean_join_min_points", self.clean_join_min_points, 1, 100_000, integer=True
-        )
-        if self.neck_contact_max_gap_m is not None:
-            check_number("PickingConfig", "neck_contact_max_gap_m", self.neck_contact_max_gap_m, 0.0005, 0.02)
-        check_number("PickingConfig", "neck_contact_band_m", self.neck_contact_band_m, 0.0, 0.01)
-        check_number("PickingConfig", "neck_contact_view_bias_m", self.neck_contact_view_bias_m, 0.0, 0.01)
-        check_number("PickingConfig", "neck_contact_gate_m", self.neck_contact_gate_m, 0.0, 0.05)
         if self.pick_model is not None and not (isinstance(self.pick_model, str) and self.pick_model):
             raise ValueError(
                 f"PickingConfig.pick_model={self.pick_model!r} is invalid; valid values: 'shipped', the path "
                 "of a model JSON, None"
             )
-        check_number("PickingConfig", "pick_model_max_shift_m", self.pick_model_max_shift_m, 0.0, 0.05)
-        check_number("PickingConfig", "pick_model_error_scale_mm", self.pick_model_error_scale_mm, 0.1, 100.0)
-        check_number(
-            "PickingConfig", "pick_model_confidence_power", self.pick_model_confidence_power, 0.0, 1.0
-        )
         check_choice("PickingConfig", "variant", self.variant, VARIANTS)
         size = self.expected_ball_size_m
         if (
