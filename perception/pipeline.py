@@ -162,7 +162,8 @@ def perceive(
     views = None if view_points is None else np.asarray(view_points, dtype=np.float64).reshape(-1, 3)
     rng = np.random.default_rng(0) if rng is None else rng
     seconds: dict[str, float] = {}
-    model_labels, model_classes = None, None
+    model_labels: np.ndarray | None = None
+    model_classes: tuple[str, ...] | None = None
     t = time.perf_counter()
     try:
         pre = preprocess(pts, preprocess_config or PreprocessConfig(sampling="random"), rng=rng)
@@ -178,22 +179,13 @@ def perceive(
     if true_labels is not None:
         lab = np.asarray(true_labels, dtype=np.int64)[kept]
     else:
-        lab = np.asarray(segmenter.predict(dense, rng=rng), dtype=np.int64)  # type: ignore[attr-defined]
-        classes = tuple(getattr(segmenter, "classes", CLASS_NAMES))
-        if classes != CLASS_NAMES:  # a model with its own class map: the organs by name for the rule
-            model_labels, model_classes = lab, classes
-            lab = to_project_labels(lab, classes)
+        lab, model_labels, model_classes = _network_labels(segmenter, dense, rng)
     seconds["network"] = time.perf_counter() - t
     t = time.perf_counter()
     view = None if views is None else (views[0] if len(views) == 1 else views)
     picks = find_picking_points(dense[:, :3], lab, cfg, view_point=view)
-    masks = tuft_masks(dense, lab, picks)  # each pick's tuft, found once for its brightness and its stage
-    values = tuft_values(dense, lab, picks, masks)
-    stages: tuple[str | None, ...] = ()
-    if estimate_stage:
-        stages = tuple(estimate_stages(dense, lab, picks, reference=stage_reference, masks=masks))
+    stages, brightest = _stages(dense, lab, picks, estimate_stage, stage_reference)
     seconds["picking"] = time.perf_counter() - t
-    brightest = max(values.values()) if values else None
     return Perception(
         dense,
         lab,
@@ -207,6 +199,35 @@ def perceive(
         model_classes=model_classes,
         status=pre.status,
     )
+
+
+def _network_labels(
+    segmenter: object, dense: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray | None, tuple[str, ...] | None]:
+    """(the four organs' labels (K,), the model's own labels or None, its class names or None) of the
+    cleaned cloud `dense` (K, 6): a model with its own class map has its classes mapped by name."""
+    lab = np.asarray(segmenter.predict(dense, rng=rng), dtype=np.int64)  # type: ignore[attr-defined]
+    classes = tuple(getattr(segmenter, "classes", CLASS_NAMES))
+    if classes == CLASS_NAMES:
+        return lab, None, None
+    return to_project_labels(lab, classes), lab, classes
+
+
+def _stages(
+    dense: np.ndarray,
+    lab: np.ndarray,
+    picks: list[PickResult],
+    estimate_stage: bool,
+    reference: float | None,
+) -> tuple[tuple[str | None, ...], float | None]:
+    """(each pick's perceived stage, or () when not `estimate_stage`; the brightest tuft's brightness or
+    None): each pick's tuft is found once for both."""
+    masks = tuft_masks(dense, lab, picks)
+    values = tuft_values(dense, lab, picks, masks)
+    stages: tuple[str | None, ...] = ()
+    if estimate_stage:
+        stages = tuple(estimate_stages(dense, lab, picks, reference=reference, masks=masks))
+    return stages, (max(values.values()) if values else None)
 
 
 def _rotate_pick(pick: PickResult, rot: np.ndarray) -> PickResult:
