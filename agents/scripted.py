@@ -3,8 +3,8 @@
 `ScriptedPicker` reads only the observation: the TCP position and orientation, the target picking point and
 the target's approach axis (the head axis, fruit ball -> filaments). It never touches the simulator.
 
-The state layout is the env's own (`safflower_env.observation.ObsLayout`, re-exported here); the cutter is
-the robot description's (`safflower_env.robot.UR5E_CUTTER.cutter`).
+The state layout is the env's own (`safflower_env.observation.ObsLayout`, re-exported here), for the env's
+robot (`env.unwrapped.robot`, a `safflower_env.robot.RobotDescription`; the geometry below is its cutter's).
 
 Approach geometry (why from below the neck, steeply, in the blade plane):
     The cutter's two blades lie in the tool's y-z plane, `blade_gap_m` (24 mm) apart along the tool x axis,
@@ -55,7 +55,6 @@ from typing import Any
 import numpy as np
 
 from safflower_env.observation import ObsLayout
-from safflower_env.robot import UR5E_CUTTER
 
 __all__ = ["ObsLayout", "PickerConfig", "ScriptedPicker", "approach_direction", "quat_to_mat"]
 
@@ -188,12 +187,18 @@ class ScriptedPicker:
 
     Args:
         config: picker settings.
-        layout: state-vector layout.
+        layout: state-vector layout of the env's robot (`from_env` takes the env's; else
+            `ObsLayout.for_robot(robot)`).
     """
 
     def __init__(self, config: PickerConfig | None = None, layout: ObsLayout | None = None):
+        if not isinstance(layout, ObsLayout):
+            raise ValueError(
+                f"ScriptedPicker needs the env's state layout, got layout={layout!r}; use "
+                "ScriptedPicker.from_env(env) or layout=ObsLayout.for_robot(robot)"
+            )
         self.config = config or PickerConfig()
-        self.layout = layout or ObsLayout()
+        self.layout = layout
         self.phase = "transit"
         self._direction = np.zeros(3)
         self._approach_steps = 0
@@ -214,7 +219,7 @@ class ScriptedPicker:
         kwargs.update(overrides)
         layout = getattr(base, "layout", None)  # the env's own, with its task's state entries
         if not isinstance(layout, ObsLayout):
-            layout = ObsLayout(int(getattr(base, "robot", UR5E_CUTTER).n_joints))
+            layout = ObsLayout.for_robot(base.robot)
         return cls(PickerConfig(**kwargs), layout)
 
     @property

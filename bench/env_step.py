@@ -265,7 +265,7 @@ def per_call_us(env: gym.Env, pusher: gym.Env, repeats: int = 5, n: int = 2000) 
     acts = [env.action_space.sample() for _ in range(256)]
     pacts = [pusher.action_space.sample() for _ in range(256)]
     entry = u.bank_entry(0)
-    q, p = entry.home_q.copy(), u._p_des.copy()
+    q, p = entry.arm.home_q.copy(), u._p_des.copy()
 
     def saff_step(i: int) -> None:
         if u.step(acts[i & 255])[2]:
@@ -274,7 +274,7 @@ def per_call_us(env: gym.Env, pusher: gym.Env, repeats: int = 5, n: int = 2000) 
     calls = {
         "safflower_sample": lambda i: env.action_space.sample(),
         "safflower_step_unwrapped": saff_step,
-        "safflower_ik_track_step": lambda i: entry.ctrl.track_step(q, p, entry.hold_quat, 0.02),
+        "safflower_ik_track_step": lambda i: entry.arm.ctrl.track_step(q, p, entry.arm.hold_quat, 0.02),
         "safflower_state": lambda i: u._state(),
         "pusher_sample": lambda i: pusher.action_space.sample(),
         "pusher_step_unwrapped": lambda i: pu.step(pacts[i & 255]),
@@ -320,7 +320,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     for r in range(4 * rounds):
         runs["saff"].append(benchmark_step(saff, target_duration=chunk, seed=r))  # type: ignore[arg-type]
         runs["pusher"].append(benchmark_step(pusher, target_duration=chunk, seed=r))  # type: ignore[arg-type]
-        runs["raw"].append(raw_physics_rate(entry.model, entry.key_id, entry.frame_skip, chunk))
+        runs["raw"].append(raw_physics_rate(entry.model, entry.arm.key_id, entry.frame_skip, chunk))
         runs["pusher_raw"].append(raw_physics_rate(pu.model, -1, pu.frame_skip, chunk))
         runs["joint"].append(benchmark_step(joint, target_duration=chunk, seed=r))  # type: ignore[arg-type]
         runs["saff_pre"].append(presampled_rate(saff, chunk, r))

@@ -26,17 +26,3 @@ def asset_path(package: str, name: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"asset {name!r} not found in package {package!r} (looked at {path})")
     return path
-
-
-def arm_xml_path() -> Path:
-    """Path of the arm MJCF `assets/arms/ur5e_cutter/ur5e_cutter.xml` (`UR5E_CUTTER.mjcf_path()`)."""
-    from safflower_env.robot import UR5E_CUTTER
-
-    return UR5E_CUTTER.mjcf_path()
-
-
-def arm_scene_xml_path() -> Path:
-    """Path of the stand-alone arm scene `assets/arms/ur5e_cutter/scene.xml` (floor, light, arm)."""
-    from safflower_env.robot import UR5E_CUTTER
-
-    return UR5E_CUTTER.scene_mjcf_path()

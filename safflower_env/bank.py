@@ -16,7 +16,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
+from safflower_env.arm import ArmBinding
+from safflower_env.control import IKConfig, blade_aligned_quat
 from safflower_env.env_config import EnvConfig, make_plant, plant_source
 from safflower_env.robot import RobotDescription
 
@@ -98,14 +99,13 @@ class BankEntry:
 
     Attributes:
         index: position in the bank; scene: the `safflower_env.scene.Scene`; model, data: its MuJoCo model
-            and the data the env steps; ctrl: the TCP IK controller; qadr, dadr, act: arm qpos / dof /
-            actuator indices; tcp_site, key_id: TCP site and `arm/home` keyframe ids; home_q: (6,) home
-            joint angles; hold_quat: (4,) TCP orientation of the home pose; frame_skip: physics steps per
-            control step; arm_geom: (ngeom,) bool; geom_organ: (ngeom,) organ class (-1: not a plant, and
-            arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of an
-            arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s; candidates:
-            its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head body ids
-            swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
+            and the data the env steps; arm: the robot bound to the scene (`safflower_env.arm.ArmBinding`:
+            qpos / dof / actuator indices, TCP site, home keyframe and pose, controller, arm geoms);
+            frame_skip: physics steps per control step; geom_organ: (ngeom,) organ class (-1: not a plant,
+            and arm geoms); contact_organ: (ngeom * ngeom,) int8, 1 + the organ class of the plant geom of
+            an arm-plant geom pair (g1 * ngeom + g2), 0 for other pairs; heads: plant 0's `Head`s;
+            candidates: its `ReachableHead`s; n_harvestable: its harvestable head count; wind_bodies: head
+            body ids swayed by wind; build_s: seconds per build stage; true_heads: every head of plant 0
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
             views: the live MuJoCo views of the step loop (`live_views`); perceptions: with
             `perception_cache`, slot -> (its `Perception` or None, the reason when it gives no target),
@@ -116,16 +116,8 @@ class BankEntry:
     scene: Any
     model: mujoco.MjModel
     data: mujoco.MjData
-    ctrl: TcpController
-    qadr: np.ndarray
-    dadr: np.ndarray
-    act: np.ndarray
-    tcp_site: int
-    key_id: int
-    home_q: np.ndarray
-    hold_quat: np.ndarray
+    arm: ArmBinding
     frame_skip: int
-    arm_geom: np.ndarray
     geom_organ: np.ndarray
     contact_organ: np.ndarray
     heads: list[Any]
@@ -150,7 +142,7 @@ class BankEntry:
             sc = self.scene
             target_head = np.where(sc.geom_plant == TARGET_PLANT, sc.geom_head, -2)
             self.tables = (
-                self.contact_organ.tolist(), int(self.model.ngeom), self.arm_geom.tolist(),
+                self.contact_organ.tolist(), int(self.model.ngeom), self.arm.geoms.tolist(),
                 target_head.tolist(),
             )  # fmt: skip
         return self.tables
@@ -158,16 +150,16 @@ class BankEntry:
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
         views into `data` that MuJoCo updates in place, made once per entry."""
-        d = self.data
+        d, arm = self.data, self.arm
         if self.views is None or self.views[0] is not d:
-            qs, ds = _as_slice(self.qadr, "qpos"), _as_slice(self.dadr, "dof")
+            qs, ds = _as_slice(arm.qadr, "qpos"), _as_slice(arm.dadr, "dof")
             self.views = (
                 d,
                 d.qpos[qs],
                 d.qvel[ds],
-                d.site_xpos[self.tcp_site],
-                d.site_xmat[self.tcp_site],
-                d.ctrl[_as_slice(self.act, "actuator")],
+                d.site_xpos[arm.tcp_site],
+                d.site_xmat[arm.tcp_site],
+                d.ctrl[_as_slice(arm.act, "actuator")],
                 d.warning.number[BAD_WARN_SLICE],
             )
         return self.views
@@ -250,7 +242,7 @@ def build_entry(
         n_plants = 1 if cfg.scene == "potted" else ROW_PLANTS
         plants = [make_plant(plant_config(cfg), rng) for _ in range(n_plants)]
         t1 = time.perf_counter()
-        scene = build_scene(plants, scene_cfg)
+        scene = build_scene(plants, scene_cfg, robot)
         _draw_lights(cfg, scene.model, index)
         t2 = time.perf_counter()
         entry = make_entry(cfg, robot, index, scene)
@@ -310,51 +302,23 @@ def _describe_plant(plant: Any) -> str:
     return f"a {type(plant).__name__}" + (f" with {len(heads)} heads" if heads is not None else "")
 
 
-def _arm_geoms(model: mujoco.MjModel, robot: RobotDescription) -> np.ndarray:
-    """(ngeom,) bool: every geom on a body below the robot's base body."""
-    base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.scoped(robot.base_body))
-    in_arm = np.zeros(model.nbody, dtype=bool)
-    for b in range(model.nbody):
-        p = b
-        while p > 0 and p != base:
-            p = model.body_parentid[p]
-        in_arm[b] = p == base
-    return in_arm[model.geom_bodyid]
-
-
 def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) -> BankEntry:
-    """The bank entry of a built scene: controller, contact tables, heads and reachable candidates."""
-    model, data = scene.model, scene.data
-    qadr = np.asarray(scene.arm_qpos_adr, dtype=np.int64)
-    key = int(scene.home_key)
-    home_q = model.key_qpos[key][qadr].copy()
-    ctrl = TcpController.from_robot(model, robot, IKConfig(damping=cfg.ik_damping))
-    _, mat = ctrl.forward(home_q)
-    hold_quat = np.zeros(4)
-    mujoco.mju_mat2Quat(hold_quat, mat.ravel())
-    arm_geom = _arm_geoms(model, robot)
+    """The bank entry of a built scene: the bound arm, contact tables, heads and reachable candidates."""
+    arm = ArmBinding.bind(scene.model, robot, IKConfig(damping=cfg.ik_damping))
     geom_organ = np.asarray(scene.geom_organ, dtype=np.int64).copy()
-    geom_organ[arm_geom] = -1
+    geom_organ[arm.geoms] = -1
     heads = list(scene.plants[TARGET_PLANT].heads)
-    true_heads, candidates, n_harv, n_kin = _head_candidates(cfg, scene, ctrl, home_q, hold_quat, heads)
+    true_heads, candidates, n_harv, n_kin = _head_candidates(cfg, scene, arm, heads)
     wind_bodies = np.array(sorted(int(b) for b in scene.head_bodies.values() if b >= 0), dtype=np.int64)
     return BankEntry(
         index=index,
         scene=scene,
-        model=model,
-        data=data,
-        ctrl=ctrl,
-        qadr=qadr,
-        dadr=np.asarray(scene.arm_dof_adr, dtype=np.int64),
-        act=np.asarray(scene.arm_actuators, dtype=np.int64),
-        tcp_site=int(scene.tcp_site),
-        key_id=key,
-        home_q=home_q,
-        hold_quat=hold_quat,
+        model=scene.model,
+        data=scene.data,
+        arm=arm,
         frame_skip=cfg.frame_skip,
-        arm_geom=arm_geom,
         geom_organ=geom_organ,
-        contact_organ=_contact_organ_table(arm_geom, geom_organ),
+        contact_organ=_contact_organ_table(arm.geoms, geom_organ),
         heads=heads,
         candidates=candidates,
         n_harvestable=n_harv,
@@ -365,11 +329,10 @@ def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) 
 
 
 def _head_candidates(
-    cfg: EnvConfig, scene: Any, ctrl: TcpController, home_q: np.ndarray, hold_quat: np.ndarray, heads: list
+    cfg: EnvConfig, scene: Any, arm: ArmBinding, heads: list
 ) -> tuple[list[TrueHead], list[ReachableHead], int, int]:
     """(every head as `TrueHead`, the reachable harvestable ones, harvestable count, IK-reachable count)."""
-    data, key = scene.data, int(scene.home_key)
-    qadr = np.asarray(scene.arm_qpos_adr, dtype=np.int64)
+    data, ctrl, home_q, hold_quat = scene.data, arm.ctrl, arm.home_q, arm.hold_quat
     candidates: list[ReachableHead] = []
     true_heads: list[TrueHead] = []
     n_harv = n_kin_fail = 0
@@ -394,7 +357,7 @@ def _head_candidates(
             if not res.success:
                 continue
             kin_ok = True
-            if physical and not _holds_at(cfg, scene, key, qadr, res.q, sid, scratch):
+            if physical and not _holds_at(cfg, scene, arm, res.q, sid, scratch):
                 continue
             candidates.append(ReachableHead(h.id, sid, bid, point, axis, res.q.copy(), quat.copy(), aligned))
             break
@@ -403,19 +366,19 @@ def _head_candidates(
 
 
 def _holds_at(
-    cfg: EnvConfig, scene: Any, key: int, qadr: np.ndarray, q: np.ndarray, site: int, data: mujoco.MjData
+    cfg: EnvConfig, scene: Any, arm: ArmBinding, q: np.ndarray, site: int, data: mujoco.MjData
 ) -> bool:
     """Whether the arm, put at joint angles `q` and held there by its servos for `HOLD_STEPS` control steps,
     keeps the TCP within `tolerance` of the picking-point site (which follows a compliant head)."""
     model = scene.model
-    mujoco.mj_resetDataKeyframe(model, data, key)
-    data.qpos[qadr] = q
-    data.ctrl[scene.arm_actuators] = q
+    mujoco.mj_resetDataKeyframe(model, data, arm.key_id)
+    data.qpos[arm.qadr] = q
+    data.ctrl[arm.act] = q
     mujoco.mj_forward(model, data)
     mujoco.mj_step(model, data, nstep=HOLD_STEPS * cfg.frame_skip)
     if any(data.warning[w].number for w in BAD_WARNINGS):
         return False
-    diff = data.site_xpos[scene.tcp_site] - data.site_xpos[site]
+    diff = data.site_xpos[arm.tcp_site] - data.site_xpos[site]
     return float(np.sqrt(diff @ diff)) <= cfg.tolerance
 
 

@@ -37,7 +37,7 @@ from safflower_env.bank import (
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, observation_space
-from safflower_env.robot import UR5E_CUTTER
+from safflower_env.robot import UR5E_CUTTER, RobotDescription
 from safflower_env.scene import names
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
 from safflower_env.tasks import TASKS, Task, TaskContext
@@ -273,7 +273,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     (`EnvConfig.perception_cache`). `env.unwrapped.last_perception` holds
     the last perception reset's `perception.pipeline.Perception`; `perceive_scene(bank_index, rng)` runs the
     same perception on a bank scene without touching the episode (the demo's figure). The parts of the
-    loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription`), `.task` (the
+    loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription` given as `robot=`, default
+    `UR5E_CUTTER`; each bank scene binds it as `bank_entry(i).arm`), `.task` (the
     `safflower_env.tasks` task: target, its part of the action, after-physics hooks, reward, termination,
     info), `.sensors` (`safflower_env.sensing.EnvSensors`), `.layout` (the state's
     `safflower_env.observation.ObsLayout`, with the task's entries).
@@ -314,9 +315,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def __init__(
         self, render_mode: str | None = None, config: EnvConfig | None = None, task: str = "reach",
-        **kwargs: Any,
+        robot: RobotDescription = UR5E_CUTTER, **kwargs: Any,
     ) -> None:  # fmt: skip
-        EzPickle.__init__(self, render_mode=render_mode, config=config, task=task, **kwargs)
+        EzPickle.__init__(self, render_mode=render_mode, config=config, task=task, robot=robot, **kwargs)
+        if not isinstance(robot, RobotDescription):
+            raise ValueError(f"robot={robot!r} is invalid; give a safflower_env.robot.RobotDescription")
         task_cls = task_class(task)
         task_kwargs, kwargs = task_cls.split_kwargs(kwargs)
         if config is None and task_cls.default_cameras is not None:
@@ -337,15 +340,16 @@ class SafflowerPickEnv(gym.Env, EzPickle):
                 f"{self.physics_timestep:.5f} s; valid: [{_MIN_TIMESTEP}, {_MAX_TIMESTEP}] s "
                 "(change frame_skip so that 1 / (control_hz * frame_skip) lies in that range)"
             )
-        self.robot = UR5E_CUTTER
-        """The arm's `RobotDescription` (scene, controller and scripted policy read it)."""
+        self.robot = robot
+        """The arm's `RobotDescription` (`robot=`; the scenes, the arm bindings, the state layout, the tasks
+        and the scripted policies are given this one)."""
         self.sensors = EnvSensors(cfg, keep_renderers=task_cls.keep_renderers)
         """Sensor cameras, depth noise and perception (`safflower_env.sensing.EnvSensors`)."""
         self.task = task_cls(TaskContext(cfg, self.robot, self.sensors), **task_kwargs)
         """The task (`safflower_env.tasks`: `ReachTask` or `HarvestTask`): target, its part of the action,
         after-physics hooks, reward, termination and info."""
         self.n_arm = self.robot.n_joints
-        self.layout = ObsLayout(self.n_arm, task_cls.state_terms)
+        self.layout = ObsLayout.for_robot(robot, task_cls.state_terms)
         """The state-vector layout (`safflower_env.observation.ObsLayout`, with the task's entries)."""
         self.state_dim = self.layout.size
         n_ctrl = 3 if cfg.control == "ee_delta" else self.n_arm
@@ -554,17 +558,17 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def _reset_robot(self, entry: BankEntry) -> tuple[np.ndarray, np.ndarray]:
         """Physics to the home keyframe plus uniform joint noise (servos on it); (joint targets, TCP)."""
-        m, d = entry.model, entry.data
-        if entry.key_id >= 0:
-            mujoco.mj_resetDataKeyframe(m, d, entry.key_id)
+        m, d, arm = entry.model, entry.data, entry.arm
+        if arm.key_id >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, arm.key_id)
         else:
             mujoco.mj_resetData(m, d)
         n = self.config.init_qpos_noise_rad
-        q = entry.ctrl.clip(entry.home_q + self.np_random.uniform(-n, n, size=self.n_arm))
-        d.qpos[entry.qadr] = q
-        d.ctrl[entry.act] = q
+        q = arm.ctrl.clip(arm.home_q + self.np_random.uniform(-n, n, size=self.n_arm))
+        d.qpos[arm.qadr] = q
+        d.ctrl[arm.act] = q
         mujoco.mj_forward(m, d)
-        return q.copy(), d.site_xpos[entry.tcp_site].copy()
+        return q.copy(), d.site_xpos[arm.tcp_site].copy()
 
     def _bind_observer(self, entry: BankEntry) -> None:
         """Point the step loop at `entry`'s live views and the task's current target."""
@@ -670,9 +674,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             vx, vy, vz = vals
             px, py, pz = self._p_des.tolist()
             target = np.array((vx * s + px, vy * s + py, vz * s + pz))
-            self._q_cmd, self._p_des = entry.ctrl.track_step(self._q_cmd, target, self._hold_quat, s)
+            self._q_cmd, self._p_des = entry.arm.ctrl.track_step(self._q_cmd, target, self._hold_quat, s)
         else:
-            self._q_cmd = entry.ctrl.clip(self._q_cmd + np.array(vals) * self.config.max_joint_step_rad)
+            self._q_cmd = entry.arm.ctrl.clip(self._q_cmd + np.array(vals) * self.config.max_joint_step_rad)
         self._ctrl_v[:] = self._q_cmd
 
     def _recover(self, entry: BankEntry) -> bool:
@@ -680,11 +684,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         logger.warning(
             "SafflowerPick: MuJoCo became unstable at step %d; truncating the episode", self._steps
         )
-        m, d = entry.model, entry.data
-        mujoco.mj_resetDataKeyframe(m, d, entry.key_id)
+        m, d, arm = entry.model, entry.data, entry.arm
+        mujoco.mj_resetDataKeyframe(m, d, arm.key_id)
         mujoco.mj_forward(m, d)
-        self._q_cmd = d.qpos[entry.qadr].copy()
-        self._p_des = d.site_xpos[entry.tcp_site].copy()
+        self._q_cmd = d.qpos[arm.qadr].copy()
+        self._p_des = d.site_xpos[arm.tcp_site].copy()
         return True
 
     def _apply_wind(self, entry: BankEntry) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from safflower_env.control import clip_array
 from safflower_env.env_config import DEPTH_DTYPES
-from safflower_env.robot import UR5E_CUTTER
+from safflower_env.robot import RobotDescription
 
 __all__ = [
     "JOINT_BOUND_RAD",
@@ -75,14 +75,19 @@ class ObsLayout:
     """Index ranges of the SafflowerPick state vector (see the env's Observation Space table).
 
     Attributes:
-        n_arm: number of arm joints (default: the robot description's, 6); the state starts with n_arm
+        n_arm: number of arm joints (the robot's: `ObsLayout.for_robot`); the state starts with n_arm
             angles and n_arm velocities.
         extra: the task's own entries after the reach entries (`Task.state_terms`; none for the reach
             task, the harvest task's `HARVEST_STATE_TERMS`).
     """
 
-    n_arm: int = UR5E_CUTTER.n_joints
+    n_arm: int
     extra: tuple[StateTerm, ...] = ()
+
+    @classmethod
+    def for_robot(cls, robot: RobotDescription, extra: tuple[StateTerm, ...] = ()) -> ObsLayout:
+        """The layout of `robot`'s state (its joint count) with a task's `extra` entries."""
+        return cls(robot.n_joints, tuple(extra))
 
     def __post_init__(self) -> None:
         if not isinstance(self.n_arm, int) or not 1 <= self.n_arm <= 32:

@@ -1,11 +1,11 @@
 """The arm as a robot description: its MJCF, joints, actuators, TCP, home pose and cutter, in one place.
 
-A `RobotDescription` is what the scene builder (`safflower_env.scene.builder`: which MJCF to attach, with
-which prefix, where the base goes), the controller (`safflower_env.control.TcpController.from_robot`:
-which joints drive which site), the env (`safflower_env.env`: arm bodies, home keyframe, action and
-observation sizes) and the scripted policy (`agents.scripted`: the cutter's blade geometry) read, as
-ManiSkill3 registers an agent per robot. The MJCF element names of the arm in `safflower_env.scene.names`
-are derived from `UR5E_CUTTER`.
+A `RobotDescription` is a value passed in, as ManiSkill3 injects an agent into an env: the env takes one
+(`SafflowerPickEnv(robot=...)`, default `UR5E_CUTTER`, the only place that names it) and hands it to the
+scene builder (`build_scene(..., robot=)`: which MJCF to attach, with which prefix, where the base goes),
+the bank's arm binding (`safflower_env.arm.ArmBinding`: indices, controller, home pose), the state layout
+(`ObsLayout.for_robot`) and the tasks; the scripted policies read `env.unwrapped.robot`. The arm's scene
+names are the instance's (`RobotDescription.names`, an `ArmNames`), so a second arm is a second description.
 The home joint angles themselves live in the MJCF's `home` keyframe (one definition); the description
 names it. This module imports neither mujoco nor gymnasium.
 """
@@ -15,7 +15,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["UR5E_CUTTER", "CutterDescription", "RobotDescription"]
+from safflower_env.assets import asset_path
+
+__all__ = [
+    "UR5E_CUTTER", "ArmNames", "CutterDescription", "RobotDescription", "arm_scene_xml_path", "arm_xml_path",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,31 @@ class CutterDescription:
     def jaw_z_m(self) -> tuple[float, float]:
         """(low, high) extent of the blades along the tool axis about the cutting point, metres."""
         return self.blade_reach_m - self.blade_length_m, self.blade_reach_m
+
+
+@dataclass(frozen=True)
+class ArmNames:
+    """The scene (prefixed) MJCF names of one robot's elements, derived from its description
+    (`RobotDescription.names`).
+
+    Attributes:
+        prefix: the `MjSpec.attach` prefix (`arm/`).
+        joints: driven joints, base to wrist; actuators: their position actuators, same order.
+        bodies: bodies from the base to the tool flange; base_body, flange_body: the root and the flange.
+        tcp_site: the cutting point; home_key: the home keyframe; wrist_camera: the optional wrist camera.
+        cutter_geoms: collision geoms of the end effector (housing and blades).
+    """
+
+    prefix: str
+    joints: tuple[str, ...]
+    actuators: tuple[str, ...]
+    bodies: tuple[str, ...]
+    base_body: str
+    flange_body: str
+    tcp_site: str
+    home_key: str
+    wrist_camera: str
+    cutter_geoms: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -122,18 +151,42 @@ class RobotDescription:
         """Prefixed actuator names, in `joints` order."""
         return tuple(self.scoped(a) for a in self.actuators)
 
+    @property
+    def names(self) -> ArmNames:
+        """The robot's element names in a scene (its `prefix` on every unprefixed name)."""
+        s = self.scoped
+        return ArmNames(
+            prefix=self.prefix,
+            joints=self.joint_names,
+            actuators=self.actuator_names,
+            bodies=tuple(s(b) for b in self.bodies),
+            base_body=s(self.base_body),
+            flange_body=s(self.flange_body),
+            tcp_site=s(self.tcp_site),
+            home_key=s(self.home_key),
+            wrist_camera=s(self.wrist_camera),
+            cutter_geoms=tuple(s(g) for g in self.cutter.collision_geoms),
+        )
+
     def mjcf_path(self) -> Path:
         """Filesystem path of the robot's MJCF (FileNotFoundError naming package and file if missing)."""
-        from safflower_env.assets import asset_path
-
         return asset_path(self.package, self.mjcf)
 
     def scene_mjcf_path(self) -> Path:
         """Filesystem path of the robot's stand-alone scene MJCF."""
-        from safflower_env.assets import asset_path
-
         return asset_path(self.package, self.scene_mjcf)
 
 
 UR5E_CUTTER = RobotDescription()
-"""The UR5e-class arm with the opposed-blade cutter (`assets/arms/ur5e_cutter`), the arm of every scene."""
+"""The UR5e-class arm with the opposed-blade cutter (`assets/arms/ur5e_cutter`): the env's default robot
+(`SafflowerPickEnv(robot=...)`); every other module is handed a description."""
+
+
+def arm_xml_path() -> Path:
+    """Path of the arm MJCF `assets/arms/ur5e_cutter/ur5e_cutter.xml` (`UR5E_CUTTER.mjcf_path()`)."""
+    return UR5E_CUTTER.mjcf_path()
+
+
+def arm_scene_xml_path() -> Path:
+    """Path of the stand-alone arm scene `assets/arms/ur5e_cutter/scene.xml` (floor, light, arm)."""
+    return UR5E_CUTTER.scene_mjcf_path()

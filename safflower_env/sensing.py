@@ -161,8 +161,8 @@ class EnvSensors:
     def _rest_data(entry: BankEntry) -> mujoco.MjData:
         """A fresh `MjData` of `entry` at its home keyframe, kinematics current."""
         rest = mujoco.MjData(entry.model)
-        if entry.key_id >= 0:
-            mujoco.mj_resetDataKeyframe(entry.model, rest, entry.key_id)
+        if entry.arm.key_id >= 0:
+            mujoco.mj_resetDataKeyframe(entry.model, rest, entry.arm.key_id)
         mujoco.mj_forward(entry.model, rest)
         return rest
 

@@ -87,7 +87,7 @@ def test_picker_plans_in_the_held_tool_frame_of_the_reset_info():
     held = blade_aligned_quat(home, axis)
     state = np.zeros(28)
     state[15:19], state[19:22], state[22:25] = home, (0.5, 0.1, 1.0), axis
-    picker = ScriptedPicker(PickerConfig(approach_elevation_rad=1.3, max_tilt_rad=1.4))
+    picker = ScriptedPicker(PickerConfig(approach_elevation_rad=1.3, max_tilt_rad=1.4), ObsLayout(6))
     picker.reset(state, {"tool_quat": tuple(held)})
     pre, d = picker.plan(state)
     rot = quat_to_mat(held)
@@ -124,9 +124,9 @@ def test_picker_config_rejects_bad_values(field, value):
 
 def test_obs_layout_rejects_wrong_state_size():
     with pytest.raises(ValueError, match="expected"):
-        ObsLayout().state(np.zeros(5))
+        ObsLayout(6).state(np.zeros(5))
     with pytest.raises(ValueError, match="observation"):
-        ObsLayout().state({"foo": np.zeros(28)})
+        ObsLayout(6).state({"foo": np.zeros(28)})
 
 
 # ----------------------------------------------------------------------------------------------- metrics
@@ -220,8 +220,8 @@ def test_scripted_picker_uses_only_the_observation():
     env = gym.make("SafflowerPick-v0", **ORACLE)
     obs, _ = env.reset(seed=0)
     env.close()
-    a1 = ScriptedPicker()(obs)
-    a2 = ScriptedPicker()({"observation": obs.copy()})
+    a1 = ScriptedPicker(layout=ObsLayout(6))(obs)
+    a2 = ScriptedPicker(layout=ObsLayout(6))({"observation": obs.copy()})
     assert a1.shape == (3,) and a1.dtype == np.float32 and np.all(np.abs(a1) <= 1.0)
     np.testing.assert_array_equal(a1, a2)
 

@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from safflower_env.assets import arm_scene_xml_path
 from safflower_env.control import IKConfig, TcpController, blade_aligned_quat
 from safflower_env.env_config import EnvConfig
+from safflower_env.robot import arm_scene_xml_path
 
 ARM_JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
 FAST = dict(target_source="oracle", plant_bank_size=2)
@@ -183,7 +183,7 @@ def test_spaces_and_observation_layout():
     assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
     assert obs.shape == (28,) and obs.dtype == np.float64 and env.observation_space.contains(obs)
     entry = u.bank_entry(info["bank_index"])
-    np.testing.assert_allclose(obs[12:15], entry.data.site_xpos[entry.tcp_site])
+    np.testing.assert_allclose(obs[12:15], entry.data.site_xpos[entry.arm.tcp_site])
     np.testing.assert_allclose(obs[19:22], u._target)
     np.testing.assert_allclose(obs[25:28], obs[12:15] - obs[19:22])
     assert abs(np.linalg.norm(obs[15:19]) - 1.0) < 1e-9 and abs(np.linalg.norm(obs[22:25]) - 1.0) < 1e-9
@@ -233,7 +233,7 @@ def test_pickle_round_trip_gives_the_same_episode():
 def test_ee_delta_moves_the_tcp_towards_the_commanded_direction():
     env = make(tool_orientation="home")
     obs, info = env.reset(seed=0)
-    np.testing.assert_array_equal(info["tool_quat"], env.unwrapped._entry.hold_quat)
+    np.testing.assert_array_equal(info["tool_quat"], env.unwrapped._entry.arm.hold_quat)
     start = obs[12:15].copy()
     for _ in range(5):
         obs, *_ = env.step(np.array([0.0, 0.0, 1.0], dtype=np.float32))
@@ -241,7 +241,7 @@ def test_ee_delta_moves_the_tcp_towards_the_commanded_direction():
     assert 0.07 < moved[2] <= 0.1 + 1e-3  # 5 steps of at most 2 cm
     assert np.linalg.norm(moved[:2]) < 0.01
     # orientation held
-    assert abs(abs(float(np.dot(obs[15:19], env.unwrapped._entry.hold_quat))) - 1.0) < 1e-3
+    assert abs(abs(float(np.dot(obs[15:19], env.unwrapped._entry.arm.hold_quat))) - 1.0) < 1e-3
     env.close()
 
 
@@ -276,7 +276,7 @@ def test_head_tool_orientation_turns_the_blades_to_the_target_axis(source):
         base = env.unwrapped
         hold = _rot(info["tool_quat"])
         axis = obs[22:25]
-        home = _rot(base._entry.hold_quat)
+        home = _rot(base._entry.arm.hold_quat)
         aligned = abs(float(hold[:, 1] @ axis) - 1.0) < 1e-6
         # blade plane perpendicular to the observed axis, or (aligned pose unreachable) the home orientation
         assert aligned or np.allclose(hold, home, atol=1e-9)
@@ -827,7 +827,7 @@ def test_ik_chain_model_matches_the_full_scene_kinematics():
     env.reset(seed=0)
     entry = env.unwrapped._entry
     m = entry.model
-    ctrl = entry.ctrl
+    ctrl = entry.arm.ctrl
     assert ctrl._kin_model.nv == 6 < m.nv and ctrl._kin_model.ngeom == 0
     d = mujoco.MjData(m)
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
@@ -835,15 +835,15 @@ def test_ik_chain_model_matches_the_full_scene_kinematics():
     for _ in range(20):
         q = rng.uniform(-3.0, 3.0, 6)
         d.qpos[:] = m.qpos0
-        d.qpos[entry.qadr] = q
+        d.qpos[entry.arm.qadr] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        mujoco.mj_jacSite(m, d, jacp, jacr, entry.tcp_site)
+        mujoco.mj_jacSite(m, d, jacp, jacr, entry.arm.tcp_site)
         pos, mat = ctrl.forward(q)
-        np.testing.assert_array_equal(pos, d.site_xpos[entry.tcp_site])
-        np.testing.assert_array_equal(mat.ravel(), d.site_xmat[entry.tcp_site])
+        np.testing.assert_array_equal(pos, d.site_xpos[entry.arm.tcp_site])
+        np.testing.assert_array_equal(mat.ravel(), d.site_xmat[entry.arm.tcp_site])
         ctrl._fk_jac(q)
-        full = np.vstack([jacp, jacr])[:, entry.dadr]
+        full = np.vstack([jacp, jacr])[:, entry.arm.dadr]
         np.testing.assert_allclose(ctrl._jac[:, ctrl._dsel], full, rtol=0, atol=1e-12)
     env.close()
 
@@ -898,7 +898,7 @@ def test_contact_counts_match_a_per_contact_classification(plant_contact):
         names = {0: "filament", 1: "fruit_ball", 2: "leaf", 3: "stem"}
         for g1, g2 in d.contact.geom[: d.ncon]:
             for arm_g, other in ((g1, g2), (g2, g1)):
-                if entry.arm_geom[arm_g] and not entry.arm_geom[other] and entry.geom_organ[other] >= 0:
+                if entry.arm.geoms[arm_g] and not entry.arm.geoms[other] and entry.geom_organ[other] >= 0:
                     want[names[int(entry.geom_organ[other])]] += 1
                     own = entry.scene.geom_head[other] == info["head"] and entry.scene.geom_plant[other] == 0
                     want["target_filament"] += int(entry.geom_organ[other] == 0 and own)

@@ -288,7 +288,7 @@ def test_cutter_state_terms_are_the_target_and_axis_in_the_tcp_frame():
     terms = (lay.term("target_in_tcp"), lay.term("axis_in_tcp"), lay.term("awaiting"), lay.term("closed"))
     assert terms == (slice(28, 31), slice(31, 34), slice(34, 35), slice(35, 36))
     hi = u.observation_space.high
-    assert hi[:28].tolist() == ObsLayout().bounds().tolist()  # the reach entries' bounds
+    assert hi[:28].tolist() == ObsLayout(6).bounds().tolist()  # the reach entries' bounds
     assert hi[28:].tolist() == [10.0] * 3 + [1.0] * 5
     harvester = ScriptedHarvester.from_env(env)
     obs, info = env.reset(seed=3)
@@ -297,8 +297,8 @@ def test_cutter_state_terms_are_the_target_and_axis_in_the_tcp_frame():
     seen_awaiting, cleared, prev = 0, 0, obs
     for _ in range(200):
         entry = u._entry
-        rot = entry.data.site_xmat[entry.tcp_site].reshape(3, 3)
-        tcp = entry.data.site_xpos[entry.tcp_site]
+        rot = entry.data.site_xmat[entry.arm.tcp_site].reshape(3, 3)
+        tcp = entry.data.site_xpos[entry.arm.tcp_site]
         want = np.clip(rot.T @ (u.task.target - tcp) / step, -10, 10)
         np.testing.assert_allclose(obs[28:31], want, atol=1e-12)
         np.testing.assert_allclose(obs[31:34], rot.T @ obs[22:25], atol=1e-12)

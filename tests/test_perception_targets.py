@@ -69,7 +69,7 @@ def test_info_scores_the_perceived_target_against_the_nearest_harvestable_head()
         assert info["perception_error"] == pytest.approx(min(dist), abs=1e-12)
         assert info["false_pick"] == (min(dist) > MATCH_RADIUS_M)
         np.testing.assert_array_equal(inner._true_point, nearest.point)
-        tcp = inner._entry.data.site_xpos[inner._entry.tcp_site]
+        tcp = inner._entry.data.site_xpos[inner._entry.arm.tcp_site]
         assert info["true_distance"] == pytest.approx(float(np.linalg.norm(tcp - nearest.point)), abs=1e-9)
         assert info["pick_confidence"] >= MIN_PICK_CONFIDENCE
         assert any(np.array_equal(target, p.point) for p in inner.last_perception.usable)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from plant_fixtures import make_test_plant
 
-from safflower_env.assets import arm_scene_xml_path, arm_xml_path
 from safflower_env.labels import CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, STEM
+from safflower_env.robot import arm_scene_xml_path, arm_xml_path
 from safflower_env.scene import SceneConfig, build_scene, names
 from safflower_env.sensors import SensorRigConfig
 
@@ -91,10 +91,10 @@ def test_arm_kinematics_match_ur5e_dh():
 
 
 def test_arm_ctrlrange_equals_joint_range_and_classes(scene):
-    m = scene.model
-    for j, a in zip(names.ARM_JOINT_NAMES, names.ARM_ACTUATOR_NAMES):
+    m, arm = scene.model, scene.robot.names
+    for j, a in zip(arm.joints, arm.actuators):
         np.testing.assert_allclose(m.actuator(a).ctrlrange, m.joint(j).range)
-    arm_geoms = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(names.ARM_PREFIX)]
+    arm_geoms = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(arm.prefix)]
     assert len(arm_geoms) > 10
     for g in arm_geoms:
         if m.geom_group[g] == 2:
@@ -160,21 +160,21 @@ def test_one_second_of_random_control_has_no_warnings(plant, config):
 
 
 def test_scene_names_and_lookup_arrays(scene, plant):
-    m = scene.model
+    m, arm = scene.model, scene.robot.names
     for name in (
         names.FLOOR_GEOM,
         names.POT_GEOM,
         names.PEDESTAL_GEOM,
         names.SOIL_GEOM,
-        *names.CUTTER_COLLISION_GEOMS,
+        *arm.cutter_geoms,
     ):
         scene.id("geom", name)
-    for name in (*names.ARM_BODIES, names.ARM_MOUNT_BODY, names.POT_BODY, names.plant_body(0)):
+    for name in (*arm.bodies, names.ARM_MOUNT_BODY, names.POT_BODY, names.plant_body(0)):
         scene.id("body", name)
-    for j in names.ARM_JOINT_NAMES:
+    for j in arm.joints:
         scene.id("joint", j)
         scene.id("actuator", j)
-    for name in (names.TCP_SITE, *(names.head_site(0, h.id) for h in plant.heads)):
+    for name in (arm.tcp_site, *(names.head_site(0, h.id) for h in plant.heads)):
         scene.id("site", name)
     assert scene.sensor_cameras == ("sensor0",)
     assert scene.camera_ids == {n: scene.id("camera", n) for n in ("sensor0", names.RENDER_CAMERA)}
@@ -229,7 +229,7 @@ def test_arm_contact_with_filament_collider_is_classified(plant):
     m, d = scene.model, scene.data
     for c in d.contact[: d.ncon]:
         bodies = {m.body(m.geom_bodyid[g]).name for g in (c.geom1, c.geom2)}
-        assert any(b.startswith(names.ARM_PREFIX) for b in bodies), bodies
+        assert any(b.startswith(scene.robot.prefix) for b in bodies), bodies
 
 
 def _arm_plant_pairs(scene) -> set[tuple[int, int]]:

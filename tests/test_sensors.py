@@ -10,7 +10,7 @@ import pytest
 from plant_fixtures import make_test_plant
 
 from safflower_env.labels import BACKGROUND, FILAMENT, FRUIT_BALL, NO_INSTANCE
-from safflower_env.scene import SceneConfig, build_scene, names
+from safflower_env.scene import SceneConfig, build_scene
 from safflower_env.sensors import (
     CameraConfig,
     RendererCache,
@@ -197,7 +197,7 @@ def test_noise_error_grows_with_distance(cache):
 
 def test_wrist_camera_follows_the_arm(cache):
     scene = build_scene(make_test_plant(), SceneConfig(rig=SensorRigConfig.preset("single_wrist")))
-    assert scene.sensor_cameras == ("sensor0", names.WRIST_CAMERA)
+    assert scene.sensor_cameras == ("sensor0", scene.robot.names.wrist_camera)
     before = render_frames(scene, None, cache)[1]
     assert before.rgb.shape == (240, 424, 3)
     import mujoco
@@ -206,7 +206,7 @@ def test_wrist_camera_follows_the_arm(cache):
     mujoco.mj_forward(scene.model, scene.data)
     after = render_frames(scene, None, cache)[1]
     assert np.linalg.norm(after.cam_to_world[:3, 3] - before.cam_to_world[:3, 3]) > 0.05
-    flange = scene.data.xpos[scene.id("body", names.FLANGE_BODY)]
+    flange = scene.data.xpos[scene.id("body", scene.robot.names.flange_body)]
     assert np.linalg.norm(after.cam_to_world[:3, 3] - flange) < 0.1
     scene.reset()
 

@@ -21,10 +21,11 @@ import mujoco
 import numpy as np
 
 from perception.validate import check_choice, check_number
+from safflower_env.arm import arm_indices
 from safflower_env.labels import BACKGROUND, CLASS_NAMES, FILAMENT, FRUIT_BALL, LEAF, NO_INSTANCE, STEM
 from safflower_env.plant.geometry import shortest_quat_z_to
 from safflower_env.plant.types import Plant
-from safflower_env.robot import UR5E_CUTTER
+from safflower_env.robot import RobotDescription
 from safflower_env.scene import names
 from safflower_env.sensors.config import CameraConfig, SensorRigConfig
 
@@ -178,10 +179,11 @@ class Scene:
         tuft_welds: {(plant, head): equality id} of the welds holding them to their heads.
         sensor_cameras: names of the sensor cameras, in `config.rig.all_cameras` order.
         render_camera: name of the human render camera.
+        robot: the arm's `RobotDescription` (its scene names are `robot.names`).
         tcp_site: site id of the cutter's TCP.
-        arm_qpos_adr, arm_dof_adr: (6,) int64 qpos / qvel addresses of the arm joints.
-        arm_actuators: (6,) int64 actuator ids of the arm.
-        home_key: keyframe id of `arm/home`.
+        arm_qpos_adr, arm_dof_adr: (n,) int64 qpos / qvel addresses of the arm joints.
+        arm_actuators: (n,) int64 actuator ids of the arm.
+        home_key: keyframe id of the robot's home keyframe (`arm/home`).
         build_time_s: seconds spent building and compiling.
     """
 
@@ -198,6 +200,7 @@ class Scene:
     head_bodies: dict[tuple[int, int], int]
     sensor_cameras: tuple[str, ...]
     render_camera: str
+    robot: RobotDescription
     tcp_site: int
     arm_qpos_adr: np.ndarray
     arm_dof_adr: np.ndarray
@@ -720,12 +723,16 @@ class SensingMasks:
             self.apply(model, self.physics)
 
 
-def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) -> Scene:
+def build_scene(
+    plants: Plant | list[Plant], config: SceneConfig | None = None, robot: RobotDescription | None = None
+) -> Scene:
     """Build and compile a harvesting scene.
 
     Args:
         plants: one plant or a list (plant 0 is the target; "potted" takes exactly one).
         config: scene options (default `SceneConfig()`).
+        robot: the arm to attach (default `RobotDescription()`, the description's defaults: the UR5e cutter);
+            every arm name in the scene is this instance's (`robot.names`).
 
     Returns:
         The compiled `Scene`, its data reset to the arm's `home` keyframe.
@@ -735,6 +742,8 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
     """
     t0 = time.perf_counter()
     config = SceneConfig() if config is None else config
+    robot = RobotDescription() if robot is None else robot
+    arm_names = robot.names
     plant_list = [plants] if isinstance(plants, Plant) else list(plants)
     xy = plant_positions(config, len(plant_list))
     for i, p in enumerate(plant_list):
@@ -770,7 +779,6 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         _add_plant(spec, p, i, positions[i], config, records)
 
     # Arm (the robot description) on its pedestal, front (the base's -x) facing plant 0.
-    robot = UR5E_CUTTER
     az = config.arm_azimuth_rad
     base_xy = config.arm_distance_m * np.array([math.cos(az), math.sin(az)])
     base_y_axis = np.array([-math.sin(az), math.cos(az)])
@@ -801,8 +809,8 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         _add_camera(spec.worldbody, names.sensor_camera(i), cam)
         sensor_names.append(names.sensor_camera(i))
     if config.rig.wrist_camera is not None:
-        _add_camera(spec.body(robot.scoped(robot.flange_body)), names.WRIST_CAMERA, config.rig.wrist_camera)
-        sensor_names.append(names.WRIST_CAMERA)
+        _add_camera(spec.body(arm_names.flange_body), arm_names.wrist_camera, config.rig.wrist_camera)
+        sensor_names.append(arm_names.wrist_camera)
     render_cam = CameraConfig(position=config.render_camera_position, target=config.render_camera_target)
     spec.worldbody.add_camera(
         name=names.RENDER_CAMERA,
@@ -838,7 +846,7 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         for h in plant_list[0].heads:
             tuft_bodies[(0, h.id)] = model.body(names.tuft_body(0, h.id)).id
             tuft_welds[(0, h.id)] = model.equality(names.tuft_weld(0, h.id)).id
-    jids = [model.joint(n).id for n in robot.joint_names]
+    qadr, dadr, act, tcp_site, home_key = arm_indices(model, arm_names)
     scene = Scene(
         model=model,
         data=data,
@@ -853,11 +861,12 @@ def build_scene(plants: Plant | list[Plant], config: SceneConfig | None = None) 
         head_bodies=head_bodies,
         sensor_cameras=tuple(sensor_names),
         render_camera=names.RENDER_CAMERA,
-        tcp_site=model.site(robot.scoped(robot.tcp_site)).id,
-        arm_qpos_adr=model.jnt_qposadr[jids].astype(np.int64),
-        arm_dof_adr=model.jnt_dofadr[jids].astype(np.int64),
-        arm_actuators=np.array([model.actuator(n).id for n in robot.actuator_names], dtype=np.int64),
-        home_key=model.key(robot.scoped(robot.home_key)).id,
+        robot=robot,
+        tcp_site=tcp_site,
+        arm_qpos_adr=qadr,
+        arm_dof_adr=dadr,
+        arm_actuators=act,
+        home_key=home_key,
         tuft_bodies=tuft_bodies,
         tuft_welds=tuft_welds,
         sensing_masks=sensing,

@@ -1,32 +1,18 @@
 """Every MJCF element name used by SafflowerPick scenes, in one place.
 
 `MjSpec.attach` prefixes are flat, so per-plant and per-head names carry their own index:
-`plant0/head3_pick` is the picking-point site of head 3 of plant 0. Arm names are the robot description's
-names (`safflower_env.robot.UR5E_CUTTER`) with its `arm/` prefix.
+`plant0/head3_pick` is the picking-point site of head 3 of plant 0. The arm's names are not here: they are
+the robot description's, with its prefix (`RobotDescription.names`, an `ArmNames`; `Scene.robot` holds the
+description a scene was built with).
 """
 
 from __future__ import annotations
 
 from safflower_env.labels import CLASS_NAMES
-from safflower_env.robot import UR5E_CUTTER as _ROBOT
 
-# --- arm (the robot description `safflower_env.robot.UR5E_CUTTER`, attached with ARM_PREFIX) ---
-ARM_PREFIX = _ROBOT.prefix
-ARM_JOINTS: tuple[str, ...] = _ROBOT.joints
-"""Unprefixed joint names (the actuators carry the same names)."""
-ARM_JOINT_NAMES: tuple[str, ...] = _ROBOT.joint_names
-ARM_ACTUATOR_NAMES: tuple[str, ...] = _ROBOT.actuator_names
-ARM_BODIES: tuple[str, ...] = tuple(_ROBOT.scoped(b) for b in _ROBOT.bodies)
-"""Arm bodies from the base to the tool flange."""
-ARM_BASE_BODY = _ROBOT.scoped(_ROBOT.base_body)
-FLANGE_BODY = _ROBOT.scoped(_ROBOT.flange_body)
-TCP_SITE = _ROBOT.scoped(_ROBOT.tcp_site)
-CUTTER_COLLISION_GEOMS: tuple[str, ...] = tuple(_ROBOT.scoped(g) for g in _ROBOT.cutter.collision_geoms)
-"""Collision geoms of the end effector (housing and the two blades)."""
-HOME_KEY = _ROBOT.scoped(_ROBOT.home_key)
+# --- the arm's mount (scene elements; the arm's own names are `RobotDescription.names`) ---
 ARM_MOUNT_BODY = "arm_mount"
 PEDESTAL_GEOM = "pedestal"
-WRIST_CAMERA = _ROBOT.scoped(_ROBOT.wrist_camera)
 
 # --- environment ---
 FLOOR_GEOM = "floor"

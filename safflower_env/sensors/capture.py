@@ -126,6 +126,7 @@ class PlantCapture:
         hfov_deg: horizontal field of view, degrees (D435-class 87).
         crop_margin_m: margin of the crop box around the plant's mesh, metres.
         scene_config: optional `SceneConfig` (its rig is replaced).
+        robot: the arm in the scene (`build_scene`'s default when None).
         renderer_cache: renderers to use (one GL context shared by many plants: a fresh GL context's first
             render context costs ~0.3 s on llvmpipe, the next ones ~15 ms); default a cache of its own,
             freed by `close()`. A given cache is not closed; this plant's renderer leaves it with `close()`.
@@ -141,6 +142,7 @@ class PlantCapture:
         crop_margin_m: float = 0.05,
         scene_config: object | None = None,
         renderer_cache: object | None = None,
+        robot: object | None = None,
     ) -> None:
         from dataclasses import replace
 
@@ -150,7 +152,7 @@ class PlantCapture:
         cam = CameraConfig(width=width, height=height, hfov_deg=hfov_deg)
         self.rig = SensorRigConfig(cameras=tuple(cam for _ in range(cameras)))
         base = SceneConfig() if scene_config is None else scene_config
-        self.scene = build_scene(plant, replace(base, rig=self.rig))
+        self.scene = build_scene(plant, replace(base, rig=self.rig), robot)  # type: ignore[arg-type]
         self.cam_ids = [self.scene.id("camera", n) for n in self.scene.sensor_cameras[:cameras]]
         self.crop_box = plant_crop_box(self.scene, 0, crop_margin_m)
         self._own_cache = renderer_cache is None

@@ -386,8 +386,8 @@ class HarvestTask(ReachTask):
         after a cut at the target has passed; True when the target changed."""
         self.steps += 1
         d = entry.data
-        tcp = d.site_xpos[entry.tcp_site].copy()
-        tcp_mat = d.site_xmat[entry.tcp_site].reshape(3, 3).copy()
+        tcp = d.site_xpos[entry.arm.tcp_site].copy()
+        tcp_mat = d.site_xmat[entry.arm.tcp_site].reshape(3, 3).copy()
         before = self.target
         self._terms, self._outcome = self._cut_and_retarget(entry, self._cut_now, tcp, tcp_mat, rng)
         return self.target is not before
@@ -409,7 +409,7 @@ class HarvestTask(ReachTask):
         outcome = None
         if cut and not self.done:
             robot = self.robot
-            flange = entry.model.body(robot.scoped(robot.flange_body)).id
+            flange = entry.model.body(robot.names.flange_body).id
             outcome = evaluate_cut(entry, entry.data, tcp, tcp_mat, robot.cutter, h, self.attached, flange)
             at_target = float(np.linalg.norm(tcp - self.target)) <= h.tried_radius_m
             self._apply_cut(entry, outcome, at_target)

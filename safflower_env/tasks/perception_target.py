@@ -111,11 +111,12 @@ def reach_perceived(
     entry: BankEntry, point: np.ndarray, axis: np.ndarray, tool_orientation: str
 ) -> tuple[np.ndarray, np.ndarray, bool] | None:
     """(TCP orientation, joint angles, blade-aligned) that put the TCP on a perceived point, or None."""
-    quats = [(entry.hold_quat, False)]
+    arm = entry.arm
+    quats = [(arm.hold_quat, False)]
     if tool_orientation == "head":
-        quats.insert(0, (blade_aligned_quat(entry.hold_quat, axis), True))
+        quats.insert(0, (blade_aligned_quat(arm.hold_quat, axis), True))
     for quat, aligned in quats:
-        res = entry.ctrl.solve(point, quat, entry.home_q, max_iters=REACH_ITERS)
+        res = arm.ctrl.solve(point, quat, arm.home_q, max_iters=REACH_ITERS)
         if res.success:
             return np.array(quat, dtype=np.float64), res.q.copy(), aligned
     return None
