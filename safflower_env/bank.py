@@ -126,9 +126,6 @@ class BankEntry:
     n_kinematic: int
     wind_bodies: np.ndarray
     build_s: dict[str, float] = field(default_factory=dict)
-    crop: Any = None
-    frames: Any = None
-    static_frames: Any = None
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
     perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)

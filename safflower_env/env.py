@@ -806,7 +806,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-        self.sensors.close()
+        self.sensors.close(scenes=True)
         if self._render_cache is not None:
             self._render_cache.close()
         self._render_cache = None

@@ -11,6 +11,7 @@ import contextlib
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
@@ -22,7 +23,7 @@ from safflower_env.bank import TARGET_PLANT, BankEntry
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.observation import ImageSpec
 
-__all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "shipped_weights_path"]
+__all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "SceneSensing", "shipped_weights_path"]
 
 MIN_CLOUD_POINTS = 50
 """A sensed cloud with fewer plant points is not perceived (the perception target falls back)."""
@@ -56,6 +57,24 @@ def torch_threads(n: int | None) -> Iterator[None]:
             torch.set_num_threads(prev)
 
 
+@dataclass
+class SceneSensing:
+    """What the sensors keep of one bank scene (`EnvSensors.of`), made on first use.
+
+    Attributes:
+        scene: the scene it belongs to.
+        crop: the target plant's crop box (lo (3,), hi (3,)), metres (`plant_crop_box`).
+        frames: the rest frames (`EnvSensors.rest_frames`).
+        static_frames: (which sensor cameras are static, the static scene's frames), or False when no camera
+            qualifies (`EnvSensors.static_frames`).
+    """
+
+    scene: Any
+    crop: Any = None
+    frames: Any = None
+    static_frames: Any = None
+
+
 class EnvSensors:
     """Sensor cameras, depth noise and perception of one env (renderers and network made on first use).
 
@@ -72,6 +91,14 @@ class EnvSensors:
         self.renderers: Any = None
         """Sensor renderers (`RendererCache`), created on first use."""
         self._segmenter: Any = None
+        self._scenes: dict[int, SceneSensing] = {}
+
+    def of(self, entry: BankEntry) -> SceneSensing:
+        """The sensing state kept of bank entry `entry` (crop box, rest and static frames)."""
+        kept = self._scenes.get(entry.index)
+        if kept is None or kept.scene is not entry.scene:
+            kept = self._scenes[entry.index] = SceneSensing(entry.scene)
+        return kept
 
     def sense(
         self,
@@ -93,22 +120,23 @@ class EnvSensors:
         from safflower_env.sensors.noise import noise_config
 
         t = time.perf_counter()
-        if entry.crop is None:
-            entry.crop = plant_crop_box(entry.scene, TARGET_PLANT)
+        kept = self.of(entry)
+        if kept.crop is None:
+            kept.crop = plant_crop_box(entry.scene, TARGET_PLANT)
         occluders = None
         if reuse:
             frames = self.rest_frames(entry)
         elif self.config.pointcloud_reuse_static and self.static_frames(entry) is not None:
             from safflower_env.sensors.camera import render_moving_frames
 
-            static, still = entry.static_frames
+            static, still = kept.static_frames
             frames, occluders = render_moving_frames(entry.scene, still, self.cache(), entry.data, static)
         else:
             frames = render_frames(entry.scene, None, self.cache(), data=entry.data)
         t1 = time.perf_counter()
         noise = noise_config(self.config.noise)
         cloud = frames_to_cloud(
-            frames, crop_box=entry.crop, noise=None if noise.is_off else noise, rng=rng, occluders=occluders
+            frames, crop_box=kept.crop, noise=None if noise.is_off else noise, rng=rng, occluders=occluders
         )
         if timing is not None:
             timing["render"] = t1 - t
@@ -116,22 +144,23 @@ class EnvSensors:
         return cloud
 
     def static_frames(self, entry: BankEntry) -> Any:
-        """`entry.static_frames`: (which sensor cameras are static, their frames of the scene without its
-        moving geoms), rendered once per entry (`safflower_env.sensors.camera.static_sensing`); None when
+        """`SceneSensing.static_frames`: (which sensor cameras are static, their frames of the scene without
+        its moving geoms), rendered once per entry (`safflower_env.sensors.camera.static_sensing`); None when
         no camera qualifies (moving plant parts or lights, only moving cameras)."""
-        if entry.static_frames is None:
+        kept = self.of(entry)
+        if kept.static_frames is None:
             from safflower_env.sensors import render_frames
             from safflower_env.sensors.camera import moving_geoms, static_sensing
 
             static = static_sensing(entry.scene)
             if static is None or not static.any():
-                entry.static_frames = False
+                kept.static_frames = False
             else:
                 rest = self._rest_data(entry)
                 hide = moving_geoms(entry.model)
                 frames = render_frames(entry.scene, None, self.cache(), data=rest, hide=hide)
-                entry.static_frames = (static, frames)
-        return entry.static_frames or None
+                kept.static_frames = (static, frames)
+        return kept.static_frames or None
 
     def cache(self) -> Any:
         """The sensor renderers: at most `SENSOR_RENDERERS` (~20 MiB each), least recently used closed
@@ -149,13 +178,14 @@ class EnvSensors:
         episodes), so a fresh env and a reused one given the same seed sense the same cloud. Envs that
         render nothing else (no point-cloud observations) then close their sensor renderer.
         """
-        if entry.frames is None:
+        kept = self.of(entry)
+        if kept.frames is None:
             from safflower_env.sensors import render_frames
 
-            entry.frames = render_frames(entry.scene, None, self.cache(), data=self._rest_data(entry))
+            kept.frames = render_frames(entry.scene, None, self.cache(), data=self._rest_data(entry))
             if not self.keep_renderers:
                 self.renderers.close()
-        return entry.frames
+        return kept.frames
 
     @staticmethod
     def _rest_data(entry: BankEntry) -> mujoco.MjData:
@@ -226,7 +256,8 @@ class EnvSensors:
 
         segmenter = None if true_labels else self.segmenter()
         # All camera centres (one camera or a fused rig): the corrected rule removes the view bias.
-        centres = np.stack([np.asarray(f.cam_to_world, dtype=np.float64)[:3, 3] for f in entry.frames])
+        frames = self.of(entry).frames
+        centres = np.stack([np.asarray(f.cam_to_world, dtype=np.float64)[:3, 3] for f in frames])
         with torch_threads(self.config.torch_threads):
             return perceive(
                 cloud.points,
@@ -238,8 +269,11 @@ class EnvSensors:
                 stage_reference=stage_reference,
             )
 
-    def close(self) -> None:
-        """Release the sensor renderers (the network stays loaded)."""
+    def close(self, scenes: bool = False) -> None:
+        """Release the sensor renderers (the network stays loaded); `scenes`: also what is kept of each bank
+        scene (the env's `close`, which drops its bank)."""
         if self.renderers is not None:
             self.renderers.close()
         self.renderers = None
+        if scenes:
+            self._scenes.clear()

@@ -493,7 +493,7 @@ def test_pointcloud_reuse_of_the_static_scene_equals_a_full_render_while_the_arm
         if k % 4 == 3:
             fast = u.sensors.sense(entry, np.random.default_rng(0))
             frames = render_frames(entry.scene, None, u.sensors.cache(), data=entry.data)
-            full = frames_to_cloud(frames, crop_box=entry.crop)
+            full = frames_to_cloud(frames, crop_box=u.sensors.of(entry).crop)
             np.testing.assert_array_equal(fast.points, full.points)
             np.testing.assert_array_equal(fast.labels, full.labels)
             np.testing.assert_array_equal(fast.camera_index, full.camera_index)
@@ -777,12 +777,14 @@ def test_reset_frames_are_rendered_once_per_bank_scene():
     env = make(target_source="perception", weights="ground_truth", plant_bank_size=1)
     env.reset(seed=0)
     entry = env.unwrapped.bank_entry(0)
-    frames = entry.frames
+    frames = env.unwrapped.sensors.of(entry).frames
     assert frames is not None
     _, info = env.reset(seed=1)
-    assert entry.frames is frames  # reused; only the depth noise is drawn again
+    assert env.unwrapped.sensors.of(entry).frames is frames  # reused; only the depth noise is drawn again
     assert info["reset_time_s"]["render"] < 0.01
+    assert not hasattr(entry, "frames")  # the sensors keep what they sensed, not the bank entry
     env.close()
+    assert env.unwrapped.sensors.of(entry).frames is None  # dropped with the bank
 
 
 def test_physical_reachability_is_a_subset_of_kinematic():

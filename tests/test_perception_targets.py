@@ -113,7 +113,7 @@ def test_eval_picking_and_the_env_find_the_same_picks_on_the_same_cloud(cameras,
     monkeypatch.setattr(inner.sensors, "sense", spy)
     env.reset(seed=1)
     cloud, entry = sensed[0], inner.bank_entry(0)
-    poses = np.stack([np.asarray(f.cam_to_world, dtype=np.float64) for f in entry.frames])
+    poses = np.stack([np.asarray(f.cam_to_world, dtype=np.float64) for f in inner.sensors.of(entry).frames])
     assert len(poses) == (3 if cameras == "rig3" else 1)
     seen = inner.last_perception
     np.testing.assert_array_equal(seen.view_points, poses[:, :3, 3])  # every camera centre reached the rule
