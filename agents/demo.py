@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -154,7 +153,7 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
     Returns:
         dict with `points` (M, 6), `labels` (M,), `picks` (list of `PickResult`) and `source` (str).
     """
-    from safflower_env.env import shipped_weights_path
+    from safflower_env.sensing import default_target_source
 
     base = env.unwrapped
     weights = getattr(getattr(base, "config", None), "weights", None)
@@ -165,9 +164,8 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
         )
         seen, source = last, f"the env's perception path ({labels})"
     else:
-        true_labels = weights == "ground_truth" or (
-            weights is None and not os.path.exists(shipped_weights_path())
-        )
+        # No network to run (no weights given, none shipped): the ground-truth labels.
+        true_labels = weights == "ground_truth" or default_target_source(weights) == "oracle"
         source = (
             "ground-truth labels" + (" (no shipped weights)" if weights is None else "")
             if true_labels
@@ -354,8 +352,8 @@ def run(args: argparse.Namespace) -> int:
     import safflower_env  # noqa: F401  (registers the env, selects EGL when headless)
     from agents.evaluate import run_episode, summarize
     from agents.scripted import ScriptedPicker
-    from safflower_env.env import shipped_weights_path
     from safflower_env.scene import names
+    from safflower_env.sensing import default_target_source
 
     check_args(args)
     task = getattr(args, "task", "reach")
@@ -363,10 +361,8 @@ def run(args: argparse.Namespace) -> int:
     json_path = Path(args.json) if args.json else out / OUTPUTS[task][-1]
     check_output(json_path, args.force, what="--json")
     source = args.target_source
-    if source is None and args.weights is not None:
-        source = "perception"
     if source is None:
-        source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
+        source = default_target_source(args.weights)
         if source == "oracle":
             note("demo", "no shipped PointSafNet weights (assets/weights/pointsafnet.pt): oracle targets")
     out.mkdir(parents=True, exist_ok=True)

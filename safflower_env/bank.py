@@ -177,20 +177,6 @@ def plant_config(cfg: EnvConfig) -> Any:
     return plant_source(cfg.plant)
 
 
-def sensor_rig(cfg: EnvConfig) -> Any:
-    """The `SensorRigConfig` of the env config's `cameras`."""
-    from safflower_env.sensors import SensorRigConfig, ring_cameras
-
-    cams = cfg.cameras
-    if isinstance(cams, SensorRigConfig):
-        return cams
-    if isinstance(cams, str):
-        return SensorRigConfig.preset(cams)
-    if cams == 1:
-        return SensorRigConfig.preset("single")
-    return SensorRigConfig(cameras=tuple(ring_cameras(cams)))
-
-
 def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
     from safflower_env.scene import SceneConfig
 
@@ -198,7 +184,7 @@ def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
         "layout": cfg.scene,
         "wind_joints": cfg.wind,
         "timestep_s": timestep_s,
-        "rig": sensor_rig(cfg),
+        "rig": cfg.rig,
         "plant_contact": cfg.plant_contact,
         "fruit_ball_collider": cfg.fruit_ball_collider,
     }

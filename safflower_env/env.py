@@ -32,14 +32,13 @@ from safflower_env.bank import (
     ReachableHead,
     TrueHead,
     build_entry,
-    sensor_rig,
 )
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, observation_space
 from safflower_env.robot import UR5E_CUTTER, RobotDescription
 from safflower_env.scene import names
-from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, shipped_weights_path
+from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, default_target_source, shipped_weights_path
 from safflower_env.tasks import TASKS, Task, TaskContext
 from safflower_env.tasks.perception_target import MATCH_RADIUS_M, MIN_PICK_CONFIDENCE
 from safflower_env.tasks.reach import NO_CONTACTS, goal_distance
@@ -83,15 +82,15 @@ def _resolve_config(render_mode: str | None, config: EnvConfig | None, kwargs: d
             "use render_mode='rgb_array' or 'depth_array' on a headless machine"
         )
     if cfg.target_source is None:
-        if cfg.weights is not None or os.path.exists(shipped_weights_path()):
-            return cfg.replace(target_source="perception")
-        warnings.warn(
-            "SafflowerPick: shipped PointSafNet weights assets/weights/pointsafnet.pt not found; "
-            "using target_source='oracle' (train them with `safflower train`, or pass "
-            "target_source='oracle' to silence this warning)",
-            stacklevel=4,
-        )
-        return cfg.replace(target_source="oracle")
+        source = default_target_source(cfg.weights)
+        if source == "oracle":
+            warnings.warn(
+                "SafflowerPick: shipped PointSafNet weights assets/weights/pointsafnet.pt not found; "
+                "using target_source='oracle' (train them with `safflower train`, or pass "
+                "target_source='oracle' to silence this warning)",
+                stacklevel=4,
+            )
+        return cfg.replace(target_source=source)
     return cfg
 
 
@@ -356,9 +355,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         n_act = n_ctrl + task_cls.extra_action_dims
         self.action_space = _BoundedBox(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.images = (
-            ImageSpec.from_config(
-                cfg.obs_mode, sensor_rig(cfg), cfg.image_width, cfg.image_height, cfg.depth_dtype
-            )
+            ImageSpec.from_config(cfg.obs_mode, cfg.rig, cfg.image_width, cfg.image_height, cfg.depth_dtype)
             if cfg.obs_mode in IMAGE_OBS_MODES
             else None
         )

@@ -32,10 +32,6 @@ NOISE_MODES: tuple[str, ...] = ("off", "realistic")
 PLANT_PRESET_NAMES: tuple[str, ...] = ("potted", "field")
 SCENE_LAYOUTS: tuple[str, ...] = ("potted", "row")
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "depth_array", "human")
-CAMERA_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist")
-"""Named sensor-camera rigs (`safflower_env.sensors.SensorRigConfig.preset`): one fixed D435-class camera, the
-paper's proposed three-camera rig, each optionally with a wrist camera."""
-MAX_CAMERAS = 3
 MAX_PLANT_BANK = 256
 """Most pre-built scenes per env: each holds a compiled scene and cached sensor frames (about 5 MiB)."""
 MAX_RENDER_SIZE = 4096
@@ -104,7 +100,8 @@ class EnvConfig:
             `safflower_env.sensors.noise`, default) or "off".
         cameras: sensor-camera rig, a preset name ("single", "rig3", "single_wrist", "rig3_wrist"), a count
             1..3 of fixed cameras on a ring around the plant, or a `safflower_env.sensors.SensorRigConfig`
-            (any cameras: poses, resolutions, fields of view, a wrist camera).
+            (any cameras: poses, resolutions, fields of view, a wrist camera); checked and turned into a rig
+            in one place, `SensorRigConfig.of` (`EnvConfig.rig`).
         plant: the plant of the scene. A generator preset name ("potted", "field") or a
             `safflower_env.plant.PlantConfig`: each bank entry draws a procedural plant. Or one fixed plant,
             e.g. a user's reconstructed plant: a `safflower_env.plant.Plant` (what
@@ -259,19 +256,7 @@ class EnvConfig:
         check_choice("", "reward_type", self.reward_type, REWARD_TYPES)
         check_number("", "tolerance", self.tolerance, 0.0, 0.1, lo_open=True)
         check_choice("", "noise", self.noise, NOISE_MODES)
-        from safflower_env.sensors.config import SensorRigConfig
-
-        if isinstance(self.cameras, SensorRigConfig):
-            pass  # validated on construction
-        elif isinstance(self.cameras, str):
-            check_choice("", "cameras", self.cameras, CAMERA_PRESETS)
-        elif isinstance(self.cameras, bool) or not isinstance(self.cameras, int):
-            raise ValueError(
-                f"cameras={self.cameras!r} is invalid; give a preset name ({', '.join(CAMERA_PRESETS)}), "
-                f"a camera count 1..{MAX_CAMERAS} or a SensorRigConfig"
-            )
-        else:
-            check_number("", "cameras", self.cameras, 1, MAX_CAMERAS, integer=True)
+        self.rig  # noqa: B018  (checks `cameras`: `SensorRigConfig.of` raises on a bad value)
         plant_source(self.plant)  # validates (and loads a path once; cached per file version)
         check_choice("", "scene", self.scene, SCENE_LAYOUTS)
         check_flag("", "wind", self.wind)
@@ -327,13 +312,16 @@ class EnvConfig:
         return dataclasses.replace(self, **changes)
 
     @property
+    def rig(self) -> Any:
+        """The sensor rig of `cameras` (a `safflower_env.sensors.SensorRigConfig`; `SensorRigConfig.of`)."""
+        from safflower_env.sensors.config import SensorRigConfig
+
+        return SensorRigConfig.of(self.cameras)
+
+    @property
     def camera_count(self) -> int:
         """Number of fixed sensor cameras of the rig."""
-        if isinstance(self.cameras, int):
-            return self.cameras
-        if isinstance(self.cameras, str):
-            return 3 if self.cameras.startswith("rig3") else 1
-        return len(self.cameras.cameras)
+        return len(self.rig.cameras)
 
 
 # ----------------------------------------------------------------------------------------------- plant

@@ -23,7 +23,7 @@ from safflower_env.bank import TARGET_PLANT, BankEntry
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
 from safflower_env.observation import ImageSpec
 
-__all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "SceneSensing", "shipped_weights_path"]
+__all__ = ["MIN_CLOUD_POINTS", "EnvSensors", "SceneSensing", "default_target_source", "shipped_weights_path"]
 
 MIN_CLOUD_POINTS = 50
 """A sensed cloud with fewer plant points is not perceived (the perception target falls back)."""
@@ -35,6 +35,14 @@ older ones are re-created. Other envs render each scene's rest frames once and k
 def shipped_weights_path() -> str:
     """Path of the shipped PointSafNet weights `assets/weights/pointsafnet.pt` (it may not exist)."""
     return str(resources.files("assets") / "weights" / "pointsafnet.pt")
+
+
+def default_target_source(weights: str | None) -> str:
+    """The target source when none is given (`EnvConfig.target_source=None`, `safflower demo`), decided
+    here only: "perception" with given `weights` or the shipped ones (`shipped_weights_path`), else
+    "oracle" (the callers say so: the env warns, the demo notes it)."""
+    shipped = resources.files("assets") / "weights" / "pointsafnet.pt"
+    return "perception" if weights is not None or shipped.is_file() else "oracle"
 
 
 @contextlib.contextmanager

@@ -19,6 +19,8 @@ from safflower_env.plant.geometry import quat_from_matrix
 CameraMount = Literal["world", "wrist"]
 RigPreset = Literal["single", "rig3", "single_wrist", "rig3_wrist"]
 RIG_PRESETS: tuple[str, ...] = ("single", "rig3", "single_wrist", "rig3_wrist")
+MAX_RING_CAMERAS = 3
+"""Most fixed cameras a camera count gives (`SensorRigConfig.of`)."""
 
 DEFAULT_TARGET: tuple[float, float, float] = (0.0, 0.0, 0.55)
 """Default look-at point, metres: above the pot (0.15 m) at mid-canopy height of a potted plant."""
@@ -196,6 +198,24 @@ class SensorRigConfig:
         cams = ring_cameras(3) if name.startswith("rig3") else _default_cameras()
         wrist = default_wrist_camera() if name.endswith("_wrist") else None
         return cls(cameras=cams, wrist_camera=wrist)
+
+    @classmethod
+    def of(cls, cameras: object) -> SensorRigConfig:
+        """The rig of a `cameras=` value (the env's): a rig as given, a preset name (`preset`), or a count
+        1..3 of fixed cameras on a ring around the plant (1: the "single" preset). The one place that
+        checks, counts and builds it: ValueError naming the value and what is valid otherwise."""
+        if isinstance(cameras, SensorRigConfig):
+            return cameras
+        if isinstance(cameras, str):
+            check_choice("", "cameras", cameras, RIG_PRESETS)
+            return cls.preset(cameras)
+        if isinstance(cameras, bool) or not isinstance(cameras, int):
+            raise ValueError(
+                f"cameras={cameras!r} is invalid; give a preset name ({', '.join(RIG_PRESETS)}), "
+                f"a camera count 1..{MAX_RING_CAMERAS} or a SensorRigConfig"
+            )
+        check_number("", "cameras", cameras, 1, MAX_RING_CAMERAS, integer=True)
+        return cls.preset("single") if cameras == 1 else cls(cameras=ring_cameras(cameras))
 
     @property
     def all_cameras(self) -> tuple[CameraConfig, ...]:

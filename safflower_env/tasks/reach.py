@@ -9,7 +9,7 @@ builder of reset and step infos).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import mujoco
@@ -76,16 +76,10 @@ class ReachReward:
 
     @classmethod
     def from_config(cls, cfg: EnvConfig) -> ReachReward:
-        """The reward of an `EnvConfig`."""
-        return cls(
-            dense=cfg.reward_type == "dense",
-            tolerance=cfg.tolerance,
-            distance_weight=cfg.distance_weight,
-            filament_penalty=cfg.filament_penalty,
-            stem_penalty=cfg.stem_penalty,
-            leaf_penalty=cfg.leaf_penalty,
-            success_bonus=cfg.success_bonus,
-        )
+        """The reward of an `EnvConfig`: `dense` from its `reward_type`, every other field from the config's
+        field of the same name."""
+        weights = {f.name: getattr(cfg, f.name) for f in fields(cls) if f.name != "dense"}
+        return cls(dense=cfg.reward_type == "dense", **weights)
 
     def with_tolerance(self, tolerance: float) -> ReachReward:
         """The same reward with another success radius, metres (the training curriculum)."""
