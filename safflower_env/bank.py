@@ -17,8 +17,9 @@ import mujoco
 import numpy as np
 
 from safflower_env.arm import ArmBinding
-from safflower_env.control import IKConfig, blade_aligned_quat
+from safflower_env.control import blade_aligned_quat
 from safflower_env.env_config import EnvConfig, make_plant, plant_source
+from safflower_env.env_parts import EnvParts
 from safflower_env.robot import RobotDescription
 
 logger = logging.getLogger(__name__)
@@ -177,14 +178,15 @@ def plant_config(cfg: EnvConfig) -> Any:
     return plant_source(cfg.plant)
 
 
-def _scene_config(cfg: EnvConfig, timestep_s: float, **overrides: Any) -> Any:
+def _scene_config(parts: EnvParts, **overrides: Any) -> Any:
     from safflower_env.scene import SceneConfig
 
+    cfg = parts.config
     base = {
         "layout": cfg.scene,
         "wind_joints": cfg.wind,
-        "timestep_s": timestep_s,
-        "rig": cfg.rig,
+        "timestep_s": parts.control.physics_timestep_s,
+        "rig": parts.rig,
         "plant_contact": cfg.plant_contact,
         "fruit_ball_collider": cfg.fruit_ball_collider,
     }
@@ -200,35 +202,36 @@ class BuildStats:
 
 
 def build_entry(
-    cfg: EnvConfig,
+    parts: EnvParts,
     robot: RobotDescription,
     index: int,
-    timestep_s: float,
     stats: BuildStats,
     scene_overrides: dict[str, Any] | None = None,
 ) -> BankEntry:
     """Build bank entry `index`: plants from `(bank_seed, index, attempt)` until one has a reachable head.
 
-    `scene_overrides` are `SceneConfig` fields a task needs (the harvest task's detachable tufts).
+    `parts` is the env's resolved config (its plant source, rig, physics timestep and IK); `scene_overrides`
+    are `SceneConfig` fields a task needs (the harvest task's detachable tufts).
 
     Raises:
         RuntimeError: when `MAX_BUILD_ATTEMPTS` plants have no harvestable, reachable head.
     """
     from safflower_env.scene import build_scene
 
-    scene_cfg = _scene_config(cfg, timestep_s, **(scene_overrides or {}))
+    cfg = parts.config
+    scene_cfg = _scene_config(parts, **(scene_overrides or {}))
     timings: dict[str, float] = {"plant": 0.0, "scene": 0.0, "reachability": 0.0}
     last_reason = ""
     for attempt in range(MAX_BUILD_ATTEMPTS):
         rng = np.random.default_rng([cfg.bank_seed, index, attempt])
         t0 = time.perf_counter()
         n_plants = 1 if cfg.scene == "potted" else ROW_PLANTS
-        plants = [make_plant(plant_config(cfg), rng) for _ in range(n_plants)]
+        plants = [make_plant(parts.plant, rng) for _ in range(n_plants)]
         t1 = time.perf_counter()
         scene = build_scene(plants, scene_cfg, robot)
         _draw_lights(cfg, scene.model, index)
         t2 = time.perf_counter()
-        entry = make_entry(cfg, robot, index, scene)
+        entry = make_entry(parts, robot, index, scene)
         t3 = time.perf_counter()
         timings["plant"] += t1 - t0
         timings["scene"] += t2 - t1
@@ -285,9 +288,10 @@ def _describe_plant(plant: Any) -> str:
     return f"a {type(plant).__name__}" + (f" with {len(heads)} heads" if heads is not None else "")
 
 
-def make_entry(cfg: EnvConfig, robot: RobotDescription, index: int, scene: Any) -> BankEntry:
+def make_entry(parts: EnvParts, robot: RobotDescription, index: int, scene: Any) -> BankEntry:
     """The bank entry of a built scene: the bound arm, contact tables, heads and reachable candidates."""
-    arm = ArmBinding.bind(scene.model, robot, IKConfig(damping=cfg.ik_damping))
+    cfg = parts.config
+    arm = ArmBinding.bind(scene.model, robot, parts.control.ik)
     geom_organ = np.asarray(scene.geom_organ, dtype=np.int64).copy()
     geom_organ[arm.geoms] = -1
     heads = list(scene.plants[TARGET_PLANT].heads)

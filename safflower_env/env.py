@@ -34,6 +34,7 @@ from safflower_env.bank import (
     build_entry,
 )
 from safflower_env.env_config import IMAGE_OBS_MODES, EnvConfig
+from safflower_env.env_parts import EnvParts
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, observation_space
 from safflower_env.robot import UR5E_CUTTER, RobotDescription
@@ -331,8 +332,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         if not _has_display():
             modes.remove("human")  # declared only where it can work (env checkers make every declared mode)
         self.metadata = {"render_modes": modes, "render_fps": int(round(cfg.control_hz))}
+        self.parts = EnvParts.of(cfg)
+        """The config resolved once (`safflower_env.env_parts.EnvParts`: rig, plant, control, sensing)."""
         self.frame_skip = cfg.frame_skip
-        self.physics_timestep = 1.0 / (cfg.control_hz * cfg.frame_skip)
+        self.physics_timestep = self.parts.control.physics_timestep_s
         if not _MIN_TIMESTEP <= self.physics_timestep <= _MAX_TIMESTEP:
             raise ValueError(
                 f"control_hz={cfg.control_hz} with frame_skip={cfg.frame_skip} gives a physics timestep of "
@@ -344,7 +347,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         and the scripted policies are given this one)."""
         self.sensors = EnvSensors(cfg, keep_renderers=task_cls.keep_renderers)
         """Sensor cameras, depth noise and perception (`safflower_env.sensing.EnvSensors`)."""
-        self.task = task_cls(TaskContext(cfg, self.robot, self.sensors), **task_kwargs)
+        self.task = task_cls(TaskContext(cfg, self.robot, self.sensors, self.parts), **task_kwargs)
         """The task (`safflower_env.tasks`: `ReachTask` or `HarvestTask`): target, its part of the action,
         after-physics hooks, reward, termination and info."""
         self.n_arm = self.robot.n_joints
@@ -355,7 +358,9 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         n_act = n_ctrl + task_cls.extra_action_dims
         self.action_space = _BoundedBox(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self.images = (
-            ImageSpec.from_config(cfg.obs_mode, cfg.rig, cfg.image_width, cfg.image_height, cfg.depth_dtype)
+            ImageSpec.from_config(
+                cfg.obs_mode, self.parts.rig, cfg.image_width, cfg.image_height, cfg.depth_dtype
+            )
             if cfg.obs_mode in IMAGE_OBS_MODES
             else None
         )
@@ -432,10 +437,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             )
         entry = self._bank.get(index)
         if entry is None:
-            entry = build_entry(
-                self.config, self.robot, index, self.physics_timestep, self._build_stats,
-                self._scene_overrides,
-            )  # fmt: skip
+            entry = build_entry(self.parts, self.robot, index, self._build_stats, self._scene_overrides)
             self._bank[index] = entry
         return entry
 

@@ -67,3 +67,37 @@ def test_the_default_target_source_is_decided_in_one_function(tmp_path):
             cfg = _resolve_config(None, None, {"weights": None})
     assert cfg.target_source == default_target_source(None)
     assert _resolve_config(None, None, {"weights": "ground_truth"}).target_source == "perception"
+
+
+def test_every_config_field_has_one_home_in_the_resolved_parts():
+    from safflower_env.env_parts import ENV_LEVEL_FIELDS, ControlParts, EnvParts, SensingParts
+
+    control = {f.name for f in dataclasses.fields(ControlParts)} - {"ik"}
+    sensing = {f.name for f in dataclasses.fields(SensingParts)} - {"rig"}
+    homes = [control, sensing, set(ENV_LEVEL_FIELDS), {"plant"}]
+    assert sum(len(h) for h in homes) == len(set().union(*homes))  # no field in two parts
+    assert set().union(*homes) == {f.name for f in dataclasses.fields(EnvConfig)}
+    cfg = EnvConfig(cameras="rig3_wrist", frame_skip=4, control_hz=25.0, ik_damping=0.2, plant="field")
+    parts = EnvParts.of(cfg)
+    assert parts.rig == SensorRigConfig.preset("rig3_wrist") and parts.sensing.cameras == "rig3_wrist"
+    assert parts.control.ik.damping == 0.2 and parts.control.physics_timestep_s == 1.0 / 100.0
+    assert all(getattr(parts.control, n) == getattr(cfg, n) for n in control)
+    assert all(getattr(parts.sensing, n) == getattr(cfg, n) for n in sensing)
+    from safflower_env.plant import PRESETS
+
+    assert parts.plant == PRESETS["field"]
+
+
+def test_the_env_hands_its_parts_to_the_bank_and_the_task():
+    import gymnasium as gym
+
+    kw = {"target_source": "oracle", "plant_bank_size": 1, "frame_skip": 8, "ik_damping": 0.1}
+    env = gym.make("SafflowerPick-v0", **kw)
+    u = env.unwrapped
+    try:
+        entry = u.bank_entry(0)
+        assert u.task.parts is u.parts and u.parts.config is u.config
+        assert entry.model.opt.timestep == u.parts.control.physics_timestep_s == u.physics_timestep
+        assert entry.arm.ctrl.config == u.parts.control.ik and entry.arm.ctrl.config.damping == 0.1
+    finally:
+        env.close()

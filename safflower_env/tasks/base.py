@@ -26,6 +26,7 @@ import numpy as np
 
 from safflower_env.bank import BankEntry, ReachableHead
 from safflower_env.env_config import EnvConfig
+from safflower_env.env_parts import EnvParts
 from safflower_env.observation import StateTerm
 from safflower_env.robot import RobotDescription
 from safflower_env.sensing import EnvSensors
@@ -38,17 +39,19 @@ __all__ = ["Task", "TaskContext"]
 
 @dataclass(frozen=True)
 class TaskContext:
-    """What a task is built from: the env's validated config, its robot and its sensors.
+    """What a task is built from: the env's validated config, its robot, its sensors and the config's parts.
 
     Attributes:
         config: the env config.
         robot: the arm's description (cutter geometry, flange body).
         sensors: the env's sensor cameras and perception (`safflower_env.sensing.EnvSensors`).
+        parts: the config resolved once (`safflower_env.env_parts.EnvParts`: the plant source, ...).
     """
 
     config: EnvConfig
     robot: RobotDescription
     sensors: EnvSensors
+    parts: EnvParts
 
 
 class Task:
@@ -80,6 +83,7 @@ class Task:
         self.config = context.config
         self.robot = context.robot
         self.sensors = context.sensors
+        self.parts = context.parts
         self.target = np.zeros(3)
         self.axis = np.array([0.0, 0.0, 1.0])
         self.true_point = np.zeros(3)

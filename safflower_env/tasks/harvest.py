@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from perception.validate import check_choice, check_number
-from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead, plant_config
+from safflower_env.bank import TARGET_PLANT, BankEntry, ReachableHead
 from safflower_env.env_config import EnvConfig
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.observation import StateTerm
@@ -522,7 +522,7 @@ class HarvestTask(ReachTask):
                 picks=[p for p, _ in group],
                 perceived_stages=tuple(st for _, st in group),
             )
-            chosen, _ = choose_target(entry, picks, None, rng, plant_config(cfg), cfg.tool_orientation)
+            chosen, _ = choose_target(entry, picks, None, rng, self.parts.plant, cfg.tool_orientation)
             if chosen is not None:
                 return chosen
         return None

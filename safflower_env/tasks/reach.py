@@ -15,7 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from safflower_env.bank import BankEntry, ReachableHead, perception_cache_rng, plant_config
+from safflower_env.bank import BankEntry, ReachableHead, perception_cache_rng
 from safflower_env.env_config import EnvConfig
 from safflower_env.sensing import MIN_CLOUD_POINTS
 from safflower_env.tasks.base import Task, TaskContext
@@ -259,7 +259,7 @@ class ReachTask(Task):
         if reason is not None:
             return None, reason, timing
         cfg = self.config
-        chosen, reason = choose_target(entry, seen, wanted, rng, plant_config(cfg), cfg.tool_orientation)
+        chosen, reason = choose_target(entry, seen, wanted, rng, self.parts.plant, cfg.tool_orientation)
         return chosen, reason, timing
 
     def _sense_and_perceive(
