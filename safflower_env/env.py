@@ -276,7 +276,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     loop: `env.unwrapped.robot` (the `safflower_env.robot.RobotDescription` given as `robot=`, default
     `UR5E_CUTTER`; each bank scene binds it as `bank_entry(i).arm`), `.task` (the
     `safflower_env.tasks` task: target, its part of the action, after-physics hooks, reward, termination,
-    info), `.sensors` (`safflower_env.sensing.EnvSensors`), `.layout` (the state's
+    info), `.sensors` (`safflower_env.sensing.EnvSensors`), `.parts` (the config resolved once,
+    `safflower_env.env_parts.EnvParts`), `.layout` (the state's
     `safflower_env.observation.ObsLayout`, with the task's entries).
 
     Bad reset options (an unknown `head` or `bank_index`, a wrong type) raise `ValueError` before anything

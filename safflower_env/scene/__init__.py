@@ -1,7 +1,7 @@
 """The MuJoCo harvesting scene: arm, pot or bed, plants with colliders and picking-point sites, cameras.
 
-Public API: `SceneConfig`, `Scene`, `build_scene(plants, config) -> Scene`, `plant_from_mesh(...)`, and the
-element names in `safflower_env.scene.names`.
+Public API: `SceneConfig`, `Scene`, `build_scene(plants, config, robot) -> Scene`, `plant_from_mesh(...)`,
+and the element names in `safflower_env.scene.names` (the arm's are its description's, `Scene.robot.names`).
 """
 
 from __future__ import annotations
