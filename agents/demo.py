@@ -21,14 +21,13 @@ figures and the files written).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from safflower_env.env import shipped_weights_path
 from safflower_env.scene import names
+from safflower_env.sensing import default_target_source
 
 __all__ = [
     "harvest_episode",
@@ -166,9 +165,8 @@ def sensed_perception(env: Any, info: dict[str, Any], rng: np.random.Generator) 
         )
         seen, source = last, f"the env's perception path ({labels})"
     else:
-        true_labels = weights == "ground_truth" or (
-            weights is None and not os.path.exists(shipped_weights_path())
-        )
+        # No network to run (no weights given, none shipped): the ground-truth labels.
+        true_labels = weights == "ground_truth" or default_target_source(weights) == "oracle"
         source = (
             "ground-truth labels" + (" (no shipped weights)" if weights is None else "")
             if true_labels

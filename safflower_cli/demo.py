@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -32,8 +31,8 @@ from agents.evaluate import run_episode, summarize
 from agents.scripted import ScriptedHarvester, ScriptedPicker
 from perception.cli_common import note, print_report, write_json
 from perception.validate import check_output
-from safflower_env.env import shipped_weights_path
 from safflower_env.scene import names
+from safflower_env.sensing import default_target_source
 
 
 # ----------------------------------------------------------------------------------------------- CLI
@@ -159,10 +158,8 @@ def run(args: argparse.Namespace) -> int:
 def _target_source(args: argparse.Namespace) -> str:
     """`--target-source`, else perception with `--weights` or the shipped weights, else oracle (said)."""
     source = args.target_source
-    if source is None and args.weights is not None:
-        source = "perception"
     if source is None:
-        source = "perception" if os.path.exists(shipped_weights_path()) else "oracle"
+        source = default_target_source(args.weights)
         if source == "oracle":
             note("demo", "no shipped PointSafNet weights (assets/weights/pointsafnet.pt): oracle targets")
     return source
