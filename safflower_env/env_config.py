@@ -19,7 +19,7 @@ from perception.validate import check_choice, check_flag, check_number
 from safflower_env.plant import PRESETS, generate_plant
 from safflower_env.plant.io import load_plant
 from safflower_env.plant.types import Plant
-from safflower_env.scene.builder import FRUIT_BALL_COLLIDERS, PLANT_CONTACT_MODELS
+from safflower_env.scene.config import FRUIT_BALL_COLLIDERS, PLANT_CONTACT_MODELS
 from safflower_env.scene.user_plant import plant_from_mesh
 from safflower_env.sensors.config import SensorRigConfig
 from safflower_env.sensors.photometric import LIGHTINGS

@@ -450,7 +450,7 @@ def test_plant_from_exported_generated_plant(tmp_path):
 
 def test_vertex_color_atlas_reproduces_vertex_colours():
     """Each face's corners sample exactly their vertex colours; the face centre gets their mean (Gouraud)."""
-    from safflower_env.scene.builder import vertex_color_atlas
+    from safflower_env.scene.plant_mjcf import vertex_color_atlas
 
     rng = np.random.default_rng(0)
     faces = rng.integers(0, 50, (37, 3))

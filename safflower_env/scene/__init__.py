@@ -13,7 +13,8 @@ from safflower_env._headless import configure_headless_gl
 configure_headless_gl()
 
 from safflower_env.scene import names  # noqa: E402
-from safflower_env.scene.builder import Scene, SceneConfig, build_scene, plant_positions  # noqa: E402
+from safflower_env.scene.builder import Scene, build_scene, plant_positions  # noqa: E402
+from safflower_env.scene.config import SceneConfig  # noqa: E402
 from safflower_env.scene.user_plant import plant_from_arrays, plant_from_mesh  # noqa: E402
 
 __all__ = [
