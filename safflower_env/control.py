@@ -204,6 +204,12 @@ class TcpController:
     ) -> None:
         self.model = model
         self.config = config or IKConfig()
+        self._bind_joints(model, site, joints)
+        self._init_scratch(model)
+        self._hot = self._pack_hot()
+
+    def _bind_joints(self, model: mujoco.MjModel, site: str | int, joints: list[str] | list[int]) -> None:
+        """The TCP site id, the driven joints' ids, qpos / dof addresses, limits (ValueError: not found)."""
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site) if isinstance(site, str) else int(site)
         if sid < 0 or sid >= model.nsite:
             raise ValueError(f"TCP site {site!r} is not in the model")
@@ -217,6 +223,10 @@ class TcpController:
         self.upper = np.where(limited, rng[:, 1], np.inf)
         n = len(self.joint_ids)
         self.n = n
+
+    def _init_scratch(self, model: mujoco.MjModel) -> None:
+        """The scratch kinematics the IK evaluates on and its fixed-memory buffers."""
+        sid, n = self.site_id, self.n
         # Scratch kinematics: a copy of just the kinematic chain from the world to the TCP (no geoms, no
         # other bodies) when the chain's joints are exactly the driven ones, so each IK evaluation pays for
         # ~10 bodies instead of the whole scene; otherwise the full model (other joints stay at qpos0).
@@ -257,8 +267,11 @@ class TcpController:
             self._q_v, self._qsel_v = d.qpos[int(kq[0]) : int(kq[0]) + n], slice(None)
         else:
             self._q_v, self._qsel_v = d.qpos, kq
-        # `track_step`'s operands in one tuple (one attribute load and an unpack instead of ~20 loads).
-        self._hot = (
+
+    def _pack_hot(self) -> tuple:
+        """`track_step`'s operands in one tuple (one attribute load and an unpack instead of ~20 loads)."""
+        d, km, nv = self._data, self._kin_model, self._kin_model.nv
+        return (
             km,
             d,
             self._q_v,
