@@ -301,36 +301,10 @@ def plant_from_arrays(
     if up_axis != "z":  # an exact signed permutation of the axes
         v = v @ up_rotation(up_axis).T
     if recenter:
-        stem_v = v[np.unique(f[lab == STEM])] if np.any(lab == STEM) else v
-        z0 = stem_v[:, 2].min()
-        foot = stem_v[stem_v[:, 2] < z0 + 0.02]
-        v = v - np.array([foot[:, 0].mean(), foot[:, 1].mean(), v[:, 2].min()])
+        v = _recentred(v, f, lab)
     f = f.astype(np.int32)
-    centroids = v[f].mean(axis=1)
-    head_faces = np.isin(lab, [FILAMENT, FRUIT_BALL])
-    if face_instance is None:
-        inst = np.full(len(f), NO_INSTANCE, dtype=np.int64)
-        inst[head_faces] = _segment_heads(centroids[head_faces], lab[head_faces], head_link_m)
-    else:
-        inst = np.asarray(face_instance).astype(np.int64).ravel()
-        if inst.shape != (len(f),):
-            raise ValueError(f"face_instance must have one entry per face ({len(f)}), got shape {inst.shape}")
-        if np.any(inst[head_faces] < 0):
-            raise ValueError("face_instance must be >= 0 on every filament / fruit_ball face")
-        inst = np.where(head_faces, inst, NO_INSTANCE)
-        # Renumber heads 0..K-1 in increasing order of the given ids.
-        ids = np.unique(inst[head_faces])
-        inst = np.where(head_faces, np.searchsorted(ids, inst), NO_INSTANCE).astype(np.int64)
-    if vertex_colors is None:
-        colors = np.zeros((len(v), 3), dtype=np.uint8)
-        colors[f[:, 0]] = DEFAULT_COLORS[lab]
-        colors[f[:, 1]] = DEFAULT_COLORS[lab]
-        colors[f[:, 2]] = DEFAULT_COLORS[lab]
-    else:
-        colors = np.asarray(vertex_colors)
-        if colors.shape != (len(v), 3):
-            raise ValueError(f"vertex_colors must be ({len(v)}, 3) uint8, got shape {colors.shape}")
-        colors = colors.astype(np.uint8)
+    inst = _head_instances(v, f, lab, face_instance, head_link_m)
+    colors = _vertex_colours(v, f, lab, vertex_colors)
 
     heads, colliders = [], []
     n_heads = int(inst.max()) + 1 if np.any(inst >= 0) else 0
@@ -357,6 +331,50 @@ def plant_from_arrays(
         colliders=colliders,
         config=None,
     )
+
+
+def _recentred(v: np.ndarray, f: np.ndarray, lab: np.ndarray) -> np.ndarray:
+    """(V, 3) vertices moved so that the stem's foot is at x = y = 0 and the lowest vertex at z = 0."""
+    stem_v = v[np.unique(f[lab == STEM])] if np.any(lab == STEM) else v
+    z0 = stem_v[:, 2].min()
+    foot = stem_v[stem_v[:, 2] < z0 + 0.02]
+    return v - np.array([foot[:, 0].mean(), foot[:, 1].mean(), v[:, 2].min()])
+
+
+def _head_instances(
+    v: np.ndarray, f: np.ndarray, lab: np.ndarray, face_instance: np.ndarray | None, head_link_m: float
+) -> np.ndarray:
+    """(F,) head id 0..K-1 per filament / fruit-ball face (NO_INSTANCE elsewhere): the given ids renumbered
+    in increasing order, or heads found by clustering (`_segment_heads`) when `face_instance` is None."""
+    head_faces = np.isin(lab, [FILAMENT, FRUIT_BALL])
+    if face_instance is None:
+        inst = np.full(len(f), NO_INSTANCE, dtype=np.int64)
+        inst[head_faces] = _segment_heads(v[f].mean(axis=1)[head_faces], lab[head_faces], head_link_m)
+        return inst
+    inst = np.asarray(face_instance).astype(np.int64).ravel()
+    if inst.shape != (len(f),):
+        raise ValueError(f"face_instance must have one entry per face ({len(f)}), got shape {inst.shape}")
+    if np.any(inst[head_faces] < 0):
+        raise ValueError("face_instance must be >= 0 on every filament / fruit_ball face")
+    inst = np.where(head_faces, inst, NO_INSTANCE)
+    ids = np.unique(inst[head_faces])
+    return np.where(head_faces, np.searchsorted(ids, inst), NO_INSTANCE).astype(np.int64)
+
+
+def _vertex_colours(
+    v: np.ndarray, f: np.ndarray, lab: np.ndarray, vertex_colors: np.ndarray | None
+) -> np.ndarray:
+    """(V, 3) uint8 vertex colours: the given ones (checked) or each face's class colour."""
+    if vertex_colors is None:
+        colors = np.zeros((len(v), 3), dtype=np.uint8)
+        colors[f[:, 0]] = DEFAULT_COLORS[lab]
+        colors[f[:, 1]] = DEFAULT_COLORS[lab]
+        colors[f[:, 2]] = DEFAULT_COLORS[lab]
+        return colors
+    colors = np.asarray(vertex_colors)
+    if colors.shape != (len(v), 3):
+        raise ValueError(f"vertex_colors must be ({len(v)}, 3) uint8, got shape {colors.shape}")
+    return colors.astype(np.uint8)
 
 
 # ----------------------------------------------------------------------------------------------- files
