@@ -7,7 +7,9 @@
 - argparse only in the command package, and no dispatch through `importlib.import_module` / `__import__`;
 - a function-local import only of an optional or heavy dependency that is in `LAZY_DEPENDENCIES`, with a
   comment on its line (or the line above) saying why; the one exception is the command table
-  (`safflower_cli/main.py`), which imports a subcommand's module only when that subcommand runs.
+  (`safflower_cli/main.py`), which imports a subcommand's module only when that subcommand runs;
+- short units in the libraries `safflower_env` and `perception`: no function over `MAX_FUNCTION_LINES` and no
+  file over `MAX_FILE_LINES` lines of code (docstrings not counted: the env's class docstring is its manual).
 """
 
 from __future__ import annotations
@@ -225,3 +227,40 @@ def test_function_local_imports_only_of_optional_heavy_dependencies_with_a_comme
                 why = "not an optional heavy dependency" if not ok else "no comment saying why"
                 bad.append(f"{modules()[name].relative_to(ROOT)}:{node.lineno} {names[0]}: {why}")
     assert bad == []
+
+
+MAX_FUNCTION_LINES = 80
+MAX_FILE_LINES = 600
+SHORT_UNIT_PACKAGES = ("safflower_env", "perception")
+
+
+def _docstring_lines(node: ast.AST) -> int:
+    """Lines of `node`'s own docstring (0 without one)."""
+    body = getattr(node, "body", None)
+    if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+        if isinstance(body[0].value.value, str):
+            return body[0].end_lineno - body[0].lineno + 1
+    return 0
+
+
+def test_functions_and_files_of_the_libraries_are_short():
+    long_functions, long_files = [], []
+    for name, path in modules().items():
+        if not name.startswith(SHORT_UNIT_PACKAGES):
+            continue
+        source = path.read_text()
+        tree = ast.parse(source)
+        defs = [
+            n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+        ]
+        code = len(source.splitlines()) - _docstring_lines(tree) - sum(_docstring_lines(n) for n in defs)
+        if code > MAX_FILE_LINES:
+            long_files.append(f"{name}: {code} lines of code")
+        for node in defs:
+            if isinstance(node, ast.ClassDef):
+                continue
+            lines = node.end_lineno - node.lineno + 1 - _docstring_lines(node)
+            if lines > MAX_FUNCTION_LINES:
+                long_functions.append(f"{name}.{node.name}: {lines} lines")
+    assert not long_functions, long_functions
+    assert not long_files, long_files
