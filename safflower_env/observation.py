@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import mujoco
@@ -25,7 +26,6 @@ from safflower_env.scene.names import sensor_camera
 __all__ = [
     "JOINT_BOUND_RAD",
     "JOINT_SPEED_BOUND",
-    "STATE_DIM_EXTRA",
     "WORKSPACE_BOUND_M",
     "ImageSpec",
     "ObsLayout",
@@ -34,13 +34,12 @@ __all__ = [
     "StateTerm",
     "depth_from_uint8",
     "depth_to_uint8",
+    "reach_terms",
 ]
 
 _mat2quat = mujoco.mju_mat2Quat  # bound once: `StateObserver.read` runs every step
 _sqrt = math.sqrt
 
-STATE_DIM_EXTRA = 3 + 4 + 3 + 3 + 3
-"""TCP position, TCP quaternion, target point, target axis, TCP - target."""
 JOINT_BOUND_RAD = 2 * math.pi + 0.5
 """Observation bound of joint angles, radians (the wrists turn +-2 pi; MuJoCo's soft limits may overshoot)."""
 JOINT_SPEED_BOUND = 30.0
@@ -72,6 +71,22 @@ class StateTerm:
             )
 
 
+def reach_terms(n_arm: int) -> tuple[StateTerm, ...]:
+    """The entries every task's state starts with, in order (the env's Observation Space table): `n_arm`
+    joint angles (radians) and speeds (rad/s, clipped), the TCP position (metres, world) and orientation
+    quaternion (w, x, y, z), the target picking point (metres, world), its unit approach axis, and TCP -
+    target (metres). A new entry is one `StateTerm` here and its value in `StateObserver.read`."""
+    return (
+        StateTerm("joints", n_arm, JOINT_BOUND_RAD),
+        StateTerm("velocities", n_arm, JOINT_SPEED_BOUND),
+        StateTerm("tcp", 3, WORKSPACE_BOUND_M),
+        StateTerm("tcp_quat", 4, 1.0),
+        StateTerm("target", 3, WORKSPACE_BOUND_M),
+        StateTerm("axis", 3, 1.0),
+        StateTerm("diff", 3, 2 * WORKSPACE_BOUND_M),
+    )
+
+
 @dataclass(frozen=True)
 class ObsLayout:
     """Index ranges of the SafflowerPick state vector (see the env's Observation Space table).
@@ -94,49 +109,62 @@ class ObsLayout:
     def __post_init__(self) -> None:
         if not isinstance(self.n_arm, int) or not 1 <= self.n_arm <= 32:
             raise ValueError(f"ObsLayout.n_arm={self.n_arm!r} is invalid; valid range: [1, 32]")
-        names = [t.name for t in self.extra]
+        names = [t.name for t in self.terms]
         if len(set(names)) != len(names):
-            raise ValueError(f"ObsLayout.extra has repeated term names: {names}")
+            raise ValueError(f"ObsLayout.extra repeats a term name (the reach terms included): {names}")
+
+    @cached_property
+    def terms(self) -> tuple[StateTerm, ...]:
+        """Every entry of the state in order: `reach_terms(n_arm)`, then the task's `extra`."""
+        return reach_terms(self.n_arm) + self.extra
+
+    @cached_property
+    def _slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for t in self.terms:
+            out[t.name] = slice(start, start + t.size)
+            start += t.size
+        return out
 
     @property
     def joints(self) -> slice:
         """Arm joint angles (n_arm,), radians."""
-        return slice(0, self.n_arm)
+        return self._slices["joints"]
 
     @property
     def velocities(self) -> slice:
         """Arm joint speeds (n_arm,), rad/s."""
-        return slice(self.n_arm, 2 * self.n_arm)
+        return self._slices["velocities"]
 
     @property
     def tcp(self) -> slice:
         """TCP position (3,), metres, world frame."""
-        return slice(2 * self.n_arm, 2 * self.n_arm + 3)
+        return self._slices["tcp"]
 
     @property
     def tcp_quat(self) -> slice:
         """TCP orientation quaternion (4,), (w, x, y, z)."""
-        return slice(2 * self.n_arm + 3, 2 * self.n_arm + 7)
+        return self._slices["tcp_quat"]
 
     @property
     def target(self) -> slice:
         """Target picking point (3,), metres, world frame."""
-        return slice(2 * self.n_arm + 7, 2 * self.n_arm + 10)
+        return self._slices["target"]
 
     @property
     def axis(self) -> slice:
         """Target approach (head) axis (3,), unit, fruit ball -> filaments."""
-        return slice(2 * self.n_arm + 10, 2 * self.n_arm + 13)
+        return self._slices["axis"]
 
     @property
     def diff(self) -> slice:
         """TCP position - target picking point (3,), metres."""
-        return slice(2 * self.n_arm + 13, 2 * self.n_arm + 16)
+        return self._slices["diff"]
 
     @property
     def reach_size(self) -> int:
         """Length of the reach entries, the part every task's state starts with (2 n_arm + 16)."""
-        return 2 * self.n_arm + STATE_DIM_EXTRA
+        return self._slices["diff"].stop
 
     @property
     def task_entries(self) -> slice:
@@ -144,34 +172,19 @@ class ObsLayout:
         return slice(self.reach_size, self.size)
 
     def term(self, name: str) -> slice:
-        """The slice of the task's state term `name` (ValueError naming the valid terms otherwise)."""
-        start = self.reach_size
-        for t in self.extra:
-            if t.name == name:
-                return slice(start, start + t.size)
-            start += t.size
-        raise ValueError(f"state term {name!r} is not in this layout; valid: {[t.name for t in self.extra]}")
+        """The slice of the state term `name` (ValueError naming the valid terms otherwise)."""
+        if name not in self._slices:
+            raise ValueError(f"state term {name!r} is not in this layout; valid: {list(self._slices)}")
+        return self._slices[name]
 
     @property
     def size(self) -> int:
         """Length of the state vector (2 n_arm + 16 + the task's entries)."""
-        return self.reach_size + sum(t.size for t in self.extra)
+        return sum(t.size for t in self.terms)
 
     def bounds(self) -> np.ndarray:
         """(size,) float64 symmetric bounds of the state (the observation space is [-hi, hi])."""
-        n = self.n_arm
-        return np.concatenate(
-            [
-                np.full(n, JOINT_BOUND_RAD),
-                np.full(n, JOINT_SPEED_BOUND),
-                np.full(3, WORKSPACE_BOUND_M),
-                np.ones(4),
-                np.full(3, WORKSPACE_BOUND_M),
-                np.ones(3),
-                np.full(3, 2 * WORKSPACE_BOUND_M),
-                *(np.full(t.size, float(t.bound)) for t in self.extra),
-            ]
-        )
+        return np.concatenate([np.full(t.size, float(t.bound)) for t in self.terms])
 
     def state(self, obs: Any) -> np.ndarray:
         """The flat state vector of a `state`, `goal` (`observation`) or `pointcloud` (`state`) obs."""
