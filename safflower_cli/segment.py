@@ -88,8 +88,9 @@ def run(args: argparse.Namespace) -> int:
     if cloud.viewpoint is None and args.variant == "corrected":
         print(
             "safflower segment: warning: no camera centre (--camera X,Y,Z, a PCD VIEWPOINT, or a single "
-            "depth view to estimate it from): the corrected rule cannot remove the single-view bias (errors "
-            "grow by ~5 mm on single-view clouds)",
+            "depth view to estimate it from): the corrected rule estimates the view from the heads' "
+            "fruit-ball caps (each pick's 'view' says so; in-domain 93.5 % of heads within 5 mm against "
+            "96.8 % with the camera)",
             file=sys.stderr,
         )
     segmenter = segmenter_from_args(args, cloud.colourless)
