@@ -28,6 +28,7 @@ from perception.pipeline import Perception
 from perception.validate import check_choice
 from safflower_env.action_space import BoundedBox as _BoundedBox
 from safflower_env.bank import (
+    TARGET_PLANT,
     BankEntry,
     BuildStats,
     ReachableHead,
@@ -702,18 +703,24 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
     def _contacts(self, entry: BankEntry) -> dict[str, int]:
         """Arm contacts per plant organ at the end of the step (counts of contact points); `target_filament`:
-        those on the target head's own florets (the rest of the filament ones brush neighbouring heads)."""
+        those on the target head's own florets (the rest of the filament ones brush neighbouring heads).
+
+        Counted with numpy: a loop over `data.contact.geom.tolist()` with Python-list lookup tables was ~5 us
+        faster per step, but under pytest the process's memory grew by ~35 MiB per 150k steps with it
+        (`tests/test_soak.py`), and not with this."""
         d = entry.data
-        organ_of, ngeom, arm, target_head = entry.contact_tables()
-        counts = [0, 0, 0, 0, 0]  # 1 + organ class (0: not an arm-plant pair)
-        target_fil, head, fil = 0, self.task.cand.head, FILAMENT + 1
-        for g1, g2 in d.contact.geom[: d.ncon].tolist():
-            organ = organ_of[g1 * ngeom + g2]
-            counts[organ] += 1
-            if organ == fil and target_head[g2 if arm[g1] else g1] == head:
-                target_fil += 1
+        geom = d.contact.geom[: d.ncon]
+        organ = entry.contact_organ[geom[:, 0] * entry.model.ngeom + geom[:, 1]]
+        counts = np.bincount(organ, minlength=5).tolist()
+        target_fil = 0
+        if counts[FILAMENT + 1]:  # which of them touch the target head's own florets (the rest: neighbours)
+            g = geom[organ == FILAMENT + 1]
+            plant_g = np.where(entry.arm.geoms[g[:, 0]], g[:, 1], g[:, 0])
+            sc = entry.scene
+            own = (sc.geom_head[plant_g] == self.task.cand.head) & (sc.geom_plant[plant_g] == TARGET_PLANT)
+            target_fil = int(np.count_nonzero(own))
         return {
-            "filament": counts[fil],
+            "filament": counts[FILAMENT + 1],
             "fruit_ball": counts[FRUIT_BALL + 1],
             "stem": counts[STEM + 1],
             "leaf": counts[LEAF + 1],
