@@ -208,6 +208,9 @@ results-eval: setup data
 	$(PY) bench/up_axis.py > $(R)/up_axis.json
 	$(PY) bench/ground_scan.py > $(R)/ground_scan.json
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --no-view-point --json $(R)/picking_e2e_no_view_point.json --force
+	for s in shifted_realistic:shifted shifted_overcast:overcast; do \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --no-view-point --json $(R)/picking_$${s##*:}_e2e_no_view_point.json --force || exit 1; \
+	done
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json --force

@@ -235,9 +235,10 @@ def sensing_pass_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], 
                 t0 = time.perf_counter()
                 mujoco.mj_collision(m, d)
                 busy += time.perf_counter() - t0
-                organ_of, ngeom, _, _ = entry.contact_tables()
-                per = np.bincount([organ_of[a * ngeom + b] for a, b in d.contact.geom[: d.ncon].tolist()],
-                                  minlength=5)  # fmt: skip
+                geom = d.contact.geom[: d.ncon]
+                per = np.bincount(
+                    entry.contact_organ[geom[:, 0] * entry.model.ngeom + geom[:, 1]], minlength=5
+                )
                 points, steps = points + per, steps + (per > 0)
             best[key] = min(best[key], busy / len(poses) * 1e6)
             found[key] = (points, steps)

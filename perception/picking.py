@@ -227,6 +227,8 @@ def pick_head(
     p2 = ball.mean(axis=0) if n_b else np.zeros(3)
     obb = oriented_bounding_box(ball, center=p2) if n_b else None
 
+    view = "none" if view_point is None or cfg.variant == "paper" else "camera"
+
     def fail(reason: str, point: np.ndarray, axis: np.ndarray = _UP) -> PickResult:
         return PickResult(
             ok=False,
@@ -241,14 +243,18 @@ def pick_head(
             fruit_ball_centroid=p2,
             variant=cfg.variant,
             ball_center=p2,
+            view=view,
         )
 
-    bad = _degenerate(n_f, n_b, p1, p2, obb, cfg)
+    e_hat = _unit(p1 - p2) if n_f and n_b else None
+    bad = _degenerate(n_f, n_b, p1, p2, e_hat, obb, cfg)
     if bad is not None:
         return fail(*bad)
-    assert obb is not None
+    assert obb is not None and e_hat is not None
     clean = bool(cfg.clean_cloud if clean is None else clean)
-    point, center, e_hat, fit_ok, expected = _rule_point(p1, p2, fil, ball, obb, cfg, view_point, clean)
+    point, center, e_hat, fit_ok, expected = _rule_point(
+        p1, p2, fil, ball, obb, e_hat, cfg, view_point, clean
+    )
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
     confidence = _confidence(n_f, n_b, obb, cfg, fit_ok)
@@ -270,15 +276,22 @@ def pick_head(
         variant=cfg.variant,
         ball_center=center,
         expected_error_mm=expected,
-        view="none" if view_point is None or cfg.variant == "paper" else "camera",
+        view=view,
     )
 
 
 def _degenerate(
-    n_f: int, n_b: int, p1: np.ndarray, p2: np.ndarray, obb: OBB | None, cfg: PickingConfig
+    n_f: int,
+    n_b: int,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    e_hat: np.ndarray | None,
+    obb: OBB | None,
+    cfg: PickingConfig,
 ) -> tuple[str, np.ndarray, np.ndarray] | None:
-    """Why a head of `n_f` filament and `n_b` ball points (centroids p1, p2) gets no usable point: (reason,
-    the best-guess point (3,), the axis (3,)); None when the rule applies."""
+    """Why a head of `n_f` filament and `n_b` ball points (centroids p1, p2, unit axis `e_hat` from p2 to
+    p1 or None) gets no usable point: (reason, the best-guess point (3,), the axis (3,)); None when the
+    rule applies."""
     if n_f == 0 and n_b == 0:
         return "no_head_points", np.zeros(3), _UP
     if n_b == 0:
@@ -287,7 +300,6 @@ def _degenerate(
         return "unpaired", p2, _UP
     if n_f < cfg.min_filament_points or n_b < cfg.min_fruit_ball_points:
         return "too_few_points", p2, _UP
-    e_hat = _unit(p1 - p2)
     if e_hat is None:
         return "degenerate_axis", p2, _UP
     if obb is None or not obb.min_edge >= cfg.min_obb_extent_m:
@@ -301,14 +313,13 @@ def _rule_point(
     fil: np.ndarray,
     ball: np.ndarray,
     obb: OBB,
+    e_hat: np.ndarray,
     cfg: PickingConfig,
     view_point: np.ndarray | None,
     clean: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, float | None]:
     """The rule on a usable head: (point (3,), ball centre (3,), axis (3,), tuft base found, the learned
-    model's expected error in mm or None)."""
-    e_hat = _unit(p1 - p2)
-    assert e_hat is not None  # `_degenerate` returned None
+    model's expected error in mm or None); `e_hat` (3,) the unit axis P1 - P2."""
     if cfg.variant == "paper":
         return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, True, None
     point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
@@ -533,7 +544,8 @@ def find_picking_points(
     results: list[PickResult] = []
     for b in range(n_balls):
         res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point, clean=clean)
-        res = replace(res, view=view, confidence=res.confidence * agreement)
+        if view == "estimated":  # `pick_head` says "camera" for any view point it is given
+            res = replace(res, view=view, confidence=res.confidence * agreement if res.ok else 0.0)
         if res.reason == "unpaired" and len(fil) == 0:
             res = _with_reason(res, "no_filament")
         results.append(res)

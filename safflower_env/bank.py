@@ -132,20 +132,6 @@ class BankEntry:
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
     perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)
-    tables: tuple[Any, ...] | None = None
-
-    def contact_tables(self) -> tuple[list[int], int, list[bool], list[int]]:
-        """(`contact_organ`, ngeom, `arm_geom`, target head of every geom: its head id on the target plant,
-        else -2) as Python lists, made once per entry: the step counts its few contacts with list lookups
-        (a third of the numpy path's time for a handful of contacts)."""
-        if self.tables is None:
-            sc = self.scene
-            target_head = np.where(sc.geom_plant == TARGET_PLANT, sc.geom_head, -2)
-            self.tables = (
-                self.contact_organ.tolist(), int(self.model.ngeom), self.arm.geoms.tolist(),
-                target_head.tolist(),
-            )  # fmt: skip
-        return self.tables
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
