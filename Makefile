@@ -214,9 +214,10 @@ results-eval: setup data
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json --force
-	# The learned per-head correction (opt-in, PickingConfig.pick_model) on the held-out sets, end to end.
+	# The geometric rule without the learned per-head correction (PickingConfig.pick_model, on by default) on
+	# the held-out sets, end to end: what the correction adds (README table "learned correction").
 	for s in heldout_realistic:heldout shifted_realistic:shifted shifted_overcast:overcast heldout7001_realistic:heldout7001; do \
-	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --pick-model --json $(R)/picking_pick_model_$${s##*:}_e2e.json --force || exit 1; \
+	  $(SAFFLOWER) eval-picking --data data/$${s%%:*} --weights assets/weights/pointsafnet.pt --variant corrected --pick-model none --json $(R)/picking_rule_only_$${s##*:}_e2e.json --force || exit 1; \
 	done
 	# end to end on the other generator (primitives), the other sensing path (ray-cast) and dense captures
 	$(SAFFLOWER) eval-seg --weights $(SEG_WEIGHTS) --data data/shifted_raycast --split test --json $(R)/segmentation_raycast.json --force

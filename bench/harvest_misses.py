@@ -2,6 +2,7 @@
 what the robot's memory says about it (JSON on stdout). Diagnosis only; the truth is read here to score.
 
     .venv/bin/python bench/harvest_misses.py --bank-seed 0 --plants 50 [--cameras single_wrist]
+        [--set recut_shift_m=null --set pick_model=null]   (any env keyword, value as JSON)
 
 Categories of a harvestable head still attached at the end: `flagged_decayed` (a pick within 2 cm of its
 picking point was perceived as decayed), `tried_not_cut` (the harvester cut within 2 cm of it and the head
@@ -34,15 +35,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bank-seed", type=int, default=0, help="a development bank (0, 10-19), not 1 or 2")
     parser.add_argument("--plants", type=int, default=50)
     parser.add_argument("--cameras", default="single_wrist")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="env keyword, e.g. pick_model=null",
+    )
     args = parser.parse_args(argv)
+    extra = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--set {item!r}: expected KEY=JSON")
+        extra[key] = json.loads(value)
     env = gym.make("SafflowerHarvest-v0", target_source="perception", bank_seed=args.bank_seed,
-                   plant_bank_size=args.plants, cameras=args.cameras)  # fmt: skip
+                   plant_bank_size=args.plants, cameras=args.cameras, **extra)  # fmt: skip
+    totals: collections.Counter[str] = collections.Counter()
     harvester = ScriptedHarvester.from_env(env)
     cats: collections.Counter[str] = collections.Counter()
     harvestable = 0
     for i in range(args.plants):
         harvest_episode(env, harvester, seed=i, bank_index=i)
         task, entry = env.unwrapped.task, env.unwrapped._entry
+        totals.update(cuts=task.cuts, false_cuts=task.false_cuts, empty_cuts=task.empty_cuts,
+                      damaged_heads=len(task.damaged), harvested=len(task.harvested))  # fmt: skip
         for head in entry.true_heads:
             if not head.harvestable:
                 continue
@@ -62,8 +79,10 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 cats["never_perceived"] += 1
     env.close()
-    out = {"bank_seed": args.bank_seed, "plants": args.plants, "cameras": args.cameras,
-           "harvestable_heads": harvestable, "missed": dict(cats)}  # fmt: skip
+    rate = round(totals["harvested"] / max(harvestable, 1), 4)
+    out = {"bank_seed": args.bank_seed, "plants": args.plants, "cameras": args.cameras, "env_kwargs": extra,
+           "harvestable_heads": harvestable, "harvest_rate": rate, **dict(totals),
+           "missed": dict(cats)}  # fmt: skip
     print(json.dumps(out, indent=1))
     return 0
 

@@ -409,6 +409,45 @@ def picking() -> str | None:
     )
 
 
+PICK_MODEL_SETS = (
+    ("in-domain, seed 7000", "picking_e2e_realistic_corrected", "heldout"),
+    ("in-domain, seed 7001", "picking7001_e2e_realistic_corrected", "heldout7001"),
+    ("shifted, seed 7100", "picking_shifted_e2e_corrected", "shifted"),
+    ("overcast, seed 7500", "picking_overcast_e2e_corrected", "overcast"),
+)
+"""(title, the env's picking (the rule with the learned correction), the rule-only run's key)."""
+
+
+def pick_model() -> str | None:
+    """The learned per-head correction against the rule alone, held out and end to end, with the picks'
+    confidence calibration (the share of the misses among the least confident 10 % of the usable picks)."""
+    head = ["Held-out set (PointSafNet labels)", "Heads", "≤ 5 mm, rule alone", "≤ 5 mm, with the correction"]
+    head += ["Misses in the least confident 10 %, rule alone", "with the correction"]
+    rows = []
+    for title, with_model, key in PICK_MODEL_SETS:
+        r, a = _load(f"{with_model}.json"), _load(f"picking_rule_only_{key}_e2e.json")
+        if r is None or a is None:
+            continue
+
+        def cal(x: dict) -> str:
+            c = x.get("confidence_calibration") or {}
+            if not c.get("n_misses"):
+                return "no miss"
+            return f"{c['misses_in_least_confident_10pct']} of {c['n_misses']}"
+
+        rows.append(
+            [title, str(r["n_gt"]), _pct(a["success_rate_at"]["5mm"]),
+             f"**{_pct(r['success_rate_at']['5mm'])}**", cal(a), f"**{cal(r)}**"]
+        )  # fmt: skip
+    if not rows:
+        return None
+    return _table(head, rows) + (
+        "\n\n`make results-eval` (`eval-picking` with and without `--pick-model none`). A miss is a usable "
+        "pick farther than 5 mm from its head's true picking point, or a false pick; the least confident "
+        "10 % are the usable picks of lowest `confidence` over the whole set."
+    )
+
+
 def per_stage() -> str | None:
     r = _load("picking7001_e2e_realistic_corrected.json")
     p = _load("picking7001_e2e_realistic_paper.json")
@@ -825,6 +864,7 @@ SECTIONS: dict[str, tuple[Callable[[], str | None], str]] = {
     "training": (training, "make -j2 weights"),
     "picking": (picking, "make results"),
     "per_stage": (per_stage, "make results"),
+    "pick_model": (pick_model, "make results"),
     "benches": (benches, "make results"),
     "scripted": (scripted, "make results"),
     "harvest": (harvest, "make results"),

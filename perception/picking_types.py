@@ -188,9 +188,8 @@ class PickingConfig:
             this, metres (0..0.05; where they agree the rule's point is the more precise one).
         pick_model: corrected rule, single-view cloud with a camera centre, not clean: the learned per-head
             correction of the point, the axis and the confidence (module docstring, point 10;
-            `perception.pick_model`): "shipped" (`assets/weights/pick_model.json`), the path of a model
-            JSON (`python -m safflower_cli.fit_pick_model`), or None (default: the geometric rule alone; off
-            until its held-out figures are measured).
+            `perception.pick_model`): "shipped" (default, `assets/weights/pick_model.json`), the path of a
+            model JSON (`python -m safflower_cli.fit_pick_model`), or None (the geometric rule alone).
         pick_model_max_shift_m: the learned correction moves the point at most this far, metres (0..0.05).
         pick_model_error_scale_mm: with the model, the confidence is c^p·(0.5 + 0.5·exp(-e / this)), c the
             geometric confidence, p `pick_model_confidence_power`, e the model's expected error of the pick
@@ -246,7 +245,7 @@ class PickingConfig:
     neck_contact_band_m: float = 0.001
     neck_contact_view_bias_m: float = 0.0026
     neck_contact_gate_m: float = 0.004
-    pick_model: str | None = None
+    pick_model: str | None = "shipped"
     pick_model_max_shift_m: float = 0.015
     pick_model_error_scale_mm: float = 2.0
     pick_model_confidence_power: float = 0.25

@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from perception.labels import STAGES
+from perception.picking_types import PickingConfig
 from perception.pipeline import perceive
 from perception.stage import MATCH_M, MAX_FALSE_FLAG, STAGE_FEATURES, StageModel, tuft_features
 
@@ -33,7 +34,9 @@ def collect(data: str, split: str, limit: int | None = None) -> tuple[np.ndarray
     for path in files:
         d = np.load(path)
         views = np.asarray(d["camera_poses"], dtype=np.float64)[:, :3, 3]
-        seen = perceive(d["points"], labels=d["labels"], view_points=views, estimate_stage=False)
+        # The rule alone (the shipped stage.json was fitted so): the pick only matches a tuft to its head.
+        seen = perceive(d["points"], labels=d["labels"], view_points=views, estimate_stage=False,
+                        picking_config=PickingConfig(pick_model=None, variant="corrected"))  # fmt: skip
         truth = np.asarray(d["picking_points"], dtype=np.float64).reshape(-1, 3)
         feats = tuft_features(seen.points, seen.labels, seen.picks)
         for i, x in feats.items():

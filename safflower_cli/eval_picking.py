@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 from perception.cli_common import print_report
@@ -51,8 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--pick-model",
-        action="store_true",
-        help="add the shipped learned per-head correction to the rule (PickingConfig.pick_model='shipped')",
+        metavar="MODEL",
+        nargs="?",
+        const="shipped",
+        default="shipped",
+        help="the learned per-head correction on top of the corrected rule: shipped (default, as the env), "
+        "none (the geometric rule alone), or the path of a model JSON (safflower_cli.fit_pick_model)",
     )
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
@@ -111,9 +114,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
     segmenter = None if args.gt_labels else _segmenter(args)
-    cfg = PickingConfig(variant=args.variant)
-    if args.pick_model:
-        cfg = replace(cfg, pick_model="shipped")
+    model = None if args.pick_model == "none" else args.pick_model
+    cfg = PickingConfig(variant=args.variant, pick_model=model)
     records = evaluate_clouds(
         files,
         cfg,

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from perception.pick_model import load_pick_model
 from perception.validate import check_choice, check_flag, check_number
 from safflower_env.plant import PRESETS, generate_plant
 from safflower_env.plant.io import load_plant
@@ -92,6 +93,9 @@ class EnvConfig:
         picking_variant: picking rule of "perception": "corrected" (default: the paper's rule with its
             single-view bias removed, using the sensor camera's position; see `perception.picking`) or
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
+        pick_model: the learned per-head correction on top of the corrected rule
+            (`perception.picking_types.PickingConfig.pick_model`): "shipped" (default,
+            `assets/weights/pick_model.json`), the path of a model JSON, or None (the geometric rule alone).
         control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
             (one target increment per arm joint).
         tool_orientation: TCP orientation that "ee_delta" holds during an episode. "head" (default): the
@@ -196,6 +200,7 @@ class EnvConfig:
     perception_votes: int = 1
     perception_cache: int = 0
     picking_variant: str = "corrected"
+    pick_model: str | None = "shipped"
     control: str = "ee_delta"
     tool_orientation: str = "head"
     reward_type: str = "dense"
@@ -258,6 +263,8 @@ class EnvConfig:
                 "target_source='perception' (got 'oracle'); give perception_cache=0 for oracle targets"
             )
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
+        if self.pick_model is not None:
+            load_pick_model(self.pick_model)  # validates ("shipped" or a model file; one-line errors)
         check_choice("", "control", self.control, CONTROLS)
         check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
         check_choice("", "reward_type", self.reward_type, REWARD_TYPES)

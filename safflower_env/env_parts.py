@@ -68,7 +68,7 @@ class SensingParts:
 
     Attributes:
         rig: the sensor rig of `cameras` (`SensorRigConfig.of`).
-        cameras, noise, lighting, weights, perception_votes, perception_cache, picking_variant,
+        cameras, noise, lighting, weights, perception_votes, perception_cache, picking_variant, pick_model,
             torch_threads, pointcloud_points, pointcloud_every_k, pointcloud_reuse_static, image_width,
             image_height, depth_dtype: as in `EnvConfig`.
     """
@@ -81,6 +81,7 @@ class SensingParts:
     perception_votes: int
     perception_cache: int
     picking_variant: str
+    pick_model: str | None
     torch_threads: int | None
     pointcloud_points: int
     pointcloud_every_k: int

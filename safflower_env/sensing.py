@@ -18,6 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from perception.picking_types import PickingConfig
 from perception.pipeline import perceive
 from safflower_env import _headless
 from safflower_env.bank import TARGET_PLANT, BankEntry
@@ -263,7 +264,9 @@ class EnvSensors:
                 segmenter,
                 labels=cloud.labels if segmenter is None else None,
                 view_points=centres,
-                variant=self.config.picking_variant,
+                picking_config=PickingConfig(
+                    variant=self.config.picking_variant, pick_model=self.config.pick_model
+                ),
                 rng=rng,
                 stage_reference=stage_reference,
             )

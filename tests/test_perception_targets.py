@@ -191,3 +191,32 @@ def test_a_requested_head_steers_the_perceived_choice_and_is_scored():
             continue
         assert info["head"] == head and info["perception_error"] <= MATCH_RADIUS_M
     env.close()
+
+
+def test_the_env_applies_the_learned_pick_correction_unless_told_not_to():
+    """pick_model="shipped" (default): the env's picks of a single-camera cloud carry the learned model's
+    expected error and move off the rule's points; pick_model=None: the geometric rule alone."""
+    from safflower_env.env_config import EnvConfig
+
+    assert EnvConfig().pick_model == "shipped"
+    with pytest.raises(FileNotFoundError, match="missing"):
+        EnvConfig(pick_model="/nonexistent/pick_model.json")
+    seen = {}
+    for model in ("shipped", None):
+        env = gym.make(
+            "SafflowerPick-v0", target_source="oracle", weights="ground_truth", plant_bank_size=1,
+            pick_model=model,
+        )  # fmt: skip
+        env.reset(seed=0)
+        seen[model] = [
+            p
+            for p in env.unwrapped.perceive_scene(0, np.random.default_rng(4), true_labels=True).picks
+            if p.ok
+        ]
+        env.close()
+    assert seen["shipped"] and len(seen["shipped"]) == len(seen[None])
+    assert all(p.expected_error_mm is not None for p in seen["shipped"])
+    assert all(p.expected_error_mm is None for p in seen[None])
+    rule = np.array([p.point for p in seen[None]])
+    moved = [np.linalg.norm(rule - a.point, axis=1).min() for a in seen["shipped"]]  # the same head's pick
+    assert max(moved) > 1e-4 and max(moved) <= 0.015 + 1e-9  # moved, within pick_model_max_shift_m
