@@ -225,7 +225,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     or fruit ball (a damaged head), a stem or peduncle, a leaf (false cuts) (`evaluate_cut`). `settle_steps`
     after a cut at the target the task re-runs perception on the current sensor frames (the arm where it
     is, the cut tuft gone or falling) and chooses the next target without the ground truth (as at reset,
-    skipping picks within `tried_radius_m` of a point already cut at); with `target_source="oracle"` the
+    skipping picks within `tried_radius_m` of a point already cut at, but one re-cut of a pick that moved
+    `recut_shift_m`); with `target_source="oracle"` the
     next reachable harvestable head still on the plant. The episode terminates when no target is left.
     Rewards: the reach contact terms, a `distance` term that is potential-based shaping to the current
     target (`shaping_gamma * phi(s') - phi(s)`, `phi = -shaping_weight * d`, 0 once done; with

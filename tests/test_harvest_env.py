@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import pickle
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -58,10 +59,37 @@ def test_harvest_config_validation():
         HarvestConfig(max_axis_angle_deg=95.0)
     with pytest.raises(ValueError, match="settle_steps"):
         HarvestConfig(settle_steps=2.5)
+    for bad in (-0.001, 0.06, float("nan")):
+        with pytest.raises(ValueError, match="recut_shift_m"):
+            HarvestConfig(recut_shift_m=bad)
     with pytest.raises(ValueError, match="either"):
         gym.make("SafflowerHarvest-v0", harvest=HarvestConfig(), settle_steps=3)
     with pytest.raises(ValueError, match="ee_delta"):
         gym.make("SafflowerHarvest-v0", control="joint_delta", target_source="oracle")
+
+
+def test_the_memory_allows_one_recut_where_a_fresh_pick_moved(oracle_env):
+    """A place cut at is ruled out within tried_radius_m, except one re-cut of a pick that moved at least
+    recut_shift_m; a second cut there rules it out; recut_shift_m=None never re-cuts."""
+    oracle_env.reset(seed=0)
+    task = oracle_env.unwrapped.task
+    h = task.harvest
+    cut = np.array([0.1, 0.0, 0.6])
+    task.tried = [cut]
+    along = np.array([0.0, 0.0, 1.0])
+    assert task._was_tried(cut)  # the same place: never again
+    assert task._was_tried(cut + 0.5 * h.recut_shift_m * along)  # moved too little
+    assert not task._was_tried(cut + 2.0 * h.recut_shift_m * along)  # a new estimate of the neck: one re-cut
+    assert not task._was_tried(cut + 2.0 * h.tried_radius_m * along)  # another place altogether
+    task.tried = [cut, cut + 2.0 * h.recut_shift_m * along]  # re-cut once: the place is done
+    assert task._was_tried(cut + 4.0 * h.recut_shift_m * along)
+    task.harvest = replace(h, recut_shift_m=None)
+    try:
+        task.tried = [cut]
+        assert task._was_tried(cut + 2.0 * h.recut_shift_m * along)
+        assert not task._was_tried(cut + 2.0 * h.tried_radius_m * along)
+    finally:
+        task.harvest = h
 
 
 def test_cut_rule_at_the_neck_and_beside_it(oracle_env):

@@ -85,8 +85,15 @@ class HarvestConfig:
         settle_steps: control steps after a cut before perception re-runs for the next target (the cut
             tuft falls away meanwhile; the policy sees the old target until then), [0, 100].
         tried_radius_m: the robot's memory: a perceived pick within this distance of a point it has already
-            cut at, or of a pick it perceived as decayed earlier in the episode, is not targeted, metres,
-            (0, 0.05].
+            cut at, or of a pick it perceived as decayed earlier in the episode, is not targeted (but see
+            `recut_shift_m`), metres, (0, 0.05].
+        recut_shift_m: a second cut where a fresher view moved the estimate: a fresh pick within
+            `tried_radius_m` of exactly one earlier cut (one re-cut per place at most) is targeted again when
+            it lies at least this far from that cut, metres, [0, 0.05]; None: a place cut at is never
+            targeted again. The robot does not know what its cut took off, so a re-cut where the head did
+            come off is an empty cut. Oracle targets never move, so they are never re-cut. 3 mm chosen on
+            development bank 0 (`single_wrist`, `bench/harvest_misses.py`: 94.06 -> 96.35 % of the heads
+            cut, empty cuts 3 -> 17; 2 mm the same, 5 mm 94.98 %), never on banks 1 and 2.
         cut_trigger: "level" (default): every step whose cutter command is above the threshold is one cut
             (the blades close and open again within the step); "rising": a cut only when the command rises
             above it (holding it up keeps the blades shut: no further cut until it drops). Under "rising" a
@@ -116,6 +123,7 @@ class HarvestConfig:
     missed_head_penalty: float = 5.0
     settle_steps: int = 20
     tried_radius_m: float = 0.015
+    recut_shift_m: float | None = 0.003
     cut_trigger: str = "level"
     shaping_weight: float = 5.0
     shaping_gamma: float = 1.0
@@ -135,6 +143,8 @@ class HarvestConfig:
             "shaping_gamma": (0.0, 1.0, True),
         }
         check_choice("HarvestConfig", "cut_trigger", self.cut_trigger, ("level", "rising"))
+        if self.recut_shift_m is not None:
+            check_number("HarvestConfig", "recut_shift_m", self.recut_shift_m, 0.0, 0.05)
         for name, (lo, hi, lo_open) in ranges.items():
             integer = name == "settle_steps"
             check_number("HarvestConfig", name, getattr(self, name), lo, hi, integer=integer, lo_open=lo_open)
@@ -380,7 +390,14 @@ class HarvestTask(ReachTask):
         self.episode_info.update(head=cand.head, tool_quat=tuple(cand.hold_quat.tolist()))
 
     def _was_tried(self, point: np.ndarray) -> bool:
-        return self._near(point, self.tried)
+        """Whether the robot's memory rules `point` out as a place already cut at: within `tried_radius_m`
+        of an earlier cut, unless it is a re-cut (`HarvestConfig.recut_shift_m`)."""
+        h = self.harvest
+        dist = [float(np.linalg.norm(np.asarray(point) - t)) for t in self.tried]
+        near = [d for d in dist if d <= h.tried_radius_m]
+        if not near:
+            return False
+        return h.recut_shift_m is None or len(near) > 1 or near[0] < h.recut_shift_m
 
     def _near(self, point: np.ndarray, memory: list[np.ndarray]) -> bool:
         r = self.harvest.tried_radius_m
