@@ -114,6 +114,24 @@ def add_weights_argument(parser: argparse.ArgumentParser, auto: bool = True) -> 
     )  # fmt: skip
 
 
+def add_pick_model_argument(parser: argparse.ArgumentParser) -> None:
+    """`--pick-model MODEL|none` (`PickingConfig.pick_model`; `pick_model_from_args` reads it)."""
+    parser.add_argument(
+        "--pick-model",
+        metavar="MODEL",
+        nargs="?",
+        const="shipped",
+        default="shipped",
+        help="the learned per-head correction on top of the corrected rule: shipped (default, as the env), "
+        "none (the geometric rule alone), or the path of a model JSON (safflower_cli.fit_pick_model)",
+    )
+
+
+def pick_model_from_args(args: argparse.Namespace) -> str | None:
+    """`PickingConfig.pick_model` of `--pick-model` (None for "none")."""
+    return None if args.pick_model == "none" else args.pick_model
+
+
 def add_max_points_argument(parser: argparse.ArgumentParser) -> None:
     """`--max-points` of the commands that perceive a user's cloud."""
     parser.add_argument(

@@ -22,8 +22,10 @@ from perception.validate import check_output
 from safflower_cli.common import (
     WEIGHTS_HELP,
     add_dataset_up_argument,
+    add_pick_model_argument,
     add_segmenter_arguments,
     add_split_argument,
+    pick_model_from_args,
     segmenter_from_args,
 )
 
@@ -48,15 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="corrected",
         help="picking rule (default corrected, as the env)",
     )
-    parser.add_argument(
-        "--pick-model",
-        metavar="MODEL",
-        nargs="?",
-        const="shipped",
-        default="shipped",
-        help="the learned per-head correction on top of the corrected rule: shipped (default, as the env), "
-        "none (the geometric rule alone), or the path of a model JSON (safflower_cli.fit_pick_model)",
-    )
+    add_pick_model_argument(parser)
     parser.add_argument("--min-visible-points", type=int, default=20, help="visibility threshold per organ")
     parser.add_argument("--max-clouds", type=int, default=None, help="evaluate only the first N clouds")
     parser.add_argument("--png", type=Path, help="figure with a few clouds, labels, points and OBBs")
@@ -114,8 +108,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--max-clouds must be >= 1, got {args.max_clouds}")
         files = files[: args.max_clouds]
     segmenter = None if args.gt_labels else _segmenter(args)
-    model = None if args.pick_model == "none" else args.pick_model
-    cfg = PickingConfig(variant=args.variant, pick_model=model)
+    cfg = PickingConfig(variant=args.variant, pick_model=pick_model_from_args(args))
     records = evaluate_clouds(
         files,
         cfg,

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.picking import VARIANTS
+from perception.picking import VARIANTS, PickingConfig
 from perception.pipeline import perceive_oriented
 from perception.segment import auto_weights
 from perception.user_cloud import OUTPUTS, file_frame_pick, pick_record, read_user_cloud, write_outputs
@@ -23,10 +23,12 @@ from perception.validate import check_out_dir
 from safflower_cli.common import (
     accept_negative_camera,
     add_max_points_argument,
+    add_pick_model_argument,
     add_segmenter_arguments,
     add_user_cloud_arguments,
     add_weights_argument,
     check_votes,
+    pick_model_from_args,
     segmenter_from_args,
     user_preprocess_config,
 )
@@ -58,6 +60,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--variant", choices=VARIANTS, default="corrected", help="picking rule (default corrected)"
     )
+    add_pick_model_argument(parser)
+    parser.add_argument(
+        "--no-view-estimate",
+        action="store_true",
+        help="without a camera centre, do not estimate the view from the heads' fruit-ball caps (the "
+        "corrected rule then makes no view correction; PickingConfig.view_free=False)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the network's point sampling")
     parser.add_argument("--force", action="store_true", help="replace the outputs of a non-empty --out")
     add_segmenter_arguments(parser)
@@ -85,7 +94,16 @@ def run(args: argparse.Namespace) -> int:
             "point (--max-points 0: all)",
             file=sys.stderr,
         )
-    if cloud.viewpoint is None and args.variant == "corrected":
+    picking = PickingConfig(
+        variant=args.variant, pick_model=pick_model_from_args(args), view_free=not args.no_view_estimate
+    )
+    if cloud.viewpoint is None and args.variant == "corrected" and args.no_view_estimate:
+        print(
+            "safflower segment: warning: no camera centre and --no-view-estimate: the corrected rule makes "
+            "no view correction (each pick's 'view' is 'none')",
+            file=sys.stderr,
+        )
+    elif cloud.viewpoint is None and args.variant == "corrected":
         print(
             "safflower segment: warning: no camera centre (--camera X,Y,Z, a PCD VIEWPOINT, or a single "
             "depth view to estimate it from): the corrected rule estimates the view from the heads' "
@@ -95,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         )
     segmenter = segmenter_from_args(args, cloud.colourless)
     result, up, scores = perceive_oriented(
-        cloud.points, segmenter, args.up, view_points=cloud.viewpoint, variant=args.variant, seed=args.seed,
+        cloud.points, segmenter, args.up, view_points=cloud.viewpoint, picking_config=picking, seed=args.seed,
         preprocess_config=pre,
     )  # fmt: skip
     if result.failure:
@@ -106,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         camera = cams[0] if len(cams) == 1 else cams
     meta = {"cloud": str(args.cloud), "units": cloud.units, "up": up,
             "remove_ground": bool(args.remove_ground), "weights": str(weights), "variant": args.variant,
-            "camera": camera, "max_points": pre.max_points}  # fmt: skip
+            "pick_model": picking.pick_model, "camera": camera, "max_points": pre.max_points}  # fmt: skip
     if np.any(cloud.origin):
         meta["perceived_relative_to"] = cloud.to_file(np.zeros(3)).tolist()
     if scores is not None:

@@ -70,6 +70,31 @@ def test_segment_estimates_the_camera_of_a_depth_view_unless_told_not_to(depth_v
     assert "no camera centre" in capsys.readouterr().err
 
 
+def test_segment_without_a_camera_estimates_the_view_unless_told_not_to(depth_view, tmp_path, capsys):
+    """`--camera none`: the view is estimated from the heads (each pick says "estimated" or, where the gate
+    refused the cloud, "none"); with `--no-view-estimate` every pick says "none" and the warning says why;
+    `--pick-model none` is recorded in picks.json."""
+    import json
+
+    points, _ = depth_view
+    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(points[:, :3]))
+    pc.point.colors = o3d.core.Tensor(points[:, 3:6])
+    o3d.t.io.write_point_cloud(str(tmp_path / "view.ply"), pc)
+    base = ["segment", str(tmp_path / "view.ply"), "--votes", "1", "--camera", "none"]
+    views = {}
+    for name, extra in (("estimate", []), ("off", ["--no-view-estimate", "--pick-model", "none"])):
+        assert main([*base, "--out", str(tmp_path / name), *extra]) == 0
+        err = capsys.readouterr().err
+        picks = json.loads((tmp_path / name / "picks.json").read_text())
+        views[name] = {p["view"] for p in picks["picks"]}
+        if name == "off":
+            assert "--no-view-estimate" in err and picks["pick_model"] is None
+        else:
+            assert "estimates the view" in err and picks["pick_model"] == "shipped"
+    assert views["off"] == {"none"}
+    assert views["estimate"] and views["estimate"] <= {"estimated", "none"}
+
+
 def test_a_cloud_in_its_camera_frame_is_recognised_at_once(depth_view):
     """The origin is tried first: exactly (0, 0, 0) comes back, not a search's approximation of it."""
     points, cam = depth_view
