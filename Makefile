@@ -67,6 +67,9 @@ format: setup
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
+# The factors of the one-factor-at-a-time shifted sets (data/factor_*; defined before `data`, whose
+# prerequisites expand when it is read).
+SHIFT_FACTORS := none variety palette light response camera
 # Data for the shipped weights and the README tables (plants of one split never appear in another; the
 # held-out test sets come from a seed not used for training).
 data: setup data/seg_train/meta.json data/heldout_realistic/meta.json data/heldout_off/meta.json \
@@ -103,8 +106,8 @@ data/shifted_overcast/meta.json:
 	  --preset randomised --appearance glaucous --lighting overcast --response shifted \
 	  --width 1280 --height 720 --distance 0.35 0.5
 # The shifted domain one factor at a time (diagnosis, never training or tuning): 20 potted plants of seed 7400
-# each, with only that factor of data/shifted_realistic changed ("none": the in-domain settings).
-SHIFT_FACTORS := none variety palette light response camera
+# each, with only that factor of data/shifted_realistic changed ("none": the in-domain settings; the factor
+# settings FACTOR_* are below).
 FACTOR_none :=
 FACTOR_variety := --preset tall_spineless
 FACTOR_palette := --appearance glaucous
