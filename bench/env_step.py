@@ -302,6 +302,10 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     sensed = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank)  # plant_contact="sensed"
     sensed.reset(seed=0)
     sensed.unwrapped.warm_bank()
+    # v1 with the opt-in MuJoCo-native TCP servos instead of the Python IK (`controller="site"`).
+    site = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank, controller="site")
+    site.reset(seed=0)
+    site.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
     pusher.reset(seed=0)
     entry = saff.unwrapped.bank_entry(0)
@@ -311,11 +315,12 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         for k in (
             "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
             "pusher_policy", "saff_policy_nocontact", "saff_policy_analytic", "saff_policy_noplant",
-            "sensed_pre", "sensed_policy",
+            "sensed_pre", "sensed_policy", "site_pre", "site_policy",
         )
     }  # fmt: skip
     scripted = record_scripted(saff, 16)
     scripted_sensed = record_scripted(sensed, 16)  # its own motion (the same policy, another contact model)
+    scripted_site = record_scripted(site, 16)  # its own motion (the same policy, another controller)
     pusher_eps = pusher_episodes(pusher, 8)
     chunk = duration / 4
     for r in range(4 * rounds):
@@ -333,6 +338,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["saff_policy_noplant"].append(no_plant_collision_rate(saff, scripted, chunk))
         runs["sensed_pre"].append(presampled_rate(sensed, chunk, r))
         runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
+        runs["site_pre"].append(presampled_rate(site, chunk, r))
+        runs["site_policy"].append(replay_rate(site, scripted_site, chunk))
     calls = per_call_us(saff, pusher)
     # v1's sensing pass with v0's fruit-ball ellipsoids (the same motion: the sensed plant exerts no force).
     ellipsoids = gym.make(
@@ -340,7 +347,7 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     )
     sensing = sensing_pass_us(ellipsoids, scripted_sensed)
     ellipsoids.close()
-    for env in (saff, joint, sensed, pusher):
+    for env in (saff, joint, sensed, site, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
 
@@ -397,6 +404,19 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "scripted_replay_vs_compliant": ratio("sensed_policy", "saff_policy"),
             "sensing_pass": sensing,
         },
+        "controller_site": {
+            "what": "SafflowerPick-v1 with controller='site' (opt-in: MuJoCo position servos on the TCP "
+            "site, referred to a world site turned to the held orientation, in place of the Python IK), "
+            "presampled actions and its own recorded scripted-picker episodes, against the same Pusher-v5 "
+            "runs",
+            "presampled_steps_per_s": round(med["site_pre"], 1),
+            "presampled_ratio_vs_pusher": ratio("site_pre", "pusher_pre"),
+            "scripted_replay_steps_per_s": round(med["site_policy"], 1),
+            "scripted_replay_ratio_vs_pusher": ratio("site_policy", "pusher_policy"),
+            "scripted_replay_vs_ik": ratio("site_policy", "sensed_policy"),
+            "mean_episode_steps": round(float(np.mean([len(a) for _, a in scripted_site])), 2),
+            "ik_mean_episode_steps": round(float(np.mean([len(a) for _, a in scripted_sensed])), 2),
+        },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),
         "pusher_raw_mj_step_us_per_control_step": round(1e6 / med["pusher_raw"], 2),
@@ -410,6 +430,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "vs_raw_ge_0.5": ratio("saff", "raw") >= 0.5,
             "v1_scripted_replay_ge_0.9": ratio("sensed_policy", "pusher_policy") >= 0.9,
             "v1_presampled_ge_1.0": ratio("sensed_pre", "pusher_pre") >= 1.0,
+            "v1_site_scripted_replay_ge_0.9": ratio("site_policy", "pusher_policy") >= 0.9,
+            "v1_site_presampled_ge_1.0": ratio("site_pre", "pusher_pre") >= 1.0,
         },
     }
 
@@ -453,6 +475,11 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
             eps[key] = record_scripted(env, 12)
             episode_rate(env, eps[key], 0.0)  # one pass: renderers, network and cached slots ready
             envs[key] = env
+    env = gym.make(env_id("reach", "v1"), plant_bank_size=bank, target_source="oracle", controller="site")
+    env.reset(seed=0)
+    env.unwrapped.warm_bank()
+    eps["v1_oracle_site"] = record_scripted(env, 12)  # the opt-in controller="site" (its own episodes)
+    envs["v1_oracle_site"] = env
     pusher = gym.make("Pusher-v5")
     pusher.reset(seed=0)
     pusher_eps = pusher_episodes(pusher, 8)
@@ -487,7 +514,8 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         "what": "whole SafflowerPick episodes, reset included (the scripted picker's actions recorded on "
         "each env, then replayed from the same 12 seeds), against Pusher-v5's 100-step episodes of "
         "presampled random actions, reset included, in the same runs; perception: fresh sensing every reset; "
-        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets",
+        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets; oracle_site: "
+        "oracle targets with the opt-in controller='site' (v1)",
         "pusher_v5_steps_per_s": round(statistics.median(runs["pusher"]), 1),
         **rows,
         "cache_slots": CACHE_SLOTS,
@@ -498,6 +526,7 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
             "v1_perception_ge_0.1": ratio("v1_perception") >= 0.1,
             "v1_cached_ge_0.8_oracle": ratio("v1_perception_cached", "v1_oracle") >= 0.8,
             "v1_oracle_ge_0.9": ratio("v1_oracle") >= 0.9,
+            "v1_oracle_site_ge_0.9": ratio("v1_oracle_site") >= 0.9,
         },
     }
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from safflower_env.arm import ArmBinding
 from safflower_env.control import blade_aligned_quat
+from safflower_env.control_site import SiteController
 from safflower_env.env_config import EnvConfig, make_plant, plant_source
 from safflower_env.env_parts import EnvParts
 from safflower_env.robot import RobotDescription
@@ -132,6 +133,13 @@ class BankEntry:
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
     perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)
+    site_control: Any = None
+    """`controller="site"`: the scene's `safflower_env.control_site.SiteController` (its servos converted)."""
+    pair_key: np.ndarray = field(init=False, repr=False)
+    """(2,) int32 `(ngeom, 1)`: `data.contact.geom @ pair_key` is each contact's `contact_organ` index."""
+
+    def __post_init__(self) -> None:
+        self.pair_key = np.array([self.model.ngeom, 1], dtype=np.int32)
 
     def live_views(self) -> tuple[Any, ...]:
         """(data, arm qpos, arm qvel, TCP position, TCP rotation matrix, arm ctrl, bad-warning counters):
@@ -175,6 +183,7 @@ def _scene_config(parts: EnvParts, **overrides: Any) -> Any:
         "rig": parts.rig,
         "plant_contact": cfg.plant_contact,
         "fruit_ball_collider": cfg.fruit_ball_collider,
+        "tcp_ref_site": cfg.controller == "site",
     }
     return SceneConfig(**{**base, **overrides})
 
@@ -223,6 +232,8 @@ def build_entry(
         timings["reachability"] += t3 - t2
         if entry.candidates:
             entry.build_s = timings
+            if cfg.controller == "site":  # after the reachability checks, which ran on the joint servos
+                entry.site_control = SiteController.install(entry)
             if attempt:
                 logger.info("bank entry %d: used attempt %d (%s)", index, attempt, last_reason)
             return entry

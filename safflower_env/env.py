@@ -411,6 +411,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._wind_force = np.zeros((0, 3))
         self._sense: Any = None
         """`plant_contact="sensed"`: the bound entry's sensing pass (`SensingMasks.collide`), else None."""
+        self._site: Any = None
+        """`controller="site"`: the bound entry's `SiteController`, else None."""
+        self._tcp_v = np.zeros(3)
+        self._site_ctrl: Any = None
 
     # The episode's target, held by the task (read-only views for tests, benches and tools).
     @property
@@ -541,6 +545,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         self._entry = entry
         try:
             self._bind_observer(entry)
+            if self._site is not None:
+                self._site.hold(self._site_ctrl, self._hold_quat, p_des)
             if self._pc:
                 t = time.perf_counter()
                 self._cloud = self.sensors.observe_cloud(entry, self.np_random, reuse=True)
@@ -576,6 +582,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     def _bind_observer(self, entry: BankEntry) -> None:
         """Point the step loop at `entry`'s live views and the task's current target."""
         _, qpos, qvel, tcp, tcp_mat, self._ctrl_v, self._bad_warn_v = entry.live_views()
+        self._tcp_v, self._site = tcp, entry.site_control
+        self._site_ctrl = None if self._site is None else entry.data.ctrl[self._site.act]
         masks = entry.scene.sensing_masks
         self._sense = None if masks is None else masks.collide
         task = self.task
@@ -634,6 +642,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         if after is not None and after(entry, self.np_random):
             task = self.task
             self._hold_quat = task.hold_quat
+            if self._site is not None:
+                self._site.hold(self._site_ctrl, self._hold_quat, self._p_des)
             self._observer.retarget(task.target, task.axis, task.true_point)
         # Sensors: the point-cloud or image observation every k steps.
         if self._pc and self._steps % self._every_k == 0:
@@ -670,6 +680,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
             n = self._n_ctrl
             self._task_action(vals[n:])
             vals = vals[:n]
+        if self._site is not None:  # controller="site": the TCP servos' setpoint, no IK
+            self._p_des = self._site.track_step(
+                self._site_ctrl, self._tcp_v, self._p_des, vals, self._ee_step
+            )
+            return
         if self._ee:
             # The same float64 operations as `a * step_m + p_des` elementwise, on Python floats.
             s = self._ee_step
@@ -691,6 +706,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         mujoco.mj_forward(m, d)
         self._q_cmd = d.qpos[arm.qadr].copy()
         self._p_des = d.site_xpos[arm.tcp_site].copy()
+        if self._site is not None:
+            self._site.hold(self._site_ctrl, self._hold_quat, self._p_des)
         return True
 
     def _apply_wind(self, entry: BankEntry) -> None:
@@ -707,10 +724,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
 
         Counted with numpy: a loop over `data.contact.geom.tolist()` with Python-list lookup tables was ~5 us
         faster per step, but under pytest the process's memory grew by ~35 MiB per 150k steps with it
-        (`tests/test_soak.py`), and not with this."""
-        d = entry.data
-        geom = d.contact.geom[: d.ncon]
-        organ = entry.contact_organ[geom[:, 0] * entry.model.ngeom + geom[:, 1]]
+        (`tests/test_soak.py`), and not with this. `data.contact` holds exactly `ncon` contacts; the pair
+        keys `g1 * ngeom + g2` come from one product with `entry.pair_key` (~1.3 us less than the slices)."""
+        geom = entry.data.contact.geom
+        organ = entry.contact_organ[geom @ entry.pair_key]
         counts = np.bincount(organ, minlength=5).tolist()
         target_fil = 0
         if counts[FILAMENT + 1]:  # which of them touch the target head's own florets (the rest: neighbours)

@@ -33,6 +33,8 @@ TARGET_SOURCES: tuple[str, ...] = ("perception", "oracle")
 PICKING_VARIANTS: tuple[str, ...] = ("paper", "corrected")
 REACHABILITY_CHECKS: tuple[str, ...] = ("physical", "kinematic")
 CONTROLS: tuple[str, ...] = ("ee_delta", "joint_delta")
+CONTROLLERS: tuple[str, ...] = ("ik", "site")
+"""`EnvConfig.controller` values: the Python DLS IK on joint servos (default) or TCP site servos."""
 TOOL_ORIENTATIONS: tuple[str, ...] = ("head", "home")
 REWARD_TYPES: tuple[str, ...] = ("dense", "sparse")
 NOISE_MODES: tuple[str, ...] = ("off", "realistic")
@@ -94,6 +96,13 @@ class EnvConfig:
             "paper" (the published centroid + OBB rule exactly, ~5 mm off on single-camera clouds).
         control: "ee_delta" (3-D TCP translation, orientation held, damped-least-squares IK) or "joint_delta"
             (one target increment per arm joint).
+        controller: what turns an "ee_delta" action into motion. "ik" (default): the damped-least-squares
+            IK in Python (`safflower_env.control.TcpController`) sets the joint servos' targets. "site"
+            (opt-in, only with "ee_delta"): the arm's servos act on the TCP site instead (MuJoCo's site
+            transmission with a reference site, `safflower_env.control_site`): a Cartesian spring at the TCP
+            in C at every physics substep, the step writes only its setpoint (the desired TCP, kept within
+            `max_ee_step_m` of the measured one). The same scenes and targets (the bank's checks run with
+            the joint servos), another control law: other motion for the same actions.
         tool_orientation: TCP orientation that "ee_delta" holds during an episode. "head" (default): the
             cutter turned so that its blade plane is perpendicular to the target's (observed) head axis, the
             way a harvester aligns its cutter with the perceived head before cutting (tool y = axis, tool z
@@ -197,6 +206,7 @@ class EnvConfig:
     perception_cache: int = 0
     picking_variant: str = "corrected"
     control: str = "ee_delta"
+    controller: str = "ik"
     tool_orientation: str = "head"
     reward_type: str = "dense"
     tolerance: float = 0.005
@@ -259,6 +269,11 @@ class EnvConfig:
             )
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
         check_choice("", "control", self.control, CONTROLS)
+        check_choice("", "controller", self.controller, CONTROLLERS)
+        if self.controller == "site" and self.control != "ee_delta":
+            raise ValueError(
+                f"controller='site' drives the TCP; it needs control='ee_delta' (got {self.control!r})"
+            )
         check_choice("", "tool_orientation", self.tool_orientation, TOOL_ORIENTATIONS)
         check_choice("", "reward_type", self.reward_type, REWARD_TYPES)
         check_number("", "tolerance", self.tolerance, 0.0, 0.1, lo_open=True)

@@ -41,12 +41,13 @@ class ControlParts:
     """How the arm is driven (the `EnvConfig` fields of the same names, and the IK they give).
 
     Attributes:
-        control, tool_orientation, control_hz, frame_skip, max_ee_step_m, max_joint_step_rad,
+        control, controller, tool_orientation, control_hz, frame_skip, max_ee_step_m, max_joint_step_rad,
             init_qpos_noise_rad, ik_damping: as in `EnvConfig`.
         ik: the damped-least-squares IK settings (`ik_damping`).
     """
 
     control: str
+    controller: str
     tool_orientation: str
     control_hz: float
     frame_skip: int

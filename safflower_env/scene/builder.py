@@ -333,6 +333,10 @@ def build_scene(
     for i, p in enumerate(plant_list):
         add_plant(spec, p, i, positions[i], config, records)
     _attach_arm(spec, config, robot)
+    if config.tcp_ref_site:  # controller="site": the TCP servos, disabled until the env switches to them
+        from safflower_env.control_site import add_site_servos  # it imports the scene's names
+
+        add_site_servos(spec, robot.scoped(robot.tcp_site))
     sensor_names = _add_cameras(spec, config, robot.names)
 
     model = spec.compile()

@@ -93,6 +93,9 @@ class SceneConfig:
             "sphere" (each near-spherical ellipsoid made the sphere of the same volume: MuJoCo collides a
             sphere with the arm's capsules and boxes in closed form, an ellipsoid through its general convex
             path; `FRUIT_BALL_COLLIDERS`).
+        tcp_ref_site: add the world-body site `names.TCP_REF_SITE` that the TCP site servos of
+            `EnvConfig.controller="site"` are referred to (`safflower_env.control_site`); nothing else
+            changes.
     """
 
     layout: Layout = "potted"
@@ -120,6 +123,7 @@ class SceneConfig:
     detachable_tufts: bool = False
     tuft_mass_kg: float = 0.01
     fruit_ball_collider: str = "ellipsoid"
+    tcp_ref_site: bool = False
 
     def __post_init__(self) -> None:
         if self.detachable_tufts and self.wind_joints:

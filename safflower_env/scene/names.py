@@ -13,6 +13,9 @@ from safflower_env.labels import CLASS_NAMES
 # --- the arm's mount (scene elements; the arm's own names are `RobotDescription.names`) ---
 ARM_MOUNT_BODY = "arm_mount"
 PEDESTAL_GEOM = "pedestal"
+TCP_REF_SITE = "tcp_ref"
+"""The world-body site the TCP site servos of `controller="site"` are referred to
+(`SceneConfig.tcp_ref_site`, `safflower_env.control_site`)."""
 
 # --- environment ---
 FLOOR_GEOM = "floor"
