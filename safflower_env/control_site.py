@@ -12,8 +12,8 @@ TCP orientation every episode (`SiteController.hold`): the rotational setpoints 
 rotational lengths small (no rotation-vector wrap at pi), and the translational setpoint is the desired
 TCP position in that frame.
 
-The scene builder adds the reference site and the six TCP servos (`add_site_servos`, with
-`SceneConfig.tcp_ref_site`) in their own actuator group, disabled; `SiteController.install` switches a built
+The scene builder adds the reference site and the six TCP servos (`SceneConfig.tcp_ref_site`) in their own
+actuator group (`TCP_SERVO_GROUP`), disabled; `SiteController.install` switches a built
 bank scene over (the joint servos' group disabled, the TCP servos' enabled) after the bank's reachability
 checks ran with the joint servos: the scenes, heads and reachable targets are those of the "ik" controller.
 (Re-pointing the compiled joint servos at the site instead is not possible: MuJoCo sizes the sparse
@@ -29,15 +29,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from safflower_env.scene.names import TCP_REF_SITE
+from safflower_env.scene.config import TCP_SERVO_GROUP
+from safflower_env.scene.names import TCP_REF_SITE, tcp_servo
 
-__all__ = ["SITE_SERVO_GROUP", "TCP_REF_SITE", "SiteController", "SiteGains", "add_site_servos"]
-
-SITE_SERVO_GROUP = 5
-"""Actuator group of the TCP site servos (disabled until `SiteController.install`); the arm's joint servos
-are in group 0."""
-SITE_SERVO_PREFIX = "tcp_servo"
-"""Names of the TCP site servos: `tcp_servo0` ... `tcp_servo5` (x, y, z, rx, ry, rz, reference frame)."""
+__all__ = ["TCP_REF_SITE", "TCP_SERVO_GROUP", "SiteController", "SiteGains"]
 
 
 @dataclass(frozen=True)
@@ -58,49 +53,19 @@ class SiteGains:
     max_torque_nm: float = 40.0
 
 
-def add_site_servos(spec: mujoco.MjSpec, tcp_site: str, gains: SiteGains | None = None) -> None:
-    """Add `TCP_REF_SITE` (world body, at the origin) and six position servos on the site `tcp_site`
-    referred to it (x, y, z, rx, ry, rz), in `SITE_SERVO_GROUP`, which the spec's option disables."""
-    g = gains or SiteGains()
-    spec.worldbody.add_site(name=TCP_REF_SITE, size=[0.004, 0.0, 0.0], group=5)
-    for i in range(6):
-        rot = i >= 3
-        kp, kv = (g.kp_nm_per_rad, g.kv_nms_per_rad) if rot else (g.kp_n_per_m, g.kv_ns_per_m)
-        limit = g.max_torque_nm if rot else g.max_force_n
-        gear = [0.0] * 6
-        gear[i] = 1.0
-        spec.add_actuator(
-            name=f"{SITE_SERVO_PREFIX}{i}",
-            trntype=mujoco.mjtTrn.mjTRN_SITE,
-            target=tcp_site,
-            refsite=TCP_REF_SITE,
-            gear=gear,
-            group=SITE_SERVO_GROUP,
-            gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-            gainprm=[kp] + [0.0] * 9,
-            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-            biasprm=[0.0, -kp, -kv] + [0.0] * 7,
-            ctrllimited=0,
-            forcelimited=1,
-            forcerange=[-limit, limit],
-        )
-    spec.option.disableactuator |= 1 << SITE_SERVO_GROUP
-
-
 class SiteController:
     """The TCP site servos of one scene, switched on (`install`), and their setpoint per step.
 
     Args:
-        model: the compiled scene with `add_site_servos`' elements; its actuator groups are switched: the
-            joint servos' (group 0) disabled, the TCP servos' enabled.
+        model: a compiled scene with the TCP servos (`SceneConfig.tcp_ref_site`); its actuator groups are
+            switched (the joint servos' group 0 disabled, the TCP servos' enabled) and the servos given
+            `gains` (default `SiteGains()`).
+        gains: the servos' gains.
     """
 
-    def __init__(self, model: mujoco.MjModel) -> None:
+    def __init__(self, model: mujoco.MjModel, gains: SiteGains | None = None) -> None:
         ref = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_REF_SITE)
-        act = [
-            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{SITE_SERVO_PREFIX}{i}")
-            for i in range(6)
-        ]
+        act = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, tcp_servo(i)) for i in range(6)]
         if ref < 0 or min(act) < 0:
             raise ValueError("controller='site' needs a scene built with SceneConfig(tcp_ref_site=True)")
         if act != list(range(act[0], act[0] + 6)):
@@ -109,20 +74,18 @@ class SiteController:
         self.act = slice(act[0], act[0] + 6)
         """The TCP servos (`data.ctrl[act]`: x, y, z metres, rx, ry, rz radians; reference frame)."""
         model.site_sameframe[ref] = 0  # compiled at the world frame: its quat is set per episode
-        model.opt.disableactuator = (model.opt.disableactuator | 1) & ~(1 << SITE_SERVO_GROUP)
+        model.opt.disableactuator = (model.opt.disableactuator | 1) & ~(1 << TCP_SERVO_GROUP)
         self._rt = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+        self.set_gains(gains or SiteGains())
 
     @classmethod
     def install(cls, entry: object, gains: SiteGains | None = None) -> SiteController:
-        """Switch a bank entry's scene to its TCP site servos (ValueError when built without them), with
-        `gains` written into them when given."""
-        ctl = cls(entry.model)  # type: ignore[attr-defined]
-        if gains is not None:
-            ctl.set_gains(gains)
-        return ctl
+        """Switch a bank entry's scene to its TCP site servos (ValueError when built without them)."""
+        return cls(entry.model, gains)  # type: ignore[attr-defined]
 
     def set_gains(self, g: SiteGains) -> None:
         """Write `g` into the TCP servos (their parameters only; the model's structure is unchanged)."""
+        self.gains = g
         m = self.model
         for i, a in enumerate(range(self.act.start, self.act.stop)):
             rot = i >= 3

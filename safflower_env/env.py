@@ -120,7 +120,10 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     observed head axis (from the arm's home orientation, over the first steps), else the home orientation
     (`"home"`, or a head whose aligned pose is not reachable). Damped-least-squares
     IK on MuJoCo's site Jacobian (`safflower_env.control.TcpController`), evaluated at the commanded joint
-    targets, turns it into position targets of the arm's servos.
+    targets, turns it into position targets of the arm's servos. Opt-in `controller="site"`: MuJoCo's own
+    position servos on the TCP site hold the desired TCP (kept within `max_ee_step_m` of the measured one)
+    and the held orientation instead, in C at every physics substep (`safflower_env.control_site`; no
+    Python IK, other motion for the same actions).
 
     | Num | Action                   | Min | Max | Unit (scaled)     |
     |-----|--------------------------|-----|-----|-------------------|

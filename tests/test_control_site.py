@@ -20,7 +20,7 @@ from test_env_versions import HARVEST_SEEDS, REACH_SEEDS, _reach_episode
 
 from agents.demo import harvest_episode
 from agents.scripted import ScriptedHarvester, ScriptedPicker
-from safflower_env.control_site import SITE_SERVO_GROUP, TCP_REF_SITE, SiteController
+from safflower_env.control_site import TCP_REF_SITE, TCP_SERVO_GROUP, SiteController
 from safflower_env.env_config import EnvConfig
 from safflower_env.registration import env_id
 
@@ -53,8 +53,8 @@ def test_default_scenes_have_no_site_servos_and_site_scenes_the_same_bank():
             np.testing.assert_array_equal(ca.hold_quat, cb.hold_quat)
         # Switched: the joint servos' group off, the TCP servos' on.
         assert b.model.nu == 12
-        assert b.model.opt.disableactuator & 1 and not b.model.opt.disableactuator & (1 << SITE_SERVO_GROUP)
-        assert b.model.actuator_group[b.site_control.act].tolist() == [SITE_SERVO_GROUP] * 6
+        assert b.model.opt.disableactuator & 1 and not b.model.opt.disableactuator & (1 << TCP_SERVO_GROUP)
+        assert b.model.actuator_group[b.site_control.act].tolist() == [TCP_SERVO_GROUP] * 6
         assert set(b.model.actuator_trntype[b.site_control.act].tolist()) == {int(mujoco.mjtTrn.mjTRN_SITE)}
         with pytest.raises(ValueError, match="tcp_ref_site"):
             SiteController(a.model)

@@ -28,6 +28,7 @@ from safflower_env.scene import names
 from safflower_env.scene.config import (
     ARM_BIT,
     PLANT_BIT,
+    TCP_SERVO_GROUP,
     SceneConfig,
 )
 from safflower_env.scene.environment import add_environment
@@ -334,9 +335,7 @@ def build_scene(
         add_plant(spec, p, i, positions[i], config, records)
     _attach_arm(spec, config, robot)
     if config.tcp_ref_site:  # controller="site": the TCP servos, disabled until the env switches to them
-        from safflower_env.control_site import add_site_servos  # it imports the scene's names
-
-        add_site_servos(spec, robot.scoped(robot.tcp_site))
+        _add_tcp_servos(spec, robot.scoped(robot.tcp_site))
     sensor_names = _add_cameras(spec, config, robot.names)
 
     model = spec.compile()
@@ -437,6 +436,32 @@ def _attach_arm(spec: mujoco.MjSpec, config: SceneConfig, robot: RobotDescriptio
     frame = mount.add_frame(pos=[0.0, 0.0, config.arm_base_height_m])
     arm = mujoco.MjSpec.from_file(str(robot.mjcf_path()))
     spec.attach(arm, prefix=robot.prefix, frame=frame)
+
+
+def _add_tcp_servos(spec: mujoco.MjSpec, tcp_site: str) -> None:
+    """`names.TCP_REF_SITE` (world body, at the origin) and six position servos on the site `tcp_site`
+    referred to it (`names.tcp_servo(i)`: x, y, z, rx, ry, rz), in `TCP_SERVO_GROUP`, which the spec's
+    options disable; their gains are set by `safflower_env.control_site.SiteController`."""
+    spec.worldbody.add_site(name=names.TCP_REF_SITE, size=[0.004, 0.0, 0.0], group=5)
+    for i in range(6):
+        gear = [0.0] * 6
+        gear[i] = 1.0
+        spec.add_actuator(
+            name=names.tcp_servo(i),
+            trntype=mujoco.mjtTrn.mjTRN_SITE,
+            target=tcp_site,
+            refsite=names.TCP_REF_SITE,
+            gear=gear,
+            group=TCP_SERVO_GROUP,
+            gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+            gainprm=[1.0] + [0.0] * 9,
+            biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+            biasprm=[0.0, -1.0] + [0.0] * 8,
+            ctrllimited=0,
+            forcelimited=1,
+            forcerange=[-1.0, 1.0],
+        )
+    spec.option.disableactuator |= 1 << TCP_SERVO_GROUP
 
 
 def _add_cameras(spec: mujoco.MjSpec, config: SceneConfig, arm_names: Any) -> list[str]:

@@ -15,6 +15,7 @@ __all__ = [
     "FRUIT_BALL_COLLIDERS",
     "PLANT_BIT",
     "PLANT_CONTACT_MODELS",
+    "TCP_SERVO_GROUP",
     "Layout",
     "SceneConfig",
 ]
@@ -30,6 +31,11 @@ ARM_BIT = 2
 
 
 PLANT_BIT = 4
+
+
+TCP_SERVO_GROUP = 5
+"""Actuator group of the TCP site servos (`SceneConfig.tcp_ref_site`): disabled in the compiled model until
+`safflower_env.control_site.SiteController` switches the scene to them (the arm's joint servos: group 0)."""
 
 
 # Contact parameters of the plant's primitive colliders. "compliant": priority 1 makes MuJoCo use the plant

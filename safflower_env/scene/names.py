@@ -16,6 +16,13 @@ PEDESTAL_GEOM = "pedestal"
 TCP_REF_SITE = "tcp_ref"
 """The world-body site the TCP site servos of `controller="site"` are referred to
 (`SceneConfig.tcp_ref_site`, `safflower_env.control_site`)."""
+TCP_SERVO_PREFIX = "tcp_servo"
+
+
+def tcp_servo(axis: int) -> str:
+    """The TCP site servo of reference-frame axis `axis` (0-2: x, y, z translation; 3-5: rotation)."""
+    return f"{TCP_SERVO_PREFIX}{axis}"
+
 
 # --- environment ---
 FLOOR_GEOM = "floor"
