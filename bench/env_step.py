@@ -1,7 +1,9 @@
 """Benchmark SafflowerPick-v0 and -v1: step and init rates next to Gymnasium's Pusher-v5 (random actions,
-presampled actions, and the scripted picker's recorded motion replayed), the raw physics limit, whole
-episodes with their resets (perception targets fresh and cached, oracle targets; v0 and v1), the reset time
-per stage (oracle and perception), head reachability, and random / straight-line baselines.
+presampled actions, and the scripted picker's recorded motion replayed; v1 also with the opt-in
+`controller="site"`, MuJoCo's TCP site servos in place of the Python IK), the raw physics limit, whole
+episodes with their resets (perception targets fresh and cached, oracle targets; v0 and v1, and v1's oracle
+episodes with `controller="site"`), the reset time per stage (oracle and perception), head reachability,
+and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
 
