@@ -15,6 +15,7 @@ __all__ = [
     "FRUIT_BALL_COLLIDERS",
     "PLANT_BIT",
     "PLANT_CONTACT_MODELS",
+    "TCP_SERVO_GROUP",
     "Layout",
     "SceneConfig",
 ]
@@ -30,6 +31,11 @@ ARM_BIT = 2
 
 
 PLANT_BIT = 4
+
+
+TCP_SERVO_GROUP = 5
+"""Actuator group of the TCP site servos (`SceneConfig.tcp_ref_site`): disabled in the compiled model until
+`safflower_env.control_site.SiteController` switches the scene to them (the arm's joint servos: group 0)."""
 
 
 # Contact parameters of the plant's primitive colliders. "compliant": priority 1 makes MuJoCo use the plant
@@ -93,6 +99,9 @@ class SceneConfig:
             "sphere" (each near-spherical ellipsoid made the sphere of the same volume: MuJoCo collides a
             sphere with the arm's capsules and boxes in closed form, an ellipsoid through its general convex
             path; `FRUIT_BALL_COLLIDERS`).
+        tcp_ref_site: add the world-body site `names.TCP_REF_SITE` that the TCP site servos of
+            `EnvConfig.controller="site"` are referred to (`safflower_env.control_site`); nothing else
+            changes.
     """
 
     layout: Layout = "potted"
@@ -120,6 +129,7 @@ class SceneConfig:
     detachable_tufts: bool = False
     tuft_mass_kg: float = 0.01
     fruit_ball_collider: str = "ellipsoid"
+    tcp_ref_site: bool = False
 
     def __post_init__(self) -> None:
         if self.detachable_tufts and self.wind_joints:
