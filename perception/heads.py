@@ -1,6 +1,6 @@
 """Head separation of a labelled cloud: the filament tufts and fruit balls clustered (DBSCAN), paired
 tuft-to-ball, fragments merged, small balls absorbed, touching heads split (`perception.picking`'s module
-docstring, points 4 and 6), and the noise-free check (point 9)."""
+docstring, points 4, 6 and 11), and the noise-free check (point 9)."""
 
 from __future__ import annotations
 
@@ -318,8 +318,10 @@ def _join_by_size(
     the longest OBB edge of their union is at most `max_head_extent_m`, unless both carry
     `min_filament_points` filament points of different filament clusters whose bases (the points nearest
     each ball, within 4 mm of the smallest gap) are at least `min_head_separation_m` apart (a tuft of a
-    head whose own ball is hidden). Filament points go with their ball; noise pieces that join nothing
-    stay noise.
+    head whose own ball is hidden). With `join_one_neck` two such clusters whose tuft bases are closer
+    than `min_head_separation_m` (one neck: a big head's ball in two pieces, each with part of its tuft)
+    join whatever the size of their union (module docstring, point 11). Filament points go with their
+    ball; noise pieces that join nothing stay noise.
 
     Args:
         fil: (Nf, 3) filament points, metres; fil_lab: (Nf,) their clusters (-1 noise).
@@ -366,8 +368,16 @@ def _join_by_size(
                     and len(np.intersect1d(tufts_b, tufts_c)) == 0
                     and np.linalg.norm(base_b - base_c) >= cfg.min_head_separation_m
                 )
+                one_neck = (
+                    cfg.join_one_neck
+                    and base_b is not None
+                    and base_c is not None
+                    and np.linalg.norm(base_b - base_c) < cfg.min_head_separation_m
+                )
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m:
+                if one_neck or (
+                    not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m
+                ):
                     cache[key] = gap
         return cache[key]
 

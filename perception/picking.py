@@ -123,6 +123,22 @@ issue 5) and two head-separation failures:
    same features was no better (94.3 / 93.6 / 97.5 % on the first three, true instances), nor Huber
    weights, nor adding training sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m).
    The expected error sets the confidence (`pick_model_error_scale_mm`).
+11. Big heads (`min_head_separation_m`, `join_one_neck`): the florets of big heads (shifted-like and
+   overcast-like dev sets, random cultivars) spread their tuft over 20-30 mm, and their fruit-ball points
+   (ball and long reflexed bracts) span 60-110 mm. With 15 mm between "different" tuft bases and one
+   head's ball at most `max_head_extent_m` long, such a head was split into two balls (`_split_merged_balls`
+   or never joined, `_join_by_size`), each with part of the tuft: two picks with lopsided centres, one of
+   them a false pick. Two heads' necks lie at least 44.8 mm apart (true picking points of the 1400 clouds
+   of the pick-model training sets, seeds 44000-46000), so tuft bases under 35 mm apart now count as one
+   head, and two ball clusters whose tufts share such a base join whatever their size. Rule alone, true
+   labels, within 5 mm (`bench/rule_dev.py`, dev sets only): overcast-like seed 43500 85.71 -> 88.57 %
+   (false picks 5 -> 1), shifted-like seed 43000 79.69 -> 84.38 % (false picks 8 -> 0, duplicate picks
+   of one head 8 -> 0), random cultivars seed 41000 90.97 -> 91.38 %, seed 42000 89.89 -> 90.32 %
+   (false picks 8 -> 4; seed 41000: 6 -> 3); potted 30000 (97.30 %), fused 30500 (95.40 %), dense 43100
+   and surface 43150 (100 %) unchanged; 384 of the 404 dev clouds keep bit-identical picks. Either alone
+   gains less: 35 mm without the one-neck join 79.69 % on the shifted-like set; the join with 15 mm
+   81.25 % there, 85.71 % overcast-like. 50 mm scored higher (overcast-like 91.43 %, random cultivars
+   91.58 %) but lies above the 44.8 mm measured minimum, so it was not taken.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """

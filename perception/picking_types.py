@@ -79,6 +79,7 @@ _FLAGS: tuple[str, ...] = (
     "view_free",
     "split_merged_balls",
     "join_ball_pieces",
+    "join_one_neck",
     "hidden_top_correction",
 )
 """`PickingConfig`'s boolean fields."""
@@ -137,7 +138,11 @@ class PickingConfig:
             neighbouring heads touching, one DBSCAN cluster) is split among them (see `_split_merged_balls`);
             the paper variant keeps the plain head separation so that its numbers stay comparable.
         min_head_separation_m: tufts paired with one ball whose bases are farther apart than this belong to
-            different heads, metres (0.005..0.1; a ball is 19.5-29 mm wide).
+            different heads, metres (0.005..0.1). 0.035: the necks (true picking points) of two heads of one
+            cloud lie at least 44.8 mm apart on the 1400 clouds of the three pick-model training sets
+            (seeds 44000-46000), which leaves ~10 mm for the error of two tuft-base estimates; the former
+            0.015 (a ball width) split the big, bracted heads of other cultivars, whose florets spread
+            their tuft bases 20-30 mm apart, into two heads (module docstring, point 11).
         min_ball_separation_m: a split is kept only when the centroids of the ball parts are at least this
             far apart, metres (0.005..0.1): two halves of ONE ball (a drooping floret cluster touching the
             ball side looks like a second tuft) lie about a radius apart, two touching balls a diameter.
@@ -147,6 +152,10 @@ class PickingConfig:
             apart and together no larger than `expected_ball_size_m[1]` are pieces of one ball and join
             (see `_join_ball_pieces`); then pieces whose union fits in one head's ball join
             (`max_head_extent_m`, `_join_by_size`).
+        join_one_neck: corrected rule, with `join_ball_pieces`: two ball clusters at most `max_pair_gap_m`
+            apart whose tufts have bases closer than `min_head_separation_m` (one neck) join whatever the
+            size of their union (a big head's ball with long bracts spans 60-110 mm and was left in two
+            pieces by `max_head_extent_m`; module docstring, point 11).
         hidden_top_correction: corrected rule with a view point: when the camera sees the head from below
             its equator (view direction d with d·ê = -s < 0), the highest visible ball point lies on the
             silhouette, R̂·(1 - sqrt(1 - s²)) below the top of the ball; add that back (module docstring,
@@ -228,9 +237,10 @@ class PickingConfig:
     ball_fit_max_shift_m: float = 0.015
     min_ball_fit_points: int = 8
     split_merged_balls: bool = True
-    min_head_separation_m: float = 0.015
+    min_head_separation_m: float = 0.035
     min_ball_separation_m: float = 0.022
     join_ball_pieces: bool = True
+    join_one_neck: bool = True
     hidden_top_correction: bool = True
     hidden_top_max_s: float = 0.85
     junction_clip_m: float = 0.005

@@ -542,6 +542,8 @@ def test_config_validation_names_the_field():
         ({"base_fallback_radius_m": 0.003}, "base_fallback_radius_m"),
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
         ({"join_ball_pieces": 0}, "join_ball_pieces"),
+        ({"join_one_neck": "yes"}, "join_one_neck"),
+        ({"min_head_separation_m": 0.004}, "min_head_separation_m"),
         ({"max_head_extent_m": 0.01}, "max_head_extent_m"),
         ({"axis_neck_radius_m": 0.001}, "axis_neck_radius_m"),
         ({"axis_neck_min_points": 0}, "axis_neck_min_points"),
@@ -600,7 +602,8 @@ def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     paper = [r for r in find_picking_points(pts, labels) if r.ok]
     assert len(paper) == 1 and paper[0].n_fruit_ball == 3200  # merged: one head
     assert len([r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]) == 1
-    close_heads = PickingConfig(variant="corrected", max_head_extent_m=0.04)
+    # heads this close (22 mm) lie below the default extent and neck separation (35 mm): narrow both
+    close_heads = PickingConfig(variant="corrected", max_head_extent_m=0.04, min_head_separation_m=0.015)
     corr = [r for r in find_picking_points(pts, labels, close_heads) if r.ok]
     assert len(corr) == 2
     got = np.array(sorted((r.point for r in corr), key=lambda p: p[0]))
@@ -659,8 +662,8 @@ def test_ball_in_pieces_far_apart_joins_by_size_but_not_a_neighbours_tuft():
     """A sparse ball seen as two pieces 14 mm apart (a band across it hidden), beyond `merge_gap_m`: the
     tuft is split point by point between them and the plain separation makes two lopsided heads. The
     corrected rule joins the pieces (their union fits in one head's ball). A second tuft with its own base
-    20 mm away that touches only one piece (its own ball hidden) keeps that piece: two strong, distinct
-    tufts with bases apart are two heads."""
+    ~37 mm away (beyond `min_head_separation_m`) that touches only one piece (its own ball hidden) keeps
+    that piece: two strong, distinct tufts with bases apart are two heads."""
     rng = np.random.default_rng(41)
     pts, labels, truth, _ = synthetic_head(rng, n=300)
     ball = pts[labels == FRUIT_BALL]
@@ -674,13 +677,86 @@ def test_ball_in_pieces_far_apart_joins_by_size_but_not_a_neighbours_tuft():
     assert np.linalg.norm(ok[0].point - truth) < 0.003
     # only the -x piece with the -x half of the tuft, and a tuft of another head on the +x piece
     half = (labels == FRUIT_BALL) | (pts[:, 0] < -0.006)
-    other = cone_tuft(150, 0.0, 0.02, np.radians(20), rng) + [0.02, 0.0, 0.006]
+    other = cone_tuft(150, 0.0, 0.02, np.radians(20), rng) + [0.03, 0.0, 0.006]
     pts2 = np.vstack([pts[half], other])
     lab2 = np.r_[labels[half], np.full(len(other), FILAMENT)].astype(np.int64)
     ok2 = [r for r in find_picking_points(pts2, lab2, CORRECTED) if r.ok]
     assert len(ok2) == 2
     no_veto = PickingConfig(variant="corrected", min_head_separation_m=0.1)  # bases never "apart"
     assert len([r for r in find_picking_points(pts2, lab2, no_veto) if r.ok]) == 1
+
+
+def big_bracted_head(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A big head seen sparsely: ball (semi-axes 13.5, 13.5, 12 mm, 500 points), 12 reflexed bracts 30 mm
+    long (fruit-ball labelled, 300 points: the ball's points span 87 mm, beyond `max_head_extent_m`) and a
+    wide tuft (55 degrees, 600 points); (ball + bract points (Nb, 3), tuft points (Nf, 3), true junction)."""
+    semi = (0.0135, 0.0135, 0.012)
+    ball = ellipsoid_surface(250, semi, rng)
+    ang = np.repeat(np.linspace(0.0, 2 * np.pi, 12, endpoint=False), 25)
+    t = np.tile(np.linspace(0.0, 1.0, 25), 12)
+    rad = semi[0] + 0.030 * t
+    bracts = np.stack([rad * np.cos(ang), rad * np.sin(ang), -0.004 - 0.012 * t], axis=1)
+    tuft = cone_tuft(300, semi[2], 0.03, np.radians(55), rng)
+    return np.vstack([ball, bracts]), tuft, np.array([0.0, 0.0, semi[2]])
+
+
+def _cloud(tuft: np.ndarray, ball: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    labels = np.r_[np.full(len(tuft), FILAMENT), np.full(len(ball), FRUIT_BALL)].astype(np.int64)
+    return np.vstack([tuft, ball]), labels
+
+
+def test_big_sparse_head_in_two_pieces_is_one_pick():
+    """A band across a big bracted head hidden: ball and tuft each fall into two clusters, one tuft half on
+    each ball half, and the union (87 mm) is longer than one head's ball by `max_head_extent_m`. The old
+    separation (no one-neck join, 15 mm neck separation) made two lopsided heads 16 mm off; the tuft bases
+    lie at one neck, so the corrected rule joins the halves: one pick at the junction."""
+    ball, tuft, truth = big_bracted_head(np.random.default_rng(5))
+    pts, labels = _cloud(tuft[np.abs(tuft[:, 1]) > 0.005], ball[np.abs(ball[:, 1]) > 0.005])
+    assert np.ptp(pts[labels == FRUIT_BALL], axis=0).max() > CORRECTED.max_head_extent_m
+    old = PickingConfig(variant="corrected", join_one_neck=False, min_head_separation_m=0.015)
+    before = [r for r in find_picking_points(pts, labels, old) if r.ok]
+    assert len(before) == 2 and all(np.linalg.norm(r.point - truth) > 0.01 for r in before)
+    res = find_picking_points(pts, labels, CORRECTED)
+    assert_sane(res)
+    ok = [r for r in res if r.ok]
+    assert len(ok) == 1 and ok[0].n_fruit_ball == int((labels == FRUIT_BALL).sum())
+    assert ok[0].n_filament >= 0.95 * int((labels == FILAMENT).sum())  # stray tips stay DBSCAN noise
+    assert np.linalg.norm(ok[0].point - truth) < 0.002
+    # the join alone does it here (15 mm separation); without it the halves stay two heads
+    alone = PickingConfig(variant="corrected", min_head_separation_m=0.015)
+    assert len([r for r in find_picking_points(pts, labels, alone) if r.ok]) == 1
+    no_join = PickingConfig(variant="corrected", join_one_neck=False)
+    assert len([r for r in find_picking_points(pts, labels, no_join) if r.ok]) == 2
+
+
+def test_big_head_whose_tuft_splits_is_not_split_into_two_heads():
+    """One big bracted ball (one DBSCAN cluster, 87 mm long) whose wide tuft falls into two clusters with
+    bases ~20 mm apart: at 15 mm neck separation `_split_merged_balls` cut the ball into two heads
+    (9-19 mm off); at the default 35 mm (below the 44.8 mm between two heads' necks) it is one head."""
+    ball, tuft, truth = big_bracted_head(np.random.default_rng(5))
+    pts, labels = _cloud(tuft[np.abs(tuft[:, 0]) > 0.008], ball)
+    narrow = PickingConfig(variant="corrected", min_head_separation_m=0.015)
+    before = [r for r in find_picking_points(pts, labels, narrow) if r.ok]
+    assert len(before) == 2 and all(np.linalg.norm(r.point - truth) > 0.005 for r in before)
+    ok = [r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]
+    assert len(ok) == 1 and ok[0].n_fruit_ball == len(ball)
+    assert np.linalg.norm(ok[0].point - truth) < 0.002
+
+
+def test_new_separation_is_bit_identical_where_it_does_not_trigger():
+    """Clouds whose heads are neither big nor in pieces (three heads 45 mm apart, two heads 60 mm apart)
+    give exactly the picks of the former separation (15 mm neck separation, no one-neck join)."""
+    rng = np.random.default_rng(10)
+    a, la, _, _ = synthetic_head(rng, n=600)
+    b, lb, _, _ = synthetic_head(rng, centre=(0.06, 0.0, 0.0), n=600)
+    old = PickingConfig(variant="corrected", join_one_neck=False, min_head_separation_m=0.015)
+    for pts, labels in (three_heads(rng)[:2], (np.vstack([a, b]), np.r_[la, lb])):
+        new_res = find_picking_points(pts, labels, CORRECTED)
+        old_res = find_picking_points(pts, labels, old)
+        assert len(new_res) == len(old_res) >= 2
+        for x, y in zip(new_res, old_res):
+            assert x.ok == y.ok and np.array_equal(x.point, y.point) and np.array_equal(x.axis, y.axis)
+            assert x.n_filament == y.n_filament and x.n_fruit_ball == y.n_fruit_ball
 
 
 @pytest.mark.parametrize("variant", ["paper", "corrected"])
