@@ -1,6 +1,6 @@
 """Head separation of a labelled cloud: the filament tufts and fruit balls clustered (DBSCAN), paired
 tuft-to-ball, fragments merged, small balls absorbed, touching heads split (`perception.picking`'s module
-docstring, points 4, 6 and 11), and the noise-free check (point 9)."""
+docstring, points 4, 6, 11 and 12), and the noise-free check (point 9)."""
 
 from __future__ import annotations
 
@@ -472,6 +472,30 @@ def _split_merged_balls(
     return owner, ball_lab
 
 
+def _trim_far_ball_points(
+    fil: np.ndarray, owner: np.ndarray, ball: np.ndarray, ball_lab: np.ndarray, cfg: PickingConfig
+) -> np.ndarray:
+    """Ball clusters longer than `max_head_extent_m` that carry a tuft keep only their points within
+    `ball_trim_radius_m` of the tuft base (the ball of a tuftless neighbour merged in, long bracts, stray
+    points); the rest become DBSCAN noise (-1). Returns ball_lab (Nb,)."""
+    if cfg.ball_trim_radius_m is None:
+        return ball_lab
+    out = ball_lab.copy()
+    for b in np.unique(owner[owner >= 0]):
+        bmask = ball_lab == b
+        part = fil[owner == b]
+        if len(part) < cfg.min_filament_points or int(bmask.sum()) < cfg.min_fruit_ball_points:
+            continue
+        bpts = ball[bmask]
+        if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
+            continue
+        base = _tuft_base(part, cKDTree(bpts))
+        far = np.linalg.norm(bpts - base, axis=1) > cfg.ball_trim_radius_m
+        if far.mean() >= cfg.ball_trim_min_fraction and int((~far).sum()) >= cfg.min_fruit_ball_points:
+            out[np.flatnonzero(bmask)[far]] = -1
+    return out
+
+
 CLEAN_PROBES = 250
 """Points `is_clean` probes for `surface_noise_ratio` (a quarter of its default 1000, a quarter of the k-NN
 queries): on the 80 dev clouds of `data/dev_val_realistic` and `data/dev_val_off` (seed 1000, split val)
@@ -505,4 +529,5 @@ def separate(
             owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean, ball_eps)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
+        ball_lab = _trim_far_ball_points(fil, owner, ball, ball_lab, cfg)
     return fil_lab, owner, ball_lab

@@ -139,6 +139,17 @@ issue 5) and two head-separation failures:
    gains less: 35 mm without the one-neck join 79.69 % on the shifted-like set; the join with 15 mm
    81.25 % there, 85.71 % overcast-like. 50 mm scored higher (overcast-like 91.43 %, random cultivars
    91.58 %) but lies above the 44.8 mm measured minimum, so it was not taken.
+12. A tuftless neighbour merged in (`ball_trim_radius_m`, `ball_trim_min_fraction`): at close range
+   (overcast-like dev set, 0.35-0.5 m) the long bracts of neighbouring big heads touch, and the ball of a
+   head whose tuft is hidden joins the next head's ball cluster (40-60 % of its points); the pick's
+   centre moved 8 mm towards it. A ball cluster longer than `max_head_extent_m` with a tuft now keeps only
+   the points within 40 mm of the tuft base (`perception.heads._trim_far_ball_points`) when a third or
+   more of its points lie beyond (a neighbour's ball, not a fringe of bract tips). Rule alone, true
+   labels, within 5 mm (`bench/rule_dev.py`), on top of point 11: overcast-like 88.57 -> 94.29 % (tilted
+   30-60 degrees 80.0 -> 93.3 %); every other dev set unchanged (6 of 404 clouds change at all). Without
+   the fraction gate (every long ball trimmed): overcast-like the same, shifted-like +1 head, random
+   cultivars -3 heads (4.4-5.0 -> 5.0-5.6 mm: bract tips trimmed); 35 mm instead of 40: shifted-like
+   84.38 -> 82.81 %.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """

@@ -58,6 +58,8 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "hidden_top_max_s": (0.0, 1.0, False),
     "junction_clip_m": (0.0, 0.05, False),
     "max_head_extent_m": (0.02, 0.2, False),
+    "ball_trim_radius_m": (0.01, 0.2, False),
+    "ball_trim_min_fraction": (0.0, 1.0, False),
     "axis_neck_radius_m": (0.005, 0.1, False),
     "axis_neck_min_points": (1, 100_000, True),
     "axis_neck_view_bias": (0.0, 2.0, False),
@@ -72,7 +74,9 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "pick_model_confidence_power": (0.0, 1.0, False),
 }
 """`PickingConfig`'s numeric fields: (least, most, integer only); the ranges its docstring gives."""
-_OPTIONAL = frozenset({"view_ball_radius_m", "axis_neck_radius_m", "neck_contact_max_gap_m"})
+_OPTIONAL = frozenset(
+    {"ball_trim_radius_m", "view_ball_radius_m", "axis_neck_radius_m", "neck_contact_max_gap_m"}
+)
 """Numeric fields that may be None (off / estimated)."""
 _FLAGS: tuple[str, ...] = (
     "ball_fit",
@@ -156,6 +160,15 @@ class PickingConfig:
             apart whose tufts have bases closer than `min_head_separation_m` (one neck) join whatever the
             size of their union (a big head's ball with long bracts spans 60-110 mm and was left in two
             pieces by `max_head_extent_m`; module docstring, point 11).
+        ball_trim_radius_m: corrected rule: a ball cluster longer than `max_head_extent_m` that carries a
+            tuft keeps only its points within this distance of the tuft base when at least
+            `ball_trim_min_fraction` of its points lie farther (the ball of a neighbour whose tuft is hidden,
+            merged in through touching bracts); metres (0.01..0.2), None: never. 0.04: the biggest ball
+            (29 mm wide, 27.3 mm high) lies within ~28 mm of its neck, a neighbour's neck at least 44.8 mm
+            away; 0.035 lost one shifted-like dev head (module docstring, point 12).
+        ball_trim_min_fraction: see `ball_trim_radius_m` (0..1): a neighbour's ball seen from the same
+            distance holds about as many points as the head's own, bract tips a fringe (9-23 % on the
+            cultivar dev heads it touched, where trimming them moved picks by 0.5-1 mm for nothing).
         hidden_top_correction: corrected rule with a view point: when the camera sees the head from below
             its equator (view direction d with d·ê = -s < 0), the highest visible ball point lies on the
             silhouette, R̂·(1 - sqrt(1 - s²)) below the top of the ball; add that back (module docstring,
@@ -241,6 +254,8 @@ class PickingConfig:
     min_ball_separation_m: float = 0.022
     join_ball_pieces: bool = True
     join_one_neck: bool = True
+    ball_trim_radius_m: float | None = 0.04
+    ball_trim_min_fraction: float = 1.0 / 3.0
     hidden_top_correction: bool = True
     hidden_top_max_s: float = 0.85
     junction_clip_m: float = 0.005

@@ -543,6 +543,8 @@ def test_config_validation_names_the_field():
         ({"hidden_top_max_s": 1.5}, "hidden_top_max_s"),
         ({"join_ball_pieces": 0}, "join_ball_pieces"),
         ({"join_one_neck": "yes"}, "join_one_neck"),
+        ({"ball_trim_radius_m": 0.005}, "ball_trim_radius_m"),
+        ({"ball_trim_min_fraction": 1.5}, "ball_trim_min_fraction"),
         ({"min_head_separation_m": 0.004}, "min_head_separation_m"),
         ({"max_head_extent_m": 0.01}, "max_head_extent_m"),
         ({"axis_neck_radius_m": 0.001}, "axis_neck_radius_m"),
@@ -743,13 +745,39 @@ def test_big_head_whose_tuft_splits_is_not_split_into_two_heads():
     assert np.linalg.norm(ok[0].point - truth) < 0.002
 
 
+def test_tuftless_neighbour_merged_into_a_big_head_is_trimmed_off():
+    """Two big bracted heads 55 mm apart whose bracts touch (one DBSCAN ball cluster, 1600 points); the
+    second head's tuft is hidden. Without the trim its ball drags the head's centre towards it; with
+    `ball_trim_radius_m` only the points within 40 mm of the tuft base stay, and the pick moves onto the
+    junction. A big head alone (only bract tips beyond 40 mm: 13.5 % < `ball_trim_min_fraction`) keeps
+    every point and its pick bit for bit."""
+    rng = np.random.default_rng(7)
+    ball, tuft, truth = big_bracted_head(rng)
+    ball2, _, _ = big_bracted_head(rng)
+    pts, labels = _cloud(tuft, np.vstack([ball, ball2 + [0.055, 0.0, -0.005]]))
+    off = PickingConfig(variant="corrected", ball_trim_radius_m=None)
+    (before,) = [r for r in find_picking_points(pts, labels, off) if r.ok]
+    assert before.n_fruit_ball == 1600 and np.linalg.norm(before.point - truth) > 0.0015
+    res = find_picking_points(pts, labels, CORRECTED)
+    assert_sane(res)
+    (after,) = [r for r in res if r.ok]
+    assert 600 < after.n_fruit_ball < len(ball)  # the neighbour and some own bract tips left out
+    assert np.linalg.norm(after.point - truth) < 0.0005
+    alone_pts, alone_lab = _cloud(tuft, ball)
+    (a,) = find_picking_points(alone_pts, alone_lab, CORRECTED)
+    (b,) = find_picking_points(alone_pts, alone_lab, off)
+    assert a.n_fruit_ball == b.n_fruit_ball == len(ball) and np.array_equal(a.point, b.point)
+
+
 def test_new_separation_is_bit_identical_where_it_does_not_trigger():
     """Clouds whose heads are neither big nor in pieces (three heads 45 mm apart, two heads 60 mm apart)
-    give exactly the picks of the former separation (15 mm neck separation, no one-neck join)."""
+    give exactly the picks of the former separation (15 mm neck separation, no one-neck join, no trim)."""
     rng = np.random.default_rng(10)
     a, la, _, _ = synthetic_head(rng, n=600)
     b, lb, _, _ = synthetic_head(rng, centre=(0.06, 0.0, 0.0), n=600)
-    old = PickingConfig(variant="corrected", join_one_neck=False, min_head_separation_m=0.015)
+    old = PickingConfig(
+        variant="corrected", join_one_neck=False, min_head_separation_m=0.015, ball_trim_radius_m=None
+    )
     for pts, labels in (three_heads(rng)[:2], (np.vstack([a, b]), np.r_[la, lb])):
         new_res = find_picking_points(pts, labels, CORRECTED)
         old_res = find_picking_points(pts, labels, old)
