@@ -1,4 +1,4 @@
-"""The corrected picking rule alone (no learned correction) on development sets, true labels; prints JSON.
+"""The corrected picking rule alone (no learned correction) on development sets; prints JSON.
 
 Per set: heads within 3 / 5 mm, heads tilted 30-60 degrees within 5 mm, false picks, duplicate picks (two
 usable picks nearest one true head), misses split by error band and lateral vs along-axis error, failed
@@ -6,6 +6,10 @@ head reasons. `--picks FILE.npz` saves every usable pick (for a bit-for-bit comp
 `--compare OLD.npz`). Development sets only (built as in `bench/pick_model_dev.py`), never a test set:
 
     .venv/bin/python bench/rule_dev.py data/dev_overcast data/dev_shifted data/dev_cultivars ...
+    .venv/bin/python bench/rule_dev.py data/dev_shifted --weights pointsafnet   # end to end
+
+True labels unless `--weights` (PointSafNet end to end, as `safflower eval-picking --weights`); the rule
+alone unless `--set 'pick_model="shipped"'`.
 """
 
 from __future__ import annotations
@@ -59,13 +63,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--picks", default=None, help="save every usable pick to this .npz")
     parser.add_argument("--compare", default=None, help="an earlier --picks file: count clouds that differ")
     parser.add_argument("--set", action="append", default=[], help="PickingConfig KEY=JSON override")
+    parser.add_argument("--weights", default=None, help="segmenter weights (end to end); else true labels")
+    parser.add_argument("--no-view-point", action="store_true", help="no camera centre (the view estimate)")
     args = parser.parse_args(argv)
+    segmenter = None
+    if args.weights is not None:
+        from perception.segment import Segmenter
+
+        segmenter = Segmenter.from_weights(args.weights)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
-    cfg = replace(PickingConfig(variant="corrected"), pick_model=None, **over)
-    out: dict[str, object] = {"config": over}
+    cfg = replace(PickingConfig(variant="corrected"), **({"pick_model": None} | over))
+    out: dict[str, object] = {"config": over, "labels": args.weights or "ground truth"}
+    out["camera"] = "none" if args.no_view_point else "the true camera centre"
     saved: dict[str, np.ndarray] = {}
     for data in args.data:
-        records = evaluate_clouds(list_split(data, "test"), cfg)
+        records = evaluate_clouds(
+            list_split(data, "test"), cfg, segmenter=segmenter, use_view_point=not args.no_view_point
+        )
         s = summarise(records)
         out[os.path.basename(data.rstrip("/"))] = {
             "heads": s["n_gt"],
