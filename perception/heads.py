@@ -487,6 +487,9 @@ def _trim_far_ball_points(
         if len(part) < cfg.min_filament_points or int(bmask.sum()) < cfg.min_fruit_ball_points:
             continue
         bpts = ball[bmask]
+        # the box diagonal bounds the longest OBB edge from above: most balls skip the OBB
+        if float(np.linalg.norm(np.ptp(bpts, axis=0))) <= cfg.max_head_extent_m:
+            continue
         if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
             continue
         base = _tuft_base(part, cKDTree(bpts))

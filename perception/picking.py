@@ -150,6 +150,13 @@ issue 5) and two head-separation failures:
    the fraction gate (every long ball trimmed): overcast-like the same, shifted-like +1 head, random
    cultivars -3 heads (4.4-5.0 -> 5.0-5.6 mm: bract tips trimmed); 35 mm instead of 40: shifted-like
    84.38 -> 82.81 %.
+   Points 11 and 12 end to end (PointSafNet, `bench/rule_dev.py --weights pointsafnet`, rule alone): shifted-
+   like 64.06 -> 65.62 % (false picks 23 -> 7), overcast-like 77.14 -> 82.86 % (10 -> 1), random cultivars
+   87.47 -> 87.27 % (one head; false picks 17 -> 9), potted 95.95 % and fused 90.80 % unchanged.
+   Without a camera (true labels, `--no-view-point`, the view estimate): overcast-like 80.00 -> 94.29 %,
+   shifted-like 73.44 -> 76.56 %, cultivars 88.09 -> 87.89 % (one head), 79.78 -> 80.43 %; potted, fused,
+   dense, surface unchanged. With the shipped learned correction (point 10, fitted before points 11-12):
+   overcast-like 82.86 -> 88.57 %, cultivars seed 42000 92.69 -> 93.33 %, the rest unchanged.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
