@@ -1,6 +1,6 @@
 """Head separation of a labelled cloud: the filament tufts and fruit balls clustered (DBSCAN), paired
 tuft-to-ball, fragments merged, small balls absorbed, touching heads split (`perception.picking`'s module
-docstring, points 4 and 6), and the noise-free check (point 9)."""
+docstring, points 4, 6, 11 and 12), and the noise-free check (point 9)."""
 
 from __future__ import annotations
 
@@ -318,8 +318,10 @@ def _join_by_size(
     the longest OBB edge of their union is at most `max_head_extent_m`, unless both carry
     `min_filament_points` filament points of different filament clusters whose bases (the points nearest
     each ball, within 4 mm of the smallest gap) are at least `min_head_separation_m` apart (a tuft of a
-    head whose own ball is hidden). Filament points go with their ball; noise pieces that join nothing
-    stay noise.
+    head whose own ball is hidden). With `join_one_neck` two such clusters whose tuft bases are closer
+    than `min_head_separation_m` (one neck: a big head's ball in two pieces, each with part of its tuft)
+    join whatever the size of their union (module docstring, point 11). Filament points go with their
+    ball; noise pieces that join nothing stay noise.
 
     Args:
         fil: (Nf, 3) filament points, metres; fil_lab: (Nf,) their clusters (-1 noise).
@@ -366,8 +368,16 @@ def _join_by_size(
                     and len(np.intersect1d(tufts_b, tufts_c)) == 0
                     and np.linalg.norm(base_b - base_c) >= cfg.min_head_separation_m
                 )
+                one_neck = (
+                    cfg.join_one_neck
+                    and base_b is not None
+                    and base_c is not None
+                    and np.linalg.norm(base_b - base_c) < cfg.min_head_separation_m
+                )
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m:
+                if one_neck or (
+                    not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m
+                ):
                     cache[key] = gap
         return cache[key]
 
@@ -462,6 +472,33 @@ def _split_merged_balls(
     return owner, ball_lab
 
 
+def _trim_far_ball_points(
+    fil: np.ndarray, owner: np.ndarray, ball: np.ndarray, ball_lab: np.ndarray, cfg: PickingConfig
+) -> np.ndarray:
+    """Ball clusters longer than `max_head_extent_m` that carry a tuft keep only their points within
+    `ball_trim_radius_m` of the tuft base (the ball of a tuftless neighbour merged in, long bracts, stray
+    points); the rest become DBSCAN noise (-1). Returns ball_lab (Nb,)."""
+    if cfg.ball_trim_radius_m is None:
+        return ball_lab
+    out = ball_lab.copy()
+    for b in np.unique(owner[owner >= 0]):
+        bmask = ball_lab == b
+        part = fil[owner == b]
+        if len(part) < cfg.min_filament_points or int(bmask.sum()) < cfg.min_fruit_ball_points:
+            continue
+        bpts = ball[bmask]
+        # the box diagonal bounds the longest OBB edge from above: most balls skip the OBB
+        if float(np.linalg.norm(np.ptp(bpts, axis=0))) <= cfg.max_head_extent_m:
+            continue
+        if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
+            continue
+        base = _tuft_base(part, cKDTree(bpts))
+        far = np.linalg.norm(bpts - base, axis=1) > cfg.ball_trim_radius_m
+        if far.mean() >= cfg.ball_trim_min_fraction and int((~far).sum()) >= cfg.min_fruit_ball_points:
+            out[np.flatnonzero(bmask)[far]] = -1
+    return out
+
+
 CLEAN_PROBES = 250
 """Points `is_clean` probes for `surface_noise_ratio` (a quarter of its default 1000, a quarter of the k-NN
 queries): on the 80 dev clouds of `data/dev_val_realistic` and `data/dev_val_off` (seed 1000, split val)
@@ -495,4 +532,5 @@ def separate(
             owner, ball_lab = _join_by_size(fil, fil_lab, owner, ball, ball_lab, cfg, clean, ball_eps)
         if cfg.split_merged_balls:
             owner, ball_lab = _split_merged_balls(fil, fil_lab, owner, ball, ball_lab, cfg)
+        ball_lab = _trim_far_ball_points(fil, owner, ball, ball_lab, cfg)
     return fil_lab, owner, ball_lab

@@ -123,6 +123,40 @@ issue 5) and two head-separation failures:
    same features was no better (94.3 / 93.6 / 97.5 % on the first three, true instances), nor Huber
    weights, nor adding training sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m).
    The expected error sets the confidence (`pick_model_error_scale_mm`).
+11. Big heads (`min_head_separation_m`, `join_one_neck`): the florets of big heads (shifted-like and
+   overcast-like dev sets, random cultivars) spread their tuft over 20-30 mm, and their fruit-ball points
+   (ball and long reflexed bracts) span 60-110 mm. With 15 mm between "different" tuft bases and one
+   head's ball at most `max_head_extent_m` long, such a head was split into two balls (`_split_merged_balls`
+   or never joined, `_join_by_size`), each with part of the tuft: two picks with lopsided centres, one of
+   them a false pick. Two heads' necks lie at least 44.8 mm apart (true picking points of the 1400 clouds
+   of the pick-model training sets, seeds 44000-46000), so tuft bases under 35 mm apart now count as one
+   head, and two ball clusters whose tufts share such a base join whatever their size. Rule alone, true
+   labels, within 5 mm (`bench/rule_dev.py`, dev sets only): overcast-like seed 43500 85.71 -> 88.57 %
+   (false picks 5 -> 1), shifted-like seed 43000 79.69 -> 84.38 % (false picks 8 -> 0, duplicate picks
+   of one head 8 -> 0), random cultivars seed 41000 90.97 -> 91.38 %, seed 42000 89.89 -> 90.32 %
+   (false picks 8 -> 4; seed 41000: 6 -> 3); potted 30000 (97.30 %), fused 30500 (95.40 %), dense 43100
+   and surface 43150 (100 %) unchanged; 384 of the 404 dev clouds keep bit-identical picks. Either alone
+   gains less: 35 mm without the one-neck join 79.69 % on the shifted-like set; the join with 15 mm
+   81.25 % there, 85.71 % overcast-like. 50 mm scored higher (overcast-like 91.43 %, random cultivars
+   91.58 %) but lies above the 44.8 mm measured minimum, so it was not taken.
+12. A tuftless neighbour merged in (`ball_trim_radius_m`, `ball_trim_min_fraction`): at close range
+   (overcast-like dev set, 0.35-0.5 m) the long bracts of neighbouring big heads touch, and the ball of a
+   head whose tuft is hidden joins the next head's ball cluster (40-60 % of its points); the pick's
+   centre moved 8 mm towards it. A ball cluster longer than `max_head_extent_m` with a tuft now keeps only
+   the points within 40 mm of the tuft base (`perception.heads._trim_far_ball_points`) when a third or
+   more of its points lie beyond (a neighbour's ball, not a fringe of bract tips). Rule alone, true
+   labels, within 5 mm (`bench/rule_dev.py`), on top of point 11: overcast-like 88.57 -> 94.29 % (tilted
+   30-60 degrees 80.0 -> 93.3 %); every other dev set unchanged (6 of 404 clouds change at all). Without
+   the fraction gate (every long ball trimmed): overcast-like the same, shifted-like +1 head, random
+   cultivars -3 heads (4.4-5.0 -> 5.0-5.6 mm: bract tips trimmed); 35 mm instead of 40: shifted-like
+   84.38 -> 82.81 %.
+   Points 11 and 12 end to end (PointSafNet, `bench/rule_dev.py --weights pointsafnet`, rule alone): shifted-
+   like 64.06 -> 65.62 % (false picks 23 -> 7), overcast-like 77.14 -> 82.86 % (10 -> 1), random cultivars
+   87.47 -> 87.27 % (one head; false picks 17 -> 9), potted 95.95 % and fused 90.80 % unchanged.
+   Without a camera (true labels, `--no-view-point`, the view estimate): overcast-like 80.00 -> 94.29 %,
+   shifted-like 73.44 -> 76.56 %, cultivars 88.09 -> 87.89 % (one head), 79.78 -> 80.43 %; potted, fused,
+   dense, surface unchanged. With the shipped learned correction (point 10, fitted before points 11-12):
+   overcast-like 82.86 -> 88.57 %, cultivars seed 42000 92.69 -> 93.33 %, the rest unchanged.
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
