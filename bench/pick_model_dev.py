@@ -18,7 +18,11 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
 
     .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
-    .venv/bin/python bench/pick_model_dev.py data/dev_real --timing
+        [--models ridge=runs/pick_model_ridge.json mlp=shipped] [--json docs/results/pick_model_dev.json]
+    .venv/bin/python bench/pick_model_dev.py data/dev_real --timing [--models ...]
+
+`--models NAME=MODEL ...` (MODEL "shipped" or a JSON of `python -m safflower_cli.fit_pick_model`; default
+``rule_and_model=shipped``) adds one row per model next to the rule's; `--json` also writes the result.
 """
 
 from __future__ import annotations
@@ -59,8 +63,8 @@ def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> d
     }
 
 
-def timing(data: str, repeats: int = 5, limit: int = 30) -> dict[str, object]:
-    """`perceive` (true labels, the camera centre) per cloud with and without the model, interleaved: the
+def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30) -> dict[str, object]:
+    """`perceive` (true labels, the camera centre) per cloud with and without each model, interleaved: the
     median over the first `limit` clouds of each variant's fastest of `repeats` calls, ms (the fastest call
     is the least disturbed by other load on a shared machine)."""
     import time
@@ -68,12 +72,13 @@ def timing(data: str, repeats: int = 5, limit: int = 30) -> dict[str, object]:
     from perception.pipeline import perceive
     from perception.validate import read_npz
 
-    cfgs = {m: replace(PickingConfig(variant="corrected"), pick_model=m) for m in (None, "shipped")}
-    best: dict[object, list[float]] = {m: [] for m in cfgs}
+    named: dict[str, str | None] = {"rule": None, **models}
+    cfgs = {n: replace(PickingConfig(variant="corrected"), pick_model=m) for n, m in named.items()}
+    best: dict[str, list[float]] = {m: [] for m in cfgs}
     for path in list_split(data, "test")[:limit]:
         d = read_npz(path)
         views = np.asarray(d["camera_poses"], dtype=np.float64)[:, :3, 3]
-        runs: dict[object, list[float]] = {m: [] for m in cfgs}
+        runs: dict[str, list[float]] = {m: [] for m in cfgs}
         for _ in range(repeats):
             for m, cfg in cfgs.items():
                 t0 = time.perf_counter()
@@ -81,8 +86,8 @@ def timing(data: str, repeats: int = 5, limit: int = 30) -> dict[str, object]:
                 runs[m].append(time.perf_counter() - t0)
         for m in cfgs:
             best[m].append(min(runs[m]))
-    rule, model = (float(np.median(best[m])) * 1e3 for m in cfgs)
-    return {"perceive_ms_rule": round(rule, 2), "perceive_ms_with_model": round(model, 2), "clouds": limit}
+    out: dict[str, object] = {f"perceive_ms_{n}": round(float(np.median(best[n])) * 1e3, 2) for n in cfgs}
+    return {**out, "clouds": min(limit, len(best["rule"]))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,20 +97,43 @@ def main(argv: list[str] | None = None) -> int:
         "--weights", default=None, help="segmentation weights (end to end); default: true labels"
     )
     parser.add_argument("--timing", action="store_true", help="time perceive() with and without the model")
+    parser.add_argument(
+        "--models",
+        nargs="+",
+        default=["rule_and_model=shipped"],
+        help="NAME=MODEL rows (MODEL: shipped or a JSON)",
+    )
+    parser.add_argument("--json", default=None, help="also write the result here")
+    parser.add_argument("--force", action="store_true", help="replace an existing --json")
     args = parser.parse_args(argv)
+    models: dict[str, str] = {}
+    for spec in args.models:
+        name, _, model = spec.partition("=")
+        if not name or not model or name == "rule" or name in models:
+            print(
+                f"error: --models needs distinct NAME=MODEL (NAME not 'rule'), got {spec!r}", file=sys.stderr
+            )
+            return 2
+        models[name] = model
+    if args.json is not None and os.path.exists(args.json) and not args.force:
+        print(f"error: {args.json} exists (pass --force to replace it)", file=sys.stderr)
+        return 2
     if args.timing:
-        print(json.dumps({d: timing(d) for d in args.data}, indent=1))
-        return 0
+        return _emit({d: timing(d, models) for d in args.data}, args.json)
     segmenter = None
     if args.weights is not None:
         from perception.segment import Segmenter
 
         segmenter = Segmenter.from_weights(args.weights)
-    out: dict[str, object] = {"labels": args.weights or "ground truth"}
+    out: dict[str, object] = {
+        "labels": args.weights or "ground truth",
+        "models": models,
+        "command": "python bench/pick_model_dev.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    }
     for data in args.data:
         files = list_split(data, "test")
         row = {}
-        for name, model in (("rule", None), ("rule_and_model", "shipped")):
+        for name, model in (("rule", None), *models.items()):
             cfg = replace(PickingConfig(variant="corrected"), pick_model=model)
             records = evaluate_clouds(files, cfg, segmenter=segmenter)
             s = summarise(records)
@@ -119,7 +147,16 @@ def main(argv: list[str] | None = None) -> int:
                 "confidence_calibration": s["confidence_calibration"],
             }
         out[data] = row
-    print(json.dumps(out, indent=1))
+    return _emit(out, args.json)
+
+
+def _emit(out: dict[str, object], path: str | None) -> int:
+    text = json.dumps(out, indent=1)
+    print(text)
+    if path is not None:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        with open(path, "w") as f:
+            f.write(text + "\n")
     return 0
 
 

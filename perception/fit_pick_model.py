@@ -13,16 +13,38 @@ chosen on development sets (seeds 41000, 42000, 30000, 43000, 43500, 8000), neve
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from perception.pick_model import AXIS_SCALE, ERROR_FLOOR_MM, N_FEATURES, PickModel, head_features
+from perception.pick_model import (
+    AXIS_SCALE,
+    ERROR_FLOOR_MM,
+    N_FEATURES,
+    N_MLP_FEATURES,
+    MlpPickModel,
+    PickModel,
+    _base_features,
+    head_local,
+    mlp_features,
+)
 from perception.picking import PickingConfig, head_point_sets, pick_head
 from perception.picking_eval import evaluate_clouds, list_split, match_points
 from perception.validate import read_npz
 
-__all__ = ["RIDGE", "collect", "fit_pick_model", "rates"]
+__all__ = [
+    "RIDGE",
+    "HeadSample",
+    "MlpConfig",
+    "collect",
+    "collect_heads",
+    "fit_mlp_pick_model",
+    "fit_pick_model",
+    "mlp_xy",
+    "rates",
+    "ridge_xy",
+]
 
 MATCH_GATE_M = 0.02
 """A pick is matched to a true head within this distance (the evaluation's gate)."""
@@ -30,18 +52,42 @@ RIDGE = 10.0
 """Ridge strength on the standardised features (1, 10 and 100 tried on the development sets: 10 best)."""
 
 
-def collect(
-    data: str | Path, split: str = "train", limit: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Features (N, N_FEATURES) and targets (N, 5): offset mm (3), true axis x, y times AXIS_SCALE (2).
+@dataclass(frozen=True)
+class HeadSample:
+    """One training head in its frame (`perception.pick_model.head_local`): filament, fruit ball (N, 3) mm
+    and the rule's ball centre (3,) mm relative to the rule's point, c = d·ê, and the target (5,): the true
+    point's offset (3, mm) and the true axis x, y times AXIS_SCALE (2), all in the head frame."""
 
-    Noisy single-view clouds of `data/split` (one camera pose; clean clouds keep the rule alone), the heads
-    as the rule separates them (`perception.picking.head_point_sets`), each usable pick matched (Hungarian,
-    20 mm gate) to a visible harvestable head.
+    filament: np.ndarray
+    fruit_ball: np.ndarray
+    centre: np.ndarray
+    c: float
+    target: np.ndarray
+
+    def mirrored(self) -> HeadSample:
+        """The same head reflected y -> -y in its frame (a symmetry of the frame: x, the view, and z, the
+        axis, stay)."""
+        flip = np.array([1.0, -1.0, 1.0])
+        return HeadSample(
+            self.filament * flip,
+            self.fruit_ball * flip,
+            self.centre * flip,
+            self.c,
+            self.target * np.array([1.0, -1.0, 1.0, 1.0, -1.0]),
+        )
+
+
+def collect_heads(data: str | Path, split: str = "train", limit: int | None = None) -> list[HeadSample]:
+    """The heads of `data/split` with their targets.
+
+    Noisy single-view clouds (one camera pose; clean clouds keep the rule alone), through the pipeline's
+    outlier filter and true labels (`perception.picking_eval.evaluate_clouds`), the heads as the rule
+    separates them (`perception.picking.head_point_sets`) and picks them without the model, with the cloud's
+    camera centre; each usable pick matched (Hungarian, 20 mm gate) to a visible harvestable head.
     """
     cfg = PickingConfig(variant="corrected", pick_model=None)
     files = list_split(data, split)[:limit]
-    xs, ys = [], []
+    out: list[HeadSample] = []
     for path, rec in zip(files, evaluate_clouds(files, cfg)):
         d = read_npz(path)
         poses = np.asarray(d["camera_poses"], dtype=np.float64).reshape(-1, 4, 4)
@@ -62,15 +108,40 @@ def collect(
             if i < 0:
                 continue
             fil, ball, res = picks[i]
-            feats = head_features(fil, ball, res.point, res.axis, res.ball_center, cam)
-            if feats is None:
+            local = head_local(fil, ball, res.point, res.axis, res.ball_center, cam)
+            if local is None:
                 continue
-            x, frame = feats
+            fil_l, ball_l, centre_l, c, frame = local
             offset = (rec.gt_points[row] - res.point) @ frame.T * 1000.0
             axis = frame @ (axes[row] / np.linalg.norm(axes[row]))
-            xs.append(x)
-            ys.append(np.concatenate([offset, axis[:2] * AXIS_SCALE]))
-    return np.asarray(xs, np.float64).reshape(-1, N_FEATURES), np.asarray(ys, np.float64).reshape(-1, 5)
+            out.append(
+                HeadSample(fil_l, ball_l, centre_l, c, np.concatenate([offset, axis[:2] * AXIS_SCALE]))
+            )
+    return out
+
+
+def ridge_xy(heads: list[HeadSample]) -> tuple[np.ndarray, np.ndarray]:
+    """The ridge model's features (N, N_FEATURES) (`perception.pick_model.head_features`), targets (N, 5)."""
+    xs = []
+    for h in heads:
+        base = _base_features(h.filament, h.fruit_ball, h.centre, h.c)
+        xs.append(np.concatenate([base, h.c * base[1:]]))
+    y = np.asarray([h.target for h in heads], np.float64).reshape(-1, 5)
+    return np.asarray(xs, np.float64).reshape(-1, N_FEATURES), y
+
+
+def mlp_xy(heads: list[HeadSample]) -> tuple[np.ndarray, np.ndarray]:
+    """The MLP's features (N, N_MLP_FEATURES) (`perception.pick_model.mlp_features`) and targets (N, 5)."""
+    x = [mlp_features(h.filament, h.fruit_ball, h.centre, h.c) for h in heads]
+    y = np.asarray([h.target for h in heads], np.float64).reshape(-1, 5)
+    return np.asarray(x, np.float64).reshape(-1, N_MLP_FEATURES), y
+
+
+def collect(
+    data: str | Path, split: str = "train", limit: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge features (N, N_FEATURES) and targets (N, 5) of `collect_heads`."""
+    return ridge_xy(collect_heads(data, split, limit))
 
 
 def fit_pick_model(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE) -> PickModel:
@@ -93,8 +164,110 @@ def fit_pick_model(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE) -> PickMo
     )
 
 
-def rates(model: PickModel | None, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+def rates(model: PickModel | MlpPickModel | None, x: np.ndarray, y: np.ndarray) -> dict[str, float]:
     """Fractions of heads within 3 and 5 mm before (model None) or after the model's offset."""
     off = y[:, :3] if model is None else y[:, :3] - model.predict(x)[:, :3]
     err = np.linalg.norm(off, axis=1)
     return {f"within_{t}mm": round(float((err <= t).mean()), 4) for t in (3, 5)}
+
+
+@dataclass(frozen=True)
+class MlpConfig:
+    """Training of `MlpPickModel` (torch on the CPU, one thread, fixed seed: deterministic).
+
+    Attributes:
+        hidden: units of each of the two hidden tanh layers.
+        epochs: passes over the (mirrored) training heads; batch: heads per Adam step; lr: Adam's step.
+        weight_decay: AdamW's decoupled weight decay.
+        huber_mm: the point and axis loss is Huber with this threshold (target units: mm, axis x 10).
+        folds: the error net learns the point net's out-of-fold residuals of this many folds.
+        mirror: add each head mirrored y -> -y (`HeadSample.mirrored`).
+        seed: torch and shuffling seed.
+    """
+
+    hidden: int = 64
+    epochs: int = 150
+    batch: int = 128
+    lr: float = 2e-3
+    weight_decay: float = 1e-3
+    huber_mm: float = 2.0
+    folds: int = 3
+    mirror: bool = True
+    seed: int = 0
+
+
+def _train_net(x: np.ndarray, y: np.ndarray, cfg: MlpConfig, huber: float | None, seed: int) -> list:
+    """An MLP (two tanh hidden layers) fitted to standardised (N, F) -> (N, K): its layers as numpy pairs."""
+    import torch
+
+    torch.set_num_threads(1)
+    g = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(
+        torch.nn.Linear(x.shape[1], cfg.hidden),
+        torch.nn.Tanh(),
+        torch.nn.Linear(cfg.hidden, cfg.hidden),
+        torch.nn.Tanh(),
+        torch.nn.Linear(cfg.hidden, y.shape[1]),
+    ).double()
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps = cfg.epochs * max(1, -(-len(x) // cfg.batch))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=steps)
+    xt, yt = torch.from_numpy(x), torch.from_numpy(y)
+    loss_fn = torch.nn.HuberLoss(delta=huber) if huber is not None else torch.nn.MSELoss()
+    for _ in range(cfg.epochs):
+        order = torch.randperm(len(x), generator=g)
+        for k in range(0, len(x), cfg.batch):
+            idx = order[k : k + cfg.batch]
+            opt.zero_grad()
+            loss = loss_fn(net(xt[idx]), yt[idx])
+            loss.backward()
+            opt.step()
+            sched.step()
+    lins = [m for m in net if isinstance(m, torch.nn.Linear)]
+    return [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in lins]
+
+
+def _as_layers(layers: list) -> tuple:
+    return tuple((tuple(tuple(r) for r in w.tolist()), tuple(b.tolist())) for w, b in layers)
+
+
+def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) -> MlpPickModel:
+    """`MlpPickModel` of training heads: the point net on the (mirrored) heads' offsets and axes (Huber loss
+    in target units), then the error net on log(out-of-fold residual + ERROR_FLOOR_MM) of `cfg.folds` point
+    nets each fitted without one fold (MSE)."""
+    from perception.pick_model import mlp_forward
+
+    cfg = MlpConfig() if cfg is None else cfg
+    if len(heads) < 2 * N_MLP_FEATURES:
+        raise ValueError(f"fitting needs at least {2 * N_MLP_FEATURES} heads, got {len(heads)}")
+    if cfg.mirror:
+        heads = [m for h in heads for m in (h, h.mirrored())]
+    x, y = mlp_xy(heads)
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    z = (x - mean) / scale
+    y_mean, y_scale = y.mean(axis=0), y.std(axis=0) + 1e-6
+    # train in target units over a standardised output: Huber threshold in mm stays meaningful
+    ys = (y - y_mean) / y_scale
+    huber = cfg.huber_mm / float(y_scale[:3].mean())
+    point = _train_net(z, ys, cfg, huber, cfg.seed)
+    # out-of-fold residuals (a mirrored pair stays in one fold)
+    pair = np.arange(len(x)) // (2 if cfg.mirror else 1)
+    fold = np.random.default_rng(cfg.seed).permutation(int(pair.max()) + 1)[pair] % cfg.folds
+    resid = np.zeros(len(x))
+    for f in range(cfg.folds):
+        tr, te = fold != f, fold == f
+        net = _train_net(z[tr], ys[tr], cfg, huber, cfg.seed + 1 + f)
+        pred = mlp_forward(net, z[te]) * y_scale + y_mean
+        resid[te] = np.linalg.norm(y[te, :3] - pred[:, :3], axis=1)
+    e = np.log(resid + ERROR_FLOOR_MM)
+    e_mean, e_scale = float(e.mean()), float(e.std()) + 1e-6
+    error = _train_net(z, ((e - e_mean) / e_scale)[:, None], cfg, None, cfg.seed + 100)
+    return MlpPickModel(
+        mean=tuple(mean.tolist()),
+        scale=tuple(scale.tolist()),
+        point_layers=_as_layers(point),
+        error_layers=_as_layers(error),
+        out_mean=(*y_mean.tolist(), e_mean),
+        out_scale=(*y_scale.tolist(), e_scale),
+    )

@@ -39,11 +39,15 @@ import numpy as np
 __all__ = [
     "BASE_FEATURES",
     "N_FEATURES",
+    "N_MLP_FEATURES",
     "N_OUTPUTS",
+    "MlpPickModel",
     "PickModel",
     "head_features",
     "head_frame",
+    "head_local",
     "load_pick_model",
+    "mlp_features",
     "shipped_pick_model_path",
 ]
 
@@ -96,25 +100,17 @@ def _organ_stats(p: np.ndarray) -> np.ndarray:
     return np.concatenate([mean, std, quant.ravel(), [math.log(n)]])
 
 
-def head_features(
+def head_local(
     filament: np.ndarray,
     fruit_ball: np.ndarray,
     point: np.ndarray,
     axis: np.ndarray,
     ball_center: np.ndarray,
     view_point: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The model's features of one head and its frame.
-
-    Args:
-        filament: (Nf, 3) metres, the head's filament points; fruit_ball: (Nb, 3) metres, its ball points.
-        point: (3,) the rule's picking point, metres; axis: (3,) its unit axis ê; ball_center: (3,) the ball
-            centre it used, metres.
-        view_point: (3,) the camera centre, metres.
-
-    Returns:
-        ((N_FEATURES,) float64, frame (3, 3) of `head_frame`), or None when the camera sits on the point.
-    """
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray] | None:
+    """A head in its frame: (filament (Nf, 3) mm, fruit ball (Nb, 3) mm, the rule's ball centre (3,) mm, all
+    relative to the rule's point; c = d·ê the view's cosine with the axis; the frame (3, 3) of `head_frame`),
+    or None when the camera sits on the point. Arguments as `head_features`."""
     p = np.asarray(point, dtype=np.float64)
     to_cam = np.asarray(view_point, dtype=np.float64) - p
     dist = float(np.linalg.norm(to_cam))
@@ -125,9 +121,104 @@ def head_features(
     fil = (np.asarray(filament, dtype=np.float64).reshape(-1, 3) - p) @ frame.T * 1000.0
     ball = (np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3) - p) @ frame.T * 1000.0
     centre = (np.asarray(ball_center, dtype=np.float64) - p) @ frame.T * 1000.0
-    c = float(d @ frame[2])
-    base = np.concatenate([[c], centre, _organ_stats(fil), _organ_stats(ball)])
-    return np.concatenate([base, c * base[1:]]), frame
+    return fil, ball, centre, float(d @ frame[2]), frame
+
+
+def _base_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: float) -> np.ndarray:
+    """(BASE_FEATURES,) c, the centre (3) and both organs' `_organ_stats`, from `head_local`'s output."""
+    return np.concatenate([[c], centre, _organ_stats(fil), _organ_stats(ball)])
+
+
+def head_features(
+    filament: np.ndarray,
+    fruit_ball: np.ndarray,
+    point: np.ndarray,
+    axis: np.ndarray,
+    ball_center: np.ndarray,
+    view_point: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ridge model's features of one head and its frame.
+
+    Args:
+        filament: (Nf, 3) metres, the head's filament points; fruit_ball: (Nb, 3) metres, its ball points.
+        point: (3,) the rule's picking point, metres; axis: (3,) its unit axis ê; ball_center: (3,) the ball
+            centre it used, metres.
+        view_point: (3,) the camera centre, metres.
+
+    Returns:
+        ((N_FEATURES,) float64, frame (3, 3) of `head_frame`), or None when the camera sits on the point.
+    """
+    local = head_local(filament, fruit_ball, point, axis, ball_center, view_point)
+    if local is None:
+        return None
+    base = _base_features(*local[:4])
+    return np.concatenate([base, local[3] * base[1:]]), local[4]
+
+
+HIST_Y_MM: tuple[float, ...] = (-20.0, -10.0, 0.0, 10.0, 20.0)
+"""Bin edges across the view (head-frame y, mm) of the MLP's occupancy histograms."""
+HIST_Z_MM: tuple[float, ...] = (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0)
+"""Bin edges along the rule's axis (head-frame z, mm, 0 at the rule's point) of the histograms."""
+N_HIST = (len(HIST_Y_MM) - 1) * (len(HIST_Z_MM) - 1)
+"""Cells per organ histogram."""
+N_MLP_FEATURES = BASE_FEATURES + 2 * 3 + 2 * N_HIST + 2
+"""The base features, each organ's covariances xy, xz, yz (mm²), each organ's (y, z) occupancy histogram
+and two shape numbers of the ball's cap (`mlp_features`)."""
+
+
+def _hist(p: np.ndarray) -> np.ndarray:
+    """(N_HIST,) fraction of (N, 3) head-frame points per (y, z) cell, clamped to the edge cells."""
+    if len(p) == 0:
+        return np.zeros(N_HIST)
+    ny, nz = len(HIST_Y_MM) - 1, len(HIST_Z_MM) - 1
+    iy = np.clip(np.searchsorted(np.asarray(HIST_Y_MM[1:-1]), p[:, 1], side="right"), 0, ny - 1)
+    iz = np.clip(np.searchsorted(np.asarray(HIST_Z_MM[1:-1]), p[:, 2], side="right"), 0, nz - 1)
+    return np.bincount(iy * nz + iz, minlength=N_HIST) / len(p)
+
+
+def _cov(p: np.ndarray) -> np.ndarray:
+    """(3,) covariances xy, xz, yz (mm²) of (N, 3) points (zeros for N < 2)."""
+    if len(p) < 2:
+        return np.zeros(3)
+    q = p - p.sum(axis=0) / len(p)
+    return np.array([q[:, 0] @ q[:, 1], q[:, 0] @ q[:, 2], q[:, 1] @ q[:, 2]]) / len(p)
+
+
+def mlp_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: float) -> np.ndarray:
+    """(N_MLP_FEATURES,) the MLP's features from `head_local`'s output (filament, ball (N, 3) mm, centre (3,)
+    mm, c): the base features, each organ's covariances, each organ's (y, z) occupancy histogram, and the
+    mean depth x and mean y of the ball's points above minus below their median height (the cap's lean
+    towards the camera and across the view, mm)."""
+    if len(ball) >= 2:
+        zmed = float(np.median(ball[:, 2]))
+        up, down = ball[ball[:, 2] >= zmed], ball[ball[:, 2] < zmed]
+        tilt = [float(up[:, 0].mean() - down[:, 0].mean()) if len(down) else 0.0]
+        lat = [float(up[:, 1].mean() - down[:, 1].mean()) if len(down) else 0.0]
+    else:
+        tilt, lat = [0.0], [0.0]
+    return np.concatenate(
+        [_base_features(fil, ball, centre, c), _cov(fil), _cov(ball), _hist(fil), _hist(ball), tilt, lat]
+    )
+
+
+def apply_outputs(
+    out: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """A model's (N_OUTPUTS,) outputs of one head applied: the corrected point (3,) metres (the shift clipped
+    to `max_shift_m`), unit axis (3,) (tilt across the rule's axis clipped to `MAX_AXIS_TILT`) and the
+    expected error, mm (>= 0); `frame` (3, 3) the head's frame, `point` (3,) the rule's point."""
+    shift = out[:3] / 1000.0
+    n = float(np.linalg.norm(shift))
+    if n > max_shift_m:
+        shift *= max_shift_m / n
+    across = out[3:5] / AXIS_SCALE
+    m = float(np.linalg.norm(across))
+    if m > MAX_AXIS_TILT:
+        across *= MAX_AXIS_TILT / m
+    local = np.array([across[0], across[1], np.sqrt(max(0.0, 1.0 - float(across @ across)))])
+    axis = local @ frame
+    error_mm = max(0.0, float(np.exp(out[5])) - ERROR_FLOOR_MM)
+    return np.asarray(point, dtype=np.float64) + shift @ frame, axis / np.linalg.norm(axis), error_mm
 
 
 @dataclass(frozen=True)
@@ -167,28 +258,20 @@ class PickModel:
         """(..., N_OUTPUTS) outputs of (..., N_FEATURES) feature rows."""
         return ((np.asarray(x, dtype=np.float64) - self._mean) / self._scale) @ self._w + self._bias
 
+    def features(self, *head: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """`head_features` of (filament, fruit_ball, point, axis, ball_center, view_point)."""
+        return head_features(*head)
+
     def correct(
         self, features: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """The corrected point (3,) metres, axis (3,) unit and expected error (mm) of one head.
 
         Args:
-            features: (N_FEATURES,) and frame: (3, 3), from `head_features`; point: (3,) the rule's point.
+            features: (N_FEATURES,) and frame: (3, 3), from `features`; point: (3,) the rule's point.
             max_shift_m: the point moves at most this far, metres.
         """
-        out = self.predict(features)
-        shift = out[:3] / 1000.0
-        n = float(np.linalg.norm(shift))
-        if n > max_shift_m:
-            shift *= max_shift_m / n
-        across = out[3:5] / AXIS_SCALE
-        m = float(np.linalg.norm(across))
-        if m > MAX_AXIS_TILT:
-            across *= MAX_AXIS_TILT / m
-        local = np.array([across[0], across[1], np.sqrt(max(0.0, 1.0 - float(across @ across)))])
-        axis = local @ frame
-        error_mm = max(0.0, float(np.exp(out[5])) - ERROR_FLOOR_MM)
-        return np.asarray(point, dtype=np.float64) + shift @ frame, axis / np.linalg.norm(axis), error_mm
+        return apply_outputs(self.predict(features), frame, point, max_shift_m)
 
     def to_json(self) -> dict:
         return {k: [list(r) for r in v] if k == "weights" else list(v) for k, v in asdict(self).items()}
@@ -206,20 +289,172 @@ class PickModel:
             raise ValueError(f"not a pick model (needs mean, scale, weights, bias): {err}") from err
 
 
+Layers = tuple[tuple[tuple[tuple[float, ...], ...], tuple[float, ...]], ...]
+"""An MLP's layers: (weight (n_in, n_out) as nested tuples, bias (n_out,)) each; tanh between them."""
+
+
+def _layers_array(layers: Layers) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in layers]
+
+
+def _chain_ok(layers: list[tuple[np.ndarray, np.ndarray]], n_in: int, n_out: int) -> bool:
+    """Whether the layers map n_in to n_out features with finite weights."""
+    n = n_in
+    for w, b in layers:
+        if w.ndim != 2 or w.shape[0] != n or b.shape != (w.shape[1],):
+            return False
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            return False
+        n = w.shape[1]
+    return bool(layers) and n == n_out
+
+
+def mlp_forward(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    """(..., n_out) of an MLP (tanh hidden layers, linear last layer) on (..., n_in) rows."""
+    h = x
+    for k, (w, b) in enumerate(layers):
+        h = h @ w + b
+        if k < len(layers) - 1:
+            h = np.tanh(h)
+    return h
+
+
+@dataclass(frozen=True)
+class MlpPickModel:
+    """Two small MLPs on the standardised `mlp_features`: ``point_layers`` gives the point offset (3, mm) and
+    the true axis x, y (2, times `AXIS_SCALE`), ``error_layers`` the log expected error (1), each output then
+    ``out * out_scale + out_mean`` (N_OUTPUTS,): the same outputs as `PickModel`'s (fitted by
+    `perception.fit_pick_model.fit_mlp_pick_model`).
+
+    Attributes:
+        mean, scale: (N_MLP_FEATURES,) feature standardisation.
+        point_layers, error_layers: `Layers`, N_MLP_FEATURES -> 5 and N_MLP_FEATURES -> 1.
+        out_mean, out_scale: (N_OUTPUTS,) output de-standardisation.
+    """
+
+    mean: tuple[float, ...]
+    scale: tuple[float, ...]
+    point_layers: Layers
+    error_layers: Layers
+    out_mean: tuple[float, ...]
+    out_scale: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        try:
+            point, error = _layers_array(self.point_layers), _layers_array(self.error_layers)
+            vec = np.asarray([*self.mean, *self.scale, *self.out_mean, *self.out_scale], dtype=np.float64)
+        except (TypeError, ValueError):
+            point, error, vec = [], [], np.zeros(0)
+        ok = (
+            len(self.mean) == len(self.scale) == N_MLP_FEATURES
+            and len(self.out_mean) == len(self.out_scale) == N_OUTPUTS
+            and len(vec) == 2 * (N_MLP_FEATURES + N_OUTPUTS)
+            and np.all(np.isfinite(vec))
+            and min(self.scale) > 0
+            and min(self.out_scale) > 0
+            and _chain_ok(point, N_MLP_FEATURES, N_OUTPUTS - 1)
+            and _chain_ok(error, N_MLP_FEATURES, 1)
+        )
+        if not ok:
+            raise ValueError(
+                f"MlpPickModel needs {N_MLP_FEATURES} finite means and positive scales, finite layers "
+                f"{N_MLP_FEATURES} -> 5 (point) and {N_MLP_FEATURES} -> 1 (error) and {N_OUTPUTS} output "
+                "means and positive scales (features of perception.pick_model.mlp_features)"
+            )
+        object.__setattr__(self, "_point", point)
+        object.__setattr__(self, "_error", error)
+        object.__setattr__(self, "_mean", np.asarray(self.mean, dtype=np.float64))
+        object.__setattr__(self, "_scale", np.asarray(self.scale, dtype=np.float64))
+        object.__setattr__(self, "_out_mean", np.asarray(self.out_mean, dtype=np.float64))
+        object.__setattr__(self, "_out_scale", np.asarray(self.out_scale, dtype=np.float64))
+
+    def features(self, *head: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(`mlp_features` (N_MLP_FEATURES,), frame (3, 3)) of (filament, fruit_ball, point, axis,
+        ball_center, view_point) as `head_features` takes them; None when the camera sits on the point."""
+        local = head_local(*head)
+        if local is None:
+            return None
+        return mlp_features(*local[:4]), local[4]
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows."""
+        z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
+        out = np.concatenate([mlp_forward(self._point, z), mlp_forward(self._error, z)], axis=-1)
+        return out * self._out_scale + self._out_mean
+
+    def correct(
+        self, features: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """As `PickModel.correct`, on `features`' output."""
+        return apply_outputs(self.predict(features), frame, point, max_shift_m)
+
+    def to_json(self) -> dict:
+        def layers(ls: Layers) -> list[dict]:
+            return [{"weight": [list(r) for r in w], "bias": list(b)} for w, b in ls]
+
+        return {
+            "kind": "mlp",
+            "mean": list(self.mean),
+            "scale": list(self.scale),
+            "point_layers": layers(self.point_layers),
+            "error_layers": layers(self.error_layers),
+            "out_mean": list(self.out_mean),
+            "out_scale": list(self.out_scale),
+        }
+
+    @classmethod
+    def from_json(cls, d: dict) -> MlpPickModel:
+        def layers(ls: list) -> Layers:
+            return tuple(
+                (
+                    tuple(tuple(float(v) for v in r) for r in lay["weight"]),
+                    tuple(float(v) for v in lay["bias"]),
+                )
+                for lay in ls
+            )
+
+        try:
+            return cls(
+                mean=tuple(float(v) for v in d["mean"]),
+                scale=tuple(float(v) for v in d["scale"]),
+                point_layers=layers(d["point_layers"]),
+                error_layers=layers(d["error_layers"]),
+                out_mean=tuple(float(v) for v in d["out_mean"]),
+                out_scale=tuple(float(v) for v in d["out_scale"]),
+            )
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(
+                "not an MLP pick model (needs mean, scale, point_layers, error_layers, out_mean, out_scale; "
+                f"layers of weight and bias): {str(err).splitlines()[0] if str(err) else type(err).__name__}"
+            ) from err
+
+
 def shipped_pick_model_path() -> Path:
     """`assets/weights/pick_model.json`, the model `PickingConfig(pick_model="shipped")` loads."""
     return Path(str(importlib.resources.files("assets").joinpath("weights", "pick_model.json")))
 
 
 @functools.lru_cache(maxsize=4)
-def load_pick_model(path: str = "shipped") -> PickModel:
+def load_pick_model(path: str = "shipped") -> PickModel | MlpPickModel:
     """The model in a JSON written by ``python -m safflower_cli.fit_pick_model --out PATH`` ("shipped": the
-    shipped one); FileNotFoundError with the command that makes it, ValueError for another file."""
+    shipped one): an `MlpPickModel` where its ``kind`` is "mlp", a `PickModel` where it is "ridge" or absent;
+    FileNotFoundError with the command that makes it, ValueError (one line) for another file."""
     file = shipped_pick_model_path() if path == "shipped" else Path(path)
     if not file.is_file():
         raise FileNotFoundError(
             f"{file} is missing; fit it with: make pick-model (python -m safflower_cli.fit_pick_model)"
         )
-    with open(file) as f:
-        d = json.load(f)
-    return PickModel.from_json(d.get("model", d))
+    try:
+        with open(file) as f:
+            d = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{file} is not a pick model JSON: {err}") from err
+    d = d.get("model", d) if isinstance(d, dict) else d
+    if not isinstance(d, dict):
+        raise ValueError(f"{file} is not a pick model JSON (needs an object)")
+    kind = d.get("kind", "ridge")
+    if kind == "mlp":
+        return MlpPickModel.from_json(d)
+    if kind == "ridge":
+        return PickModel.from_json(d)
+    raise ValueError(f"{file}: unknown pick model kind {kind!r} (valid: 'ridge', 'mlp')")

@@ -144,7 +144,7 @@ from perception.heads import is_clean as _is_clean
 from perception.heads import separate as _separate
 from perception.heads import validate_cloud as _validate
 from perception.labels import FILAMENT, FRUIT_BALL
-from perception.pick_model import head_features, load_pick_model
+from perception.pick_model import load_pick_model
 from perception.picking_types import REASONS, VARIANTS, PickingConfig, PickResult
 from perception.view_free import estimate_view_direction, far_view_point
 
@@ -327,9 +327,9 @@ def _rule_point(
         point = _neck_contact(fil, ball, point, view_point, cfg)
     expected = None
     if cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1:
-        feats = head_features(fil, ball, point, e_hat, center, view_point)
+        model = load_pick_model(cfg.pick_model)
+        feats = model.features(fil, ball, point, e_hat, center, view_point)
         if feats is not None:
-            model = load_pick_model(cfg.pick_model)
             point, e_hat, expected = model.correct(*feats, point, cfg.pick_model_max_shift_m)
     return point, center, e_hat, fit_ok, expected
 

@@ -10,14 +10,25 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from perception.fit_pick_model import fit_pick_model
+from perception.fit_pick_model import (
+    HeadSample,
+    MlpConfig,
+    fit_mlp_pick_model,
+    fit_pick_model,
+    mlp_xy,
+    rates,
+)
 from perception.pick_model import (
     N_FEATURES,
+    N_MLP_FEATURES,
     N_OUTPUTS,
+    MlpPickModel,
     PickModel,
     head_features,
     head_frame,
+    head_local,
     load_pick_model,
+    mlp_features,
     shipped_pick_model_path,
 )
 from perception.picking import PickingConfig, head_point_sets, pick_head
@@ -192,3 +203,166 @@ def test_confidence_calibration_counts_misses_among_the_least_confident():
     assert cal["least_confident_10pct_picks"] == 3 and cal["misses_in_least_confident_10pct"] == 3
     assert cal["share_of_misses_in_least_confident_10pct"] == 0.75
     assert len(cal["miss_rate_by_confidence_decile"]) == 10
+
+
+# ------------------------------------------------------------------------------------------- the MLP
+
+
+def _random_mlp(rng: np.random.Generator, hidden: int = 8) -> MlpPickModel:
+    def layers(n_out: int) -> tuple:
+        shapes = [(N_MLP_FEATURES, hidden), (hidden, hidden), (hidden, n_out)]
+        return tuple(
+            (tuple(map(tuple, rng.normal(size=s) * 0.3)), tuple(rng.normal(size=s[1]) * 0.1)) for s in shapes
+        )
+
+    return MlpPickModel(
+        mean=tuple(rng.normal(size=N_MLP_FEATURES)),
+        scale=tuple(rng.uniform(0.5, 2.0, size=N_MLP_FEATURES)),
+        point_layers=layers(5),
+        error_layers=layers(1),
+        out_mean=tuple(rng.normal(size=N_OUTPUTS)),
+        out_scale=tuple(rng.uniform(0.5, 2.0, size=N_OUTPUTS)),
+    )
+
+
+def test_mlp_inference_equals_torch_on_the_same_weights():
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(10)
+    model = _random_mlp(rng)
+    x = rng.normal(size=(7, N_MLP_FEATURES))
+
+    def reference(layers: tuple, z: torch.Tensor) -> torch.Tensor:
+        lin = []
+        for w, b in layers:
+            m = torch.nn.Linear(len(w), len(b)).double()
+            with torch.no_grad():
+                m.weight.copy_(torch.tensor(w, dtype=torch.float64).T)
+                m.bias.copy_(torch.tensor(b, dtype=torch.float64))
+            lin += [m, torch.nn.Tanh()]
+        return torch.nn.Sequential(*lin[:-1])(z)
+
+    z = torch.tensor((x - np.array(model.mean)) / np.array(model.scale))
+    with torch.no_grad():
+        ref = torch.cat([reference(model.point_layers, z), reference(model.error_layers, z)], dim=1).numpy()
+    ref = ref * np.array(model.out_scale) + np.array(model.out_mean)
+    np.testing.assert_allclose(model.predict(x), ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(model.predict(x[3]), ref[3], rtol=1e-12, atol=1e-12)  # one row
+
+
+def test_mlp_json_round_trip_and_bad_files_get_one_line_errors(tmp_path):
+    rng = np.random.default_rng(11)
+    model = _random_mlp(rng)
+    path = tmp_path / "mlp.json"
+    path.write_text(json.dumps({"model": model.to_json(), "kind": "mlp"}))
+    load_pick_model.cache_clear()
+    loaded = load_pick_model(str(path))
+    assert isinstance(loaded, MlpPickModel)
+    x = rng.normal(size=(3, N_MLP_FEATURES))
+    np.testing.assert_array_equal(loaded.predict(x), model.predict(x))
+    good = model.to_json()
+    nan_layer = json.loads(json.dumps(good))
+    nan_layer["point_layers"][0]["bias"][0] = float("nan")
+    short = dict(good, mean=good["mean"][:-1])
+    wrong_chain = json.loads(json.dumps(good))
+    wrong_chain["error_layers"] = wrong_chain["point_layers"]  # 5 outputs where the error net needs 1
+    no_layers = {k: v for k, v in good.items() if k != "error_layers"}
+    bad_scale = dict(good, out_scale=[0.0] * N_OUTPUTS)
+    cases = {
+        "nan.json": (json.dumps(nan_layer), "MlpPickModel needs"),
+        "short.json": (json.dumps(short), "MlpPickModel needs"),
+        "chain.json": (json.dumps(wrong_chain), "MlpPickModel needs"),
+        "nolayers.json": (json.dumps(no_layers), "not an MLP pick model"),
+        "scale.json": (json.dumps(bad_scale), "MlpPickModel needs"),
+        "kind.json": (json.dumps(dict(good, kind="forest")), "unknown pick model kind"),
+        "text.json": ("not json {", "is not a pick model JSON"),
+        "list.json": ("[1, 2]", "needs an object"),
+    }
+    for name, (text, message) in cases.items():
+        (tmp_path / name).write_text(text)
+        with pytest.raises(ValueError, match=message) as err:
+            load_pick_model(str(tmp_path / name))
+        assert "\n" not in str(err.value), name
+    load_pick_model.cache_clear()
+
+
+def test_mlp_features_do_not_see_the_pose_and_mirror_flips_y():
+    rng = np.random.default_rng(12)
+    fil, ball, cam = _head(rng)
+    point, axis, centre = np.array([0.0, 0.0, 0.011]), np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    model = _random_mlp(rng)
+    x0, _ = model.features(fil, ball, point, axis, centre, cam)
+    assert x0.shape == (N_MLP_FEATURES,) and np.isfinite(x0).all()
+    for k in range(3):
+        rot = Rotation.random(random_state=20 + k)
+        t = rng.normal(size=3)
+        moved = [rot.apply(v) + t for v in (fil, ball, point)]
+        x1, _ = model.features(*moved, rot.apply(axis), rot.apply(centre) + t, rot.apply(cam) + t)
+        np.testing.assert_allclose(x1, x0, rtol=1e-9, atol=1e-9)
+    # the mirror image of the head (y -> -y in its frame) is the head mirrored in the world
+    fil_l, ball_l, centre_l, c, frame = head_local(fil, ball, point, axis, centre, cam)
+    sample = HeadSample(fil_l, ball_l, centre_l, c, np.arange(5.0))
+    twice = sample.mirrored().mirrored()
+    np.testing.assert_array_equal(twice.fruit_ball, sample.fruit_ball)
+    np.testing.assert_array_equal(twice.target, sample.target)
+    reflect = np.eye(3) - 2.0 * np.outer(frame[1], frame[1])  # the world reflection across the frame's xz
+    m = sample.mirrored()
+    xm = mlp_features(m.filament, m.fruit_ball, m.centre, m.c)
+    fil_w, ball_w, centre_w = (point + (v - point) @ reflect for v in (fil, ball, centre))
+    xw, _ = model.features(fil_w, ball_w, point, axis, centre_w, cam)  # axis and camera lie on the plane
+    np.testing.assert_allclose(xm, xw, rtol=1e-9, atol=1e-9)
+    assert m.target[1] == -1.0 and m.target[4] == -4.0
+
+
+def _synthetic_heads(rng: np.random.Generator, n: int) -> list[HeadSample]:
+    """Heads whose true point sits over the ball's visible cap centroid shifted by a lean of the tuft."""
+    heads = []
+    for _ in range(n):
+        lean = rng.normal(0.0, 3.0, size=2)
+        ball = rng.normal([0.0, 0.0, -10.0], 4.0, size=(int(rng.integers(40, 90)), 3))
+        ball[:, 0] = np.abs(ball[:, 0])  # the seen half
+        fil = rng.normal([lean[0], lean[1], 8.0], 3.0, size=(int(rng.integers(30, 60)), 3))
+        target = np.array(
+            [lean[0] * 0.8, lean[1] * 0.8, 0.5 * np.tanh(lean[0]), lean[0] * 0.2, lean[1] * 0.2]
+        )
+        heads.append(HeadSample(fil, ball, ball.mean(axis=0), float(rng.uniform(-0.3, 0.3)), target))
+    return heads
+
+
+def test_mlp_fit_is_deterministic_and_improves_its_training_heads():
+    rng = np.random.default_rng(13)
+    heads = _synthetic_heads(rng, 2 * N_MLP_FEATURES + 40)
+    cfg = MlpConfig(hidden=16, epochs=40, folds=2)
+    a = fit_mlp_pick_model(heads, cfg)
+    b = fit_mlp_pick_model(heads, cfg)
+    assert json.dumps(a.to_json()) == json.dumps(b.to_json())
+    x, y = mlp_xy(heads)
+    before = np.linalg.norm(y[:, :3], axis=1)
+    after = np.linalg.norm(y[:, :3] - a.predict(x)[:, :3], axis=1)
+    assert np.median(after) < 0.5 * np.median(before)
+    assert rates(a, x, y)["within_3mm"] > rates(None, x, y)["within_3mm"]
+    # the expected error ranks the heads: the worse half of the true residuals gets more
+    e_hat = a.predict(x)[:, 5]
+    worse = after > np.median(after)
+    assert e_hat[worse].mean() > e_hat[~worse].mean()
+    with pytest.raises(ValueError, match="at least"):
+        fit_mlp_pick_model(heads[:10], cfg)
+
+
+def test_an_mlp_file_drives_pick_head(tmp_path):
+    rng = np.random.default_rng(14)
+    model = _random_mlp(rng)
+    path = tmp_path / "mlp.json"
+    path.write_text(json.dumps(model.to_json()))
+    pts, labels, _, _ = synthetic_head(rng, rot=Rotation.from_euler("x", 30, degrees=True))
+    cam = np.array([0.5, 0.0, 0.05])
+    seen, lab = front_view(pts, labels)
+    fil, ball = seen[lab == 0], seen[lab == 1]
+    cfg = PickingConfig(variant="corrected", pick_model=str(path))
+    with_model = pick_head(fil, ball, cfg, cam, clean=False)
+    plain = pick_head(fil, ball, dataclasses.replace(cfg, pick_model=None), cam, clean=False)
+    feats = model.features(fil, ball, plain.point, plain.axis, plain.ball_center, cam)
+    point, axis, err = model.correct(*feats, plain.point, cfg.pick_model_max_shift_m)
+    np.testing.assert_allclose(with_model.point, point, atol=1e-12)
+    np.testing.assert_allclose(with_model.axis, axis, atol=1e-12)
+    assert with_model.expected_error_mm == pytest.approx(err)
+    load_pick_model.cache_clear()
