@@ -1,14 +1,31 @@
 """Fit the learned per-head correction of the picking rule (`perception.pick_model`).
 
-``python -m safflower_cli.fit_pick_model --data data/pick_train_cultivars data/pick_train_potted --out
-assets/weights/pick_model.json`` (`make pick-model`, which also makes the two training sets): for every
-single-view cloud of the `train` splits, the pipeline's outlier filter and true labels
-(`perception.picking_eval.evaluate_clouds`), then each head as the rule separates it through the corrected
-rule WITHOUT the model, with the cloud's camera centre, matched to a visible harvestable head; the targets are
-the true picking point's offset from the rule's point and the true axis, in the head frame. Ridge
-regression (`RIDGE`, on standardised features, closed form: deterministic), then the log residual error
-of the corrected points regressed on the same features. The ridge strength and the feature set were
-chosen on development sets (seeds 41000, 42000, 30000, 43000, 43500, 8000), never on a test set.
+``python -m safflower_cli.fit_pick_model --data data/pick_train_cultivars800 data/pick_train_cultivars_b
+data/pick_train_potted --out assets/weights/pick_model.json`` (`make pick-model`, which also makes the three
+training sets: random cultivars seeds 44000 and 46000, 800 plants each, potted plants seed 45000, 200
+plants; 6679 heads): for every single-view cloud of the `train` splits, the pipeline's outlier filter and
+true labels (`perception.picking_eval.evaluate_clouds`), then each head as the rule separates it through
+the corrected rule WITHOUT the model, with the cloud's camera centre, matched to a visible harvestable head
+(`collect_heads`); the targets are the true picking point's offset from the rule's point and the true axis,
+in the head frame.
+
+- The MLP (`fit_mlp_pick_model`, the shipped model, ``--kind mlp``): each head also mirrored y -> -y in its
+  frame (a symmetry), two tanh layers of `MlpConfig.hidden` units, AdamW with a one-cycle schedule, Huber
+  loss; then an error net on the log out-of-fold residuals (`MlpConfig.folds` point nets each fitted without
+  one fold, so the error it learns is the error on heads it has not seen). torch on the CPU, one thread,
+  fixed seeds: the same file from the same data.
+- The ridge model (``--kind ridge``, `fit_pick_model`): closed-form ridge regression (`RIDGE`) on
+  standardised features, then the log residual error regressed on the same features.
+
+Chosen on development sets only (seeds 41000, 42000, 30000, 43000, 43500), never on a test set. Matched
+dev heads within 5 mm (the fit's own measure: the clipped offset applied to the rule's matched heads) on
+cultivars 41000 / 42000: the rule 91.5 / 90.5 %; ridge 94.6 / 93.3 % (400 + 200 plants; 94.0 / 93.5 % on
+the shipped data: the linear model does not gain from more heads); the MLP on 400 + 200 plants 93.6-94.6 /
+93.5-95.0 % (hidden 64-128, 60-150 epochs, weight decay 1e-3-0.03, Huber 2-5 mm, with or without the
+mirror: no better than ridge, it fits its training heads to 99.8 %: too few heads), on 800 + 200 plants
+95.5 / 95.7 % (hidden 128) and 95.9 / 96.5 % (hidden 256, 40 epochs); on the shipped 1600 + 200 plants
+hidden 256, 40 epochs 97.3 / 96.8 % (60 epochs 96.5 / 96.8 %, hidden 384 97.1 / 96.1 %, Huber 5 mm with
+30 epochs and 3 folds 96.7 / 96.5 %).
 """
 
 from __future__ import annotations
@@ -185,13 +202,13 @@ class MlpConfig:
         seed: torch and shuffling seed.
     """
 
-    hidden: int = 64
-    epochs: int = 150
+    hidden: int = 256
+    epochs: int = 40
     batch: int = 128
     lr: float = 2e-3
     weight_decay: float = 1e-3
     huber_mm: float = 2.0
-    folds: int = 3
+    folds: int = 2
     mirror: bool = True
     seed: int = 0
 
