@@ -63,6 +63,24 @@ def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> d
     }
 
 
+class _CachedSegmenter:
+    """A segmenter whose labels of a cloud are computed once: the rows of one dataset run the same clouds
+    with the same per-cloud generator (`evaluate_clouds`' seed), so the labels are the same in every row."""
+
+    def __init__(self, segmenter: object) -> None:
+        self.segmenter = segmenter
+        self.cache: dict[tuple[tuple[int, ...], bytes], np.ndarray] = {}
+
+    def __getattr__(self, name: str) -> object:  # classes, confidence, ...: the wrapped segmenter's
+        return getattr(self.segmenter, name)
+
+    def predict(self, points: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        key = (points.shape, np.asarray(points).tobytes())
+        if key not in self.cache:
+            self.cache[key] = self.segmenter.predict(points, rng=rng)  # type: ignore[attr-defined]
+        return self.cache[key]
+
+
 def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30) -> dict[str, object]:
     """`perceive` (true labels, the camera centre) per cloud with and without each model, interleaved: the
     median over the first `limit` clouds of each variant's fastest of `repeats` calls, ms (the fastest call
@@ -124,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.weights is not None:
         from perception.segment import Segmenter
 
-        segmenter = Segmenter.from_weights(args.weights)
+        segmenter = _CachedSegmenter(Segmenter.from_weights(args.weights))
     out: dict[str, object] = {
         "labels": args.weights or "ground truth",
         "models": models,
@@ -132,6 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     for data in args.data:
         files = list_split(data, "test")
+        if segmenter is not None:
+            segmenter.cache.clear()
         row = {}
         for name, model in (("rule", None), *models.items()):
             cfg = replace(PickingConfig(variant="corrected"), pick_model=model)

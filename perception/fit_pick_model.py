@@ -261,7 +261,10 @@ def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) ->
     if cfg.mirror:
         heads = [m for h in heads for m in (h, h.mirrored())]
     x, y = mlp_xy(heads)
-    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    mean, std = x.mean(axis=0), x.std(axis=0)
+    # features constant on the training heads (the rule's centre lies on its axis: x = y = 0) keep scale 1,
+    # so that a rounding difference at inference is not blown up by 1 / std
+    scale = np.where(std > 1e-6, std, 1.0)
     z = (x - mean) / scale
     y_mean, y_scale = y.mean(axis=0), y.std(axis=0) + 1e-6
     # train in target units over a standardised output: Huber threshold in mm stays meaningful

@@ -8,12 +8,20 @@ side or from below their equator, big heads with long bracts, heads whose tuft h
 only 77 % of the same heads (true instances) are within 5 mm, because the rule's axis partly makes up for
 the centre error.
 
-So a linear model corrects the rule's output from what the head's points look like around it. Every
+So a model corrects the rule's output from what the head's points look like around it. Every
 quantity is expressed in the head frame `head_frame` (z: the rule's axis ê, x: the direction to the camera
 across ê, y = z × x; millimetres, origin the rule's point), so the model never sees the head's pose in the
 world (tilt, azimuth, the camera's height) and cannot learn one pose: only the shape of the visible points
-relative to the rule's estimate and the view. `head_features` gives `N_FEATURES` numbers; the model
-(`PickModel`, ridge regression on standardised features, fitted by `perception.fit_pick_model`) predicts
+relative to the rule's estimate and the view. Two models, both fitted by `perception.fit_pick_model`:
+
+- `MlpPickModel` (shipped): two small MLPs (two tanh layers of 256 units) on `mlp_features`
+  (`N_MLP_FEATURES`: the base statistics below, each organ's covariances, each organ's coarse (y, z)
+  occupancy histogram and the ball cap's lean), trained with y -> -y mirrored copies of every head;
+  numpy inference, ~0.1 ms per head.
+- `PickModel` (the earlier one): ridge regression on `head_features` (`N_FEATURES`: per organ mean, spread,
+  quantiles and count, the rule's centre and c = d·ê, and each of them times c).
+
+Each predicts
 
 - the offset of the true picking point from the rule's point (3, mm, head frame),
 - the true head axis's x and y components in the head frame (2),

@@ -22,6 +22,13 @@ from perception.fit_pick_model import (
 )
 
 
+def dumps_report(report: dict) -> str:
+    """The JSON text of a fit report: one line per key, the model's numbers without spaces (the MLP has
+    ~180k of them)."""
+    lines = [f" {json.dumps(k)}: {json.dumps(v, separators=(',', ':'))}" for k, v in report.items()]
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Fit the learned per-head picking correction.")
     parser.add_argument("--data", nargs="+", required=True, help="datasets with a train/ split")
@@ -68,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         + " ".join(argv if argv is not None else sys.argv[1:]),
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=1) + "\n")
+    out.write_text(dumps_report(report))
     print(json.dumps({k: report[k] for k in ("kind", "heads", "train_rule", "train_corrected", "seconds")}))
     return 0
 
