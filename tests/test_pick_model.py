@@ -118,6 +118,7 @@ def test_correction_is_bounded_and_the_axis_unit():
 
 def test_shipped_model_applies_only_to_noisy_single_view_corrected_picks():
     assert shipped_pick_model_path().is_file()
+    assert isinstance(load_pick_model("shipped"), MlpPickModel)
     rng = np.random.default_rng(4)
     pts, labels, junction, axis = synthetic_head(rng, rot=Rotation.from_euler("x", 40, degrees=True))
     cam = np.array([0.5, 0.0, 0.05])  # front_view: a camera on +x
@@ -171,6 +172,8 @@ def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monke
     assert fit_main(["--data", str(tmp_path), "--out", str(out)]) == 2  # exists, no --force
     assert out.read_text() == "{}"
     assert fit_main(["--data", str(tmp_path / "none"), "--out", str(out), "--force"]) == 2  # no such data
+    assert out.read_text() == "{}"
+    assert fit_main(["--data", str(tmp_path), "--out", str(out), "--force", "--epochs", "0"]) == 2
     assert out.read_text() == "{}"
 
 
