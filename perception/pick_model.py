@@ -174,14 +174,18 @@ N_MLP_FEATURES = BASE_FEATURES + 2 * 3 + 2 * N_HIST + 2
 and two shape numbers of the ball's cap (`mlp_features`)."""
 
 
+_INNER_Y = np.asarray(HIST_Y_MM[1:-1])
+_INNER_Z = np.asarray(HIST_Z_MM[1:-1])
+
+
 def _hist(p: np.ndarray) -> np.ndarray:
     """(N_HIST,) fraction of (N, 3) head-frame points per (y, z) cell, clamped to the edge cells."""
     if len(p) == 0:
         return np.zeros(N_HIST)
-    ny, nz = len(HIST_Y_MM) - 1, len(HIST_Z_MM) - 1
-    iy = np.clip(np.searchsorted(np.asarray(HIST_Y_MM[1:-1]), p[:, 1], side="right"), 0, ny - 1)
-    iz = np.clip(np.searchsorted(np.asarray(HIST_Z_MM[1:-1]), p[:, 2], side="right"), 0, nz - 1)
-    return np.bincount(iy * nz + iz, minlength=N_HIST) / len(p)
+    # the inner edges only: searchsorted then puts every point in 0 .. bins - 1 (outside: the edge cells)
+    iy = np.searchsorted(_INNER_Y, p[:, 1], side="right")
+    iz = np.searchsorted(_INNER_Z, p[:, 2], side="right")
+    return np.bincount(iy * (len(HIST_Z_MM) - 1) + iz, minlength=N_HIST) / len(p)
 
 
 def _cov(p: np.ndarray) -> np.ndarray:
