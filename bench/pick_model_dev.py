@@ -22,7 +22,13 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
     .venv/bin/python bench/pick_model_dev.py data/dev_real --timing [--models ...]
 
 `--models NAME=MODEL ...` (MODEL "shipped" or a JSON of `python -m safflower_cli.fit_pick_model`; default
-``rule_and_model=shipped``) adds one row per model next to the rule's; `--json` also writes the result.
+``rule_and_model=shipped``) adds one row per model next to the rule's; `--json` also writes the result. The
+earlier ridge model of `docs/results/pick_model_dev.json`'s ``ridge`` rows: ``python -m
+safflower_cli.fit_pick_model --kind ridge --data data/pick_train_cultivars data/pick_train_potted --out
+runs/pick_model_ridge.json`` (the 400-plant set of seed 44000: ``safflower dataset --out
+data/pick_train_cultivars --plants 400 --seed 44000`` with the Makefile's PICK_TRAIN_R; it refits the
+file shipped before the MLP, git bb27d62, to 1e-13), and the MLP the shipped one. With `--weights` the
+segmenter's labels of a cloud are computed once for all rows.
 """
 
 from __future__ import annotations

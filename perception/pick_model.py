@@ -28,6 +28,12 @@ Each predicts
 - log(residual error + 0.5 mm) of the corrected point (1): the pick's expected error, which the rule's
   confidence then carries (misses concentrate in the least confident picks).
 
+Development sets, true labels, heads within 5 mm, the rule -> ridge -> MLP (`bench/pick_model_dev.py`,
+`docs/results/pick_model_dev.json`): random cultivars seed 41000 90.97 -> 94.05 -> 96.71 % (tilted 30-60
+degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 %, potted seed 30000 97.30 -> 99.32
+-> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %, overcast-like 85.71 -> 82.86 -> 85.71 %; misses in the
+least confident 10 % of the picks (seed 41000) 5 of 47 -> 16 of 32 -> 17 of 19.
+
 The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
 fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
 refinements hold 99 % there) and clips its shift to `PickingConfig.pick_model_max_shift_m`.

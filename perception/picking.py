@@ -111,17 +111,23 @@ issue 5) and two head-separation failures:
    degrees 81.25 %; with the TRUE axis put into the rule only 77 % of the heads: the lopsided ball
    centre, not the axis, is the cause). Geometric head models were tried first and lost: the axis as
    the normal of the widest margin between the filament and fruit-ball points (72.9 % on the same heads,
-   true instances, against 90.6 %), and its average with the neck axis (86.2 %). A ridge regression on
-   71 features of the head's points in the head frame (the rule's axis and the view direction: no pose
-   of the head in the world) predicts the true point's offset from the rule's, the true axis and the
-   expected error; trained on two training sets of its own (`make pick-model`; seeds 44000 random
-   cultivars and 45000 potted plants, 2150 heads), chosen on development sets only. Within 5 mm, true
-   labels, without -> with the model (`bench/pick_model_dev.py`): seed 41000 90.97 -> 94.05 % (tilted
-   30-60 degrees 81.25 -> 86.11 %), seed 42000 89.89 -> 92.69 %, in-domain seed 30000 95.77 -> 98.94 %,
-   shifted-like seed 43000 79.69 -> 85.94 %, overcast-like seed 43500 85.71 -> 82.86 % (35 heads: one
-   head less); noise-off and fused clouds keep the rule (the model does not apply). A 2-layer MLP on the
-   same features was no better (94.3 / 93.6 / 97.5 % on the first three, true instances), nor Huber
-   weights, nor adding training sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m).
+   true instances, against 90.6 %), and its average with the neck axis (86.2 %). The shipped model
+   (`make pick-model`) is an MLP (two tanh layers of 256 units) on 84 features of the head's points in
+   the head frame (the rule's axis and the view direction: no pose of the head in the world; per organ
+   statistics, covariances, a coarse occupancy histogram, the ball cap's lean); it predicts the true
+   point's offset from the rule's, the true axis and the expected error; trained on three training sets
+   of its own with y-mirrored copies (seeds 44000 and 46000 random cultivars, 800 plants each, 45000
+   potted plants; 6679 heads), chosen on development sets only. Within 5 mm, true labels, the rule ->
+   the earlier ridge model (71 features, seeds 44000 400 plants and 45000) -> the MLP
+   (`bench/pick_model_dev.py`, `docs/results/pick_model_dev.json`): seed 41000 90.97 -> 94.05 -> 96.71 %
+   (tilted 30-60 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 % (tilted
+   83.24 -> 88.44 -> 93.06 %), in-domain seed 30000 97.30 -> 99.32 -> 99.32 %, shifted-like seed 43000
+   79.69 -> 85.94 -> 92.19 %, overcast-like seed 43500 85.71 -> 82.86 -> 85.71 % (35 heads); noise-off
+   and fused clouds keep the rule (the model does not apply). An MLP on the ridge's 600 training plants
+   was no better than the ridge (93.6-94.6 % on seed 41000's matched heads, ridge 94.6 %: it fits its
+   training heads to 99.8 %); it wins with more heads (800 + 200 plants: 95.9 %, 1600 + 200: 97.3 %,
+   same measure), while the ridge does not gain from them (94.0 %). Earlier: Huber weights and training
+   sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m) did not help the ridge.
    The expected error sets the confidence (`pick_model_error_scale_mm`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
