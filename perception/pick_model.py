@@ -17,7 +17,8 @@ relative to the rule's estimate and the view. Two models, both fitted by `percep
 - `MlpPickModel` (shipped): two small MLPs (two tanh layers of 256 units) on `mlp_features`
   (`N_MLP_FEATURES`: the base statistics below, each organ's covariances, each organ's coarse (y, z)
   occupancy histogram and the ball cap's lean), trained with y -> -y mirrored copies of every head;
-  numpy inference, ~0.1 ms per head.
+  numpy inference (`perceive` +1.2-1.4 ms per cloud over the rule, +0.6 ms over the ridge:
+  `bench/pick_model_dev.py --timing`).
 - `PickModel` (the earlier one): ridge regression on `head_features` (`N_FEATURES`: per organ mean, spread,
   quantiles and count, the rule's centre and c = d·ê, and each of them times c).
 
@@ -32,7 +33,10 @@ Development sets, true labels, heads within 5 mm, the rule -> ridge -> MLP (`ben
 `docs/results/pick_model_dev.json`): random cultivars seed 41000 90.97 -> 94.05 -> 96.71 % (tilted 30-60
 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 %, potted seed 30000 97.30 -> 99.32
 -> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %, overcast-like 85.71 -> 82.86 -> 85.71 %; misses in the
-least confident 10 % of the picks (seed 41000) 5 of 47 -> 16 of 32 -> 17 of 19.
+least confident 10 % of the picks (seed 41000) 5 of 47 -> 16 of 32 -> 17 of 19. End to end with PointSafNet
+(`docs/results/pick_model_dev_pointsafnet.json`): seed 41000 87.47 -> 92.40 -> 94.05 %, 42000 84.95 -> 91.18
+-> 94.41 %, potted 95.95 -> 98.65 -> 99.32 %, shifted-like 64.06 -> 68.75 -> 73.44 %, overcast-like 77.14 ->
+80.00 -> 85.71 %.
 
 The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
 fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
