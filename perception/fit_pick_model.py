@@ -25,7 +25,9 @@ the shipped data: the linear model does not gain from more heads); the MLP on 40
 mirror: no better than ridge, it fits its training heads to 99.8 %: too few heads), on 800 + 200 plants
 95.5 / 95.7 % (hidden 128) and 95.9 / 96.5 % (hidden 256, 40 epochs); on the shipped 1600 + 200 plants
 hidden 256, 40 epochs 97.3 / 96.8 % (60 epochs 96.5 / 96.8 %, hidden 384 97.1 / 96.1 %, Huber 5 mm with
-30 epochs and 3 folds 96.7 / 96.5 %).
+30 epochs and 3 folds 96.7 / 96.5 %). The training seed alone moves these by about half a point (seed 1
+instead of 0: 96.7 / 96.5 %), so the choice among the 256-unit variants is within that noise; the shipped
+seed 0 is the default, not a pick.
 """
 
 from __future__ import annotations
