@@ -47,6 +47,7 @@ from perception.pick_model import (
     _base_features,
     head_local,
     mlp_features,
+    mlp_forward,
 )
 from perception.picking import PickingConfig, head_point_sets, pick_head
 from perception.picking_eval import evaluate_clouds, list_split, match_points
@@ -217,7 +218,7 @@ class MlpConfig:
 
 def _train_net(x: np.ndarray, y: np.ndarray, cfg: MlpConfig, huber: float | None, seed: int) -> list:
     """An MLP (two tanh hidden layers) fitted to standardised (N, F) -> (N, K): its layers as numpy pairs."""
-    import torch
+    import torch  # heavy: only when a model is fitted
 
     torch.set_num_threads(1)
     g = torch.Generator().manual_seed(seed)
@@ -255,8 +256,6 @@ def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) ->
     """`MlpPickModel` of training heads: the point net on the (mirrored) heads' offsets and axes (Huber loss
     in target units), then the error net on log(out-of-fold residual + ERROR_FLOOR_MM) of `cfg.folds` point
     nets each fitted without one fold (MSE)."""
-    from perception.pick_model import mlp_forward
-
     cfg = MlpConfig() if cfg is None else cfg
     if len(heads) < 2 * N_MLP_FEATURES:
         raise ValueError(f"fitting needs at least {2 * N_MLP_FEATURES} heads, got {len(heads)}")
