@@ -123,7 +123,10 @@ issue 5) and two head-separation failures:
    (tilted 30-60 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 % (tilted
    83.24 -> 88.44 -> 93.06 %), in-domain seed 30000 97.30 -> 99.32 -> 99.32 %, shifted-like seed 43000
    79.69 -> 85.94 -> 92.19 %, overcast-like seed 43500 85.71 -> 82.86 -> 85.71 % (35 heads); noise-off
-   and fused clouds keep the rule (the model does not apply). An MLP on the ridge's 600 training plants
+   and fused clouds keep the rule (the model does not apply). Refitted (the same command) on the rule
+   with steps 11 and 12, the rule -> the MLP: seed 41000 91.38 -> 96.30 % (tilted 82.64 -> 93.06 %),
+   seed 42000 90.32 -> 96.34 % (tilted 83.24 -> 93.64 %), seed 30000 97.30 -> 99.32 %, shifted-like
+   84.38 -> 93.75 %, overcast-like 94.29 -> 94.29 %. An MLP on the ridge's 600 training plants
    was no better than the ridge (93.6-94.6 % on seed 41000's matched heads, ridge 94.6 %: it fits its
    training heads to 99.8 %); it wins with more heads (800 + 200 plants: 95.9 %, 1600 + 200: 97.3 %,
    same measure), while the ridge does not gain from them (94.0 %). Earlier: Huber weights and training
