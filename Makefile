@@ -270,8 +270,11 @@ results-eval: setup data
 	for c in single single_wrist; do \
 	  $(PY) bench/harvest_misses.py --bank-seed 0 --plants 50 --cameras $$c > $(R)/diagnosis_harvest_misses_bank0_$$c.json || exit 1; \
 	done
-	test ! -d runs/sac_her || $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception \
-	  --json $(R)/sac_her/eval100_seed0_perception.json
+	# the shipped policies (the runs' final models, bench/ship_agent.py) with this release's perception
+	$(SAFFLOWER) eval-agent --model $$(test -d runs/sac_her && echo runs/sac_her || echo assets/agents/reach_sac_her) \
+	  --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json --force
+	$(SAFFLOWER) eval-agent --model $$(test -d runs/harvest_ppo_demos && echo runs/harvest_ppo_demos || echo assets/agents/harvest_ppo_demos) \
+	  --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/ppo_demos/eval_heldout_perception.json --force
 results-bench: setup
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json

@@ -586,6 +586,20 @@ def benches() -> str | None:
                     f"{sen['presampled_steps_per_s']:,.0f} steps/s = "
                     f"**{sen['presampled_ratio_vs_pusher']:.2f}×** Pusher-v5 |"
                 )
+            site = s.get("controller_site")
+            if site:
+                oracle_site = (env.get("episodes") or {}).get("v1_oracle_site")
+                whole = ""
+                if oracle_site:
+                    whole = f"; oracle whole episodes **{oracle_site['ratio_vs_pusher']:.2f}×**"
+                lines.append(
+                    '| same v1 with `controller="site"` (opt-in: MuJoCo servos on the TCP site, no Python '
+                    "IK), its own scripted episodes replayed | "
+                    f"{site['scripted_replay_steps_per_s']:,.0f} steps/s = "
+                    f"**{site['scripted_replay_ratio_vs_pusher']:.2f}×** Pusher-v5, "
+                    f"{site['scripted_replay_vs_ik']:.2f}× the IK; presampled actions "
+                    f"**{site['presampled_ratio_vs_pusher']:.2f}×**{whole} |"
+                )
             if "no_plant_collision_steps_per_s" in pol:
                 lines.append(
                     "| same replay, no arm-plant pair ever tested (the arm still meets floor and pot; not a "
