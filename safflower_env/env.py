@@ -316,7 +316,11 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       with it, the cut level-triggered: `HarvestConfig(shaping_weight=0, harvest_bonus=1,
       damage_penalty=0.5, false_cut_penalty=0.5, missed_head_penalty=0.5, cut_trigger="rising")` gives the
       earlier reward and cut; the scripted harvester's episodes are unchanged); the registrations turned
-      the passive env checker off.
+      the passive env checker off. In every version since (oracle episodes unchanged): the perception
+      targets' picks carry the learned per-head correction (`pick_model="shipped"`; `pick_model=None`
+      gives the geometric rule alone) and the rule keeps big heads whole; the harvest task may re-cut a
+      place once where a fresh pick moved `recut_shift_m` (`recut_shift_m=None` gives the earlier memory);
+      the opt-in `controller="site"` came.
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
