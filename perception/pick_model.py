@@ -463,8 +463,12 @@ def load_pick_model(path: str = "shipped") -> PickModel | MlpPickModel:
     FileNotFoundError with the command that makes it, ValueError (one line) for another file."""
     file = shipped_pick_model_path() if path == "shipped" else Path(path)
     if not file.is_file():
+        if path == "shipped":
+            raise FileNotFoundError(
+                f"{file} is missing; fit it with: make pick-model (python -m safflower_cli.fit_pick_model)"
+            )
         raise FileNotFoundError(
-            f"{file} is missing; fit it with: make pick-model (python -m safflower_cli.fit_pick_model)"
+            f"pick model {file}: no such file (write one: python -m safflower_cli.fit_pick_model --out PATH)"
         )
     try:
         with open(file) as f:

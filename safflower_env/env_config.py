@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from perception.pick_model import load_pick_model
+from perception.picking_types import PickingConfig
 from perception.validate import check_choice, check_flag, check_number
 from safflower_env.plant import PRESETS, generate_plant
 from safflower_env.plant.io import load_plant
@@ -273,8 +274,9 @@ class EnvConfig:
                 "target_source='perception' (got 'oracle'); give perception_cache=0 for oracle targets"
             )
         check_choice("", "picking_variant", self.picking_variant, PICKING_VARIANTS)
+        PickingConfig(variant=self.picking_variant, pick_model=self.pick_model)  # None or a non-empty str
         if self.pick_model is not None:
-            load_pick_model(self.pick_model)  # validates ("shipped" or a model file; one-line errors)
+            load_pick_model(self.pick_model)  # "shipped" or a model file (one-line errors)
         check_choice("", "control", self.control, CONTROLS)
         check_choice("", "controller", self.controller, CONTROLLERS)
         if self.controller == "site" and self.control != "ee_delta":

@@ -199,8 +199,11 @@ def test_the_env_applies_the_learned_pick_correction_unless_told_not_to():
     from safflower_env.env_config import EnvConfig
 
     assert EnvConfig().pick_model == "shipped"
-    with pytest.raises(FileNotFoundError, match="missing"):
+    with pytest.raises(FileNotFoundError, match="no such file"):
         EnvConfig(pick_model="/nonexistent/pick_model.json")
+    for bad in (3, ""):
+        with pytest.raises(ValueError, match="pick_model"):
+            EnvConfig(pick_model=bad)
     seen = {}
     for model in ("shipped", None):
         env = gym.make(
