@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from perception.cli_common import SPLITS
 from perception.frames import UP_AXES
+from perception.pick_model import load_pick_model
 from perception.pipeline import DEFAULT_VOTES, UP_CHOICES
 from perception.preprocess import PreprocessConfig
 
@@ -128,8 +129,12 @@ def add_pick_model_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def pick_model_from_args(args: argparse.Namespace) -> str | None:
-    """`PickingConfig.pick_model` of `--pick-model` (None for "none")."""
-    return None if args.pick_model == "none" else args.pick_model
+    """`PickingConfig.pick_model` of `--pick-model` (None for "none"), loaded once here so that a bad file
+    fails before any work (a one-line error)."""
+    if args.pick_model == "none":
+        return None
+    load_pick_model(args.pick_model)
+    return args.pick_model
 
 
 def add_max_points_argument(parser: argparse.ArgumentParser) -> None:

@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
     """Run `safflower segment`; prints one JSON object on stdout (the picks, in the file's units)."""
     out = check_out_dir(args.out, args.force, OUTPUTS, inputs=(args.cloud,))
     pre = user_preprocess_config(args)
+    picking = PickingConfig(
+        variant=args.variant, pick_model=pick_model_from_args(args), view_free=not args.no_view_estimate
+    )
     check_votes(args)
     cloud = read_user_cloud(args.cloud, args.units, args.camera, "segment", not args.no_progress)
     weights = auto_weights(args.weights, cloud.colourless)
@@ -94,9 +97,6 @@ def run(args: argparse.Namespace) -> int:
             "point (--max-points 0: all)",
             file=sys.stderr,
         )
-    picking = PickingConfig(
-        variant=args.variant, pick_model=pick_model_from_args(args), view_free=not args.no_view_estimate
-    )
     if cloud.viewpoint is None and args.variant == "corrected" and args.no_view_estimate:
         print(
             "safflower segment: warning: no camera centre and --no-view-estimate: the corrected rule makes "

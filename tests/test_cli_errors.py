@@ -141,3 +141,18 @@ def test_plant_reports_one_json_object(tmp_path, capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["seed"] == 3 and report["heads"] and (tmp_path / "p" / "plant.json").exists()
     assert all(isinstance(h["harvestable"], bool) for h in report["heads"])
+
+
+def test_a_bad_pick_model_fails_before_any_work(data_dir, tmp_path, capsys):
+    """`--pick-model` of a missing or malformed file: one line, exit 2, nothing written."""
+    bad = tmp_path / "bad_model.json"
+    bad.write_text('{"kind": "mlp", "mean": [1]}')
+    for model, match in ((tmp_path / "none.json", "no such file"), (bad, "not an MLP pick model")):
+        out = tmp_path / f"seg_{model.stem}"
+        cloud = sorted((Path(data_dir) / "test").glob("*.npz"))[0]
+        _fails(capsys, ["segment", cloud, "--out", out, "--pick-model", model], match=match)
+        assert not out.exists()
+        js = tmp_path / f"eval_{model.stem}.json"
+        argv = ["eval-picking", "--data", data_dir, "--gt-labels", "--pick-model", model, "--json", js]
+        _fails(capsys, argv, match=match)
+        assert not js.exists()
