@@ -48,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
         key, sep, value = item.partition("=")
         if not sep:
             parser.error(f"--set {item!r}: expected KEY=JSON")
-        extra[key] = json.loads(value)
+        try:
+            extra[key] = json.loads(value)
+        except json.JSONDecodeError as err:
+            parser.error(f"--set {item!r}: the value is not JSON ({err.msg})")
     env = gym.make("SafflowerHarvest-v0", target_source="perception", bank_seed=args.bank_seed,
                    plant_bank_size=args.plants, cameras=args.cameras, **extra)  # fmt: skip
     totals: collections.Counter[str] = collections.Counter()

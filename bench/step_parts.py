@@ -146,7 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--passes", type=int, default=7)
     parser.add_argument("--episodes", type=int, default=16)
     parser.add_argument("--json", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument("--force", action="store_true", help="replace an existing --json")
     args = parser.parse_args(argv)
+    if args.json is not None and args.json.exists() and not args.force:
+        parser.error(f"--json {args.json} exists; pass --force to replace it")
     result = step_parts(args.controller or ["ik", "site"], args.passes, args.episodes)
     text = json.dumps(result, indent=2)
     print(text)

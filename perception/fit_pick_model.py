@@ -44,10 +44,10 @@ from perception.pick_model import (
     N_MLP_FEATURES,
     MlpPickModel,
     PickModel,
-    _base_features,
     head_local,
     mlp_features,
     mlp_forward,
+    ridge_features,
 )
 from perception.picking import PickingConfig, head_point_sets, pick_head
 from perception.picking_eval import evaluate_clouds, list_split, match_points
@@ -142,10 +142,7 @@ def collect_heads(data: str | Path, split: str = "train", limit: int | None = No
 
 def ridge_xy(heads: list[HeadSample]) -> tuple[np.ndarray, np.ndarray]:
     """The ridge model's features (N, N_FEATURES) (`perception.pick_model.head_features`), targets (N, 5)."""
-    xs = []
-    for h in heads:
-        base = _base_features(h.filament, h.fruit_ball, h.centre, h.c)
-        xs.append(np.concatenate([base, h.c * base[1:]]))
+    xs = [ridge_features(h.filament, h.fruit_ball, h.centre, h.c) for h in heads]
     y = np.asarray([h.target for h in heads], np.float64).reshape(-1, 5)
     return np.asarray(xs, np.float64).reshape(-1, N_FEATURES), y
 

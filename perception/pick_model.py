@@ -66,6 +66,7 @@ __all__ = [
     "head_local",
     "load_pick_model",
     "mlp_features",
+    "ridge_features",
     "shipped_pick_model_path",
 ]
 
@@ -147,6 +148,13 @@ def _base_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: flo
     return np.concatenate([[c], centre, _organ_stats(fil), _organ_stats(ball)])
 
 
+def ridge_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: float) -> np.ndarray:
+    """(N_FEATURES,) the ridge model's features from `head_local`'s output: the base features and each of
+    them but c times c."""
+    base = _base_features(fil, ball, centre, c)
+    return np.concatenate([base, c * base[1:]])
+
+
 def head_features(
     filament: np.ndarray,
     fruit_ball: np.ndarray,
@@ -169,8 +177,7 @@ def head_features(
     local = head_local(filament, fruit_ball, point, axis, ball_center, view_point)
     if local is None:
         return None
-    base = _base_features(*local[:4])
-    return np.concatenate([base, local[3] * base[1:]]), local[4]
+    return ridge_features(*local[:4]), local[4]
 
 
 HIST_Y_MM: tuple[float, ...] = (-20.0, -10.0, 0.0, 10.0, 20.0)

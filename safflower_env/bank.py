@@ -233,7 +233,7 @@ def build_entry(
         if entry.candidates:
             entry.build_s = timings
             if cfg.controller == "site":  # after the reachability checks, which ran on the joint servos
-                entry.site_control = SiteController.install(entry)
+                entry.site_control = SiteController(entry.model)
             if attempt:
                 logger.info("bank entry %d: used attempt %d (%s)", index, attempt, last_reason)
             return entry

@@ -1,8 +1,9 @@
 """MuJoCo-native Cartesian control of the TCP (`EnvConfig.controller="site"`, opt-in).
 
-The arm's six position servos are re-pointed from its joints to the TCP site (MuJoCo's site transmission
-with a reference site, `refsite`): three translational and three rotational position actuators whose
-lengths are the TCP position and orientation (rotation vector) in the reference site's frame. MuJoCo then
+Six position servos of their own act on the TCP site instead of the arm's joint servos (MuJoCo's site
+transmission with a reference site, `refsite`): three translational and three rotational position
+actuators whose lengths are the TCP position and orientation (rotation vector) in the reference site's
+frame. MuJoCo then
 holds a Cartesian setpoint in C at every physics substep (a stiffness `kp` and damping `kv` at the TCP,
 mapped to joint torques by the site Jacobian, within each joint's `actuatorfrcrange`); gravity stays
 compensated by the bodies' `gravcomp`. The step loop only writes the setpoint: no Python IK.
@@ -13,7 +14,7 @@ rotational lengths small (no rotation-vector wrap at pi), and the translational 
 TCP position in that frame.
 
 The scene builder adds the reference site and the six TCP servos (`SceneConfig.tcp_ref_site`) in their own
-actuator group (`TCP_SERVO_GROUP`), disabled; `SiteController.install` switches a built
+actuator group (`TCP_SERVO_GROUP`), disabled; `SiteController(model)` switches a built
 bank scene over (the joint servos' group disabled, the TCP servos' enabled) after the bank's reachability
 checks ran with the joint servos: the scenes, heads and reachable targets are those of the "ik" controller.
 (Re-pointing the compiled joint servos at the site instead is not possible: MuJoCo sizes the sparse
@@ -77,11 +78,6 @@ class SiteController:
         model.opt.disableactuator = (model.opt.disableactuator | 1) & ~(1 << TCP_SERVO_GROUP)
         self._rt = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         self.set_gains(gains or SiteGains())
-
-    @classmethod
-    def install(cls, entry: object, gains: SiteGains | None = None) -> SiteController:
-        """Switch a bank entry's scene to its TCP site servos (ValueError when built without them)."""
-        return cls(entry.model, gains)  # type: ignore[attr-defined]
 
     def set_gains(self, g: SiteGains) -> None:
         """Write `g` into the TCP servos (their parameters only; the model's structure is unchanged)."""

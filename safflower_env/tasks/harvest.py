@@ -92,8 +92,9 @@ class HarvestConfig:
             it lies at least this far from that cut, metres, [0, 0.05]; None: a place cut at is never
             targeted again. The robot does not know what its cut took off, so a re-cut where the head did
             come off is an empty cut. Oracle targets never move, so they are never re-cut. 3 mm chosen on
-            development bank 0 (`single_wrist`, `bench/harvest_misses.py`: 94.06 -> 96.35 % of the heads
-            cut, empty cuts 3 -> 17; 2 mm the same, 5 mm 94.98 %), never on banks 1 and 2.
+            development bank 0 (`single_wrist`, `bench/harvest_misses.py --set recut_shift_m=...`: None ->
+            3 mm 93.61 -> 96.35 % of the heads cut, empty cuts 2 -> 15; 2 mm the same, 5 mm 94.98 %), never
+            on banks 1 and 2.
         cut_trigger: "level" (default): every step whose cutter command is above the threshold is one cut
             (the blades close and open again within the step); "rising": a cut only when the command rises
             above it (holding it up keeps the blades shut: no further cut until it drops). Under "rising" a
