@@ -1,4 +1,4 @@
-"""MuJoCo-native Cartesian control of the TCP (`EnvConfig.controller="site"`, opt-in).
+"""MuJoCo-native Cartesian control of the TCP (`EnvConfig.controller="site"`, `SafflowerPick-v2`'s default).
 
 Six position servos of their own act on the TCP site instead of the arm's joint servos (MuJoCo's site
 transmission with a reference site, `refsite`): three translational and three rotational position

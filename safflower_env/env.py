@@ -1,6 +1,7 @@
-"""`SafflowerPick-v0/-v1` and `SafflowerHarvest-v0/-v1`: reach a safflower head's picking point with a
-UR5e-class arm and a cutter, or harvest every head of the plant (v1: the v0 env with the faster contact
-model by default, `safflower_env.registration`).
+"""`SafflowerPick-v0/-v1/-v2` and `SafflowerHarvest-v0/-v1/-v2`: reach a safflower head's picking point with
+a UR5e-class arm and a cutter, or harvest every head of the plant (v1: the v0 env with the faster contact
+model by default; v2: v1 with MuJoCo's TCP site servos in place of the Python IK;
+`safflower_env.registration`).
 
 The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
@@ -294,6 +295,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     see `safflower_env.registration`.
 
     ## Version History
+    * v2 (`SafflowerPick-v2`, `SafflowerHarvest-v2`): v1 with `controller="site"` by default (MuJoCo position
+      servos on the TCP site, `safflower_env.control_site`, hold the Cartesian setpoint in C at every
+      physics substep; no Python IK): the fastest step (`bench/env_step.py`, `bench/step_parts.py`), within
+      the tolerances of v1 stated and tested in `tests/test_env_versions.py` (the scripted picker's
+      success, damage, length and contact steps, the scripted harvester's cuts). Another control law: the
+      same actions move the arm along another path. The bank's scenes, heads and targets are v1's.
     * v1 (`SafflowerPick-v1`, `SafflowerHarvest-v1`; `safflower_env.registration.VERSION_DEFAULTS`): v0
       with `plant_contact="sensed"` by default (the plant yields freely; its contacts with the arm are found
       once per control step for the reward and `info["contacts"]`, and never enter the physics) and

@@ -64,8 +64,8 @@ def _as_python_scalar(value: Any) -> Any:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`; v1 changes
-    some, `safflower_env.registration.VERSION_DEFAULTS`).
+    """Every argument of `SafflowerPickEnv` (defaults give the registered `SafflowerPick-v0`; v1 and v2
+    change some, `safflower_env.registration.VERSION_DEFAULTS`).
 
     Attributes:
         obs_mode: "state" (flat vector), "goal" (Gymnasium-Robotics dict with observation / achieved_goal /
@@ -103,11 +103,12 @@ class EnvConfig:
             (one target increment per arm joint).
         controller: what turns an "ee_delta" action into motion. "ik" (default): the damped-least-squares
             IK in Python (`safflower_env.control.TcpController`) sets the joint servos' targets. "site"
-            (opt-in, only with "ee_delta"): the arm's servos act on the TCP site instead (MuJoCo's site
-            transmission with a reference site, `safflower_env.control_site`): a Cartesian spring at the TCP
-            in C at every physics substep, the step writes only its setpoint (the desired TCP, kept within
-            `max_ee_step_m` of the measured one). The same scenes and targets (the bank's checks run with
-            the joint servos), another control law: other motion for the same actions.
+            (`SafflowerPick-v2`'s default, only with "ee_delta"): the arm's servos act on the TCP site
+            instead (MuJoCo's site transmission with a reference site, `safflower_env.control_site`): a
+            Cartesian spring at the TCP in C at every physics substep, the step writes only its setpoint
+            (the desired TCP, kept within `max_ee_step_m` of the measured one). The same scenes and targets
+            (the bank's checks run with the joint servos), another control law: other motion for the same
+            actions.
         tool_orientation: TCP orientation that "ee_delta" holds during an episode. "head" (default): the
             cutter turned so that its blade plane is perpendicular to the target's (observed) head axis, the
             way a harvester aligns its cutter with the perceived head before cutting (tool y = axis, tool z

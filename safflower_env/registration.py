@@ -13,6 +13,12 @@ defaults only (an argument given to `gym.make` still wins).
   spheres of the same volume): the faster step under motion (`bench/env_step.py`), within the tolerances
   of v0 that `tests/test_env_versions.py` states (contact counts per organ, damage, the scripted agents'
   results).
+- v2 (`SafflowerPick-v2`, `SafflowerHarvest-v2`): v1 with `controller="site"` (MuJoCo position servos on
+  the TCP site, `safflower_env.control_site`, in place of the Python IK: the Cartesian setpoint is held in C
+  at every physics substep), the fastest step and the latest version, within the tolerances of v1 that
+  `tests/test_env_versions.py` states (the scripted picker's success, damage and episode length, contact
+  steps per organ; the scripted harvester's cuts). Another control law: the same actions move the arm
+  along another path, so a policy trained on v0 / v1 is re-evaluated, not assumed, on v2.
 
 Gymnasium's passive env checker is off (`disable_env_checker=True`): the env passes the full
 `gymnasium.utils.env_checker.check_env` in its tests, and the passive wrapper breaks after a failed first
@@ -39,12 +45,15 @@ TASK_ENV_IDS = {"reach": ENV_ID, "harvest": HARVEST_ENV_ID}
 """The v0 env id of each task name (`safflower_env.tasks.TASKS`); `ENV_IDS[version]` for another version."""
 ENV_ID_V1 = "SafflowerPick-v1"
 HARVEST_ENV_ID_V1 = "SafflowerHarvest-v1"
+ENV_ID_V2 = "SafflowerPick-v2"
+HARVEST_ENV_ID_V2 = "SafflowerHarvest-v2"
 ENV_IDS: dict[str, dict[str, str]] = {
     "v0": TASK_ENV_IDS,
     "v1": {"reach": ENV_ID_V1, "harvest": HARVEST_ENV_ID_V1},
+    "v2": {"reach": ENV_ID_V2, "harvest": HARVEST_ENV_ID_V2},
 }
 """The env id of each version and task name: `ENV_IDS["v1"]["harvest"] == "SafflowerHarvest-v1"`."""
-LATEST_VERSION = "v1"
+LATEST_VERSION = "v2"
 VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingProxyType(
     {
         "v0": MappingProxyType({}),
@@ -52,6 +61,10 @@ VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingPro
         # (bench/env_step.py, `sensing_pass`) with the same contacts within the tested tolerances. The
         # tufts' and leaves' flat ellipsoids stay: as spheres they would change what the reward counts.
         "v1": MappingProxyType({"plant_contact": "sensed", "fruit_ball_collider": "sphere"}),
+        # v1 with MuJoCo's TCP site servos in place of the Python IK (bench/env_step.py, bench/step_parts.py).
+        "v2": MappingProxyType(
+            {"plant_contact": "sensed", "fruit_ball_collider": "sphere", "controller": "site"}
+        ),
     }
 )
 """The default keyword arguments of each version (on top of `EnvConfig`'s defaults)."""
@@ -61,7 +74,7 @@ ENTRY_POINT = "safflower_env.env:SafflowerPickEnv"
 
 
 def env_id(task: str = "reach", version: str = "v0") -> str:
-    """The registered id of `task` ("reach", "harvest") in `version` ("v0", "v1"); ValueError otherwise."""
+    """The registered id of `task` ("reach", "harvest") in `version` ("v0", "v1", "v2"); else ValueError."""
     if version not in ENV_IDS:
         raise ValueError(f"version={version!r} is invalid; valid versions: {', '.join(ENV_IDS)}")
     if task not in ENV_IDS[version]:

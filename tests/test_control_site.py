@@ -1,10 +1,7 @@
-"""The opt-in MuJoCo-native TCP controller (`controller="site"`, `safflower_env.control_site`): the config
-checks, the default scenes untouched, the servos switched on the same bank, holding and tracking, and the
-scripted picker's and harvester's results against the default IK on the seeds of `tests/test_env_versions.py`.
-
-Measured when it was made (v1, 8 reach + 3 harvest episodes): every reach episode a success as with the IK,
-the same filament-damage outcome in each, lengths within 3 steps of the IK's, filament contact steps within 2;
-the harvester cut the same heads in the same order, no damage, no false or empty cut, as with the IK.
+"""The MuJoCo-native TCP controller (`controller="site"`, `safflower_env.control_site`; the default of
+`SafflowerPick-v2`): the config checks, the default scenes untouched, the servos switched on the same bank,
+holding, tracking and determinism. The scripted picker's and harvester's results with it against the IK are
+the v1-v2 tolerances of `tests/test_env_versions.py` (v2 is v1 with `controller="site"`).
 """
 
 from __future__ import annotations
@@ -16,10 +13,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from test_env_versions import HARVEST_SEEDS, REACH_SEEDS, _reach_episode
 
-from agents.demo import harvest_episode
-from agents.scripted import ScriptedHarvester, ScriptedPicker
 from safflower_env.control_site import TCP_REF_SITE, TCP_SERVO_GROUP, SiteController
 from safflower_env.env_config import EnvConfig
 from safflower_env.registration import env_id
@@ -88,41 +82,3 @@ def test_site_servos_hold_the_pose_track_commands_and_are_deterministic():
         np.testing.assert_array_equal(runs[0], runs[1])
     finally:
         env.close()
-
-
-@pytest.fixture(scope="module")
-def reach_rows():
-    rows = {}
-    for controller in ("ik", "site"):
-        env = _make(controller, bank=4)
-        picker = ScriptedPicker.from_env(env)
-        rows[controller] = [_reach_episode(env, picker, s) for s in REACH_SEEDS]
-        env.close()
-    return rows
-
-
-def test_scripted_picker_succeeds_with_the_site_controller(reach_rows):
-    for a, b in zip(reach_rows["ik"], reach_rows["site"]):
-        assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
-        assert b["success"] == a["success"]
-        assert b["damage"] == a["damage"]
-        assert abs(b["length"] - a["length"]) <= 4
-        assert abs(b["steps"]["filament"] - a["steps"]["filament"]) <= 3
-    assert all(r["success"] for r in reach_rows["site"])
-
-
-def test_scripted_harvester_cuts_the_same_heads_with_the_site_controller():
-    rows = {}
-    for controller in ("ik", "site"):
-        env = _make(controller, task="harvest", bank=2)
-        rows[controller] = [
-            harvest_episode(env, ScriptedHarvester.from_env(env), seed=s) for s in HARVEST_SEEDS
-        ]
-        env.close()
-    assert sum(r["heads_harvested"] for r in rows["site"]) >= len(HARVEST_SEEDS)
-    for a, b in zip(rows["ik"], rows["site"]):
-        assert b["bank_index"] == a["bank_index"]
-        assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
-        assert (b["damaged_heads"], b["false_cuts"], b["empty_cuts"]) == (
-            a["damaged_heads"], a["false_cuts"], a["empty_cuts"],
-        )  # fmt: skip

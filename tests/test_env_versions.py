@@ -1,6 +1,6 @@
-"""SafflowerPick-v1 / SafflowerHarvest-v1 against v0: the registrations, and the stated tolerances between
-the versions' defaults on what the reward and info report (contacts per organ, damage, the scripted agents'
-results) on a few plants.
+"""SafflowerPick-v1 / SafflowerHarvest-v1 against v0 and -v2 against v1: the registrations, and the stated
+tolerances between the versions' defaults on what the reward and info report (contacts per organ, damage,
+the scripted agents' results) on a few plants.
 
 Tolerances (v1 = v0 with `plant_contact="sensed"` and `fruit_ball_collider="sphere"`,
 `safflower_env.registration.VERSION_DEFAULTS`), per
@@ -11,6 +11,17 @@ florets included), the final TCP-target distance within 1.5 mm. Per scripted-har
 cut in the same order, damaged heads within 1, the same false and empty cuts. Measured when v1 was made
 (12 reach episodes on 4 plants): every episode identical in success and length, and in contact steps per
 organ but for the fruit balls in two episodes (10 and 9 steps against 8); final distances within 0.7 mm.
+
+Tolerances of v2 (v1 with `controller="site"`: another control law, so looser in the path than v0-v1), per
+scripted-picker episode on the same seed: the same success and filament-damage outcome, the episode at most
+2 steps shorter and 4 steps longer, the steps with an arm contact per organ within max(3, 25 % of v1's), the
+final TCP-target distance within 2.5 mm; per scripted-harvester episode: the same heads cut in the same
+order, damaged heads within 1, the same false and empty cuts, the episode's steps within 5 % of v1's.
+Measured when v2 was made (16 reach episodes on 4 plants): the same success (16 of 16) and damage in every
+episode, lengths -2 to +3 steps (mostly longer: the Cartesian spring settles more softly than the IK),
+contact steps per organ within 3 (fruit balls 13 against 10 in one episode), final distances 0.5-2.2 mm
+closer; the harvester (4 episodes on 2 plants) cut the same heads in the same order, no damage, no false or
+empty cut, in 4 steps fewer to 2 more.
 """
 
 from __future__ import annotations
@@ -41,7 +52,10 @@ HARVEST_SEEDS = (0, 1, 2)
 def test_every_version_is_registered_with_its_defaults_and_time_limit():
     assert TASK_ENV_IDS == ENV_IDS["v0"] == {"reach": "SafflowerPick-v0", "harvest": "SafflowerHarvest-v0"}
     assert ENV_IDS["v1"] == {"reach": "SafflowerPick-v1", "harvest": "SafflowerHarvest-v1"}
-    assert LATEST_VERSION in ENV_IDS
+    assert ENV_IDS["v2"] == {"reach": "SafflowerPick-v2", "harvest": "SafflowerHarvest-v2"}
+    assert LATEST_VERSION == "v2"
+    # Each version is the one before it with some defaults changed (none taken back).
+    assert dict(VERSION_DEFAULTS["v2"]) == dict(VERSION_DEFAULTS["v1"], controller="site")
     for version, ids in ENV_IDS.items():
         for task, id_ in ids.items():
             spec = gym.spec(id_)
@@ -50,7 +64,7 @@ def test_every_version_is_registered_with_its_defaults_and_time_limit():
             want = dict(VERSION_DEFAULTS[version], **({} if task == "reach" else {"task": task}))
             assert spec.kwargs == want
     assert dict(VERSION_DEFAULTS["v0"]) == {}
-    for bad, match in ((("reach", "v2"), "version"), (("pick", "v1"), "task")):
+    for bad, match in ((("reach", "v3"), "version"), (("pick", "v1"), "task")):
         with pytest.raises(ValueError, match=match):
             env_id(*bad)
     with pytest.raises(ValueError, match="fruit_ball_collider"):
@@ -71,6 +85,13 @@ def test_v1_defaults_apply_and_arguments_still_win():
         harvest = gym.make("SafflowerHarvest-v1", target_source="oracle", plant_bank_size=1)
         assert harvest.unwrapped.task.name == "harvest" and harvest.unwrapped.config.plant_contact == "sensed"
         harvest.close()
+        v2 = gym.make("SafflowerHarvest-v2", target_source="oracle", plant_bank_size=1)
+        assert v2.unwrapped.task.name == "harvest" and v2.unwrapped.config.controller == "site"
+        assert v2.unwrapped.config.replace(controller="ik") == harvest.unwrapped.config
+        ik = gym.make("SafflowerPick-v2", controller="ik", plant_bank_size=1)
+        assert ik.unwrapped.config.controller == "ik"  # an argument still wins
+        v2.close()
+        ik.close()
     finally:
         for env in (v0, v1, mine):
             env.close()
@@ -104,7 +125,7 @@ def _reach_episode(env, picker, seed: int) -> dict:
 @pytest.fixture(scope="module")
 def reach_rows():
     rows = {}
-    for version in ("v0", "v1"):
+    for version in ("v0", "v1", "v2"):
         env = gym.make(env_id("reach", version), target_source="oracle", plant_bank_size=4)
         picker = ScriptedPicker.from_env(env)
         rows[version] = [_reach_episode(env, picker, s) for s in REACH_SEEDS]
@@ -133,7 +154,7 @@ def test_scripted_reach_episodes_agree_within_the_stated_tolerances(reach_rows):
 @pytest.fixture(scope="module")
 def harvest_rows():
     rows = {}
-    for version in ("v0", "v1"):
+    for version in ("v0", "v1", "v2"):
         env = gym.make(env_id("harvest", version), target_source="oracle", plant_bank_size=2)
         rows[version] = [harvest_episode(env, ScriptedHarvester.from_env(env), seed=s) for s in HARVEST_SEEDS]
         env.close()
@@ -149,3 +170,29 @@ def test_scripted_harvest_cuts_the_same_heads_in_both_versions(harvest_rows):
         assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
         assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
         assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
+
+
+def test_v2_scripted_reach_episodes_agree_with_v1_within_the_stated_tolerances(reach_rows):
+    a_rows, b_rows = reach_rows["v1"], reach_rows["v2"]
+    assert all(r["success"] for r in b_rows)  # the scripted picker works with the site servos
+    assert any(r["damage"] for r in a_rows) and not all(r["damage"] for r in a_rows)  # both outcomes tested
+    for a, b in zip(a_rows, b_rows):
+        assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
+        assert b["success"] == a["success"]
+        assert b["damage"] == a["damage"]
+        assert -2 <= b["length"] - a["length"] <= 4, (a, b)
+        for organ in ORGANS:
+            sa, sb = a["steps"][organ], b["steps"][organ]
+            assert abs(sb - sa) <= max(3, 0.25 * sa), (organ, a, b)
+        assert abs(b["distance"] - a["distance"]) <= 2.5e-3
+
+
+def test_v2_scripted_harvest_cuts_the_same_heads_as_v1(harvest_rows):
+    a_rows, b_rows = harvest_rows["v1"], harvest_rows["v2"]
+    assert sum(r["heads_harvested"] for r in b_rows) >= len(b_rows)
+    for a, b in zip(a_rows, b_rows):
+        assert b["bank_index"] == a["bank_index"]
+        assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
+        assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
+        assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
+        assert abs(b["steps"] - a["steps"]) <= 0.05 * a["steps"]
