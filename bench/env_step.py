@@ -1,9 +1,8 @@
-"""Benchmark SafflowerPick-v0 and -v1: step and init rates next to Gymnasium's Pusher-v5 (random actions,
-presampled actions, and the scripted picker's recorded motion replayed; v1 also with the opt-in
-`controller="site"`, MuJoCo's TCP site servos in place of the Python IK), the raw physics limit, whole
-episodes with their resets (perception targets fresh and cached, oracle targets; v0 and v1, and v1's oracle
-episodes with `controller="site"`), the reset time per stage (oracle and perception), head reachability,
-and random / straight-line baselines.
+"""Benchmark SafflowerPick-v0, -v1 and -v2: step and init rates next to Gymnasium's Pusher-v5 (random actions,
+presampled actions, and the scripted picker's recorded motion replayed; v2 is v1 with `controller="site"`,
+MuJoCo's TCP site servos in place of the Python IK), the raw physics limit, whole episodes with their resets
+(perception targets fresh and cached, oracle targets; v0, v1 and v2), the reset time per stage (oracle and
+perception), head reachability, and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
 
@@ -38,7 +37,7 @@ import mujoco
 from gymnasium.utils.performance import benchmark_init, benchmark_step
 
 from safflower_env.env import shipped_weights_path
-from safflower_env.registration import ENV_ID, ENV_ID_V1, env_id
+from safflower_env.registration import ENV_ID, ENV_ID_V1, ENV_ID_V2, env_id
 
 CACHE_SLOTS = 4
 """`perception_cache` of the cached-perception episode rows."""
@@ -304,8 +303,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     sensed = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank)  # plant_contact="sensed"
     sensed.reset(seed=0)
     sensed.unwrapped.warm_bank()
-    # v1 with the opt-in MuJoCo-native TCP servos instead of the Python IK (`controller="site"`).
-    site = gym.make(ENV_ID_V1, target_source="oracle", plant_bank_size=bank, controller="site")
+    # v2: v1 with MuJoCo's TCP site servos instead of the Python IK (`controller="site"`).
+    site = gym.make(ENV_ID_V2, target_source="oracle", plant_bank_size=bank)
     site.reset(seed=0)
     site.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
@@ -407,10 +406,11 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "sensing_pass": sensing,
         },
         "controller_site": {
-            "what": "SafflowerPick-v1 with controller='site' (opt-in: MuJoCo position servos on the TCP "
-            "site, referred to a world site turned to the held orientation, in place of the Python IK), "
+            "what": "SafflowerPick-v2 (v1 with controller='site' by default: MuJoCo position servos on the "
+            "TCP site, referred to a world site turned to the held orientation, in place of the Python IK), "
             "presampled actions and its own recorded scripted-picker episodes, against the same Pusher-v5 "
             "runs",
+            "env": ENV_ID_V2,
             "presampled_steps_per_s": round(med["site_pre"], 1),
             "presampled_ratio_vs_pusher": ratio("site_pre", "pusher_pre"),
             "scripted_replay_steps_per_s": round(med["site_policy"], 1),
@@ -432,8 +432,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "vs_raw_ge_0.5": ratio("saff", "raw") >= 0.5,
             "v1_scripted_replay_ge_0.9": ratio("sensed_policy", "pusher_policy") >= 0.9,
             "v1_presampled_ge_1.0": ratio("sensed_pre", "pusher_pre") >= 1.0,
-            "v1_site_scripted_replay_ge_0.9": ratio("site_policy", "pusher_policy") >= 0.9,
-            "v1_site_presampled_ge_1.0": ratio("site_pre", "pusher_pre") >= 1.0,
+            "v2_scripted_replay_ge_0.9": ratio("site_policy", "pusher_policy") >= 0.9,
+            "v2_presampled_ge_1.0": ratio("site_pre", "pusher_pre") >= 1.0,
         },
     }
 
@@ -455,12 +455,13 @@ def episode_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], dur
 
 
 def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) -> dict[str, object]:
-    """Whole `SafflowerPick` episodes, reset included, for v0 and v1 with perception targets (fresh sensing
-    every reset), perception targets from `perception_cache=CACHE_SLOTS` and oracle targets: the scripted
-    picker's actions on each env recorded (its own targets), then replayed from the same seeds, interleaved
-    with Pusher-v5's 100-step episodes of presampled random actions (reset included) for `rounds` x 2 runs of
-    `duration / 2` s; ratios are medians of the per-run ratios. Every bank scene is built (and, for the
-    cached rows, every slot the seeds draw computed) before timing: the steady state of a training run."""
+    """Whole `SafflowerPick` episodes, reset included, for v0, v1 and v2 with perception targets (fresh
+    sensing every reset), perception targets from `perception_cache=CACHE_SLOTS` and oracle targets: the
+    scripted picker's actions on each env recorded (its own targets), then replayed from the same seeds,
+    interleaved with Pusher-v5's 100-step episodes of presampled random actions (reset included) for `rounds`
+    x 2 runs of `duration / 2` s; ratios are medians of the per-run ratios. Every bank scene is built (and,
+    for the cached rows, every slot the seeds draw computed) before timing: the steady state of a training
+    run."""
     perception = {"target_source": "perception", "weights": weights}
     targets = {
         "perception": perception,
@@ -468,7 +469,7 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         "oracle": {"target_source": "oracle"},
     }
     envs, eps = {}, {}
-    for version in ("v0", "v1"):
+    for version in ("v0", "v1", "v2"):
         for name, kw in targets.items():
             key = f"{version}_{name}"
             env = gym.make(env_id("reach", version), plant_bank_size=bank, **kw)
@@ -477,11 +478,6 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
             eps[key] = record_scripted(env, 12)
             episode_rate(env, eps[key], 0.0)  # one pass: renderers, network and cached slots ready
             envs[key] = env
-    env = gym.make(env_id("reach", "v1"), plant_bank_size=bank, target_source="oracle", controller="site")
-    env.reset(seed=0)
-    env.unwrapped.warm_bank()
-    eps["v1_oracle_site"] = record_scripted(env, 12)  # the opt-in controller="site" (its own episodes)
-    envs["v1_oracle_site"] = env
     pusher = gym.make("Pusher-v5")
     pusher.reset(seed=0)
     pusher_eps = pusher_episodes(pusher, 8)
@@ -516,8 +512,7 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         "what": "whole SafflowerPick episodes, reset included (the scripted picker's actions recorded on "
         "each env, then replayed from the same 12 seeds), against Pusher-v5's 100-step episodes of "
         "presampled random actions, reset included, in the same runs; perception: fresh sensing every reset; "
-        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets; oracle_site: "
-        "oracle targets with the opt-in controller='site' (v1)",
+        f"perception_cached: perception_cache={CACHE_SLOTS}; oracle: ground-truth targets",
         "pusher_v5_steps_per_s": round(statistics.median(runs["pusher"]), 1),
         **rows,
         "cache_slots": CACHE_SLOTS,
@@ -525,10 +520,10 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         "run_s": chunk,
         "bank": bank,
         "acceptance": {
-            "v1_perception_ge_0.1": ratio("v1_perception") >= 0.1,
-            "v1_cached_ge_0.8_oracle": ratio("v1_perception_cached", "v1_oracle") >= 0.8,
+            "v2_perception_ge_0.1": ratio("v2_perception") >= 0.1,
+            "v2_cached_ge_0.8_oracle": ratio("v2_perception_cached", "v2_oracle") >= 0.8,
+            "v2_oracle_ge_0.9": ratio("v2_oracle") >= 0.9,
             "v1_oracle_ge_0.9": ratio("v1_oracle") >= 0.9,
-            "v1_oracle_site_ge_0.9": ratio("v1_oracle_site") >= 0.9,
         },
     }
 

@@ -588,17 +588,20 @@ def benches() -> str | None:
                 )
             site = s.get("controller_site")
             if site:
-                oracle_site = (env.get("episodes") or {}).get("v1_oracle_site")
-                whole = ""
-                if oracle_site:
-                    whole = f"; oracle whole episodes **{oracle_site['ratio_vs_pusher']:.2f}×**"
+                what = (
+                    '`SafflowerPick-v2` (v1 with `controller="site"` by default: MuJoCo servos on the TCP '
+                    "site, no Python IK)"
+                    if site.get("env") == "SafflowerPick-v2"
+                    else 'same v1 with `controller="site"` (opt-in: MuJoCo servos on the TCP site, no Python '
+                    "IK)"
+                )
                 lines.append(
-                    '| same v1 with `controller="site"` (opt-in: MuJoCo servos on the TCP site, no Python '
-                    "IK), its own scripted episodes replayed | "
+                    f"| {what}, its own scripted episodes replayed | "
                     f"{site['scripted_replay_steps_per_s']:,.0f} steps/s = "
                     f"**{site['scripted_replay_ratio_vs_pusher']:.2f}×** Pusher-v5, "
-                    f"{site['scripted_replay_vs_ik']:.2f}× the IK; presampled actions "
-                    f"**{site['presampled_ratio_vs_pusher']:.2f}×**{whole} |"
+                    f"{site['scripted_replay_vs_ik']:.2f}× v1 (the IK); presampled actions "
+                    f"{site['presampled_steps_per_s']:,.0f} steps/s = "
+                    f"**{site['presampled_ratio_vs_pusher']:.2f}×** Pusher-v5 |"
                 )
             if "no_plant_collision_steps_per_s" in pol:
                 lines.append(
@@ -621,7 +624,7 @@ def benches() -> str | None:
                 "perception_cached": f"perception targets, `perception_cache={eps.get('cache_slots', 4)}`",
                 "oracle": "oracle targets",
             }
-            for version in ("v0", "v1"):
+            for version in ("v0", "v1", "v2"):
                 parts = []
                 for key, label in names.items():
                     row = eps.get(f"{version}_{key}")

@@ -1,6 +1,7 @@
-"""Where a SafflowerPick-v1 step's time goes: the scripted picker's recorded episodes replayed with the step's
-parts timed one by one (controller, `mj_step`, the sensing pass, the contact count, the state, the task's
-reward and info), and what the `gym.make` wrappers add, for SafflowerPick and for Pusher-v5.
+"""Where a SafflowerPick-v1 / -v2 step's time goes (`--controller ik`: v1; `site`: v1 with
+`controller="site"`, which is `SafflowerPick-v2`'s config): the scripted picker's recorded episodes replayed
+with the step's parts timed one by one (controller, `mj_step`, the sensing pass, the contact count, the state,
+the task's reward and info), and what the `gym.make` wrappers add, for SafflowerPick and for Pusher-v5.
 
     python bench/step_parts.py [--controller ik|site ...] [--passes 7] [--episodes 16] [--json OUT]
 
