@@ -31,6 +31,7 @@ from agents.evaluate import run_episode, summarize
 from agents.scripted import ScriptedHarvester, ScriptedPicker
 from perception.cli_common import note, print_report, write_json
 from perception.validate import check_output
+from safflower_env.registration import ENV_IDS, env_id
 from safflower_env.scene import names
 from safflower_env.sensing import default_target_source
 
@@ -94,9 +95,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--task",
         choices=("reach", "harvest"),
         default="reach",
-        help="'reach' (SafflowerPick-v0, the scripted picker, default) or 'harvest' (SafflowerHarvest-v0: "
+        help="'reach' (SafflowerPick, the scripted picker, default) or 'harvest' (SafflowerHarvest: "
         "the scripted harvester cuts every head of each plant; writes OUT/harvest.mp4 and "
         "OUT/harvest_summary.json)",
+    )
+    parser.add_argument(
+        "--env-version",
+        choices=tuple(ENV_IDS),
+        default="v0",
+        help="the env version (safflower_env.registration; default v0, the version of the README's "
+        "scripted tables; v2: the TCP site servos)",
     )
 
 
@@ -166,9 +174,9 @@ def _target_source(args: argparse.Namespace) -> str:
 
 
 def run_reach(args: argparse.Namespace, source: str, out: Path, json_path: Path) -> int:
-    """`safflower demo` (the reach task): the scripted picker on `SafflowerPick-v0`, headless."""
+    """`safflower demo` (the reach task): the scripted picker on `SafflowerPick` (`--env-version`)."""
     t0 = time.perf_counter()
-    env = make_env("SafflowerPick-v0", args, source)
+    env = make_env(env_id("reach", args.env_version), args, source)
     picker = ScriptedPicker.from_env(env)
     writer = None
     if not args.no_video:
@@ -260,6 +268,7 @@ def _reach_summary(
 ) -> dict[str, Any]:
     """summary.json of the reach demo from the episodes' metrics (`agents.evaluate.summarize`)."""
     return {
+        "env": env_id("reach", args.env_version),
         "episodes": full["episodes"],
         "target_source": source,
         "tool_orientation": args.tool_orientation,
@@ -279,9 +288,10 @@ def _reach_summary(
 
 
 def run_harvest(args: argparse.Namespace, source: str, out: Path, json_path: Path) -> int:
-    """`safflower demo --task harvest`: the scripted harvester on `SafflowerHarvest-v0`, headless."""
+    """`safflower demo --task harvest`: the scripted harvester on `SafflowerHarvest` (`--env-version`),
+    headless."""
     t0 = time.perf_counter()
-    env = make_env("SafflowerHarvest-v0", args, source)
+    env = make_env(env_id("harvest", args.env_version), args, source)
     bank_size = env.unwrapped.config.plant_bank_size
     cameras = env.unwrapped.config.cameras
     harvester = ScriptedHarvester.from_env(env)
@@ -306,7 +316,7 @@ def run_harvest(args: argparse.Namespace, source: str, out: Path, json_path: Pat
             writer.close()
         env.close()
     summary = {
-        "env": "SafflowerHarvest-v0",
+        "env": env_id("harvest", args.env_version),
         "target_source": source,
         "bank_seed": args.bank_seed,
         "bank_size": bank_size,

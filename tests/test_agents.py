@@ -439,6 +439,22 @@ def test_demo_one_episode_writes_all_files(tmp_path):
     assert frame.shape == (480, 640, 3)  # the default --size
 
 
+def test_demo_harvest_runs_the_chosen_env_version(tmp_path):
+    """`--env-version v2 --task harvest`: the scripted harvester on SafflowerHarvest-v2 (TCP site servos),
+    which the summary names; it cuts heads there as on v0."""
+    from safflower_cli import demo
+
+    out = tmp_path / "harvest"
+    argv = ["--task", "harvest", "--env-version", "v2", "--episodes", "1", "--bank-size", "1", "--no-video"]
+    args = _parse(demo, [*argv, "--out", str(out), "--target-source", "oracle", "--no-progress"])
+    assert demo.run(args) == 0
+    summary = json.loads((out / "harvest_summary.json").read_text())
+    assert summary["env"] == "SafflowerHarvest-v2"
+    assert summary["heads_harvested"] >= 1 and summary["harvest_rate"] > 0.5
+    with pytest.raises(SystemExit):
+        _parse(demo, ["--env-version", "v9"])
+
+
 def test_project_points_matches_the_renderer_camera():
     """A point on the camera's optical axis projects to the image centre; offsets move it the right way."""
     import mujoco
