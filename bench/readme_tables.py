@@ -680,6 +680,7 @@ def scripted() -> str | None:
     rows = []
     runs = [(f"scripted_{src}.json", src, "head") for src in ("oracle", "perception")]
     runs += [(f"scripted_home_{src}.json", src, "home") for src in ("oracle", "perception")]
+    runs += [(f"scripted_{s}_v2.json", f"{s}, SafflowerPick-v2", "head") for s in ("oracle", "perception")]
     for name, src, tool in runs:
         r = _load(name)
         if r is None:
@@ -731,10 +732,12 @@ def harvest() -> str | None:
         "perception_single_wrist": "perception, 1 camera + wrist camera (`single_wrist`, the default)",
         "perception_rig3": "perception, 3 cameras (`rig3`)",
         "oracle": "oracle",
+        "perception_single_wrist|_v2": "perception, `single_wrist`, **SafflowerHarvest-v2** (site servos)",
     }
-    for src, name in names.items():
+    for key, name in names.items():
+        src, _, suffix = key.partition("|")
         for bank in (1, 2):
-            r = _load(f"harvest_{src}_bank{bank}.json")
+            r = _load(f"harvest_{src}_bank{bank}{suffix}.json")
             if r is None:
                 continue
             tph = r.get("sim_time_per_head_s")
