@@ -21,7 +21,7 @@ from safflower_env.env_config import EnvConfig, make_plant
 from safflower_env.observation import ObsLayout
 from safflower_env.scene import SceneConfig, build_scene
 from safflower_env.tasks import TASKS
-from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, evaluate_cut
+from safflower_env.tasks.harvest import CUT_TERMS, HarvestConfig, evaluate_cut, vote_stages, voted_decayed
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +49,25 @@ def test_tuft_is_held_until_released_then_falls():
     assert np.linalg.norm(d.xpos[body] - start) < 1e-9 and d.eq_active[sc.tuft_welds[(plant_i, head)]]
 
 
+def test_decayed_memory_votes_per_place_and_view():
+    """The robot's stage memory: one vote per perception and place (the nearest remembered place within
+    the radius, else a new one); "majority" calls a place decayed when flagged in at least half of the views
+    that saw it, "any" when flagged once."""
+    a, b, far = np.zeros(3), np.array([0.005, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
+    votes: list = []
+    vote_stages(votes, [(a, True), (b, True), (far, False)], 0.015)  # a and b: one place, one vote
+    assert [(v[1], v[2]) for v in votes] == [(1, 1), (0, 1)]
+    np.testing.assert_array_equal(votes[0][0], a)  # a place keeps its first point
+    assert [q.tolist() for q in voted_decayed(votes, "majority")] == [a.tolist()]
+    vote_stages(votes, [(b, False), (far, False)], 0.015)
+    assert [(v[1], v[2]) for v in votes] == [(1, 2), (0, 2)]
+    assert len(voted_decayed(votes, "majority")) == 1  # 1 of 2: a tie stays decayed
+    vote_stages(votes, [(a, False)], 0.015)
+    assert voted_decayed(votes, "majority") == [] and len(voted_decayed(votes, "any")) == 1
+    vote_stages(votes, [(np.array([0.02, 0, 0]), True)], 0.015)  # beyond the radius: a new place
+    assert len(votes) == 3 and len(voted_decayed(votes, "majority")) == 1
+
+
 def test_detachable_tufts_reject_wind():
     with pytest.raises(ValueError, match="wind"):
         SceneConfig(detachable_tufts=True, wind_joints=True)
@@ -62,6 +81,8 @@ def test_harvest_config_validation():
     for bad in (-0.001, 0.06, float("nan")):
         with pytest.raises(ValueError, match="recut_shift_m"):
             HarvestConfig(recut_shift_m=bad)
+    with pytest.raises(ValueError, match="decayed_memory"):
+        HarvestConfig(decayed_memory="vote")
     with pytest.raises(ValueError, match="either"):
         gym.make("SafflowerHarvest-v0", harvest=HarvestConfig(), settle_steps=3)
     with pytest.raises(ValueError, match="ee_delta"):

@@ -66,6 +66,38 @@ set, else 0.0; `closed`, 1.0 when the last cutter command was above `CUT_THRESHO
 trigger the blades stay shut until it drops: a policy must see whether they are open)."""
 
 
+DECAYED_MEMORY = ("majority", "any")
+"""`HarvestConfig.decayed_memory` values."""
+
+
+def vote_stages(votes: list[list[Any]], picks: list[tuple[np.ndarray, bool]], radius_m: float) -> None:
+    """Add one perception's stage estimates to the memory `votes` (in place): each (point (3,), flagged
+    decayed) counts for the remembered place whose first point is nearest within `radius_m`, else starts a
+    new place; a place is `[point (3,), times flagged, times seen]` (one count per perception and place)."""
+    now: dict[int, bool] = {}  # place -> flagged in this view
+    for point, flagged in picks:
+        best, best_d = -1, radius_m
+        for k, (q, _, _) in enumerate(votes):
+            d = float(np.linalg.norm(point - q))
+            if d <= best_d:
+                best, best_d = k, d
+        if best < 0:
+            votes.append([np.asarray(point, dtype=np.float64).copy(), 0, 0])
+            best = len(votes) - 1
+        now[best] = now.get(best, False) or bool(flagged)
+    for k, flagged in now.items():
+        votes[k][1] += int(flagged)
+        votes[k][2] += 1
+
+
+def voted_decayed(votes: list[list[Any]], rule: str) -> list[np.ndarray]:
+    """The remembered places that `rule` ("majority": flagged in at least half of the views that saw them;
+    "any": flagged once) calls decayed, their first points."""
+    if rule == "any":
+        return [q for q, f, _ in votes if f > 0]
+    return [q for q, f, n in votes if f > 0 and 2 * f >= n]
+
+
 @dataclass(frozen=True)
 class HarvestConfig:
     """Settings of the harvest task (keyword arguments of `gym.make("SafflowerHarvest-v0", ...)`).
@@ -95,6 +127,16 @@ class HarvestConfig:
             development bank 0 (`single_wrist`, `bench/harvest_misses.py --set recut_shift_m=...`: None ->
             3 mm 93.61 -> 96.35 % of the heads cut, empty cuts 2 -> 15; 2 mm the same, 5 mm 94.98 %), never
             on banks 1 and 2.
+        decayed_memory: how the robot's memory decides that a place is a decayed head, from the stage
+            estimates of the perceptions that saw a pick there (within `tried_radius_m` of the first):
+            "majority" (default): flagged decayed in at least half of them; "any": flagged once (a
+            harvestable head that one view flags is then never targeted again). A view that flags a pick
+            still keeps it from being that view's target. Chosen on development banks 0 and 10-12 (`single_wrist`,
+            `bench/harvest_misses.py --set decayed_memory='"any"'`), never on banks 1 and 2: "any" ->
+            "majority" 96.35 -> 96.80, 96.71 -> 97.65, 96.24 -> 96.71, 95.87 -> 96.33 % of the heads cut,
+            false cuts 0, 3, 1, 4 -> 0, 3, 1, 5. Most false decayed flags fall on wilting heads (harvestable,
+            darkening; 5 of the 6 on bank 0), some in a few views only; decayed heads were flagged in nearly
+            every view (bank 0: all 15 in most of theirs).
         cut_trigger: "level" (default): every step whose cutter command is above the threshold is one cut
             (the blades close and open again within the step); "rising": a cut only when the command rises
             above it (holding it up keeps the blades shut: no further cut until it drops). Under "rising" a
@@ -125,6 +167,7 @@ class HarvestConfig:
     settle_steps: int = 20
     tried_radius_m: float = 0.015
     recut_shift_m: float | None = 0.003
+    decayed_memory: str = "majority"
     cut_trigger: str = "level"
     shaping_weight: float = 5.0
     shaping_gamma: float = 1.0
@@ -144,6 +187,7 @@ class HarvestConfig:
             "shaping_gamma": (0.0, 1.0, True),
         }
         check_choice("HarvestConfig", "cut_trigger", self.cut_trigger, ("level", "rising"))
+        check_choice("HarvestConfig", "decayed_memory", self.decayed_memory, DECAYED_MEMORY)
         if self.recut_shift_m is not None:
             check_number("HarvestConfig", "recut_shift_m", self.recut_shift_m, 0.0, 0.05)
         for name, (lo, hi, lo_open) in ranges.items():
@@ -228,6 +272,7 @@ class HarvestTask(ReachTask):
         self.damaged: set[int] = set()
         self.tried: list[np.ndarray] = []
         self.decayed: list[np.ndarray] = []
+        self.stage_votes: list[list[Any]] = []
         self.memory: list[tuple[Any, str | None]] = []
         self.brightest: float | None = None
         self.cuts = self.false_cuts = self.empty_cuts = 0
@@ -263,14 +308,24 @@ class HarvestTask(ReachTask):
         return self.harvest_info(info, 0.0)
 
     def _remember_decayed(self, seen: Perception | None) -> None:
-        """The robot's memory of the picks it perceived as decayed (a later view may miss what an earlier
-        one flagged); later perceptions also compare tufts with the brightest tuft seen this episode
-        (`brightest`), so that a decayed head is still flagged once the bright ones are harvested."""
+        """The robot's memory of the places it perceived as decayed (`HarvestConfig.decayed_memory`: a later
+        view may miss what earlier ones flagged, or flag what they did not); later perceptions also compare
+        tufts with the brightest tuft seen this episode (`brightest`), so that a decayed head is still
+        flagged once the bright ones are harvested."""
         if seen is None:
             return
-        for pick, stage in zip(seen.picks, seen.stages):
-            if pick.ok and stage == "decayed":
-                self.decayed.append(np.asarray(pick.point, dtype=np.float64).copy())
+        rule = self.harvest.decayed_memory
+        if rule == "any":  # every flagged pick's point, as first released
+            for pick, stage in zip(seen.picks, seen.stages):
+                if pick.ok and stage == "decayed":
+                    self.decayed.append(np.asarray(pick.point, dtype=np.float64).copy())
+            return
+        picks = [
+            (np.asarray(p.point, dtype=np.float64), st == "decayed") for p, st in zip(seen.picks, seen.stages)
+        ]
+        picks = [pk for pk, p in zip(picks, seen.picks) if p.ok]
+        vote_stages(self.stage_votes, picks, self.harvest.tried_radius_m)
+        self.decayed = voted_decayed(self.stage_votes, rule)
 
     # ------------------------------------------------------------------ the step
     def apply_action(self, action: list[float]) -> None:
