@@ -327,7 +327,8 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       targets' picks carry the learned per-head correction (`pick_model="shipped"`; `pick_model=None`
       gives the geometric rule alone) and the rule keeps big heads whole; the harvest task may re-cut a
       place once where a fresh pick moved `recut_shift_m` (`recut_shift_m=None` gives the earlier memory);
-      the opt-in `controller="site"` came.
+      the opt-in `controller="site"` came; the harvest's memory of decayed heads became a vote of the
+      perceptions that saw each place (`decayed_memory="any"` gives the once-flagged memory).
     """
 
     metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 20}
