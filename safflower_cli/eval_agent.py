@@ -17,7 +17,7 @@ from agents.train import load_model, make_single_env
 from perception.cli_common import print_report, write_json
 from perception.validate import check_output
 from safflower_env.env_config import MAX_PLANT_BANK
-from safflower_env.registration import TASK_ENV_IDS
+from safflower_env.registration import ENV_IDS, TASK_ENV_IDS, env_id, task_and_version
 
 
 # ----------------------------------------------------------------------------------------------- CLI
@@ -46,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "bank seed 0 and selects its best model on bank seed 1)",
     )  # fmt: skip
     parser.add_argument(
+        "--env-version", choices=tuple(ENV_IDS), default=None,
+        help="evaluate on this version of the run's task (default: the env id it was trained on), e.g. a "
+        "policy trained on v0 scored on v2",
+    )  # fmt: skip
+    parser.add_argument(
         "--plants", type=int, default=None,
         help="bank scenes to evaluate on; episode i on scene i mod PLANTS (default --episodes, at most 256)",
     )  # fmt: skip
@@ -71,8 +76,11 @@ def run(args: argparse.Namespace) -> int:
         env_kwargs["bank_seed"] = args.bank_seed
     if args.target_source is not None:
         env_kwargs["target_source"] = args.target_source
-    env_id = str(run_config.get("env_id", TASK_ENV_IDS["reach"]))
-    env = make_single_env(env_kwargs, env_id)
+    trained_on = str(run_config.get("env_id", TASK_ENV_IDS["reach"]))
+    env_name = trained_on
+    if args.env_version is not None:
+        env_name = env_id(task_and_version(trained_on)[0], args.env_version)
+    env = make_single_env(env_kwargs, env_name)
     bank_size = int(env.unwrapped.config.plant_bank_size)
 
     def policy(obs: Any) -> np.ndarray:
@@ -90,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize(results, wall_s=time.perf_counter() - t0)
     summary["model"] = str(args.model)
     summary["env_kwargs"] = env_kwargs
-    summary["env_id"] = env_id
+    summary["env_id"] = env_name
+    summary["trained_on"] = trained_on
     keys = ("episodes", "success_once", "success_at_end", "harvest_success", "return", "episode_len")
     keys += ("harvest_rate", "false_cut_episode_rate", "plants") if "harvest_rate" in summary else ()
     brief = {k: summary[k] for k in keys}

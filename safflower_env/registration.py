@@ -82,6 +82,19 @@ def env_id(task: str = "reach", version: str = "v0") -> str:
     return ENV_IDS[version][task]
 
 
+def task_and_version(id_: str) -> tuple[str, str]:
+    """(task, version) of a registered SafflowerPick id (`env_id`'s inverse); ValueError otherwise."""
+    for version, ids in ENV_IDS.items():
+        for task, known in ids.items():
+            if known == id_:
+                return task, version
+    raise ValueError(f"{id_!r} is not a SafflowerPick env id; valid: {', '.join(sorted(REGISTERED_IDS))}")
+
+
+REGISTERED_IDS = frozenset(i for ids in ENV_IDS.values() for i in ids.values())
+"""Every registered SafflowerPick / SafflowerHarvest id."""
+
+
 def register_envs() -> None:
     """Register every version's `SafflowerPick` and `SafflowerHarvest` ids once (idempotent)."""
     for version, ids in ENV_IDS.items():

@@ -328,6 +328,14 @@ def test_train_smoke_saves_a_model_that_loads_and_acts(tmp_path):
     for key in ("success_once", "success_at_end", "harvest_success", "return", "episode_len", "contacts"):
         assert key in metrics, key
     assert metrics["episodes"] == 2 and len(metrics["contacts"]["filament"]) == 2
+    assert metrics["env_id"] == metrics["trained_on"] == "SafflowerPick-v0"
+
+    # the same policy scored on another version of its task (trained on v0, run on v2's site servos)
+    v2_json = tmp_path / "eval_v2.json"
+    argv = ["--model", str(run_dir), "--episodes", "1", "--env-version", "v2", "--json", str(v2_json)]
+    assert evaluate.run(_parse(evaluate, argv)) == 0
+    v2 = json.loads(v2_json.read_text())
+    assert (v2["env_id"], v2["trained_on"], v2["episodes"]) == ("SafflowerPick-v2", "SafflowerPick-v0", 1)
 
 
 def test_seeded_training_is_reproducible(tmp_path):

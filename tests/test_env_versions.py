@@ -42,6 +42,7 @@ from safflower_env.registration import (
     TASK_ENV_IDS,
     VERSION_DEFAULTS,
     env_id,
+    task_and_version,
 )
 from safflower_env.tasks.reach import ORGANS
 
@@ -67,6 +68,11 @@ def test_every_version_is_registered_with_its_defaults_and_time_limit():
     for bad, match in ((("reach", "v3"), "version"), (("pick", "v1"), "task")):
         with pytest.raises(ValueError, match=match):
             env_id(*bad)
+    for version, ids in ENV_IDS.items():
+        for task, id_ in ids.items():
+            assert task_and_version(id_) == (task, version)
+    with pytest.raises(ValueError, match="not a SafflowerPick env id"):
+        task_and_version("Pusher-v5")
     with pytest.raises(ValueError, match="fruit_ball_collider"):
         EnvConfig(fruit_ball_collider="box")
 

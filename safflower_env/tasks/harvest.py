@@ -129,9 +129,9 @@ class HarvestConfig:
             on banks 1 and 2.
         decayed_memory: how the robot's memory decides that a place is a decayed head, from the stage
             estimates of the perceptions that saw a pick there (within `tried_radius_m` of the first):
-            "majority" (default): flagged decayed in at least half of them; "any": flagged once (a
-            harvestable head that one view flags is then never targeted again). A view that flags a pick
-            still keeps it from being that view's target. Chosen on development banks 0 and 10-12 (`single_wrist`,
+            "majority" (default): flagged decayed in at least half of them; "any": flagged once (a harvestable
+            head that one view flags is then never targeted again). A view that flags a pick still keeps it
+            from being that view's target. Chosen on development banks 0 and 10-12 (`single_wrist`,
             `bench/harvest_misses.py --set decayed_memory='"any"'`), never on banks 1 and 2: "any" ->
             "majority" 96.35 -> 96.80, 96.71 -> 97.65, 96.24 -> 96.71, 95.87 -> 96.33 % of the heads cut,
             false cuts 0, 3, 1, 4 -> 0, 3, 1, 5. Most false decayed flags fall on wilting heads (harvestable,
