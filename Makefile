@@ -281,6 +281,8 @@ results-eval: setup data
 	# the shipped policies (the runs' final models, bench/ship_agent.py) with this release's perception
 	$(SAFFLOWER) eval-agent --model $$(test -d runs/sac_her && echo runs/sac_her || echo assets/agents/reach_sac_her) \
 	  --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json --force
+	$(SAFFLOWER) eval-agent --model $$(test -d runs/sac_her && echo runs/sac_her || echo assets/agents/reach_sac_her) \
+	  --episodes 100 --target-source perception --env-version v2 --json $(R)/sac_her/eval100_seed0_perception_v2.json --force
 	$(SAFFLOWER) eval-agent --model $$(test -d runs/harvest_ppo_demos && echo runs/harvest_ppo_demos || echo assets/agents/harvest_ppo_demos) \
 	  --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/ppo_demos/eval_heldout_perception.json --force
 results-bench: setup
@@ -300,6 +302,9 @@ agent: setup
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json --force
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json --force
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --plants 64 --bank-seed 0 --target-source oracle --json $(R)/sac_her/eval100_seed0_train_oracle.json --force
+	for t in oracle perception; do \
+	  $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source $$t --env-version v2 --json $(R)/sac_her/eval100_seed0_$${t}_v2.json --force || exit 1; \
+	done
 
 # The harvest baselines (README "Learning the harvest"): the recipe (PPO started from behaviour cloning of 100
 # scripted demonstrations), PPO and SAC without demonstrations, SAC from the same demonstrations (DemoSAC);
