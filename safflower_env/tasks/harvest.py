@@ -320,10 +320,10 @@ class HarvestTask(ReachTask):
                 if pick.ok and stage == "decayed":
                     self.decayed.append(np.asarray(pick.point, dtype=np.float64).copy())
             return
-        picks = [
-            (np.asarray(p.point, dtype=np.float64), st == "decayed") for p, st in zip(seen.picks, seen.stages)
-        ]
-        picks = [pk for pk, p in zip(picks, seen.picks) if p.ok]
+        picks = []
+        for pick, stage in zip(seen.picks, seen.stages):
+            if pick.ok:
+                picks.append((np.asarray(pick.point, dtype=np.float64), stage == "decayed"))
         vote_stages(self.stage_votes, picks, self.harvest.tried_radius_m)
         self.decayed = voted_decayed(self.stage_votes, rule)
 
