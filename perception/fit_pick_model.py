@@ -200,6 +200,10 @@ class MlpConfig:
         folds: the error net learns the point net's out-of-fold residuals of this many folds.
         mirror: add each head mirrored y -> -y (`HeadSample.mirrored`).
         seed: torch and shuffling seed.
+        members: point nets of the seed ensemble (net k > 0 seeded ``seed + 1000 k``; their mean is the
+            model's point and axis).
+        spread_weight: the model's `MlpPickModel.spread_weight` (mm of expected error per mm of the nets'
+            spread; used when members > 1).
     """
 
     hidden: int = 256
@@ -211,6 +215,8 @@ class MlpConfig:
     folds: int = 2
     mirror: bool = True
     seed: int = 0
+    members: int = 1
+    spread_weight: float = 0.0
 
 
 def _train_net(x: np.ndarray, y: np.ndarray, cfg: MlpConfig, huber: float | None, seed: int) -> list:
@@ -250,9 +256,10 @@ def _as_layers(layers: list) -> tuple:
 
 
 def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) -> MlpPickModel:
-    """`MlpPickModel` of training heads: the point net on the (mirrored) heads' offsets and axes (Huber loss
-    in target units), then the error net on log(out-of-fold residual + ERROR_FLOOR_MM) of `cfg.folds` point
-    nets each fitted without one fold (MSE)."""
+    """`MlpPickModel` of training heads: `cfg.members` point nets (seeds ``cfg.seed + 1000 k``) on the
+    (mirrored) heads' offsets and axes (Huber loss in target units), then the error net on log(out-of-fold
+    residual + ERROR_FLOOR_MM) of `cfg.folds` single point nets each fitted without one fold (MSE; the first
+    member and the error net are those of a one-net fit with the same `cfg.seed`)."""
     cfg = MlpConfig() if cfg is None else cfg
     if len(heads) < 2 * N_MLP_FEATURES:
         raise ValueError(f"fitting needs at least {2 * N_MLP_FEATURES} heads, got {len(heads)}")
@@ -268,7 +275,9 @@ def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) ->
     # train in target units over a standardised output: Huber threshold in mm stays meaningful
     ys = (y - y_mean) / y_scale
     huber = cfg.huber_mm / float(y_scale[:3].mean())
-    point = _train_net(z, ys, cfg, huber, cfg.seed)
+    if cfg.members < 1:
+        raise ValueError(f"MlpConfig.members must be >= 1, got {cfg.members}")
+    point = [_train_net(z, ys, cfg, huber, cfg.seed + 1000 * k) for k in range(cfg.members)]
     # out-of-fold residuals (a mirrored pair stays in one fold)
     pair = np.arange(len(x)) // (2 if cfg.mirror else 1)
     fold = np.random.default_rng(cfg.seed).permutation(int(pair.max()) + 1)[pair] % cfg.folds
@@ -284,8 +293,9 @@ def fit_mlp_pick_model(heads: list[HeadSample], cfg: MlpConfig | None = None) ->
     return MlpPickModel(
         mean=tuple(mean.tolist()),
         scale=tuple(scale.tolist()),
-        point_layers=_as_layers(point),
+        point_nets=tuple(_as_layers(net) for net in point),
         error_layers=_as_layers(error),
         out_mean=(*y_mean.tolist(), e_mean),
         out_scale=(*y_scale.tolist(), e_scale),
+        spread_weight=float(cfg.spread_weight) if cfg.members > 1 else 0.0,
     )

@@ -350,30 +350,37 @@ def mlp_forward(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> n
 
 @dataclass(frozen=True)
 class MlpPickModel:
-    """Two small MLPs on the standardised `mlp_features`: ``point_layers`` gives the point offset (3, mm) and
-    the true axis x, y (2, times `AXIS_SCALE`), ``error_layers`` the log expected error (1), each output then
-    ``out * out_scale + out_mean`` (N_OUTPUTS,): the same outputs as `PickModel`'s (fitted by
-    `perception.fit_pick_model.fit_mlp_pick_model`).
+    """A seed ensemble of small MLPs on the standardised `mlp_features`: each of ``point_nets`` gives the
+    point offset (3, mm) and the true axis x, y (2, times `AXIS_SCALE`), their mean is the model's; the
+    ``error_layers`` net gives the log expected error (1); each output then ``out * out_scale + out_mean``
+    (N_OUTPUTS,): the same outputs as `PickModel`'s (fitted by
+    `perception.fit_pick_model.fit_mlp_pick_model`). With K > 1 nets the expected error also grows by
+    ``spread_weight`` times the nets' spread (the norm of the per-axis standard deviation of their point
+    offsets, mm): heads the nets disagree on are less certain.
 
     Attributes:
         mean, scale: (N_MLP_FEATURES,) feature standardisation.
-        point_layers, error_layers: `Layers`, N_MLP_FEATURES -> 5 and N_MLP_FEATURES -> 1.
+        point_nets: K >= 1 `Layers`, each N_MLP_FEATURES -> 5; error_layers: `Layers`, N_MLP_FEATURES -> 1.
         out_mean, out_scale: (N_OUTPUTS,) output de-standardisation.
+        spread_weight: >= 0, mm of expected error per mm of the nets' spread.
     """
 
     mean: tuple[float, ...]
     scale: tuple[float, ...]
-    point_layers: Layers
+    point_nets: tuple[Layers, ...]
     error_layers: Layers
     out_mean: tuple[float, ...]
     out_scale: tuple[float, ...]
+    spread_weight: float = 0.0
 
     def __post_init__(self) -> None:
         try:
-            point, error = _layers_array(self.point_layers), _layers_array(self.error_layers)
+            points = [_layers_array(net) for net in self.point_nets]
+            error = _layers_array(self.error_layers)
             vec = np.asarray([*self.mean, *self.scale, *self.out_mean, *self.out_scale], dtype=np.float64)
+            spread = float(self.spread_weight)
         except (TypeError, ValueError):
-            point, error, vec = [], [], np.zeros(0)
+            points, error, vec, spread = [], [], np.zeros(0), -1.0
         ok = (
             len(self.mean) == len(self.scale) == N_MLP_FEATURES
             and len(self.out_mean) == len(self.out_scale) == N_OUTPUTS
@@ -381,16 +388,20 @@ class MlpPickModel:
             and np.all(np.isfinite(vec))
             and min(self.scale) > 0
             and min(self.out_scale) > 0
-            and _chain_ok(point, N_MLP_FEATURES, N_OUTPUTS - 1)
+            and len(points) >= 1
+            and all(_chain_ok(p, N_MLP_FEATURES, N_OUTPUTS - 1) for p in points)
             and _chain_ok(error, N_MLP_FEATURES, 1)
+            and math.isfinite(spread)
+            and spread >= 0.0
         )
         if not ok:
             raise ValueError(
-                f"MlpPickModel needs {N_MLP_FEATURES} finite means and positive scales, finite layers "
-                f"{N_MLP_FEATURES} -> 5 (point) and {N_MLP_FEATURES} -> 1 (error) and {N_OUTPUTS} output "
-                "means and positive scales (features of perception.pick_model.mlp_features)"
+                f"MlpPickModel needs {N_MLP_FEATURES} finite means and positive scales, one or more finite "
+                f"point nets {N_MLP_FEATURES} -> 5, a finite error net {N_MLP_FEATURES} -> 1, {N_OUTPUTS} "
+                "output means and positive scales and a finite spread_weight >= 0 (features of "
+                "perception.pick_model.mlp_features)"
             )
-        object.__setattr__(self, "_point", point)
+        object.__setattr__(self, "_points", points)
         object.__setattr__(self, "_error", error)
         object.__setattr__(self, "_mean", np.asarray(self.mean, dtype=np.float64))
         object.__setattr__(self, "_scale", np.asarray(self.scale, dtype=np.float64))
@@ -405,11 +416,21 @@ class MlpPickModel:
             return None
         return mlp_features(*local[:4]), local[4]
 
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows."""
+    def net_outputs(self, x: np.ndarray) -> np.ndarray:
+        """(K, ..., 5) each point net's de-standardised outputs of (..., N_MLP_FEATURES) feature rows."""
         z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
-        out = np.concatenate([mlp_forward(self._point, z), mlp_forward(self._error, z)], axis=-1)
-        return out * self._out_scale + self._out_mean
+        return np.stack([mlp_forward(p, z) for p in self._points]) * self._out_scale[:5] + self._out_mean[:5]
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows: the point nets' mean, and
+        log(expected error + ERROR_FLOOR_MM) of the error net plus ``spread_weight`` times the spread."""
+        z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
+        nets = self.net_outputs(x)
+        log_err = mlp_forward(self._error, z) * self._out_scale[5] + self._out_mean[5]
+        if len(nets) > 1 and self.spread_weight > 0:
+            spread = np.linalg.norm(nets[..., :3].std(axis=0), axis=-1)[..., None]
+            log_err = np.log(np.exp(log_err) + self.spread_weight * spread)
+        return np.concatenate([nets.mean(axis=0), log_err], axis=-1)
 
     def correct(
         self, features: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
@@ -425,14 +446,18 @@ class MlpPickModel:
             "kind": "mlp",
             "mean": list(self.mean),
             "scale": list(self.scale),
-            "point_layers": layers(self.point_layers),
+            "point_nets": [layers(net) for net in self.point_nets],
             "error_layers": layers(self.error_layers),
             "out_mean": list(self.out_mean),
             "out_scale": list(self.out_scale),
+            "spread_weight": self.spread_weight,
         }
 
     @classmethod
     def from_json(cls, d: dict) -> MlpPickModel:
+        """From `to_json`'s dict; a file of the one-net model before the ensemble (``point_layers``, no
+        ``spread_weight``) loads as K = 1."""
+
         def layers(ls: list) -> Layers:
             return tuple(
                 (
@@ -443,17 +468,21 @@ class MlpPickModel:
             )
 
         try:
+            nets = d["point_nets"] if "point_nets" in d else [d["point_layers"]]
+            if not isinstance(nets, list):
+                raise TypeError("point_nets must be a list of nets")
             return cls(
                 mean=tuple(float(v) for v in d["mean"]),
                 scale=tuple(float(v) for v in d["scale"]),
-                point_layers=layers(d["point_layers"]),
+                point_nets=tuple(layers(net) for net in nets),
                 error_layers=layers(d["error_layers"]),
                 out_mean=tuple(float(v) for v in d["out_mean"]),
                 out_scale=tuple(float(v) for v in d["out_scale"]),
+                spread_weight=float(d.get("spread_weight", 0.0)),
             )
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(
-                "not an MLP pick model (needs mean, scale, point_layers, error_layers, out_mean, out_scale; "
+                "not an MLP pick model (needs mean, scale, point_nets, error_layers, out_mean, out_scale; "
                 f"layers of weight and bias): {str(err).splitlines()[0] if str(err) else type(err).__name__}"
             ) from err
 

@@ -38,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--limit", type=int, default=None, help="use the first N clouds of each set only")
     parser.add_argument("--epochs", type=int, default=None, help="MLP training epochs (default MlpConfig's)")
+    parser.add_argument(
+        "--members", type=int, default=None, help="point nets of the MLP seed ensemble (default MlpConfig's)"
+    )
     parser.add_argument("--force", action="store_true", help="replace an existing --out")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -47,8 +50,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.epochs is not None and not args.epochs >= 1:
         print(f"error: --epochs must be >= 1, got {args.epochs}", file=sys.stderr)
         return 2
+    if args.members is not None and not args.members >= 1:
+        print(f"error: --members must be >= 1, got {args.members}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
-    cfg = MlpConfig() if args.epochs is None else MlpConfig(epochs=args.epochs)
+    cfg = MlpConfig()
+    if args.epochs is not None:
+        cfg = dataclasses.replace(cfg, epochs=args.epochs)
+    if args.members is not None:
+        cfg = dataclasses.replace(cfg, members=args.members)
     try:
         heads = [h for d in args.data for h in collect_heads(d, "train", args.limit)]
         if args.kind == "ridge":

@@ -211,7 +211,9 @@ def test_confidence_calibration_counts_misses_among_the_least_confident():
 # ------------------------------------------------------------------------------------------- the MLP
 
 
-def _random_mlp(rng: np.random.Generator, hidden: int = 8) -> MlpPickModel:
+def _random_mlp(
+    rng: np.random.Generator, hidden: int = 8, members: int = 1, spread_weight: float = 0.0
+) -> MlpPickModel:
     def layers(n_out: int) -> tuple:
         shapes = [(N_MLP_FEATURES, hidden), (hidden, hidden), (hidden, n_out)]
         return tuple(
@@ -221,10 +223,11 @@ def _random_mlp(rng: np.random.Generator, hidden: int = 8) -> MlpPickModel:
     return MlpPickModel(
         mean=tuple(rng.normal(size=N_MLP_FEATURES)),
         scale=tuple(rng.uniform(0.5, 2.0, size=N_MLP_FEATURES)),
-        point_layers=layers(5),
+        point_nets=tuple(layers(5) for _ in range(members)),
         error_layers=layers(1),
         out_mean=tuple(rng.normal(size=N_OUTPUTS)),
         out_scale=tuple(rng.uniform(0.5, 2.0, size=N_OUTPUTS)),
+        spread_weight=spread_weight,
     )
 
 
@@ -246,7 +249,7 @@ def test_mlp_inference_equals_torch_on_the_same_weights():
 
     z = torch.tensor((x - np.array(model.mean)) / np.array(model.scale))
     with torch.no_grad():
-        ref = torch.cat([reference(model.point_layers, z), reference(model.error_layers, z)], dim=1).numpy()
+        ref = torch.cat([reference(model.point_nets[0], z), reference(model.error_layers, z)], dim=1).numpy()
     ref = ref * np.array(model.out_scale) + np.array(model.out_mean)
     np.testing.assert_allclose(model.predict(x), ref, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(model.predict(x[3]), ref[3], rtol=1e-12, atol=1e-12)  # one row
@@ -264,10 +267,10 @@ def test_mlp_json_round_trip_and_bad_files_get_one_line_errors(tmp_path):
     np.testing.assert_array_equal(loaded.predict(x), model.predict(x))
     good = model.to_json()
     nan_layer = json.loads(json.dumps(good))
-    nan_layer["point_layers"][0]["bias"][0] = float("nan")
+    nan_layer["point_nets"][0][0]["bias"][0] = float("nan")
     short = dict(good, mean=good["mean"][:-1])
     wrong_chain = json.loads(json.dumps(good))
-    wrong_chain["error_layers"] = wrong_chain["point_layers"]  # 5 outputs where the error net needs 1
+    wrong_chain["error_layers"] = wrong_chain["point_nets"][0]  # 5 outputs where the error net needs 1
     no_layers = {k: v for k, v in good.items() if k != "error_layers"}
     bad_scale = dict(good, out_scale=[0.0] * N_OUTPUTS)
     cases = {
@@ -282,6 +285,65 @@ def test_mlp_json_round_trip_and_bad_files_get_one_line_errors(tmp_path):
     }
     for name, (text, message) in cases.items():
         (tmp_path / name).write_text(text)
+        with pytest.raises(ValueError, match=message) as err:
+            load_pick_model(str(tmp_path / name))
+        assert "\n" not in str(err.value), name
+    load_pick_model.cache_clear()
+
+
+def test_ensemble_inference_is_the_members_mean_and_the_spread_raises_the_error():
+    rng = np.random.default_rng(15)
+    model = _random_mlp(rng, members=3, spread_weight=2.0)
+    x = rng.normal(size=(6, N_MLP_FEATURES))
+    singles = [
+        dataclasses.replace(model, point_nets=(n,), spread_weight=0.0).predict(x) for n in model.point_nets
+    ]
+    stacked = np.stack(singles)
+    out = model.predict(x)
+    np.testing.assert_allclose(out[:, :5], stacked[:, :, :5].mean(axis=0), rtol=1e-12, atol=1e-12)
+    spread = np.linalg.norm(stacked[:, :, :3].std(axis=0), axis=1)
+    assert (spread > 0).all()
+    ref_err = np.log(np.exp(singles[0][:, 5]) + 2.0 * spread)  # every single model has the same error net
+    np.testing.assert_allclose(out[:, 5], ref_err, rtol=1e-12, atol=1e-12)
+    assert (out[:, 5] > singles[0][:, 5]).all()
+    np.testing.assert_allclose(model.predict(x[2]), out[2], rtol=1e-12, atol=1e-12)  # one row
+    # K copies of one net: no spread, the one net's outputs
+    same = dataclasses.replace(model, point_nets=(model.point_nets[0],) * 3)
+    np.testing.assert_allclose(same.predict(x), singles[0], rtol=1e-12, atol=1e-12)
+    assert model.net_outputs(x).shape == (3, 6, 5)
+
+
+def test_ensemble_files_round_trip_the_one_net_file_loads_and_bad_ones_get_one_line_errors(tmp_path):
+    rng = np.random.default_rng(16)
+    model = _random_mlp(rng, members=2, spread_weight=1.5)
+    x = rng.normal(size=(4, N_MLP_FEATURES))
+    good = model.to_json()
+    path = tmp_path / "ens.json"
+    path.write_text(json.dumps({"model": good, "kind": "mlp"}))
+    load_pick_model.cache_clear()
+    loaded = load_pick_model(str(path))
+    assert len(loaded.point_nets) == 2 and loaded.spread_weight == 1.5
+    np.testing.assert_array_equal(loaded.predict(x), model.predict(x))
+    # a file of the one-net model (point_layers, no spread_weight) is a one-member ensemble
+    one = _random_mlp(rng)
+    legacy = {k: v for k, v in one.to_json().items() if k not in ("point_nets", "spread_weight")}
+    legacy["point_layers"] = one.to_json()["point_nets"][0]
+    (tmp_path / "legacy.json").write_text(json.dumps(legacy))
+    old = load_pick_model(str(tmp_path / "legacy.json"))
+    assert len(old.point_nets) == 1
+    np.testing.assert_array_equal(old.predict(x), one.predict(x))
+    bad_member = json.loads(json.dumps(good))
+    bad_member["point_nets"][1] = bad_member["error_layers"]  # a member with 1 output where 5 are needed
+    cases = {
+        "empty.json": (dict(good, point_nets=[]), "MlpPickModel needs"),
+        "member.json": (bad_member, "MlpPickModel needs"),
+        "negative.json": (dict(good, spread_weight=-1.0), "MlpPickModel needs"),
+        "nan_spread.json": (dict(good, spread_weight=float("nan")), "MlpPickModel needs"),
+        "not_list.json": (dict(good, point_nets={"a": 1}), "not an MLP pick model"),
+        "no_nets.json": ({k: v for k, v in good.items() if k != "point_nets"}, "not an MLP pick model"),
+    }
+    for name, (d, message) in cases.items():
+        (tmp_path / name).write_text(json.dumps(d))
         with pytest.raises(ValueError, match=message) as err:
             load_pick_model(str(tmp_path / name))
         assert "\n" not in str(err.value), name
@@ -349,6 +411,24 @@ def test_mlp_fit_is_deterministic_and_improves_its_training_heads():
     assert e_hat[worse].mean() > e_hat[~worse].mean()
     with pytest.raises(ValueError, match="at least"):
         fit_mlp_pick_model(heads[:10], cfg)
+
+
+def test_ensemble_fit_is_deterministic_and_extends_the_one_net_fit():
+    rng = np.random.default_rng(17)
+    heads = _synthetic_heads(rng, 2 * N_MLP_FEATURES + 40)
+    one = fit_mlp_pick_model(heads, MlpConfig(hidden=16, epochs=20))
+    cfg = MlpConfig(hidden=16, epochs=20, members=3, spread_weight=2.0)
+    a = fit_mlp_pick_model(heads, cfg)
+    b = fit_mlp_pick_model(heads, cfg)
+    assert json.dumps(a.to_json()) == json.dumps(b.to_json())
+    assert len(a.point_nets) == 3 and a.spread_weight == 2.0 and one.spread_weight == 0.0
+    # member 0 and the error net are the one-net fit's; the other members differ (their own seeds)
+    assert a.point_nets[0] == one.point_nets[0] and a.error_layers == one.error_layers
+    assert a.point_nets[1] != a.point_nets[0] and a.point_nets[2] != a.point_nets[1]
+    x, y = mlp_xy(heads)
+    assert rates(a, x, y)["within_3mm"] > rates(None, x, y)["within_3mm"]
+    with pytest.raises(ValueError, match="members"):
+        fit_mlp_pick_model(heads, MlpConfig(hidden=16, epochs=2, members=0))
 
 
 def test_an_mlp_file_drives_pick_head(tmp_path):
