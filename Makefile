@@ -142,14 +142,18 @@ stage-model: setup data/seg_train/meta.json
 # The learned per-head picking correction (perception.pick_model): ridge on the rule's residuals, fitted on two
 # training sets of its own (random cultivars, the potted plants), no test seed.
 PICK_TRAIN_R := --noise realistic --split train --preset randomised --appearance randomised --lighting randomised --response randomised
-# The MLP (perception.fit_pick_model): random cultivars, seeds 44000 (800 plants) and 46000 (800 plants, a seed
-# used nowhere else), and potted plants, seed 45000. The earlier ridge model was fitted on the first 400 plants'
-# set (data/pick_train_cultivars) and seed 45000: `... fit_pick_model --kind ridge`.
+# The MLP (perception.fit_pick_model): random cultivars, seeds 44000, 46000, 47000 and 49000 (800 plants each;
+# 46000, 47000 and 49000 used nowhere else), and potted plants, seed 45000; a seed ensemble of 5 point nets
+# (MlpConfig.members). The earlier ridge model was fitted on the first 400 plants' set
+# (data/pick_train_cultivars) and seed 45000: `... fit_pick_model --kind ridge`.
+PICK_TRAIN_SETS := data/pick_train_cultivars800 data/pick_train_cultivars_b data/pick_train_cultivars_c data/pick_train_cultivars_d data/pick_train_potted
 pick-model: setup
 	test -f data/pick_train_cultivars800/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars800 --plants 800 --seed 44000 $(PICK_TRAIN_R)
 	test -f data/pick_train_cultivars_b/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_b --plants 800 --seed 46000 $(PICK_TRAIN_R)
+	test -f data/pick_train_cultivars_c/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_c --plants 800 --seed 47000 $(PICK_TRAIN_R)
+	test -f data/pick_train_cultivars_d/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_d --plants 800 --seed 49000 $(PICK_TRAIN_R)
 	test -f data/pick_train_potted/meta.json || $(SAFFLOWER) dataset --out data/pick_train_potted --plants 200 --seed 45000 --noise realistic --split train
-	$(PY) -m safflower_cli.fit_pick_model --data data/pick_train_cultivars800 data/pick_train_cultivars_b data/pick_train_potted --out assets/weights/pick_model.json --force
+	$(PY) -m safflower_cli.fit_pick_model --data $(PICK_TRAIN_SETS) --out assets/weights/pick_model.json --force
 # PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
 # 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
 # against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch).

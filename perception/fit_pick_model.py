@@ -1,9 +1,10 @@
 """Fit the learned per-head correction of the picking rule (`perception.pick_model`).
 
 ``python -m safflower_cli.fit_pick_model --data data/pick_train_cultivars800 data/pick_train_cultivars_b
-data/pick_train_potted --out assets/weights/pick_model.json`` (`make pick-model`, which also makes the three
-training sets: random cultivars seeds 44000 and 46000, 800 plants each, potted plants seed 45000, 200
-plants; 6679 heads): for every single-view cloud of the `train` splits, the pipeline's outlier filter and
+data/pick_train_cultivars_c data/pick_train_cultivars_d data/pick_train_potted --out
+assets/weights/pick_model.json`` (`make pick-model`, which also makes the five training sets: random
+cultivars seeds 44000, 46000, 47000 and 49000, 800 plants each, potted plants seed 45000, 200 plants;
+12,718 heads): for every single-view cloud of the `train` splits, the pipeline's outlier filter and
 true labels (`perception.picking_eval.evaluate_clouds`), then each head as the rule separates it through
 the corrected rule WITHOUT the model, with the cloud's camera centre, matched to a visible harvestable head
 (`collect_heads`); the targets are the true picking point's offset from the rule's point and the true axis,
@@ -215,7 +216,7 @@ class MlpConfig:
     folds: int = 2
     mirror: bool = True
     seed: int = 0
-    members: int = 1
+    members: int = 5
     spread_weight: float = 0.0
 
 

@@ -14,11 +14,11 @@ across ê, y = z × x; millimetres, origin the rule's point), so the model never
 world (tilt, azimuth, the camera's height) and cannot learn one pose: only the shape of the visible points
 relative to the rule's estimate and the view. Two models, both fitted by `perception.fit_pick_model`:
 
-- `MlpPickModel` (shipped): two small MLPs (two tanh layers of 256 units) on `mlp_features`
-  (`N_MLP_FEATURES`: the base statistics below, each organ's covariances, each organ's coarse (y, z)
-  occupancy histogram and the ball cap's lean), trained with y -> -y mirrored copies of every head;
-  numpy inference (`perceive` +1.2-1.4 ms per cloud over the rule, +0.6 ms over the ridge:
-  `bench/pick_model_dev.py --timing`).
+- `MlpPickModel` (shipped): a seed ensemble of 5 point MLPs (two tanh layers of 256 units each; the mean of
+  their outputs) and one error MLP on `mlp_features` (`N_MLP_FEATURES`: the base statistics below, each
+  organ's covariances, each organ's coarse (y, z) occupancy histogram and the ball cap's lean), trained with
+  y -> -y mirrored copies of every head; numpy inference (the 5 point nets as one stacked product per
+  layer; `bench/pick_model_dev.py --timing`). A file of the one-net MLP (before the ensemble) loads as K = 1.
 - `PickModel` (the earlier one): ridge regression on `head_features` (`N_FEATURES`: per organ mean, spread,
   quantiles and count, the rule's centre and c = d·ê, and each of them times c).
 
@@ -30,13 +30,17 @@ Each predicts
   confidence then carries (misses concentrate in the least confident picks).
 
 Development sets, true labels, heads within 5 mm, the rule -> ridge -> MLP (`bench/pick_model_dev.py`,
-`docs/results/pick_model_dev.json`): random cultivars seed 41000 90.97 -> 94.05 -> 96.71 % (tilted 30-60
-degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 %, potted seed 30000 97.30 -> 99.32
--> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %, overcast-like 85.71 -> 82.86 -> 85.71 %; misses in the
-least confident 10 % of the picks (seed 41000) 5 of 47 -> 16 of 32 -> 17 of 19. End to end with PointSafNet
-(`docs/results/pick_model_dev_pointsafnet.json`): seed 41000 87.47 -> 92.40 -> 94.05 %, 42000 84.95 -> 91.18
--> 94.41 %, potted 95.95 -> 98.65 -> 99.32 %, shifted-like 64.06 -> 68.75 -> 73.44 %, overcast-like 77.14 ->
-80.00 -> 85.71 %.
+when the MLP was one net fitted on the rule before its separation steps): random cultivars seed 41000
+90.97 -> 94.05 -> 96.71 % (tilted 30-60 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 ->
+96.13 %, potted seed 30000 97.30 -> 99.32 -> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %,
+overcast-like 85.71 -> 82.86 -> 85.71 %. Now (`docs/results/pick_model_dev.json`), the rule -> the one-net
+MLP of three training sets (`runs/pick_model_mlp_s12.json`, main's file before the ensemble) -> the
+shipped 5-net ensemble of five training sets: seed 41000 91.38 -> 96.30 -> 97.13 % (tilted 82.64 -> 93.06
+-> 95.14 %), seed 42000 90.32 -> 96.34 -> 96.99 % (tilted 83.24 -> 93.64 -> 94.80 %), potted 97.30 ->
+99.32 -> 100.00 %, shifted-like 84.38 -> 93.75 -> 93.75 %, overcast-like 94.29 -> 94.29 -> 91.43 % (one
+head of 35 at 5.76 mm: the one net had it within 5 mm); misses in the least confident 10 % of the picks
+(false picks included) 15 of 18 -> 11 of 14 on seed 41000, 13 of 17 -> 12 of 14 on seed 42000, 3 of 4 ->
+3 of 4 shifted-like, 2 of 3 -> 3 of 4 overcast-like. END_TO_END_PLACEHOLDER
 
 The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
 fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
@@ -348,6 +352,32 @@ def mlp_forward(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> n
     return h
 
 
+def _stack_nets(nets: list[list[tuple[np.ndarray, np.ndarray]]]) -> tuple | None:
+    """K > 1 point nets of one shape with three layers as stacked arrays for `_stacked_forward` (one matrix
+    product per layer for all members instead of K), else None."""
+    if len(nets) < 2 or any(len(n) != 3 for n in nets):
+        return None
+    if any(a.shape != b.shape for n in nets[1:] for la, lb in zip(n, nets[0]) for a, b in zip(la, lb)):
+        return None
+    w1 = np.concatenate([n[0][0] for n in nets], axis=1)  # (F, K H)
+    b1 = np.concatenate([n[0][1] for n in nets])
+    w2, b2 = np.stack([n[1][0] for n in nets]), np.stack([n[1][1] for n in nets])[:, None]
+    w3, b3 = np.stack([n[2][0] for n in nets]), np.stack([n[2][1] for n in nets])[:, None]
+    return len(nets), w1, b1, w2, b2, w3, b3
+
+
+def _stacked_forward(stacked: tuple, z: np.ndarray) -> np.ndarray:
+    """(K, ..., n_out) of K stacked three-layer tanh nets (`_stack_nets`) on (..., F) standardised rows: the
+    same as each member's `mlp_forward` (up to rounding)."""
+    k, w1, b1, w2, b2, w3, b3 = stacked
+    lead = z.shape[:-1]
+    h = np.tanh(z.reshape(-1, z.shape[-1]) @ w1 + b1)  # (N, K H)
+    h = h.reshape(len(h), k, -1).transpose(1, 0, 2)  # (K, N, H)
+    h = np.tanh(h @ w2 + b2)
+    out = h @ w3 + b3  # (K, N, n_out)
+    return out.reshape(k, *lead, out.shape[-1])
+
+
 @dataclass(frozen=True)
 class MlpPickModel:
     """A seed ensemble of small MLPs on the standardised `mlp_features`: each of ``point_nets`` gives the
@@ -402,6 +432,7 @@ class MlpPickModel:
                 "perception.pick_model.mlp_features)"
             )
         object.__setattr__(self, "_points", points)
+        object.__setattr__(self, "_stacked", _stack_nets(points))
         object.__setattr__(self, "_error", error)
         object.__setattr__(self, "_mean", np.asarray(self.mean, dtype=np.float64))
         object.__setattr__(self, "_scale", np.asarray(self.scale, dtype=np.float64))
@@ -419,7 +450,11 @@ class MlpPickModel:
     def net_outputs(self, x: np.ndarray) -> np.ndarray:
         """(K, ..., 5) each point net's de-standardised outputs of (..., N_MLP_FEATURES) feature rows."""
         z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
-        return np.stack([mlp_forward(p, z) for p in self._points]) * self._out_scale[:5] + self._out_mean[:5]
+        if self._stacked is not None:
+            raw = _stacked_forward(self._stacked, z)
+        else:
+            raw = np.stack([mlp_forward(p, z) for p in self._points])
+        return raw * self._out_scale[:5] + self._out_mean[:5]
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows: the point nets' mean, and

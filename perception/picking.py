@@ -112,13 +112,14 @@ issue 5) and two head-separation failures:
    centre, not the axis, is the cause). Geometric head models were tried first and lost: the axis as
    the normal of the widest margin between the filament and fruit-ball points (72.9 % on the same heads,
    true instances, against 90.6 %), and its average with the neck axis (86.2 %). The shipped model
-   (`make pick-model`) is an MLP (two tanh layers of 256 units) on 84 features of the head's points in
-   the head frame (the rule's axis and the view direction: no pose of the head in the world; per organ
-   statistics, covariances, a coarse occupancy histogram, the ball cap's lean); it predicts the true
-   point's offset from the rule's, the true axis and the expected error; trained on three training sets
-   of its own with y-mirrored copies (seeds 44000 and 46000 random cultivars, 800 plants each, 45000
-   potted plants; 6679 heads), chosen on development sets only. Within 5 mm, true labels, the rule ->
-   the earlier ridge model (71 features, seeds 44000 400 plants and 45000) -> the MLP
+   (`make pick-model`) is a seed ensemble of 5 MLPs (two tanh layers of 256 units; their mean) on 84
+   features of the head's points in the head frame (the rule's axis and the view direction: no pose of the
+   head in the world; per organ statistics, covariances, a coarse occupancy histogram, the ball cap's lean);
+   it predicts the true point's offset from the rule's, the true axis and the expected error; trained on
+   five training sets of its own with y-mirrored copies (seeds 44000, 46000, 47000 and 49000 random
+   cultivars, 800 plants each, 45000 potted plants; 12,718 heads), chosen on development sets
+   only. Within 5 mm, true labels, the rule -> the earlier ridge model (71 features, seeds 44000 400
+   plants and 45000) -> the MLP
    (`bench/pick_model_dev.py`, `docs/results/pick_model_dev.json`): seed 41000 90.97 -> 94.05 -> 96.71 %
    (tilted 30-60 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 % (tilted
    83.24 -> 88.44 -> 93.06 %), in-domain seed 30000 97.30 -> 99.32 -> 99.32 %, shifted-like seed 43000
@@ -126,8 +127,11 @@ issue 5) and two head-separation failures:
    and fused clouds keep the rule (the model does not apply). Refitted (the same command) on the rule
    with steps 11 and 12, the rule -> the MLP: seed 41000 91.38 -> 96.30 % (tilted 82.64 -> 93.06 %),
    seed 42000 90.32 -> 96.34 % (tilted 83.24 -> 93.64 %), seed 30000 97.30 -> 99.32 %, shifted-like
-   84.38 -> 93.75 %, overcast-like 94.29 -> 94.29 %. An MLP on the ridge's 600 training plants
-   was no better than the ridge (93.6-94.6 % on seed 41000's matched heads, ridge 94.6 %: it fits its
+   84.38 -> 93.75 %, overcast-like 94.29 -> 94.29 %. That one net -> the shipped ensemble of 5 nets on
+   five training sets (two more random-cultivar seeds): seed 41000 96.30 -> 97.13 % (tilted 93.06 -> 95.14
+   %), seed 42000 96.34 -> 96.99 % (tilted 93.64 -> 94.80 %), seed 30000 99.32 -> 100.00 %, shifted-like
+   93.75 -> 93.75 %, overcast-like 94.29 -> 91.43 % (one head of 35). An MLP on the ridge's 600 training
+   plants was no better than the ridge (93.6-94.6 % on seed 41000's matched heads, ridge 94.6 %: it fits its
    training heads to 99.8 %); it wins with more heads (800 + 200 plants: 95.9 %, 1600 + 200: 97.3 %,
    same measure), while the ridge does not gain from them (94.0 %). Earlier: Huber weights and training
    sets of other cameras (640x400 at 0.8-1.5 m, 1024x768 at 0.3-0.6 m) did not help the ridge.

@@ -29,6 +29,7 @@ from perception.pick_model import (
     head_local,
     load_pick_model,
     mlp_features,
+    mlp_forward,
     shipped_pick_model_path,
 )
 from perception.picking import PickingConfig, head_point_sets, pick_head
@@ -311,6 +312,11 @@ def test_ensemble_inference_is_the_members_mean_and_the_spread_raises_the_error(
     same = dataclasses.replace(model, point_nets=(model.point_nets[0],) * 3)
     np.testing.assert_allclose(same.predict(x), singles[0], rtol=1e-12, atol=1e-12)
     assert model.net_outputs(x).shape == (3, 6, 5)
+    # the stacked forward (one product per layer) equals each member's own forward
+    z = (x - np.array(model.mean)) / np.array(model.scale)
+    each = np.stack([mlp_forward(model._points[k], z) for k in range(3)])
+    ref = each * np.array(model.out_scale[:5]) + np.array(model.out_mean[:5])
+    np.testing.assert_allclose(model.net_outputs(x), ref, rtol=1e-12, atol=1e-12)
 
 
 def test_ensemble_files_round_trip_the_one_net_file_loads_and_bad_ones_get_one_line_errors(tmp_path):
