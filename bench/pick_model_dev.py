@@ -90,7 +90,8 @@ class _CachedSegmenter:
 def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30) -> dict[str, object]:
     """`perceive` (true labels, the camera centre) per cloud with and without each model, interleaved: the
     median over the first `limit` clouds of each variant's fastest of `repeats` calls, ms (the fastest call
-    is the least disturbed by other load on a shared machine)."""
+    is the least disturbed by other load on a shared machine); and each model's `predict` on one head's
+    features, the fastest of `repeats` means over 200 calls, µs."""
     import time
 
     from perception.pipeline import perceive
@@ -111,7 +112,26 @@ def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30)
         for m in cfgs:
             best[m].append(min(runs[m]))
     out: dict[str, object] = {f"perceive_ms_{n}": round(float(np.median(best[n])) * 1e3, 2) for n in cfgs}
+    # the model's own cost: `predict` on one head's feature row (its cost does not depend on the values)
+    from perception.pick_model import load_pick_model
+
+    rows = np.random.default_rng(0).normal(size=(200, 1))
+    for name, path in models.items():
+        model = load_pick_model(path)
+        x = np.repeat(rows, len(model.mean), axis=1)
+        fastest = min(_time_rows(model, x) for _ in range(repeats))
+        out[f"predict_us_per_head_{name}"] = round(fastest * 1e6, 1)
     return {**out, "clouds": min(limit, len(best["rule"]))}
+
+
+def _time_rows(model: object, x: np.ndarray) -> float:
+    """Mean seconds of one `model.predict` call on one row of `x`."""
+    import time
+
+    t0 = time.perf_counter()
+    for row in x:
+        model.predict(row)  # type: ignore[attr-defined]
+    return (time.perf_counter() - t0) / len(x)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,7 +40,14 @@ shipped 5-net ensemble of five training sets: seed 41000 91.38 -> 96.30 -> 97.13
 99.32 -> 100.00 %, shifted-like 84.38 -> 93.75 -> 93.75 %, overcast-like 94.29 -> 94.29 -> 91.43 % (one
 head of 35 at 5.76 mm: the one net had it within 5 mm); misses in the least confident 10 % of the picks
 (false picks included) 15 of 18 -> 11 of 14 on seed 41000, 13 of 17 -> 12 of 14 on seed 42000, 3 of 4 ->
-3 of 4 shifted-like, 2 of 3 -> 3 of 4 overcast-like. END_TO_END_PLACEHOLDER
+3 of 4 shifted-like, 2 of 3 -> 3 of 4 overcast-like. End to end with
+PointSafNet (`docs/results/pick_model_dev_pointsafnet.json`), the rule -> one net -> ensemble: seed 41000
+87.27 -> 94.46 -> 95.89 %, 42000 86.02 -> 94.84 -> 95.48 %, potted 95.95 -> 99.32 -> 100.00 %,
+shifted-like 65.62 -> 76.56 -> 79.69 %, overcast-like 82.86 -> 88.57 -> 88.57 %. Tried and not shipped:
+the members' spread added to the expected error (`spread_weight` 2: the same points, but 0 of 4
+shifted-like and 1 of 4 overcast-like misses in the least confident 10 %); for the rest see
+`perception.fit_pick_model`. `predict` costs 98 µs per head against the one net's 46 µs
+(`docs/results/pick_model_dev_timing.json`).
 
 The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
 fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
