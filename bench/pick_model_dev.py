@@ -18,7 +18,8 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
 
     .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
-        [--models ridge=runs/pick_model_ridge.json mlp=shipped] [--json docs/results/pick_model_dev.json]
+        [--models ridge=runs/pick_model_ridge.json mlp_s12=runs/pick_model_mlp_s12.json ensemble=shipped]
+        [--json docs/results/pick_model_dev.json]
     .venv/bin/python bench/pick_model_dev.py data/dev_real --timing [--models ...]
 
 `--models NAME=MODEL ...` (MODEL "shipped" or a JSON of `python -m safflower_cli.fit_pick_model`; default
@@ -27,7 +28,9 @@ earlier ridge model of `docs/results/pick_model_dev.json`'s ``ridge`` rows: ``py
 safflower_cli.fit_pick_model --kind ridge --data data/pick_train_cultivars data/pick_train_potted --out
 runs/pick_model_ridge.json`` (the 400-plant set of seed 44000: ``safflower dataset --out
 data/pick_train_cultivars --plants 400 --seed 44000`` with the Makefile's PICK_TRAIN_R; it refits the
-file shipped before the MLP, git bb27d62, to 1e-13), and the MLP the shipped one. With `--weights` the
+file shipped before the MLP, git bb27d62, to 1e-13), ``mlp_s12`` the one-net MLP shipped before the
+seed ensemble (``git show 8373ab7:assets/weights/pick_model.json > runs/pick_model_mlp_s12.json``), and
+``ensemble`` the shipped one. With `--weights` the
 segmenter's labels of a cloud are computed once for all rows.
 """
 

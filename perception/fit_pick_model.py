@@ -11,10 +11,11 @@ the corrected rule WITHOUT the model, with the cloud's camera centre, matched to
 in the head frame.
 
 - The MLP (`fit_mlp_pick_model`, the shipped model, ``--kind mlp``): each head also mirrored y -> -y in its
-  frame (a symmetry), two tanh layers of `MlpConfig.hidden` units, AdamW with a one-cycle schedule, Huber
-  loss; then an error net on the log out-of-fold residuals (`MlpConfig.folds` point nets each fitted without
-  one fold, so the error it learns is the error on heads it has not seen). torch on the CPU, one thread,
-  fixed seeds: the same file from the same data.
+  frame (a symmetry), a seed ensemble of `MlpConfig.members` point nets (5; two tanh layers of
+  `MlpConfig.hidden` units each), AdamW with a one-cycle schedule, Huber loss; then an error net on the
+  log out-of-fold residuals (`MlpConfig.folds` single point nets each fitted without one fold, so the
+  error it learns is the error on heads it has not seen). torch on the CPU, one thread, fixed seeds: the
+  same file from the same data.
 - The ridge model (``--kind ridge``, `fit_pick_model`): closed-form ridge regression (`RIDGE`) on
   standardised features, then the log residual error regressed on the same features.
 
@@ -29,6 +30,26 @@ hidden 256, 40 epochs 97.3 / 96.8 % (60 epochs 96.5 / 96.8 %, hidden 384 97.1 / 
 30 epochs and 3 folds 96.7 / 96.5 %). The training seed alone moves these by about half a point (seed 1
 instead of 0: 96.7 / 96.5 %), so the choice among the 256-unit variants is within that noise; the shipped
 seed 0 is the default, not a pick.
+
+The seed ensemble (`bench/pick_ensemble_dev.py`, the same measure on the first five dev sets, seeds 0, 1000,
+2000, 3000, 4000; its output `docs/results/pick_ensemble_dev.json`). Cultivars 41000 / 42000: on the three
+earlier training sets the five single nets 96.07-97.10 / 96.96-97.40 %, their mean 97.10 / 97.61 %; on the
+five shipped sets (two more random-cultivar seeds, 47000 and 49000: 3,200 + 200 plants) single nets
+96.89-97.31 / 96.96-98.05 %, their mean 97.72 / 97.83 % (the shipped choice; potted 99.32 -> 100 %,
+shifted-like 93.75 % either way, overcast-like 91.43 % either way, its single nets 85.71-94.29 %: 35 heads).
+Scale augmentation (copies of every head scaled by 0.9 and 1.1, points and offsets) lost on the three sets:
+single nets 96.07-96.89 / 95.88-96.96 %, their mean 97.52 / 97.40 % (shifted-like 93.75, overcast-like 91.43
+%). The spread of the members added to the expected error (`MlpConfig.spread_weight` 2, kept at 0) moved no
+point and put fewer misses in the least confident 10 % off-domain (`bench/pick_model_dev.py` with the
+shipped file's ``spread_weight`` set to 2: shifted-like 0 of 4, overcast-like 1 of 4, against 3 of 4 and 3
+of 4 at 0). The miss analysis that chose these (`bench/pick_misses_dev.py --model
+runs/pick_model_mlp_s12.json`, `docs/results/pick_misses_dev.json`: 29 of the one net's 35 misses on the two
+cultivar sets are lateral, 31 are rule misses it did not fix, 10 lie in heads the rule split or merged, 11
+in the 52 heads with 50-100 points) found no single category to target with features; more heads and less
+seed noise were the levers left; the ensemble's 28 misses (`docs/results/pick_misses_dev_ensemble.json`): 21
+lateral, 2 axial, 5 unmatched, 9 in the 19 split or merged heads, 10 in the 52 heads with 50-100 points:
+head separation and sparse heads are what is left. The error net is the one-net fit's (member 0 too, so
+``members=1`` gives that fit).
 """
 
 from __future__ import annotations
