@@ -159,7 +159,7 @@ def test_head_point_sets_are_the_heads_the_rule_picks():
     assert sorted(round(float(b[:, 0].mean()), 2) for _, b in heads) == [0.0, 0.07, 0.14]
 
 
-def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monkeypatch):
+def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monkeypatch, capsys):
     rng = np.random.default_rng(6)
     x = rng.normal(size=(400, N_FEATURES))
     w = rng.normal(size=(N_FEATURES, 5)) * 0.3
@@ -176,6 +176,11 @@ def test_fit_recovers_a_linear_offset_and_writes_only_with_force(tmp_path, monke
     assert out.read_text() == "{}"
     assert fit_main(["--data", str(tmp_path), "--out", str(out), "--force", "--epochs", "0"]) == 2
     assert out.read_text() == "{}"
+    capsys.readouterr()
+    assert fit_main(["--data", str(tmp_path), "--out", str(out), "--force", "--members", "0"]) == 2
+    assert out.read_text() == "{}"
+    err = capsys.readouterr().err
+    assert "--members must be >= 1" in err and err.count("\n") == 1
 
 
 def test_confidence_calibration_counts_misses_among_the_least_confident():
