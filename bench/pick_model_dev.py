@@ -18,7 +18,8 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
 
     .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
-        [--models ridge=runs/pick_model_ridge.json mlp=shipped] [--json docs/results/pick_model_dev.json]
+        [--models ridge=runs/pick_model_ridge.json mlp_s12=runs/pick_model_mlp_s12.json ensemble=shipped]
+        [--json docs/results/pick_model_dev.json]
     .venv/bin/python bench/pick_model_dev.py data/dev_real --timing [--models ...]
 
 `--models NAME=MODEL ...` (MODEL "shipped" or a JSON of `python -m safflower_cli.fit_pick_model`; default
@@ -27,7 +28,9 @@ earlier ridge model of `docs/results/pick_model_dev.json`'s ``ridge`` rows: ``py
 safflower_cli.fit_pick_model --kind ridge --data data/pick_train_cultivars data/pick_train_potted --out
 runs/pick_model_ridge.json`` (the 400-plant set of seed 44000: ``safflower dataset --out
 data/pick_train_cultivars --plants 400 --seed 44000`` with the Makefile's PICK_TRAIN_R; it refits the
-file shipped before the MLP, git bb27d62, to 1e-13), and the MLP the shipped one. With `--weights` the
+file shipped before the MLP, git bb27d62, to 1e-13), ``mlp_s12`` the one-net MLP shipped before the
+seed ensemble (``git show 8373ab7:assets/weights/pick_model.json > runs/pick_model_mlp_s12.json``), and
+``ensemble`` the shipped one. With `--weights` the
 segmenter's labels of a cloud are computed once for all rows.
 """
 
@@ -90,7 +93,8 @@ class _CachedSegmenter:
 def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30) -> dict[str, object]:
     """`perceive` (true labels, the camera centre) per cloud with and without each model, interleaved: the
     median over the first `limit` clouds of each variant's fastest of `repeats` calls, ms (the fastest call
-    is the least disturbed by other load on a shared machine)."""
+    is the least disturbed by other load on a shared machine); and each model's `predict` on one head's
+    features, the fastest of `repeats` means over 200 calls, µs."""
     import time
 
     from perception.pipeline import perceive
@@ -111,7 +115,26 @@ def timing(data: str, models: dict[str, str], repeats: int = 5, limit: int = 30)
         for m in cfgs:
             best[m].append(min(runs[m]))
     out: dict[str, object] = {f"perceive_ms_{n}": round(float(np.median(best[n])) * 1e3, 2) for n in cfgs}
+    # the model's own cost: `predict` on one head's feature row (its cost does not depend on the values)
+    from perception.pick_model import load_pick_model
+
+    rows = np.random.default_rng(0).normal(size=(200, 1))
+    for name, path in models.items():
+        model = load_pick_model(path)
+        x = np.repeat(rows, len(model.mean), axis=1)
+        fastest = min(_time_rows(model, x) for _ in range(repeats))
+        out[f"predict_us_per_head_{name}"] = round(fastest * 1e6, 1)
     return {**out, "clouds": min(limit, len(best["rule"]))}
+
+
+def _time_rows(model: object, x: np.ndarray) -> float:
+    """Mean seconds of one `model.predict` call on one row of `x`."""
+    import time
+
+    t0 = time.perf_counter()
+    for row in x:
+        model.predict(row)  # type: ignore[attr-defined]
+    return (time.perf_counter() - t0) / len(x)
 
 
 def main(argv: list[str] | None = None) -> int:

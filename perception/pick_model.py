@@ -14,11 +14,11 @@ across ê, y = z × x; millimetres, origin the rule's point), so the model never
 world (tilt, azimuth, the camera's height) and cannot learn one pose: only the shape of the visible points
 relative to the rule's estimate and the view. Two models, both fitted by `perception.fit_pick_model`:
 
-- `MlpPickModel` (shipped): two small MLPs (two tanh layers of 256 units) on `mlp_features`
-  (`N_MLP_FEATURES`: the base statistics below, each organ's covariances, each organ's coarse (y, z)
-  occupancy histogram and the ball cap's lean), trained with y -> -y mirrored copies of every head;
-  numpy inference (`perceive` +1.2-1.4 ms per cloud over the rule, +0.6 ms over the ridge:
-  `bench/pick_model_dev.py --timing`).
+- `MlpPickModel` (shipped): a seed ensemble of 5 point MLPs (two tanh layers of 256 units each; the mean of
+  their outputs) and one error MLP on `mlp_features` (`N_MLP_FEATURES`: the base statistics below, each
+  organ's covariances, each organ's coarse (y, z) occupancy histogram and the ball cap's lean), trained with
+  y -> -y mirrored copies of every head; numpy inference (the 5 point nets as one stacked product per
+  layer; `bench/pick_model_dev.py --timing`). A file of the one-net MLP (before the ensemble) loads as K = 1.
 - `PickModel` (the earlier one): ridge regression on `head_features` (`N_FEATURES`: per organ mean, spread,
   quantiles and count, the rule's centre and c = d·ê, and each of them times c).
 
@@ -30,13 +30,24 @@ Each predicts
   confidence then carries (misses concentrate in the least confident picks).
 
 Development sets, true labels, heads within 5 mm, the rule -> ridge -> MLP (`bench/pick_model_dev.py`,
-`docs/results/pick_model_dev.json`): random cultivars seed 41000 90.97 -> 94.05 -> 96.71 % (tilted 30-60
-degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 -> 96.13 %, potted seed 30000 97.30 -> 99.32
--> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %, overcast-like 85.71 -> 82.86 -> 85.71 %; misses in the
-least confident 10 % of the picks (seed 41000) 5 of 47 -> 16 of 32 -> 17 of 19. End to end with PointSafNet
-(`docs/results/pick_model_dev_pointsafnet.json`): seed 41000 87.47 -> 92.40 -> 94.05 %, 42000 84.95 -> 91.18
--> 94.41 %, potted 95.95 -> 98.65 -> 99.32 %, shifted-like 64.06 -> 68.75 -> 73.44 %, overcast-like 77.14 ->
-80.00 -> 85.71 %.
+when the MLP was one net fitted on the rule before its separation steps): random cultivars seed 41000
+90.97 -> 94.05 -> 96.71 % (tilted 30-60 degrees 81.25 -> 86.11 -> 93.75 %), seed 42000 89.89 -> 92.69 ->
+96.13 %, potted seed 30000 97.30 -> 99.32 -> 99.32 %, shifted-like 79.69 -> 85.94 -> 92.19 %,
+overcast-like 85.71 -> 82.86 -> 85.71 %. Now (`docs/results/pick_model_dev.json`), the rule -> the one-net
+MLP of three training sets (`runs/pick_model_mlp_s12.json`, main's file before the ensemble) -> the
+shipped 5-net ensemble of five training sets: seed 41000 91.38 -> 96.30 -> 97.13 % (tilted 82.64 -> 93.06
+-> 95.14 %), seed 42000 90.32 -> 96.34 -> 96.99 % (tilted 83.24 -> 93.64 -> 94.80 %), potted 97.30 ->
+99.32 -> 100.00 %, shifted-like 84.38 -> 93.75 -> 93.75 %, overcast-like 94.29 -> 94.29 -> 91.43 % (one
+head of 35 at 5.76 mm: the one net had it within 5 mm); misses in the least confident 10 % of the picks
+(false picks included) 15 of 18 -> 11 of 14 on seed 41000, 13 of 17 -> 12 of 14 on seed 42000, 3 of 4 ->
+3 of 4 shifted-like, 2 of 3 -> 3 of 4 overcast-like. End to end with
+PointSafNet (`docs/results/pick_model_dev_pointsafnet.json`), the rule -> one net -> ensemble: seed 41000
+87.27 -> 94.46 -> 95.89 %, 42000 86.02 -> 94.84 -> 95.48 %, potted 95.95 -> 99.32 -> 100.00 %,
+shifted-like 65.62 -> 76.56 -> 79.69 %, overcast-like 82.86 -> 88.57 -> 88.57 %. Tried and not shipped:
+the members' spread added to the expected error (`spread_weight` 2: the same points, but 0 of 4
+shifted-like and 1 of 4 overcast-like misses in the least confident 10 %); for the rest see
+`perception.fit_pick_model`. `predict` costs 98 µs per head against the one net's 46 µs
+(`docs/results/pick_model_dev_timing.json`).
 
 The model applies to single-view clouds with a camera centre only (the frame needs the view direction; a
 fused cloud's mean view is not one camera's); `perception.picking` skips it on clean clouds (its own clean
@@ -348,32 +359,65 @@ def mlp_forward(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> n
     return h
 
 
+def _stack_nets(nets: list[list[tuple[np.ndarray, np.ndarray]]]) -> tuple | None:
+    """K > 1 point nets of one shape with three layers as stacked arrays for `_stacked_forward` (one matrix
+    product per layer for all members instead of K), else None."""
+    if len(nets) < 2 or any(len(n) != 3 for n in nets):
+        return None
+    if any(a.shape != b.shape for n in nets[1:] for la, lb in zip(n, nets[0]) for a, b in zip(la, lb)):
+        return None
+    w1 = np.concatenate([n[0][0] for n in nets], axis=1)  # (F, K H)
+    b1 = np.concatenate([n[0][1] for n in nets])
+    w2, b2 = np.stack([n[1][0] for n in nets]), np.stack([n[1][1] for n in nets])[:, None]
+    w3, b3 = np.stack([n[2][0] for n in nets]), np.stack([n[2][1] for n in nets])[:, None]
+    return len(nets), w1, b1, w2, b2, w3, b3
+
+
+def _stacked_forward(stacked: tuple, z: np.ndarray) -> np.ndarray:
+    """(K, ..., n_out) of K stacked three-layer tanh nets (`_stack_nets`) on (..., F) standardised rows: the
+    same as each member's `mlp_forward` (up to rounding)."""
+    k, w1, b1, w2, b2, w3, b3 = stacked
+    lead = z.shape[:-1]
+    h = np.tanh(z.reshape(-1, z.shape[-1]) @ w1 + b1)  # (N, K H)
+    h = h.reshape(len(h), k, -1).transpose(1, 0, 2)  # (K, N, H)
+    h = np.tanh(h @ w2 + b2)
+    out = h @ w3 + b3  # (K, N, n_out)
+    return out.reshape(k, *lead, out.shape[-1])
+
+
 @dataclass(frozen=True)
 class MlpPickModel:
-    """Two small MLPs on the standardised `mlp_features`: ``point_layers`` gives the point offset (3, mm) and
-    the true axis x, y (2, times `AXIS_SCALE`), ``error_layers`` the log expected error (1), each output then
-    ``out * out_scale + out_mean`` (N_OUTPUTS,): the same outputs as `PickModel`'s (fitted by
-    `perception.fit_pick_model.fit_mlp_pick_model`).
+    """A seed ensemble of small MLPs on the standardised `mlp_features`: each of ``point_nets`` gives the
+    point offset (3, mm) and the true axis x, y (2, times `AXIS_SCALE`), their mean is the model's; the
+    ``error_layers`` net gives the log expected error (1); each output then ``out * out_scale + out_mean``
+    (N_OUTPUTS,): the same outputs as `PickModel`'s (fitted by
+    `perception.fit_pick_model.fit_mlp_pick_model`). With K > 1 nets the expected error also grows by
+    ``spread_weight`` times the nets' spread (the norm of the per-axis standard deviation of their point
+    offsets, mm): heads the nets disagree on are less certain.
 
     Attributes:
         mean, scale: (N_MLP_FEATURES,) feature standardisation.
-        point_layers, error_layers: `Layers`, N_MLP_FEATURES -> 5 and N_MLP_FEATURES -> 1.
+        point_nets: K >= 1 `Layers`, each N_MLP_FEATURES -> 5; error_layers: `Layers`, N_MLP_FEATURES -> 1.
         out_mean, out_scale: (N_OUTPUTS,) output de-standardisation.
+        spread_weight: >= 0, mm of expected error per mm of the nets' spread.
     """
 
     mean: tuple[float, ...]
     scale: tuple[float, ...]
-    point_layers: Layers
+    point_nets: tuple[Layers, ...]
     error_layers: Layers
     out_mean: tuple[float, ...]
     out_scale: tuple[float, ...]
+    spread_weight: float = 0.0
 
     def __post_init__(self) -> None:
         try:
-            point, error = _layers_array(self.point_layers), _layers_array(self.error_layers)
+            points = [_layers_array(net) for net in self.point_nets]
+            error = _layers_array(self.error_layers)
             vec = np.asarray([*self.mean, *self.scale, *self.out_mean, *self.out_scale], dtype=np.float64)
+            spread = float(self.spread_weight)
         except (TypeError, ValueError):
-            point, error, vec = [], [], np.zeros(0)
+            points, error, vec, spread = [], [], np.zeros(0), -1.0
         ok = (
             len(self.mean) == len(self.scale) == N_MLP_FEATURES
             and len(self.out_mean) == len(self.out_scale) == N_OUTPUTS
@@ -381,16 +425,21 @@ class MlpPickModel:
             and np.all(np.isfinite(vec))
             and min(self.scale) > 0
             and min(self.out_scale) > 0
-            and _chain_ok(point, N_MLP_FEATURES, N_OUTPUTS - 1)
+            and len(points) >= 1
+            and all(_chain_ok(p, N_MLP_FEATURES, N_OUTPUTS - 1) for p in points)
             and _chain_ok(error, N_MLP_FEATURES, 1)
+            and math.isfinite(spread)
+            and spread >= 0.0
         )
         if not ok:
             raise ValueError(
-                f"MlpPickModel needs {N_MLP_FEATURES} finite means and positive scales, finite layers "
-                f"{N_MLP_FEATURES} -> 5 (point) and {N_MLP_FEATURES} -> 1 (error) and {N_OUTPUTS} output "
-                "means and positive scales (features of perception.pick_model.mlp_features)"
+                f"MlpPickModel needs {N_MLP_FEATURES} finite means and positive scales, one or more finite "
+                f"point nets {N_MLP_FEATURES} -> 5, a finite error net {N_MLP_FEATURES} -> 1, {N_OUTPUTS} "
+                "output means and positive scales and a finite spread_weight >= 0 (features of "
+                "perception.pick_model.mlp_features)"
             )
-        object.__setattr__(self, "_point", point)
+        object.__setattr__(self, "_points", points)
+        object.__setattr__(self, "_stacked", _stack_nets(points))
         object.__setattr__(self, "_error", error)
         object.__setattr__(self, "_mean", np.asarray(self.mean, dtype=np.float64))
         object.__setattr__(self, "_scale", np.asarray(self.scale, dtype=np.float64))
@@ -405,11 +454,25 @@ class MlpPickModel:
             return None
         return mlp_features(*local[:4]), local[4]
 
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows."""
+    def net_outputs(self, x: np.ndarray) -> np.ndarray:
+        """(K, ..., 5) each point net's de-standardised outputs of (..., N_MLP_FEATURES) feature rows."""
         z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
-        out = np.concatenate([mlp_forward(self._point, z), mlp_forward(self._error, z)], axis=-1)
-        return out * self._out_scale + self._out_mean
+        if self._stacked is not None:
+            raw = _stacked_forward(self._stacked, z)
+        else:
+            raw = np.stack([mlp_forward(p, z) for p in self._points])
+        return raw * self._out_scale[:5] + self._out_mean[:5]
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows: the point nets' mean, and
+        log(expected error + ERROR_FLOOR_MM) of the error net plus ``spread_weight`` times the spread."""
+        z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
+        nets = self.net_outputs(x)
+        log_err = mlp_forward(self._error, z) * self._out_scale[5] + self._out_mean[5]
+        if len(nets) > 1 and self.spread_weight > 0:
+            spread = np.linalg.norm(nets[..., :3].std(axis=0), axis=-1)[..., None]
+            log_err = np.log(np.exp(log_err) + self.spread_weight * spread)
+        return np.concatenate([nets.mean(axis=0), log_err], axis=-1)
 
     def correct(
         self, features: np.ndarray, frame: np.ndarray, point: np.ndarray, max_shift_m: float
@@ -425,14 +488,18 @@ class MlpPickModel:
             "kind": "mlp",
             "mean": list(self.mean),
             "scale": list(self.scale),
-            "point_layers": layers(self.point_layers),
+            "point_nets": [layers(net) for net in self.point_nets],
             "error_layers": layers(self.error_layers),
             "out_mean": list(self.out_mean),
             "out_scale": list(self.out_scale),
+            "spread_weight": self.spread_weight,
         }
 
     @classmethod
     def from_json(cls, d: dict) -> MlpPickModel:
+        """From `to_json`'s dict; a file of the one-net model before the ensemble (``point_layers``, no
+        ``spread_weight``) loads as K = 1."""
+
         def layers(ls: list) -> Layers:
             return tuple(
                 (
@@ -443,17 +510,21 @@ class MlpPickModel:
             )
 
         try:
+            nets = d["point_nets"] if "point_nets" in d else [d["point_layers"]]
+            if not isinstance(nets, list):
+                raise TypeError("point_nets must be a list of nets")
             return cls(
                 mean=tuple(float(v) for v in d["mean"]),
                 scale=tuple(float(v) for v in d["scale"]),
-                point_layers=layers(d["point_layers"]),
+                point_nets=tuple(layers(net) for net in nets),
                 error_layers=layers(d["error_layers"]),
                 out_mean=tuple(float(v) for v in d["out_mean"]),
                 out_scale=tuple(float(v) for v in d["out_scale"]),
+                spread_weight=float(d.get("spread_weight", 0.0)),
             )
         except (KeyError, TypeError, ValueError) as err:
             raise ValueError(
-                "not an MLP pick model (needs mean, scale, point_layers, error_layers, out_mean, out_scale; "
+                "not an MLP pick model (needs mean, scale, point_nets, error_layers, out_mean, out_scale; "
                 f"layers of weight and bias): {str(err).splitlines()[0] if str(err) else type(err).__name__}"
             ) from err
 
