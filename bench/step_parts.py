@@ -1,7 +1,8 @@
 """Where a SafflowerPick-v1 / -v2 step's time goes (`--controller ik`: v1; `site`: v1 with
 `controller="site"`, which is `SafflowerPick-v2`'s config): the scripted picker's recorded episodes replayed
 with the step's parts timed one by one (controller, `mj_step`, the sensing pass, the contact count, the state,
-the task's reward and info), and what the `gym.make` wrappers add, for SafflowerPick and for Pusher-v5.
+the task's reward and info), what the `gym.make` wrappers add, for SafflowerPick and for Pusher-v5, and the
+reset's median cost in a loop of resets and right after an episode's steps (`reset_us_median`).
 
     python bench/step_parts.py [--controller ik|site ...] [--passes 7] [--episodes 16] [--json OUT]
 
@@ -102,6 +103,23 @@ def _saff(controller: str, n_episodes: int) -> tuple[gym.Env, list[tuple[int, li
     return env, episodes
 
 
+def _reset_us(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]]) -> tuple[float, float]:
+    """Median microseconds of `env.reset(seed)` in a loop of resets alone, and right after each replayed
+    episode's steps (what a training run pays: the reset on the caches the steps left)."""
+    alone, after = [], []
+    for seed, actions in episodes:
+        env.reset(seed=seed)
+        t0 = time.perf_counter_ns()
+        env.reset(seed=seed)
+        alone.append(time.perf_counter_ns() - t0)
+        for a in actions:
+            env.step(a)
+        t0 = time.perf_counter_ns()
+        env.reset(seed=seed)
+        after.append(time.perf_counter_ns() - t0)
+    return float(np.median(alone)) / 1e3, float(np.median(after)) / 1e3
+
+
 def step_parts(controllers: list[str], passes: int, n_episodes: int) -> dict[str, object]:
     """Per-part minima (over `passes` passes, the envs interleaved pass by pass) for each controller, and the
     wrappers' median cost per step for them and for Pusher-v5."""
@@ -111,6 +129,7 @@ def step_parts(controllers: list[str], passes: int, n_episodes: int) -> dict[str
     p_eps = pusher_episodes(pusher, 8)
     best = {c: dict.fromkeys(PARTS, float("inf")) for c in controllers}
     wrap: dict[str, list[tuple[float, float]]] = {k: [] for k in [*controllers, "pusher_v5"]}
+    resets: dict[str, list[tuple[float, float]]] = {k: [] for k in [*controllers, "pusher_v5"]}
     for _ in range(passes):
         for c, (env, episodes) in envs.items():
             acc = dict.fromkeys(PARTS, 0)
@@ -122,7 +141,9 @@ def step_parts(controllers: list[str], passes: int, n_episodes: int) -> dict[str
             for k in PARTS:
                 best[c][k] = min(best[c][k], acc[k] / n / 1e3)
             wrap[c].append(_wrapper_us(env, episodes))
+            resets[c].append(_reset_us(env, episodes))
         wrap["pusher_v5"].append(_wrapper_us(pusher, p_eps))
+        resets["pusher_v5"].append(_reset_us(pusher, p_eps))
     for env, _ in envs.values():
         env.close()
     pusher.close()
@@ -138,6 +159,10 @@ def step_parts(controllers: list[str], passes: int, n_episodes: int) -> dict[str
     out["wrappers_us_median"] = {
         k: round(float(np.median([w - u for w, u in vals])), 2) for k, vals in wrap.items()
     }
+    out["reset_us_median"] = {
+        k: {"alone": round(float(np.median([a for a, _ in v])), 1), "after_an_episode": round(
+            float(np.median([b for _, b in v])), 1)} for k, v in resets.items()
+    }  # fmt: skip
     return out
 
 
