@@ -293,7 +293,7 @@ results-bench: setup
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
 	$(PY) bench/perception_speed.py --threads 1 > $(R)/bench_perception.json
-	$(PY) bench/env_step.py --rounds 5 --json $(R)/bench_env.json > /dev/null
+	$(PY) bench/env_step.py --rounds 5 --json $(R)/bench_env.json --force > /dev/null
 	$(PY) bench/vector_env.py --json $(R)/bench_vector_env.json > /dev/null
 
 # The SAC + HER recipe (about 15 min for 50k steps on this machine) and its 100-episode evaluations.

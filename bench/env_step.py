@@ -4,7 +4,8 @@ MuJoCo's TCP site servos in place of the Python IK), the raw physics limit, whol
 (perception targets fresh and cached, oracle targets; v0, v1 and v2), the reset time per stage (oracle and
 perception), head reachability, and random / straight-line baselines.
 
-    python bench/env_step.py [--json OUT] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20] [--step-only]
+    python bench/env_step.py [--json OUT [--force]] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20]
+        [--step-only]
 
 Prints one JSON object (and writes it to OUT). Step rates come from Gymnasium's `benchmark_step` (which
 samples actions and resets inside the timed loop) with the env made by `gym.make`, so both envs pay the same
@@ -668,7 +669,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--torch-threads", type=int, default=1, help="torch threads for the network")
     parser.add_argument("--skip-perception", action="store_true")
     parser.add_argument("--step-only", action="store_true", help="only the step rates (30-70 s with load)")
+    parser.add_argument("--force", action="store_true", help="replace an existing --json")
     args = parser.parse_args(argv)
+    if args.json is not None and args.json.exists() and not args.force:
+        parser.error(f"--json {args.json} exists; pass --force to replace it")
 
     import torch
 

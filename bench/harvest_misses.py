@@ -6,7 +6,8 @@ what the robot's memory says about it (JSON on stdout). Diagnosis only; the trut
 
 Categories of a harvestable head still attached at the end: `flagged_decayed` (a pick within 2 cm of its
 picking point was perceived as decayed), `tried_not_cut` (the harvester cut within 2 cm of it and the head
-stayed), `perceived_not_chosen` (a remembered pick lies within 2 cm), `never_perceived` (none of these).
+stayed), `perceived_not_chosen` (a remembered pick lies within 2 cm), `never_perceived` (none of these);
+`flagged_decayed_stages`: the true growth stages of the heads flagged as decayed (all harvestable).
 """
 
 from __future__ import annotations
@@ -57,10 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     totals: collections.Counter[str] = collections.Counter()
     harvester = ScriptedHarvester.from_env(env)
     cats: collections.Counter[str] = collections.Counter()
+    flagged_stages: collections.Counter[str] = collections.Counter()
     harvestable = 0
     for i in range(args.plants):
         harvest_episode(env, harvester, seed=i, bank_index=i)
         task, entry = env.unwrapped.task, env.unwrapped._entry
+        stage_of = {h.id: h.stage for h in entry.scene.plants[0].heads}
         totals.update(cuts=task.cuts, false_cuts=task.false_cuts, empty_cuts=task.empty_cuts,
                       damaged_heads=len(task.damaged), harvested=len(task.harvested))  # fmt: skip
         for head in entry.true_heads:
@@ -75,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
 
             if near(task.decayed):
                 cats["flagged_decayed"] += 1
+                flagged_stages[stage_of[head.head]] += 1
             elif near(task.tried):
                 cats["tried_not_cut"] += 1
             elif near([pick.point for pick, _ in task.memory]):
@@ -85,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     rate = round(totals["harvested"] / max(harvestable, 1), 4)
     out = {"bank_seed": args.bank_seed, "plants": args.plants, "cameras": args.cameras, "env_kwargs": extra,
            "harvestable_heads": harvestable, "harvest_rate": rate, **dict(totals),
-           "missed": dict(cats)}  # fmt: skip
+           "missed": dict(cats), "flagged_decayed_stages": dict(flagged_stages)}  # fmt: skip
     print(json.dumps(out, indent=1))
     return 0
 

@@ -72,6 +72,19 @@ def _tilted(records: list[CloudRecord], lo: float = 30.0, hi: float = 60.0) -> d
     }
 
 
+def picking_row(records: list[CloudRecord], s: dict) -> dict[str, object]:
+    """The dev benches' common row of a set from its records and their `summarise` `s`: heads, within 3 / 5
+    mm, the tilted heads (`_tilted`), false picks and predictions."""
+    return {
+        "heads": s["n_gt"],
+        "within_3mm": s["success_rate_at"]["3mm"],
+        "within_5mm": s["success_rate_at"]["5mm"],
+        **_tilted(records),
+        "false_picks": s["false_picks"],
+        "n_pred": s["n_pred"],
+    }
+
+
 class _CachedSegmenter:
     """A segmenter whose labels of a cloud are computed once: the rows of one dataset run the same clouds
     with the same per-cloud generator (`evaluate_clouds`' seed), so the labels are the same in every row."""
@@ -186,15 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = replace(PickingConfig(variant="corrected"), pick_model=model)
             records = evaluate_clouds(files, cfg, segmenter=segmenter)
             s = summarise(records)
-            row[name] = {
-                "heads": s["n_gt"],
-                "within_3mm": s["success_rate_at"]["3mm"],
-                "within_5mm": s["success_rate_at"]["5mm"],
-                **_tilted(records),
-                "false_picks": s["false_picks"],
-                "n_pred": s["n_pred"],
-                "confidence_calibration": s["confidence_calibration"],
-            }
+            row[name] = {**picking_row(records, s), "confidence_calibration": s["confidence_calibration"]}
         out[data] = row
     return _emit(out, args.json)
 

@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__)))) 
 
 import numpy as np  # noqa: E402
 
-from bench.pick_model_dev import _tilted  # noqa: E402
+from bench.pick_model_dev import picking_row  # noqa: E402
 from perception.picking import PickingConfig  # noqa: E402
 from perception.picking_eval import evaluate_clouds, list_split, summarise  # noqa: E402
 
@@ -82,12 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         s = summarise(records)
         out[os.path.basename(data.rstrip("/"))] = {
-            "heads": s["n_gt"],
-            "within_3mm": s["success_rate_at"]["3mm"],
-            "within_5mm": s["success_rate_at"]["5mm"],
-            **_tilted(records),
-            "false_picks": s["false_picks"],
-            "n_pred": s["n_pred"],
+            **picking_row(records, s),
             **diagnose(records),
             "failed": s["failed_head_reasons"],
         }

@@ -456,7 +456,10 @@ class MlpPickModel:
 
     def net_outputs(self, x: np.ndarray) -> np.ndarray:
         """(K, ..., 5) each point net's de-standardised outputs of (..., N_MLP_FEATURES) feature rows."""
-        z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
+        return self._nets((np.asarray(x, dtype=np.float64) - self._mean) / self._scale)
+
+    def _nets(self, z: np.ndarray) -> np.ndarray:
+        """`net_outputs` of standardised rows `z`."""
         if self._stacked is not None:
             raw = _stacked_forward(self._stacked, z)
         else:
@@ -467,7 +470,7 @@ class MlpPickModel:
         """(..., N_OUTPUTS) outputs of (..., N_MLP_FEATURES) feature rows: the point nets' mean, and
         log(expected error + ERROR_FLOOR_MM) of the error net plus ``spread_weight`` times the spread."""
         z = (np.asarray(x, dtype=np.float64) - self._mean) / self._scale
-        nets = self.net_outputs(x)
+        nets = self._nets(z)
         log_err = mlp_forward(self._error, z) * self._out_scale[5] + self._out_mean[5]
         if len(nets) > 1 and self.spread_weight > 0:
             spread = np.linalg.norm(nets[..., :3].std(axis=0), axis=-1)[..., None]

@@ -135,8 +135,8 @@ class HarvestConfig:
             `bench/harvest_misses.py --set decayed_memory='"any"'`), never on banks 1 and 2: "any" ->
             "majority" 96.35 -> 96.80, 96.71 -> 97.65, 96.24 -> 96.71, 95.87 -> 96.33 % of the heads cut,
             false cuts 0, 3, 1, 4 -> 0, 3, 1, 5. Most false decayed flags fall on wilting heads (harvestable,
-            darkening; 5 of the 6 on bank 0), some in a few views only; decayed heads were flagged in nearly
-            every view (bank 0: all 15 in most of theirs).
+            darkening; on bank 0 5 of the 6 with "any", all 5 left with "majority": the script's
+            `flagged_decayed_stages`), which some views flag and others do not.
         cut_trigger: "level" (default): every step whose cutter command is above the threshold is one cut
             (the blades close and open again within the step); "rising": a cut only when the command rises
             above it (holding it up keeps the blades shut: no further cut until it drops). Under "rising" a
