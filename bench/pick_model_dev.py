@@ -16,6 +16,11 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
       --lighting low_sun --response shifted --width 848 --height 480 --hfov 70 --distance 0.6 1.2
     $D realistic --out data/dev_overcast --plants 40 --seed 43500 --preset randomised --appearance glaucous
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
+    $D realistic --out data/dev_close --plants 80 --seed 53000 $R --width 1280 --height 720 --distance 0.3 0.5
+    $D realistic --out data/dev_close2 --plants 240 --seed 53100 $R --width 1280 --height 720
+      --distance 0.3 0.5
+    $D realistic --out data/dev_far --plants 80 --seed 53500 $R --width 848 --height 480 --hfov 70
+      --distance 1.0 1.5
 
     .venv/bin/python bench/pick_model_dev.py data/dev_cultivars data/dev_real [--weights W]
         [--models ridge=runs/pick_model_ridge.json mlp_s12=runs/pick_model_mlp_s12.json ensemble=shipped]

@@ -19,7 +19,7 @@ from perception.geometry import unit as _unit
 from perception.picking_types import PickingConfig
 from perception.validate import check_extent
 
-__all__ = ["CLEAN_PROBES", "is_clean", "separate", "validate_cloud"]
+__all__ = ["CLEAN_PROBES", "is_clean", "separate", "thin_dense", "validate_cloud"]
 
 logger = logging.getLogger(__name__)
 
@@ -53,6 +53,40 @@ def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
     else:  # pragma: no cover - a cloud too wide for one int64 key at this voxel size
         _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     return inverse.ravel(), counts
+
+
+def head_spacing(xyz: np.ndarray, lab: np.ndarray, head_ids: tuple[int, ...]) -> float | None:
+    """Median nearest-neighbour spacing of the (M, 3) cloud's head points (labels in `head_ids`), metres;
+    None with fewer than 2 (at most 5000 evenly strided probes)."""
+    pts = xyz[np.isin(lab, head_ids)]
+    n = len(pts)
+    if n < 2:
+        return None
+    probe = pts if n <= 5000 else pts[:: int(np.ceil(n / 5000))]
+    dist, _ = cKDTree(pts).query(probe, k=2)
+    return _median(dist[:, 1])
+
+
+def thin_dense(
+    xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The (M, 3) cloud and its (M,) labels thinned to voxel centroids of `cfg.thin_voxel_m` per label when
+    its head points are denser than `cfg.thin_below_spacing_m` (close or high-resolution cameras), so that
+    the rule sees the point density it was built for; unchanged otherwise (`perception.picking`'s module
+    docstring, point 13). Centroids in voxel order per label, labels ascending."""
+    if cfg.variant != "corrected" or cfg.thin_voxel_m is None:
+        return xyz, lab
+    spacing = head_spacing(xyz, lab, head_ids)
+    if spacing is None or spacing >= cfg.thin_below_spacing_m:
+        return xyz, lab
+    pts, labs = [], []
+    for c in np.unique(lab):
+        p = xyz[lab == c]
+        inverse, counts = _voxel_index(p, cfg.thin_voxel_m)
+        sums = [np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)]
+        pts.append(np.stack(sums, axis=1) / counts[:, None])
+        labs.append(np.full(len(counts), c, dtype=lab.dtype))
+    return np.concatenate(pts), np.concatenate(labs)
 
 
 def _cluster(points: np.ndarray, cfg: PickingConfig, eps: float | None = None) -> np.ndarray:

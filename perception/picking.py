@@ -170,6 +170,25 @@ issue 5) and two head-separation failures:
    shifted-like 73.44 -> 76.56 %, cultivars 88.09 -> 87.89 % (one head), 79.78 -> 80.43 %; potted, fused,
    dense, surface unchanged. With the shipped learned correction (point 10, fitted before points 11-12):
    overcast-like 82.86 -> 88.57 %, cultivars seed 42000 92.69 -> 93.33 %, the rest unchanged.
+13. Dense clouds (`thin_below_spacing_m`, `thin_voxel_m`): a close or high-resolution camera (1280x720 at
+   0.3-0.5 m) sees a head with 0.2-0.6 mm between its points, 4-10 times finer than the 0.5-1 m, 640x480
+   clouds the rule and the learned correction were built on (median head-point spacing 0.8-3.9 mm on the
+   random-cultivar dev set). Such a cloud's surfaces look noise-free to point 9, its mislabelled speckles
+   become DBSCAN clusters of their own, and its point counts leave the correction's training range. When
+   the head points' median nearest-neighbour spacing is below 0.7 mm, every label's points are first
+   thinned to the centroids of 1.2 mm voxels (`perception.heads.thin_dense`).
+   Within 5 mm with the shipped correction (`docs/results/thin_dense_dev.json`: `bench/rule_dev.py` with
+   `--set 'pick_model="shipped"'`, against `--set thin_voxel_m=null`), on dev sets of random cultivars
+   seen by a 1280x720 camera at 0.3-0.5 m (seeds 53100, 240 plants, and 53000, 80 plants) and the
+   overcast-like set 43500: end to end (`--weights pointsafnet`) 83.89 -> 88.63 % (false picks 38 -> 33),
+   83.64 -> 85.45 % and 88.57 -> 91.43 %; true labels 90.05 -> 90.52 % (false picks 12 -> 7), 90.91 % and
+   91.43 % unchanged. The potted (30000), random-cultivar (41000) and shifted-like (43000) dev sets score
+   the same; the scripted harvest of development bank 0 (`single_wrist`, whose wrist camera sees some heads
+   from close by) cuts the same 212 of 219 heads. Tried and not taken: 1.5 mm voxels (seed 53100 end to end
+   85.78 %), and two more training sets for the correction, close (seed 51000, 600 plants, 1280x720 at
+   0.3-0.55 m) and far (52000, 848x480, 70 degrees, 0.9-1.5 m): +3 heads on seed 53100 and +1 on the
+   overcast-like set, but -3 on a far dev set (53500, 848x480 at 1.0-1.5 m) and -2 / -1 on the
+   random-cultivar sets 41000 / 42000 (true labels, `bench/pick_model_dev.py --models`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
@@ -189,6 +208,7 @@ from perception.geometry import quantile as _quantile
 from perception.geometry import unit as _unit
 from perception.heads import is_clean as _is_clean
 from perception.heads import separate as _separate
+from perception.heads import thin_dense
 from perception.heads import validate_cloud as _validate
 from perception.labels import FILAMENT, FRUIT_BALL
 from perception.pick_model import load_pick_model
@@ -562,6 +582,7 @@ def find_picking_points(
     if not isinstance(cfg, PickingConfig):
         raise ValueError(f"cfg must be a PickingConfig or None, got {type(cfg).__name__}")
     xyz, lab = _validate(points, labels)
+    xyz, lab = thin_dense(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
     view_point = _as_view_point(view_point)
     zero = np.zeros(3)
 
@@ -624,6 +645,7 @@ def head_point_sets(
     """
     cfg = PickingConfig() if cfg is None else cfg
     xyz, lab = _validate(points, labels)
+    xyz, lab = thin_dense(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
     fil, ball = xyz[lab == FILAMENT], xyz[lab == FRUIT_BALL]
     if len(fil) == 0 or len(ball) == 0:
         return [], False

@@ -69,13 +69,21 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
     "neck_contact_band_m": (0.0, 0.01, False),
     "neck_contact_view_bias_m": (0.0, 0.01, False),
     "neck_contact_gate_m": (0.0, 0.05, False),
+    "thin_below_spacing_m": (0.0, 0.01, False),
+    "thin_voxel_m": (0.0002, 0.01, False),
     "pick_model_max_shift_m": (0.0, 0.05, False),
     "pick_model_error_scale_mm": (0.1, 100.0, False),
     "pick_model_confidence_power": (0.0, 1.0, False),
 }
 """`PickingConfig`'s numeric fields: (least, most, integer only); the ranges its docstring gives."""
 _OPTIONAL = frozenset(
-    {"ball_trim_radius_m", "view_ball_radius_m", "axis_neck_radius_m", "neck_contact_max_gap_m"}
+    {
+        "ball_trim_radius_m",
+        "view_ball_radius_m",
+        "axis_neck_radius_m",
+        "neck_contact_max_gap_m",
+        "thin_voxel_m",
+    }
 )
 """Numeric fields that may be None (off / estimated)."""
 _FLAGS: tuple[str, ...] = (
@@ -208,6 +216,11 @@ class PickingConfig:
             camera (only the camera side of the neck is seen), metres (0..0.01; 2.6 mm measured).
         neck_contact_gate_m: the contact replaces the rule's point only when the two are farther apart than
             this, metres (0..0.05; where they agree the rule's point is the more precise one).
+        thin_below_spacing_m: corrected rule: a cloud whose filament and fruit-ball points lie closer than
+            this (median nearest-neighbour spacing, metres; 0..0.01) is thinned first (`thin_voxel_m`;
+            `perception.picking`'s module docstring, point 13).
+        thin_voxel_m: the thinning's voxel edge, metres (0.0002..0.01): each label's points become the
+            centroids of their voxels; None never thins.
         pick_model: corrected rule, single-view cloud with a camera centre, not clean: the learned per-head
             correction of the point, the axis and the confidence (module docstring, point 10;
             `perception.pick_model`): "shipped" (default, `assets/weights/pick_model.json`), the path of a
@@ -270,6 +283,8 @@ class PickingConfig:
     neck_contact_band_m: float = 0.001
     neck_contact_view_bias_m: float = 0.0026
     neck_contact_gate_m: float = 0.004
+    thin_below_spacing_m: float = 0.0007
+    thin_voxel_m: float | None = 0.0012
     pick_model: str | None = "shipped"
     pick_model_max_shift_m: float = 0.015
     pick_model_error_scale_mm: float = 2.0

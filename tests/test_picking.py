@@ -22,7 +22,15 @@ from perception.picking import (
 )
 from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 
-CORRECTED = PickingConfig(variant="corrected")
+CORRECTED = PickingConfig(variant="corrected", thin_voxel_m=None)
+"""The corrected rule on the idealised synthetic heads below, which are as dense as a close camera's
+(0.3-0.6 mm between points): without the dense-cloud thinning, so the rule's geometry is tested exactly; the
+thinning has tests of its own (`test_dense_clouds_are_thinned_to_the_rules_density`)."""
+
+
+def _rule(variant: str) -> PickingConfig:
+    """The paper rule, or the corrected one as `CORRECTED`."""
+    return CORRECTED if variant == "corrected" else PickingConfig(variant=variant)
 
 
 def ellipsoid_surface(n: int, semi: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray:
@@ -155,7 +163,7 @@ def test_single_view_bias_of_paper_rule_and_its_correction():
     assert err["free"] < 0.0035 and err["free"] < err["blind"] / 3, err
     assert abs(corr.ball_center[0]) < 0.002 and corr.axis[2] > 0.98
     # the per-head radius estimate (instead of the fixed typical radius) works as well on a clean ball
-    est_cfg = PickingConfig(variant="corrected", view_ball_radius_m=None)
+    est_cfg = dataclasses.replace(CORRECTED, view_ball_radius_m=None)
     (est,) = find_picking_points(pts, labels, est_cfg, view_point=np.array([0.5, 0.0, 0.0]))
     assert np.linalg.norm(est.point - truth) < 0.0035
     with pytest.raises(ValueError, match="view_point"):
@@ -221,7 +229,7 @@ def test_hidden_top_correction_for_a_camera_below_the_equator():
         pts, labels, truth, axis = synthetic_head(rng, semi=(0.012, 0.012, 0.012), rot=rot, n=20000)
         pts, labels = front_view(pts, labels)
         for on in (False, True):
-            cfg = PickingConfig(variant="corrected", view_ball_radius_m=0.012, hidden_top_correction=on)
+            cfg = dataclasses.replace(CORRECTED, view_ball_radius_m=0.012, hidden_top_correction=on)
             (r,) = find_picking_points(pts, labels, cfg, view)
             errors[deg, on] = (r.point - truth) @ axis
             assert r.ok and np.linalg.norm(r.point - truth) < (0.005 if on else 0.006)
@@ -377,7 +385,7 @@ def test_corrected_rule_ball_fit_on_a_ball_hidden_on_one_side():
     pts, labels = pts[keep], labels[keep]
     view = np.array([0.5, 0.0, 0.0])
     # the whole tuft's axis (axis_neck_radius_m=None) isolates the fit's effect on the centre and the axis
-    plain_cfg = PickingConfig(variant="corrected", ball_fit=False, axis_neck_radius_m=None)
+    plain_cfg = dataclasses.replace(CORRECTED, ball_fit=False, axis_neck_radius_m=None)
     (plain,) = find_picking_points(pts, labels, plain_cfg, view)
     (fitted,) = find_picking_points(pts, labels, CORRECTED, view_point=view)
     side_plain = abs(plain.point[1] - truth[1])  # across the view: what the fit is for
@@ -391,7 +399,7 @@ def test_corrected_rule_ball_fit_on_a_ball_hidden_on_one_side():
     noisy = pts.copy()
     is_ball = labels == FRUIT_BALL
     noisy[is_ball, 0] += rng.normal(0.0, 0.006, int(is_ball.sum()))
-    (np_plain,) = find_picking_points(noisy, labels, PickingConfig(variant="corrected", ball_fit=False), view)
+    (np_plain,) = find_picking_points(noisy, labels, dataclasses.replace(CORRECTED, ball_fit=False), view)
     (np_fit,) = find_picking_points(noisy, labels, CORRECTED, view_point=view)
     np.testing.assert_allclose(np_fit.point, np_plain.point, atol=1e-12)
 
@@ -429,7 +437,8 @@ def _head_cloud() -> tuple[np.ndarray, np.ndarray]:
         ("only_filament", {"no_fruit_ball"}),
         ("coplanar_ball", {"degenerate_obb"}),
         ("collinear_ball", {"degenerate_obb"}),
-        ("identical_ball", {"degenerate_obb", "degenerate_axis"}),
+        # coincident ball points: thinned to one point (the default config), no ball to pair with
+        ("identical_ball", {"degenerate_obb", "degenerate_axis", "unpaired"}),
         ("coincident_centroids", {"degenerate_axis"}),
         ("few_of_both", {"too_few_points"}),
         ("nan_only", {"empty_cloud"}),
@@ -605,7 +614,7 @@ def test_touching_balls_of_two_heads_are_split_by_the_corrected_rule():
     assert len(paper) == 1 and paper[0].n_fruit_ball == 3200  # merged: one head
     assert len([r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]) == 1
     # heads this close (22 mm) lie below the default extent and neck separation (35 mm): narrow both
-    close_heads = PickingConfig(variant="corrected", max_head_extent_m=0.04, min_head_separation_m=0.015)
+    close_heads = dataclasses.replace(CORRECTED, max_head_extent_m=0.04, min_head_separation_m=0.015)
     corr = [r for r in find_picking_points(pts, labels, close_heads) if r.ok]
     assert len(corr) == 2
     got = np.array(sorted((r.point for r in corr), key=lambda p: p[0]))
@@ -649,7 +658,7 @@ def test_ball_seen_in_two_pieces_under_one_tuft_is_one_head():
     keep = (labels != FRUIT_BALL) | (np.abs(pts[:, 1]) > 0.004)
     pts, labels = pts[keep], labels[keep]
     # whole-tuft axis: the neck axis makes one lopsided piece less wrong and would blur the comparison
-    apart_cfg = PickingConfig(variant="corrected", join_ball_pieces=False, axis_neck_radius_m=None)
+    apart_cfg = dataclasses.replace(CORRECTED, join_ball_pieces=False, axis_neck_radius_m=None)
     apart = find_picking_points(pts, labels, apart_cfg)
     assert len([r for r in apart if r.ok]) == 2
     assert all(np.linalg.norm(r.point - truth) > 0.005 for r in apart)
@@ -684,7 +693,7 @@ def test_ball_in_pieces_far_apart_joins_by_size_but_not_a_neighbours_tuft():
     lab2 = np.r_[labels[half], np.full(len(other), FILAMENT)].astype(np.int64)
     ok2 = [r for r in find_picking_points(pts2, lab2, CORRECTED) if r.ok]
     assert len(ok2) == 2
-    no_veto = PickingConfig(variant="corrected", min_head_separation_m=0.1)  # bases never "apart"
+    no_veto = dataclasses.replace(CORRECTED, min_head_separation_m=0.1)  # bases never "apart"
     assert len([r for r in find_picking_points(pts2, lab2, no_veto) if r.ok]) == 1
 
 
@@ -715,7 +724,7 @@ def test_big_sparse_head_in_two_pieces_is_one_pick():
     ball, tuft, truth = big_bracted_head(np.random.default_rng(5))
     pts, labels = _cloud(tuft[np.abs(tuft[:, 1]) > 0.005], ball[np.abs(ball[:, 1]) > 0.005])
     assert np.ptp(pts[labels == FRUIT_BALL], axis=0).max() > CORRECTED.max_head_extent_m
-    old = PickingConfig(variant="corrected", join_one_neck=False, min_head_separation_m=0.015)
+    old = dataclasses.replace(CORRECTED, join_one_neck=False, min_head_separation_m=0.015)
     before = [r for r in find_picking_points(pts, labels, old) if r.ok]
     assert len(before) == 2 and all(np.linalg.norm(r.point - truth) > 0.01 for r in before)
     res = find_picking_points(pts, labels, CORRECTED)
@@ -725,9 +734,9 @@ def test_big_sparse_head_in_two_pieces_is_one_pick():
     assert ok[0].n_filament >= 0.95 * int((labels == FILAMENT).sum())  # stray tips stay DBSCAN noise
     assert np.linalg.norm(ok[0].point - truth) < 0.002
     # the join alone does it here (15 mm separation); without it the halves stay two heads
-    alone = PickingConfig(variant="corrected", min_head_separation_m=0.015)
+    alone = dataclasses.replace(CORRECTED, min_head_separation_m=0.015)
     assert len([r for r in find_picking_points(pts, labels, alone) if r.ok]) == 1
-    no_join = PickingConfig(variant="corrected", join_one_neck=False)
+    no_join = dataclasses.replace(CORRECTED, join_one_neck=False)
     assert len([r for r in find_picking_points(pts, labels, no_join) if r.ok]) == 2
 
 
@@ -737,7 +746,7 @@ def test_big_head_whose_tuft_splits_is_not_split_into_two_heads():
     (9-19 mm off); at the default 35 mm (below the 44.8 mm between two heads' necks) it is one head."""
     ball, tuft, truth = big_bracted_head(np.random.default_rng(5))
     pts, labels = _cloud(tuft[np.abs(tuft[:, 0]) > 0.008], ball)
-    narrow = PickingConfig(variant="corrected", min_head_separation_m=0.015)
+    narrow = dataclasses.replace(CORRECTED, min_head_separation_m=0.015)
     before = [r for r in find_picking_points(pts, labels, narrow) if r.ok]
     assert len(before) == 2 and all(np.linalg.norm(r.point - truth) > 0.005 for r in before)
     ok = [r for r in find_picking_points(pts, labels, CORRECTED) if r.ok]
@@ -755,7 +764,7 @@ def test_tuftless_neighbour_merged_into_a_big_head_is_trimmed_off():
     ball, tuft, truth = big_bracted_head(rng)
     ball2, _, _ = big_bracted_head(rng)
     pts, labels = _cloud(tuft, np.vstack([ball, ball2 + [0.055, 0.0, -0.005]]))
-    off = PickingConfig(variant="corrected", ball_trim_radius_m=None)
+    off = dataclasses.replace(CORRECTED, ball_trim_radius_m=None)
     (before,) = [r for r in find_picking_points(pts, labels, off) if r.ok]
     assert before.n_fruit_ball == 1600 and np.linalg.norm(before.point - truth) > 0.0015
     res = find_picking_points(pts, labels, CORRECTED)
@@ -775,8 +784,8 @@ def test_new_separation_is_bit_identical_where_it_does_not_trigger():
     rng = np.random.default_rng(10)
     a, la, _, _ = synthetic_head(rng, n=600)
     b, lb, _, _ = synthetic_head(rng, centre=(0.06, 0.0, 0.0), n=600)
-    old = PickingConfig(
-        variant="corrected", join_one_neck=False, min_head_separation_m=0.015, ball_trim_radius_m=None
+    old = dataclasses.replace(
+        CORRECTED, join_one_neck=False, min_head_separation_m=0.015, ball_trim_radius_m=None
     )
     for pts, labels in (three_heads(rng)[:2], (np.vstack([a, b]), np.r_[la, lb])):
         new_res = find_picking_points(pts, labels, CORRECTED)
@@ -792,7 +801,7 @@ def test_three_heads_are_separated(variant):
     rng = np.random.default_rng(10)
     pts, labels, truths = three_heads(rng)
     perm = rng.permutation(len(pts))
-    res = find_picking_points(pts[perm], labels[perm], PickingConfig(variant=variant))
+    res = find_picking_points(pts[perm], labels[perm], _rule(variant))
     assert_sane(res)
     ok = [r for r in res if r.ok]
     assert len(ok) == 3 == len(res)
@@ -880,7 +889,7 @@ def _plant_surface_errors(seeds: range, density_per_m2: float = 1.5e6) -> dict[s
         labels = plant.face_label[face].astype(np.int64)
         truth = np.array([h.picking_point for h in plant.heads])
         for variant in errors:
-            res = [r for r in find_picking_points(pts, labels, PickingConfig(variant=variant)) if r.ok]
+            res = [r for r in find_picking_points(pts, labels, _rule(variant)) if r.ok]
             pred = np.array([r.point for r in res]).reshape(-1, 3)
             dist = np.linalg.norm(truth[:, None] - pred[None], axis=2)
             rows, cols = linear_sum_assignment(np.minimum(dist, 0.05))
@@ -933,3 +942,52 @@ def test_view_direction_from_ball_caps_and_refused_all_round():
     spheres = [np.vstack([_cap(rng, c, 0.011, s * toward, 150) for s in (1, -1)]) for c in centres]
     assert estimate_view_direction(spheres) is None
     assert estimate_view_direction([caps[0][:10]]) is None  # too few points to vote
+
+
+def test_dense_clouds_are_thinned_to_the_rules_density():
+    """A cloud 10x denser than the rule's (a close, high-resolution camera) is thinned per label to voxel
+    centroids before the rule; the picks then agree with those on the sparse cloud of the same heads, and
+    a cloud at the rule's density is passed through untouched (the same arrays)."""
+    from perception.heads import head_spacing, thin_dense
+
+    heads = (FILAMENT, FRUIT_BALL)
+    poses = [
+        ((0.0, 0.0, 0.8), Rotation.identity()),
+        ((0.045, 0.0, 0.78), Rotation.from_euler("y", 30, degrees=True)),
+        ((0.0, 0.045, 0.82), Rotation.from_euler("x", -25, degrees=True)),
+    ]
+
+    def cloud(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(seed)
+        parts = [synthetic_head(rng, rot=rot, centre=centre, n=n) for centre, rot in poses]
+        return (
+            np.vstack([p[0] for p in parts]),
+            np.concatenate([p[1] for p in parts]),
+            np.array([p[2] for p in parts]),
+        )
+
+    sparse, sparse_lab, truths = cloud(150, 12)
+    default = PickingConfig(variant="corrected")
+    assert head_spacing(sparse, sparse_lab, heads) > default.thin_below_spacing_m
+    assert thin_dense(sparse, sparse_lab, default, heads)[0] is sparse
+    dense, dense_lab, _ = cloud(8000, 13)
+    assert head_spacing(dense, dense_lab, heads) < default.thin_below_spacing_m
+    thin, thin_lab = thin_dense(dense, dense_lab, default, heads)
+    for c in heads:
+        n_in, n_out = int((dense_lab == c).sum()), int((thin_lab == c).sum())
+        assert 0 < n_out < n_in / 3
+        # every centroid lies inside its label's bounding box, and the voxels hold distinct centroids
+        assert np.all(thin[thin_lab == c].min(axis=0) >= dense[dense_lab == c].min(axis=0))
+        assert np.all(thin[thin_lab == c].max(axis=0) <= dense[dense_lab == c].max(axis=0))
+    assert head_spacing(thin, thin_lab, heads) > 0.5 * default.thin_voxel_m
+    # the order of the input points does not matter (voxel order), to rounding
+    perm = np.random.default_rng(14).permutation(len(dense))
+    thin2, lab2 = thin_dense(dense[perm], dense_lab[perm], default, heads)
+    assert np.array_equal(lab2, thin_lab) and np.allclose(thin2, thin, rtol=0, atol=1e-12)
+    # off: never thinned
+    off = dataclasses.replace(default, thin_voxel_m=None)
+    assert thin_dense(dense, dense_lab, off, heads)[0] is dense
+    picks = [r for r in find_picking_points(dense, dense_lab, default) if r.ok]
+    assert len(picks) == 3
+    for r in picks:
+        assert np.linalg.norm(truths - r.point, axis=1).min() < 0.002
