@@ -1,0 +1,274 @@
+"""Same picks, faster? The picking stage of one git revision against the working tree's, on recorded inputs.
+
+    python bench/picking_same.py capture [--out runs/picking_inputs.pkl] [--data /work/main/data]
+        [--weights pointsafnet] [--env-resets 30] [--force]
+    python bench/picking_same.py check [--inputs runs/picking_inputs.pkl] [--base 105f5eb] [--repeats 3]
+        [--json OUT [--force]]
+
+`capture` records the exact arguments `perception.pipeline.perceive` hands to `find_picking_points` (the
+cleaned xyz, the labels, the view point(s), the `PickingConfig`) and to the stage step of the picking stage
+(`perception.pipeline._stages`), on every cloud of `dev_real` and `dev_cultivars` (true labels and the
+shipped segmenter, with the files' camera centres; true labels also without any camera centre) and on
+`--env-resets` fresh perception resets of `SafflowerPick-v0` (realistic noise, shipped segmenter and true
+labels), through the env's own calls.
+
+`check` extracts `perception/` of `--base` (`git archive`) into a temporary folder, imports it and the
+working tree's `perception/` side by side in one process (the two copies of the package swapped in
+`sys.modules`), runs both on every recorded input and compares the picks: the same number and order of
+results, the same `ok` (usable) flags, reasons, view sources and point counts per head; points, axes, ball
+centres and centroids within `--tol` metres (unit for axes), confidences and expected errors within `--tol`.
+With `--repeats` > 0 it then times the two picking stages (`find_picking_points` + `_stages`) on every
+input, alternating base and tree, and reports the median ms per cloud per group and their ratio. Exit
+status 1 when any pick differs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import json
+import pickle
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATASETS = ("dev_real", "dev_cultivars")
+
+
+# ---------------------------------------------------------------------------------------------- capture
+
+
+def _recorder(store: list[dict], group: str) -> contextlib.AbstractContextManager:
+    """Patch `perception.pipeline`'s picking calls to record their arguments into `store`."""
+    import perception.pipeline as pipe
+
+    @contextlib.contextmanager
+    def patched():
+        real_find, real_stages = pipe.find_picking_points, pipe._stages
+
+        def find(points, labels, cfg=None, view_point=None):
+            store.append(
+                {
+                    "group": group,
+                    "points": np.array(points, copy=True),
+                    "labels": np.array(labels, copy=True),
+                    "cfg": cfg,
+                    "view_point": None if view_point is None else np.array(view_point, copy=True),
+                }
+            )
+            return real_find(points, labels, cfg, view_point=view_point)
+
+        def stages(dense, lab, picks, estimate, reference):
+            store[-1]["stage_args"] = (np.array(dense, copy=True), bool(estimate), reference)
+            return real_stages(dense, lab, picks, estimate, reference)
+
+        pipe.find_picking_points, pipe._stages = find, stages
+        try:
+            yield
+        finally:
+            pipe.find_picking_points, pipe._stages = real_find, real_stages
+
+    return patched()
+
+
+def capture(args: argparse.Namespace) -> int:
+    if args.out.exists() and not args.force:
+        print(f"{args.out} exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    sys.path.insert(0, str(ROOT))
+    from perception.picking_eval import evaluate_clouds, list_split
+    from perception.picking_types import PickingConfig
+    from perception.segment import Segmenter
+
+    cfg = PickingConfig(variant="corrected")
+    seg = Segmenter.from_weights(args.weights)
+    store: list[dict] = []
+    for name in DATASETS:
+        files = list_split(Path(args.data) / name, "test")
+        for group, kw in (
+            (f"{name}/true", {}),
+            (f"{name}/true_no_camera", {"use_view_point": False}),
+            (f"{name}/pointsafnet", {"segmenter": seg}),
+        ):
+            t = time.perf_counter()
+            with _recorder(store, group):
+                evaluate_clouds(files, cfg, **kw)
+            print(f"{group}: {len(files)} clouds, {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    if args.env_resets > 0:
+        import gymnasium as gym
+
+        import safflower_env  # noqa: F401  (registers the env)
+        from safflower_env.registration import ENV_ID
+
+        for group, weights in (("env/pointsafnet", None), ("env/true", "ground_truth")):
+            kw = {} if weights is None else {"weights": weights}
+            env = gym.make(ENV_ID, plant_bank_size=4, target_source="perception", noise="realistic", **kw)
+            for i in range(4):
+                env.reset(seed=1000 + i, options={"bank_index": i})
+            with _recorder(store, group):
+                for i in range(args.env_resets):
+                    env.reset(seed=i)
+            env.close()
+            print(f"{group}: {args.env_resets} resets", file=sys.stderr)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with open(args.out, "wb") as f:
+        pickle.dump(store, f)
+    print(f"wrote {len(store)} inputs to {args.out}", file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------- check
+
+
+def _load_tree(root: Path) -> dict[str, Any]:
+    """`perception`'s picking entry points imported from `root` (its own copy of the package)."""
+    for mod in [m for m in sys.modules if m == "perception" or m.startswith("perception.")]:
+        del sys.modules[mod]
+    sys.path.insert(0, str(root))
+    try:
+        picking = importlib.import_module("perception.picking")
+        pipeline = importlib.import_module("perception.pipeline")
+        types = importlib.import_module("perception.picking_types")
+    finally:
+        sys.path.remove(str(root))
+    return {"find": picking.find_picking_points, "stages": pipeline._stages, "cfg": types.PickingConfig}
+
+
+def _cfg_for(tree: dict[str, Any], cfg: Any) -> Any:
+    """The recorded config rebuilt as `tree`'s own `PickingConfig` (same field values)."""
+    from dataclasses import fields
+
+    return tree["cfg"](**{f.name: getattr(cfg, f.name) for f in fields(cfg)})
+
+
+def _run(tree: dict[str, Any], rec: dict, cfg: Any) -> tuple[list, Any]:
+    picks = tree["find"](rec["points"], rec["labels"], cfg, view_point=rec["view_point"])
+    stages = None
+    if "stage_args" in rec:
+        dense, estimate, reference = rec["stage_args"]
+        stages = tree["stages"](dense, rec["labels"], picks, estimate, reference)
+    return picks, stages
+
+
+_VECTORS = ("point", "axis", "ball_center", "filament_centroid", "fruit_ball_centroid")
+_EXACT = ("ok", "reason", "view", "n_filament", "n_fruit_ball", "variant")
+
+
+def _compare(a: list, b: list, tol: float) -> tuple[list[str], dict[str, float]]:
+    """Differences between two pick lists (messages) and the largest deviation per quantity."""
+    worst = {k: 0.0 for k in (*_VECTORS, "confidence", "expected_error_mm", "obb_extents")}
+    if len(a) != len(b):
+        return [f"{len(a)} picks vs {len(b)}"], worst
+    msgs = []
+    for i, (x, y) in enumerate(zip(a, b)):
+        for k in _EXACT:
+            if getattr(x, k) != getattr(y, k):
+                msgs.append(f"pick {i}: {k} {getattr(x, k)!r} vs {getattr(y, k)!r}")
+        for k in _VECTORS:
+            worst[k] = max(worst[k], float(np.max(np.abs(np.asarray(getattr(x, k)) - getattr(y, k)))))
+        worst["confidence"] = max(worst["confidence"], abs(x.confidence - y.confidence))
+        ex, ey = x.expected_error_mm, y.expected_error_mm
+        if (ex is None) != (ey is None):
+            msgs.append(f"pick {i}: expected_error_mm {ex!r} vs {ey!r}")
+        elif ex is not None:
+            worst["expected_error_mm"] = max(worst["expected_error_mm"], abs(ex - ey))
+        if (x.obb is None) != (y.obb is None):
+            msgs.append(f"pick {i}: obb {x.obb!r} vs {y.obb!r}")
+        elif x.obb is not None:
+            gap = float(np.max(np.abs(x.obb.extents - y.obb.extents)))
+            worst["obb_extents"] = max(worst["obb_extents"], gap)
+    msgs += [f"{k} differs by {v:.3g}" for k, v in worst.items() if not v <= tol]
+    return msgs, worst
+
+
+def check(args: argparse.Namespace) -> int:
+    if args.json is not None and args.json.exists() and not args.force:
+        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    with open(args.inputs, "rb") as f:
+        store = pickle.load(f)
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", args.base, "perception"], check=True, capture_output=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        base = _load_tree(Path(tmp))
+        tree = _load_tree(ROOT)
+        groups: dict[str, dict[str, Any]] = {}
+        bad = 0
+        cfgs = [(_cfg_for(base, r["cfg"]), _cfg_for(tree, r["cfg"])) for r in store]
+        for rec, (cb, ct) in zip(store, cfgs):
+            g = groups.setdefault(rec["group"], {"clouds": 0, "picks": 0, "differ": 0, "worst": {}})
+            pa, sa = _run(base, rec, cb)
+            pb, sb = _run(tree, rec, ct)
+            msgs, worst = _compare(pa, pb, args.tol)
+            if sa != sb:
+                msgs.append(f"stages {sa!r} vs {sb!r}")
+            g["clouds"] += 1
+            g["picks"] += len(pa)
+            for k, v in worst.items():
+                g["worst"][k] = max(g["worst"].get(k, 0.0), v)
+            if msgs:
+                g["differ"] += 1
+                bad += 1
+                if bad <= 10:
+                    print(f"{rec['group']} #{g['clouds'] - 1}: " + "; ".join(msgs[:4]), file=sys.stderr)
+        if args.repeats > 0:
+            times: dict[str, dict[str, list[float]]] = {}
+            for _ in range(args.repeats):
+                for rec, (cb, ct) in zip(store, cfgs):
+                    per = times.setdefault(rec["group"], {"base": [], "tree": []})
+                    for name, code, cfg in (("base", base, cb), ("tree", tree, ct)):
+                        t = time.perf_counter()
+                        _run(code, rec, cfg)
+                        per[name].append(time.perf_counter() - t)
+            for name, per in times.items():
+                mb, mt = float(np.median(per["base"])) * 1e3, float(np.median(per["tree"])) * 1e3
+                ratio = round(mt / mb, 3)
+                groups[name]["ms_median"] = {"base": round(mb, 3), "tree": round(mt, 3), "ratio": ratio}
+                groups[name]["ms_total"] = {
+                    "base": round(float(np.sum(per["base"])) * 1e3 / args.repeats, 1),
+                    "tree": round(float(np.sum(per["tree"])) * 1e3 / args.repeats, 1),
+                }
+    for g in groups.values():
+        g["worst"] = {k: float(f"{v:.3g}") for k, v in g["worst"].items()}
+    out = {"base": args.base, "tree": "working tree", "tol": args.tol, "repeats": args.repeats}
+    out["groups"] = groups
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    print(f"{bad} of {len(store)} clouds differ", file=sys.stderr)
+    return 1 if bad else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    cap = sub.add_parser("capture", help="record the picking stage's inputs")
+    cap.add_argument("--out", type=Path, default=ROOT / "runs" / "picking_inputs.pkl")
+    cap.add_argument("--data", type=Path, default=ROOT / "data")
+    cap.add_argument("--weights", default="pointsafnet")
+    cap.add_argument("--env-resets", type=int, default=30)
+    cap.add_argument("--force", action="store_true")
+    chk = sub.add_parser("check", help="compare (and time) a revision's picks with the working tree's")
+    chk.add_argument("--inputs", type=Path, default=ROOT / "runs" / "picking_inputs.pkl")
+    chk.add_argument("--base", default="105f5eb", help="git revision to compare against")
+    chk.add_argument("--tol", type=float, default=1e-9)
+    chk.add_argument("--repeats", type=int, default=0, help="timed passes over the inputs (0: no timing)")
+    chk.add_argument("--json", type=Path, default=None)
+    chk.add_argument("--force", action="store_true")
+    args = parser.parse_args(argv)
+    return capture(args) if args.cmd == "capture" else check(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
