@@ -65,6 +65,8 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.geometry import median
+
 __all__ = [
     "BASE_FEATURES",
     "N_FEATURES",
@@ -111,7 +113,10 @@ def head_frame(axis: np.ndarray, view_dir: np.ndarray) -> np.ndarray:
         x = helper - (helper @ z) * z
         n = float(np.linalg.norm(x))
     x = x / n
-    return np.stack([x, np.cross(z, x), z])
+    z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
+    x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
+    y = [z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0]  # np.cross(z, x), bit for bit
+    return np.array([[x0, x1, x2], y, [z0, z1, z2]])
 
 
 def _organ_stats(p: np.ndarray) -> np.ndarray:
@@ -230,10 +235,12 @@ def mlp_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: float
     mean depth x and mean y of the ball's points above minus below their median height (the cap's lean
     towards the camera and across the view, mm)."""
     if len(ball) >= 2:
-        zmed = float(np.median(ball[:, 2]))
-        up, down = ball[ball[:, 2] >= zmed], ball[ball[:, 2] < zmed]
-        tilt = [float(up[:, 0].mean() - down[:, 0].mean()) if len(down) else 0.0]
-        lat = [float(up[:, 1].mean() - down[:, 1].mean()) if len(down) else 0.0]
+        zmed = median(ball[:, 2])
+        above = ball[:, 2] >= zmed
+        up, down = ball[above], ball[~above]
+        nu, nd = len(up), len(down)  # column sums / counts: np.mean, bit for bit
+        tilt = [float(up[:, 0].sum() / nu - down[:, 0].sum() / nd) if nd else 0.0]
+        lat = [float(up[:, 1].sum() / nu - down[:, 1].sum() / nd) if nd else 0.0]
     else:
         tilt, lat = [0.0], [0.0]
     return np.concatenate(
