@@ -16,6 +16,7 @@ __all__ = [
     "UP",
     "dbscan",
     "fit_sphere",
+    "fit_spheres",
     "frame_from_axis",
     "median",
     "oriented_bounding_box",
@@ -68,7 +69,7 @@ def fit_sphere(
     """Robust sphere fit: Gauss-Newton on the radial residuals |x - c| - r with Huber weights (IRLS).
 
     The radius is pulled towards its start value by a quadratic prior of weight `radius_weight` per point,
-    so a cap (one camera's view of a ball) still gives a stable centre.
+    so a cap (one camera's view of a ball) still gives a stable centre. `fit_spheres` of one point set.
 
     Args:
         points: (N, 3) float metres, N >= 4, finite.
@@ -82,36 +83,107 @@ def fit_sphere(
         (centre (3,) float64 metres, radius metres, median absolute residual metres); NaN-free when the
         input is (a non-finite solve returns the start centre and radius with an infinite residual).
     """
-    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    c0 = np.asarray(center, dtype=np.float64)
-    c, r = c0.copy(), float(radius)
-    prior = radius_weight * len(x)
-    ridge = 1e-12 * np.eye(4)
-    jac = np.full((len(x), 4), -1.0)  # d res / d (c, r); the radius column stays -1
-    for _ in range(iterations):
-        d = x - c
-        n = np.maximum(np.sqrt((d * d).sum(axis=1)), 1e-12)  # np.linalg.norm(d, axis=1), bit for bit
-        res = n - r
-        w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
-        np.divide(d, -n[:, None], out=jac[:, :3])
-        jw = jac * w[:, None]
-        lhs = jac.T @ jw
-        rhs = -(jw.T @ res)
-        lhs[3, 3] += prior
-        rhs[3] -= prior * (r - radius)
+    return fit_spheres([points], [center], [radius], radius_weight, huber_m, iterations)[0]
+
+
+_LHS_ROWS = np.array([0, 1, 2, 6, 1, 3, 4, 7, 2, 4, 5, 8, 6, 7, 8, 9])
+"""Where `fit_spheres`' 14 sums put each entry of the (4, 4) normal matrix (row-major)."""
+_PAIR_A = np.array([0, 0, 0, 1, 1, 2])
+_PAIR_B = np.array([0, 1, 2, 1, 2, 2])
+_RIDGE = 1e-12 * np.eye(4)
+
+
+def _solve_active(lhs: np.ndarray, rhs: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """(H, 4) solutions of the (H, 4, 4) systems `lhs` x = `rhs` (H, 4) where `active` (H,), NaN elsewhere
+    and where a system is singular."""
+    if active.all():
         try:
-            step = np.linalg.solve(lhs + ridge, rhs)
+            return np.linalg.solve(lhs, rhs[:, :, None])[:, :, 0]
         except np.linalg.LinAlgError:
+            pass
+    steps = np.full(rhs.shape, np.nan)
+    for i in np.flatnonzero(active):
+        try:
+            steps[i] = np.linalg.solve(lhs[i], rhs[i])
+        except np.linalg.LinAlgError:
+            pass  # singular: this set stops where it is
+    return steps
+
+
+def fit_spheres(
+    points: list[np.ndarray],
+    centers: list[np.ndarray],
+    radii: list[float],
+    radius_weight: float = 1.0,
+    huber_m: float = 0.002,
+    iterations: int = 10,
+) -> list[tuple[np.ndarray, float, float]]:
+    """`fit_sphere` of H point sets at once (one set of numpy calls per Gauss-Newton step for all of them;
+    each set's steps stop on their own). A set's fit does not depend on the others in the batch.
+
+    Args:
+        points: H arrays (N_h, 3) float metres, N_h >= 1, finite; centers: H start centres (3,), metres;
+            radii: H start and prior radii, metres (> 0); the rest as `fit_sphere`.
+
+    Returns:
+        H (centre (3,), radius, median absolute residual) as `fit_sphere` returns them.
+    """
+    sets = [np.asarray(p, dtype=np.float64).reshape(-1, 3) for p in points]
+    h = len(sets)
+    if h == 0:
+        return []
+    sizes = np.array([len(p) for p in sets])
+    xt = np.concatenate(sets).T.copy()  # (3, N): one contiguous row per coordinate
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    seg = np.repeat(np.arange(h), sizes)
+    c0 = np.asarray(centers, dtype=np.float64).reshape(h, 3)
+    r0 = np.asarray(radii, dtype=np.float64).reshape(h)
+    ct, r = c0.T.copy(), r0.copy()  # centres as (3, H)
+    prior = radius_weight * sizes.astype(np.float64)
+    active = np.ones(h, dtype=bool)
+    # per point: w u_a u_b (6), w u (3), w, w u res (3), w res; u = d / |d| is minus the residual's
+    # derivative by the centre (by the radius: -1), so their sums are the normal equations J^T W J, -J^T W res
+    terms = np.empty((14, xt.shape[1]))
+    for _ in range(iterations):
+        d = xt - ct[:, seg]
+        n = (d * d).sum(axis=0)  # np.linalg.norm(d, axis=1) per point, bit for bit
+        np.sqrt(n, out=n)
+        np.maximum(n, 1e-12, out=n)
+        res = n - r[seg]
+        w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
+        u = d / n
+        wu = terms[6:9]
+        np.multiply(u, w, out=wu)
+        np.multiply(u[_PAIR_A], wu[_PAIR_B], out=terms[:6])
+        terms[9] = w
+        np.multiply(wu, res, out=terms[10:13])
+        np.multiply(w, res, out=terms[13])
+        tot = np.add.reduceat(terms, starts, axis=1)  # (14, H)
+        lhs = tot[_LHS_ROWS].T.reshape(h, 4, 4)
+        lhs[:, 3, 3] += prior
+        lhs += _RIDGE
+        rhs = tot[10:14].T.copy()
+        rhs[:, 3] -= prior * (r - r0)
+        steps = _solve_active(lhs, rhs, active)
+        ok = active & np.isfinite(steps).all(axis=1)
+        if ok.all():
+            ct += steps[:, :3].T
+            r += steps[:, 3]
+        else:
+            ct[:, ok] += steps[ok, :3].T
+            r[ok] += steps[ok, 3]
+        active = ok & (np.sqrt((steps * steps).sum(axis=1)) >= 1e-7)
+        if not active.any():
             break
-        if not np.isfinite(step).all():
-            break
-        c, r = c + step[:3], r + float(step[3])
-        if math.sqrt(step @ step) < 1e-7:  # |step|, as np.linalg.norm computes it
-            break
-    if not (np.all(np.isfinite(c)) and np.isfinite(r)):
-        return c0, float(radius), float("inf")
-    resid = median(np.abs(np.linalg.norm(x - c, axis=1) - r))
-    return c, r, resid
+    c = ct.T
+    out = []
+    for i, p in enumerate(sets):
+        if not (np.all(np.isfinite(c[i])) and np.isfinite(r[i])):
+            out.append((c0[i].copy(), float(r0[i]), float("inf")))
+            continue
+        resid = median(np.abs(np.linalg.norm(p - c[i], axis=1) - r[i]))
+        out.append((c[i].copy(), float(r[i]), resid))
+    return out
 
 
 @dataclass(frozen=True)

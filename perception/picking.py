@@ -183,7 +183,14 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from perception.geometry import OBB, dbscan, fit_sphere, oriented_bounding_box, surface_noise_ratio
+from perception.geometry import (
+    OBB,
+    dbscan,
+    fit_sphere,
+    fit_spheres,
+    oriented_bounding_box,
+    surface_noise_ratio,
+)
 from perception.geometry import UP as _UP
 from perception.geometry import quantile as _quantile
 from perception.geometry import unit as _unit
@@ -266,7 +273,19 @@ def pick_head(
         ValueError: a `view_point` of another shape than (3,) or (C, 3), or not finite (a caller bug).
     """
     cfg = PickingConfig() if cfg is None else cfg
-    view_point = _as_view_point(view_point)
+    return _pick_head(filament, fruit_ball, cfg, _as_view_point(view_point), clean, None)
+
+
+def _pick_head(
+    filament: np.ndarray,
+    fruit_ball: np.ndarray,
+    cfg: PickingConfig,
+    view_point: np.ndarray | None,
+    clean: bool | None,
+    sphere: tuple[np.ndarray, float, float] | None,
+) -> PickResult:
+    """`pick_head` with a checked `view_point` and, where the corrected rule fits a sphere to the ball, that
+    fit when the caller has it already (`_sphere_fits`; None: fit here)."""
     fil = np.asarray(filament, dtype=np.float64).reshape(-1, 3)
     ball = np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3)
     n_f, n_b = len(fil), len(ball)
@@ -300,7 +319,7 @@ def pick_head(
     assert obb is not None and e_hat is not None
     clean = bool(cfg.clean_cloud if clean is None else clean)
     point, center, e_hat, fit_ok, expected = _rule_point(
-        p1, p2, fil, ball, obb, e_hat, cfg, view_point, clean
+        p1, p2, fil, ball, obb, e_hat, cfg, view_point, clean, sphere
     )
     if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
         return fail("degenerate_obb", p2)
@@ -364,12 +383,14 @@ def _rule_point(
     cfg: PickingConfig,
     view_point: np.ndarray | None,
     clean: bool,
+    sphere: tuple[np.ndarray, float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, float | None]:
     """The rule on a usable head: (point (3,), ball centre (3,), axis (3,), tuft base found, the learned
-    model's expected error in mm or None); `e_hat` (3,) the unit axis P1 - P2."""
+    model's expected error in mm or None); `e_hat` (3,) the unit axis P1 - P2; `sphere` the ball's sphere
+    fit when computed already."""
     if cfg.variant == "paper":
         return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, True, None
-    point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point)
+    point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point, sphere)
     if clean and cfg.neck_contact_max_gap_m is not None:
         point = _neck_contact(fil, ball, point, view_point, cfg)
     expected = None
@@ -389,35 +410,26 @@ def _corrected_point(
     e_hat: np.ndarray,
     cfg: PickingConfig,
     view_point: np.ndarray | None,
+    sphere: tuple[np.ndarray, float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """Corrected rule: view-debiased centroids, junction between ball top and tuft base along ê.
+    """Corrected rule: view-debiased centroids, junction between ball top and tuft base along ê (`sphere`:
+    the ball's sphere fit when computed already, `_sphere_fits`).
 
     Returns:
         (picking point (3,), ball centre used (3,), axis ê (3,), whether the tuft base was found).
     """
     q1, q2, axis = p1, p2, e_hat
-    radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
-    d = None  # unit view direction of a single-view cloud
-    v = None  # mean view vector: d, or the point-weighted mean of the directions to several cameras
-    if view_point is not None:
-        v = _view_vector(view_point, p2)
-        if v is not None:
-            d = v if view_point.ndim == 1 else None
-            u = _unit(v)
-            if cfg.view_ball_radius_m is None and u is not None:
-                # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
-                rel = ball - p2
-                across = rel - np.outer(rel @ u, u)
-                radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
-            q2 = p2 - cfg.view_bias_ball * radius * v
-            q1 = p1 - cfg.view_bias_tuft * radius * v
-            if d is not None and cfg.ball_fit and len(ball) >= cfg.min_ball_fit_points:
-                q2 = _refine_across_view(ball, q2, radius, d, cfg)
-            new_axis = _unit(q1 - q2)
-            if new_axis is None:
-                q1, q2 = p1, p2
-            else:
-                axis = new_axis
+    v, d, radius, shifted, fits = _ball_view(p2, ball, cfg, view_point)
+    if v is not None:
+        q2 = shifted
+        q1 = p1 - cfg.view_bias_tuft * radius * v
+        if fits:
+            q2 = _refine_across_view(ball, q2, radius, d, cfg, sphere)
+        new_axis = _unit(q1 - q2)
+        if new_axis is None:
+            q1, q2 = p1, p2
+        else:
+            axis = new_axis
     if cfg.axis_neck_radius_m is not None:
         axis = _neck_axis(fil, q2, axis, radius, v, cfg)
     top = _quantile((ball - q2) @ axis, cfg.top_quantile)
@@ -437,6 +449,55 @@ def _corrected_point(
         base = _quantile(along[near], cfg.base_quantile)
         height = 0.5 * (top + float(np.clip(base, top - cfg.junction_clip_m, top + cfg.junction_clip_m)))
     return q2 + height * axis, q2, axis, found
+
+
+def _ball_view(
+    p2: np.ndarray, ball: np.ndarray, cfg: PickingConfig, view_point: np.ndarray | None
+) -> tuple[np.ndarray | None, np.ndarray | None, float, np.ndarray, bool]:
+    """The view of a ball of (Nb, 3) points with centroid `p2` (3,): (the mean view vector v, d or the
+    point-weighted mean of the directions to several cameras, None without a view; d the unit view
+    direction of a single-view cloud or None; the ball radius R̂, metres; the centroid moved
+    `view_bias_ball`·R̂ away along v (`p2` without a view); whether the sphere fit refines it)."""
+    radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
+    v = None if view_point is None else _view_vector(view_point, p2)
+    if v is None:
+        return None, None, radius, p2, False
+    d = v if view_point is not None and view_point.ndim == 1 else None
+    u = _unit(v)
+    if cfg.view_ball_radius_m is None and u is not None:
+        # median distance from the centre of a uniform disc of radius R is R / sqrt(2)
+        rel = ball - p2
+        across = rel - np.outer(rel @ u, u)
+        radius = float(np.sqrt(2.0) * np.median(np.linalg.norm(across, axis=1)))
+    fits = d is not None and cfg.ball_fit and len(ball) >= cfg.min_ball_fit_points
+    return v, d, radius, p2 - cfg.view_bias_ball * radius * v, fits
+
+
+def _sphere_fits(
+    balls: list[np.ndarray], n_filament: list[int], cfg: PickingConfig, view_point: np.ndarray | None
+) -> list[tuple[np.ndarray, float, float] | None]:
+    """The sphere fit (`fit_sphere`'s (centre, radius, residual)) that the corrected rule makes of each
+    head's (Nb, 3) ball points, or None where it makes none, all fitted at once (`fit_spheres`); heads
+    with fewer than `min_filament_points` filament points (`n_filament`) or `min_fruit_ball_points` ball
+    points get None (the rule does not reach the fit)."""
+    out: list[tuple[np.ndarray, float, float] | None] = [None] * len(balls)
+    if cfg.variant != "corrected" or view_point is None:
+        return out
+    todo, starts, radii = [], [], []
+    for i, (bp, n_f) in enumerate(zip(balls, n_filament)):
+        if len(bp) < cfg.min_fruit_ball_points or n_f < cfg.min_filament_points:
+            continue
+        _, _, radius, shifted, fits = _ball_view(bp.mean(axis=0), bp, cfg, view_point)
+        if fits:
+            todo.append(i)
+            starts.append(shifted)
+            radii.append(radius)
+    fitted = fit_spheres(
+        [balls[i] for i in todo], starts, radii, cfg.ball_fit_radius_weight, cfg.ball_fit_huber_m
+    )
+    for i, fit in zip(todo, fitted):
+        out[i] = fit
+    return out
 
 
 def _neck_axis(
@@ -514,14 +575,22 @@ def _neck_contact(
 
 
 def _refine_across_view(
-    ball: np.ndarray, q2: np.ndarray, radius: float, d: np.ndarray, cfg: PickingConfig
+    ball: np.ndarray,
+    q2: np.ndarray,
+    radius: float,
+    d: np.ndarray,
+    cfg: PickingConfig,
+    sphere: tuple[np.ndarray, float, float] | None = None,
 ) -> np.ndarray:
-    """The view-shifted ball centre `q2` with its components across the view direction `d` from a fit.
+    """The view-shifted ball centre `q2` with its components across the view direction `d` from a fit
+    (`sphere`: `fit_sphere(ball, q2, radius, ...)` when computed already).
 
     Returns `q2` unchanged when the sphere fit is poor (median residual above `ball_fit_max_residual_m`)
     or moves the centre more than `ball_fit_max_shift_m`.
     """
-    c, _, resid = fit_sphere(ball, q2, radius, cfg.ball_fit_radius_weight, cfg.ball_fit_huber_m)
+    if sphere is None:
+        sphere = fit_sphere(ball, q2, radius, cfg.ball_fit_radius_weight, cfg.ball_fit_huber_m)
+    c, _, resid = sphere
     delta = c - q2
     if not resid <= cfg.ball_fit_max_residual_m or not np.linalg.norm(delta) <= cfg.ball_fit_max_shift_m:
         return q2
@@ -583,14 +652,18 @@ def find_picking_points(
     fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean)
     n_balls = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
     view, agreement = ("none" if view_point is None else "camera"), 1.0
+    balls = [ball[ball_lab == b] for b in range(n_balls)]
     if view_point is None and cfg.variant == "corrected" and cfg.view_free:
-        estimate = estimate_view_direction([ball[ball_lab == b] for b in range(n_balls)])
+        estimate = estimate_view_direction(balls)
         if estimate is not None:
             view_point, view, agreement = far_view_point(xyz, estimate), "estimated", estimate.agreement
+            view_point = _as_view_point(view_point)
 
+    tufts = [fil[owner == b] for b in range(n_balls)]
+    spheres = _sphere_fits(balls, [len(t) for t in tufts], cfg, view_point)
     results: list[PickResult] = []
     for b in range(n_balls):
-        res = pick_head(fil[owner == b], ball[ball_lab == b], cfg, view_point, clean=clean)
+        res = _pick_head(tufts[b], balls[b], cfg, view_point, clean, spheres[b])
         if view == "estimated":  # `pick_head` says "camera" for any view point it is given
             res = replace(res, view=view, confidence=res.confidence * agreement if res.ok else 0.0)
         if res.reason == "unpaired" and len(fil) == 0:
