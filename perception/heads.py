@@ -300,6 +300,11 @@ def _nearest_pair(ids: list[int], gap: Callable[[int, int], float]) -> tuple[int
     return pair
 
 
+_BOX_MARGIN_M = 1e-9
+"""`_join_by_size` skips the point-to-point gap of two ball clusters whose bounding boxes lie more than
+`max_pair_gap_m` plus this apart (metres; rounding), a lower bound of that gap."""
+
+
 def _join_by_size(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -342,22 +347,38 @@ def _join_by_size(
     sizes = dict(zip(*[x.tolist() for x in np.unique(ball_lab, return_counts=True)]))
     min_pts = cfg.clean_join_min_points if clean else cfg.min_fruit_ball_points
     ids = [b for b in sizes if sizes[b] >= min_pts]
-    trees = {b: cKDTree(ball[ball_lab == b]) for b in ids}
+    trees: dict[int, cKDTree] = {}  # built when first needed
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     cache: dict[tuple[int, int], float] = {}
+
+    def tree(b: int) -> cKDTree:
+        if b not in trees:
+            trees[b] = cKDTree(ball[ball_lab == b])
+        return trees[b]
+
+    def box(b: int) -> tuple[np.ndarray, np.ndarray]:
+        if b not in boxes:
+            pts = ball[ball_lab == b]
+            boxes[b] = (pts.min(axis=0), pts.max(axis=0))
+        return boxes[b]
 
     def base(b: int) -> np.ndarray | None:
         """Tuft base of ball b, None when it carries fewer than `min_filament_points` filament points."""
         part = fil[owner == b]
         if len(part) < cfg.min_filament_points:
             return None
-        return _tuft_base(part, trees[b])
+        return _tuft_base(part, tree(b))
 
     def joinable_gap(b: int, c: int) -> float:
         """Gap between balls b and c, metres, when they may join; inf when not."""
         key = (min(b, c), max(b, c))
         if key not in cache:
             cache[key] = np.inf
-            gap = float(trees[b].query(ball[ball_lab == c], k=1)[0].min())
+            (lo_b, hi_b), (lo_c, hi_c) = box(b), box(c)
+            apart = np.maximum(np.maximum(lo_c - hi_b, lo_b - hi_c), 0.0)
+            if float(np.sqrt(apart @ apart)) > cfg.max_pair_gap_m + _BOX_MARGIN_M:
+                return np.inf  # their bounding boxes already lie farther apart than any joinable gap
+            gap = float(tree(b).query(ball[ball_lab == c], k=1)[0].min())
             if gap <= cfg.max_pair_gap_m:
                 base_b, base_c = base(b), base(c)
                 tufts_b = fil_lab[(owner == b) & (fil_lab >= 0)]
@@ -392,7 +413,9 @@ def _join_by_size(
         owner[owner == c] = b
         sizes[b] += sizes.pop(c)
         ids.remove(c)
-        trees[b] = cKDTree(ball[ball_lab == b])
+        for known in (trees, boxes):
+            known.pop(b, None)
+            known.pop(c, None)
         cache = {k: v for k, v in cache.items() if b not in k and c not in k}
     ball_lab[ball_lab >= first_piece] = -1
     return owner, ball_lab
