@@ -31,8 +31,8 @@ def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     eps = cfg.cluster_eps_m
     if n >= 2:
         probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-        dist, _ = cKDTree(points).query(probe, k=2)
-        spacing = _median(dist[:, 1])
+        dist, _ = cKDTree(points).query(probe, k=[2])  # the second nearest (the first is the point)
+        spacing = _median(dist[:, 0])
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
 
