@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from perception.geometry import two_smallest_eigvals
+from perception.geometry import fit_spheres, two_smallest_eigvals
 from perception.picking import (
     REASONS,
     PickingConfig,
@@ -16,6 +16,7 @@ from perception.picking import (
     dbscan,
     find_picking_points,
     fit_sphere,
+    head_point_sets,
     oriented_bounding_box,
     pick_head,
     surface_noise_ratio,
@@ -365,6 +366,90 @@ def test_fit_sphere_on_a_cap_with_outliers():
     # degenerate input never gives NaN
     c, r, resid = fit_sphere(np.zeros((5, 3)), np.zeros(3), 0.01)
     assert np.all(np.isfinite(c)) and np.isfinite(r)
+
+
+def _fit_sphere_loop(x, c, r0, radius_weight=1.0, huber_m=0.002, iterations=10):
+    """The sphere fit's Gauss-Newton / IRLS steps written out plainly (the full Jacobian, one solve per step):
+    the reference of `fit_spheres`."""
+    c, r = np.array(c, dtype=np.float64), float(r0)
+    for _ in range(iterations):
+        d = x - c
+        n = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+        res = n - r
+        w = huber_m / np.maximum(np.abs(res), huber_m)
+        jac = np.hstack([-d / n[:, None], -np.ones((len(x), 1))])
+        lhs = jac.T @ (jac * w[:, None]) + 1e-12 * np.eye(4)
+        rhs = -(jac * w[:, None]).T @ res
+        lhs[3, 3] += radius_weight * len(x)
+        rhs[3] -= radius_weight * len(x) * (r - r0)
+        step = np.linalg.solve(lhs, rhs)
+        c, r = c + step[:3], r + step[3]
+        if np.linalg.norm(step) < 1e-7:
+            break
+    return c, r, float(np.median(np.abs(np.linalg.norm(x - c, axis=1) - r)))
+
+
+def test_fit_spheres_batch_matches_each_set_alone():
+    """Caps of three spheres of other sizes and point counts fitted in one batch: each result is that set's
+    own fit (`fit_sphere`, the plain loop) and does not depend on the other sets (a degenerate one too)."""
+    rng = np.random.default_rng(21)
+    sets, starts, radii = [], [], []
+    for centre, radius, n in (
+        ((0.1, 0.0, 0.6), 0.012, 300),
+        ((-0.2, 0.1, 0.8), 0.009, 40),
+        ((0, 0, 1), 0.014, 900),
+    ):
+        v = rng.normal(size=(n, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        cap = (
+            np.asarray(centre)
+            + radius * v[v[:, 2] > 0.2]
+            + rng.normal(0, 3e-4, size=(int((v[:, 2] > 0.2).sum()), 3))
+        )
+        sets.append(cap)
+        starts.append(cap.mean(axis=0) - np.array([0.0, 0.0, 0.004]))
+        radii.append(0.011)
+    batch = fit_spheres(sets, starts, radii, 1.0, 0.002)
+    for (c, r, resid), x, c0, r0 in zip(batch, sets, starts, radii):
+        rc, rr, rres = _fit_sphere_loop(x, c0, r0)
+        np.testing.assert_allclose(c, rc, rtol=0, atol=1e-12)
+        assert abs(r - rr) < 1e-12 and abs(resid - rres) < 1e-12
+        alone = fit_sphere(x, c0, r0)
+        np.testing.assert_array_equal(alone[0], c)
+        assert alone[1:] == (r, resid)
+    # a degenerate set in the batch: finite, and the others unchanged
+    mixed = fit_spheres(
+        [sets[0], np.zeros((5, 3)), sets[2]], [starts[0], np.zeros(3), starts[2]], [0.011] * 3
+    )
+    assert all(np.all(np.isfinite(c)) and np.isfinite(r) for c, r, _ in mixed)
+    for got, want in zip((mixed[0], mixed[2]), (batch[0], batch[2])):
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1:] == want[1:]
+    assert fit_spheres([], [], []) == []
+
+
+def test_a_cloud_of_heads_gets_the_picks_of_each_head_alone():
+    """`find_picking_points` fits the balls of all heads at once (`fit_spheres`): each pick is the one
+    `pick_head` gives that head's points alone, the sphere fit, the learned correction and the confidence
+    included (three tilted heads seen from +x, realistic-noise branch)."""
+    rng = np.random.default_rng(22)
+    parts = [
+        synthetic_head(rng, rot=Rotation.from_euler("x", a, degrees=True), centre=(0, 0.07 * i, 0), n=6000)
+        for i, a in enumerate((-25, 10, 35))
+    ]
+    pts, labels = front_view(np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
+    cam = np.array([0.5, 0.07, 0.05])
+    cfg = dataclasses.replace(CORRECTED, clean_cloud=False)
+    picks = find_picking_points(pts, labels, cfg, view_point=cam)
+    assert len(picks) == 3 and all(p.ok and p.expected_error_mm is not None for p in picks)
+    heads, clean = head_point_sets(pts, labels, cfg)
+    alone = sorted((pick_head(f, b, cfg, cam, clean=clean) for f, b in heads), key=lambda r: -r.confidence)
+    for got, want in zip(picks, alone):
+        for key in ("point", "axis", "ball_center"):
+            np.testing.assert_allclose(getattr(got, key), getattr(want, key), rtol=0, atol=1e-12)
+        assert got.confidence == pytest.approx(want.confidence, abs=1e-12)
+        assert got.expected_error_mm == pytest.approx(want.expected_error_mm, abs=1e-9)
+        assert (got.n_filament, got.n_fruit_ball) == (want.n_filament, want.n_fruit_ball)
 
 
 def test_corrected_rule_ball_fit_on_a_ball_hidden_on_one_side():
