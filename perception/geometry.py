@@ -145,21 +145,21 @@ def fit_spheres(
     # derivative by the centre (by the radius: -1), so their sums are the normal equations J^T W J, -J^T W res
     terms = np.empty((14, xt.shape[1]))
     for _ in range(iterations):
-        d = xt - ct[:, seg]
+        d = xt - ct.take(seg, axis=1)  # take: the fast gather
         n = (d * d).sum(axis=0)  # np.linalg.norm(d, axis=1) per point, bit for bit
         np.sqrt(n, out=n)
         np.maximum(n, 1e-12, out=n)
-        res = n - r[seg]
+        res = n - r.take(seg)
         w = huber_m / np.maximum(np.abs(res), huber_m)  # Huber: 1 within huber_m (h / h is exactly 1)
         u = d / n
         wu = terms[6:9]
         np.multiply(u, w, out=wu)
-        np.multiply(u[_PAIR_A], wu[_PAIR_B], out=terms[:6])
+        np.multiply(u.take(_PAIR_A, axis=0), wu.take(_PAIR_B, axis=0), out=terms[:6])
         terms[9] = w
         np.multiply(wu, res, out=terms[10:13])
         np.multiply(w, res, out=terms[13])
         tot = np.add.reduceat(terms, starts, axis=1)  # (14, H)
-        lhs = tot[_LHS_ROWS].T.reshape(h, 4, 4)
+        lhs = tot.take(_LHS_ROWS, axis=0).T.reshape(h, 4, 4)
         lhs[:, 3, 3] += prior
         lhs += _RIDGE
         rhs = tot[10:14].T.copy()

@@ -89,8 +89,10 @@ def validate_cloud(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, 
         )
     xyz = pts[:, :3].astype(np.float64)
     finite = np.isfinite(xyz).all(axis=1)
-    if not finite.all():
-        logger.debug("dropping %d non-finite points", int((~finite).sum()))
+    if finite.all():  # the usual case: no copies
+        check_extent(xyz, "points")
+        return xyz, lab
+    logger.debug("dropping %d non-finite points", int((~finite).sum()))
     check_extent(xyz[finite], "points")
     return xyz[finite], lab[finite]
 
