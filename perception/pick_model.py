@@ -127,11 +127,13 @@ def _organ_stats(p: np.ndarray) -> np.ndarray:
     mean = p.sum(axis=0) / n
     std = np.sqrt(((p - mean) ** 2).sum(axis=0) / n)
     s = np.sort(p, axis=0)
-    pos = (n - 1) * np.asarray(QUANTILES)  # np.quantile's default ("linear") interpolation, per axis
-    lo = np.floor(pos).astype(np.int64)
-    hi = np.minimum(lo + 1, n - 1)
-    frac = (pos - lo)[:, None]
-    quant = s[lo] + (s[hi] - s[lo]) * frac
+    # np.quantile's default ("linear") interpolation, per axis (positions in Python floats: the same values)
+    pos = [(n - 1) * q for q in QUANTILES]
+    lo = [math.floor(x) for x in pos]
+    hi = [min(i + 1, n - 1) for i in lo]
+    frac = np.array([[x - i] for x, i in zip(pos, lo)])
+    s_lo = s.take(lo, axis=0)
+    quant = s_lo + (s.take(hi, axis=0) - s_lo) * frac
     return np.concatenate([mean, std, quant.ravel(), [math.log(n)]])
 
 
