@@ -285,16 +285,20 @@ def dbscan(points: np.ndarray, eps: float, min_points: int, weights: np.ndarray 
     w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
     tree = cKDTree(pts)
     pairs = tree.query_pairs(eps, output_type="ndarray")
-    i, j = (pairs[:, 0], pairs[:, 1]) if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
-    counts = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
+    i, j = pairs.T.copy() if len(pairs) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    # gathers with take: the same values as fancy indexing, cheaper
+    counts = (
+        w + np.bincount(i, weights=w.take(j), minlength=n) + np.bincount(j, weights=w.take(i), minlength=n)
+    )
     core = counts >= min_points
-    both = core[i] & core[j]
+    core_i, core_j = core.take(i), core.take(j)
+    both = core_i & core_j
     graph = coo_matrix((np.ones(int(both.sum())), (i[both], j[both])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
     labels[core] = comp[core]
     # border points: non-core points within eps of a core point take that point's cluster
-    for a, b in ((i, j), (j, i)):
-        sel = core[a] & ~core[b] & (labels[b] < 0)
+    for a, b, core_a, core_b in ((i, j, core_i, core_j), (j, i, core_j, core_i)):
+        sel = core_a & ~core_b & (labels.take(b) < 0)
         labels[b[sel]] = labels[a[sel]]
     # renumber by decreasing weighted size
     valid = labels >= 0
