@@ -506,7 +506,10 @@ def _trim_far_ball_points(
     if cfg.ball_trim_radius_m is None:
         return ball_lab
     out = ball_lab.copy()
+    diagonal = _box_diagonals(ball, ball_lab)
     for b in np.unique(owner[owner >= 0]):
+        if diagonal.get(int(b), np.inf) <= cfg.max_head_extent_m - _BOX_MARGIN_M:
+            continue  # the box diagonal bounds the longest OBB edge from above (below: the exact test)
         bmask = ball_lab == b
         part = fil[owner == b]
         if len(part) < cfg.min_filament_points or int(bmask.sum()) < cfg.min_fruit_ball_points:
@@ -522,6 +525,20 @@ def _trim_far_ball_points(
         if far.mean() >= cfg.ball_trim_min_fraction and int((~far).sum()) >= cfg.min_fruit_ball_points:
             out[np.flatnonzero(bmask)[far]] = -1
     return out
+
+
+def _box_diagonals(ball: np.ndarray, ball_lab: np.ndarray) -> dict[int, float]:
+    """{ball id: the diagonal of its points' axis-aligned bounding box, metres} of (Nb, 3) `ball` points
+    clustered as `ball_lab` (Nb,) (-1 ignored), all in one pass (a sort and two segment reductions)."""
+    valid = ball_lab >= 0
+    if not valid.any():
+        return {}
+    labs = ball_lab[valid]
+    order = np.argsort(labs, kind="stable")
+    labs, pts = labs[order], ball[valid][order]
+    starts = np.flatnonzero(np.r_[True, labs[1:] != labs[:-1]])
+    span = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts, axis=0)
+    return dict(zip(labs[starts].tolist(), np.sqrt((span * span).sum(axis=1)).tolist()))
 
 
 CLEAN_PROBES = 250

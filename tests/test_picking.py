@@ -368,6 +368,21 @@ def test_fit_sphere_on_a_cap_with_outliers():
     assert np.all(np.isfinite(c)) and np.isfinite(r)
 
 
+def test_box_diagonals_per_ball():
+    """`heads._box_diagonals`: each ball cluster's bounding-box diagonal, as its own points' `np.ptp` give
+    it, in one pass over interleaved clusters; noise points (-1) are left out."""
+    from perception.heads import _box_diagonals
+
+    rng = np.random.default_rng(23)
+    ball = rng.normal(scale=0.01, size=(300, 3))
+    lab = rng.choice([-1, 0, 2, 5], size=300)
+    got = _box_diagonals(ball, lab)
+    assert sorted(got) == [0, 2, 5]
+    for b, diag in got.items():
+        assert diag == pytest.approx(float(np.linalg.norm(np.ptp(ball[lab == b], axis=0))), rel=1e-15)
+    assert _box_diagonals(ball, np.full(300, -1)) == {}
+
+
 def _fit_sphere_loop(x, c, r0, radius_weight=1.0, huber_m=0.002, iterations=10):
     """The sphere fit's Gauss-Newton / IRLS steps written out plainly (the full Jacobian, one solve per step):
     the reference of `fit_spheres`."""
