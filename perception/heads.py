@@ -282,13 +282,41 @@ def _label_noise_pieces(
     if not len(noise):
         return
     eps = _cluster_eps(ball, cfg) if eps is None else eps
-    pairs = cKDTree(ball[noise]).query_pairs(eps, output_type="ndarray")
-    graph = coo_matrix(
-        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
-        shape=(len(noise), len(noise)),
-    )
-    _, comp = connected_components(graph, directed=False)
-    ball_lab[noise] = first + comp
+    ball_lab[noise] = first + _pieces(ball[noise], eps)
+
+
+_FEW_POINTS = 32
+"""`_pieces` of at most this many points skips the k-d tree and the sparse graph (a few noise points per
+cloud is the usual case, whose tree and graph cost ~0.2 ms)."""
+
+
+def _pieces(points: np.ndarray, eps: float) -> np.ndarray:
+    """(N,) int64 connected components of (N, 3) `points` linked within `eps` metres (`cKDTree.query_pairs`'
+    test: squared distance at most eps²), numbered in the order of their first point as
+    `scipy.sparse.csgraph.connected_components` numbers them."""
+    n = len(points)
+    if n > _FEW_POINTS:
+        pairs = cKDTree(points).query_pairs(eps, output_type="ndarray")
+        graph = coo_matrix(
+            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])), shape=(n, n)
+        )
+        return connected_components(graph, directed=False)[1].astype(np.int64)
+    diff = points[:, None, :] - points[None, :, :]
+    near = (diff * diff).sum(axis=2) <= eps * eps
+    comp = np.full(n, -1, dtype=np.int64)
+    count = 0
+    for v in range(n):
+        if comp[v] >= 0:
+            continue
+        comp[v] = count
+        stack = [v]
+        while stack:
+            u = stack.pop()
+            new = np.flatnonzero(near[u] & (comp < 0))
+            comp[new] = count
+            stack.extend(new.tolist())
+        count += 1
+    return comp
 
 
 def _nearest_pair(ids: list[int], gap: Callable[[int, int], float]) -> tuple[int, int] | None:

@@ -383,6 +383,32 @@ def test_box_diagonals_per_ball():
     assert _box_diagonals(ball, np.full(300, -1)) == {}
 
 
+def test_pieces_of_few_points_are_the_sparse_graph_components():
+    """`heads._pieces` on a few points (no tree, no sparse graph) gives scipy's components of the
+    `query_pairs` graph, numbered alike, also with pairs exactly `eps` apart (a lattice of eps steps)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from perception.heads import _pieces
+
+    rng = np.random.default_rng(24)
+    eps = 0.006
+    for trial in range(300):
+        n = int(rng.integers(1, 33))
+        if trial % 2:
+            pts = rng.uniform(0.0, 0.03, size=(n, 3))
+        else:
+            pts = 0.1 + rng.integers(0, 5, size=(n, 3)) * eps
+        pairs = cKDTree(pts).query_pairs(eps, output_type="ndarray")
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        np.testing.assert_array_equal(_pieces(pts, eps), connected_components(graph, directed=False)[1])
+    many = rng.uniform(0.0, 0.05, size=(200, 3))  # the tree path
+    pairs = cKDTree(many).query_pairs(eps, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(200, 200))
+    np.testing.assert_array_equal(_pieces(many, eps), connected_components(graph, directed=False)[1])
+
+
 def _fit_sphere_loop(x, c, r0, radius_weight=1.0, huber_m=0.002, iterations=10):
     """The sphere fit's Gauss-Newton / IRLS steps written out plainly (the full Jacobian, one solve per step):
     the reference of `fit_spheres`."""
