@@ -37,6 +37,12 @@ def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     return float(eps)
 
 
+def _ids(values: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of a 1-D int64 array of ids >= 0: `np.unique(values)`, without its
+    per-call overhead on the short label arrays of one cloud (a bincount of the ids)."""
+    return np.flatnonzero(np.bincount(values))
+
+
 def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """Voxels of edge `voxel` (metres) holding (N, 3) `points`, N >= 1.
 
@@ -118,12 +124,12 @@ def _pair(
     noise = (fil_lab < 0) & (dist <= gap)
     owner[noise] = nearest[noise]
     trees: dict[int, cKDTree] = {}
-    for t in np.unique(fil_lab[fil_lab >= 0]):
+    for t in _ids(fil_lab[fil_lab >= 0]):
         members = np.flatnonzero(fil_lab == t)
         d_min = float(dist[members].min())
         if d_min > gap:
             continue
-        candidates = np.unique(nearest[members][dist[members] <= min(gap, d_min + slack)])
+        candidates = _ids(nearest[members][dist[members] <= min(gap, d_min + slack)])
         if len(candidates) == 1:
             owner[members] = candidates[0]
             continue
@@ -142,7 +148,7 @@ def _merge_fragments(ball: np.ndarray, ball_lab: np.ndarray, owner: np.ndarray, 
     On sparse single-view clouds a ball breaks into pieces (bract tips, parts split by an occluding leaf);
     only the piece the tuft touches gets paired, the others would shift nothing but be lost.
     """
-    paired = np.unique(owner[owner >= 0])
+    paired = _ids(owner[owner >= 0])
     if len(paired) == 0 or gap <= 0:
         return ball_lab
     in_paired = np.isin(ball_lab, paired)
@@ -188,10 +194,10 @@ def _absorb_small_balls(
         return owner, ball_lab
     owner, ball_lab = owner.copy(), ball_lab.copy()
     for b in small:
-        tufts = np.unique(fil_lab[(owner == b) & (fil_lab >= 0)])
+        tufts = _ids(fil_lab[(owner == b) & (fil_lab >= 0)])
         if len(tufts) == 0:
             continue
-        partners = np.unique(owner[np.isin(fil_lab, tufts) & (owner >= 0) & (owner != b)])
+        partners = _ids(owner[np.isin(fil_lab, tufts) & (owner >= 0) & (owner != b)])
         partners = partners[sizes[partners] >= cfg.min_fruit_ball_points]
         if len(partners) == 0:
             continue
@@ -247,9 +253,9 @@ def _join_ball_pieces(
             trees[b] = cKDTree(ball[ball_lab == b])
         return trees[b]
 
-    for t in np.unique(fil_lab[fil_lab >= 0]):
+    for t in _ids(fil_lab[fil_lab >= 0]):
         in_t = fil_lab == t
-        balls = [int(b) for b in np.unique(owner[in_t & (owner >= 0)])]
+        balls = [int(b) for b in _ids(owner[in_t & (owner >= 0)])]
         for i, b in enumerate(balls):
             for c in balls[i + 1 :]:
                 if b == c or not ((ball_lab == b).any() and (ball_lab == c).any()):
@@ -475,9 +481,9 @@ def _split_merged_balls(
     owner, ball_lab = owner.copy(), ball_lab.copy()
     radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
     next_id = int(ball_lab.max()) + 1 if len(ball_lab) else 0
-    for b in np.unique(owner[owner >= 0]):
+    for b in _ids(owner[owner >= 0]):
         in_b = owner == b
-        tufts = [t for t in np.unique(fil_lab[in_b & (fil_lab >= 0)]) if (in_b & (fil_lab == t)).sum() >= 1]
+        tufts = [t for t in _ids(fil_lab[in_b & (fil_lab >= 0)]) if (in_b & (fil_lab == t)).sum() >= 1]
         tufts = [t for t in tufts if int((in_b & (fil_lab == t)).sum()) >= cfg.min_filament_points]
         bmask = ball_lab == b
         if len(tufts) < 2 or int(bmask.sum()) < 2 * cfg.min_fruit_ball_points:
@@ -535,7 +541,7 @@ def _trim_far_ball_points(
         return ball_lab
     out = ball_lab.copy()
     diagonal = _box_diagonals(ball, ball_lab)
-    for b in np.unique(owner[owner >= 0]):
+    for b in _ids(owner[owner >= 0]):
         if diagonal.get(int(b), np.inf) <= cfg.max_head_extent_m - _BOX_MARGIN_M:
             continue  # the box diagonal bounds the longest OBB edge from above (below: the exact test)
         bmask = ball_lab == b

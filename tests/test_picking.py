@@ -368,6 +368,16 @@ def test_fit_sphere_on_a_cap_with_outliers():
     assert np.all(np.isfinite(c)) and np.isfinite(r)
 
 
+def test_ids_are_np_unique_of_non_negative_ids():
+    from perception.heads import _ids
+
+    rng = np.random.default_rng(25)
+    for n, top in ((0, 1), (1, 1), (50, 3), (400, 60)):
+        x = rng.integers(0, top, size=n)
+        np.testing.assert_array_equal(_ids(x), np.unique(x))
+        assert _ids(x).dtype == np.unique(x).dtype
+
+
 def test_box_diagonals_per_ball():
     """`heads._box_diagonals`: each ball cluster's bounding-box diagonal, as its own points' `np.ptp` give
     it, in one pass over interleaved clusters; noise points (-1) are left out."""
