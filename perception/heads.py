@@ -5,6 +5,7 @@ docstring, points 4, 6, 11 and 12), and the noise-free check (point 9)."""
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -35,6 +36,16 @@ def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
         spacing = _median(dist[:, 0])
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
+
+
+def _fits_in(points: np.ndarray, limit: float) -> bool:
+    """Whether the longest edge of the OBB of (N, 3) `points` (`oriented_bounding_box`) is at most `limit`
+    metres. Every OBB edge is at most the points' diameter, so a bounding-box diagonal below `limit`
+    (by `_BOX_MARGIN_M`) decides without the hull."""
+    span = points.max(axis=0) - points.min(axis=0)
+    if math.sqrt(float(span @ span)) <= limit - _BOX_MARGIN_M:
+        return True
+    return bool(oriented_bounding_box(points).extents[0] <= limit)
 
 
 def _ids(values: np.ndarray) -> np.ndarray:
@@ -269,7 +280,7 @@ def _join_ball_pieces(
                 if not gap.min() <= cfg.merge_gap_m:
                     continue
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if oriented_bounding_box(union).extents[0] > cfg.expected_ball_size_m[1]:
+                if not _fits_in(union, cfg.expected_ball_size_m[1]):
                     continue
                 ball_lab[ball_lab == c] = b
                 owner[owner == c] = b
@@ -432,9 +443,7 @@ def _join_by_size(
                     and np.linalg.norm(base_b - base_c) < cfg.min_head_separation_m
                 )
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if one_neck or (
-                    not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m
-                ):
+                if one_neck or (not two_heads and _fits_in(union, cfg.max_head_extent_m)):
                     cache[key] = gap
         return cache[key]
 
@@ -489,7 +498,7 @@ def _split_merged_balls(
         if len(tufts) < 2 or int(bmask.sum()) < 2 * cfg.min_fruit_ball_points:
             continue
         bpts = ball[bmask]
-        if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
+        if _fits_in(bpts, cfg.max_head_extent_m):
             continue  # fits in one head's ball: one head, whatever its tufts look like
         tree = cKDTree(bpts)
         bases, tops = [], []

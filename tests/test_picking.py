@@ -368,6 +368,20 @@ def test_fit_sphere_on_a_cap_with_outliers():
     assert np.all(np.isfinite(c)) and np.isfinite(r)
 
 
+def test_fits_in_is_the_obb_length_test():
+    """`heads._fits_in` (the box-diagonal shortcut, else the OBB) answers as the OBB's longest edge does,
+    for elongated tilted sets whose edge lies below, near and above the limit."""
+    from perception.heads import _fits_in
+
+    rng = np.random.default_rng(26)
+    for _ in range(200):
+        pts = rng.normal(size=(int(rng.integers(4, 300)), 3)) * rng.uniform(0.002, 0.03, size=3)
+        pts = Rotation.random(random_state=rng).apply(pts)
+        edge = oriented_bounding_box(pts).extents[0]
+        for limit in (0.5 * edge, edge * (1 - 1e-12), edge, 1.2 * edge, 2.0 * edge):
+            assert _fits_in(pts, limit) == (edge <= limit)
+
+
 def test_ids_are_np_unique_of_non_negative_ids():
     from perception.heads import _ids
 
