@@ -4,6 +4,7 @@
         [--weights pointsafnet] [--env-resets 30] [--force]
     python bench/picking_same.py check [--inputs runs/picking_inputs.pkl] [--base 105f5eb] [--repeats 3]
         [--json OUT [--force]]
+    python bench/picking_same.py env [--base 105f5eb] [--rounds 3] [--resets 30] [--json OUT [--force]]
 
 `capture` records the exact arguments `perception.pipeline.perceive` hands to `find_picking_points` (the
 cleaned xyz, the labels, the view point(s), the `PickingConfig`) and to the stage step of the picking stage
@@ -20,6 +21,11 @@ centres and centroids within `--tol` metres (unit for axes), confidences and exp
 With `--repeats` > 0 it then times the two picking stages (`find_picking_points` + `_stages`) on every
 input, alternating base and tree, and reports the median ms per cloud per group and their ratio. Exit
 status 1 when any pick differs.
+
+`env` times the env's fresh perception reset per stage (`bench/env_step.py`'s `reset_times`: 4 bank
+entries, `--resets` resets, realistic noise, shipped segmenter and true labels, torch at 1 thread) with
+`--base`'s `perception/` (a `git archive` of HEAD with that revision's `perception/`) and with the working
+tree, alternating for `--rounds` rounds in fresh processes; it reports each round and the medians.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import argparse
 import contextlib
 import importlib
 import json
+import os
 import pickle
 import subprocess
 import sys
@@ -250,6 +257,78 @@ def check(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+_ENV_CODE = """
+import json, sys, torch
+torch.set_num_threads(1)
+sys.path.insert(0, "bench")
+from env_step import reset_times
+out = {}
+for name, kw in (("shipped", {}), ("true_labels", {"weights": "ground_truth"})):
+    r = reset_times(4, RESETS, target_source="perception", noise="realistic", **kw)
+    out[name] = {"stages_ms_median": r["stages_ms_median"], "wall_ms_median": r["reset_wall_ms"]["median"]}
+print("RESULT " + json.dumps(out))
+"""
+
+
+def env_ab(args: argparse.Namespace) -> int:
+    if args.json is not None and args.json.exists() and not args.force:
+        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    rounds: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        base_root = Path(tmp) / "base"
+        base_root.mkdir()
+        for rev, paths in (("HEAD", []), (args.base, ["perception"])):
+            if paths:
+                subprocess.run(["rm", "-rf", str(base_root / "perception")], check=True)
+            tar = subprocess.run(
+                ["git", "-C", str(ROOT), "archive", rev, *paths], check=True, capture_output=True
+            ).stdout
+            subprocess.run(["tar", "-x", "-C", str(base_root)], input=tar, check=True)
+        code = _ENV_CODE.replace("RESETS", str(int(args.resets)))
+        for i in range(args.rounds):
+            row: dict[str, Any] = {"round": i + 1}
+            for name, root in (("base", base_root), ("tree", ROOT)):
+                proc = subprocess.run(
+                    [sys.executable, "-W", "ignore", "-c", code],
+                    cwd=root,
+                    env={**os.environ, "PYTHONPATH": str(root)},
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                )
+                line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1]
+                row[name] = json.loads(line[len("RESULT ") :])
+            rounds.append(row)
+            print(json.dumps(row), file=sys.stderr)
+    summary: dict[str, Any] = {}
+    for labels in ("shipped", "true_labels"):
+        per = {}
+        for name in ("base", "tree"):
+            per[name] = {
+                stage: round(
+                    float(np.median([r[name][labels]["stages_ms_median"][stage] for r in rounds])), 3
+                )
+                for stage in rounds[0][name][labels]["stages_ms_median"]
+            }
+        per["picking_ratio_per_round"] = [
+            round(
+                r["tree"][labels]["stages_ms_median"]["picking"]
+                / r["base"][labels]["stages_ms_median"]["picking"],
+                3,
+            )
+            for r in rounds
+        ]
+        summary[labels] = per
+    out = {"base": args.base, "resets": args.resets, "rounds": rounds, "median_over_rounds": summary}
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -266,8 +345,14 @@ def main(argv: list[str] | None = None) -> int:
     chk.add_argument("--repeats", type=int, default=0, help="timed passes over the inputs (0: no timing)")
     chk.add_argument("--json", type=Path, default=None)
     chk.add_argument("--force", action="store_true")
+    env = sub.add_parser("env", help="the env's perception reset per stage, base revision vs working tree")
+    env.add_argument("--base", default="105f5eb", help="git revision whose perception/ to compare against")
+    env.add_argument("--rounds", type=int, default=3)
+    env.add_argument("--resets", type=int, default=30)
+    env.add_argument("--json", type=Path, default=None)
+    env.add_argument("--force", action="store_true")
     args = parser.parse_args(argv)
-    return capture(args) if args.cmd == "capture" else check(args)
+    return {"capture": capture, "check": check, "env": env_ab}[args.cmd](args)
 
 
 if __name__ == "__main__":
