@@ -32,8 +32,9 @@ UP = np.array([0.0, 0.0, 1.0])
 
 def unit(v: np.ndarray) -> np.ndarray | None:
     """`v` / |v|, or None when |v| is below 1e-9 or not finite."""
-    n = float(np.linalg.norm(v))
-    if not np.isfinite(n) or n < 1e-9:
+    x = np.asarray(v, dtype=np.float64).ravel()
+    n = math.sqrt(float(x.dot(x)))  # np.linalg.norm(v), bit for bit, without its per-call overhead
+    if not math.isfinite(n) or n < 1e-9:
         return None
     return v / n
 
