@@ -4,7 +4,7 @@
         [--weights pointsafnet] [--env-resets 30] [--force]
     python bench/picking_same.py check [--inputs runs/picking_inputs.pkl] [--base 105f5eb] [--repeats 3]
         [--json OUT [--force]]
-    python bench/picking_same.py env [--base 105f5eb] [--rounds 3] [--resets 30] [--json OUT [--force]]
+    python bench/picking_same.py env [--base 105f5eb] [--resets 40] [--json OUT [--force]]
 
 `capture` records the exact arguments `perception.pipeline.perceive` hands to `find_picking_points` (the
 cleaned xyz, the labels, the view point(s), the `PickingConfig`) and to the stage step of the picking stage
@@ -22,10 +22,11 @@ With `--repeats` > 0 it then times the two picking stages (`find_picking_points`
 input, alternating base and tree, and reports the median ms per cloud per group and their ratio. Exit
 status 1 when any pick differs.
 
-`env` times the env's fresh perception reset per stage (`bench/env_step.py`'s `reset_times`: 4 bank
-entries, `--resets` resets, realistic noise, shipped segmenter and true labels, torch at 1 thread) with
-`--base`'s `perception/` (a `git archive` of HEAD with that revision's `perception/`) and with the working
-tree, alternating for `--rounds` rounds in fresh processes; it reports each round and the medians.
+`env` times the fresh perception resets of `SafflowerPick-v0` (4 bank entries as `bench/env_step.py`
+builds them, realistic noise, shipped segmenter and true labels, torch at 1 thread) with `--base`'s picking
+and with the working tree's, swapped before each of `--resets` resets and each seed reset with both (the
+same cloud), in alternating order: the medians of the env's own `info["reset_time_s"]` per stage, their
+ratio, and how many resets' targets differ (beyond 1e-9 m).
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ import argparse
 import contextlib
 import importlib
 import json
-import os
 import pickle
 import subprocess
 import sys
@@ -257,70 +257,67 @@ def check(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-_ENV_CODE = """
-import json, sys, torch
-torch.set_num_threads(1)
-sys.path.insert(0, "bench")
-from env_step import reset_times
-out = {}
-for name, kw in (("shipped", {}), ("true_labels", {"weights": "ground_truth"})):
-    r = reset_times(4, RESETS, target_source="perception", noise="realistic", **kw)
-    out[name] = {"stages_ms_median": r["stages_ms_median"], "wall_ms_median": r["reset_wall_ms"]["median"]}
-print("RESULT " + json.dumps(out))
-"""
-
-
 def env_ab(args: argparse.Namespace) -> int:
+    """The env's fresh perception resets with the base's and the tree's picking (`find_picking_points`
+    swapped in `perception.pipeline` before each reset; the same seeds, so the same clouds), alternating
+    per reset in one env: per-stage medians of `info["reset_time_s"]` and the targets compared."""
     if args.json is not None and args.json.exists() and not args.force:
         print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
         return 2
-    rounds: list[dict[str, Any]] = []
+    import functools
+
     with tempfile.TemporaryDirectory() as tmp:
-        base_root = Path(tmp) / "base"
-        base_root.mkdir()
-        for rev, paths in (("HEAD", []), (args.base, ["perception"])):
-            if paths:
-                subprocess.run(["rm", "-rf", str(base_root / "perception")], check=True)
-            tar = subprocess.run(
-                ["git", "-C", str(ROOT), "archive", rev, *paths], check=True, capture_output=True
-            ).stdout
-            subprocess.run(["tar", "-x", "-C", str(base_root)], input=tar, check=True)
-        code = _ENV_CODE.replace("RESETS", str(int(args.resets)))
-        for i in range(args.rounds):
-            row: dict[str, Any] = {"round": i + 1}
-            for name, root in (("base", base_root), ("tree", ROOT)):
-                proc = subprocess.run(
-                    [sys.executable, "-W", "ignore", "-c", code],
-                    cwd=root,
-                    env={**os.environ, "PYTHONPATH": str(root)},
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                )
-                line = [x for x in proc.stdout.splitlines() if x.startswith("RESULT ")][-1]
-                row[name] = json.loads(line[len("RESULT ") :])
-            rounds.append(row)
-            print(json.dumps(row), file=sys.stderr)
-    summary: dict[str, Any] = {}
-    for labels in ("shipped", "true_labels"):
-        per = {}
-        for name in ("base", "tree"):
-            per[name] = {
-                stage: round(
-                    float(np.median([r[name][labels]["stages_ms_median"][stage] for r in rounds])), 3
-                )
-                for stage in rounds[0][name][labels]["stages_ms_median"]
-            }
-        per["picking_ratio_per_round"] = [
-            round(
-                r["tree"][labels]["stages_ms_median"]["picking"]
-                / r["base"][labels]["stages_ms_median"]["picking"],
-                3,
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", args.base, "perception"], check=True, capture_output=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        base = _load_tree(Path(tmp))
+        _load_tree(ROOT)  # the tree's perception package, which the env imports below
+    sys.path.insert(0, str(ROOT))
+    import gymnasium as gym
+    import torch
+
+    import perception.pipeline as pipe
+    import safflower_env  # noqa: F401  (registers the env)
+    from safflower_env.registration import ENV_ID
+
+    torch.set_num_threads(1)
+    base_cfg = functools.lru_cache(maxsize=8)(lambda cfg: _cfg_for(base, cfg))
+
+    def base_find(points, labels, cfg=None, view_point=None):  # the env hands over the tree's config class
+        return base["find"](points, labels, base_cfg(cfg), view_point=view_point)
+
+    finds = {"base": base_find, "tree": pipe.find_picking_points}
+    out: dict[str, Any] = {"base": args.base, "resets": args.resets, "torch_threads": 1}
+    for group, kw in (("shipped", {}), ("true_labels", {"weights": "ground_truth"})):
+        env = gym.make(ENV_ID, plant_bank_size=4, target_source="perception", noise="realistic", **kw)
+        for i in range(4):
+            env.reset(seed=1000 + i, options={"bank_index": i})
+        stages: dict[str, dict[str, list[float]]] = {"base": {}, "tree": {}}
+        differ = 0
+        for i in range(args.resets):
+            seen = {}
+            for name in ("base", "tree") if i % 2 == 0 else ("tree", "base"):
+                pipe.find_picking_points = finds[name]
+                obs, info = env.reset(seed=i)
+                seen[name] = (np.asarray(obs["observation"] if isinstance(obs, dict) else obs)[19:22], info)
+                for k, v in info["reset_time_s"].items():
+                    stages[name].setdefault(k, []).append(v)
+            (ta, ia), (tb, ib) = seen["base"], seen["tree"]
+            same = (
+                np.allclose(ta, tb, rtol=0, atol=1e-9)
+                and ia["perception_fallback"] == ib["perception_fallback"]
             )
-            for r in rounds
-        ]
-        summary[labels] = per
-    out = {"base": args.base, "resets": args.resets, "rounds": rounds, "median_over_rounds": summary}
+            same = same and abs(ia.get("perception_error", 0.0) - ib.get("perception_error", 0.0)) <= 1e-9
+            differ += not same
+        pipe.find_picking_points = finds["tree"]
+        env.close()
+        med = {n: {k: round(float(np.median(v)) * 1e3, 3) for k, v in st.items()} for n, st in stages.items()}
+        med["picking_ratio"] = round(med["tree"]["picking"] / med["base"]["picking"], 3)
+        med["total_ratio"] = round(med["tree"]["total"] / med["base"]["total"], 3)
+        med["targets_differ"] = differ
+        out[group] = med
+        print(group, json.dumps(med), file=sys.stderr)
     text = json.dumps(out, indent=1)
     print(text)
     if args.json is not None:
@@ -347,8 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     chk.add_argument("--force", action="store_true")
     env = sub.add_parser("env", help="the env's perception reset per stage, base revision vs working tree")
     env.add_argument("--base", default="105f5eb", help="git revision whose perception/ to compare against")
-    env.add_argument("--rounds", type=int, default=3)
-    env.add_argument("--resets", type=int, default=30)
+    env.add_argument("--resets", type=int, default=40)
     env.add_argument("--json", type=Path, default=None)
     env.add_argument("--force", action="store_true")
     args = parser.parse_args(argv)
