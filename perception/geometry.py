@@ -1,5 +1,5 @@
 """Geometry primitives shared by the picking rule and the view estimate: unit vectors, bit-exact fast
-median / quantile of small arrays, a robust sphere fit."""
+median / quantile of small arrays, a robust sphere fit (of one point set or of a batch at once)."""
 
 from __future__ import annotations
 
