@@ -5,6 +5,7 @@ docstring, points 4, 6, 11 and 12), and the noise-free check (point 9)."""
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -31,10 +32,26 @@ def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     eps = cfg.cluster_eps_m
     if n >= 2:
         probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-        dist, _ = cKDTree(points).query(probe, k=2)
-        spacing = _median(dist[:, 1])
+        dist, _ = cKDTree(points).query(probe, k=[2])  # the second nearest (the first is the point)
+        spacing = _median(dist[:, 0])
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
+
+
+def _fits_in(points: np.ndarray, limit: float) -> bool:
+    """Whether the longest edge of the OBB of (N, 3) `points` (`oriented_bounding_box`) is at most `limit`
+    metres. Every OBB edge is at most the points' diameter, so a bounding-box diagonal below `limit`
+    (by `_BOX_MARGIN_M`) decides without the hull."""
+    span = points.max(axis=0) - points.min(axis=0)
+    if math.sqrt(float(span @ span)) <= limit - _BOX_MARGIN_M:
+        return True
+    return bool(oriented_bounding_box(points).extents[0] <= limit)
+
+
+def _ids(values: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of a 1-D int64 array of ids >= 0: `np.unique(values)`, without its
+    per-call overhead on the short label arrays of one cloud (a bincount of the ids)."""
+    return np.flatnonzero(np.bincount(values))
 
 
 def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
@@ -123,8 +140,10 @@ def validate_cloud(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, 
         )
     xyz = pts[:, :3].astype(np.float64)
     finite = np.isfinite(xyz).all(axis=1)
-    if not finite.all():
-        logger.debug("dropping %d non-finite points", int((~finite).sum()))
+    if finite.all():  # the usual case: no copies
+        check_extent(xyz, "points")
+        return xyz, lab
+    logger.debug("dropping %d non-finite points", int((~finite).sum()))
     check_extent(xyz[finite], "points")
     return xyz[finite], lab[finite]
 
@@ -150,12 +169,12 @@ def _pair(
     noise = (fil_lab < 0) & (dist <= gap)
     owner[noise] = nearest[noise]
     trees: dict[int, cKDTree] = {}
-    for t in np.unique(fil_lab[fil_lab >= 0]):
+    for t in _ids(fil_lab[fil_lab >= 0]):
         members = np.flatnonzero(fil_lab == t)
         d_min = float(dist[members].min())
         if d_min > gap:
             continue
-        candidates = np.unique(nearest[members][dist[members] <= min(gap, d_min + slack)])
+        candidates = _ids(nearest[members][dist[members] <= min(gap, d_min + slack)])
         if len(candidates) == 1:
             owner[members] = candidates[0]
             continue
@@ -174,7 +193,7 @@ def _merge_fragments(ball: np.ndarray, ball_lab: np.ndarray, owner: np.ndarray, 
     On sparse single-view clouds a ball breaks into pieces (bract tips, parts split by an occluding leaf);
     only the piece the tuft touches gets paired, the others would shift nothing but be lost.
     """
-    paired = np.unique(owner[owner >= 0])
+    paired = _ids(owner[owner >= 0])
     if len(paired) == 0 or gap <= 0:
         return ball_lab
     in_paired = np.isin(ball_lab, paired)
@@ -220,10 +239,10 @@ def _absorb_small_balls(
         return owner, ball_lab
     owner, ball_lab = owner.copy(), ball_lab.copy()
     for b in small:
-        tufts = np.unique(fil_lab[(owner == b) & (fil_lab >= 0)])
+        tufts = _ids(fil_lab[(owner == b) & (fil_lab >= 0)])
         if len(tufts) == 0:
             continue
-        partners = np.unique(owner[np.isin(fil_lab, tufts) & (owner >= 0) & (owner != b)])
+        partners = _ids(owner[np.isin(fil_lab, tufts) & (owner >= 0) & (owner != b)])
         partners = partners[sizes[partners] >= cfg.min_fruit_ball_points]
         if len(partners) == 0:
             continue
@@ -279,9 +298,9 @@ def _join_ball_pieces(
             trees[b] = cKDTree(ball[ball_lab == b])
         return trees[b]
 
-    for t in np.unique(fil_lab[fil_lab >= 0]):
+    for t in _ids(fil_lab[fil_lab >= 0]):
         in_t = fil_lab == t
-        balls = [int(b) for b in np.unique(owner[in_t & (owner >= 0)])]
+        balls = [int(b) for b in _ids(owner[in_t & (owner >= 0)])]
         for i, b in enumerate(balls):
             for c in balls[i + 1 :]:
                 if b == c or not ((ball_lab == b).any() and (ball_lab == c).any()):
@@ -295,7 +314,7 @@ def _join_ball_pieces(
                 if not gap.min() <= cfg.merge_gap_m:
                     continue
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if oriented_bounding_box(union).extents[0] > cfg.expected_ball_size_m[1]:
+                if not _fits_in(union, cfg.expected_ball_size_m[1]):
                     continue
                 ball_lab[ball_lab == c] = b
                 owner[owner == c] = b
@@ -314,13 +333,41 @@ def _label_noise_pieces(
     if not len(noise):
         return
     eps = _cluster_eps(ball, cfg) if eps is None else eps
-    pairs = cKDTree(ball[noise]).query_pairs(eps, output_type="ndarray")
-    graph = coo_matrix(
-        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
-        shape=(len(noise), len(noise)),
-    )
-    _, comp = connected_components(graph, directed=False)
-    ball_lab[noise] = first + comp
+    ball_lab[noise] = first + _pieces(ball[noise], eps)
+
+
+_FEW_POINTS = 32
+"""`_pieces` of at most this many points skips the k-d tree and the sparse graph (a few noise points per
+cloud is the usual case, whose tree and graph cost ~0.2 ms)."""
+
+
+def _pieces(points: np.ndarray, eps: float) -> np.ndarray:
+    """(N,) int64 connected components of (N, 3) `points` linked within `eps` metres (`cKDTree.query_pairs`'
+    test: squared distance at most eps²), numbered in the order of their first point as
+    `scipy.sparse.csgraph.connected_components` numbers them."""
+    n = len(points)
+    if n > _FEW_POINTS:
+        pairs = cKDTree(points).query_pairs(eps, output_type="ndarray")
+        graph = coo_matrix(
+            (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])), shape=(n, n)
+        )
+        return connected_components(graph, directed=False)[1].astype(np.int64)
+    diff = points[:, None, :] - points[None, :, :]
+    near = (diff * diff).sum(axis=2) <= eps * eps
+    comp = np.full(n, -1, dtype=np.int64)
+    count = 0
+    for v in range(n):
+        if comp[v] >= 0:
+            continue
+        comp[v] = count
+        stack = [v]
+        while stack:
+            u = stack.pop()
+            new = np.flatnonzero(near[u] & (comp < 0))
+            comp[new] = count
+            stack.extend(new.tolist())
+        count += 1
+    return comp
 
 
 def _nearest_pair(ids: list[int], gap: Callable[[int, int], float]) -> tuple[int, int] | None:
@@ -332,6 +379,11 @@ def _nearest_pair(ids: list[int], gap: Callable[[int, int], float]) -> tuple[int
             if g < best:
                 best, pair = g, (b, c)
     return pair
+
+
+_BOX_MARGIN_M = 1e-9
+"""`_join_by_size` skips the point-to-point gap of two ball clusters whose bounding boxes lie more than
+`max_pair_gap_m` plus this apart (metres; rounding), a lower bound of that gap."""
 
 
 def _join_by_size(
@@ -376,22 +428,38 @@ def _join_by_size(
     sizes = dict(zip(*[x.tolist() for x in np.unique(ball_lab, return_counts=True)]))
     min_pts = cfg.clean_join_min_points if clean else cfg.min_fruit_ball_points
     ids = [b for b in sizes if sizes[b] >= min_pts]
-    trees = {b: cKDTree(ball[ball_lab == b]) for b in ids}
+    trees: dict[int, cKDTree] = {}  # built when first needed
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     cache: dict[tuple[int, int], float] = {}
+
+    def tree(b: int) -> cKDTree:
+        if b not in trees:
+            trees[b] = cKDTree(ball[ball_lab == b])
+        return trees[b]
+
+    def box(b: int) -> tuple[np.ndarray, np.ndarray]:
+        if b not in boxes:
+            pts = ball[ball_lab == b]
+            boxes[b] = (pts.min(axis=0), pts.max(axis=0))
+        return boxes[b]
 
     def base(b: int) -> np.ndarray | None:
         """Tuft base of ball b, None when it carries fewer than `min_filament_points` filament points."""
         part = fil[owner == b]
         if len(part) < cfg.min_filament_points:
             return None
-        return _tuft_base(part, trees[b])
+        return _tuft_base(part, tree(b))
 
     def joinable_gap(b: int, c: int) -> float:
         """Gap between balls b and c, metres, when they may join; inf when not."""
         key = (min(b, c), max(b, c))
         if key not in cache:
             cache[key] = np.inf
-            gap = float(trees[b].query(ball[ball_lab == c], k=1)[0].min())
+            (lo_b, hi_b), (lo_c, hi_c) = box(b), box(c)
+            apart = np.maximum(np.maximum(lo_c - hi_b, lo_b - hi_c), 0.0)
+            if float(np.sqrt(apart @ apart)) > cfg.max_pair_gap_m + _BOX_MARGIN_M:
+                return np.inf  # their bounding boxes already lie farther apart than any joinable gap
+            gap = float(tree(b).query(ball[ball_lab == c], k=1)[0].min())
             if gap <= cfg.max_pair_gap_m:
                 base_b, base_c = base(b), base(c)
                 tufts_b = fil_lab[(owner == b) & (fil_lab >= 0)]
@@ -409,9 +477,7 @@ def _join_by_size(
                     and np.linalg.norm(base_b - base_c) < cfg.min_head_separation_m
                 )
                 union = ball[(ball_lab == b) | (ball_lab == c)]
-                if one_neck or (
-                    not two_heads and oriented_bounding_box(union).extents[0] <= cfg.max_head_extent_m
-                ):
+                if one_neck or (not two_heads and _fits_in(union, cfg.max_head_extent_m)):
                     cache[key] = gap
         return cache[key]
 
@@ -426,7 +492,9 @@ def _join_by_size(
         owner[owner == c] = b
         sizes[b] += sizes.pop(c)
         ids.remove(c)
-        trees[b] = cKDTree(ball[ball_lab == b])
+        for known in (trees, boxes):
+            known.pop(b, None)
+            known.pop(c, None)
         cache = {k: v for k, v in cache.items() if b not in k and c not in k}
     ball_lab[ball_lab >= first_piece] = -1
     return owner, ball_lab
@@ -456,15 +524,15 @@ def _split_merged_balls(
     owner, ball_lab = owner.copy(), ball_lab.copy()
     radius = cfg.view_ball_radius_m if cfg.view_ball_radius_m is not None else 0.011
     next_id = int(ball_lab.max()) + 1 if len(ball_lab) else 0
-    for b in np.unique(owner[owner >= 0]):
+    for b in _ids(owner[owner >= 0]):
         in_b = owner == b
-        tufts = [t for t in np.unique(fil_lab[in_b & (fil_lab >= 0)]) if (in_b & (fil_lab == t)).sum() >= 1]
+        tufts = [t for t in _ids(fil_lab[in_b & (fil_lab >= 0)]) if (in_b & (fil_lab == t)).sum() >= 1]
         tufts = [t for t in tufts if int((in_b & (fil_lab == t)).sum()) >= cfg.min_filament_points]
         bmask = ball_lab == b
         if len(tufts) < 2 or int(bmask.sum()) < 2 * cfg.min_fruit_ball_points:
             continue
         bpts = ball[bmask]
-        if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
+        if _fits_in(bpts, cfg.max_head_extent_m):
             continue  # fits in one head's ball: one head, whatever its tufts look like
         tree = cKDTree(bpts)
         bases, tops = [], []
@@ -515,7 +583,10 @@ def _trim_far_ball_points(
     if cfg.ball_trim_radius_m is None:
         return ball_lab
     out = ball_lab.copy()
-    for b in np.unique(owner[owner >= 0]):
+    diagonal = _box_diagonals(ball, ball_lab)
+    for b in _ids(owner[owner >= 0]):
+        if diagonal.get(int(b), np.inf) <= cfg.max_head_extent_m - _BOX_MARGIN_M:
+            continue  # the box diagonal bounds the longest OBB edge from above (below: the exact test)
         bmask = ball_lab == b
         part = fil[owner == b]
         if len(part) < cfg.min_filament_points or int(bmask.sum()) < cfg.min_fruit_ball_points:
@@ -531,6 +602,20 @@ def _trim_far_ball_points(
         if far.mean() >= cfg.ball_trim_min_fraction and int((~far).sum()) >= cfg.min_fruit_ball_points:
             out[np.flatnonzero(bmask)[far]] = -1
     return out
+
+
+def _box_diagonals(ball: np.ndarray, ball_lab: np.ndarray) -> dict[int, float]:
+    """{ball id: the diagonal of its points' axis-aligned bounding box, metres} of (Nb, 3) `ball` points
+    clustered as `ball_lab` (Nb,) (-1 ignored), all in one pass (a sort and two segment reductions)."""
+    valid = ball_lab >= 0
+    if not valid.any():
+        return {}
+    labs = ball_lab[valid]
+    order = np.argsort(labs, kind="stable")
+    labs, pts = labs[order], ball[valid][order]
+    starts = np.flatnonzero(np.r_[True, labs[1:] != labs[:-1]])
+    span = np.maximum.reduceat(pts, starts, axis=0) - np.minimum.reduceat(pts, starts, axis=0)
+    return dict(zip(labs[starts].tolist(), np.sqrt((span * span).sum(axis=1)).tolist()))
 
 
 CLEAN_PROBES = 250

@@ -65,6 +65,8 @@ from pathlib import Path
 
 import numpy as np
 
+from perception.geometry import median
+
 __all__ = [
     "BASE_FEATURES",
     "N_FEATURES",
@@ -111,7 +113,10 @@ def head_frame(axis: np.ndarray, view_dir: np.ndarray) -> np.ndarray:
         x = helper - (helper @ z) * z
         n = float(np.linalg.norm(x))
     x = x / n
-    return np.stack([x, np.cross(z, x), z])
+    z0, z1, z2 = float(z[0]), float(z[1]), float(z[2])
+    x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
+    y = [z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0]  # np.cross(z, x), bit for bit
+    return np.array([[x0, x1, x2], y, [z0, z1, z2]])
 
 
 def _organ_stats(p: np.ndarray) -> np.ndarray:
@@ -122,11 +127,13 @@ def _organ_stats(p: np.ndarray) -> np.ndarray:
     mean = p.sum(axis=0) / n
     std = np.sqrt(((p - mean) ** 2).sum(axis=0) / n)
     s = np.sort(p, axis=0)
-    pos = (n - 1) * np.asarray(QUANTILES)  # np.quantile's default ("linear") interpolation, per axis
-    lo = np.floor(pos).astype(np.int64)
-    hi = np.minimum(lo + 1, n - 1)
-    frac = (pos - lo)[:, None]
-    quant = s[lo] + (s[hi] - s[lo]) * frac
+    # np.quantile's default ("linear") interpolation, per axis (positions in Python floats: the same values)
+    pos = [(n - 1) * q for q in QUANTILES]
+    lo = [math.floor(x) for x in pos]
+    hi = [min(i + 1, n - 1) for i in lo]
+    frac = np.array([[x - i] for x, i in zip(pos, lo)])
+    s_lo = s.take(lo, axis=0)
+    quant = s_lo + (s.take(hi, axis=0) - s_lo) * frac
     return np.concatenate([mean, std, quant.ravel(), [math.log(n)]])
 
 
@@ -230,10 +237,12 @@ def mlp_features(fil: np.ndarray, ball: np.ndarray, centre: np.ndarray, c: float
     mean depth x and mean y of the ball's points above minus below their median height (the cap's lean
     towards the camera and across the view, mm)."""
     if len(ball) >= 2:
-        zmed = float(np.median(ball[:, 2]))
-        up, down = ball[ball[:, 2] >= zmed], ball[ball[:, 2] < zmed]
-        tilt = [float(up[:, 0].mean() - down[:, 0].mean()) if len(down) else 0.0]
-        lat = [float(up[:, 1].mean() - down[:, 1].mean()) if len(down) else 0.0]
+        zmed = median(ball[:, 2])
+        above = ball[:, 2] >= zmed
+        up, down = ball[above], ball[~above]
+        nu, nd = len(up), len(down)  # column sums / counts: np.mean, bit for bit
+        tilt = [float(up[:, 0].sum() / nu - down[:, 0].sum() / nd) if nd else 0.0]
+        lat = [float(up[:, 1].sum() / nu - down[:, 1].sum() / nd) if nd else 0.0]
     else:
         tilt, lat = [0.0], [0.0]
     return np.concatenate(
