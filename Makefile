@@ -144,7 +144,8 @@ stage-model: setup data/seg_train/meta.json
 PICK_TRAIN_R := --noise realistic --split train --preset randomised --appearance randomised --lighting randomised --response randomised
 # The MLP (perception.fit_pick_model): random cultivars, seeds 44000, 46000, 47000 and 49000 (800 plants each;
 # 46000, 47000 and 49000 used nowhere else), and potted plants, seed 45000; a seed ensemble of 5 point nets
-# (MlpConfig.members). The earlier ridge model was fitted on the first 400 plants' set
+# (MlpConfig.members), fitted on the rule with the dense-cloud thinning (PickingConfig.thin_voxel_m: 34 of the
+# 3200 training clouds are thinned). The earlier ridge model was fitted on the first 400 plants' set
 # (data/pick_train_cultivars) and seed 45000: `... fit_pick_model --kind ridge`.
 PICK_TRAIN_SETS := data/pick_train_cultivars800 data/pick_train_cultivars_b data/pick_train_cultivars_c data/pick_train_cultivars_d data/pick_train_potted
 pick-model: setup

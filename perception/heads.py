@@ -28,14 +28,22 @@ logger = logging.getLogger(__name__)
 def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     """DBSCAN radius for (N, 3) `points`, metres: `cluster_eps_m` widened to `eps_spacing_factor` × the
     median nearest-neighbour spacing (sparse clouds)."""
-    n = len(points)
     eps = cfg.cluster_eps_m
-    if n >= 2:
-        probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-        dist, _ = cKDTree(points).query(probe, k=[2])  # the second nearest (the first is the point)
-        spacing = _median(dist[:, 0])
+    spacing = point_spacing(points)
+    if spacing is not None:
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
+
+
+def point_spacing(points: np.ndarray) -> float | None:
+    """Median nearest-neighbour distance of (N, 3) `points`, metres (at most 5000 evenly strided probes);
+    None for N < 2."""
+    n = len(points)
+    if n < 2:
+        return None
+    probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+    dist, _ = cKDTree(points).query(probe, k=[2])  # the second nearest (the first is the point)
+    return _median(dist[:, 0])
 
 
 def _fits_in(points: np.ndarray, limit: float) -> bool:
@@ -73,15 +81,8 @@ def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
 
 
 def head_spacing(xyz: np.ndarray, lab: np.ndarray, head_ids: tuple[int, ...]) -> float | None:
-    """Median nearest-neighbour spacing of the (M, 3) cloud's head points (labels in `head_ids`), metres;
-    None with fewer than 2 (at most 5000 evenly strided probes)."""
-    pts = xyz[np.isin(lab, head_ids)]
-    n = len(pts)
-    if n < 2:
-        return None
-    probe = pts if n <= 5000 else pts[:: int(np.ceil(n / 5000))]
-    dist, _ = cKDTree(pts).query(probe, k=2)
-    return _median(dist[:, 1])
+    """`point_spacing` of the (M, 3) cloud's head points (labels (M,) in `head_ids`), metres."""
+    return point_spacing(xyz[np.isin(lab, head_ids)])
 
 
 def thin_dense(
