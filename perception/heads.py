@@ -387,6 +387,31 @@ _BOX_MARGIN_M = 1e-9
 `max_pair_gap_m` plus this apart (metres; rounding), a lower bound of that gap."""
 
 
+def _box_gap(box_b: tuple[np.ndarray, np.ndarray], box_c: tuple[np.ndarray, np.ndarray]) -> float:
+    """Distance between two axis-aligned boxes (lo (3,), hi (3,)), metres; 0 when they overlap: a lower
+    bound of the gap between any points inside them."""
+    (lo_b, hi_b), (lo_c, hi_c) = box_b, box_c
+    apart = np.maximum(np.maximum(lo_c - hi_b, lo_b - hi_c), 0.0)
+    return float(np.sqrt(apart @ apart))
+
+
+def _tuft_relation(
+    base_b: np.ndarray | None,
+    base_c: np.ndarray | None,
+    tufts_b: np.ndarray,
+    tufts_c: np.ndarray,
+    cfg: PickingConfig,
+) -> tuple[bool, bool]:
+    """(two heads, one neck) of two ball clusters from their tuft bases ((3,) metres, None without a tuft)
+    and filament cluster ids: two heads when both have a tuft, of no shared filament cluster, with bases at
+    least `min_head_separation_m` apart; one neck (`join_one_neck`) when the bases are closer than that."""
+    if base_b is None or base_c is None:
+        return False, False
+    apart = float(np.linalg.norm(base_b - base_c))
+    two_heads = len(np.intersect1d(tufts_b, tufts_c)) == 0 and apart >= cfg.min_head_separation_m
+    return two_heads, bool(cfg.join_one_neck and apart < cfg.min_head_separation_m)
+
+
 def _join_by_size(
     fil: np.ndarray,
     fil_lab: np.ndarray,
@@ -456,26 +481,16 @@ def _join_by_size(
         key = (min(b, c), max(b, c))
         if key not in cache:
             cache[key] = np.inf
-            (lo_b, hi_b), (lo_c, hi_c) = box(b), box(c)
-            apart = np.maximum(np.maximum(lo_c - hi_b, lo_b - hi_c), 0.0)
-            if float(np.sqrt(apart @ apart)) > cfg.max_pair_gap_m + _BOX_MARGIN_M:
+            if _box_gap(box(b), box(c)) > cfg.max_pair_gap_m + _BOX_MARGIN_M:
                 return np.inf  # their bounding boxes already lie farther apart than any joinable gap
             gap = float(tree(b).query(ball[ball_lab == c], k=1)[0].min())
             if gap <= cfg.max_pair_gap_m:
-                base_b, base_c = base(b), base(c)
-                tufts_b = fil_lab[(owner == b) & (fil_lab >= 0)]
-                tufts_c = fil_lab[(owner == c) & (fil_lab >= 0)]
-                two_heads = (
-                    base_b is not None
-                    and base_c is not None
-                    and len(np.intersect1d(tufts_b, tufts_c)) == 0
-                    and np.linalg.norm(base_b - base_c) >= cfg.min_head_separation_m
-                )
-                one_neck = (
-                    cfg.join_one_neck
-                    and base_b is not None
-                    and base_c is not None
-                    and np.linalg.norm(base_b - base_c) < cfg.min_head_separation_m
+                two_heads, one_neck = _tuft_relation(
+                    base(b),
+                    base(c),
+                    fil_lab[(owner == b) & (fil_lab >= 0)],
+                    fil_lab[(owner == c) & (fil_lab >= 0)],
+                    cfg,
                 )
                 union = ball[(ball_lab == b) | (ball_lab == c)]
                 if one_neck or (not two_heads and _fits_in(union, cfg.max_head_extent_m)):
