@@ -149,10 +149,12 @@ def _load_tree(root: Path) -> dict[str, Any]:
 
 
 def _cfg_for(tree: dict[str, Any], cfg: Any) -> Any:
-    """The recorded config rebuilt as `tree`'s own `PickingConfig` (same field values)."""
+    """The recorded config rebuilt as `tree`'s own `PickingConfig` (same field values; fields that `tree`'s
+    class does not have, added after it, are left out)."""
     from dataclasses import fields
 
-    return tree["cfg"](**{f.name: getattr(cfg, f.name) for f in fields(cfg)})
+    known = {f.name for f in fields(tree["cfg"])}
+    return tree["cfg"](**{f.name: getattr(cfg, f.name) for f in fields(cfg) if f.name in known})
 
 
 def _run(tree: dict[str, Any], rec: dict, cfg: Any) -> tuple[list, Any]:

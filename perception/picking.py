@@ -130,7 +130,9 @@ issue 5) and two head-separation failures:
    84.38 -> 93.75 %, overcast-like 94.29 -> 94.29 %. That one net -> the shipped ensemble of 5 nets on
    five training sets (two more random-cultivar seeds): seed 41000 96.30 -> 97.13 % (tilted 93.06 -> 95.14
    %), seed 42000 96.34 -> 96.99 % (tilted 93.64 -> 94.80 %), seed 30000 99.32 -> 100.00 %, shifted-like
-   93.75 -> 93.75 %, overcast-like 94.29 -> 91.43 % (one head of 35). An MLP on the ridge's 600 training
+   93.75 -> 93.75 %, overcast-like 94.29 -> 91.43 % (one head of 35). Refitted (the same command) on the
+   rule with point 13's thinning: seed 41000 97.13 % (tilted 95.14 %), seed 42000 96.77 % (tilted 94.22 %),
+   seed 30000 100.00 %, shifted-like 95.31 %, overcast-like 94.29 %. An MLP on the ridge's 600 training
    plants was no better than the ridge (93.6-94.6 % on seed 41000's matched heads, ridge 94.6 %: it fits its
    training heads to 99.8 %); it wins with more heads (800 + 200 plants: 95.9 %, 1600 + 200: 97.3 %,
    same measure), while the ridge does not gain from them (94.0 %). Earlier: Huber weights and training
@@ -177,18 +179,21 @@ issue 5) and two head-separation failures:
    become DBSCAN clusters of their own, and its point counts leave the correction's training range. When
    the head points' median nearest-neighbour spacing is below 0.7 mm, every label's points are first
    thinned to the centroids of 1.2 mm voxels (`perception.heads.thin_dense`).
-   Within 5 mm with the shipped correction (`docs/results/thin_dense_dev.json`: `bench/rule_dev.py` with
+   Within 5 mm with the shipped correction (`docs/results/thin_dense_dev_*.json`: `bench/rule_dev.py` with
    `--set 'pick_model="shipped"'`, against `--set thin_voxel_m=null`), on dev sets of random cultivars
    seen by a 1280x720 camera at 0.3-0.5 m (seeds 53100, 240 plants, and 53000, 80 plants) and the
-   overcast-like set 43500: end to end (`--weights pointsafnet`) 83.89 -> 88.63 % (false picks 38 -> 33),
-   83.64 -> 85.45 % and 88.57 -> 91.43 %; true labels 90.05 -> 90.52 % (false picks 12 -> 7), 90.91 % and
-   91.43 % unchanged. The potted (30000), random-cultivar (41000) and shifted-like (43000) dev sets score
-   the same; the scripted harvest of development bank 0 (`single_wrist`, whose wrist camera sees some heads
-   from close by) cuts the same 212 of 219 heads. Tried and not taken: 1.5 mm voxels (seed 53100 end to end
-   85.78 %), and two more training sets for the correction, close (seed 51000, 600 plants, 1280x720 at
-   0.3-0.55 m) and far (52000, 848x480, 70 degrees, 0.9-1.5 m): +3 heads on seed 53100 and +1 on the
-   overcast-like set, but -3 on a far dev set (53500, 848x480 at 1.0-1.5 m) and -2 / -1 on the
-   random-cultivar sets 41000 / 42000 (true labels, `bench/pick_model_dev.py --models`).
+   overcast-like set 43500: end to end (`--weights pointsafnet`) 84.83 -> 87.68 % (false picks 38 -> 33),
+   83.64 -> 85.45 % (6 -> 4) and 91.43 % (1 -> 0); true labels 90.05 -> 90.52 % (false picks 12 -> 7),
+   90.91 % and 91.43 -> 94.29 %. The potted (30000), random-cultivar (41000) and shifted-like (43000) dev
+   sets score the same. Measured with the correction fitted before the thinning, the scripted harvest of
+   development bank 0 (`single_wrist`, whose wrist camera sees some heads from close by) cut the same 212
+   of 219 heads with and without it. Tried and not taken (with the correction fitted before the
+   thinning): 1.5 mm voxels (seed 53100 end to end 85.78 % against 88.63 % with 1.2 mm), and two more
+   training sets for the correction, close (seed 51000, 600 plants, 1280x720 at 0.3-0.55 m) and far
+   (52000, 848x480, 70 degrees, 0.9-1.5 m): +3 heads on seed 53100 and +1 on the overcast-like set, but
+   -3 on a far dev set (53500, 848x480 at 1.0-1.5 m) and -2 / -1 on the random-cultivar sets 41000 /
+   42000 (true labels, `bench/pick_model_dev.py --models`). With the refitted correction the harvest of
+   bank 0 still cuts 212 of 219 heads (`docs/results/diagnosis_harvest_misses_bank0_single_wrist.json`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
