@@ -42,7 +42,9 @@ def _bin(v: float, edges: tuple[float, ...], unit: str) -> str:
 
 
 def _separation(rec, inst: np.ndarray, cfg: PickingConfig) -> dict[int, str]:
-    """Per head id: 'split', 'merged' or 'one' as the rule's separation treats its points."""
+    """Per head id: 'split', 'merged' or 'one' as the rule's separation treats its points (on a dense cloud,
+    which the rule thins first, `perception.heads.thin_dense`, judged on the unthinned points: the thinned
+    ones carry no instance ids)."""
     lab = rec.labels
     xyz = rec.points[:, :3].astype(np.float64)
     fm, bm = lab == FILAMENT, lab == FRUIT_BALL
