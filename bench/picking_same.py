@@ -197,18 +197,30 @@ def _compare(a: list, b: list, tol: float) -> tuple[list[str], dict[str, float]]
     return msgs, worst
 
 
+def _refuse_overwrite(path: Path | None, force: bool) -> bool:
+    """Whether `--json` names an existing file without `--force` (said on stderr)."""
+    if path is not None and path.exists() and not force:
+        print(f"--json {path} exists; pass --force to replace it", file=sys.stderr)
+        return True
+    return False
+
+
+def _base_tree(rev: str, tmp: str) -> dict[str, Any]:
+    """`_load_tree` of git revision `rev`'s `perception/`, extracted (`git archive`) into the folder `tmp`."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "perception"], check=True, capture_output=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    return _load_tree(Path(tmp))
+
+
 def check(args: argparse.Namespace) -> int:
-    if args.json is not None and args.json.exists() and not args.force:
-        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+    if _refuse_overwrite(args.json, args.force):
         return 2
     with open(args.inputs, "rb") as f:
         store = pickle.load(f)
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", args.base, "perception"], check=True, capture_output=True
-        ).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        base = _load_tree(Path(tmp))
+        base = _base_tree(args.base, tmp)
         tree = _load_tree(ROOT)
         groups: dict[str, dict[str, Any]] = {}
         bad = 0
@@ -263,17 +275,12 @@ def env_ab(args: argparse.Namespace) -> int:
     """The env's fresh perception resets with the base's and the tree's picking (`find_picking_points`
     swapped in `perception.pipeline` before each reset; the same seeds, so the same clouds), alternating
     per reset in one env: per-stage medians of `info["reset_time_s"]` and the targets compared."""
-    if args.json is not None and args.json.exists() and not args.force:
-        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+    if _refuse_overwrite(args.json, args.force):
         return 2
     import functools
 
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", args.base, "perception"], check=True, capture_output=True
-        ).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        base = _load_tree(Path(tmp))
+        base = _base_tree(args.base, tmp)
         _load_tree(ROOT)  # the tree's perception package, which the env imports below
     sys.path.insert(0, str(ROOT))
     import gymnasium as gym
