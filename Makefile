@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model pick-model data agent agent-seed1 agent-harvest ship-agents clean gallery calibrate-weights
+.PHONY: setup syslibs demo test test-slow lint format bench results results-eval results-bench weights stage-model pick-model pick-data data agent agent-seed1 agent-harvest ship-agents clean gallery calibrate-weights
 SAFFLOWER := $(VENV)/bin/safflower
 MODELS := pointnet pointnet2 pointnet2_msg pointsafnet
 # Epochs and wall-time caps of the shipped runs (PointSafNet on one core; the others in turn on the other).
@@ -148,27 +148,38 @@ PICK_TRAIN_R := --noise realistic --split train --preset randomised --appearance
 # 3200 training clouds are thinned). The earlier ridge model was fitted on the first 400 plants' set
 # (data/pick_train_cultivars) and seed 45000: `... fit_pick_model --kind ridge`.
 PICK_TRAIN_SETS := data/pick_train_cultivars800 data/pick_train_cultivars_b data/pick_train_cultivars_c data/pick_train_cultivars_d data/pick_train_potted
-pick-model: setup
+pick-data: setup
 	test -f data/pick_train_cultivars800/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars800 --plants 800 --seed 44000 $(PICK_TRAIN_R)
 	test -f data/pick_train_cultivars_b/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_b --plants 800 --seed 46000 $(PICK_TRAIN_R)
 	test -f data/pick_train_cultivars_c/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_c --plants 800 --seed 47000 $(PICK_TRAIN_R)
 	test -f data/pick_train_cultivars_d/meta.json || $(SAFFLOWER) dataset --out data/pick_train_cultivars_d --plants 800 --seed 49000 $(PICK_TRAIN_R)
 	test -f data/pick_train_potted/meta.json || $(SAFFLOWER) dataset --out data/pick_train_potted --plants 200 --seed 45000 --noise realistic --split train
+pick-model: pick-data
 	$(PY) -m safflower_cli.fit_pick_model --data $(PICK_TRAIN_SETS) --out assets/weights/pick_model.json --force
+# PointSafNet's fine-tuning set: the segmentation training split plus the random-cultivar sets above (3200
+# single views of 3200 training-range plants; links, no copies), validated on data/seg_train's val split.
+SEG_TRAIN_PLUS := data/seg_train data/pick_train_cultivars800 data/pick_train_cultivars_b data/pick_train_cultivars_c data/pick_train_cultivars_d
+data/seg_train_plus/meta.json: data/seg_train/meta.json
+	$(MAKE) pick-data
+	$(PY) -m safflower_cli.merge_data --train $(SEG_TRAIN_PLUS) --out data/seg_train_plus --force
 # PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
 # 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
-# against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch).
-weights-pointsafnet: setup data/seg_train/meta.json
+# against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch); then a
+# 4-epoch fine-tune on data/seg_train_plus (seed 3; 0.9192 against 0.9159, its last epoch; 23 min on one core).
+weights-pointsafnet: setup data/seg_train/meta.json data/seg_train_plus/meta.json
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet --epochs $(EPOCHS_pointsafnet) \
 	  --seed 0 --threads 1 --max-minutes $(MINUTES_pointsafnet) --force
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet_ft --init runs/pointsafnet/best.pt \
 	  --epochs 10 --lr 3e-4 --seed 1 --threads 1 --max-minutes 70 --force
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet_ft2 --init runs/pointsafnet_ft/best.pt \
 	  --epochs 10 --lr 3e-4 --seed 2 --threads 1 --max-minutes 70 --force
-	cp runs/pointsafnet_ft2/best.pt assets/weights/pointsafnet.pt
+	$(SAFFLOWER) train --model pointsafnet --data data/seg_train_plus --out runs/pointsafnet_ft3 --init runs/pointsafnet_ft2/best.pt \
+	  --epochs 4 --lr 3e-4 --seed 3 --threads 1 --max-minutes 40 --force
+	cp runs/pointsafnet_ft3/best.pt assets/weights/pointsafnet.pt
 	mkdir -p docs/results/training && cp runs/pointsafnet/run.json docs/results/training/pointsafnet_stage1.json
 	cp runs/pointsafnet_ft/run.json docs/results/training/pointsafnet_stage2.json
-	cp runs/pointsafnet_ft2/run.json docs/results/training/pointsafnet.json
+	cp runs/pointsafnet_ft2/run.json docs/results/training/pointsafnet_stage3.json
+	cp runs/pointsafnet_ft3/run.json docs/results/training/pointsafnet.json
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
 	  --max-minutes $(MINUTES_$*) --force

@@ -26,11 +26,15 @@ MODEL_NAMES = {
 TRAINING_RUNS = {
     "pointsafnet_stage1": "PointSafNet, first run",
     "pointsafnet_stage2": "PointSafNet, warm restart from the first run",
+    "pointsafnet_stage3": "PointSafNet, second warm restart, from the first restart",
     **MODEL_NAMES,
     "pointnet2_xyz": "PointNet++ (xyz only)",
     "pointsafnet_xyz": "PointSafNet (xyz only)",
 }
-TRAINING_RUNS["pointsafnet"] = "PointSafNet, second warm restart, from the first restart (shipped)"
+TRAINING_RUNS["pointsafnet"] = (
+    "PointSafNet, fine-tune from the second restart on the training split plus 3200 random-cultivar views "
+    "(shipped)"
+)
 
 
 def _load(name: str):
@@ -337,9 +341,11 @@ def training() -> str | None:
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
         "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 unless shown (cosine over the "
-        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the second warm restart (`make "
-        "weights-pointsafnet` runs all three; each restart's validation mIoU was higher than the run before "
-        "it)."
+        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the fine-tune on "
+        "`data/seg_train_plus` (the training split and the four random-cultivar sets of the pick model, "
+        "linked by `python -m safflower_cli.merge_data`; validated on the same 216 clouds); `make "
+        "weights-pointsafnet` runs all four stages, and each one's validation mIoU was higher than the one "
+        "before it."
     )
 
 

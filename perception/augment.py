@@ -4,7 +4,7 @@ thinning, crops and occluders that make the network lean on shape and place (`AU
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -37,6 +37,13 @@ class AugmentConfig:
         color_noise_p, color_noise_sigma: Gaussian noise per point and channel, std in rgb units, >= 0.
         grayscale_p: r = g = b = luminance (0.299 r + 0.587 g + 0.114 b).
         color_drop_p, color_drop_value: every rgb set to this constant (0..1), so only geometry is left.
+
+    Light across the cloud (before the colour changes above; xyz after the geometry changes):
+        shade_p, shade_max: rgb times 1 + s * t, t = -1 .. 1 along a random direction across the cloud and
+            s uniform in [0, shade_max] (one side lit, the other in shade, as under a low sun), 0 <= s < 1.
+        shadow_p, shadow_count, shadow_radius, shadow_dim: rgb inside (low..high) spheres centred on random
+            cloud points (radii uniform in ``shadow_radius``, normalised units) times one factor per sphere
+            uniform in ``shadow_dim`` (cast shadows of leaves and heads), 0 < low <= high <= 1.
 
     Thinning of the metric cloud before the N network points are sampled (:func:`thin_cloud`):
         drop_p, drop_max: drop a random fraction, uniform in [0, drop_max], of the points, 0 <= drop_max < 1.
@@ -81,6 +88,12 @@ class AugmentConfig:
     occluder_count: tuple[int, int] = (1, 3)
     occluder_radius_m: tuple[float, float] = (0.02, 0.06)
     min_points: int = 64
+    shade_p: float = 0.0
+    shade_max: float = 0.0
+    shadow_p: float = 0.0
+    shadow_count: tuple[int, int] = (1, 3)
+    shadow_radius: tuple[float, float] = (0.04, 0.16)
+    shadow_dim: tuple[float, float] = (0.3, 0.7)
 
     def __post_init__(self) -> None:
         def span(r: tuple[float, float]) -> bool:
@@ -93,6 +106,10 @@ class AugmentConfig:
             "contrast_range": span(self.contrast_range),
             "occluder_radius_m": span(self.occluder_radius_m),
             "occluder_count": span(self.occluder_count) and all(int(c) == c for c in self.occluder_count),
+            "shadow_radius": span(self.shadow_radius),
+            "shadow_count": span(self.shadow_count) and all(int(c) == c for c in self.shadow_count),
+            "shadow_dim": span(self.shadow_dim) and self.shadow_dim[1] <= 1,
+            "shade_max": 0 <= self.shade_max < 1,
             "tilt_max": 0 <= self.tilt_max <= np.pi / 2,
             "hue_max": 0 <= self.hue_max <= np.pi,
             "anisotropy": 0 <= self.anisotropy < 1,
@@ -149,9 +166,18 @@ AUGMENT_PRESETS: dict[str, AugmentConfig] = {
         occlude_p=0.3,
     ),
 }
+AUGMENT_PRESETS["transfer_light"] = replace(
+    AUGMENT_PRESETS["transfer"],
+    gain_range=(0.7, 1.3),
+    shade_p=0.5,
+    shade_max=0.6,
+    shadow_p=0.5,
+    shadow_count=(1, 4),
+)
 """Named training recipes: ``"basic"`` (rotation, small scale, jitter, brightness: the original one) and
 ``"transfer"`` (shape over colour: wide colour changes, grayscale and colour dropout, tilt, wider and
-anisotropic scale, density drop and falloff, crops and occluders)."""
+anisotropic scale, density drop and falloff, crops and occluders) and ``"transfer_light"`` (transfer with
+wider white-balance gains, shade across the cloud and cast shadows)."""
 
 
 def _coin(rng: np.random.Generator, p: float) -> bool:
@@ -223,6 +249,23 @@ def _augment_rgb(rgb: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) 
     return rgb.astype(np.float32, copy=False)
 
 
+def _augment_light(xyz: np.ndarray, rgb: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> None:
+    """Shade across the cloud and cast shadows on (N, 3) rgb in place, from (N, 3) normalised xyz."""
+    if cfg.shade_max > 0 and _coin(rng, cfg.shade_p):
+        d = rng.normal(size=3)
+        t = xyz @ (d / np.linalg.norm(d)).astype(np.float32)
+        lo, hi = float(t.min()), float(t.max())
+        t = (t - lo) * np.float32(2.0 / max(hi - lo, 1e-9)) - np.float32(1.0)
+        rgb *= (1.0 + np.float32(rng.uniform(0.0, cfg.shade_max)) * t)[:, None]
+    if _coin(rng, cfg.shadow_p):
+        k = int(rng.integers(cfg.shadow_count[0], cfg.shadow_count[1] + 1))
+        centres = xyz[rng.integers(0, len(xyz), k)]
+        radii = rng.uniform(*cfg.shadow_radius, k)
+        dims = rng.uniform(*cfg.shadow_dim, k).astype(np.float32)
+        inside = ((xyz[:, None, :] - centres[None]) ** 2).sum(-1) < radii**2
+        rgb *= np.where(inside, dims[None], np.float32(1.0)).min(axis=1)[:, None]
+
+
 def augment(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig | None = None) -> np.ndarray:
     """Random geometry (rotation, tilt, scale, jitter) and colour changes of one normalised cloud.
 
@@ -238,6 +281,7 @@ def augment(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig | N
     out = np.array(points, dtype=np.float32, copy=True)
     _augment_xyz(out[:, :3], rng, cfg)
     if out.shape[1] >= 6:
+        _augment_light(out[:, :3], out[:, 3:6], rng, cfg)
         out[:, 3:6] = _augment_rgb(out[:, 3:6], rng, cfg)
     return out
 

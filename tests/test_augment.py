@@ -88,6 +88,40 @@ def test_colour_ranges_stay_in_unit_interval(cloud):
         assert not np.allclose(y[:, 3:], x[:, 3:], atol=0.02)
 
 
+def test_shade_is_one_linear_gain_across_the_cloud(cloud):
+    x = normalize_points(cloud[0])
+    x[:, 3:6] = np.clip(x[:, 3:6], 0.05, 0.6)  # nothing clipped after a gain up to 1.6
+    for seed in range(4):
+        y = augment(x, np.random.default_rng(seed), replace(OFF, shade_p=1.0, shade_max=0.6))
+        np.testing.assert_array_equal(y[:, :3], x[:, :3])
+        gain = y[:, 3:6] / x[:, 3:6]
+        assert np.ptp(gain, axis=1).max() < 1e-5  # one factor per point: hue and saturation kept
+        g = gain[:, 0]
+        design = np.column_stack([x[:, :3], np.ones(len(x))])
+        coef, *_ = np.linalg.lstsq(design, g, rcond=None)
+        assert np.abs(design @ coef - g).max() < 1e-4  # affine in xyz: a gradient along one direction
+        assert 0.4 - 1e-5 <= g.min() and g.max() <= 1.6 + 1e-5 and abs(g.min() + g.max() - 2) < 1e-4
+
+
+def test_shadows_darken_only_points_inside_spheres(cloud):
+    x = normalize_points(cloud[0])
+    r = 0.1
+    cfg = replace(OFF, shadow_p=1.0, shadow_count=(1, 1), shadow_radius=(r, r), shadow_dim=(0.3, 0.7))
+    y = augment(x, np.random.default_rng(2), cfg)
+    gain = y[:, 3:6] / np.maximum(x[:, 3:6], 1e-6)
+    dark = (x[:, 3:6] > 0.01).all(axis=1) & (gain[:, 0] < 1 - 1e-6)
+    assert 0 < dark.sum() < len(x)
+    factor = np.unique(np.round(gain[dark], 5))
+    assert len(factor) == 1 and 0.3 <= factor[0] <= 0.7  # one factor for the one shadow
+    inside = x[dark, :3]
+    assert np.linalg.norm(inside[:, None] - inside[None], axis=-1).max() <= 2 * r + 1e-5  # one sphere
+    far = np.linalg.norm(x[:, None, :3] - inside[None], axis=-1).min(axis=1) > 2 * r
+    assert far.any()
+    np.testing.assert_array_equal(y[far, 3:6], x[far, 3:6])
+    with pytest.raises(ValueError, match="shadow_dim"):
+        AugmentConfig(shadow_dim=(0.5, 1.5))
+
+
 def test_tilt_and_anisotropic_scale():
     x = normalize_points(synthetic_cloud(np.random.default_rng(4), 500)[0])
     y = augment(x, np.random.default_rng(0), replace(OFF, tilt_max=np.deg2rad(15)))

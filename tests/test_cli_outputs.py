@@ -235,6 +235,7 @@ def test_one_refuse_to_overwrite_helper(tmp_path):
 
     import agents.record
     import perception.calibrate
+    import safflower_cli.merge_data
     import safflower_cli.stage
     from perception.validate import OutputExistsError, check_output
     from safflower_cli import command_module
@@ -242,7 +243,13 @@ def test_one_refuse_to_overwrite_helper(tmp_path):
     commands = ("dataset", "demo", "eval-agent", "eval-picking", "eval-seg", "train-agent", "view")
     # `record`'s and `calibrate`'s checks are in the library functions that write (`agents.record.record`,
     # `perception.calibrate.calibrate`)
-    for module in (*map(command_module, commands), agents.record, perception.calibrate, safflower_cli.stage):
+    for module in (
+        *map(command_module, commands),
+        agents.record,
+        perception.calibrate,
+        safflower_cli.stage,
+        safflower_cli.merge_data,
+    ):
         assert "check_output(" in inspect.getsource(module), module.__name__
     f = tmp_path / "f.json"
     assert check_output(f, False, what="--json") == f
