@@ -42,8 +42,8 @@ class AugmentConfig:
         shade_p, shade_max: rgb times 1 + s * t, t = -1 .. 1 along a random direction across the cloud and
             s uniform in [0, shade_max] (one side lit, the other in shade, as under a low sun), 0 <= s < 1.
         shadow_p, shadow_count, shadow_radius, shadow_dim: rgb inside (low..high) spheres centred on random
-            cloud points (radii uniform in ``shadow_radius``, normalised units) times one factor per sphere
-            uniform in ``shadow_dim`` (cast shadows of leaves and heads), 0 < low <= high <= 1.
+            cloud points (radii uniform in ``shadow_radius``, normalised units: 0.04 = 2 cm) times one factor
+            per sphere uniform in ``shadow_dim`` (cast shadows of leaves and heads), 0 < low <= high <= 1.
 
     Thinning of the metric cloud before the N network points are sampled (:func:`thin_cloud`):
         drop_p, drop_max: drop a random fraction, uniform in [0, drop_max], of the points, 0 <= drop_max < 1.
@@ -166,6 +166,10 @@ AUGMENT_PRESETS: dict[str, AugmentConfig] = {
         occlude_p=0.3,
     ),
 }
+"""Named training recipes: ``"basic"`` (rotation, small scale, jitter, brightness: the original one) and
+``"transfer"`` (shape over colour: wide colour changes, grayscale and colour dropout, tilt, wider and
+anisotropic scale, density drop and falloff, crops and occluders) and ``"transfer_light"`` (transfer with
+wider white-balance gains, shade across the cloud and cast shadows)."""
 AUGMENT_PRESETS["transfer_light"] = replace(
     AUGMENT_PRESETS["transfer"],
     gain_range=(0.7, 1.3),
@@ -174,10 +178,6 @@ AUGMENT_PRESETS["transfer_light"] = replace(
     shadow_p=0.5,
     shadow_count=(1, 4),
 )
-"""Named training recipes: ``"basic"`` (rotation, small scale, jitter, brightness: the original one) and
-``"transfer"`` (shape over colour: wide colour changes, grayscale and colour dropout, tilt, wider and
-anisotropic scale, density drop and falloff, crops and occluders) and ``"transfer_light"`` (transfer with
-wider white-balance gains, shade across the cloud and cast shadows)."""
 
 
 def _coin(rng: np.random.Generator, p: float) -> bool:

@@ -34,16 +34,12 @@ def _clouds(dataset: Path, split: str) -> list[Path]:
     return files
 
 
-def _clear_links(folder: Path) -> None:
-    """Remove an earlier merge's links from `folder`; a real file there raises ValueError (never deleted)."""
-    if not folder.is_dir():
-        return
-    real = [p for p in folder.iterdir() if not p.is_symlink()]
+def _only_links(folder: Path) -> None:
+    """Refuse a split folder of `--out` that holds anything but links (an earlier merge's): ValueError."""
+    real = [p for p in folder.iterdir() if not p.is_symlink()] if folder.is_dir() else []
     if real:
         raise ValueError(f"{folder} holds {len(real)} files that are not links (e.g. {real[0].name}); "
                          "--out must be a folder this command wrote, choose another one")  # fmt: skip
-    for p in folder.iterdir():
-        p.unlink()
 
 
 def merge(out: Path, train: list[Path], val: Path, force: bool) -> dict[str, object]:
@@ -58,11 +54,16 @@ def merge(out: Path, train: list[Path], val: Path, force: bool) -> dict[str, obj
     names = [d.resolve().name for d in train]
     if len(set(names)) != len(names):
         raise ValueError(f"--train names two datasets of one folder name ({names}): their links collide")
-    check_output(out, force, what="--out", folder=True, outputs=("meta.json",), inputs=tuple(sources))
+    check_output(out, force, what="--out", folder=True, inputs=tuple(sources))
+    for split in plan:  # everything refused before anything changes
+        _only_links(out / split)
+    (out / "meta.json").unlink(missing_ok=True)
     meta: dict[str, object] = {"merged_from": {}, "splits": {}}
     for split, parts in plan.items():
         folder = out / split
-        _clear_links(folder)
+        if folder.is_dir():
+            for p in folder.iterdir():  # an earlier merge's links
+                p.unlink()
         folder.mkdir(parents=True, exist_ok=True)
         listed = []
         for dataset, files in parts:

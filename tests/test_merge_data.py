@@ -42,10 +42,11 @@ def test_refuses_without_force_and_never_deletes_real_files(sources, tmp_path, c
     assert "--force" in capsys.readouterr().err and len(list((out / "train").iterdir())) == 3
     assert main(["--train", str(a), str(b), "--out", str(out), "--force"]) == 0
     assert len(list((out / "train").iterdir())) == 5
-    keep = out / "train" / "mine.npz"
+    keep = out / "val" / "mine.npz"
     keep.write_bytes(b"data")
     assert main(["--train", str(a), "--out", str(out), "--force"]) == 2
     assert "not links" in capsys.readouterr().err and keep.read_bytes() == b"data"
+    assert len(list((out / "train").iterdir())) == 5 and (out / "meta.json").is_file()  # nothing changed
     assert len(list((a / "train").iterdir())) == 3  # the sources are only read
 
 
