@@ -122,6 +122,19 @@ def test_shadows_darken_only_points_inside_spheres(cloud):
         AugmentConfig(shadow_dim=(0.5, 1.5))
 
 
+def test_light_changes_off_draw_nothing(cloud):
+    """With shade and shadows off, their other settings change no draw: `transfer` is what it was."""
+    x = normalize_points(cloud[0])
+    base = AUGMENT_PRESETS["transfer"]
+    other = replace(base, shade_max=0.5, shadow_count=(2, 5), shadow_radius=(0.1, 0.2), shadow_dim=(0.1, 0.2))
+    for seed in range(3):
+        np.testing.assert_array_equal(
+            augment(x, np.random.default_rng(seed), base), augment(x, np.random.default_rng(seed), other)
+        )
+    lit = augment(x, np.random.default_rng(0), replace(base, shade_p=1.0, shade_max=0.5))
+    assert not np.array_equal(lit, augment(x, np.random.default_rng(0), base))
+
+
 def test_tilt_and_anisotropic_scale():
     x = normalize_points(synthetic_cloud(np.random.default_rng(4), 500)[0])
     y = augment(x, np.random.default_rng(0), replace(OFF, tilt_max=np.deg2rad(15)))
