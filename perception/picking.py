@@ -182,8 +182,10 @@ issue 5) and two head-separation failures:
    Within 5 mm with the shipped correction (`docs/results/thin_dense_dev_*.json`: `bench/rule_dev.py` with
    `--set 'pick_model="shipped"'`, against `--set thin_voxel_m=null`), on dev sets of random cultivars
    seen by a 1280x720 camera at 0.3-0.5 m (seeds 53100, 240 plants, and 53000, 80 plants) and the
-   overcast-like set 43500: end to end (`--weights pointsafnet`) 84.83 -> 87.68 % (false picks 38 -> 33),
-   83.64 -> 85.45 % (6 -> 4) and 91.43 % (1 -> 0); true labels 90.05 -> 90.52 % (false picks 12 -> 7),
+   overcast-like set 43500: end to end (`--weights pointsafnet`, the PointSafNet it was chosen with) 84.83
+   -> 87.68 % (false picks 38 -> 33), 83.64 -> 85.45 % (6 -> 4) and 91.43 % (1 -> 0); with the PointSafNet
+   fine-tuned on more plants after it (the JSONs as regenerated) 85.78 -> 87.20 % (27 -> 21), 90.91 ->
+   89.09 % (5 -> 4) and 91.43 -> 88.57 % (1 -> 1); true labels 90.05 -> 90.52 % (false picks 12 -> 7),
    90.91 % and 91.43 -> 94.29 %. The potted (30000), random-cultivar (41000) and shifted-like (43000) dev
    sets score the same. Measured with the correction fitted before the thinning, the scripted harvest of
    development bank 0 (`single_wrist`, whose wrist camera sees some heads from close by) cut the same 212
@@ -193,7 +195,8 @@ issue 5) and two head-separation failures:
    (52000, 848x480, 70 degrees, 0.9-1.5 m): +3 heads on seed 53100 and +1 on the overcast-like set, but
    -3 on a far dev set (53500, 848x480 at 1.0-1.5 m) and -2 / -1 on the random-cultivar sets 41000 /
    42000 (true labels, `bench/pick_model_dev.py --models`). With the refitted correction the harvest of
-   bank 0 still cuts 212 of 219 heads (`docs/results/diagnosis_harvest_misses_bank0_single_wrist.json`).
+   bank 0 still cut 212 of 219 heads; with the fine-tuned PointSafNet 211
+   (`docs/results/diagnosis_harvest_misses_bank0_single_wrist.json`).
 
 Pure numpy + scipy; never imports mujoco. Class ids are those of `perception.labels`.
 """
