@@ -168,7 +168,9 @@ def bootstrap_from_demonstrations(model: Any, cfg: TrainConfig) -> dict[str, Any
         What was done, JSON-ready (`demo_steps`, the scripted policy's own scores, the last losses).
     """
 
-    env = make_single_env({**cfg.full_env_kwargs(), "target_source": "oracle"}, cfg.env_id)
+    # Oracle targets, so no perception cache (it caches perception targets only).
+    demo_kwargs = {**cfg.full_env_kwargs(), "target_source": "oracle", "perception_cache": 0}
+    env = make_single_env(demo_kwargs, cfg.env_id)
     harvest = cfg.task == "harvest"
     ppo = cfg.algo == "ppo"
     try:
