@@ -67,7 +67,8 @@ def capture(args: argparse.Namespace) -> int:
         real = sensing.perceive
 
         def record(points, segmenter, **kw):
-            store.append({"group": "env", "points": np.array(points, copy=True), "rng": copy.deepcopy(kw["rng"])})
+            rec = {"group": "env", "points": np.array(points, copy=True), "rng": copy.deepcopy(kw["rng"])}
+            store.append(rec)
             return real(points, segmenter, **kw)
 
         sensing.perceive = record
@@ -151,7 +152,8 @@ def _differences(a: dict, b: dict, tol: float) -> tuple[list[str], float]:
             msgs.append(f"{k} differs")
     if a["rng_after"] != b["rng_after"]:
         msgs.append("generator state after the stage differs")
-    gap = float(np.max(np.abs(a["logits"] - b["logits"]))) if a["logits"].shape == b["logits"].shape else np.inf
+    same_shape = a["logits"].shape == b["logits"].shape
+    gap = float(np.max(np.abs(a["logits"] - b["logits"]))) if same_shape else np.inf
     if not gap <= tol:
         msgs.append(f"logits differ by {gap:.3g}")
     return msgs, gap

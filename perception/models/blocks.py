@@ -29,6 +29,33 @@ from torch import nn
 
 from perception.models.grouping import index_points, knn
 
+_ONEDNN_LINEAR = (
+    getattr(torch.ops.mkldnn, "_linear_pointwise", None) if torch.backends.mkldnn.is_available() else None
+)
+"""torch's oneDNN linear kernel (the one its inductor CPU backend calls), or None in a build without it."""
+
+
+def inference_linear(
+    x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None, relu: bool = False
+) -> torch.Tensor:
+    """``F.linear(x, weight, bias)`` (then ReLU) for the folded inference forms.
+
+    On CPU float32 tensors that need no gradient it runs torch's oneDNN kernel
+    (``torch.ops.mkldnn._linear_pointwise``, ReLU fused): about twice as fast as the default (MKL) matrix
+    product at one thread on this project's AMD machines, the same product up to float rounding (~1e-6
+    relative). Anywhere else (GPU, other dtypes, autograd) it is ``F.linear``.
+    """
+    if (
+        _ONEDNN_LINEAR is not None
+        and x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and weight.dtype == torch.float32
+        and not (torch.is_grad_enabled() and (x.requires_grad or weight.requires_grad))
+    ):
+        return _ONEDNN_LINEAR(x, weight, bias, "relu" if relu else "none", [], "")
+    y = F.linear(x, weight, bias)
+    return F.relu(y, inplace=True) if relu else y
+
 
 class BatchNormLast(nn.BatchNorm1d):
     """BatchNorm over the last (channel) axis of a tensor of any rank."""
@@ -251,8 +278,8 @@ class FoldedDepthwiseLinear(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, S, K, C_in) -> (B, S, K, C_out)."""
-        y = F.linear(x, self.main)
-        y += F.linear(x.mean(dim=2, keepdim=True), self.context, self.bias)
+        y = inference_linear(x, self.main)
+        y += inference_linear(x.mean(dim=2, keepdim=True), self.context, self.bias)
         return F.relu(y, inplace=True) if self.relu else y
 
 
@@ -288,14 +315,41 @@ class FoldedStarBlock(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x: (B, S, K, C) -> (B, S, K, C)."""
         m = x.mean(dim=2, keepdim=True)
-        f1 = F.linear(x, self.main1)
-        f1 += F.linear(m, self.context1, self.bias1)
-        f2 = F.linear(x, self.main2)
-        f2 += F.linear(m, self.context2, self.bias2)
+        f1 = inference_linear(x, self.main1)
+        f1 += inference_linear(m, self.context1, self.bias1)
+        f2 = inference_linear(x, self.main2)
+        f2 += inference_linear(m, self.context2, self.bias2)
         g = f1.clamp_(0.0, 6.0).mul_(f2)  # ReLU6(f1) * f2
-        out = F.linear(g, self.project_main)
-        out += F.linear(g.mean(dim=2, keepdim=True), self.project_context, self.project_bias)
+        out = inference_linear(g, self.project_main)
+        out += inference_linear(g.mean(dim=2, keepdim=True), self.project_context, self.project_bias)
         return out.add_(x)
+
+
+class FoldedLinear(nn.Module):
+    """Inference form of an ``nn.Linear`` (and of a :class:`LinearBNReLU` with its norm folded): the same
+    weights, run by :func:`inference_linear` (ReLU fused when ``relu``)."""
+
+    def __init__(self, linear: nn.Linear, relu: bool = False) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(linear.weight.data.contiguous(), requires_grad=False)
+        bias = linear.bias
+        self.bias = None if bias is None else nn.Parameter(bias.data.contiguous(), requires_grad=False)
+        self.relu = relu
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x: (..., C_in) -> (..., C_out)."""
+        return inference_linear(x, self.weight, self.bias, self.relu)
+
+
+def _fold_linears(model: nn.Module) -> None:
+    """Replace (in place) each folded :class:`LinearBNReLU` and each remaining ``nn.Linear`` of `model` by
+    a :class:`FoldedLinear`."""
+    for parent in list(model.modules()):
+        for name, child in list(parent.named_children()):
+            if isinstance(child, LinearBNReLU) and isinstance(child.bn, nn.Identity):
+                setattr(parent, name, FoldedLinear(child.linear, child.relu))
+            elif isinstance(child, nn.Linear):
+                setattr(parent, name, FoldedLinear(child))
 
 
 @torch.no_grad()
@@ -306,13 +360,20 @@ def fuse_batchnorm(model: nn.Module) -> nn.Module:
     order-safe :class:`StarBlock` (``bn1`` into its neighbourhood depthwise step, ``bn2`` into ``project``);
     a literal Star Block's ``bn1`` (after a convolution) stays. Then each order-safe DSC layer and Star
     Block becomes its folded form (:class:`FoldedDepthwiseLinear`, :class:`FoldedStarBlock`: the depthwise
-    steps folded into the matrices). The copy gives the original's eval-mode output up to float rounding
-    (~1e-6 on the logits) and is faster on one CPU thread; it cannot be trained (its norms are gone).
-    `model` itself is not changed.
+    steps folded into the matrices); a PointNet++ network's set abstractions and feature propagations
+    take their inference forms (`perception.models.pointnet2.fold_layers`: first layers computed per point
+    before the gathers and the interpolation); every remaining linear layer becomes a :class:`FoldedLinear`
+    (:func:`inference_linear`, ReLU fused). The copy gives the original's eval-mode output up to float
+    rounding (~3e-5 on the shipped PointSafNet's logits, the same labels: `bench/network_same.py`) and is
+    faster on one CPU thread; it cannot be trained (its norms are gone). `model` itself is not changed.
     """
     fused = copy.deepcopy(model).eval()
     _fold_norms(fused)
     _fold_depthwise(fused)
+    from perception.models.pointnet2 import fold_layers  # pointnet2 builds on this module
+
+    fold_layers(fused)
+    _fold_linears(fused)
     return fused
 
 

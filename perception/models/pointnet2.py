@@ -12,9 +12,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from perception.models.blocks import ContextualAnchorAttention, DepthwiseSeparable, LinearBNReLU, StarBlock
+from perception.models.blocks import (
+    ContextualAnchorAttention,
+    DepthwiseSeparable,
+    LinearBNReLU,
+    StarBlock,
+    inference_linear,
+)
 from perception.models.grouping import (
     ball_query_scales,
     farthest_point_sample,
@@ -234,6 +241,8 @@ class PointNet2Seg(nn.Module):
         for j, widths in zip(range(n - 1, -1, -1), fp):
             self.fp.append(FeaturePropagation(level_channels[j] + below, widths))
             below = widths[-1]
+        self.fp_skip_channels = tuple(level_channels[j] for j in range(n - 1, -1, -1))
+        """Skip channels of each FP layer (in `fp` order): the features of the level it propagates to."""
         self.head = nn.Sequential(LinearBNReLU(below, head_width), nn.Dropout(dropout))
         self.classifier = nn.Linear(head_width, num_classes)
 
@@ -262,3 +271,136 @@ class PointNet2Seg(nn.Module):
             skip = x if j == 0 else featss[j]
             h = fp(xyzs[j], xyzs[j + 1], skip, h)
         return self.classifier(self.head(h))
+
+
+class _FirstLayer(nn.Module):
+    """The first layer of a per-scale MLP in gather-after-matmul form (inference only, folded norms).
+
+    The layer is affine in each grouped row ``[p - c, f]`` (neighbour ``p`` relative to its centroid ``c``,
+    then its features ``f``): ``main @ [p - c, f] + bias``, plus, for a folded DSC layer
+    (:class:`~perception.models.blocks.FoldedDepthwiseLinear`), ``context @ mean_K([p - c, f])``. So it is
+    computed once per input point (N rows) and gathered, instead of on every grouped row (S * K rows):
+    ``y = Z[idx] (+ mean_K(Zc[idx])) - (main_xyz (+ context_xyz)) @ c`` with ``Z = [p, f] @ main^T + bias``.
+    The same function up to float rounding.
+    """
+
+    def __init__(self, layer: nn.Module) -> None:
+        super().__init__()
+        from perception.models.blocks import FoldedDepthwiseLinear
+
+        if isinstance(layer, FoldedDepthwiseLinear):
+            main, context, bias, relu = layer.main, layer.context, layer.bias, layer.relu
+        else:  # a LinearBNReLU with its norm folded (`_foldable`)
+            main, context, bias, relu = layer.linear.weight, None, layer.linear.bias, layer.relu
+        width = main.shape[0]
+        both = main.data if context is None else torch.cat([main.data, context.data])
+        centre = main.data[:, :3] if context is None else main.data[:, :3] + context.data[:, :3]
+        self.width = width
+        self.has_context = context is not None
+        self.relu = relu
+        self.weight = nn.Parameter(both.contiguous(), requires_grad=False)  # (C or 2 C, C_in)
+        self.bias = nn.Parameter(
+            torch.cat([bias.data, bias.data.new_zeros(width if self.has_context else 0)]), requires_grad=False
+        )
+        self.centre = nn.Parameter(centre.contiguous(), requires_grad=False)  # (C, 3)
+
+    def forward(self, source: torch.Tensor, new_xyz: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """source: (B, N, 3 + C_in) points, features, new_xyz: (B, S, 3), idx: (B, S, K) -> (B, S, K, C)."""
+        gathered = index_points(inference_linear(source, self.weight, self.bias), idx)  # (B, S, K, C or 2 C)
+        shift = inference_linear(new_xyz, self.centre)  # (B, S, C): the centroid's term
+        if self.has_context:
+            y = gathered[..., : self.width]
+            shift = shift - gathered[..., self.width :].mean(dim=2)
+        else:
+            y = gathered
+        y = y - shift.unsqueeze(2)
+        return F.relu(y, inplace=True) if self.relu else y
+
+
+def _foldable(layer: nn.Module) -> bool:
+    """Whether `layer` (the first of a per-scale MLP of a folded network) has a :class:`_FirstLayer` form."""
+    from perception.models.blocks import FoldedDepthwiseLinear
+
+    if isinstance(layer, FoldedDepthwiseLinear):
+        return True
+    return (
+        isinstance(layer, LinearBNReLU)
+        and isinstance(layer.bn, nn.Identity)
+        and layer.linear.bias is not None
+    )
+
+
+class FoldedSetAbstraction(nn.Module):
+    """Inference form of a (non-global) :class:`SetAbstraction` of a folded network: the same grouping, each
+    scale's first layer computed per input point and gathered (:class:`_FirstLayer`), then the rest of its
+    MLP. The same function up to float rounding (~1e-6); not trainable."""
+
+    def __init__(self, sa: SetAbstraction) -> None:
+        super().__init__()
+        self.spec = sa.spec
+        self.caa = sa.caa
+        self.first = nn.ModuleList(_FirstLayer(mlp[0]) for mlp in sa.scales)
+        self.rest = nn.ModuleList(nn.Sequential(*list(mlp)[1:]) for mlp in sa.scales)
+
+    def forward(
+        self, xyz: torch.Tensor, feats: torch.Tensor | None, npoint: int | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`SetAbstraction.forward`."""
+        if self.caa is not None and feats is not None:
+            feats = self.caa(xyz, feats)
+        new_xyz = index_points(xyz, farthest_point_sample(xyz, npoint or self.spec.npoint))
+        source = xyz if feats is None else torch.cat([xyz, feats], dim=-1)
+        idxs = ball_query_scales(self.spec.radii, self.spec.nsamples, xyz, new_xyz)
+        outs = [
+            rest(first(source, new_xyz, idx)).amax(dim=2)
+            for idx, first, rest in zip(idxs, self.first, self.rest)
+        ]
+        return new_xyz, torch.cat(outs, dim=-1)
+
+
+class FoldedFeaturePropagation(nn.Module):
+    """Inference form of a :class:`FeaturePropagation` of a folded network: the first layer's matrix is
+    applied to the S source features before the 3-NN interpolation (a weighted sum, so the two commute) and
+    to the skip features directly, without the concatenation. The same function up to float rounding."""
+
+    def __init__(self, fp: FeaturePropagation, skip_channels: int) -> None:
+        super().__init__()
+        first = fp.mlp[0]
+        w, b = first.linear.weight.data, first.linear.bias.data
+        self.skip_channels = skip_channels
+        self.skip = nn.Parameter(w[:, :skip_channels].contiguous(), requires_grad=False)
+        self.source = nn.Parameter(w[:, skip_channels:].contiguous(), requires_grad=False)
+        self.bias = nn.Parameter(b.clone(), requires_grad=False)
+        self.relu = first.relu
+        self.rest = nn.Sequential(*list(fp.mlp)[1:])
+
+    def forward(
+        self, xyz1: torch.Tensor, xyz2: torch.Tensor, feats1: torch.Tensor | None, feats2: torch.Tensor
+    ) -> torch.Tensor:
+        """As :meth:`FeaturePropagation.forward`."""
+        h = three_nn_interpolate(xyz1, xyz2, inference_linear(feats2, self.source))
+        if feats1 is not None:
+            h = inference_linear(feats1, self.skip, self.bias).add_(h)
+        else:
+            h = h + self.bias
+        return self.rest(F.relu(h, inplace=True) if self.relu else h)
+
+
+def fold_layers(model: nn.Module) -> None:
+    """Replace (in place) the set abstractions and feature propagations of a folded :class:`PointNet2Seg`
+    (`perception.models.blocks.fuse_batchnorm`) by their inference forms where they have one
+    (:class:`FoldedSetAbstraction`, :class:`FoldedFeaturePropagation`)."""
+    if not isinstance(model, PointNet2Seg):
+        return
+    for i, sa in enumerate(model.sa):
+        if (
+            isinstance(sa, SetAbstraction)
+            and sa.spec.npoint is not None
+            and all(_foldable(mlp[0]) for mlp in sa.scales)
+        ):
+            model.sa[i] = FoldedSetAbstraction(sa)
+    channels = model.fp_skip_channels
+    for i, fp in enumerate(model.fp):
+        first = fp.mlp[0] if isinstance(fp, FeaturePropagation) else None
+        if first is not None and isinstance(first.bn, nn.Identity) and first.linear.bias is not None:
+            model.fp[i] = FoldedFeaturePropagation(fp, channels[i])
