@@ -159,7 +159,12 @@ MAX_DENSITY_FACTOR = 4.0
 def sample_spacing(xyz: np.ndarray) -> float:
     """Median nearest-neighbour distance (metres) of (K, 3) points, K >= 2: how dense a network sample is."""
 
-    dist, _ = cKDTree(xyz).query(xyz, k=2)
+    return _tree_spacing(cKDTree(xyz))
+
+
+def _tree_spacing(tree: cKDTree) -> float:
+    """:func:`sample_spacing` of the points of `tree`."""
+    dist, _ = tree.query(tree.data, k=2)
     return float(np.median(dist[:, 1]))
 
 
@@ -200,21 +205,41 @@ def density_matched_sample(
     """
     if not 0.0 < min_factor <= 1.0:
         raise ValueError(f"min_factor must be in (0, 1], got {min_factor!r}")
-    idx = network_sample(points, num_points, sampling, rng)
-    if reference_spacing_m is None or len(points) <= num_points:
-        return idx, 1.0
-    factor = (sample_spacing(points[idx, :3]) / reference_spacing_m) ** 2
+    # `network_sample`'s checks, once; then the same draws on the validated points
+    PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
+    xyz = check_points(points, "points")[:, :3]
+    idx, scale, _ = _density_matched(xyz, int(num_points), sampling, rng, reference_spacing_m, max_factor,
+                                     min_factor)  # fmt: skip
+    return idx, scale
+
+
+def _density_matched(
+    xyz: np.ndarray,
+    num_points: int,
+    sampling: Sampling,
+    rng: np.random.Generator,
+    reference_spacing_m: float | None,
+    max_factor: float,
+    min_factor: float,
+) -> tuple[np.ndarray, float, cKDTree | None]:
+    """:func:`density_matched_sample` of validated (M, 3) `xyz` (the same draws), and the k-d tree of the
+    returned rows' xyz when one was built on exactly them (the first sample kept), else None."""
+    idx = _sample(xyz, num_points, sampling, rng)
+    if reference_spacing_m is None or len(xyz) <= num_points:
+        return idx, 1.0, None
+    tree = cKDTree(xyz[idx])
+    factor = (_tree_spacing(tree) / reference_spacing_m) ** 2
     factor = min(max(factor, min_factor), max_factor)
-    n = min(int(round(num_points * factor)), len(points))
+    n = min(int(round(num_points * factor)), len(xyz))
     if n < num_points:
         if n > 0.95 * num_points:  # within 5 %: keep the N points
-            return idx, 1.0
+            return idx, 1.0, tree
         n = max(n, 1)
-        thin = idx[:n] if sampling == "fps" else network_sample(points, n, sampling, rng)
-        return thin, n / num_points
+        thin = idx[:n] if sampling == "fps" else _sample(xyz, n, sampling, rng)
+        return thin, n / num_points, None
     if n < 1.05 * num_points:  # within 5 %: not worth a second pass
-        return idx, 1.0
-    return network_sample(points, n, sampling, rng), n / num_points
+        return idx, 1.0, tree
+    return _sample(xyz, n, sampling, rng), n / num_points, None
 
 
 def matching_spacing(model: torch.nn.Module, meta: dict, num_points: int | None = None) -> float | None:

@@ -160,7 +160,9 @@ def radius_outlier_mask(xyz: np.ndarray, radius_m: float, min_neighbors: int) ->
         return np.ones(len(xyz), dtype=bool)
     if len(xyz) <= min_neighbors:
         return np.zeros(len(xyz), dtype=bool)
-    dist, _ = cKDTree(xyz).query(xyz, k=int(min_neighbors) + 1, distance_upper_bound=float(radius_m))
+    # an unbalanced tree builds faster; the k nearest distances (all the mask reads) do not depend on it
+    tree = cKDTree(xyz, balanced_tree=False)
+    dist, _ = tree.query(xyz, k=int(min_neighbors) + 1, distance_upper_bound=float(radius_m))
     return np.isfinite(dist[:, -1])
 
 

@@ -22,7 +22,13 @@ import torch
 from scipy.spatial import cKDTree
 from torch import nn
 
-from perception.data import density_matched_sample, matching_spacing, normalize_points, select_channels
+from perception.data import (
+    MAX_DENSITY_FACTOR,
+    _density_matched,
+    matching_spacing,
+    normalize_points,
+    select_channels,
+)
 from perception.labels import CLASS_NAMES, to_project_labels
 from perception.models import MODEL_NAMES, TRAIN_HINT, load_checkpoint
 from perception.models.blocks import fuse_batchnorm
@@ -124,6 +130,8 @@ class Segmenter:
         if self.num_points < 1:
             raise ValueError(f"num_points must be >= 1, got {self.num_points}")
         self.sampling = str(self.meta.get("sampling", "fps"))
+        if self.sampling not in ("fps", "random"):
+            raise ValueError(f"checkpoint sampling must be 'fps' or 'random', got {self.sampling!r}")
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
         # what predict runs: the same network with its norms and depthwise steps folded (the same labels)
@@ -188,12 +196,26 @@ class Segmenter:
     def _one_pass(self, points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, torch.Tensor]:
         """One network pass: the sampled rows (K,) of the validated (M, 6) float32 `points` (density
         matched) and their (K, C) logits."""
-        idx, scale = density_matched_sample(
-            points, self.num_points, self.sampling, rng, self.reference_spacing_m,
-            min_factor=self.min_density_factor,
+        idx, logits, _ = self._pass(points, rng)
+        return idx, logits
+
+    def _pass(
+        self, points: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, torch.Tensor, cKDTree | None]:
+        """`_one_pass`, and the k-d tree of the sampled points' xyz when the density matching built one on
+        exactly them (else None): `predict_sampled` labels the cloud's points with it."""
+        idx, scale, tree = _density_matched(
+            points[:, :3], self.num_points, self.sampling, rng, self.reference_spacing_m,
+            MAX_DENSITY_FACTOR, self.min_density_factor,
         )  # fmt: skip
         x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
-        return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
+        return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0], tree
+
+    @staticmethod
+    def _nearest(points: np.ndarray, idx: np.ndarray, tree: cKDTree | None) -> np.ndarray:
+        """(M,) the sampled point (a position in `idx`) nearest to each of `points`."""
+        tree = cKDTree(points[idx, :3]) if tree is None else tree
+        return tree.query(points[:, :3], k=1)[1]
 
     @torch.inference_mode()
     def predict_sampled(
@@ -206,16 +228,16 @@ class Segmenter:
         rng = np.random.default_rng(0) if rng is None else rng
         first, total = None, None
         for _ in range(self.votes):
-            idx, logits = self._one_pass(points, rng)
+            idx, logits, tree = self._pass(points, rng)
             if self.votes == 1:  # one pass: its labels, each point that of its nearest sampled point
                 pred = logits.argmax(-1).cpu().numpy().astype(np.int64)
                 if len(points) <= len(idx):  # every point was sampled at least once
                     out = np.empty(len(points), dtype=np.int64)
                     out[idx] = pred
                     return out, idx
-                return pred[cKDTree(points[idx, :3]).query(points[:, :3], k=1)[1]], idx
+                return pred[self._nearest(points, idx, tree)], idx
             prob = logits.softmax(-1).cpu().numpy().astype(np.float64)
-            nearest = cKDTree(points[idx, :3]).query(points[:, :3], k=1)[1]
+            nearest = self._nearest(points, idx, tree)
             total = prob[nearest] if total is None else total + prob[nearest]
             first = idx if first is None else first
         return total.argmax(1).astype(np.int64), first

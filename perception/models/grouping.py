@@ -233,13 +233,30 @@ def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
         (B, ..., C) gathered values.
     """
     b, n, c = points.shape
+    if b == 1:  # the same rows without the batch offsets
+        return points[0].index_select(0, idx.reshape(-1)).reshape(*idx.shape, c)
     offset = torch.arange(b, device=idx.device).view(b, *([1] * (idx.ndim - 1))) * n
     rows = points.reshape(b * n, c).index_select(0, (idx + offset).reshape(-1))  # faster than gather on CPU
     return rows.reshape(*idx.shape, c)
 
 
+def _knn_tree_distances(k: int, xyz: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`knn` on the fast backend with the k-d tree's own distances (float64, rounded to the input's
+    dtype) in place of the gathered ones: the same indices, distances within float rounding, no gradient."""
+    b, n, _ = xyz.shape
+    k = min(int(k), n)
+    pts, qs = _np(xyz), _np(q)
+    dist = np.empty((b, qs.shape[1], k), dtype=np.float64)
+    idx = np.empty((b, qs.shape[1], k), dtype=np.int64)
+    for i in range(b):
+        d, j = cKDTree(pts[i]).query(qs[i], k=k)
+        dist[i], idx[i] = np.asarray(d).reshape(qs.shape[1], k), np.asarray(j).reshape(qs.shape[1], k)
+    to = {"device": xyz.device, "dtype": xyz.dtype}
+    return torch.from_numpy(dist).to(**to), torch.from_numpy(idx).to(xyz.device)
+
+
 def three_nn_interpolate(
-    xyz_to: torch.Tensor, xyz_from: torch.Tensor, feats_from: torch.Tensor
+    xyz_to: torch.Tensor, xyz_from: torch.Tensor, feats_from: torch.Tensor, tree_distances: bool = False
 ) -> torch.Tensor:
     """Inverse-distance-weighted interpolation from the 3 nearest known points (PointNet++ FP layers).
 
@@ -247,6 +264,9 @@ def three_nn_interpolate(
         xyz_to: (B, N, 3) points that receive features.
         xyz_from: (B, S, 3) points that carry features.
         feats_from: (B, S, C) their features.
+        tree_distances: weight by the k-d tree's distances (fast backend only, no gradient through the
+            weights either way): the inference forms' shortcut, the same neighbours and weights up to float
+            rounding.
 
     Returns:
         (B, N, C) interpolated features (copied when S == 1).
@@ -254,7 +274,10 @@ def three_nn_interpolate(
     s = xyz_from.shape[1]
     if s == 1:
         return feats_from.expand(-1, xyz_to.shape[1], -1)
-    dist, idx = knn(3, xyz_from, xyz_to)
+    if tree_distances and _use_fast(xyz_from):
+        dist, idx = _knn_tree_distances(3, xyz_from, xyz_to)
+    else:
+        dist, idx = knn(3, xyz_from, xyz_to)
     weight = 1.0 / (dist.detach() + 1e-8)
     weight = weight / weight.sum(-1, keepdim=True)
     return (index_points(feats_from, idx) * weight.unsqueeze(-1)).sum(dim=2)

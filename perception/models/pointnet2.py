@@ -378,7 +378,7 @@ class FoldedFeaturePropagation(nn.Module):
         self, xyz1: torch.Tensor, xyz2: torch.Tensor, feats1: torch.Tensor | None, feats2: torch.Tensor
     ) -> torch.Tensor:
         """As :meth:`FeaturePropagation.forward`."""
-        h = three_nn_interpolate(xyz1, xyz2, inference_linear(feats2, self.source))
+        h = three_nn_interpolate(xyz1, xyz2, inference_linear(feats2, self.source), tree_distances=True)
         if feats1 is not None:
             h = inference_linear(feats1, self.skip, self.bias).add_(h)
         else:
