@@ -160,9 +160,10 @@ def radius_outlier_mask(xyz: np.ndarray, radius_m: float, min_neighbors: int) ->
         return np.ones(len(xyz), dtype=bool)
     if len(xyz) <= min_neighbors:
         return np.zeros(len(xyz), dtype=bool)
-    # an unbalanced tree builds faster; the k nearest distances (all the mask reads) do not depend on it
+    # an unbalanced tree builds faster; the k nearest distances (all the mask reads) do not depend on it;
+    # k=[n] returns the n-th nearest alone
     tree = cKDTree(xyz, balanced_tree=False)
-    dist, _ = tree.query(xyz, k=int(min_neighbors) + 1, distance_upper_bound=float(radius_m))
+    dist, _ = tree.query(xyz, k=[int(min_neighbors) + 1], distance_upper_bound=float(radius_m))
     return np.isfinite(dist[:, -1])
 
 

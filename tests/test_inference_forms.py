@@ -1,6 +1,7 @@
 """The inference-only shortcuts give what the code they stand in for gives: the folded layers
-(`fold_layers`, `FoldedLinear` / `inference_linear`), the tree-distance interpolation, the shared k-d tree of
-the segmenter, the batch-free gather and the outlier filter's unbalanced tree."""
+(`fold_layers`, `FoldedLinear` / `inference_linear`, `FoldedRankedDepthwise`), the tree-distance
+interpolation, the shared k-d tree of the segmenter, the batch-free gather and the outlier filter's
+unbalanced tree."""
 
 from __future__ import annotations
 
@@ -15,8 +16,10 @@ from perception.models import build_model
 from perception.models import grouping as g
 from perception.models.blocks import (
     FoldedLinear,
+    FoldedRankedDepthwise,
     LinearBNReLU,
     NeighbourhoodDepthwise,
+    RankedDepthwise,
     fuse_batchnorm,
     inference_linear,
 )
@@ -83,12 +86,27 @@ def test_folded_layers_give_the_eval_output_and_labels(name):
     assert kinds.count(FoldedSetAbstraction) == n_sa and SetAbstraction in kinds  # the global one stays
     assert kinds.count(FoldedFeaturePropagation) == len(model.fp) and FeaturePropagation not in kinds
     assert LinearBNReLU not in kinds and torch.nn.Linear not in kinds and FoldedLinear in kinds
+    assert RankedDepthwise not in kinds
     for x, scale in ((_x(2, 256, seed=5), 1.0), (_x(1, 700, seed=6), 700 / 256)):
         with torch.no_grad():
             ref, out = model(x, centroid_scale=scale), fused(x, centroid_scale=scale)
         torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
         assert (out.argmax(-1) == ref.argmax(-1)).float().mean() > 0.999
     assert any(isinstance(m, torch.nn.BatchNorm1d) for m in model.modules())  # the original is untouched
+
+
+def test_folded_ranked_depthwise_is_the_same_function():
+    block = RankedDepthwise(32, 11)
+    with torch.no_grad():
+        block.weight.uniform_(-1, 1)
+        block.bias.uniform_(-1, 1)
+    folded = FoldedRankedDepthwise(block)
+    gen = torch.Generator().manual_seed(2)
+    x = torch.randn(2, 40, 32, generator=gen)
+    for k in (11, 7):
+        idx = torch.randint(0, 40, (2, 40, k), generator=gen)
+        with torch.no_grad():
+            assert torch.equal(folded(x, idx), block(x, idx))
 
 
 def test_tree_distance_interpolation_equals_the_gathered_distances():

@@ -341,15 +341,32 @@ class FoldedLinear(nn.Module):
         return inference_linear(x, self.weight, self.bias, self.relu)
 
 
+class FoldedRankedDepthwise(nn.Module):
+    """Inference form of a :class:`RankedDepthwise`: its weights stored rank-major and contiguous, so the
+    broadcast product runs on a dense operand (the same products and sums: the same output)."""
+
+    def __init__(self, block: RankedDepthwise) -> None:
+        super().__init__()
+        self.weight_t = nn.Parameter(block.weight.data.t().contiguous(), requires_grad=False)  # (k, C)
+        self.bias = nn.Parameter(block.bias.data.clone(), requires_grad=False)
+
+    def forward(self, x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """As :meth:`RankedDepthwise.forward`."""
+        k = idx.shape[-1]
+        return (index_points(x, idx) * self.weight_t[:k]).sum(dim=2) + self.bias
+
+
 def _fold_linears(model: nn.Module) -> None:
     """Replace (in place) each folded :class:`LinearBNReLU` and each remaining ``nn.Linear`` of `model` by
-    a :class:`FoldedLinear`."""
+    a :class:`FoldedLinear`, each :class:`RankedDepthwise` by a :class:`FoldedRankedDepthwise`."""
     for parent in list(model.modules()):
         for name, child in list(parent.named_children()):
             if isinstance(child, LinearBNReLU) and isinstance(child.bn, nn.Identity):
                 setattr(parent, name, FoldedLinear(child.linear, child.relu))
             elif isinstance(child, nn.Linear):
                 setattr(parent, name, FoldedLinear(child))
+            elif isinstance(child, RankedDepthwise):
+                setattr(parent, name, FoldedRankedDepthwise(child))
 
 
 @torch.no_grad()
