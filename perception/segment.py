@@ -8,8 +8,9 @@ the channels the network takes (``perception.data.select_channels``: xyz only fo
 and gives each of the M input points the label of its nearest sampled point (``scipy.spatial.cKDTree``).
 With ``votes`` > 1 it does this for that many independent samples of the cloud and gives each point the class
 of the highest summed probability (test-time voting: points no sample holds are labelled from several
-neighbourhoods). It runs the network with its BatchNorms folded into the layers before them
-(``perception.models.blocks.fuse_batchnorm``).
+neighbourhoods). It runs the network's inference form (``perception.models.blocks.fuse_batchnorm``: BatchNorms
+folded into the layers before them, first layers computed per point before the gathers, linear layers on
+torch's oneDNN kernel): the same labels, logits within float rounding (``bench/network_same.py``).
 """
 
 from __future__ import annotations
