@@ -27,6 +27,7 @@ import argparse
 import copy
 import importlib
 import json
+import os
 import pickle
 import subprocess
 import sys
@@ -166,6 +167,7 @@ def check(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
+    load_start = os.getloadavg()[0]  # other processes on a shared machine slow both sides alike
     with open(args.inputs, "rb") as f:
         store = pickle.load(f)
     with tempfile.TemporaryDirectory() as tmp:
@@ -209,6 +211,7 @@ def check(args: argparse.Namespace) -> int:
     out = {
         "base": args.base,
         "tree": "working tree",
+        "load_average_1min_start_end": [round(load_start, 2), round(os.getloadavg()[0], 2)],
         "torch_threads": 1,
         "tol": args.tol,
         "repeats": args.repeats,

@@ -120,25 +120,36 @@ def bench_segmenter(repeats: int, rng: np.random.Generator) -> dict:
 
 
 def bench_inference_forms(seg: Segmenter, repeats: int, rng: np.random.Generator) -> dict:
-    """PointSafNet's forward pass (B=1, 1024 points, inference mode) in its three forms, interleaved: the
-    eval-mode network, its BatchNorms folded only, and what `Segmenter` runs (`fuse_batchnorm`: the norms and
-    the depthwise steps folded); ms, and the speed-ups over the eval network."""
+    """PointSafNet's forward pass (B=1, 1024 points, inference mode) in its forms, interleaved: the eval-mode
+    network, its BatchNorms folded only, what `Segmenter` runs (`fuse_batchnorm`: the norms and depthwise
+    steps folded, the SA / FP inference forms, linear layers on torch's oneDNN kernel), and that with the
+    default (MKL) matrix product instead of oneDNN; ms, and the speed-ups over the eval network."""
     import copy
 
-    from perception.models.blocks import _fold_norms
+    import perception.models.blocks as blocks
 
     norms_only = copy.deepcopy(seg.model).eval()
-    _fold_norms(norms_only)
+    blocks._fold_norms(norms_only)
     x, _ = _batch(rng, 1, 1024)
-    forms = {"eval": seg.model, "norms_folded": norms_only, "inference_model": seg.inference_model}
+    forms = {
+        "eval": seg.model,
+        "norms_folded": norms_only,
+        "inference_model": seg.inference_model,
+        "inference_model_mkl": seg.inference_model,
+    }
+    onednn = blocks._ONEDNN_LINEAR
 
-    def run(model: torch.nn.Module) -> None:
-        with torch.inference_mode():
-            model(x)
+    def run(name: str, model: torch.nn.Module) -> None:
+        blocks._ONEDNN_LINEAR = None if name == "inference_model_mkl" else onednn
+        try:
+            with torch.inference_mode():
+                model(x)
+        finally:
+            blocks._ONEDNN_LINEAR = onednn
 
-    t = _interleaved({k: (lambda m=m: run(m)) for k, m in forms.items()}, 3 * repeats, warmup=3)
+    t = _interleaved({k: (lambda k=k, m=m: run(k, m)) for k, m in forms.items()}, 3 * repeats, warmup=3)
     out: dict = {k: {"median": 1000 * statistics.median(v), "min": 1000 * min(v)} for k, v in t.items()}
-    for k in ("norms_folded", "inference_model"):
+    for k in ("norms_folded", "inference_model", "inference_model_mkl"):
         out[f"speedup_{k}_vs_eval"] = {s: out["eval"][s] / out[k][s] for s in ("median", "min")}
     return out
 
