@@ -4,6 +4,7 @@
         [--dev 60] [--env-resets 30] [--force]
     python bench/network_same.py check [--inputs runs/network_inputs.pkl] [--base a5c4487] [--repeats 3]
         [--json OUT [--force]]
+    python bench/network_same.py env [--base a5c4487] [--resets 30] [--json OUT [--force]]
 
 `capture` records the inputs of the env's perception call `perception.pipeline.perceive` (the raw sensed
 cloud and a copy of the generator it is handed) on `--env-resets` fresh perception resets of
@@ -19,6 +20,12 @@ same generator, both at torch 1 thread. It compares the preprocessing's kept row
 pass (within `--tol`). With `--repeats` > 0 it then times `preprocess` and `predict_sampled` on every input,
 alternating base and tree, and reports the median ms per cloud and their ratio per group. Exit status 1
 when any output differs.
+
+`env` times the fresh perception resets of `SafflowerPick-v2` (4 bank entries, realistic noise, the shipped
+segmenter, torch at 1 thread) with `--base`'s preprocessing and segmenter and with the working tree's,
+swapped before each of `--resets` seed resets, each seed reset with both (the same cloud) in alternating
+order: the medians of the env's own `info["reset_time_s"]` per stage, their ratios, and how many resets'
+targets differ.
 """
 
 from __future__ import annotations
@@ -226,6 +233,70 @@ def check(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def env_ab(args: argparse.Namespace) -> int:
+    if args.json is not None and args.json.exists() and not args.force:
+        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as tmp:
+        base = _base_tree(args.base, tmp)
+        tree = _load_tree(ROOT)  # the tree's perception package stays imported: the env uses it
+    sys.path.insert(0, str(ROOT))
+    import gymnasium as gym
+    import torch
+
+    import perception.pipeline as pipe
+    import safflower_env  # noqa: F401  (registers the env)
+
+    torch.set_num_threads(1)
+    load_start = os.getloadavg()[0]
+    env = gym.make("SafflowerPick-v2", plant_bank_size=4, target_source="perception", noise="realistic")
+    for i in range(4):
+        env.reset(seed=1000 + i, options={"bank_index": i})
+    sensors = env.unwrapped.sensors
+    real_pre = pipe.preprocess
+    sides = {"base": base, "tree": tree}
+    stages: dict[str, dict[str, list[float]]] = {"base": {}, "tree": {}}
+    differ = 0
+    try:
+        for i in range(args.resets):
+            seen = {}
+            for name in ("base", "tree") if i % 2 == 0 else ("tree", "base"):
+                side = sides[name]
+                pipe.preprocess = side["preprocess"] if name == "base" else real_pre
+                sensors._segmenter = side["seg"]
+                obs, info = env.reset(seed=i)
+                seen[name] = (np.asarray(obs["observation"] if isinstance(obs, dict) else obs).copy(), info)
+                for k, v in info["reset_time_s"].items():
+                    stages[name].setdefault(k, []).append(v)
+            (oa, ia), (ob, ib) = seen["base"], seen["tree"]
+            differ += not (
+                np.array_equal(oa, ob) and ia.get("perception_fallback") == ib.get("perception_fallback")
+            )
+    finally:
+        pipe.preprocess = real_pre
+        sensors._segmenter = tree["seg"]
+        env.close()
+    med = {n: {k: round(float(np.median(v)) * 1e3, 3) for k, v in st.items()} for n, st in stages.items()}
+    ratios = {k: round(med["tree"][k] / med["base"][k], 3) for k in med["base"] if med["base"][k] > 0}
+    out = {
+        "base": args.base,
+        "tree": "working tree",
+        "env": "SafflowerPick-v2, plant_bank_size=4, target_source=perception, noise=realistic",
+        "resets": args.resets,
+        "torch_threads": 1,
+        "load_average_1min_start_end": [round(load_start, 2), round(os.getloadavg()[0], 2)],
+        "ms_median": med,
+        "ratio": ratios,
+        "observations_differ": differ,
+    }
+    text = json.dumps(out, indent=1)
+    print(text)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 1 if differ else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -242,8 +313,13 @@ def main(argv: list[str] | None = None) -> int:
     chk.add_argument("--repeats", type=int, default=0, help="timed passes over the inputs (0: no timing)")
     chk.add_argument("--json", type=Path, default=None)
     chk.add_argument("--force", action="store_true")
+    env = sub.add_parser("env", help="the env's perception reset per stage, base revision vs working tree")
+    env.add_argument("--base", default="a5c4487", help="git revision whose perception/ to compare against")
+    env.add_argument("--resets", type=int, default=30)
+    env.add_argument("--json", type=Path, default=None)
+    env.add_argument("--force", action="store_true")
     args = parser.parse_args(argv)
-    return {"capture": capture, "check": check}[args.cmd](args)
+    return {"capture": capture, "check": check, "env": env_ab}[args.cmd](args)
 
 
 if __name__ == "__main__":
