@@ -309,11 +309,10 @@ class _FirstLayer(nn.Module):
         gathered = index_points(inference_linear(source, self.weight, self.bias), idx)  # (B, S, K, C or 2 C)
         shift = inference_linear(new_xyz, self.centre)  # (B, S, C): the centroid's term
         if self.has_context:
-            y = gathered[..., : self.width]
             shift = shift - gathered[..., self.width :].mean(dim=2)
+            y = gathered[..., : self.width] - shift.unsqueeze(2)
         else:
-            y = gathered
-        y = y - shift.unsqueeze(2)
+            y = gathered.sub_(shift.unsqueeze(2))  # in place on the fresh gather
         return F.relu(y, inplace=True) if self.relu else y
 
 
