@@ -208,8 +208,9 @@ def density_matched_sample(
     # `network_sample`'s checks, once; then the same draws on the validated points
     PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
     xyz = check_points(points, "points")[:, :3]
-    idx, scale, _ = _density_matched(xyz, int(num_points), sampling, rng, reference_spacing_m, max_factor,
-                                     min_factor)  # fmt: skip
+    idx, scale, _ = _density_matched(
+        xyz, int(num_points), sampling, rng, reference_spacing_m, max_factor, min_factor
+    )
     return idx, scale
 
 

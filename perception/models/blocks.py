@@ -41,9 +41,11 @@ def inference_linear(
     """``F.linear(x, weight, bias)`` (then ReLU) for the folded inference forms.
 
     On CPU float32 tensors that need no gradient it runs torch's oneDNN kernel
-    (``torch.ops.mkldnn._linear_pointwise``, ReLU fused): about twice as fast as the default (MKL) matrix
-    product at one thread on this project's AMD machines, the same product up to float rounding (~1e-6
-    relative). Anywhere else (GPU, other dtypes, autograd) it is ``F.linear``.
+    (``torch.ops.mkldnn._linear_pointwise``, ReLU fused; torch is pinned, and a build without it falls
+    back): on this project's AMD machines at one thread about twice as fast as the default (MKL) product
+    for one matrix in isolation, ~8 % on PointSafNet's whole folded forward (``bench/perception_speed.py``,
+    ``inference_model_mkl``); the same product up to float rounding (~1e-6 relative). Anywhere else (GPU,
+    other dtypes, autograd) it is ``F.linear``.
     """
     if (
         _ONEDNN_LINEAR is not None

@@ -18,6 +18,7 @@ from torch import nn
 from perception.models.blocks import (
     ContextualAnchorAttention,
     DepthwiseSeparable,
+    FoldedDepthwiseLinear,
     LinearBNReLU,
     StarBlock,
     inference_linear,
@@ -286,8 +287,6 @@ class _FirstLayer(nn.Module):
 
     def __init__(self, layer: nn.Module) -> None:
         super().__init__()
-        from perception.models.blocks import FoldedDepthwiseLinear
-
         if isinstance(layer, FoldedDepthwiseLinear):
             main, context, bias, relu = layer.main, layer.context, layer.bias, layer.relu
         else:  # a LinearBNReLU with its norm folded (`_foldable`)
@@ -318,8 +317,6 @@ class _FirstLayer(nn.Module):
 
 def _foldable(layer: nn.Module) -> bool:
     """Whether `layer` (the first of a per-scale MLP of a folded network) has a :class:`_FirstLayer` form."""
-    from perception.models.blocks import FoldedDepthwiseLinear
-
     if isinstance(layer, FoldedDepthwiseLinear):
         return True
     return (
@@ -332,7 +329,7 @@ def _foldable(layer: nn.Module) -> bool:
 class FoldedSetAbstraction(nn.Module):
     """Inference form of a (non-global) :class:`SetAbstraction` of a folded network: the same grouping, each
     scale's first layer computed per input point and gathered (:class:`_FirstLayer`), then the rest of its
-    MLP. The same function up to float rounding (~1e-6); not trainable."""
+    MLP. The same function up to float rounding; not trainable."""
 
     def __init__(self, sa: SetAbstraction) -> None:
         super().__init__()
