@@ -159,13 +159,13 @@ MAX_DENSITY_FACTOR = 4.0
 def sample_spacing(xyz: np.ndarray) -> float:
     """Median nearest-neighbour distance (metres) of (K, 3) points, K >= 2: how dense a network sample is."""
 
-    return _tree_spacing(cKDTree(xyz))
+    return _tree_spacing(cKDTree(xyz))[0]
 
 
-def _tree_spacing(tree: cKDTree) -> float:
-    """:func:`sample_spacing` of the points of `tree`."""
+def _tree_spacing(tree: cKDTree) -> tuple[float, bool]:
+    """(:func:`sample_spacing` of the points of `tree`, whether no two of them coincide)."""
     dist, _ = tree.query(tree.data, k=2)
-    return float(np.median(dist[:, 1]))
+    return float(np.median(dist[:, 1])), bool(dist[:, 1].min() > 0.0)
 
 
 def density_matched_sample(
@@ -208,7 +208,7 @@ def density_matched_sample(
     # `network_sample`'s checks, once; then the same draws on the validated points
     PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
     xyz = check_points(points, "points")[:, :3]
-    idx, scale, _ = _density_matched(
+    idx, scale, _, _ = _density_matched(
         xyz, int(num_points), sampling, rng, reference_spacing_m, max_factor, min_factor
     )
     return idx, scale
@@ -222,25 +222,27 @@ def _density_matched(
     reference_spacing_m: float | None,
     max_factor: float,
     min_factor: float,
-) -> tuple[np.ndarray, float, cKDTree | None]:
-    """:func:`density_matched_sample` of validated (M, 3) `xyz` (the same draws), and the k-d tree of the
-    returned rows' xyz when one was built on exactly them (the first sample kept), else None."""
+) -> tuple[np.ndarray, float, cKDTree | None, bool]:
+    """:func:`density_matched_sample` of validated (M, 3) `xyz` (the same draws); the k-d tree of the
+    returned rows' xyz when one was built on exactly them (the first sample kept), else None; and whether
+    that tree's points are known to be pairwise distinct (False without a tree)."""
     idx = _sample(xyz, num_points, sampling, rng)
     if reference_spacing_m is None or len(xyz) <= num_points:
-        return idx, 1.0, None
+        return idx, 1.0, None, False
     tree = cKDTree(xyz[idx])
-    factor = (_tree_spacing(tree) / reference_spacing_m) ** 2
+    spacing, distinct = _tree_spacing(tree)
+    factor = (spacing / reference_spacing_m) ** 2
     factor = min(max(factor, min_factor), max_factor)
     n = min(int(round(num_points * factor)), len(xyz))
     if n < num_points:
         if n > 0.95 * num_points:  # within 5 %: keep the N points
-            return idx, 1.0, tree
+            return idx, 1.0, tree, distinct
         n = max(n, 1)
         thin = idx[:n] if sampling == "fps" else _sample(xyz, n, sampling, rng)
-        return thin, n / num_points, None
+        return thin, n / num_points, None, False
     if n < 1.05 * num_points:  # within 5 %: not worth a second pass
-        return idx, 1.0, tree
-    return _sample(xyz, n, sampling, rng), n / num_points, None
+        return idx, 1.0, tree, distinct
+    return _sample(xyz, n, sampling, rng), n / num_points, None, False
 
 
 def matching_spacing(model: torch.nn.Module, meta: dict, num_points: int | None = None) -> float | None:

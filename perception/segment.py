@@ -202,21 +202,35 @@ class Segmenter:
 
     def _pass(
         self, points: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, torch.Tensor, cKDTree | None]:
-        """`_one_pass`, and the k-d tree of the sampled points' xyz when the density matching built one on
-        exactly them (else None): `predict_sampled` labels the cloud's points with it."""
-        idx, scale, tree = _density_matched(
+    ) -> tuple[np.ndarray, torch.Tensor, tuple[cKDTree, bool] | None]:
+        """`_one_pass`, and (the k-d tree of the sampled points' xyz, whether they are pairwise distinct)
+        when the density matching built one on exactly them (else None): `predict_sampled` labels the
+        cloud's points with it."""
+        idx, scale, tree, distinct = _density_matched(
             points[:, :3], self.num_points, self.sampling, rng, self.reference_spacing_m,
             MAX_DENSITY_FACTOR, self.min_density_factor,
         )  # fmt: skip
         x = torch.from_numpy(select_channels(normalize_points(points[idx]), self.model))  # xyz only for 3
-        return idx, self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0], tree
+        logits = self.inference_model(x.unsqueeze(0).to(self.device), centroid_scale=scale)[0]
+        return idx, logits, None if tree is None else (tree, distinct)
 
     @staticmethod
-    def _nearest(points: np.ndarray, idx: np.ndarray, tree: cKDTree | None) -> np.ndarray:
-        """(M,) the sampled point (a position in `idx`) nearest to each of `points`."""
-        tree = cKDTree(points[idx, :3]) if tree is None else tree
-        return tree.query(points[:, :3], k=1)[1]
+    def _nearest(points: np.ndarray, idx: np.ndarray, tree: tuple[cKDTree, bool] | None) -> np.ndarray:
+        """(M,) the sampled point (a position in `idx`) nearest to each of `points`. With pairwise distinct
+        sampled points each sampled row is its own nearest (at distance 0, every other one further), so
+        only the other rows are queried: the same answer."""
+        if tree is None:
+            return cKDTree(points[idx, :3]).query(points[:, :3], k=1)[1]
+        kd, distinct = tree
+        if not distinct:
+            return kd.query(points[:, :3], k=1)[1]
+        nearest = np.empty(len(points), dtype=np.int64)
+        nearest[idx] = np.arange(len(idx))
+        rest = np.ones(len(points), dtype=bool)
+        rest[idx] = False
+        if rest.any():
+            nearest[rest] = kd.query(points[rest, :3], k=1)[1]
+        return nearest
 
     @torch.inference_mode()
     def predict_sampled(

@@ -30,6 +30,7 @@ from perception.models.pointnet2 import (
     SetAbstraction,
 )
 from perception.preprocess import radius_outlier_mask
+from perception.segment import Segmenter
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -140,7 +141,7 @@ def test_density_matched_tree_is_the_tree_of_the_returned_rows(reference):
     for sampling in ("fps", "random"):
         a, b = np.random.default_rng(4), np.random.default_rng(4)
         idx, scale = density_matched_sample(cloud, 512, sampling, a, reference, min_factor=0.5)
-        idx2, scale2, tree = _density_matched(cloud[:, :3], 512, sampling, b, reference, 4.0, 0.5)
+        idx2, scale2, tree, distinct = _density_matched(cloud[:, :3], 512, sampling, b, reference, 4.0, 0.5)
         assert np.array_equal(idx, idx2) and scale == scale2
         assert a.bit_generator.state == b.bit_generator.state
         if reference is None:
@@ -149,6 +150,28 @@ def test_density_matched_tree_is_the_tree_of_the_returned_rows(reference):
             np.testing.assert_array_equal(tree.data, cloud[idx, :3].astype(np.float64))
             q = cloud[:, :3]
             assert np.array_equal(tree.query(q, k=1)[1], cKDTree(cloud[idx, :3]).query(q, k=1)[1])
+            assert distinct == (len(np.unique(cloud[idx, :3], axis=0)) == len(idx))
+
+
+def test_labelling_shortcut_gives_the_full_query():
+    """`Segmenter._nearest`: with pairwise distinct sampled points it queries only the unsampled rows;
+    the answer is the full nearest-neighbour query's, and with coinciding points it queries all."""
+    rng = np.random.default_rng(3)
+    cloud = rng.random((2000, 3)).astype(np.float32)
+    cloud[1500:1600] = cloud[:100]  # unsampled duplicates of sampled points
+    for dup in (False, True):
+        idx = rng.choice(1500, 700, replace=False)
+        if dup:
+            cloud[idx[1]] = cloud[idx[0]]  # two sampled points coincide
+        kd = cKDTree(cloud[idx])
+        distinct = len(np.unique(cloud[idx], axis=0)) == len(idx)
+        assert distinct != dup
+        full = cKDTree(cloud[idx]).query(cloud, k=1)[1]
+        got = Segmenter._nearest(cloud, idx, (kd, distinct))
+        np.testing.assert_array_equal(got, full)
+        if not dup:
+            np.testing.assert_array_equal(got[idx], np.arange(len(idx)))
+        np.testing.assert_array_equal(Segmenter._nearest(cloud, idx, None), full)
 
 
 def test_outlier_mask_equals_the_balanced_tree_query():
