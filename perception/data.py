@@ -159,8 +159,13 @@ MAX_DENSITY_FACTOR = 4.0
 def sample_spacing(xyz: np.ndarray) -> float:
     """Median nearest-neighbour distance (metres) of (K, 3) points, K >= 2: how dense a network sample is."""
 
-    dist, _ = cKDTree(xyz).query(xyz, k=2)
-    return float(np.median(dist[:, 1]))
+    return _tree_spacing(cKDTree(xyz))[0]
+
+
+def _tree_spacing(tree: cKDTree) -> tuple[float, bool]:
+    """(:func:`sample_spacing` of the points of `tree`, whether no two of them coincide)."""
+    dist, _ = tree.query(tree.data, k=2)
+    return float(np.median(dist[:, 1])), bool(dist[:, 1].min() > 0.0)
 
 
 def density_matched_sample(
@@ -200,21 +205,44 @@ def density_matched_sample(
     """
     if not 0.0 < min_factor <= 1.0:
         raise ValueError(f"min_factor must be in (0, 1], got {min_factor!r}")
-    idx = network_sample(points, num_points, sampling, rng)
-    if reference_spacing_m is None or len(points) <= num_points:
-        return idx, 1.0
-    factor = (sample_spacing(points[idx, :3]) / reference_spacing_m) ** 2
+    # `network_sample`'s checks, once; then the same draws on the validated points
+    PreprocessConfig(min_neighbors=0, max_points=None, num_points=int(num_points), sampling=sampling)
+    xyz = check_points(points, "points")[:, :3]
+    idx, scale, _, _ = _density_matched(
+        xyz, int(num_points), sampling, rng, reference_spacing_m, max_factor, min_factor
+    )
+    return idx, scale
+
+
+def _density_matched(
+    xyz: np.ndarray,
+    num_points: int,
+    sampling: Sampling,
+    rng: np.random.Generator,
+    reference_spacing_m: float | None,
+    max_factor: float,
+    min_factor: float,
+) -> tuple[np.ndarray, float, cKDTree | None, bool]:
+    """:func:`density_matched_sample` of validated (M, 3) `xyz` (the same draws); the k-d tree of the
+    returned rows' xyz when one was built on exactly them (the first sample kept), else None; and whether
+    that tree's points are known to be pairwise distinct (False without a tree)."""
+    idx = _sample(xyz, num_points, sampling, rng)
+    if reference_spacing_m is None or len(xyz) <= num_points:
+        return idx, 1.0, None, False
+    tree = cKDTree(xyz[idx])
+    spacing, distinct = _tree_spacing(tree)
+    factor = (spacing / reference_spacing_m) ** 2
     factor = min(max(factor, min_factor), max_factor)
-    n = min(int(round(num_points * factor)), len(points))
+    n = min(int(round(num_points * factor)), len(xyz))
     if n < num_points:
         if n > 0.95 * num_points:  # within 5 %: keep the N points
-            return idx, 1.0
+            return idx, 1.0, tree, distinct
         n = max(n, 1)
-        thin = idx[:n] if sampling == "fps" else network_sample(points, n, sampling, rng)
-        return thin, n / num_points
+        thin = idx[:n] if sampling == "fps" else _sample(xyz, n, sampling, rng)
+        return thin, n / num_points, None, False
     if n < 1.05 * num_points:  # within 5 %: not worth a second pass
-        return idx, 1.0
-    return network_sample(points, n, sampling, rng), n / num_points
+        return idx, 1.0, tree, distinct
+    return _sample(xyz, n, sampling, rng), n / num_points, None, False
 
 
 def matching_spacing(model: torch.nn.Module, meta: dict, num_points: int | None = None) -> float | None:
