@@ -85,6 +85,28 @@ def head_spacing(xyz: np.ndarray, lab: np.ndarray, head_ids: tuple[int, ...]) ->
     return point_spacing(xyz[np.isin(lab, head_ids)])
 
 
+def spacing_below(points: np.ndarray, limit: float) -> bool:
+    """Whether `point_spacing` of (N, 3) `points` is below `limit` metres (False for N < 2), the same decision
+    as that comparison, from the probes' neighbours within 2 × `limit` + 1 µm only (a bounded k-d tree query,
+    which prunes most of the search where the points lie farther apart); the exact median only where the
+    count of probes with a neighbour closer than `limit` leaves it open (an even count of probes, half of
+    them)."""
+    n = len(points)
+    if n < 2:
+        return False
+    probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+    tree = cKDTree(points)
+    dist, _ = tree.query(probe, k=[2], distance_upper_bound=2.0 * limit + 1e-6)
+    m, below = len(probe), int(np.count_nonzero(dist[:, 0] < limit))
+    half = m // 2
+    if m % 2:
+        return below > half  # the median is the (half + 1)-th smallest distance
+    if below != half:  # both middle distances on one side of the limit
+        return below > half
+    dist, _ = tree.query(probe, k=[2])
+    return _median(dist[:, 0]) < limit
+
+
 def thin_dense(
     xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -94,9 +116,8 @@ def thin_dense(
     docstring, point 13). Centroids in voxel order per label, labels ascending."""
     if cfg.variant != "corrected" or cfg.thin_voxel_m is None:
         return xyz, lab
-    spacing = head_spacing(xyz, lab, head_ids)
-    if spacing is None or spacing >= cfg.thin_below_spacing_m:
-        return xyz, lab
+    if not spacing_below(xyz[np.isin(lab, head_ids)], cfg.thin_below_spacing_m):
+        return xyz, lab  # `head_spacing` at least the threshold (or fewer than 2 head points)
     pts, labs = [], []
     for c in np.unique(lab):
         p = xyz[lab == c]

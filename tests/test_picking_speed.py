@@ -1,0 +1,56 @@
+"""Tests of the picking stage's faster helpers: each gives what the plain computation it replaces gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception.heads import point_spacing, spacing_below
+
+
+def _clouds() -> list[np.ndarray]:
+    """Random clouds of 0 to 12000 points (the last one above the 5000 probes), a grid with tied spacings
+    and a cloud of duplicated points."""
+    rng = np.random.default_rng(0)
+    out = [rng.uniform(-0.05, 0.05, size=(n, 3)) for n in (0, 1, 2, 3, 7, 40, 301, 2000, 12000)]
+    grid = np.stack(np.meshgrid(*[np.arange(6) * 0.001] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    dup = np.repeat(rng.uniform(-0.02, 0.02, size=(50, 3)), 2, axis=0)
+    return [*out, grid, dup, np.vstack([grid, rng.uniform(0, 0.005, size=(20, 3))])]
+
+
+def test_spacing_below_decides_as_the_median_spacing():
+    """`spacing_below(p, limit)` is `point_spacing(p) < limit` (False with fewer than 2 points), also for
+    limits at, just below and just above the median spacing itself and at the middle probe distances of an
+    even count (where the bounded count cannot decide and the exact median is taken)."""
+    from scipy.spatial import cKDTree
+
+    for pts in _clouds():
+        spacing = point_spacing(pts)
+        limits = [0.0, 0.0001, 0.0007, 0.002, 0.01, 1.0]
+        if spacing is not None:
+            limits += [spacing, np.nextafter(spacing, 0.0), np.nextafter(spacing, 1.0)]
+            probe = pts if len(pts) <= 5000 else pts[:: int(np.ceil(len(pts) / 5000))]
+            d = np.sort(cKDTree(pts).query(probe, k=[2])[0][:, 0])
+            h = len(d) // 2
+            limits += [
+                float(d[h - 1]),
+                float(d[h]),
+                float(np.nextafter(d[h], 1.0)),
+                0.5 * float(d[h - 1] + d[h]),
+            ]
+        for limit in limits:
+            expected = spacing is not None and spacing < limit
+            assert spacing_below(pts, limit) == expected, (len(pts), limit, spacing)
+
+
+@pytest.mark.parametrize("n", [2, 5, 64])
+def test_spacing_below_on_an_even_split(n):
+    """Half the probes close together, half far apart: the two middle distances straddle the limit, and the
+    exact median decides."""
+    close = np.stack([np.arange(n) * 0.0001, np.zeros(n), np.zeros(n)], axis=1)
+    far = np.stack([np.arange(n) * 0.01 + 1.0, np.zeros(n), np.zeros(n)], axis=1)
+    pts = np.vstack([close, far])
+    spacing = point_spacing(pts)
+    assert spacing is not None
+    for limit in (0.00005, 0.0005, 0.005, spacing, np.nextafter(spacing, 1.0), 0.02):
+        assert spacing_below(pts, limit) == (spacing < limit)
