@@ -429,9 +429,11 @@ def _rule_head(
 
 
 def _model_applies(cfg: PickingConfig, clean: bool, view_point: np.ndarray | None) -> bool:
-    """Whether the learned correction (point 10) runs on a usable head: a model configured, a noisy
-    single-view cloud."""
-    return cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1
+    """Whether the learned correction (point 10) runs on a usable head: the corrected rule with a model
+    configured, a noisy single-view cloud."""
+    if cfg.variant == "paper" or cfg.pick_model is None:
+        return False
+    return not clean and view_point is not None and view_point.ndim == 1
 
 
 def _corrected_by_model(
