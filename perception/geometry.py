@@ -14,6 +14,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 __all__ = [
     "OBB",
     "UP",
+    "bounds",
     "dbscan",
     "fit_sphere",
     "fit_spheres",
@@ -37,6 +38,15 @@ def unit(v: np.ndarray) -> np.ndarray | None:
     if not math.isfinite(n) or n < 1e-9:
         return None
     return v / n
+
+
+def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(`points.min(axis=0)`, `points.max(axis=0)`) of (N, C) `points` (N >= 1; C = 3 coordinates, or any
+    other count), bit for bit (a minimum or maximum does not round), ~10x faster on a few thousand rows:
+    numpy reduces an (N, 3) array along axis 0 three elements at a time, the contiguous (C, N) copy along
+    its rows with SIMD."""
+    cols = np.ascontiguousarray(np.asarray(points).T)
+    return cols.min(axis=1), cols.max(axis=1)
 
 
 def quantile(values: np.ndarray, q: float) -> float:

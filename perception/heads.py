@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from perception.geometry import UP as _UP
-from perception.geometry import dbscan, oriented_bounding_box, surface_noise_ratio
+from perception.geometry import bounds, dbscan, oriented_bounding_box, surface_noise_ratio
 from perception.geometry import median as _median
 from perception.geometry import unit as _unit
 from perception.picking_types import PickingConfig
@@ -50,7 +50,8 @@ def _fits_in(points: np.ndarray, limit: float) -> bool:
     """Whether the longest edge of the OBB of (N, 3) `points` (`oriented_bounding_box`) is at most `limit`
     metres. Every OBB edge is at most the points' diameter, so a bounding-box diagonal below `limit`
     (by `_BOX_MARGIN_M`) decides without the hull."""
-    span = points.max(axis=0) - points.min(axis=0)
+    lo, hi = bounds(points)
+    span = hi - lo
     if math.sqrt(float(span @ span)) <= limit - _BOX_MARGIN_M:
         return True
     return bool(oriented_bounding_box(points).extents[0] <= limit)
@@ -70,8 +71,8 @@ def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
         order of the integer (x, y, z) voxel keys, as `np.unique(keys, axis=0)` numbers them (the keys are
         encoded into one int64 first, which sorts the same and is several times faster).
     """
-    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    span = keys.max(axis=0) + 1
+    keys = np.floor((points - bounds(points)[0]) / voxel).astype(np.int64)
+    span = bounds(keys)[1] + 1
     if float(np.prod(span.astype(np.float64))) < 2.0**62:
         flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
         _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
@@ -161,10 +162,10 @@ def validate_cloud(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, 
             f"labels must be an integer array of class ids (0 filament, 1 fruit_ball, ...), got {lab.dtype}"
         )
     xyz = pts[:, :3].astype(np.float64)
-    finite = np.isfinite(xyz).all(axis=1)
-    if finite.all():  # the usual case: no copies
+    if np.isfinite(xyz).all():  # the usual case: no copies (and no per-row test)
         check_extent(xyz, "points")
         return xyz, lab
+    finite = np.isfinite(xyz).all(axis=1)
     logger.debug("dropping %d non-finite points", int((~finite).sum()))
     check_extent(xyz[finite], "points")
     return xyz[finite], lab[finite]
@@ -487,7 +488,7 @@ def _join_by_size(
     def box(b: int) -> tuple[np.ndarray, np.ndarray]:
         if b not in boxes:
             pts = ball[ball_lab == b]
-            boxes[b] = (pts.min(axis=0), pts.max(axis=0))
+            boxes[b] = bounds(pts)
         return boxes[b]
 
     def base(b: int) -> np.ndarray | None:
@@ -630,7 +631,8 @@ def _trim_far_ball_points(
             continue
         bpts = ball[bmask]
         # the box diagonal bounds the longest OBB edge from above: most balls skip the OBB
-        if float(np.linalg.norm(np.ptp(bpts, axis=0))) <= cfg.max_head_extent_m:
+        lo, hi = bounds(bpts)
+        if float(np.linalg.norm(hi - lo)) <= cfg.max_head_extent_m:
             continue
         if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
             continue

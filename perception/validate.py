@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from perception.geometry import bounds
 from perception.labels import CLASS_NAMES
 
 MAX_EXTENT_M = 20.0
@@ -106,7 +107,8 @@ def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz
     """
     if len(xyz) == 0:
         return
-    extent = float(np.max(np.ptp(np.asarray(xyz, dtype=np.float64), axis=0)))
+    lo, hi = bounds(np.asarray(xyz, dtype=np.float64))  # np.ptp(xyz, axis=0), bit for bit, faster
+    extent = float(np.max(hi - lo))
     if extent > MAX_EXTENT_M:
         raise ValueError(
             f"{source}: coordinates span {extent:g} units, but SafflowerPick works in metres (a plant spans "

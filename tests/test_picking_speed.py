@@ -54,3 +54,30 @@ def test_spacing_below_on_an_even_split(n):
     assert spacing is not None
     for limit in (0.00005, 0.0005, 0.005, spacing, np.nextafter(spacing, 1.0), 0.02):
         assert spacing_below(pts, limit) == (spacing < limit)
+
+
+def test_bounds_are_the_column_min_and_max():
+    """`bounds(p)` is `(p.min(axis=0), p.max(axis=0))` bit for bit: floats, integers, a non-contiguous view,
+    one row, other column counts, and NaN (which both propagate)."""
+    from perception.geometry import bounds
+
+    rng = np.random.default_rng(1)
+    cloud = rng.normal(size=(3001, 6))
+    cases = [
+        cloud[:, :3],  # a strided view, as `points[:, :3]`
+        np.ascontiguousarray(cloud[:, :3]),
+        cloud,
+        cloud[:1, :3],
+        np.floor(cloud[:, :3] * 1000).astype(np.int64),
+        np.array([[0.0, -0.0, 1.0], [-0.0, 0.0, -1.0]]),
+    ]
+    nan = cloud[:, :3].copy()
+    nan[17, 1] = np.nan
+    cases.append(nan)
+    for p in cases:
+        lo, hi = bounds(p)
+        assert lo.dtype == p.dtype and hi.dtype == p.dtype
+        np.testing.assert_array_equal(lo, p.min(axis=0))
+        np.testing.assert_array_equal(hi, p.max(axis=0))
+    with pytest.raises(ValueError):
+        bounds(np.zeros((0, 3)))
