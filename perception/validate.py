@@ -119,7 +119,10 @@ def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz
 def check_finite_rows(arr: np.ndarray, source: str = "points", in_file: bool = False) -> None:
     """Refuse an (M, C) array with NaN or inf rows; the message counts them and names the first (row i of
     an array; data row i + 1 of a file with `in_file`)."""
-    bad = ~np.isfinite(np.asarray(arr)).all(axis=1)
+    finite = np.isfinite(np.asarray(arr))
+    if finite.all():  # the usual case, without the per-row reduction
+        return
+    bad = ~finite.all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         where, fix = (
