@@ -27,6 +27,10 @@ builds them, realistic noise, shipped segmenter and true labels, torch at 1 thre
 and with the working tree's, swapped before each of `--resets` resets and each seed reset with both (the
 same cloud), in alternating order: the medians of the env's own `info["reset_time_s"]` per stage, their
 ratio, and how many resets' targets differ (beyond 1e-9 m).
+
+Both JSONs record `threads_env`, the BLAS thread variables (OPENBLAS_NUM_THREADS, OMP_NUM_THREADS) the run
+had: with numpy's BLAS at its default of one thread per core, its worker threads compete with the other
+sessions on a loaded 2-core machine and the picking stage's timings move by up to 2x.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ import argparse
 import contextlib
 import importlib
 import json
+import os
 import pickle
 import subprocess
 import sys
@@ -197,6 +202,12 @@ def _compare(a: list, b: list, tol: float) -> tuple[list[str], dict[str, float]]
     return msgs, worst
 
 
+def _threads_env() -> dict[str, str | None]:
+    """The thread-count variables of the BLAS numpy uses (unset: None, i.e. one thread per core), which
+    move the picking stage's timings on a loaded machine (the pick model's matrix products)."""
+    return {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+
+
 def _refuse_overwrite(path: Path | None, force: bool) -> bool:
     """Whether `--json` names an existing file without `--force` (said on stderr)."""
     if path is not None and path.exists() and not force:
@@ -261,6 +272,7 @@ def check(args: argparse.Namespace) -> int:
     for g in groups.values():
         g["worst"] = {k: float(f"{v:.3g}") for k, v in g["worst"].items()}
     out = {"base": args.base, "tree": "working tree", "tol": args.tol, "repeats": args.repeats}
+    out["threads_env"] = _threads_env()
     out["groups"] = groups
     text = json.dumps(out, indent=1)
     print(text)
@@ -297,7 +309,8 @@ def env_ab(args: argparse.Namespace) -> int:
         return base["find"](points, labels, base_cfg(cfg), view_point=view_point)
 
     finds = {"base": base_find, "tree": pipe.find_picking_points}
-    out: dict[str, Any] = {"base": args.base, "resets": args.resets, "torch_threads": 1}
+    out: dict[str, Any] = {"base": args.base, "env_id": ENV_ID, "resets": args.resets, "torch_threads": 1}
+    out["threads_env"] = _threads_env()
     for group, kw in (("shipped", {}), ("true_labels", {"weights": "ground_truth"})):
         env = gym.make(ENV_ID, plant_bank_size=4, target_source="perception", noise="realistic", **kw)
         for i in range(4):
