@@ -20,7 +20,7 @@ from perception.geometry import unit as _unit
 from perception.picking_types import PickingConfig
 from perception.validate import check_extent
 
-__all__ = ["CLEAN_PROBES", "is_clean", "separate", "thin_dense", "validate_cloud"]
+__all__ = ["CLEAN_PROBES", "is_clean", "separate", "thin_dense", "thin_dense_spacings", "validate_cloud"]
 
 logger = logging.getLogger(__name__)
 
@@ -28,8 +28,12 @@ logger = logging.getLogger(__name__)
 def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     """DBSCAN radius for (N, 3) `points`, metres: `cluster_eps_m` widened to `eps_spacing_factor` × the
     median nearest-neighbour spacing (sparse clouds)."""
+    return _eps_for(point_spacing(points), cfg)
+
+
+def _eps_for(spacing: float | None, cfg: PickingConfig) -> float:
+    """`_cluster_eps` of points whose `point_spacing` is `spacing` (None: fewer than 2 points)."""
     eps = cfg.cluster_eps_m
-    spacing = point_spacing(points)
     if spacing is not None:
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
@@ -108,6 +112,38 @@ def spacing_below(points: np.ndarray, limit: float) -> bool:
     return _median(dist[:, 0]) < limit
 
 
+def organ_spacings(parts: list[np.ndarray], limit: float) -> tuple[bool, list[float | None]] | None:
+    """(`spacing_below` of the union of the (N_i, 3) point sets `parts` at `limit` metres, `point_spacing`
+    of each part), the same values, from one k-d tree per part; None (nothing computed) when the parts hold
+    more than 5000 points together (`point_spacing`'s probes are then strided) or fewer than 2.
+
+    A point's nearest other point in the union is the nearer of its nearest other point in its own part
+    (the exact query each part's spacing makes anyway) and its nearest point in the other parts, which the
+    decision needs only within 2 × `limit` + 1 µm (bounded queries; exact ones where `spacing_below`'s count
+    leaves it open)."""
+    if sum(len(p) for p in parts) > 5000 or sum(len(p) for p in parts) < 2:
+        return None
+    trees = [cKDTree(p) if len(p) else None for p in parts]
+    own = [t.query(p, k=[2])[0][:, 0] if t is not None else np.zeros(0) for t, p in zip(trees, parts)]
+    spacings = [_median(d) if len(d) >= 2 else None for d in own]
+
+    def union(bound: float) -> np.ndarray:
+        near = []
+        for i, (p, d) in enumerate(zip(parts, own)):
+            d = d.copy()
+            for j, t in enumerate(trees):
+                if j != i and t is not None and len(p):
+                    np.minimum(d, t.query(p, k=1, distance_upper_bound=bound)[0], out=d)
+            near.append(d)
+        return np.concatenate(near)
+
+    m = sum(len(p) for p in parts)
+    below, half = int(np.count_nonzero(union(2.0 * limit + 1e-6) < limit)), m // 2
+    if m % 2 or below != half:
+        return below > half, spacings  # as `spacing_below`
+    return _median(union(np.inf)) < limit, spacings
+
+
 def thin_dense(
     xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -115,10 +151,22 @@ def thin_dense(
     its head points are denser than `cfg.thin_below_spacing_m` (close or high-resolution cameras), so that
     the rule sees the point density it was built for; unchanged otherwise (`perception.picking`'s module
     docstring, point 13). Centroids in voxel order per label, labels ascending."""
+    return thin_dense_spacings(xyz, lab, cfg, head_ids)[:2]
+
+
+def thin_dense_spacings(
+    xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray, list[float | None] | None]:
+    """`thin_dense`, and where the cloud stays as it is and the test computed them (`organ_spacings`), the
+    `point_spacing` of each label of `head_ids` (in that order; None: not computed) for `separate`."""
     if cfg.variant != "corrected" or cfg.thin_voxel_m is None:
-        return xyz, lab
-    if not spacing_below(xyz[np.isin(lab, head_ids)], cfg.thin_below_spacing_m):
-        return xyz, lab  # `head_spacing` at least the threshold (or fewer than 2 head points)
+        return xyz, lab, None
+    parts = [xyz[lab == c] for c in head_ids]
+    shared = organ_spacings(parts, cfg.thin_below_spacing_m)
+    if shared is not None and not shared[0]:
+        return xyz, lab, shared[1]
+    if shared is None and not spacing_below(xyz[np.isin(lab, head_ids)], cfg.thin_below_spacing_m):
+        return xyz, lab, None  # `head_spacing` at least the threshold (or fewer than 2 head points)
     pts, labs = [], []
     for c in np.unique(lab):
         p = xyz[lab == c]
@@ -126,7 +174,7 @@ def thin_dense(
         sums = [np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)]
         pts.append(np.stack(sums, axis=1) / counts[:, None])
         labs.append(np.full(len(counts), c, dtype=lab.dtype))
-    return np.concatenate(pts), np.concatenate(labs)
+    return np.concatenate(pts), np.concatenate(labs), None
 
 
 def _cluster(points: np.ndarray, cfg: PickingConfig, eps: float | None = None) -> np.ndarray:
@@ -674,12 +722,22 @@ def is_clean(xyz: np.ndarray, cfg: PickingConfig) -> bool:
 
 
 def separate(
-    fil: np.ndarray, ball: np.ndarray, cfg: PickingConfig, clean: bool
+    fil: np.ndarray,
+    ball: np.ndarray,
+    cfg: PickingConfig,
+    clean: bool,
+    spacings: list[float | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Head separation: (filament clusters (Nf,), ball id per filament point (Nf,), ball clusters (Nb,)) of
-    (Nf, 3) filament and (Nb, 3) fruit-ball points (module docstring, points 4 and 6); -1: none."""
-    fil_lab = _cluster(fil, cfg)
-    ball_eps = _cluster_eps(ball, cfg)
+    (Nf, 3) filament and (Nb, 3) fruit-ball points (module docstring, points 4 and 6); -1: none.
+    `spacings`: their (`point_spacing(fil)`, `point_spacing(ball)`) when the caller has them already
+    (`thin_dense_spacings`)."""
+    if spacings is None:
+        fil_lab = _cluster(fil, cfg)
+        ball_eps = _cluster_eps(ball, cfg)
+    else:
+        fil_lab = _cluster(fil, cfg, _eps_for(spacings[0], cfg))
+        ball_eps = _eps_for(spacings[1], cfg)
     ball_lab = _cluster(ball, cfg, ball_eps)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)

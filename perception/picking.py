@@ -223,7 +223,7 @@ from perception.geometry import quantile as _quantile
 from perception.geometry import unit as _unit
 from perception.heads import is_clean as _is_clean
 from perception.heads import separate as _separate
-from perception.heads import thin_dense
+from perception.heads import thin_dense_spacings
 from perception.heads import validate_cloud as _validate
 from perception.labels import FILAMENT, FRUIT_BALL
 from perception.pick_model import load_pick_model
@@ -659,7 +659,7 @@ def find_picking_points(
     if not isinstance(cfg, PickingConfig):
         raise ValueError(f"cfg must be a PickingConfig or None, got {type(cfg).__name__}")
     xyz, lab = _validate(points, labels)
-    xyz, lab = thin_dense(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
+    xyz, lab, spacings = thin_dense_spacings(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
     view_point = _as_view_point(view_point)
     zero = np.zeros(3)
 
@@ -678,7 +678,7 @@ def find_picking_points(
         return nothing("no_fruit_ball", fil.mean(axis=0), len(fil), 0)
 
     clean = _is_clean(xyz, cfg)
-    fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean)
+    fil_lab, owner, ball_lab = _separate(fil, ball, cfg, clean, spacings)
     n_balls = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
     view, agreement = ("none" if view_point is None else "camera"), 1.0
     balls = [ball[ball_lab == b] for b in range(n_balls)]
@@ -726,12 +726,12 @@ def head_point_sets(
     """
     cfg = PickingConfig() if cfg is None else cfg
     xyz, lab = _validate(points, labels)
-    xyz, lab = thin_dense(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
+    xyz, lab, spacings = thin_dense_spacings(xyz, lab, cfg, (FILAMENT, FRUIT_BALL))
     fil, ball = xyz[lab == FILAMENT], xyz[lab == FRUIT_BALL]
     if len(fil) == 0 or len(ball) == 0:
         return [], False
     clean = _is_clean(xyz, cfg)
-    _, owner, ball_lab = _separate(fil, ball, cfg, clean)
+    _, owner, ball_lab = _separate(fil, ball, cfg, clean, spacings)
     n = int(ball_lab.max()) + 1 if (ball_lab >= 0).any() else 0
     return [(fil[owner == b], ball[ball_lab == b]) for b in range(n)], clean
 

@@ -81,3 +81,33 @@ def test_bounds_are_the_column_min_and_max():
         np.testing.assert_array_equal(hi, p.max(axis=0))
     with pytest.raises(ValueError):
         bounds(np.zeros((0, 3)))
+
+
+def test_organ_spacings_are_the_union_decision_and_each_parts_spacing():
+    """`organ_spacings(parts, limit)` is (`spacing_below(union, limit)`, [`point_spacing(part)`...]) from one
+    tree per part: random parts, an empty part, a one-point part, points duplicated across parts, limits at
+    the union's middle distances (the exact fallback); None above 5000 points or below 2."""
+    from scipy.spatial import cKDTree
+
+    from perception.heads import organ_spacings
+
+    rng = np.random.default_rng(2)
+    shared = rng.uniform(0, 0.02, size=(30, 3))
+    cases = [
+        [rng.uniform(0, 0.03, size=(200, 3)), rng.uniform(0, 0.03, size=(500, 3))],
+        [rng.uniform(0, 0.03, size=(301, 3)), np.zeros((0, 3))],
+        [rng.uniform(0, 0.03, size=(1, 3)), rng.uniform(0, 0.03, size=(40, 3))],
+        [np.vstack([shared, rng.uniform(0, 0.02, size=(9, 3))]), np.vstack([shared, shared[:3]])],
+        [rng.uniform(0, 0.01, size=(2500, 3)), rng.uniform(0, 0.01, size=(2500, 3))],
+    ]
+    for parts in cases:
+        union = np.vstack(parts)
+        d = np.sort(cKDTree(union).query(union, k=[2])[0][:, 0])
+        h = len(d) // 2
+        for limit in (0.0, 0.0007, 0.002, float(d[h - 1]), float(d[h]), 0.5 * float(d[h - 1] + d[h]), 1.0):
+            got = organ_spacings(parts, limit)
+            assert got is not None
+            assert got[0] == spacing_below(union, limit), (limit, [len(p) for p in parts])
+            assert got[1] == [point_spacing(p) for p in parts]
+    assert organ_spacings([rng.uniform(size=(3000, 3)), rng.uniform(size=(2001, 3))], 0.001) is None
+    assert organ_spacings([rng.uniform(size=(1, 3)), np.zeros((0, 3))], 0.001) is None
