@@ -111,3 +111,45 @@ def test_organ_spacings_are_the_union_decision_and_each_parts_spacing():
             assert got[1] == [point_spacing(p) for p in parts]
     assert organ_spacings([rng.uniform(size=(3000, 3)), rng.uniform(size=(2001, 3))], 0.001) is None
     assert organ_spacings([rng.uniform(size=(1, 3)), np.zeros((0, 3))], 0.001) is None
+
+
+def test_heads_picked_together_equal_heads_picked_one_by_one():
+    """`_pick_heads` (the rule per head, the learned correction's nets once on all heads' rows) gives every
+    head the `pick_head` result of that head alone: the same flags and reasons, points and axes within
+    1e-12 m, confidences and expected errors within 1e-12 (the nets' sums in another order), with the
+    correction (noisy single view), without it (no camera, the paper rule) and on a failing head."""
+    from scipy.spatial.transform import Rotation
+
+    from perception.picking import PickingConfig, _pick_heads, pick_head
+    from tests.test_picking import front_view, synthetic_head
+
+    rng = np.random.default_rng(5)
+    heads = []
+    for deg, centre in ((40, (0.0, 0.0, 0.0)), (-20, (0.07, 0.01, 0.0)), (70, (0.0, 0.08, 0.02))):
+        pts, lab, _, _ = synthetic_head(rng, rot=Rotation.from_euler("x", deg, degrees=True), centre=centre)
+        seen, seen_lab = front_view(pts + rng.normal(scale=0.0005, size=pts.shape), lab)
+        heads.append((seen[seen_lab == 0], seen[seen_lab == 1]))
+    heads.append((heads[0][0][:3], heads[0][1][:5]))  # too few points: not usable
+    cam = np.array([0.5, 0.0, 0.05])
+    corrected = PickingConfig(variant="corrected")
+    for cfg, view in ((corrected, cam), (corrected, None), (PickingConfig(), cam)):
+        together = _pick_heads(heads, cfg, view, False, [None] * len(heads))
+        alone = [pick_head(f, b, cfg, view, clean=False) for f, b in heads]
+        assert [r.ok for r in together] == [r.ok for r in alone] == [True, True, True, False]
+        for x, y in zip(together, alone):
+            assert (x.reason, x.view, x.n_filament, x.n_fruit_ball) == (
+                y.reason,
+                y.view,
+                y.n_filament,
+                y.n_fruit_ball,
+            )
+            np.testing.assert_allclose(x.point, y.point, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(x.axis, y.axis, rtol=0, atol=1e-12)
+            assert x.confidence == pytest.approx(y.confidence, rel=0, abs=1e-12)
+            assert (x.expected_error_mm is None) == (y.expected_error_mm is None)
+            if x.expected_error_mm is not None:
+                assert x.expected_error_mm == pytest.approx(y.expected_error_mm, rel=0, abs=1e-12)
+        with_model = [r.expected_error_mm is not None for r in together]
+        assert with_model == (
+            [True, True, True, False] if cfg is corrected and view is not None else [False] * 4
+        )
