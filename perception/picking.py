@@ -226,7 +226,7 @@ from perception.heads import separate as _separate
 from perception.heads import thin_dense_spacings
 from perception.heads import validate_cloud as _validate
 from perception.labels import FILAMENT, FRUIT_BALL
-from perception.pick_model import apply_outputs, load_pick_model
+from perception.pick_model import load_pick_model
 from perception.picking_types import REASONS, VARIANTS, PickingConfig, PickResult
 from perception.view_free import estimate_view_direction, far_view_point
 
@@ -314,75 +314,6 @@ def _pick_head(
 ) -> PickResult:
     """`pick_head` with a checked `view_point` and, where the corrected rule fits a sphere to the ball, that
     fit when the caller has it already (`_sphere_fits`; None: fit here)."""
-    return _pick_heads([(filament, fruit_ball)], cfg, view_point, clean, [sphere])[0]
-
-
-def _pick_heads(
-    heads: list[tuple[np.ndarray, np.ndarray]],
-    cfg: PickingConfig,
-    view_point: np.ndarray | None,
-    clean: bool | None,
-    spheres: list[tuple[np.ndarray, float, float] | None],
-) -> list[PickResult]:
-    """`_pick_head` of every (filament (Nf, 3), fruit ball (Nb, 3)) head, with its sphere fit (`spheres`,
-    None: fit here), in order; the learned correction (point 10) runs its nets once on the feature rows of
-    all the heads it applies to (one matrix product per layer for all of them instead of one per head: the
-    same outputs up to rounding, ~1e-16 relative)."""
-    results: list[PickResult] = []
-    todo: list[tuple[int, np.ndarray, np.ndarray, float]] = []  # (head, features, frame, rule confidence)
-    for i, ((filament, fruit_ball), sphere) in enumerate(zip(heads, spheres)):
-        res, feats = _rule_head(filament, fruit_ball, cfg, view_point, clean, sphere)
-        results.append(res)
-        if feats is not None:
-            todo.append((i, *feats))
-    if todo:
-        assert cfg.pick_model is not None
-        outputs = load_pick_model(cfg.pick_model).predict(np.stack([t[1] for t in todo]))
-        for (i, _, frame, confidence), out in zip(todo, outputs):
-            results[i] = _corrected_by_model(results[i], out, frame, confidence, cfg)
-    return results
-
-
-def _failed(
-    reason: str,
-    point: np.ndarray,
-    axis: np.ndarray,
-    obb: OBB | None,
-    counts: tuple[int, int],
-    centroids: tuple[np.ndarray, np.ndarray],
-    cfg: PickingConfig,
-    view: str,
-) -> PickResult:
-    """A not-ok `PickResult` of a head with (filament, ball) point `counts` and `centroids` (p1, p2)."""
-    p1, p2 = centroids
-    return PickResult(
-        ok=False,
-        point=np.asarray(point, dtype=np.float64).copy(),
-        axis=np.asarray(axis, dtype=np.float64).copy(),
-        obb=obb,
-        n_filament=counts[0],
-        n_fruit_ball=counts[1],
-        confidence=0.0,
-        reason=reason,
-        filament_centroid=p1,
-        fruit_ball_centroid=p2,
-        variant=cfg.variant,
-        ball_center=p2,
-        view=view,
-    )
-
-
-def _rule_head(
-    filament: np.ndarray,
-    fruit_ball: np.ndarray,
-    cfg: PickingConfig,
-    view_point: np.ndarray | None,
-    clean: bool | None,
-    sphere: tuple[np.ndarray, float, float] | None,
-) -> tuple[PickResult, tuple[np.ndarray, np.ndarray, float] | None]:
-    """The rule on one head, before the learned correction: (the result, and where the correction applies
-    (`_model_applies`) its (features, frame (3, 3), the rule's confidence) for `_corrected_by_model`, else
-    None)."""
     fil = np.asarray(filament, dtype=np.float64).reshape(-1, 3)
     ball = np.asarray(fruit_ball, dtype=np.float64).reshape(-1, 3)
     n_f, n_b = len(fil), len(ball)
@@ -393,24 +324,39 @@ def _rule_head(
     view = "none" if view_point is None or cfg.variant == "paper" else "camera"
 
     def fail(reason: str, point: np.ndarray, axis: np.ndarray = _UP) -> PickResult:
-        return _failed(reason, point, axis, obb, (n_f, n_b), (p1, p2), cfg, view)
+        return PickResult(
+            ok=False,
+            point=np.asarray(point, dtype=np.float64).copy(),
+            axis=np.asarray(axis, dtype=np.float64).copy(),
+            obb=obb,
+            n_filament=n_f,
+            n_fruit_ball=n_b,
+            confidence=0.0,
+            reason=reason,
+            filament_centroid=p1,
+            fruit_ball_centroid=p2,
+            variant=cfg.variant,
+            ball_center=p2,
+            view=view,
+        )
 
     e_hat = _unit(p1 - p2) if n_f and n_b else None
     bad = _degenerate(n_f, n_b, p1, p2, e_hat, obb, cfg)
     if bad is not None:
-        return fail(*bad), None
+        return fail(*bad)
     assert obb is not None and e_hat is not None
     clean = bool(cfg.clean_cloud if clean is None else clean)
-    point, center, e_hat, fit_ok = _rule_geometry(
+    point, center, e_hat, fit_ok, expected = _rule_point(
         p1, p2, fil, ball, obb, e_hat, cfg, view_point, clean, sphere
     )
-    feats = None
-    if _model_applies(cfg, clean, view_point):
-        feats = load_pick_model(cfg.pick_model).features(fil, ball, point, e_hat, center, view_point)
-    if feats is None and not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover
-        return fail("degenerate_obb", p2), None  # guarded above
+    if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
+        return fail("degenerate_obb", p2)
     confidence = _confidence(n_f, n_b, obb, cfg, fit_ok)
-    res = PickResult(
+    if expected is not None:
+        confidence = confidence**cfg.pick_model_confidence_power * (
+            0.5 + 0.5 * math.exp(-expected / cfg.pick_model_error_scale_mm)
+        )
+    return PickResult(
         ok=True,
         point=point,
         axis=e_hat,
@@ -423,34 +369,9 @@ def _rule_head(
         fruit_ball_centroid=p2,
         variant=cfg.variant,
         ball_center=center,
+        expected_error_mm=expected,
         view=view,
     )
-    return res, None if feats is None else (*feats, confidence)
-
-
-def _model_applies(cfg: PickingConfig, clean: bool, view_point: np.ndarray | None) -> bool:
-    """Whether the learned correction (point 10) runs on a usable head: the corrected rule with a model
-    configured, a noisy single-view cloud."""
-    if cfg.variant == "paper" or cfg.pick_model is None:
-        return False
-    return not clean and view_point is not None and view_point.ndim == 1
-
-
-def _corrected_by_model(
-    res: PickResult, out: np.ndarray, frame: np.ndarray, confidence: float, cfg: PickingConfig
-) -> PickResult:
-    """The rule's usable `res` with the learned correction's (N_OUTPUTS,) outputs `out` applied (`frame`
-    (3, 3) its head frame, `confidence` the rule's): the corrected point and axis, the expected error and
-    the confidence it sets."""
-    point, e_hat, expected = apply_outputs(out, frame, res.point, cfg.pick_model_max_shift_m)
-    if not (np.all(np.isfinite(point)) and np.all(np.isfinite(e_hat))):  # pragma: no cover - guarded above
-        p2 = res.fruit_ball_centroid
-        counts, centroids = (res.n_filament, res.n_fruit_ball), (res.filament_centroid, p2)
-        return _failed("degenerate_obb", p2, _UP, res.obb, counts, centroids, cfg, res.view)
-    confidence = confidence**cfg.pick_model_confidence_power * (
-        0.5 + 0.5 * math.exp(-expected / cfg.pick_model_error_scale_mm)
-    )
-    return replace(res, point=point, axis=e_hat, confidence=confidence, expected_error_mm=expected)
 
 
 def _degenerate(
@@ -480,7 +401,7 @@ def _degenerate(
     return None
 
 
-def _rule_geometry(
+def _rule_point(
     p1: np.ndarray,
     p2: np.ndarray,
     fil: np.ndarray,
@@ -491,16 +412,22 @@ def _rule_geometry(
     view_point: np.ndarray | None,
     clean: bool,
     sphere: tuple[np.ndarray, float, float] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """The rule on a usable head, before the learned correction: (point (3,), ball centre (3,), axis (3,),
-    tuft base found); `e_hat` (3,) the unit axis P1 - P2; `sphere` the ball's sphere fit when computed
-    already."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool, float | None]:
+    """The rule on a usable head: (point (3,), ball centre (3,), axis (3,), tuft base found, the learned
+    model's expected error in mm or None); `e_hat` (3,) the unit axis P1 - P2; `sphere` the ball's sphere
+    fit when computed already."""
     if cfg.variant == "paper":
-        return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, True
+        return p2 + 0.5 * obb.min_edge * e_hat, p2, e_hat, True, None
     point, center, e_hat, fit_ok = _corrected_point(p1, p2, fil, ball, e_hat, cfg, view_point, sphere)
     if clean and cfg.neck_contact_max_gap_m is not None:
         point = _neck_contact(fil, ball, point, view_point, cfg)
-    return point, center, e_hat, fit_ok
+    expected = None
+    if cfg.pick_model is not None and not clean and view_point is not None and view_point.ndim == 1:
+        model = load_pick_model(cfg.pick_model)
+        feats = model.features(fil, ball, point, e_hat, center, view_point)
+        if feats is not None:
+            point, e_hat, expected = model.correct(*feats, point, cfg.pick_model_max_shift_m)
+    return point, center, e_hat, fit_ok, expected
 
 
 def _corrected_point(
@@ -764,7 +691,8 @@ def find_picking_points(
     tufts = [fil[owner == b] for b in range(n_balls)]
     spheres = _sphere_fits(balls, [len(t) for t in tufts], cfg, view_point)
     results: list[PickResult] = []
-    for res in _pick_heads(list(zip(tufts, balls)), cfg, view_point, clean, spheres):
+    for b in range(n_balls):
+        res = _pick_head(tufts[b], balls[b], cfg, view_point, clean, spheres[b])
         if view == "estimated":  # `pick_head` says "camera" for any view point it is given
             res = replace(res, view=view, confidence=res.confidence * agreement if res.ok else 0.0)
         if res.reason == "unpaired" and len(fil) == 0:
