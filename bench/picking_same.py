@@ -30,7 +30,7 @@ ratio, and how many resets' targets differ (beyond 1e-9 m).
 
 Both JSONs record `threads_env`, the BLAS thread variables (OPENBLAS_NUM_THREADS, OMP_NUM_THREADS) the run
 had: with numpy's BLAS at its default of one thread per core, its worker threads compete with the other
-sessions on a loaded 2-core machine and the picking stage's timings move by up to 2x.
+sessions on a loaded 2-core machine, and back-to-back runs of the picking stage differed severalfold.
 """
 
 from __future__ import annotations
