@@ -121,7 +121,8 @@ def organ_spacings(parts: list[np.ndarray], limit: float) -> tuple[bool, list[fl
     (the exact query each part's spacing makes anyway) and its nearest point in the other parts, which the
     decision needs only within 2 × `limit` + 1 µm (bounded queries; exact ones where `spacing_below`'s count
     leaves it open)."""
-    if sum(len(p) for p in parts) > 5000 or sum(len(p) for p in parts) < 2:
+    m = sum(len(p) for p in parts)
+    if m > 5000 or m < 2:
         return None
     trees = [cKDTree(p) if len(p) else None for p in parts]
     own = [t.query(p, k=[2])[0][:, 0] if t is not None else np.zeros(0) for t, p in zip(trees, parts)]
@@ -137,7 +138,6 @@ def organ_spacings(parts: list[np.ndarray], limit: float) -> tuple[bool, list[fl
             near.append(d)
         return np.concatenate(near)
 
-    m = sum(len(p) for p in parts)
     below, half = int(np.count_nonzero(union(2.0 * limit + 1e-6) < limit)), m // 2
     if m % 2 or below != half:
         return below > half, spacings  # as `spacing_below`
