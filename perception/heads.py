@@ -14,13 +14,13 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from perception.geometry import UP as _UP
-from perception.geometry import dbscan, oriented_bounding_box, surface_noise_ratio
+from perception.geometry import bounds, dbscan, oriented_bounding_box, surface_noise_ratio
 from perception.geometry import median as _median
 from perception.geometry import unit as _unit
 from perception.picking_types import PickingConfig
 from perception.validate import check_extent
 
-__all__ = ["CLEAN_PROBES", "is_clean", "separate", "thin_dense", "validate_cloud"]
+__all__ = ["CLEAN_PROBES", "is_clean", "separate", "thin_dense", "thin_dense_spacings", "validate_cloud"]
 
 logger = logging.getLogger(__name__)
 
@@ -28,8 +28,12 @@ logger = logging.getLogger(__name__)
 def _cluster_eps(points: np.ndarray, cfg: PickingConfig) -> float:
     """DBSCAN radius for (N, 3) `points`, metres: `cluster_eps_m` widened to `eps_spacing_factor` × the
     median nearest-neighbour spacing (sparse clouds)."""
+    return _eps_for(point_spacing(points), cfg)
+
+
+def _eps_for(spacing: float | None, cfg: PickingConfig) -> float:
+    """`_cluster_eps` of points whose `point_spacing` is `spacing` (None: fewer than 2 points)."""
     eps = cfg.cluster_eps_m
-    spacing = point_spacing(points)
     if spacing is not None:
         eps = max(eps, cfg.eps_spacing_factor * spacing)
     return float(eps)
@@ -50,7 +54,8 @@ def _fits_in(points: np.ndarray, limit: float) -> bool:
     """Whether the longest edge of the OBB of (N, 3) `points` (`oriented_bounding_box`) is at most `limit`
     metres. Every OBB edge is at most the points' diameter, so a bounding-box diagonal below `limit`
     (by `_BOX_MARGIN_M`) decides without the hull."""
-    span = points.max(axis=0) - points.min(axis=0)
+    lo, hi = bounds(points)
+    span = hi - lo
     if math.sqrt(float(span @ span)) <= limit - _BOX_MARGIN_M:
         return True
     return bool(oriented_bounding_box(points).extents[0] <= limit)
@@ -70,8 +75,8 @@ def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
         order of the integer (x, y, z) voxel keys, as `np.unique(keys, axis=0)` numbers them (the keys are
         encoded into one int64 first, which sorts the same and is several times faster).
     """
-    keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
-    span = keys.max(axis=0) + 1
+    keys = np.floor((points - bounds(points)[0]) / voxel).astype(np.int64)
+    span = bounds(keys)[1] + 1
     if float(np.prod(span.astype(np.float64))) < 2.0**62:
         flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
         _, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
@@ -85,6 +90,60 @@ def head_spacing(xyz: np.ndarray, lab: np.ndarray, head_ids: tuple[int, ...]) ->
     return point_spacing(xyz[np.isin(lab, head_ids)])
 
 
+def spacing_below(points: np.ndarray, limit: float) -> bool:
+    """Whether `point_spacing` of (N, 3) `points` is below `limit` metres (False for N < 2), the same decision
+    as that comparison, from the probes' neighbours within 2 × `limit` + 1 µm only (a bounded k-d tree query,
+    which prunes most of the search where the points lie farther apart); the exact median only where the
+    count of probes with a neighbour closer than `limit` leaves it open (an even count of probes, half of
+    them)."""
+    n = len(points)
+    if n < 2:
+        return False
+    probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
+    tree = cKDTree(points)
+    dist, _ = tree.query(probe, k=[2], distance_upper_bound=2.0 * limit + 1e-6)
+    m, below = len(probe), int(np.count_nonzero(dist[:, 0] < limit))
+    half = m // 2
+    if m % 2:
+        return below > half  # the median is the (half + 1)-th smallest distance
+    if below != half:  # both middle distances on one side of the limit
+        return below > half
+    dist, _ = tree.query(probe, k=[2])
+    return _median(dist[:, 0]) < limit
+
+
+def organ_spacings(parts: list[np.ndarray], limit: float) -> tuple[bool, list[float | None]] | None:
+    """(`spacing_below` of the union of the (N_i, 3) point sets `parts` at `limit` metres, `point_spacing`
+    of each part), the same values, from one k-d tree per part; None (nothing computed) when the parts hold
+    more than 5000 points together (`point_spacing`'s probes are then strided) or fewer than 2.
+
+    A point's nearest other point in the union is the nearer of its nearest other point in its own part
+    (the exact query each part's spacing makes anyway) and its nearest point in the other parts, which the
+    decision needs only within 2 × `limit` + 1 µm (bounded queries; exact ones where `spacing_below`'s count
+    leaves it open)."""
+    m = sum(len(p) for p in parts)
+    if m > 5000 or m < 2:
+        return None
+    trees = [cKDTree(p) if len(p) else None for p in parts]
+    own = [t.query(p, k=[2])[0][:, 0] if t is not None else np.zeros(0) for t, p in zip(trees, parts)]
+    spacings = [_median(d) if len(d) >= 2 else None for d in own]
+
+    def union(bound: float) -> np.ndarray:
+        near = []
+        for i, (p, d) in enumerate(zip(parts, own)):
+            d = d.copy()
+            for j, t in enumerate(trees):
+                if j != i and t is not None and len(p):
+                    np.minimum(d, t.query(p, k=1, distance_upper_bound=bound)[0], out=d)
+            near.append(d)
+        return np.concatenate(near)
+
+    below, half = int(np.count_nonzero(union(2.0 * limit + 1e-6) < limit)), m // 2
+    if m % 2 or below != half:
+        return below > half, spacings  # as `spacing_below`
+    return _median(union(np.inf)) < limit, spacings
+
+
 def thin_dense(
     xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -92,11 +151,22 @@ def thin_dense(
     its head points are denser than `cfg.thin_below_spacing_m` (close or high-resolution cameras), so that
     the rule sees the point density it was built for; unchanged otherwise (`perception.picking`'s module
     docstring, point 13). Centroids in voxel order per label, labels ascending."""
+    return thin_dense_spacings(xyz, lab, cfg, head_ids)[:2]
+
+
+def thin_dense_spacings(
+    xyz: np.ndarray, lab: np.ndarray, cfg: PickingConfig, head_ids: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray, list[float | None] | None]:
+    """`thin_dense`, and where the cloud stays as it is and the test computed them (`organ_spacings`), the
+    `point_spacing` of each label of `head_ids` (in that order; None: not computed) for `separate`."""
     if cfg.variant != "corrected" or cfg.thin_voxel_m is None:
-        return xyz, lab
-    spacing = head_spacing(xyz, lab, head_ids)
-    if spacing is None or spacing >= cfg.thin_below_spacing_m:
-        return xyz, lab
+        return xyz, lab, None
+    parts = [xyz[lab == c] for c in head_ids]
+    shared = organ_spacings(parts, cfg.thin_below_spacing_m)
+    if shared is not None and not shared[0]:
+        return xyz, lab, shared[1]
+    if shared is None and not spacing_below(xyz[np.isin(lab, head_ids)], cfg.thin_below_spacing_m):
+        return xyz, lab, None  # `head_spacing` at least the threshold (or fewer than 2 head points)
     pts, labs = [], []
     for c in np.unique(lab):
         p = xyz[lab == c]
@@ -104,7 +174,7 @@ def thin_dense(
         sums = [np.bincount(inverse, weights=p[:, i], minlength=len(counts)) for i in range(3)]
         pts.append(np.stack(sums, axis=1) / counts[:, None])
         labs.append(np.full(len(counts), c, dtype=lab.dtype))
-    return np.concatenate(pts), np.concatenate(labs)
+    return np.concatenate(pts), np.concatenate(labs), None
 
 
 def _cluster(points: np.ndarray, cfg: PickingConfig, eps: float | None = None) -> np.ndarray:
@@ -140,10 +210,10 @@ def validate_cloud(points: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, 
             f"labels must be an integer array of class ids (0 filament, 1 fruit_ball, ...), got {lab.dtype}"
         )
     xyz = pts[:, :3].astype(np.float64)
-    finite = np.isfinite(xyz).all(axis=1)
-    if finite.all():  # the usual case: no copies
+    if np.isfinite(xyz).all():  # the usual case: no copies (and no per-row test)
         check_extent(xyz, "points")
         return xyz, lab
+    finite = np.isfinite(xyz).all(axis=1)
     logger.debug("dropping %d non-finite points", int((~finite).sum()))
     check_extent(xyz[finite], "points")
     return xyz[finite], lab[finite]
@@ -466,7 +536,7 @@ def _join_by_size(
     def box(b: int) -> tuple[np.ndarray, np.ndarray]:
         if b not in boxes:
             pts = ball[ball_lab == b]
-            boxes[b] = (pts.min(axis=0), pts.max(axis=0))
+            boxes[b] = bounds(pts)
         return boxes[b]
 
     def base(b: int) -> np.ndarray | None:
@@ -609,7 +679,8 @@ def _trim_far_ball_points(
             continue
         bpts = ball[bmask]
         # the box diagonal bounds the longest OBB edge from above: most balls skip the OBB
-        if float(np.linalg.norm(np.ptp(bpts, axis=0))) <= cfg.max_head_extent_m:
+        lo, hi = bounds(bpts)
+        if float(np.linalg.norm(hi - lo)) <= cfg.max_head_extent_m:
             continue
         if oriented_bounding_box(bpts).extents[0] <= cfg.max_head_extent_m:
             continue
@@ -651,12 +722,22 @@ def is_clean(xyz: np.ndarray, cfg: PickingConfig) -> bool:
 
 
 def separate(
-    fil: np.ndarray, ball: np.ndarray, cfg: PickingConfig, clean: bool
+    fil: np.ndarray,
+    ball: np.ndarray,
+    cfg: PickingConfig,
+    clean: bool,
+    spacings: list[float | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Head separation: (filament clusters (Nf,), ball id per filament point (Nf,), ball clusters (Nb,)) of
-    (Nf, 3) filament and (Nb, 3) fruit-ball points (module docstring, points 4 and 6); -1: none."""
-    fil_lab = _cluster(fil, cfg)
-    ball_eps = _cluster_eps(ball, cfg)
+    (Nf, 3) filament and (Nb, 3) fruit-ball points (module docstring, points 4 and 6); -1: none.
+    `spacings`: their (`point_spacing(fil)`, `point_spacing(ball)`) when the caller has them already
+    (`thin_dense_spacings`)."""
+    if spacings is None:
+        fil_lab = _cluster(fil, cfg)
+        ball_eps = _cluster_eps(ball, cfg)
+    else:
+        fil_lab = _cluster(fil, cfg, _eps_for(spacings[0], cfg))
+        ball_eps = _eps_for(spacings[1], cfg)
     ball_lab = _cluster(ball, cfg, ball_eps)
     owner = _pair(fil, fil_lab, ball, ball_lab, cfg.max_pair_gap_m, cfg.cluster_eps_m)
     ball_lab = _merge_fragments(ball, ball_lab, owner, cfg.merge_gap_m)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from perception.geometry import bounds
 from perception.labels import CLASS_NAMES
 
 MAX_EXTENT_M = 20.0
@@ -106,7 +107,8 @@ def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz
     """
     if len(xyz) == 0:
         return
-    extent = float(np.max(np.ptp(np.asarray(xyz, dtype=np.float64), axis=0)))
+    lo, hi = bounds(np.asarray(xyz, dtype=np.float64))  # np.ptp(xyz, axis=0), bit for bit, faster
+    extent = float(np.max(hi - lo))
     if extent > MAX_EXTENT_M:
         raise ValueError(
             f"{source}: coordinates span {extent:g} units, but SafflowerPick works in metres (a plant spans "
@@ -117,7 +119,10 @@ def check_extent(xyz: np.ndarray, source: str = "points", fix: str = "divide xyz
 def check_finite_rows(arr: np.ndarray, source: str = "points", in_file: bool = False) -> None:
     """Refuse an (M, C) array with NaN or inf rows; the message counts them and names the first (row i of
     an array; data row i + 1 of a file with `in_file`)."""
-    bad = ~np.isfinite(np.asarray(arr)).all(axis=1)
+    finite = np.isfinite(np.asarray(arr))
+    if finite.all():  # the usual case, without the per-row reduction
+        return
+    bad = ~finite.all(axis=1)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         where, fix = (
