@@ -301,6 +301,8 @@ results-eval: setup data
 	  --episodes 100 --target-source perception --env-version v2 --json $(R)/sac_her/eval100_seed0_perception_v2.json --force
 	$(SAFFLOWER) eval-agent --model $$(test -d runs/harvest_ppo_demos && echo runs/harvest_ppo_demos || echo assets/agents/harvest_ppo_demos) \
 	  --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/ppo_demos/eval_heldout_perception.json --force
+	$(SAFFLOWER) eval-agent --model $$(test -d runs/harvest_ppo_demos_perception && echo runs/harvest_ppo_demos_perception || echo assets/agents/harvest_ppo_demos_perception) \
+	  --episodes 50 --target-source perception --bank-seed 1000 --json $(R)/harvest_rl/ppo_demos_perception/eval_heldout_perception.json --force
 results-bench: setup
 	$(PY) bench/plant_gen.py > $(R)/bench_plant.json
 	$(PY) bench/dataset.py > $(R)/bench_dataset.json
@@ -331,7 +333,10 @@ HARVEST_RUN_ppo_demos := $(HARVEST_PPO) --demo-episodes 100 --steps 120000 --lea
 HARVEST_RUN_ppo := $(HARVEST_PPO) --steps 150000 --learning-rate 3e-4
 HARVEST_RUN_sac := --algo sac --steps 60000 --learning-rate 3e-4 --tau 0.005
 HARVEST_RUN_sac_demos := --algo sac --demo-episodes 100 --steps 40000 --learning-rate 3e-4 --tau 0.005 --ent-coef auto_0.01
-HARVEST_RUNS := ppo_demos ppo sac sac_demos
+# The recipe trained on the perception targets it is scored on (a perception cache of 4 per plant makes them
+# as cheap as oracle ones; the evaluation perceives afresh every episode).
+HARVEST_RUN_ppo_demos_perception := $(HARVEST_RUN_ppo_demos) --target-source perception --env-kwargs '{"perception_cache": 4}'
+HARVEST_RUNS := ppo_demos ppo sac sac_demos ppo_demos_perception
 agent-harvest: setup $(foreach r,$(HARVEST_RUNS),agent-harvest-$(r))
 agent-harvest-%: setup
 	mkdir -p $(R)/harvest_rl/$*
@@ -345,6 +350,7 @@ agent-harvest-%: setup
 # their optimiser state (`safflower eval-agent --model assets/agents/<run> --bank-seed B`).
 ship-agents: setup
 	$(PY) bench/ship_agent.py runs/harvest_ppo_demos harvest_ppo_demos --force
+	$(PY) bench/ship_agent.py runs/harvest_ppo_demos_perception harvest_ppo_demos_perception --force
 	$(PY) bench/ship_agent.py runs/sac_her reach_sac_her --force
 
 # The second seed of the README's SAC table (training only).

@@ -783,6 +783,7 @@ HARVEST_RUNS = (
     ("ppo", "PPO, no demonstrations"),
     ("sac", "SAC, no demonstrations"),
     ("sac_demos", "SAC from the same demonstrations (`DemoSAC`)"),
+    ("ppo_demos_perception", "The recipe trained on perception targets (`perception_cache=4`)"),
 )
 """The harvest baselines of `make agent-harvest` (run folder names under docs/results/harvest_rl/)."""
 
@@ -807,19 +808,20 @@ def harvest_rl() -> str | None:
                 return rate
             return f"{e['heads_harvested']} / {e['harvestable_heads']} = {rate}"
 
-        held = evals["heldout_oracle"]
+        held, perc = evals["heldout_oracle"], evals["heldout_perception"]
         demo = summary.get("demo_steps")
         steps = f"{summary['steps']:,}" + (f" ({demo:,} demo)" if demo else "")
         rows.append([
             title, steps, f"{summary['wall_s_total'] / 60:.0f} min",
             cell(held, full=True), "-" if held is None else _pct(held["false_cut_episode_rate"]),
-            cell(evals["heldout_perception"]), cell(evals["train_oracle"]),
+            cell(evals["heldout_perception"]), "-" if perc is None else _pct(perc["false_cut_episode_rate"]),
+            cell(evals["train_oracle"]),
         ])  # fmt: skip
     if not rows:
         return None
     head = [
         "Agent", "Env steps", "Wall (train)", "Held-out plants, oracle: heads cut", "False-cut episodes (%)",
-        "Held-out, perception targets", "Training plants, oracle",
+        "Held-out, perception targets", "False-cut episodes, perception (%)", "Training plants, oracle",
     ]  # fmt: skip
     return _table(head, rows)
 

@@ -66,6 +66,9 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.json, args.force, what="--json", inputs=inputs)
     model, run_config = load_model(args.model)
     env_kwargs = dict(run_config.get("env_kwargs", {}))
+    # A training run's perception cache is a training trade-off (K perception errors per plant): the
+    # evaluation perceives afresh every episode, as the env does by default (`--env-kwargs` sets one).
+    env_kwargs.pop("perception_cache", None)
     plants = min(args.episodes, MAX_PLANT_BANK) if args.plants is None else args.plants
     if plants < 1:
         raise ValueError(f"--plants must be >= 1, got {plants}")

@@ -13,6 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
     ("harvest_ppo_demos", "harvest_rl/ppo_demos/eval_heldout_oracle.json"),
+    ("harvest_ppo_demos_perception", "harvest_rl/ppo_demos_perception/eval_heldout_oracle.json"),
     ("reach_sac_her", "sac_her/eval100_seed0_oracle.json"),
 ]
 
