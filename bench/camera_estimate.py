@@ -11,6 +11,13 @@ development sets to choose `max_score` (how it was chosen, seeds never used for 
     python -c "from perception.data import write_synthetic_dataset as w; \
         w('/tmp/dev_prim', {'test': 12}, seed=43200, num_points=60000, view=True)"
     .venv/bin/python bench/camera_estimate.py /tmp/dev_mix /tmp/dev_fused /tmp/dev_dense /tmp/dev_prim
+
+Dense views (the region and fine samples of `estimate_camera_centre`, against the uniform sample it used
+before: `--region-points 0`), on the development sets of `bench/pick_model_dev.py`'s docstring:
+
+    .venv/bin/python bench/camera_estimate.py data/dev_close2 data/dev_overcast data/dev_shifted \
+        data/dev_fused data/dev_dense --clouds 20 --workers 1 > docs/results/camera_estimate_dev.json
+    (the same with --region-points 0 > docs/results/camera_estimate_dev_uniform.json)
 """
 
 from __future__ import annotations
@@ -56,8 +63,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--max-evals", type=int, default=None, help="scores per start (default: the estimator's)"
     )
+    parser.add_argument(
+        "--region-points",
+        type=int,
+        default=None,
+        help="points of the region a dense cloud's sample is drawn from (default: the estimator's; 0: all)",
+    )
     args = parser.parse_args(argv)
-    for key in ("directions", "starts", "max_evals"):
+    for key in ("directions", "starts", "max_evals", "region_points"):
         if getattr(args, key) is not None:
             SEARCH[key] = getattr(args, key)
     out = {"max_score": args.max_score, "search": dict(SEARCH) or "defaults", "sets": {}}

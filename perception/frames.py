@@ -12,7 +12,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-__all__ = ["UP_AXES", "estimate_camera_centre", "lattice_score", "look_at", "rotate_points", "up_rotation"]
+__all__ = [
+    "UP_AXES", "estimate_camera_centre", "lattice_sample", "lattice_score", "look_at", "rotate_points",
+    "up_rotation",
+]  # fmt: skip
 
 
 UP_AXES: dict[str, tuple[float, float, float]] = {
@@ -93,6 +96,27 @@ def _sphere_directions(n: int) -> np.ndarray:
     return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)])
 
 
+def lattice_sample(xyz: np.ndarray, max_points: int, region_points: int = 10000, seed: int = 0) -> np.ndarray:
+    """The points `lattice_score` is computed on: `xyz` (M, 3) itself when M <= `max_points`; else a uniform
+    random `max_points` of one region of it, the `region_points` points nearest (3-D) the point nearest
+    the cloud's mean (the whole cloud when M <= `region_points`, or `region_points` <= 0).
+
+    The score looks at each point's nearest neighbour in the image plane, and tells the capturing centre
+    best while a sampled point's nearest sampled neighbour is a pixel or two away. A uniform sample of a
+    dense view (a 1280 x 720 camera at 0.3-0.5 m sees 20 000-65 000 plant points; a field-row scan far
+    more) leaves its points several pixels apart at random, and such gaps look alike from every centre; a
+    region keeps the sample's density while its depths still vary. (Patches of a few hundred neighbours
+    keep the density too, but each is one smooth surface, whose lattice stays regular from any centre.)"""
+    n = len(xyz)
+    if n <= max_points:
+        return xyz
+    rng = np.random.default_rng(seed)
+    if 0 < region_points < n:
+        mid = xyz[np.argmin(((xyz - xyz.mean(axis=0)) ** 2).sum(axis=1))]
+        xyz = xyz[np.sort(cKDTree(xyz).query(mid, k=region_points)[1])]
+    return xyz[rng.choice(len(xyz), max_points, replace=False)] if len(xyz) > max_points else xyz
+
+
 def estimate_camera_centre(
     xyz: np.ndarray,
     max_points: int = 3000,
@@ -103,6 +127,10 @@ def estimate_camera_centre(
     seed: int = 0,
     max_evals: int = 150,
     progress: Callable[[int, int], None] | None = None,
+    region_points: int = 10000,
+    fine_points: int = 12000,
+    fine_fraction: float = 0.3,
+    fine_starts: int = 2,
 ) -> tuple[np.ndarray | None, float]:
     """The camera centre of a single-view depth cloud from its pixel lattice (`lattice_score`), or None.
 
@@ -120,6 +148,18 @@ def estimate_camera_centre(
     --starts 3 --max-evals 100`: 34 of 40 found, 2.0 s; 100 / 4 / 120: 37 of 40, 2.8 s), so it keeps its
     size.
 
+    A dense view (more than `region_points` points: a 1280 x 720 camera at 0.3-0.5 m, a field-row scan) is
+    searched on `lattice_sample`'s region of it and then judged on a fine sample: a uniform `fine_fraction`
+    of the cloud (at most `fine_points`, from a region of `fine_points / fine_fraction` points past that),
+    on which the `fine_starts` best centres are refined again and the best one's score decides. A uniform
+    3000 of such a view had lost the lattice (`bench/camera_estimate.py --region-points 0`); the region
+    alone finds a centre but can settle far off with a score of 0 (a compact region has little parallax),
+    which the fine sample refuses. On the dense development sets (20 clouds each; seeds 53100, 43500,
+    43000; never a test set) this finds 19, 20 and 20 centres, median 2.1, 3.0 and 2.0 cm off (at most
+    12 cm), where the uniform sample found 9, 14 and 20 (`docs/results/camera_estimate_dev.json` and
+    `camera_estimate_dev_uniform.json`); fused three-camera and dense 12-view dev clouds are still refused
+    (scores 0.088-0.180). Clouds of at most `region_points` points are searched as before, to the bit.
+
     `progress(done, total)` is called as the search goes (the candidates, then each refinement), for a
     progress bar.
 
@@ -128,14 +168,18 @@ def estimate_camera_centre(
     """
     from scipy.optimize import minimize  # heavy (0.6 s to import): only the camera-centre search
 
-    pts = np.asarray(xyz, dtype=np.float64)
-    if len(pts) > max_points:
-        pts = pts[np.random.default_rng(seed).choice(len(pts), max_points, replace=False)]
-    origin = lattice_score(pts, np.zeros(3))
+    xyz = np.asarray(xyz, dtype=np.float64)
+    pts = lattice_sample(xyz, max_points, region_points, seed)
+    dense = 0 < region_points < len(xyz)
+    fine = pts
+    if dense:  # the final score on a uniform `fine_fraction` of the cloud (of a region, past `fine_points`)
+        n_fine = min(fine_points, max(max_points, round(fine_fraction * len(xyz))))
+        fine = lattice_sample(xyz, n_fine, round(fine_points / fine_fraction), seed + 1)
+    origin = lattice_score(fine, np.zeros(3))
     if origin <= min(max_score, 0.01):  # a camera-frame export (depth-camera SDKs write them): camera at 0
         return np.zeros(3), origin
     mid = pts.mean(axis=0)
-    steps = len(distances_m) + starts
+    steps = len(distances_m) + starts + (fine_starts if dense else 0)
     cands: list[np.ndarray] = []
     found: list[float] = []
     for k, r in enumerate(distances_m):
@@ -145,14 +189,26 @@ def estimate_camera_centre(
         if progress is not None:
             progress(k + 1, steps)
     scores = np.array(found)
-    best: tuple[float, np.ndarray] = (float("inf"), mid)
-    for k, i in enumerate(np.argsort(scores, kind="stable")[:starts]):
-        simplex = cands[i] + np.vstack([np.zeros(3), 0.08 * np.eye(3)])
+
+    def refine(sample: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]:
+        simplex = start + np.vstack([np.zeros(3), 0.08 * np.eye(3)])
         options = {"xatol": 1e-3, "fatol": 1e-4, "maxfev": max_evals, "initial_simplex": simplex}
-        res = minimize(lambda c: lattice_score(pts, c), cands[i], method="Nelder-Mead", options=options)
-        if res.fun < best[0]:
-            best = (float(res.fun), np.asarray(res.x, dtype=np.float64))
+        res = minimize(lambda c: lattice_score(sample, c), start, method="Nelder-Mead", options=options)
+        return float(res.fun), np.asarray(res.x, dtype=np.float64)
+
+    refined: list[tuple[float, np.ndarray]] = []
+    for k, i in enumerate(np.argsort(scores, kind="stable")[:starts]):
+        refined.append(refine(pts, cands[i]))
         if progress is not None:
             progress(len(distances_m) + k + 1, steps)
+    best = min(refined, key=lambda r: r[0], default=(float("inf"), mid))
+    if dense:  # the region's best centres refined, and judged, on the fine sample
+        best = (float("inf"), mid)
+        for k, (_, start) in enumerate(sorted(refined, key=lambda r: r[0])[:fine_starts]):
+            res = refine(fine, start)
+            if res[0] < best[0]:
+                best = res
+            if progress is not None:
+                progress(len(distances_m) + starts + k + 1, steps)
     score, centre = best
     return (centre if score <= max_score else None), score

@@ -105,3 +105,48 @@ def test_a_cloud_in_its_camera_frame_is_recognised_at_once(depth_view):
     centre, score = estimate_camera_centre(local)
     assert score == 0.0
     np.testing.assert_array_equal(centre, np.zeros(3))
+
+
+def test_lattice_sample_keeps_small_clouds_and_draws_dense_ones_from_one_region():
+    """At most `max_points` points, all when there are no more; the earlier uniform draw (the same rows)
+    up to `region_points`; beyond, only points of the region nearest the cloud's central point."""
+    from scipy.spatial import cKDTree
+
+    from perception.frames import lattice_sample
+
+    rng = np.random.default_rng(0)
+    small = rng.random((500, 3))
+    assert lattice_sample(small, 3000) is small
+    mid = rng.random((8000, 3))
+    expect = mid[np.random.default_rng(0).choice(8000, 3000, replace=False)]
+    np.testing.assert_array_equal(lattice_sample(mid, 3000, region_points=10000), expect)
+    big = rng.random((30000, 3))
+    out = lattice_sample(big, 3000, region_points=10000)
+    centre = big[np.argmin(((big - big.mean(axis=0)) ** 2).sum(axis=1))]
+    region = {tuple(p) for p in big[cKDTree(big).query(centre, k=10000)[1]]}
+    assert len(out) == 3000 and len({tuple(p) for p in out}) == 3000
+    assert all(tuple(p) in region for p in out)
+
+
+@pytest.fixture(scope="module")
+def dense_view():
+    """A close, high-resolution ray-cast view (1280 x 720 at 0.35-0.45 m: tens of thousands of points)."""
+    from safflower_env.plant import generate_plant
+
+    spec = spec_from_file_location("raycast_source", SCRIPT)
+    mod = module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    plant = generate_plant(None, 7)
+    cloud = mod.raycast_cloud(plant, np.random.default_rng(7), 1280, 720, 70.0, (0.35, 0.45))
+    return cloud["points"][:, :3], cloud["camera_poses"][0, :3, 3]
+
+
+def test_the_centre_of_a_dense_view_is_found_from_a_region_not_from_a_uniform_draw(dense_view):
+    """A uniform 3000 of a dense view leaves the sampled points pixels apart at random, and the lattice
+    tells no centre; the region's sample (searched) and the fine sample (refined and judged) keep it."""
+    points, cam = dense_view
+    assert len(points) > 40000
+    centre, score = estimate_camera_centre(points)
+    assert centre is not None and np.linalg.norm(centre - cam) < 0.1
+    uniform, _ = estimate_camera_centre(points, region_points=0)
+    assert uniform is None or np.linalg.norm(uniform - cam) > 2 * np.linalg.norm(centre - cam)
