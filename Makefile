@@ -237,6 +237,7 @@ results-eval: setup data
 	$(SAFFLOWER) eval-picking --data data/heldout_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_raycast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_raycast_e2e_estimated_view_point.json --force
 	$(SAFFLOWER) eval-picking --data data/shifted_realistic --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_shifted_e2e_estimated_view_point.json --force
+	$(SAFFLOWER) eval-picking --data data/shifted_overcast --weights assets/weights/pointsafnet.pt --variant corrected --estimate-view-point --json $(R)/picking_overcast_e2e_estimated_view_point.json --force
 	# The geometric rule without the learned per-head correction (PickingConfig.pick_model, on by default) on
 	# the held-out sets, end to end: what the correction adds (README table "learned correction").
 	for s in heldout_realistic:heldout shifted_realistic:shifted shifted_overcast:overcast heldout7001_realistic:heldout7001; do \
