@@ -14,7 +14,14 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from perception.geometry import UP as _UP
-from perception.geometry import bounds, dbscan, oriented_bounding_box, surface_noise_ratio
+from perception.geometry import (
+    bounds,
+    dbscan,
+    organ_spacings,
+    oriented_bounding_box,
+    spacing_below,
+    surface_noise_ratio,
+)
 from perception.geometry import median as _median
 from perception.geometry import unit as _unit
 from perception.picking_types import PickingConfig
@@ -88,60 +95,6 @@ def _voxel_index(points: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
 def head_spacing(xyz: np.ndarray, lab: np.ndarray, head_ids: tuple[int, ...]) -> float | None:
     """`point_spacing` of the (M, 3) cloud's head points (labels (M,) in `head_ids`), metres."""
     return point_spacing(xyz[np.isin(lab, head_ids)])
-
-
-def spacing_below(points: np.ndarray, limit: float) -> bool:
-    """Whether `point_spacing` of (N, 3) `points` is below `limit` metres (False for N < 2), the same decision
-    as that comparison, from the probes' neighbours within 2 × `limit` + 1 µm only (a bounded k-d tree query,
-    which prunes most of the search where the points lie farther apart); the exact median only where the
-    count of probes with a neighbour closer than `limit` leaves it open (an even count of probes, half of
-    them)."""
-    n = len(points)
-    if n < 2:
-        return False
-    probe = points if n <= 5000 else points[:: int(np.ceil(n / 5000))]
-    tree = cKDTree(points)
-    dist, _ = tree.query(probe, k=[2], distance_upper_bound=2.0 * limit + 1e-6)
-    m, below = len(probe), int(np.count_nonzero(dist[:, 0] < limit))
-    half = m // 2
-    if m % 2:
-        return below > half  # the median is the (half + 1)-th smallest distance
-    if below != half:  # both middle distances on one side of the limit
-        return below > half
-    dist, _ = tree.query(probe, k=[2])
-    return _median(dist[:, 0]) < limit
-
-
-def organ_spacings(parts: list[np.ndarray], limit: float) -> tuple[bool, list[float | None]] | None:
-    """(`spacing_below` of the union of the (N_i, 3) point sets `parts` at `limit` metres, `point_spacing`
-    of each part), the same values, from one k-d tree per part; None (nothing computed) when the parts hold
-    more than 5000 points together (`point_spacing`'s probes are then strided) or fewer than 2.
-
-    A point's nearest other point in the union is the nearer of its nearest other point in its own part
-    (the exact query each part's spacing makes anyway) and its nearest point in the other parts, which the
-    decision needs only within 2 × `limit` + 1 µm (bounded queries; exact ones where `spacing_below`'s count
-    leaves it open)."""
-    m = sum(len(p) for p in parts)
-    if m > 5000 or m < 2:
-        return None
-    trees = [cKDTree(p) if len(p) else None for p in parts]
-    own = [t.query(p, k=[2])[0][:, 0] if t is not None else np.zeros(0) for t, p in zip(trees, parts)]
-    spacings = [_median(d) if len(d) >= 2 else None for d in own]
-
-    def union(bound: float) -> np.ndarray:
-        near = []
-        for i, (p, d) in enumerate(zip(parts, own)):
-            d = d.copy()
-            for j, t in enumerate(trees):
-                if j != i and t is not None and len(p):
-                    np.minimum(d, t.query(p, k=1, distance_upper_bound=bound)[0], out=d)
-            near.append(d)
-        return np.concatenate(near)
-
-    below, half = int(np.count_nonzero(union(2.0 * limit + 1e-6) < limit)), m // 2
-    if m % 2 or below != half:
-        return below > half, spacings  # as `spacing_below`
-    return _median(union(np.inf)) < limit, spacings
 
 
 def thin_dense(

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.heads import point_spacing, spacing_below
+from perception.geometry import spacing_below
+from perception.heads import point_spacing
 
 
 def _clouds() -> list[np.ndarray]:
@@ -89,7 +90,7 @@ def test_organ_spacings_are_the_union_decision_and_each_parts_spacing():
     the union's middle distances (the exact fallback); None above 5000 points or below 2."""
     from scipy.spatial import cKDTree
 
-    from perception.heads import organ_spacings
+    from perception.geometry import organ_spacings
 
     rng = np.random.default_rng(2)
     shared = rng.uniform(0, 0.02, size=(30, 3))

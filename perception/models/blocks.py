@@ -22,6 +22,7 @@ K axis is in index order, so a literal port depends on point order. Each block t
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
@@ -371,6 +372,12 @@ def _fold_linears(model: nn.Module) -> None:
                 setattr(parent, name, FoldedRankedDepthwise(child))
 
 
+LAYER_FOLDS: list[Callable[[nn.Module], None]] = []
+"""The inference forms of the model modules that build on this one, applied in place by `fuse_batchnorm`
+after the norms and depthwise steps are folded (each adds its own at import: `perception.models.pointnet2`
+its set abstractions' and feature propagations', `fold_layers`), so that this module imports none of them."""
+
+
 @torch.no_grad()
 def fuse_batchnorm(model: nn.Module) -> nn.Module:
     """An inference copy of `model` with every BatchNorm folded into the layer before it (eval mode).
@@ -389,9 +396,8 @@ def fuse_batchnorm(model: nn.Module) -> nn.Module:
     fused = copy.deepcopy(model).eval()
     _fold_norms(fused)
     _fold_depthwise(fused)
-    from perception.models.pointnet2 import fold_layers  # pointnet2 builds on this module
-
-    fold_layers(fused)
+    for fold in LAYER_FOLDS:
+        fold(fused)
     _fold_linears(fused)
     return fused
 

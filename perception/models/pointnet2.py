@@ -16,6 +16,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from perception.models.blocks import (
+    LAYER_FOLDS,
     ContextualAnchorAttention,
     DepthwiseSeparable,
     FoldedDepthwiseLinear,
@@ -400,3 +401,6 @@ def fold_layers(model: nn.Module) -> None:
         first = fp.mlp[0] if isinstance(fp, FeaturePropagation) else None
         if first is not None and isinstance(first.bn, nn.Identity) and first.linear.bias is not None:
             model.fp[i] = FoldedFeaturePropagation(fp, channels[i])
+
+
+LAYER_FOLDS.append(fold_layers)
