@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from model_fixtures import cloud_batch
 from scipy.spatial import cKDTree
 
 from perception.data import _density_matched, density_matched_sample
@@ -35,10 +36,7 @@ from perception.segment import Segmenter
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-def _x(b=2, n=256, seed=0) -> torch.Tensor:
-    rng = np.random.default_rng(seed)
-    xyz = rng.normal(0, 0.4, (b, n, 3))
-    return torch.from_numpy(np.concatenate([xyz, rng.random((b, n, 3))], -1).astype(np.float32))
+_x = cloud_batch
 
 
 def _trained_looking(name: str) -> torch.nn.Module:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
+from model_fixtures import cloud_batch
 
 from perception.models import (
     MODEL_NAMES,
@@ -24,10 +24,7 @@ from perception.models.blocks import (
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
-def _x(b=2, n=256, seed=0) -> torch.Tensor:
-    rng = np.random.default_rng(seed)
-    xyz = rng.normal(0, 0.4, (b, n, 3))
-    return torch.from_numpy(np.concatenate([xyz, rng.random((b, n, 3))], -1).astype(np.float32))
+_x = cloud_batch
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
