@@ -32,11 +32,8 @@ from __future__ import annotations
 
 import argparse
 import copy
-import importlib
-import json
 import os
 import pickle
-import subprocess
 import sys
 import tempfile
 import time
@@ -44,8 +41,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from revision_ab import ROOT, emit, extract_perception, import_perception, refuse_overwrite  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 DATASETS = ("dev_real", "dev_cultivars")
 WEIGHTS = ROOT / "assets" / "weights" / "pointsafnet.pt"
 
@@ -96,14 +93,8 @@ def capture(args: argparse.Namespace) -> int:
 
 def _load_tree(root: Path) -> dict[str, Any]:
     """`perception`'s preprocessing and the shipped segmenter imported from `root` (its own package copy)."""
-    for mod in [m for m in sys.modules if m == "perception" or m.startswith("perception.")]:
-        del sys.modules[mod]
-    sys.path.insert(0, str(root))
-    try:
-        pre = importlib.import_module("perception.preprocess")
-        seg = importlib.import_module("perception.segment")
-    finally:
-        sys.path.remove(str(root))
+    mods = import_perception(root, ("preprocess", "segment"))
+    pre, seg = mods["preprocess"], mods["segment"]
     return {
         "preprocess": pre.preprocess,
         "cfg": pre.PreprocessConfig(sampling="random"),  # what `perceive` uses
@@ -112,11 +103,8 @@ def _load_tree(root: Path) -> dict[str, Any]:
 
 
 def _base_tree(rev: str, tmp: str) -> dict[str, Any]:
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", rev, "perception"], check=True, capture_output=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-    return _load_tree(Path(tmp))
+    """`_load_tree` of git revision `rev`'s `perception/`, extracted (`git archive`) into the folder `tmp`."""
+    return _load_tree(extract_perception(rev, tmp))
 
 
 def _outputs(tree: dict[str, Any], rec: dict) -> dict[str, np.ndarray]:
@@ -168,8 +156,7 @@ def _differences(a: dict, b: dict, tol: float) -> tuple[list[str], float]:
 
 
 def check(args: argparse.Namespace) -> int:
-    if args.json is not None and args.json.exists() and not args.force:
-        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+    if refuse_overwrite(args.json, args.force):
         return 2
     import torch
 
@@ -224,18 +211,13 @@ def check(args: argparse.Namespace) -> int:
         "repeats": args.repeats,
         "groups": groups,
     }
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit(out, args.json)
     print(f"{bad} of {len(store)} clouds differ", file=sys.stderr)
     return 1 if bad else 0
 
 
 def env_ab(args: argparse.Namespace) -> int:
-    if args.json is not None and args.json.exists() and not args.force:
-        print(f"--json {args.json} exists; pass --force to replace it", file=sys.stderr)
+    if refuse_overwrite(args.json, args.force):
         return 2
     with tempfile.TemporaryDirectory() as tmp:
         base = _base_tree(args.base, tmp)
@@ -289,11 +271,7 @@ def env_ab(args: argparse.Namespace) -> int:
         "ratio": ratios,
         "observations_differ": differ,
     }
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit(out, args.json)
     return 1 if differ else 0
 
 

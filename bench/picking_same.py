@@ -37,11 +37,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import json
 import os
 import pickle
-import subprocess
 import sys
 import tempfile
 import time
@@ -49,8 +47,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from revision_ab import ROOT, emit, extract_perception, import_perception, refuse_overwrite  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 DATASETS = ("dev_real", "dev_cultivars")
 
 
@@ -141,15 +139,8 @@ def capture(args: argparse.Namespace) -> int:
 
 def _load_tree(root: Path) -> dict[str, Any]:
     """`perception`'s picking entry points imported from `root` (its own copy of the package)."""
-    for mod in [m for m in sys.modules if m == "perception" or m.startswith("perception.")]:
-        del sys.modules[mod]
-    sys.path.insert(0, str(root))
-    try:
-        picking = importlib.import_module("perception.picking")
-        pipeline = importlib.import_module("perception.pipeline")
-        types = importlib.import_module("perception.picking_types")
-    finally:
-        sys.path.remove(str(root))
+    mods = import_perception(root, ("picking", "pipeline", "picking_types"))
+    picking, pipeline, types = mods["picking"], mods["pipeline"], mods["picking_types"]
     return {"find": picking.find_picking_points, "stages": pipeline._stages, "cfg": types.PickingConfig}
 
 
@@ -208,25 +199,13 @@ def _threads_env() -> dict[str, str | None]:
     return {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
 
 
-def _refuse_overwrite(path: Path | None, force: bool) -> bool:
-    """Whether `--json` names an existing file without `--force` (said on stderr)."""
-    if path is not None and path.exists() and not force:
-        print(f"--json {path} exists; pass --force to replace it", file=sys.stderr)
-        return True
-    return False
-
-
 def _base_tree(rev: str, tmp: str) -> dict[str, Any]:
     """`_load_tree` of git revision `rev`'s `perception/`, extracted (`git archive`) into the folder `tmp`."""
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", rev, "perception"], check=True, capture_output=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-    return _load_tree(Path(tmp))
+    return _load_tree(extract_perception(rev, tmp))
 
 
 def check(args: argparse.Namespace) -> int:
-    if _refuse_overwrite(args.json, args.force):
+    if refuse_overwrite(args.json, args.force):
         return 2
     with open(args.inputs, "rb") as f:
         store = pickle.load(f)
@@ -274,11 +253,7 @@ def check(args: argparse.Namespace) -> int:
     out = {"base": args.base, "tree": "working tree", "tol": args.tol, "repeats": args.repeats}
     out["threads_env"] = _threads_env()
     out["groups"] = groups
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit(out, args.json)
     print(f"{bad} of {len(store)} clouds differ", file=sys.stderr)
     return 1 if bad else 0
 
@@ -287,7 +262,7 @@ def env_ab(args: argparse.Namespace) -> int:
     """The env's fresh perception resets with the base's and the tree's picking (`find_picking_points`
     swapped in `perception.pipeline` before each reset; the same seeds, so the same clouds), alternating
     per reset in one env: per-stage medians of `info["reset_time_s"]` and the targets compared."""
-    if _refuse_overwrite(args.json, args.force):
+    if refuse_overwrite(args.json, args.force):
         return 2
     import functools
 
@@ -340,11 +315,7 @@ def env_ab(args: argparse.Namespace) -> int:
         med["targets_differ"] = differ
         out[group] = med
         print(group, json.dumps(med), file=sys.stderr)
-    text = json.dumps(out, indent=1)
-    print(text)
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(text + "\n")
+    emit(out, args.json)
     return 0
 
 

@@ -9,17 +9,15 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from model_fixtures import cloud_batch
+from model_fixtures import cloud_batch, trained_looking
 from scipy.spatial import cKDTree
 
 from perception.data import _density_matched, density_matched_sample
-from perception.models import build_model
 from perception.models import grouping as g
 from perception.models.blocks import (
     FoldedLinear,
     FoldedRankedDepthwise,
     LinearBNReLU,
-    NeighbourhoodDepthwise,
     RankedDepthwise,
     fuse_batchnorm,
     inference_linear,
@@ -40,20 +38,7 @@ _x = cloud_batch
 
 
 def _trained_looking(name: str) -> torch.nn.Module:
-    torch.manual_seed(0)
-    model = build_model(name)
-    with torch.no_grad():
-        for i in range(2):
-            model.train()(_x(4, 256, seed=30 + i))
-        for m in model.modules():
-            if isinstance(m, NeighbourhoodDepthwise):
-                m.self_weight.uniform_(0.5, 1.5)
-                m.context_weight.uniform_(-0.5, 0.5)
-                m.bias.uniform_(-0.2, 0.2)
-            elif isinstance(m, torch.nn.BatchNorm1d):
-                m.weight.uniform_(0.5, 1.5)
-                m.bias.uniform_(-0.3, 0.3)
-    return model.eval()
+    return trained_looking(name, 30)
 
 
 @pytest.mark.parametrize("relu", [False, True])

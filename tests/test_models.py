@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from model_fixtures import cloud_batch
+from model_fixtures import cloud_batch, trained_looking
 
 from perception.models import (
     MODEL_NAMES,
@@ -71,22 +71,9 @@ def test_fused_batchnorm_gives_the_eval_output(name, ablation):
 def test_folded_depthwise_steps_give_the_eval_output():
     """The folded DSC layers and Star Blocks (`FoldedDepthwiseLinear`, `FoldedStarBlock`) compute what the
     blocks they replace compute, with trained-looking (non-identity) depthwise weights and norms."""
-    from perception.models.blocks import FoldedDepthwiseLinear, FoldedStarBlock, NeighbourhoodDepthwise
+    from perception.models.blocks import FoldedDepthwiseLinear, FoldedStarBlock
 
-    torch.manual_seed(0)
-    model = build_model("pointsafnet")
-    with torch.no_grad():
-        for i in range(2):
-            model.train()(_x(4, 256, seed=20 + i))
-        for m in model.modules():
-            if isinstance(m, NeighbourhoodDepthwise):
-                m.self_weight.uniform_(0.5, 1.5)
-                m.context_weight.uniform_(-0.5, 0.5)
-                m.bias.uniform_(-0.2, 0.2)
-            elif isinstance(m, torch.nn.BatchNorm1d):
-                m.weight.uniform_(0.5, 1.5)
-                m.bias.uniform_(-0.3, 0.3)
-    model.eval()
+    model = trained_looking("pointsafnet", 20)
     fused = fuse_batchnorm(model)
     kinds = [type(m) for m in fused.modules()]
     assert FoldedStarBlock in kinds and FoldedDepthwiseLinear in kinds
