@@ -1,7 +1,8 @@
-"""Benchmark SafflowerPick-v0, -v1 and -v2: step and init rates next to Gymnasium's Pusher-v5 (random actions,
+"""Benchmark SafflowerPick-v0 ... -v3: step and init rates next to Gymnasium's Pusher-v5 (random actions,
 presampled actions, and the scripted picker's recorded motion replayed; v2 is v1 with `controller="site"`,
-MuJoCo's TCP site servos in place of the Python IK), the raw physics limit, whole episodes with their resets
-(perception targets fresh and cached, oracle targets; v0, v1 and v2), the reset time per stage (oracle and
+MuJoCo's TCP site servos in place of the Python IK; v3 is v2 at three physics substeps of 1/60 s per control
+step), the raw physics limit, whole episodes with their resets
+(perception targets fresh and cached, oracle targets; v0 ... v3), the reset time per stage (oracle and
 perception), head reachability, and random / straight-line baselines.
 
     python bench/env_step.py [--json OUT [--force]] [--duration 3] [--rounds 3] [--bank 4] [--episodes 20]
@@ -38,7 +39,7 @@ import mujoco
 from gymnasium.utils.performance import benchmark_init, benchmark_step
 
 from safflower_env.env import shipped_weights_path
-from safflower_env.registration import ENV_ID, ENV_ID_V1, ENV_ID_V2, env_id
+from safflower_env.registration import ENV_ID, ENV_ID_V1, ENV_ID_V2, ENV_ID_V3, env_id
 
 CACHE_SLOTS = 4
 """`perception_cache` of the cached-perception episode rows."""
@@ -308,6 +309,10 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     site = gym.make(ENV_ID_V2, target_source="oracle", plant_bank_size=bank)
     site.reset(seed=0)
     site.unwrapped.warm_bank()
+    # v3: v2 at three physics substeps of 1/60 s per control step (`frame_skip=3`) instead of five of 0.01 s.
+    coarse = gym.make(ENV_ID_V3, target_source="oracle", plant_bank_size=bank)
+    coarse.reset(seed=0)
+    coarse.unwrapped.warm_bank()
     pusher = gym.make("Pusher-v5")
     pusher.reset(seed=0)
     entry = saff.unwrapped.bank_entry(0)
@@ -317,12 +322,13 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         for k in (
             "saff", "pusher", "raw", "pusher_raw", "joint", "saff_pre", "pusher_pre", "saff_policy",
             "pusher_policy", "saff_policy_nocontact", "saff_policy_analytic", "saff_policy_noplant",
-            "sensed_pre", "sensed_policy", "site_pre", "site_policy",
+            "sensed_pre", "sensed_policy", "site_pre", "site_policy", "coarse_pre", "coarse_policy",
         )
     }  # fmt: skip
     scripted = record_scripted(saff, 16)
     scripted_sensed = record_scripted(sensed, 16)  # its own motion (the same policy, another contact model)
     scripted_site = record_scripted(site, 16)  # its own motion (the same policy, another controller)
+    scripted_coarse = record_scripted(coarse, 16)  # its own motion (the same policy, coarser physics steps)
     pusher_eps = pusher_episodes(pusher, 8)
     chunk = duration / 4
     for r in range(4 * rounds):
@@ -342,6 +348,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
         runs["sensed_policy"].append(replay_rate(sensed, scripted_sensed, chunk))
         runs["site_pre"].append(presampled_rate(site, chunk, r))
         runs["site_policy"].append(replay_rate(site, scripted_site, chunk))
+        runs["coarse_pre"].append(presampled_rate(coarse, chunk, r))
+        runs["coarse_policy"].append(replay_rate(coarse, scripted_coarse, chunk))
     calls = per_call_us(saff, pusher)
     # v1's sensing pass with v0's fruit-ball ellipsoids (the same motion: the sensed plant exerts no force).
     ellipsoids = gym.make(
@@ -349,7 +357,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
     )
     sensing = sensing_pass_us(ellipsoids, scripted_sensed)
     ellipsoids.close()
-    for env in (saff, joint, sensed, site, pusher):
+    coarse_entry = coarse.unwrapped.bank_entry(0)
+    for env in (saff, joint, sensed, site, coarse, pusher):
         env.close()
     med = {k: statistics.median(v) for k, v in runs.items()}
 
@@ -420,6 +429,21 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "mean_episode_steps": round(float(np.mean([len(a) for _, a in scripted_site])), 2),
             "ik_mean_episode_steps": round(float(np.mean([len(a) for _, a in scripted_sensed])), 2),
         },
+        "coarse_step": {
+            "what": "SafflowerPick-v3 (v2 with frame_skip=3 by default: three physics substeps of 1/60 s per "
+            "20 Hz control step instead of five of 0.01 s), presampled actions and its own recorded "
+            "scripted-picker episodes, against the same Pusher-v5 runs (Pusher-v5 takes five substeps of "
+            "0.01 s per step)",
+            "env": ENV_ID_V3,
+            "frame_skip": coarse_entry.frame_skip,
+            "timestep_s": float(coarse_entry.model.opt.timestep),
+            "presampled_steps_per_s": round(med["coarse_pre"], 1),
+            "presampled_ratio_vs_pusher": ratio("coarse_pre", "pusher_pre"),
+            "scripted_replay_steps_per_s": round(med["coarse_policy"], 1),
+            "scripted_replay_ratio_vs_pusher": ratio("coarse_policy", "pusher_policy"),
+            "scripted_replay_vs_v2": ratio("coarse_policy", "site_policy"),
+            "mean_episode_steps": round(float(np.mean([len(a) for _, a in scripted_coarse])), 2),
+        },
         "per_call_us_min": calls,
         "raw_mj_step_us_per_control_step": round(1e6 / med["raw"], 2),
         "pusher_raw_mj_step_us_per_control_step": round(1e6 / med["pusher_raw"], 2),
@@ -435,6 +459,8 @@ def step_rates(bank: int, duration: float, rounds: int) -> dict[str, object]:
             "v1_presampled_ge_1.0": ratio("sensed_pre", "pusher_pre") >= 1.0,
             "v2_scripted_replay_ge_0.9": ratio("site_policy", "pusher_policy") >= 0.9,
             "v2_presampled_ge_1.0": ratio("site_pre", "pusher_pre") >= 1.0,
+            "v3_scripted_replay_ge_0.9": ratio("coarse_policy", "pusher_policy") >= 0.9,
+            "v3_presampled_ge_1.0": ratio("coarse_pre", "pusher_pre") >= 1.0,
         },
     }
 
@@ -456,7 +482,7 @@ def episode_rate(env: gym.Env, episodes: list[tuple[int, list[np.ndarray]]], dur
 
 
 def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) -> dict[str, object]:
-    """Whole `SafflowerPick` episodes, reset included, for v0, v1 and v2 with perception targets (fresh
+    """Whole `SafflowerPick` episodes, reset included, for v0 ... v3 with perception targets (fresh
     sensing every reset), perception targets from `perception_cache=CACHE_SLOTS` and oracle targets: the
     scripted picker's actions on each env recorded (its own targets), then replayed from the same seeds,
     interleaved with Pusher-v5's 100-step episodes of presampled random actions (reset included) for `rounds`
@@ -470,7 +496,7 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
         "oracle": {"target_source": "oracle"},
     }
     envs, eps = {}, {}
-    for version in ("v0", "v1", "v2"):
+    for version in ("v0", "v1", "v2", "v3"):
         for name, kw in targets.items():
             key = f"{version}_{name}"
             env = gym.make(env_id("reach", version), plant_bank_size=bank, **kw)
@@ -525,6 +551,9 @@ def episode_rates(bank: int, duration: float, rounds: int, weights: str | None) 
             "v2_cached_ge_0.8_oracle": ratio("v2_perception_cached", "v2_oracle") >= 0.8,
             "v2_oracle_ge_0.9": ratio("v2_oracle") >= 0.9,
             "v1_oracle_ge_0.9": ratio("v1_oracle") >= 0.9,
+            "v3_perception_ge_0.1": ratio("v3_perception") >= 0.1,
+            "v3_cached_ge_0.8_oracle": ratio("v3_perception_cached", "v3_oracle") >= 0.8,
+            "v3_oracle_ge_0.9": ratio("v3_oracle") >= 0.9,
         },
     }
 

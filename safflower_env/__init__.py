@@ -1,6 +1,6 @@
 """SafflowerPick: a simulated safflower harvesting environment (MuJoCo + Gymnasium).
 
-`import safflower_env` registers `SafflowerPick-v0/-v1/-v2` and `SafflowerHarvest-v0/-v1/-v2` with Gymnasium
+`import safflower_env` registers `SafflowerPick-v0 ... -v3` and `SafflowerHarvest-v0 ... -v3` with Gymnasium
 (`safflower_env.registration`) and, on a machine without a display, selects MuJoCo's headless EGL backend
 (`MUJOCO_GL=egl`) unless the user chose a backend already.
 """

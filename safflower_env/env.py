@@ -1,7 +1,7 @@
-"""`SafflowerPick-v0/-v1/-v2` and `SafflowerHarvest-v0/-v1/-v2`: reach a safflower head's picking point with
+"""`SafflowerPick-v0 ... -v3` and `SafflowerHarvest-v0 ... -v3`: reach a safflower head's picking point with
 a UR5e-class arm and a cutter, or harvest every head of the plant (v1: the v0 env with the faster contact
-model by default; v2: v1 with MuJoCo's TCP site servos in place of the Python IK;
-`safflower_env.registration`).
+model by default; v2: v1 with MuJoCo's TCP site servos in place of the Python IK; v3: v2 at three physics
+substeps of 1/60 s per control step; `safflower_env.registration`).
 
 The env is one thin loop over four parts (ManiSkill3's robot / sensor / task split): the robot description
 (`safflower_env.robot`) and its controller (`safflower_env.control`), the physics of a bank scene
@@ -42,6 +42,7 @@ from safflower_env.labels import FILAMENT, FRUIT_BALL, LEAF, STEM
 from safflower_env.observation import ImageSpec, ObsLayout, StateObserver, observation_space
 from safflower_env.robot import UR5E_CUTTER, RobotDescription
 from safflower_env.scene import names
+from safflower_env.scene.config import MAX_TIMESTEP_S
 from safflower_env.sensing import MIN_CLOUD_POINTS, EnvSensors, default_target_source, shipped_weights_path
 from safflower_env.sensors import RendererCache
 from safflower_env.tasks import TASKS, Task, TaskContext
@@ -52,7 +53,12 @@ logger = logging.getLogger(__name__)
 
 _MIN_TIMESTEP = 0.0005
 _MAX_TIMESTEP = 0.01
-"""Physics timestep bounds of the scene builder, seconds."""
+"""Physics timestep bounds, seconds, of every contact model and controller."""
+_MAX_COARSE_TIMESTEP = MAX_TIMESTEP_S
+"""The largest physics timestep, seconds (1/60: `SafflowerPick-v3`'s three substeps at 20 Hz), allowed only
+with `plant_contact="sensed"` and `controller="site"`: the compliant plant contacts and the joint servos drift
+there (measured: the scripted picker's episodes longer by up to 6 steps, more contacts), the site servos on a
+plant that never enters the physics stay within v2's tolerances (`tests/test_env_versions.py`)."""
 _NO_EPISODE = "no episode is running (none started yet, or the last reset failed); call reset() before step()"
 
 
@@ -295,6 +301,12 @@ class SafflowerPickEnv(gym.Env, EzPickle):
     see `safflower_env.registration`.
 
     ## Version History
+    * v3 (`SafflowerPick-v3`, `SafflowerHarvest-v3`): v2 with `frame_skip=3` by default (three physics
+      substeps of 1/60 s per 20 Hz control step instead of five of 0.01 s; the same control rate, actions,
+      observations, rewards and time limits): about 1.3x v2's step (`bench/env_step.py`), within the
+      tolerances of v2 stated and tested in `tests/test_env_versions.py` (the scripted picker's success,
+      damage, length, contact steps and final distance, the scripted harvester's cuts). A physics timestep
+      above 0.01 s is refused unless the plant contacts are sensed and the controller is the site servos.
     * v2 (`SafflowerPick-v2`, `SafflowerHarvest-v2`): v1 with `controller="site"` by default (MuJoCo position
       servos on the TCP site, `safflower_env.control_site`, hold the Cartesian setpoint in C at every
       physics substep; no Python IK): the fastest step (`bench/env_step.py`, `bench/step_parts.py`), within
@@ -356,11 +368,14 @@ class SafflowerPickEnv(gym.Env, EzPickle):
         """The config resolved once (`safflower_env.env_parts.EnvParts`: rig, plant, control, sensing)."""
         self.frame_skip = cfg.frame_skip
         self.physics_timestep = self.parts.control.physics_timestep_s
-        if not _MIN_TIMESTEP <= self.physics_timestep <= _MAX_TIMESTEP:
+        coarse = cfg.plant_contact == "sensed" and cfg.controller == "site"
+        top = _MAX_COARSE_TIMESTEP if coarse else _MAX_TIMESTEP
+        if not _MIN_TIMESTEP <= self.physics_timestep <= top * (1 + 1e-9):
             raise ValueError(
                 f"control_hz={cfg.control_hz} with frame_skip={cfg.frame_skip} gives a physics timestep of "
-                f"{self.physics_timestep:.5f} s; valid: [{_MIN_TIMESTEP}, {_MAX_TIMESTEP}] s "
-                "(change frame_skip so that 1 / (control_hz * frame_skip) lies in that range)"
+                f"{self.physics_timestep:.5f} s; valid: [{_MIN_TIMESTEP}, {top:.5f}] s "
+                "(change frame_skip so that 1 / (control_hz * frame_skip) lies in that range; up to "
+                f"{_MAX_COARSE_TIMESTEP:.5f} s only with plant_contact='sensed' and controller='site')"
             )
         self.robot = robot
         """The arm's `RobotDescription` (`robot=`; the scenes, the arm bindings, the state layout, the tasks

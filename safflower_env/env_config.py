@@ -184,7 +184,8 @@ class EnvConfig:
         control_hz: control rate, Hz, in (0, 1000].
         frame_skip: physics steps per control step, in [1, 1000]; the env sets the scene's physics timestep to
             1 / (control_hz * frame_skip) (default 5 -> 0.01 s, as Gymnasium's Pusher; the arm's position
-            servos and the implicit-fast integrator are stable there).
+            servos and the implicit-fast integrator are stable there), at most 0.01 s, or 1/60 s with
+            plant_contact="sensed" and controller="site" (`SafflowerPick-v3`: frame_skip 3).
         max_ee_step_m: TCP translation of a full-scale `ee_delta` action per step, metres, in (0, 0.05].
         max_joint_step_rad: joint-target increment of a full-scale `joint_delta` action, radians, in (0, 0.5].
         init_qpos_noise_rad: half-width of the uniform noise added to the home joint angles at reset, radians,

@@ -19,6 +19,13 @@ defaults only (an argument given to `gym.make` still wins).
   `tests/test_env_versions.py` states (the scripted picker's success, damage and episode length, contact
   steps per organ; the scripted harvester's cuts). Another control law: the same actions move the arm
   along another path, so a policy trained on v0 / v1 is re-evaluated, not assumed, on v2.
+- v3 (`SafflowerPick-v3`, `SafflowerHarvest-v3`): v2 with `frame_skip=3` (three physics substeps of 1/60 s
+  per 20 Hz control step instead of five of 0.01 s; the same control rate, actions and time limit): the
+  fastest step and the latest version, within the tolerances of v2 that `tests/test_env_versions.py`
+  states (the scripted picker's success, damage, episode length, contact steps per organ and final
+  distance; the scripted harvester's cuts). A coarser physics step is allowed only with the sensed plant
+  contacts and the site servos (`EnvConfig.frame_skip`): the compliant plant contacts and the joint servos
+  were measured to drift at it (longer episodes, more contacts), so v0 / v1 keep 0.01 s.
 
 Gymnasium's passive env checker is off (`disable_env_checker=True`): the env passes the full
 `gymnasium.utils.env_checker.check_env` in its tests, and the passive wrapper breaks after a failed first
@@ -47,13 +54,16 @@ ENV_ID_V1 = "SafflowerPick-v1"
 HARVEST_ENV_ID_V1 = "SafflowerHarvest-v1"
 ENV_ID_V2 = "SafflowerPick-v2"
 HARVEST_ENV_ID_V2 = "SafflowerHarvest-v2"
+ENV_ID_V3 = "SafflowerPick-v3"
+HARVEST_ENV_ID_V3 = "SafflowerHarvest-v3"
 ENV_IDS: dict[str, dict[str, str]] = {
     "v0": TASK_ENV_IDS,
     "v1": {"reach": ENV_ID_V1, "harvest": HARVEST_ENV_ID_V1},
     "v2": {"reach": ENV_ID_V2, "harvest": HARVEST_ENV_ID_V2},
+    "v3": {"reach": ENV_ID_V3, "harvest": HARVEST_ENV_ID_V3},
 }
 """The env id of each version and task name: `ENV_IDS["v1"]["harvest"] == "SafflowerHarvest-v1"`."""
-LATEST_VERSION = "v2"
+LATEST_VERSION = "v3"
 VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingProxyType(
     {
         "v0": MappingProxyType({}),
@@ -65,6 +75,16 @@ VERSION_DEFAULTS: MappingProxyType[str, MappingProxyType[str, Any]] = MappingPro
         "v2": MappingProxyType(
             {"plant_contact": "sensed", "fruit_ball_collider": "sphere", "controller": "site"}
         ),
+        # v2 at three physics substeps of 1/60 s per control step instead of five of 0.01 s
+        # (bench/env_step.py).
+        "v3": MappingProxyType(
+            {
+                "plant_contact": "sensed",
+                "fruit_ball_collider": "sphere",
+                "controller": "site",
+                "frame_skip": 3,
+            }
+        ),
     }
 )
 """The default keyword arguments of each version (on top of `EnvConfig`'s defaults)."""
@@ -74,7 +94,7 @@ ENTRY_POINT = "safflower_env.env:SafflowerPickEnv"
 
 
 def env_id(task: str = "reach", version: str = "v0") -> str:
-    """The registered id of `task` ("reach", "harvest") in `version` ("v0", "v1", "v2"); else ValueError."""
+    """The registered id of `task` ("reach", "harvest") in `version` ("v0" ... "v3"); else ValueError."""
     if version not in ENV_IDS:
         raise ValueError(f"version={version!r} is invalid; valid versions: {', '.join(ENV_IDS)}")
     if task not in ENV_IDS[version]:

@@ -1,6 +1,6 @@
-"""SafflowerPick-v1 / SafflowerHarvest-v1 against v0 and -v2 against v1: the registrations, and the stated
-tolerances between the versions' defaults on what the reward and info report (contacts per organ, damage,
-the scripted agents' results) on a few plants.
+"""SafflowerPick-v1 / SafflowerHarvest-v1 against v0, -v2 against v1 and -v3 against v2: the registrations,
+and the stated tolerances between the versions' defaults on what the reward and info report (contacts per
+organ, damage, the scripted agents' results) on a few plants.
 
 Tolerances (v1 = v0 with `plant_contact="sensed"` and `fruit_ball_collider="sphere"`,
 `safflower_env.registration.VERSION_DEFAULTS`), per
@@ -22,6 +22,16 @@ episode, lengths -2 to +3 steps (mostly longer: the Cartesian spring settles mor
 contact steps per organ within 3 (fruit balls 13 against 10 in one episode), final distances 0.5-2.2 mm
 closer; the harvester (4 episodes on 2 plants) cut the same heads in the same order, no damage, no false or
 empty cut, in 4 steps fewer to 2 more.
+
+Tolerances of v3 (v2 with `frame_skip=3`: three physics substeps of 1/60 s per control step instead of
+five of 0.01 s), per scripted-picker episode on the same seed: the same plant and head, success and
+filament-damage outcome, the episode within 3 steps, the steps with an arm contact per organ within
+max(3, 25 % of v2's), the final TCP-target distance within 2 mm; per scripted-harvester episode: the same
+heads cut in the same order, damaged heads within 1, the same false and empty cuts, the episode's steps
+within 5 % of v2's. Measured when v3 was made (16 reach episodes on 4 plants): the same success (16 of 16)
+and damage in every episode, lengths -1 to +2 steps, contact steps per organ within 2, final distances up
+to 1.3 mm further (at most 2.7 mm); the harvester (3 episodes on 2 plants) cut the same heads in the same
+order, no damage, no false or empty cut, in 1.5-3.4 % more steps.
 """
 
 from __future__ import annotations
@@ -54,9 +64,11 @@ def test_every_version_is_registered_with_its_defaults_and_time_limit():
     assert TASK_ENV_IDS == ENV_IDS["v0"] == {"reach": "SafflowerPick-v0", "harvest": "SafflowerHarvest-v0"}
     assert ENV_IDS["v1"] == {"reach": "SafflowerPick-v1", "harvest": "SafflowerHarvest-v1"}
     assert ENV_IDS["v2"] == {"reach": "SafflowerPick-v2", "harvest": "SafflowerHarvest-v2"}
-    assert LATEST_VERSION == "v2"
+    assert ENV_IDS["v3"] == {"reach": "SafflowerPick-v3", "harvest": "SafflowerHarvest-v3"}
+    assert LATEST_VERSION == "v3"
     # Each version is the one before it with some defaults changed (none taken back).
     assert dict(VERSION_DEFAULTS["v2"]) == dict(VERSION_DEFAULTS["v1"], controller="site")
+    assert dict(VERSION_DEFAULTS["v3"]) == dict(VERSION_DEFAULTS["v2"], frame_skip=3)
     for version, ids in ENV_IDS.items():
         for task, id_ in ids.items():
             spec = gym.spec(id_)
@@ -65,7 +77,7 @@ def test_every_version_is_registered_with_its_defaults_and_time_limit():
             want = dict(VERSION_DEFAULTS[version], **({} if task == "reach" else {"task": task}))
             assert spec.kwargs == want
     assert dict(VERSION_DEFAULTS["v0"]) == {}
-    for bad, match in ((("reach", "v3"), "version"), (("pick", "v1"), "task")):
+    for bad, match in ((("reach", "v4"), "version"), (("pick", "v1"), "task")):
         with pytest.raises(ValueError, match=match):
             env_id(*bad)
     for version, ids in ENV_IDS.items():
@@ -131,7 +143,7 @@ def _reach_episode(env, picker, seed: int) -> dict:
 @pytest.fixture(scope="module")
 def reach_rows():
     rows = {}
-    for version in ("v0", "v1", "v2"):
+    for version in ("v0", "v1", "v2", "v3"):
         env = gym.make(env_id("reach", version), target_source="oracle", plant_bank_size=4)
         picker = ScriptedPicker.from_env(env)
         rows[version] = [_reach_episode(env, picker, s) for s in REACH_SEEDS]
@@ -160,7 +172,7 @@ def test_scripted_reach_episodes_agree_within_the_stated_tolerances(reach_rows):
 @pytest.fixture(scope="module")
 def harvest_rows():
     rows = {}
-    for version in ("v0", "v1", "v2"):
+    for version in ("v0", "v1", "v2", "v3"):
         env = gym.make(env_id("harvest", version), target_source="oracle", plant_bank_size=2)
         rows[version] = [harvest_episode(env, ScriptedHarvester.from_env(env), seed=s) for s in HARVEST_SEEDS]
         env.close()
@@ -195,6 +207,51 @@ def test_v2_scripted_reach_episodes_agree_with_v1_within_the_stated_tolerances(r
 
 def test_v2_scripted_harvest_cuts_the_same_heads_as_v1(harvest_rows):
     a_rows, b_rows = harvest_rows["v1"], harvest_rows["v2"]
+    assert sum(r["heads_harvested"] for r in b_rows) >= len(b_rows)
+    for a, b in zip(a_rows, b_rows):
+        assert b["bank_index"] == a["bank_index"]
+        assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
+        assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
+        assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
+        assert abs(b["steps"] - a["steps"]) <= 0.05 * a["steps"]
+
+
+def test_v3_takes_the_coarse_timestep_only_with_sensed_contacts_and_the_site_servos():
+    v2 = gym.make("SafflowerPick-v2", target_source="oracle", plant_bank_size=1)
+    v3 = gym.make("SafflowerPick-v3", target_source="oracle", plant_bank_size=1)
+    try:
+        v3.reset(seed=0)
+        u = v3.unwrapped
+        assert u.config.frame_skip == 3 and u.config.replace(frame_skip=5) == v2.unwrapped.config
+        assert u.physics_timestep == pytest.approx(1 / 60)
+        assert u.bank_entry(0).model.opt.timestep == u.physics_timestep
+    finally:
+        v2.close()
+        v3.close()
+    # The compliant plant and the joint servos keep 0.01 s at most: a clear refusal, not a drifting physics.
+    for kwargs in ({"plant_contact": "compliant"}, {"controller": "ik"}):
+        with pytest.raises(ValueError, match="only with plant_contact='sensed' and controller='site'"):
+            gym.make("SafflowerPick-v3", plant_bank_size=1, **kwargs)
+    with pytest.raises(ValueError, match="physics timestep"):
+        gym.make("SafflowerPick-v3", plant_bank_size=1, frame_skip=2)  # 0.025 s: above every bound
+
+
+def test_v3_scripted_reach_episodes_agree_with_v2_within_the_stated_tolerances(reach_rows):
+    a_rows, b_rows = reach_rows["v2"], reach_rows["v3"]
+    assert all(r["success"] for r in b_rows)
+    for a, b in zip(a_rows, b_rows):
+        assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
+        assert b["success"] == a["success"]
+        assert b["damage"] == a["damage"]
+        assert abs(b["length"] - a["length"]) <= 3, (a, b)
+        for organ in ORGANS:
+            sa, sb = a["steps"][organ], b["steps"][organ]
+            assert abs(sb - sa) <= max(3, 0.25 * sa), (organ, a, b)
+        assert abs(b["distance"] - a["distance"]) <= 2e-3
+
+
+def test_v3_scripted_harvest_cuts_the_same_heads_as_v2(harvest_rows):
+    a_rows, b_rows = harvest_rows["v2"], harvest_rows["v3"]
     assert sum(r["heads_harvested"] for r in b_rows) >= len(b_rows)
     for a, b in zip(a_rows, b_rows):
         assert b["bank_index"] == a["bank_index"]

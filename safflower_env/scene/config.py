@@ -37,6 +37,9 @@ TCP_SERVO_GROUP = 5
 """Actuator group of the TCP site servos (`SceneConfig.tcp_ref_site`): disabled in the compiled model until
 `safflower_env.control_site.SiteController` switches the scene to them (the arm's joint servos: group 0)."""
 
+MAX_TIMESTEP_S = 1.0 / 60.0
+"""The largest physics timestep a scene takes, seconds (`SafflowerPick-v3`: three substeps per 20 Hz step)."""
+
 
 # Contact parameters of the plant's primitive colliders. "compliant": priority 1 makes MuJoCo use the plant
 # geom's parameters for arm-plant pairs (instead of averaging them with the arm's); a negative solref asks for
@@ -80,7 +83,8 @@ class SceneConfig:
         wind_damping_nms_per_rad: hinge damping, N m s/rad (>= 0).
         wind_pivot_offset_m: hinge pivot below the fruit-ball bottom along the head axis, metres (0-0.2).
         head_mass_kg: mass of a head body (fruit ball + florets), kg (0.001-0.2), used with wind joints.
-        timestep_s: physics time step, seconds (0.0005-0.01); 25 steps make one 20 Hz control step.
+        timestep_s: physics time step, seconds (0.0005 to `MAX_TIMESTEP_S`, 1/60); 25 steps make one 20 Hz
+            control step (the env allows steps above 0.01 s only with sensed contacts and the site servos).
         rig: sensor cameras to add to the model (`SensorRigConfig`).
         render_camera_position, render_camera_target: the human render camera, metres.
         render_fovy_deg: vertical field of view of the render camera, degrees.
@@ -151,7 +155,7 @@ class SceneConfig:
         check_number("SceneConfig", "wind_damping_nms_per_rad", self.wind_damping_nms_per_rad, 0.0, 10.0)
         check_number("SceneConfig", "wind_pivot_offset_m", self.wind_pivot_offset_m, 0.0, 0.2)
         check_number("SceneConfig", "head_mass_kg", self.head_mass_kg, 0.001, 0.2)
-        check_number("SceneConfig", "timestep_s", self.timestep_s, 0.0005, 0.01)
+        check_number("SceneConfig", "timestep_s", self.timestep_s, 0.0005, MAX_TIMESTEP_S)
         check_number("SceneConfig", "render_fovy_deg", self.render_fovy_deg, 5.0, 150.0)
         if not isinstance(self.rig, SensorRigConfig):
             raise ValueError(f"SceneConfig.rig must be a SensorRigConfig, got {type(self.rig).__name__}")
