@@ -283,14 +283,14 @@ results-eval: setup data
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras $$c --no-video \
 	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json || exit 1; \
 	done; done
-	# the same scripted agents on SafflowerPick-v2 / SafflowerHarvest-v2 (the TCP site servos)
-	for b in 1 2; do \
-	  $(SAFFLOWER) demo --task harvest --env-version v2 --episodes 50 --bank-size 50 --bank-seed $$b --cameras single_wrist --no-video \
-	    --out runs/harvest_perception_single_wrist_bank$${b}_v2 --json $(R)/harvest_perception_single_wrist_bank$${b}_v2.json --force || exit 1; \
-	done
-	for t in oracle perception; do \
-	  $(SAFFLOWER) demo --env-version v2 --episodes 100 --target-source $$t --no-video --out runs/scripted_$${t}_v2 --json $(R)/scripted_$${t}_v2.json --force || exit 1; \
-	done
+	# the same scripted agents on SafflowerPick-v2 / SafflowerHarvest-v2 (the TCP site servos) and -v3 (1/60 s substeps)
+	for v in v2 v3; do for b in 1 2; do \
+	  $(SAFFLOWER) demo --task harvest --env-version $$v --episodes 50 --bank-size 50 --bank-seed $$b --cameras single_wrist --no-video \
+	    --out runs/harvest_perception_single_wrist_bank$${b}_$$v --json $(R)/harvest_perception_single_wrist_bank$${b}_$$v.json --force || exit 1; \
+	done; done
+	for v in v2 v3; do for t in oracle perception; do \
+	  $(SAFFLOWER) demo --env-version $$v --episodes 100 --target-source $$t --no-video --out runs/scripted_$${t}_$$v --json $(R)/scripted_$${t}_$$v.json --force || exit 1; \
+	done; done
 	$(PY) bench/shifted_picks.py --data data/shifted_realistic --split test > $(R)/diagnosis_shifted_picks.json
 	for c in single single_wrist; do \
 	  $(PY) bench/harvest_misses.py --bank-seed 0 --plants 50 --cameras $$c > $(R)/diagnosis_harvest_misses_bank0_$$c.json || exit 1; \

@@ -609,6 +609,18 @@ def benches() -> str | None:
                     f"{site['presampled_steps_per_s']:,.0f} steps/s = "
                     f"**{site['presampled_ratio_vs_pusher']:.2f}×** Pusher-v5 |"
                 )
+            coarse = s.get("coarse_step")
+            if coarse:
+                lines.append(
+                    f"| `SafflowerPick-v3` (v2 with `frame_skip={coarse['frame_skip']}` by default: "
+                    f"{coarse['frame_skip']} physics substeps of {coarse['timestep_s'] * 1e3:.1f} ms per "
+                    "control step instead of 5 of 10 ms), its own scripted episodes replayed | "
+                    f"{coarse['scripted_replay_steps_per_s']:,.0f} steps/s = "
+                    f"**{coarse['scripted_replay_ratio_vs_pusher']:.2f}×** Pusher-v5, "
+                    f"{coarse['scripted_replay_vs_v2']:.2f}× v2; presampled actions "
+                    f"{coarse['presampled_steps_per_s']:,.0f} steps/s = "
+                    f"**{coarse['presampled_ratio_vs_pusher']:.2f}×** Pusher-v5 |"
+                )
             if "no_plant_collision_steps_per_s" in pol:
                 lines.append(
                     "| same replay, no arm-plant pair ever tested (the arm still meets floor and pot; not a "
@@ -630,7 +642,7 @@ def benches() -> str | None:
                 "perception_cached": f"perception targets, `perception_cache={eps.get('cache_slots', 4)}`",
                 "oracle": "oracle targets",
             }
-            for version in ("v0", "v1", "v2"):
+            for version in ("v0", "v1", "v2", "v3"):
                 parts = []
                 for key, label in names.items():
                     row = eps.get(f"{version}_{key}")
@@ -686,7 +698,11 @@ def scripted() -> str | None:
     rows = []
     runs = [(f"scripted_{src}.json", src, "head") for src in ("oracle", "perception")]
     runs += [(f"scripted_home_{src}.json", src, "home") for src in ("oracle", "perception")]
-    runs += [(f"scripted_{s}_v2.json", f"{s}, SafflowerPick-v2", "head") for s in ("oracle", "perception")]
+    for version in ("v2", "v3"):
+        runs += [
+            (f"scripted_{s}_{version}.json", f"{s}, SafflowerPick-{version}", "head")
+            for s in ("oracle", "perception")
+        ]
     for name, src, tool in runs:
         r = _load(name)
         if r is None:
@@ -739,6 +755,7 @@ def harvest() -> str | None:
         "perception_rig3": "perception, 3 cameras (`rig3`)",
         "oracle": "oracle",
         "perception_single_wrist|_v2": "perception, `single_wrist`, **SafflowerHarvest-v2** (site servos)",
+        "perception_single_wrist|_v3": "perception, `single_wrist`, **SafflowerHarvest-v3** (coarser step)",
     }
     for key, name in names.items():
         src, _, suffix = key.partition("|")
