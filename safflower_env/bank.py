@@ -113,7 +113,9 @@ class BankEntry:
             (`TrueHead`, reachable or not, harvestable or not: perception targets are scored against them);
             views: the live MuJoCo views of the step loop (`live_views`); perceptions: with
             `perception_cache`, slot -> (its `Perception` or None, the reason when it gives no target),
-            filled lazily by the reach task.
+            filled lazily by the reach task; reach_memo: with `perception_cache`, slot -> {(pick index,
+            tool orientation): `perception_target.reach_perceived`'s result}, the IK solves of the slot's
+            picks (a pure function of the scene and the pick: computed once, not at every reset).
     """
 
     index: int
@@ -133,6 +135,7 @@ class BankEntry:
     true_heads: list[TrueHead] = field(default_factory=list)
     views: tuple[Any, ...] | None = None
     perceptions: dict[int, tuple[Any, str | None]] = field(default_factory=dict)
+    reach_memo: dict[int, dict[tuple[int, str], Any]] = field(default_factory=dict)
     site_control: Any = None
     """`controller="site"`: the scene's `safflower_env.control_site.SiteController` (its servos converted)."""
     pair_key: np.ndarray = field(init=False, repr=False)

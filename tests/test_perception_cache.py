@@ -131,6 +131,10 @@ def test_the_cached_target_is_what_a_fresh_perception_with_that_draw_gives(weigh
                     entry, fresh, wanted, np.random.default_rng(0), plant_config(u.config), "head"
                 )
                 np.testing.assert_array_equal(u.task.target, chosen.point)
+                # The slot's IK solves are kept (`BankEntry.reach_memo`) and give what a fresh solve gives.
+                assert entry.reach_memo[slot]
+                np.testing.assert_array_equal(u.task.hold_quat, chosen.quat)
+                np.testing.assert_array_equal(u.task.cand.q_reach, chosen.scored.q_reach)
                 assert info["target_source"] == "perception"
                 checked += 1
         assert checked >= 3

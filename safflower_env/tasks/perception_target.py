@@ -41,17 +41,17 @@ class PerceivedTarget:
     on_non_harvestable: bool
 
 
-def _eligible(seen: Any, plant_cfg: Any) -> list[Any]:
-    """Usable picks with `confidence >= MIN_PICK_CONFIDENCE` of a harvestable perceived stage (when the
-    picking result has one)."""
+def _eligible(seen: Any, plant_cfg: Any) -> list[tuple[int, Any]]:
+    """(index in `seen.picks`, pick) of the usable picks with `confidence >= MIN_PICK_CONFIDENCE` of a
+    harvestable perceived stage (when the picking result has one)."""
     harvest = getattr(plant_cfg, "harvestable", None)
     eligible = []
-    for pick, stage in zip(seen.picks, seen.stages):
+    for k, (pick, stage) in enumerate(zip(seen.picks, seen.stages)):
         if not pick.ok or pick.confidence < MIN_PICK_CONFIDENCE:
             continue
         if stage is not None and harvest is not None and not harvest(stage):
             continue
-        eligible.append(pick)
+        eligible.append((k, pick))
     return eligible
 
 
@@ -62,6 +62,7 @@ def choose_target(
     rng: np.random.Generator,
     plant_cfg: Any,
     tool_orientation: str,
+    memo: dict[tuple[int, str], Any] | None = None,
 ) -> tuple[PerceivedTarget | None, str | None]:
     """The target among the perceived picks (`seen`, a `perception.pipeline.Perception`), from what the robot
     knows only.
@@ -70,9 +71,11 @@ def choose_target(
     picking result has one) is harvestable under `plant_cfg`. They are tried in an order drawn from `rng`;
     the first whose point the IK reaches (blade-aligned to the perceived axis first with
     `tool_orientation="head"`, else the home orientation, from the home pose) is the target. No true point or
-    label is read. Only with an explicit `reset(options={"head": i})` (`wanted`) does the ground truth steer
-    the choice: then the eligible picks within `MATCH_RADIUS_M` of head i's true point are tried, nearest
-    first. The truth then scores the target (`score`).
+    label is read. `memo` (a cached perception's, `BankEntry.reach_memo`) keeps each pick's IK result, a
+    pure function of the scene and the pick, for the next reset that draws the same perception. Only with
+    an explicit `reset(options={"head": i})` (`wanted`) does the ground truth steer the choice: then the
+    eligible picks within `MATCH_RADIUS_M` of head i's true point are tried, nearest first. The truth then
+    scores the target (`score`).
 
     Returns:
         (the target or None, the reason when None).
@@ -84,7 +87,7 @@ def choose_target(
             f"({len(seen.usable)} usable, best {max(p.confidence for p in seen.usable):.2f})"
         )
     if wanted is not None:
-        dist = [float(np.linalg.norm(np.asarray(p.point) - wanted.point)) for p in eligible]
+        dist = [float(np.linalg.norm(np.asarray(p.point) - wanted.point)) for _, p in eligible]
         order = [int(i) for i in np.argsort(dist, kind="stable") if dist[int(i)] <= MATCH_RADIUS_M]
         if not order:
             far = f"no perceived picking point within {MATCH_RADIUS_M * 1e3:.0f} mm of the requested head"
@@ -92,12 +95,18 @@ def choose_target(
     else:
         order = [int(i) for i in rng.permutation(len(eligible))]
     for i in order:
-        pick = eligible[i]
+        k, pick = eligible[i]
         point = np.asarray(pick.point, dtype=np.float64).copy()
         axis = np.asarray(pick.axis, dtype=np.float64).copy()
-        solved = reach_perceived(entry, point, axis, tool_orientation)
+        if memo is None:
+            solved = reach_perceived(entry, point, axis, tool_orientation)
+        else:
+            key = (k, tool_orientation)
+            if key not in memo:
+                memo[key] = reach_perceived(entry, point, axis, tool_orientation)
+            solved = memo[key]
         if solved is not None:
-            quat, q, aligned = solved
+            quat, q, aligned = solved[0].copy(), solved[1].copy(), solved[2]
             scored, false_pick, on_other = score(entry, point, wanted)
             head = ReachableHead(
                 scored.head, scored.site_id, scored.body_id, scored.point, scored.axis, q, quat, aligned

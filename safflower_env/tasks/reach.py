@@ -252,14 +252,15 @@ class ReachTask(Task):
             else:
                 timing["perception_cache"] = time.perf_counter() - t
             seen, reason = cached
+            memo = entry.reach_memo.setdefault(slot, {})
         else:
-            self.perception_draw = None
+            self.perception_draw = memo = None
             seen, reason = self._sense_and_perceive(entry, rng, timing)
         self.last_perception = seen
         if reason is not None:
             return None, reason, timing
         cfg = self.config
-        chosen, reason = choose_target(entry, seen, wanted, rng, self.parts.plant, cfg.tool_orientation)
+        chosen, reason = choose_target(entry, seen, wanted, rng, self.parts.plant, cfg.tool_orientation, memo)
         return chosen, reason, timing
 
     def _sense_and_perceive(
