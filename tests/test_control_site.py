@@ -57,8 +57,9 @@ def test_default_scenes_have_no_site_servos_and_site_scenes_the_same_bank():
         site.close()
 
 
-def test_site_servos_hold_the_pose_track_commands_and_are_deterministic():
-    env = _make(terminate_on_success=False)
+@pytest.mark.parametrize("frame_skip", [5, 3])  # 3: SafflowerPick-v3's substeps of 1/60 s
+def test_site_servos_hold_the_pose_track_commands_and_are_deterministic(frame_skip):
+    env = _make(terminate_on_success=False, frame_skip=frame_skip)
     try:
         runs = []
         for _ in range(2):
