@@ -321,9 +321,9 @@ agent: setup
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source oracle --json $(R)/sac_her/eval100_seed0_oracle.json --force
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source perception --json $(R)/sac_her/eval100_seed0_perception.json --force
 	$(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --plants 64 --bank-seed 0 --target-source oracle --json $(R)/sac_her/eval100_seed0_train_oracle.json --force
-	for t in oracle perception; do \
-	  $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source $$t --env-version v2 --json $(R)/sac_her/eval100_seed0_$${t}_v2.json --force || exit 1; \
-	done
+	for v in v2 v3; do for t in oracle perception; do \
+	  $(SAFFLOWER) eval-agent --model runs/sac_her --episodes 100 --target-source $$t --env-version $$v --json $(R)/sac_her/eval100_seed0_$${t}_$$v.json --force || exit 1; \
+	done; done
 
 # The harvest baselines (README "Learning the harvest"): the recipe (PPO started from behaviour cloning of 100
 # scripted demonstrations), PPO and SAC without demonstrations, SAC from the same demonstrations (DemoSAC);

@@ -865,13 +865,21 @@ def sac_her() -> str | None:
         rows.append([f"SAC + HER, {k}", f"{r['steps']:,}", f"{r['wall_s_total'] / 60:.1f} min",
                      f"{r['steps_per_s_this_part']:.0f}", curve])  # fmt: skip
     out = _table(head, rows)
-    for src in ("oracle", "perception", "train_oracle", "oracle_v2", "perception_v2"):
+    for src in (
+        "oracle",
+        "perception",
+        "train_oracle",
+        "oracle_v2",
+        "perception_v2",
+        "oracle_v3",
+        "perception_v3",
+    ):
         e = _load(f"sac_her/eval100_seed0_{src}.json")
         if e:
             bank = e["env_kwargs"].get("bank_seed", 0)
             plants = e.get("plants") or len({p.get("bank_index") for p in e["per_episode"]})
             where = "training plants" if src.startswith("train") else "plants never trained on"
-            targets = src.replace("train_", "").replace("_v2", "")
+            targets = src.replace("train_", "").split("_v")[0]
             env = ""
             if e.get("trained_on") and e.get("env_id") != e["trained_on"]:
                 env = f", on {e['env_id']} (trained on {e['trained_on']}: `--env-version`)"
