@@ -54,6 +54,7 @@ from safflower_env.registration import (
     env_id,
     task_and_version,
 )
+from safflower_env.scene.config import MAX_TIMESTEP_S, SceneConfig
 from safflower_env.tasks.reach import ORGANS
 
 REACH_SEEDS = tuple(range(8))
@@ -234,6 +235,9 @@ def test_v3_takes_the_coarse_timestep_only_with_sensed_contacts_and_the_site_ser
             gym.make("SafflowerPick-v3", plant_bank_size=1, **kwargs)
     with pytest.raises(ValueError, match="physics timestep"):
         gym.make("SafflowerPick-v3", plant_bank_size=1, frame_skip=2)  # 0.025 s: above every bound
+    assert SceneConfig(timestep_s=MAX_TIMESTEP_S).timestep_s == pytest.approx(1 / 60)  # the scene's bound
+    with pytest.raises(ValueError, match="timestep_s"):
+        SceneConfig(timestep_s=0.02)
 
 
 def test_v3_scripted_reach_episodes_agree_with_v2_within_the_stated_tolerances(reach_rows):
