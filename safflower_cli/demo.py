@@ -104,7 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=tuple(ENV_IDS),
         default="v0",
         help="the env version (safflower_env.registration; default v0, the version of the README's "
-        "scripted tables; v2: the TCP site servos)",
+        "scripted tables; v2: the TCP site servos; v3: v2 at 1/60 s substeps)",
     )
 
 
