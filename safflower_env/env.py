@@ -309,7 +309,7 @@ class SafflowerPickEnv(gym.Env, EzPickle):
       above 0.01 s is refused unless the plant contacts are sensed and the controller is the site servos.
     * v2 (`SafflowerPick-v2`, `SafflowerHarvest-v2`): v1 with `controller="site"` by default (MuJoCo position
       servos on the TCP site, `safflower_env.control_site`, hold the Cartesian setpoint in C at every
-      physics substep; no Python IK): the fastest step (`bench/env_step.py`, `bench/step_parts.py`), within
+      physics substep; no Python IK): faster than v1 (`bench/env_step.py`, `bench/step_parts.py`), within
       the tolerances of v1 stated and tested in `tests/test_env_versions.py` (the scripted picker's
       success, damage, length and contact steps, the scripted harvester's cuts). Another control law: the
       same actions move the arm along another path. The bank's scenes, heads and targets are v1's.

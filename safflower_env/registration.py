@@ -15,7 +15,7 @@ defaults only (an argument given to `gym.make` still wins).
   results).
 - v2 (`SafflowerPick-v2`, `SafflowerHarvest-v2`): v1 with `controller="site"` (MuJoCo position servos on
   the TCP site, `safflower_env.control_site`, in place of the Python IK: the Cartesian setpoint is held in C
-  at every physics substep), the fastest step and the latest version, within the tolerances of v1 that
+  at every physics substep), a faster step than v1's, within the tolerances of v1 that
   `tests/test_env_versions.py` states (the scripted picker's success, damage and episode length, contact
   steps per organ; the scripted harvester's cuts). Another control law: the same actions move the arm
   along another path, so a policy trained on v0 / v1 is re-evaluated, not assumed, on v2.
