@@ -28,10 +28,10 @@ five of 0.01 s), per scripted-picker episode on the same seed: the same plant an
 filament-damage outcome, the episode within 3 steps, the steps with an arm contact per organ within
 max(3, 25 % of v2's), the final TCP-target distance within 2 mm; per scripted-harvester episode: the same
 heads cut in the same order, damaged heads within 1, the same false and empty cuts, the episode's steps
-within 5 % of v2's. Measured when v3 was made (16 reach episodes on 4 plants): the same success (16 of 16)
-and damage in every episode, lengths -1 to +2 steps, contact steps per organ within 2, final distances up
-to 1.3 mm further (at most 2.7 mm); the harvester (3 episodes on 2 plants) cut the same heads in the same
-order, no damage, no false or empty cut, in 1.5-3.4 % more steps.
+within 5 % of v2's. Measured on these tests' episodes when v3 was made (8 reach episodes on 4 plants): the
+same success (8 of 8) and damage in every episode, lengths 0 to +2 steps, contact steps per organ within 1,
+final distances -0.2 to +1.3 mm from v2's (at most 2.4 mm); the harvester (3 episodes on 2 plants) cut the
+same heads in the same order, no damage, no false or empty cut, in 1.5-3.4 % more steps.
 """
 
 from __future__ import annotations
