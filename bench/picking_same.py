@@ -47,7 +47,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from revision_ab import ROOT, emit, extract_perception, import_perception, refuse_overwrite  # noqa: E402
+from revision_ab import (  # noqa: E402
+    ROOT,
+    add_check_and_env,
+    emit,
+    extract_perception,
+    import_perception,
+    refuse_overwrite,
+)
 
 DATASETS = ("dev_real", "dev_cultivars")
 
@@ -328,18 +335,10 @@ def main(argv: list[str] | None = None) -> int:
     cap.add_argument("--weights", default="pointsafnet")
     cap.add_argument("--env-resets", type=int, default=30)
     cap.add_argument("--force", action="store_true")
-    chk = sub.add_parser("check", help="compare (and time) a revision's picks with the working tree's")
-    chk.add_argument("--inputs", type=Path, default=ROOT / "runs" / "picking_inputs.pkl")
-    chk.add_argument("--base", default="105f5eb", help="git revision to compare against")
-    chk.add_argument("--tol", type=float, default=1e-9)
-    chk.add_argument("--repeats", type=int, default=0, help="timed passes over the inputs (0: no timing)")
-    chk.add_argument("--json", type=Path, default=None)
-    chk.add_argument("--force", action="store_true")
-    env = sub.add_parser("env", help="the env's perception reset per stage, base revision vs working tree")
-    env.add_argument("--base", default="105f5eb", help="git revision whose perception/ to compare against")
-    env.add_argument("--resets", type=int, default=40)
-    env.add_argument("--json", type=Path, default=None)
-    env.add_argument("--force", action="store_true")
+    add_check_and_env(
+        sub, inputs=ROOT / "runs" / "picking_inputs.pkl", base="105f5eb", tol=1e-9, resets=40,
+        check_help="compare (and time) a revision's picks with the working tree's",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     return {"capture": capture, "check": check, "env": env_ab}[args.cmd](args)
 

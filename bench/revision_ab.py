@@ -1,9 +1,10 @@
 """What `bench/picking_same.py` and `bench/network_same.py` share: another git revision's `perception/`
 imported beside the working tree's (one process, the two package copies swapped in `sys.modules`), the
-`--json` overwrite refusal and the one-JSON-object output."""
+`--json` overwrite refusal, the one-JSON-object output and their `check` / `env` subcommands' options."""
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
 import subprocess
@@ -50,3 +51,30 @@ def emit(out: dict, path: Path | None) -> None:
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text + "\n")
+
+
+def add_check_and_env(
+    sub: argparse._SubParsersAction,
+    *,
+    inputs: Path,
+    base: str,
+    tol: float,
+    resets: int,
+    check_help: str,
+    tol_help: str | None = None,
+) -> None:
+    """The `check` (a revision's stage against the working tree's on recorded inputs, optionally timed) and
+    `env` (the env's perception reset per stage, base revision against working tree) subcommands, with the
+    script's defaults."""
+    chk = sub.add_parser("check", help=check_help)
+    chk.add_argument("--inputs", type=Path, default=inputs)
+    chk.add_argument("--base", default=base, help="git revision to compare against")
+    chk.add_argument("--tol", type=float, default=tol, help=tol_help)
+    chk.add_argument("--repeats", type=int, default=0, help="timed passes over the inputs (0: no timing)")
+    chk.add_argument("--json", type=Path, default=None)
+    chk.add_argument("--force", action="store_true")
+    env = sub.add_parser("env", help="the env's perception reset per stage, base revision vs working tree")
+    env.add_argument("--base", default=base, help="git revision whose perception/ to compare against")
+    env.add_argument("--resets", type=int, default=resets)
+    env.add_argument("--json", type=Path, default=None)
+    env.add_argument("--force", action="store_true")

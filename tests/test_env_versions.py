@@ -195,19 +195,29 @@ def test_v2_scripted_reach_episodes_agree_with_v1_within_the_stated_tolerances(r
     a_rows, b_rows = reach_rows["v1"], reach_rows["v2"]
     assert all(r["success"] for r in b_rows)  # the scripted picker works with the site servos
     assert any(r["damage"] for r in a_rows) and not all(r["damage"] for r in a_rows)  # both outcomes tested
+    _assert_close_reach(a_rows, b_rows, lengths=(-2, 4), distance_m=2.5e-3)
+
+
+def _assert_close_reach(
+    a_rows: list[dict], b_rows: list[dict], lengths: tuple[int, int], distance_m: float
+) -> None:
+    """Per episode of the later version: the same plant and head, success and damage; its length minus the
+    earlier one's within `lengths`; contact steps per organ within max(3, 25 %); final distance within
+    `distance_m` metres of the earlier one's."""
     for a, b in zip(a_rows, b_rows):
         assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
         assert b["success"] == a["success"]
         assert b["damage"] == a["damage"]
-        assert -2 <= b["length"] - a["length"] <= 4, (a, b)
+        assert lengths[0] <= b["length"] - a["length"] <= lengths[1], (a, b)
         for organ in ORGANS:
             sa, sb = a["steps"][organ], b["steps"][organ]
             assert abs(sb - sa) <= max(3, 0.25 * sa), (organ, a, b)
-        assert abs(b["distance"] - a["distance"]) <= 2.5e-3
+        assert abs(b["distance"] - a["distance"]) <= distance_m
 
 
-def test_v2_scripted_harvest_cuts_the_same_heads_as_v1(harvest_rows):
-    a_rows, b_rows = harvest_rows["v1"], harvest_rows["v2"]
+def _assert_same_cuts(a_rows: list[dict], b_rows: list[dict]) -> None:
+    """The later version's harvester cuts the same heads in the same order, damaged heads within 1, the same
+    false and empty cuts, its episodes within 5 % of the earlier version's steps."""
     assert sum(r["heads_harvested"] for r in b_rows) >= len(b_rows)
     for a, b in zip(a_rows, b_rows):
         assert b["bank_index"] == a["bank_index"]
@@ -215,6 +225,10 @@ def test_v2_scripted_harvest_cuts_the_same_heads_as_v1(harvest_rows):
         assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
         assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
         assert abs(b["steps"] - a["steps"]) <= 0.05 * a["steps"]
+
+
+def test_v2_scripted_harvest_cuts_the_same_heads_as_v1(harvest_rows):
+    _assert_same_cuts(harvest_rows["v1"], harvest_rows["v2"])
 
 
 def test_v3_takes_the_coarse_timestep_only_with_sensed_contacts_and_the_site_servos():
@@ -243,23 +257,8 @@ def test_v3_takes_the_coarse_timestep_only_with_sensed_contacts_and_the_site_ser
 def test_v3_scripted_reach_episodes_agree_with_v2_within_the_stated_tolerances(reach_rows):
     a_rows, b_rows = reach_rows["v2"], reach_rows["v3"]
     assert all(r["success"] for r in b_rows)
-    for a, b in zip(a_rows, b_rows):
-        assert (a["bank_index"], a["head"]) == (b["bank_index"], b["head"])  # the same episode
-        assert b["success"] == a["success"]
-        assert b["damage"] == a["damage"]
-        assert abs(b["length"] - a["length"]) <= 3, (a, b)
-        for organ in ORGANS:
-            sa, sb = a["steps"][organ], b["steps"][organ]
-            assert abs(sb - sa) <= max(3, 0.25 * sa), (organ, a, b)
-        assert abs(b["distance"] - a["distance"]) <= 2e-3
+    _assert_close_reach(a_rows, b_rows, lengths=(-3, 3), distance_m=2e-3)
 
 
 def test_v3_scripted_harvest_cuts_the_same_heads_as_v2(harvest_rows):
-    a_rows, b_rows = harvest_rows["v2"], harvest_rows["v3"]
-    assert sum(r["heads_harvested"] for r in b_rows) >= len(b_rows)
-    for a, b in zip(a_rows, b_rows):
-        assert b["bank_index"] == a["bank_index"]
-        assert [c["harvested"] for c in b["cut_log"]] == [c["harvested"] for c in a["cut_log"]]
-        assert abs(b["damaged_heads"] - a["damaged_heads"]) <= 1
-        assert (b["false_cuts"], b["empty_cuts"]) == (a["false_cuts"], a["empty_cuts"])
-        assert abs(b["steps"] - a["steps"]) <= 0.05 * a["steps"]
+    _assert_same_cuts(harvest_rows["v2"], harvest_rows["v3"])
