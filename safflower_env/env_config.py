@@ -199,8 +199,9 @@ class EnvConfig:
         success_bonus: dense reward bonus on a step that ends within `tolerance`, in [0, 1000].
         wind_force_n: standard deviation of the wind force on each head, newtons, in [0, 10].
         wind_tau_s: correlation time of the wind force (Ornstein-Uhlenbeck), seconds, in (0, 100].
-        torch_threads: torch intra-op threads while perception runs (set around each network call and
-            restored after), in [1, 256], or None to leave torch's setting alone. Default 1: one env per
+        torch_threads: torch intra-op threads, and the BLAS libraries' threads (threadpoolctl), while
+            perception runs (set around each perception call and restored after), in [1, 256], or None to
+            leave both alone. Default 1: one env per
             process is the usual layout (vector envs, dataset workers), and many threads per process
             oversubscribe the cores (one PointSafNet call: 32 ms with 1 thread, 1.29 s with every core
             while the other cores were busy). In a process forked after torch was used, 1 is enforced.

@@ -51,23 +51,42 @@ def default_target_source(weights: str | None) -> str:
     return "perception" if weights is not None or shipped.is_file() else "oracle"
 
 
-@contextlib.contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """Run the block with torch at `n` intra-op threads (restored after); None leaves torch alone.
+_BLAS: Any = None
+"""threadpoolctl's controller of the BLAS libraries (numpy's and scipy's OpenBLAS), made on first use."""
 
-    A child forked after torch was used stays at one thread (its inherited OpenMP team is gone)."""
-    torch = sys.modules.get("torch")
-    if n is None or torch is None:
+
+def _blas_controller() -> Any:
+    global _BLAS
+    if _BLAS is None:
+        import scipy.linalg  # noqa: F401  loads scipy's own BLAS first, so the controller holds it too
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController().select(user_api="blas")
+    return _BLAS
+
+
+@contextlib.contextmanager
+def compute_threads(n: int | None) -> Iterator[None]:
+    """Run the block with torch at `n` intra-op threads and the BLAS libraries (numpy's and scipy's: the
+    picking rule's fits, the pick model's products) at `n` threads, restored after; None leaves both alone.
+
+    Without the cap each BLAS library keeps a pool of one thread per core, woken by the picking stage's
+    small products in every env process of a vector env (oversubscription); the targets of 40 v3 resets
+    were the same to the bit with and without the cap. A child forked after torch was
+    used stays at one thread (its inherited OpenMP team is gone)."""
+    if n is None:
         yield
         return
     n = 1 if _headless.FORKED_AFTER_TORCH else n
-    prev = torch.get_num_threads()
-    if prev != n:
+    torch = sys.modules.get("torch")
+    prev = None if torch is None else torch.get_num_threads()
+    if prev is not None and prev != n:
         torch.set_num_threads(n)
     try:
-        yield
+        with _blas_controller().limit(limits=n):
+            yield
     finally:
-        if prev != n:
+        if prev is not None and prev != n:
             torch.set_num_threads(prev)
 
 
@@ -258,7 +277,7 @@ class EnvSensors:
         # All camera centres (one camera or a fused rig): the corrected rule removes the view bias.
         frames = self.of(entry).frames
         centres = np.stack([np.asarray(f.cam_to_world, dtype=np.float64)[:3, 3] for f in frames])
-        with torch_threads(self.config.torch_threads):
+        with compute_threads(self.config.torch_threads):
             return perceive(
                 cloud.points,
                 segmenter,

@@ -1191,7 +1191,7 @@ def test_sensor_renderers_are_bounded_and_the_bank_is_released():
         make(plant_bank_size=4096)
 
 
-def test_perception_runs_torch_on_the_configured_threads(monkeypatch):
+def test_perception_runs_torch_and_blas_on_the_configured_threads(monkeypatch):
     import torch
 
     from perception.segment import Segmenter
@@ -1199,21 +1199,31 @@ def test_perception_runs_torch_on_the_configured_threads(monkeypatch):
 
     if not os.path.exists(shipped_weights_path()):
         pytest.skip("no shipped PointSafNet weights")
-    seen = []
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads() -> list[int]:
+        return sorted(lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas")
+
+    seen, seen_blas = [], []
     predict = Segmenter.predict
 
     def spy(self, *args, **kwargs):
         seen.append(torch.get_num_threads())
+        seen_blas.append(blas_threads())
         return predict(self, *args, **kwargs)
 
     monkeypatch.setattr(Segmenter, "predict", spy)
     before = torch.get_num_threads()
-    for threads in (None, 1, 2):
-        env = make(target_source="perception", plant_bank_size=1, torch_threads=threads)
-        env.reset(seed=0)
-        env.close()
-        assert torch.get_num_threads() == before  # restored after each network call
+    with threadpool_limits(limits=3, user_api="blas"):  # a BLAS setting of the caller's own, kept outside
+        for threads in (None, 1, 2):
+            env = make(target_source="perception", plant_bank_size=1, torch_threads=threads)
+            env.reset(seed=0)
+            env.close()
+            assert torch.get_num_threads() == before  # restored after each network call
+            assert set(blas_threads()) == {3}  # and the BLAS pools
     assert seen == [before, 1, 2]
+    assert [set(b) for b in seen_blas] == [{3}, {1}, {2}]  # numpy's and scipy's BLAS at the same count
+    assert all(len(b) >= 2 for b in seen_blas[1:])
     with pytest.raises(ValueError, match="torch_threads=0"):
         make(torch_threads=0)
 
