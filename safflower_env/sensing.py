@@ -17,6 +17,8 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import scipy.linalg  # noqa: F401  loads scipy's own BLAS, so that `compute_threads` caps it too
+from threadpoolctl import ThreadpoolController
 
 from perception.picking_types import PickingConfig
 from perception.pipeline import perceive
@@ -58,9 +60,6 @@ _BLAS: Any = None
 def _blas_controller() -> Any:
     global _BLAS
     if _BLAS is None:
-        import scipy.linalg  # noqa: F401  loads scipy's own BLAS first, so the controller holds it too
-        from threadpoolctl import ThreadpoolController
-
         _BLAS = ThreadpoolController().select(user_api="blas")
     return _BLAS
 
