@@ -566,19 +566,22 @@ def pointcloud_rates(bank: int, duration: float, rounds: int) -> dict[str, objec
     envs = {
         "reuse": gym.make(ENV_ID, **kwargs),
         "full": gym.make(ENV_ID, pointcloud_reuse_static=False, **kwargs),
+        "v3_reuse": gym.make(ENV_ID_V3, **kwargs),
     }
     for env in envs.values():
         env.reset(seed=0)
         env.unwrapped.warm_bank()
-    state = gym.make(ENV_ID, target_source="oracle", plant_bank_size=bank)
-    scripted = record_scripted(state, 8)  # the same bank and physics: the same episodes in every mode
-    state.close()
+    scripted = {}
+    for eid in (ENV_ID, ENV_ID_V3):  # each version's own episodes (the same bank; v3's physics differs)
+        state = gym.make(eid, target_source="oracle", plant_bank_size=bank)
+        scripted[eid] = record_scripted(state, 8)
+        state.close()
     chunk = duration / 2
     runs: dict[str, list[float]] = {f"{k}_{w}": [] for k in envs for w in ("pre", "policy")}
     for r in range(2 * rounds):
         for k, env in envs.items():
             runs[f"{k}_pre"].append(presampled_rate(env, chunk, r))
-            runs[f"{k}_policy"].append(replay_rate(env, scripted, chunk))
+            runs[f"{k}_policy"].append(replay_rate(env, scripted[env.spec.id], chunk))
     for env in envs.values():
         env.close()
 
@@ -588,10 +591,11 @@ def pointcloud_rates(bank: int, duration: float, rounds: int) -> dict[str, objec
     return {
         "what": "SafflowerPick-v0 obs_mode=pointcloud, 1024 points every 5 steps, realistic depth noise, one "
         "fixed camera; reuse: the static scene's frames + one depth pass of the arm per re-sense, full: "
-        "three passes of the whole scene",
+        "three passes of the whole scene; v3_reuse: SafflowerPick-v3 (reuse), its own scripted episodes",
         **{f"{k}_steps_per_s": round(statistics.median(v), 1) for k, v in runs.items()},
         "reuse_vs_full_presampled": ratio("reuse_pre", "full_pre"),
         "reuse_vs_full_policy": ratio("reuse_policy", "full_policy"),
+        "v3_vs_v0_reuse_policy": ratio("v3_reuse_policy", "reuse_policy"),
         "runs": 2 * rounds,
         "run_s": chunk,
         "acceptance": {"pointcloud_policy_ge_200": statistics.median(runs["reuse_policy"]) >= 200},

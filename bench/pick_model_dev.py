@@ -14,6 +14,8 @@ seeds only, never a test set; the sets (`D="safflower dataset --split test --noi
     $D realistic --out data/dev_fused --plants 40 --seed 30500 --cameras 3
     $D realistic --out data/dev_shifted --plants 40 --seed 43000 --preset tall_spineless --appearance glaucous
       --lighting low_sun --response shifted --width 848 --height 480 --hfov 70 --distance 0.6 1.2
+    $D realistic --out data/dev_shifted_big --plants 300 --seed 43300 (the options of dev_shifted; fresh in
+      2026-12: dev_shifted has chosen several releases' changes, see docs/results/shifted_big_dev)
     $D realistic --out data/dev_overcast --plants 40 --seed 43500 --preset randomised --appearance glaucous
       --lighting overcast --response shifted --width 1280 --height 720 --distance 0.35 0.5
     $D realistic --out data/dev_close --plants 80 --seed 53000 $R --width 1280 --height 720 --distance 0.3 0.5

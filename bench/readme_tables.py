@@ -670,6 +670,14 @@ def benches() -> str | None:
                 f"{pc['full_policy_steps_per_s']:,.0f}/s with a full render each time: "
                 f"**{pc['reuse_vs_full_policy']:.2f}×** |"
             )
+            if "v3_reuse_policy_steps_per_s" in pc:
+                lines.append(
+                    '| SafflowerPick-v3 step, `obs_mode="pointcloud"` (the same sensing; its own scripted '
+                    "episodes replayed) | "
+                    f"{pc['v3_reuse_policy_steps_per_s']:,.0f} steps/s reusing the static scene "
+                    f"({pc['v3_reuse_pre_steps_per_s']:,.0f}/s random actions): "
+                    f"**{pc['v3_vs_v0_reuse_policy']:.2f}×** v0's |"
+                )
         for key, val in env.items():
             if key.startswith("reset_") and isinstance(val, dict) and "reset_wall_ms" in val:
                 ms = val["reset_wall_ms"]
