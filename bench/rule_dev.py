@@ -9,7 +9,7 @@ head reasons. `--picks FILE.npz` saves every usable pick (for a bit-for-bit comp
     .venv/bin/python bench/rule_dev.py data/dev_shifted --weights pointsafnet   # end to end
 
 True labels unless `--weights` (PointSafNet end to end, as `safflower eval-picking --weights`); the rule
-alone unless `--set 'pick_model="shipped"'`.
+alone unless `--set 'pick_model="shipped"'`; one network vote per cloud (the env's) unless `--votes`.
 """
 
 from __future__ import annotations
@@ -65,15 +65,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], help="PickingConfig KEY=JSON override")
     parser.add_argument("--weights", default=None, help="segmenter weights (end to end); else true labels")
     parser.add_argument("--no-view-point", action="store_true", help="no camera centre (the view estimate)")
+    parser.add_argument(
+        "--votes", type=int, default=1, help="network samples voted per cloud (default 1, as the env)"
+    )
     args = parser.parse_args(argv)
     segmenter = None
     if args.weights is not None:
         from perception.segment import Segmenter
 
-        segmenter = Segmenter.from_weights(args.weights)
+        segmenter = Segmenter.from_weights(args.weights, votes=args.votes)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
     cfg = replace(PickingConfig(variant="corrected"), **({"pick_model": None} | over))
     out: dict[str, object] = {"config": over, "labels": args.weights or "ground truth"}
+    if args.weights is not None:
+        out["votes"] = args.votes
     out["camera"] = "none" if args.no_view_point else "the true camera centre"
     saved: dict[str, np.ndarray] = {}
     for data in args.data:
