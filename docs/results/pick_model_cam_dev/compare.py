@@ -34,8 +34,10 @@ def main() -> int:
     args = parser.parse_args()
     cand = args.candidate
     base, new, tl = _load("e2e_shipped.json"), _load(f"e2e_{cand}.json"), _load("true_labels.json")
-    print(f"| set (end to end, PointSafNet) | heads | within 5 mm shipped | within 5 mm {cand} | "
-          f"misses in least confident 10 % shipped | {cand} |")
+    print(
+        f"| set (end to end, PointSafNet) | heads | within 5 mm shipped | within 5 mm {cand} | "
+        f"misses in least confident 10 % shipped | {cand} |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     total_b = total_c = cal_b = cal_c = 0
     loses = []
@@ -48,8 +50,10 @@ def main() -> int:
         cal_c += cc["misses_in_least_confident_10pct"]
         if nb - nc > max(1, 0.01 * b["heads"]):
             loses.append(s)
-        print(f"| {s[5:]} | {b['heads']} | {nb} | {nc} | {cb['misses_in_least_confident_10pct']} of "
-              f"{cb['n_misses']} | {cc['misses_in_least_confident_10pct']} of {cc['n_misses']} |")
+        print(
+            f"| {s[5:]} | {b['heads']} | {nb} | {nc} | {cb['misses_in_least_confident_10pct']} of "
+            f"{cb['n_misses']} | {cc['misses_in_least_confident_10pct']} of {cc['n_misses']} |"
+        )
     print(f"| sum | | {total_b} | {total_c} | {cal_b} | {cal_c} |")
     print()
     print(f"| set (true labels) | heads | within 5 mm shipped | {cand} | tilted 30-60 shipped | {cand} |")
@@ -57,8 +61,10 @@ def main() -> int:
     tilt_ok = True
     for s in _sets(tl):
         b, c = tl[s]["shipped"], tl[s][cand]
-        print(f"| {s[5:]} | {b['heads']} | {100 * b['within_5mm']:.2f} | {100 * c['within_5mm']:.2f} | "
-              f"{100 * b['tilted_30_60_within_5mm']:.2f} | {100 * c['tilted_30_60_within_5mm']:.2f} |")
+        print(
+            f"| {s[5:]} | {b['heads']} | {100 * b['within_5mm']:.2f} | {100 * c['within_5mm']:.2f} | "
+            f"{100 * b['tilted_30_60_within_5mm']:.2f} | {100 * c['tilted_30_60_within_5mm']:.2f} |"
+        )
         if s.startswith("data/dev_cultivars"):
             for key in ("within_5mm", "tilted_30_60_within_5mm"):
                 tilt_ok &= c[key] >= b[key] - 0.005
@@ -71,7 +77,8 @@ def main() -> int:
     print()
     for k, v in checks.items():
         print(f"- {k}: {'yes' if v else 'no'}")
-    print(f"- adopted: {'yes' if all(checks.values()) else 'no'}{'' if not loses else ' (loses: ' + ', '.join(loses) + ')'}")
+    lost = f" (loses: {', '.join(loses)})" if loses else ""
+    print(f"- adopted: {'yes' if all(checks.values()) else 'no'}{lost}")
     return 0
 
 
