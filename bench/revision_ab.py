@@ -1,6 +1,7 @@
 """What `bench/picking_same.py` and `bench/network_same.py` share: another git revision's `perception/`
 imported beside the working tree's (one process, the two package copies swapped in `sys.modules`), the
-`--json` overwrite refusal, the one-JSON-object output and their `check` / `env` subcommands' options."""
+`--json` overwrite refusal, the one-JSON-object output (both also used by `bench/rotation_votes.py`) and
+their `check` / `env` subcommands' options."""
 
 from __future__ import annotations
 

@@ -13,7 +13,6 @@ camera centre), each cloud with the same generator in both rows.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -24,6 +23,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from bench.pick_model_dev import picking_row  # noqa: E402
+from bench.revision_ab import emit, refuse_overwrite  # noqa: E402
 from perception.picking import PickingConfig  # noqa: E402
 from perception.picking_eval import evaluate_clouds, list_split, summarise  # noqa: E402
 from perception.segment import Segmenter  # noqa: E402
@@ -71,8 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the result here")
     parser.add_argument("--force", action="store_true", help="replace an existing --json")
     args = parser.parse_args(argv)
-    if args.json is not None and args.json.exists() and not args.force:
-        print(f"error: {args.json} exists (pass --force to replace it)", file=sys.stderr)
+    if refuse_overwrite(args.json, args.force):
         return 2
     torch.set_num_threads(1)
     plain = Segmenter.from_weights(args.weights, votes=args.votes)
@@ -87,10 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             records = evaluate_clouds(files, cfg, segmenter=seg)
             rows[name] = picking_row(records, summarise(records))
         out[os.path.basename(data.rstrip("/"))] = rows
-    text = json.dumps(out, indent=1)
-    if args.json is not None:
-        args.json.write_text(text + "\n")
-    print(text)
+    emit(out, args.json)
     return 0
 
 
