@@ -45,6 +45,12 @@ class AugmentConfig:
             cloud points (radii uniform in ``shadow_radius``, normalised units: 0.04 = 2 cm) times one factor
             per sphere uniform in ``shadow_dim`` (cast shadows of leaves and heads), 0 < low <= high <= 1.
 
+    Light per organ (first of the colour changes; needs the labels, skipped without them):
+        organ_light_p, organ_light_range, organ_saturation_range: every organ class present gets its own
+            brightness factor, log-uniform in ``organ_light_range``, and its own saturation factor, uniform
+            in ``organ_saturation_range`` (organs lit and coloured unlike each other: a tuft in the shade of
+            its own bracts, a pale waxy ball), 0 < low <= high.
+
     Thinning of the metric cloud before the N network points are sampled (:func:`thin_cloud`):
         drop_p, drop_max: drop a random fraction, uniform in [0, drop_max], of the points, 0 <= drop_max < 1.
         falloff_p, falloff_max: density falling off along a random horizontal view direction: a point is
@@ -94,6 +100,9 @@ class AugmentConfig:
     shadow_count: tuple[int, int] = (1, 3)
     shadow_radius: tuple[float, float] = (0.04, 0.16)
     shadow_dim: tuple[float, float] = (0.3, 0.7)
+    organ_light_p: float = 0.0
+    organ_light_range: tuple[float, float] = (1.0, 1.0)
+    organ_saturation_range: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         def span(r: tuple[float, float]) -> bool:
@@ -109,6 +118,8 @@ class AugmentConfig:
             "shadow_radius": span(self.shadow_radius),
             "shadow_count": span(self.shadow_count) and all(int(c) == c for c in self.shadow_count),
             "shadow_dim": span(self.shadow_dim) and self.shadow_dim[1] <= 1,
+            "organ_light_range": span(self.organ_light_range),
+            "organ_saturation_range": span(self.organ_saturation_range),
             "shade_max": 0 <= self.shade_max < 1,
             "tilt_max": 0 <= self.tilt_max <= np.pi / 2,
             "hue_max": 0 <= self.hue_max <= np.pi,
@@ -166,10 +177,11 @@ AUGMENT_PRESETS: dict[str, AugmentConfig] = {
         occlude_p=0.3,
     ),
 }
-"""Named training recipes: ``"basic"`` (rotation, small scale, jitter, brightness: the original one) and
+"""Named training recipes: ``"basic"`` (rotation, small scale, jitter, brightness: the original one),
 ``"transfer"`` (shape over colour: wide colour changes, grayscale and colour dropout, tilt, wider and
-anisotropic scale, density drop and falloff, crops and occluders) and ``"transfer_light"`` (transfer with
-wider white-balance gains, shade across the cloud and cast shadows)."""
+anisotropic scale, density drop and falloff, crops and occluders), ``"transfer_light"`` (transfer with
+wider white-balance gains, shade across the cloud and cast shadows) and ``"transfer_organ"`` (transfer with
+each organ's own brightness and saturation: a tuft as dark as its ball, a ball as grey as a stem)."""
 AUGMENT_PRESETS["transfer_light"] = replace(
     AUGMENT_PRESETS["transfer"],
     gain_range=(0.7, 1.3),
@@ -177,6 +189,14 @@ AUGMENT_PRESETS["transfer_light"] = replace(
     shade_max=0.6,
     shadow_p=0.5,
     shadow_count=(1, 4),
+)
+
+
+AUGMENT_PRESETS["transfer_organ"] = replace(
+    AUGMENT_PRESETS["transfer"],
+    organ_light_p=0.5,
+    organ_light_range=(0.25, 1.25),
+    organ_saturation_range=(0.3, 1.3),
 )
 
 
@@ -266,13 +286,36 @@ def _augment_light(xyz: np.ndarray, rgb: np.ndarray, rng: np.random.Generator, c
         rgb *= np.where(inside, dims[None], np.float32(1.0)).min(axis=1)[:, None]
 
 
-def augment(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig | None = None) -> np.ndarray:
+def _augment_organs(rgb: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> None:
+    """Each organ class's own brightness and saturation factor on (N, 3) rgb in place ((N,) `labels`)."""
+    if cfg.organ_light_range == (1.0, 1.0) and cfg.organ_saturation_range == (1.0, 1.0):
+        return
+    if not _coin(rng, cfg.organ_light_p):
+        return
+    lo, hi = np.log(cfg.organ_light_range[0]), np.log(cfg.organ_light_range[1])
+    for c in np.unique(labels):
+        gain = np.float32(np.exp(rng.uniform(lo, hi)))
+        sat = np.float32(rng.uniform(*cfg.organ_saturation_range))
+        m = labels == c
+        part = rgb[m]
+        grey = part.mean(axis=1, keepdims=True)
+        rgb[m] = (grey + (part - grey) * sat) * gain
+
+
+def augment(
+    points: np.ndarray,
+    rng: np.random.Generator,
+    cfg: AugmentConfig | None = None,
+    labels: np.ndarray | None = None,
+) -> np.ndarray:
     """Random geometry (rotation, tilt, scale, jitter) and colour changes of one normalised cloud.
 
     Args:
         points: (N, C>=3) float32 normalised xyz (+ rgb in columns 3:6, changed when C >= 6).
         rng: source of randomness (same generator state -> same output).
         cfg: augmentation settings (basic defaults when None).
+        labels: (N,) class ids, for the per-organ light (`AugmentConfig.organ_light_p`; skipped, drawing
+            nothing, without them).
 
     Returns:
         (N, C) float32 augmented copy.
@@ -281,6 +324,8 @@ def augment(points: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig | N
     out = np.array(points, dtype=np.float32, copy=True)
     _augment_xyz(out[:, :3], rng, cfg)
     if out.shape[1] >= 6:
+        if labels is not None:
+            _augment_organs(out[:, 3:6], np.asarray(labels).reshape(-1), rng, cfg)
         _augment_light(out[:, :3], out[:, 3:6], rng, cfg)
         out[:, 3:6] = _augment_rgb(out[:, 3:6], rng, cfg)
     return out

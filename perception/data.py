@@ -362,7 +362,7 @@ class CloudDataset:
         idx = network_sample(points, self.num_points, self.sampling, rng)
         x = normalize_points(points[idx])
         if self.augment is not None:
-            x = augment(x, rng, self.augment)
+            x = augment(x, rng, self.augment, labels[idx])
         return x, labels[idx]
 
     def eval_sample(self, i: int, seed: int = 0, normalize: bool = True) -> tuple[np.ndarray, np.ndarray]:

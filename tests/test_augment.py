@@ -135,6 +135,36 @@ def test_light_changes_off_draw_nothing(cloud):
     assert not np.array_equal(lit, augment(x, np.random.default_rng(0), base))
 
 
+
+def test_organ_light_gives_each_organ_its_own_brightness_and_saturation(cloud):
+    """One brightness and one saturation factor per organ class, in their ranges; nothing without labels;
+    `transfer` (organ light off) draws the same with or without labels."""
+    x = normalize_points(cloud[0])
+    x[:, 3:6] = np.clip(x[:, 3:6], 0.05, 0.6)  # nothing clipped after a gain up to 1.25
+    labels = np.arange(len(x)) % 4
+    cfg = replace(OFF, organ_light_p=1.0, organ_light_range=(0.25, 1.25), organ_saturation_range=(1.0, 1.0))
+    gains = []
+    for seed in range(4):
+        y = augment(x, np.random.default_rng(seed), cfg, labels)
+        np.testing.assert_array_equal(y[:, :3], x[:, :3])
+        gain = y[:, 3:6] / x[:, 3:6]
+        for c in range(4):
+            g = gain[labels == c]
+            assert np.ptp(g) < 1e-5  # one factor for the whole organ, hue kept
+            assert 0.25 - 1e-5 <= g[0, 0] <= 1.25 + 1e-5
+            gains.append(float(g[0, 0]))
+    assert len(set(np.round(gains, 4))) > 8  # each organ and cloud its own factor
+    grey = replace(OFF, organ_light_p=1.0, organ_saturation_range=(0.0001, 0.0001))
+    y = augment(x, np.random.default_rng(0), grey, labels)
+    assert np.ptp(y[:, 3:6], axis=1).max() < 1e-3  # saturation to (almost) zero: every organ grey
+    np.testing.assert_array_equal(augment(x, np.random.default_rng(1), cfg), x)  # no labels: untouched
+    base = AUGMENT_PRESETS["transfer"]
+    np.testing.assert_array_equal(
+        augment(x, np.random.default_rng(3), base), augment(x, np.random.default_rng(3), base, labels)
+    )
+    with pytest.raises(ValueError, match="organ_light_range"):
+        AugmentConfig(organ_light_range=(1.5, 1.0))
+
 def test_tilt_and_anisotropic_scale():
     x = normalize_points(synthetic_cloud(np.random.default_rng(4), 500)[0])
     y = augment(x, np.random.default_rng(0), replace(OFF, tilt_max=np.deg2rad(15)))
