@@ -165,7 +165,10 @@ data/seg_train_plus/meta.json: data/seg_train/meta.json
 # PointSafNet: the 30-epoch run, then two 10-epoch warm restarts, each from the best checkpoint before it (lr
 # 3e-4, seeds 1 and 2), each kept because its validation mIoU was higher (0.9129 against 0.9098, then 0.9159
 # against 0.9129; the rule: the higher validation mIoU ships; both restarts ended on their best epoch); then a
-# 4-epoch fine-tune on data/seg_train_plus (seed 3; 0.9192 against 0.9159, its last epoch; 23 min on one core).
+# 4-epoch fine-tune on data/seg_train_plus (seed 3; 0.9192 against 0.9159, its last epoch; 23 min on one core);
+# then 4 epochs more with each organ's own brightness and saturation (`--augment transfer_organ`, seed 8; 24 min
+# on one core), kept by the development-set rule of docs/results/organ_light_dev (validation mIoU 0.9180, within
+# its 0.5-point bound of 0.9192).
 weights-pointsafnet: setup data/seg_train/meta.json data/seg_train_plus/meta.json
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train --out runs/pointsafnet --epochs $(EPOCHS_pointsafnet) \
 	  --seed 0 --threads 1 --max-minutes $(MINUTES_pointsafnet) --force
@@ -175,11 +178,14 @@ weights-pointsafnet: setup data/seg_train/meta.json data/seg_train_plus/meta.jso
 	  --epochs 10 --lr 3e-4 --seed 2 --threads 1 --max-minutes 70 --force
 	$(SAFFLOWER) train --model pointsafnet --data data/seg_train_plus --out runs/pointsafnet_ft3 --init runs/pointsafnet_ft2/best.pt \
 	  --epochs 4 --lr 3e-4 --seed 3 --threads 1 --max-minutes 40 --force
-	cp runs/pointsafnet_ft3/best.pt assets/weights/pointsafnet.pt
+	$(SAFFLOWER) train --model pointsafnet --data data/seg_train_plus --out runs/pointsafnet_ft4 --init runs/pointsafnet_ft3/best.pt \
+	  --epochs 4 --lr 3e-4 --seed 8 --threads 1 --max-minutes 45 --augment transfer_organ --force
+	cp runs/pointsafnet_ft4/best.pt assets/weights/pointsafnet.pt
 	mkdir -p docs/results/training && cp runs/pointsafnet/run.json docs/results/training/pointsafnet_stage1.json
 	cp runs/pointsafnet_ft/run.json docs/results/training/pointsafnet_stage2.json
 	cp runs/pointsafnet_ft2/run.json docs/results/training/pointsafnet_stage3.json
-	cp runs/pointsafnet_ft3/run.json docs/results/training/pointsafnet.json
+	cp runs/pointsafnet_ft3/run.json docs/results/training/pointsafnet_stage4.json
+	cp runs/pointsafnet_ft4/run.json docs/results/training/pointsafnet.json
 weights-%: setup data/seg_train/meta.json
 	$(SAFFLOWER) train --model $* --data data/seg_train --out runs/$* --epochs $(EPOCHS_$*) --seed 0 --threads 1 \
 	  --max-minutes $(MINUTES_$*) --force
@@ -277,11 +283,11 @@ results-eval: setup data
 	done
 	for t in perception oracle; do for b in 1 2; do \
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --target-source $$t --cameras single --no-video \
-	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json || exit 1; \
+	    --out runs/harvest_$${t}_bank$$b --json $(R)/harvest_$${t}_bank$$b.json --force || exit 1; \
 	done; done
 	for c in rig3 single_wrist; do for b in 1 2; do \
 	  $(SAFFLOWER) demo --task harvest --episodes 50 --bank-size 50 --bank-seed $$b --cameras $$c --no-video \
-	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json || exit 1; \
+	    --out runs/harvest_perception_$${c}_bank$$b --json $(R)/harvest_perception_$${c}_bank$$b.json --force || exit 1; \
 	done; done
 	# the same scripted agents on SafflowerPick-v2 / SafflowerHarvest-v2 (the TCP site servos) and -v3 (1/60 s substeps)
 	for v in v2 v3; do for b in 1 2; do \

@@ -27,13 +27,14 @@ TRAINING_RUNS = {
     "pointsafnet_stage1": "PointSafNet, first run",
     "pointsafnet_stage2": "PointSafNet, warm restart from the first run",
     "pointsafnet_stage3": "PointSafNet, second warm restart, from the first restart",
+    "pointsafnet_stage4": "PointSafNet, fine-tune from the second restart on the training split plus 3200 "
+    "random-cultivar views",
     **MODEL_NAMES,
     "pointnet2_xyz": "PointNet++ (xyz only)",
     "pointsafnet_xyz": "PointSafNet (xyz only)",
 }
 TRAINING_RUNS["pointsafnet"] = (
-    "PointSafNet, fine-tune from the second restart on the training split plus 3200 random-cultivar views "
-    "(shipped)"
+    "PointSafNet, fine-tune of the fourth stage on the same data with each organ's own light (shipped)"
 )
 
 
@@ -341,11 +342,13 @@ def training() -> str | None:
     return _table(head, rows) + (
         f"\n\nMachine: {mach['cpu_count']} CPU cores, torch {mach['torch']} (CPU), two trainings at a time "
         "(one per core), profile `cpu`, batch 8 × 1024 points, Adam lr 1e-3 unless shown (cosine over the "
-        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the fine-tune on "
-        "`data/seg_train_plus` (the training split and the four random-cultivar sets of the pick model, "
-        "linked by `python -m safflower_cli.merge_data`; validated on the same 216 clouds); `make "
-        "weights-pointsafnet` runs all four stages, and each one's validation mIoU was higher than the one "
-        "before it."
+        "planned epochs), weight decay 1e-4. The shipped PointSafNet is the fifth of the stages `make "
+        "weights-pointsafnet` runs: the fourth, a fine-tune on `data/seg_train_plus` (the training split "
+        "and the four random-cultivar sets of the pick model, linked by `python -m "
+        "safflower_cli.merge_data`; validated on the same 216 clouds), then four epochs more on it with "
+        "each organ's own brightness and saturation (`--augment transfer_organ`). Each of the first four "
+        "stages had a higher validation mIoU than the one before it; the fifth was kept by the "
+        "development-set rule of `docs/results/organ_light_dev` (its validation mIoU within 0.5 points)."
     )
 
 

@@ -10,6 +10,9 @@ head reasons. `--picks FILE.npz` saves every usable pick (for a bit-for-bit comp
 
 True labels unless `--weights` (PointSafNet end to end, as `safflower eval-picking --weights`); the rule
 alone unless `--set 'pick_model="shipped"'`; one network vote per cloud (the env's) unless `--votes`.
+`--centroid-scale F` runs the network's set abstractions on F times their centroids (the weights do not
+depend on the count; `PointNet2Seg.forward`'s `centroid_scale`): what fewer centroids, a cheaper network,
+cost in picks.
 """
 
 from __future__ import annotations
@@ -57,6 +60,16 @@ def diagnose(records) -> dict[str, object]:
             "unmatched": unmatched, "misses_mostly_lateral": lateral}  # fmt: skip
 
 
+class _FewerCentroids:
+    """A network called with `scale` times the centroid scale it is given (`--centroid-scale`)."""
+
+    def __init__(self, model, scale: float) -> None:
+        self.model, self.scale = model, scale
+
+    def __call__(self, x, centroid_scale: float = 1.0):
+        return self.model(x, centroid_scale=centroid_scale * self.scale)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("data", nargs="+", help="dataset folders (test split)")
@@ -68,17 +81,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--votes", type=int, default=1, help="network samples voted per cloud (default 1, as the env)"
     )
+    parser.add_argument(
+        "--centroid-scale", type=float, default=1.0, help="times the set abstractions' centroids (default 1)"
+    )
     args = parser.parse_args(argv)
     segmenter = None
     if args.weights is not None:
         from perception.segment import Segmenter
 
         segmenter = Segmenter.from_weights(args.weights, votes=args.votes)
+        if args.centroid_scale != 1.0:
+            segmenter.inference_model = _FewerCentroids(segmenter.inference_model, args.centroid_scale)
     over = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
     cfg = replace(PickingConfig(variant="corrected"), **({"pick_model": None} | over))
     out: dict[str, object] = {"config": over, "labels": args.weights or "ground truth"}
     if args.weights is not None:
         out["votes"] = args.votes
+        if args.centroid_scale != 1.0:
+            out["centroid_scale"] = args.centroid_scale
     out["camera"] = "none" if args.no_view_point else "the true camera centre"
     saved: dict[str, np.ndarray] = {}
     for data in args.data:
