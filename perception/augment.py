@@ -286,7 +286,9 @@ def _augment_light(xyz: np.ndarray, rgb: np.ndarray, rng: np.random.Generator, c
         rgb *= np.where(inside, dims[None], np.float32(1.0)).min(axis=1)[:, None]
 
 
-def _augment_organs(rgb: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> None:
+def _augment_organs(
+    rgb: np.ndarray, labels: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig
+) -> None:
     """Each organ class's own brightness and saturation factor on (N, 3) rgb in place ((N,) `labels`)."""
     if cfg.organ_light_range == (1.0, 1.0) and cfg.organ_saturation_range == (1.0, 1.0):
         return

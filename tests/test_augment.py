@@ -135,7 +135,6 @@ def test_light_changes_off_draw_nothing(cloud):
     assert not np.array_equal(lit, augment(x, np.random.default_rng(0), base))
 
 
-
 def test_organ_light_gives_each_organ_its_own_brightness_and_saturation(cloud):
     """One brightness and one saturation factor per organ class, in their ranges; nothing without labels;
     `transfer` (organ light off) draws the same with or without labels."""
@@ -164,6 +163,7 @@ def test_organ_light_gives_each_organ_its_own_brightness_and_saturation(cloud):
     )
     with pytest.raises(ValueError, match="organ_light_range"):
         AugmentConfig(organ_light_range=(1.5, 1.0))
+
 
 def test_tilt_and_anisotropic_scale():
     x = normalize_points(synthetic_cloud(np.random.default_rng(4), 500)[0])
