@@ -96,12 +96,10 @@ def losses(files: list[Path], seg: Segmenter) -> dict:
     true_rec, e2e_rec = evaluate_clouds(files, cfg), evaluate_clouds(files, cfg, segmenter=seg)
     rows: dict[int, dict[str, float]] = {}
     for path, a, b in zip(files, true_rec, e2e_rec):
-        d = np.load(path)
-        lab, stages = d["labels"], d["stages"]
-        pred = np.full(len(lab), -1, dtype=np.int64)
-        pred[b.kept_index] = b.labels
-        owner = _head_owner(d["points"], lab, np.asarray(d["picking_points"], np.float64).reshape(-1, 3))
-        owner[pred < 0] = -1  # outliers removed by the preprocessing: not labelled
+        if not np.array_equal(a.kept_index, b.kept_index):  # the same preprocessing draws: the same rows
+            raise RuntimeError(f"{path}: the two runs kept different points")
+        lab, pred, stages = a.labels, b.labels, a.stages  # on the rows the preprocessing kept
+        owner = _head_owner(a.points, lab, a.gt_points)
         for k in np.flatnonzero(a.visible & a.harvestable):
             ok_true = a.match[k] >= 0 and np.linalg.norm(a.error[k]) <= 0.005
             ok_e2e = b.match[k] >= 0 and np.linalg.norm(b.error[k]) <= 0.005

@@ -760,6 +760,7 @@ def scripted() -> str | None:
 
 def harvest() -> str | None:
     rows = []
+    cut = heads = false_eps = episodes = 0  # over the perception runs
     names = {
         "perception": "perception, 1 camera (`single`)",
         "perception_single_wrist": "perception, 1 camera + wrist camera (`single_wrist`, the default)",
@@ -775,6 +776,10 @@ def harvest() -> str | None:
             if r is None:
                 continue
             tph = r.get("sim_time_per_head_s")
+            if src.startswith("perception"):
+                cut, heads = cut + r["heads_harvested"], heads + r["harvestable_heads"]
+                false_eps += round(r["false_cut_episode_rate"] * r["episodes"])
+                episodes += r["episodes"]
             rows.append(
                 [
                     name,
@@ -803,7 +808,13 @@ def harvest() -> str | None:
         "Sim. time per head (s)",
         "Wall (s)",
     ]
-    return _table(head, rows)
+    total = (
+        f"\n\nThe perception runs together: {cut} of {heads} harvestable heads cut ({_pct(cut / heads)} %), "
+        f"{false_eps} of {episodes} episodes with a false cut."
+        if episodes
+        else ""
+    )
+    return _table(head, rows) + total
 
 
 HARVEST_RUNS = (
